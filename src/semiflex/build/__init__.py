@@ -1,0 +1,238 @@
+"""Network generation: random placement, periodic crossing search, pruning, discretisation.
+
+:func:`build_network` runs the whole pipeline from a :class:`NetworkSpec` and returns the
+:class:`~semiflex.network.Network` with a :class:`BuildReport` of what was measured and
+removed. :func:`network_from_filaments` runs the same pipeline on user-supplied
+filaments (optionally with an explicit crosslink list instead of the crossing search).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.box import Box
+from semiflex.build.crossings import Crossings, find_crossings, find_crossings_bruteforce
+from semiflex.build.discretize import discretize
+from semiflex.build.filaments import FilamentSet, place_random
+from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
+                                  prune_degree, spanning_cluster)
+from semiflex.errors import InputError, NotRigidError
+from semiflex.network import Network
+from semiflex.species import Species
+
+__all__ = ["Density", "CrosslinkSpec", "NetworkSpec", "BuildReport", "build_network",
+           "network_from_filaments", "count_for_density", "FilamentSet", "Crossings",
+           "find_crossings", "find_crossings_bruteforce"]
+
+
+@dataclass(frozen=True)
+class Density:
+    """How many filaments of a species: exactly one of the four fields is set.
+
+    count : number of filaments.
+    number_density : filaments per μm².
+    L_over_lc : target ⟨L⟩/ℓ_c, solved for ρ from the analytic ℓ_c (A.16, A.15, 5.2).
+    L_over_lambda : target ⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1).
+    """
+
+    count: int | None = None
+    number_density: float | None = None
+    L_over_lc: float | None = None
+    L_over_lambda: float | None = None
+    z: float = 1.0 / 3.0
+
+    def __post_init__(self) -> None:
+        given = [k for k in ("count", "number_density", "L_over_lc", "L_over_lambda")
+                 if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise InputError(f"density: give exactly one of count, number_density, L_over_lc, "
+                             f"L_over_lambda (got {given or 'none'})")
+        v = getattr(self, given[0])
+        if not np.isfinite(v) or v <= 0:
+            raise InputError(f"density.{given[0]} must be positive, got {v}")
+
+
+def count_for_density(species: Species, density: Density, box: Box) -> int:
+    """Number of filaments of ``species`` in ``box`` for the requested density."""
+    from semiflex import theory
+
+    if density.count is not None:
+        return int(density.count)
+    if density.number_density is not None:
+        rho = density.number_density
+    else:
+        dist = species.lengths
+        S = species.orientation.order_parameter
+        kw: dict = {}
+        if S > 0:
+            if not hasattr(dist, "L"):
+                raise InputError("a target L/ℓc for a nematic network needs monodisperse lengths")
+            kw = {"L": dist.L, "S": S}
+        elif hasattr(dist, "L"):
+            kw = {"L": dist.L}
+        else:
+            kw = {"dist": dist}
+        if density.L_over_lc is not None:
+            rho = theory.rho_for_L_over_lc(density.L_over_lc, **kw)
+        else:
+            rho = theory.rho_for_L_over_lambda(density.L_over_lambda, species.l_b, z=density.z, **kw)
+    return int(round(rho * box.area))
+
+
+@dataclass(frozen=True)
+class CrosslinkSpec:
+    """How crossings become crosslinks.
+
+    mode : "pin" (rigid, shared node) or "spring" (stiffness ``k`` pN/μm, Sec. 6.2.1).
+    min_spacing : pins closer than this along a filament (μm) are dropped (Sec. 2.1.4).
+    forbidden : species-name pairs that never crosslink, e.g. (("mt", "mt"),).
+    """
+
+    mode: str = "pin"
+    k: float = 0.0
+    min_spacing: float = 0.0
+    forbidden: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("pin", "spring"):
+            raise InputError(f"crosslinks.mode must be 'pin' or 'spring', got {self.mode!r}")
+        if self.mode == "spring" and not (self.k > 0):
+            raise InputError(f"crosslinks.k must be a positive stiffness (pN/μm) for springs, got {self.k}")
+        if not (self.min_spacing >= 0):
+            raise InputError(f"crosslinks.min_spacing must be ≥ 0 μm, got {self.min_spacing}")
+        object.__setattr__(self, "forbidden", tuple(tuple(p) for p in self.forbidden))
+        for p in self.forbidden:
+            if len(p) != 2:
+                raise InputError(f"crosslinks.forbidden entries are [species, species] pairs, got {p!r}")
+
+    def allowed_matrix(self, species: tuple[Species, ...]) -> np.ndarray:
+        names = [s.name for s in species]
+        allowed = np.ones((len(names), len(names)), bool)
+        for a, b in self.forbidden:
+            for x in (a, b):
+                if x not in names:
+                    raise InputError(f"crosslinks.forbidden names unknown species {x!r}; species are {names}")
+            i, j = names.index(a), names.index(b)
+            allowed[i, j] = allowed[j, i] = False
+        return allowed
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """Everything needed to generate a random network (validated, immutable)."""
+
+    box: Box
+    species: tuple[Species, ...]
+    densities: tuple[Density, ...]
+    crosslinks: CrosslinkSpec = CrosslinkSpec()
+    max_segment: float | None = None
+    interior_nodes: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "species", tuple(self.species))
+        object.__setattr__(self, "densities", tuple(self.densities))
+        if not self.species:
+            raise InputError("a network needs at least one species")
+        if len(self.species) != len(self.densities):
+            raise InputError("give one density per species")
+        names = [s.name for s in self.species]
+        if len(set(names)) != len(names):
+            raise InputError(f"species names must be unique, got {names}")
+        if self.max_segment is not None and not (self.max_segment > 0):
+            raise InputError(f"discretization.max_segment must be a positive length (μm), got {self.max_segment}")
+        if int(self.interior_nodes) < 0:
+            raise InputError(f"discretization.interior_nodes must be ≥ 0, got {self.interior_nodes}")
+        if self.crosslinks.mode == "spring" and self.max_segment is None:
+            raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
+
+    def counts(self) -> list[int]:
+        return [count_for_density(s, d, self.box) for s, d in zip(self.species, self.densities)]
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """What the build measured and removed. Lengths in μm."""
+
+    n_placed: int
+    n_crossings: int
+    l_c: float  # mean spacing of all crosslinks (after the species rule, before dropping/pruning)
+    l_c_network: float  # mean spacing along the load-bearing network
+    removed: dict = field(default_factory=dict)
+    counts_by_species: dict = field(default_factory=dict)
+    S_measured: float = 0.0
+    crosslinks_per_filament: float = 0.0
+    mean_length: float = 0.0
+    dangling_length_removed: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _order_parameter(angles: np.ndarray) -> float:
+    return float(np.abs(np.mean(np.exp(2j * angles)))) if angles.size else 0.0
+
+
+def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
+              max_segment, interior_nodes, meta) -> tuple[Network, BuildReport]:
+    n = fs.n_filaments
+    removed: dict = {}
+    c, removed["crosslinks_forbidden_pair"] = apply_rule(crossings, fs.species, xl.allowed_matrix(species))
+    l_c_all, _ = mean_crosslink_spacing(c, n)
+    if xl.mode == "pin":
+        c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
+    else:
+        removed["crosslinks_min_spacing"] = 0
+    c, alive, nfew = prune_degree(c, n)
+    removed["filaments_lt2_crosslinks"] = nfew
+    span, nclus = spanning_cluster(c, alive)
+    if not span.any():
+        raise NotRigidError(
+            f"no cluster of crosslinked filaments spans the periodic box in both directions "
+            f"({int(alive.sum())} of {n} filaments have ≥ 2 crosslinks): the network is below "
+            f"rigidity percolation and its shear modulus is G = 0. Increase the density.")
+    removed["filaments_nonspanning"] = int(alive.sum() - span.sum())
+    removed["clusters_nonspanning"] = nclus
+    c = c.subset(span[c.fa] & span[c.fb])
+    removed["crosslinks_pruned"] = int(crossings.n - removed["crosslinks_forbidden_pair"]
+                                       - removed["crosslinks_min_spacing"] - c.n)
+    l_c_net, nper = mean_crosslink_spacing(c, n)
+    net = discretize(fs, species, c, span, mode=xl.mode, max_segment=max_segment,
+                     interior_nodes=interior_nodes, k=xl.k, meta=meta)
+    lengths = fs.lengths
+    dangling = float(lengths[span].sum() - net.filament_lengths.sum())
+    counts = {s.name: int(np.sum(net.filament_species == i)) for i, s in enumerate(species)}
+    report = BuildReport(
+        n_placed=n, n_crossings=crossings.n, l_c=l_c_all, l_c_network=l_c_net, removed=removed,
+        counts_by_species=counts, S_measured=_order_parameter(fs.orientations()),
+        crosslinks_per_filament=float(2 * c.n / max(1, int(span.sum()))),
+        mean_length=float(lengths.mean()), dangling_length_removed=dangling)
+    return net, report
+
+
+def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None) -> tuple[Network, BuildReport]:
+    """Generate a random network from ``spec``; ``rng`` defaults to ``default_rng(spec.seed)``.
+
+    Same seed → bit-identical network. Raises NotRigidError if nothing spans the box.
+    """
+    rng = np.random.default_rng(spec.seed) if rng is None else rng
+    counts = spec.counts()
+    fs = place_random(spec.box, spec.species, counts, rng)
+    crossings = find_crossings(fs)
+    meta = {"seed": int(spec.seed), "counts_placed": counts}
+    return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
+                     int(spec.interior_nodes), meta)
+
+
+def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpec = CrosslinkSpec(),
+                           explicit: Crossings | None = None, max_segment: float | None = None,
+                           interior_nodes: int = 1) -> tuple[Network, BuildReport]:
+    """Build a network from given filaments; crosslinks from the crossing search, or the
+    explicit list ``explicit`` (filament a at arc s_a joined to b at s_b, image shift)."""
+    if fs.species.size and (fs.species.min() < 0 or fs.species.max() >= len(species)):
+        raise InputError("a filament names a species index that does not exist")
+    crossings = find_crossings(fs) if explicit is None else explicit
+    return _pipeline(fs, tuple(species), crossings, crosslinks, max_segment, int(interior_nodes),
+                     {"source": "user"})

@@ -1,0 +1,199 @@
+"""Crossings of periodic polyline filaments, found with a cell list.
+
+Each polyline edge is cut where it crosses the lines of a uniform grid (cells tile the
+box); every piece ("chunk") is filed under the wrapped cell it lies in together with its
+periodic image index. Only chunks in the same wrapped cell can meet, and each crossing
+lies in exactly one cell, so every crossing is found once at O(N) cost for a fixed
+density. :func:`find_crossings_bruteforce` is the O(N²) reference used by the tests.
+
+A crossing is reported as (fa, fb, sa, sb, shift) meaning
+``position_a(sa) = position_b(sb) + shift · (Lx, Ly)`` in each filament's unwrapped
+coordinates; fa == fb with shift ≠ 0 is a filament crossing its own periodic image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from semiflex.build.filaments import FilamentSet
+
+
+@dataclass(frozen=True, eq=False)
+class Crossings:
+    """Crossing table; all arrays have length n (``shift`` is (n, 2) int)."""
+
+    fa: np.ndarray
+    fb: np.ndarray
+    sa: np.ndarray
+    sb: np.ndarray
+    shift: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.fa.size)
+
+    def subset(self, mask: np.ndarray) -> "Crossings":
+        return Crossings(self.fa[mask], self.fb[mask], self.sa[mask], self.sb[mask], self.shift[mask])
+
+    def canonical(self) -> "Crossings":
+        """Order each crossing so that (fa, sa) < (fb, sb), and sort the table (for comparisons)."""
+        swap = (self.fa > self.fb) | ((self.fa == self.fb) & (self.sa > self.sb))
+        fa = np.where(swap, self.fb, self.fa)
+        fb = np.where(swap, self.fa, self.fb)
+        sa = np.where(swap, self.sb, self.sa)
+        sb = np.where(swap, self.sa, self.sb)
+        shift = np.where(swap[:, None], -self.shift, self.shift)
+        order = np.lexsort((sb, sa, fb, fa))
+        return Crossings(fa[order], fb[order], sa[order], sb[order], shift[order])
+
+
+def _edges(fs: FilamentSet):
+    i0 = fs.edge_start_index
+    p = fs.vertices[i0]
+    q = fs.vertices[i0 + 1]
+    return fs.edge_filament, p, q, fs.vertex_arc[i0]
+
+
+def _segment_params(pa, qa, pb, qb):
+    """Line parameters (ta, tb) of the intersection of pa+ta(qa−pa) and pb+tb(qb−pb)."""
+    ra = qa - pa
+    rb = qb - pb
+    den = ra[:, 0] * rb[:, 1] - ra[:, 1] * rb[:, 0]
+    w = pb - pa
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (w[:, 0] * rb[:, 1] - w[:, 1] * rb[:, 0]) / den
+        tb = (w[:, 0] * ra[:, 1] - w[:, 1] * ra[:, 0]) / den
+    ok = np.abs(den) > 1e-14 * np.hypot(*ra.T) * np.hypot(*rb.T)
+    return ta, tb, ok
+
+
+def _make_crossings(fs, ef, p, q, s0, ea, eb, shift_b, ta, tb):
+    """Crossing table for edge pairs (ea, eb) where edge eb is translated by shift_b·L."""
+    L = fs.box.lengths
+    la = np.hypot(*(q[ea] - p[ea]).T)
+    lb = np.hypot(*(q[eb] - p[eb]).T)
+    sa = s0[ea] + ta * la
+    sb = s0[eb] + tb * lb
+    return Crossings(ef[ea].astype(np.int64), ef[eb].astype(np.int64), sa, sb,
+                     np.asarray(shift_b, dtype=np.int64).reshape(-1, 2).copy()
+                     if np.ndim(shift_b) else np.zeros((ea.size, 2), np.int64))
+
+
+def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings:
+    """All crossings of the periodic filaments, periodic images included (cell list, ~O(N)).
+
+    ``cell_size`` (μm) defaults to a value giving ~6 chunks per cell for this density.
+    """
+    box = fs.box
+    Lxy = box.lengths
+    ef, p, q, s0 = _edges(fs)
+    E = ef.size
+    if cell_size is None:
+        mean_len = float(np.mean(np.hypot(*(q - p).T)))
+        dens = E / box.area
+        # chunks per cell m ≈ dens (c² + 1.27 ℓ c); solve for m = 6
+        m = 6.0
+        b = 1.27 * mean_len
+        cell_size = (-b + np.sqrt(b * b + 4 * m / dens)) / 2.0
+    ncx = max(1, int(np.floor(Lxy[0] / cell_size)))
+    ncy = max(1, int(np.floor(Lxy[1] / cell_size)))
+    cxy = Lxy / np.array([ncx, ncy])
+
+    # ---- cut edges at grid lines: parameters t of crossings with x = i cx and y = j cy
+    kp = np.floor(p / cxy).astype(np.int64)
+    kq = np.floor(q / cxy).astype(np.int64)
+    nxy = np.abs(kq - kp)  # (E, 2) number of grid lines crossed
+    t_parts, e_parts = [np.zeros(E), np.ones(E)], [np.arange(E), np.arange(E)]
+    for ax in (0, 1):
+        n = nxy[:, ax]
+        tot = int(n.sum())
+        if tot == 0:
+            continue
+        e = np.repeat(np.arange(E), n)
+        start = np.cumsum(n) - n
+        k = np.arange(tot) - np.repeat(start, n) + 1  # 1..n
+        lo = np.minimum(kp[:, ax], kq[:, ax])[e]
+        line = (lo + k) * cxy[ax]
+        dx = (q[e, ax] - p[e, ax])
+        t_parts.append((line - p[e, ax]) / dx)
+        e_parts.append(e)
+    t_all = np.concatenate(t_parts)
+    e_all = np.concatenate(e_parts)
+    order = np.lexsort((t_all, e_all))
+    t_all, e_all = t_all[order], e_all[order]
+    same = e_all[1:] == e_all[:-1]
+    c_e = e_all[:-1][same]
+    c_lo = t_all[:-1][same]
+    c_hi = t_all[1:][same]
+    keep = c_hi > c_lo
+    c_e, c_lo, c_hi = c_e[keep], c_lo[keep], c_hi[keep]
+    mid = p[c_e] + (0.5 * (c_lo + c_hi))[:, None] * (q[c_e] - p[c_e])
+    kc = np.floor(mid / cxy).astype(np.int64)
+    img = np.stack([np.floor_divide(kc[:, 0], ncx), np.floor_divide(kc[:, 1], ncy)], axis=1)
+    cell = np.mod(kc[:, 0], ncx) * ncy + np.mod(kc[:, 1], ncy)
+
+    # ---- candidate pairs: all chunk pairs within each wrapped cell
+    order = np.argsort(cell, kind="stable")
+    cell_s = cell[order]
+    bounds = np.flatnonzero(np.diff(cell_s)) + 1
+    starts = np.concatenate([[0], bounds])
+    sizes = np.diff(np.concatenate([starts, [cell_s.size]]))
+    rank = np.arange(cell_s.size) - np.repeat(starts, sizes)
+    npart = np.repeat(sizes, sizes) - 1 - rank
+    tot = int(npart.sum())
+    first = np.repeat(np.arange(cell_s.size), npart)
+    pstart = np.cumsum(npart) - npart
+    second = first + 1 + (np.arange(tot) - np.repeat(pstart, npart))
+    A = order[first]
+    B = order[second]
+    ea, eb = c_e[A], c_e[B]
+    ia, ib = img[A], img[B]
+    # chunks of the same filament in the same image are pieces of one polyline: skip
+    same_inst = (ef[ea] == ef[eb]) & np.all(ia == ib, axis=1)
+    A, B, ea, eb, ia, ib = A[~same_inst], B[~same_inst], ea[~same_inst], eb[~same_inst], ia[~same_inst], ib[~same_inst]
+
+    # bring chunk b into chunk a's image: translate edge b by (ia - ib)·L
+    rel = ia - ib
+    shift_vec = rel * Lxy
+    ta, tb, ok = _segment_params(p[ea], q[ea], p[eb] + shift_vec, q[eb] + shift_vec)
+    hit = ok & (ta >= c_lo[A]) & (ta < c_hi[A]) & (tb >= c_lo[B]) & (tb < c_hi[B])
+    ea, eb, rel, ta, tb = ea[hit], eb[hit], rel[hit], ta[hit], tb[hit]
+    return _make_crossings(fs, ef, p, q, s0, ea, eb, rel, ta, tb)
+
+
+def find_crossings_bruteforce(fs: FilamentSet) -> Crossings:
+    """O(N²) reference: every edge pair against every periodic image that could reach it."""
+    box = fs.box
+    Lxy = box.lengths
+    ef, p, q, s0 = _edges(fs)
+    E = ef.size
+    ext = np.max(np.abs(q - p), axis=0)
+    nimg = np.ceil(2 * ext.max() / Lxy.min()).astype(int) + 1
+    rng_ = np.arange(-nimg, nimg + 1)
+    out = []
+    ia, ib = np.triu_indices(E, k=0)
+    for sx in rng_:
+        for sy in rng_:
+            sh = np.array([sx, sy])
+            if sx == 0 and sy == 0:
+                m = ia != ib
+                a, b = ia[m], ib[m]
+                m2 = ef[a] != ef[b]
+                a, b = a[m2], b[m2]
+            else:
+                a, b = ia, ib
+                # self image pairs (a == b, or edges of one filament) counted for one sign only
+                samef = ef[a] == ef[b]
+                if (sx, sy) < (0, 0):
+                    a, b = a[~samef], b[~samef]
+            ta, tb, ok = _segment_params(p[a], q[a], p[b] + sh * Lxy, q[b] + sh * Lxy)
+            hit = ok & (ta >= 0) & (ta < 1) & (tb >= 0) & (tb < 1)
+            if hit.any():
+                out.append(_make_crossings(fs, ef, p, q, s0, a[hit], b[hit],
+                                           np.tile(sh, (int(hit.sum()), 1)), ta[hit], tb[hit]))
+    if not out:
+        z = np.zeros(0)
+        return Crossings(z.astype(np.int64), z.astype(np.int64), z, z, np.zeros((0, 2), np.int64))
+    return Crossings(*(np.concatenate([getattr(c, k) for c in out]) for k in ("fa", "fb", "sa", "sb", "shift")))

@@ -1,0 +1,137 @@
+"""Crosslink rules, the minimum-spacing rule and pruning of what cannot carry load.
+
+All functions act on the filament-level :class:`Crossings` table (before discretisation)
+and return new tables plus counts, so the build report can say what was removed and why.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+from semiflex.build.crossings import Crossings
+
+
+def entries(c: Crossings):
+    """Per-filament crossing entries (filament, arc, crossing id), sorted by filament then arc."""
+    f = np.concatenate([c.fa, c.fb])
+    s = np.concatenate([c.sa, c.sb])
+    cid = np.concatenate([np.arange(c.n), np.arange(c.n)])
+    o = np.lexsort((s, f))
+    return f[o], s[o], cid[o]
+
+
+def mean_crosslink_spacing(c: Crossings, n_filaments: int) -> tuple[float, np.ndarray]:
+    """ℓ_c = Λ_c/N_c as in (A.9): total first-to-last crosslink length of filaments with
+    ≥ 2 crosslinks over the number of crosslink pairs Σ(n−1). Also returns n per filament."""
+    f, s, _ = entries(c)
+    n = np.bincount(f, minlength=n_filaments)
+    if f.size == 0:
+        return float("nan"), n
+    first = np.full(n_filaments, np.inf)
+    last = np.full(n_filaments, -np.inf)
+    np.minimum.at(first, f, s)
+    np.maximum.at(last, f, s)
+    m = n >= 2
+    pairs = (n[m] - 1).sum()
+    if pairs == 0:
+        return float("nan"), n
+    return float((last[m] - first[m]).sum() / pairs), n
+
+
+def apply_rule(c: Crossings, filament_species: np.ndarray, allowed: np.ndarray) -> tuple[Crossings, int]:
+    """Keep crossings whose species pair may crosslink (``allowed`` (n_sp, n_sp) bool)."""
+    ok = allowed[filament_species[c.fa], filament_species[c.fb]]
+    return c.subset(ok), int((~ok).sum())
+
+
+def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, int]:
+    """Drop crosslinks closer than ``min_spacing`` (μm) along a filament (Sec. 2.1.4).
+
+    Of every too-close consecutive pair the later one along the filament is dropped, in
+    passes until no pair is closer than the limit. Returns the table and the number dropped.
+    """
+    if min_spacing <= 0 or c.n == 0:
+        return c, 0
+    alive = np.ones(c.n, bool)
+    while True:
+        sub = np.flatnonzero(alive)
+        f, s, cid = entries(c.subset(alive))
+        cid = sub[cid]
+        close = (f[1:] == f[:-1]) & (np.diff(s) < min_spacing)
+        if not close.any():
+            break
+        later = cid[1:][close]
+        earlier = cid[:-1][close]
+        # do not drop a crossing whose partner in the pair is itself being dropped this pass
+        drop = later[~np.isin(earlier, later)]
+        if drop.size == 0:
+            drop = later[:1]
+        alive[drop] = False
+    return c.subset(alive), int((~alive).sum())
+
+
+def prune_degree(c: Crossings, n_filaments: int) -> tuple[Crossings, np.ndarray, int]:
+    """Iteratively remove filaments with fewer than 2 crosslinks and their crosslinks.
+
+    Returns the table, the boolean mask of surviving filaments and the number of
+    filaments removed (those that had ≥ 1 crossing at the start count too).
+    """
+    alive = np.ones(n_filaments, bool)
+    while True:
+        deg = np.bincount(c.fa, minlength=n_filaments) + np.bincount(c.fb, minlength=n_filaments)
+        dead = alive & (deg < 2)
+        if not dead.any():
+            break
+        alive &= ~dead
+        c = c.subset(alive[c.fa] & alive[c.fb])
+    return c, alive, int((~alive).sum())
+
+
+def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
+    """Filaments of the cluster that wraps the periodic box in both directions.
+
+    Each connected cluster of filaments (linked by crosslinks) is tested for winding: with
+    a spanning tree fixing each filament's image offset, every other crosslink closes a
+    loop whose net image shift is a winding vector; the cluster spans if these vectors
+    have rank 2. At most one cluster can wrap both ways on a torus. Returns
+    (mask of its filaments, number of clusters dropped); the mask is all False if none spans.
+    """
+    n = alive.size
+    keep = np.zeros(n, bool)
+    if c.n == 0:
+        return keep, 0
+    g = coo_matrix((np.ones(c.n), (c.fa, c.fb)), shape=(n, n)).tocsr()
+    ncomp, label = connected_components(g, directed=False)
+    sizes = np.bincount(label[alive], minlength=ncomp)
+    # directed lookup of one crossing per ordered pair, with the shift of b relative to a
+    key_fwd = c.fa * n + c.fb
+    key_bwd = c.fb * n + c.fa
+    keys = np.concatenate([key_fwd, key_bwd])
+    shifts = np.concatenate([c.shift, -c.shift])  # x_a = x_b + shift  ⇒ offset_b = offset_a + shift
+    o = np.argsort(keys, kind="stable")
+    keys, shifts = keys[o], shifts[o]
+    sym = g + g.T
+    for comp in np.argsort(-sizes):
+        if sizes[comp] == 0:
+            break
+        root = int(np.flatnonzero((label == comp) & alive)[0])
+        order, pred = breadth_first_order(sym, root, directed=False, return_predecessors=True)
+        off = np.zeros((n, 2), np.int64)
+        child = order[1:]
+        parent = pred[child]
+        idx = np.searchsorted(keys, parent * n + child)
+        edge_shift = shifts[idx]
+        # offsets along the BFS order (parents always precede children)
+        off_list = off
+        for ch, pa, sh in zip(child.tolist(), parent.tolist(), edge_shift.tolist()):
+            off_list[ch, 0] = off_list[pa, 0] + sh[0]
+            off_list[ch, 1] = off_list[pa, 1] + sh[1]
+        in_comp = label[c.fa] == comp
+        cyc = off[c.fa[in_comp]] + c.shift[in_comp] - off[c.fb[in_comp]]
+        if cyc.size and np.linalg.matrix_rank(cyc.astype(float).T @ cyc.astype(float)) == 2:
+            keep[order] = True
+            break
+    n_clusters = int(np.sum(sizes > 0))
+    return keep, n_clusters - (1 if keep.any() else 0)

@@ -1,0 +1,28 @@
+"""Exception hierarchy. Every error semiflex raises on purpose derives from SemiflexError."""
+
+
+class SemiflexError(Exception):
+    """Base class of all semiflex errors."""
+
+
+class InputError(SemiflexError, ValueError):
+    """A parameter or a user-supplied file is invalid. The message names the field and the reason."""
+
+
+class ConfigError(InputError):
+    """A TOML/JSON configuration is malformed or has an unknown or invalid field."""
+
+
+class NotRigidError(SemiflexError):
+    """The network has no rigid cluster spanning the periodic box (below rigidity percolation).
+
+    The physically correct shear modulus of such a network is G = 0.
+    """
+
+
+class ConvergenceError(SemiflexError):
+    """A solver did not converge; no modulus may be reported from its state."""
+
+
+class NumericalError(SemiflexError, ArithmeticError):
+    """NaN or inf appeared; the message names the stage."""
