@@ -25,11 +25,16 @@ class Box:
 
     def __post_init__(self) -> None:
         for name in ("Lx", "Ly"):
-            v = getattr(self, name)
+            raw = getattr(self, name)
+            if isinstance(raw, (bool, str)):
+                raise InputError(f"box.{name} must be a number (μm), got {raw!r}")
+            try:
+                v = float(raw)
+            except (TypeError, ValueError):
+                raise InputError(f"box.{name} must be a number (μm), got {raw!r}") from None
             if not np.isfinite(v) or v <= 0:
-                raise InputError(f"box.{name} must be a positive finite length in μm, got {v!r}")
-        object.__setattr__(self, "Lx", float(self.Lx))
-        object.__setattr__(self, "Ly", float(self.Ly))
+                raise InputError(f"box.{name} must be a positive finite length in μm, got {raw!r}")
+            object.__setattr__(self, name, v)
 
     @classmethod
     def square(cls, W: float) -> "Box":
@@ -48,14 +53,16 @@ class Box:
     def wrap(self, x: np.ndarray) -> np.ndarray:
         """Map positions (..., 2) into [0, Lx) × [0, Ly)."""
         x = np.asarray(x, dtype=float)
-        out = np.mod(x, self.lengths)
-        # np.mod can return exactly L for tiny negative inputs; fold it back
-        out[out >= self.lengths] = 0.0
-        return out
+        # clip only removes roundoff (|x| ~ 1e-18 below 0), so wrap + image·L == x to ~ε·L
+        return np.clip(x - self.image(x) * self.lengths, 0.0, np.nextafter(self.lengths, 0.0))
 
     def image(self, x: np.ndarray) -> np.ndarray:
         """Integer image index (..., 2) of unwrapped positions: x = wrap(x) + image·L."""
-        return np.floor(np.asarray(x, dtype=float) / self.lengths).astype(np.int64)
+        x = np.asarray(x, dtype=float)
+        n = np.floor(x / self.lengths)
+        # x − n·L can round to exactly L for tiny negative x: count that as the next image
+        n = n + (x - n * self.lengths >= self.lengths)
+        return n.astype(np.int64)
 
     def shift(self, n: np.ndarray) -> np.ndarray:
         """Translation vector(s) (..., 2) of integer image offset(s) n."""
@@ -71,10 +78,9 @@ class Box:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Box":
-        try:
-            return cls(float(d["Lx"]), float(d["Ly"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"box must have numeric 'Lx' and 'Ly' (μm): {exc}") from None
+        if not isinstance(d, dict) or "Lx" not in d or "Ly" not in d:
+            raise InputError(f"box must be a table with numeric 'Lx' and 'Ly' (μm), got {d!r}")
+        return cls(d["Lx"], d["Ly"])
 
 
 def simple_shear(gamma: float) -> np.ndarray:

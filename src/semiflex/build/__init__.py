@@ -87,12 +87,15 @@ class CrosslinkSpec:
 
     mode : "pin" (rigid, shared node) or "spring" (stiffness ``k`` pN/μm, Sec. 6.2.1).
     min_spacing : pins closer than this along a filament (μm) are dropped (Sec. 2.1.4).
+        Default 0.003 μm, the value of the dissertation's code: shorter spans make the
+        bending stiffness κ/ℓ³ of the tiny segments explode (condition numbers > 1e11,
+        forces lost in roundoff). Set 0 to keep every crossing.
     forbidden : species-name pairs that never crosslink, e.g. (("mt", "mt"),).
     """
 
     mode: str = "pin"
     k: float = 0.0
-    min_spacing: float = 0.0
+    min_spacing: float = 0.003
     forbidden: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
@@ -178,6 +181,10 @@ def _order_parameter(angles: np.ndarray) -> float:
 def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
               max_segment, interior_nodes, meta) -> tuple[Network, BuildReport]:
     n = fs.n_filaments
+    meta = dict(meta)
+    meta["discretization"] = {"max_segment": max_segment, "interior_nodes": int(interior_nodes)}
+    meta["crosslinks"] = {"mode": xl.mode, "k": float(xl.k), "min_spacing": float(xl.min_spacing),
+                          "forbidden": [list(p) for p in xl.forbidden]}
     removed: dict = {}
     c, removed["crosslinks_forbidden_pair"] = apply_rule(crossings, fs.species, xl.allowed_matrix(species))
     l_c_all, _ = mean_crosslink_spacing(c, n)
@@ -233,6 +240,8 @@ def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpe
     explicit list ``explicit`` (filament a at arc s_a joined to b at s_b, image shift)."""
     if fs.species.size and (fs.species.min() < 0 or fs.species.max() >= len(species)):
         raise InputError("a filament names a species index that does not exist")
+    if crosslinks.mode == "spring" and max_segment is None:
+        raise InputError("spring network needs max_segment (uniform segments, Sec. 6.2.1)")
     crossings = find_crossings(fs) if explicit is None else explicit
     return _pipeline(fs, tuple(species), crossings, crosslinks, max_segment, int(interior_nodes),
                      {"source": "user"})

@@ -100,10 +100,15 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     ncx = max(1, int(np.floor(Lxy[0] / cell_size)))
     ncy = max(1, int(np.floor(Lxy[1] / cell_size)))
     cxy = Lxy / np.array([ncx, ncy])
+    # grid origin at an irrational fraction of a cell: a crossing exactly on a cell
+    # boundary (hand-built filaments with round coordinates) can have its two chunks filed
+    # in different cells by the half-open rule and be missed. Only the cell bookkeeping
+    # uses the offset; the intersection arithmetic below is on the untouched coordinates.
+    off = np.array([0.6180339887498949, 0.4142135623730951]) * cxy
 
     # ---- cut edges at grid lines: parameters t of crossings with x = i cx and y = j cy
-    kp = np.floor(p / cxy).astype(np.int64)
-    kq = np.floor(q / cxy).astype(np.int64)
+    kp = np.floor((p - off) / cxy).astype(np.int64)
+    kq = np.floor((q - off) / cxy).astype(np.int64)
     nxy = np.abs(kq - kp)  # (E, 2) number of grid lines crossed
     t_parts, e_parts = [np.zeros(E), np.ones(E)], [np.arange(E), np.arange(E)]
     for ax in (0, 1):
@@ -115,7 +120,7 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
         start = np.cumsum(n) - n
         k = np.arange(tot) - np.repeat(start, n) + 1  # 1..n
         lo = np.minimum(kp[:, ax], kq[:, ax])[e]
-        line = (lo + k) * cxy[ax]
+        line = (lo + k) * cxy[ax] + off[ax]
         dx = (q[e, ax] - p[e, ax])
         t_parts.append((line - p[e, ax]) / dx)
         e_parts.append(e)
@@ -130,7 +135,7 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     keep = c_hi > c_lo
     c_e, c_lo, c_hi = c_e[keep], c_lo[keep], c_hi[keep]
     mid = p[c_e] + (0.5 * (c_lo + c_hi))[:, None] * (q[c_e] - p[c_e])
-    kc = np.floor(mid / cxy).astype(np.int64)
+    kc = np.floor((mid - off) / cxy).astype(np.int64)
     img = np.stack([np.floor_divide(kc[:, 0], ncx), np.floor_divide(kc[:, 1], ncy)], axis=1)
     cell = np.mod(kc[:, 0], ncx) * ncy + np.mod(kc[:, 1], ncy)
 
@@ -169,8 +174,9 @@ def find_crossings_bruteforce(fs: FilamentSet) -> Crossings:
     Lxy = box.lengths
     ef, p, q, s0 = _edges(fs)
     E = ef.size
-    ext = np.max(np.abs(q - p), axis=0)
-    nimg = np.ceil(2 * ext.max() / Lxy.min()).astype(int) + 1
+    # edges of a polyline lie anywhere in its unwrapped extent, not just near the box
+    ext = np.ptp(fs.vertices, axis=0)
+    nimg = int(np.ceil(np.max(ext / Lxy))) + 1
     rng_ = np.arange(-nimg, nimg + 1)
     out = []
     ia, ib = np.triu_indices(E, k=0)
@@ -184,10 +190,10 @@ def find_crossings_bruteforce(fs: FilamentSet) -> Crossings:
                 a, b = a[m2], b[m2]
             else:
                 a, b = ia, ib
-                # self image pairs (a == b, or edges of one filament) counted for one sign only
-                samef = ef[a] == ef[b]
+                # an edge and its own image: one sign only (a∩(a+s) ≡ (a−s)∩a); two different
+                # edges a < b of one filament need both signs (a∩(b−s) ≡ b∩(a+s) is not a∩(b+s))
                 if (sx, sy) < (0, 0):
-                    a, b = a[~samef], b[~samef]
+                    a, b = a[a != b], b[a != b]
             ta, tb, ok = _segment_params(p[a], q[a], p[b] + sh * Lxy, q[b] + sh * Lxy)
             hit = ok & (ta >= 0) & (ta < 1) & (tb >= 0) & (tb < 1)
             if hit.any():

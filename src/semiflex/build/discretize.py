@@ -13,6 +13,8 @@ interpolated points of one segment on each filament (6.2–6.7).
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from semiflex.build.crossings import Crossings
 from semiflex.build.filaments import FilamentSet
@@ -79,7 +81,16 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
     nx = c.n
 
     if mode == "pin":
-        # node ids: crosslinks 0..nx-1, then interior nodes
+        # crosslinks at one point of a filament (≥ 3 filaments through a point) share one
+        # node; separate nodes would leave zero-length segments (|d0| = 0) between them
+        dup = (f[1:] == f[:-1]) & (np.diff(s) <= 1e-9 * max(1.0, float(box.lengths.max())))
+        g = coo_matrix((np.ones(int(dup.sum())), (cid[:-1][dup], cid[1:][dup])), shape=(nx, nx))
+        nxn, xl_node = connected_components(g, directed=False)  # no duplicates: xl_node = 0..nx-1
+        keep = np.concatenate([[True], ~dup])
+        f, s, cid = f[keep], s[keep], xl_node[cid[keep]]
+        rep_xl = np.empty(nxn, np.int64)
+        rep_xl[xl_node[::-1]] = np.arange(nx)[::-1]  # first crosslink of each node
+        # node ids: crosslink nodes 0..nxn-1, then interior nodes
         same = f[1:] == f[:-1]
         sp_start = s[:-1][same]
         sp_d = np.diff(s)[same]
@@ -91,15 +102,14 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         n_int = arcs.size + va.size
         all_f = np.concatenate([f, int_f, vf])
         all_s = np.concatenate([s, arcs, va])
-        all_node = np.concatenate([cid, nx + np.arange(n_int)])
+        all_node = np.concatenate([cid, nxn + np.arange(n_int)])
         o = np.lexsort((all_s, all_f))
         all_f, all_s, all_node = all_f[o], all_s[o], all_node[o]
-        pos = np.empty((nx + n_int, 2))
-        pos[:nx] = fs.point_at(c.fa, c.sa)
+        pos = np.empty((nxn + n_int, 2))
+        pos[:nxn] = fs.point_at(c.fa[rep_xl], c.sa[rep_xl])
         pf = np.concatenate([int_f, vf])
-        pos[nx:] = fs.point_at(src[pf], np.concatenate([arcs, va]))
+        pos[nxn:] = fs.point_at(src[pf], np.concatenate([arcs, va]))
         ptr = np.concatenate([[0], np.cumsum(np.bincount(all_f, minlength=nf))])
-        xl_node = np.arange(nx)
         xl_segments = np.full((nx, 2), -1)
         xl_frac = np.zeros((nx, 2))
         xl_k = np.zeros(nx)

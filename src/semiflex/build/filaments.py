@@ -71,13 +71,17 @@ class FilamentSet:
     def vertex_arc(self) -> np.ndarray:
         """(V,) arc length of every vertex from its filament's start, μm."""
         v = self.vertices
-        d = np.zeros(v.shape[0])
+        ptr = self.vertex_ptr
         seg = np.hypot(*np.diff(v, axis=0).T)
-        d[1:] = seg
-        d[self.vertex_ptr[:-1]] = 0.0
-        arc = np.cumsum(d)
-        start = np.repeat(arc[self.vertex_ptr[:-1]], np.diff(self.vertex_ptr))
-        return arc - start
+        arc = np.zeros(v.shape[0])
+        first = ptr[:-1]
+        nv = np.diff(ptr)
+        # accumulate within each filament only, so arcs do not depend on other filaments
+        for k in range(1, int(nv.max())):
+            m = nv > k
+            i = first[m] + k
+            arc[i] = arc[i - 1] + seg[i - 1]
+        return arc
 
     @property
     def lengths(self) -> np.ndarray:

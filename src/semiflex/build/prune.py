@@ -55,10 +55,10 @@ def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, in
     if min_spacing <= 0 or c.n == 0:
         return c, 0
     alive = np.ones(c.n, bool)
+    f_all, s_all, cid_all = entries(c)  # sorted once: dropping entries keeps the order
     while True:
-        sub = np.flatnonzero(alive)
-        f, s, cid = entries(c.subset(alive))
-        cid = sub[cid]
+        keep = alive[cid_all]
+        f, s, cid = f_all[keep], s_all[keep], cid_all[keep]
         close = (f[1:] == f[:-1]) & (np.diff(s) < min_spacing)
         if not close.any():
             break
@@ -67,7 +67,14 @@ def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, in
         # do not drop a crossing whose partner in the pair is itself being dropped this pass
         drop = later[~np.isin(earlier, later)]
         if drop.size == 0:
-            drop = later[:1]
+            # every close pair's earlier crosslink is itself a later one: the pairs form
+            # cycles (e.g. three filaments crossing in a tiny triangle). Break every
+            # cluster of close pairs at its first later crosslink in the same pass
+            # (one per pass made the rule O(N²) in dense networks).
+            g = coo_matrix((np.ones(later.size), (earlier, later)), shape=(c.n, c.n))
+            _, lab = connected_components(g, directed=True, connection="weak")
+            _, first = np.unique(lab[later], return_index=True)
+            drop = later[first]
         alive[drop] = False
     return c.subset(alive), int((~alive).sum())
 

@@ -103,9 +103,28 @@ class EnergyModel:
 
     def partition(self, x, F) -> dict:
         """Energy by term and species: {'stretch': {species_name: E}, 'bend': …, 'crosslink': E}."""
+        return self.group_totals(self.term_energies(x, F))
+
+    def quadratic_energies(self, x, F, dx, dF) -> dict[str, np.ndarray]:
+        """Second-order energy ½ δdᵀ K δd per element of every term for the perturbation
+        (dx, dF) about (x, F): the exact harmonic energy partition of linear response."""
+        F = self._check_F(F)
+        u = self.displacements(x)
+        du = self.displacements(dx)
+        dF = np.asarray(dF, float)
+        out = {}
+        for t in self.terms:
+            _, _, K = t.law(self.bond_vectors(t, u, F), order=2)
+            dd = self.bond_vectors(t, du, dF)
+            out[t.name] = 0.5 * np.einsum("eva,evawb,ewb->e", dd, K, dd)
+        return out
+
+    def group_totals(self, per_term: dict[str, np.ndarray]) -> dict:
+        """Sum per-element energies by term and species (crosslinks: one total)."""
         names = [s.name for s in self.network.species]
         out: dict = {}
-        for t, e in zip(self.terms, self.term_energies(x, F).values()):
+        for t in self.terms:
+            e = per_term[t.name]
             if t.name == "crosslink":
                 out[t.name] = float(e.sum())
             else:

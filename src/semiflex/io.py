@@ -1,0 +1,710 @@
+"""User-supplied networks: a documented JSON format and a simple CSV of vertices.
+
+JSON (format ``"semiflex-filaments"``, version 1; full description in docs/formats.md)::
+
+    {"format": "semiflex-filaments", "version": 1,
+     "box": {"Lx": 3.0, "Ly": 3.0},
+     "species": [{"name": "actin", "mu": 1.0, "kappa": 1.44e-4}],
+     "filaments": [{"species": "actin", "points": [[0.2, 0.5], [3.8, 0.5]]}, ...],
+     "crosslinks": {"mode": "pin", "min_spacing": 0.0, "forbidden": [],
+                    "explicit": [{"a": 0, "s_a": 0.3, "b": 3, "s_b": 0.3, "shift": [0, 0]}]},
+     "discretization": {"max_segment": null, "interior_nodes": 1}}
+
+Points are in μm, unwrapped: the first point of a filament lies in the box
+[0, Lx) × [0, Ly), later points may leave it (filaments are periodic). Without
+``crosslinks.explicit`` the crosslinks are found by the periodic crossing search; with it,
+exactly those crosslinks are used: filament ``a`` at arc length ``s_a`` (μm from its first
+point) joined to filament ``b`` at ``s_b``, with x_a(s_a) = x_b(s_b) + shift·(Lx, Ly).
+
+Every input is treated as untrusted: any problem raises one :class:`InputError` whose
+message names the field path, e.g. ``filaments[3].points: need at least 2 points``.
+Only ``json.loads`` is used to parse (NaN/Infinity and duplicate keys are rejected).
+
+CSV: header ``filament,species,x,y`` and one row per vertex, the rows of one filament
+consecutive and in polyline order (see :func:`read_filaments_csv`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io as _stdio
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from semiflex.box import Box
+from semiflex.build import CrosslinkSpec, network_from_filaments
+from semiflex.build.crossings import Crossings
+from semiflex.build.filaments import FilamentSet
+from semiflex.errors import InputError, NotRigidError
+from semiflex.network import Network
+from semiflex.species import Species
+from semiflex.store import atomic_write_text
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "COINCIDENCE_TOL", "ImportedNetwork",
+           "read_filaments_json", "build_from_json", "network_to_json", "dumps_filaments_json",
+           "read_filaments_csv", "write_filaments_csv"]
+
+FORMAT_NAME = "semiflex-filaments"
+FORMAT_VERSION = 1
+COINCIDENCE_TOL = 1e-6  # μm: explicit crosslink points must coincide to this distance
+_ARC_RTOL = 1e-12  # explicit arcs may exceed the filament length by this relative amount
+_MAX_SHIFT = 1 << 40
+_MAX_BOX = 1e9  # μm
+_MAX_EXTENT = 1000.0  # points must lie within this many box lengths of the box
+_MAX_INTERIOR_NODES = 10_000
+_MAX_SEGMENTS = 100_000_000  # refuse discretisations that would need more segments
+
+_TOP_KEYS = {"format", "version", "box", "species", "filaments", "crosslinks", "discretization"}
+_UNSET = object()
+
+
+# ============================================================================ dataclass
+@dataclass(frozen=True, eq=False)
+class ImportedNetwork:
+    """A validated user network description, ready to build.
+
+    box : periodic box; species : tuple of Species (``filaments.species`` indexes it);
+    filaments : the polylines; crosslinks : rule/mode/stiffness; explicit : the explicit
+    crosslink list (filament indices into ``filaments``) or None for the crossing search;
+    max_segment, interior_nodes : discretisation settings.
+    """
+
+    box: Box
+    species: tuple[Species, ...]
+    filaments: FilamentSet
+    crosslinks: CrosslinkSpec
+    explicit: Crossings | None
+    max_segment: float | None
+    interior_nodes: int
+
+    def build(self):
+        """(Network, BuildReport) via :func:`semiflex.build.network_from_filaments`.
+
+        The discretisation settings are recorded in ``net.meta["discretization"]`` so
+        that :func:`network_to_json` can re-export the network without being told them.
+        """
+        net, report = network_from_filaments(
+            self.filaments, self.species, crosslinks=self.crosslinks, explicit=self.explicit,
+            max_segment=self.max_segment, interior_nodes=self.interior_nodes)
+        meta = dict(net.meta)
+        meta.setdefault("discretization", {"max_segment": self.max_segment,
+                                           "interior_nodes": int(self.interior_nodes)})
+        return dataclasses.replace(net, meta=meta), report
+
+
+# ============================================================================ validation helpers
+class _Ctx:
+    """Error context: the source name (file) prefixed to every message."""
+
+    def __init__(self, src: str | None):
+        self.src = src
+
+    def fail(self, path: str | None, msg: str):
+        parts = [p for p in (self.src, path) if p]
+        raise InputError(": ".join(parts + [msg]))
+
+    def obj(self, v, path: str, required=(), optional=()) -> dict:
+        if not isinstance(v, dict):
+            self.fail(path, f"expected an object {{...}}, got {_tname(v)}")
+        missing = [k for k in required if k not in v]
+        if missing:
+            self.fail(path, f"missing required field(s) {missing}")
+        bad_keys = [k for k in v if not isinstance(k, str)]
+        if bad_keys:
+            self.fail(path, f"field names must be strings, got {bad_keys[0]!r}")
+        unknown = sorted(set(v) - set(required) - set(optional))
+        if unknown:
+            self.fail(path, f"unknown field(s) {unknown}; allowed: {sorted(set(required) | set(optional))}")
+        return v
+
+    def num(self, v, path: str) -> float:
+        if type(v) not in (int, float):
+            self.fail(path, f"expected a number, got {_tname(v)}")
+        try:
+            x = float(v)
+        except OverflowError:
+            self.fail(path, "number out of range")
+        if not math.isfinite(x):
+            self.fail(path, f"must be finite, got {v!r}")
+        return x
+
+    def int_(self, v, path: str, lo: int | None = None, hi: int | None = None) -> int:
+        if type(v) is not int:
+            self.fail(path, f"expected an integer, got {_tname(v)}")
+        if lo is not None and v < lo:
+            self.fail(path, f"must be ≥ {lo}, got {v}")
+        if hi is not None and v >= hi:
+            self.fail(path, f"must be < {hi}, got {v}")
+        return v
+
+    def str_(self, v, path: str) -> str:
+        if not isinstance(v, str) or not v:
+            self.fail(path, f"expected a non-empty string, got {_tname(v)}")
+        return v
+
+    def list_(self, v, path: str, nonempty: bool = False) -> list:
+        if not isinstance(v, list):
+            self.fail(path, f"expected a list [...], got {_tname(v)}")
+        if nonempty and not v:
+            self.fail(path, "must not be empty")
+        return v
+
+
+def _tname(v) -> str:
+    if v is None:
+        return "null"
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "an object"}.get(type(v), type(v).__name__)
+
+
+def _check_polyline(ctx: _Ctx, a: np.ndarray, box: Box, path: str) -> None:
+    """a (k, 2) float: ≥ 2 points, finite, first in the box, no repeated consecutive point."""
+    if a.shape[0] < 2:
+        ctx.fail(path, f"need at least 2 points, got {a.shape[0]}")
+    bad = ~np.all(np.isfinite(a), axis=1)
+    if bad.any():
+        ctx.fail(f"{path}[{int(np.flatnonzero(bad)[0])}]", "coordinates must be finite numbers")
+    far = np.any(np.abs(a) > _MAX_EXTENT * box.lengths, axis=1)
+    if far.any():
+        ctx.fail(f"{path}[{int(np.flatnonzero(far)[0])}]",
+                 f"lies more than {_MAX_EXTENT:g} box lengths from the box")
+    x, y = float(a[0, 0]), float(a[0, 1])
+    if not (0.0 <= x < box.Lx and 0.0 <= y < box.Ly):
+        ctx.fail(f"{path}[0]", f"first point ({x!r}, {y!r}) must lie in the box "
+                               f"[0, {box.Lx!r}) × [0, {box.Ly!r}) (later points may leave it)")
+    rep = np.all(a[1:] == a[:-1], axis=1)
+    if rep.any():
+        ctx.fail(f"{path}[{int(np.flatnonzero(rep)[0]) + 1}]",
+                 "repeats the previous point (zero-length edge)")
+
+
+def _loads(text: str, src: str | None):
+    ctx = _Ctx(src)
+
+    def no_constant(name):
+        ctx.fail(None, f"{name} is not a valid JSON number (values must be finite)")
+
+    def pairs(kv):
+        d = {}
+        for k, v in kv:
+            if k in d:
+                ctx.fail(None, f"duplicate key {k!r} in a JSON object")
+            d[k] = v
+        return d
+
+    try:
+        return json.loads(text, parse_constant=no_constant, object_pairs_hook=pairs)
+    except json.JSONDecodeError as exc:
+        ctx.fail(None, f"malformed JSON: {exc}")
+    except RecursionError:
+        ctx.fail(None, "malformed JSON: nested too deeply")
+
+
+def _read_text(path, what: str = "file") -> str:
+    p = os.fspath(path)
+    try:
+        with open(p, "r", encoding="utf-8") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{p}: no such {what}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{p}: not UTF-8 text ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read: {exc}") from None
+
+
+def _numeric_table(ctx: _Ctx, d, path: str, must_have_kind: bool = True) -> None:
+    """Distribution tables: a 'kind' string and otherwise numbers only."""
+    if not isinstance(d, dict):
+        ctx.fail(path, f"expected an object with a 'kind' field, got {_tname(d)}")
+    if must_have_kind and "kind" not in d:
+        ctx.fail(path, "missing required field 'kind'")
+    for k, v in d.items():
+        if k == "kind":
+            ctx.str_(v, f"{path}.kind")
+        else:
+            ctx.num(v, f"{path}.{k}")
+
+
+# ============================================================================ JSON reading
+def _parse_box(ctx: _Ctx, v) -> Box:
+    d = ctx.obj(v, "box", required=("Lx", "Ly"))
+    Lx, Ly = ctx.num(d["Lx"], "box.Lx"), ctx.num(d["Ly"], "box.Ly")
+    for k, x in (("Lx", Lx), ("Ly", Ly)):
+        if not (0 < x <= _MAX_BOX):
+            ctx.fail(f"box.{k}", f"must be a positive length in μm (at most {_MAX_BOX:g}), got {x!r}")
+    return Box(Lx, Ly)
+
+
+def _parse_species_raw(ctx: _Ctx, v) -> list[dict]:
+    lst = ctx.list_(v, "species", nonempty=True)
+    names = []
+    for i, s in enumerate(lst):
+        p = f"species[{i}]"
+        d = ctx.obj(s, p, required=("name", "mu"),
+                    optional=("kappa", "l_b", "Lp", "lengths", "orientation"))
+        name = ctx.str_(d["name"], f"{p}.name")
+        if name in names:
+            ctx.fail(f"{p}.name", f"duplicate species name {name!r}")
+        names.append(name)
+        for k in ("mu", "kappa", "l_b", "Lp"):
+            if k in d:
+                ctx.num(d[k], f"{p}.{k}")
+        given = [k for k in ("kappa", "l_b", "Lp") if k in d]
+        if len(given) != 1:
+            ctx.fail(p, f"give exactly one of kappa, l_b, Lp (got {given or 'none'})")
+        if "lengths" in d:
+            _numeric_table(ctx, d["lengths"], f"{p}.lengths")
+        if "orientation" in d:
+            _numeric_table(ctx, d["orientation"], f"{p}.orientation")
+    return lst
+
+
+def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species, ...]:
+    lengths = fs.lengths
+    out = []
+    for i, d in enumerate(raw):
+        d = dict(d)
+        if "lengths" not in d:
+            mine = lengths[fs.species == i]
+            if mine.size == 0:
+                ctx.fail(f"species[{i}].lengths", "required when no filament is of this species")
+            d["lengths"] = {"kind": "mono", "L": float(np.mean(mine))}
+        try:
+            out.append(Species.from_dict(d))
+        except (ValueError, TypeError) as exc:  # InputError is a ValueError
+            ctx.fail(f"species[{i}]", str(exc))
+    return tuple(out)
+
+
+def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
+    lst = ctx.list_(v, "filaments", nonempty=True)
+    index = {n: i for i, n in enumerate(names)}
+    counts, sp, pts = [], [], []
+    for i, f in enumerate(lst):
+        p = f"filaments[{i}]"
+        d = ctx.obj(f, p, required=("species", "points"))
+        name = d["species"]
+        if not isinstance(name, str) or name not in index:
+            ctx.fail(f"{p}.species", f"unknown species {name!r}; species are {names}")
+        pl = ctx.list_(d["points"], f"{p}.points")
+        if len(pl) < 2:
+            ctx.fail(f"{p}.points", f"need at least 2 points, got {len(pl)}")
+        for k, q in enumerate(pl):
+            if (type(q) is not list or len(q) != 2 or type(q[0]) not in (int, float)
+                    or type(q[1]) not in (int, float)):
+                ctx.fail(f"{p}.points[{k}]", f"expected a point [x, y] of two numbers, got {q!r}"[:200])
+        try:
+            a = np.array(pl, dtype=float)
+        except OverflowError:
+            ctx.fail(f"{p}.points", "number out of range")
+        _check_polyline(ctx, a, box, f"{p}.points")
+        counts.append(a.shape[0])
+        sp.append(index[name])
+        pts.append(a)
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    try:
+        return FilamentSet(box, ptr, np.concatenate(pts), np.array(sp, dtype=np.int64))
+    except InputError as exc:
+        ctx.fail("filaments", str(exc))
+
+
+def _parse_crosslinks(ctx: _Ctx, v, names: list[str], fs: FilamentSet):
+    if v is None:
+        return CrosslinkSpec(), None
+    d = ctx.obj(v, "crosslinks", optional=("mode", "k", "min_spacing", "forbidden", "explicit"))
+    mode = d.get("mode", "pin")
+    if mode not in ("pin", "spring"):
+        ctx.fail("crosslinks.mode", f"must be 'pin' or 'spring', got {mode!r}")
+    k = ctx.num(d["k"], "crosslinks.k") if "k" in d else 0.0
+    ms = ctx.num(d["min_spacing"], "crosslinks.min_spacing") if "min_spacing" in d else 0.0
+    forbidden = []
+    for i, pair in enumerate(ctx.list_(d.get("forbidden", []), "crosslinks.forbidden")):
+        p = f"crosslinks.forbidden[{i}]"
+        if type(pair) is not list or len(pair) != 2:
+            ctx.fail(p, f"expected a pair [species, species], got {pair!r}")
+        for j, x in enumerate(pair):
+            if not isinstance(x, str) or x not in names:
+                ctx.fail(f"{p}[{j}]", f"unknown species {x!r}; species are {names}")
+        forbidden.append((pair[0], pair[1]))
+    try:
+        spec = CrosslinkSpec(mode=mode, k=k, min_spacing=ms, forbidden=tuple(forbidden))
+    except InputError as exc:  # its messages already name crosslinks.<field>
+        msg = str(exc)
+        ctx.fail(None if msg.startswith("crosslinks.") else "crosslinks", msg)
+    explicit = None
+    if "explicit" in d:
+        explicit = _parse_explicit(ctx, d["explicit"], fs)
+    return spec, explicit
+
+
+def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
+    lst = ctx.list_(v, "crosslinks.explicit", nonempty=True)
+    n = fs.n_filaments
+    L = fs.lengths
+    fa, fb, sa, sb, sh = [], [], [], [], []
+    for i, x in enumerate(lst):
+        p = f"crosslinks.explicit[{i}]"
+        d = ctx.obj(x, p, required=("a", "s_a", "b", "s_b", "shift"))
+        a = ctx.int_(d["a"], f"{p}.a", 0, n)
+        b = ctx.int_(d["b"], f"{p}.b", 0, n)
+        arcs = []
+        for key, f in (("s_a", a), ("s_b", b)):
+            s = ctx.num(d[key], f"{p}.{key}")
+            if s < 0 or s > L[f] * (1 + _ARC_RTOL):
+                ctx.fail(f"{p}.{key}", f"arc length {s!r} μm lies outside filament {f} "
+                                       f"(length {float(L[f])!r} μm)")
+            arcs.append(s)
+        shift = d["shift"]
+        if type(shift) is not list or len(shift) != 2 or any(type(t) is not int for t in shift):
+            ctx.fail(f"{p}.shift", f"expected two integers [nx, ny], got {shift!r}"[:200])
+        if any(abs(t) > _MAX_SHIFT for t in shift):
+            ctx.fail(f"{p}.shift", f"image shift {shift} is out of range")
+        if a == b and shift == [0, 0]:
+            ctx.fail(p, f"joins filament {a} to itself in the same periodic image")
+        fa.append(a)
+        fb.append(b)
+        sa.append(arcs[0])
+        sb.append(arcs[1])
+        sh.append(shift)
+    c = Crossings(np.array(fa, np.int64), np.array(fb, np.int64), np.array(sa, float),
+                  np.array(sb, float), np.array(sh, np.int64).reshape(-1, 2))
+    gap = fs.point_at(c.fa, c.sa) - fs.point_at(c.fb, c.sb) - c.shift * fs.box.lengths
+    dist = np.hypot(gap[:, 0], gap[:, 1])
+    bad = ~(dist <= COINCIDENCE_TOL)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        ctx.fail(f"crosslinks.explicit[{i}]",
+                 f"the two points do not coincide: |x_a(s_a) − x_b(s_b) − shift·(Lx, Ly)| = "
+                 f"{dist[i]:.3g} μm > {COINCIDENCE_TOL:g} μm")
+    return c
+
+
+def _parse_discretization(ctx: _Ctx, v):
+    if v is None:
+        return None, 1
+    d = ctx.obj(v, "discretization", optional=("max_segment", "interior_nodes"))
+    ms = d.get("max_segment")
+    if ms is not None:
+        ms = ctx.num(ms, "discretization.max_segment")
+        if ms <= 0:
+            ctx.fail("discretization.max_segment", f"must be a positive length in μm, got {ms!r}")
+    ni = ctx.int_(d.get("interior_nodes", 1), "discretization.interior_nodes", 0,
+                  _MAX_INTERIOR_NODES + 1)
+    return ms, ni
+
+
+def _parse_document(doc, src: str | None) -> ImportedNetwork:
+    ctx = _Ctx(src)
+    d = ctx.obj(doc, "(top level)", required=("format", "version", "box", "species", "filaments"),
+                optional=tuple(_TOP_KEYS))
+    if d["format"] != FORMAT_NAME:
+        ctx.fail("format", f"expected {FORMAT_NAME!r}, got {d['format']!r}"[:200])
+    if type(d["version"]) is not int or d["version"] != FORMAT_VERSION:
+        ctx.fail("version", f"this semiflex reads version {FORMAT_VERSION}, got {d['version']!r}"[:200])
+    box = _parse_box(ctx, d["box"])
+    raw = _parse_species_raw(ctx, d["species"])
+    names = [s["name"] for s in raw]
+    fs = _parse_filaments(ctx, d["filaments"], box, names)
+    species = _make_species(ctx, raw, fs)
+    spec, explicit = _parse_crosslinks(ctx, d.get("crosslinks"), names, fs)
+    ms, ni = _parse_discretization(ctx, d.get("discretization"))
+    if ms is not None:
+        nseg = float(np.sum(np.ceil(fs.lengths / ms)))
+        if nseg > _MAX_SEGMENTS:
+            ctx.fail("discretization.max_segment", f"{ms!r} μm is too small: the filaments "
+                                                   f"would need ~{nseg:.3g} segments")
+    if spec.mode == "spring" and ms is None:
+        ctx.fail("discretization.max_segment", "required for spring crosslinks "
+                                               "(uniform segments, Sec. 6.2.1)")
+    return ImportedNetwork(box=box, species=species, filaments=fs, crosslinks=spec,
+                           explicit=explicit, max_segment=ms, interior_nodes=ni)
+
+
+def read_filaments_json(source) -> ImportedNetwork:
+    """Read and validate a user network in the ``semiflex-filaments`` JSON format.
+
+    ``source`` : a path (str or PathLike), a JSON text (a str starting with ``{``), or an
+    already parsed dict (e.g. from :func:`network_to_json`). Raises InputError naming the
+    field path on any problem.
+    """
+    if isinstance(source, dict):
+        return _parse_document(source, None)
+    if isinstance(source, str) and source.lstrip().startswith("{"):
+        return _parse_document(_loads(source, "JSON text"), "JSON text")
+    if isinstance(source, (str, os.PathLike)):
+        p = os.fspath(source)
+        return _parse_document(_loads(_read_text(p), p), p)
+    raise InputError(f"read_filaments_json: expected a path, JSON text or dict, got {type(source).__name__}")
+
+
+def build_from_json(source):
+    """(Network, BuildReport) of the network described by a ``semiflex-filaments`` JSON."""
+    return read_filaments_json(source).build()
+
+
+# ============================================================================ JSON writing
+def _discretization(net: Network, max_segment, interior_nodes):
+    meta = net.meta if isinstance(net.meta, dict) else {}
+    disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else {}
+    if max_segment is _UNSET:
+        max_segment = disc.get("max_segment", meta.get("max_segment"))
+    if interior_nodes is _UNSET:
+        interior_nodes = disc.get("interior_nodes", meta.get("interior_nodes", 1))
+    try:
+        if max_segment is not None:
+            max_segment = float(max_segment)
+        interior_nodes = int(interior_nodes)
+    except (TypeError, ValueError):
+        raise InputError(f"network_to_json: invalid discretisation settings max_segment="
+                         f"{max_segment!r}, interior_nodes={interior_nodes!r}") from None
+    return max_segment, interior_nodes
+
+
+def _species_export(sp: Species, lengths: np.ndarray) -> dict:
+    try:
+        return sp.to_dict()
+    except InputError:  # UserLengths: record the mean length of its filaments instead
+        L = float(np.mean(lengths)) if lengths.size else float(sp.lengths.mean())
+        return {"name": sp.name, "mu": sp.mu, "kappa": sp.kappa,
+                "lengths": {"kind": "mono", "L": L}, "orientation": sp.orientation.to_dict()}
+
+
+def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
+                    max_segment=_UNSET, interior_nodes=_UNSET, all_filaments: bool = False,
+                    verify: bool = True) -> dict:
+    """Export a built network as a ``semiflex-filaments`` dict (and file, if ``path``).
+
+    The export holds the source polylines of the network's load-bearing filaments (in
+    chain order, so filament i of the file is chain i) — or all source filaments with
+    ``all_filaments=True`` — their species, the explicit crosslink list (one entry per
+    crosslink, in the network's order, arcs on the source filaments), the crosslink mode
+    and spring stiffness, and the discretisation. Rebuilding it reproduces the network
+    crosslink for crosslink; re-exporting the rebuilt network gives the same dict.
+
+    ``max_segment`` / ``interior_nodes`` : the discretisation used to build ``net``; taken
+    from ``net.meta["discretization"]`` (or ``net.meta["max_segment"]``/
+    ``["interior_nodes"]``) when not given, else None / 1. ``verify`` rebuilds the export
+    and raises InputError if it does not reproduce the network's node structure (e.g.
+    wrong discretisation settings). Species with a non-serialisable length distribution
+    are exported with ``{"kind": "mono", "L": <mean length of their filaments>}``.
+    The file is written atomically.
+    """
+    if not isinstance(net, Network):
+        raise InputError(f"network_to_json: expected a Network, got {type(net).__name__}")
+    ms, ni = _discretization(net, max_segment, interior_nodes)
+    if net.crosslink_mode == "spring" and ms is None:
+        raise InputError("network_to_json: a spring network needs max_segment (pass the value "
+                         "used to build it)")
+    if net.n_crosslinks == 0:
+        raise InputError("network_to_json: the network has no crosslinks")
+    src = net.source
+    if all_filaments:
+        idx = np.arange(src.n_filaments)
+        fmap = net.filament_source
+    else:
+        idx = net.filament_source
+        fmap = np.arange(net.n_filaments)
+    ptr = src.vertex_ptr
+    verts = src.vertices
+    names = [s.name for s in net.species]
+    sp_idx = src.species[idx]
+    filaments = [{"species": names[int(s)], "points": verts[ptr[j]:ptr[j + 1]].tolist()}
+                 for j, s in zip(idx.tolist(), sp_idx.tolist())]
+    lengths = src.lengths[idx]
+    species = [_species_export(s, lengths[sp_idx == i]) for i, s in enumerate(net.species)]
+    xf = fmap[net.xl_filaments]
+    explicit = [{"a": a, "s_a": s_a, "b": b, "s_b": s_b, "shift": sh}
+                for (a, b), (s_a, s_b), sh in zip(xf.tolist(), net.xl_arc.tolist(),
+                                                  net.xl_shift.tolist())]
+    xl: dict = {"mode": net.crosslink_mode}
+    if net.crosslink_mode == "spring":
+        k = np.unique(net.xl_k)
+        if k.size != 1:
+            raise InputError("network_to_json: springs of different stiffness cannot be "
+                             "exported (the format has one crosslinks.k)")
+        xl["k"] = float(k[0])
+    xl["explicit"] = explicit
+    doc = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "box": net.box.to_dict(),
+           "species": species, "filaments": filaments, "crosslinks": xl,
+           "discretization": {"max_segment": ms, "interior_nodes": ni}}
+    if verify:
+        _verify_export(net, doc)
+    if path is not None:
+        atomic_write_text(path, dumps_filaments_json(doc))
+    return doc
+
+
+def _verify_export(net: Network, doc: dict) -> None:
+    try:
+        net2, _ = read_filaments_json(doc).build()
+    except (InputError, NotRigidError) as exc:
+        raise InputError(f"network_to_json: the export does not rebuild the network: {exc}") from None
+    same = (net2.n_nodes == net.n_nodes and net2.n_crosslinks == net.n_crosslinks
+            and np.array_equal(net2.filament_ptr, net.filament_ptr)
+            and np.array_equal(net2.filament_nodes, net.filament_nodes)
+            and np.array_equal(net2.xl_filaments, net.xl_filaments)
+            and np.array_equal(net2.xl_segments, net.xl_segments))
+    if not same:
+        raise InputError(
+            "network_to_json: the exported description does not rebuild this network "
+            f"({net2.n_nodes} vs {net.n_nodes} nodes): pass the max_segment= and "
+            "interior_nodes= used to build it (or record them in net.meta['discretization'])")
+
+
+def _fmt(v, indent: int, width: int = 140) -> str:
+    compact = json.dumps(v, ensure_ascii=False, allow_nan=False)
+    if len(compact) + indent <= width or not isinstance(v, (dict, list)) or not v:
+        return compact
+    pad = " " * (indent + 2)
+    if isinstance(v, dict):
+        items = [f"{pad}{json.dumps(k, ensure_ascii=False)}: {_fmt(x, indent + 2, width).lstrip()}"
+                 for k, x in v.items()]
+        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+    if all(isinstance(x, list) and len(x) == 2 and all(type(y) in (int, float) for y in x)
+           for x in v):
+        # a list of points: several per line
+        parts = [json.dumps(x, allow_nan=False) for x in v]
+        lines, cur = [], ""
+        for p in parts:
+            if cur and len(cur) + len(p) + indent + 4 > width:
+                lines.append(cur)
+                cur = p
+            else:
+                cur = f"{cur}, {p}" if cur else p
+        lines.append(cur)
+        return "[\n" + ",\n".join(pad + ln for ln in lines) + "\n" + " " * indent + "]"
+    items = [pad + _fmt(x, indent + 2, width) for x in v]
+    return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
+
+
+def dumps_filaments_json(doc: dict) -> str:
+    """JSON text of a ``semiflex-filaments`` dict: readable (one filament / crosslink per
+    line where it fits) and exact (floats are written with ``repr``, which round-trips)."""
+    return _fmt(doc, 0) + "\n"
+
+
+# ============================================================================ CSV
+_CSV_COLUMNS = ("filament", "species", "x", "y")
+
+
+def read_filaments_csv(path, box: Box, species) -> FilamentSet:
+    """Read filament polylines from a CSV file with header ``filament,species,x,y``.
+
+    One row per vertex (x, y in μm, unwrapped as in the JSON format); the rows of one
+    filament are consecutive and in polyline order; ``filament`` is an integer label
+    (filaments are numbered in order of first appearance); ``species`` is the name of
+    one of ``species`` (a sequence of :class:`Species` or of names), the same on every row
+    of a filament. Returns a :class:`FilamentSet` whose species indices refer to
+    ``species``. Problems raise InputError naming the line and column.
+    """
+    if not isinstance(box, Box):
+        raise InputError(f"read_filaments_csv: box must be a Box, got {type(box).__name__}")
+    names = [s.name if isinstance(s, Species) else str(s) for s in species]
+    if not names:
+        raise InputError("read_filaments_csv: give at least one species")
+    index = {n: i for i, n in enumerate(names)}
+    p = os.fspath(path)
+    ctx = _Ctx(p)
+    reader = csv.reader(_stdio.StringIO(_read_text(p), newline=""))
+    try:
+        header = next(reader, None)
+        if header is None:
+            ctx.fail("line 1", "empty file; expected the header filament,species,x,y")
+        header = [h.strip() for h in header]
+        if tuple(header) != _CSV_COLUMNS:
+            ctx.fail("line 1", f"header must be exactly filament,species,x,y, got {','.join(header)!r}"[:200])
+        labels: list[int] = []
+        seen: set[int] = set()
+        sp: list[int] = []
+        pts: list[list[tuple[float, float]]] = []
+        cur = None
+        for row in reader:
+            where = f"line {reader.line_num}"
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != 4:
+                ctx.fail(where, f"expected 4 columns (filament,species,x,y), got {len(row)}")
+            lab_s, name, xs, ys = (c.strip() for c in row)
+            try:
+                lab = int(lab_s)
+            except ValueError:
+                ctx.fail(f"{where}, column filament", f"not an integer: {lab_s!r}"[:200])
+            if name not in index:
+                ctx.fail(f"{where}, column species", f"unknown species {name!r}; species are {names}"[:300])
+            xy = []
+            for col, t in (("x", xs), ("y", ys)):
+                try:
+                    val = float(t)
+                except ValueError:
+                    ctx.fail(f"{where}, column {col}", f"not a number: {t!r}"[:200])
+                if not math.isfinite(val):
+                    ctx.fail(f"{where}, column {col}", f"must be finite, got {t!r}")
+                xy.append(val)
+            if lab != cur:
+                if lab in seen:
+                    ctx.fail(f"{where}, column filament", f"filament {lab} appears again after "
+                                                          f"other filaments (its rows must be consecutive)")
+                seen.add(lab)
+                labels.append(lab)
+                sp.append(index[name])
+                pts.append([])
+                cur = lab
+            elif index[name] != sp[-1]:
+                ctx.fail(f"{where}, column species", f"species {name!r} differs from "
+                                                     f"{names[sp[-1]]!r} earlier in filament {lab}")
+            pts[-1].append((xy[0], xy[1]))
+    except csv.Error as exc:
+        ctx.fail(f"line {reader.line_num}", f"malformed CSV: {exc}")
+    if not pts:
+        ctx.fail("filaments", "the file has no vertex rows")
+    arrays = []
+    for lab, q in zip(labels, pts):
+        a = np.array(q, dtype=float).reshape(-1, 2)
+        _check_polyline(ctx, a, box, f"filament {lab} points")
+        arrays.append(a)
+    ptr = np.concatenate([[0], np.cumsum([a.shape[0] for a in arrays])])
+    try:
+        return FilamentSet(box, ptr, np.concatenate(arrays), np.array(sp, dtype=np.int64))
+    except InputError as exc:
+        ctx.fail("filaments", str(exc))
+
+
+def write_filaments_csv(obj, path, species=None) -> str:
+    """Write filament polylines as CSV (header ``filament,species,x,y``), atomically.
+
+    ``obj`` : a :class:`Network` (its load-bearing source filaments in chain order, as in
+    :func:`network_to_json`, with its species names) or a :class:`FilamentSet` (all its
+    filaments; then ``species`` — a sequence of Species or names indexed by
+    ``FilamentSet.species`` — is required). Coordinates are written with ``repr`` and
+    read back exactly. Returns ``path``.
+    """
+    if isinstance(obj, Network):
+        fs = obj.source
+        idx = obj.filament_source
+        names = [s.name for s in (obj.species if species is None else species)]
+    elif isinstance(obj, FilamentSet):
+        if species is None:
+            raise InputError("write_filaments_csv: pass species= (names for the FilamentSet's "
+                             "species indices)")
+        fs = obj
+        idx = np.arange(fs.n_filaments)
+        names = [s.name if isinstance(s, Species) else str(s) for s in species]
+    else:
+        raise InputError(f"write_filaments_csv: expected a Network or FilamentSet, got {type(obj).__name__}")
+    if fs.species.size and fs.species.max() >= len(names):
+        raise InputError("write_filaments_csv: a filament's species index has no name in species")
+    buf = _stdio.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(_CSV_COLUMNS)
+    ptr, verts = fs.vertex_ptr, fs.vertices
+    for new, j in enumerate(idx.tolist()):
+        name = names[int(fs.species[j])]
+        for x, y in verts[ptr[j]:ptr[j + 1]].tolist():
+            w.writerow((new, name, repr(x), repr(y)))
+    return atomic_write_text(path, buf.getvalue())

@@ -1,0 +1,153 @@
+"""Equilibrium at fixed cell deformation F: L-BFGS-B (the dissertation's baseline) and a
+sparse Newton method with a line search and Hessian shifts for indefinite Hessians.
+
+Both return a :class:`MinimizeResult`. Convergence is judged on the residual force:
+``residual = max|∂E/∂u| / force_scale`` where ``force_scale`` = μ_max·max(‖F − I‖_max, 1e-8)
+is the tension in a filament stretched affinely by the applied strain (pN). A result with
+``converged=False`` must not be used for a modulus (:meth:`MinimizeResult.require`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize as _sp_minimize
+
+from semiflex.errors import ConvergenceError, InputError
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+
+
+@dataclass(frozen=True)
+class MinimizeResult:
+    """Outcome of one equilibration. Energies pN·μm, forces pN, times s."""
+
+    x: np.ndarray = field(repr=False)
+    energy: float
+    converged: bool
+    iterations: int
+    residual: float
+    force_scale: float
+    wall_s: float
+    method: str
+    message: str = ""
+    n_evaluations: int = 0
+    n_factorizations: int = 0
+    backend: str = ""
+
+    def require(self, what: str = "this result") -> "MinimizeResult":
+        """Raise ConvergenceError unless converged."""
+        if not self.converged:
+            raise ConvergenceError(
+                f"{self.method} did not converge ({self.message}; residual {self.residual:.3g} "
+                f"after {self.iterations} iterations): refusing to report {what}")
+        return self
+
+
+def force_scale(model, F) -> float:
+    mu = max(s.mu for s in model.network.species)
+    return float(mu * max(np.abs(np.asarray(F) - np.eye(2)).max(), 1e-8))
+
+
+def _check_tol(tol):
+    if not (0 < tol < 1):
+        raise InputError(f"tolerance must lie in (0, 1), got {tol}")
+
+
+def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_000, m: int = 10,
+                    callback: Callable | None = None) -> MinimizeResult:
+    """L-BFGS-B (scipy) on E(u; F), the dissertation's method (Sec. 2.2), as the baseline.
+
+    Stops when max|g| ≤ tol·force_scale (``pgtol``); the relative-reduction test on f that
+    stopped the original code early is disabled (``ftol`` at machine precision).
+    """
+    _check_tol(tol)
+    t0 = time.perf_counter()
+    x0 = model.zeros() if x0 is None else np.asarray(x0, float)
+    fs = force_scale(model, F)
+    nev = [0]
+
+    def fun(x):
+        nev[0] += 1
+        return model.value_and_gradient(x, F)
+
+    res = _sp_minimize(fun, x0, jac=True, method="L-BFGS-B", callback=callback,
+                       options={"maxiter": maxiter, "maxfun": 4 * maxiter, "maxcor": m,
+                                "gtol": tol * fs, "ftol": 1e-300})
+    E, g = model.value_and_gradient(res.x, F)
+    resid = float(np.abs(g).max() / fs) if g.size else 0.0
+    return MinimizeResult(res.x, E, bool(resid <= tol), int(res.nit), resid, fs,
+                          time.perf_counter() - t0, "lbfgsb", str(res.message), nev[0])
+
+
+def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
+                    backend: str = "auto", solver: SymmetricSolver | None = None,
+                    callback: Callable | None = None) -> MinimizeResult:
+    """Damped Newton on the assembled sparse Hessian.
+
+    Each iteration factorises E_uu (+ τI if it is not positive definite, τ grown ×10 until
+    the factorisation succeeds and gives a descent direction) and backtracks along the
+    Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
+    convergence is quadratic.
+    """
+    _check_tol(tol)
+    t0 = time.perf_counter()
+    solver = SymmetricSolver(backend) if solver is None else solver
+    x = model.zeros() if x0 is None else np.array(x0, dtype=float)
+    fs = force_scale(model, F)
+    E, g = model.value_and_gradient(x, F)
+    nev, it, msg = 1, 0, "maximum iterations reached"
+    tau = 0.0
+    converged = False
+    best, stalled = np.inf, 0
+    for it in range(1, maxiter + 1):
+        resid = np.abs(g).max() / fs
+        if resid <= tol:
+            converged, msg = True, "residual force below tolerance"
+            it -= 1
+            break
+        stalled = stalled + 1 if resid > 0.5 * best else 0
+        best = min(best, resid)
+        if stalled >= 4:
+            msg = (f"stalled at residual {resid:.3g} (roundoff floor; very short segments make "
+                   f"the Hessian ill-conditioned, see CrosslinkSpec.min_spacing)")
+            it -= 1
+            break
+        H = model.hessian(x, F)
+        dscale = float(np.abs(H.diagonal()).mean())
+        tau = 0.0 if tau == 0.0 else tau / 100.0
+        for _ in range(60):
+            try:
+                solve = solver.factor(H, shift=tau)
+                p = -solve(g)
+                if np.all(np.isfinite(p)) and g @ p < 0:
+                    break
+            except NotPositiveDefinite:
+                pass
+            tau = max(10.0 * tau, 1e-10 * dscale)
+        else:
+            msg = "could not find a descent direction"
+            break
+        # backtracking Armijo line search
+        step, gp = 1.0, float(g @ p)
+        for _ in range(50):
+            xn = x + step * p
+            En, gn = model.value_and_gradient(xn, F)
+            nev += 1
+            if En <= E + 1e-4 * step * gp or abs(En - E) <= 1e-15 * max(abs(E), 1e-300):
+                break
+            step *= 0.5
+        else:
+            msg = "line search failed"
+            break
+        x, E, g = xn, En, gn
+        if callback is not None:
+            callback(it, E, float(np.abs(g).max() / fs))
+    else:
+        it = maxiter
+    resid = float(np.abs(g).max() / fs)
+    converged = converged or resid <= tol
+    return MinimizeResult(x, float(E), bool(converged), it, resid, fs, time.perf_counter() - t0,
+                          "newton", msg, nev, solver.n_factorizations, solver.backend)

@@ -1,0 +1,82 @@
+"""Exact linear response from the Hessian (DESIGN §1, the JAX-MD ``athermal_moduli`` idea).
+
+At a relaxed state (u*, F0) the second derivatives of E with respect to the cell
+deformation, after the non-affine relaxation of the nodes, are
+
+    C = (1/A) [ E_FF − E_Fu · E_uu⁻¹ · E_uF ]          (4×4, F flattened row-major)
+
+one sparse factorisation and 4 back-substitutions. For simple shear (F01 = γ) this is
+G = (1/A)[E_γγ − E_γu E_uu⁻¹ E_uγ]; the Born (affine) term E_γγ/A alone is the exact affine
+modulus of the same network, an upper bound on G. The non-affine displacement per unit
+strain is δu/δγ = −E_uu⁻¹ E_uγ. Moduli are 2D, pN/μm.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.errors import NotRigidError
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+
+_SHEAR = 1  # index of F01 in the row-major flattening
+
+
+@dataclass(frozen=True)
+class LinearResponse:
+    """Linear elastic response of a network at a relaxed state.
+
+    G : shear modulus (pN/μm) for simple shear along x (Lees–Edwards).
+    G_born : exact affine modulus E_γγ/A of the same network.
+    C : (2, 2, 2, 2) elastic tensor C_ijkl = ∂²(E/A)/∂F_ij∂F_kl after relaxation
+        (at zero prestress C_1212 = G and the tensor has the symmetries of (5.6)).
+    C_born : the affine (unrelaxed) tensor.
+    nonaffine_per_strain : (n_nodes, 2) δu/δγ for simple shear, μm per unit strain.
+    """
+
+    G: float
+    G_born: float
+    C: np.ndarray = field(repr=False)
+    C_born: np.ndarray = field(repr=False)
+    nonaffine_per_strain: np.ndarray = field(repr=False)
+    wall_s: float = 0.0
+    backend: str = ""
+    n_dof: int = 0
+
+    def shear_modulus(self, phi: float) -> float:
+        """G(φ) for shear whose displacement direction makes angle φ with x (Fig. 5.1)."""
+        t = np.array([np.cos(phi), np.sin(phi)])
+        n = np.array([-np.sin(phi), np.cos(phi)])
+        return float(np.einsum("ijkl,i,j,k,l->", self.C, t, n, t, n))
+
+
+def linear_response(model, F=None, x=None, *, backend: str = "auto",
+                    solver: SymmetricSolver | None = None) -> LinearResponse:
+    """Linear response at (x, F); default the undeformed reference state (x = 0, F = I),
+    which is exactly relaxed for a stress-free network. ``x`` must be an equilibrium."""
+    t0 = time.perf_counter()
+    F = np.eye(2) if F is None else np.asarray(F, float)
+    x = model.zeros() if x is None else np.asarray(x, float)
+    solver = SymmetricSolver(backend) if solver is None else solver
+    H = model.hessian(x, F)
+    HuF, HFF = model.mixed(x, F)
+    try:
+        solve = solver.factor(H)
+        Y = solve(HuF)  # (n_free, 4)
+    except NotPositiveDefinite as exc:
+        raise NotRigidError(
+            f"the stiffness matrix E_uu is not positive definite ({exc}): the network has floppy "
+            f"modes or is unstable at this state, so it has no finite linear response") from None
+    if not np.all(np.isfinite(Y)):
+        raise NotRigidError("the stiffness matrix E_uu is singular: the network has floppy modes")
+    A = model.area
+    C4 = (HFF - HuF.T @ Y) / A
+    C4 = 0.5 * (C4 + C4.T)
+    born = HFF / A
+    u_per = model.displacements(-Y[:, _SHEAR])
+    return LinearResponse(G=float(C4[_SHEAR, _SHEAR]), G_born=float(born[_SHEAR, _SHEAR]),
+                          C=C4.reshape(2, 2, 2, 2), C_born=born.reshape(2, 2, 2, 2),
+                          nonaffine_per_strain=u_per, wall_s=time.perf_counter() - t0,
+                          backend=solver.backend, n_dof=model.n_free)

@@ -1,0 +1,500 @@
+"""HDF5 storage of built networks, and atomic writing of any result file.
+
+Layout of a network file (format ``"semiflex-network"``, version 1; see docs/formats.md):
+
+* root attributes (all strings are UTF-8 variable-length strings, JSON where noted):
+  ``format`` = "semiflex-network", ``format_version`` = 1, ``semiflex_version``,
+  ``box`` (JSON ``{"Lx", "Ly"}``), ``species`` (JSON list of ``Species.to_dict()``),
+  ``crosslink_mode`` ("pin" | "spring"), ``meta`` (JSON), ``report`` (JSON
+  ``BuildReport.to_dict()``, optional), ``extra`` (JSON object of the caller's
+  ``extra_attrs``, optional) and ``complete`` = True, written last.
+* one dataset per array field of :class:`~semiflex.network.Network` (``positions``,
+  ``filament_ptr``, ..., ``xl_r0``), int64 or float64, with the same name, chunked with
+  Fletcher-32 checksums (metadata and chunk indexes are checksummed too: HDF5 ≥ 1.10
+  file layout);
+* group ``source`` with datasets ``vertex_ptr``, ``vertices``, ``species``: the
+  :class:`~semiflex.build.filaments.FilamentSet` the network was built from.
+
+Files are written atomically (:func:`atomic_write`): a temporary file in the target's
+directory is written completely, flushed to disk and then renamed onto the target, so a
+crash never leaves a half-written file under the target name. Loading treats the file as
+untrusted input: every attribute and dataset is checked (presence, dtype kind, shape
+consistency, index ranges, finiteness) and any problem raises :class:`InputError` naming
+the offending entry. No pickle is ever used.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from semiflex.box import Box
+from semiflex.build.filaments import FilamentSet
+from semiflex.errors import InputError
+from semiflex.network import Network
+from semiflex.species import Species
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "save_network", "load_network", "load_report",
+           "load_extra_attrs", "write_network_h5", "read_network_h5", "atomic_path",
+           "atomic_write", "atomic_write_text", "atomic_write_bytes"]
+
+FORMAT_NAME = "semiflex-network"
+FORMAT_VERSION = 1
+
+# (dataset name, dtype kind "i"/"f", number of columns or None for 1-D)
+_NETWORK_ARRAYS = (
+    ("positions", "f", 2),
+    ("filament_ptr", "i", None),
+    ("filament_nodes", "i", None),
+    ("filament_arc", "f", None),
+    ("filament_species", "i", None),
+    ("filament_source", "i", None),
+    ("xl_filaments", "i", 2),
+    ("xl_arc", "f", 2),
+    ("xl_shift", "i", 2),
+    ("xl_node", "i", None),
+    ("xl_segments", "i", 2),
+    ("xl_frac", "f", 2),
+    ("xl_k", "f", None),
+    ("xl_r0", "f", 2),
+)
+_SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", 2), ("species", "i", None))
+
+
+# ============================================================================ atomic writing
+def _default_file_mode() -> int:
+    """Permissions a plainly created file would get (0o666 minus the umask)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return 0o666 & ~old
+
+
+def _fsync_path(path: str, directory: bool = False) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, durable: bool = True) -> Iterator[str]:
+    """Context manager yielding a temporary path to write in place of ``path``.
+
+    The temporary file lives in the target's directory and keeps its extension (so
+    tools that infer the format from the name, e.g. ``savefig``, work). When the block
+    ends normally the file is flushed to disk (``durable``), given ordinary permissions
+    and renamed onto ``path`` with :func:`os.replace` (atomic on POSIX and Windows); if
+    the block raises (including KeyboardInterrupt) the temporary file is removed, any
+    existing file at ``path`` is left untouched, and the exception propagates::
+
+        with atomic_path("fig.png") as tmp:
+            fig.savefig(tmp)
+    """
+    target = os.path.abspath(os.fspath(path))
+    directory, name = os.path.split(target)
+    suffix = os.path.splitext(name)[1]
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", suffix=suffix, dir=directory)
+    os.close(fd)
+    try:
+        yield tmp
+        try:
+            mode = os.stat(target).st_mode & 0o7777
+        except OSError:
+            mode = _default_file_mode()
+        os.chmod(tmp, mode)
+        if durable:
+            _fsync_path(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    if durable:
+        _fsync_path(directory, directory=True)
+
+
+def atomic_write(path: str | os.PathLike, writer_fn: Callable[[str], Any], *,
+                 durable: bool = True) -> str:
+    """Write a file atomically: ``writer_fn(tmp_path)`` writes the complete file at the
+    temporary path it is given, which then replaces ``path`` (see :func:`atomic_path`).
+
+    Works for any file type (HDF5, JSON, CSV, PNG, ...). Returns ``path`` as a string.
+    """
+    with atomic_path(path, durable=durable) as tmp:
+        writer_fn(tmp)
+    return os.fspath(path)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8",
+                      durable: bool = True) -> str:
+    """Write ``text`` to ``path`` atomically."""
+    def writer(tmp: str) -> None:
+        with open(tmp, "w", encoding=encoding, newline="") as fh:
+            fh.write(text)
+    return atomic_write(path, writer, durable=durable)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, durable: bool = True) -> str:
+    """Write ``data`` to ``path`` atomically."""
+    def writer(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    return atomic_write(path, writer, durable=durable)
+
+
+# ============================================================================ JSON helpers
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (tuple, set, frozenset)):
+        return list(o)
+    raise TypeError(f"object of type {type(o).__name__} is not JSON serialisable")
+
+
+def _to_json(value, what: str) -> str:
+    try:
+        return json.dumps(value, default=_json_default)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} cannot be stored: {exc}") from None
+
+
+# ============================================================================ writing
+def _dataset(group, name: str, data) -> None:
+    # Fletcher-32 checksums: a corrupted data chunk fails to read instead of giving wrong numbers
+    group.create_dataset(name, data=np.asarray(data), fletcher32=True)
+
+
+def _write_arrays(group, net: Network) -> None:
+    for name, _, _ in _NETWORK_ARRAYS:
+        _dataset(group, name, getattr(net, name))
+
+
+def _write_source(group, fs: FilamentSet) -> None:
+    g = group.create_group("source")
+    g.attrs["box"] = _to_json(fs.box.to_dict(), "source box")
+    for name, _, _ in _SOURCE_ARRAYS:
+        _dataset(g, name, getattr(fs, name))
+
+
+def _species_json(species) -> str:
+    out = []
+    for i, s in enumerate(species):
+        try:
+            out.append(s.to_dict())
+        except InputError as exc:
+            raise InputError(f"species[{i}] ({s.name!r}) cannot be saved: {exc}") from None
+    return _to_json(out, "species")
+
+
+def write_network_h5(group, net: Network, report=None) -> None:
+    """Write ``net`` (and optionally its build report) into an open h5py File or Group.
+
+    Lower-level than :func:`save_network`: for embedding a network in a larger HDF5 file
+    (the caller is responsible for atomic writing and the file-level ``complete`` flag).
+    """
+    if not isinstance(net, Network):
+        raise InputError(f"expected a Network, got {type(net).__name__}")
+    # serialise everything that can fail before writing anything
+    species = _species_json(net.species)
+    meta = _to_json(net.meta, "network meta")
+    rep = None
+    if report is not None:
+        rep = _to_json(report.to_dict() if hasattr(report, "to_dict") else dict(report), "build report")
+    from semiflex import __version__
+
+    a = group.attrs
+    a["format"] = FORMAT_NAME
+    a["format_version"] = FORMAT_VERSION
+    a["semiflex_version"] = str(__version__)
+    a["box"] = _to_json(net.box.to_dict(), "box")
+    a["species"] = species
+    a["crosslink_mode"] = str(net.crosslink_mode)
+    a["meta"] = meta
+    if rep is not None:
+        a["report"] = rep
+    _write_arrays(group, net)
+    _write_source(group, net.source)
+
+
+def save_network(path: str | os.PathLike, net: Network, report=None,
+                 extra_attrs: dict | None = None) -> str:
+    """Save a network to an HDF5 file, atomically.
+
+    ``report`` : the :class:`~semiflex.build.BuildReport` (or its dict), stored as JSON.
+    ``extra_attrs`` : any JSON-serialisable dict (numpy scalars/arrays allowed), stored as
+    the JSON attribute ``extra`` and returned by :func:`load_extra_attrs`.
+    Raises InputError if a species (e.g. one with ``UserLengths``) or the metadata cannot
+    be serialised; in that case no file is written. Returns ``path``.
+    """
+    import h5py
+
+    extra = None if extra_attrs is None else _to_json(dict(extra_attrs), "extra_attrs")
+    # fail before touching the disk if the species cannot be stored
+    _species_json(net.species)
+
+    def writer(tmp: str) -> None:
+        # HDF5 ≥ 1.10 layout: checksummed metadata and chunk indexes
+        with h5py.File(tmp, "w", libver=("v110", "latest")) as f:
+            write_network_h5(f, net, report)
+            if extra is not None:
+                f.attrs["extra"] = extra
+            f.flush()
+            f.attrs["complete"] = True
+
+    return atomic_write(path, writer)
+
+
+# ============================================================================ reading
+class _Reader:
+    """Checked access to one HDF5 group; every failure is an InputError naming the entry."""
+
+    def __init__(self, group, where: str):
+        self.g = group
+        self.where = where
+
+    def fail(self, name: str, msg: str):
+        raise InputError(f"{self.where}: {name}: {msg}")
+
+    def attr_str(self, name: str) -> str:
+        if name not in self.g.attrs:
+            self.fail(f"attribute {name!r}", "missing")
+        v = self.g.attrs[name]
+        if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "SUO":
+            v = v[()]
+        if isinstance(v, (bytes, np.bytes_)):
+            try:
+                v = bytes(v).decode("utf-8")
+            except UnicodeDecodeError:
+                self.fail(f"attribute {name!r}", "is not valid UTF-8 text")
+        if not isinstance(v, str):
+            self.fail(f"attribute {name!r}", f"must be a string, got {type(v).__name__}")
+        return v
+
+    def attr_json(self, name: str):
+        text = self.attr_str(name)
+        try:
+            return json.loads(text)
+        except (ValueError, RecursionError) as exc:
+            self.fail(f"attribute {name!r}", f"is not valid JSON ({exc})")
+
+    def array(self, name: str, kind: str, ncol: int | None, length: int | None = None) -> np.ndarray:
+        import h5py
+
+        if name not in self.g:
+            self.fail(f"dataset {name!r}", "missing")
+        ds = self.g[name]
+        if not isinstance(ds, h5py.Dataset):
+            self.fail(f"dataset {name!r}", "is not a dataset")
+        dk = ds.dtype.kind
+        if kind == "i" and dk not in "iu":
+            self.fail(f"dataset {name!r}", f"must hold integers, has dtype {ds.dtype}")
+        if kind == "f" and dk != "f":
+            self.fail(f"dataset {name!r}", f"must hold floating-point numbers, has dtype {ds.dtype}")
+        want_ndim = 1 if ncol is None else 2
+        if ds.ndim != want_ndim:
+            self.fail(f"dataset {name!r}", f"must be {want_ndim}-D, has shape {ds.shape}")
+        if ncol is not None and ds.shape[1] != ncol:
+            self.fail(f"dataset {name!r}", f"must have {ncol} columns, has shape {ds.shape}")
+        if length is not None and ds.shape[0] != length:
+            self.fail(f"dataset {name!r}", f"must have {length} rows to match the other "
+                                           f"datasets, has shape {ds.shape}")
+        try:
+            a = np.asarray(ds[()])
+        except (OSError, ValueError, TypeError) as exc:
+            self.fail(f"dataset {name!r}", f"cannot be read ({exc})")
+        if kind == "i":
+            if dk == "u" and a.size and a.max() > np.iinfo(np.int64).max:
+                self.fail(f"dataset {name!r}", "holds integers too large for int64")
+            return a.astype(np.int64, copy=False)
+        if not np.all(np.isfinite(a)):
+            self.fail(f"dataset {name!r}", "holds non-finite values (NaN or inf)")
+        return a.astype(np.float64, copy=False)
+
+    def in_range(self, name: str, a: np.ndarray, lo: int, hi: int) -> None:
+        if a.size and (a.min() < lo or a.max() >= hi):
+            self.fail(f"dataset {name!r}", f"values must lie in [{lo}, {hi}), found "
+                                           f"[{a.min()}, {a.max()}]")
+
+
+def _check_format(r: _Reader) -> None:
+    fmt = r.attr_str("format")
+    if fmt != FORMAT_NAME:
+        r.fail("attribute 'format'", f"is {fmt!r}, expected {FORMAT_NAME!r} (not a semiflex network file)")
+    if "format_version" not in r.g.attrs:
+        r.fail("attribute 'format_version'", "missing")
+    ver = r.g.attrs["format_version"]
+    if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer)) and int(ver) == FORMAT_VERSION):
+        r.fail("attribute 'format_version'", f"is {ver!r}; this semiflex reads version {FORMAT_VERSION}")
+
+
+def _read_species(r: _Reader) -> tuple[Species, ...]:
+    raw = r.attr_json("species")
+    if not isinstance(raw, list) or not raw:
+        r.fail("attribute 'species'", "must be a non-empty JSON list")
+    out = []
+    for i, d in enumerate(raw):
+        try:
+            out.append(Species.from_dict(d))
+        except (ValueError, TypeError) as exc:  # InputError is a ValueError
+            r.fail(f"attribute 'species'[{i}]", str(exc))
+    return tuple(out)
+
+
+def _read_box(r: _Reader, name: str = "box") -> Box:
+    d = r.attr_json(name)
+    if not isinstance(d, dict):
+        r.fail(f"attribute {name!r}", "must be a JSON object {\"Lx\": .., \"Ly\": ..}")
+    try:
+        return Box.from_dict(d)
+    except (ValueError, TypeError) as exc:
+        r.fail(f"attribute {name!r}", str(exc))
+
+
+def _read_source(group, where: str, n_species: int) -> FilamentSet:
+    import h5py
+
+    if "source" not in group or not isinstance(group["source"], h5py.Group):
+        raise InputError(f"{where}: group 'source': missing")
+    r = _Reader(group["source"], f"{where} source")
+    box = _read_box(r)
+    ptr = r.array("vertex_ptr", "i", None)
+    if ptr.size < 2:
+        r.fail("dataset 'vertex_ptr'", "needs at least 2 entries (one filament)")
+    if ptr[0] != 0 or np.any(np.diff(ptr) < 2):
+        r.fail("dataset 'vertex_ptr'", "must start at 0 and give every filament ≥ 2 vertices")
+    verts = r.array("vertices", "f", 2, int(ptr[-1]))
+    sp = r.array("species", "i", None, int(ptr.size - 1))
+    r.in_range("species", sp, 0, n_species)
+    try:
+        return FilamentSet(box, ptr, verts, sp)
+    except InputError as exc:
+        raise InputError(f"{where} source: {exc}") from None
+
+
+def read_network_h5(group, where: str = "network") -> Network:
+    """Read and validate a network written by :func:`write_network_h5` from an h5py group."""
+    r = _Reader(group, where)
+    _check_format(r)
+    box = _read_box(r)
+    species = _read_species(r)
+    mode = r.attr_str("crosslink_mode")
+    if mode not in ("pin", "spring"):
+        r.fail("attribute 'crosslink_mode'", f"must be 'pin' or 'spring', got {mode!r}")
+    meta = r.attr_json("meta")
+    if not isinstance(meta, dict):
+        r.fail("attribute 'meta'", "must be a JSON object")
+    source = _read_source(group, where, len(species))
+
+    pos = r.array("positions", "f", 2)
+    n = pos.shape[0]
+    ptr = r.array("filament_ptr", "i", None)
+    if ptr.size < 1 or ptr[0] != 0 or np.any(np.diff(ptr) < 2):
+        r.fail("dataset 'filament_ptr'", "must start at 0 and give every chain ≥ 2 nodes")
+    nf = ptr.size - 1
+    m = int(ptr[-1])
+    nodes = r.array("filament_nodes", "i", None, m)
+    r.in_range("filament_nodes", nodes, 0, n)
+    arc = r.array("filament_arc", "f", None, m)
+    fsp = r.array("filament_species", "i", None, nf)
+    r.in_range("filament_species", fsp, 0, len(species))
+    fsrc = r.array("filament_source", "i", None, nf)
+    r.in_range("filament_source", fsrc, 0, source.n_filaments)
+    xf = r.array("xl_filaments", "i", 2)
+    nx = xf.shape[0]
+    r.in_range("xl_filaments", xf, 0, nf)
+    arrays = {"positions": pos, "filament_ptr": ptr, "filament_nodes": nodes, "filament_arc": arc,
+              "filament_species": fsp, "filament_source": fsrc, "xl_filaments": xf}
+    for name, kind, ncol in _NETWORK_ARRAYS:
+        if name not in arrays:
+            arrays[name] = r.array(name, kind, ncol, nx)
+    r.in_range("xl_node", arrays["xl_node"], -1, n)
+    r.in_range("xl_segments", arrays["xl_segments"], -1, m - nf)
+    try:
+        return Network(box=box, species=species, source=source, crosslink_mode=mode, meta=meta,
+                       **arrays)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+@contextlib.contextmanager
+def _open_checked(path):
+    """Open a network file for reading; check format and the ``complete`` flag."""
+    import h5py
+
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise InputError(f"{p}: no such file")
+    try:
+        f = h5py.File(p, "r")
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{p}: not a readable HDF5 file (truncated or corrupt?): {exc}") from None
+    try:
+        r = _Reader(f, p)
+        _check_format(r)
+        c = f.attrs.get("complete", None)
+        if not (c is not None and np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
+            raise InputError(f"{p}: incomplete file: the 'complete' flag is not set "
+                             f"(interrupted write?)")
+        yield f, r
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise InputError(f"{p}: corrupt network file: {type(exc).__name__}: {exc}") from None
+    finally:
+        f.close()
+
+
+def load_network(path: str | os.PathLike) -> Network:
+    """Load and validate a network saved by :func:`save_network`.
+
+    Any problem with the file (not HDF5, truncated, wrong format, interrupted write,
+    missing or malformed dataset, out-of-range index, NaN) raises InputError naming it.
+    """
+    with _open_checked(path) as (f, _):
+        return read_network_h5(f, os.fspath(path))
+
+
+def load_report(path: str | os.PathLike) -> dict | None:
+    """The build report dict stored with the network, or None if none was saved."""
+    with _open_checked(path) as (f, r):
+        if "report" not in f.attrs:
+            return None
+        d = r.attr_json("report")
+        if not isinstance(d, dict):
+            r.fail("attribute 'report'", "must be a JSON object")
+        return d
+
+
+def load_extra_attrs(path: str | os.PathLike) -> dict:
+    """The ``extra_attrs`` dict given to :func:`save_network` ({} if none)."""
+    with _open_checked(path) as (f, r):
+        if "extra" not in f.attrs:
+            return {}
+        d = r.attr_json("extra")
+        if not isinstance(d, dict):
+            r.fail("attribute 'extra'", "must be a JSON object")
+        return d
