@@ -101,15 +101,13 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     nev, it, msg = 1, 0, "maximum iterations reached"
     tau = 0.0
     converged = False
-    best, stalled = np.inf, 0
+    stalled = 0
     for it in range(1, maxiter + 1):
         resid = np.abs(g).max() / fs
         if resid <= tol:
             converged, msg = True, "residual force below tolerance"
             it -= 1
             break
-        stalled = stalled + 1 if resid > 0.5 * best else 0
-        best = min(best, resid)
         if stalled >= 4:
             msg = (f"stalled at residual {resid:.3g} (roundoff floor; very short segments make "
                    f"the Hessian ill-conditioned, see CrosslinkSpec.min_spacing)")
@@ -142,6 +140,8 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         else:
             msg = "line search failed"
             break
+        # no energy decrease beyond roundoff: only the floor of the force evaluation is left
+        stalled = stalled + 1 if (E - En) <= 1e-13 * abs(E) else 0
         x, E, g = xn, En, gn
         if callback is not None:
             callback(it, E, float(np.abs(g).max() / fs))

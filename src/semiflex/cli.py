@@ -1,0 +1,255 @@
+"""The ``semiflex`` command. The only module that prints.
+
+    semiflex generate CONFIG.toml -o net.h5 [--json]
+    semiflex show net.h5|CONFIG.toml -o net.png
+    semiflex shear CONFIG.toml|net.h5 [--strain γ] [--method linear|newton|lbfgsb] [--json]
+    semiflex demo [-o demo.png] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from semiflex.errors import NotRigidError, SemiflexError
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(stderr=False, highlight=False)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def _load(path: str):
+    """Network and build-report dict from a TOML config or an HDF5 network file."""
+    from semiflex import store
+    from semiflex.build import build_network
+    from semiflex.config import load_config
+
+    p = Path(path)
+    if p.suffix.lower() in (".h5", ".hdf5"):
+        net = store.load_network(p)
+        rep = store.load_report(p)
+        if rep is None:
+            from semiflex.build.prune import mean_crosslink_spacing
+            from semiflex.build.crossings import Crossings
+
+            raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")
+        return net, rep, None
+    spec, doc = load_config(p)
+    net, rep = build_network(spec)
+    return net, rep.to_dict(), doc
+
+
+def _generate_summary(net, rep: dict) -> dict:
+    from semiflex.analysis.affine import L_over_lambda, l_c_theory
+
+    sp = net.species[0]
+    lct, eq = l_c_theory(net)
+    S_target = sp.orientation.order_parameter
+    return {
+        "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks, "n_nodes": net.n_nodes,
+        "n_dof": net.n_dof, "n_placed": rep["n_placed"], "l_c": rep["l_c"], "l_c_network": rep["l_c_network"],
+        "l_c_theory": lct, "l_c_theory_formula": eq, "L_over_l_c": sp.lengths.mean() / rep["l_c"],
+        "L_over_lambda": L_over_lambda(net, rep["l_c"]), "S": rep["S_measured"], "S_target": S_target,
+        "crosslinks_per_filament": rep["crosslinks_per_filament"], "removed": rep["removed"],
+        "counts_by_species": rep["counts_by_species"],
+    }
+
+
+def _print_table(title: str, rows: dict, console) -> None:
+    from rich.table import Table
+
+    t = Table(title=title, show_header=False)
+    for k, v in rows.items():
+        if isinstance(v, float):
+            v = f"{v:.6g}"
+        t.add_row(str(k), str(v))
+    console.print(t)
+
+
+def cmd_generate(args) -> int:
+    from semiflex import store
+    from semiflex.build import build_network
+    from semiflex.config import load_config
+
+    spec, _ = load_config(args.config)
+    t0 = time.perf_counter()
+    net, rep = build_network(spec)
+    summary = _generate_summary(net, rep.to_dict())
+    summary["wall_s"] = time.perf_counter() - t0
+    if args.output:
+        store.save_network(args.output, net, report=rep.to_dict())
+        summary["output"] = str(args.output)
+    if args.json:
+        print(json.dumps(_jsonable(summary)))
+    else:
+        _print_table(f"network from {args.config}", summary, _console())
+    return 0
+
+
+def cmd_show(args) -> int:
+    from semiflex.plot import plot_network, save_figure
+
+    net, rep, _ = _load(args.network)
+    fig = plot_network(net)
+    save_figure(fig, args.output)
+    if not args.json:
+        _console().print(f"wrote {args.output}")
+    else:
+        print(json.dumps({"output": str(args.output)}))
+    return 0
+
+
+def _shear(net, rep, method, strain, console, quiet):
+    from semiflex.protocols.measure import measure_shear
+
+    if quiet:
+        return measure_shear(net, rep, method=method, strain=strain)
+    with console.status(f"[bold]shearing ({method}, {net.n_dof} DOF)…"):
+        return measure_shear(net, rep, method=method, strain=strain)
+
+
+def cmd_shear(args) -> int:
+    console = _console()
+    try:
+        net, rep, doc = _load(args.network)
+    except NotRigidError as exc:
+        out = {"G": 0.0, "rigid": False, "converged": True, "message": str(exc)}
+        if args.json:
+            print(json.dumps(out))
+        else:
+            console.print(f"[yellow]G = 0[/]: {exc}")
+        return 0
+    shear_cfg = (doc or {}).get("shear", {})
+    method = args.method or shear_cfg.get("method", "linear")
+    strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
+    s = _shear(net, rep, method, strain, console, args.json)
+    out = s.to_dict()
+    out["rigid"] = True
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        keys = ["G", "G_affine", "G_over_G_affine", "G_born", "G_affine_formula", "l_c", "l_c_theory",
+                "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
+                "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
+                "backend", "wall_s"]
+        _print_table("shear (moduli in pN/μm, lengths in μm)", {k: out[k] for k in keys}, console)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """Build a network near the affine/non-affine crossover, shear it, draw the energy map."""
+    import numpy as np
+
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.energy.model import EnergyModel
+    from semiflex.plot import plot_energy_map, save_figure
+    from semiflex.protocols.measure import measure_shear
+    from semiflex.protocols.shear import strain_sweep
+    from semiflex.box import simple_shear
+
+    console = _console()
+    sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    spec = NetworkSpec(Box.square(args.box), (sp,), (Density(L_over_lambda=args.L_over_lambda),), seed=args.seed)
+    t0 = time.perf_counter()
+    net, rep = build_network(spec)
+    model = EnergyModel(net)
+    lin = measure_shear(net, rep.to_dict(), method="linear", model=model)
+    gam = args.strain
+    sweep = strain_sweep(model, [gam], method="newton")
+    sweep.require_converged()
+    G_newton = 2 * sweep.energy[-1] / (model.area * gam**2)
+    F = simple_shear(gam)
+    per = model.term_energies(sweep.states[-1], F)
+    fig = plot_energy_map(net, model, sweep.states[-1], F, per,
+                          title=f"L/λ = {lin.L_over_lambda:.1f}, shown at γ = {gam:g}; linear response: "
+                                f"G/G_affine = {lin.G_over_G_affine:.2f}, stretching {100 * lin.stretch_fraction:.0f} %")
+    save_figure(fig, args.output)
+    out = lin.to_dict()
+    out.update({"G_newton": G_newton, "newton_strain": gam, "newton_converged": sweep.converged,
+                "figure": str(args.output), "wall_s": time.perf_counter() - t0})
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        keys = ["G", "G_newton", "G_affine", "G_over_G_affine", "G_born", "L_over_lambda", "l_c", "l_c_theory",
+                "stretch_fraction", "bend_fraction", "n_filaments", "n_crosslinks", "n_dof", "backend", "wall_s"]
+        _print_table("semiflex demo: F-actin-like Mikado network (pN/μm, μm)", {k: out[k] for k in keys}, console)
+        console.print(f"figure written to [bold]{args.output}[/]")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from semiflex import __version__
+
+    p = argparse.ArgumentParser(prog="semiflex", description="Mechanics of 2D semiflexible filament networks "
+                                "(units: μm, pN, s).")
+    p.add_argument("--version", action="version", version=f"semiflex {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="build a random network from a TOML config")
+    g.add_argument("config")
+    g.add_argument("-o", "--output", help="write the network to this HDF5 file")
+    g.add_argument("--json", action="store_true", help="print one JSON object")
+    g.set_defaults(func=cmd_generate)
+
+    s = sub.add_parser("show", help="draw a network (filaments by species, crosslinks, box)")
+    s.add_argument("network", help="net.h5 or CONFIG.toml")
+    s.add_argument("-o", "--output", required=True)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_show)
+
+    sh = sub.add_parser("shear", help="shear modulus G and its explanation")
+    sh.add_argument("network", help="CONFIG.toml or net.h5")
+    sh.add_argument("--strain", type=float, default=None, help="strain for newton/lbfgsb (default 1e-3)")
+    sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None)
+    sh.add_argument("--json", action="store_true")
+    sh.set_defaults(func=cmd_shear)
+
+    d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure")
+    d.add_argument("-o", "--output", default="semiflex-demo.png")
+    d.add_argument("--L-over-lambda", dest="L_over_lambda", type=float, default=8.0)
+    d.add_argument("--box", type=float, default=8.0, help="box side, μm (filaments are 2 μm)")
+    d.add_argument("--strain", type=float, default=0.05)
+    d.add_argument("--seed", type=int, default=1)
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except SemiflexError as exc:
+        print(f"semiflex: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("semiflex: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

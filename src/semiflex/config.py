@@ -1,0 +1,111 @@
+"""TOML configuration files, validated into frozen objects.
+
+Example (all lengths μm, forces pN)::
+
+    seed = 1
+    [box]
+    W = 12.0                    # or Lx = .., Ly = ..
+    [[species]]
+    name = "actin"
+    mu = 1.0                    # stretching modulus μ, pN
+    l_b = 0.012                 # or kappa (pN·μm²) or Lp (μm)
+    lengths = { kind = "mono", L = 2.0 }
+    orientation = { kind = "isotropic" }
+    density = { L_over_lambda = 10.0 }   # or count / number_density / L_over_lc
+    [crosslinks]
+    mode = "pin"                # or "spring" (needs k, pN/μm)
+    min_spacing = 0.003
+    forbidden = [["mt", "mt"]]
+    [discretization]
+    max_segment = 0.1           # optional
+    interior_nodes = 1
+
+Unknown keys are errors (a typo must not be silently ignored).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from semiflex.box import Box
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec
+from semiflex.errors import ConfigError, InputError
+from semiflex.species import Species
+
+_TOP = {"seed", "box", "species", "crosslinks", "discretization", "shear", "name", "description"}
+
+
+def _table(d, name, allowed):
+    if not isinstance(d, dict):
+        raise ConfigError(f"[{name}] must be a table, got {type(d).__name__}")
+    unknown = set(d) - set(allowed)
+    if unknown:
+        raise ConfigError(f"[{name}]: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    return d
+
+
+def spec_from_dict(doc: dict) -> NetworkSpec:
+    """Validate a parsed configuration into a :class:`NetworkSpec`."""
+    try:
+        _table(doc, "top level", _TOP)
+        box_d = _table(doc.get("box", None) or {}, "box", {"W", "Lx", "Ly"})
+        if "W" in box_d:
+            if "Lx" in box_d or "Ly" in box_d:
+                raise ConfigError("[box]: give either W or Lx and Ly")
+            box = Box(box_d["W"], box_d["W"])
+        elif "Lx" in box_d and "Ly" in box_d:
+            box = Box(box_d["Lx"], box_d["Ly"])
+        else:
+            raise ConfigError("[box]: give W (square) or Lx and Ly, in μm")
+        sp_list = doc.get("species")
+        if not isinstance(sp_list, list) or not sp_list:
+            raise ConfigError("give at least one [[species]] table")
+        species, dens = [], []
+        for i, s in enumerate(sp_list):
+            s = dict(_table(s, f"species[{i}]", {"name", "mu", "kappa", "l_b", "Lp", "lengths",
+                                                 "orientation", "density"}))
+            if "density" not in s:
+                raise ConfigError(f"species[{i}]: needs a density table (count, number_density, "
+                                  f"L_over_lc or L_over_lambda)")
+            d = _table(s.pop("density"), f"species[{i}].density",
+                       {"count", "number_density", "L_over_lc", "L_over_lambda", "z"})
+            try:
+                species.append(Species.from_dict(s))
+                dens.append(Density(**d))
+            except InputError as exc:
+                raise ConfigError(f"species[{i}]: {exc}") from None
+        xl = _table(doc.get("crosslinks", {}), "crosslinks", {"mode", "k", "min_spacing", "forbidden"})
+        crosslinks = CrosslinkSpec(**{k: (tuple(tuple(p) for p in v) if k == "forbidden" else v)
+                                      for k, v in xl.items()})
+        crosslinks.allowed_matrix(tuple(species))  # unknown names fail here, before anything runs
+        disc = _table(doc.get("discretization", {}), "discretization", {"max_segment", "interior_nodes"})
+        seed = doc.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+        return NetworkSpec(box=box, species=tuple(species), densities=tuple(dens), crosslinks=crosslinks,
+                           max_segment=disc.get("max_segment"), interior_nodes=disc.get("interior_nodes", 1),
+                           seed=seed)
+    except ConfigError:
+        raise
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
+    except TypeError as exc:
+        raise ConfigError(f"invalid configuration: {exc}") from None
+
+
+def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
+    """Read a TOML file; returns the network spec and the raw document (for [shear] etc.)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    try:
+        return spec_from_dict(doc), doc
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None

@@ -1,0 +1,121 @@
+"""Figures (matplotlib, Agg backend). Functions take results and return the Figure; saving
+goes through :func:`save_figure`, which writes atomically."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+from semiflex.store import atomic_path  # noqa: E402
+
+SPECIES_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
+
+
+def _segments_xy(net, u=None, F=None, gamma_shift=True):
+    nodes, d0, sfil = net.segments
+    F = np.eye(2) if F is None else F
+    X = net.positions @ F.T
+    if u is not None:
+        X = X + u
+    start = X[nodes[:, 0]]
+    end = start + d0 @ F.T
+    if u is not None:
+        end = end + u[nodes[:, 1]] - u[nodes[:, 0]]
+    return np.stack([start, end], axis=1), sfil
+
+
+def _draw_images(ax, segs, colors, lw, box, F):
+    """Draw segments and their periodic copies that reach into the box."""
+    L = box.lengths
+    a1 = F @ np.array([L[0], 0.0])
+    a2 = F @ np.array([0.0, L[1]])
+    for i in (-1, 0, 1):
+        for j in (-1, 0, 1):
+            sh = i * a1 + j * a2
+            ax.add_collection(LineCollection(segs + sh, colors=colors, linewidths=lw))
+
+
+def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
+    """Filaments coloured by species, box drawn, crosslinks marked (Figs. 2.2, 4.1, 5.1)."""
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 6))
+    segs, sfil = _segments_xy(net)
+    sp = net.filament_species[sfil]
+    colors = [SPECIES_COLORS[s % len(SPECIES_COLORS)] for s in sp]
+    lw = np.where(sp == 0, 0.6, 1.4)
+    _draw_images(ax, segs, colors, lw, net.box, np.eye(2))
+    if show_crosslinks and net.n_crosslinks:
+        if net.crosslink_mode == "pin":
+            p = net.positions[np.unique(net.xl_node)]
+        else:
+            p = net.box.wrap(net.source.point_at(net.filament_source[net.xl_filaments[:, 0]], net.xl_arc[:, 0]))
+        ax.plot(p[:, 0], p[:, 1], ".", ms=1.5, color="k", alpha=0.6)
+    Lx, Ly = net.box.Lx, net.box.Ly
+    ax.plot([0, Lx, Lx, 0, 0], [0, 0, Ly, Ly, 0], "k-", lw=1.2)
+    ax.set_xlim(0, Lx)
+    ax.set_ylim(0, Ly)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (μm)")
+    ax.set_ylabel("y (μm)")
+    handles = [plt.Line2D([], [], color=SPECIES_COLORS[i % 5], label=s.name) for i, s in enumerate(net.species)]
+    ax.legend(handles=handles, loc="upper right", fontsize=8)
+    ax.set_title(title or f"{net.n_filaments} filaments, {net.n_crosslinks} crosslinks")
+    return fig or ax.figure
+
+
+def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=None):
+    """Deformed network coloured by the stretching share of each segment's energy
+    (red = stretching, blue = bending), like the close-up of Fig. 5.1."""
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.5, 6))
+    u = model.displacements(x)
+    segs, sfil = _segments_xy(net, u=u, F=F)
+    nseg = segs.shape[0]
+    es = per_term.get("stretch", np.zeros(nseg))
+    eb_seg = np.zeros(nseg)
+    if "bend" in per_term:
+        bnodes, _, _ = net.bends
+        # bends are consecutive segment pairs: bend k couples segments s_k and s_k + 1
+        snodes, _, sf = net.segments
+        same = np.flatnonzero(sf[1:] == sf[:-1])
+        eb = per_term["bend"]
+        np.add.at(eb_seg, same, 0.5 * eb)
+        np.add.at(eb_seg, same + 1, 0.5 * eb)
+    tot = es + eb_seg
+    frac = np.where(tot > 0, es / np.where(tot > 0, tot, 1), 0.5)
+    w = tot / tot.max() if tot.max() > 0 else np.ones(nseg)
+    cmap = plt.get_cmap("coolwarm")
+    colors = cmap(frac)
+    colors[:, 3] = 0.25 + 0.75 * np.sqrt(w)
+    lw = 0.4 + 2.0 * np.sqrt(w)
+    _draw_images(ax, segs, colors, lw, net.box, F)
+    corners = np.array([[0, 0], [net.box.Lx, 0], [net.box.Lx, net.box.Ly], [0, net.box.Ly], [0, 0]]) @ F.T
+    ax.plot(corners[:, 0], corners[:, 1], "k-", lw=1)
+    if zoom is not None:
+        cx, cy, half = zoom
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cy - half, cy + half)
+    else:
+        ax.set_xlim(corners[:, 0].min(), corners[:, 0].max())
+        ax.set_ylim(0, net.box.Ly)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (μm)")
+    ax.set_ylabel("y (μm)")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
+    cb = (fig or ax.figure).colorbar(sm, ax=ax, fraction=0.046, pad=0.04)
+    cb.set_label("stretching share of segment energy (0 = bending, 1 = stretching)")
+    ax.set_title(title or "energy partition")
+    return fig or ax.figure
+
+
+def save_figure(fig, path, dpi=150):
+    """Save atomically (temp file + rename), then close the figure."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)

@@ -1,0 +1,102 @@
+"""One call from a network to its shear modulus and what explains it.
+
+:func:`measure_shear` computes G by exact linear response (default) or from equilibria at
+±γ (Newton or L-BFGS-B), and reports G_affine (theory), the exact affine (Born) modulus,
+ℓ_c, L/λ and the energy partition. It refuses to report a modulus from an unconverged
+state (ConvergenceError).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.analysis.affine import L_over_lambda, affine_modulus, l_c_theory
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError
+from semiflex.protocols.shear import check_strain, energy_modulus
+from semiflex.solve.response import linear_response
+
+SHEAR_METHODS = ("linear", "newton", "lbfgsb")
+
+
+@dataclass(frozen=True)
+class ShearSummary:
+    """Shear measurement of one network. Moduli in pN/μm, lengths in μm, times in s."""
+
+    G: float
+    G_affine: float
+    G_affine_formula: str
+    G_born: float
+    l_c: float
+    l_c_network: float
+    l_c_theory: float
+    L_over_lambda: float
+    stretch_fraction: float
+    bend_fraction: float
+    crosslink_fraction: float
+    partition: dict
+    n_filaments: int
+    n_crosslinks: int
+    n_dof: int
+    method: str
+    strain: float
+    converged: bool
+    residual: float
+    wall_s: float
+    backend: str = ""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def G_over_G_affine(self) -> float:
+        return self.G / self.G_affine if self.G_affine > 0 else float("nan")
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extras"}
+        d["G_over_G_affine"] = self.G_over_G_affine
+        d["G_over_G_born"] = self.G / self.G_born if self.G_born > 0 else float("nan")
+        d.update(self.extras)
+        return d
+
+
+def _fractions(model, per_term) -> tuple[float, float, float, dict]:
+    part = model.group_totals(per_term)
+    tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+    E = sum(tot.values())
+    if E <= 0:
+        return 0.0, 0.0, 0.0, part
+    return (tot.get("stretch", 0.0) / E, tot.get("bend", 0.0) / E, tot.get("crosslink", 0.0) / E, part)
+
+
+def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
+                  backend: str = "auto", tol: float = 1e-6, model: EnergyModel | None = None,
+                  **solver_kw) -> ShearSummary:
+    """Shear modulus and its explanation for ``net`` (built with ``report``)."""
+    if method not in SHEAR_METHODS:
+        raise InputError(f"--method must be one of {SHEAR_METHODS}, got {method!r}")
+    strain = check_strain(strain)
+    t0 = time.perf_counter()
+    model = EnergyModel(net) if model is None else model
+    lr = linear_response(model, backend=backend)
+    dF = np.array([[0.0, 1.0], [0.0, 0.0]])
+    if method == "linear":
+        G, resid, conv, be = lr.G, 0.0, True, lr.backend
+        per = model.quadratic_energies(model.zeros(), np.eye(2), model.flatten(lr.nonaffine_per_strain), dF)
+    else:
+        em = energy_modulus(model, strain, method=method, tol=tol, backend=backend, **solver_kw) \
+            if method == "newton" else energy_modulus(model, strain, method=method, tol=tol, **solver_kw)
+        G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
+        per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
+    fs, fb, fx, part = _fractions(model, per)
+    Ga, formula = affine_modulus(net, report["l_c"])
+    lct, lct_eq = l_c_theory(net)
+    return ShearSummary(
+        G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=lr.G_born, l_c=report["l_c"],
+        l_c_network=report["l_c_network"], l_c_theory=lct, L_over_lambda=L_over_lambda(net, report["l_c"]),
+        stretch_fraction=fs, bend_fraction=fb, crosslink_fraction=fx, partition=part,
+        n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
+        strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
+        wall_s=time.perf_counter() - t0, backend=be,
+        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.G})

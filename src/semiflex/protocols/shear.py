@@ -1,0 +1,144 @@
+"""Strain-controlled simple shear (Lees–Edwards) and the shear modulus from energies.
+
+Every step is equilibrated from the previous step's state (quasi-static loading). G is
+read off either from the energy, E/A = ½ G γ² + O(γ³) (as in Fig. 5.2), or from the
+stress σ = (1/A) ∂E/∂γ. A finite sample responds differently to +γ and −γ, so the
+default estimate from energies is symmetric: G = [E(+γ) + E(−γ)] / (A γ²), which cancels
+the cubic term (DESIGN §2b).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.box import rotated_shear
+from semiflex.errors import ConvergenceError, InputError
+from semiflex.solve.minimize import MinimizeResult, minimize_lbfgsb, minimize_newton
+
+METHODS = ("newton", "lbfgsb")
+
+
+def _minimizer(method: str):
+    if method == "newton":
+        return minimize_newton
+    if method == "lbfgsb":
+        return minimize_lbfgsb
+    raise InputError(f"method must be one of {METHODS}, got {method!r}")
+
+
+def check_strain(gamma: float) -> float:
+    g = float(gamma)
+    if not np.isfinite(g) or abs(g) > 2.0:
+        raise InputError(f"shear strain must be finite with |γ| ≤ 2, got {gamma!r}")
+    return g
+
+
+@dataclass(frozen=True)
+class StrainSweep:
+    """Energies and stresses along a quasi-static strain path.
+
+    gammas : (n,) applied strains; energy : (n,) pN·μm; stress : (n,) σ = ∂E/∂γ / A, pN/μm;
+    steps : the minimiser result of every step (all must be converged to be used).
+    """
+
+    gammas: np.ndarray
+    energy: np.ndarray
+    stress: np.ndarray
+    area: float
+    phi: float
+    steps: tuple[MinimizeResult, ...] = field(repr=False)
+    states: tuple[np.ndarray, ...] = field(repr=False, default=())
+
+    @property
+    def converged(self) -> bool:
+        return all(s.converged for s in self.steps)
+
+    def require_converged(self) -> None:
+        bad = [g for g, s in zip(self.gammas, self.steps) if not s.converged]
+        if bad:
+            raise ConvergenceError(f"strain steps {bad} did not converge; no modulus can be reported")
+
+    def modulus_fit(self, degree: int = 4) -> float:
+        """G from a polynomial fit of E/A vs γ through the origin (Fig. 5.2): 2 × the γ² coefficient."""
+        self.require_converged()
+        g = self.gammas
+        if g.size < 2:
+            raise InputError("a polynomial fit needs at least 2 strain points")
+        deg = int(min(degree, g.size + 1))
+        powers = np.arange(2, deg + 1)
+        A = g[:, None] ** powers[None, :]
+        coef, *_ = np.linalg.lstsq(A, self.energy / self.area, rcond=None)
+        return float(2.0 * coef[0])
+
+    def tangent_modulus(self) -> np.ndarray:
+        """G_γ = d²(E/A)/dγ² = dσ/dγ by central differences of the stress (Figs. 5.4–5.7)."""
+        self.require_converged()
+        return np.gradient(self.stress, self.gammas)
+
+
+def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, tol: float = 1e-6,
+                 x0=None, progress=None, **solver_kw) -> StrainSweep:
+    """Shear along direction φ (radians from x) through the strains ``gammas`` in order,
+    each step started from the previous equilibrium."""
+    run = _minimizer(method)
+    gammas = np.array([check_strain(g) for g in np.atleast_1d(gammas)], float)
+    x = model.zeros() if x0 is None else np.asarray(x0, float)
+    steps, E, S, states = [], [], [], []
+    t = np.array([np.cos(phi), np.sin(phi)])
+    n = np.array([-np.sin(phi), np.cos(phi)])
+    for i, g in enumerate(gammas):
+        F = rotated_shear(g, phi)
+        r = run(model, F, x, tol=tol, **solver_kw)
+        steps.append(r)
+        x = r.x
+        states.append(x)
+        E.append(r.energy)
+        dEdF = model.gradient_F(x, F)
+        S.append(float(t @ dEdF @ n) / model.area)
+        if progress is not None:
+            progress(i + 1, len(gammas), r)
+    return StrainSweep(gammas, np.array(E), np.array(S), model.area, float(phi), tuple(steps), tuple(states))
+
+
+@dataclass(frozen=True)
+class EnergyModulus:
+    """G = [E(+γ) + E(−γ)]/(A γ²) from two converged equilibria, with both results."""
+
+    G: float
+    G_plus: float
+    G_minus: float
+    gamma: float
+    plus: MinimizeResult = field(repr=False)
+    minus: MinimizeResult = field(repr=False)
+    wall_s: float = 0.0
+
+    @property
+    def converged(self) -> bool:
+        return self.plus.converged and self.minus.converged
+
+    @property
+    def residual(self) -> float:
+        return max(self.plus.residual, self.minus.residual)
+
+
+def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: float = 0.0,
+                   tol: float = 1e-6, require: bool = True, **solver_kw) -> EnergyModulus:
+    """Symmetric finite-strain estimate of G from equilibria at ±γ (each from the affine map
+    of the reference state). Raises ConvergenceError unless both converged (``require``)."""
+    gamma = check_strain(gamma)
+    if gamma == 0:
+        raise InputError("the strain for an energy-based modulus must be nonzero")
+    run = _minimizer(method)
+    t0 = time.perf_counter()
+    rp = run(model, rotated_shear(gamma, phi), tol=tol, **solver_kw)
+    rm = run(model, rotated_shear(-gamma, phi), tol=tol, **solver_kw)
+    if require:
+        rp.require("a shear modulus")
+        rm.require("a shear modulus")
+    A = model.area
+    Gp = 2 * rp.energy / (A * gamma**2)
+    Gm = 2 * rm.energy / (A * gamma**2)
+    return EnergyModulus(0.5 * (Gp + Gm), Gp, Gm, gamma, rp, rm, time.perf_counter() - t0)
