@@ -52,9 +52,6 @@ def _load(path: str):
         net = store.load_network(p)
         rep = store.load_report(p)
         if rep is None:
-            from semiflex.build.prune import mean_crosslink_spacing
-            from semiflex.build.crossings import Crossings
-
             raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")
         return net, rep, None
     spec, doc = load_config(p)

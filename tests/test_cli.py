@@ -1,0 +1,98 @@
+"""The command line: JSON outputs carry the documented keys and agree with the library."""
+
+import json
+
+import numpy as np
+import pytest
+
+from semiflex.cli import main
+
+CONFIG = """
+seed = 2
+[box]
+W = 6.0
+[[species]]
+name = "actin"
+mu = 1.0
+l_b = 0.012
+lengths = { kind = "mono", L = 2.0 }
+density = { L_over_lambda = 8.0 }
+"""
+
+SPARSE = CONFIG.replace("L_over_lambda = 8.0", "L_over_lc = 3.5")
+
+
+@pytest.fixture
+def cfg(tmp_path):
+    p = tmp_path / "net.toml"
+    p.write_text(CONFIG)
+    return p
+
+
+def _json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()[-1]
+    return json.loads(out)
+
+
+def test_generate_json_and_h5(cfg, tmp_path, capsys):
+    h5 = tmp_path / "net.h5"
+    assert main(["generate", str(cfg), "-o", str(h5), "--json"]) == 0
+    d = _json(capsys)
+    for k in ("n_filaments", "n_crosslinks", "n_nodes", "l_c", "l_c_network", "l_c_theory", "L_over_l_c",
+              "L_over_lambda", "S", "S_target", "removed"):
+        assert k in d
+    assert h5.exists()
+    assert abs(d["l_c"] / d["l_c_theory"] - 1) < 0.1
+    assert d["L_over_l_c"] == pytest.approx(2.0 / d["l_c"])
+
+
+def test_shear_json_linear_vs_newton(cfg, capsys):
+    assert main(["shear", str(cfg), "--json"]) == 0
+    lin = _json(capsys)
+    for k in ("G", "G_affine", "G_over_G_affine", "l_c", "l_c_theory", "L_over_lambda", "stretch_fraction",
+              "bend_fraction", "n_filaments", "n_crosslinks", "n_dof", "method", "converged", "residual", "wall_s"):
+        assert k in lin
+    assert lin["method"] == "linear" and lin["converged"]
+    assert 0 < lin["G"] <= lin["G_born"]
+    assert main(["shear", str(cfg), "--json", "--method", "newton", "--strain", "1e-4"]) == 0
+    nt = _json(capsys)
+    assert nt["converged"] and abs(nt["G"] / lin["G"] - 1) < 1e-3
+
+
+def test_shear_from_h5(cfg, tmp_path, capsys):
+    h5 = tmp_path / "n.h5"
+    main(["generate", str(cfg), "-o", str(h5), "--json"])
+    capsys.readouterr()
+    main(["shear", str(cfg), "--json"])
+    a = _json(capsys)
+    main(["shear", str(h5), "--json"])
+    b = _json(capsys)
+    assert a["G"] == pytest.approx(b["G"], rel=1e-12)
+
+
+def test_non_percolating_gives_zero(tmp_path, capsys):
+    p = tmp_path / "sparse.toml"
+    p.write_text(SPARSE)
+    assert main(["shear", str(p), "--json"]) == 0
+    d = _json(capsys)
+    assert d["G"] == 0.0 and d["rigid"] is False and "percolation" in d["message"]
+
+
+def test_bad_strain_is_clear_error(cfg, capsys):
+    assert main(["shear", str(cfg), "--method", "newton", "--strain", "nan"]) == 2
+    assert "strain" in capsys.readouterr().err
+
+
+def test_show_writes_png(cfg, tmp_path, capsys):
+    png = tmp_path / "net.png"
+    assert main(["show", str(cfg), "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_demo_small(tmp_path, capsys):
+    png = tmp_path / "demo.png"
+    assert main(["demo", "-o", str(png), "--box", "5", "--json"]) == 0
+    d = _json(capsys)
+    assert png.exists() and d["newton_converged"]
+    assert 0 < d["G_over_G_affine"] < 1
+    assert abs(d["stretch_fraction"] + d["bend_fraction"] - 1) < 1e-9

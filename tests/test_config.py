@@ -1,0 +1,77 @@
+"""TOML configuration: every example builds; malformed input fails with one clear message."""
+
+from pathlib import Path
+
+import pytest
+
+from semiflex.build import build_network
+from semiflex.config import load_config, spec_from_dict
+from semiflex.errors import ConfigError
+
+EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.toml"))
+
+BASE = {
+    "seed": 1,
+    "box": {"W": 8.0},
+    "species": [{"name": "a", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
+                 "density": {"count": 300}}],
+}
+
+
+def _doc(**changes):
+    import copy
+
+    d = copy.deepcopy(BASE)
+    for k, v in changes.items():
+        d[k] = v
+    return d
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_examples_build_with_500_filaments(path):
+    spec, _ = load_config(path)
+    net, rep = build_network(spec)
+    assert rep.n_placed >= 500
+    net.validate()
+
+
+def test_example_set_is_complete():
+    assert {p.stem for p in EXAMPLES} >= {"mono", "bidisperse", "exponential", "composite", "nematic"}
+
+
+def test_valid_minimal_config():
+    spec = spec_from_dict(_doc())
+    assert spec.box.Lx == 8.0 and spec.counts() == [300]
+
+
+@pytest.mark.parametrize("doc, field", [
+    (_doc(box={"W": -1.0}), "Lx"),
+    (_doc(box={}), "box"),
+    (_doc(bogus=1), "bogus"),
+    (_doc(seed=-3), "seed"),
+    (_doc(species=[]), "species"),
+    (_doc(species=[{**BASE["species"][0], "mu": 0}]), "mu"),
+    (_doc(species=[{**BASE["species"][0], "colour": "red"}]), "colour"),
+    (_doc(species=[{k: v for k, v in BASE["species"][0].items() if k != "density"}]), "density"),
+    (_doc(species=[{**BASE["species"][0], "orientation": {"kind": "nematic", "S": 1.2}}]), "S"),
+    (_doc(species=[{**BASE["species"][0], "lengths": {"kind": "mono", "L": -2}}]), "L"),
+    (_doc(crosslinks={"forbidden": [["a", "zz"]]}), "zz"),
+    (_doc(crosslinks={"mode": "glue"}), "mode"),
+    (_doc(crosslinks={"mode": "spring", "k": 10.0}), "max_segment"),
+    (_doc(discretization={"max_segment": 0}), "max_segment"),
+])
+def test_bad_config_names_the_field(doc, field):
+    with pytest.raises(ConfigError, match=field):
+        spec_from_dict(doc)
+
+
+def test_malformed_toml(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[box\nW = 3")
+    with pytest.raises(ConfigError, match="malformed TOML"):
+        load_config(p)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "nope.toml")
