@@ -63,7 +63,8 @@ def _nonrigid_geometry(spec: NetworkSpec):
     return float(lc), int(crossings.n), int(n_drop)
 
 
-def run_one(sp: Species, box: Box, target: float, seed: int, min_spacing: float) -> dict:
+def run_one(sp: Species, box: Box, target: float, seed: int, min_spacing: float,
+            backend: str = "auto") -> dict:
     spec = NetworkSpec(box, (sp,), (Density(L_over_lambda=target),),
                        crosslinks=CrosslinkSpec(min_spacing=min_spacing), seed=seed)
     nan = float("nan")
@@ -89,9 +90,11 @@ def run_one(sp: Species, box: Box, target: float, seed: int, min_spacing: float)
                 n_crossings=int(rep.n_crossings), build_s=build_s,
                 frac_min_spacing_dropped=rep.removed["crosslinks_min_spacing"] / max(1, rep.n_crossings))
     try:
-        m = measure_shear(net, rd).to_dict()
+        m = measure_shear(net, rd, backend=backend).to_dict()
     except NotRigidError:
-        # spans the box but the stiffness matrix is singular (floppy modes): G = 0
+        # spans the box but the stiffness matrix is singular (floppy modes): G = 0.
+        # (CHOLMOD also reports this for min_spacing ~ 0, where segments of ~1e-7 μm make
+        # E_uu too ill-conditioned to factor; use --backend superlu there.)
         row.update(geom, rigid=False, status="floppy", n_dof=0, G=0.0, G_over_G_affine=0.0,
                    G_over_G_born=0.0, wall_s=0.0)
         return row
@@ -165,6 +168,13 @@ def summarize(rows: list[dict], targets) -> list[dict]:
     return out
 
 
+def _log_xticks(ax):
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+    ax.xaxis.set_major_locator(FixedLocator([1, 2, 3, 5, 10, 20, 30, 50]))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def plot(rows: list[dict], summ: list[dict], path: str, title: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -185,6 +195,12 @@ def plot(rows: list[dict], summ: list[dict], path: str, title: str) -> None:
         ax.errorbar(x[ok], m[ok], yerr=np.where(m[ok] - e[ok] > 0, e[ok], m[ok] * 0.9),
                     fmt=mk + "-", color=col, ms=5, capsize=3, label=lab, alpha=0.9,
                     mfc=col, mec=col)
+        if key == "GGa":
+            ax.plot([], [], "o", mfc="white", mec="k", label="mean with some seeds G = 0 (open)")
+            ax.plot([], [], "o", color="gray", ms=3, alpha=0.4, label="single rigid seeds (faint)")
+        rr = [r for r in rows if r["rigid"]]
+        ax.plot([r["L_over_lambda"] for r in rr], [r["G_over_G_" + ("affine" if key == "GGa" else "born")]
+                                                    for r in rr], mk, color=col, ms=3, alpha=0.3)
         mixed = ok & ~rig_all
         if mixed.any():
             ax.plot(x[mixed], m[mixed], mk, mfc="white", mec=col, ms=8, zorder=5)
@@ -195,6 +211,7 @@ def plot(rows: list[dict], summ: list[dict], path: str, title: str) -> None:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_ylim(ymin, 2.0)
+    _log_xticks(ax)
     ax.axhline(1.0, color="gray", lw=0.8, ls=":")
     ax.set_xlabel("L / λ (measured)")
     ax.set_ylabel("G / G_affine")
@@ -213,6 +230,7 @@ def plot(rows: list[dict], summ: list[dict], path: str, title: str) -> None:
     ax.axhline(0.1, color="gray", lw=0.8, ls=":")
     ax.set_xscale("log")
     ax.set_ylim(-0.02, 1.02)
+    _log_xticks(ax)
     ax.set_xlabel("L / λ (measured)")
     ax.set_ylabel("energy fraction")
     ax.set_title("(b) energy partition (cf. Fig. 3.6)")
@@ -250,6 +268,9 @@ def main(argv=None) -> None:
                     help="target L/λ values")
     ap.add_argument("--min-spacing", type=float, default=0.003, dest="min_spacing",
                     help="minimum crosslink spacing along a filament, μm (0 = keep all crossings)")
+    ap.add_argument("--backend", default="auto", choices=("auto", "cholmod", "superlu"),
+                    help="linear solver (auto = CHOLMOD if installed); superlu factors the "
+                         "ill-conditioned E_uu of --min-spacing 0 networks that CHOLMOD rejects")
     ap.add_argument("--out-csv", default=os.path.join(ROOT, "docs", "data", "master_curve.csv"))
     ap.add_argument("--out-png", default=os.path.join(ROOT, "docs", "figures", "master_curve.png"))
     args = ap.parse_args(argv)
@@ -257,12 +278,13 @@ def main(argv=None) -> None:
     sp = Species.from_bending_length("actin", KAPPA, L_B, Monodisperse(L_FIL))
     box = Box.square(args.box)
     print(f"# master curve: monodisperse L = {L_FIL} μm, ℓb = {L_B} μm, box {args.box:g} μm, "
-          f"{args.seeds} seeds, min_spacing = {args.min_spacing:g} μm", flush=True)
+          f"{args.seeds} seeds, min_spacing = {args.min_spacing:g} μm, backend {args.backend}",
+          flush=True)
     T0 = time.perf_counter()
     rows = []
     for t in args.targets:
         for s in range(args.seeds):
-            r = run_one(sp, box, t, s, args.min_spacing)
+            r = run_one(sp, box, t, s, args.min_spacing, args.backend)
             rows.append(r)
             print(f"  target {t:6g} seed {s}: {r['status']:19} L/λ={r['L_over_lambda']:7.3f} "
                   f"n_dof={int(r['n_dof']):7d} G/Ga={r['G_over_G_affine']:.4g} "

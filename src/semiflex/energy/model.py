@@ -159,36 +159,63 @@ class EnergyModel:
             gF += np.einsum("eva,evb->ab", ge, t.d0)
         return gF
 
+    def _element_dofs(self, t: Term):
+        """Row and column DOF (−1 if pinned) of every local Hessian entry of term t, flattened
+        in (element, m, a, n, b) order."""
+        m = t.nodes.shape[1]
+        dof = self.dof_map[2 * t.nodes[:, :, None] + np.arange(2)].reshape(t.n_elements, 2 * m)
+        r = np.repeat(dof[:, :, None], 2 * m, axis=2).ravel()
+        c = np.repeat(dof[:, None, :], 2 * m, axis=1).ravel()
+        return r, c
+
     @cached_property
     def _patterns(self):
-        rows_all, cols_all, per = [], [], []
-        for t in self.terms:
-            m = t.nodes.shape[1]
-            dof = self.dof_map[2 * t.nodes[:, :, None] + np.arange(2)].reshape(t.n_elements, 2 * m)
-            r = np.repeat(dof[:, :, None], 2 * m, axis=2).ravel()
-            c = np.repeat(dof[:, None, :], 2 * m, axis=1).ravel()
-            keep = (r >= 0) & (c >= 0)
-            rows_all.append(r[keep])
-            cols_all.append(c[keep])
-            per.append(keep)
-        r = np.concatenate(rows_all)
-        c = np.concatenate(cols_all)
-        # structure via scipy's C++ COO→CSR (sorted, duplicates summed), then each entry's
-        # slot by one binary search on the sorted row-major keys (≈5× faster than np.unique)
-        n = self.n_free
-        S = sp.coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(n, n)).tocsr()
-        S.sum_duplicates()
-        indptr = S.indptr.astype(np.int64)
-        ucol = S.indices
-        urow = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
-        ukey = urow * n + ucol
-        inv = np.searchsorted(ukey, r * n + c)
+        """Fixed CSR pattern of E_uu, built at node-block level (m² keys per element instead
+        of (2m)²) and expanded to DOFs analytically; the pinned node's rows/columns dropped.
+        Returns (per-term _Pattern, indptr, indices)."""
+        N = self.network.n_nodes
+        keys = [(t.nodes[:, :, None] * N + t.nodes[:, None, :]).ravel() for t in self.terms]
+        allk = np.concatenate(keys)
+        order = np.argsort(allk, kind="stable")
+        sk = allk[order]
+        new = np.empty(sk.size, bool)
+        new[:1] = True
+        new[1:] = sk[1:] != sk[:-1]
+        ukey = sk[new]
+        bslot = np.empty(allk.size, np.int64)
+        bslot[order] = np.cumsum(new) - 1
+        brow = ukey // N
+        bcol = ukey % N
+        deg = np.bincount(brow, minlength=N)
+        bptr = np.concatenate([[0], np.cumsum(deg)])
+        # full 2N×2N pattern: row 2i+a holds columns 2j+b for j in the sorted neighbours of i
+        nnz_full = 4 * int(bptr[-1])
+        # data position of every (block slot, a, b)
+        rank = np.arange(ukey.size) - bptr[brow]
+        a_ = np.arange(2)[None, :, None]
+        b_ = np.arange(2)[None, None, :]
+        pos = 4 * bptr[brow][:, None, None] + a_ * 2 * deg[brow][:, None, None] + 2 * rank[:, None, None] + b_
+        row_full = 2 * brow[:, None, None] + a_ + 0 * b_
+        col_full = 2 * bcol[:, None, None] + b_ + 0 * a_
+        rf = np.empty(nnz_full, np.int64)
+        cf = np.empty(nnz_full, np.int64)
+        rf[pos.ravel()] = row_full.ravel()
+        cf[pos.ravel()] = col_full.ravel()
+        keep = (self.dof_map[rf] >= 0) & (self.dof_map[cf] >= 0)
+        newpos = np.cumsum(keep) - 1
+        indices = self.dof_map[cf[keep]]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.dof_map[rf[keep]], minlength=self.n_free))])
         pats, start = [], 0
-        for keep in per:
-            cnt = int(keep.sum())
-            pats.append(_Pattern(keep, inv[start:start + cnt]))
-            start += cnt
-        return pats, indptr, ucol
+        for t, k in zip(self.terms, keys):
+            m = t.nodes.shape[1]
+            bs = bslot[start:start + k.size].reshape(t.n_elements, m, m)
+            start += k.size
+            # local entry (e, m, a, n, b) → full position of block (e, m, n), row a, col b
+            p_full = pos[bs][:, :, :, :, :]  # (e, m, n, a, b)
+            p_full = np.transpose(p_full, (0, 1, 3, 2, 4)).reshape(-1)  # (e, m, a, n, b)
+            ok = keep[p_full]
+            pats.append(_Pattern(ok, newpos[p_full[ok]]))
+        return pats, indptr.astype(np.int64), indices.astype(np.int32 if self.n_free < 2**31 else np.int64)
 
     def _local(self, t: Term, u, F):
         d = self.bond_vectors(t, u, F)
@@ -196,29 +223,43 @@ class EnergyModel:
         return e, ge, K
 
     def hessian(self, x, F) -> sp.csr_matrix:
-        """E_uu on the free DOFs as a CSR matrix with a pattern fixed per topology."""
+        """E_uu on the free DOFs as a CSR matrix (sorted indices, no duplicates), values
+        refilled into the fixed pattern of this topology with one ``np.bincount``."""
         F = self._check_F(F)
         u = self.displacements(x)
+        return self._hessian_from([self._local(t, u, F)[2] for t in self.terms])
+
+    def _hessian_from(self, Ks):
+        blocks = []
+        for t, K in zip(self.terms, Ks):
+            H = np.einsum("evm,evawb,ewn->emanb", t.weights, K, t.weights, optimize=True)
+            blocks.append(H.reshape(-1))
         pats, indptr, indices = self._patterns
         data = np.zeros(indices.size)
-        for t, pat in zip(self.terms, pats):
-            _, _, K = self._local(t, u, F)
-            m = t.nodes.shape[1]
-            H = np.einsum("evm,evawb,ewn->emanb", t.weights, K, t.weights, optimize=True)
-            vals = H.reshape(t.n_elements * (2 * m) ** 2)[pat.keep]
-            data += np.bincount(pat.slot, weights=vals, minlength=data.size)
+        for v, pat in zip(blocks, pats):
+            data += np.bincount(pat.slot, weights=v[pat.keep], minlength=data.size)
+        out = sp.csr_matrix((data, indices, indptr), shape=(self.n_free, self.n_free))
         if not np.all(np.isfinite(data)):
             raise NumericalError("Hessian has NaN/inf entries (stage: Hessian assembly)")
-        return sp.csr_matrix((data, indices, indptr), shape=(self.n_free, self.n_free))
+        return out
 
     def mixed(self, x, F) -> tuple[np.ndarray, np.ndarray]:
         """E_uF (n_free, 4) and E_FF (4, 4) with F flattened row-major."""
         F = self._check_F(F)
         u = self.displacements(x)
+        return self._mixed_from([self._local(t, u, F)[2] for t in self.terms])
+
+    def second_derivatives(self, x, F):
+        """(E_uu CSR, E_uF, E_FF) with each term's local law evaluated once."""
+        F = self._check_F(F)
+        u = self.displacements(x)
+        Ks = [self._local(t, u, F)[2] for t in self.terms]
+        return self._hessian_from(Ks), *self._mixed_from(Ks)
+
+    def _mixed_from(self, Ks):
         HuF = np.zeros((2 * self.network.n_nodes, 4))
         HFF = np.zeros((2, 2, 2, 2))
-        for t in self.terms:
-            _, _, K = self._local(t, u, F)
+        for t, K in zip(self.terms, Ks):
             # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]
             KF = np.einsum("evawc,ewb->evacb", K, t.d0)  # (n, V, 2, 2, 2): (a) × F(c,b)
             loc = np.einsum("evm,evacb->emacb", t.weights, KF).reshape(t.n_elements, t.nodes.shape[1], 2, 4)

@@ -60,8 +60,7 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     F = np.eye(2) if F is None else np.asarray(F, float)
     x = model.zeros() if x is None else np.asarray(x, float)
     solver = SymmetricSolver(backend) if solver is None else solver
-    H = model.hessian(x, F)
-    HuF, HFF = model.mixed(x, F)
+    H, HuF, HFF = model.second_derivatives(x, F)
     try:
         solve = solver.factor(H)
         Y = solve(HuF)  # (n_free, 4)
