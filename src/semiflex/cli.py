@@ -198,6 +198,95 @@ def cmd_demo(args) -> int:
     return 0
 
 
+STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
+
+
+def _study_path(name: str) -> Path:
+    p = Path(name)
+    if p.exists():
+        return p
+    for cand in (STUDIES_DIR / name, STUDIES_DIR / f"{name}.toml",
+                 STUDIES_DIR / f"fig{name.replace('.', '_')}.toml"):
+        if cand.exists():
+            return cand
+    raise SemiflexError(f"no study file {name!r} (looked in {STUDIES_DIR})")
+
+
+def cmd_study_run(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from semiflex.study import load_study, run_study
+
+    study = load_study(_study_path(args.study), args.preset)
+    t0 = time.perf_counter()
+    if args.json:
+        stats = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler)
+    else:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), console=_console()) as prog:
+            task = prog.add_task(study.name, total=len(study.runs), rate="")
+
+            def cb(done, total, rec):
+                el = time.perf_counter() - t0
+                prog.update(task, completed=done, rate=f"{60 * done / max(el, 1e-9):.1f} runs/min")
+
+            stats = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler, progress=cb)
+    out = {"study": study.name, "preset": study.preset, "total": stats.total, "skipped": stats.skipped,
+           "done": stats.done, "failed": stats.failed, "wall_s": time.perf_counter() - t0,
+           "runs_per_min": 60 * (stats.done + stats.failed) / max(time.perf_counter() - t0, 1e-9)}
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        _print_table(f"study {study.name} ({study.preset})", out, _console())
+    return 0
+
+
+def cmd_study_status(args) -> int:
+    from semiflex.study import load_study, study_table
+
+    study = load_study(_study_path(args.study), args.preset)
+    df = study_table(study, args.results)
+    n_done = int((df["status"] == "done").sum()) if len(df) else 0
+    fails = df[df["status"] == "failed"] if len(df) else df
+    out = {"study": study.name, "preset": study.preset, "total": len(study.runs), "done": n_done,
+           "failed": len(fails), "pending": len(study.runs) - len(df),
+           "failures": [{"id": r["id"], "reason": r["reason"]} for _, r in fails.iterrows()] if len(fails) else []}
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        c = _console()
+        _print_table(f"study {study.name} ({study.preset})", {k: v for k, v in out.items() if k != "failures"}, c)
+        for f in out["failures"]:
+            c.print(f"[red]failed[/] {f['id']}: {f['reason']}")
+    return 0
+
+
+def cmd_study_plot(args) -> int:
+    from semiflex.study import load_study, study_table
+    from semiflex.study_plot import plot_study, write_report
+
+    study = load_study(_study_path(args.study), args.preset)
+    df = study_table(study, args.results)
+    out_dir = Path(args.output or Path(args.results) / study.name)
+    paths = plot_study(study, df, out_dir / f"{study.name}_{study.preset}")
+    rep = write_report(study, df, out_dir / f"{study.name}_{study.preset}.md")
+    if args.csv:
+        from semiflex.store import atomic_write_text
+
+        atomic_write_text(args.csv, df.to_csv(index=False))
+    if args.json:
+        print(json.dumps({"figures": paths, "report": rep}))
+    else:
+        _console().print("wrote " + ", ".join(paths + [rep]))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    args.study = args.figure
+    cmd_study_run(args)
+    return cmd_study_plot(argparse.Namespace(**{**vars(args), "csv": None}))
+
+
 def build_parser() -> argparse.ArgumentParser:
     from semiflex import __version__
 
@@ -224,6 +313,39 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None)
     sh.add_argument("--json", action="store_true")
     sh.set_defaults(func=cmd_shear)
+
+    st = sub.add_parser("study", help="parameter studies (one per dissertation figure)")
+    ss = st.add_subparsers(dest="study_command", required=True)
+
+    def common(q, out=False):
+        q.add_argument("study", help="STUDY.toml or a name in studies/ (e.g. fig3_4 or 3.4)")
+        q.add_argument("--preset", default="quick")
+        q.add_argument("--results", default="semiflex-results", help="results directory")
+        q.add_argument("--json", action="store_true")
+
+    r = ss.add_parser("run", help="run the unfinished runs of a study")
+    common(r)
+    r.add_argument("--workers", type=int, default=None, help="local processes (default: CPUs; 1 = serial)")
+    r.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    r.set_defaults(func=cmd_study_run)
+    q = ss.add_parser("status", help="progress and failures")
+    common(q)
+    q.set_defaults(func=cmd_study_status)
+    pl = ss.add_parser("plot", help="figure (PNG + SVG) and markdown report")
+    common(pl)
+    pl.add_argument("-o", "--output", help="directory for figure and report")
+    pl.add_argument("--csv", help="also export the runs table to this CSV file")
+    pl.set_defaults(func=cmd_study_plot)
+
+    rp = sub.add_parser("reproduce", help="run and plot the study of one dissertation figure")
+    rp.add_argument("figure", help="e.g. 3.4")
+    rp.add_argument("--preset", default="quick")
+    rp.add_argument("--results", default="semiflex-results")
+    rp.add_argument("--workers", type=int, default=None)
+    rp.add_argument("--scheduler", default=None)
+    rp.add_argument("-o", "--output", default=None)
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_reproduce)
 
     d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure")
     d.add_argument("-o", "--output", default="semiflex-demo.png")

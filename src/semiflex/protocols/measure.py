@@ -72,31 +72,44 @@ def _fractions(model, per_term) -> tuple[float, float, float, dict]:
 
 def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
                   backend: str = "auto", tol: float = 1e-6, model: EnergyModel | None = None,
-                  **solver_kw) -> ShearSummary:
-    """Shear modulus and its explanation for ``net`` (built with ``report``)."""
+                  phi: float = 0.0, **solver_kw) -> ShearSummary:
+    """Shear modulus and its explanation for ``net`` (built with ``report``).
+
+    ``phi`` (radians): the shear (displacement) direction makes angle φ with x (Fig. 5.1);
+    G(φ) is compared with the affine prediction at the same angle."""
     if method not in SHEAR_METHODS:
         raise InputError(f"--method must be one of {SHEAR_METHODS}, got {method!r}")
     strain = check_strain(strain)
     t0 = time.perf_counter()
     model = EnergyModel(net) if model is None else model
     lr = linear_response(model, backend=backend)
-    dF = np.array([[0.0, 1.0], [0.0, 0.0]])
+    t_dir = np.array([np.cos(phi), np.sin(phi)])
+    n_dir = np.array([-np.sin(phi), np.cos(phi)])
+    dF = np.outer(t_dir, n_dir)
     if method == "linear":
-        G, resid, conv, be = lr.G, 0.0, True, lr.backend
-        per = model.quadratic_energies(model.zeros(), np.eye(2), model.flatten(lr.nonaffine_per_strain), dF)
+        G, resid, conv, be = lr.shear_modulus(phi), 0.0, True, lr.backend
+        if phi == 0.0:
+            v = model.flatten(lr.nonaffine_per_strain)
+        else:  # non-affine field for this shear direction: −E_uu⁻¹ E_uF · vec(dF)
+            from semiflex.solve.linalg import SymmetricSolver
+
+            H, HuF, _ = model.second_derivatives(model.zeros(), np.eye(2))
+            v = -SymmetricSolver(backend).factor(H)(HuF @ dF.ravel())
+        per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
     else:
-        em = energy_modulus(model, strain, method=method, tol=tol, backend=backend, **solver_kw) \
-            if method == "newton" else energy_modulus(model, strain, method=method, tol=tol, **solver_kw)
+        em = energy_modulus(model, strain, method=method, phi=phi, tol=tol, backend=backend, **solver_kw) \
+            if method == "newton" else energy_modulus(model, strain, method=method, phi=phi, tol=tol, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
+    G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     fs, fb, fx, part = _fractions(model, per)
-    Ga, formula = affine_modulus(net, report["l_c"])
+    Ga, formula = affine_modulus(net, report["l_c"], phi)
     lct, lct_eq = l_c_theory(net)
     return ShearSummary(
-        G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=lr.G_born, l_c=report["l_c"],
+        G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=G_born, l_c=report["l_c"],
         l_c_network=report["l_c_network"], l_c_theory=lct, L_over_lambda=L_over_lambda(net, report["l_c"]),
         stretch_fraction=fs, bend_fraction=fb, crosslink_fraction=fx, partition=part,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
         wall_s=time.perf_counter() - t0, backend=be,
-        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.G})
+        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi), "phi": float(phi)})

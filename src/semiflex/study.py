@@ -1,0 +1,377 @@
+"""Parameter studies: TOML study files, expansion into runs, local or Dask execution, resume.
+
+A study file declares a base network configuration, one or more *series* (overrides with a
+label), a *grid* of parameter lists (cartesian product; dotted paths into the config, e.g.
+``"species.0.density.L_over_lambda"``, plus ``seed``), the task to run for every point, presets
+(``quick``/``full``) that override the base and the grid, and what to plot::
+
+    name = "fig3_4"
+    figure = "3.4"
+    title = "G/G_affine vs L/λ, monodisperse"
+    task = "linear"                       # linear | sweep
+    [base] ...                            # as examples/*.toml
+    [[series]]
+    label = "monodisperse"
+    set = { }                             # dotted-path overrides
+    [grid]
+    "species.0.density.L_over_lambda" = [2.5, 5, 10, 20]
+    seed = [1, 2, 3]
+    [presets.quick]
+    set = { "box.W" = 8.0 }
+    grid = { seed = [1, 2] }
+    [plot]
+    kind = "line"                         # line | contour
+    x = "L_over_lambda"
+    y = "G_over_G_affine"
+
+Every run is identified by the SHA-256 of its canonical parameters (resolved network
+config, task, options, code version); its network and metrics go to ``runs/<id>.h5``
+(atomic), then one catalogue row. Re-running skips finished ids; results do not depend on
+where a run executed (local pool, in-process, or Dask workers).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import os
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from semiflex.errors import ConfigError, SemiflexError
+
+TASKS = ("linear", "sweep", "theory")
+_TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
+        "presets", "plot", "claims"}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: resolved network config + task. ``point`` is what varies (for tables/plots)."""
+
+    id: str
+    study: str
+    series: str
+    point: dict
+    config: dict
+    task: str
+    task_options: dict
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    figure: str
+    title: str
+    task: str
+    task_options: dict
+    runs: tuple[RunSpec, ...]
+    plot: dict
+    claims: tuple[dict, ...]
+    preset: str
+    source: str = ""
+
+
+def _set_path(doc: dict, path: str, value, where: str) -> None:
+    keys = path.split(".")
+    cur = doc
+    for i, k in enumerate(keys[:-1]):
+        if isinstance(cur, list):
+            try:
+                cur = cur[int(k)]
+            except (ValueError, IndexError):
+                raise ConfigError(f"{where}: '{path}': no list element {k!r}") from None
+        elif isinstance(cur, dict):
+            if k not in cur:
+                raise ConfigError(f"{where}: '{path}': no key {k!r} in the base configuration")
+            cur = cur[k]
+        else:
+            raise ConfigError(f"{where}: '{path}': {'.'.join(keys[:i])} is not a table or list")
+    last = keys[-1]
+    if isinstance(cur, list):
+        try:
+            cur[int(last)] = value
+        except (ValueError, IndexError):
+            raise ConfigError(f"{where}: '{path}': no list element {last!r}") from None
+    elif isinstance(cur, dict):
+        cur[last] = value
+    else:
+        raise ConfigError(f"{where}: '{path}' does not name a field")
+
+
+def code_version() -> str:
+    from semiflex import __version__
+
+    return __version__
+
+
+def run_id(config: dict, task: str, options: dict) -> str:
+    canon = json.dumps({"config": config, "task": task, "options": options, "version": code_version()},
+                       sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canon.encode()).hexdigest()[:20]
+
+
+def load_study(path: str | Path, preset: str = "quick") -> Study:
+    """Parse and validate a study file; every run's configuration is validated here, so a bad
+    study fails with one clear error before anything runs."""
+    from semiflex.config import spec_from_dict
+
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read study {p}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    where = str(p)
+    unknown = set(doc) - _TOP
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP)}")
+    for k in ("name", "task", "base", "grid"):
+        if k not in doc:
+            raise ConfigError(f"{where}: missing '{k}'")
+    task = doc["task"]
+    if task not in TASKS:
+        raise ConfigError(f"{where}: task must be one of {TASKS}, got {task!r}")
+    presets = doc.get("presets", {})
+    if preset not in presets and preset not in ("quick", "full"):
+        raise ConfigError(f"{where}: unknown preset {preset!r}; defined: {sorted(presets)}")
+    pre = presets.get(preset, {})
+    bad = set(pre) - {"set", "grid", "task_options"}
+    if bad:
+        raise ConfigError(f"{where}: presets.{preset}: unknown key(s) {sorted(bad)}")
+    base = copy.deepcopy(doc["base"])
+    for k, v in pre.get("set", {}).items():
+        _set_path(base, k, v, f"{where}: presets.{preset}.set")
+    grid = dict(doc["grid"])
+    grid.update(pre.get("grid", {}))
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise ConfigError(f"{where}: grid '{k}' must be a non-empty list")
+    options = dict(doc.get("task_options", {}))
+    options.update(pre.get("task_options", {}))
+    series = doc.get("series") or [{"label": doc["name"]}]
+    runs = []
+    keys = list(grid)
+    for s in series:
+        bad = set(s) - {"label", "set"}
+        if bad:
+            raise ConfigError(f"{where}: series: unknown key(s) {sorted(bad)}")
+        label = str(s.get("label", ""))
+        sbase = copy.deepcopy(base)
+        for k, v in s.get("set", {}).items():
+            _set_path(sbase, k, v, f"{where}: series {label!r}")
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            cfg = copy.deepcopy(sbase)
+            point = {"series": label}
+            for k, v in zip(keys, combo):
+                _set_path(cfg, k, v, f"{where}: grid")
+                point[k] = v
+            try:
+                spec_from_dict(cfg)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: series {label!r}, point {point}: {exc}") from None
+            rid = run_id(cfg, task, options)
+            runs.append(RunSpec(rid, doc["name"], label, point, cfg, task, options))
+    plot = dict(doc.get("plot", {}))
+    return Study(doc["name"], str(doc.get("figure", "")), str(doc.get("title", doc["name"])), task, options,
+                 tuple(runs), plot, tuple(doc.get("claims", [])), preset, str(p))
+
+
+# ----------------------------------------------------------------------------- the task
+def run_task(run: dict, out_dir: str) -> dict:
+    """Execute one run (any process); returns the catalogue record. Never raises for a
+    physics failure: non-percolating or unconverged runs come back as status 'failed'."""
+    import numpy as np
+
+    from semiflex import store
+    from semiflex.build import build_network
+    from semiflex.config import spec_from_dict
+    from semiflex.errors import ConvergenceError, NotRigidError
+    from semiflex.protocols.measure import measure_shear
+
+    t0 = time.perf_counter()
+    rid = run["id"]
+    h5 = str(Path(out_dir) / f"{rid}.h5")
+    try:
+        spec = spec_from_dict(run["config"])
+        opts = run["task_options"]
+        if run["task"] == "theory":
+            metrics = _theory_metrics(spec)
+            metrics["wall_s"] = time.perf_counter() - t0
+
+            def writer(tmp):
+                import h5py
+
+                with h5py.File(tmp, "w") as f:
+                    f.attrs["metrics"] = json.dumps(metrics)
+                    f.attrs["run"] = json.dumps(run)
+                    f.attrs["complete"] = True
+
+            store.atomic_write(h5, writer)
+            return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
+                    "wall_s": metrics["wall_s"], "h5": h5}
+        net, rep = build_network(spec)
+        if run["task"] == "linear":
+            s = measure_shear(net, rep.to_dict(), method=opts.get("method", "linear"),
+                              strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)))
+            metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
+            metrics["partition"] = s.partition
+        else:  # sweep
+            from semiflex.energy.model import EnergyModel
+            from semiflex.protocols.shear import strain_sweep
+
+            model = EnergyModel(net)
+            gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
+            sw = strain_sweep(model, gam, method="newton", phi=float(opts.get("phi", 0.0)))
+            sw.require_converged()
+            metrics = {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),
+                       "stress": list(map(float, sw.stress)), "G_fit": sw.modulus_fit(),
+                       "G_tangent": list(map(float, sw.tangent_modulus())),
+                       "n_dof": model.n_free, "l_c": rep.l_c}
+        metrics.update(_composition_metrics(spec))
+        metrics["wall_s"] = time.perf_counter() - t0
+        store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
+        return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
+                "wall_s": metrics["wall_s"], "h5": h5}
+    except NotRigidError as exc:
+        return {"id": rid, "status": "failed", "reason": f"not rigid (G = 0): {exc}",
+                "metrics": {"G": 0.0, "rigid": False}, "wall_s": time.perf_counter() - t0, "h5": None}
+    except (ConvergenceError, SemiflexError, np.linalg.LinAlgError) as exc:
+        return {"id": rid, "status": "failed", "reason": f"{type(exc).__name__}: {exc}", "metrics": {},
+                "wall_s": time.perf_counter() - t0, "h5": None}
+
+
+def _composition_metrics(spec) -> dict:
+    """Length densities (μm/μm²) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s (Fig. 3.1)."""
+    from semiflex.species import Bidisperse
+
+    counts = spec.counts()
+    A = spec.box.area
+    out = {"length_density": float(sum(n * s.lengths.mean() for s, n in zip(spec.species, counts)) / A),
+           "number_density": float(counts[0] / A), "n_placed_total": int(sum(counts))}
+    d = spec.species[0].lengths
+    if isinstance(d, Bidisperse):
+        x = d.number_fraction
+        n = counts[0]
+        out["rho_long_Ls"] = float(n * x * d.L_long / A * d.L_short)
+        out["rho_short_Ls"] = float(n * (1 - x) * d.L_short / A * d.L_short)
+        out["long_length_fraction"] = float(d.length_fraction)
+    if len(spec.species) > 1:
+        out["impurity_density"] = float(counts[1] / A)
+    return out
+
+
+def _theory_metrics(spec) -> dict:
+    """Closed-form ℓ_c and ⟨L⟩/λ of species 0 at the configured density (no network built)."""
+    from semiflex import theory
+
+    sp = spec.species[0]
+    rho = spec.counts()[0] / spec.box.area
+    d = sp.lengths
+    lc = theory.lc_monodisperse(rho, d.L) if hasattr(d, "L") else theory.lc_polydisperse(rho, d)
+    out = {"l_c_theory": float(lc), "L_over_lambda": float(d.mean() / theory.nonaffinity_length(lc, sp.l_b))}
+    out.update(_composition_metrics(spec))
+    return out
+
+
+def _as_dict(r: RunSpec) -> dict:
+    return {"id": r.id, "study": r.study, "series": r.series, "point": r.point, "config": r.config,
+            "task": r.task, "task_options": r.task_options}
+
+
+def _worker_env() -> None:
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(k, "1")
+
+
+@dataclass
+class RunStats:
+    total: int
+    skipped: int
+    done: int = 0
+    failed: int = 0
+    wall_s: float = 0.0
+    failures: list = field(default_factory=list)
+
+
+def run_study(study: Study, results_dir: str | Path, *, workers: int | None = None,
+              scheduler: str | None = None, progress: Callable[[int, int, dict], None] | None = None) -> RunStats:
+    """Run every unfinished run of ``study``; record each in the catalogue as it completes.
+
+    ``scheduler`` = "tcp://host:port" sends the runs to an existing Dask distributed cluster
+    (retried elsewhere if a worker dies); otherwise a local process pool of ``workers``
+    (default: number of CPUs; 1 = in this process).
+    """
+    from semiflex.catalogue import Catalogue
+
+    root = Path(results_dir) / study.name
+    runs_dir = root / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    cat = Catalogue(root / "catalogue.sqlite")
+    t0 = time.perf_counter()
+    try:
+        done = cat.finished_ids(study.name)
+        todo = [r for r in study.runs if r.id not in done]
+        stats = RunStats(total=len(study.runs), skipped=len(study.runs) - len(todo))
+        by_id = {r.id: r for r in todo}
+
+        def finish(rec: dict) -> None:
+            r = by_id[rec["id"]]
+            cat.record(rec["id"], study.name, r.point, {"config": r.config, "task": r.task,
+                                                        "options": r.task_options},
+                       rec["status"], reason=rec["reason"], metrics=rec["metrics"], wall_s=rec["wall_s"],
+                       h5=rec["h5"])
+            if rec["status"] == "done":
+                stats.done += 1
+            else:
+                stats.failed += 1
+                stats.failures.append((r.point, rec["reason"]))
+            if progress is not None:
+                progress(stats.skipped + stats.done + stats.failed, stats.total, rec)
+
+        payloads = [_as_dict(r) for r in todo]
+        if not payloads:
+            return stats
+        if scheduler:
+            from distributed import Client, as_completed
+
+            with Client(scheduler, timeout="30s") as client:
+                futs = client.map(run_task, payloads, out_dir=str(runs_dir), pure=False, retries=3,
+                                  key=[f"semiflex-run-{p['id']}" for p in payloads])
+                for fut in as_completed(futs):
+                    finish(fut.result())
+        elif (workers or os.cpu_count() or 1) <= 1:
+            for p in payloads:
+                finish(run_task(p, str(runs_dir)))
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
+
+            _worker_env()
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx) as ex:
+                futs = [ex.submit(run_task, p, str(runs_dir)) for p in payloads]
+                for fut in cf_completed(futs):
+                    finish(fut.result())
+        return stats
+    finally:
+        stats_wall = time.perf_counter() - t0
+        cat.close()
+        if "stats" in locals():
+            stats.wall_s = stats_wall
+
+
+def study_table(study: Study, results_dir: str | Path):
+    """DataFrame of this study's current runs (only ids of this preset)."""
+    from semiflex.catalogue import Catalogue
+
+    with Catalogue(Path(results_dir) / study.name / "catalogue.sqlite") as cat:
+        df = cat.dataframe(study.name)
+    ids = {r.id for r in study.runs}
+    return df[df["id"].isin(ids)] if len(df) else df

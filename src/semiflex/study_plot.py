@@ -1,0 +1,146 @@
+"""Figures and markdown reports of studies (dissertation style: axes with units, legends)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from semiflex.store import atomic_write_text
+
+LABELS = {
+    "L_over_lambda": r"$\langle L\rangle/\lambda$",
+    "G_over_G_affine": r"$G/G_{\rm affine}$",
+    "G_over_G_born": r"$G/G_{\rm Born}$ (exact affine)",
+    "stretch_fraction": r"$E_{\rm stretch}/E$",
+    "bend_fraction": r"$E_{\rm bend}/E$",
+    "rho_long_Ls": r"$\rho_l L_s$",
+    "rho_short_Ls": r"$\rho_s L_s$",
+    "impurity_density": r"impurity density $n_I$ (1/μm²)",
+    "G": r"$G$ (pN/μm)",
+}
+
+
+def _value(row, key):
+    if key.startswith("point."):
+        return row.get(key)
+    return row.get(key)
+
+
+def aggregate(df, x: str, y: str, by=("series",)):
+    """Mean ± std of y (and mean x) over seeds for each series and grid point."""
+    import pandas as pd
+
+    if df is None or len(df) == 0:
+        return pd.DataFrame()
+    d = df.copy()
+    pcols = [c for c in d.columns if c.startswith("point.") and c not in ("point.seed", "point.series")]
+    keys = ["point.series"] + pcols
+    for c in (x, y):
+        if c not in d.columns:
+            d[c] = np.nan
+    g = d.groupby(keys, dropna=False)
+    out = g.agg(x=(x, "mean"), y=(y, "mean"), y_std=(y, "std"), n=(y, "count")).reset_index()
+    return out.rename(columns={"point.series": "series"})
+
+
+def plot_study(study, df, out_prefix: str | Path) -> list[str]:
+    """Write ``<out_prefix>.png`` and ``.svg``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from semiflex.plot import save_figure
+
+    spec = study.plot
+    kind = spec.get("kind", "line")
+    x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    done = df[df["status"] == "done"] if len(df) else df
+    if kind == "contour":
+        z = spec.get("z", "G_over_G_affine")
+        xs, ys, zs = (done[c].to_numpy(float) for c in (x, y, z))
+        ok = np.isfinite(xs) & np.isfinite(ys) & np.isfinite(zs)
+        xs, ys, zs = xs[ok], ys[ok], zs[ok]
+        if xs.size >= 4:
+            from scipy.interpolate import griddata
+
+            gx, gy = np.meshgrid(np.linspace(xs.min(), xs.max(), 80), np.linspace(ys.min(), ys.max(), 80))
+            gz = griddata((xs, ys), zs, (gx, gy), method="cubic")
+            cs = ax.contourf(gx, gy, gz, levels=12, cmap="viridis")
+            fig.colorbar(cs, ax=ax, label=LABELS.get(z, z))
+        ax.plot(xs, ys, ".", color="tab:blue", ms=4, label="simulations")
+        ax.legend(loc="upper right", fontsize=8)
+    else:
+        agg = aggregate(done, x, y)
+        for series, grp in agg.groupby("series", sort=False):
+            grp = grp.sort_values("x")
+            ax.errorbar(grp["x"], grp["y"], yerr=grp["y_std"].fillna(0), marker="o", ms=4, capsize=2,
+                        label=str(series))
+        failed = df[df["status"] == "failed"] if len(df) else df
+        if len(failed) and spec.get("show_failed", True):
+            ax.plot([], [], "v", color="gray", label=f"{len(failed)} runs not rigid / failed")
+        ax.legend(fontsize=8)
+    if spec.get("logx"):
+        ax.set_xscale("log")
+    if spec.get("logy"):
+        ax.set_yscale("log")
+    ax.set_xlabel(LABELS.get(x, x))
+    ax.set_ylabel(LABELS.get(y, y))
+    title = f"Fig. {study.figure}: {study.title}" if study.figure else study.title
+    ax.set_title(title + f"  [{study.preset}]", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    prefix = Path(out_prefix)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("svg", "png"):
+        p = str(prefix.with_suffix("." + ext))
+        if ext == "svg":
+            from semiflex.store import atomic_path
+
+            with atomic_path(p) as tmp:
+                fig.savefig(tmp, format="svg", bbox_inches="tight")
+        else:
+            save_figure(fig, p)
+        paths.append(p)
+    return paths
+
+
+def report_markdown(study, df) -> str:
+    """Markdown: the dissertation's claims this study tests, with the measured numbers."""
+    spec = study.plot
+    x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
+    n_done = int((df["status"] == "done").sum()) if len(df) else 0
+    n_fail = int((df["status"] == "failed").sum()) if len(df) else 0
+    lines = [f"# Study {study.name}" + (f" — Fig. {study.figure}" if study.figure else ""), "",
+             study.title, "", f"Preset `{study.preset}`: {len(study.runs)} runs, {n_done} done, {n_fail} failed.", ""]
+    done = df[df["status"] == "done"] if len(df) else df
+    agg = aggregate(done, x, y)
+    if len(agg):
+        lines += [f"| series | {x} | {y} (mean ± std) | n |", "|---|---|---|---|"]
+        for _, r in agg.sort_values(["series", "x"]).iterrows():
+            lines.append(f"| {r['series']} | {r['x']:.3g} | {r['y']:.3g} ± {0 if np.isnan(r['y_std']) else r['y_std']:.2g} | {int(r['n'])} |")
+        lines.append("")
+    for c in study.claims:
+        text = c.get("text", "")
+        metric = c.get("metric", y)
+        at = c.get("x")
+        lines.append(f"- **Claim:** {text}")
+        if at is not None and len(done):
+            a2 = aggregate(done, x, metric)
+            for series, grp in a2.groupby("series"):
+                i = (grp["x"] - at).abs().idxmin()
+                r = grp.loc[i]
+                lines.append(f"  - measured, {series}: {metric} = {r['y']:.3g} at {x} = {r['x']:.3g}")
+    if n_fail:
+        lines += ["", "Failures:"]
+        for _, r in df[df["status"] == "failed"].iterrows():
+            lines.append(f"- {r['id']}: {r['reason'][:160] if r['reason'] else ''}")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(study, df, path) -> str:
+    atomic_write_text(path, report_markdown(study, df))
+    return str(path)
