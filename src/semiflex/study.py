@@ -179,6 +179,15 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
             rid = run_id(cfg, task, options)
             runs.append(RunSpec(rid, doc["name"], label, point, cfg, task, options))
     plot = dict(doc.get("plot", {}))
+    bad = set(plot) - {"kind", "x", "y", "z", "logx", "logy", "show_failed"}
+    if bad:
+        raise ConfigError(f"{where}: [plot]: unknown key(s) {sorted(bad)}")
+    if plot.get("kind", "line") not in ("line", "contour"):
+        raise ConfigError(f"{where}: [plot].kind must be 'line' or 'contour'")
+    for c in doc.get("claims", []):
+        bad = set(c) - {"text", "x", "metric"}
+        if bad:
+            raise ConfigError(f"{where}: [[claims]]: unknown key(s) {sorted(bad)}")
     return Study(doc["name"], str(doc.get("figure", "")), str(doc.get("title", doc["name"])), task, options,
                  tuple(runs), plot, tuple(doc.get("claims", [])), preset, str(p))
 

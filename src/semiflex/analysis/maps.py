@@ -1,0 +1,287 @@
+"""Spatial maps on an n×n grid: local non-affinity Γ (Fig. 4.5), local length density of a
+species, and their spatial correlation (Fig. 4.6).
+
+Grid convention (used by every map here and in :mod:`semiflex.analysis.buckling`): the
+*reference* box is divided into ny × nx equal boxes (default 18 × 18); ``map[iy, ix]``
+covers x ∈ [ix·Lx/nx, (ix+1)·Lx/nx), y ∈ [iy·Ly/ny, (iy+1)·Ly/ny), so ``imshow(map,
+origin="lower", extent=(0, Lx, 0, Ly))`` draws it in place. Positions are binned
+periodically (wrapped into the box).
+
+Local non-affinity (Fig. 4.5). As in the dissertation, Γ is computed *within each box*
+as Γ = ⟨Δθ²⟩/γ² over node pairs at one separation r (default 1.3 ℓ_c, the value of
+Fig. 4.5); here the pairs are those with reference minimum-image separation |r0| in
+[r(1 − w), r(1 + w)] (w = ``rel_width``, default 0.25), restricted to nodes of one species
+if asked (the matrix in Fig. 4.5), and a pair belongs to the box containing its midpoint
+X_i + r0/2. Δθ is :func:`~semiflex.analysis.nonaffinity.angle_deviation` (exact finite-
+strain form, or the linearised form for per-unit-strain fields). Every node is an anchor
+(all pairs are used) unless ``max_anchors`` subsamples them (seeded).
+
+Local length density. Σ (length of the species' filament inside the box) / box area, μm⁻¹.
+Each segment is cut into equal pieces no longer than 1/8 of the grid spacing and each
+piece's length is deposited in the box of its (wrapped) midpoint, so the total is exact
+and the boundary error is below one piece per crossing.
+
+Correlation (Fig. 4.6). :func:`map_correlation` gives the Pearson coefficient of two maps
+over the boxes where both are finite, with a Fisher-z 95 % interval tanh(atanh ρ ±
+z_{0.975}/√(n − 3)). Neighbouring boxes are correlated (the non-affinity correlation length
+is ~ the filament length), so the effective n is smaller than the number of boxes and the
+interval is optimistic. :func:`correlation_function` gives the periodic cross-correlation
+C(Δ) = ⟨δa(x) δb(x + Δ)⟩ / (σ_a σ_b) on the grid (FFT) and its radial average vs |Δ| (μm),
+the "spatial correlation function" plotted in Fig. 4.6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import norm
+
+from semiflex.analysis.nonaffinity import (angle_deviation, annulus_pairs, check_field, crosslink_spacing,
+                                           select_nodes, species_index, strain_of)
+from semiflex.errors import InputError
+
+
+# ----------------------------------------------------------------------------- grid
+def grid_shape(n_grid) -> tuple[int, int]:
+    """(ny, nx) from an int n (n × n) or a pair (nx, ny)."""
+    if np.ndim(n_grid) == 0:
+        nx = ny = int(n_grid)
+    else:
+        nx, ny = (int(v) for v in n_grid)
+    if nx < 1 or ny < 1:
+        raise InputError(f"grid must have at least 1 box per side, got {n_grid!r}")
+    return ny, nx
+
+
+def box_index(box, X, n_grid) -> tuple[np.ndarray, np.ndarray]:
+    """(iy, ix) grid indices of positions X (..., 2), wrapped periodically."""
+    ny, nx = grid_shape(n_grid)
+    W = box.wrap(X)
+    ix = np.minimum((W[..., 0] / box.Lx * nx).astype(np.int64), nx - 1)
+    iy = np.minimum((W[..., 1] / box.Ly * ny).astype(np.int64), ny - 1)
+    return iy, ix
+
+
+def grid_sum(box, X, weights, n_grid) -> np.ndarray:
+    """Σ weights per grid box of positions X (n, 2): (ny, nx)."""
+    ny, nx = grid_shape(n_grid)
+    iy, ix = box_index(box, X, n_grid)
+    return np.bincount(iy * nx + ix, weights=weights, minlength=nx * ny).reshape(ny, nx)
+
+
+def grid_centers(box, n_grid) -> tuple[np.ndarray, np.ndarray]:
+    """Box-centre coordinates (x (nx,), y (ny,)), μm."""
+    ny, nx = grid_shape(n_grid)
+    return (np.arange(nx) + 0.5) * box.Lx / nx, (np.arange(ny) + 0.5) * box.Ly / ny
+
+
+# ----------------------------------------------------------------------------- Γ map
+@dataclass(frozen=True)
+class GammaMap:
+    """Local non-affinity Γ per grid box (Fig. 4.5).
+
+    values : (ny, nx) Γ = ⟨Δθ²⟩/γ² of the pairs whose midpoint lies in the box (NaN where
+        fewer than ``min_pairs`` pairs); dimensionless.
+    n_pairs : (ny, nx) pairs per box.
+    r : pair separation used, μm; rel_width : half-width of the accepted |r0| window / r.
+    l_c : crosslink spacing, μm; strain : γ of the normalisation (1 for linear fields).
+    species : name of the species whose nodes were used (None = all nodes).
+    """
+
+    values: np.ndarray
+    n_pairs: np.ndarray
+    box: object
+    r: float
+    rel_width: float
+    l_c: float
+    strain: float
+    linear: bool
+    species: str | None
+    global_value: float
+
+    @property
+    def extent(self):
+        return (0.0, self.box.Lx, 0.0, self.box.Ly)
+
+
+def gamma_map(net, u, F=None, *, strain: float | None = None, linear: bool = False, n_grid=18,
+              r: float | None = None, r_over_lc: float = 1.3, rel_width: float = 0.25,
+              species=None, l_c: float | None = None, min_pairs: int = 5,
+              max_anchors: int | None = None, seed: int = 0) -> GammaMap:
+    """Γ in each box of an n×n grid (Fig. 4.5; module docstring for the pair rule).
+
+    u : (n_nodes, 2) non-affine displacements (μm) at deformation F, or with ``linear=True``
+    the per-unit-strain field δu/δγ (F then unused). r defaults to ``r_over_lc``·ℓ_c."""
+    u = check_field(net, u)
+    if linear:
+        g = 1.0
+    else:
+        if F is None:
+            raise InputError("a finite-strain Γ map needs the deformation F (or linear=True)")
+        F = np.asarray(F, float)
+        g = strain_of(F) if strain is None else float(strain)
+        if g == 0:
+            raise InputError("Γ needs a nonzero strain")
+    l_c = crosslink_spacing(net) if l_c is None else float(l_c)
+    r = r_over_lc * l_c if r is None else float(r)
+    lo, hi = r * (1 - rel_width), r * (1 + rel_width)
+    if hi >= 0.5 * net.box.lengths.min():
+        raise InputError("pair separation window reaches min(Lx, Ly)/2")
+    cand = select_nodes(net, None, species)
+    X = net.box.wrap(net.positions[cand])
+    tree = cKDTree(X, boxsize=net.box.lengths)
+    n = cand.size
+    if max_anchors is not None and max_anchors < n:
+        anchors = np.sort(np.random.default_rng(seed).choice(n, int(max_anchors), replace=False))
+    else:
+        anchors = np.arange(n)
+    i, j, r0 = annulus_pairs(X, net.box, lo, hi, anchors, tree)
+    uc = u[cand]
+    dth = angle_deviation(r0, uc[j] - uc[i], F, linear=linear)
+    val = dth * dth / g**2
+    mid = X[i] + 0.5 * r0
+    s = grid_sum(net.box, mid, val, n_grid)
+    c = grid_sum(net.box, mid, np.ones_like(val), n_grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.where(c >= min_pairs, s / np.maximum(c, 1), np.nan)
+    name = None if species is None else net.species[species_index(net, species)].name
+    return GammaMap(m, c.astype(np.int64), net.box, float(r), float(rel_width), l_c, float(g), bool(linear),
+                    name, float(val.mean()) if val.size else float("nan"))
+
+
+# ----------------------------------------------------------------------------- density map
+@dataclass(frozen=True)
+class DensityMap:
+    """Local length density of one species per grid box, μm of filament per μm² (μm⁻¹).
+
+    values : (ny, nx); total_length : Σ over the map × box area (μm); source : "network"
+    (load-bearing chain segments) or "filaments" (full source polylines incl. dangling ends)."""
+
+    values: np.ndarray
+    box: object
+    species: str
+    total_length: float
+    source: str
+
+    @property
+    def extent(self):
+        return (0.0, self.box.Lx, 0.0, self.box.Ly)
+
+
+def _deposit(box, starts, vecs, n_grid) -> np.ndarray:
+    ny, nx = grid_shape(n_grid)
+    h = min(box.Lx / nx, box.Ly / ny) / 8.0
+    length = np.hypot(vecs[:, 0], vecs[:, 1])
+    k = np.maximum(np.ceil(length / h).astype(np.int64), 1)
+    e = np.repeat(np.arange(length.size), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / k[e]
+    mid = starts[e] + t[:, None] * vecs[e]
+    return grid_sum(box, mid, (length / k)[e], n_grid)
+
+
+def length_density_map(net, species, *, n_grid=18, source: str = "network") -> DensityMap:
+    """Σ (length of ``species`` filament in each box) / box area, μm⁻¹ (periodic).
+
+    source="network": the load-bearing chain segments (``net.segments``); "filaments": the
+    full source polylines, dangling ends included."""
+    si = species_index(net, species)
+    ny, nx = grid_shape(n_grid)
+    if source == "network":
+        nodes, d0, sfil = net.segments
+        keep = net.filament_species[sfil] == si
+        starts = net.positions[nodes[keep, 0]]
+        vecs = d0[keep]
+    elif source == "filaments":
+        fs = net.source
+        ef = fs.edge_filament
+        st = fs.edge_start_index
+        keep = fs.species[ef] == si
+        starts = fs.vertices[st[keep]]
+        vecs = fs.vertices[st[keep] + 1] - starts
+    else:
+        raise InputError(f"source must be 'network' or 'filaments', got {source!r}")
+    area = net.box.area / (nx * ny)
+    lengths = _deposit(net.box, starts, vecs, n_grid)
+    return DensityMap(lengths / area, net.box, net.species[si].name, float(lengths.sum()), source)
+
+
+# ----------------------------------------------------------------------------- correlation
+@dataclass(frozen=True)
+class MapCorrelation:
+    """Spatial correlation of two grid maps (Fig. 4.6).
+
+    pearson : Pearson coefficient over the n boxes where both maps are finite.
+    ci_low, ci_high : Fisher-z interval at ``confidence`` (boxes treated as independent).
+    n : boxes used. distance : (k,) radial lag |Δ| (μm); function : (k,) radially averaged
+    normalised cross-correlation C(|Δ|) (C(0) = pearson up to the NaN filling).
+    lag_map : (ny, nx) C(Δ) with zero lag at [0, 0] (periodic, numpy FFT order).
+    """
+
+    pearson: float
+    ci_low: float
+    ci_high: float
+    n: int
+    confidence: float
+    distance: np.ndarray
+    function: np.ndarray
+    lag_map: np.ndarray
+
+
+def fisher_interval(rho: float, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Fisher-z confidence interval of a Pearson coefficient from n samples."""
+    if n <= 3 or not np.isfinite(rho):
+        return float("nan"), float("nan")
+    z = np.arctanh(np.clip(rho, -1 + 1e-15, 1 - 1e-15))
+    h = norm.ppf(0.5 + confidence / 2) / np.sqrt(n - 3)
+    return float(np.tanh(z - h)), float(np.tanh(z + h))
+
+
+def correlation_function(a, b, box, *, n_bins: int | None = None):
+    """Periodic normalised cross-correlation of two (ny, nx) maps: returns (distance (k,) μm,
+    radial average (k,), lag map (ny, nx)). NaN boxes count as the mean (δ = 0)."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    if a.shape != b.shape or a.ndim != 2:
+        raise InputError("maps must be 2D arrays of the same shape")
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 2:
+        raise InputError("fewer than 2 boxes where both maps are finite")
+    da = np.where(ok, a - a[ok].mean(), 0.0)
+    db = np.where(ok, b - b[ok].mean(), 0.0)
+    sa, sb = da[ok].std(), db[ok].std()
+    if sa == 0 or sb == 0:
+        raise InputError("a map is constant; its correlation is undefined")
+    C = np.fft.ifft2(np.conj(np.fft.fft2(da)) * np.fft.fft2(db)).real / ok.sum() / (sa * sb)
+    ny, nx = a.shape
+    hx, hy = box.Lx / nx, box.Ly / ny
+    kx = np.fft.fftfreq(nx, 1.0 / nx)
+    ky = np.fft.fftfreq(ny, 1.0 / ny)
+    D = np.hypot(kx[None, :] * hx, ky[:, None] * hy)
+    step = min(hx, hy)
+    kmax = int(np.floor(D.max() / step)) + 1 if n_bins is None else int(n_bins)
+    k = np.minimum(np.rint(D / step).astype(np.int64), kmax - 1)
+    cnt = np.bincount(k.ravel(), minlength=kmax)
+    s = np.bincount(k.ravel(), weights=C.ravel(), minlength=kmax)
+    dsum = np.bincount(k.ravel(), weights=D.ravel(), minlength=kmax)
+    good = cnt > 0
+    return dsum[good] / cnt[good], s[good] / cnt[good], C
+
+
+def map_correlation(a, b, box, *, confidence: float = 0.95) -> MapCorrelation:
+    """Pearson correlation of two maps (e.g. Γ and impurity length density) with a Fisher-z
+    interval, and their spatial cross-correlation function (Fig. 4.6)."""
+    a = np.asarray(getattr(a, "values", a), float)
+    b = np.asarray(getattr(b, "values", b), float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    n = int(ok.sum())
+    if n < 3:
+        raise InputError(f"only {n} boxes where both maps are finite; need ≥ 3")
+    x, y = a[ok], b[ok]
+    if x.std() == 0 or y.std() == 0:
+        raise InputError("a map is constant over the usable boxes; its correlation is undefined")
+    rho = float(np.corrcoef(x, y)[0, 1])
+    lo, hi = fisher_interval(rho, n, confidence)
+    d, f, C = correlation_function(a, b, box)
+    return MapCorrelation(rho, lo, hi, n, float(confidence), d, f, C)

@@ -1,0 +1,191 @@
+"""Studies: validation before running, resume without duplicates, failures recorded,
+kill -9 and resume, and the same catalogue through a real Dask cluster on loopback."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from semiflex.errors import ConfigError
+from semiflex.study import load_study, run_study, study_table
+
+STUDY = """
+name = "tiny"
+figure = "test"
+title = "tiny study"
+task = "linear"
+[base]
+seed = 1
+[base.box]
+W = {W}
+[[base.species]]
+name = "actin"
+mu = 1.0
+l_b = 0.012
+lengths = {{ kind = "mono", L = 2.0 }}
+density = {{ L_over_lambda = 6.0 }}
+[grid]
+"species.0.density.L_over_lambda" = {targets}
+seed = {seeds}
+[plot]
+x = "L_over_lambda"
+y = "G_over_G_affine"
+"""
+
+
+def write_study(tmp_path, W=4.0, targets="[5.0, 8.0]", seeds="[1, 2]", name="tiny"):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(STUDY.format(W=W, targets=targets, seeds=seeds).replace('name = "tiny"', f'name = "{name}"'))
+    return p
+
+
+def rows(results, name="tiny"):
+    con = sqlite3.connect(str(Path(results) / name / "catalogue.sqlite"))
+    out = con.execute("SELECT id, status, metrics FROM runs ORDER BY id").fetchall()
+    con.close()
+    return out
+
+
+def test_bad_study_fails_before_running(tmp_path):
+    p = write_study(tmp_path)
+    text = p.read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('"species.0.density.L_over_lambda"', '"species.0.densty.L_over_lambda"'))
+    with pytest.raises(ConfigError, match="densty"):
+        load_study(bad)
+    bad.write_text(text + "\nbogus = 1\n")
+    with pytest.raises(ConfigError, match="bogus"):
+        load_study(bad)
+    bad.write_text(text.replace('"species.0.density.L_over_lambda" = [5.0, 8.0]',
+                                '"species.0.density.L_over_lambda" = [5.0, -8.0]'))
+    with pytest.raises(ConfigError, match="L_over_lambda"):
+        load_study(bad)
+    assert not (tmp_path / "results").exists()
+
+
+def test_run_resume_no_duplicates_and_failures(tmp_path):
+    p = write_study(tmp_path, targets="[1.2, 6.0]", seeds="[1, 2]")  # L/λ = 1.2: below percolation
+    st = load_study(p)
+    res = tmp_path / "results"
+    s1 = run_study(st, res, workers=1)
+    assert s1.total == 4 and s1.done + s1.failed == 4 and s1.failed >= 1
+    assert all("not rigid" in reason for _, reason in s1.failures)
+    s2 = run_study(st, res, workers=1)
+    assert s2.skipped == 4 and s2.done == 0
+    r = rows(res)
+    assert len(r) == 4 and len({x[0] for x in r}) == 4
+    df = study_table(st, res)
+    assert set(df["status"]) <= {"done", "failed"}
+    done = df[df["status"] == "done"]
+    assert (done["G"] > 0).all() and (done["G_over_G_affine"] < 1).all()
+    # a deleted result file means the run is not done any more
+    files = sorted((res / "tiny" / "runs").glob("*.h5"))
+    files[0].unlink()
+    s3 = run_study(st, res, workers=1)
+    assert s3.done == 1 and len(rows(res)) == 4
+
+
+def test_process_pool_matches_serial(tmp_path):
+    p = write_study(tmp_path, seeds="[1, 2]")
+    st = load_study(p)
+    run_study(st, tmp_path / "a", workers=1)
+    run_study(st, tmp_path / "b", workers=2)
+    ra = {i: json.loads(m)["G"] for i, s, m in rows(tmp_path / "a")}
+    rb = {i: json.loads(m)["G"] for i, s, m in rows(tmp_path / "b")}
+    assert ra == rb
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "semiflex.cli", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, **kw)
+
+
+def test_kill9_and_resume(tmp_path):
+    p = write_study(tmp_path, W=6.0, targets="[6.0, 8.0, 10.0]", seeds="[1, 2]")
+    res = tmp_path / "results"
+    proc = _cli("study", "run", str(p), "--results", str(res), "--workers", "1", "--json")
+    cat = res / "tiny" / "catalogue.sqlite"
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        if cat.exists():
+            try:
+                if len(rows(res)) >= 2:
+                    break
+            except sqlite3.OperationalError:
+                pass
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n_before = len(rows(res))
+    assert 1 <= n_before < 6
+    # a half-written file left by the crash must not count as done
+    for f in (res / "tiny" / "runs").glob("*.tmp*"):
+        f.unlink()
+    out = subprocess.run([sys.executable, "-m", "semiflex.cli", "study", "run", str(p), "--results", str(res),
+                          "--workers", "1", "--json"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    assert d["skipped"] == n_before and d["done"] + d["failed"] == 6 - n_before
+    r = rows(res)
+    assert len(r) == 6 and len({x[0] for x in r}) == 6
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                              "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    procs = [sched]
+    t0 = time.time()
+    while not sched_file.exists() and time.time() - t0 < 60:
+        time.sleep(0.1)
+    addr = json.loads(sched_file.read_text())["address"]
+    assert addr.startswith("tcp://127.0.0.1:")
+    workers = []
+    for _ in range(2):
+        w = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1",
+                              "--nworkers", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        workers.append(w)
+        procs.append(w)
+    from distributed import Client
+
+    with Client(addr, timeout="60s") as c:
+        c.wait_for_workers(2, timeout=60)
+    yield addr, workers
+    for pr in procs:
+        if pr.poll() is None:
+            pr.kill()
+        pr.wait()
+
+
+def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
+    addr, workers = dask_cluster
+    p = write_study(tmp_path, W=5.0, targets="[5.0, 7.0, 9.0]", seeds="[1, 2]")
+    st = load_study(p)
+    run_study(st, tmp_path / "local", workers=1)
+    seen = []
+
+    def progress(done, total, rec):
+        seen.append(rec["id"])
+        if len(seen) == 1:  # kill one worker while the others are still running
+            workers[0].send_signal(signal.SIGKILL)
+
+    s = run_study(st, tmp_path / "dask", scheduler=addr, progress=progress)
+    assert s.done + s.failed == 6
+    assert sorted(seen) == sorted({r.id for r in st.runs})  # every run ended exactly once
+    loc = {i: (stt, json.loads(m).get("G")) for i, stt, m in rows(tmp_path / "local")}
+    das = {i: (stt, json.loads(m).get("G")) for i, stt, m in rows(tmp_path / "dask")}
+    assert loc == das
