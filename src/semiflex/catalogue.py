@@ -87,5 +87,6 @@ class Catalogue:
                    "wall_s": r["wall_s"]}
             rec.update({f"point.{k}": v for k, v in r["point"].items()})
             rec.update({k: v for k, v in r["metrics"].items() if not isinstance(v, (dict, list))})
+            rec["_arrays"] = {k: v for k, v in r["metrics"].items() if isinstance(v, list)}
             recs.append(rec)
         return pd.DataFrame.from_records(recs)

@@ -45,7 +45,7 @@ from typing import Callable
 
 from semiflex.errors import ConfigError, SemiflexError
 
-TASKS = ("linear", "sweep", "theory")
+TASKS = ("linear", "sweep", "delta_G", "theory")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
         "presets", "plot", "claims"}
 
@@ -159,10 +159,11 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     runs = []
     keys = list(grid)
     for s in series:
-        bad = set(s) - {"label", "set"}
+        bad = set(s) - {"label", "set", "options"}
         if bad:
             raise ConfigError(f"{where}: series: unknown key(s) {sorted(bad)}")
         label = str(s.get("label", ""))
+        s_opts = {**options, **s.get("options", {})}
         sbase = copy.deepcopy(base)
         for k, v in s.get("set", {}).items():
             _set_path(sbase, k, v, f"{where}: series {label!r}")
@@ -176,14 +177,14 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
                 spec_from_dict(cfg)
             except ConfigError as exc:
                 raise ConfigError(f"{where}: series {label!r}, point {point}: {exc}") from None
-            rid = run_id(cfg, task, options)
-            runs.append(RunSpec(rid, doc["name"], label, point, cfg, task, options))
+            rid = run_id(cfg, task, s_opts)
+            runs.append(RunSpec(rid, doc["name"], label, point, cfg, task, s_opts))
     plot = dict(doc.get("plot", {}))
     bad = set(plot) - {"kind", "x", "y", "z", "logx", "logy", "show_failed"}
     if bad:
         raise ConfigError(f"{where}: [plot]: unknown key(s) {sorted(bad)}")
-    if plot.get("kind", "line") not in ("line", "contour"):
-        raise ConfigError(f"{where}: [plot].kind must be 'line' or 'contour'")
+    if plot.get("kind", "line") not in ("line", "contour", "curves"):
+        raise ConfigError(f"{where}: [plot].kind must be 'line', 'contour' or 'curves'")
     for c in doc.get("claims", []):
         bad = set(c) - {"text", "x", "metric"}
         if bad:
@@ -231,19 +232,63 @@ def run_task(run: dict, out_dir: str) -> dict:
                               strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)))
             metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
             metrics["partition"] = s.partition
+            for sp_name in s.partition.get("stretch", {}):
+                st_ = s.partition["stretch"][sp_name]
+                bd_ = s.partition.get("bend", {}).get(sp_name, 0.0)
+                if st_ + bd_ > 0:
+                    metrics[f"stretch_fraction.{sp_name}"] = st_ / (st_ + bd_)
+                tot = sum(sum(v.values()) if isinstance(v, dict) else v for v in s.partition.values())
+                if tot > 0:
+                    metrics[f"stretch_share.{sp_name}"] = st_ / tot
+                    metrics[f"bend_share.{sp_name}"] = bd_ / tot
+        elif run["task"] == "delta_G":
+            from semiflex.analysis.affine import L_over_lambda as _lol
+            from semiflex.energy.model import EnergyModel
+            from semiflex.protocols.shear import strain_sweep
+
+            model = EnergyModel(net)
+            gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1])
+            tang = {}
+            for name, ph in (("plus", np.pi / 4), ("minus", -np.pi / 4)):
+                sw = strain_sweep(model, gam, method="newton", phi=ph)
+                sw.require_converged()
+                tang[name] = sw.tangent_modulus()
+            from semiflex.analysis.affine import affine_modulus
+
+            Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4)
+            dG = (tang["plus"] - tang["minus"]) / Ga
+            metrics = {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
+                       "G_minus": list(map(float, tang["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
+                       "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": _lol(net, rep.l_c),
+                       "n_dof": model.n_free, "l_c": rep.l_c}
         else:  # sweep
+            from semiflex.analysis.affine import L_over_lambda as _lol, affine_modulus
             from semiflex.energy.model import EnergyModel
             from semiflex.protocols.shear import strain_sweep
 
             model = EnergyModel(net)
             gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
-            sw = strain_sweep(model, gam, method="newton", phi=float(opts.get("phi", 0.0)))
+            phi = float(opts.get("phi", 0.0))
+            sw = strain_sweep(model, gam, method="newton", phi=phi)
             sw.require_converged()
+            Ga, _ = affine_modulus(net, rep.l_c, phi)
+            F_last = None
+            fr = []
+            from semiflex.box import rotated_shear
+
+            for g_, x_ in zip(sw.gammas, sw.states):
+                part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi)))
+                tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+                E = sum(tot.values())
+                fr.append(tot.get("stretch", 0.0) / E if E > 0 else float("nan"))
             metrics = {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),
                        "stress": list(map(float, sw.stress)), "G_fit": sw.modulus_fit(),
+                       "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
                        "G_tangent": list(map(float, sw.tangent_modulus())),
+                       "G_tangent_over_G_affine": list(map(float, sw.tangent_modulus() / Ga)),
+                       "stretch_fraction_vs_gamma": fr, "L_over_lambda": _lol(net, rep.l_c),
                        "n_dof": model.n_free, "l_c": rep.l_c}
-        metrics.update(_composition_metrics(spec))
+        metrics.update(_composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
         store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
         return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
@@ -256,7 +301,7 @@ def run_task(run: dict, out_dir: str) -> dict:
                 "wall_s": time.perf_counter() - t0, "h5": None}
 
 
-def _composition_metrics(spec) -> dict:
+def _composition_metrics(spec, L_over_lambda=None) -> dict:
     """Length densities (μm/μm²) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s (Fig. 3.1)."""
     from semiflex.species import Bidisperse
 
@@ -271,8 +316,13 @@ def _composition_metrics(spec) -> dict:
         out["rho_long_Ls"] = float(n * x * d.L_long / A * d.L_short)
         out["rho_short_Ls"] = float(n * (1 - x) * d.L_short / A * d.L_short)
         out["long_length_fraction"] = float(d.length_fraction)
+        if L_over_lambda:
+            lam = d.mean() / L_over_lambda
+            out["long_over_lambda"] = float(x * d.L_long / lam)  # N_l L_l / (N λ), Fig. 3.3
+            out["short_over_lambda"] = float((1 - x) * d.L_short / lam)
     if len(spec.species) > 1:
         out["impurity_density"] = float(counts[1] / A)
+    out["S_target"] = float(spec.species[0].orientation.order_parameter)
     return out
 
 
@@ -285,7 +335,7 @@ def _theory_metrics(spec) -> dict:
     d = sp.lengths
     lc = theory.lc_monodisperse(rho, d.L) if hasattr(d, "L") else theory.lc_polydisperse(rho, d)
     out = {"l_c_theory": float(lc), "L_over_lambda": float(d.mean() / theory.nonaffinity_length(lc, sp.l_b))}
-    out.update(_composition_metrics(spec))
+    out.update(_composition_metrics(spec, out["L_over_lambda"]))
     return out
 
 

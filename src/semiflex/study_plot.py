@@ -58,7 +58,17 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     done = df[df["status"] == "done"] if len(df) else df
-    if kind == "contour":
+    if kind == "curves":
+        # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas)
+        for series, grp in done.groupby("point.series", sort=False) if len(done) else []:
+            for i, (_, r) in enumerate(grp.iterrows()):
+                xs, ys = r.get("_arrays", {}).get(x), r.get("_arrays", {}).get(y)
+                if xs is None or ys is None:
+                    continue
+                ax.plot(xs, ys, marker=".", color=f"C{list(done['point.series'].unique()).index(series) % 10}",
+                        label=str(series) if i == 0 else None, alpha=0.8)
+        ax.legend(fontsize=8)
+    elif kind == "contour":
         z = spec.get("z", "G_over_G_affine")
         xs, ys, zs = (done[c].to_numpy(float) for c in (x, y, z))
         ok = np.isfinite(xs) & np.isfinite(ys) & np.isfinite(zs)

@@ -50,7 +50,10 @@ class Density:
             raise InputError(f"density: give exactly one of count, number_density, L_over_lc, "
                              f"L_over_lambda (got {given or 'none'})")
         v = getattr(self, given[0])
-        if not np.isfinite(v) or v <= 0:
+        if given[0] == "count":
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InputError(f"density.count must be a non-negative integer, got {v!r}")
+        elif not np.isfinite(v) or v <= 0:
             raise InputError(f"density.{given[0]} must be positive, got {v}")
 
 

@@ -1,0 +1,1 @@
+"""Labile crosslinks (Chapter 6)."""

@@ -1,0 +1,189 @@
+"""Fast energy and gradient of a spring-crosslinked network with mutable bond states.
+
+The kinetic simulations evaluate the gradient once or twice per event, tens of thousands
+of times. :class:`SpringEnergy` evaluates exactly the same energy as
+:class:`~semiflex.energy.model.EnergyModel` with the network's terms (stretching, bending
+and crosslink springs), but
+
+* maps the free DOFs to all bond vectors with one precomputed sparse matrix (the linear map
+  d = F·d0 + W·u of every element, DESIGN §1) instead of per-call gathers and einsums, and
+  scatters the gradient back with its transpose;
+* keeps the crosslink states *mutable*: ``active`` (bonded or open) and the reference
+  vectors ``r0`` of the springs (a spring rebound at a deformed state gets r0 such that its
+  force is zero there, r0 = −F⁻¹ W·u);
+* returns ∂E/∂γ for simple shear F = F0 + γ e_x e_yᵀ alongside ∂E/∂x (stress control).
+
+:meth:`model` builds the equivalent :class:`EnergyModel` (a new frozen
+:class:`~semiflex.energy.terms.CrosslinkSpring` via ``dataclasses.replace``) for Hessian
+assembly, so the two can never disagree on the physics (tested to roundoff).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from semiflex.energy.model import EnergyModel
+from semiflex.energy.terms import Bending, CrosslinkSpring, HookeanStretch
+from semiflex.errors import InputError, NumericalError
+
+__all__ = ["SpringEnergy", "Evaluation"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluation. Energies pN·μm, forces pN.
+
+    energy : total elastic energy; parts : {"stretch", "bend", "crosslink"} totals;
+    grad : ∂E/∂x (n_free,); dE_dgamma : ∂E/∂γ (pN·μm); r : (n_xl, 2) spring vectors
+    (μm, zero-length springs: force = k·r on the second end, pointing to the first; an open
+    site still has a geometric r).
+    """
+
+    energy: float
+    parts: dict
+    grad: np.ndarray
+    dE_dgamma: float
+    r: np.ndarray
+
+
+def _operator(term, dof_map, n_free) -> sp.csr_matrix:
+    """Sparse (n_el·V·2, n_free) matrix B with (B x) reshaped (n_el, V, 2) = Σ_m W u[nodes]."""
+    n, V, m = term.weights.shape
+    e = np.arange(n)[:, None, None, None]
+    v = np.arange(V)[None, :, None, None]
+    a = np.arange(2)[None, None, None, :]
+    rows = ((e * V + v) * 2 + a) + 0 * np.arange(m)[None, None, :, None]
+    cols = dof_map[2 * term.nodes[:, None, :, None] + a]
+    cols = np.broadcast_to(cols, (n, V, m, 2))
+    vals = np.broadcast_to(term.weights[:, :, :, None], (n, V, m, 2))
+    keep = (cols >= 0) & (vals != 0)
+    B = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n * V * 2, n_free))
+    B.sum_duplicates()
+    return B
+
+
+class SpringEnergy:
+    """Energy of a spring network with bond states.
+
+    Parameters
+    ----------
+    model : the reference :class:`EnergyModel` of a ``crosslink_mode == "spring"`` network
+        with the default terms (stretch, bend, crosslink).
+    active : (n_xl,) initial bond states (default: the model's crosslink term's).
+    r0 : (n_xl, 2) initial spring reference vectors (default: the network's xl_r0).
+    """
+
+    def __init__(self, model: EnergyModel, active=None, r0=None):
+        self.base = model
+        self.network = model.network
+        if model.network.crosslink_mode != "spring":
+            raise InputError("labile crosslinks need a spring-crosslinked network (crosslinks.mode = 'spring')")
+        by = {t.name: t for t in model.terms}
+        if set(by) - {"stretch", "bend", "crosslink"} or "crosslink" not in by or "stretch" not in by:
+            raise InputError(f"SpringEnergy needs stretch/bend/crosslink terms, got {sorted(by)}")
+        self.stretch: HookeanStretch = by["stretch"]
+        self.bend: Bending | None = by.get("bend")
+        self.xl: CrosslinkSpring = by["crosslink"]
+        if not isinstance(self.xl, CrosslinkSpring):
+            raise InputError("the crosslink term must be a CrosslinkSpring")
+        self.n_free = model.n_free
+        dm = model.dof_map
+        self._Bs = _operator(self.stretch, dm, self.n_free)
+        self._Bst = self._Bs.T.tocsr()
+        self._d0s = np.array(self.stretch.d0[:, 0, :])
+        self._L0 = self.stretch.rest_length.copy()
+        self._ks = self.stretch.mu / self._L0
+        if self.bend is not None:
+            self._Bb = _operator(self.bend, dm, self.n_free)
+            self._Bbt = self._Bb.T.tocsr()
+            self._d0b = np.array(self.bend.d0)
+            self._kb = self.bend.stiffness.copy()
+            self._th0 = self.bend.theta0.copy()
+            self._curved = bool(np.any(self._th0 != 0))
+        self._Bx = _operator(self.xl, dm, self.n_free)
+        self._Bxt = self._Bx.T.tocsr()
+        self.k = np.array(self.xl.k, float)
+        n = self.xl.n_elements
+        self.active = np.array(self.xl.active if active is None else active, bool).copy()
+        self.r0 = np.array(self.xl.d0[:, 0, :] if r0 is None else r0, float).copy()
+        if self.active.shape != (n,) or self.r0.shape != (n, 2):
+            raise InputError(f"bond states need shapes ({n},) and ({n}, 2)")
+
+    @property
+    def n_sites(self) -> int:
+        return int(self.k.size)
+
+    # ------------------------------------------------------------------ state
+    def copy_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.active.copy(), self.r0.copy()
+
+    def set_state(self, active, r0) -> None:
+        self.active[:] = np.asarray(active, bool)
+        self.r0[:] = np.asarray(r0, float)
+
+    def model(self) -> EnergyModel:
+        """An EnergyModel with the current bond states (for Hessians and cross-checks)."""
+        xl = dataclasses.replace(self.xl, active=self.active.copy(), d0=self.r0[:, None, :].copy())
+        terms = [self.stretch] + ([self.bend] if self.bend is not None else []) + [xl]
+        return EnergyModel(self.network, terms, pinned=self.base.pinned)
+
+    def spring_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Free-DOF indices (≤ 4 per axis) and weights of spring i: r_a = Σ w·x[idx_a] + (F r0)_a.
+        Returns (idx (2, 4) with −1 for pinned, w (4,))."""
+        nodes = self.xl.nodes[i]
+        w = self.xl.weights[i, 0]
+        dm = self.base.dof_map
+        idx = np.stack([dm[2 * nodes], dm[2 * nodes + 1]])
+        return idx, w
+
+    # ------------------------------------------------------------------ evaluation
+    def spring_vectors(self, x, F) -> np.ndarray:
+        """(n_xl, 2) r = F·r0 + W·u for every site (open ones too)."""
+        return (self._Bx @ x).reshape(-1, 2) + self.r0 @ np.asarray(F).T
+
+    def evaluate(self, x, F) -> Evaluation:
+        x = np.asarray(x, float)
+        F = np.asarray(F, float)
+        # stretching
+        d = (self._Bs @ x).reshape(-1, 2) + self._d0s @ F.T
+        ell = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # (np.hypot is ~20× slower)
+        ext = ell - self._L0
+        Es = 0.5 * float(np.dot(self._ks * ext, ext))
+        gs = (self._ks * ext / ell)[:, None] * d
+        grad = self._Bst @ gs.ravel()
+        dEdg = float(np.dot(gs[:, 0], self._d0s[:, 1]))
+        # bending, θ = atan2(d1 × d2, d1 · d2)
+        Eb = 0.0
+        if self.bend is not None:
+            db = ((self._Bb @ x).reshape(-1, 2) + self._d0b.reshape(-1, 2) @ F.T).reshape(-1, 2, 2)
+            x1, y1, x2, y2 = db[:, 0, 0], db[:, 0, 1], db[:, 1, 0], db[:, 1, 1]
+            th = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
+            if self._curved:
+                th = th - self._th0
+                th = th - 2 * np.pi * np.round(th / (2 * np.pi))
+            c = self._kb * th
+            Eb = 0.5 * float(np.dot(c, th))
+            r1 = x1 * x1 + y1 * y1
+            r2 = x2 * x2 + y2 * y2
+            gb = np.empty_like(db)
+            gb[:, 0, 0] = c * y1 / r1
+            gb[:, 0, 1] = -c * x1 / r1
+            gb[:, 1, 0] = -c * y2 / r2
+            gb[:, 1, 1] = c * x2 / r2
+            grad = grad + self._Bbt @ gb.ravel()
+            dEdg += float(np.dot(gb[:, :, 0].ravel(), self._d0b[:, :, 1].ravel()))
+        # crosslink springs
+        r = self.spring_vectors(x, F)
+        ka = np.where(self.active, self.k, 0.0)
+        gx = ka[:, None] * r
+        Ex = 0.5 * float(np.einsum("i,ia,ia->", ka, r, r))
+        grad = grad + self._Bxt @ gx.ravel()
+        dEdg += float(np.dot(gx[:, 0], self.r0[:, 1]))
+        E = Es + Eb + Ex
+        if not np.isfinite(E) or not np.all(np.isfinite(grad)):
+            raise NumericalError("energy or gradient is NaN/inf (stage: labile-network evaluation)")
+        return Evaluation(E, {"stretch": Es, "bend": Eb, "crosslink": Ex}, grad, dEdg, r)
