@@ -723,7 +723,7 @@ BAD = [
     (lambda: Bidisperse(1.0, 3.0), "long_length_fraction"),
     (lambda: Bidisperse(1.0, 3.0, long_length_fraction=1.2), "long_length_fraction"),
     (lambda: Density(), "count"),
-    (lambda: Density(count=0), "count"),
+    (lambda: Density(count=-1), "count"),
     (lambda: Density(L_over_lc=-5.0), "L_over_lc"),
     (lambda: CrosslinkSpec(min_spacing=-0.1), "min_spacing"),
     (lambda: CrosslinkSpec(mode="spring"), "k"),

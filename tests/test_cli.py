@@ -96,3 +96,11 @@ def test_demo_small(tmp_path, capsys):
     assert png.exists() and d["newton_converged"]
     assert 0 < d["G_over_G_affine"] < 1
     assert abs(d["stretch_fraction"] + d["bend_fraction"] - 1) < 1e-9
+
+
+@pytest.mark.parametrize("what", ["nonaffinity", "map", "partition", "buckling"])
+def test_analyze_writes_figure(cfg, tmp_path, capsys, what):
+    png = tmp_path / f"{what}.png"
+    assert main(["analyze", str(cfg), "--what", what, "-o", str(png), "--grid", "6", "--json"]) == 0
+    d = _json(capsys)
+    assert png.read_bytes()[:4] == b"\x89PNG" and d["G"] > 0

@@ -198,6 +198,72 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_analyze(args) -> int:
+    """Deformation analyses of a network at linear response (or between two strains)."""
+    from semiflex.energy.model import EnergyModel
+    from semiflex.plot import save_figure
+    from semiflex.solve.response import linear_response
+
+    net, rep, _ = _load(args.network)
+    m = EnergyModel(net)
+    out: dict = {"what": args.what, "output": str(args.output)}
+    if args.what == "partition" and args.zero_stretch:
+        from semiflex.analysis.partition import zero_stretch_model
+
+        m = zero_stretch_model(net, args.zero_stretch)
+        out["zero_stretch"] = args.zero_stretch
+    lr = linear_response(m)
+    v = lr.nonaffine_per_strain
+    out["G"] = lr.G
+    if args.what == "nonaffinity":
+        from semiflex.analysis.nonaffinity import nonaffinity_linear
+        from semiflex.plot_analysis import plot_nonaffinity
+
+        prof = nonaffinity_linear(net, v, seed=args.seed)
+        fig = plot_nonaffinity(prof)
+        out["profile"] = prof.to_dict() if hasattr(prof, "to_dict") else None
+    elif args.what == "map":
+        from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
+        from semiflex.plot_analysis import plot_gamma_map
+
+        gm = gamma_map(net, v, linear=True, n_grid=args.grid, species=args.species)
+        fig = plot_gamma_map(gm, net=net, overlay_species=args.density_species)
+        if args.density_species:
+            corr = map_correlation(gm, length_density_map(net, args.density_species, n_grid=args.grid), net.box)
+            out["correlation"] = {"pearson": corr.pearson, "ci_low": corr.ci_low, "ci_high": corr.ci_high,
+                                  "n_boxes": corr.n}
+    elif args.what == "partition":
+        from semiflex.analysis.partition import energy_partition_linear
+        from semiflex.plot_analysis import plot_partition
+
+        part = energy_partition_linear(net, v, model=m)
+        fig = plot_partition(part)
+        out["fractions"] = part.fractions() if hasattr(part, "fractions") else None
+    else:  # buckling
+        from semiflex.analysis.buckling import buckling_map, buckling_map_linear
+        from semiflex.box import simple_shear
+        from semiflex.plot_analysis import plot_buckling_map
+
+        if args.strains:
+            from semiflex.protocols.shear import strain_sweep
+
+            g1, g2 = args.strains
+            sw = strain_sweep(m, [g1, g2])
+            sw.require_converged()
+            bm = buckling_map(net, m.displacements(sw.states[0]), simple_shear(g1),
+                              m.displacements(sw.states[1]), simple_shear(g2), model=m)
+        else:
+            bm = buckling_map_linear(net, v, model=m)
+        fig = plot_buckling_map(bm)
+        out["B_total"] = float(bm.B_total)
+    save_figure(fig, args.output)
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        _console().print(f"wrote {args.output} (G = {lr.G:.6g} pN/μm)")
+    return 0
+
+
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 
 
@@ -313,6 +379,19 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None)
     sh.add_argument("--json", action="store_true")
     sh.set_defaults(func=cmd_shear)
+
+    an = sub.add_parser("analyze", help="non-affinity, Γ maps, energy partition, buckling (figures)")
+    an.add_argument("network", help="net.h5 or CONFIG.toml")
+    an.add_argument("--what", choices=["nonaffinity", "map", "partition", "buckling"], required=True)
+    an.add_argument("-o", "--output", required=True)
+    an.add_argument("--grid", type=int, default=18, help="boxes per side for maps (Fig. 4.5: 18)")
+    an.add_argument("--species", default=None, help="restrict node pairs to this species")
+    an.add_argument("--density-species", default=None, help="correlate the Γ map with this species' density")
+    an.add_argument("--zero-stretch", default=None, help="partition: set this species' μ to ~0 (Sec. 4.3)")
+    an.add_argument("--strains", type=float, nargs=2, default=None, help="buckling between two strains")
+    an.add_argument("--seed", type=int, default=0)
+    an.add_argument("--json", action="store_true")
+    an.set_defaults(func=cmd_analyze)
 
     st = sub.add_parser("study", help="parameter studies (one per dissertation figure)")
     ss = st.add_subparsers(dest="study_command", required=True)

@@ -17,9 +17,8 @@ strain form, or the linearised form for per-unit-strain fields). Every node is a
 (all pairs are used) unless ``max_anchors`` subsamples them (seeded).
 
 Local length density. Σ (length of the species' filament inside the box) / box area, μm⁻¹.
-Each segment is cut into equal pieces no longer than 1/8 of the grid spacing and each
-piece's length is deposited in the box of its (wrapped) midpoint, so the total is exact
-and the boundary error is below one piece per crossing.
+Each straight segment is cut exactly at the grid lines it crosses and every piece is
+deposited in the box that contains it (exact up to roundoff).
 
 Correlation (Fig. 4.6). :func:`map_correlation` gives the Pearson coefficient of two maps
 over the boxes where both are finite, with a Fisher-z 95 % interval tanh(atanh ρ ±
@@ -171,14 +170,34 @@ class DensityMap:
 
 
 def _deposit(box, starts, vecs, n_grid) -> np.ndarray:
+    """Exact length of straight pieces (start (n, 2), vector (n, 2), unwrapped) per grid box:
+    every piece is cut at the grid lines it crosses and each sub-piece, which lies in one
+    box, is deposited at its (wrapped) midpoint."""
     ny, nx = grid_shape(n_grid)
-    h = min(box.Lx / nx, box.Ly / ny) / 8.0
+    h = np.array([box.Lx / nx, box.Ly / ny])
+    starts = np.asarray(starts, float)
+    vecs = np.asarray(vecs, float)
+    n = starts.shape[0]
+    ts = [np.zeros(n), np.ones(n)]
+    segs = [np.arange(n), np.arange(n)]
+    for ax in (0, 1):
+        a = np.floor(starts[:, ax] / h[ax])
+        b = np.floor((starts[:, ax] + vecs[:, ax]) / h[ax])
+        lo = np.minimum(a, b).astype(np.int64)
+        k = np.abs(b - a).astype(np.int64)
+        e = np.repeat(np.arange(n), k)
+        m = lo[e] + 1 + (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k))
+        ts.append(np.clip((m * h[ax] - starts[e, ax]) / vecs[e, ax], 0.0, 1.0))
+        segs.append(e)
+    t = np.concatenate(ts)
+    e = np.concatenate(segs)
+    o = np.lexsort((t, e))
+    t, e = t[o], e[o]
+    same = e[1:] == e[:-1]
+    t1, t2, e = t[:-1][same], t[1:][same], e[:-1][same]
     length = np.hypot(vecs[:, 0], vecs[:, 1])
-    k = np.maximum(np.ceil(length / h).astype(np.int64), 1)
-    e = np.repeat(np.arange(length.size), k)
-    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / k[e]
-    mid = starts[e] + t[:, None] * vecs[e]
-    return grid_sum(box, mid, (length / k)[e], n_grid)
+    mid = starts[e] + (0.5 * (t1 + t2))[:, None] * vecs[e]
+    return grid_sum(box, mid, (t2 - t1) * length[e], n_grid)
 
 
 def length_density_map(net, species, *, n_grid=18, source: str = "network") -> DensityMap:

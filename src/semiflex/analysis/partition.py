@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from semiflex.analysis.nonaffinity import SHEAR_DF, check_field, species_index
+from semiflex.analysis.nonaffinity import SHEAR_DF, check_field, species_index, strain_of
 from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import HookeanStretch, network_terms
 
@@ -125,8 +125,6 @@ def energy_partition(net, u, F, *, model: EnergyModel | None = None, terms=None)
     model = _model(net, model, terms)
     x = model.flatten(u - u[model.pinned])  # energies depend only on differences of u
     per = model.term_energies(x, F)
-    from semiflex.analysis.nonaffinity import strain_of
-
     return _result(net, model, per, False, strain_of(F), F)
 
 

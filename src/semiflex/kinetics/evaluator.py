@@ -95,12 +95,13 @@ class SpringEnergy:
         self._Bs = _operator(self.stretch, dm, self.n_free)
         self._Bst = self._Bs.T.tocsr()
         self._d0s = np.array(self.stretch.d0[:, 0, :])
+        self._d0s_y = self._d0s[:, 1].copy()
         self._L0 = self.stretch.rest_length.copy()
         self._ks = self.stretch.mu / self._L0
         if self.bend is not None:
             self._Bb = _operator(self.bend, dm, self.n_free)
             self._Bbt = self._Bb.T.tocsr()
-            self._d0b = np.array(self.bend.d0)
+            self._d0b4 = np.ascontiguousarray(self.bend.d0.reshape(-1, 4))
             self._kb = self.bend.stiffness.copy()
             self._th0 = self.bend.theta0.copy()
             self._curved = bool(np.any(self._th0 != 0))
@@ -131,6 +132,15 @@ class SpringEnergy:
         terms = [self.stretch] + ([self.bend] if self.bend is not None else []) + [xl]
         return EnergyModel(self.network, terms, pinned=self.base.pinned)
 
+    def reference_model(self) -> EnergyModel:
+        """The base model if every spring in it is bonded, else a copy with all bonded
+        (the fixed Hessian pattern with every spring's stiffness in it)."""
+        if bool(np.all(self.xl.active)):
+            return self.base
+        xl = dataclasses.replace(self.xl, active=np.ones(self.n_sites, bool))
+        terms = [self.stretch] + ([self.bend] if self.bend is not None else []) + [xl]
+        return EnergyModel(self.network, terms, pinned=self.base.pinned)
+
     def spring_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Free-DOF indices (≤ 4 per axis) and weights of spring i: r_a = Σ w·x[idx_a] + (F r0)_a.
         Returns (idx (2, 4) with −1 for pinned, w (4,))."""
@@ -141,6 +151,14 @@ class SpringEnergy:
         return idx, w
 
     # ------------------------------------------------------------------ evaluation
+    @staticmethod
+    def _F4(F) -> np.ndarray:
+        """Block-diagonal diag(Fᵀ, Fᵀ) so (n, 4) rows [d1, d2] map to [F d1, F d2]."""
+        out = np.zeros((4, 4))
+        out[:2, :2] = F.T
+        out[2:, 2:] = F.T
+        return out
+
     def spring_vectors(self, x, F) -> np.ndarray:
         """(n_xl, 2) r = F·r0 + W·u for every site (open ones too)."""
         return (self._Bx @ x).reshape(-1, 2) + self.r0 @ np.asarray(F).T
@@ -155,32 +173,32 @@ class SpringEnergy:
         Es = 0.5 * float(np.dot(self._ks * ext, ext))
         gs = (self._ks * ext / ell)[:, None] * d
         grad = self._Bst @ gs.ravel()
-        dEdg = float(np.dot(gs[:, 0], self._d0s[:, 1]))
+        dEdg = float(np.dot(gs[:, 0], self._d0s_y))
         # bending, θ = atan2(d1 × d2, d1 · d2)
         Eb = 0.0
         if self.bend is not None:
-            db = ((self._Bb @ x).reshape(-1, 2) + self._d0b.reshape(-1, 2) @ F.T).reshape(-1, 2, 2)
-            x1, y1, x2, y2 = db[:, 0, 0], db[:, 0, 1], db[:, 1, 0], db[:, 1, 1]
+            db = (self._Bb @ x).reshape(-1, 4) + self._d0b4 @ self._F4(F)
+            x1, y1, x2, y2 = db[:, 0], db[:, 1], db[:, 2], db[:, 3]
             th = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
             if self._curved:
                 th = th - self._th0
                 th = th - 2 * np.pi * np.round(th / (2 * np.pi))
             c = self._kb * th
             Eb = 0.5 * float(np.dot(c, th))
-            r1 = x1 * x1 + y1 * y1
-            r2 = x2 * x2 + y2 * y2
+            c1 = c / (x1 * x1 + y1 * y1)
+            c2 = c / (x2 * x2 + y2 * y2)
             gb = np.empty_like(db)
-            gb[:, 0, 0] = c * y1 / r1
-            gb[:, 0, 1] = -c * x1 / r1
-            gb[:, 1, 0] = -c * y2 / r2
-            gb[:, 1, 1] = c * x2 / r2
+            gb[:, 0] = c1 * y1
+            gb[:, 1] = -c1 * x1
+            gb[:, 2] = -c2 * y2
+            gb[:, 3] = c2 * x2
             grad = grad + self._Bbt @ gb.ravel()
-            dEdg += float(np.dot(gb[:, :, 0].ravel(), self._d0b[:, :, 1].ravel()))
+            dEdg += float(np.dot(gb[:, 0], self._d0b4[:, 1]) + np.dot(gb[:, 2], self._d0b4[:, 3]))
         # crosslink springs
         r = self.spring_vectors(x, F)
         ka = np.where(self.active, self.k, 0.0)
         gx = ka[:, None] * r
-        Ex = 0.5 * float(np.einsum("i,ia,ia->", ka, r, r))
+        Ex = 0.5 * float(np.dot(gx.ravel(), r.ravel()))
         grad = grad + self._Bxt @ gx.ravel()
         dEdg += float(np.dot(gx[:, 0], self.r0[:, 1]))
         E = Es + Eb + Ex

@@ -1,0 +1,553 @@
+"""Entropic (MacKintosh) stretching of thermally fluctuating segments, solved exactly.
+
+A segment of contour length L_arc and persistence length L_p = κ/k_BT held at end-to-end
+distance L carries the tension τ(L) given implicitly by (2.16),
+
+    L_arc − L = k_BT/(2τ) [ a coth a − 1 ],        a = sqrt(τ/κ) L,
+
+continued analytically to compression τ < 0 (a = i b, a coth a → b cot b). This module
+does not use the Padé fits (2.19–2.22) of the text: everything below is exact to
+rounding (≲1e-13 relative), with no tables.
+
+Formulation
+-----------
+With s = a² = τL²/κ (signed; s < 0 in compression) the bracket is s·g(s) with the
+universal function
+
+    g(s) = (√s coth √s − 1)/s = Σ_{k≥1} 2/(s + k²π²)      (Mittag-Leffler; the mode sum)
+
+analytic for s > −π², decreasing from +∞ (s → −π²) through g(0) = 1/3 to 0 (s → ∞).
+In the dimensionless variables of (2.17), x = L/L_p, φ = τL_p²/κ = s/x², (2.16) reads
+
+    G(x) ≡ 2 (x_arc − x)/x² = g(s),
+
+so L enters only through the *explicit* geometric quantity G, and τ(L) needs one
+inversion of the single universal function g — done per element by a bracketed,
+safeguarded Newton iteration to full double precision (three branches for accuracy:
+the power series of g for |s| ≤ 1, a = √s for tension, c = π − √(−s) for compression).
+Then
+
+    τ = κ s/L²,   dτ/dL = κ [ (ds/dL)/L² − 2s/L³ ],   ds/dL = (dG/dL)/g'(s),
+    dG/dL = −(2/L)(L_p/L + G).
+
+Energy E(L) = ∫_{L0}^{L} τ dL' = k_BT ∫ φ dx. Integrating by parts with φ = s/x² and
+x(s) = 2x_arc/(1 + h(s)), h = √(1 + 2x_arc g(s)), gives the parametric form
+
+    E/k_BT = −½ ∫_0^s s' g'(s') / h(s') ds'
+
+with a smooth integrand; it is evaluated by Gauss–Legendre quadrature on the branch
+variables (s for |s| ≤ 1; a ∈ [1, 20] for tension, plus the closed-form integral of the
+a > 20 tail where coth a = 1 to 1e-17; a sinh-mapped r = √(s + π²) for compression,
+with the 1/x² Euler part π²(1/x − 1/x₁) integrated in closed form).
+
+Limits (derived from the above, checked in tests/test_entropic.py)
+------------------------------------------------------------------
+* Rest length (τ → 0, g → 1/3): L_arc − L0 = L0²/(6 L_p) *exactly*, i.e.
+  L0 = 2L_arc/(1 + √(1 + 2L_arc/(3L_p))); L_arc − L0 ≈ L_arc²/(6L_p) to leading order.
+* Small-force stiffness: dτ/dL at L0 = 90 κ²/(k_BT L0⁴) · (1 + L0/(3L_p))
+  → 90 κ²/(k_BT L_arc⁴) for L_arc ≪ L_p.
+* Full extension (a → ∞): τ = C/(L_arc − L)² − k_BT (1 + L_arc/(2L_p))/(L_arc − L) + O(1),
+  C = k_BT L_arc²/(4 L_p) = k_BT² L_arc²/(4κ) (the worm-like-chain divergence).
+* Compression: b = √(−s) runs over (0, π) as L runs from L0 down to 0; the Euler
+  divergence b → π is reached only at L → 0, where
+  τ = −κπ²/L² + k_BT/(L_arc − L) + O(L²), E ≈ κπ²/L — the Euler load of a rod of the
+  current end-to-end length L (not of L_arc). So (2.16) gives a finite tension for
+  every 0 < L < L_arc; the physical range of the law is exactly 0 < L < L_arc. (For
+  L ≪ L0 the small-undulation derivation of (2.16) is of course no longer physical; the
+  law is simply continued.)
+
+Note: (2.16) as printed is MacKintosh's 3D result (two transverse modes; each mode
+contributes k_BT/(τ + κk²π²/L²) to L_arc − L). It is implemented as printed.
+
+Out of range
+------------
+For ℓ = |d| ≤ 0, ℓ ≥ L_arc or non-finite ℓ the law returns energy = +inf and NaN
+gradient/Hessian for that element (no exception), so that a line search that treats a
+non-finite trial energy as a failed Armijo test backs off. ``EntropicStretch.check``
+raises :class:`~semiflex.errors.NumericalError` with the offending elements named.
+Energies pN·μm, forces pN, lengths μm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import zeta
+
+from semiflex.energy.terms import HookeanStretch, Term, _ro, network_terms
+from semiflex.errors import InputError, NumericalError
+
+KBT = 4.1e-3  # pN·μm
+PI = np.pi
+PI2 = PI * PI
+
+# g(s) = Σ_{n≥1} c_n s^{n−1},  c_n = 2(−1)^{n−1} ζ(2n)/π^{2n}  (radius of convergence π²)
+_NSER = 18
+_C = np.array([2.0 * (-1.0) ** (n - 1) * zeta(2 * n) / PI ** (2 * n) for n in range(1, _NSER + 1)])
+_S_SER = 1.0                       # series used for |s| ≤ 1 (truncation < 2π^-38 ≈ 2e-19)
+G_TENSION = 1.0 / np.tanh(1.0) - 1.0   # g(+1): G below this → tension branch (a > 1)
+G_COMPRESSION = 1.0 - 1.0 / np.tan(1.0)  # g(−1): G above this → compression branch (b > 1)
+_A_TAIL = 20.0                     # for a ≥ 20, coth a = 1 to 1e-17: closed forms
+_EPS = np.finfo(float).eps
+
+
+def _gl(n):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return x, w
+
+
+_GL0 = _gl(6)     # |s| ≤ 1 segment (nearest singularity at s = −π²)
+_GLT = _gl(16)    # per tension panel (2 panels on a ∈ [1, min(a, 20)])
+_GLC = _gl(12)    # per compression panel (2 panels in the sinh-mapped r)
+
+
+# ----------------------------------------------------------------------------- g on the branches
+def _series_terms(smax):
+    """Number of series terms for |s| ≤ smax: truncation below 1e-18 of g ≈ 1/3."""
+    if not smax > 0:
+        return 2
+    if smax >= 1.0:
+        return _NSER
+    n = 1.0 + (np.log(3e-19) - np.log(2.0 / PI2)) / np.log(smax / PI2)
+    return int(min(max(np.ceil(n) + 1, 2), _NSER))
+
+
+def _g_series(s):
+    """g(s), g'(s) for |s| ≤ 1, and g(s) − 1/3 without cancellation (Horner, in place)."""
+    s = np.asarray(s, float)
+    nt = _series_terms(float(np.abs(s).max(initial=0.0)))
+    dm = np.zeros_like(s)   # Σ_{n≥2} c_n s^{n−1}
+    dp = np.zeros_like(s)   # Σ_{n≥2} (n−1) c_n s^{n−2} = g'(s)
+    for n in range(nt, 1, -1):
+        np.multiply(dp, s, out=dp)
+        dp += (n - 1) * _C[n - 1]
+        np.multiply(dm, s, out=dm)
+        dm += _C[n - 1]
+    np.multiply(dm, s, out=dm)
+    return _C[0] + dm, dp, dm
+
+
+def _g_tension(a):
+    """γ(a) = g(a²) and g'(a²) for a ≥ 1 (coth written with e^{−2a}: no overflow)."""
+    e = np.exp(-2.0 * a)
+    coth = (1.0 + e) / (1.0 - e)
+    csch2 = 4.0 * e / (1.0 - e) ** 2
+    gam = coth / a - 1.0 / (a * a)
+    dgam = -csch2 / a - coth / (a * a) + 2.0 / (a * a * a)
+    return gam, dgam / (2.0 * a), dgam
+
+
+def _g_compression(c):
+    """g(s) and g'(s) at s = −b², b = π − c, for 0 < c ≤ π − 1 (accurate as c → 0)."""
+    b = PI - c
+    t = np.tan(c)          # cot b = −1/tan c,  sin b = sin c
+    sn = np.sin(c)
+    g = (1.0 + b / t) / (b * b)
+    dgdb = -2.0 / (b * b * b) + 1.0 / (b * sn * sn) - 1.0 / (b * b * t)
+    return g, -dgdb / (2.0 * b), dgdb
+
+
+# ----------------------------------------------------------------------------- inversion of g
+def _newton(fun, lo, hi, x, maxiter=100):
+    """Vectorised safeguarded Newton for increasing ``fun(x, idx) → (F, F')`` (idx: the
+    elements' positions in the input arrays) on brackets [lo, hi]: a Newton step that leaves
+    the bracket is replaced by bisection. Converges to rounding; the working set is
+    compacted once a quarter of it has converged."""
+    out = np.array(x, float)
+    idx = np.arange(out.size)
+    lo, hi, x = np.array(lo, float), np.array(hi, float), out.copy()
+    for _ in range(maxiter):
+        F, dF = fun(x, idx)
+        pos = F > 0
+        hi = np.where(pos, x, hi)
+        lo = np.where(pos, lo, x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = x - F / dF
+        bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
+        xn = np.where(bad, 0.5 * (lo + hi), xn)
+        zero = F == 0
+        xn = np.where(zero, x, xn)
+        tol = 4 * _EPS * np.abs(x)
+        done = zero | (np.abs(xn - x) <= tol) | (hi - lo <= tol)
+        nd = int(np.count_nonzero(done))
+        if nd == done.size:
+            out[idx] = xn
+            return out
+        if nd > done.size // 4:
+            out[idx[done]] = xn[done]
+            keep = ~done
+            idx, x, lo, hi = idx[keep], xn[keep], lo[keep], hi[keep]
+        else:
+            x = xn
+    raise NumericalError(  # pragma: no cover - the brackets guarantee convergence
+        f"entropic law: inversion of g did not converge for {idx.size} elements")
+
+
+@dataclass(frozen=True)
+class _Solution:
+    """Per-element solution of g(s) = G: branch masks, branch variables, s and g'(s)."""
+
+    r0: np.ndarray   # |s| ≤ 1
+    rt: np.ndarray   # tension, a > 1
+    rc: np.ndarray   # compression, b > 1
+    s: np.ndarray
+    dg: np.ndarray   # g'(s)
+    a: np.ndarray    # √s on rt (nan elsewhere)
+    c: np.ndarray    # π − √(−s) on rc (nan elsewhere)
+
+
+def _solve(G, dG):
+    """s with g(s) = G (G > 0), dG = G − 1/3 computed without cancellation."""
+    n = G.size
+    s = np.full(n, np.nan)
+    dg = np.full(n, np.nan)
+    a = np.full(n, np.nan)
+    c = np.full(n, np.nan)
+    rt = G < G_TENSION
+    rc = G > G_COMPRESSION
+    r0 = ~(rt | rc)
+    # |s| ≤ 1: solve (g − 1/3)(s) = dG, decreasing in s → use −(…)
+    i0 = np.flatnonzero(r0)
+    if i0.size:
+        t = dG[i0]
+
+        def f0(x, idx):
+            _, dp, dm = _g_series(x)
+            return -(dm - t[idx]), -dp
+
+        y = -45.0 * t                      # s ≈ y + (2·45/945) y² (series reversion)
+        x0 = np.clip(y + (90.0 / 945.0) * y * y, -1.0, 1.0)
+        s0 = _newton(f0, np.full(i0.size, -1.0 - 1e-12), np.full(i0.size, 1.0 + 1e-12), x0)
+        s[i0] = s0
+        dg[i0] = _g_series(s0)[1]
+    # tension: F(a) = 1/γ(a) − 1/G, increasing and convex; root in (1, 1/G)
+    it = np.flatnonzero(rt)
+    if it.size:
+        Gt = G[it]
+        with np.errstate(invalid="ignore"):
+            a_as = (1.0 + np.sqrt(1.0 - 4.0 * Gt)) / (2.0 * Gt)   # γ = 1/a − 1/a² (a ≥ 20 exact)
+        big = a_as >= _A_TAIL
+        at = np.where(big, a_as, np.nan)
+        sm = np.flatnonzero(~big)
+        if sm.size:
+            Gs = Gt[sm]
+
+            def ft(x, idx):
+                gam, _, dgam = _g_tension(x)
+                return 1.0 / gam - 1.0 / Gs[idx], -dgam / (gam * gam)
+
+            x0 = np.clip(np.sqrt(np.maximum((1.0 / Gs - 1.0) ** 2 - 4.0, 1.0)), 1.0, 1.0 / Gs)
+            at[sm] = _newton(ft, np.full(sm.size, 1.0), 1.0 / Gs, x0)
+        a[it] = at
+        s[it] = at * at
+        dg[it] = _g_tension(at)[1]
+    # compression: F(c) = 1/g(c) − 1/G increasing in c, concave; root in (1/(πG), π − 1)
+    ic = np.flatnonzero(rc)
+    if ic.size:
+        Gc = G[ic]
+
+        def fc(x, idx):
+            g, _, dgdb = _g_compression(x)
+            return 1.0 / g - 1.0 / Gc[idx], dgdb / (g * g)
+
+        lo = np.minimum(1.0 / (PI * Gc), PI - 1.0) * (1 - 1e-12)
+        # g ≤ 2/(c(2π − c)) + 3/(2π²)  ⇒  initial guess from the leading pole
+        q = np.maximum(Gc - 0.5 * 3.0 / (2.0 * PI2), 1.0 / (PI * PI))
+        x0 = np.clip(2.0 / (q * (PI + np.sqrt(np.maximum(PI2 - 2.0 / q, 0.0)))), lo, PI - 1.0)
+        cc = _newton(fc, lo, np.full(ic.size, PI - 1.0 + 1e-12), x0)
+        c[ic] = cc
+        b = PI - cc
+        s[ic] = -b * b
+        dg[ic] = _g_compression(cc)[1]
+    return _Solution(r0, rt, rc, s, dg, a, c)
+
+
+# ----------------------------------------------------------------------------- energy quadrature
+def _eps_series(s, xa):
+    """E/k_BT from s' = 0 to s (|s| ≤ 1) for contour x_arc = xa: −½∫ s' g'/h ds'."""
+    z, w = _GL0
+    sp = 0.5 * s[:, None] * (1.0 + z[None, :])
+    g, dp, _ = _g_series(sp)
+    h = np.sqrt(1.0 + 2.0 * xa[:, None] * g)
+    return -0.5 * (0.5 * s) * ((w[None, :] * sp * dp / h).sum(axis=1))
+
+
+def _eps_tension(a, xa):
+    """E/k_BT from a' = 1 to a (> 1): 2 GL panels up to min(a, 20) + closed-form tail."""
+    z, w = _GLT
+    am = np.minimum(a, _A_TAIL)
+    mid = np.sqrt(am)                       # geometric split of [1, am]
+    out = np.zeros_like(a)
+    for lo, hi in ((np.ones_like(am), mid), (mid, am)):
+        half = 0.5 * (hi - lo)
+        ap = lo[:, None] + half[:, None] * (1.0 + z[None, :])
+        gam, _, dgam = _g_tension(ap)
+        h = np.sqrt(1.0 + 2.0 * xa[:, None] * gam)
+        out += half * (w[None, :] * (-0.5) * ap * ap * dgam / h).sum(axis=1)
+    tail = a > _A_TAIL
+    if tail.any():
+        x = xa[tail]
+
+        def P(t):
+            q = np.sqrt(t * t + 2.0 * x * t - 2.0 * x)
+            return q - (x + 2.0) * np.log(t + x + q)
+
+        out[tail] += 0.5 * (P(a[tail]) - P(np.full(x.size, _A_TAIL)))
+    return out
+
+
+def _x_of(g, xa):
+    """x(s) = 2 x_arc/(1 + √(1 + 2 x_arc g))."""
+    return 2.0 * xa / (1.0 + np.sqrt(1.0 + 2.0 * xa * g))
+
+
+def _eps_compression(c, x, xa):
+    """E/k_BT from b' = 1 to b = π − c (> 1) at end-to-end x:
+    π²(1/x − 1/x₁) − ∫_{r}^{r₁} (r'/x)² dx/dr' dr', r = √(s + π²), r' = ρ sinh v."""
+    z, w = _GLC
+    b = PI - c
+    r = np.sqrt(c * (PI + b))               # √(π² − b²) = √(c (π + b))
+    r1 = np.sqrt(PI2 - 1.0)
+    rho = np.minimum(2.0 * np.sqrt(xa), PI)
+    v0 = np.arcsinh(r / rho)
+    v1 = np.arcsinh(r1 / rho)
+    vm = 0.5 * (v0 + v1)
+    integral = np.zeros_like(c)
+    for lo, hi in ((v0, vm), (vm, v1)):
+        half = 0.5 * (hi - lo)
+        v = lo[:, None] + half[:, None] * (1.0 + z[None, :])
+        rp = rho[:, None] * np.sinh(v)
+        drdv = rho[:, None] * np.cosh(v)
+        cp = rp * rp / (PI + np.sqrt(PI2 - rp * rp))   # c' = π − b'
+        g, dg, _ = _g_compression(cp)
+        xp = _x_of(g, xa[:, None])
+        f = -rp ** 3 * dg / (1.0 + xp * g)
+        integral += half * (w[None, :] * f * drdv).sum(axis=1)
+    g1 = _g_series(np.full(c.size, -1.0))[0]
+    x1 = _x_of(g1, xa)
+    return PI2 * (1.0 / x - 1.0 / x1) - integral
+
+
+# ----------------------------------------------------------------------------- public scalar law
+def rest_length(L_arc, Lp):
+    """Zero-tension end-to-end length L0: L_arc − L0 = L0²/(6 L_p) (exact τ → 0 limit)."""
+    L_arc = np.asarray(L_arc, float)
+    return 2.0 * L_arc / (1.0 + np.sqrt(1.0 + 2.0 * L_arc / (3.0 * np.asarray(Lp, float))))
+
+
+def contour_length(L0, Lp):
+    """Contour length whose zero-tension end-to-end length is L0: L0 + L0²/(6 L_p)."""
+    L0 = np.asarray(L0, float)
+    return L0 + L0 * L0 / (6.0 * np.asarray(Lp, float))
+
+
+def small_force_stiffness(L_arc, kappa, kBT=KBT):
+    """dτ/dL at L0 (pN/μm): 90 κ²/(k_BT L0⁴)·(1 + L0/(3L_p)) (→ 90κ²/(k_BT L_arc⁴), L_arc ≪ L_p)."""
+    Lp = np.asarray(kappa, float) / kBT
+    L0 = rest_length(L_arc, Lp)
+    return 90.0 * np.asarray(kappa, float) * Lp * (1.0 + L0 / (3.0 * Lp)) / L0 ** 4
+
+
+def extension_coefficient(L_arc, kappa, kBT=KBT):
+    """C in τ ≈ C/(L_arc − L)² as L → L_arc: C = k_BT L_arc²/(4 L_p) (pN·μm²)."""
+    Lp = np.asarray(kappa, float) / kBT
+    return kBT * np.asarray(L_arc, float) ** 2 / (4.0 * Lp)
+
+
+def entropic_law(L, L_arc, kappa, kBT=KBT, order=2, L0=None):
+    """Exact (2.16) per element: returns (E (pN·μm), τ (pN), dτ/dL (pN/μm)); with
+    ``order`` < 2 the later entries are None. Arrays broadcast to a common shape (n,).
+    ``L0`` optionally gives the rest length (must equal :func:`rest_length` to rounding;
+    τ is then exactly 0 at L = L0). Elements outside 0 < L < L_arc give E = +inf and
+    τ, dτ/dL = NaN."""
+    if L0 is None:
+        L0 = rest_length(L_arc, np.asarray(kappa, float) / np.asarray(kBT, float))
+    L, L_arc, kappa, kBT, L0 = np.broadcast_arrays(*(np.asarray(v, float) for v in (L, L_arc, kappa, kBT, L0)))
+    shape = L.shape
+    L, L_arc, kappa, kBT, L0 = (np.ravel(v).copy() for v in (L, L_arc, kappa, kBT, L0))
+    n = L.size
+    E = np.full(n, np.inf)
+    tau = np.full(n, np.nan) if order >= 1 else None
+    k = np.full(n, np.nan) if order >= 2 else None
+    ok = np.isfinite(L) & (L > 0) & (L < L_arc)
+    if ok.any():
+        Lp = kappa[ok] / kBT[ok]
+        ell = L[ok]
+        la = L_arc[ok]
+        xa = la / Lp
+        x = ell / Lp
+        l0 = L0[ok]
+        x0 = l0 / Lp
+        G = 2.0 * Lp * (la - ell) / (ell * ell)     # = 2(x_arc − x)/x², subtracting first
+        # G − 1/3 = (x0 − x)(2 + (x0 + x)/3)/x², using x_arc = x0 + x0²/6: no cancellation at rest
+        dG = ((l0 - ell) / Lp) * (2.0 + (x0 + x) / 3.0) / (x * x)
+        sol = _solve(G, dG)
+        eps = np.zeros(ell.size)
+        i0 = np.flatnonzero(sol.r0)
+        if i0.size:
+            eps[i0] = _eps_series(sol.s[i0], xa[i0])
+        it = np.flatnonzero(sol.rt)
+        if it.size:
+            eps[it] = _eps_series(np.ones(it.size), xa[it]) + _eps_tension(sol.a[it], xa[it])
+        ic = np.flatnonzero(sol.rc)
+        if ic.size:
+            eps[ic] = _eps_series(-np.ones(ic.size), xa[ic]) + _eps_compression(sol.c[ic], x[ic], xa[ic])
+        kap = kappa[ok]
+        E[ok] = kBT[ok] * eps
+        if order >= 1:
+            tau[ok] = kap * sol.s / (ell * ell)
+        if order >= 2:
+            dGdL = -(2.0 / ell) * (Lp / ell + G)
+            dsdL = dGdL / sol.dg
+            k[ok] = kap * (dsdL / (ell * ell) - 2.0 * sol.s / ell ** 3)
+    E = E.reshape(shape)
+    tau = None if tau is None else tau.reshape(shape)
+    k = None if k is None else k.reshape(shape)
+    return E, tau, k
+
+
+# ----------------------------------------------------------------------------- the term
+@dataclass(frozen=True, eq=False)
+class EntropicStretch(Term):
+    """Entropic stretching of each segment, exact MacKintosh law (2.16), ℓ = |d| the
+    end-to-end distance. Parameters: ``L_arc`` (n,) contour length (μm), ``kappa`` (n,)
+    bending modulus (pN·μm², L_p = κ/k_BT), ``kBT`` scalar or (n,) (pN·μm).
+
+    law(d): E(ℓ) = ∫_{L0}^{ℓ} τ, dE/dd = τ n̂, d²E/dd² = (dτ/dℓ) n̂n̂ᵀ + (τ/ℓ)(I − n̂n̂ᵀ).
+    Elements with ℓ ≤ 0 or ℓ ≥ L_arc get E = +inf and NaN derivatives (see the module
+    notes); :meth:`check` raises NumericalError for them instead.
+    """
+
+    L_arc: np.ndarray = None
+    kappa: np.ndarray = None
+    kBT: np.ndarray | float = KBT
+    L0: np.ndarray | None = None
+
+    name = "stretch"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        n = self.n_elements
+        if self.d0.shape[1] != 1:
+            raise InputError(f"{self.name}: one bond vector per element expected, got V={self.d0.shape[1]}")
+        for field_ in ("L_arc", "kappa", "kBT"):
+            v = getattr(self, field_)
+            if v is None:
+                raise InputError(f"EntropicStretch: parameter {field_} is required")
+            v = np.broadcast_to(np.asarray(v, float), (n,))
+            if not (np.all(np.isfinite(v)) and np.all(v > 0)):
+                raise InputError(f"EntropicStretch: {field_} must be positive and finite")
+            object.__setattr__(self, field_, _ro(v))
+        exact = rest_length(self.L_arc, self.kappa / self.kBT)
+        if self.L0 is None:
+            object.__setattr__(self, "L0", _ro(exact))
+        else:
+            L0 = np.broadcast_to(np.asarray(self.L0, float), (n,))
+            if not np.allclose(L0, exact, rtol=1e-12, atol=0.0):
+                raise InputError("EntropicStretch: L0 must be the zero-tension length of L_arc, "
+                                 "L_arc = L0 + L0²/(6 L_p)")
+            object.__setattr__(self, "L0", _ro(L0))
+
+    @property
+    def persistence_length(self) -> np.ndarray:
+        return self.kappa / self.kBT
+
+    @property
+    def rest_length(self) -> np.ndarray:
+        """Zero-tension end-to-end length L0 (μm)."""
+        return self.L0
+
+    @property
+    def linear_stiffness(self) -> np.ndarray:
+        """dτ/dℓ at L0, pN/μm (the small-force spring constant)."""
+        Lp = self.persistence_length
+        return 90.0 * self.kappa * Lp * (1.0 + self.L0 / (3.0 * Lp)) / self.L0 ** 4
+
+    @property
+    def linear_modulus(self) -> np.ndarray:
+        """Equivalent Hookean μ = k0·L0 (pN): HookeanStretch with this μ has the same
+        linear response about L0."""
+        return self.linear_stiffness * self.rest_length
+
+    def tension(self, ell, order=1):
+        """(τ (pN), dτ/dℓ (pN/μm) or None) at end-to-end lengths ell (n,)."""
+        _, t, k = entropic_law(ell, self.L_arc, self.kappa, self.kBT, order=max(order, 1), L0=self.L0)
+        return t, k
+
+    def out_of_range(self, d) -> np.ndarray:
+        v = d[:, 0, :]
+        ell = np.hypot(v[:, 0], v[:, 1])
+        return ~(np.isfinite(ell) & (ell > 0) & (ell < self.L_arc))
+
+    def check(self, d) -> None:
+        """Raise NumericalError if any segment is outside 0 < ℓ < L_arc."""
+        bad = np.flatnonzero(self.out_of_range(d))
+        if bad.size:
+            v = d[bad, 0, :]
+            ell = np.hypot(v[:, 0], v[:, 1])
+            raise NumericalError(
+                f"entropic stretch: {bad.size} segment(s) outside the physical range 0 < ℓ < L_arc "
+                f"(first: element {bad[0]}, ℓ = {ell[0]:.6g} μm, L_arc = {self.L_arc[bad[0]]:.6g} μm); "
+                f"the tension diverges at full extension ℓ → L_arc")
+
+    def law(self, d, order=2):
+        v = d[:, 0, :]
+        ell = np.hypot(v[:, 0], v[:, 1])
+        e, tau, k = entropic_law(ell, self.L_arc, self.kappa, self.kBT, order=order, L0=self.L0)
+        if order == 0:
+            return e, None, None
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nhat = v / ell[:, None]
+        g = (tau[:, None] * nhat)[:, None, :]
+        if order == 1:
+            return e, g, None
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t_over_l = tau / ell
+        K = (k - t_over_l)[:, None, None] * nhat[:, :, None] * nhat[:, None, :]
+        K[:, 0, 0] += t_over_l
+        K[:, 1, 1] += t_over_l
+        return e, g, K[:, None, :, None, :]
+
+
+# ----------------------------------------------------------------------------- network helpers
+def _stretch_index(terms) -> int:
+    idx = [i for i, t in enumerate(terms) if isinstance(t, HookeanStretch)]
+    if len(idx) != 1:
+        raise InputError(f"expected exactly one HookeanStretch among the network terms, got {len(idx)}")
+    return idx[0]
+
+
+def entropic_stretch(hookean: HookeanStretch, kappa, kBT=KBT) -> EntropicStretch:
+    """EntropicStretch on the elements of ``hookean`` with L_arc chosen so that the
+    zero-tension length equals each reference length |d0| (stress-free reference)."""
+    kappa = np.broadcast_to(np.asarray(kappa, float), (hookean.n_elements,))
+    L0 = hookean.rest_length
+    return EntropicStretch(nodes=hookean.nodes, weights=hookean.weights, d0=hookean.d0,
+                           group=hookean.group, L_arc=contour_length(L0, kappa / kBT),
+                           kappa=kappa, kBT=kBT, L0=L0)
+
+
+def entropic_terms(net, kBT: float = KBT) -> list[Term]:
+    """:func:`~semiflex.energy.terms.network_terms` with the HookeanStretch replaced by an
+    EntropicStretch (κ of each segment's species; L_arc = L0 + L0²/(6L_p) with L0 = |d0|,
+    so the network is stress free as built). Bending and crosslink terms are unchanged."""
+    terms = list(network_terms(net))
+    i = _stretch_index(terms)
+    kappa = np.array([s.kappa for s in net.species])[terms[i].group]
+    terms[i] = entropic_stretch(terms[i], kappa, kBT)
+    return terms
+
+
+def matched_hookean(term: EntropicStretch) -> HookeanStretch:
+    """HookeanStretch with μ = k0·L0 per element: identical linear response about L0."""
+    return HookeanStretch(nodes=term.nodes, weights=term.weights, d0=term.d0, group=term.group,
+                          mu=term.linear_modulus)
+
+
+def matched_hookean_terms(net, kBT: float = KBT) -> list[Term]:
+    """network_terms with each segment's μ set to its entropic linear modulus (k0·L0)."""
+    terms = entropic_terms(net, kBT)
+    i = [j for j, t in enumerate(terms) if isinstance(t, EntropicStretch)][0]
+    terms[i] = matched_hookean(terms[i])
+    return terms

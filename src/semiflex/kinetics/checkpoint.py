@@ -1,0 +1,180 @@
+"""Checkpoints of a labile-crosslink run (HDF5, written atomically, no pickle).
+
+Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
+
+* root attributes: ``format``, ``format_version``, ``semiflex_version``, ``kinetics``,
+  ``schedule``, ``options`` (JSON), ``rng_state`` (JSON of
+  ``Generator.bit_generator.state``), ``seed`` (JSON), ``scalars`` (JSON: t, step,
+  counters, scale s, next phase, work, control, force, d, wall_s, …) and ``complete`` = True,
+  written last;
+* group ``network``: the network (:func:`semiflex.store.write_network_h5`);
+* datasets ``x`` (node DOFs), ``active``, ``original`` (bool as int8), ``r0`` (spring
+  reference vectors, incl. those set at rebinding);
+* groups ``series`` and ``events``: one dataset per column recorded so far;
+* group ``snapshots``: one subgroup per force-change snapshot.
+
+The file is written to a temporary name and renamed (:func:`semiflex.store.atomic_write`),
+so a run killed while writing leaves the previous checkpoint intact. Checkpoints are
+taken at the engine's refactorisation boundaries, so :func:`load_checkpoint` followed by
+``run()`` continues exactly the trajectory of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from semiflex.errors import InputError
+
+FORMAT = "semiflex-kinetics-checkpoint"
+VERSION = 1
+
+__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "VERSION"]
+
+
+def _json(o) -> str:
+    def default(v):
+        if isinstance(v, np.integer):
+            return int(v)
+        if isinstance(v, np.floating):
+            return float(v)
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+        raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+    return json.dumps(o, default=default, allow_nan=True)
+
+
+def _scalars(sim) -> dict:
+    eq = sim.eq
+    return {"t": sim.t, "step": sim.step, "n_breaks": sim.n_breaks, "n_binds": sim.n_binds,
+            "scale": sim.scale, "next_phase": sim.next_phase, "work": sim.work,
+            "n_unconverged": sim.n_unconverged, "max_residual": sim.max_residual,
+            "wall_s": sim.wall_s, "control": eq.control, "force": eq.force, "d": eq.d,
+            "last_iter": sim._last_iter, "last_dt": sim._last_dt,
+            "n_refactor": eq.n_refactor, "n_solves": eq.n_solves, "n_updates": eq.n_updates}
+
+
+def save_checkpoint(sim, path) -> str:
+    """Write the complete state of ``sim`` to ``path`` atomically."""
+    import h5py
+
+    from semiflex import __version__
+    from semiflex.store import atomic_write, write_network_h5
+
+    series = sim.series_arrays()
+    events = sim.event_arrays()
+    rng_state = _json(sim.rng.bit_generator.state)
+
+    def writer(tmp: str) -> None:
+        with h5py.File(tmp, "w", libver=("v110", "latest")) as f:
+            a = f.attrs
+            a["format"] = FORMAT
+            a["format_version"] = VERSION
+            a["semiflex_version"] = str(__version__)
+            a["kinetics"] = _json(sim.kinetics.to_dict())
+            a["schedule"] = _json(sim.schedule.to_dict())
+            a["options"] = _json(sim.options.to_dict())
+            a["rng_state"] = rng_state
+            a["seed"] = _json(sim.seed)
+            a["scalars"] = _json(_scalars(sim))
+            write_network_h5(f.create_group("network"), sim.network)
+            for name, arr in (("x", sim.eq.x), ("active", sim.energy.active.astype(np.int8)),
+                              ("original", sim.original.astype(np.int8)), ("r0", sim.energy.r0)):
+                f.create_dataset(name, data=np.asarray(arr), fletcher32=True)
+            for gname, cols in (("series", series), ("events", events)):
+                g = f.create_group(gname)
+                for k, v in cols.items():
+                    g.create_dataset(k, data=v)
+            sg = f.create_group("snapshots")
+            for j, snap in enumerate(sim.snapshots):
+                h = sg.create_group(f"{j:06d}")
+                h.attrs["meta"] = _json({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
+                for k, v in snap.items():
+                    if isinstance(v, np.ndarray):
+                        h.create_dataset(k, data=v)
+            f.flush()
+            a["complete"] = True
+
+    if sim.checkpoint_path is None:
+        sim.checkpoint_path = os.fspath(path)
+    return atomic_write(path, writer)
+
+
+def load_checkpoint(path, *, checkpoint_path=None):
+    """Rebuild a :class:`~semiflex.kinetics.engine.LabileSimulation` from a checkpoint.
+
+    Further checkpoints go to ``checkpoint_path`` (default: the same file)."""
+    import h5py
+
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.kinetics.engine import EVENT_FIELDS, SERIES_FIELDS, EngineOptions, LabileSimulation, Schedule
+    from semiflex.store import read_network_h5
+
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise InputError(f"{p}: no such checkpoint")
+    try:
+        f = h5py.File(p, "r")
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{p}: not a readable HDF5 checkpoint: {exc}") from None
+    with f:
+        try:
+            if f.attrs.get("format") != FORMAT:
+                raise InputError(f"{p}: not a {FORMAT} file")
+            if int(f.attrs.get("format_version", -1)) != VERSION:
+                raise InputError(f"{p}: unsupported checkpoint version {f.attrs.get('format_version')}")
+            if not bool(f.attrs.get("complete", False)):
+                raise InputError(f"{p}: incomplete checkpoint (interrupted write)")
+            kin = Kinetics.from_dict(json.loads(f.attrs["kinetics"]))
+            sched = Schedule.from_dict(json.loads(f.attrs["schedule"]))
+            opts = EngineOptions.from_dict(json.loads(f.attrs["options"]))
+            sc = json.loads(f.attrs["scalars"])
+            seed = json.loads(f.attrs["seed"])
+            net = read_network_h5(f["network"], f"{p}:network")
+            x = np.array(f["x"], float)
+            active = np.array(f["active"]).astype(bool)
+            original = np.array(f["original"]).astype(bool)
+            r0 = np.array(f["r0"], float)
+            series = {k: np.array(f["series"][k]) for k in SERIES_FIELDS}
+            events = {k: np.array(f["events"][k]) for k in EVENT_FIELDS}
+            snaps = []
+            for key in sorted(f["snapshots"]):
+                h = f["snapshots"][key]
+                s = json.loads(h.attrs["meta"])
+                for k in h:
+                    s[k] = np.array(h[k])
+                snaps.append(s)
+            rng = np.random.default_rng()
+            rng.bit_generator.state = json.loads(f.attrs["rng_state"])
+        except (KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"{p}: corrupt checkpoint: {type(exc).__name__}: {exc}") from None
+    n = net.n_crosslinks
+    if x.ndim != 1 or active.shape != (n,) or original.shape != (n,) or r0.shape != (n, 2):
+        raise InputError(f"{p}: checkpoint arrays do not match the network")
+    sim = LabileSimulation(net, kin, sched, opts, rng, active, original, r0=r0, seed=seed)
+    if x.shape != (sim.energy.n_free,):
+        raise InputError(f"{p}: x has the wrong length for the network")
+    eq = sim.eq
+    eq.set_control(sc["control"], force=sc["force"])
+    eq.x = x
+    eq.d = float(sc["d"])
+    eq.reset()
+    eq.n_refactor, eq.n_solves, eq.n_updates = sc["n_refactor"], sc["n_solves"], sc["n_updates"]
+    sim.t = float(sc["t"])
+    sim.step = int(sc["step"])
+    sim.n_breaks, sim.n_binds = int(sc["n_breaks"]), int(sc["n_binds"])
+    sim.scale = float(sc["scale"])
+    sim.next_phase = int(sc["next_phase"])
+    sim.work = float(sc["work"])
+    sim.n_unconverged = int(sc["n_unconverged"])
+    sim.max_residual = float(sc["max_residual"])
+    sim.wall_s = float(sc["wall_s"])
+    sim._last_iter, sim._last_dt = int(sc["last_iter"]), float(sc["last_dt"])
+    sim._series = [tuple(row) for row in zip(*(series[k].tolist() for k in SERIES_FIELDS))]
+    sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in EVENT_FIELDS))]
+    sim.snapshots = snaps
+    sim._loaded_at = sim.step
+    sim.checkpoint_path = os.fspath(checkpoint_path) if checkpoint_path is not None else p
+    return sim

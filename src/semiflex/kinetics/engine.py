@@ -1,0 +1,503 @@
+"""Breaking and rebinding of labile crosslinks with re-equilibration (Sec. 6.2.3, 7.2).
+
+A :class:`LabileSimulation` holds a spring network whose every crossing is a *site*
+(bonded or open), the mechanical state (node displacements x and the boundary
+displacement d = γ L_y), a load :class:`Schedule` (stress or strain control, piecewise
+constant in time), the random generator, and the recorded observables. Two schemes:
+
+``"dissertation"`` (Sec. 6.2.3) — discrete steps. Before each step the unbinding
+probability of every bonded site is p_i = s·p_off·exp(f_i δ/k_BT) (6.13) and the rebinding
+probability of every open site is s·p_on (6.14). The common scale s (the prefactors
+p0 = s·p_off and p_f = s·p_on keep their ratio) is kept from step to step while the
+expected number of unbinding events Σ p_i stays in the window (0.5, 1.5); when it leaves,
+s is reset so that Σ p_i = 1. One uniform number per site decides (p < p_i breaks a bonded
+site, p < s·p_on rebinds an open one, with zero initial spring force); then the network is
+re-equilibrated once. **Time**: p_off and p_on are rates per unit simulation time, so a
+step with scale s covers Δt = s (per-step probability = rate × Δt; in the limit of small
+steps this is the same Markov process as the event-driven scheme). s is also capped so
+that no probability exceeds 1, and shortened to land exactly on a load change.
+
+``"gillespie"`` (Sec. 7.2) — event-driven kinetic Monte Carlo in continuous time with the
+rates k_off,i = p_off exp(f_i δ/k_BT) and k_on = p_on: the waiting time is exponential with
+the total rate R, the event is drawn ∝ its rate, the network is re-equilibrated and all
+rates are recomputed from the new forces. A load change at t_c interrupts the waiting
+time (memoryless): t jumps to t_c, the load changes, the network relaxes (elastic jump),
+and a new waiting time is drawn.
+
+Re-equilibration reuses one factorisation (:class:`~semiflex.kinetics.equilibrium.Equilibrator`);
+it is rebuilt at the current state every ``refactor_every`` steps (and whenever the Newton
+residual stops dropping). Checkpoints are written only at those rebuild boundaries, where
+the solver state is fresh in both an uninterrupted and a resumed run, so a resumed run
+reproduces the uninterrupted trajectory bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError
+from semiflex.kinetics.bell import Kinetics
+from semiflex.kinetics.equilibrium import Equilibrator
+from semiflex.kinetics.evaluator import SpringEnergy
+
+__all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS"]
+
+# columns of the recorded time series (one row per sample)
+SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "control", "n_bonded",
+                 "n_original", "E_stretch", "E_bend", "E_crosslink", "work", "residual",
+                 "iterations", "dt")
+# columns of the event log (one row per unbinding / rebinding event)
+EVENT_FIELDS = ("t", "step", "kind", "site", "f", "fx", "fy", "x", "y")
+BREAK, BIND = -1, 1
+_CONTROL_CODE = {"stress": 0, "strain": 1}
+
+
+@dataclass(frozen=True)
+class Phase:
+    """From time ``t`` on, apply ``value``: a shear force (pN) under ``control="stress"``
+    or a shear strain under ``control="strain"``."""
+
+    t: float
+    control: str = "stress"
+    value: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.control not in _CONTROL_CODE:
+            raise InputError(f"phase control must be 'stress' or 'strain', got {self.control!r}")
+        for name in ("t", "value"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v):
+                raise InputError(f"phase {name} must be finite, got {v!r}")
+            object.__setattr__(self, name, v)
+        if self.t < 0:
+            raise InputError(f"phase start time must be ≥ 0, got {self.t}")
+
+    def to_dict(self) -> dict:
+        return {"t": self.t, "control": self.control, "value": self.value}
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Piecewise-constant load: ``phases`` sorted by start time (the first starts at t = 0),
+    run until ``t_end``."""
+
+    phases: tuple[Phase, ...]
+    t_end: float
+
+    def __post_init__(self) -> None:
+        ph = tuple(p if isinstance(p, Phase) else Phase(**p) for p in self.phases)
+        object.__setattr__(self, "phases", ph)
+        if not ph:
+            raise InputError("a schedule needs at least one phase")
+        if ph[0].t != 0.0:
+            raise InputError(f"the first phase must start at t = 0, got {ph[0].t}")
+        if any(b.t <= a.t for a, b in zip(ph, ph[1:])):
+            raise InputError("schedule phases must have strictly increasing start times")
+        t_end = float(self.t_end)
+        if not (np.isfinite(t_end) and t_end > ph[-1].t):
+            raise InputError(f"t_end must be after the last phase start, got {self.t_end}")
+        object.__setattr__(self, "t_end", t_end)
+
+    @classmethod
+    def creep(cls, force: float, t_release: float | None, t_end: float) -> "Schedule":
+        """Load with ``force`` at t = 0, release to F = 0 at ``t_release`` (None: never)."""
+        ph = [Phase(0.0, "stress", force)]
+        if t_release is not None:
+            ph.append(Phase(t_release, "stress", 0.0))
+        return cls(tuple(ph), t_end)
+
+    def to_dict(self) -> dict:
+        return {"phases": [p.to_dict() for p in self.phases], "t_end": self.t_end}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Schedule":
+        return cls(tuple(Phase(**p) for p in d["phases"]), d["t_end"])
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Numerical options (none changes the physics beyond the tolerance).
+
+    method, border, ordering, shift : of the :class:`Equilibrator`.
+    tol : equilibrium tolerance relative to k_BT/δ (residual forces < tol·k_BT/δ pN).
+    refactor_every : rebuild the factorisation every this many steps (and checkpoint only
+        at these boundaries).
+    record_every : keep every n-th step of the time series (load changes and the end are
+        always kept). events are always logged.
+    checkpoint_every : write a checkpoint every this many steps (rounded up to a multiple
+        of refactor_every); 0 = never.
+    snapshot_breaks : unbinding-event ordinals (0-based) at which the whole field of
+        crosslink force changes is stored (Fig. 6.12).
+    """
+
+    method: str = "auto"
+    border: str = "factor"
+    ordering: str = "nesdis"
+    shift: float = 1e-8
+    tol: float = 1e-6
+    refactor_every: int = 256
+    record_every: int = 1
+    checkpoint_every: int = 0
+    snapshot_breaks: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("refactor_every", "record_every"):
+            if int(getattr(self, name)) < 1:
+                raise InputError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        if int(self.checkpoint_every) < 0:
+            raise InputError(f"checkpoint_every must be ≥ 0, got {self.checkpoint_every}")
+        object.__setattr__(self, "snapshot_breaks", tuple(int(i) for i in self.snapshot_breaks))
+
+    @property
+    def checkpoint_interval(self) -> int:
+        c, r = int(self.checkpoint_every), int(self.refactor_every)
+        return 0 if c == 0 else r * ((c + r - 1) // r)
+
+    def to_dict(self) -> dict:
+        return {"method": self.method, "border": self.border, "ordering": self.ordering,
+                "shift": self.shift, "tol": self.tol, "refactor_every": int(self.refactor_every),
+                "record_every": int(self.record_every), "checkpoint_every": int(self.checkpoint_every),
+                "snapshot_breaks": list(self.snapshot_breaks)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EngineOptions":
+        kw = dict(d)
+        kw["snapshot_breaks"] = tuple(kw.get("snapshot_breaks", ()))
+        return cls(**kw)
+
+
+def _site_geometry(net):
+    """Reference position of the first attachment point of every site and the segment
+    nodes/weights of that end."""
+    nodes, d0, _ = net.segments
+    seg = net.xl_segments[:, 0]
+    xi = net.xl_frac[:, 0]
+    ref = net.positions[nodes[seg, 0]] + xi[:, None] * d0[seg]
+    return ref, nodes[seg], np.stack([1.0 - xi, xi], axis=1)
+
+
+class LabileSimulation:
+    """A spring network with labile crosslinks under a load schedule (module docstring).
+
+    Build with :meth:`create`; advance with :meth:`run`; :meth:`result` freezes the record.
+    Checkpoints: :func:`semiflex.kinetics.checkpoint.save_checkpoint` /
+    :func:`~semiflex.kinetics.checkpoint.load_checkpoint`.
+    """
+
+    def __init__(self, net, kinetics: Kinetics, schedule: Schedule, options: EngineOptions,
+                 rng: np.random.Generator, active: np.ndarray, original: np.ndarray,
+                 r0: np.ndarray | None = None, seed=None):
+        if net.crosslink_mode != "spring":
+            raise InputError("labile crosslinks need a spring network (crosslinks.mode = 'spring')")
+        self.network = net
+        self.kinetics = kinetics
+        self.schedule = schedule
+        self.options = options
+        self.rng = rng
+        self.seed = seed
+        self.energy = SpringEnergy(EnergyModel(net), active=active, r0=r0)
+        self.original = np.array(original, bool)
+        p0 = schedule.phases[0]
+        self.eq = Equilibrator(self.energy, control=p0.control,
+                               force=p0.value if p0.control == "stress" else 0.0,
+                               gamma=p0.value if p0.control == "strain" else 0.0,
+                               method=options.method, border=options.border, tol=options.tol,
+                               f_unit=kinetics.f_beta if np.isfinite(kinetics.f_beta) else 1.0,
+                               shift=options.shift, ordering=options.ordering)
+        self.t = 0.0
+        self.step = 0
+        self.n_breaks = 0
+        self.n_binds = 0
+        self.scale = 0.0  # dissertation scheme: current s (0 = not yet set)
+        self.next_phase = 0  # index of the next phase to apply
+        self.work = 0.0
+        self.n_unconverged = 0
+        self.max_residual = 0.0
+        self.wall_s = 0.0
+        self.checkpoint_path = None
+        self._series: list[tuple] = []
+        self._events: list[tuple] = []
+        self.snapshots: list[dict] = []
+        self._last_iter = 0
+        self._last_dt = 0.0
+        self._geom = _site_geometry(net)
+        self._boundary = -1  # step of the last refactorisation boundary handled
+        self._loaded_at = -1  # step of the checkpoint this object was loaded from
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def create(cls, net, kinetics: Kinetics, schedule: Schedule, *, bonded_fraction: float = 0.8,
+               seed: int = 0, options: EngineOptions | None = None, active=None) -> "LabileSimulation":
+        """Initial bond states: each site bonded with probability ``bonded_fraction``
+        (independently, from the run's generator) unless ``active`` is given."""
+        if not (0.0 <= float(bonded_fraction) <= 1.0):
+            raise InputError(f"bonded_fraction must lie in [0, 1], got {bonded_fraction}")
+        rng = np.random.default_rng(seed)
+        n = net.n_crosslinks
+        act = (rng.random(n) < bonded_fraction) if active is None else np.asarray(active, bool)
+        if act.shape != (n,):
+            raise InputError(f"active must have shape ({n},)")
+        sim = cls(net, kinetics, schedule, options or EngineOptions(), rng, act, act.copy(), seed=seed)
+        return sim
+
+    # ------------------------------------------------------------------ observables
+    @property
+    def n_sites(self) -> int:
+        return self.energy.n_sites
+
+    @property
+    def gamma(self) -> float:
+        return self.eq.gamma
+
+    @property
+    def bonded_fraction(self) -> float:
+        return float(self.energy.active.mean())
+
+    @property
+    def finished(self) -> bool:
+        return self.t >= self.schedule.t_end
+
+    def spring_forces(self) -> np.ndarray:
+        """(n_xl, 2) force vectors of the bonded springs, pN (0 at open sites)."""
+        return self.eq.spring_forces()
+
+    def force_magnitudes(self) -> np.ndarray:
+        f = self.spring_forces()
+        return np.sqrt(f[:, 0] ** 2 + f[:, 1] ** 2)
+
+    def site_positions(self, sites=None) -> np.ndarray:
+        """Current positions (wrapped into the sheared cell) of the first attachment point
+        of the given sites (default all), μm."""
+        ref, nodes, w = self._geom
+        sites = np.arange(self.n_sites) if sites is None else np.atleast_1d(sites)
+        u = self.energy.base.displacements(self.eq.x)
+        F = self.eq.F
+        pos = ref[sites] @ F.T + w[sites, :1] * u[nodes[sites, 0]] + w[sites, 1:] * u[nodes[sites, 1]]
+        s = pos @ np.linalg.inv(F).T
+        return self.network.box.wrap(s) @ F.T
+
+    def _sample(self) -> tuple:
+        ev = self.eq.evaluation()
+        e = ev.parts
+        act = self.energy.active
+        return (self.t, self.step, self.n_breaks + self.n_binds, self.eq.gamma, self.eq.d,
+                self.eq.force if self.eq.control == "stress" else np.nan,
+                _CONTROL_CODE[self.eq.control], int(act.sum()), int((act & self.original).sum()),
+                e["stretch"], e["bend"], e["crosslink"], self.work, self.eq.residual(),
+                self._last_iter, self._last_dt)
+
+    def _record(self) -> None:
+        self._series.append(self._sample())
+
+    # ------------------------------------------------------------------ mechanics
+    def _relax(self) -> None:
+        d0 = self.eq.d
+        E0 = self.eq.evaluation().energy if self.eq.control == "strain" else 0.0
+        info = self.eq.relax()
+        self._last_iter = info.iterations
+        if self.eq.control == "stress":
+            self.work += self.eq.force * (self.eq.d - d0)
+        else:
+            self.work += self.eq.evaluation().energy - E0 if self.eq.d != d0 else 0.0
+        if not info.converged:
+            self.n_unconverged += 1
+        self.max_residual = max(self.max_residual, info.residual)
+
+    def _apply_phase(self, k: int) -> None:
+        ph = self.schedule.phases[k]
+        self._record()  # the state just before the load change
+        if ph.control == "stress":
+            self.eq.set_control("stress", force=ph.value)
+            self._relax()
+        else:
+            # a strain jump is applied affinely, then relaxed
+            E0 = self.eq.evaluation().energy
+            self.eq.set_control("strain", gamma=ph.value)
+            self.eq.reset()
+            info = self.eq.relax()
+            self._last_iter = info.iterations
+            self.work += self.eq.evaluation().energy - E0
+        self.next_phase = k + 1
+        self._record()  # and just after (the elastic jump)
+
+    def _phase_time(self) -> float:
+        ph = self.schedule.phases
+        return ph[self.next_phase].t if self.next_phase < len(ph) else np.inf
+
+    def _log(self, kind: int, site: int, f: np.ndarray) -> None:
+        p = self.site_positions(site)[0]
+        self._events.append((self.t, self.step, kind, int(site), float(np.hypot(f[0], f[1])),
+                             float(f[0]), float(f[1]), float(p[0]), float(p[1])))
+
+    def _snapshot_due(self, n_new_breaks: int) -> bool:
+        sb = self.options.snapshot_breaks
+        return any(self.n_breaks <= b < self.n_breaks + n_new_breaks for b in sb)
+
+    # ------------------------------------------------------------------ schemes
+    def _gillespie_event(self) -> None:
+        kin = self.kinetics
+        act = self.energy.active
+        fmag = self.force_magnitudes()
+        rates = np.where(act, kin.off_rates(fmag), kin.p_on)
+        cum = np.cumsum(rates)
+        R = float(cum[-1])
+        tau = float(self.rng.exponential(1.0)) / R if R > 0 else np.inf
+        u = float(self.rng.random())
+        t_next = min(self._phase_time(), self.schedule.t_end)
+        if self.t + tau >= t_next:
+            self._last_dt = t_next - self.t
+            self.t = t_next
+            return
+        self.t += tau
+        self._last_dt = tau
+        i = int(np.searchsorted(cum, u * R, side="right"))
+        i = min(i, self.n_sites - 1)
+        if act[i]:
+            snap = self._snapshot_due(1)
+            f = self.spring_forces()
+            before = f.copy() if snap else None
+            self._log(BREAK, i, f[i])
+            self.original[i] = False
+            self.eq.set_bond(i, False)
+            self.n_breaks += 1
+            self._relax()
+            if snap:
+                self.snapshots.append({"break": self.n_breaks - 1, "t": self.t, "sites": [i],
+                                       "before": before, "after": self.spring_forces()})
+        else:
+            self.eq.set_bond(i, True)
+            self._log(BIND, i, np.zeros(2))
+            self.n_binds += 1
+            self._relax()  # zero initial force: normally no iteration at all
+
+    def _dissertation_step(self) -> None:
+        kin = self.kinetics
+        act = self.energy.active
+        fmag = self.force_magnitudes()
+        base_off = kin.off_rates(fmag[act])
+        n_open = int((~act).sum())
+        S1 = float(base_off.sum()) + (kin.p_on * n_open if kin.count == "all" else 0.0)
+        lo, hi = kin.window
+        s = self.scale
+        if S1 > 0 and not (lo < s * S1 < hi):
+            s = kin.target / S1
+        elif S1 <= 0:
+            s = kin.target / max(kin.p_on * n_open, 1e-300)
+        pmax = max(kin.p_on if n_open else 0.0, float(base_off.max()) if base_off.size else 0.0)
+        if pmax > 0:
+            s = min(s, 1.0 / pmax)
+        self.scale = s
+        t_next = min(self._phase_time(), self.schedule.t_end)
+        dt = s
+        capped = self.t + dt >= t_next
+        if capped:
+            dt = t_next - self.t
+        r = self.rng.random(self.n_sites)
+        p = np.where(act, 0.0, dt * kin.p_on)
+        p[act] = dt * base_off
+        hit = r < p
+        breaks = np.flatnonzero(hit & act)
+        binds = np.flatnonzero(hit & ~act)
+        self._last_dt = dt
+        t_new = t_next if capped else self.t + dt
+        if breaks.size or binds.size:
+            self.t = t_new  # events are stamped with the end of the step
+            snap = self._snapshot_due(int(breaks.size))
+            f = self.spring_forces()
+            before = f.copy() if snap else None
+            for i in breaks:
+                self._log(BREAK, i, f[i])
+            self.original[breaks] = False
+            for i in breaks:
+                self.eq.set_bond(i, False)
+            for i in binds:  # zero force at the (unrelaxed) current positions, Fig. 6.3(c–d)
+                self.eq.set_bond(i, True)
+                self._log(BIND, i, np.zeros(2))
+            self.n_breaks += int(breaks.size)
+            self.n_binds += int(binds.size)
+            self._relax()
+            if snap:
+                self.snapshots.append({"break": self.n_breaks - int(breaks.size), "t": self.t,
+                                       "sites": [int(i) for i in breaks], "before": before,
+                                       "after": self.spring_forces()})
+        else:
+            self._last_iter = 0
+        self.t = t_new
+
+    # ------------------------------------------------------------------ driver
+    def start(self) -> None:
+        """Apply the first load phase (t = 0) if not done yet."""
+        if self.next_phase == 0:
+            self.eq.reset()
+            self._relax()  # the initial state (normally already in equilibrium)
+            self._apply_phase(0)
+
+    def run(self, max_steps: int | None = None, progress=None) -> "LabileSimulation":
+        """Advance until ``schedule.t_end`` (or at most ``max_steps`` more steps). Writes
+        checkpoints to ``self.checkpoint_path`` every ``options.checkpoint_interval`` steps."""
+        from semiflex.kinetics.checkpoint import save_checkpoint
+
+        t0 = time.perf_counter()
+        wall0 = self.wall_s
+        self.start()
+        opts = self.options
+        n_done = 0
+        ck = opts.checkpoint_interval
+        gill = self.kinetics.scheme == "gillespie"
+        try:
+            while not self.finished and (max_steps is None or n_done < max_steps):
+                if self.step % opts.refactor_every == 0 and self._boundary != self.step:
+                    # a refactorisation boundary: checkpoint first (a resumed run starts here)
+                    if (ck and self.checkpoint_path is not None and self.step > 0
+                            and self.step % ck == 0 and self._loaded_at != self.step):
+                        self.wall_s = wall0 + time.perf_counter() - t0
+                        save_checkpoint(self, self.checkpoint_path)
+                    self.eq.reset()
+                    self._boundary = self.step
+                if self.t >= self._phase_time():
+                    self._apply_phase(self.next_phase)
+                    continue
+                if gill:
+                    self._gillespie_event()
+                else:
+                    self._dissertation_step()
+                self.step += 1
+                n_done += 1
+                if self.step % opts.record_every == 0:
+                    self._record()
+                if progress is not None:
+                    progress(self)
+            if self.finished and (not self._series or self._series[-1][1] != self.step
+                                  or self._series[-1][0] != self.t):
+                self._record()
+        finally:
+            self.wall_s = wall0 + time.perf_counter() - t0
+        return self
+
+    # ------------------------------------------------------------------ results
+    def series_arrays(self) -> dict[str, np.ndarray]:
+        rows = self._series
+        cols = list(zip(*rows)) if rows else [() for _ in SERIES_FIELDS]
+        out = {}
+        for name, c in zip(SERIES_FIELDS, cols):
+            dt = np.int64 if name in ("step", "events", "control", "n_bonded", "n_original", "iterations") else float
+            out[name] = np.array(c, dtype=dt)
+        return out
+
+    def event_arrays(self) -> dict[str, np.ndarray]:
+        rows = self._events
+        cols = list(zip(*rows)) if rows else [() for _ in EVENT_FIELDS]
+        out = {}
+        for name, c in zip(EVENT_FIELDS, cols):
+            dt = np.int64 if name in ("step", "kind", "site") else float
+            out[name] = np.array(c, dtype=dt)
+        return out
+
+    def result(self):
+        from semiflex.kinetics.results import KineticResult
+
+        return KineticResult.from_simulation(self)

@@ -1,0 +1,493 @@
+"""Re-equilibration after crosslink events with a reused factorisation.
+
+After one crosslink breaks or rebinds the Hessian changes by the rank-2 term
+± k (w⊗e_x)(w⊗e_x)ᵀ ± k (w⊗e_y)(w⊗e_y)ᵀ (w: the 4 interpolation weights of the spring,
+6.2–6.7), plus — under stress control — its coupling to the boundary DOF d. Instead of
+assembling and factorising the Hessian again, :class:`Equilibrator` keeps one factor and
+
+* ``method="update"`` (default with CHOLMOD): applies the rank-2 change to the factor with
+  CHOLMOD's update/downdate (``Factor.update_inplace(C, subtract=…)``, C the sparse (n × 2)
+  columns √k·J), so the factor always represents the current linear stiffness;
+* ``method="pcg"``: leaves the factor as it was at the last refactorisation and solves the
+  Newton system of the current (updated) stiffness by conjugate gradients preconditioned
+  with it (the toggled springs are applied as a low-rank correction);
+* ``method="refactor"``: assembles and factorises afresh after every event (baseline).
+
+The Newton iteration then uses the exact gradient (fast evaluator) with this stiffness
+("modified Newton": the geometric part of the Hessian is frozen at the last
+refactorisation, which is exact to O(strain change)). It stops when the largest residual
+force, max|∂Π/∂x_ext| in pN, is below ``tol · f_unit`` (f_unit = k_BT/δ by default, the
+force scale of Bell's law, so the rates are exact to a relative ``tol``). When the
+residual does not at least halve, the Hessian is reassembled at the current state and
+refactorised; if that also stalls, the robust damped Newton of
+:func:`~semiflex.solve.minimize.minimize_newton` (line search, adaptive shifts) finishes.
+
+Stress control (:mod:`semiflex.solve.stress`) adds the boundary displacement d as the last
+DOF. ``border="factor"`` (default) factorises the bordered matrix itself (CHOLMOD orders
+the dense row last; one solve per Newton step). ``border="schur"`` factorises only the
+u-block and eliminates d by the Schur complement S = c − bᵀK⁻¹b (two solves per event:
+K⁻¹b after each change of K, and the right-hand side), so the u-block factor is the one
+that is updated. Strain control (``control="strain"``) keeps d fixed.
+
+A small shift ε·I (ε = ``shift`` × mean |diag|) regularises the stiffness: filaments that
+lose all but one crosslink are free to rotate (a zero mode with zero force). The shift
+only enters the step, never the gradient, so equilibria are exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from semiflex.errors import ConvergenceError, InputError
+from semiflex.kinetics.evaluator import Evaluation, SpringEnergy
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
+from semiflex.solve.stress import bordered, shear_deformation
+
+try:  # CHOLMOD for factor updates
+    from sksparse import cholmod as _cholmod
+except ImportError:  # pragma: no cover - depends on the machine
+    _cholmod = None
+
+METHODS = ("auto", "update", "pcg", "refactor")
+BORDERS = ("factor", "schur")
+CONTROLS = ("stress", "strain")
+
+__all__ = ["Equilibrator", "RelaxInfo", "METHODS", "BORDERS", "CONTROLS"]
+
+
+@dataclass(frozen=True)
+class RelaxInfo:
+    """Outcome of one re-equilibration: Newton iterations, linear solves, refactorisations
+    it triggered, final residual (pN) and whether it met the tolerance."""
+
+    iterations: int
+    solves: int
+    refactors: int
+    residual: float
+    converged: bool
+    fallback: bool = False
+
+
+class _Factor:
+    """A factorisation of a symmetric positive definite matrix with solve and rank updates."""
+
+    def __init__(self, backend: str, ordering: str = "default"):
+        self.backend = backend
+        self.ordering = ordering
+        self._f = None
+        self._key = None
+        self._solver = None if backend == "cholmod" else SymmetricSolver(backend)
+        self._solve = None
+
+    def factor(self, A: sp.spmatrix, shift: float) -> None:
+        A = sp.csc_matrix(A)
+        if self.backend == "cholmod":
+            key = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
+            if self._f is None or key != self._key:
+                kw = {} if self.ordering == "default" else {"ordering_method": self.ordering}
+                self._f = _cholmod.analyze(A, mode="simplicial", **kw)
+                self._key = key
+            try:
+                self._f.cholesky_inplace(A, beta=shift)
+            except _cholmod.CholmodNotPositiveDefiniteError as exc:
+                raise NotPositiveDefinite(str(exc)) from None
+        else:
+            self._solve = self._solver.factor(A, shift=shift)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.backend == "cholmod":
+            return np.asarray(self._f(b)).reshape(np.shape(b))
+        return self._solve(b)
+
+    def update(self, C: sp.csc_matrix, subtract: bool) -> None:
+        self._f.update_inplace(C, subtract=subtract)
+
+
+class Equilibrator:
+    """Mechanical equilibrium of a labile spring network under stress or strain control.
+
+    Parameters
+    ----------
+    energy : :class:`SpringEnergy` holding the bond states (mutated by :meth:`set_bond`).
+    control : "stress" (force on the top boundary, d a DOF) or "strain" (γ fixed).
+    force : shear force F, pN (stress control). gamma : strain (strain control; the initial
+        d = γ L_y under stress control).
+    F0 : deformation at d = 0 (default I).
+    method, border : see the module docstring.
+    tol : residual tolerance relative to ``f_unit`` (pN).
+    shift : regularisation ε relative to the mean |diagonal| of the stiffness.
+    """
+
+    def __init__(self, energy: SpringEnergy, *, control: str = "stress", force: float = 0.0,
+                 gamma: float = 0.0, F0=None, method: str = "auto", border: str = "factor",
+                 tol: float = 1e-6, f_unit: float = 0.41, shift: float = 1e-8, max_iter: int = 30,
+                 backend: str = "auto", ordering: str = "default", x=None):
+        if control not in CONTROLS:
+            raise InputError(f"control must be one of {CONTROLS}, got {control!r}")
+        if method not in METHODS:
+            raise InputError(f"method must be one of {METHODS}, got {method!r}")
+        if border not in BORDERS:
+            raise InputError(f"border must be one of {BORDERS}, got {border!r}")
+        if not (0 < tol < 1) or not (f_unit > 0) or not (shift >= 0):
+            raise InputError(f"need 0 < tol < 1, f_unit > 0, shift ≥ 0 (got {tol}, {f_unit}, {shift})")
+        be = ("cholmod" if "cholmod" in available_backends() else "superlu") if backend == "auto" else backend
+        if method == "auto":
+            method = "update" if be == "cholmod" else "pcg"
+        if method == "update" and be != "cholmod":
+            raise InputError("method 'update' needs CHOLMOD (scikit-sparse); use 'pcg' or 'refactor'")
+        self.energy = energy
+        self.network = energy.network
+        self.Ly = float(self.network.box.Ly)
+        self.control = control
+        self.force = float(force)
+        self.F0 = np.eye(2) if F0 is None else np.array(F0, float)
+        self.method = method
+        self.border = border
+        self.backend = be
+        self.tol = float(tol)
+        self.f_unit = float(f_unit)
+        self.shift_rel = float(shift)
+        self.max_iter = int(max_iter)
+        self.ordering = ordering
+        self.n_u = energy.n_free
+        self.x = np.zeros(self.n_u) if x is None else np.array(x, float)
+        self.d = float(gamma) * self.Ly
+        self._ref = energy.reference_model()  # every spring bonded, pattern built once
+        self._slots = None
+        self._factor = _Factor(be, ordering)
+        self._have_factor = False
+        self._eval: Evaluation | None = None
+        self._pending = []  # pcg: low-rank corrections since the last factorisation
+        self._K = None
+        self._z = None  # schur: K⁻¹ b
+        self.n_refactor = 0
+        self.n_solves = 0
+        self.n_updates = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def bordered(self) -> bool:
+        return self.control == "stress"
+
+    @property
+    def gamma(self) -> float:
+        return self.d / self.Ly
+
+    @property
+    def F(self) -> np.ndarray:
+        return shear_deformation(self.F0, self.gamma)
+
+    @property
+    def tol_abs(self) -> float:
+        return self.tol * self.f_unit
+
+    def set_control(self, control: str, *, force: float | None = None, gamma: float | None = None) -> None:
+        """Switch between stress and strain control (or change the force / strain). The
+        state is kept; call :meth:`relax` afterwards. A change of control refactorises."""
+        if control not in CONTROLS:
+            raise InputError(f"control must be one of {CONTROLS}, got {control!r}")
+        if control != self.control:
+            self._have_factor = False
+        self.control = control
+        if force is not None:
+            self.force = float(force)
+        if gamma is not None:
+            self.d = float(gamma) * self.Ly
+            self._eval = None
+            if control == "stress":
+                self._have_factor = False  # the geometry moved by a finite jump
+        self._eval = None
+
+    def set_force(self, force: float) -> None:
+        self.force = float(force)
+
+    def evaluation(self) -> Evaluation:
+        if self._eval is None:
+            self._eval = self.energy.evaluate(self.x, self.F)
+        return self._eval
+
+    def gradient(self) -> np.ndarray:
+        """∂Π/∂x_ext (pN): node forces, then (stress control) the boundary force."""
+        ev = self.evaluation()
+        if self.bordered:
+            return np.concatenate([ev.grad, [ev.dE_dgamma / self.Ly - self.force]])
+        return ev.grad
+
+    def residual(self) -> float:
+        g = self.gradient()
+        return float(np.abs(g).max()) if g.size else 0.0
+
+    def spring_forces(self) -> np.ndarray:
+        """(n_xl, 2) force vectors k·r of the bonded springs (0 for open sites), pN."""
+        ev = self.evaluation()
+        return np.where(self.energy.active[:, None], self.energy.k[:, None] * ev.r, 0.0)
+
+    # ------------------------------------------------------------------ stiffness
+    def _spring_slots(self):
+        """CSR data slots of every spring's 8×8 block in the reference Hessian pattern."""
+        if self._slots is None:
+            H = self._ref.hessian(np.zeros(self.n_u), self.F0)
+            n = H.shape[0]
+            rows = np.repeat(np.arange(n), np.diff(H.indptr))
+            keys = rows.astype(np.int64) * n + H.indices
+            dm = self._ref.dof_map
+            xl = self.energy.xl
+            dof = dm[2 * xl.nodes[:, :, None] + np.arange(2)].reshape(-1, 8)  # (n_xl, 8), node-major
+            w = xl.weights[:, 0, :]
+            w8 = np.repeat(w, 2, axis=1)  # weight of each of the 8 DOFs
+            ax = np.tile(np.arange(2), 4)
+            r = np.repeat(dof[:, :, None], 8, axis=2)
+            c = np.repeat(dof[:, None, :], 8, axis=1)
+            same_axis = (ax[:, None] == ax[None, :])[None]
+            ok = (r >= 0) & (c >= 0) & same_axis
+            coef = (w8[:, :, None] * w8[:, None, :]) * same_axis
+            pos = np.full(r.shape, -1, np.int64)
+            pos[ok] = np.searchsorted(keys, r[ok].astype(np.int64) * n + c[ok])
+            self._slots = (pos, np.where(ok, coef, 0.0), H.indptr, H.indices)
+        return self._slots
+
+    def stiffness(self):
+        """(K_uu CSR, b (n_u,), c): the stiffness at the current state and bond states;
+        b = E_uγ/L_y, c = E_γγ/L_y² (the border of the stress-controlled Hessian)."""
+        F = self.F
+        H, EuF, EFF = self._ref.second_derivatives(self.x, F)
+        pos, coef, indptr, indices = self._spring_slots()
+        # the reference model has every spring bonded: remove the open ones
+        off = ~self.energy.active
+        if off.any():
+            kk = self.energy.k[off][:, None, None] * coef[off]
+            p = pos[off]
+            sel = p >= 0
+            H = sp.csr_matrix((H.data - np.bincount(p[sel], weights=kk[sel], minlength=H.data.size),
+                               H.indices, H.indptr), shape=H.shape)
+        # border b = E_uγ/L_y, c = E_γγ/L_y²; the reference springs carry r0_ref (bonded):
+        # replace their contribution k·W_xᵀ r0_y by that of the actual bonded state
+        en = self.energy
+        r0y_ref = np.asarray(en.xl.d0[:, 0, 1])
+        dv = (np.where(en.active, en.r0[:, 1], 0.0) - r0y_ref) / self.Ly  # (n_xl,)
+        dc = (np.where(en.active, en.r0[:, 1] ** 2, 0.0) - r0y_ref**2) / self.Ly**2
+        b = EuF[:, 1] / self.Ly
+        if np.any(dv != 0):
+            xl = en.xl
+            rows = self._ref.dof_map[2 * xl.nodes]  # x-DOF of the 4 nodes, (n_xl, 4)
+            vals = en.k[:, None] * xl.weights[:, 0, :] * dv[:, None]
+            ok = rows >= 0
+            b = b + np.bincount(rows[ok], weights=vals[ok], minlength=b.size)
+        c = EFF[1, 1] / self.Ly**2 + float(np.dot(en.k, dc))
+        return H, b, c
+
+    def refactor(self) -> None:
+        """Assemble the stiffness at the current state and factorise it."""
+        H, b, c = self.stiffness()
+        A = bordered(H, b, c) if (self.bordered and self.border == "factor") else H
+        eps = self.shift_rel * float(np.abs(A.diagonal()).mean())
+        self._eps = eps
+        try:
+            self._factor.factor(A, eps)
+        except NotPositiveDefinite:
+            # indefinite (buckled) geometric stiffness: grow the shift until it factorises
+            tau = max(eps, 1e-10)
+            for _ in range(30):
+                tau *= 10.0
+                try:
+                    self._factor.factor(A, tau)
+                    self._eps = tau
+                    break
+                except NotPositiveDefinite:
+                    continue
+            else:
+                raise ConvergenceError("could not factorise the stiffness even with a large shift")
+        self._K = A
+        self._b, self._c = b, c
+        self._pending = []
+        self._z = None
+        self._have_factor = True
+        self.n_refactor += 1
+
+    def _columns(self, i: int) -> tuple[sp.csc_matrix, np.ndarray, float]:
+        """√k·J of spring i in the factored space ((n × 2) sparse), with its border part."""
+        idx, w = self.energy.spring_jacobian(i)
+        k = float(self.energy.k[i])
+        sk = np.sqrt(k)
+        rows, cols, vals = [], [], []
+        for a in range(2):
+            m = idx[a] >= 0
+            rows.append(idx[a][m])
+            cols.append(np.full(int(m.sum()), a))
+            vals.append(sk * w[m])
+        dv = float(self.energy.r0[i, 1]) / self.Ly
+        n = self.n_u + (1 if (self.bordered and self.border == "factor") else 0)
+        if self.bordered and self.border == "factor" and dv != 0.0:
+            rows.append(np.array([self.n_u]))
+            cols.append(np.array([0]))
+            vals.append(np.array([sk * dv]))
+        C = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, 2))
+        bx = np.zeros(0)
+        if self.bordered and self.border == "schur" and dv != 0.0:
+            m = idx[0] >= 0
+            bx = (idx[0][m], k * w[m] * dv, k * dv * dv)
+        return C, bx, k
+
+    # ------------------------------------------------------------------ bond changes
+    def set_bond(self, i: int, bonded: bool) -> None:
+        """Break (``bonded=False``) or rebind site i. A rebound spring gets zero force at the
+        current state: r0 = −F⁻¹ W·u. The factor (or the low-rank list) follows."""
+        i = int(i)
+        en = self.energy
+        if bool(en.active[i]) == bool(bonded):
+            return
+        if bonded:
+            ev = self.evaluation()
+            F = self.F
+            # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
+            wu = ev.r[i] - F @ en.r0[i]
+            en.r0[i] = -np.linalg.solve(F, wu)
+        if not self._have_factor:
+            en.active[i] = bool(bonded)
+            self._eval = None
+            return
+        if not bonded:
+            C, bx, k = self._columns(i)  # with the r0 it had while bonded
+        en.active[i] = bool(bonded)
+        if bonded:
+            C, bx, k = self._columns(i)
+        sign = 1.0 if bonded else -1.0
+        if self.method == "update":
+            self._factor.update(C, subtract=not bonded)
+            self.n_updates += 1
+        elif self.method == "pcg":
+            self._pending.append((C, sign))
+        else:
+            self._have_factor = False  # "refactor": rebuilt before the next solve
+        if self.bordered and self.border == "schur" and len(bx):
+            rows, vals, cc = bx
+            self._b = self._b.copy()
+            self._b[rows] += sign * vals
+            self._c += sign * cc
+        self._z = None
+        if bonded:
+            # zero force at the current state: the gradient is unchanged, keep the evaluation
+            ev = self._eval
+            if ev is not None:
+                r = ev.r.copy()
+                r[i] = 0.0
+                self._eval = Evaluation(ev.energy, ev.parts, ev.grad, ev.dE_dgamma, r)
+        else:
+            ev = self._eval
+            if ev is not None:  # remove the broken spring's share of the energy and forces
+                r = ev.r[i]
+                k = float(en.k[i])
+                idx, w = en.spring_jacobian(i)
+                grad = ev.grad.copy()
+                for a in range(2):
+                    m = idx[a] >= 0
+                    grad[idx[a][m]] -= k * r[a] * w[m]
+                e = 0.5 * k * float(r @ r)
+                parts = dict(ev.parts)
+                parts["crosslink"] -= e
+                self._eval = Evaluation(ev.energy - e, parts, grad,
+                                        ev.dE_dgamma - k * float(r[0]) * float(en.r0[i, 1]), ev.r)
+
+    def reset(self) -> None:
+        """Drop the cached evaluation and the factorisation (a fresh start: used at the
+        engine's refactorisation boundaries so that a resumed run is bit-identical)."""
+        self._eval = None
+        self._have_factor = False
+
+    # ------------------------------------------------------------------ solves
+    def _apply_K(self, v: np.ndarray) -> np.ndarray:
+        out = self._K @ v
+        for C, sign in self._pending:
+            out += sign * (C @ (C.T @ v))
+        return out
+
+    def _solve_factored(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve with the current stiffness in the factored space."""
+        self.n_solves += 1
+        if self.method != "pcg" or not self._pending:
+            return self._factor.solve(rhs)
+        n = rhs.size
+        M = spla.LinearOperator((n, n), matvec=self._factor.solve, dtype=float)
+        A = spla.LinearOperator((n, n), matvec=lambda v: self._apply_K(v) + self._eps * v, dtype=float)
+        x0 = self._factor.solve(rhs)
+        sol, info = spla.cg(A, rhs, x0=x0, M=M, rtol=1e-12, atol=0.0, maxiter=50)
+        return sol
+
+    def _step(self, g: np.ndarray) -> np.ndarray:
+        """Newton step −K_ext⁻¹ g for the extended (or u-only) system."""
+        if not self.bordered or self.border == "factor":
+            return -self._solve_factored(g)
+        # Schur complement on the u-block factor
+        if self._z is None:
+            self._z = self._solve_factored(self._b)
+        gu, gd = g[:-1], g[-1]
+        S = self._c - float(self._b @ self._z)
+        y = self._solve_factored(gu)
+        dd = (gd - float(self._b @ y)) / S
+        du = y - self._z * dd
+        return -np.concatenate([du, [dd]])
+
+    def _apply(self, p: np.ndarray, scale: float = 1.0) -> None:
+        if self.bordered:
+            self.x = self.x + scale * p[:-1]
+            self.d = self.d + scale * float(p[-1])
+        else:
+            self.x = self.x + scale * p
+        self._eval = None
+
+    def relax(self) -> RelaxInfo:
+        """Bring the network back to equilibrium (see the module docstring)."""
+        solves0, ref0 = self.n_solves, self.n_refactor
+        res = self.residual()
+        it = 0
+        while res > self.tol_abs and it < self.max_iter:
+            fresh = not self._have_factor
+            if fresh:
+                self.refactor()  # at the state this step starts from
+            g = self.gradient()
+            p = self._step(g)
+            x_old, d_old, ev_old = self.x, self.d, self._eval
+            self._apply(p)
+            new = self.residual()
+            it += 1
+            if not np.isfinite(new) or new > 0.5 * res:
+                if not np.isfinite(new) or new > res:
+                    self.x, self.d, self._eval = x_old, d_old, ev_old  # reject the step
+                    new = res
+                if fresh:
+                    res = new
+                    break  # even a fresh factorisation does not converge: fall back
+                self._have_factor = False  # reassemble at the current state and retry
+            res = new
+        if res > self.tol_abs:
+            return self._fallback(it, solves0, ref0)
+        return RelaxInfo(it, self.n_solves - solves0, self.n_refactor - ref0, res, True)
+
+    def _fallback(self, it, solves0, ref0) -> RelaxInfo:
+        """Damped Newton with line search and adaptive shifts on the exact Hessian."""
+        from semiflex.solve.minimize import force_scale, minimize_newton
+        from semiflex.solve.stress import StressControlled
+
+        model = self.energy.model()
+        if self.bordered:
+            target = StressControlled(model, self.force)
+            x0 = np.concatenate([self.x, [self.d]])
+            F = self.F0
+        else:
+            target, x0, F = model, self.x, self.F
+        fs = force_scale(target, F)
+        tol = min(0.5, max(self.tol_abs / fs, 1e-14))
+        r = minimize_newton(target, F, x0, tol=tol, maxiter=200, backend=self.backend)
+        if self.bordered:
+            self.x, self.d = r.x[:-1].copy(), float(r.x[-1])
+        else:
+            self.x = r.x.copy()
+        self._eval = None
+        self._have_factor = False
+        res = self.residual()
+        return RelaxInfo(it + r.iterations, self.n_solves - solves0 + r.iterations,
+                         self.n_refactor - ref0, res, bool(res <= self.tol_abs), fallback=True)

@@ -1,0 +1,359 @@
+"""Tests of the deformation analyses (semiflex.analysis.nonaffinity / maps / partition /
+buckling) and their figures (semiflex.plot_analysis).
+
+Independent references: an O(n²) all-pairs evaluation of Γ(r) with explicit minimum images
+(no KD-tree); the closed form Γ = 3A²k²/16 of the smooth field u = A sin(ky) x̂ at small r;
+the exact harmonic identity Σ ½ δdᵀKδd = ½ G A of linear response; fine point sampling of
+the filaments for the length density; direct per-element recomputation for B (5.10);
+closed-form Fisher-z intervals; and the qualitative results of the dissertation
+(Figs. 3.8/4.4, Sec. 4.3) with thresholds calibrated on measured values (see
+docs/results_analysis.md for the numbers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semiflex import Box, Monodisperse, NotRigidError, Species
+from semiflex import theory as th
+from semiflex.analysis.buckling import buckling_map, buckling_map_linear, span_critical_strains
+from semiflex.analysis.maps import (correlation_function, fisher_interval, gamma_map, length_density_map,
+                                    map_correlation)
+from semiflex.analysis.nonaffinity import (crosslink_spacing, node_species_mask, nonaffinity,
+                                           nonaffinity_linear)
+from semiflex.analysis.partition import (energy_partition, energy_partition_linear, terms_without_stretching,
+                                         zero_stretch_model)
+from semiflex.box import simple_shear
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError
+from semiflex.solve.response import linear_response
+
+L = 2.0
+
+
+def lb_for(L_over_lambda, L_over_lc=25.0):
+    """ℓ_b giving L/λ at fixed L/ℓ_c, from λ = ℓ_c (ℓ_c/ℓ_b)^(1/3) (4.1)."""
+    lc = L / L_over_lc
+    return lc / ((L / L_over_lambda) / lc) ** 3
+
+
+def _solve(net):
+    m = EnergyModel(net)
+    return net, m, linear_response(m)
+
+
+@pytest.fixture(scope="module")
+def sparse():
+    """Density-varied, ℓ_b = 0.012 μm, L/λ = 3 (≈ 800 nodes)."""
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(L))
+    net, _ = build_network(NetworkSpec(Box.square(6.0), (sp,), (Density(L_over_lambda=3.0),), seed=1))
+    return _solve(net)
+
+
+@pytest.fixture(scope="module")
+def fixed_lc():
+    """L/ℓ_c = 25 in a 6 μm box with ℓ_b chosen for L/λ = 3 and 25 (same geometry)."""
+    out = {}
+    for LL in (3.0, 25.0):
+        sp = Species.from_bending_length("actin", 1.0, lb_for(LL), Monodisperse(L))
+        net, _ = build_network(NetworkSpec(Box.square(6.0), (sp,), (Density(L_over_lc=25.0),), seed=1))
+        out[LL] = _solve(net)
+    return out
+
+
+@pytest.fixture(scope="module")
+def composite():
+    """Matrix (L/ℓ_c = 25, L/λ = 3) with 6 stiff impurities that never crosslink each other."""
+    a = Species.from_bending_length("actin", 1.0, lb_for(3.0), Monodisperse(L))
+    mt = Species.from_bending_length("mt", 100.0, 0.5, Monodisperse(4.0))
+    net, _ = build_network(NetworkSpec(Box.square(6.0), (a, mt), (Density(L_over_lc=25.0), Density(count=6)),
+                                       crosslinks=CrosslinkSpec(forbidden=(("mt", "mt"),)), seed=3))
+    return _solve(net)
+
+
+# ============================================================================ Γ(r)
+def brute_force_gamma(net, v, edges):
+    """All ordered pairs i ≠ j, explicit minimum image, linearised δθ; mean per bin."""
+    X = net.positions
+    Lb = net.box.lengths
+    out = []
+    d = X[None, :, :] - X[:, None, :]
+    d -= np.round(d / Lb) * Lb
+    dv = v[None, :, :] - v[:, None, :]
+    r = np.hypot(d[..., 0], d[..., 1])
+    th_ = (d[..., 0] * dv[..., 1] - d[..., 1] * dv[..., 0]) / np.where(r > 0, r * r, 1.0)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (r >= lo) & (r < hi)
+        out.append((th_[m] ** 2).mean() if m.any() else np.nan)
+    return np.array(out)
+
+
+def test_gamma_matches_all_pairs_reference(sparse):
+    net, _, lr = sparse
+    v = lr.nonaffine_per_strain
+    p = nonaffinity_linear(net, v, n_bins=10, pairs_per_bin=10**9)  # every node an anchor
+    ref = brute_force_gamma(net, v, p.r_edges)
+    assert np.all(p.n_anchors == net.n_nodes)
+    np.testing.assert_allclose(p.nonaffinity, ref, rtol=1e-10)
+
+
+def test_gamma_of_affine_field_is_zero(sparse):
+    net, _, _ = sparse
+    z = np.zeros((net.n_nodes, 2))
+    p = nonaffinity(net, z, simple_shear(0.3))
+    assert np.all(p.nonaffinity[np.isfinite(p.nonaffinity)] == 0.0)
+    assert np.all(nonaffinity_linear(net, z).nonaffinity == 0.0)
+
+
+def test_gamma_smooth_field_closed_form(fixed_lc):
+    """u = A sin(k y) x̂ per unit strain: δθ = −A k cos(ky) sin²φ at small r, so Γ → 3A²k²/16
+    for isotropically oriented pairs spread uniformly in y (11 000 nodes of an isotropic network)."""
+    net, _, _ = fixed_lc[25.0]
+    A, k = 0.2, 2 * np.pi / net.box.Ly
+    v = np.zeros((net.n_nodes, 2))
+    v[:, 0] = A * np.sin(k * net.positions[:, 1])
+    p = nonaffinity_linear(net, v, edges=np.array([0.02, 0.08]), pairs_per_bin=10**9)
+    assert p.nonaffinity[0] == pytest.approx(3 * A * A * k * k / 16, rel=0.12)
+
+
+def test_linear_and_finite_strain_agree(sparse):
+    net, _, lr = sparse
+    v = lr.nonaffine_per_strain
+    g = 1e-5
+    p_lin = nonaffinity_linear(net, v, seed=4)
+    p_fin = nonaffinity(net, g * v, simple_shear(g), seed=4)
+    assert p_fin.strain == pytest.approx(g)
+    np.testing.assert_allclose(p_fin.nonaffinity, p_lin.nonaffinity, rtol=1e-3)
+
+
+def test_sampling_bins_and_validation(fixed_lc):
+    net, _, lr = fixed_lc[25.0]
+    v = lr.nonaffine_per_strain
+    p = nonaffinity_linear(net, v, pairs_per_bin=5000, seed=7)
+    q = nonaffinity_linear(net, v, pairs_per_bin=5000, seed=7)
+    np.testing.assert_array_equal(p.nonaffinity, q.nonaffinity)  # seeded
+    assert p.r_edges[0] == pytest.approx(p.l_c / 10)
+    assert p.r_edges[-1] < net.box.Lx / 2
+    assert np.all((p.r >= p.r_edges[:-1]) & (p.r < p.r_edges[1:]))
+    assert np.all(p.n_pairs[-6:] >= 2000)  # large-r bins are sampled, not exhausted
+    assert np.all(p.n_anchors[-6:] < net.n_nodes)
+    assert p.l_c == pytest.approx(crosslink_spacing(net))
+    with pytest.raises(InputError):
+        nonaffinity_linear(net, v, r_max=0.6 * net.box.Lx)
+    with pytest.raises(InputError):
+        nonaffinity_linear(net, v[:-1])
+
+
+def test_gamma_plateau_vs_growth_fixed_density(fixed_lc):
+    """Figs. 3.8/4.4: affine (L/λ = 25) Γ plateaus as r → 0, non-affine (L/λ = 3) keeps
+    growing. Measured on this geometry (6 seeds): Γ(ℓc/10)/Γ(2ℓc) = 0.94–1.09 (L/λ = 25)
+    and 21–33 (L/λ = 3)."""
+    ratio = {}
+    for LL, (net, _, lr) in fixed_lc.items():
+        p = nonaffinity_linear(net, lr.nonaffine_per_strain)
+        ratio[LL] = p.nonaffinity[0] / p.at(2 * p.l_c)
+    assert ratio[25.0] < 1.6
+    assert ratio[3.0] > 10.0
+    assert ratio[3.0] > 5 * ratio[25.0]
+
+
+def test_gamma_magnitude_density_varied(sparse):
+    """At fixed ℓ_b = 0.012 μm the sparse network is far more non-affine at r = ℓ_c
+    (measured Γ(ℓc) 0.37–0.80 for L/λ = 3 vs 0.081–0.097 for L/λ = 25, 6 seeds)."""
+    net3, _, lr3 = sparse
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(L))
+    net25, _, lr25 = _solve(build_network(NetworkSpec(Box.square(6.0), (sp,), (Density(L_over_lambda=25.0),),
+                                                      seed=1))[0])
+    g3 = nonaffinity_linear(net3, lr3.nonaffine_per_strain)
+    g25 = nonaffinity_linear(net25, lr25.nonaffine_per_strain)
+    assert g3.at(g3.l_c) > 2.5 * g25.at(g25.l_c)
+    # the dense network plateaus below ~ℓc (measured 1.10–1.26)
+    assert g25.nonaffinity[0] / g25.at(2 * g25.l_c) < 1.6
+
+
+# ============================================================================ maps
+def test_length_density_totals_and_fine_sampling(composite):
+    net, _, _ = composite
+    dm = length_density_map(net, "mt", n_grid=12)
+    _, d0, sfil = net.segments
+    seg_len = np.hypot(d0[:, 0], d0[:, 1])
+    mt = net.filament_species[sfil] == 1
+    area = net.box.area / 144
+    assert dm.values.sum() * area == pytest.approx(seg_len[mt].sum(), rel=1e-12)
+    # independent: points every 1 nm along each segment, histogrammed
+    nodes, _, _ = net.segments
+    pts, w = [], []
+    for a, d, ln in zip(net.positions[nodes[mt, 0]], d0[mt], seg_len[mt]):
+        n = int(np.ceil(ln / 1e-3))
+        t = (np.arange(n) + 0.5) / n
+        pts.append(a + t[:, None] * d)
+        w.append(np.full(n, ln / n))
+    P = net.box.wrap(np.concatenate(pts))
+    H, _, _ = np.histogram2d(P[:, 1], P[:, 0], bins=12, range=[[0, net.box.Ly], [0, net.box.Lx]],
+                             weights=np.concatenate(w))
+    np.testing.assert_allclose(dm.values * area, H, atol=2e-3)  # sampling error ≤ 1 nm per crossing
+    full = length_density_map(net, "mt", n_grid=12, source="filaments")
+    src_len = net.source.lengths[net.source.species == 1].sum()
+    assert full.total_length == pytest.approx(src_len, rel=1e-12)
+
+
+def test_gamma_map_consistency(composite):
+    net, _, lr = composite
+    v = lr.nonaffine_per_strain
+    gm = gamma_map(net, v, linear=True, species="actin", n_grid=9, min_pairs=1)
+    ok = np.isfinite(gm.values)
+    assert ok.all()
+    w = (gm.values * gm.n_pairs)[ok].sum() / gm.n_pairs[ok].sum()
+    assert w == pytest.approx(gm.global_value, rel=1e-10)
+    assert gm.r == pytest.approx(1.3 * crosslink_spacing(net))
+    z = gamma_map(net, np.zeros_like(v), simple_shear(0.2), n_grid=9)
+    assert np.all(z.values[np.isfinite(z.values)] == 0.0)
+    with pytest.raises(InputError):
+        gamma_map(net, v)  # finite-strain map without F
+
+
+def test_correlation_and_fisher_interval():
+    rng = np.random.default_rng(0)
+    box = Box.square(6.0)
+    a = rng.normal(size=(18, 18))
+    assert map_correlation(a, a, box).pearson == pytest.approx(1.0)
+    assert map_correlation(a, -a, box).pearson == pytest.approx(-1.0)
+    # independent maps: the 95 % Fisher interval covers ρ = 0 in ~95 % of trials
+    cover = [(lambda c: c.ci_low < 0 < c.ci_high)(map_correlation(rng.normal(size=(18, 18)),
+                                                                  rng.normal(size=(18, 18)), box))
+             for _ in range(400)]
+    assert 0.92 < np.mean(cover) < 0.98
+    lo, hi = fisher_interval(0.5, 103)
+    assert lo == pytest.approx(np.tanh(np.arctanh(0.5) - 1.959964 / 10), rel=1e-6)
+    assert hi == pytest.approx(np.tanh(np.arctanh(0.5) + 1.959964 / 10), rel=1e-6)
+    d, f, C = correlation_function(a, a, box)
+    assert d[0] == 0 and f[0] == pytest.approx(1.0) and C[0, 0] == pytest.approx(1.0)
+    b = a.copy()
+    b[0, 0] = np.nan
+    assert map_correlation(a, b, box).n == 323
+
+
+# ============================================================================ partition
+def test_partition_linear_is_harmonic_energy(composite):
+    net, m, lr = composite
+    p = energy_partition_linear(net, lr.nonaffine_per_strain, model=m)
+    # exact up to the solver's roundoff on this ill-conditioned (ℓ_b = 1.4e-4 μm) network
+    assert p.total == pytest.approx(0.5 * lr.G * net.box.area, rel=1e-5)
+    assert p.stretch_per_filament.sum() == pytest.approx(sum(p.by_term["stretch"].values()), rel=1e-12)
+    assert p.bend_per_filament.sum() == pytest.approx(sum(p.by_term["bend"].values()), rel=1e-12)
+    assert sum(p.fractions().values()) == pytest.approx(1.0)
+    for i, s in enumerate(p.species):
+        sel = p.filament_species == i
+        assert p.stretch_per_filament[sel].sum() == pytest.approx(p.by_term["stretch"][s], rel=1e-12)
+    # finite strain: E(γ) = γ² e + O(γ³) (the cubic term is ~1 % at γ = 1e-5 on this floppy network)
+    g = 1e-7
+    q = energy_partition(net, g * lr.nonaffine_per_strain, simple_shear(g), model=m)
+    assert q.total == pytest.approx(g * g * p.total, rel=1e-3)
+    assert q.stretch_fraction("actin") == pytest.approx(p.stretch_fraction("actin"), rel=1e-3)
+
+
+def test_zero_impurity_stretching(composite):
+    """Sec. 4.3, last paragraph: without impurity stretching the matrix stores less of its
+    energy in stretching (measured here: 0.335 → 0.142) and G drops."""
+    net, m, lr = composite
+    terms = terms_without_stretching(net, "mt")
+    st = [t for t in terms if t.name == "stretch"][0]
+    assert np.all(st.mu[st.group == 1] == 0) and np.all(st.mu[st.group == 0] == 1.0)
+    bend = [t for t in terms if t.name == "bend"][0]
+    np.testing.assert_array_equal(bend.kappa, [t for t in m.terms if t.name == "bend"][0].kappa)
+    with pytest.raises(NotRigidError):  # exact zero: axial sliding of interior nodes is a zero mode
+        linear_response(EnergyModel(net, terms=terms))
+    m8, m9 = zero_stretch_model(net, "mt", rel=1e-8), zero_stretch_model(net, "mt", rel=1e-9)
+    l8, l9 = linear_response(m8), linear_response(m9)
+    assert l8.G == pytest.approx(l9.G, rel=1e-3)
+    full = energy_partition_linear(net, lr.nonaffine_per_strain, model=m)
+    zero = energy_partition_linear(net, l8.nonaffine_per_strain, model=m8)
+    assert zero.by_term["stretch"]["mt"] < 1e-3 * zero.total
+    assert zero.stretch_fraction("actin") < 0.7 * full.stretch_fraction("actin")
+    assert l8.G < lr.G
+
+
+# ============================================================================ buckling
+def test_buckling_affine_states_give_one(sparse):
+    net, m, _ = sparse
+    z = np.zeros((net.n_nodes, 2))
+    b = buckling_map(net, z, simple_shear(0.01), z, simple_shear(0.02), model=m, n_grid=6)
+    assert np.all(b.B[np.isfinite(b.B)] == pytest.approx(1.0))
+    assert b.B_total == pytest.approx(1.0)
+
+
+def test_buckling_linear_against_direct(sparse):
+    net, m, lr = sparse
+    v = lr.nonaffine_per_strain
+    b = buckling_map_linear(net, v, model=m, n_grid=6)
+    ok = np.isfinite(b.ratio_affine)
+    np.testing.assert_allclose(b.ratio_affine[ok], 1.0)  # straight filaments: affine bends nothing
+    per = m.quadratic_energies(m.zeros(), np.eye(2), m.flatten(v - v[m.pinned]), [[0, 1], [0, 0]])
+    _, d0, _ = net.segments
+    nodes, _, _ = net.segments
+    dd = d0 @ np.array([[0, 1], [0, 0]]).T + v[nodes[:, 1]] - v[nodes[:, 0]]
+    comp = np.einsum("ij,ij->i", d0, dd) < 0
+    ec = per["stretch"][comp].sum()
+    assert b.B_total == pytest.approx(ec / (ec + per["bend"].sum()), rel=1e-10)
+    assert b.B_total < 1.0
+    assert b.dE_c.sum() == pytest.approx(ec, rel=1e-10)
+
+
+def test_buckling_finite_bookkeeping(sparse):
+    net, m, lr = sparse
+    v = lr.nonaffine_per_strain
+    rng = np.random.default_rng(1)
+    ua, ub = 0.01 * v, 0.02 * v + 1e-4 * rng.normal(size=v.shape)
+    Fa, Fb = simple_shear(0.01), simple_shear(0.02)
+    b = buckling_map(net, ua, Fa, ub, Fb, model=m, axial="all", total="all")
+    Ea = m.energy(m.flatten(ua - ua[m.pinned]), Fa)
+    Eb = m.energy(m.flatten(ub - ub[m.pinned]), Fb)
+    assert b.dE_tot.sum() == pytest.approx(Eb - Ea, rel=1e-9)
+    assert b.strains == pytest.approx((0.01, 0.02))
+    assert b.b_corr_map.shape == (18, 18)
+    assert b.b_corr[0] == pytest.approx(1.0)
+    with pytest.raises(InputError):
+        buckling_map(net, ua, Fa, ub, Fb, axial="tension")
+
+
+def test_span_critical_strains(sparse):
+    net, _, _ = sparse
+    t = span_critical_strains(net)
+    np.testing.assert_allclose(t.gamma_c, th.critical_buckling_strain(0.012, t.length))
+    n = np.bincount(net.xl_filaments.ravel(), minlength=net.n_filaments)
+    assert t.length.size <= (n - 1)[n >= 1].sum()
+    assert t.length.sum() == pytest.approx(net.filament_lengths.sum(), rel=1e-9)
+    assert 0 <= t.fraction_below(0.1) <= 1
+
+
+# ============================================================================ plots
+def test_plots_smoke(tmp_path, composite):
+    import matplotlib.figure
+
+    from semiflex.plot import save_figure
+    from semiflex.plot_analysis import (plot_buckling_map, plot_displacement_field, plot_gamma_map,
+                                        plot_map_correlation, plot_nonaffinity, plot_partition)
+
+    net, m, lr = composite
+    v = lr.nonaffine_per_strain
+    p1 = nonaffinity_linear(net, v, label="all", pairs_per_bin=3000)
+    p2 = nonaffinity_linear(net, v, species="actin", label="actin", pairs_per_bin=3000)
+    gm = gamma_map(net, v, linear=True, species="actin")
+    dm = length_density_map(net, "mt")
+    figs = {
+        "na": plot_nonaffinity([p1, p2]),
+        "gm": plot_gamma_map(gm, net=net, overlay_species="mt"),
+        "dm": plot_gamma_map(dm),
+        "corr": plot_map_correlation(map_correlation(gm, dm, net.box)),
+        "disp": plot_displacement_field(net, v, per_unit_strain=True, n_glyphs=100),
+        "disp_f": plot_displacement_field(net, 0.01 * v, simple_shear(0.01), max_color_nodes=3000),
+        "part": plot_partition(energy_partition_linear(net, v, model=m)),
+        "bk": plot_buckling_map(buckling_map_linear(net, v, model=m)),
+    }
+    for name, fig in figs.items():
+        assert isinstance(fig, matplotlib.figure.Figure)
+        save_figure(fig, tmp_path / f"{name}.png", dpi=40)
+        assert (tmp_path / f"{name}.png").stat().st_size > 500
+    assert node_species_mask(net)[:, 1].sum() > 0

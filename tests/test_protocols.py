@@ -1,0 +1,219 @@
+"""Tests of the shear protocols (semiflex.protocols): strain sweeps and measure_shear.
+
+Independent references used here: the exact linear-response modulus (one Hessian solve)
+for energies and fits of quasi-static sweeps solved by Newton; finite differences of the
+swept equilibrium energy for the reported stress (envelope theorem: dE*/dγ = ∂E/∂γ at
+equilibrium); the harmonic energy partition of linear response against the partition of
+a Newton equilibrium at γ = 1e-5; and the known physics of the two limits — dense networks
+store their energy in stretching, networks near the rigidity threshold in bending.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semiflex import Box, ConvergenceError, InputError, Monodisperse, NotRigidError, Species
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.energy.model import EnergyModel
+from semiflex.protocols.measure import measure_shear
+from semiflex.protocols.shear import energy_modulus, strain_sweep
+from semiflex.solve.response import linear_response
+
+ACTIN = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+
+
+def build(L_over_lambda, seed=1, W=4.0, **kw):
+    net, rep = build_network(NetworkSpec(Box.square(W), (ACTIN,), (Density(L_over_lambda=L_over_lambda),),
+                                         seed=seed, **kw))
+    return net, rep, EnergyModel(net)
+
+
+@pytest.fixture(scope="module")
+def mid():
+    """L/λ = 8 pinned network (≈4000 DOF): both stretching and bending matter."""
+    net, rep, m = build(8)
+    return net, rep, m, linear_response(m)
+
+
+@pytest.fixture(scope="module")
+def dense():
+    """L/λ = 30 (≈34000 DOF in a 4 μm box): the affine, stretching-dominated regime."""
+    net, rep, m = build(30)
+    return net, rep, m
+
+
+@pytest.fixture(scope="module")
+def sparse():
+    """L/λ = 2.3, just above the rigidity threshold: the first seed that percolates."""
+    for seed in range(1, 20):
+        try:
+            net, rep, m = build(2.3, seed=seed)
+        except NotRigidError:
+            continue
+        return net, rep, m
+    pytest.fail("no seed in 1..19 gave a rigid network at L/λ = 2.3")
+
+
+@pytest.fixture(scope="module")
+def springs():
+    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
+    net, rep = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8),), seed=1,
+                                         crosslinks=CrosslinkSpec(mode="spring", k=10.0), max_segment=0.3))
+    return net, rep, EnergyModel(net)
+
+
+# ------------------------------------------------------------------ strain sweeps
+def test_sweep_energy_is_half_G_gamma_squared(mid):
+    _, _, m, lr = mid
+    gammas = np.array([1e-4, 3e-4, 1e-3])
+    up = strain_sweep(m, gammas)
+    down = strain_sweep(m, -gammas)
+    assert up.converged and down.converged
+    np.testing.assert_array_equal(up.gammas, gammas)
+    quad = 0.5 * lr.G * m.area * gammas**2
+    np.testing.assert_allclose(up.energy, quad, rtol=1e-3)
+    np.testing.assert_allclose(down.energy, quad, rtol=1e-3)
+    # the deviation is the cubic term (odd in γ): it cancels in the symmetric mean, leaving O(γ²)
+    np.testing.assert_allclose(0.5 * (up.energy + down.energy), quad, rtol=1e-4)
+    dev = up.energy / quad - 1
+    assert dev[2] / dev[0] == pytest.approx(10.0, rel=0.05)
+    # small-strain stress σ = Gγ (+ O(γ²))
+    np.testing.assert_allclose(up.stress, lr.G * gammas, rtol=3e-3)
+    assert up.area == m.area and up.phi == 0.0 and len(up.steps) == len(up.states) == 3
+
+
+@pytest.mark.parametrize("gammas", [[1e-3, 2e-3, 3e-3, 4e-3], [-2e-3, -1e-3, 1e-3, 2e-3]])
+def test_modulus_fit_recovers_G(mid, gammas):
+    _, _, m, lr = mid
+    sw = strain_sweep(m, gammas)
+    assert sw.modulus_fit() == pytest.approx(lr.G, rel=1e-5)
+    # a pure quadratic fit absorbs the cubic term into G when all strains have one sign
+    if min(gammas) > 0:
+        assert abs(sw.modulus_fit(degree=2) / lr.G - 1) > 1e-3
+
+
+@pytest.mark.parametrize("phi", [0.0, np.pi / 6])
+def test_sweep_stress_is_energy_derivative(mid, phi):
+    """σ = (1/A) dE/dγ reported by the sweep vs a Richardson central difference of the
+    swept equilibrium energies, in the nonlinear regime (γ = 0.05)."""
+    _, _, m, _ = mid
+    h = 1e-4
+    sw = strain_sweep(m, 0.05 + h * np.arange(-2, 3), phi=phi)
+    sw.require_converged()
+    E = sw.energy
+    d1 = (E[3] - E[1]) / (2 * h)
+    d2 = (E[4] - E[0]) / (4 * h)
+    fd = (4 * d1 - d2) / 3 / m.area
+    assert sw.stress[2] == pytest.approx(fd, rel=1e-6)
+    # the tangent modulus from the stresses is the second derivative of the energies
+    Gt = sw.tangent_modulus()[2]
+    assert Gt == pytest.approx((E[3] - 2 * E[2] + E[1]) / h**2 / m.area, rel=1e-3)
+
+
+def test_sweep_refuses_fit_when_unconverged(mid):
+    _, _, m, _ = mid
+    sw = strain_sweep(m, [0.01, 0.02], method="lbfgsb", maxiter=2)
+    assert not sw.converged
+    with pytest.raises(ConvergenceError):
+        sw.modulus_fit()
+    with pytest.raises(ConvergenceError):
+        sw.tangent_modulus()
+    with pytest.raises(InputError):
+        strain_sweep(m, [0.01], method="cg")
+    with pytest.raises(InputError):
+        strain_sweep(m, [3.0])
+    with pytest.raises(InputError):
+        energy_modulus(m, 0.0)
+
+
+# ------------------------------------------------------------------ measure_shear
+def fractions(s):
+    return np.array([s.stretch_fraction, s.bend_fraction, s.crosslink_fraction])
+
+
+def check_summary(s, net, m):
+    """Consistency of one ShearSummary; its partition holds the energy of the measured state:
+    ½ G A per unit strain² for linear response, ≈ ½ G A γ² for an equilibrium at γ."""
+    assert fractions(s).sum() == pytest.approx(1.0, abs=1e-12)
+    assert np.all(fractions(s) >= 0)
+    assert 0 < s.G <= s.G_born
+    assert s.converged and s.n_dof == m.n_free and s.n_filaments == net.n_filaments
+    # the partition dict is consistent with the fractions
+    part = s.partition
+    tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+    E = sum(tot.values())
+    assert tot["stretch"] / E == pytest.approx(s.stretch_fraction, rel=1e-12)
+    assert tot["bend"] / E == pytest.approx(s.bend_fraction, rel=1e-12)
+    gamma2 = 1.0 if s.method == "linear" else s.strain**2
+    assert E == pytest.approx(0.5 * s.G * m.area * gamma2, rel=1e-10 if s.method == "linear" else 1e-3)
+
+
+def test_measure_shear_dense_is_stretch_dominated(dense):
+    net, rep, m = dense
+    s = measure_shear(net, rep.to_dict(), method="linear", model=m)
+    check_summary(s, net, m)
+    assert s.method == "linear" and s.crosslink_fraction == 0.0
+    assert s.stretch_fraction > 0.9
+    assert s.G / s.G_born > 0.8  # nearly affine
+    assert s.L_over_lambda > 15
+
+
+def test_measure_shear_near_threshold_is_bend_dominated(sparse):
+    net, rep, m = sparse
+    s = measure_shear(net, rep.to_dict(), method="linear", model=m)
+    check_summary(s, net, m)
+    assert s.bend_fraction > 0.9
+    assert s.G / s.G_born < 0.05  # strongly non-affine
+
+
+@pytest.mark.parametrize("which", ["dense", "mid", "sparse", "springs"])
+def test_linear_partition_matches_newton_partition(request, which):
+    """The harmonic partition ½ δdᵀKδd of linear response equals the energy partition of a
+    Newton equilibrium at γ = 1e-5 (fractions to 1e-3), and G agrees."""
+    net, rep, m = request.getfixturevalue(which)[:3]
+    lin = measure_shear(net, rep.to_dict(), method="linear", model=m)
+    new = measure_shear(net, rep.to_dict(), method="newton", strain=1e-5, model=m)
+    check_summary(lin, net, m)
+    check_summary(new, net, m)
+    np.testing.assert_allclose(fractions(new), fractions(lin), rtol=0, atol=1e-3)
+    assert new.G == pytest.approx(lin.G, rel=1e-3)
+    assert new.method == "newton" and new.strain == 1e-5 and lin.strain == 0.0
+    assert new.extras["G_linear"] == lin.G
+    if which == "springs":
+        assert lin.crosslink_fraction > 0.01  # soft crosslinks take part of the energy
+
+
+@pytest.mark.parametrize("phi", [np.pi / 6])
+def test_partition_at_angle(mid, phi):
+    """Shear at angle φ: G(φ) from the elastic tensor, and the harmonic partition of the
+    relaxed field for that direction equals the Newton partition at γ = 1e-5."""
+    net, rep, m, lr = mid
+    lin = measure_shear(net, rep.to_dict(), method="linear", model=m, phi=phi)
+    new = measure_shear(net, rep.to_dict(), method="newton", strain=1e-5, model=m, phi=phi)
+    check_summary(lin, net, m)
+    check_summary(new, net, m)
+    assert lin.G == pytest.approx(lr.shear_modulus(phi), rel=1e-12)
+    assert new.G == pytest.approx(lin.G, rel=1e-3)
+    np.testing.assert_allclose(fractions(new), fractions(lin), rtol=0, atol=1e-3)
+    base = measure_shear(net, rep.to_dict(), method="linear", model=m)
+    assert abs(lin.G - base.G) > 1e-3 * base.G  # a different direction is really measured
+
+
+def test_linear_partition_is_independent_of_the_model_instance(mid):
+    """The partition is a property of the network, not of which node is pinned."""
+    net, rep, m, _ = mid
+    a = measure_shear(net, rep.to_dict(), model=m)
+    b = measure_shear(net, rep.to_dict(), model=EnergyModel(net, pinned=int(net.filament_nodes[-1])))
+    assert b.G == pytest.approx(a.G, rel=1e-8)
+    np.testing.assert_allclose(fractions(b), fractions(a), atol=1e-8)
+
+
+def test_measure_shear_rejects_bad_arguments(mid):
+    net, rep, m, _ = mid
+    with pytest.raises(InputError):
+        measure_shear(net, rep.to_dict(), method="fire", model=m)
+    with pytest.raises(InputError):
+        measure_shear(net, rep.to_dict(), method="newton", strain=5.0, model=m)
+    with pytest.raises(InputError):
+        measure_shear(net, rep.to_dict(), method="newton", strain=0.0, model=m)

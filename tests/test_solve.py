@@ -1,0 +1,332 @@
+"""Tests of the solvers (semiflex.solve): minimisers, linear response, error handling.
+
+Independent references used here: the two minimisers against each other (sparse Newton
+vs scipy's L-BFGS-B, which share only the energy and gradient), the exact linear-response
+modulus against finite-strain energy moduli from both, the two sparse factorisations
+(CHOLMOD vs SuperLU) against each other, and the symmetries a rotation-invariant energy at
+zero prestress imposes on the elastic tensor (C_ijkl = C_jikl = C_klij, Born bound G ≤ G_born).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semiflex import (Box, ConvergenceError, InputError, Monodisperse, Nematic, NumericalError,
+                      Species)
+from semiflex.box import rotated_shear, simple_shear
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.energy.model import EnergyModel
+from semiflex.protocols.measure import measure_shear
+from semiflex.protocols.shear import energy_modulus
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
+from semiflex.solve.minimize import minimize_lbfgsb, minimize_newton
+from semiflex.solve.response import linear_response
+
+LBFGS_TOL = 5e-5  # L-BFGS-B is slow on these stiff problems; 5e-5 keeps energies to ~3e-7
+NEWTON_TOL = 1e-9
+
+needs_cholmod = pytest.mark.skipif("cholmod" not in available_backends(), reason="scikit-sparse missing")
+
+
+# ------------------------------------------------------------------ networks
+@pytest.fixture(scope="module")
+def spring():
+    """Spring network, 1384 DOF: soft crosslinks (k = 10 pN/μm) and uniform 0.3 μm segments
+    keep L-BFGS-B's iteration count in the hundreds."""
+    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
+    net, rep = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8),), seed=1,
+                                         crosslinks=CrosslinkSpec(mode="spring", k=10.0), max_segment=0.3))
+    m = EnergyModel(net)
+    assert 1000 <= m.n_free <= 3000
+    return net, rep, m
+
+
+@pytest.fixture(scope="module")
+def pin():
+    """Pinned isotropic network (≈4000 DOF, crosslinks as shared nodes)."""
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net, rep = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8),), seed=1))
+    return net, rep, EnergyModel(net)
+
+
+@pytest.fixture(scope="module")
+def nematic():
+    """Pinned nematic network (S = 0.6, director along x): G(φ) depends strongly on φ."""
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0), orientation=Nematic(0.6))
+    net, rep = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8),), seed=1))
+    return net, rep, EnergyModel(net)
+
+
+@pytest.fixture(scope="module")
+def lbfgs_cache(spring):
+    """L-BFGS-B equilibria of the spring network, computed once per strain."""
+    _, _, m = spring
+    cache = {}
+
+    def get(gamma):
+        if gamma not in cache:
+            cache[gamma] = minimize_lbfgsb(m, simple_shear(gamma), tol=LBFGS_TOL)
+        return cache[gamma]
+
+    return get
+
+
+# ------------------------------------------------------------------ minimisers agree
+@pytest.mark.parametrize("gamma", [1e-3, 0.05])
+def test_newton_and_lbfgsb_agree(spring, lbfgs_cache, gamma):
+    _, _, m = spring
+    F = simple_shear(gamma)
+    rn = minimize_newton(m, F, tol=NEWTON_TOL).require()
+    rl = lbfgs_cache(gamma).require()
+    assert rn.residual <= NEWTON_TOL and rl.residual <= LBFGS_TOL
+    assert rn.method == "newton" and rl.method == "lbfgsb"
+    assert rn.energy > 0
+    assert rl.energy == pytest.approx(rn.energy, rel=1e-6)
+    assert rn.energy <= rl.energy * (1 + 1e-12)  # both are the same minimum; Newton is tighter
+    # same state: x differs by at most ~residual/stiffness; 5e-3 of the non-affine field
+    assert np.abs(rl.x - rn.x).max() <= 5e-3 * np.abs(rn.x).max()
+    # the reported energy and residual describe the returned state
+    E, g = m.value_and_gradient(rn.x, F)
+    assert rn.energy == pytest.approx(E, rel=1e-14)
+    assert rn.residual == pytest.approx(np.abs(g).max() / rn.force_scale, rel=1e-12)
+    assert rn.force_scale == pytest.approx(1.0 * gamma)  # μ_max·|F − I|_max
+
+
+def test_newton_is_quadratic_near_the_minimum(pin):
+    """At small strain the energy is nearly quadratic: Newton needs only a few steps."""
+    _, _, m = pin
+    r = minimize_newton(m, simple_shear(1e-3), tol=NEWTON_TOL).require()
+    assert r.iterations <= 6
+    assert r.n_factorizations >= r.iterations
+
+
+def test_newton_roundoff_floor_is_below_1e9(pin):
+    """Plain Newton steps (no line search) from Newton's own end point push the residual
+    of the pinned network at γ = ±1e-4 below 1e-9: that is where roundoff stops them."""
+    _, _, m = pin
+    solver = SymmetricSolver()
+    for gamma in (1e-4, -1e-4):
+        F = simple_shear(gamma)
+        r = minimize_newton(m, F).require()
+        x = r.x
+        for _ in range(2):
+            _, g = m.value_and_gradient(x, F)
+            x = x - solver.factor(m.hessian(x, F))(g)
+        _, g = m.value_and_gradient(x, F)
+        assert np.abs(g).max() / r.force_scale <= 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="minimize_newton's Armijo line search compares total energies; "
+                                       "near the minimum the decrease is below the roundoff of E "
+                                       "(~1e-13 relative, > the 1e-15 acceptance band), the step is "
+                                       "halved to nothing and the run reports 'stalled' at ~7e-8")
+def test_newton_reaches_tight_tolerance(pin):
+    _, _, m = pin
+    for gamma in (1e-4, -1e-4):
+        r = minimize_newton(m, simple_shear(gamma), tol=1e-9)
+        assert r.converged, r.message
+
+
+# ------------------------------------------------------------------ linear response
+@pytest.mark.parametrize("which", ["pin", "spring"])
+def test_linear_response_equals_newton_energy_modulus(request, which):
+    _, _, m = request.getfixturevalue(which)
+    lr = linear_response(m)
+    em = energy_modulus(m, 1e-4, method="newton")
+    assert em.converged
+    assert lr.G > 0
+    assert em.G == pytest.approx(lr.G, rel=1e-3)
+    # ±γ differ at O(γ) (a finite sample is not centrosymmetric); their mean cancels that
+    assert abs(em.G_plus - em.G_minus) <= 1e-2 * lr.G
+    assert lr.n_dof == m.n_free
+
+
+def test_linear_response_equals_lbfgsb_energy_modulus(spring, lbfgs_cache):
+    _, _, m = spring
+    lr = linear_response(m)
+    rp, rm = lbfgs_cache(1e-4).require(), lbfgs_cache(-1e-4).require()
+    G = (rp.energy + rm.energy) / (m.area * 1e-4**2)
+    assert G == pytest.approx(lr.G, rel=1e-3)
+
+
+@needs_cholmod
+@pytest.mark.parametrize("which", ["pin", "spring"])
+def test_backends_agree(request, which):
+    _, _, m = request.getfixturevalue(which)
+    a = linear_response(m, backend="cholmod")
+    b = linear_response(m, backend="superlu")
+    assert (a.backend, b.backend) == ("cholmod", "superlu")
+    assert b.G == pytest.approx(a.G, rel=1e-8)
+    np.testing.assert_allclose(b.C, a.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
+    np.testing.assert_allclose(b.nonaffine_per_strain, a.nonaffine_per_strain, rtol=0,
+                               atol=1e-7 * np.abs(a.nonaffine_per_strain).max())
+
+
+@pytest.mark.parametrize("which", ["pin", "spring", "nematic"])
+def test_elastic_tensor_symmetries_and_born_bound(request, which):
+    _, _, m = request.getfixturevalue(which)
+    lr = linear_response(m)
+    C, Cb = lr.C, lr.C_born
+    s = np.abs(C).max()
+    assert C.shape == (2, 2, 2, 2)
+    np.testing.assert_allclose(C, C.transpose(1, 0, 2, 3), rtol=0, atol=1e-8 * s)  # minor
+    np.testing.assert_allclose(C, C.transpose(0, 1, 3, 2), rtol=0, atol=1e-8 * s)  # minor
+    np.testing.assert_allclose(C, C.transpose(2, 3, 0, 1), rtol=0, atol=1e-8 * s)  # major
+    np.testing.assert_allclose(Cb, Cb.transpose(1, 0, 2, 3), rtol=0, atol=1e-8 * np.abs(Cb).max())
+    assert C[0, 1, 0, 1] == lr.G
+    assert Cb[0, 1, 0, 1] == lr.G_born
+    assert 0 < lr.G <= lr.G_born
+    # relaxation only lowers the energy of any deformation: C_born − C is positive semidefinite
+    w = np.linalg.eigvalsh((Cb - C).reshape(4, 4))
+    assert w.min() >= -1e-8 * s
+    # the relaxed tensor of a rigid network is positive on symmetric strains
+    P = np.array([[1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1]], float)  # (ε00, ε01, ε11) → F − I
+    assert np.linalg.eigvalsh(P.T @ C.reshape(4, 4) @ P).min() > 0
+
+
+def test_nonaffine_field_relaxes_the_affine_state(pin):
+    """δu/δγ from linear response is the first-order equilibrium: at γ = 1e-6 the state
+    γ·δu/δγ has residual forces O(γ²), far below the affine state's."""
+    _, _, m = pin
+    lr = linear_response(m)
+    g = 1e-6
+    F = simple_shear(g)
+    x1 = m.flatten(g * lr.nonaffine_per_strain)
+    _, g_aff = m.value_and_gradient(m.zeros(), F)
+    _, g_lin = m.value_and_gradient(x1, F)
+    assert np.abs(g_lin).max() <= 1e-4 * np.abs(g_aff).max()
+    assert np.all(lr.nonaffine_per_strain[m.pinned] == 0)
+
+
+@pytest.mark.parametrize("phi", [np.pi / 6, np.pi / 4])
+def test_shear_modulus_at_angle_matches_rotated_energy_modulus(nematic, phi):
+    _, _, m = nematic
+    lr = linear_response(m)
+    assert lr.shear_modulus(0.0) == pytest.approx(lr.G, rel=1e-12)
+    assert lr.shear_modulus(np.pi / 2) == pytest.approx(lr.G, rel=1e-9)  # t, n → n, −t
+    Gphi = lr.shear_modulus(phi)
+    assert abs(Gphi - lr.G) > 0.2 * lr.G  # nematic: the angle matters, so the check bites
+    em = energy_modulus(m, 1e-4, method="newton", phi=phi)
+    assert em.G == pytest.approx(Gphi, rel=1e-3)
+
+
+# ------------------------------------------------------------------ non-convergence
+def test_lbfgsb_maxiter_not_converged(spring):
+    _, _, m = spring
+    r = minimize_lbfgsb(m, simple_shear(0.01), maxiter=3)
+    assert r.converged is False
+    assert r.residual > 1e-6
+    with pytest.raises(ConvergenceError, match="lbfgsb"):
+        r.require("a modulus")
+
+
+def test_newton_maxiter_not_converged(spring):
+    _, _, m = spring
+    r = minimize_newton(m, simple_shear(0.3), maxiter=1)
+    assert r.converged is False and r.iterations == 1
+    with pytest.raises(ConvergenceError):
+        r.require()
+
+
+@pytest.mark.parametrize("method,kw", [("lbfgsb", {"maxiter": 2}), ("newton", {"maxiter": 1})])
+def test_measure_shear_refuses_unconverged(spring, method, kw):
+    net, rep, m = spring
+    with pytest.raises(ConvergenceError):
+        measure_shear(net, rep.to_dict(), method=method, strain=0.05, model=m, **kw)
+    with pytest.raises(ConvergenceError):
+        energy_modulus(m, 0.05, method=method, **kw)
+
+
+def test_energy_modulus_without_require_reports_unconverged(spring):
+    _, _, m = spring
+    em = energy_modulus(m, 0.05, method="lbfgsb", require=False, maxiter=2)
+    assert em.converged is False and em.residual > 1e-6
+
+
+# ------------------------------------------------------------------ indefinite Hessian
+@needs_cholmod
+def test_newton_through_indefinite_hessian(spring, lbfgs_cache):
+    """At γ = 0.3 the affine starting state compresses filaments: E_uu is indefinite there,
+    so Newton must shift it. It must still reach a minimum at least as low as L-BFGS-B's."""
+    _, _, m = spring
+    F = simple_shear(0.3)
+    with pytest.raises(NotPositiveDefinite):
+        SymmetricSolver("cholmod").factor(m.hessian(m.zeros(), F))
+    rn = minimize_newton(m, F, tol=1e-6)
+    assert rn.converged and rn.residual <= 1e-6, rn.message
+    rl = lbfgs_cache(0.3).require()
+    assert rn.energy <= rl.energy * (1 + 1e-6)
+    # Newton's end point is a minimum, not a saddle: the Hessian there is positive definite
+    SymmetricSolver("cholmod").factor(m.hessian(rn.x, F))
+
+
+# ------------------------------------------------------------------ bad input
+def test_nan_displacements(pin):
+    """From the code: value_and_gradient and hessian check for NaN/inf and raise
+    NumericalError; a NaN starting point therefore stops both minimisers."""
+    _, _, m = pin
+    x = m.zeros()
+    x[7] = np.nan
+    F = simple_shear(0.01)
+    with pytest.raises(NumericalError):
+        m.value_and_gradient(x, F)
+    with pytest.raises(NumericalError):
+        m.hessian(x, F)
+    with pytest.raises(NumericalError):
+        minimize_newton(m, F, x0=x)
+    with pytest.raises(NumericalError):
+        minimize_lbfgsb(m, F, x0=x)
+
+
+@pytest.mark.xfail(strict=True, reason="EnergyModel.energy/term_energies/gradient_F/mixed do not check "
+                                       "for NaN: they return NaN instead of raising NumericalError")
+def test_nan_displacements_energy_raises(pin):
+    _, _, m = pin
+    x = m.zeros()
+    x[7] = np.nan
+    with pytest.raises(NumericalError):
+        m.energy(x, simple_shear(0.01))
+
+
+@pytest.mark.parametrize("F", [np.eye(3), np.ones(4), np.array([[1.0, np.nan], [0.0, 1.0]]),
+                               np.array([[1.0, np.inf], [0.0, 1.0]]), [[1.0, 0.1]]])
+def test_bad_deformation_raises_input_error(pin, F):
+    _, _, m = pin
+    x = m.zeros()
+    for call in (m.energy, m.value_and_gradient, m.gradient_F, m.hessian, m.mixed, m.partition,
+                 m.term_energies):
+        with pytest.raises(InputError):
+            call(x, F)
+    if np.shape(F) == (2, 2):
+        for run in (minimize_newton, minimize_lbfgsb):
+            with pytest.raises(InputError):
+                run(m, F)
+
+
+@pytest.mark.xfail(strict=True, reason="minimize_newton/minimize_lbfgsb compute force_scale(model, F) "
+                                       "before F is validated: a wrongly shaped F raises numpy's "
+                                       "broadcasting ValueError instead of InputError")
+@pytest.mark.parametrize("run", [minimize_newton, minimize_lbfgsb])
+def test_minimizers_reject_bad_F_shape(pin, run):
+    _, _, m = pin
+    with pytest.raises(InputError):
+        run(m, np.eye(3))
+
+
+def test_bad_dof_vector_raises_input_error(pin):
+    _, _, m = pin
+    for x in (np.zeros(m.n_free + 2), np.zeros((m.n_free, 1)), np.zeros(3)):
+        with pytest.raises(InputError):
+            m.energy(x, np.eye(2))
+    with pytest.raises(InputError):
+        minimize_newton(m, np.eye(2), tol=0.0)
+    with pytest.raises(InputError):
+        SymmetricSolver("umfpack")
+
+
+def test_rotated_shear_is_simple_shear_rotated():
+    """rotated_shear(γ, φ) = R(φ) simple_shear(γ) R(φ)ᵀ (used by the angle test above)."""
+    for phi in (0.0, np.pi / 6, 1.0):
+        R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        np.testing.assert_allclose(rotated_shear(0.1, phi), R @ simple_shear(0.1) @ R.T, atol=1e-15)
