@@ -78,8 +78,13 @@ def part_angle(args) -> dict:
                 gp, gm = float(dg.G_plus[-1] / dg.G_affine), float(dg.G_minus[-1] / dg.G_affine)
             except ConvergenceError:
                 d1 = gp = gm = float("nan")
+            pp = nm.nematic_parameters(net, order=args.order)
+            da = float(np.diff(nm.affine_tangent_modulus(1.0, pp["rho"], L, pp["S"], [0.001], -np.pi / 4).tolist()
+                               + nm.affine_tangent_modulus(1.0, pp["rho"], L, pp["S"], [0.001], np.pi / 4).tolist())[0]
+                       / theory.g_affine_nematic(1.0, pp["rho"], L, pp["S"], np.pi / 4))
             row = dict(target=tgt, seed=seed, L_over_lambda=sc.L_over_lambda, n_dof=model.n_free,
                        ratio=sc.ratio.tolist(), spread=sc.spread, dG_rel_1e3=d1, Gp_1e3=gp, Gm_1e3=gm,
+                       dG_rel_1e3_affine=da,
                        regularized=reg, S_sample=float(rep.S_measured), wall_s=time.perf_counter() - t0)
             out.append(row)
             log(f"{tgt:6.1f} {seed:4d} {sc.L_over_lambda:6.2f} {model.n_free:7d} {sc.spread:7.3f}  "
@@ -93,11 +98,13 @@ def part_angle(args) -> dict:
         spread_avg = float((Rm.max() - Rm.min()) / Rm.mean())
         s_m, s_e = ms([r["spread"] for r in rows])
         d_m, d_e = ms([r["dG_rel_1e3"] for r in rows])
+        d_a, _ = ms([r["dG_rel_1e3_affine"] for r in rows])
         lol, _ = ms([r["L_over_lambda"] for r in rows])
         summ.append(dict(target=tgt, L_over_lambda=lol, ratio_mean=Rm.tolist(), spread_of_mean=spread_avg,
-                         spread_per_seed=s_m, spread_per_seed_sem=s_e, dG=d_m, dG_sem=d_e))
+                         spread_per_seed=s_m, spread_per_seed_sem=s_e, dG=d_m, dG_sem=d_e, dG_affine=d_a))
         log(f"  L/λ={lol:6.2f}: G/Gaff(φ) mean " + " ".join(f"{r:.3f}" for r in Rm)
-            + f" | spread(mean)={spread_avg:.3f} spread/seed={s_m:.3f}±{s_e:.3f} | ΔG/Gaff={d_m:.4f}±{d_e:.4f}")
+            + f" | spread(mean)={spread_avg:.3f} spread/seed={s_m:.3f}±{s_e:.3f} | ΔG/Gaff={d_m:.4f}±{d_e:.4f}"
+            f" (affine finite-strain baseline {d_a:.4f})")
     return {"rows": out, "summary": summ}
 
 
@@ -187,7 +194,8 @@ def part_gs(args) -> dict:
 def _sweep_one(args, tgt, S, phis, gammas, seed=0, lb=0.012) -> dict:
     net, rep = nm.build_nematic(args.box, L, lb, S, L_over_lambda=tgt, seed=seed)
     model = EnergyModel(net)
-    res = {"target": tgt, "S": S, "seed": seed, "n_dof": model.n_free,
+    p = nm.nematic_parameters(net, order=args.order)
+    res = {"target": tgt, "S": S, "seed": seed, "n_dof": model.n_free, "rho": p["rho"], "S_used": p["S"],
            "buckling": nm.buckling_strains(net, order=args.order)}
     for phi in phis:
         t0 = time.perf_counter()
@@ -220,6 +228,12 @@ def part_sweep(args) -> dict:
             d = np.array(p["G"]) - np.array(m["G"])
             r["dG_rel"] = d.tolist()
             log("    ΔG/Gaff  " + " ".join(f"{x:8.4f}" for x in d))
+            rho, S = r["rho"], r["S_used"]
+            ga = float(theory.g_affine_nematic(1.0, rho, L, S, np.pi / 4))
+            da = (nm.affine_tangent_modulus(1.0, rho, L, S, g, np.pi / 4)
+                  - nm.affine_tangent_modulus(1.0, rho, L, S, g, -np.pi / 4)) / ga
+            r["dG_rel_affine"] = da.tolist()
+            log("    affine   " + " ".join(f"{x:8.4f}" for x in da) + "   (finite-strain affine baseline)")
             above = np.flatnonzero(np.abs(d) > 0.05)
             r["onset_gamma_5pct"] = float(np.array(p["gammas"])[above[0]]) if above.size else float("nan")
         b = r["buckling"]
@@ -268,7 +282,9 @@ def figures(res: dict, figdir: str) -> list[str]:
         ax[0].legend()
         d = [s["dG"] for s in summ]
         de = [s["dG_sem"] for s in summ]
-        ax[1].errorbar(lol, d, yerr=de, fmt="o-")
+        ax[1].errorbar(lol, d, yerr=de, fmt="o-", label="simulation")
+        ax[1].plot(lol, [s["dG_affine"] for s in summ], "g--", label="affine, finite strain")
+        ax[1].legend()
         ax[1].axhline(0, color="k", lw=0.5)
         ax[1].set_xscale("log")
         ax[1].set_xlabel("L/λ")

@@ -147,6 +147,7 @@ def test_networks_exercise_every_feature(case):
     if case.mode == "spring":
         assert "crosslink" in names and net.n_crosslinks > 10
         (xl,) = [t for t in case.model.terms if t.name == "crosslink"]
+        assert xl.n_elements == net.n_crosslinks and np.all(xl.active)
         # attachments strictly inside segments are present (interpolation matters)
         assert np.any((net.xl_frac > 0.05) & (net.xl_frac < 0.95))
     assert 500 < case.model.n_free < 5000

@@ -45,7 +45,7 @@ from typing import Callable
 
 from semiflex.errors import ConfigError, SemiflexError
 
-TASKS = ("linear", "sweep", "delta_G", "theory")
+TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
         "presets", "plot", "claims"}
 
@@ -241,6 +241,28 @@ def run_task(run: dict, out_dir: str) -> dict:
                 if tot > 0:
                     metrics[f"stretch_share.{sp_name}"] = st_ / tot
                     metrics[f"bend_share.{sp_name}"] = bd_ / tot
+        elif run["task"] == "nonaffinity":
+            from semiflex.analysis.affine import L_over_lambda as _lol
+            from semiflex.analysis.nonaffinity import nonaffinity_linear
+            from semiflex.energy.model import EnergyModel
+            from semiflex.solve.response import linear_response
+
+            model = EnergyModel(net)
+            lr = linear_response(model)
+            v = lr.nonaffine_per_strain
+            prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
+            metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
+                       "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
+                       "L_over_lambda": _lol(net, rep.l_c), "G": lr.G, "n_dof": model.n_free, "l_c": rep.l_c}
+            dens_sp = opts.get("density_species")
+            if dens_sp:
+                from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
+
+                grid = int(opts.get("grid", 18))
+                gm = gamma_map(net, v, linear=True, n_grid=grid)
+                corr = map_correlation(gm, length_density_map(net, dens_sp, n_grid=grid), net.box)
+                metrics.update({"map_correlation": float(corr.pearson), "map_correlation_ci_low": float(corr.ci_low),
+                                "map_correlation_ci_high": float(corr.ci_high)})
         elif run["task"] == "delta_G":
             from semiflex.analysis.affine import L_over_lambda as _lol
             from semiflex.energy.model import EnergyModel

@@ -407,11 +407,10 @@ def affine_tangent_modulus(mu: float, rho: float, L: float, S: float, gammas, ph
     S = float(S)
     n = 4096
     th = -0.5 * np.pi + np.pi * np.arange(n) / n
-    w = nematic_pdf_weights = theory.nematic_pdf(th, S) if S > 0 else np.full(n, 1.0 / (2.0 * np.pi))
+    w = theory.nematic_pdf(th, S) if S > 0 else np.full(n, 1.0 / (2.0 * np.pi))
     nc = theory.nematic_crossings_closed_form(th, rho, L, S)
     span = theory.poisson_span_factor(nc)
     wt = 2.0 * (np.pi / n) * w * span  # ∫_0^{2π} = 2 ∫_{−π/2}^{π/2} (period π)
-    del nematic_pdf_weights
     psi = th + float(phi)
     c, s = np.cos(psi), np.sin(psi)
     out = np.empty(g.size)

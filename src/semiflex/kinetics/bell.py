@@ -43,7 +43,8 @@ class Kinetics:
     target : expected events per step after a rescaling (1).
     count : what the window counts: "off" (unbinding events, as in Sec. 6.2.3) or "all"
         (unbinding and rebinding).
-    max_force : forces above this (pN) are clipped in the exponential (overflow guard).
+    max_force : forces above this (pN) are clipped in the exponential (also never beyond
+        exp(700), the overflow guard).
     """
 
     p_off: float = 0.2
@@ -85,8 +86,8 @@ class Kinetics:
 
     def off_rates(self, force: np.ndarray) -> np.ndarray:
         """k_off(f) = p_off exp(f δ/k_BT) for force magnitudes f (pN)."""
-        f = np.minimum(np.asarray(force, float), self.max_force)
-        return self.p_off * np.exp(f * (self.delta / self.kBT))
+        x = np.asarray(force, float) * (self.delta / self.kBT)
+        return self.p_off * np.exp(np.minimum(x, min(self.max_force * self.delta / self.kBT, 700.0)))
 
     def to_dict(self) -> dict:
         return {"p_off": self.p_off, "p_on": self.p_on, "delta": self.delta, "kBT": self.kBT,

@@ -1,0 +1,223 @@
+"""Tests of semiflex.analysis.nematic (dissertation Chapter 5, Appendix B).
+
+Independent references: explicit tensor rotation identities; the isotropic floppy-mode
+equation 1/(n x) = E_3(x) solved separately; the G ∝ ρ⁷ scaling claimed in Sec. 5.3; the
+small-strain limit of the finite-strain affine modulus (= 5.7); the affine (unrelaxed)
+energy of a built network, E(u = 0, F); and the sign of the director strain under shear.
+Network-level tests use small boxes; the margins are set from the values measured in
+docs/results_nematic.md (stated next to each assertion).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import optimize, special
+
+from semiflex import theory as th
+from semiflex.analysis import nematic as nm
+from semiflex.box import rotated_shear
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError
+from semiflex.solve.response import linear_response
+
+L = 2.0
+
+
+# ----------------------------------------------------------------------------- pure functions
+def test_director_frame_rotation_of_affine_tensor():
+    rho = 20.0
+    C0 = th.affine_elastic_tensor(1.0, rho, L, 0.6, 0.0)
+    for d in (0.3, -1.1, 2.0):
+        Cd = th.affine_elastic_tensor(1.0, rho, L, 0.6, d)
+        np.testing.assert_allclose(nm.director_frame(Cd, d), C0, rtol=1e-9, atol=1e-12 * np.abs(C0).max())
+    # rotation by θ then by −θ is the identity
+    R = nm.director_frame(nm.director_frame(C0, 0.7), -0.7)
+    np.testing.assert_allclose(R, C0, rtol=1e-12, atol=1e-12 * np.abs(C0).max())
+    with pytest.raises(InputError):
+        nm.director_frame(np.zeros((2, 2)), 0.0)
+
+
+def test_bending_length_for_inverts_L_over_lambda():
+    lb = nm.bending_length_for(L, 25.0, 5.0)
+    assert lb == pytest.approx(L * (5.0 / 25.0 ** (4 / 3)) ** 3)  # 6.4e-4 μm for L = 2
+    assert th.L_over_lambda(L, L / 25.0, lb) == pytest.approx(5.0, rel=1e-12)
+
+
+def test_positive_phi_stretches_the_director():
+    # φ is measured from the shear direction to the director: lab shear direction = director − φ
+    for d in (0.0, 0.4):
+        e = np.array([np.cos(d), np.sin(d)])
+        for phi, sign in ((np.pi / 4, +1), (-np.pi / 4, -1)):
+            F = rotated_shear(0.01, d - phi)
+            assert sign * (np.linalg.norm(F @ e) - 1.0) > 4e-3
+
+
+def test_floppy_modes_isotropic_limit():
+    rho = th.rho_for_L_over_lc(25.0, L=L)
+    sol = nm.floppy_mode_solution(0.0, rho, L)
+    assert sol.solved and sol.f_N == 0.5
+    assert sol.n_N == pytest.approx(2 * rho * L * L / np.pi, rel=1e-12)
+    assert sol.ell_min_N == pytest.approx(sol.ell_min_I, rel=1e-8)
+    # independent solution of 1/(n x) = E_3(x), smallest root
+    n = sol.n_N
+    x_ref = optimize.brentq(lambda x: 1.0 / (n * x) - special.expn(3, x), 1e-4, 0.5)
+    assert sol.ell_min_N / sol.ell_N == pytest.approx(x_ref, rel=1e-8)
+    # dense limit ℓ_min → 2ℓ_c²/L (E_3(0) = 1/2)
+    dense = nm.floppy_mode_solution(0.0, 2000.0, L)
+    assert dense.ell_min_N == pytest.approx(2 * dense.ell_N / dense.n_N, rel=0.01)
+    # both crossing models give G(0)/G(0) = 1 and differ only through n_c
+    assert nm.floppy_mode_G_ratio([0.0], rho, L, "two_class")[0] == pytest.approx(1.0)
+
+
+def test_floppy_modes_rho7_scaling():
+    G = [nm.floppy_mode_solution(0.5, r, L).G for r in (300.0, 600.0)]
+    assert np.log(G[1] / G[0]) / np.log(2.0) == pytest.approx(7.0, abs=0.1)  # measured 7.02
+
+
+def test_floppy_modes_fall_faster_with_S_than_affine():
+    rho = th.rho_for_L_over_lc(25.0, L=L)
+    S = np.array([0.2, 0.4, 0.6, 0.7, 0.8])
+    fm = nm.floppy_mode_G_ratio(S, rho, L)
+    fm2 = nm.floppy_mode_G_ratio(S, rho, L, "two_class")
+    aff = np.array([th.g_affine_nematic(1.0, rho, L, s, 0.0) for s in S]) / th.g_affine_monodisperse_rho(1.0, rho, L)
+    assert np.all(np.diff(fm) < 0) and np.all(np.diff(fm2) < 0)
+    assert np.all(fm < aff) and np.all(fm2 < fm)
+    assert fm[3] == pytest.approx(0.271, abs=0.005)  # value quoted in docs/results_nematic.md
+
+
+def test_floppy_modes_no_solution_when_too_sparse():
+    rho = th.rho_for_L_over_lc(6.0, L=L)  # n_c ≈ 5 < 8.7: the floppy-mode picture has no solution
+    sol = nm.floppy_mode_solution(0.0, rho, L)
+    assert not sol.solved and np.isnan(sol.G)
+    with pytest.raises(InputError):
+        nm.floppy_mode_solution(1.0, rho, L)
+    with pytest.raises(InputError):
+        nm.floppy_mode_solution(0.3, rho, L, crossings="three_class")
+
+
+def test_affine_tangent_modulus_small_strain_and_symmetry():
+    rho = th.rho_for_L_over_lc(30.0, L=L, S=0.7)
+    for phi in (0.0, 0.3, np.pi / 4, -np.pi / 4):
+        assert nm.affine_tangent_modulus(1.0, rho, L, 0.7, [0.0], phi)[0] == pytest.approx(
+            th.g_affine_nematic(1.0, rho, L, 0.7, phi), rel=1e-9)
+    g = np.array([1e-3, 1e-2])
+    Gp = nm.affine_tangent_modulus(1.0, rho, L, 0.7, g, np.pi / 4)
+    Gm = nm.affine_tangent_modulus(1.0, rho, L, 0.7, g, -np.pi / 4)
+    # E(γ, φ) = E(−γ, −φ): the difference is odd in γ, linear at small γ, and tension stiffens
+    d = (Gp - Gm) / th.g_affine_nematic(1.0, rho, L, 0.7, np.pi / 4)
+    assert d[0] > 0 and d[1] / d[0] == pytest.approx(10.0, rel=0.01)
+    np.testing.assert_allclose(nm.affine_tangent_modulus(1.0, rho, L, 0.7, -g, -np.pi / 4), Gp, rtol=1e-10)
+
+
+# ----------------------------------------------------------------------------- networks
+@pytest.fixture(scope="module")
+def affine_net():
+    """S = 0.7, ℓ_b = 0.1 μm, target L/λ = 30 in a 5 μm box (~27k DOF)."""
+    net, rep = nm.build_nematic(5.0, L, 0.1, 0.7, L_over_lambda=30.0, seed=0)
+    return net, rep, linear_response(EnergyModel(net))
+
+
+@pytest.fixture(scope="module")
+def sparse_net():
+    """S = 0.7, ℓ_b = 0.012 μm, target L/λ = 6 in a 5 μm box (~6k DOF)."""
+    net, rep = nm.build_nematic(5.0, L, 0.012, 0.7, L_over_lambda=6.0, seed=0)
+    return net, rep
+
+
+def test_affine_energy_of_network_matches_finite_strain_affine_theory(affine_net):
+    net, rep, _ = affine_net
+    p = nm.nematic_parameters(net)
+    model = EnergyModel(net)
+    h = 1e-3
+    for phi in (np.pi / 4, -np.pi / 4):
+        lab = p["director"] - phi
+        g0 = 0.02
+        E = [model.energy(model.zeros(), rotated_shear(g, lab)) / model.area for g in (g0 - h, g0, g0 + h)]
+        G_born = (E[0] - 2 * E[1] + E[2]) / h ** 2
+        G_th = nm.affine_tangent_modulus(p["mu"], p["rho"], L, p["S"], [g0], phi)[0]
+        assert G_born == pytest.approx(G_th, rel=0.06)  # one 5 μm sample: measured within 3 %
+
+
+def test_elastic_constants_of_affine_network(affine_net):
+    net, rep, lr = affine_net
+    ec = nm.elastic_constants(net, rep, response=lr)
+    assert ec.L_over_lambda > 25
+    assert ec.S == pytest.approx(rep.S_measured, rel=1e-9)
+    # exact-affine (Born) tensor of this sample equals (5.6) at the sample's S and director
+    for k, v in ec.born_ratios().items():
+        assert v == pytest.approx(1.0, abs=0.07), k  # measured 0.97–1.05
+    # relaxation lowers every constant, by 10–25 % at L/λ ≈ 30 (the ≤ 10 % regime needs
+    # L/λ ≳ 60–100, see the benchmark); here 0.79–0.86
+    for k, v in ec.ratios().items():
+        assert 0.65 < v < 1.0, k
+    # Born term is an upper bound of the relaxed moduli
+    for k in ("C1111", "C2222", "C1212"):
+        assert ec.measured[k] <= ec.born[k] * (1 + 1e-9)
+    # the lab shear modulus equals C1212 rotated back
+    G_lab = nm.director_frame(ec.C, -ec.director)[0, 1, 0, 1]
+    assert G_lab == pytest.approx(lr.G, rel=1e-10)
+    # nominal order: S and director of the species
+    en = nm.elastic_constants(net, rep, response=lr, order="nominal")
+    assert en.S == 0.7 and en.director == 0.0
+
+
+def test_G_of_phi_nearly_independent_for_affine_network(affine_net, sparse_net):
+    net, rep, lr = affine_net
+    phis = np.linspace(0, np.pi / 2, 8, endpoint=False)
+    sc = nm.shear_modulus_vs_angle(net, phis, rep, response=lr)
+    assert np.all(sc.G <= sc.G_born * (1 + 1e-9))
+    # this sample: spread (max−min)/mean of G/G_aff = 0.11; benchmark (box 8, 3 seeds) in docs
+    assert sc.spread < 0.2
+    net2, rep2 = sparse_net
+    sc2 = nm.shear_modulus_vs_angle(net2, phis, rep2)
+    assert sc2.ratio.mean() < 0.5 * sc.ratio.mean()
+    assert sc2.spread > 1.5 * sc.spread  # measured 0.40 vs 0.11
+
+
+def test_delta_G_gamma_affine_small_sparse_grows(affine_net, sparse_net):
+    net, rep, _ = affine_net
+    dA = nm.delta_G_gamma(net, [0.0, 0.0005, 0.001], rep)
+    p = nm.nematic_parameters(net)
+    base = (nm.affine_tangent_modulus(1.0, p["rho"], L, p["S"], [0.001], np.pi / 4)
+            - nm.affine_tangent_modulus(1.0, p["rho"], L, p["S"], [0.001], -np.pi / 4))[0] / dA.G_affine
+    # at γ = 0 the two moduli are identical (exact linear response), and at γ = 0.001 the
+    # difference of the affine network is the finite-strain affine value (≈ 0.004 G_aff)
+    assert dA.G_plus[0] == pytest.approx(dA.G_minus[0], rel=1e-9)
+    assert abs(dA.relative_delta[-1]) < 0.01
+    assert dA.relative_delta[-1] == pytest.approx(base, rel=0.5)
+    # exact tangent and finite-difference tangent agree at small strain
+    np.testing.assert_allclose(dA.G_plus_fd[1:], dA.G_plus[1:], rtol=2e-3)
+
+    net2, rep2 = sparse_net
+    dS = nm.delta_G_gamma(net2, [0.0, 0.0005, 0.001, 0.002, 0.004, 0.006, 0.008, 0.01], rep2)
+    rel = dS.relative_delta
+    assert rel[0] == pytest.approx(0.0, abs=1e-9)
+    assert rel[2] > 0 and rel[-1] > 5 * rel[2]  # grows with γ
+    assert rel[-1] > 0.1  # measured 0.2 at γ = 0.01 (affine baseline: 0.04)
+    rho2 = nm.nematic_parameters(net2)["rho"]
+    base2 = (nm.affine_tangent_modulus(1.0, rho2, L, dS.S, [0.01], np.pi / 4)
+             - nm.affine_tangent_modulus(1.0, rho2, L, dS.S, [0.01], -np.pi / 4))[0] / dS.G_affine
+    assert rel[-1] > 2 * base2
+    # compression (φ = −π/4) softens and moves energy from stretching to bending
+    assert dS.G_minus[-1] < dS.G_minus[1]
+    assert dS.stretch_minus[-1] < dS.stretch_minus[1] and dS.stretch_plus[-1] >= dS.stretch_plus[1] - 1e-3
+
+
+def test_buckling_strains(sparse_net):
+    net, _ = sparse_net
+    b = nm.buckling_strains(net)
+    p = nm.nematic_parameters(net)
+    assert b["gamma_c_l_max"] == pytest.approx(2 * np.pi ** 2 * (p["l_b"] / b["l_max"]) ** 2)
+    assert b["l_max"] >= b["l_95"] > 0 and b["gamma_c_l_max"] <= b["gamma_c_l_95"]
+    assert b["l_c_director"] > 0
+
+
+def test_input_checks(sparse_net):
+    net, rep = sparse_net
+    with pytest.raises(InputError):
+        nm.delta_G_gamma(net, [0.001, 0.0005])
+    with pytest.raises(InputError):
+        nm.nematic_parameters(net, order="measured")
+    with pytest.raises(InputError):
+        nm.build_nematic(5.0, L, 0.012, 0.7)
