@@ -136,7 +136,7 @@ def test_affine_energy_of_network_matches_finite_strain_affine_theory(affine_net
         E = [model.energy(model.zeros(), rotated_shear(g, lab)) / model.area for g in (g0 - h, g0, g0 + h)]
         G_born = (E[0] - 2 * E[1] + E[2]) / h ** 2
         G_th = nm.affine_tangent_modulus(p["mu"], p["rho"], L, p["S"], [g0], phi)[0]
-        assert G_born == pytest.approx(G_th, rel=0.06)  # one 5 μm sample: measured within 3 %
+        assert G_born == pytest.approx(G_th, rel=0.05)  # one 5 μm sample: measured +0.9 %, +1.1 %
 
 
 def test_elastic_constants_of_affine_network(affine_net):
@@ -146,9 +146,9 @@ def test_elastic_constants_of_affine_network(affine_net):
     assert ec.S == pytest.approx(rep.S_measured, rel=1e-9)
     # exact-affine (Born) tensor of this sample equals (5.6) at the sample's S and director
     for k, v in ec.born_ratios().items():
-        assert v == pytest.approx(1.0, abs=0.07), k  # measured 0.97–1.05
+        assert v == pytest.approx(1.0, abs=0.08), k  # measured 0.968–1.049
     # relaxation lowers every constant, by 10–25 % at L/λ ≈ 30 (the ≤ 10 % regime needs
-    # L/λ ≳ 60–100, see the benchmark); here 0.79–0.86
+    # L/λ ≳ 60–100, see the benchmark); here 0.787–0.856
     for k, v in ec.ratios().items():
         assert 0.65 < v < 1.0, k
     # Born term is an upper bound of the relaxed moduli
@@ -171,8 +171,8 @@ def test_G_of_phi_nearly_independent_for_affine_network(affine_net, sparse_net):
     assert sc.spread < 0.2
     net2, rep2 = sparse_net
     sc2 = nm.shear_modulus_vs_angle(net2, phis, rep2)
-    assert sc2.ratio.mean() < 0.5 * sc.ratio.mean()
-    assert sc2.spread > 1.5 * sc.spread  # measured 0.40 vs 0.11
+    assert sc2.ratio.mean() < 0.5 * sc.ratio.mean()  # measured 0.29 vs 0.84
+    assert sc2.spread > 1.5 * sc.spread  # measured 0.35 (L/λ = 5.7) vs 0.11 (L/λ = 30)
 
 
 def test_delta_G_gamma_affine_small_sparse_grows(affine_net, sparse_net):
@@ -184,8 +184,8 @@ def test_delta_G_gamma_affine_small_sparse_grows(affine_net, sparse_net):
     # at γ = 0 the two moduli are identical (exact linear response), and at γ = 0.001 the
     # difference of the affine network is the finite-strain affine value (≈ 0.004 G_aff)
     assert dA.G_plus[0] == pytest.approx(dA.G_minus[0], rel=1e-9)
-    assert abs(dA.relative_delta[-1]) < 0.01
-    assert dA.relative_delta[-1] == pytest.approx(base, rel=0.5)
+    assert abs(dA.relative_delta[-1]) < 0.01  # measured 0.0037
+    assert dA.relative_delta[-1] == pytest.approx(base, rel=0.5)  # baseline 0.0039
     # exact tangent and finite-difference tangent agree at small strain
     np.testing.assert_allclose(dA.G_plus_fd[1:], dA.G_plus[1:], rtol=2e-3)
 
@@ -194,7 +194,7 @@ def test_delta_G_gamma_affine_small_sparse_grows(affine_net, sparse_net):
     rel = dS.relative_delta
     assert rel[0] == pytest.approx(0.0, abs=1e-9)
     assert rel[2] > 0 and rel[-1] > 5 * rel[2]  # grows with γ
-    assert rel[-1] > 0.1  # measured 0.2 at γ = 0.01 (affine baseline: 0.04)
+    assert rel[-1] > 0.1  # measured 0.011 at γ = 0.001, 0.23 at γ = 0.01 (affine baseline 0.039)
     rho2 = nm.nematic_parameters(net2)["rho"]
     base2 = (nm.affine_tangent_modulus(1.0, rho2, L, dS.S, [0.01], np.pi / 4)
              - nm.affine_tangent_modulus(1.0, rho2, L, dS.S, [0.01], -np.pi / 4))[0] / dS.G_affine

@@ -117,10 +117,6 @@ def test_newton_roundoff_floor_is_below_1e9(pin):
         assert np.abs(g).max() / r.force_scale <= 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="minimize_newton's Armijo line search compares total energies; "
-                                       "near the minimum the decrease is below the roundoff of E "
-                                       "(~1e-13 relative, > the 1e-15 acceptance band), the step is "
-                                       "halved to nothing and the run reports 'stalled' at ~7e-8")
 def test_newton_reaches_tight_tolerance(pin):
     _, _, m = pin
     for gamma in (1e-4, -1e-4):
@@ -279,8 +275,6 @@ def test_nan_displacements(pin):
         minimize_lbfgsb(m, F, x0=x)
 
 
-@pytest.mark.xfail(strict=True, reason="EnergyModel.energy/term_energies/gradient_F/mixed do not check "
-                                       "for NaN: they return NaN instead of raising NumericalError")
 def test_nan_displacements_energy_raises(pin):
     _, _, m = pin
     x = m.zeros()
@@ -304,9 +298,6 @@ def test_bad_deformation_raises_input_error(pin, F):
                 run(m, F)
 
 
-@pytest.mark.xfail(strict=True, reason="minimize_newton/minimize_lbfgsb compute force_scale(model, F) "
-                                       "before F is validated: a wrongly shaped F raises numpy's "
-                                       "broadcasting ValueError instead of InputError")
 @pytest.mark.parametrize("run", [minimize_newton, minimize_lbfgsb])
 def test_minimizers_reject_bad_F_shape(pin, run):
     _, _, m = pin

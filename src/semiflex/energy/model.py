@@ -64,6 +64,8 @@ class EnergyModel:
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_free,):
             raise InputError(f"DOF vector must have shape ({self.n_free},), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise NumericalError("displacements contain NaN/inf (stage: DOF vector given to the energy)")
         u = np.zeros(2 * self.network.n_nodes)
         u[self.dof_map >= 0] = x
         return u.reshape(-1, 2)

@@ -47,6 +47,7 @@ class MinimizeResult:
 
 
 def force_scale(model, F) -> float:
+    F = model._check_F(F)
     mu = max(s.mu for s in model.network.species)
     return float(mu * max(np.abs(np.asarray(F) - np.eye(2)).max(), 1e-8))
 
@@ -134,14 +135,18 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
             xn = x + step * p
             En, gn = model.value_and_gradient(xn, F)
             nev += 1
-            if En <= E + 1e-4 * step * gp or abs(En - E) <= 1e-15 * max(abs(E), 1e-300):
+            if En <= E + 1e-4 * step * gp:
+                break
+            # energy change lost in roundoff of the summed energy: judge by the force instead
+            if abs(En - E) <= 1e-12 * max(abs(E), 1e-300) and np.abs(gn).max() < np.abs(g).max():
                 break
             step *= 0.5
         else:
             msg = "line search failed"
             break
-        # no energy decrease beyond roundoff: only the floor of the force evaluation is left
-        stalled = stalled + 1 if (E - En) <= 1e-13 * abs(E) else 0
+        # neither the energy (beyond roundoff) nor the force decreases: the floor is reached
+        no_drop = (E - En) <= 1e-13 * abs(E) and np.abs(gn).max() >= 0.9 * np.abs(g).max()
+        stalled = stalled + 1 if no_drop else 0
         x, E, g = xn, En, gn
         if callback is not None:
             callback(it, E, float(np.abs(g).max() / fs))
