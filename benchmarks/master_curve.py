@@ -38,7 +38,7 @@ from semiflex.protocols.measure import measure_shear  # noqa: E402
 from semiflex.store import atomic_write_text  # noqa: E402
 from semiflex import theory  # noqa: E402
 
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 DEFAULT_TARGETS = (1.8, 2.0, 2.3, 2.7, 3.2, 4, 5, 6.5, 8, 10, 13, 17, 22, 30, 40)
 ROUNDOFF_REL = 1e-10  # G/G_born below this is the solver's round-off, i.e. G = 0
 L_FIL = 2.0   # μm

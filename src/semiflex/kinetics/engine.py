@@ -132,6 +132,8 @@ class EngineOptions:
         of refactor_every); 0 = never.
     snapshot_breaks : unbinding-event ordinals (0-based) at which the whole field of
         crosslink force changes is stored (Fig. 6.12).
+    max_strain : the run stops (``yielded``) when |γ| exceeds this: under a constant force
+        a network that has lost rigidity has no equilibrium and flows without bound.
     """
 
     method: str = "auto"
@@ -143,8 +145,11 @@ class EngineOptions:
     record_every: int = 1
     checkpoint_every: int = 0
     snapshot_breaks: tuple[int, ...] = ()
+    max_strain: float = 1.0
 
     def __post_init__(self) -> None:
+        if not (self.max_strain > 0):
+            raise InputError(f"max_strain must be positive, got {self.max_strain}")
         for name in ("refactor_every", "record_every"):
             if int(getattr(self, name)) < 1:
                 raise InputError(f"{name} must be ≥ 1, got {getattr(self, name)}")
@@ -161,7 +166,7 @@ class EngineOptions:
         return {"method": self.method, "border": self.border, "ordering": self.ordering,
                 "shift": self.shift, "tol": self.tol, "refactor_every": int(self.refactor_every),
                 "record_every": int(self.record_every), "checkpoint_every": int(self.checkpoint_every),
-                "snapshot_breaks": list(self.snapshot_breaks)}
+                "snapshot_breaks": list(self.snapshot_breaks), "max_strain": self.max_strain}
 
     @classmethod
     def from_dict(cls, d: dict) -> "EngineOptions":
@@ -259,7 +264,13 @@ class LabileSimulation:
 
     @property
     def finished(self) -> bool:
-        return self.t >= self.schedule.t_end
+        return self.t >= self.schedule.t_end or self.yielded
+
+    @property
+    def yielded(self) -> bool:
+        """True once |γ| exceeded ``options.max_strain`` (or the state became non-finite)."""
+        g = self.eq.gamma
+        return not np.isfinite(g) or abs(g) > self.options.max_strain
 
     def spring_forces(self) -> np.ndarray:
         """(n_xl, 2) force vectors of the bonded springs, pN (0 at open sites)."""

@@ -48,6 +48,7 @@ class KineticResult:
     xl_filaments: np.ndarray = field(repr=False)
     original_final: np.ndarray = field(repr=False)
     active_final: np.ndarray = field(repr=False)
+    yielded: bool = False
 
     @classmethod
     def from_simulation(cls, sim) -> "KineticResult":
@@ -63,7 +64,8 @@ class KineticResult:
                    t_final=sim.t, wall_s=sim.wall_s, n_unconverged=sim.n_unconverged,
                    max_residual=sim.max_residual, n_refactor=sim.eq.n_refactor,
                    n_solves=sim.eq.n_solves, xl_filaments=_ro(sim.network.xl_filaments),
-                   original_final=_ro(sim.original), active_final=_ro(sim.energy.active))
+                   original_final=_ro(sim.original), active_final=_ro(sim.energy.active),
+                   yielded=bool(sim.yielded))
 
     # ------------------------------------------------------------------ series helpers
     @property
@@ -112,5 +114,5 @@ class KineticResult:
         """Everything but the arrays (JSON-friendly)."""
         keys = ("kinetics", "schedule", "options", "n_sites", "n_filaments", "box", "seed", "steps",
                 "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
-                "n_refactor", "n_solves")
+                "n_refactor", "n_solves", "yielded")
         return {k: getattr(self, k) for k in keys}
