@@ -103,6 +103,12 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     fs, fb, fx, part = _fractions(model, per)
+    extras_floppy = {}
+    if method == "linear" and abs(G) <= 1e-12 * G_born:
+        # E_γγ − E_γu E_uu⁻¹ E_uγ cancelled to roundoff: a floppy spanning cluster (G = 0),
+        # reported as such with the raw value kept
+        extras_floppy = {"floppy": True, "G_raw": float(G)}
+        G = 0.0
     Ga, formula = affine_modulus(net, report["l_c"], phi)
     lct, lct_eq = l_c_theory(net)
     return ShearSummary(
@@ -112,4 +118,5 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
         wall_s=time.perf_counter() - t0, backend=be,
-        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi), "phi": float(phi)})
+        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi), "phi": float(phi),
+                **extras_floppy})
