@@ -81,6 +81,14 @@ def main_run(a):
         s.factor(H)
         ts.append(time.perf_counter() - t0)
     t_floor = float(np.median(ts))
+    # a bare factorisation from scratch: fill-reducing ordering + numeric factorisation
+    tb = []
+    for _ in range(3):
+        s2 = SymmetricSolver()
+        t0 = time.perf_counter()
+        s2.factor(H)
+        tb.append(time.perf_counter() - t0)
+    t_bare = float(np.median(tb))
     gam = 1e-3
     F = simple_shear(gam)
     rn = minimize_newton(EnergyModel(net), F, tol=a.tol)
@@ -97,7 +105,8 @@ def main_run(a):
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     print(f"DOFs                              {m.n_free}")
     print(f"linear response (fresh)           {t_lin:8.3f} s   G = {lr.G:.6g} pN/μm")
-    print(f"bare numeric factorisation        {t_floor:8.3f} s   (floor); linear/floor = {t_lin / t_floor:.2f}")
+    print(f"bare numeric factorisation        {t_floor:8.3f} s   (refactorisation floor); linear/floor = {t_lin / t_floor:.2f}")
+    print(f"bare factorisation from scratch   {t_bare:8.3f} s   (ordering + numeric); linear/bare = {t_lin / t_bare:.2f}")
     print(f"Newton, γ = 1e-3                  {rn.wall_s:8.3f} s   converged={rn.converged} residual={rn.residual:.2e} "
           f"iterations={rn.iterations}  G = {2 * rn.energy / (m.area * gam ** 2):.6g}")
     tag = "" if rl.converged else f"  (NOT converged within the {a.lbfgs_cap:.0f} s cap: ratios are lower bounds)"
