@@ -272,8 +272,8 @@ def figures(res: dict, figdir: str) -> list[str]:
         summ = res["angle"]["summary"]
         lol = [s["L_over_lambda"] for s in summ]
         R = np.array([s["ratio_mean"] for s in summ])
-        for j in (0, 2, 4):
-            ax[0].plot(lol, R[:, j], "o-", label=f"φ = {PHIS[j] / np.pi:.3g}π")
+        for j, name in ((0, "0"), (2, "π/8"), (4, "π/4")):
+            ax[0].plot(lol, R[:, j], "o-", label=f"φ = {name}")
         ax[0].set_xscale("log")
         ax[0].set_yscale("log")
         ax[0].set_xlabel("L/λ")
@@ -288,7 +288,7 @@ def figures(res: dict, figdir: str) -> list[str]:
         ax[1].axhline(0, color="k", lw=0.5)
         ax[1].set_xscale("log")
         ax[1].set_xlabel("L/λ")
-        ax[1].set_ylabel("[G_γ(π/4) − G_γ(−π/4)] / G_affine at γ = 0.001")
+        ax[1].set_ylabel("ΔG_γ / G_affine at γ = 0.001")
         ax[1].set_title("ΔG_γ (Fig. 5.4)")
         fig.tight_layout()
         p = os.path.join(figdir, "nematic_angle_dG.png")

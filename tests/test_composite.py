@@ -16,6 +16,7 @@ from semiflex.analysis import composite as cp
 from semiflex.build import build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
+from semiflex.solve.linalg import available_backends
 from semiflex.solve.response import linear_response
 
 L = 2.0
@@ -56,17 +57,19 @@ def test_robust_response_on_network_with_dangling_zero_mode():
     # one pin (an exact zero mode of E_uu, decoupled from shear); CHOLMOD refuses E_uu
     net, rep, spec, lc = cp.build_composite(12.0, 1.5, 4 / 144, seed=0, l_b=0.002)
     model = EnergyModel(net)
-    with pytest.raises(NotRigidError):
-        linear_response(model)
+    cholmod = "cholmod" in available_backends()
+    if cholmod:  # SuperLU factorises the roundoff-perturbed singular matrix without complaint
+        with pytest.raises(NotRigidError):
+            linear_response(model)
     lr, reg = cp.robust_linear_response(model)
-    assert reg and lr.G > 0
+    assert reg == cholmod and lr.G > 0
     # converged in τ: the smaller shifts of the module agree to 1e-3, and a 100× larger
     # shift is still within 2 % (G is linear in τ there)
     big = linear_response(model, solver=cp._ShiftedSolver("auto", 1e-10 * float(np.abs(
         model.hessian(model.zeros(), np.eye(2)).diagonal()).mean())))
     assert big.G == pytest.approx(lr.G, rel=0.02)
     m = cp.measure_composite(net, rep, lc)
-    assert m.regularized and m.rigid and m.G == pytest.approx(lr.G)
+    assert m.regularized == cholmod and m.rigid and m.G == pytest.approx(lr.G)
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,9 @@ the strain (E_uF is orthogonal to them), so G is still well defined, but the Cho
 factorisation of E_uu fails. :func:`robust_linear_response` then repeats the solve with
 E_uu + τI for τ = 10⁻¹²·mean(diag) and 10⁻¹³·mean(diag), accepts the result only if the
 two agree to 1e-3 (a mode that does couple to shear would make G ∝ τ), and reports that it
-was regularised.
+was regularised. (SuperLU, the fallback backend, factorises the roundoff-perturbed singular
+matrix without complaint; G is then still correct — the zero mode carries no energy — but
+``nonaffine_per_strain`` has an arbitrary component along the zero mode.)
 """
 
 from __future__ import annotations

@@ -166,6 +166,7 @@ class BuildReport:
     n_crossings: int
     l_c: float  # mean spacing of all crosslinks (after the species rule, before dropping/pruning)
     l_c_network: float  # mean spacing along the load-bearing network
+    l_c_matrix: float = float("nan")  # as l_c, matrix (species 0) crossings with the matrix only
     removed: dict = field(default_factory=dict)
     counts_by_species: dict = field(default_factory=dict)
     S_measured: float = 0.0
@@ -191,6 +192,11 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     removed: dict = {}
     c, removed["crosslinks_forbidden_pair"] = apply_rule(crossings, fs.species, xl.allowed_matrix(species))
     l_c_all, _ = mean_crosslink_spacing(c, n)
+    if len(species) > 1:  # Chapter 4: the matrix's own ℓ_c, from matrix–matrix crosslinks only
+        mm = (fs.species[c.fa] == 0) & (fs.species[c.fb] == 0)
+        l_c_mat, _ = mean_crosslink_spacing(c.subset(mm), n)
+    else:
+        l_c_mat = l_c_all
     if xl.mode == "pin":
         c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
     else:
@@ -215,7 +221,8 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     dangling = float(lengths[span].sum() - net.filament_lengths.sum())
     counts = {s.name: int(np.sum(net.filament_species == i)) for i, s in enumerate(species)}
     report = BuildReport(
-        n_placed=n, n_crossings=crossings.n, l_c=l_c_all, l_c_network=l_c_net, removed=removed,
+        n_placed=n, n_crossings=crossings.n, l_c=l_c_all, l_c_network=l_c_net, l_c_matrix=l_c_mat,
+        removed=removed,
         counts_by_species=counts, S_measured=_order_parameter(fs.orientations()),
         crosslinks_per_filament=float(2 * c.n / max(1, int(span.sum()))),
         mean_length=float(lengths.mean()), dangling_length_removed=dangling)

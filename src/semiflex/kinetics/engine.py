@@ -42,7 +42,7 @@ from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.equilibrium import Equilibrator
-from semiflex.kinetics.evaluator import SpringEnergy
+from semiflex.kinetics.evaluator import SpringEnergy, affine
 
 __all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS"]
 
@@ -207,9 +207,8 @@ class LabileSimulation:
         self.energy = SpringEnergy(EnergyModel(net), active=active, r0=r0)
         self.original = np.array(original, bool)
         p0 = schedule.phases[0]
-        self.eq = Equilibrator(self.energy, control=p0.control,
-                               force=p0.value if p0.control == "stress" else 0.0,
-                               gamma=p0.value if p0.control == "strain" else 0.0,
+        # unloaded until the first phase is applied (so its elastic jump is recorded)
+        self.eq = Equilibrator(self.energy, control=p0.control, force=0.0, gamma=0.0,
                                method=options.method, border=options.border, tol=options.tol,
                                f_unit=kinetics.f_beta if np.isfinite(kinetics.f_beta) else 1.0,
                                shift=options.shift, ordering=options.ordering)
@@ -230,6 +229,7 @@ class LabileSimulation:
         self._last_iter = 0
         self._last_dt = 0.0
         self._geom = _site_geometry(net)
+        self._dof_map = self.energy.base.dof_map
         self._boundary = -1  # step of the last refactorisation boundary handled
         self._loaded_at = -1  # step of the checkpoint this object was loaded from
 
@@ -285,11 +285,22 @@ class LabileSimulation:
         of the given sites (default all), μm."""
         ref, nodes, w = self._geom
         sites = np.arange(self.n_sites) if sites is None else np.atleast_1d(sites)
-        u = self.energy.base.displacements(self.eq.x)
+        dm = self.energy.base.dof_map
+        x = self.eq.x
+        nd = nodes[sites]  # (n, 2)
+        u = np.zeros(nd.shape + (2,))
+        for a in range(2):
+            dof = dm[2 * nd + a]
+            ok = dof >= 0
+            u[..., a][ok] = x[dof[ok]]
         F = self.eq.F
-        pos = ref[sites] @ F.T + w[sites, :1] * u[nodes[sites, 0]] + w[sites, 1:] * u[nodes[sites, 1]]
-        s = pos @ np.linalg.inv(F).T
-        return self.network.box.wrap(s) @ F.T
+        pos = affine(F, ref[sites]) + w[sites, :1] * u[:, 0] + w[sites, 1:] * u[:, 1]
+        # wrap in the reference frame of the sheared cell
+        Finv = np.array([[F[1, 1], -F[0, 1]], [-F[1, 0], F[0, 0]]]) / (F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0])
+        s = affine(Finv, pos)
+        L = self.network.box.lengths
+        s = s - np.floor(s / L) * L
+        return affine(F, s)
 
     def _sample(self) -> tuple:
         ev = self.eq.evaluation()
@@ -339,10 +350,31 @@ class LabileSimulation:
         ph = self.schedule.phases
         return ph[self.next_phase].t if self.next_phase < len(ph) else np.inf
 
+    def _site_position(self, i: int) -> tuple[float, float]:
+        """:meth:`site_positions` of one site with scalar arithmetic (the per-event log)."""
+        ref, nodes, w = self._geom
+        dm = self._dof_map
+        x = self.eq.x
+        F = self.eq.F
+        px = F[0, 0] * ref[i, 0] + F[0, 1] * ref[i, 1]
+        py = F[1, 0] * ref[i, 0] + F[1, 1] * ref[i, 1]
+        for m in range(2):
+            j = dm[2 * nodes[i, m]]
+            if j >= 0:
+                px += w[i, m] * x[j]
+                py += w[i, m] * x[j + 1]
+        det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+        sx = (F[1, 1] * px - F[0, 1] * py) / det
+        sy = (-F[1, 0] * px + F[0, 0] * py) / det
+        Lx, Ly = self.network.box.Lx, self.network.box.Ly
+        sx -= np.floor(sx / Lx) * Lx
+        sy -= np.floor(sy / Ly) * Ly
+        return float(F[0, 0] * sx + F[0, 1] * sy), float(F[1, 0] * sx + F[1, 1] * sy)
+
     def _log(self, kind: int, site: int, f: np.ndarray) -> None:
-        p = self.site_positions(site)[0]
-        self._events.append((self.t, self.step, kind, int(site), float(np.hypot(f[0], f[1])),
-                             float(f[0]), float(f[1]), float(p[0]), float(p[1])))
+        px, py = self._site_position(int(site))
+        fx, fy = float(f[0]), float(f[1])
+        self._events.append((self.t, self.step, kind, int(site), float(np.hypot(fx, fy)), fx, fy, px, py))
 
     def _snapshot_due(self, n_new_breaks: int) -> bool:
         sb = self.options.snapshot_breaks

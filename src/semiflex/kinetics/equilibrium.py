@@ -43,7 +43,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from semiflex.errors import ConvergenceError, InputError
-from semiflex.kinetics.evaluator import Evaluation, SpringEnergy
+from semiflex.kinetics.evaluator import Evaluation, SpringEnergy, dot
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
 from semiflex.solve.stress import bordered, shear_deformation
 
@@ -125,7 +125,7 @@ class Equilibrator:
     def __init__(self, energy: SpringEnergy, *, control: str = "stress", force: float = 0.0,
                  gamma: float = 0.0, F0=None, method: str = "auto", border: str = "factor",
                  tol: float = 1e-6, f_unit: float = 0.41, shift: float = 1e-8, max_iter: int = 30,
-                 backend: str = "auto", ordering: str = "default", x=None):
+                 backend: str = "auto", ordering: str = "default", krylov_iter: int = 8, x=None):
         if control not in CONTROLS:
             raise InputError(f"control must be one of {CONTROLS}, got {control!r}")
         if method not in METHODS:
@@ -153,6 +153,7 @@ class Equilibrator:
         self.shift_rel = float(shift)
         self.max_iter = int(max_iter)
         self.ordering = ordering
+        self.krylov_iter = int(krylov_iter)
         self.n_u = energy.n_free
         self.x = np.zeros(self.n_u) if x is None else np.array(x, float)
         self.d = float(gamma) * self.Ly
@@ -164,7 +165,10 @@ class Equilibrator:
         self._pending = []  # pcg: low-rank corrections since the last factorisation
         self._K = None
         self._z = None  # schur: K⁻¹ b
+        self._res_ev, self._res_key, self._res = None, None, 0.0
+        self._f_key, self._f = None, None
         self.n_refactor = 0
+        self.n_hessvec = 0
         self.n_solves = 0
         self.n_updates = 0
 
@@ -218,13 +222,23 @@ class Equilibrator:
         return ev.grad
 
     def residual(self) -> float:
-        g = self.gradient()
-        return float(np.abs(g).max()) if g.size else 0.0
+        """max |∂Π/∂x_ext|, pN."""
+        ev = self.evaluation()
+        key = (self.bordered, self.force)
+        if self._res_ev is not ev or self._res_key != key:  # identity: ev is kept alive here
+            r = float(np.abs(ev.grad).max()) if ev.grad.size else 0.0
+            if self.bordered:
+                r = max(r, abs(ev.dE_dgamma / self.Ly - self.force))
+            self._res_ev, self._res_key, self._res = ev, key, r
+        return self._res
 
     def spring_forces(self) -> np.ndarray:
         """(n_xl, 2) force vectors k·r of the bonded springs (0 for open sites), pN."""
         ev = self.evaluation()
-        return np.where(self.energy.active[:, None], self.energy.k[:, None] * ev.r, 0.0)
+        if self._f_key is not ev:
+            self._f = np.where(self.energy.active[:, None], self.energy.k[:, None] * ev.r, 0.0)
+            self._f_key = ev
+        return self._f
 
     # ------------------------------------------------------------------ stiffness
     def _spring_slots(self):
@@ -277,7 +291,7 @@ class Equilibrator:
             vals = en.k[:, None] * xl.weights[:, 0, :] * dv[:, None]
             ok = rows >= 0
             b = b + np.bincount(rows[ok], weights=vals[ok], minlength=b.size)
-        c = EFF[1, 1] / self.Ly**2 + float(np.dot(en.k, dc))
+        c = EFF[1, 1] / self.Ly**2 + dot(en.k, dc)
         return H, b, c
 
     def refactor(self) -> None:
@@ -344,30 +358,33 @@ class Equilibrator:
             ev = self.evaluation()
             F = self.F
             # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
-            wu = ev.r[i] - F @ en.r0[i]
-            en.r0[i] = -np.linalg.solve(F, wu)
+            r0 = en.r0[i]
+            wx = ev.r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
+            wy = ev.r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
+            det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+            en.r0[i, 0] = -(F[1, 1] * wx - F[0, 1] * wy) / det
+            en.r0[i, 1] = -(-F[1, 0] * wx + F[0, 0] * wy) / det
         if not self._have_factor:
-            en.active[i] = bool(bonded)
-            self._eval = None
-            return
-        if not bonded:
-            C, bx, k = self._columns(i)  # with the r0 it had while bonded
-        en.active[i] = bool(bonded)
-        if bonded:
-            C, bx, k = self._columns(i)
-        sign = 1.0 if bonded else -1.0
-        if self.method == "update":
-            self._factor.update(C, subtract=not bonded)
-            self.n_updates += 1
-        elif self.method == "pcg":
-            self._pending.append((C, sign))
+            en.active[i] = bool(bonded)  # the next refactorisation sees the new state
         else:
-            self._have_factor = False  # "refactor": rebuilt before the next solve
-        if self.bordered and self.border == "schur" and len(bx):
-            rows, vals, cc = bx
-            self._b = self._b.copy()
-            self._b[rows] += sign * vals
-            self._c += sign * cc
+            if not bonded:
+                C, bx, k = self._columns(i)  # with the r0 it had while bonded
+            en.active[i] = bool(bonded)
+            if bonded:
+                C, bx, k = self._columns(i)
+            sign = 1.0 if bonded else -1.0
+            if self.method == "update":
+                self._factor.update(C, subtract=not bonded)
+                self.n_updates += 1
+            elif self.method == "pcg":
+                self._pending.append((C, sign))
+            else:
+                self._have_factor = False  # "refactor": rebuilt before the next solve
+            if self.bordered and self.border == "schur" and len(bx):
+                rows, vals, cc = bx
+                self._b = self._b.copy()
+                self._b[rows] += sign * vals
+                self._c += sign * cc
         self._z = None
         if bonded:
             # zero force at the current state: the gradient is unchanged, keep the evaluation
@@ -402,7 +419,7 @@ class Equilibrator:
     def _apply_K(self, v: np.ndarray) -> np.ndarray:
         out = self._K @ v
         for C, sign in self._pending:
-            out += sign * (C @ (C.T @ v))
+            out += sign * (C @ (C.T @ v))  # sparse products (no BLAS)
         return out
 
     def _solve_factored(self, rhs: np.ndarray) -> np.ndarray:
@@ -425,9 +442,9 @@ class Equilibrator:
         if self._z is None:
             self._z = self._solve_factored(self._b)
         gu, gd = g[:-1], g[-1]
-        S = self._c - float(self._b @ self._z)
+        S = self._c - dot(self._b, self._z)
         y = self._solve_factored(gu)
-        dd = (gd - float(self._b @ y)) / S
+        dd = (gd - dot(self._b, y)) / S
         du = y - self._z * dd
         return -np.concatenate([du, [dd]])
 
@@ -439,31 +456,106 @@ class Equilibrator:
             self.x = self.x + scale * p
         self._eval = None
 
+    def _ext_gradient_at(self, x, d) -> np.ndarray:
+        ev = self.energy.evaluate(x, shear_deformation(self.F0, d / self.Ly))
+        if self.bordered:
+            return np.concatenate([ev.grad, [ev.dE_dgamma / self.Ly - self.force]])
+        return ev.grad
+
+    def _krylov_step(self, g: np.ndarray) -> np.ndarray:
+        """Inexact Newton step: preconditioned CG on H p = −g, with Hessian–vector products
+        from finite differences of the exact gradient (h·max|v| = 1e-8 μm) and the current
+        factor as preconditioner. Stops at |r| ≤ 1e-3 |g| or after ``krylov_iter`` steps."""
+        x0 = self.x
+        d0 = self.d
+
+        def Hv(v):
+            h = 1e-8 / max(float(np.abs(v).max()), 1e-300)
+            if self.bordered:
+                gp = self._ext_gradient_at(x0 + h * v[:-1], d0 + h * float(v[-1]))
+            else:
+                gp = self._ext_gradient_at(x0 + h * v, d0)
+            return (gp - g) / h
+
+        sol = np.zeros_like(g)
+        r = -g
+        z = -self._step(r)
+        q = z.copy()
+        rz = dot(r, z)
+        g_norm = float(np.abs(g).max())
+        for k in range(self.krylov_iter):
+            Aq = Hv(q)
+            self.n_hessvec += 1
+            qAq = dot(q, Aq)
+            if not (qAq > 0):
+                if k == 0:
+                    sol = z  # the plain preconditioned (chord) step
+                break
+            alpha = rz / qAq
+            sol = sol + alpha * q
+            r = r - alpha * Aq
+            if float(np.abs(r).max()) <= 1e-3 * g_norm:
+                break
+            z = -self._step(r)
+            rz_new = dot(r, z)
+            q = z + (rz_new / rz) * q
+            rz = rz_new
+        return sol
+
+    def _merit(self) -> float:
+        """Π = E − F·d (stress control) or E (strain control), pN·μm."""
+        E = self.evaluation().energy
+        return E - self.force * self.d if self.bordered else E
+
     def relax(self) -> RelaxInfo:
-        """Bring the network back to equilibrium (see the module docstring)."""
+        """Bring the network back to equilibrium (see the module docstring).
+
+        Stages, escalated when a step fails to halve the residual force: ``chord``
+        (modified-Newton steps with the current factor), ``krylov`` (inexact Newton–Krylov
+        steps preconditioned by the same factor), ``newton`` (reassembly and
+        refactorisation at every iteration). Every step is backtracked on the energy Π
+        when the full step does not halve the residual. Last resort: the damped Newton of
+        :func:`~semiflex.solve.minimize.minimize_newton`."""
         solves0, ref0 = self.n_solves, self.n_refactor
         res = self.residual()
         it = 0
+        stages = ["chord"] + (["krylov"] if self.krylov_iter > 0 else []) + ["newton"]
+        k_stage = 0
+        failed = False
         while res > self.tol_abs and it < self.max_iter:
-            fresh = not self._have_factor
-            if fresh:
+            stage = stages[k_stage]
+            if stage == "newton" or not self._have_factor:
                 self.refactor()  # at the state this step starts from
             g = self.gradient()
-            p = self._step(g)
-            x_old, d_old, ev_old = self.x, self.d, self._eval
-            self._apply(p)
-            new = self.residual()
+            p = self._krylov_step(g) if stage == "krylov" else self._step(g)
             it += 1
-            if not np.isfinite(new) or new > 0.5 * res:
-                if not np.isfinite(new) or new > res:
-                    self.x, self.d, self._eval = x_old, d_old, ev_old  # reject the step
-                    new = res
-                if fresh:
-                    res = new
-                    break  # even a fresh factorisation does not converge: fall back
-                self._have_factor = False  # reassemble at the current state and retry
+            x_old, d_old, ev_old = self.x, self.d, self._eval
+            Pi0 = self._merit()
+            gp = dot(g, p)
+            accepted = False
+            for alpha in (1.0, 0.5, 0.25, 0.125, 0.0625):
+                self.x, self.d, self._eval = x_old, d_old, ev_old
+                self._apply(p, alpha)
+                new = self.residual()
+                if not np.isfinite(new):
+                    continue
+                if new <= 0.5 * res:
+                    accepted = True
+                    break
+                if gp < 0 and self._merit() <= Pi0 + 1e-4 * alpha * gp and new < res:
+                    accepted = True
+                    break
+            if not accepted:
+                self.x, self.d, self._eval = x_old, d_old, ev_old
+                new = res
+            if not accepted or new > 0.5 * res:
+                if k_stage + 1 < len(stages):
+                    k_stage += 1
+                elif not accepted:
+                    failed = True
+                    break
             res = new
-        if res > self.tol_abs:
+        if res > self.tol_abs or failed:
             return self._fallback(it, solves0, ref0)
         return RelaxInfo(it, self.n_solves - solves0, self.n_refactor - ref0, res, True)
 

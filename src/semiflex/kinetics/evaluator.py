@@ -30,7 +30,21 @@ from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import Bending, CrosslinkSpring, HookeanStretch
 from semiflex.errors import InputError, NumericalError
 
-__all__ = ["SpringEnergy", "Evaluation"]
+__all__ = ["SpringEnergy", "Evaluation", "dot", "affine"]
+
+
+def dot(a, b) -> float:
+    """Σ a·b without BLAS. numpy's OpenBLAS threads dot products of > 10⁴ elements; next to
+    CHOLMOD's own BLAS threads on a busy machine that costs milliseconds per call."""
+    return float(np.einsum("i,i->", np.ravel(a), np.ravel(b)))
+
+
+def affine(F, v) -> np.ndarray:
+    """F·v for an (n, 2) array of vectors v (row-wise, without BLAS)."""
+    out = np.empty_like(v, dtype=float)
+    out[:, 0] = F[0, 0] * v[:, 0] + F[0, 1] * v[:, 1]
+    out[:, 1] = F[1, 0] * v[:, 0] + F[1, 1] * v[:, 1]
+    return out
 
 
 @dataclass(frozen=True)
@@ -102,6 +116,7 @@ class SpringEnergy:
             self._Bb = _operator(self.bend, dm, self.n_free)
             self._Bbt = self._Bb.T.tocsr()
             self._d0b4 = np.ascontiguousarray(self.bend.d0.reshape(-1, 4))
+            self._d0b2 = np.ascontiguousarray(self.bend.d0.reshape(-1, 2))
             self._kb = self.bend.stiffness.copy()
             self._th0 = self.bend.theta0.copy()
             self._curved = bool(np.any(self._th0 != 0))
@@ -151,40 +166,32 @@ class SpringEnergy:
         return idx, w
 
     # ------------------------------------------------------------------ evaluation
-    @staticmethod
-    def _F4(F) -> np.ndarray:
-        """Block-diagonal diag(Fᵀ, Fᵀ) so (n, 4) rows [d1, d2] map to [F d1, F d2]."""
-        out = np.zeros((4, 4))
-        out[:2, :2] = F.T
-        out[2:, 2:] = F.T
-        return out
-
     def spring_vectors(self, x, F) -> np.ndarray:
         """(n_xl, 2) r = F·r0 + W·u for every site (open ones too)."""
-        return (self._Bx @ x).reshape(-1, 2) + self.r0 @ np.asarray(F).T
+        return (self._Bx @ x).reshape(-1, 2) + affine(np.asarray(F), self.r0)
 
     def evaluate(self, x, F) -> Evaluation:
         x = np.asarray(x, float)
         F = np.asarray(F, float)
         # stretching
-        d = (self._Bs @ x).reshape(-1, 2) + self._d0s @ F.T
+        d = (self._Bs @ x).reshape(-1, 2) + affine(F, self._d0s)
         ell = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # (np.hypot is ~20× slower)
         ext = ell - self._L0
-        Es = 0.5 * float(np.dot(self._ks * ext, ext))
+        Es = 0.5 * dot(self._ks * ext, ext)
         gs = (self._ks * ext / ell)[:, None] * d
         grad = self._Bst @ gs.ravel()
-        dEdg = float(np.dot(gs[:, 0], self._d0s_y))
+        dEdg = dot(gs[:, 0], self._d0s_y)
         # bending, θ = atan2(d1 × d2, d1 · d2)
         Eb = 0.0
         if self.bend is not None:
-            db = (self._Bb @ x).reshape(-1, 4) + self._d0b4 @ self._F4(F)
+            db = (self._Bb @ x).reshape(-1, 4) + affine(F, self._d0b2).reshape(-1, 4)
             x1, y1, x2, y2 = db[:, 0], db[:, 1], db[:, 2], db[:, 3]
             th = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
             if self._curved:
                 th = th - self._th0
                 th = th - 2 * np.pi * np.round(th / (2 * np.pi))
             c = self._kb * th
-            Eb = 0.5 * float(np.dot(c, th))
+            Eb = 0.5 * dot(c, th)
             c1 = c / (x1 * x1 + y1 * y1)
             c2 = c / (x2 * x2 + y2 * y2)
             gb = np.empty_like(db)
@@ -193,14 +200,14 @@ class SpringEnergy:
             gb[:, 2] = -c2 * y2
             gb[:, 3] = c2 * x2
             grad = grad + self._Bbt @ gb.ravel()
-            dEdg += float(np.dot(gb[:, 0], self._d0b4[:, 1]) + np.dot(gb[:, 2], self._d0b4[:, 3]))
+            dEdg += dot(gb[:, 0], self._d0b4[:, 1]) + dot(gb[:, 2], self._d0b4[:, 3])
         # crosslink springs
         r = self.spring_vectors(x, F)
         ka = np.where(self.active, self.k, 0.0)
         gx = ka[:, None] * r
-        Ex = 0.5 * float(np.dot(gx.ravel(), r.ravel()))
+        Ex = 0.5 * dot(gx, r)
         grad = grad + self._Bxt @ gx.ravel()
-        dEdg += float(np.dot(gx[:, 0], self.r0[:, 1]))
+        dEdg += dot(gx[:, 0], self.r0[:, 1])
         E = Es + Eb + Ex
         if not np.isfinite(E) or not np.all(np.isfinite(grad)):
             raise NumericalError("energy or gradient is NaN/inf (stage: labile-network evaluation)")

@@ -116,3 +116,80 @@ class KineticResult:
                 "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
                 "n_refactor", "n_solves", "yielded")
         return {k: getattr(self, k) for k in keys}
+
+
+# ============================================================================ files
+RESULT_FORMAT = "semiflex-kinetic-result"
+
+
+def save_result(path, res: KineticResult) -> str:
+    """Write a :class:`KineticResult` to HDF5 (atomically; arrays as datasets, the rest as
+    JSON attributes)."""
+    import json
+
+    import h5py
+
+    from semiflex.store import atomic_write
+
+    meta = res.to_dict()
+
+    def writer(tmp):
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = RESULT_FORMAT
+            f.attrs["meta"] = json.dumps(meta, default=_jsonable)
+            for gname, cols in (("series", res.series), ("events", res.events)):
+                g = f.create_group(gname)
+                for k, v in cols.items():
+                    g.create_dataset(k, data=np.asarray(v))
+            for k in ("xl_filaments", "original_final", "active_final"):
+                f.create_dataset(k, data=np.asarray(getattr(res, k)))
+            sg = f.create_group("snapshots")
+            for j, snap in enumerate(res.snapshots):
+                h = sg.create_group(f"{j:06d}")
+                h.attrs["meta"] = json.dumps({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
+                                             default=_jsonable)
+                for k, v in snap.items():
+                    if isinstance(v, np.ndarray):
+                        h.create_dataset(k, data=v)
+            f.attrs["complete"] = True
+
+    return atomic_write(path, writer)
+
+
+def _jsonable(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def load_result(path) -> KineticResult:
+    """Read a file written by :func:`save_result`."""
+    import json
+
+    import h5py
+
+    from semiflex.errors import InputError
+
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != RESULT_FORMAT or not bool(f.attrs.get("complete", False)):
+                raise InputError(f"{path}: not a complete {RESULT_FORMAT} file")
+            meta = json.loads(f.attrs["meta"])
+            series = {k: _ro(f["series"][k][()]) for k in f["series"]}
+            events = {k: _ro(f["events"][k][()]) for k in f["events"]}
+            arrays = {k: _ro(f[k][()]) for k in ("xl_filaments", "original_final", "active_final")}
+            snaps = []
+            for key in sorted(f["snapshots"]):
+                h = f["snapshots"][key]
+                s = json.loads(h.attrs["meta"])
+                for k in h:
+                    s[k] = _ro(h[k][()])
+                snaps.append(s)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"{path}: cannot read kinetic result: {exc}") from None
+    meta["box"] = tuple(meta["box"])
+    return KineticResult(series=series, events=events, snapshots=tuple(snaps), **meta, **arrays)

@@ -97,8 +97,8 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
             v = -SymmetricSolver(backend).factor(H)(HuF @ dF.ravel())
         per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
     else:
-        em = energy_modulus(model, strain, method=method, phi=phi, tol=tol, backend=backend, **solver_kw) \
-            if method == "newton" else energy_modulus(model, strain, method=method, phi=phi, tol=tol, **solver_kw)
+        kw = {"backend": backend} if method == "newton" else {}
+        em = energy_modulus(model, strain, method=method, phi=phi, tol=tol, **kw, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
@@ -109,11 +109,15 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         # reported as such with the raw value kept
         extras_floppy = {"floppy": True, "G_raw": float(G)}
         G = 0.0
-    Ga, formula = affine_modulus(net, report["l_c"], phi)
+    # several species: G_affine and L/λ of the matrix alone, with the matrix's own ℓ_c (Ch. 4)
+    l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
+    if not np.isfinite(l_c_aff):
+        l_c_aff = report["l_c"]
+    Ga, formula = affine_modulus(net, l_c_aff, phi)
     lct, lct_eq = l_c_theory(net)
     return ShearSummary(
         G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=G_born, l_c=report["l_c"],
-        l_c_network=report["l_c_network"], l_c_theory=lct, L_over_lambda=L_over_lambda(net, report["l_c"]),
+        l_c_network=report["l_c_network"], l_c_theory=lct, L_over_lambda=L_over_lambda(net, l_c_aff),
         stretch_fraction=fs, bend_fraction=fb, crosslink_fraction=fx, partition=part,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),

@@ -84,6 +84,10 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, tol
     """Shear along direction φ (radians from x) through the strains ``gammas`` in order,
     each step started from the previous equilibrium."""
     run = _minimizer(method)
+    if method == "newton" and "solver" not in solver_kw:  # one symbolic analysis for the whole sweep
+        from semiflex.solve.linalg import SymmetricSolver
+
+        solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     gammas = np.array([check_strain(g) for g in np.atleast_1d(gammas)], float)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
     steps, E, S, states = [], [], [], []
@@ -132,6 +136,10 @@ def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: f
     if gamma == 0:
         raise InputError("the strain for an energy-based modulus must be nonzero")
     run = _minimizer(method)
+    if method == "newton" and "solver" not in solver_kw:
+        from semiflex.solve.linalg import SymmetricSolver
+
+        solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     t0 = time.perf_counter()
     rp = run(model, rotated_shear(gamma, phi), tol=tol, **solver_kw)
     rm = run(model, rotated_shear(-gamma, phi), tol=tol, **solver_kw)

@@ -81,6 +81,10 @@ class StressControlled:
         self.n_free = int(model.n_free) + 1
 
     # ------------------------------------------------------------------ DOF helpers
+    def _check_F(self, F0) -> np.ndarray:
+        """Validate the base deformation F0 (the minimisers call this)."""
+        return self.model._check_F(np.eye(2) if F0 is None else F0)
+
     def with_force(self, force: float) -> "StressControlled":
         """The same model under another force (same DOF layout)."""
         return StressControlled(self.model, force)
@@ -215,23 +219,26 @@ class StressEquilibrium:
     elastic_energy: float
     work: float
     converged: bool
-    residual: float
+    residual: float  # largest residual force, pN
     iterations: int
     wall_s: float
 
 
 def stress_equilibrium(model, force: float, *, F0=None, x0=None, tol: float = 1e-6,
                        **newton_kw) -> StressEquilibrium:
-    """Minimise Π(u, d) under the shear force ``force`` with
+    """Minimise Π(u, d) under the shear force ``force`` (pN) with
     :func:`~semiflex.solve.minimize.minimize_newton` (unchanged). ``x0`` is an extended
-    start vector (default zeros). ``tol`` is relative to minimize_newton's force scale
-    (μ_max · max(|F0 − I|, 1e-8)); for F0 = I that is an absolute residual of 1e-8 μ_max·tol pN."""
-    from semiflex.solve.minimize import minimize_newton
+    start vector (default zeros). Converged when every residual force (nodes and boundary)
+    is below ``tol``·|force| pN; minimize_newton's own scale μ_max·max(|F0 − I|, 1e-8) would
+    ask for roundoff-level forces at F0 = I, so ``tol`` is translated into it."""
+    from semiflex.solve.minimize import force_scale, minimize_newton
 
     sc = StressControlled(model, force)
     F0 = np.eye(2) if F0 is None else np.asarray(F0, float)
-    r = minimize_newton(sc, F0, sc.zeros() if x0 is None else x0, tol=tol, **newton_kw)
+    fs = force_scale(sc, F0)
+    tol_mn = tol if force == 0 else float(np.clip(tol * abs(force) / fs, 1e-15, 0.5))
+    r = minimize_newton(sc, F0, sc.zeros() if x0 is None else x0, tol=tol_mn, **newton_kw)
     return StressEquilibrium(
         x=r.x, gamma=sc.gamma(r.x), displacement=sc.displacement(r.x), force=sc.force,
         stress=sc.stress(r.x, F0), elastic_energy=sc.elastic_energy(r.x, F0), work=sc.work(r.x),
-        converged=r.converged, residual=r.residual, iterations=r.iterations, wall_s=r.wall_s)
+        converged=r.converged, residual=r.residual * fs, iterations=r.iterations, wall_s=r.wall_s)

@@ -1,0 +1,319 @@
+"""Creep under a constant shear force, recovery after release, and the unloaded test (Ch. 6).
+
+* :func:`run_creep` — apply the force F at t = 0 (elastic jump), hold it while crosslinks
+  break and rebind (creep), release to F = 0 at ``t_release`` (elastic jump back) and
+  record the recovery until ``t_end`` (Figs. 6.5, 6.7, 6.9).
+* :func:`run_unloaded` — no load, a given initial bonded fraction (30 % in Fig. 6.4): the
+  bonded fraction must approach p_on/(p_on + p_off).
+* :func:`force_sweep` — one creep run per force (Figs. 6.5, 6.6, 6.8).
+
+Each returns a frozen :class:`CreepResult` with the full record
+(:class:`~semiflex.kinetics.results.KineticResult`) and the derived observables:
+
+* ``elastic_strain``: the jump of γ when the load is applied (before any event);
+* ``release_jump``: the jump back when it is removed;
+* ``creep_rate`` v: slope of a least-squares line γ(t) over the creep regime, the part
+  [t0 + fit_from·T, t0 + T] of the loading window of length T (default the second half);
+* Δx_c = v·T, the creep deformation (Sec. 6.3.2: "the product of creep velocity v and
+  simulation time T"), in strain (``creep_strain``) and as top-boundary displacement
+  (``dx_c``, μm = strain × L_y); ``creep_strain_measured`` = γ(release⁻) − γ(0⁺);
+* Δx_f, the residual plastic deformation after unloading and relaxation: γ averaged over
+  the last ``tail`` fraction of the recovery window (``residual_strain``, ``dx_f`` μm);
+* ``recovery_ratio`` = Δx_f/Δx_c (Fig. 6.8), ``original_at_release`` = fraction of the
+  initial crosslinks never broken at the release (Fig. 6.7);
+* time-averaged bonded fractions over the second half of the run and of the loading window.
+
+Times are in simulation-time units (the unit of 1/p_off), strains dimensionless, forces pN.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from semiflex.errors import ConfigError, InputError
+from semiflex.kinetics.bell import Kinetics
+from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Schedule
+from semiflex.kinetics.results import KineticResult
+
+__all__ = ["CreepConfig", "CreepResult", "run_creep", "run_unloaded", "force_sweep", "resume",
+           "creep_summary", "load_creep_config", "creep_config_from_dict", "analyse"]
+
+CREEP_TABLE = "creep"
+
+
+# ============================================================================ configuration
+@dataclass(frozen=True)
+class CreepConfig:
+    """The ``[creep]`` table of a configuration (all optional; defaults of Sec. 6.2.3).
+
+    force : shear force on the top boundary, pN. t_release : when it is removed (None =
+    never). t_end : end of the run. bonded_fraction : initial fraction of bonded sites.
+    seed : seed of the kinetic random generator (default: the network seed).
+    forces : forces of a sweep. fit_from : start of the creep-rate fit as a fraction of the
+    loading window. kinetics, options : see :class:`Kinetics`, :class:`EngineOptions`.
+    """
+
+    force: float = 10.0
+    t_release: float | None = None
+    t_end: float = 20.0
+    bonded_fraction: float = 0.8
+    seed: int | None = None
+    forces: tuple[float, ...] = ()
+    fit_from: float = 0.5
+    tail: float = 0.1
+    kinetics: Kinetics = Kinetics()
+    options: EngineOptions = EngineOptions()
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.force):
+            raise InputError(f"creep.force must be finite (pN), got {self.force}")
+        if self.t_release is not None and not (0 < self.t_release < self.t_end):
+            raise InputError(f"creep.t_release must lie in (0, t_end), got {self.t_release}")
+        if not (self.t_end > 0):
+            raise InputError(f"creep.t_end must be positive, got {self.t_end}")
+        if not (0 <= self.bonded_fraction <= 1):
+            raise InputError(f"creep.bonded_fraction must lie in [0, 1], got {self.bonded_fraction}")
+        if not (0 <= self.fit_from < 1) or not (0 < self.tail <= 1):
+            raise InputError("creep.fit_from must lie in [0, 1) and creep.tail in (0, 1]")
+        object.__setattr__(self, "forces", tuple(float(f) for f in self.forces))
+
+    def schedule(self, force: float | None = None) -> Schedule:
+        return Schedule.creep(self.force if force is None else force, self.t_release, self.t_end)
+
+
+_CREEP_KEYS = {"force", "t_release", "t_end", "bonded_fraction", "seed", "forces", "fit_from", "tail",
+               "kinetics", "solver"}
+_SOLVER_KEYS = {"method", "border", "ordering", "shift", "tol", "refactor_every", "record_every",
+                "checkpoint_every", "snapshot_breaks", "max_strain"}
+
+
+def creep_config_from_dict(d: dict, default_seed: int = 0) -> CreepConfig:
+    """Validate a ``[creep]`` table (with sub-tables ``kinetics`` and ``solver``)."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"[{CREEP_TABLE}] must be a table")
+    unknown = set(d) - _CREEP_KEYS
+    if unknown:
+        raise ConfigError(f"[{CREEP_TABLE}]: unknown key(s) {sorted(unknown)}; allowed: {sorted(_CREEP_KEYS)}")
+    kw = {k: v for k, v in d.items() if k not in ("kinetics", "solver")}
+    try:
+        kin = Kinetics.from_dict(d.get("kinetics", {}))
+        sol = d.get("solver", {})
+        if not isinstance(sol, dict) or set(sol) - _SOLVER_KEYS:
+            raise ConfigError(f"[{CREEP_TABLE}.solver]: unknown key(s) "
+                              f"{sorted(set(sol) - _SOLVER_KEYS) if isinstance(sol, dict) else sol}; "
+                              f"allowed: {sorted(_SOLVER_KEYS)}")
+        opts = EngineOptions.from_dict(sol)
+        kw.setdefault("seed", default_seed)
+        return CreepConfig(kinetics=kin, options=opts, **kw)
+    except ConfigError:
+        raise
+    except (InputError, TypeError) as exc:
+        raise ConfigError(f"[{CREEP_TABLE}]: {exc}") from None
+
+
+def load_creep_config(path):
+    """Read a creep TOML file: returns (NetworkSpec, CreepConfig, raw document).
+
+    The network tables are validated by :func:`semiflex.config.spec_from_dict` after the
+    ``[creep]`` table is taken out (until the top-level validator admits it)."""
+    from semiflex.config import spec_from_dict
+
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    net_doc = {k: v for k, v in doc.items() if k != CREEP_TABLE}
+    try:
+        spec = spec_from_dict(net_doc)
+        cfg = creep_config_from_dict(doc.get(CREEP_TABLE, {}), default_seed=spec.seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    if spec.crosslinks.mode != "spring":
+        raise ConfigError(f"{p}: labile crosslinks need [crosslinks] mode = \"spring\"")
+    return spec, cfg, doc
+
+
+# ============================================================================ results
+@dataclass(frozen=True)
+class CreepResult:
+    """A creep (or unloaded) run with its derived observables (module docstring)."""
+
+    record: KineticResult = field(repr=False)
+    force: float
+    t_release: float | None
+    t_end: float
+    Ly: float
+    elastic_strain: float
+    release_jump: float
+    creep_rate: float
+    creep_fit: tuple
+    creep_strain: float
+    creep_strain_measured: float
+    residual_strain: float
+    recovery_ratio: float
+    original_at_release: float
+    bonded_fraction_mean: float
+    bonded_fraction_mean_loaded: float
+    bonded_fraction_final: float
+    strain_final: float
+
+    @property
+    def dx_c(self) -> float:
+        """Δx_c = v·T as a top-boundary displacement, μm."""
+        return self.creep_strain * self.Ly
+
+    @property
+    def dx_f(self) -> float:
+        """Δx_f, residual top-boundary displacement after recovery, μm."""
+        return self.residual_strain * self.Ly
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "record"}
+        d["dx_c"], d["dx_f"] = self.dx_c, self.dx_f
+        return d
+
+
+def _at(t, y, t0, side):
+    """y just before (side='before') or just after (side='after') the jump at t0."""
+    i = np.flatnonzero(np.isclose(t, t0, rtol=0, atol=1e-12 * max(1.0, abs(t0))))
+    if i.size == 0:
+        j = int(np.searchsorted(t, t0))
+        return float(y[min(j, y.size - 1)])
+    return float(y[i[0]] if side == "before" else y[i[-1]])
+
+
+def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1) -> CreepResult:
+    """Derived observables of a creep record (module docstring)."""
+    sched = rec.schedule
+    phases = sched["phases"]
+    force = float(phases[0]["value"]) if phases[0]["control"] == "stress" else float("nan")
+    t_rel = float(phases[1]["t"]) if len(phases) > 1 else None
+    t_end = float(sched["t_end"])
+    t = rec.t
+    g = rec.gamma
+    Ly = float(rec.box[1])
+    el = _at(t, g, 0.0, "after") - _at(t, g, 0.0, "before") if t.size else float("nan")
+    t_load_end = min(t_rel if t_rel is not None else t_end, float(t[-1]) if t.size else t_end)
+    T = t_load_end
+    lo = fit_from * T
+    sel = (t >= lo) & (t <= t_load_end)
+    if t_rel is not None:
+        sel &= ~np.isclose(t, t_rel, rtol=0, atol=1e-12 * max(1.0, t_rel))
+    sel &= t > 0
+    if sel.sum() >= 3 and np.ptp(t[sel]) > 0:
+        A = np.stack([t[sel], np.ones(int(sel.sum()))], axis=1)
+        (v, c), *_ = np.linalg.lstsq(A, g[sel], rcond=None)
+        v, c = float(v), float(c)
+    else:
+        v, c = float("nan"), float("nan")
+    creep_strain = v * T
+    if t_rel is not None and t.size:
+        g_before = _at(t, g, t_rel, "before")
+        g_after = _at(t, g, t_rel, "after")
+        rj = g_before - g_after
+        creep_meas = g_before - _at(t, g, 0.0, "after")
+        rec_sel = t >= t_end - tail * (t_end - t_rel)
+        resid = rec.time_average("gamma", t_end - tail * (t_end - t_rel), t_end) if rec_sel.any() else float("nan")
+        i_rel = int(np.flatnonzero(t <= t_rel)[-1])
+        orig = float(rec.original_fraction[i_rel])
+        ratio = resid / creep_strain if creep_strain else float("nan")
+    else:
+        rj, resid, ratio = float("nan"), float("nan"), float("nan")
+        creep_meas = (float(g[-1]) - _at(t, g, 0.0, "after")) if t.size else float("nan")
+        orig = float(rec.original_fraction[-1]) if t.size else float("nan")
+    bf_loaded = rec.time_average("bonded_fraction", 0.5 * t_load_end, t_load_end) if t.size else float("nan")
+    return CreepResult(
+        record=rec, force=force, t_release=t_rel, t_end=t_end, Ly=Ly, elastic_strain=float(el),
+        release_jump=float(rj), creep_rate=v, creep_fit=(float(lo), float(t_load_end), v, c),
+        creep_strain=float(creep_strain), creep_strain_measured=float(creep_meas),
+        residual_strain=float(resid), recovery_ratio=float(ratio), original_at_release=orig,
+        bonded_fraction_mean=rec.time_average("bonded_fraction") if t.size else float("nan"),
+        bonded_fraction_mean_loaded=bf_loaded,
+        bonded_fraction_final=float(rec.bonded_fraction[-1]) if t.size else float("nan"),
+        strain_final=float(g[-1]) if t.size else float("nan"))
+
+
+# ============================================================================ running
+def _simulation(net, cfg: CreepConfig, force: float, *, checkpoint=None, bonded_fraction=None):
+    sim = LabileSimulation.create(net, cfg.kinetics, cfg.schedule(force),
+                                  bonded_fraction=cfg.bonded_fraction if bonded_fraction is None else bonded_fraction,
+                                  seed=cfg.seed if cfg.seed is not None else 0, options=cfg.options)
+    if checkpoint is not None:
+        sim.checkpoint_path = os.fspath(checkpoint)
+    return sim
+
+
+def run_creep(net, cfg: CreepConfig | None = None, *, force: float | None = None, checkpoint=None,
+              progress=None, max_steps: int | None = None, **overrides) -> CreepResult:
+    """Creep (and recovery, if ``t_release`` is set) of ``net`` under ``force`` pN.
+
+    ``overrides`` replace fields of ``cfg`` (e.g. ``t_release=..``, ``seed=..``).
+    ``checkpoint``: path of the checkpoint file written every
+    ``cfg.options.checkpoint_every`` steps (resume with :func:`resume`).
+    """
+    cfg = replace(cfg or CreepConfig(), **overrides)
+    f = cfg.force if force is None else float(force)
+    sim = _simulation(net, cfg, f, checkpoint=checkpoint)
+    sim.run(max_steps=max_steps, progress=progress)
+    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail)
+
+
+def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from: float = 0.5,
+           tail: float = 0.1) -> CreepResult:
+    """Continue a run from its checkpoint to the end of its schedule."""
+    from semiflex.kinetics.checkpoint import load_checkpoint
+
+    sim = load_checkpoint(checkpoint)
+    sim.run(max_steps=max_steps, progress=progress)
+    return analyse(sim.result(), fit_from=fit_from, tail=tail)
+
+
+def run_unloaded(net, cfg: CreepConfig | None = None, *, bonded_fraction: float = 0.3, t_end: float | None = None,
+                 progress=None, **overrides) -> CreepResult:
+    """No load from a given initial bonded fraction (Fig. 6.4)."""
+    cfg = replace(cfg or CreepConfig(), force=0.0, t_release=None, bonded_fraction=bonded_fraction,
+                  **({"t_end": t_end} if t_end is not None else {}), **overrides)
+    sim = _simulation(net, cfg, 0.0)
+    sim.run(progress=progress)
+    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail)
+
+
+def force_sweep(net, forces, cfg: CreepConfig | None = None, *, progress=None, **overrides) -> tuple[CreepResult, ...]:
+    """One creep run per force, same network, same kinetic seed."""
+    cfg = replace(cfg or CreepConfig(), **overrides)
+    return tuple(run_creep(net, cfg, force=f, progress=progress) for f in forces)
+
+
+# ============================================================================ summary
+def creep_summary(res: CreepResult, wall_s: float | None = None) -> dict:
+    """The JSON summary of a run (for the CLI)."""
+    rec = res.record
+    wall = rec.wall_s if wall_s is None else float(wall_s)
+    ev = rec.events_total
+    kin = rec.kinetics
+    return {
+        "events": ev, "steps": rec.steps, "n_breaks": rec.n_breaks, "n_binds": rec.n_binds,
+        "sim_time": rec.t_final, "scheme": kin["scheme"], "p_on": kin["p_on"], "p_off": kin["p_off"],
+        "delta": kin["delta"], "kBT": kin["kBT"], "bonded_fraction_unloaded": kin["p_on"] / (kin["p_on"] + kin["p_off"]),
+        "force": res.force, "t_release": res.t_release, "t_end": res.t_end, "n_sites": rec.n_sites,
+        "n_filaments": rec.n_filaments, "strain_final": res.strain_final,
+        "bonded_fraction_initial": float(rec.bonded_fraction[0]) if rec.t.size else None,
+        "bonded_fraction_final": res.bonded_fraction_final, "bonded_fraction_mean": res.bonded_fraction_mean,
+        "bonded_fraction_mean_loaded": res.bonded_fraction_mean_loaded,
+        "elastic_strain": res.elastic_strain, "release_jump": res.release_jump,
+        "creep_rate": res.creep_rate, "creep_strain": res.creep_strain, "dx_c": res.dx_c,
+        "creep_strain_measured": res.creep_strain_measured, "residual_strain": res.residual_strain,
+        "dx_f": res.dx_f, "recovery_ratio": res.recovery_ratio, "original_at_release": res.original_at_release,
+        "yielded": rec.yielded, "n_unconverged": rec.n_unconverged, "max_residual_pN": rec.max_residual,
+        "n_refactor": rec.n_refactor, "n_solves": rec.n_solves, "wall_s": wall,
+        "events_per_s": ev / wall if wall > 0 else None, "seed": rec.seed,
+    }

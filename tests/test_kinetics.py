@@ -1,0 +1,396 @@
+"""Labile crosslinks (Chapter 6): fast energy, re-equilibration with factor updates, the two
+kinetic schemes, creep/recovery protocols, checkpoints (incl. kill -9 + resume), statistics."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from semiflex import Box, Monodisperse, Species
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import ConfigError, InputError
+from semiflex.kinetics.bell import Kinetics
+from semiflex.kinetics.checkpoint import load_checkpoint, save_checkpoint
+from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Phase, Schedule
+from semiflex.kinetics.equilibrium import Equilibrator
+from semiflex.kinetics.evaluator import SpringEnergy
+from semiflex.kinetics.results import load_result, save_result
+from semiflex.kinetics import stats
+from semiflex.protocols.creep import (CreepConfig, analyse, creep_config_from_dict, creep_summary,
+                                      load_creep_config, run_creep, run_unloaded)
+from semiflex.solve.stress import stress_equilibrium
+
+ROOT = Path(__file__).resolve().parent.parent
+KBT = 4.1e-3
+
+
+def _mt(L):
+    kappa = 2000 * KBT  # microtubule: L_p = 2000 μm, ℓ_b = 0.025 μm
+    return Species("mt", kappa / 0.025**2, kappa, Monodisperse(L))
+
+
+def _spec(W=6.0, n=96, L=3.0, seg=0.3, seed=2):
+    return NetworkSpec(Box(W, W), (_mt(L),), (Density(count=n),),
+                       crosslinks=CrosslinkSpec(mode="spring", k=1e5), max_segment=seg, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def net():
+    """Small dense spring network: 96 filaments of 3 μm in 6 × 6 μm, ≈720 sites."""
+    return build_network(_spec())[0]
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return build_network(_spec(W=5.0, n=50, L=3.0, seg=0.3, seed=2))[0]
+
+
+# ============================================================================ mechanics
+def test_spring_energy_matches_energy_model(net):
+    m = EnergyModel(net)
+    rng = np.random.default_rng(0)
+    active = rng.random(net.n_crosslinks) < 0.7
+    r0 = rng.normal(size=(net.n_crosslinks, 2)) * 1e-4
+    se = SpringEnergy(m, active=active, r0=r0)
+    x = rng.normal(size=m.n_free) * 1e-3
+    F = np.array([[1.0, 3e-3], [0.0, 1.0]])
+    ev = se.evaluate(x, F)
+    m2 = se.model()
+    E, g = m2.value_and_gradient(x, F)
+    assert ev.energy == pytest.approx(E, rel=1e-12)
+    np.testing.assert_allclose(ev.grad, g, atol=1e-10 * np.abs(g).max())
+    assert ev.dE_dgamma == pytest.approx(m2.gradient_F(x, F)[0, 1], rel=1e-11)
+    part = m2.partition(x, F)
+    assert ev.parts["crosslink"] == pytest.approx(part["crosslink"], rel=1e-12)
+    assert ev.parts["stretch"] == pytest.approx(sum(part["stretch"].values()), rel=1e-12)
+
+
+@pytest.mark.parametrize("method,border", [("update", "factor"), ("update", "schur"),
+                                           ("pcg", "factor"), ("refactor", "factor")])
+def test_reequilibration_matches_direct_minimisation(tiny, method, border):
+    m = EnergyModel(tiny)
+    rng = np.random.default_rng(1)
+    act = rng.random(tiny.n_crosslinks) < 0.85
+    se = SpringEnergy(m, active=act)
+    eq = Equilibrator(se, control="stress", force=0.3, method=method, border=border, tol=1e-7)
+    assert eq.relax().converged
+    for i in rng.choice(tiny.n_crosslinks, 8, replace=False):
+        eq.set_bond(i, not se.active[i])
+        info = eq.relax()
+        assert info.converged
+    ref = stress_equilibrium(se.model(), 0.3, tol=1e-9)
+    assert ref.converged
+    assert eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
+    np.testing.assert_allclose(eq.x, ref.x[:-1], atol=1e-8 * np.abs(ref.x).max())
+
+
+def test_rebinding_is_force_free_and_strain_control(tiny):
+    se = SpringEnergy(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
+    eq = Equilibrator(se, control="strain", gamma=2e-4, tol=1e-7)
+    assert eq.relax().converged
+    i = int(np.argmax(np.hypot(*eq.spring_forces().T)))
+    eq.set_bond(i, False)
+    eq.relax()
+    g_before = eq.gradient().copy()
+    eq.set_bond(i, True)  # rebinds at the current (separated) positions with zero force
+    assert np.hypot(*eq.spring_forces()[i]) == 0.0
+    eq._eval = None  # a fresh evaluation agrees
+    assert np.hypot(*eq.spring_forces()[i]) < 1e-10
+    np.testing.assert_allclose(eq.gradient(), g_before, atol=1e-9)
+    assert eq.gamma == 2e-4
+    assert eq.relax().iterations == 0
+
+
+# ============================================================================ kinetics
+def test_kinetics_validation():
+    with pytest.raises(InputError):
+        Kinetics(p_off=-1)
+    with pytest.raises(InputError):
+        Kinetics(scheme="euler")
+    with pytest.raises(InputError):
+        Kinetics(window=(1.5, 0.5))
+    k = Kinetics(p_off=0.2, p_on=0.8)
+    assert k.bonded_fraction_unloaded == pytest.approx(0.8)
+    assert k.f_beta == pytest.approx(0.41)
+    assert k.off_rates(np.array([0.0, 0.41]))[1] == pytest.approx(0.2 * np.e)
+    assert np.isfinite(k.off_rates(np.array([1e6]))).all()
+    with pytest.raises(InputError):
+        Schedule((Phase(1.0, "stress", 1.0),), 2.0)
+
+
+@pytest.fixture(scope="module")
+def unloaded_runs(net):
+    out = {}
+    for scheme in ("gillespie", "dissertation"):
+        kin = Kinetics(p_off=0.2, p_on=0.8, scheme=scheme)
+        out[scheme] = run_unloaded(net, CreepConfig(kinetics=kin, seed=3), bonded_fraction=0.3, t_end=80.0)
+    return out
+
+
+@pytest.mark.parametrize("scheme", ["gillespie", "dissertation"])
+def test_unloaded_bonded_fraction_approaches_steady_state(unloaded_runs, scheme):
+    """Fig. 6.4: from 30 % bonded, the time-averaged bonded fraction over the second half
+    is p_on/(p_on + p_off) within 0.01 (no forces, no solves)."""
+    res = unloaded_runs[scheme]
+    rec = res.record
+    assert rec.bonded_fraction[0] == pytest.approx(0.3, abs=0.05)
+    assert abs(res.bonded_fraction_mean - 0.8) < 0.01
+    assert rec.n_solves == 0 and res.strain_final == 0.0
+
+
+def test_dissertation_scheme_keeps_expected_breaks_per_step(unloaded_runs):
+    rec = unloaded_runs["dissertation"].record
+    ser = rec.series
+    ok = (ser["dt"] > 0) & (ser["t"] > 10.0) & (ser["t"] < rec.t_final)
+    # unloaded: Σ p_off,i = s · p_off · N_b must lie in the window (0.5, 1.5) on every step
+    S = ser["dt"][ok] * 0.2 * ser["n_bonded"][np.flatnonzero(ok) - 1]
+    assert S.min() > 0.5 - 0.05 and S.max() < 1.5 + 0.05
+    breaks_per_step = rec.n_breaks / rec.steps
+    assert 0.7 < breaks_per_step < 1.3
+    # time per step is the rescaled prefactor: Σ dt = t_end
+    assert ser["dt"][1:].sum() == pytest.approx(rec.t_final, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def creep_runs(net):
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)  # strong Bell coupling for a small network
+    cfg = CreepConfig(t_release=None, t_end=4.0, kinetics=kin, seed=5)
+    return [run_creep(net, cfg, force=f) for f in (0.15, 0.3, 0.6)]
+
+
+def test_creep_elastic_strains_creep_rates_and_bonded_fraction(creep_runs):
+    """Fig. 6.5: instantaneous strains 1:2:4, faster creep and fewer bonds at higher force."""
+    el = np.array([r.elastic_strain for r in creep_runs])
+    np.testing.assert_allclose(el / el[0], [1, 2, 4], rtol=0.05)
+    rates = [r.creep_rate for r in creep_runs]
+    assert rates[0] > 0 and rates[0] < rates[1] < rates[2]
+    bf = [r.bonded_fraction_mean_loaded for r in creep_runs]
+    assert bf[0] > bf[1] > bf[2] and bf[0] < 0.8
+    for r in creep_runs:
+        assert not r.record.yielded and r.record.n_unconverged == 0
+
+
+def test_creep_release_recovery(net):
+    """Fig. 6.7: elastic jump back ≈ forward jump for a short load; a residual strain stays."""
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    r = run_creep(net, CreepConfig(force=0.5, t_release=2.0, t_end=5.0, kinetics=kin, seed=7))
+    assert r.release_jump == pytest.approx(r.elastic_strain, rel=0.35)
+    assert r.residual_strain > 0 and r.residual_strain < r.creep_strain_measured + r.elastic_strain
+    assert 0 < r.original_at_release < 1
+    s = creep_summary(r)
+    for key in ("events", "sim_time", "strain_final", "bonded_fraction_final", "bonded_fraction_mean",
+                "p_on", "p_off", "creep_rate", "wall_s", "events_per_s", "recovery_ratio"):
+        assert key in s
+    json.dumps(s)
+    # work of the load is stored or dissipated: W ≥ elastic energy at all times under load
+    ser = r.record.series
+    E = ser["E_stretch"] + ser["E_bend"] + ser["E_crosslink"]
+    assert np.all(ser["work"][ser["t"] <= 2.0] >= E[ser["t"] <= 2.0] - 1e-12)
+
+
+# ============================================================================ checkpoints
+def _sim(net, scheme, ck=48):
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05, scheme=scheme)
+    sched = Schedule.creep(0.5, 0.4, 50.0)  # a load change inside the checkpointed stretch
+    opts = EngineOptions(refactor_every=16, checkpoint_every=ck, snapshot_breaks=(5,))
+    return LabileSimulation.create(net, kin, sched, bonded_fraction=0.8, seed=11, options=opts)
+
+
+@pytest.mark.parametrize("scheme", ["gillespie", "dissertation"])
+def test_checkpoint_resume_is_bit_identical(net, scheme, tmp_path):
+    n = 192
+    full = _sim(net, scheme).run(max_steps=n)
+    part = _sim(net, scheme)
+    part.checkpoint_path = tmp_path / "ck.h5"
+    part.run(max_steps=n // 2 + 5)  # the last checkpoint is at step 96
+    del part
+    resumed = load_checkpoint(tmp_path / "ck.h5")
+    assert resumed.step == 96
+    resumed.run(max_steps=n - 96)
+    a, b = full.series_arrays(), resumed.series_arrays()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    ea, eb = full.event_arrays(), resumed.event_arrays()
+    for k in ea:
+        np.testing.assert_array_equal(ea[k], eb[k], err_msg=k)
+    np.testing.assert_array_equal(full.eq.x, resumed.eq.x)
+    assert full.rng.bit_generator.state == resumed.rng.bit_generator.state
+    assert len(full.snapshots) == len(resumed.snapshots) == 1
+
+
+def test_checkpoint_rejects_bad_files(tmp_path):
+    p = tmp_path / "x.h5"
+    p.write_bytes(b"not hdf5")
+    with pytest.raises(InputError):
+        load_checkpoint(p)
+    with pytest.raises(InputError):
+        load_checkpoint(tmp_path / "missing.h5")
+
+
+_CHILD = r"""
+import sys
+from semiflex.build import build_network
+sys.path.insert(0, {tests!r})
+from test_kinetics import _spec, _sim
+net = build_network(_spec())[0]
+import time
+sim = _sim(net, "gillespie", ck=16)
+sim.checkpoint_path = {ck!r}
+print("started", flush=True)
+# slow down after step 64 so the parent can kill it mid-run (does not touch the trajectory)
+sim.run(max_steps={n}, progress=lambda s: time.sleep(0.01) if s.step > 64 else None)
+print("finished", flush=True)
+"""
+
+
+def test_kill_9_and_resume_reproduces_the_trajectory(net, tmp_path):
+    """A run killed with SIGKILL mid-run and resumed from its last checkpoint gives the
+    uninterrupted trajectory exactly."""
+    n = 400
+    ck = tmp_path / "run.h5"
+    code = _CHILD.format(tests=str(Path(__file__).parent), ck=str(ck), n=n)
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    err_path = tmp_path / "child.err"
+    with open(err_path, "wb") as err:
+        proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=err, env=env)
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 60:
+            if ck.exists():
+                try:
+                    if load_checkpoint(ck).step >= 64:
+                        break
+                except InputError:
+                    pass
+            if proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "child finished before it could be killed: " + err_path.read_text()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    sim = load_checkpoint(ck)
+    k = sim.step
+    assert 64 <= k < n and k % 16 == 0
+    sim.run(max_steps=n - k)
+    ref = _sim(net, "gillespie", ck=16)  # same options, no checkpoint file
+    ref.run(max_steps=n)
+    a, b = ref.series_arrays(), sim.series_arrays()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    np.testing.assert_array_equal(ref.event_arrays()["site"], sim.event_arrays()["site"])
+
+
+# ============================================================================ statistics, files, configs
+def _fake_record(events, n_fil=10, box=(10.0, 10.0), scheme="dissertation", xl_fil=None):
+    from semiflex.kinetics.results import KineticResult
+
+    t, step, kind, site, x, y = events
+    n = len(t)
+    ev = {"t": np.asarray(t, float), "step": np.asarray(step), "kind": np.asarray(kind), "site": np.asarray(site),
+          "f": np.zeros(n), "fx": np.zeros(n), "fy": np.zeros(n), "x": np.asarray(x, float), "y": np.asarray(y, float)}
+    ser = {"t": np.array([0.0, float(max(t))]), "gamma": np.zeros(2), "n_bonded": np.array([1, 1]),
+           "n_original": np.array([1, 1])}
+    return KineticResult(series=ser, events=ev, snapshots=(), kinetics={"scheme": scheme}, schedule={}, options={},
+                         n_sites=int(max(site)) + 1, n_filaments=n_fil, box=box, seed=0, steps=int(max(step)) + 1,
+                         n_breaks=n, n_binds=0, t_final=float(max(t)), wall_s=0.0, n_unconverged=0,
+                         max_residual=0.0, n_refactor=0, n_solves=0, xl_filaments=xl_fil,
+                         original_final=np.zeros(1, bool), active_final=np.zeros(1, bool))
+
+
+def test_break_autocorrelation_of_independent_breaks_is_flat():
+    rng = np.random.default_rng(0)
+    n_sites, n_fil, n = 400, 40, 20000
+    xl_fil = np.stack([rng.integers(0, n_fil, n_sites), rng.integers(0, n_fil, n_sites)], axis=1)
+    steps = np.arange(n)
+    rec = _fake_record((steps * 0.01, steps, -np.ones(n, int), rng.integers(0, n_sites, n),
+                        np.zeros(n), np.zeros(n)), n_fil=n_fil, xl_fil=xl_fil)
+    ac = stats.break_autocorrelation(rec, max_lag=20)
+    assert ac.raw[0] == pytest.approx(ac.baseline ** 0.5, rel=1e-12)
+    np.testing.assert_allclose(ac.normalized[1:], 1.0, atol=0.08)
+    # a filament that always breaks twice in a row is correlated at lag 1
+    steps2 = np.repeat(np.arange(n // 2) * 5, 2) + np.tile([0, 1], n // 2)
+    sites2 = np.repeat(rng.integers(0, n_sites, n // 2), 2)
+    rec2 = _fake_record((steps2 * 0.01, steps2, -np.ones(n, int), sites2, np.zeros(n), np.zeros(n)),
+                        n_fil=n_fil, xl_fil=xl_fil)
+    ac2 = stats.break_autocorrelation(rec2, max_lag=5)
+    assert ac2.normalized[1] > 3 and ac2.normalized[1] > ac2.normalized[2]
+
+
+def test_pair_distribution_uniform_and_clustered():
+    rng = np.random.default_rng(1)
+    n = 3000
+    xy = rng.random((n, 2)) * 10.0
+    rec = _fake_record((np.arange(n) * 1.0, np.arange(n), -np.ones(n, int), np.zeros(n, int), xy[:, 0], xy[:, 1]),
+                       xl_fil=np.zeros((1, 2), int))
+    pd = stats.pair_distribution(rec, window=300, r_max=5.0, n_bins=10)
+    assert pd.n_windows == 10
+    np.testing.assert_allclose(pd.g[2:], 1.0, atol=0.12)  # uniform: g(r) = 1 (periodic images)
+    xy2 = (5.0 + rng.normal(size=(n, 2)) * 0.5) % 10.0
+    rec2 = _fake_record((np.arange(n) * 1.0, np.arange(n), -np.ones(n, int), np.zeros(n, int), xy2[:, 0], xy2[:, 1]),
+                        xl_fil=np.zeros((1, 2), int))
+    pd2 = stats.pair_distribution(rec2, window=300, r_max=5.0, n_bins=10)
+    assert pd2.g[0] > 10 * pd2.g[-1]
+
+
+def test_result_file_round_trip_plots_and_force_field(creep_runs, tmp_path, net):
+    from semiflex.kinetics import plots
+    from semiflex.kinetics.engine import _site_geometry
+    from semiflex.plot import save_figure
+
+    r = creep_runs[1]
+    p = save_result(tmp_path / "r.h5", r.record)
+    back = load_result(p)
+    np.testing.assert_array_equal(back.series["gamma"], r.record.series["gamma"])
+    assert analyse(back).creep_rate == pytest.approx(r.creep_rate, rel=1e-12)
+    save_figure(plots.plot_creep(creep_runs), tmp_path / "c.png")
+    save_figure(plots.plot_energies(creep_runs[:1]), tmp_path / "e.png")
+    save_figure(plots.plot_bonded_fraction([("a", r.record)]), tmp_path / "b.png")
+    ac = stats.break_autocorrelation(r.record, max_lag=10)
+    save_figure(plots.plot_autocorrelation(ac), tmp_path / "a.png")
+    assert (tmp_path / "a.png").stat().st_size > 0
+    # Fig. 6.12: the force-change field of one break
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    sim = LabileSimulation.create(net, kin, Schedule.creep(0.5, None, 1.0), seed=3,
+                                  options=EngineOptions(snapshot_breaks=(3,)))
+    sim.run(max_steps=40)
+    snap = sim.snapshots[0]
+    ref, _, _ = _site_geometry(net)
+    fld = stats.force_change_field(snap, net.box.wrap(ref), net.box)
+    assert np.hypot(*fld.f_broken) > 0
+    near = fld.distance < 1.0
+    far = fld.distance > 2.5
+    mag = np.hypot(fld.df[:, 0], fld.df[:, 1])
+    assert mag[near].max() > mag[far].max()  # the redistribution is local
+    save_figure(plots.plot_force_change(fld, (net.box.Lx, net.box.Ly)), tmp_path / "f.png")
+
+
+def test_example_configs_and_validation(tmp_path):
+    for name in ("creep", "unloaded"):
+        spec, cfg, doc = load_creep_config(ROOT / "examples" / f"{name}.toml")
+        assert spec.crosslinks.mode == "spring" and spec.counts() == [250]
+        assert spec.species[0].kappa == pytest.approx(2000 * KBT)
+        assert spec.species[0].l_b == pytest.approx(0.025)
+        assert cfg.kinetics.delta == 0.01 and cfg.kinetics.kBT == KBT
+    assert load_creep_config(ROOT / "examples" / "unloaded.toml")[1].bonded_fraction == 0.3
+    with pytest.raises(ConfigError, match="bogus"):
+        creep_config_from_dict({"bogus": 1})
+    with pytest.raises(ConfigError, match="p_off"):
+        creep_config_from_dict({"kinetics": {"p_off": -1.0}})
+    with pytest.raises(ConfigError, match="solver"):
+        creep_config_from_dict({"solver": {"tolerance": 1}})
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "examples" / "creep.toml").read_text().replace('mode = "spring"', 'mode = "pin"'))
+    with pytest.raises(ConfigError, match="spring"):
+        load_creep_config(bad)
