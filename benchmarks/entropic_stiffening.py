@@ -1,18 +1,20 @@
-"""Strain stiffening of an F-actin network with the exact entropic stretching law (2.16),
+"""Strain stiffening of F-actin networks with the exact entropic stretching law (2.16),
 against the Hookean law with the same linear response.
 
-Network: monodisperse isotropic Mikado, L = 2 μm, L_p = 17 μm (κ = L_p k_BT), pinned
+Networks: monodisperse isotropic Mikado, L = 2 μm, L_p = 17 μm (κ = L_p k_BT), pinned
 crosslinks, one entropic segment per crosslink span (``interior_nodes = 0``; the span is
 the thermally fluctuating unit of (2.16)), spans shorter than ``--min-spacing`` dropped.
 μ is not a parameter: each span's stretching response comes from (2.16) with
 L_arc = L0 + L0²/(6L_p) (stress-free as built). The Hookean comparison gives every
 segment μ = k0·L0, k0 = dτ/dL at L0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)), so both models have
-the same linear modulus G_0.
+the same linear modulus G_0. Two networks: A (``--box``, ``--L-over-lc``, default 10 μm, 8),
+which reaches γ = 0.3, and a denser B (``--dense-box``, ``--dense-L-over-lc``, default 5 μm,
+10), which strain-locks before (set ``--dense-box 0`` to skip it).
 
-Both are sheared quasi-statically to γ = 0.3 with damped Newton. G_γ = dσ/dγ is reported
-two ways: ``StrainSweep.tangent_modulus`` (central differences of the stress between the
-recorded strains) and the exact tangent modulus of linear response about each converged
-state (``linear_response(model, F, x)``).
+Both laws are sheared quasi-statically to γ = 0.3 (15 recorded steps) with damped Newton.
+G_γ = dσ/dγ is reported two ways: ``StrainSweep.tangent_modulus`` (central differences of
+the stress between the recorded strains) and the exact tangent modulus of linear response
+about each converged state (``linear_response(model, F, x)``).
 
 Solver notes. The entropic energy is +inf beyond full extension, and ``minimize_newton``
 raises on a non-finite trial energy (``EnergyModel.value_and_gradient``), so this script
@@ -20,13 +22,13 @@ wraps the model to return E = +inf there (the Armijo test then rejects the step)
 same reason ``strain_sweep`` cannot be used for the entropic law: its start for each step,
 the previous x at the new F, overstretches spans whose thermal slack L0²/(6L_p) is only
 ~0.1–1 % of their length. The entropic sweep instead advances with adaptive sub-steps
-from the first-order predictor x + Δγ·dx/dγ (from linear response), halving Δγ while the
-predicted start is out of range. Convergence: residual ≤ tol relative to the larger of
-μ̄·γ (the solver's default force scale) and 1e-2 × the largest segment tension.
+from a quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response), halving
+h while the predicted start is out of range or Newton fails, and stops when h < 1e-7
+(strain locking). Newton tolerance as in the solver (residual relative to μ̄·γ).
 
-    python benchmarks/entropic_stiffening.py [--box 5] [--L-over-lc 10] [--min-spacing 0.05]
-        [--seed 1] [--gamma-max 0.3] [--steps 15] [--out-png docs/figures/entropic_stiffening.png]
-        [--out-md docs/results_entropic.md]
+    python benchmarks/entropic_stiffening.py [--box 10] [--L-over-lc 8] [--dense-box 5]
+        [--dense-L-over-lc 10] [--min-spacing 0.05] [--seed 1] [--gamma-max 0.3] [--steps 15]
+        [--out-png docs/figures/entropic_stiffening.png] [--out-md docs/results_entropic.md]
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from semiflex import Box, Monodisperse, Species  # noqa: E402
 from semiflex.box import simple_shear  # noqa: E402
 from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network  # noqa: E402
-from semiflex.energy.entropic import EntropicStretch, entropic_terms, matched_hookean_terms  # noqa: E402
+from semiflex.energy.entropic import entropic_terms, matched_hookean_terms  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
 from semiflex.errors import NumericalError  # noqa: E402
 from semiflex.protocols.shear import StrainSweep, strain_sweep  # noqa: E402
@@ -82,19 +84,6 @@ def build(box, L_over_lc, min_spacing, seed):
     # the species μ is not used by either energy here; it only sets the solvers' force scale
     net = dataclasses.replace(net, species=(dataclasses.replace(sp, mu=mu_bar),))
     return net, rep, mu_bar
-
-
-def _tol(model, x, F, tol, fs):
-    """tol relative to max(μ̄γ, 1e-2·max tension) expressed in the solver's force scale fs."""
-    st = model.terms[0]
-    d = model.bond_vectors(st, model.displacements(x), F)
-    v = d[:, 0, :]
-    ell = np.hypot(v[:, 0], v[:, 1])
-    if isinstance(st, EntropicStretch):
-        tau = np.abs(st.tension(ell)[0])
-    else:
-        tau = np.abs(st.mu / st.rest_length * (ell - st.rest_length))
-    return tol * max(1.0, 1e-2 * float(np.nanmax(tau)) / fs)
 
 
 def continuation_sweep(model, gammas, tol=1e-6, log=print, verbose=False, max_wall=None):
@@ -164,29 +153,156 @@ def continuation_sweep(model, gammas, tol=1e-6, log=print, verbose=False, max_wa
     sw = StrainSweep(np.asarray(done, float), np.array(E), np.array(S), model.area, 0.0,
                      tuple(steps), tuple(states))
     return sw, np.array(Gx), dict(substeps=n_sub, rejected=n_rej, newton_iterations=n_it,
-                                  wall_s=time.perf_counter() - t0, gamma_reached=g)
+                                  wall_s=time.perf_counter() - t0, gamma_reached=float(g),
+                                  G_reached=float(lr.G), x_reached=x)
 
 
-def plot(gam, Ge, Gh, tme, tmh, G0, path):
+def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, log=print):
+    """Entropic and matched-Hookean sweeps of one network; returns a dict of results."""
+    net, rep, mu_bar = build(box, L_over_lc, min_spacing, seed)
+    me = InfTolerantModel(net, terms=entropic_terms(net, KBT))
+    mh = InfTolerantModel(net, terms=matched_hookean_terms(net, KBT))
+    st = me.terms[0]
+    G0e, G0h = linear_response(me).G, linear_response(mh).G
+    log(f"network box {box:g} μm, L/ℓc {L_over_lc:g}: {net.n_filaments} filaments, {net.n_nodes} nodes, "
+        f"{st.n_elements} spans; L0 median {np.median(st.L0):.4f} μm; μ = k0·L0 median {mu_bar:.4g} pN; "
+        f"G_0 = {G0e:.6g} (entropic) / {G0h:.6g} (Hookean) pN/μm")
+    log("  entropic (continuation):")
+    swe, Ge, info = continuation_sweep(me, gammas, tol, log=log)
+    log("  Hookean (strain_sweep):")
+    t0 = time.perf_counter()
+    swh = strain_sweep(mh, gammas, method="newton", tol=tol)
+    Gh = np.array([linear_response(mh, simple_shear(g), x).G for g, x in zip(gammas, swh.states)])
+    t_h = time.perf_counter() - t0
+    log("    " + ", ".join(f"{g:.2f}: {G:.4g}" for g, G in zip(gammas, Gh)) + f" pN/μm ({t_h:.1f} s)")
+    # state at the largest strain reached by the entropic sweep
+    gr = info["gamma_reached"]
+    F = simple_shear(gr)
+    d = me.bond_vectors(st, me.displacements(info["x_reached"]), F)
+    ell = np.hypot(d[:, 0, 0], d[:, 0, 1])
+    ext = (ell - st.L0) / (st.L_arc - st.L0)
+    tau = st.tension(ell)[0]
+
+    def stretch_share(m, x, g):
+        p = m.partition(x, simple_shear(g))
+        s_, b_ = sum(p["stretch"].values()), sum(p["bend"].values())
+        return s_ / (s_ + b_)
+
+    ie = len(swe.gammas) - 1
+    return dict(net=net, rep=rep, mu_bar=mu_bar, st=st, G0e=G0e, G0h=G0h, swe=swe, Ge=Ge, info=info,
+                swh=swh, Gh=Gh, t_h=t_h, tme=swe.tangent_modulus() if swe.gammas.size > 1 else np.full(1, np.nan),
+                tmh=swh.tangent_modulus(), ext=ext, tau=tau, n_dof=me.n_free,
+                share_e=stretch_share(me, swe.states[ie], swe.gammas[ie]),
+                share_h=stretch_share(mh, swh.states[ie], swh.gammas[ie]),
+                share_h_end=stretch_share(mh, swh.states[-1], swh.gammas[-1]), box=box, L_over_lc=L_over_lc)
+
+
+def plot(results, path):
     from semiflex.plot import plt, save_figure
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    g = np.concatenate([[0.0], gam])
-    ax.semilogy(g, np.concatenate([[1.0], Ge / G0]), "o-", color="tab:red", label="entropic (2.16), exact tangent")
-    ax.semilogy(gam, tme / G0, "x", color="tab:red", ms=7, label="entropic, dσ/dγ (finite diff.)")
-    ax.semilogy(g, np.concatenate([[1.0], Gh / G0]), "s-", color="tab:blue", label="Hookean μ = k0·L0, exact tangent")
-    ax.semilogy(gam, tmh / G0, "+", color="tab:blue", ms=8, label="Hookean, dσ/dγ (finite diff.)")
-    ax.set_xlabel("shear strain γ")
-    ax.set_ylabel("G_γ / G_0")
-    ax.set_title(f"F-actin network, L = {L_FIL:g} μm, L_p = {LP:g} μm")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.6), squeeze=False)
+    for ax, r in zip(axes[0], results):
+        G0 = r["G0e"]
+        ge, gh = r["swe"].gammas, r["swh"].gammas
+        ax.semilogy(np.r_[0.0, ge], np.r_[1.0, r["Ge"] / G0], "o-", color="tab:red",
+                    label="entropic (2.16): exact tangent")
+        if ge.size > 1:
+            ax.semilogy(ge, r["tme"] / G0, "x", color="tab:red", ms=7, label="entropic: dσ/dγ (finite diff.)")
+        ax.semilogy(np.r_[0.0, gh], np.r_[1.0, r["Gh"] / G0], "s-", color="tab:blue", ms=4,
+                    label="Hookean μ = k0·L0: exact tangent")
+        ax.semilogy(gh, r["tmh"] / G0, "+", color="tab:blue", ms=8, label="Hookean: dσ/dγ (finite diff.)")
+        gr = r["info"]["gamma_reached"]
+        if gr > ge[-1] + 1e-9:   # strain-locked: mark the last equilibrium at the top of the axes
+            top = 3.0 * max(np.nanmax(r["Ge"] / G0), np.nanmax(r["Gh"] / G0))
+            ax.set_ylim(top=top)
+            ax.axvline(gr, color="tab:red", ls=":", lw=1)
+            ax.semilogy([gr], [top / 1.3], "^", color="tab:red", ms=9,
+                        label=f"entropic strain-locked at γ* ≈ {gr:.4f} (G_γ/G_0 ~ {r['info']['G_reached'] / G0:.0e})")
+        ax.set_xlabel("shear strain γ")
+        ax.set_ylabel("G_γ / G_0")
+        ax.set_title(f"L = {L_FIL:g} μm, L_p = {LP:g} μm, L/ℓc = {r['L_over_lc']:g}, box {r['box']:g} μm\n"
+                     f"G_0 = {G0:.3g} pN/μm", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left" if gr <= ge[-1] + 1e-9 else "lower right")
     save_figure(fig, path)
+
+
+def _table(r):
+    G0 = r["G0e"]
+    ne = len(r["swe"].gammas)
+    lines = []
+    for i, g in enumerate(r["swh"].gammas):
+        if i < ne:
+            e1, e2, s1 = f"{r['Ge'][i] / G0:.4g}", f"{r['tme'][i] / G0:.4g}", f"{r['swe'].stress[i]:.4g}"
+        else:
+            e1 = e2 = s1 = "—"
+        lines.append(f"| {g:.2f} | {e1} | {e2} | {r['Gh'][i] / G0:.4g} | {r['tmh'][i] / G0:.4g} | {s1} | "
+                     f"{r['swh'].stress[i]:.4g} |")
+    return "\n".join(lines)
+
+
+def _section(title, r, tol):
+    st, info, rep, net = r["st"], r["info"], r["rep"], r["net"]
+    L0 = st.L0
+    gr = info["gamma_reached"]
+    ge = r["swe"].gammas
+    reached = (f"reached γ = {gr:.4f} (all {len(r['swh'].gammas)} strains)" if len(ge) == len(r["swh"].gammas)
+               else f"stopped at γ = {gr:.4f} (step size < 1e-7): the network is strain-locked there")
+    return f"""## {title}
+
+* Network: box {r['box']:g} μm, L/ℓ_c target {r['L_over_lc']:g} (ℓ_c of all crossings {rep.l_c:.4f} μm),
+  {net.n_filaments} filaments, {net.n_nodes} nodes ({r['n_dof']} DOF), {st.n_elements} spans; span rest
+  length L0 median {np.median(L0):.4f} μm (range {L0.min():.4f}–{L0.max():.4f}); thermal slack
+  (L_arc − L0)/L0 = L0/(6L_p): median {np.median((st.L_arc - L0) / L0):.2e}.
+* Matched Hookean μ = k0·L0: median {r['mu_bar']:.4g} pN (ℓ_b = √(κ/μ) = {np.sqrt(st.kappa[0] / r['mu_bar']) * 1e3:.2f} nm).
+* G_0 = {r['G0e']:.6g} pN/μm (entropic), {r['G0h']:.6g} pN/μm (Hookean): relative difference
+  {abs(r['G0e'] / r['G0h'] - 1):.1e}.
+* Entropic sweep: {reached}; {info['substeps']} accepted sub-steps, {info['rejected']} rejected,
+  {info['newton_iterations']} Newton iterations, {info['wall_s']:.1f} s. Hookean `strain_sweep`: {r['t_h']:.1f} s
+  (incl. linear responses). Newton tol {tol:g}.
+
+G_γ/G_0 with G_0 = {r['G0e']:.6g} pN/μm ("exact": linear response about each converged state; "dσ/dγ":
+`StrainSweep.tangent_modulus`, central differences between recorded strains, one-sided at the ends);
+σ in pN/μm.
+
+| γ | entropic exact | entropic dσ/dγ | Hookean exact | Hookean dσ/dγ | σ entropic | σ Hookean |
+|---|---|---|---|---|---|---|
+{_table(r)}
+
+* Last entropic equilibrium γ = {gr:.4f}: G_γ/G_0 = {info['G_reached'] / r['G0e']:.4g}{" (near-singular Hessian: order of magnitude only)" if gr > ge[-1] + 1e-9 else ""}; span extension
+  (ℓ − L0)/(L_arc − L0) max {np.nanmax(r['ext']):.6f}, {int(np.sum(r['ext'] > 0.9))} spans beyond 0.9 of their
+  slack; max tension {np.nanmax(r['tau']):.4g} pN, min {np.nanmin(r['tau']):.4g} pN (Euler-limited compression).
+* Stretching share of the elastic energy at γ = {ge[-1]:.2f}: {r['share_e']:.3f} (entropic), {r['share_h']:.3f}
+  (Hookean); Hookean at γ = {r['swh'].gammas[-1]:.2f}: {r['share_h_end']:.3f}.
+"""
+
+
+def _reading(name, r):
+    ge, gh = r["swe"].gammas, r["swh"].gammas
+    k = len(ge) - 1
+    dev = np.abs(r["Ge"] / r["Gh"][:k + 1] - 1)
+    agree = ge[: int(np.argmax(dev > 0.01))] if np.any(dev > 0.01) else ge
+    locked = r["info"]["gamma_reached"] < gh[-1] - 1e-9
+    txt = (f"* Network {name}: same G_0; G_γ of the two laws agree within 1 % "
+           + (f"up to γ = {agree[-1]:.2f}" if agree.size else "only at γ → 0")
+           + f". At γ = {ge[k]:.2f}: G_γ/G_0 = {r['Ge'][k] / r['G0e']:.3g} (entropic) vs "
+           f"{r['Gh'][k] / r['G0e']:.3g} (Hookean).")
+    if locked:
+        txt += (f" The entropic network strain-locks at γ* ≈ {r['info']['gamma_reached']:.4f}: a "
+                f"tension-bearing set of spans is at full extension (max (ℓ − L0)/(L_arc − L0) = "
+                f"{np.nanmax(r['ext']):.6f}, max tension {np.nanmax(r['tau']):.3g} pN), the last equilibrium "
+                f"has G_γ/G_0 ~ {r['info']['G_reached'] / r['G0e']:.0e} (near-singular Hessian: order of "
+                f"magnitude only), and sub-steps down to Δγ = 1e-7 no longer converge. The pure law (2.16) "
+                f"has no enthalpic backbone compliance to take over. The Hookean network goes on to "
+                f"G_γ/G_0 = {r['Gh'][-1] / r['G0e']:.3g} at γ = {gh[-1]:.2f}.")
+    return txt
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--box", type=float, default=5.0)
-    ap.add_argument("--L-over-lc", type=float, default=10.0)
+    ap.add_argument("--box", type=float, default=10.0)
+    ap.add_argument("--L-over-lc", type=float, default=8.0)
+    ap.add_argument("--dense-box", type=float, default=5.0, help="second, denser network (0: skip)")
+    ap.add_argument("--dense-L-over-lc", type=float, default=10.0)
     ap.add_argument("--min-spacing", type=float, default=0.05)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--gamma-max", type=float, default=0.3)
@@ -196,97 +312,67 @@ def main():
     ap.add_argument("--out-md", default=os.path.join(ROOT, "docs", "results_entropic.md"))
     a = ap.parse_args()
     t_all = time.perf_counter()
-    net, rep, mu_bar = build(a.box, a.L_over_lc, a.min_spacing, a.seed)
-    me = InfTolerantModel(net, terms=entropic_terms(net, KBT))
-    mh = InfTolerantModel(net, terms=matched_hookean_terms(net, KBT))
-    st = me.terms[0]
-    L0 = st.rest_length
-    G0e, G0h = linear_response(me).G, linear_response(mh).G
-    print(f"network: {net.n_filaments} filaments, {net.n_nodes} nodes, {st.n_elements} spans; "
-          f"L0 median {np.median(L0):.4f} μm (range {L0.min():.4f}–{L0.max():.4f}); "
-          f"μ = k0·L0 median {mu_bar:.4g} pN; G_0 = {G0e:.6g} (entropic) / {G0h:.6g} (Hookean) pN/μm")
     gam = np.linspace(0.0, a.gamma_max, a.steps + 1)[1:]
-    print("entropic:")
-    swe, Ge, infe = continuation_sweep(me, gam, a.tol)
-    print("hookean (strain_sweep, Newton):")
-    t0 = time.perf_counter()
-    swh = strain_sweep(mh, gam, method="newton", tol=a.tol)
-    Gh = np.array([linear_response(mh, simple_shear(g), x).G for g, x in zip(gam, swh.states)])
-    t_h = time.perf_counter() - t0
-    for g, G in zip(gam, Gh):
-        print(f"    γ = {g:.3f}  G_γ = {G:.5g} pN/μm")
-    tme, tmh = swe.tangent_modulus(), swh.tangent_modulus()
+    results = [run_config(a.box, a.L_over_lc, a.min_spacing, a.seed, gam, a.tol)]
+    if a.dense_box > 0:
+        results.append(run_config(a.dense_box, a.dense_L_over_lc, a.min_spacing, a.seed, gam, a.tol))
     os.makedirs(os.path.dirname(os.path.abspath(a.out_png)), exist_ok=True)
-    plot(gam, Ge, Gh, tme, tmh, G0e, a.out_png)
-
-    # span tension statistics at the largest strain
-    F = simple_shear(gam[-1])
-    d = me.bond_vectors(st, me.displacements(swe.states[-1]), F)
-    ell = np.hypot(d[:, 0, 0], d[:, 0, 1])
-    ext = (ell - L0) / (st.L_arc - L0)
-    E_part = me.partition(swe.states[-1], F)
-    Eh_part = mh.partition(swh.states[-1], F)
-    stretch_frac_e = E_part["stretch"]["actin"] / (E_part["stretch"]["actin"] + E_part["bend"]["actin"])
-    stretch_frac_h = Eh_part["stretch"]["actin"] / (Eh_part["stretch"]["actin"] + Eh_part["bend"]["actin"])
+    plot(results, a.out_png)
     rel = os.path.relpath(a.out_png, os.path.dirname(os.path.abspath(a.out_md)))
     cmd = (f"python benchmarks/entropic_stiffening.py --box {a.box:g} --L-over-lc {a.L_over_lc:g} "
-           f"--min-spacing {a.min_spacing:g} --seed {a.seed} --gamma-max {a.gamma_max:g} --steps {a.steps}")
-    rows = "\n".join(
-        f"| {g:.2f} | {ge / G0e:.4g} | {te / G0e:.4g} | {gh / G0e:.4g} | {th / G0e:.4g} | {s1:.4g} | {s2:.4g} |"
-        for g, ge, te, gh, th, s1, s2 in zip(gam, Ge, tme, Gh, tmh, swe.stress, swh.stress))
+           f"--dense-box {a.dense_box:g} --dense-L-over-lc {a.dense_L_over_lc:g} --min-spacing {a.min_spacing:g} "
+           f"--seed {a.seed} --gamma-max {a.gamma_max:g} --steps {a.steps} --tol {a.tol:g}")
+    st = results[0]["st"]
+    reading = "\n".join(_reading(n, r) for n, r in zip("AB", results))
+    sections = "\n".join(_section(t, r, a.tol) for t, r in
+                          zip(("Network A (sparse): to γ = %g" % a.gamma_max, "Network B (denser)"), results))
     md = f"""# Entropic (MacKintosh) stretching: strain stiffening
 
 Generated by `benchmarks/entropic_stiffening.py` ({time.strftime('%Y-%m-%d')}, Python
-{platform.python_version()}, {platform.machine()}, CPU only; wall time {time.perf_counter() - t_all:.0f} s):
+{platform.python_version()}, {platform.machine()}, CPU only, total wall time {time.perf_counter() - t_all:.0f} s):
 
     {cmd}
 
-## Setup
-
-* Monodisperse isotropic network, L = {L_FIL:g} μm, L_p = {LP:g} μm (κ = L_p k_BT =
-  {st.kappa[0]:.4g} pN·μm², k_BT = {KBT:g} pN·μm), box {a.box:g} μm, L/ℓ_c target {a.L_over_lc:g}
-  (measured ℓ_c = {rep.l_c:.4f} μm), seed {a.seed}, pinned crosslinks, spans < {a.min_spacing:g} μm
-  dropped; one entropic segment per crosslink span (`interior_nodes = 0`).
-* {net.n_filaments} filaments, {net.n_nodes} nodes ({me.n_free} DOF), {st.n_elements} spans;
-  span rest length L0: median {np.median(L0):.4f} μm, range {L0.min():.4f}–{L0.max():.4f} μm; thermal
-  slack (L_arc − L0)/L0 = L0/(6L_p): median {np.median((st.L_arc - L0) / L0):.2e}.
-* Entropic: `EnergyModel(net, terms=entropic_terms(net))`, exact law (2.16), L_arc = L0 + L0²/(6L_p).
-* Hookean: `matched_hookean_terms(net)`, per-segment μ = k0·L0 with k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p))
-  (median μ = {mu_bar:.4g} pN, i.e. ℓ_b = √(κ/μ) = {np.sqrt(st.kappa[0] / mu_bar) * 1e3:.2f} nm).
-* Linear moduli: G_0 = {G0e:.6g} pN/μm (entropic), {G0h:.6g} pN/μm (Hookean); relative difference
-  {abs(G0e / G0h - 1):.1e}.
-* Shear to γ = {a.gamma_max:g} in {a.steps} recorded steps, damped Newton, tol {a.tol:g}. Entropic:
-  adaptive continuation ({infe['substeps']} accepted sub-steps, {infe['rejected']} rejected,
-  {infe['newton_iterations']} Newton iterations, {infe['wall_s']:.0f} s). Hookean: `strain_sweep`
-  ({t_h:.0f} s incl. linear responses).
-
-## Results
-
-G_γ/G_0 (G_0 = {G0e:.6g} pN/μm); "exact" = linear response about each converged state,
-"dσ/dγ" = `StrainSweep.tangent_modulus` (central differences between recorded strains, one-sided
-at the ends, so coarse where G_γ changes fast); σ in pN/μm.
-
-| γ | entropic exact | entropic dσ/dγ | Hookean exact | Hookean dσ/dγ | σ entropic | σ Hookean |
-|---|---|---|---|---|---|---|
-{rows}
-
-* At γ = {gam[-1]:g}: entropic G_γ/G_0 = {Ge[-1] / G0e:.4g}, Hookean G_γ/G_0 = {Gh[-1] / G0e:.4g}.
-* Stretching share of the elastic energy at γ = {gam[-1]:g}: {stretch_frac_e:.3f} (entropic),
-  {stretch_frac_h:.3f} (Hookean).
-* Span extension at γ = {gam[-1]:g}, (ℓ − L0)/(L_arc − L0): max {np.nanmax(ext):.6f},
-  fraction of spans beyond 0.9 of their slack {np.mean(ext > 0.9):.3f}.
+Monodisperse isotropic Mikado networks of F-actin: L = {L_FIL:g} μm, L_p = {LP:g} μm (κ = L_p k_BT =
+{st.kappa[0]:.4g} pN·μm², k_BT = {KBT:g} pN·μm), pinned crosslinks, spans shorter than {a.min_spacing:g} μm
+dropped, one entropic segment per crosslink span (`interior_nodes = 0`: the span is the fluctuating
+unit of (2.16)). No μ is chosen: entropic `EnergyModel(net, terms=entropic_terms(net))` with
+L_arc = L0 + L0²/(6L_p) per span (stress free as built); Hookean comparison `matched_hookean_terms(net)`,
+μ = k0·L0 per span with k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)), so both have the same G_0. Simple shear
+in {a.steps} recorded steps to γ = {a.gamma_max:g}, damped Newton.
 
 ![G_γ/G_0 vs γ]({rel})
 
+{sections}
+## Reading
+
+{reading}
+
+Spans cannot exceed L_arc, whose slack is only L0/(6L_p) ≈ 0.1–1 % of their length, so once a
+tension-bearing path forms the entropic tangent modulus rises faster than the Hookean one;
+compressed spans saturate at their Euler load −κπ²/L², so compression is softer than Hookean (the
+entropic network can be slightly softer at intermediate strains, where stiffening is still mostly
+geometric: bending → stretching).
+
+## Solver notes
+
+* `minimize_newton` raises on a non-finite trial energy (via `EnergyModel.value_and_gradient`); the
+  script wraps the model to return +inf instead so the Armijo backtracking rejects overstretched trial
+  points. `strain_sweep` is used for the Hookean law; for the entropic law its start for each step (the
+  previous x at the new F) overstretches spans, so the script uses adaptive continuation from a
+  quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response).
+
 ## The law (src/semiflex/energy/entropic.py)
 
-Exact solution of (2.16) (no Padé fits): with s = τL²/κ, (2.16) is G ≡ 2L_p(L_arc − L)/L² = g(s),
-g(s) = (√s coth √s − 1)/s = Σ_k 2/(s + k²π²); g is inverted per element by safeguarded Newton
-(to rounding), τ = κs/L², dτ/dL from the parametric derivative, E = −k_BT/2 ∫_0^s s′g′(s′)/√(1 +
-2x_arc g(s′)) ds′ by Gauss–Legendre on smooth branch variables. Checked against brentq on (2.17)
-(≤ 1e-9 relative, x_arc = 0.01–10), quad of τ, and the limits L_arc − L0 = L0²/(6L_p) (exact),
-k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)), τ ≈ k_BT L_arc²/(4L_p (L_arc − L)²), and in compression
-τ → −κπ²/L² + k_BT/(L_arc − L) only as L → 0 (no divergence at finite L): see `tests/test_entropic.py`.
+Exact solution of (2.16), no Padé fits: with s = τL²/κ, (2.16) is G ≡ 2L_p(L_arc − L)/L² = g(s),
+g(s) = (√s coth √s − 1)/s = Σ_k 2/(s + k²π²); g is inverted per element by safeguarded Newton (to
+rounding), τ = κs/L², dτ/dL = κ[(dG/dL)/(g′(s)L²) − 2s/L³], and E = −(k_BT/2) ∫_0^s s′g′(s′)/√(1 +
+2x_arc g(s′)) ds′ by Gauss–Legendre on smooth branch variables (closed-form tail at full extension).
+Tested (tests/test_entropic.py) against brentq on (2.17) (≤ 1e-9 relative, x_arc = 0.01–10), quad of
+τ (1e-10), finite differences, and the limits: L_arc − L0 = L0²/(6L_p) exactly (≈ L_arc²/(6L_p));
+k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)) → 90κ²/(k_BT L_arc⁴); τ = k_BT L_arc²/(4L_p δ²) −
+k_BT(1 + L_arc/(2L_p))/δ + κ/(4L_p²) − κ/L_arc² + O(δ), δ = L_arc − L; and in compression
+τ = −κπ²/L² + k_BT/(L_arc − L) + O(L²) — the Euler divergence is reached only as L → 0.
 """
     atomic_write_text(a.out_md, md)
     print(f"wrote {a.out_png} and {a.out_md} ({time.perf_counter() - t_all:.0f} s)")

@@ -83,9 +83,8 @@ PI = np.pi
 PI2 = PI * PI
 
 # g(s) = Σ_{n≥1} c_n s^{n−1},  c_n = 2(−1)^{n−1} ζ(2n)/π^{2n}  (radius of convergence π²)
-_NSER = 18
+_NSER = 18                         # series used for |s| ≤ 1 (truncation < 2π^-38 ≈ 2e-19)
 _C = np.array([2.0 * (-1.0) ** (n - 1) * zeta(2 * n) / PI ** (2 * n) for n in range(1, _NSER + 1)])
-_S_SER = 1.0                       # series used for |s| ≤ 1 (truncation < 2π^-38 ≈ 2e-19)
 G_TENSION = 1.0 / np.tanh(1.0) - 1.0   # g(+1): G below this → tension branch (a > 1)
 G_COMPRESSION = 1.0 - 1.0 / np.tan(1.0)  # g(−1): G above this → compression branch (b > 1)
 _A_TAIL = 20.0                     # for a ≥ 20, coth a = 1 to 1e-17: closed forms
