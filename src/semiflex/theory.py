@@ -169,46 +169,32 @@ def _series(lam: np.ndarray, coef: np.ndarray) -> np.ndarray:
     return np.exp(-lam) * terms.sum(axis=1)
 
 
-def _span_factor(lam):
-    """Σ_{n≥2} p_n (n−1)/(n+1) = 1 + e^{−λ} − (2/λ)(1 − e^{−λ})  (A.11); λ ≥ 0 array."""
+def _poisson_sum(lam, coef, closed_form):
+    """Evaluate a Poisson-weighted sum: the exact series for small λ (no cancellation),
+    the closed form otherwise; λ ≥ 0 array, λ = 0 gives 0."""
     lam = np.asarray(lam, dtype=float)
     shape = lam.shape
     lam = lam.ravel()
-    out = np.empty_like(lam)
+    out = np.zeros_like(lam)
     small = lam < _SERIES_LAMBDA
-    if np.any(small):
-        ls = lam[small]
-        res = np.zeros_like(ls)
-        pos = ls > 0
-        if np.any(pos):
-            res[pos] = _series(ls[pos], (_SERIES_N - 1.0) / (_SERIES_N + 1.0))
-        out[small] = res
+    pos = small & (lam > 0)
+    if np.any(pos):
+        out[pos] = _series(lam[pos], coef)
     big = ~small
     if np.any(big):
-        lb = lam[big]
-        out[big] = 1.0 + np.exp(-lb) + (2.0 / lb) * np.expm1(-lb)
+        out[big] = closed_form(lam[big])
     return out.reshape(shape)
+
+
+def _span_factor(lam):
+    """Σ_{n≥2} p_n (n−1)/(n+1) = 1 + e^{−λ} − (2/λ)(1 − e^{−λ})  (A.11); λ ≥ 0 array."""
+    return _poisson_sum(lam, (_SERIES_N - 1.0) / (_SERIES_N + 1.0),
+                        lambda lb: 1.0 + np.exp(-lb) + (2.0 / lb) * np.expm1(-lb))
 
 
 def _pair_count(lam):
     """Σ_{n≥2} p_n (n−1) = λ − (1 − e^{−λ})  (A.14 / 3.4); λ ≥ 0 array."""
-    lam = np.asarray(lam, dtype=float)
-    shape = lam.shape
-    lam = lam.ravel()
-    out = np.empty_like(lam)
-    small = lam < _SERIES_LAMBDA
-    if np.any(small):
-        ls = lam[small]
-        res = np.zeros_like(ls)
-        pos = ls > 0
-        if np.any(pos):
-            res[pos] = _series(ls[pos], _SERIES_N - 1.0)
-        out[small] = res
-    big = ~small
-    if np.any(big):
-        lb = lam[big]
-        out[big] = lb + np.expm1(-lb)
-    return out.reshape(shape)
+    return _poisson_sum(lam, _SERIES_N - 1.0, lambda lb: lb + np.expm1(-lb))
 
 
 def poisson_span_factor(lam):

@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import minimize as _sp_minimize
 
-from semiflex.errors import ConvergenceError, InputError
+from semiflex.errors import ConvergenceError, InputError, NumericalError
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 
 
@@ -133,8 +133,13 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         step, gp = 1.0, float(g @ p)
         for _ in range(50):
             xn = x + step * p
-            En, gn = model.value_and_gradient(xn, F)
-            nev += 1
+            try:
+                En, gn = model.value_and_gradient(xn, F)
+            except NumericalError:  # trial point outside a law's domain (e.g. entropic full extension)
+                step *= 0.5
+                continue
+            finally:
+                nev += 1
             if En <= E + 1e-4 * step * gp:
                 break
             # energy change lost in roundoff of the summed energy: judge by the force instead
