@@ -131,7 +131,7 @@ def cmd_study(args):
     def creep(force, t_rel, t_end, scheme="gillespie", bonded=0.8, seed=1, snaps=()):
         def fn():
             kin = replace(cfg.kinetics, scheme=scheme)
-            opts = replace(cfg.options, checkpoint_every=0, snapshot_breaks=tuple(snaps))
+            opts = replace(cfg.options, checkpoint_every=0, snapshot_breaks=tuple(snaps), max_strain=args.max_strain)
             from semiflex.kinetics.engine import Schedule
             sch = Schedule.creep(force, t_rel, t_end)
             sim = LabileSimulation.create(net, kin, sch, bonded_fraction=bonded, seed=seed, options=opts)
@@ -176,9 +176,15 @@ def cmd_study(args):
         el = [r.elastic_strain for r in res]
         numbers["elastic_ratios"] = [e / el[0] for e in el]
         sel = [r for r in res if r.force in (5.0, 10.0, 20.0)] or res[:3]
+        numbers["yielded"] = {f"F{r.force:g}": [r.yielded, float(r.record.t_final)] for r in res}
         save_figure(plots.plot_creep(sel, title="Fig. 6.5: creep at F = 5, 10, 20 pN (from 80 % bonded)"),
                     FIG / "creep_fig6_5_creep.png")
-        save_figure(plots.plot_creep_rate([r.force for r in res], [r.creep_rate for r in res],
+        stable = [r for r in res if not r.yielded][:3]
+        if len(stable) >= 2:
+            save_figure(plots.plot_creep(stable, title="Fig. 6.5 analogue below the runaway threshold: "
+                                         + ", ".join(f"{r.force:g}" for r in stable) + " pN"),
+                        FIG / "creep_fig6_5_creep_steady.png")
+        save_figure(plots.plot_creep_rate([r.force for r in res], [r.creep_rate for r in res], yielded=[r.yielded for r in res],
                                           title="Fig. 6.6: creep rate vs force"), FIG / "creep_fig6_6_rate.png")
     if want("recovery"):
         print("Figs. 6.7-6.9: creep and recovery", flush=True)
@@ -190,7 +196,8 @@ def cmd_study(args):
                 k: v for k, v in r.to_dict().items() if not isinstance(v, tuple)}
         save_figure(plots.plot_recovery(by_time, title="Fig. 6.7: creep and recovery at F = 10 pN"),
                     FIG / "creep_fig6_7_recovery.png")
-        save_figure(plots.plot_recovery_ratio(by_force, by_time), FIG / "creep_fig6_8_ratio.png")
+        ok = [r for r in by_force if not r.yielded]
+        save_figure(plots.plot_recovery_ratio(ok, by_time), FIG / "creep_fig6_8_ratio.png")
         save_figure(plots.plot_energies(by_time, title="Fig. 6.9: energies and work, F = 10 pN"),
                     FIG / "creep_fig6_9_energies.png")
         snaps = by_time[-1].record.snapshots
@@ -240,13 +247,15 @@ def main(argv=None):
             s.add_argument("--cache", default="/tmp/semiflex_creep_study")
             s.add_argument("--only", default="")
             s.add_argument("--figdir", default=str(FIG))
-            s.add_argument("--forces", default="5,10,20,30")
-            s.add_argument("--releases", default="0.25,3,8")
-            s.add_argument("--t-fixed-release", dest="t_fixed_release", type=float, default=3.0)
+            s.add_argument("--forces", default="2.5,5,10,15,20")
+            s.add_argument("--releases", default="0.1,2,5")
+            s.add_argument("--t-fixed-release", dest="t_fixed_release", type=float, default=2.0)
             s.add_argument("--t-recover", dest="t_recover", type=float, default=6.0)
             s.add_argument("--t-creep", dest="t_creep", type=float, default=10.0)
             s.add_argument("--t-unloaded", dest="t_unloaded", type=float, default=40.0)
             s.add_argument("--max-lag", dest="max_lag", type=int, default=200)
+            s.add_argument("--max-strain", dest="max_strain", type=float, default=0.02,
+                           help="stop a run as yielded beyond this strain (runaway unbinding)")
     args = ap.parse_args(argv)
     if args.cmd is None:
         args = ap.parse_args(["speed"] + (argv or sys.argv[1:]))

@@ -394,3 +394,18 @@ def test_example_configs_and_validation(tmp_path):
     bad.write_text((ROOT / "examples" / "creep.toml").read_text().replace('mode = "spring"', 'mode = "pin"'))
     with pytest.raises(ConfigError, match="spring"):
         load_creep_config(bad)
+
+
+def test_strain_then_stress_control_schedule(tiny):
+    """Stress relaxation at fixed γ (strain control), then release by switching to stress
+    control with F = 0: the strain jumps back elastically and the stress vanishes."""
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    sched = Schedule((Phase(0.0, "strain", 3e-5), Phase(0.5, "stress", 0.0)), 1.0)
+    sim = LabileSimulation.create(tiny, kin, sched, bonded_fraction=0.9, seed=2)
+    sim.run()
+    ser = sim.series_arrays()
+    strain_part = ser["control"] == 1
+    np.testing.assert_allclose(ser["gamma"][strain_part][1:], 3e-5, rtol=1e-12)
+    assert np.all(ser["control"][ser["t"] > 0.5] == 0)
+    assert 0 <= sim.gamma < 3e-5  # partly recovered, some plastic strain may remain
+    assert abs(sim.eq.evaluation().dE_dgamma) / tiny.box.Ly < 1e-6  # free boundary: no stress

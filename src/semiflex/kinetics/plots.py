@@ -43,9 +43,15 @@ def plot_creep(results, *, title=None):
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True)
     for i, r in enumerate(results):
         rec = r.record
-        a1.plot(rec.t, rec.gamma, color=_c(i), lw=0.9, label=f"F = {r.force:g} pN")
+        lab = f"F = {r.force:g} pN" + (f" (runaway unbinding: stopped at γ > max, t = {rec.t_final:.2g})"
+                                       if r.yielded else "")
+        a1.plot(rec.t, rec.gamma, color=_c(i), lw=0.9, label=lab)
         a2.plot(rec.t, rec.bonded_fraction, color=_c(i), lw=0.7)
-        a2.axhline(r.bonded_fraction_mean_loaded, color=_c(i), ls=":", lw=0.8)
+        if not r.yielded:
+            a2.axhline(r.bonded_fraction_mean_loaded, color=_c(i), ls=":", lw=0.8)
+    steady = [r for r in results if not r.yielded]
+    if steady and len(steady) < len(results):  # keep the steady runs readable
+        a1.set_ylim(0, 1.3 * max(float(np.max(r.record.gamma)) for r in steady))
     k = results[0].record.kinetics
     a2.axhline(k["p_on"] / (k["p_on"] + k["p_off"]), color="k", ls="--", lw=0.8, label="unloaded value")
     a1.set_ylabel("shear strain γ")
@@ -57,12 +63,18 @@ def plot_creep(results, *, title=None):
     return fig
 
 
-def plot_creep_rate(forces, rates, ax=None, *, title=None):
+def plot_creep_rate(forces, rates, ax=None, *, yielded=None, title=None):
     """Fig. 6.6: creep rate vs force on a log-linear plot."""
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(5.6, 4.2))
     ax.semilogy(forces, rates, "o-", color="tab:red")
+    if yielded is not None:
+        fy = [f for f, y in zip(forces, yielded) if y]
+        ry = [r for r, y in zip(rates, yielded) if y]
+        ax.semilogy(fy, ry, "x", ms=10, color="k", label="runaway unbinding (yield)")
+        if fy:
+            ax.legend(fontsize=8)
     ax.set_xlabel("shear force F (pN)")
     ax.set_ylabel("creep rate dγ/dt (per unit simulation time)")
     ax.set_title(title or "creep rate vs load")

@@ -29,7 +29,6 @@ Times are in simulation-time units (the unit of 1/p_off), strains dimensionless,
 from __future__ import annotations
 
 import os
-import time
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -149,6 +148,7 @@ class CreepResult:
 
     record: KineticResult = field(repr=False)
     force: float
+    yielded: bool
     t_release: float | None
     t_end: float
     Ly: float
@@ -216,7 +216,8 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1) -> 
     else:
         v, c = float("nan"), float("nan")
     creep_strain = v * T
-    if t_rel is not None and t.size:
+    released = t_rel is not None and t.size and float(t[-1]) >= t_rel and not rec.yielded
+    if released:
         g_before = _at(t, g, t_rel, "before")
         g_after = _at(t, g, t_rel, "after")
         rj = g_before - g_after
@@ -232,7 +233,7 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1) -> 
         orig = float(rec.original_fraction[-1]) if t.size else float("nan")
     bf_loaded = rec.time_average("bonded_fraction", 0.5 * t_load_end, t_load_end) if t.size else float("nan")
     return CreepResult(
-        record=rec, force=force, t_release=t_rel, t_end=t_end, Ly=Ly, elastic_strain=float(el),
+        record=rec, force=force, yielded=bool(rec.yielded), t_release=t_rel, t_end=t_end, Ly=Ly, elastic_strain=float(el),
         release_jump=float(rj), creep_rate=v, creep_fit=(float(lo), float(t_load_end), v, c),
         creep_strain=float(creep_strain), creep_strain_measured=float(creep_meas),
         residual_strain=float(resid), recovery_ratio=float(ratio), original_at_release=orig,
