@@ -104,3 +104,20 @@ def test_analyze_writes_figure(cfg, tmp_path, capsys, what):
     assert main(["analyze", str(cfg), "--what", what, "-o", str(png), "--grid", "6", "--json"]) == 0
     d = _json(capsys)
     assert png.read_bytes()[:4] == b"\x89PNG" and d["G"] > 0
+
+
+def test_creep_json_and_resume(tmp_path, capsys):
+    from pathlib import Path
+
+    src = Path(__file__).parent.parent / "examples" / "unloaded.toml"
+    cfg = tmp_path / "unloaded.toml"
+    cfg.write_text(src.read_text())
+    ck = tmp_path / "ck.h5"
+    assert main(["creep", str(cfg), "--json", "--max-steps", "4", "--checkpoint", str(ck)]) == 0
+    a = _json(capsys)
+    for k in ("events", "sim_time", "strain_final", "bonded_fraction_final", "bonded_fraction_mean", "p_on",
+              "p_off", "creep_rate", "wall_s", "events_per_s"):
+        assert k in a
+    assert main(["creep", str(cfg), "--json", "--max-steps", "4", "--checkpoint", str(ck), "--resume"]) == 0
+    b = _json(capsys)
+    assert b["sim_time"] >= a["sim_time"]

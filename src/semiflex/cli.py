@@ -264,6 +264,42 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def cmd_creep(args) -> int:
+    """Creep and recovery of a network with labile (Bell's-law) crosslinks (Chapter 6)."""
+    from semiflex.build import build_network
+    from semiflex.protocols.creep import creep_summary, load_creep_config, resume, run_creep
+
+    ckpt = Path(args.checkpoint) if args.checkpoint else Path(str(args.config) + ".checkpoint.h5")
+    t0 = time.perf_counter()
+    console = _console()
+
+    def run(progress):
+        if args.resume and ckpt.exists():
+            return resume(ckpt, progress=progress, max_steps=args.max_steps)
+        spec, cfg, _ = load_creep_config(args.config)
+        net, _ = build_network(spec)
+        kw = {"force": args.force} if args.force is not None else {}
+        return run_creep(net, cfg, checkpoint=ckpt, progress=progress, max_steps=args.max_steps, **kw)
+
+    if args.json:
+        res = run(None)
+    else:
+        with console.status("[bold]creep: running events…") as status:
+            def progress(sim):
+                status.update(f"[bold]creep: t = {sim.t:.4g} / {sim.schedule.t_end:.4g}, "
+                              f"{sim.n_breaks} breaks, {sim.n_binds} rebinds")
+
+            res = run(progress)
+    out = creep_summary(res, wall_s=time.perf_counter() - t0)
+    out["checkpoint"] = str(ckpt)
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    else:
+        _print_table("creep (strain dimensionless, force pN, time in units of 1/p_off)",
+                     {k: v for k, v in out.items() if not isinstance(v, (dict, list))}, console)
+    return 0
+
+
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 
 
@@ -392,6 +428,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--json", action="store_true")
     an.set_defaults(func=cmd_analyze)
+
+    cr = sub.add_parser("creep", help="creep/recovery with labile crosslinks (Chapter 6)")
+    cr.add_argument("config", help="CONFIG.toml with a [creep] table (examples/creep.toml)")
+    cr.add_argument("--force", type=float, default=None, help="shear force on the top boundary, pN")
+    cr.add_argument("--checkpoint", default=None, help="checkpoint file (default CONFIG.toml.checkpoint.h5)")
+    cr.add_argument("--resume", action="store_true", help="continue from the checkpoint if it exists")
+    cr.add_argument("--max-steps", type=int, default=None)
+    cr.add_argument("--json", action="store_true")
+    cr.set_defaults(func=cmd_creep)
 
     st = sub.add_parser("study", help="parameter studies (one per dissertation figure)")
     ss = st.add_subparsers(dest="study_command", required=True)
