@@ -42,7 +42,6 @@ def _network(config):
 
 
 def _timed_run(net, cfg, n, scheme, force=10.0, **opt):
-    from semiflex.kinetics.bell import Kinetics
     from semiflex.kinetics.engine import LabileSimulation, Schedule
 
     kin = replace(cfg.kinetics, scheme=scheme)
@@ -196,13 +195,28 @@ def cmd_study(args):
                 k: v for k, v in r.to_dict().items() if not isinstance(v, tuple)}
         save_figure(plots.plot_recovery(by_time, title="Fig. 6.7: creep and recovery at F = 10 pN"),
                     FIG / "creep_fig6_7_recovery.png")
-        ok = [r for r in by_force if not r.yielded]
-        save_figure(plots.plot_recovery_ratio(ok, by_time), FIG / "creep_fig6_8_ratio.png")
+        seeds = [int(x) for x in args.seeds.split(",")]
+        rforces = [float(f) for f in args.ratio_forces.split(",")]
+        rtimes = [float(t) for t in args.ratio_releases.split(",")]
+        grid_f = [[creep(f, args.t_fixed_release, args.t_fixed_release + args.t_recover, seed=sd) for sd in seeds]
+                  for f in rforces]
+        grid_t = [[creep(10.0, tr, tr + args.t_recover, seed=sd) for sd in seeds] for tr in rtimes]
+        for name, grid in (("ratio_vs_force", grid_f), ("ratio_vs_release", grid_t)):
+            numbers[name] = [{"force": g[0].force, "t_release": g[0].t_release,
+                              "ratio": [r.recovery_ratio for r in g],
+                              "ratio_measured_creep": [r.residual_strain / r.creep_strain_measured for r in g],
+                              "release_over_load_jump": [r.release_jump / r.elastic_strain for r in g],
+                              "original_at_release": [r.original_at_release for r in g],
+                              "residual_strain": [r.residual_strain for r in g],
+                              "yielded": [r.yielded for r in g]} for g in grid]
+        ok = [g for g in grid_f if not any(r.yielded for r in g)]
+        save_figure(plots.plot_recovery_ratio(ok, grid_t,
+                                              title=f"Fig. 6.8: Δx_f/Δx_c (mean ± s.e. over {len(seeds)} seeds)"),
+                    FIG / "creep_fig6_8_ratio.png")
         save_figure(plots.plot_energies(by_time, title="Fig. 6.9: energies and work, F = 10 pN"),
                     FIG / "creep_fig6_9_energies.png")
         snaps = by_time[-1].record.snapshots
         if snaps:
-            from semiflex.kinetics.checkpoint import load_checkpoint  # noqa: F401
             # positions: the reference crossing points (displacements are ≪ 1 μm)
             from semiflex.kinetics.engine import _site_geometry
             ref, _, _ = _site_geometry(net)
@@ -226,8 +240,12 @@ def cmd_study(args):
                                       "pearson_lag1": float(ac.pearson[1])}
         save_figure(plots.plot_autocorrelation(ac, title="Fig. 6.10: same-filament break autocorrelation, F = 10 pN"),
                     FIG / "creep_fig6_10_autocorrelation.png")
-        pd = stats.pair_distribution(r.record, window=300, r_max=6.0, n_bins=30)
-        numbers["pair_distribution"] = {"r": pd.r.tolist(), "g": pd.g.tolist(), "n_windows": pd.n_windows}
+        from semiflex.kinetics.engine import _site_geometry
+        ref, _, _ = _site_geometry(net)
+        pd = stats.pair_distribution(r.record, window=300, r_max=6.0, n_bins=30, distinct_sites=True,
+                                     site_positions=net.box.wrap(ref))
+        numbers["pair_distribution"] = {"r": pd.r.tolist(), "g": pd.g.tolist(), "g_sites": pd.g_sites.tolist(),
+                                        "excess": pd.excess.tolist(), "n_windows": pd.n_windows}
         save_figure(plots.plot_pair_distribution(pd, (net.box.Lx, net.box.Ly), l_c=rep.l_c,
                                                  title="Fig. 6.11: break pairs per unit area vs distance (300-break windows)"),
                     FIG / "creep_fig6_11_pairs.png")
@@ -254,6 +272,9 @@ def main(argv=None):
             s.add_argument("--t-creep", dest="t_creep", type=float, default=10.0)
             s.add_argument("--t-unloaded", dest="t_unloaded", type=float, default=40.0)
             s.add_argument("--max-lag", dest="max_lag", type=int, default=200)
+            s.add_argument("--seeds", default="1,2,3,4")
+            s.add_argument("--ratio-forces", dest="ratio_forces", default="2.5,5,7.5,10")
+            s.add_argument("--ratio-releases", dest="ratio_releases", default="0.1,1,2,5")
             s.add_argument("--max-strain", dest="max_strain", type=float, default=0.02,
                            help="stop a run as yielded beyond this strain (runaway unbinding)")
     args = ap.parse_args(argv)

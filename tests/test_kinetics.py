@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import ConfigError, InputError
 from semiflex.kinetics.bell import Kinetics
-from semiflex.kinetics.checkpoint import load_checkpoint, save_checkpoint
+from semiflex.kinetics.checkpoint import load_checkpoint
 from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Phase, Schedule
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy

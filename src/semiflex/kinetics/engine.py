@@ -34,7 +34,7 @@ reproduces the uninterrupted trajectory bit for bit.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

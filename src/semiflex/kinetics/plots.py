@@ -104,17 +104,39 @@ def plot_recovery_ratio(by_force, by_time, *, title=None):
     a fixed force (right). Arguments: lists of CreepResult."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.6, 4.0))
     if by_force:
-        a1.plot([r.force for r in by_force], [r.recovery_ratio for r in by_force], "o-", color="tab:red")
-        a1.set_title(f"released at t = {by_force[0].t_release:g}")
+        _ratio_panel(a1, by_force, "force")
+        a1.set_title(f"released at t = {_first(by_force).t_release:g}")
     a1.set_xlabel("F (pN)")
     a1.set_ylabel(r"$\Delta x_f / \Delta x_c$")
     if by_time:
-        a2.plot([r.t_release for r in by_time], [r.recovery_ratio for r in by_time], "s-", color="tab:blue")
-        a2.set_title(f"F = {by_time[0].force:g} pN")
+        _ratio_panel(a2, by_time, "t_release")
+        a2.set_title(f"F = {_first(by_time).force:g} pN")
     a2.set_xlabel("release time")
     a2.set_ylabel(r"$\Delta x_f / \Delta x_c$")
     fig.suptitle(title or "plastic residue over creep deformation")
     return fig
+
+
+def _first(group):
+    g = group[0]
+    return g[0] if isinstance(g, (list, tuple)) else g
+
+
+def _ratio_panel(ax, groups, key):
+    """Mean ± standard error of Δx_f/Δx_c over seeds (each entry: a CreepResult or a list
+    of them for several seeds), with the measured-creep variant dashed."""
+    xs, m, e, m2 = [], [], [], []
+    for g in groups:
+        g = list(g) if isinstance(g, (list, tuple)) else [g]
+        v = np.array([r.recovery_ratio for r in g])
+        v2 = np.array([r.residual_strain / r.creep_strain_measured for r in g])
+        xs.append(getattr(g[0], key))
+        m.append(np.nanmean(v))
+        e.append(np.nanstd(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0)
+        m2.append(np.nanmean(v2))
+    ax.errorbar(xs, m, yerr=e, fmt="o-", color="tab:red", capsize=3, label=r"$\Delta x_c = vT$")
+    ax.plot(xs, m2, "s--", color="tab:gray", ms=4, label=r"$\Delta x_c$ measured")
+    ax.legend(fontsize=8)
 
 
 def plot_energies(results, *, title=None):
@@ -157,11 +179,16 @@ def plot_pair_distribution(pd, box, *, l_c=None, title=None):
     """Fig. 6.11: break pairs per unit area vs distance (left, with g(r)) and the break
     positions of one window (right)."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
-    a1.plot(pd.r, pd.g, "o-", ms=3, color="tab:red")
+    a1.plot(pd.r, pd.g, "o-", ms=3, color="tab:red", label="breaks, g(r)")
+    if pd.g_sites is not None:
+        a1.plot(pd.r, pd.g_sites, "s-", ms=3, color="tab:gray", label="all crosslink sites")
+        a1.plot(pd.r, pd.excess, "^-", ms=3, color="tab:blue", label="breaks / sites (excess)")
+        a1.legend(fontsize=8)
     a1.axhline(1.0, color="k", ls="--", lw=0.8)
     if l_c:
         a1.axvline(l_c, color="gray", ls=":", lw=0.8, label=f"ℓ_c = {l_c:.2f} μm")
         a1.legend(fontsize=8)
+    a1.set_ylim(bottom=0)
     a1.set_xlabel("pair distance r (μm)")
     a1.set_ylabel("g(r) = pairs per area / uniform")
     a1.set_title(f"windows of {pd.window} breaks ({pd.n_windows} windows)")

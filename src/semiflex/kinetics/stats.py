@@ -121,6 +121,13 @@ class PairDistribution:
     n_windows: int
     window: int
     positions: np.ndarray = field(repr=False)
+    g_sites: np.ndarray | None = None
+
+    @property
+    def excess(self) -> np.ndarray | None:
+        """g(r)/g_sites(r): the correlation of breaks beyond that of the crosslink sites
+        themselves (sites lie on filaments, so their own g(r) > 1 at short range)."""
+        return None if self.g_sites is None else self.g / self.g_sites
 
 
 def _min_image(d, gamma, L):
@@ -133,12 +140,19 @@ def _min_image(d, gamma, L):
 
 
 def pair_distribution(rec, *, window: int = 300, r_max: float | None = None, n_bins: int = 40,
-                      t_range: tuple[float, float] | None = None) -> PairDistribution:
-    """Pair-distance distribution of breaks within windows of ``window`` consecutive breaks."""
+                      t_range: tuple[float, float] | None = None,
+                      distinct_sites: bool = False, site_positions=None) -> PairDistribution:
+    """Pair-distance distribution of breaks within windows of ``window`` consecutive breaks.
+
+    ``distinct_sites``: leave out pairs of breaks of the *same* site (a crosslink that
+    rebinds and breaks again within the window), which otherwise pile up at r ≈ 0.
+    ``site_positions`` (n_sites, 2): also compute ``g_sites``, the same normalised pair
+    density of *all* sites (what breaks at random sites would give)."""
     b = breaks(rec)
     t = b["t"]
     sel = np.ones(t.size, bool) if t_range is None else (t >= t_range[0]) & (t <= t_range[1])
     pos = np.stack([b["x"][sel], b["y"][sel]], axis=1)
+    sites = b["site"][sel]
     tt = t[sel]
     L = np.asarray(rec.box, float)
     r_max = 0.5 * float(L.min()) if r_max is None else float(r_max)
@@ -152,6 +166,10 @@ def pair_distribution(rec, *, window: int = 300, r_max: float | None = None, n_b
         tm = tt[s:s + window].mean()
         g = float(np.interp(tm, ser["t"], ser["gamma"]))
         i, j = np.triu_indices(p.shape[0], 1)
+        if distinct_sites:
+            st = sites[s:s + window]
+            keep = st[i] != st[j]
+            i, j = i[keep], j[keep]
         d = _min_image(p[j] - p[i], g, L)
         r = np.hypot(d[:, 0], d[:, 1])
         pairs += np.histogram(r, edges)[0]
@@ -162,7 +180,21 @@ def pair_distribution(rec, *, window: int = 300, r_max: float | None = None, n_b
     area = np.pi * (edges[1:] ** 2 - edges[:-1] ** 2)
     density = pairs / area / nw
     g = pairs / area / uniform
-    return PairDistribution(0.5 * (edges[1:] + edges[:-1]), edges, pairs, density, g, nw, window, pos)
+    g_sites = None
+    if site_positions is not None:
+        sp_ = np.asarray(site_positions, float)
+        cnt = np.zeros(n_bins)
+        n = sp_.shape[0]
+        for a in range(0, n, 256):  # all distinct pairs, in chunks
+            d = sp_[None, a:a + 256, :] - sp_[:, None, :]
+            d = d.reshape(-1, 2)
+            d = _min_image(d, 0.0, L)
+            r = np.hypot(d[:, 0], d[:, 1]).reshape(n, -1)
+            ii = np.arange(n)[:, None]
+            jj = np.arange(a, min(a + 256, n))[None, :]
+            cnt += np.histogram(r[ii < jj], edges)[0]
+        g_sites = cnt / area / (n * (n - 1) / 2 / (L[0] * L[1]))
+    return PairDistribution(0.5 * (edges[1:] + edges[:-1]), edges, pairs, density, g, nw, window, pos, g_sites)
 
 
 @dataclass(frozen=True)
