@@ -209,7 +209,11 @@ def test_checkpoint_resume_is_bit_identical(net, scheme, tmp_path):
     full = _sim(net, scheme).run(max_steps=n)
     part = _sim(net, scheme)
     part.checkpoint_path = tmp_path / "ck.h5"
-    part.run(max_steps=n // 2 + 5)  # the last checkpoint is at step 96
+    part.run(max_steps=n // 2 + 5)  # periodic checkpoint at 96, then one at the stop (101)
+    assert load_checkpoint(tmp_path / "ck.h5").step == n // 2 + 5
+    part = _sim(net, scheme)
+    part.checkpoint_path = tmp_path / "ck.h5"
+    part.run(max_steps=n // 2)  # stops on the boundary at step 96
     del part
     resumed = load_checkpoint(tmp_path / "ck.h5")
     assert resumed.step == 96

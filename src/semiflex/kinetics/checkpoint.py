@@ -14,9 +14,11 @@ Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
 * group ``snapshots``: one subgroup per force-change snapshot.
 
 The file is written to a temporary name and renamed (:func:`semiflex.store.atomic_write`),
-so a run killed while writing leaves the previous checkpoint intact. Checkpoints are
-taken at the engine's refactorisation boundaries, so :func:`load_checkpoint` followed by
-``run()`` continues exactly the trajectory of an uninterrupted run.
+so a run killed while writing leaves the previous checkpoint intact. Periodic checkpoints
+are taken at the engine's refactorisation boundaries, so :func:`load_checkpoint` followed
+by ``run()`` continues bit for bit the trajectory of an uninterrupted run. A run stopped by
+``max_steps`` also leaves a checkpoint at the stop; if that step is not a boundary the
+resumed run starts from a fresh factorisation (the same events, states equal to ≈ 1e-10).
 """
 
 from __future__ import annotations

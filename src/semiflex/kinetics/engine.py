@@ -481,7 +481,9 @@ class LabileSimulation:
 
     def run(self, max_steps: int | None = None, progress=None) -> "LabileSimulation":
         """Advance until ``schedule.t_end`` (or at most ``max_steps`` more steps). Writes
-        checkpoints to ``self.checkpoint_path`` every ``options.checkpoint_interval`` steps."""
+        checkpoints to ``self.checkpoint_path`` every ``options.checkpoint_interval`` steps
+        (at refactorisation boundaries: a resumed run is bit-identical), and once more when
+        it stops early because of ``max_steps``."""
         from semiflex.kinetics.checkpoint import save_checkpoint
 
         t0 = time.perf_counter()
@@ -517,6 +519,13 @@ class LabileSimulation:
             if self.finished and (not self._series or self._series[-1][1] != self.step
                                   or self._series[-1][0] != self.t):
                 self._record()
+            elif not self.finished and self.checkpoint_path is not None and n_done > 0:
+                # stopped early (max_steps): leave a checkpoint to resume from. Exact
+                # (bit-identical continuation) when the step is a refactorisation boundary;
+                # otherwise the resumed run starts with a fresh factorisation (same physics,
+                # equal to roundoff).
+                self.wall_s = wall0 + time.perf_counter() - t0
+                save_checkpoint(self, self.checkpoint_path)
         finally:
             self.wall_s = wall0 + time.perf_counter() - t0
         return self

@@ -154,6 +154,7 @@ class Equilibrator:
         self.max_iter = int(max_iter)
         self.ordering = ordering
         self.krylov_iter = int(krylov_iter)
+        self.max_refactors = 4  # per relax, before the damped-Newton fallback
         self.n_u = energy.n_free
         self.x = np.zeros(self.n_u) if x is None else np.array(x, float)
         self.d = float(gamma) * self.Ly
@@ -510,24 +511,25 @@ class Equilibrator:
     def relax(self) -> RelaxInfo:
         """Bring the network back to equilibrium (see the module docstring).
 
-        Stages, escalated when a step fails to halve the residual force: ``chord``
-        (modified-Newton steps with the current factor), ``krylov`` (inexact Newton–Krylov
-        steps preconditioned by the same factor), ``newton`` (reassembly and
-        refactorisation at every iteration). Every step is backtracked on the energy Π
-        when the full step does not halve the residual. Last resort: the damped Newton of
-        :func:`~semiflex.solve.minimize.minimize_newton`."""
+        Escalated whenever a step fails to halve the residual force: chord steps
+        (modified Newton with the current factor) → inexact Newton–Krylov steps
+        preconditioned by the same factor → reassembly and refactorisation at the current
+        state, then chord steps again (at most ``max_refactors`` times). Every step is
+        backtracked on the energy Π when the full step does not halve the residual. Last
+        resort: the damped Newton of :func:`~semiflex.solve.minimize.minimize_newton`."""
         solves0, ref0 = self.n_solves, self.n_refactor
         res = self.residual()
         it = 0
-        stages = ["chord"] + (["krylov"] if self.krylov_iter > 0 else []) + ["newton"]
-        k_stage = 0
+        krylov = False
+        n_ref = 0
         failed = False
         while res > self.tol_abs and it < self.max_iter:
-            stage = stages[k_stage]
-            if stage == "newton" or not self._have_factor:
+            if not self._have_factor:
                 self.refactor()  # at the state this step starts from
+                n_ref += 1
+                krylov = False
             g = self.gradient()
-            p = self._krylov_step(g) if stage == "krylov" else self._step(g)
+            p = self._krylov_step(g) if krylov else self._step(g)
             it += 1
             x_old, d_old, ev_old = self.x, self.d, self._eval
             Pi0 = self._merit()
@@ -549,8 +551,11 @@ class Equilibrator:
                 self.x, self.d, self._eval = x_old, d_old, ev_old
                 new = res
             if not accepted or new > 0.5 * res:
-                if k_stage + 1 < len(stages):
-                    k_stage += 1
+                # escalate: chord → Krylov (same factor) → refactorise here → chord again …
+                if not krylov and self.krylov_iter > 0:
+                    krylov = True
+                elif n_ref < self.max_refactors:
+                    self._have_factor = False
                 elif not accepted:
                     failed = True
                     break

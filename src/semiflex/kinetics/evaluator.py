@@ -104,28 +104,38 @@ class SpringEnergy:
         self.xl: CrosslinkSpring = by["crosslink"]
         if not isinstance(self.xl, CrosslinkSpring):
             raise InputError("the crosslink term must be a CrosslinkSpring")
+        # the fast laws below are those of these exact classes (not e.g. an entropic stretch)
+        if type(self.stretch) is not HookeanStretch or (self.bend is not None and type(self.bend) is not Bending):
+            raise InputError(f"labile-crosslink kinetics supports HookeanStretch and Bending terms only, got "
+                             f"{type(self.stretch).__name__} and {type(self.bend).__name__}")
         self.n_free = model.n_free
         dm = model.dof_map
-        self._Bs = _operator(self.stretch, dm, self.n_free)
-        self._Bst = self._Bs.T.tocsr()
-        self._d0s = np.array(self.stretch.d0[:, 0, :])
-        self._d0s_y = self._d0s[:, 1].copy()
+        ops = [_operator(self.stretch, dm, self.n_free)]
+        d0 = [np.array(self.stretch.d0[:, 0, :])]
         self._L0 = self.stretch.rest_length.copy()
         self._ks = self.stretch.mu / self._L0
+        ns = self._L0.size
+        nb = 0
         if self.bend is not None:
-            self._Bb = _operator(self.bend, dm, self.n_free)
-            self._Bbt = self._Bb.T.tocsr()
-            self._d0b4 = np.ascontiguousarray(self.bend.d0.reshape(-1, 4))
-            self._d0b2 = np.ascontiguousarray(self.bend.d0.reshape(-1, 2))
+            ops.append(_operator(self.bend, dm, self.n_free))
+            d0.append(np.ascontiguousarray(self.bend.d0.reshape(-1, 2)))
             self._kb = self.bend.stiffness.copy()
             self._th0 = self.bend.theta0.copy()
             self._curved = bool(np.any(self._th0 != 0))
-        self._Bx = _operator(self.xl, dm, self.n_free)
-        self._Bxt = self._Bx.T.tocsr()
-        self.k = np.array(self.xl.k, float)
+            nb = self.bend.n_elements
+        ops.append(_operator(self.xl, dm, self.n_free))
         n = self.xl.n_elements
+        d0.append(np.array(self.xl.d0[:, 0, :] if r0 is None else r0, float))
+        # one operator and one reference table for every bond vector of every element:
+        # rows [stretch (ns) | bend (2 nb) | crosslink (n)], so one product gives all of them
+        self._B = sp.vstack(ops, format="csr")
+        self._Bt = self._B.T.tocsr()
+        self._Bx = ops[-1]
+        self._D0 = np.ascontiguousarray(np.concatenate(d0, axis=0))
+        self._sl = (slice(0, ns), slice(ns, ns + 2 * nb), slice(ns + 2 * nb, ns + 2 * nb + n))
+        self.k = np.array(self.xl.k, float)
         self.active = np.array(self.xl.active if active is None else active, bool).copy()
-        self.r0 = np.array(self.xl.d0[:, 0, :] if r0 is None else r0, float).copy()
+        self.r0 = self._D0[self._sl[2]]  # a view: rebinding writes r0 in place
         if self.active.shape != (n,) or self.r0.shape != (n, 2):
             raise InputError(f"bond states need shapes ({n},) and ({n}, 2)")
 
@@ -173,18 +183,19 @@ class SpringEnergy:
     def evaluate(self, x, F) -> Evaluation:
         x = np.asarray(x, float)
         F = np.asarray(F, float)
+        sl_s, sl_b, sl_x = self._sl
+        allv = (self._B @ x).reshape(-1, 2) + affine(F, self._D0)
+        G = np.empty_like(allv)  # ∂E/∂(bond vector) for every row
         # stretching
-        d = (self._Bs @ x).reshape(-1, 2) + affine(F, self._d0s)
+        d = allv[sl_s]
         ell = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # (np.hypot is ~20× slower)
         ext = ell - self._L0
         Es = 0.5 * dot(self._ks * ext, ext)
-        gs = (self._ks * ext / ell)[:, None] * d
-        grad = self._Bst @ gs.ravel()
-        dEdg = dot(gs[:, 0], self._d0s_y)
+        G[sl_s] = (self._ks * ext / ell)[:, None] * d
         # bending, θ = atan2(d1 × d2, d1 · d2)
         Eb = 0.0
         if self.bend is not None:
-            db = (self._Bb @ x).reshape(-1, 4) + affine(F, self._d0b2).reshape(-1, 4)
+            db = allv[sl_b].reshape(-1, 4)
             x1, y1, x2, y2 = db[:, 0], db[:, 1], db[:, 2], db[:, 3]
             th = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
             if self._curved:
@@ -194,20 +205,20 @@ class SpringEnergy:
             Eb = 0.5 * dot(c, th)
             c1 = c / (x1 * x1 + y1 * y1)
             c2 = c / (x2 * x2 + y2 * y2)
-            gb = np.empty_like(db)
+            gb = G[sl_b].reshape(-1, 4)
             gb[:, 0] = c1 * y1
             gb[:, 1] = -c1 * x1
             gb[:, 2] = -c2 * y2
             gb[:, 3] = c2 * x2
-            grad = grad + self._Bbt @ gb.ravel()
-            dEdg += dot(gb[:, 0], self._d0b4[:, 1]) + dot(gb[:, 2], self._d0b4[:, 3])
         # crosslink springs
-        r = self.spring_vectors(x, F)
+        r = allv[sl_x].copy()
         ka = np.where(self.active, self.k, 0.0)
         gx = ka[:, None] * r
+        G[sl_x] = gx
         Ex = 0.5 * dot(gx, r)
-        grad = grad + self._Bxt @ gx.ravel()
-        dEdg += dot(gx[:, 0], self.r0[:, 1])
+        grad = self._Bt @ G.ravel()
+        # ∂E/∂γ = Σ over all bond vectors of (∂E/∂d)_x · d0_y (d = F d0 + W u, ∂F/∂γ = e_x e_yᵀ)
+        dEdg = dot(G[:, 0], self._D0[:, 1])
         E = Es + Eb + Ex
         if not np.isfinite(E) or not np.all(np.isfinite(grad)):
             raise NumericalError("energy or gradient is NaN/inf (stage: labile-network evaluation)")
