@@ -94,17 +94,23 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         raise ConfigError(f"invalid configuration: {exc}") from None
 
 
-def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
-    """Read a TOML file; returns the network spec and the raw document (for [shear] etc.)."""
+def read_toml(path: str | Path, what: str = "config") -> dict:
+    """Parse a TOML file (untrusted: only tomllib, errors as ConfigError naming the file)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read {what} {p}: {exc.strerror}") from None
     try:
-        doc = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+
+
+def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
+    """Read a TOML file; returns the network spec and the raw document (for [shear] etc.)."""
+    p = Path(path)
+    doc = read_toml(p, "config")
     try:
         return spec_from_dict(doc), doc
     except ConfigError as exc:

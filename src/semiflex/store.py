@@ -161,7 +161,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, durable: bool = 
 
 
 # ============================================================================ JSON helpers
-def _json_default(o):
+def json_default(o):
+    """``json.dumps(default=...)`` hook for numpy scalars/arrays and tuples/sets (used by every writer)."""
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.floating):
@@ -177,7 +178,7 @@ def _json_default(o):
 
 def _to_json(value, what: str) -> str:
     try:
-        return json.dumps(value, default=_json_default)
+        return json.dumps(value, default=json_default)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{what} cannot be stored: {exc}") from None
 

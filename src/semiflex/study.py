@@ -38,7 +38,6 @@ import itertools
 import json
 import os
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -121,13 +120,10 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     study fails with one clear error before anything runs."""
     from semiflex.config import spec_from_dict
 
+    from semiflex.config import read_toml
+
     p = Path(path)
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read study {p}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    doc = read_toml(p, "study")
     where = str(p)
     unknown = set(doc) - _TOP
     if unknown:

@@ -29,6 +29,7 @@ import os
 import numpy as np
 
 from semiflex.errors import InputError
+from semiflex.store import json_default
 
 FORMAT = "semiflex-kinetics-checkpoint"
 VERSION = 1
@@ -37,15 +38,7 @@ __all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "VERSION"]
 
 
 def _json(o) -> str:
-    def default(v):
-        if isinstance(v, np.integer):
-            return int(v)
-        if isinstance(v, np.floating):
-            return float(v)
-        if isinstance(v, np.ndarray):
-            return v.tolist()
-        raise TypeError(f"not JSON serialisable: {type(v).__name__}")
-    return json.dumps(o, default=default, allow_nan=True)
+    return json.dumps(o, default=json_default, allow_nan=True)
 
 
 def _scalars(sim) -> dict:

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from semiflex.store import json_default as _jsonable
 
 __all__ = ["KineticResult"]
 
@@ -156,14 +157,6 @@ def save_result(path, res: KineticResult) -> str:
     return atomic_write(path, writer)
 
 
-def _jsonable(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)
 
 
 def load_result(path) -> KineticResult:

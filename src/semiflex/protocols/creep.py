@@ -29,7 +29,6 @@ Times are in simulation-time units (the unit of 1/p_off), strains dimensionless,
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -119,17 +118,12 @@ def creep_config_from_dict(d: dict, default_seed: int = 0) -> CreepConfig:
 def load_creep_config(path):
     """Read a creep TOML file: returns (NetworkSpec, CreepConfig, raw document).
 
-    The network tables are validated by :func:`semiflex.config.spec_from_dict` after the
-    ``[creep]`` table is taken out (until the top-level validator admits it)."""
-    from semiflex.config import spec_from_dict
+    The network tables are validated by :func:`semiflex.config.spec_from_dict`, the
+    ``[creep]`` table by :func:`creep_config_from_dict`."""
+    from semiflex.config import read_toml, spec_from_dict
 
     p = Path(path)
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    doc = read_toml(p, "config")
     net_doc = {k: v for k, v in doc.items() if k != CREEP_TABLE}
     try:
         spec = spec_from_dict(net_doc)
