@@ -265,7 +265,9 @@ def test_zero_impurity_stretching(composite):
     np.testing.assert_array_equal(bend.kappa, [t for t in m.terms if t.name == "bend"][0].kappa)
     with pytest.raises(NotRigidError):  # exact zero: axial sliding of interior nodes is a zero mode
         linear_response(EnergyModel(net, terms=terms))
-    m8, m9 = zero_stretch_model(net, "mt", rel=1e-8), zero_stretch_model(net, "mt", rel=1e-9)
+    # (not smaller: below ~1e-8 the stiffening is at roundoff level and
+    # the SuperLU backend, which cannot certify definiteness, rightly refuses it)
+    m8, m9 = zero_stretch_model(net, "mt", rel=1e-7), zero_stretch_model(net, "mt", rel=1e-8)
     l8, l9 = linear_response(m8), linear_response(m9)
     assert l8.G == pytest.approx(l9.G, rel=1e-3)
     full = energy_partition_linear(net, lr.nonaffine_per_strain, model=m)

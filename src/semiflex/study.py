@@ -192,7 +192,18 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
 # ----------------------------------------------------------------------------- the task
 def run_task(run: dict, out_dir: str) -> dict:
     """Execute one run (any process); returns the catalogue record. Never raises for a
-    physics failure: non-percolating or unconverged runs come back as status 'failed'."""
+    physics failure: non-percolating or unconverged runs come back as status 'failed'.
+
+    BLAS runs single-threaded inside a run, whichever way it is executed: a study is
+    parallel across runs, and a fixed thread count makes the floating-point summation
+    order, hence every stored number, the same in-process, on a pool or on Dask."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_task(run, out_dir)
+
+
+def _run_task(run: dict, out_dir: str) -> dict:
     import numpy as np
 
     from semiflex import store
@@ -362,11 +373,6 @@ def _as_dict(r: RunSpec) -> dict:
             "task": r.task, "task_options": r.task_options}
 
 
-def _worker_env() -> None:
-    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(k, "1")
-
-
 @dataclass
 class RunStats:
     total: int
@@ -430,7 +436,6 @@ def run_study(study: Study, results_dir: str | Path, *, workers: int | None = No
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
-            _worker_env()
             ctx = mp.get_context("spawn")
             with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx) as ex:
                 futs = [ex.submit(run_task, p, str(runs_dir)) for p in payloads]

@@ -42,6 +42,56 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
+def node_block_ordering(A: sp.spmatrix) -> np.ndarray:
+    """Fill-reducing permutation of a matrix whose DOFs come in (x, y) pairs per node.
+
+    CHOLMOD's ordering (AMD/METIS, its default choice) is computed on the node graph —
+    half the rows and a quarter of the entries of A — and expanded to the two DOFs of each
+    node. Measured on the 1e5-DOF reference network this takes 0.3 s instead of 0.5 s for
+    the same fill (nnz(L) within 2 %). The pairing is a heuristic only: any permutation is
+    exact, so a matrix without that structure merely gets a worse ordering.
+    """
+    A = sp.csc_matrix(A)
+    n = A.shape[0]
+    if n < 4:
+        return np.arange(n)
+    g = np.arange(n) // 2
+    cols = np.repeat(np.arange(n), np.diff(A.indptr))
+    m = (n + 1) // 2
+    B = sp.csc_matrix((np.ones(A.indices.size), (g[A.indices], g[cols])), shape=(m, m))
+    B.sum_duplicates()
+    B = B + sp.identity(m, format="csc")  # every node present even if its block is empty
+    pn = np.asarray(_cholmod.analyze(B, mode="simplicial").P())
+    perm = (2 * pn[:, None] + np.arange(2)).ravel()
+    return perm[perm < n]
+
+
+def _check_pair_blocks(A) -> None:
+    """Raise NotPositiveDefinite if some 2×2 diagonal block (DOFs 2k, 2k+1: a node's x and y)
+    has an eigenvalue ≤ 2·ε × its trace (measured: an exact zero mode gives ±1e-16, a mode
+    stiffened by 1e-8 of the modulus 7e-16).
+
+    By the Rayleigh quotient λ_min(A) is at most that eigenvalue, so A is then not positive
+    definite to machine precision — e.g. a node with no stiffness along some direction, an
+    exact zero mode that SuperLU, unlike CHOLMOD, factorises without complaint (roundoff
+    turns its zero pivot into a tiny one). Sufficient, not necessary: CHOLMOD remains the
+    backend that certifies definiteness."""
+    n = A.shape[0] - A.shape[0] % 2
+    if n == 0:
+        return
+    d = A.diagonal()
+    k = np.arange(0, n, 2)
+    b = np.asarray(sp.csr_matrix(A)[k, k + 1]).ravel()
+    a, c = d[0:n:2], d[1:n:2]
+    lam = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    scale = np.abs(a) + np.abs(c)
+    bad = lam <= 2 * np.finfo(float).eps * scale
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise NotPositiveDefinite(f"DOFs {2 * i}, {2 * i + 1} have (almost) no stiffness in some direction "
+                                  f"(2×2 block eigenvalues {lam[i]:.2e} and {scale[i] - lam[i]:.2e}): a zero mode")
+
+
 class SymmetricSolver:
     """Factorises symmetric matrices sharing one sparsity pattern.
 
@@ -53,6 +103,7 @@ class SymmetricSolver:
         self.backend = resolve_backend(backend)
         self._symbolic = None
         self._pattern_key = None
+        self._perm = None
         self.n_factorizations = 0
 
     def factor(self, A: sp.spmatrix, shift: float = 0.0):
@@ -61,15 +112,25 @@ class SymmetricSolver:
         if self.backend == "cholmod":
             key = (A.shape, A.indptr.tobytes().__hash__(), A.indices.size)
             if self._symbolic is None or key != self._pattern_key:
-                self._symbolic = _cholmod.analyze(A, mode="auto")
+                self._perm = node_block_ordering(A)
+                self._symbolic = _cholmod.analyze(A[self._perm][:, self._perm], mode="auto",
+                                                  ordering_method="natural")
                 self._pattern_key = key
+            Ap = A[self._perm][:, self._perm]
             try:
-                self._symbolic.cholesky_inplace(A, beta=shift)
+                self._symbolic.cholesky_inplace(Ap, beta=shift)
             except _cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefinite(str(exc)) from None
-            f = self._symbolic
-            return lambda b: np.asarray(f(b)).reshape(np.shape(b))
+            f, perm = self._symbolic, self._perm
+
+            def solve(b):
+                b = np.asarray(b, float)
+                x = np.empty_like(b)
+                x[perm] = np.asarray(f(b[perm])).reshape(b.shape)
+                return x
+            return solve
         M = A + shift * sp.identity(A.shape[0], format="csc") if shift else A
+        _check_pair_blocks(M)
         try:
             lu = spla.splu(M, permc_spec="COLAMD")
         except RuntimeError as exc:  # exactly singular
