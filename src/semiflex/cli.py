@@ -3,6 +3,7 @@
     semiflex generate CONFIG.toml -o net.h5 [--json]
     semiflex show net.h5|CONFIG.toml -o net.png
     semiflex shear CONFIG.toml|net.h5 [--strain γ] [--method linear|newton|lbfgsb] [--json]
+    semiflex rheology CONFIG.toml [--omega ω … | lo:hi:n] [--amplitude a] [--control strain|stress] [--plot F] [--json]
     semiflex demo [-o demo.png] [--json]
 """
 
@@ -300,6 +301,62 @@ def cmd_creep(args) -> int:
     return 0
 
 
+def cmd_rheology(args) -> int:
+    """Oscillatory rheology G′(ω), G″(ω) with viscous drag (Sec. 7.2), relaxation G(t)."""
+    import dataclasses
+
+    from semiflex.build import build_network
+    from semiflex.protocols.rheology import load_rheology_config, run_rheology, validate_omegas
+
+    spec, cfg = load_rheology_config(args.config)
+    if args.omega:
+        cfg = dataclasses.replace(cfg, omegas=validate_omegas(args.omega))
+    if args.amplitude is not None:
+        if not (math.isfinite(args.amplitude) and args.amplitude != 0):
+            raise SemiflexError(f"--amplitude must be a nonzero number, got {args.amplitude}")
+        cfg = dataclasses.replace(cfg, amplitude=args.amplitude)
+    if args.control is not None:
+        cfg = dataclasses.replace(cfg, control=args.control)
+    net, _ = build_network(spec)
+    console = _console()
+    if args.json:
+        out = run_rheology(net, cfg)
+    else:
+        with console.status("[bold]rheology: building…") as status:
+            t0 = time.perf_counter()
+
+            def progress(i, n, o):
+                rate = i / (time.perf_counter() - t0)
+                status.update(f"[bold]rheology: {i}/{n} frequencies ({rate * 60:.1f}/min); last ω = {o.omega:.3g} "
+                              f"rad/s: G′ = {o.G_storage:.4g}, G″ = {o.G_loss:.4g} pN/μm")
+
+            out = run_rheology(net, cfg, progress=progress)
+    pts = out.pop("_points")
+    if args.plot:
+        from semiflex.dynamics.plots import plot_rheology
+        from semiflex.plot import save_figure
+
+        save_figure(plot_rheology({**out, "_points": pts}, title=f"{Path(args.config).name}: {out['n_dof']} DOFs"),
+                    args.plot)
+        out["plot"] = args.plot
+    if args.json:
+        print(json.dumps(_jsonable({k: v for k, v in out.items()})))
+        return 0
+    from rich.table import Table
+
+    t = Table(title=f"oscillatory shear ({cfg.control} control, amplitude {cfg.amplitude:g}); moduli pN/μm")
+    for c in ("ω rad/s", "G′", "G″", "tan δ", "exact G′", "exact G″", "transient cycles", "wall s"):
+        t.add_column(c)
+    fd = out.get("frequency_domain")
+    for i, p in enumerate(out["points"]):
+        ex = (f"{fd['G_storage'][i]:.5g}", f"{fd['G_loss'][i]:.5g}") if fd else ("–", "–")
+        t.add_row(f"{p['omega']:.4g}", f"{p['G_storage']:.5g}", f"{p['G_loss']:.5g}", f"{p['tan_delta']:.3g}", *ex,
+                  str(p["transient_cycles"]), f"{p['wall_s']:.2f}")
+    console.print(t)
+    _print_table("rheology", {k: v for k, v in out.items() if not isinstance(v, (dict, list))}, console)
+    return 0
+
+
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 
 
@@ -437,6 +494,15 @@ def build_parser() -> argparse.ArgumentParser:
     cr.add_argument("--max-steps", type=int, default=None)
     cr.add_argument("--json", action="store_true")
     cr.set_defaults(func=cmd_creep)
+
+    rh = sub.add_parser("rheology", help="G′(ω), G″(ω) with viscous drag; LAOS; relaxation G(t)")
+    rh.add_argument("config", help="CONFIG.toml with a [rheology] table (examples/rheology.toml)")
+    rh.add_argument("--omega", nargs="+", default=None, help="angular frequencies rad/s, or lo:hi:n (log-spaced)")
+    rh.add_argument("--amplitude", type=float, default=None, help="strain γ0 (or stress σ0 pN/μm with --control stress)")
+    rh.add_argument("--control", choices=["strain", "stress"], default=None)
+    rh.add_argument("--plot", default=None, help="write the figure (PNG/SVG) here")
+    rh.add_argument("--json", action="store_true")
+    rh.set_defaults(func=cmd_rheology)
 
     st = sub.add_parser("study", help="parameter studies (one per dissertation figure)")
     ss = st.add_subparsers(dest="study_command", required=True)

@@ -33,7 +33,7 @@ from semiflex.build import CrosslinkSpec, Density, NetworkSpec
 from semiflex.errors import ConfigError, InputError
 from semiflex.species import Species
 
-_TOP = {"seed", "box", "species", "crosslinks", "discretization", "shear", "creep", "name", "description"}
+_TOP = {"seed", "box", "species", "crosslinks", "discretization", "shear", "creep", "rheology", "name", "description"}
 
 
 def _table(d, name, allowed):

@@ -136,20 +136,45 @@ class EnergyModel:
 
     def value_and_gradient(self, x, F) -> tuple[float, np.ndarray]:
         """E and ∂E/∂x (n_free,) — the pair L-BFGS-B needs."""
+        E, g, _ = self._value_gradients(x, F, with_F=False)
+        return E, g
+
+    def value_gradient_F(self, x, F) -> tuple[float, np.ndarray, np.ndarray]:
+        """E, ∂E/∂x (n_free,) and ∂E/∂F (2, 2) from one evaluation of every term's law."""
+        return self._value_gradients(x, F, with_F=True)
+
+    def _value_gradients(self, x, F, with_F: bool):
         F = self._check_F(F)
         u = self.displacements(x)
         E = 0.0
         g = np.zeros(2 * self.network.n_nodes)
+        gF = np.zeros((2, 2))
         for t in self.terms:
             e, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
             E += e.sum()
             gn = np.einsum("evm,evk->emk", t.weights, ge)
             idx = 2 * t.nodes[:, :, None] + np.arange(2)
             g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
+            if with_F:
+                gF += np.einsum("eva,evb->ab", ge, t.d0)
         if not np.isfinite(E) or not np.all(np.isfinite(g)):
             raise NumericalError("energy or gradient is NaN/inf (stage: energy evaluation); "
                                  "a segment may have collapsed to zero length")
-        return float(E), g[self.dof_map >= 0]
+        return float(E), g[self.dof_map >= 0], gF
+
+    def with_terms(self, terms: list[Term]) -> "EnergyModel":
+        """A model of the same network and pinned node with new term parameters on the same
+        element tables (e.g. changed crosslink states). It shares this model's fixed Hessian
+        pattern, so no pattern is rebuilt. The node tables must be unchanged."""
+        terms = tuple(terms)
+        if len(terms) != len(self.terms) or any(
+                a.nodes.shape != b.nodes.shape or not np.array_equal(a.nodes, b.nodes)
+                for a, b in zip(terms, self.terms)):
+            raise InputError("with_terms needs the same terms on the same element tables (node lists)")
+        m = EnergyModel(self.network, list(terms), pinned=self.pinned)
+        if "_patterns" in self.__dict__:
+            m.__dict__["_patterns"] = self.__dict__["_patterns"]
+        return m
 
     def gradient_F(self, x, F) -> np.ndarray:
         """∂E/∂F (2, 2), pN·μm; for simple shear ∂E/∂γ = ∂E/∂F01 (the shear force × height)."""

@@ -1,0 +1,135 @@
+"""Elastic force fields of a sheared network for the overdamped integrator.
+
+A field gives, at non-affine displacements x (n_free,) and simple shear γ
+(F = I + γ e_x e_yᵀ, Lees–Edwards):
+
+* ``evaluate(x, γ)`` → (∂E/∂x (n_free,) pN, ∂E/∂γ pN·μm, E pN·μm);
+* ``jacobian(x, γ)`` → (E_xx CSR, E_xγ (n_free,), E_γγ) — the exact second derivatives;
+* ``version`` — an integer that changes whenever the energy function itself changes (a
+  crosslink broke or bound), so the integrator knows its factorisation is stale.
+
+:class:`PermanentField` wraps an :class:`~semiflex.energy.model.EnergyModel` (pins or
+permanent springs). :class:`LabileField` wraps the mutable
+:class:`~semiflex.kinetics.evaluator.SpringEnergy` and runs Bell's-law breaking and
+rebinding (Chapter 6) in physical time alongside the dynamics: in a step of length Δt every
+bonded site breaks with probability 1 − exp(−k_off(f) Δt), k_off(f) = k0 exp(f δ/k_BT)
+(6.13), and every open site binds with probability 1 − exp(−k_on Δt), at zero force (rest
+vector set to its current separation, Sec. 6.2.1). The probabilities use the forces at the
+start of the step (first-order operator splitting), so Δt must keep them small: the
+largest per-step probability is tracked in ``max_probability``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from semiflex.box import simple_shear
+from semiflex.errors import InputError
+
+__all__ = ["PermanentField", "LabileField"]
+
+_SHEAR = 1  # F01 in the row-major flattening of F
+
+
+class PermanentField:
+    """E(x, γ) of an :class:`~semiflex.energy.model.EnergyModel` under simple shear."""
+
+    def __init__(self, model):
+        self.model = model
+        self.n_free = model.n_free
+        self.area = model.area
+        self.Ly = float(model.network.box.Ly)
+        self.dof_map = model.dof_map
+        self.version = 0
+        self.force_scale = float(max(t.mu.max() for t in model.terms if t.name == "stretch"))
+
+    def evaluate(self, x, gamma):
+        E, g, gF = self.model.value_gradient_F(x, simple_shear(gamma))
+        return g, float(gF[0, 1]), E
+
+    def jacobian(self, x, gamma):
+        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))
+        return H, HuF[:, _SHEAR], float(HFF[_SHEAR, _SHEAR])
+
+    def partition(self, x, gamma) -> dict:
+        return self.model.partition(x, simple_shear(gamma))
+
+
+class LabileField:
+    """Spring-crosslinked network whose crosslinks break and rebind in physical time.
+
+    Parameters
+    ----------
+    energy : a :class:`~semiflex.kinetics.evaluator.SpringEnergy` (its ``active`` and ``r0``
+        are the bond states; they are changed in place).
+    kinetics : a :class:`~semiflex.kinetics.bell.Kinetics`; ``p_off`` = k0 and ``p_on`` =
+        k_on are rates in 1/s here, ``delta`` and ``kBT`` as in Bell's law.
+    rng : numpy Generator (seeded by the caller for reproducible runs).
+    """
+
+    def __init__(self, energy, kinetics, rng: np.random.Generator):
+        self.energy = energy
+        self.kinetics = kinetics
+        self.rng = rng
+        self.n_free = energy.n_free
+        self.area = energy.base.area
+        self.Ly = float(energy.network.box.Ly)
+        self.dof_map = energy.base.dof_map
+        self.version = 0
+        self.force_scale = float(energy.stretch.mu.max())
+        self.max_probability = 0.0
+        self.n_breaks = 0
+        self.n_binds = 0
+
+    @property
+    def model(self):
+        """An EnergyModel with the current bond states (shares the base Hessian pattern)."""
+        se = self.energy
+        xl = dataclasses.replace(se.xl, active=se.active.copy(), d0=se.r0[:, None, :].copy())
+        terms = [se.stretch] + ([se.bend] if se.bend is not None else []) + [xl]
+        return se.base.with_terms(terms)
+
+    @property
+    def bonded_fraction(self) -> float:
+        return float(self.energy.active.mean()) if self.energy.n_sites else 0.0
+
+    def evaluate(self, x, gamma):
+        ev = self.energy.evaluate(x, simple_shear(gamma))
+        return ev.grad, float(ev.dE_dgamma), float(ev.energy)
+
+    def jacobian(self, x, gamma):
+        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))
+        return H, HuF[:, _SHEAR], float(HFF[_SHEAR, _SHEAR])
+
+    def partition(self, x, gamma) -> dict:
+        return self.model.partition(x, simple_shear(gamma))
+
+    def kinetic_step(self, x, gamma, dt: float) -> int:
+        """Break and rebind sites over a time step dt (s) with the forces at (x, γ); returns
+        the number of sites that changed state."""
+        se = self.energy
+        if dt <= 0:
+            raise InputError(f"time step must be positive, got {dt!r}")
+        F = simple_shear(gamma)
+        r = se.spring_vectors(x, F)
+        f = se.k * np.hypot(r[:, 0], r[:, 1])
+        k_off = self.kinetics.off_rates(f)
+        p = np.where(se.active, -np.expm1(-k_off * dt), -np.expm1(-self.kinetics.p_on * dt))
+        self.max_probability = max(self.max_probability, float(p.max(initial=0.0)))
+        flip = self.rng.random(p.size) < p
+        if not np.any(flip):
+            return 0
+        brk = flip & se.active
+        bind = flip & ~se.active
+        if np.any(bind):
+            # bind at zero force: F·r0 + W·u = 0  →  r0 = −F⁻¹ (W·u)
+            wu = r[bind] - (F @ se.r0[bind].T).T
+            se.r0[bind] = -np.linalg.solve(F, wu.T).T
+        se.active[brk] = False
+        se.active[bind] = True
+        self.n_breaks += int(brk.sum())
+        self.n_binds += int(bind.sum())
+        self.version += 1
+        return int(flip.sum())

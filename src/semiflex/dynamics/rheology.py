@@ -1,0 +1,277 @@
+"""Oscillatory rheology: G′(ω), G″(ω), LAOS harmonics, relaxation and creep.
+
+Two routes to the dynamic modulus G*(ω) = G′ + iG″ (pN/μm, 2D):
+
+* **frequency domain** (permanent crosslinks, exact linear response about a relaxed state):
+  with x = Re(x̂ e^{iωt}) and γ = Re(γ0 e^{iωt}), (1) of :mod:`semiflex.dynamics.integrate`
+  linearises to (E_xx + iω D) x̂ = −E_xγ γ0, so
+
+      G*(ω) = (1/A) [E_γγ − E_γxᵀ (E_xx + iω D)⁻¹ E_xγ]                              (R1)
+
+  — the static linear response G as ω → 0 and the affine (Born) modulus E_γγ/A as ω → ∞.
+  One complex sparse LU per frequency. The relaxation times are the generalised
+  eigenvalues E_xx v = λ D v, τ = 1/λ (:func:`relaxation_modes`).
+* **time domain** (any network, also labile crosslinks and large amplitudes): integrate
+  γ(t) = γ0 sin ωt (or σ(t) = σ0 sin ωt) cycle by cycle until the fitted G* of successive
+  cycles agrees to ``transient_tol`` (those cycles are discarded and reported), then fit
+  the fundamental harmonic (plus a constant and a linear drift, which absorb the slow tail
+  of modes with τ ≫ 2π/ω) over ``measure_cycles`` whole cycles: σ = σ′ sin ωt + σ″ cos ωt
+  gives G′ = σ′/γ0, G″ = σ″/γ0. Higher harmonics (LAOS) and the Lissajous loop of the last
+  cycle are returned alongside.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from semiflex.errors import InputError, NotRigidError
+from semiflex.dynamics.integrate import OverdampedIntegrator, Sine, StepLoad, block_times
+
+__all__ = ["fit_harmonics", "Oscillation", "oscillate", "frequency_response", "relaxation_modes",
+           "step_strain", "step_stress", "StepResponse", "log_omegas"]
+
+_SHEAR = 1
+
+
+def log_omegas(lo: float, hi: float, n: int) -> np.ndarray:
+    """n angular frequencies (rad/s) spaced logarithmically from lo to hi."""
+    if not (0 < lo <= hi) or n < 1:
+        raise InputError(f"frequency range needs 0 < lo ≤ hi and n ≥ 1, got {lo}, {hi}, {n}")
+    return np.geomspace(lo, hi, n)
+
+
+def fit_harmonics(t, y, omega: float, n_harmonics: int = 1, trend: bool = True) -> np.ndarray:
+    """Least-squares coefficients of y ≈ c0 [+ c1 t] + Σ_k (s_k sin kωt + c_k cos kωt).
+
+    Returns complex amplitudes A_k = s_k + i c_k, k = 1 … n_harmonics (so that the k-th
+    harmonic is Im(A_k e^{ikωt})).
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    cols = [np.ones_like(t)] + ([t - t.mean()] if trend else [])
+    off = len(cols)
+    for k in range(1, n_harmonics + 1):
+        cols += [np.sin(k * omega * t), np.cos(k * omega * t)]
+    M = np.stack(cols, axis=1)
+    coef, *_ = np.linalg.lstsq(M, y, rcond=None)
+    s = coef[off::2]
+    c = coef[off + 1::2]
+    return s + 1j * c
+
+
+@dataclass(frozen=True)
+class Oscillation:
+    """Steady oscillatory response at one frequency.
+
+    omega (rad/s), amplitude (strain γ0 or stress σ0 pN/μm, per ``control``); G_storage,
+    G_loss (pN/μm) from the fundamental; harmonics (n,) complex amplitudes of the measured
+    response (stress for strain control, strain for stress control); intensity ratios
+    I_k/I_1; transient_cycles discarded and transient_change (relative change of G* between
+    the last two single-cycle fits); lissajous (γ, σ) over the last cycle; steps per cycle,
+    factorisations, wall time s; bonded fraction mean (labile) or None.
+    """
+
+    omega: float
+    amplitude: float
+    control: str
+    G_storage: float
+    G_loss: float
+    harmonics: np.ndarray
+    intensity_ratios: np.ndarray
+    transient_cycles: int
+    transient_change: float
+    measure_cycles: int
+    steps_per_cycle: int
+    lissajous_strain: np.ndarray
+    lissajous_stress: np.ndarray
+    n_factorizations: int
+    n_events: int
+    bonded_fraction: float | None
+    G_stderr: float
+    residual: float
+    wall_s: float
+
+    @property
+    def G_star(self) -> complex:
+        return complex(self.G_storage, self.G_loss)
+
+    @property
+    def tan_delta(self) -> float:
+        return self.G_loss / self.G_storage if self.G_storage else np.inf
+
+    def to_dict(self) -> dict:
+        return {"omega": self.omega, "amplitude": self.amplitude, "control": self.control,
+                "G_storage": self.G_storage, "G_loss": self.G_loss, "tan_delta": self.tan_delta,
+                "intensity_ratios": self.intensity_ratios.tolist(),
+                "transient_cycles": self.transient_cycles, "transient_change": self.transient_change,
+                "measure_cycles": self.measure_cycles, "steps_per_cycle": self.steps_per_cycle,
+                "n_factorizations": self.n_factorizations, "n_events": self.n_events,
+                "bonded_fraction": self.bonded_fraction, "G_stderr": self.G_stderr, "residual": self.residual, "wall_s": self.wall_s}
+
+
+def _G_star(t, gamma, stress, omega, amp, control, n_harm=1):
+    if control == "strain":
+        H = fit_harmonics(t, stress, omega, n_harm)
+        return H[0] / amp, H
+    H = fit_harmonics(t, gamma, omega, n_harm)
+    return amp / H[0], H
+
+
+def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "strain",
+              steps_per_cycle: int = 128, measure_cycles: int = 2, min_transient: int = 1,
+              max_cycles: int = 40, transient_tol: float = 1e-3, n_harmonics: int = 7,
+              fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> Oscillation:
+    """Oscillatory shear at ω (rad/s) with amplitude γ0 (strain control) or σ0 (pN/μm, stress
+    control), from the unstrained state; see the module docstring for the procedure."""
+    if steps_per_cycle < 16 or measure_cycles < 1 or min_transient < 0 or max_cycles < min_transient + measure_cycles:
+        raise InputError("need steps_per_cycle ≥ 16, measure_cycles ≥ 1, max_cycles ≥ min_transient + measure_cycles")
+    if amplitude == 0:
+        raise InputError("oscillation amplitude must be nonzero")
+    t0 = time.perf_counter()
+    loading = Sine(float(amplitude), float(omega))
+    integ = OverdampedIntegrator(field, drag, loading, control=control, fixed=fixed, rtol=rtol, backend=backend)
+    T = 2 * np.pi / omega
+    n = steps_per_cycle
+    stochastic = hasattr(field, "kinetic_step")
+    cyc = []  # per cycle: (t, γ, σ, bonded)
+    Gs = []
+    change = np.inf
+    n_tr = None
+    while len(cyc) < max_cycles:
+        k = len(cyc)
+        times = integ.t + T * np.arange(n + 1) / n
+        times[-1] = (k + 1) * T
+        tr = integ.run(times)
+        cyc.append(tr)
+        Gk, _ = _G_star(tr.t, tr.gamma, tr.stress, omega, amplitude, control)
+        Gs.append(Gk)
+        if progress is not None:
+            progress(len(cyc), None)
+        if len(Gs) >= 2:
+            change = abs(Gs[-1] - Gs[-2]) / abs(Gs[-1]) if Gs[-1] != 0 else abs(Gs[-1] - Gs[-2])
+        if n_tr is None and stochastic and len(Gs) >= min_transient:
+            n_tr = min_transient  # stochastic kinetics: a fixed transient, then statistics
+        elif n_tr is None and len(Gs) >= min_transient + 1 and change <= transient_tol:
+            n_tr = len(Gs) - 1  # everything before the last (stable) cycle is transient
+        if n_tr is not None and len(cyc) >= n_tr + measure_cycles:
+            break
+    if n_tr is None:
+        raise InputError(f"the oscillation at ω = {omega:g} rad/s did not reach a steady state in "
+                         f"{max_cycles} cycles (last change {change:.1e}); raise max_cycles")
+    meas = cyc[n_tr:n_tr + measure_cycles]
+    t = np.concatenate([m.t[1:] for m in meas])
+    g = np.concatenate([m.gamma[1:] for m in meas])
+    s = np.concatenate([m.stress[1:] for m in meas])
+    Gst, H = _G_star(t, g, s, omega, amplitude, control, n_harmonics)
+    per = np.array(Gs[n_tr:n_tr + measure_cycles])
+    err = float(np.sqrt(np.mean(np.abs(per - per.mean()) ** 2) / max(per.size - 1, 1))) if per.size > 1 else 0.0
+    I = np.abs(H) / abs(H[0])
+    labile = meas[0].bonded_fraction is not None
+    bf = float(np.mean(np.concatenate([m.bonded_fraction for m in meas]))) if labile else None
+    last = meas[-1]
+    return Oscillation(omega=float(omega), amplitude=float(amplitude), control=control,
+                       G_storage=float(Gst.real), G_loss=float(Gst.imag), harmonics=H, intensity_ratios=I,
+                       transient_cycles=n_tr, transient_change=float(change), measure_cycles=measure_cycles,
+                       steps_per_cycle=n, lissajous_strain=last.gamma.copy(), lissajous_stress=last.stress.copy(),
+                       n_factorizations=integ.n_factorizations, n_events=integ.n_events,
+                       bonded_fraction=bf, G_stderr=err, residual=integ.max_residual,
+                       wall_s=time.perf_counter() - t0)
+
+
+def _reduced(model, D, x, F, fixed):
+    x = model.zeros() if x is None else np.asarray(x, float)
+    F = np.eye(2) if F is None else np.asarray(F, float)
+    H, HuF, HFF = model.second_derivatives(x, F)
+    b = HuF[:, _SHEAR]
+    c = float(HFF[_SHEAR, _SHEAR])
+    D = sp.csr_matrix(D)
+    if fixed is not None and len(fixed):
+        keep = np.ones(model.n_free, bool)
+        keep[np.asarray(fixed, np.int64)] = False
+        idx = np.nonzero(keep)[0]
+        H, D, b = H[idx][:, idx], D[idx][:, idx], b[idx]
+    return sp.csc_matrix(H), sp.csc_matrix(D), b, c
+
+
+def frequency_response(model, drag, omegas, *, x=None, F=None, fixed=None) -> np.ndarray:
+    """Exact linear G*(ω) (R1), complex (n_ω,), pN/μm, of an
+    :class:`~semiflex.energy.model.EnergyModel` about the equilibrium (x, F) (default the
+    undeformed, stress-free reference). ``fixed``: DOFs clamped at 0 (as in the integrator)."""
+    H, D, b, c = _reduced(model, drag, x, F, fixed)
+    out = np.empty(len(np.atleast_1d(omegas)), complex)
+    for i, w in enumerate(np.atleast_1d(omegas)):
+        if not (np.isfinite(w) and w > 0):
+            raise InputError(f"angular frequency must be positive, got {w!r}")
+        lu = spla.splu((H + 1j * w * D).tocsc(), permc_spec="COLAMD")
+        y = lu.solve(b.astype(complex))
+        out[i] = (c - b @ y) / model.area
+    return out
+
+
+def relaxation_modes(model, drag, k: int = 6, *, x=None, F=None, fixed=None):
+    """The k slowest relaxation rates λ (1/s, ascending) and modes (n, k) of
+    E_xx v = λ D v (D-orthonormal), at the state (x, F). Relaxation times τ = 1/λ."""
+    H, D, b, c = _reduced(model, drag, x, F, fixed)
+    n = H.shape[0]
+    if k >= n - 1:
+        import scipy.linalg as sla
+
+        lam, V = sla.eigh(H.toarray(), D.toarray())
+        return lam[:k], V[:, :k]
+    try:
+        lam, V = spla.eigsh(H, k=k, M=D, sigma=0.0, which="LM")
+    except RuntimeError as exc:
+        raise NotRigidError(f"E_xx is singular (floppy modes): {exc}") from None
+    o = np.argsort(lam)
+    return lam[o], V[:, o]
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """Response to a step: t (s), gamma, stress (pN/μm); ``modulus`` G(t) = σ(t)/γ0 for a
+    step strain, ``compliance`` J(t) = γ(t)/σ0 (μm/pN) for a step stress."""
+
+    control: str
+    amplitude: float
+    t: np.ndarray
+    gamma: np.ndarray
+    stress: np.ndarray
+    n_factorizations: int
+    residual: float
+    wall_s: float
+
+    @property
+    def modulus(self) -> np.ndarray:
+        return self.stress / self.amplitude
+
+    @property
+    def compliance(self) -> np.ndarray:
+        return self.gamma / self.amplitude
+
+
+def _step(field, drag, control, amplitude, t_first, t_end, steps_per_block, fixed, rtol, backend, progress):
+    integ = OverdampedIntegrator(field, drag, StepLoad(float(amplitude)), control=control, fixed=fixed,
+                                 rtol=rtol, backend=backend)
+    tr = integ.run(block_times(t_first, t_end, steps_per_block), progress)
+    return StepResponse(control=control, amplitude=float(amplitude), t=tr.t, gamma=tr.gamma, stress=tr.stress,
+                        n_factorizations=tr.n_factorizations, residual=tr.residual, wall_s=tr.wall_s)
+
+
+def step_strain(field, drag, gamma0: float, t_first: float, t_end: float, *, steps_per_block: int = 16,
+                fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> StepResponse:
+    """Stress relaxation after a step strain γ0 at t = 0: G(t) from the affine (Born)
+    modulus at t = 0⁺ down to the static G; logarithmic time steps from ``t_first`` to
+    ``t_end`` (s)."""
+    return _step(field, drag, "strain", gamma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress)
+
+
+def step_stress(field, drag, sigma0: float, t_first: float, t_end: float, *, steps_per_block: int = 16,
+                fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> StepResponse:
+    """Creep under a step stress σ0 (pN/μm) at t = 0: the affine elastic jump γ = σ0/G_affine,
+    then the smooth viscous approach to σ0/G (or, with labile crosslinks, creep)."""
+    return _step(field, drag, "stress", sigma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress)

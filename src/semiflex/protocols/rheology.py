@@ -1,0 +1,239 @@
+"""Rheology protocol: a network config with a ``[rheology]`` table → G′(ω), G″(ω), G(t).
+
+Example (``examples/rheology.toml``)::
+
+    [rheology]
+    omega = { lo = 0.1, hi = 1.0e4, n = 9 }   # rad/s (or a list)
+    amplitude = 1.0e-3          # strain γ0 (strain control) or stress σ0 in pN/μm
+    control = "strain"          # or "stress"
+    steps_per_cycle = 64
+    measure_cycles = 2
+    max_cycles = 40
+    frequency_domain = true     # also the exact linear spectrum (permanent crosslinks)
+    relaxation = true           # step-strain relaxation modulus G(t)
+    [rheology.drag]
+    eta = 1.0e-3                # solvent viscosity, pN·s/μm² (= Pa·s)
+    diameter = 0.007            # filament diameter, μm (slender-body drag, semiflex.dynamics.drag)
+    # or zeta_perp = …, zeta_par = …  (pN·s/μm², per unit length)
+    [rheology.kinetics]         # optional: labile crosslinks (spring networks only)
+    k_off = 1.0                 # unloaded unbinding rate, 1/s (Bell: k_off(f) = k_off e^{fδ/k_BT})
+    k_on = 4.0                  # rebinding rate of an open site, 1/s
+    delta = 0.01                # μm
+    kBT = 4.1e-3                # pN·μm
+    seed = 1
+
+Units: μm, pN, s; moduli are 2D (pN/μm).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.errors import ConfigError, InputError
+
+__all__ = ["RheologyConfig", "rheology_config_from_dict", "load_rheology_config", "run_rheology"]
+
+TABLE = "rheology"
+_KEYS = {"omega", "amplitude", "control", "steps_per_cycle", "measure_cycles", "max_cycles",
+         "transient_tol", "frequency_domain", "relaxation", "drag", "kinetics", "rtol"}
+
+
+@dataclass(frozen=True)
+class RheologyConfig:
+    omegas: tuple
+    amplitude: float = 1e-3
+    control: str = "strain"
+    steps_per_cycle: int = 64
+    measure_cycles: int = 2
+    max_cycles: int = 40
+    transient_tol: float = 1e-3
+    frequency_domain: bool = True
+    relaxation: bool = True
+    rtol: float = 1e-7
+    drag: dict = field(default_factory=dict)
+    kinetics: dict | None = None
+
+
+def _num(d, k, default, kind=float, positive=True):
+    v = d.get(k, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"[rheology] {k} must be a number, got {v!r}")
+    v = kind(v)
+    if not np.isfinite(v) or (positive and v <= 0):
+        raise ConfigError(f"[rheology] {k} must be a positive number, got {v!r}")
+    return v
+
+
+def _omegas(v) -> tuple:
+    if isinstance(v, dict):
+        if set(v) - {"lo", "hi", "n"} or not {"lo", "hi", "n"} <= set(v):
+            raise ConfigError("[rheology] omega table needs exactly lo, hi (rad/s) and n")
+        lo, hi, n = v["lo"], v["hi"], v["n"]
+        if not (isinstance(n, int) and n >= 1 and isinstance(lo, (int, float)) and isinstance(hi, (int, float))
+                and 0 < lo <= hi and np.isfinite(hi)):
+            raise ConfigError(f"[rheology] omega needs 0 < lo ≤ hi and an integer n ≥ 1, got {v}")
+        return tuple(float(w) for w in np.geomspace(lo, hi, n))
+    if isinstance(v, (list, tuple)) and v and all(isinstance(w, (int, float)) and not isinstance(w, bool)
+                                                 and np.isfinite(w) and w > 0 for w in v):
+        return tuple(float(w) for w in v)
+    raise ConfigError(f"[rheology] omega must be a list of positive angular frequencies (rad/s) or "
+                      f"{{lo, hi, n}}, got {v!r}")
+
+
+def rheology_config_from_dict(d: dict) -> RheologyConfig:
+    if not isinstance(d, dict):
+        raise ConfigError("[rheology] must be a table")
+    unknown = set(d) - _KEYS
+    if unknown:
+        raise ConfigError(f"[rheology]: unknown key(s) {sorted(unknown)}; allowed: {sorted(_KEYS)}")
+    control = d.get("control", "strain")
+    if control not in ("strain", "stress"):
+        raise ConfigError(f"[rheology] control must be 'strain' or 'stress', got {control!r}")
+    drag = d.get("drag", {})
+    if not isinstance(drag, dict) or set(drag) - {"eta", "diameter", "length", "zeta_perp", "zeta_par"}:
+        raise ConfigError("[rheology.drag] allows eta, diameter, length or zeta_perp, zeta_par")
+    if ({"zeta_perp", "zeta_par"} & set(drag)) and ({"eta", "diameter", "length"} & set(drag)):
+        raise ConfigError("[rheology.drag]: give either eta/diameter(/length) or zeta_perp/zeta_par")
+    kin = d.get("kinetics")
+    if kin is not None and (not isinstance(kin, dict) or set(kin) - {"k_off", "k_on", "delta", "kBT", "seed"}):
+        raise ConfigError("[rheology.kinetics] allows k_off, k_on (1/s), delta (μm), kBT (pN·μm), seed")
+    for k in ("frequency_domain", "relaxation"):
+        if k in d and not isinstance(d[k], bool):
+            raise ConfigError(f"[rheology] {k} must be true or false")
+    amp = d.get("amplitude", 1e-3)
+    if isinstance(amp, bool) or not isinstance(amp, (int, float)) or not np.isfinite(amp) or amp == 0:
+        raise ConfigError(f"[rheology] amplitude must be a nonzero number, got {amp!r}")
+    return RheologyConfig(
+        omegas=_omegas(d.get("omega", {"lo": 1.0, "hi": 1e3, "n": 4})), amplitude=float(amp), control=control,
+        steps_per_cycle=_num(d, "steps_per_cycle", 64, int), measure_cycles=_num(d, "measure_cycles", 2, int),
+        max_cycles=_num(d, "max_cycles", 40, int), transient_tol=_num(d, "transient_tol", 1e-3),
+        frequency_domain=bool(d.get("frequency_domain", True)), relaxation=bool(d.get("relaxation", True)),
+        rtol=_num(d, "rtol", 1e-7), drag=dict(drag), kinetics=None if kin is None else dict(kin))
+
+
+def load_rheology_config(path):
+    """(NetworkSpec, RheologyConfig) from a TOML file with network tables and [rheology]."""
+    from pathlib import Path
+
+    from semiflex.config import read_toml, spec_from_dict
+
+    p = Path(path)
+    doc = read_toml(p, "config")
+    try:
+        spec = spec_from_dict({k: v for k, v in doc.items() if k != TABLE})
+        cfg = rheology_config_from_dict(doc.get(TABLE, {}))
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    if cfg.kinetics is not None and spec.crosslinks.mode != "spring":
+        raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need [crosslinks] mode = \"spring\"")
+    return spec, cfg
+
+
+def _drag(net, d: dict):
+    from semiflex.dynamics.drag import Drag
+
+    if "zeta_perp" in d:
+        zp = float(d["zeta_perp"])
+        return Drag(zeta_perp=zp, zeta_par=float(d.get("zeta_par", zp / 2)))
+    L = float(d.get("length", np.mean([s.lengths.mean() for s in net.species])))
+    return Drag.slender_body(eta=float(d.get("eta", 1e-3)), diameter=float(d.get("diameter", 0.007)), length=L)
+
+
+def make_field(net, cfg: RheologyConfig, model=None):
+    """(field, model) for the config: PermanentField, or LabileField with [rheology.kinetics]."""
+    from semiflex.dynamics.fields import LabileField, PermanentField
+    from semiflex.energy.model import EnergyModel
+
+    model = EnergyModel(net) if model is None else model
+    if cfg.kinetics is None:
+        return PermanentField(model), model
+    from semiflex.kinetics.bell import KBT, Kinetics
+    from semiflex.kinetics.evaluator import SpringEnergy
+
+    k = cfg.kinetics
+    kin = Kinetics(p_off=float(k.get("k_off", 1.0)), p_on=float(k.get("k_on", 4.0)),
+                   delta=float(k.get("delta", 0.01)), kBT=float(k.get("kBT", KBT)))
+    rng = np.random.default_rng(int(k.get("seed", 1)))
+    se = SpringEnergy(model)
+    # start in the unloaded steady state (bonded fraction k_on/(k_on + k_off))
+    se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
+    return LabileField(se, kin, rng), model
+
+
+def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
+    """Frequency sweep (time domain; plus the exact spectrum for permanent crosslinks), the
+    relaxation modulus, and the static references. Returns a JSON-ready summary dict with
+    arrays as lists; the Oscillation objects under "_points" (not JSON)."""
+    from semiflex.dynamics.drag import drag_matrix
+    from semiflex.dynamics.rheology import frequency_response, oscillate, step_strain
+    from semiflex.errors import NotRigidError
+    from semiflex.solve.response import linear_response
+
+    t0 = time.perf_counter()
+    field_, model = make_field(net, cfg)
+    D = drag_matrix(model, _drag(net, cfg.drag))
+    out: dict = {"n_dof": model.n_free, "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks,
+                 "control": cfg.control, "amplitude": cfg.amplitude, "labile": cfg.kinetics is not None,
+                 "drag": _drag(net, cfg.drag).to_dict()}
+    try:
+        lr = linear_response(model)
+        out["G_static"], out["G_born"] = lr.G, lr.G_born
+    except NotRigidError as exc:
+        out["G_static"], out["G_born"], out["static_note"] = 0.0, None, str(exc)
+    pts = []
+    for i, w in enumerate(cfg.omegas):
+        o = oscillate(field_ if i == 0 or cfg.kinetics is None else make_field(net, cfg, model)[0], D, w,
+                      cfg.amplitude, control=cfg.control, steps_per_cycle=cfg.steps_per_cycle,
+                      measure_cycles=cfg.measure_cycles, max_cycles=cfg.max_cycles,
+                      transient_tol=cfg.transient_tol, rtol=cfg.rtol)
+        pts.append(o)
+        if progress is not None:
+            progress(i + 1, len(cfg.omegas), o)
+    out["omega"] = [p.omega for p in pts]
+    out["G_storage"] = [p.G_storage for p in pts]
+    out["G_loss"] = [p.G_loss for p in pts]
+    out["points"] = [p.to_dict() for p in pts]
+    out["_points"] = pts
+    if cfg.frequency_domain and cfg.kinetics is None:
+        Gs = frequency_response(model, D, np.asarray(cfg.omegas))
+        out["frequency_domain"] = {"G_storage": Gs.real.tolist(), "G_loss": Gs.imag.tolist()}
+        td = np.array(out["G_storage"]) + 1j * np.array(out["G_loss"])
+        out["max_rel_diff_time_vs_frequency"] = float(np.max(np.abs(td - Gs) / np.abs(Gs)))
+    if cfg.relaxation:
+        lam = None
+        if cfg.kinetics is None:
+            from semiflex.dynamics.rheology import relaxation_modes
+
+            try:
+                lam, _ = relaxation_modes(model, D, k=1)
+            except (NotRigidError, RuntimeError):
+                lam = None
+        t_end = 10.0 / lam[0] if lam is not None and lam[0] > 0 else 100.0 * 2 * np.pi / min(cfg.omegas)
+        rel_field = field_ if cfg.kinetics is None else make_field(net, cfg, model)[0]
+        sr = step_strain(rel_field, D, cfg.amplitude if cfg.control == "strain" else 1e-3,
+                         t_first=0.01 * 2 * np.pi / max(cfg.omegas), t_end=t_end)
+        out["relaxation"] = {"t": sr.t.tolist(), "G": sr.modulus.tolist(), "wall_s": sr.wall_s}
+        if lam is not None:
+            out["slowest_relaxation_time"] = float(1.0 / lam[0])
+    if cfg.kinetics is not None:
+        out["kinetics"] = dict(cfg.kinetics)
+        out["bonded_fraction_mean"] = float(np.mean([p.bonded_fraction for p in pts]))
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def validate_omegas(omegas) -> tuple:
+    """CLI helper: a list of floats or one 'lo:hi:n' string."""
+    if len(omegas) == 1 and ":" in str(omegas[0]):
+        try:
+            lo, hi, n = str(omegas[0]).split(":")
+            return _omegas({"lo": float(lo), "hi": float(hi), "n": int(n)})
+        except ValueError:
+            raise InputError(f"--omega lo:hi:n needs numbers, got {omegas[0]!r}") from None
+    try:
+        return _omegas([float(w) for w in omegas])
+    except ValueError:
+        raise InputError(f"--omega needs positive numbers (rad/s), got {omegas!r}") from None

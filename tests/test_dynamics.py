@@ -1,0 +1,234 @@
+"""Overdamped dynamics and rheology (issue: viscous drag, oscillatory rheology).
+
+Analytic checks: slender-body drag, the slowest bending mode of a hinged span
+τ = ζ⊥ ℓ⁴/(κ π⁴) (eigenproblem and time domain), the harmonic fit; cross-checks: the
+time-domain G′, G″ against the exact frequency-domain solution (R1) over decades, G′(ω→0)
+against the static linear response, strain vs stress control, step strain/stress limits,
+labile crosslinks' extra low-frequency dissipation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semiflex import Box, Monodisperse, Species
+from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.dynamics import (Drag, LabileField, OverdampedIntegrator, PermanentField, StepLoad, drag_matrix,
+                               fit_harmonics, frequency_response, oscillate, relaxation_modes, step_strain,
+                               step_stress)
+from semiflex.energy.model import EnergyModel
+from semiflex.energy.terms import Bending, HookeanStretch
+from semiflex.errors import InputError
+from semiflex.solve.response import linear_response
+
+
+# ------------------------------------------------------------------ drag
+def test_slender_body_formula():
+    d = Drag.slender_body(eta=1e-3, diameter=0.01, length=10.0)
+    lg = np.log(1000.0)
+    assert d.zeta_perp == pytest.approx(4 * np.pi * 1e-3 / (lg + 0.84), rel=1e-14)
+    assert d.zeta_par == pytest.approx(2 * np.pi * 1e-3 / (lg - 0.20), rel=1e-14)
+    assert 0.5 < d.zeta_par / d.zeta_perp < 0.7  # the slender-rod limit is 1/2
+    with pytest.raises(InputError):
+        Drag.slender_body(eta=-1.0)
+    with pytest.raises(InputError):
+        Drag.slender_body(diameter=1.0, length=2.0)  # not slender
+
+
+class _Chain:
+    """A bare 'network' for a hand-made model: one straight filament of n segments."""
+
+    def __init__(self, n_nodes, L):
+        self.n_nodes = n_nodes
+        self.filament_nodes = np.array([0])
+        self.box = Box.square(4 * L)
+        self.species = (Species.from_bending_length("f", 1.0, 0.05, Monodisperse(L)),)
+
+
+def chain_model(n=40, L=1.0, mu=1.0, kappa=0.01, angle=0.3):
+    """Straight chain of n segments of total length L along direction ``angle``."""
+    t = np.array([np.cos(angle), np.sin(angle)])
+    h = L / n
+    seg = np.stack([np.arange(n), np.arange(1, n + 1)], axis=1)
+    st = HookeanStretch(nodes=seg, weights=np.broadcast_to([[-1.0, 1.0]], (n, 1, 2)),
+                        d0=np.broadcast_to(h * t, (n, 1, 2)), group=np.zeros(n, int), mu=np.full(n, mu))
+    bn = np.stack([np.arange(n - 1), np.arange(1, n), np.arange(2, n + 1)], axis=1)
+    be = Bending(nodes=bn, weights=np.broadcast_to([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]], (n - 1, 2, 3)),
+                 d0=np.broadcast_to(h * t, (n - 1, 2, 2)), group=np.zeros(n - 1, int), kappa=np.full(n - 1, kappa))
+    m = EnergyModel(_Chain(n + 1, L), terms=[st, be], pinned=0)
+    end = m.dof_map[[2 * n, 2 * n + 1]]  # hinge the far end too
+    return m, end, t
+
+
+def test_drag_matrix_translation_forces():
+    """Rigid translation along / across the filament: total drag ζ∥ L and ζ⊥ L."""
+    m, _, t = chain_model(n=10, L=2.0, angle=0.7)
+    drag = Drag(zeta_perp=3.0, zeta_par=1.0)
+    D = drag_matrix(m, drag)
+    assert abs(D - D.T).max() == 0
+    n = np.array([-t[1], t[0]])
+    for v, z in ((t, 1.0), (n, 3.0)):
+        x = m.flatten(np.tile(v, (m.network.n_nodes, 1)))
+        f = D @ x
+        # the pinned node's share (half a segment) is missing from the free DOFs
+        total = f.reshape(-1, 2).sum(axis=0)
+        assert total == pytest.approx(z * (2.0 - 0.1) * v, rel=1e-12)
+    assert np.all(np.linalg.eigvalsh(D.toarray()) > 0)
+
+
+# ------------------------------------------------------------------ analytic relaxation time
+def test_hinged_span_slowest_bending_mode():
+    """τ = ζ⊥ ℓ⁴/(κ π⁴) for the slowest bending mode of a span hinged at both ends."""
+    L, kappa, zp = 1.5, 0.02, 2e-3
+    m, end, t = chain_model(n=60, L=L, kappa=kappa)
+    drag = Drag(zeta_perp=zp, zeta_par=zp / 2)
+    D = drag_matrix(m, drag)
+    lam, V = relaxation_modes(m, D, k=3, fixed=end)
+    tau = zp * L ** 4 / (kappa * np.pi ** 4)
+    assert 1 / lam[0] == pytest.approx(tau, rel=2e-3)  # discretisation error ~ (π/n)²/6
+    assert 1 / lam[1] == pytest.approx(tau / 16, rel=1e-2)  # second mode: (2π/ℓ)⁴
+    # the mode is transverse: sin(π s/ℓ) shape
+    keep = np.setdiff1d(np.arange(m.n_free), end)
+    x = np.zeros(m.n_free)
+    x[keep] = V[:, 0]
+    u = m.displacements(x)
+    s = np.linspace(0, L, 61)
+    nvec = np.array([-t[1], t[0]])
+    tr = u @ nvec
+    shape = np.sin(np.pi * s / L)
+    assert abs(np.corrcoef(tr, shape)[0, 1]) > 0.9999
+    # time domain: start in the mode, integrate with BDF2, fit the exponential decay
+    field = PermanentField(m)
+    integ = OverdampedIntegrator(field, D, StepLoad(0.0), fixed=end, rtol=1e-8)
+    integ.x[:] = 1e-3 * x / np.abs(x).max()
+    amp = [integ.x @ (D @ x)]
+    h = tau / 100
+    for _ in range(200):
+        integ.step(h)
+        amp.append(integ.x @ (D @ x))
+    tt = h * np.arange(201)
+    rate = -np.polyfit(tt[20:], np.log(np.abs(amp[20:])), 1)[0]
+    assert 1 / rate == pytest.approx(tau, rel=0.02)
+    assert 1 / rate == pytest.approx(1 / lam[0], rel=2e-3)
+
+
+# ------------------------------------------------------------------ harmonic fit
+def test_fit_harmonics_recovers_coefficients():
+    w = 3.0
+    t = np.linspace(0, 2 * 2 * np.pi / w, 257)[:-1]
+    y = 0.3 + 0.01 * t + 2.0 * np.sin(w * t) - 0.5 * np.cos(w * t) + 0.1 * np.sin(3 * w * t) + 0.02 * np.cos(2 * w * t)
+    H = fit_harmonics(t, y, w, 3)
+    np.testing.assert_allclose(H, [2.0 - 0.5j, 0.02j, 0.1], atol=1e-12)
+
+
+# ------------------------------------------------------------------ networks
+@pytest.fixture(scope="module")
+def net_model():
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8.0),), seed=2))
+    m = EnergyModel(net)
+    D = drag_matrix(m, Drag.slender_body())
+    lam, _ = relaxation_modes(m, D, k=1)
+    return net, m, D, lam[0]
+
+
+def test_frequency_domain_limits(net_model):
+    net, m, D, lam = net_model
+    lr = linear_response(m)
+    G = frequency_response(m, D, [1e-6 * lam, 1e9 * lam])
+    assert G[0].real == pytest.approx(lr.G, rel=1e-6)
+    assert abs(G[0].imag) < 1e-5 * lr.G
+    assert G[1].real == pytest.approx(lr.G_born, rel=1e-4)
+    # G′ rises and G″ is positive (dissipation) in between
+    w = np.geomspace(1e-2, 1e6, 15) * lam
+    Gw = frequency_response(m, D, w)
+    assert np.all(np.diff(Gw.real) > -1e-12 * lr.G_born) and np.all(Gw.imag > 0)
+
+
+def test_time_domain_matches_frequency_domain_over_decades(net_model):
+    """Acceptance: within 2 % over ≥ 3 decades, and G′(ω→0) = static G within 1 %."""
+    net, m, D, lam = net_model
+    field = PermanentField(m)
+    w = np.array([1e-2, 1.0, 1e2, 1e4]) * lam  # six decades
+    exact = frequency_response(m, D, w)
+    for wi, ex in zip(w, exact):
+        o = oscillate(field, D, wi, 1e-4, steps_per_cycle=48)
+        assert abs(o.G_star - ex) / abs(ex) < 0.02, (wi, o.G_star, ex)
+        assert abs(o.G_loss - ex.imag) < 0.02 * abs(ex)
+        assert o.transient_cycles >= 1 and o.transient_change <= 1e-3
+    lr = linear_response(m)
+    o0 = oscillate(field, D, 1e-3 * lam, 1e-4, steps_per_cycle=32)
+    assert o0.G_storage == pytest.approx(lr.G, rel=0.01)
+
+
+def test_stress_control_gives_the_same_modulus(net_model):
+    net, m, D, lam = net_model
+    field = PermanentField(m)
+    w = 10 * lam
+    ex = frequency_response(m, D, [w])[0]
+    sig0 = 1e-4 * abs(ex)
+    o = oscillate(field, D, w, sig0, control="stress", steps_per_cycle=48)
+    assert abs(o.G_star - ex) / abs(ex) < 0.02
+
+
+def test_step_strain_and_step_stress_limits(net_model):
+    net, m, D, lam = net_model
+    lr = linear_response(m)
+    field = PermanentField(m)
+    r = step_strain(field, D, 1e-4, t_first=1e-4 / lam, t_end=20 / lam)
+    assert r.modulus[0] == pytest.approx(lr.G_born, rel=1e-3)  # affine at t = 0⁺ (to O(γ0))
+    assert r.modulus[-1] == pytest.approx(lr.G, rel=1e-3)
+    assert np.all(np.diff(r.modulus) <= 1e-6 * lr.G_born)  # monotone relaxation (to the step tolerance)
+    c = step_stress(field, D, 1e-4 * lr.G, t_first=1e-4 / lam, t_end=20 / lam)
+    assert c.compliance[0] == pytest.approx(1 / lr.G_born, rel=1e-3)  # elastic (affine) jump
+    assert c.compliance[-1] == pytest.approx(1 / lr.G, rel=1e-3)  # then the smooth viscous creep
+    assert np.all(np.diff(c.compliance) >= -1e-6 / lr.G)
+
+
+def test_laos_higher_harmonics_grow_with_amplitude(net_model):
+    net, m, D, lam = net_model
+    field = PermanentField(m)
+    small = oscillate(field, D, lam, 1e-4, steps_per_cycle=32, n_harmonics=3, measure_cycles=1)
+    large = oscillate(field, D, lam, 0.1, steps_per_cycle=32, n_harmonics=3, measure_cycles=1)
+    assert small.intensity_ratios[2] < 1e-3
+    assert large.intensity_ratios[2] > 20 * small.intensity_ratios[2]
+    assert large.lissajous_strain.shape == large.lissajous_stress.shape == (33,)
+
+
+def test_labile_crosslinks_add_low_frequency_dissipation():
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),),
+                                       crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=4))
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.kinetics.evaluator import SpringEnergy
+
+    m = EnergyModel(net)
+    D = drag_matrix(m, Drag.slender_body())
+    w = 0.5  # rad/s, far below every drag relaxation rate
+    perm = oscillate(PermanentField(m), D, w, 1e-3, steps_per_cycle=32)
+    rng = np.random.default_rng(1)
+    se = SpringEnergy(m)
+    kin = Kinetics(p_off=0.5, p_on=2.0)
+    se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
+    lab = oscillate(LabileField(se, kin, rng), D, w, 1e-3, steps_per_cycle=48, measure_cycles=4)
+    assert perm.tan_delta < 0.01
+    assert lab.tan_delta > 10 * perm.tan_delta  # unbinding at ~ω dissipates
+    assert lab.G_loss > 5 * lab.G_stderr  # not noise
+    assert lab.n_events > 0 and lab.bonded_fraction == pytest.approx(0.8, abs=0.06)
+
+
+def test_bad_inputs(net_model):
+    net, m, D, lam = net_model
+    field = PermanentField(m)
+    with pytest.raises(InputError):
+        OverdampedIntegrator(field, D, StepLoad(1e-3), control="torque")
+    with pytest.raises(InputError):
+        OverdampedIntegrator(field, D[:10, :10], StepLoad(1e-3))
+    integ = OverdampedIntegrator(field, D, StepLoad(1e-3))
+    with pytest.raises(InputError):
+        integ.step(-1.0)
+    with pytest.raises(InputError):
+        oscillate(field, D, 1.0, 0.0)
+    with pytest.raises(InputError):
+        frequency_response(m, D, [-1.0])
