@@ -75,6 +75,10 @@ def test_spring_energy_matches_energy_model(net):
 @pytest.mark.parametrize("method,border", [("update", "factor"), ("update", "schur"),
                                            ("pcg", "factor"), ("refactor", "factor")])
 def test_reequilibration_matches_direct_minimisation(tiny, method, border):
+    from semiflex.solve.linalg import available_backends
+
+    if method == "update" and "cholmod" not in available_backends():
+        pytest.skip("factor updates need CHOLMOD (scikit-sparse)")
     m = EnergyModel(tiny)
     rng = np.random.default_rng(1)
     act = rng.random(tiny.n_crosslinks) < 0.85
