@@ -121,3 +121,40 @@ def test_creep_json_and_resume(tmp_path, capsys):
     assert main(["creep", str(cfg), "--json", "--max-steps", "4", "--checkpoint", str(ck), "--resume"]) == 0
     b = _json(capsys)
     assert b["sim_time"] >= a["sim_time"]
+
+
+RHEO = CONFIG.replace("W = 6.0", "W = 3.5") + """
+[rheology]
+omega = { lo = 10.0, hi = 1.0e4, n = 3 }
+amplitude = 1.0e-4
+steps_per_cycle = 32
+[rheology.drag]
+eta = 1.0e-3
+diameter = 0.007
+"""
+
+
+def test_rheology_json_and_plot(tmp_path, capsys):
+    p = tmp_path / "rheo.toml"
+    p.write_text(RHEO)
+    png = tmp_path / "rheo.png"
+    assert main(["rheology", str(p), "--json", "--plot", str(png)]) == 0
+    d = _json(capsys)
+    for k in ("omega", "G_storage", "G_loss", "frequency_domain", "G_static", "G_born", "relaxation", "n_dof",
+              "max_rel_diff_time_vs_frequency", "wall_s"):
+        assert k in d
+    assert len(d["omega"]) == 3 and d["max_rel_diff_time_vs_frequency"] < 0.02
+    assert d["G_static"] < d["G_storage"][0] < d["G_storage"][-1] < d["G_born"]
+    assert png.exists() and png.stat().st_size > 1000
+    # --omega on the command line overrides the file; lo:hi:n form
+    assert main(["rheology", str(p), "--json", "--omega", "100:1000:2"]) == 0
+    assert _json(capsys)["omega"] == pytest.approx([100.0, 1000.0])
+
+
+@pytest.mark.parametrize("bad,msg", [("amplitude = 0.0", "amplitude"), ("control = 'torque'", "control"),
+                                     ("omega = [-1.0]", "omega"), ("typo = 1", "unknown")])
+def test_rheology_bad_config(tmp_path, capsys, bad, msg):
+    p = tmp_path / "rheo.toml"
+    p.write_text(CONFIG + f"\n[rheology]\n{bad}\n")
+    assert main(["rheology", str(p), "--json"]) == 2
+    assert msg in capsys.readouterr().err

@@ -223,7 +223,8 @@ class OverdampedIntegrator:
 
     def _factor(self, x, gamma, c0: float, key) -> None:
         H, h, c = self.field.jacobian(x, gamma)
-        J = (c0 * self.D + H) if self._all else (c0 * self.D + H)[self._idx][:, self._idx]
+        J = self._with_drag(H, c0)
+        J = J if self._all else J[self._idx][:, self._idx]
         try:
             solve = self._solver.factor(J)
         except NotPositiveDefinite:  # indefinite (buckling) at a large step: a general LU
@@ -241,10 +242,35 @@ class OverdampedIntegrator:
             self._b = b
         self._fac = (key, solve, y, s)
 
+    def _with_drag(self, H, c0: float) -> sp.csr_matrix:
+        """H + c0·D in H's own sparsity pattern (D's 2×2 node blocks lie inside it: every
+        node is in a stretching element), explicit zeros kept — so the pattern, and the
+        solver's symbolic analysis, stay fixed while crosslinks break and bind."""
+        H = sp.csr_matrix(H)
+        H.sort_indices()
+        sig = (H.indices.size, hash(H.indptr.tobytes()))
+        if getattr(self, "_dsig", None) != sig:
+            n = H.shape[0]
+            Dc = sp.coo_matrix(self.D)
+            rows = np.repeat(np.arange(n), np.diff(H.indptr))
+            kh = rows.astype(np.int64) * n + H.indices
+            kd = Dc.row.astype(np.int64) * n + Dc.col
+            pos = np.searchsorted(kh, kd)
+            if np.any(pos >= kh.size) or np.any(kh[np.minimum(pos, kh.size - 1)] != kd):
+                self._dsig, self._dpos = sig, None  # D not inside H's pattern: plain sum
+            else:
+                self._dsig, self._dpos, self._dval = sig, pos, Dc.data
+        if self._dpos is None:
+            return (H + c0 * self.D).tocsr()
+        data = H.data.copy()
+        np.add.at(data, self._dpos, c0 * self._dval)
+        return sp.csr_matrix((data, H.indices, H.indptr), shape=H.shape)
+
     def _stale(self, key) -> bool:
-        """The factorisation is for another energy or a step coefficient a0/h more than 1e-6
-        away (roundoff in h alone must not force a refactorisation: J only steers the
-        modified Newton iteration, the residual decides convergence)."""
+        """The factorisation is for another energy (a crosslink bound or broke: a newly bound
+        spring missing from J makes the modified Newton step overshoot — measured, it
+        diverges) or for a step coefficient a0/h more than 1e-6 away (roundoff in h alone must
+        not force a refactorisation: J only steers the iteration, the residual decides)."""
         if self._fac is None:
             return True
         (c_f, v_f), (c, v) = self._fac[0], key

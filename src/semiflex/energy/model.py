@@ -172,8 +172,7 @@ class EnergyModel:
                 for a, b in zip(terms, self.terms)):
             raise InputError("with_terms needs the same terms on the same element tables (node lists)")
         m = EnergyModel(self.network, list(terms), pinned=self.pinned)
-        if "_patterns" in self.__dict__:
-            m.__dict__["_patterns"] = self.__dict__["_patterns"]
+        m.__dict__["_patterns"] = self._patterns  # computed once, here if not yet
         return m
 
     def gradient_F(self, x, F) -> np.ndarray:

@@ -110,13 +110,20 @@ class SymmetricSolver:
         A = sp.csc_matrix(A)
         self.n_factorizations += 1
         if self.backend == "cholmod":
-            key = (A.shape, A.indptr.tobytes().__hash__(), A.indices.size)
+            A.sort_indices()
+            key = (A.shape, A.indices.size, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
             if self._symbolic is None or key != self._pattern_key:
                 self._perm = node_block_ordering(A)
-                self._symbolic = _cholmod.analyze(A[self._perm][:, self._perm], mode="auto",
-                                                  ordering_method="natural")
+                # where each stored entry of A lands in the permuted matrix (fixed pattern)
+                tag = sp.csc_matrix((np.arange(1, A.indices.size + 1, dtype=float), A.indices, A.indptr),
+                                    shape=A.shape)
+                Pt = tag[self._perm][:, self._perm].tocsc()
+                Pt.sort_indices()
+                self._pmap = (Pt.data - 1).astype(np.int64)
+                self._pstruct = (Pt.indices.copy(), Pt.indptr.copy())
+                self._symbolic = _cholmod.analyze(Pt, mode="auto", ordering_method="natural")
                 self._pattern_key = key
-            Ap = A[self._perm][:, self._perm]
+            Ap = sp.csc_matrix((A.data[self._pmap], *self._pstruct), shape=A.shape)
             try:
                 self._symbolic.cholesky_inplace(Ap, beta=shift)
             except _cholmod.CholmodNotPositiveDefiniteError as exc:
