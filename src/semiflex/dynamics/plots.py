@@ -24,12 +24,17 @@ def plot_spectrum(summary: dict, ax=None, *, label_suffix=""):
     if fd:
         ax.loglog(w, np.abs(fd["G_storage"]), "-", color="tab:blue", lw=1, label="G′ exact (R1)")
         ax.loglog(w, np.abs(fd["G_loss"]), "-", color="tab:red", lw=1, label="G″ exact (R1)")
+    return _finish(ax, fig, summary, "affine (Born) modulus", "ω (rad/s)", "G′, G″ (pN/μm)")
+
+
+def _finish(ax, fig, summary, born_label, xlabel, ylabel):
+    """Static and affine reference lines, labels, legend; the figure."""
     if summary.get("G_static"):
         ax.axhline(summary["G_static"], color="k", ls="--", lw=0.8, label="static G")
     if summary.get("G_born"):
-        ax.axhline(summary["G_born"], color="grey", ls=":", lw=0.8, label="affine (Born) modulus")
-    ax.set_xlabel("ω (rad/s)")
-    ax.set_ylabel("G′, G″ (pN/μm)")
+        ax.axhline(summary["G_born"], color="grey", ls=":", lw=0.8, label=born_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
     return fig if fig is not None else ax.figure
 
@@ -59,14 +64,7 @@ def plot_relaxation(summary: dict, ax=None):
     r = summary["relaxation"]
     t, G = np.asarray(r["t"]), np.asarray(r["G"])
     ax.semilogx(t[1:], G[1:], "-", color="tab:purple", label="G(t), step strain")
-    if summary.get("G_static"):
-        ax.axhline(summary["G_static"], color="k", ls="--", lw=0.8, label="static G")
-    if summary.get("G_born"):
-        ax.axhline(summary["G_born"], color="grey", ls=":", lw=0.8, label="affine (Born) modulus, t = 0⁺")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("G(t) (pN/μm)")
-    ax.legend(fontsize=7)
-    return fig if fig is not None else ax.figure
+    return _finish(ax, fig, summary, "affine (Born) modulus, t = 0⁺", "t (s)", "G(t) (pN/μm)")
 
 
 def plot_rheology(summary: dict, *, title: str | None = None):

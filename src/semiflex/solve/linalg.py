@@ -45,11 +45,12 @@ def resolve_backend(backend: str) -> str:
 def node_block_ordering(A: sp.spmatrix) -> np.ndarray:
     """Fill-reducing permutation of a matrix whose DOFs come in (x, y) pairs per node.
 
-    CHOLMOD's ordering (AMD/METIS, its default choice) is computed on the node graph —
-    half the rows and a quarter of the entries of A — and expanded to the two DOFs of each
-    node. Measured on the 1e5-DOF reference network this takes 0.3 s instead of 0.5 s for
-    the same fill (nnz(L) within 2 %). The pairing is a heuristic only: any permutation is
-    exact, so a matrix without that structure merely gets a worse ordering.
+    CHOLMOD's METIS ordering is computed on the node graph — half the rows and a quarter of
+    the entries of A — and expanded to the two DOFs of each node. Measured on the 1e5-DOF
+    reference network: 0.3 s instead of 0.5 s for METIS on A, same fill within 2 % (AMD on
+    the node graph takes 0.03 s but gives 1.7× the fill and twice the numeric time). The
+    pairing is a heuristic only: any permutation is exact, so a matrix without that
+    structure merely gets a worse ordering.
     """
     A = sp.csc_matrix(A)
     n = A.shape[0]
@@ -61,7 +62,10 @@ def node_block_ordering(A: sp.spmatrix) -> np.ndarray:
     B = sp.csc_matrix((np.ones(A.indices.size), (g[A.indices], g[cols])), shape=(m, m))
     B.sum_duplicates()
     B = B + sp.identity(m, format="csc")  # every node present even if its block is empty
-    pn = np.asarray(_cholmod.analyze(B, mode="simplicial").P())
+    try:  # METIS: on the node graph CHOLMOD's default picks AMD, with 1.7× the fill (measured)
+        pn = np.asarray(_cholmod.analyze(B, mode="simplicial", ordering_method="metis").P())
+    except Exception:  # pragma: no cover - a CHOLMOD built without METIS
+        pn = np.asarray(_cholmod.analyze(B, mode="simplicial").P())
     perm = (2 * pn[:, None] + np.arange(2)).ravel()
     return perm[perm < n]
 
