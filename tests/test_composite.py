@@ -54,22 +54,27 @@ def test_no_mt_mt_crosslinks_and_same_matrix():
 
 def test_robust_response_on_network_with_dangling_zero_mode():
     # ℓ_b = 0.002 μm, L/λ = 1.5, 4 impurities in a 12 μm box, seed 0: a 5-node piece hangs on
-    # one pin (an exact zero mode of E_uu, decoupled from shear); CHOLMOD refuses E_uu
+    # one pin (an exact zero mode of E_uu, decoupled from shear). Whether a factorisation
+    # notices depends on roundoff along its pivot order (CHOLMOD with AMD refused E_uu, with
+    # METIS it returns a pivot of 1e-19 of the largest; SuperLU never refuses): either way the
+    # answer must be the same, because the mode does not couple to shear
     net, rep, spec, lc = cp.build_composite(12.0, 1.5, 4 / 144, seed=0, l_b=0.002)
     model = EnergyModel(net)
-    cholmod = "cholmod" in available_backends()
-    if cholmod:  # SuperLU factorises the roundoff-perturbed singular matrix without complaint
-        with pytest.raises(NotRigidError):
-            linear_response(model)
+    try:
+        plain, detected = linear_response(model), False
+    except NotRigidError:
+        plain, detected = None, True
     lr, reg = cp.robust_linear_response(model)
-    assert reg == cholmod and lr.G > 0
+    assert reg == detected and lr.G > 0
+    if plain is not None:
+        assert plain.G == pytest.approx(lr.G, rel=1e-3)
     # converged in τ: the smaller shifts of the module agree to 1e-3, and a 100× larger
     # shift is still within 2 % (G is linear in τ there)
     big = linear_response(model, solver=cp._ShiftedSolver("auto", 1e-10 * float(np.abs(
         model.hessian(model.zeros(), np.eye(2)).diagonal()).mean())))
     assert big.G == pytest.approx(lr.G, rel=0.02)
     m = cp.measure_composite(net, rep, lc)
-    assert m.regularized == cholmod and m.rigid and m.G == pytest.approx(lr.G)
+    assert m.regularized == detected and m.rigid and m.G == pytest.approx(lr.G)
 
 
 @pytest.fixture(scope="module")

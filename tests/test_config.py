@@ -10,7 +10,7 @@ from semiflex.errors import ConfigError
 
 EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.toml"))
 # network-kind examples (issue: ≥ 500 filaments each); creep.toml/unloaded.toml are Chapter 6 runs
-NETWORK_EXAMPLES = [p for p in EXAMPLES if p.stem not in ("creep", "unloaded")]
+NETWORK_EXAMPLES = [p for p in EXAMPLES if p.stem not in ("creep", "unloaded", "rheology")]
 
 BASE = {
     "seed": 1,
@@ -37,10 +37,17 @@ def test_examples_build_with_500_filaments(path):
     net.validate()
 
 
-@pytest.mark.parametrize("path", [p for p in EXAMPLES if p not in NETWORK_EXAMPLES])
+@pytest.mark.parametrize("path", [p for p in EXAMPLES if p.stem in ("creep", "unloaded")])
 def test_creep_examples_are_valid_networks(path):
     spec, doc = load_config(path)
     assert spec.crosslinks.mode == "spring" and "creep" in doc
+
+
+def test_rheology_example_is_valid():
+    from semiflex.protocols.rheology import load_rheology_config
+
+    spec, cfg = load_rheology_config(EXAMPLES[0].parent / "rheology.toml")
+    assert cfg.control == "strain" and len(cfg.omegas) >= 3 and cfg.drag["eta"] == 1e-3
 
 
 def test_example_set_is_complete():
