@@ -2,6 +2,7 @@
 
     python benchmarks/bench_rheology.py sweep  [--config examples/rheology.toml] [--n 6]
     python benchmarks/bench_rheology.py labile [--koff 0.3 3] [--out docs/figures]
+    python benchmarks/bench_rheology.py creep  [--koff 0.3 3] [--t-end 10]
 
 ``sweep`` — on the default network (examples/rheology.toml, pinned crosslinks, in water):
 DOFs; static linear response; the exact frequency-domain G*(ω) per frequency; the
@@ -14,6 +15,11 @@ k_on = 4 k_off (80 % bonded, as Sec. 6.2.3) in physical time: G′, G″ vs ω f
 and for permanent crosslinks; prints the frequency of the G″ maximum and of the G′ = G″
 crossover over k_off, and writes docs/figures/rheology_labile.png and
 docs/data/rheology_labile.json.
+
+``creep`` — a step stress on the same network, permanent and labile: the creep compliance
+J(t) = γ/σ0 jumps to 1/G_affine at t = 0⁺ (the nodes cannot move instantly), rises smoothly
+through the drag relaxations towards 1/G, and with labile crosslinks keeps creeping;
+docs/figures/rheology_creep.png.
 """
 
 from __future__ import annotations
@@ -161,6 +167,51 @@ def labile(a):
     print(f"wrote {out / 'rheology_labile.png'} and docs/data/rheology_labile.json")
 
 
+def creep(a):
+    """Step stress on permanent and labile networks: J(t) with the viscous transition."""
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+    from semiflex.dynamics import Drag, LabileField, PermanentField, drag_matrix, step_stress
+    from semiflex.dynamics.plots import plot_step_creep
+    from semiflex.energy.model import EnergyModel
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.kinetics.evaluator import SpringEnergy
+    from semiflex.plot import save_figure
+    from semiflex.solve.response import linear_response
+
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(a.box), (sp,), (Density(L_over_lambda=8.0),),
+                                       crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=3))
+    m = EnergyModel(net)
+    D = drag_matrix(m, Drag.slender_body())
+    lr = linear_response(m)
+    sigma0 = 1e-3 * lr.G
+    curves = [("permanent", *_creep_curve(step_stress(PermanentField(m), D, sigma0, 1e-6, a.t_end)))]
+    print(f"# step stress σ0 = {sigma0:.3g} pN/μm on {m.n_free} DOFs; G_affine = {lr.G_born:.4g}, G = {lr.G:.4g} pN/μm")
+    print(f"permanent: J(0⁺)·G_affine = {curves[0][2][0] * lr.G_born:.4f}, J(t_end)·G = {curves[0][2][-1] * lr.G:.4f}")
+    for k in a.koff:
+        kin = Kinetics(p_off=k, p_on=4 * k)
+        rng = np.random.default_rng(a.seed)
+        se = SpringEnergy(m)
+        se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
+        t0 = time.perf_counter()
+        r = step_stress(LabileField(se, kin, rng), D, sigma0, 1e-6, a.t_end, h_max=a.p_max / (5 * k))
+        t, J = _creep_curve(r)
+        late = t > 0.5 * a.t_end
+        rate = np.polyfit(t[late], J[late], 1)[0]
+        print(f"k_off = {k:g}/s: J(0⁺)·G_affine = {J[0] * lr.G_born:.4f}, J(t_end)·G = {J[-1] * lr.G:.3f}, "
+              f"late creep rate dJ/dt·G = {rate * lr.G:.3g}/s, {len(t) - 1} steps, {time.perf_counter() - t0:.1f} s")
+        curves.append((f"labile, k_off = {k:g}/s", t, J))
+    fig = plot_step_creep(curves, G_born=lr.G_born, G_static=lr.G,
+                          title=f"step stress σ0 = {sigma0:.2g} pN/μm, {m.n_free} DOFs, in water")
+    save_figure(fig, Path(a.out) / "rheology_creep.png")
+    print(f"wrote {Path(a.out) / 'rheology_creep.png'}")
+
+
+def _creep_curve(r):
+    return r.t, r.compliance
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
@@ -179,8 +230,15 @@ def main():
     lb.add_argument("--transient", type=int, default=1)
     lb.add_argument("--seed", type=int, default=1)
     lb.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    c = sub.add_parser("creep")
+    c.add_argument("--koff", type=float, nargs="+", default=[0.3, 3.0])
+    c.add_argument("--box", type=float, default=4.0)
+    c.add_argument("--t-end", dest="t_end", type=float, default=10.0)
+    c.add_argument("--p-max", type=float, default=0.1)
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--out", default=str(ROOT / "docs" / "figures"))
     a = ap.parse_args()
-    sweep(a) if a.what == "sweep" else labile(a)
+    {"sweep": sweep, "labile": labile, "creep": creep}[a.what](a)
 
 
 if __name__ == "__main__":

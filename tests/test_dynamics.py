@@ -113,6 +113,19 @@ def test_hinged_span_slowest_bending_mode():
     assert 1 / rate == pytest.approx(1 / lam[0], rel=2e-3)
 
 
+def test_block_times_growth_and_cap():
+    from semiflex.dynamics import block_times
+
+    t = block_times(1e-3, 1.0, steps_per_block=4)
+    h = np.diff(t)
+    assert t[0] == 0 and t[-1] == 1.0 and np.all(h > 0)
+    assert h[0] == pytest.approx(1e-3) and h[4] == pytest.approx(2e-3)
+    c = block_times(1e-3, 1.0, steps_per_block=4, h_max=0.01)
+    assert np.diff(c).max() <= 0.01 + 1e-15 and c[-1] == 1.0
+    with pytest.raises(InputError):
+        block_times(1.0, 0.5)
+
+
 # ------------------------------------------------------------------ harmonic fit
 def test_fit_harmonics_recovers_coefficients():
     w = 3.0

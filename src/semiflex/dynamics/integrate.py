@@ -107,20 +107,22 @@ class Trajectory:
     wall_s: float
 
 
-def block_times(t_first: float, t_end: float, steps_per_block: int = 8, growth: float = 2.0) -> np.ndarray:
+def block_times(t_first: float, t_end: float, steps_per_block: int = 8, growth: float = 2.0,
+                h_max: float | None = None) -> np.ndarray:
     """Times 0, h, 2h, … with the step h multiplied by ``growth`` every ``steps_per_block``
-    steps, from h = ``t_first`` until ``t_end``: logarithmic coverage of many decades with one
+    steps, from h = ``t_first`` until ``t_end``, never above ``h_max`` (e.g. to keep crosslink
+    transition probabilities per step small): logarithmic coverage of many decades with one
     factorisation per block (step relaxation and creep)."""
-    if not (0 < t_first < t_end) or steps_per_block < 1 or growth < 1:
-        raise InputError("block_times needs 0 < t_first < t_end, steps_per_block ≥ 1, growth ≥ 1")
+    if not (0 < t_first < t_end) or steps_per_block < 1 or growth < 1 or (h_max is not None and h_max <= 0):
+        raise InputError("block_times needs 0 < t_first < t_end, steps_per_block ≥ 1, growth ≥ 1, h_max > 0")
     ts = [0.0]
-    h = float(t_first)
+    h = float(t_first) if h_max is None else min(float(t_first), float(h_max))
     while ts[-1] < t_end * (1 - 1e-12):
         for _ in range(steps_per_block):
             ts.append(min(ts[-1] + h, t_end))
             if ts[-1] >= t_end:
                 break
-        h *= growth
+        h = h * growth if h_max is None else min(h * growth, float(h_max))
     return np.asarray(ts)
 
 

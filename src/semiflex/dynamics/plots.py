@@ -8,7 +8,8 @@ import numpy as np
 
 from semiflex.plot import plt
 
-__all__ = ["plot_spectrum", "plot_lissajous", "plot_relaxation", "plot_rheology", "plot_labile_spectra"]
+__all__ = ["plot_spectrum", "plot_lissajous", "plot_relaxation", "plot_rheology", "plot_labile_spectra",
+           "plot_step_creep"]
 
 
 def plot_spectrum(summary: dict, ax=None, *, label_suffix=""):
@@ -101,5 +102,26 @@ def plot_labile_spectra(curves, *, title: str | None = None):
         ax.legend(fontsize=7)
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_step_creep(curves, *, G_born=None, G_static=None, title: str | None = None):
+    """Creep compliance J(t) = γ(t)/σ0 (μm/pN) after a step stress, log–log. ``curves``:
+    (label, t, J) triples; 1/G_affine (the instantaneous affine jump) and 1/G (permanent
+    crosslinks, t → ∞) as reference lines."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    colors = ("k", "tab:blue", "tab:green", "tab:red", "tab:purple")
+    for i, (lab, t, J) in enumerate(curves):
+        ax.loglog(t[1:], J[1:], "-", color=colors[i % len(colors)], label=lab)
+    if G_born:
+        ax.axhline(1 / G_born, color="grey", ls=":", lw=0.8, label="1/G_affine: elastic jump at t = 0⁺")
+    if G_static:
+        ax.axhline(1 / G_static, color="k", ls="--", lw=0.8, label="1/G static")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("J(t) = γ/σ0 (μm/pN)")
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

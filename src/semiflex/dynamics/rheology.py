@@ -254,24 +254,29 @@ class StepResponse:
         return self.gamma / self.amplitude
 
 
-def _step(field, drag, control, amplitude, t_first, t_end, steps_per_block, fixed, rtol, backend, progress):
+def _step(field, drag, control, amplitude, t_first, t_end, steps_per_block, fixed, rtol, backend, progress,
+          h_max=None):
     integ = OverdampedIntegrator(field, drag, StepLoad(float(amplitude)), control=control, fixed=fixed,
                                  rtol=rtol, backend=backend)
-    tr = integ.run(block_times(t_first, t_end, steps_per_block), progress)
+    tr = integ.run(block_times(t_first, t_end, steps_per_block, h_max=h_max), progress)
     return StepResponse(control=control, amplitude=float(amplitude), t=tr.t, gamma=tr.gamma, stress=tr.stress,
                         n_factorizations=tr.n_factorizations, residual=tr.residual, wall_s=tr.wall_s)
 
 
 def step_strain(field, drag, gamma0: float, t_first: float, t_end: float, *, steps_per_block: int = 16,
-                fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> StepResponse:
+                h_max: float | None = None, fixed=None, rtol: float = 1e-7, backend: str = "auto",
+                progress=None) -> StepResponse:
     """Stress relaxation after a step strain γ0 at t = 0: G(t) from the affine (Born)
     modulus at t = 0⁺ down to the static G; logarithmic time steps from ``t_first`` to
-    ``t_end`` (s)."""
-    return _step(field, drag, "strain", gamma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress)
+    ``t_end`` (s), at most ``h_max``."""
+    return _step(field, drag, "strain", gamma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress,
+                 h_max)
 
 
 def step_stress(field, drag, sigma0: float, t_first: float, t_end: float, *, steps_per_block: int = 16,
-                fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> StepResponse:
+                h_max: float | None = None, fixed=None, rtol: float = 1e-7, backend: str = "auto",
+                progress=None) -> StepResponse:
     """Creep under a step stress σ0 (pN/μm) at t = 0: the affine elastic jump γ = σ0/G_affine,
     then the smooth viscous approach to σ0/G (or, with labile crosslinks, creep)."""
-    return _step(field, drag, "stress", sigma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress)
+    return _step(field, drag, "stress", sigma0, t_first, t_end, steps_per_block, fixed, rtol, backend, progress,
+                 h_max)
