@@ -119,7 +119,9 @@ def block_times(t_first: float, t_end: float, steps_per_block: int = 8, growth: 
     h = float(t_first) if h_max is None else min(float(t_first), float(h_max))
     while ts[-1] < t_end * (1 - 1e-12):
         for _ in range(steps_per_block):
-            ts.append(min(ts[-1] + h, t_end))
+            # a last sliver of a step would amplify roundoff in (x_{n+1} − x_n)/h: merge it
+            nxt = ts[-1] + h
+            ts.append(t_end if t_end - nxt < 0.5 * h else nxt)
             if ts[-1] >= t_end:
                 break
         h = h * growth if h_max is None else min(h * growth, float(h_max))

@@ -37,6 +37,9 @@ from semiflex.errors import ConfigError, InputError
 __all__ = ["RheologyConfig", "rheology_config_from_dict", "load_rheology_config", "run_rheology"]
 
 TABLE = "rheology"
+# labile crosslinks: steps per cycle are raised so that no site's per-step probability of
+# breaking or binding (at the unloaded rates) exceeds this (first-order operator splitting)
+MAX_STEP_PROBABILITY = 0.1
 _KEYS = {"omega", "amplitude", "control", "steps_per_cycle", "measure_cycles", "max_cycles",
          "transient_tol", "frequency_domain", "relaxation", "drag", "kinetics", "rtol"}
 
@@ -183,12 +186,21 @@ def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
         out["G_static"], out["G_born"] = lr.G, lr.G_born
     except NotRigidError as exc:
         out["G_static"], out["G_born"], out["static_note"] = 0.0, None, str(exc)
+    if cfg.kinetics is not None:
+        out["static_note"] = "G_static and G_born are those of the network with every site bonded"
     pts = []
+    p_max = 0.0
     for i, w in enumerate(cfg.omegas):
-        o = oscillate(field_ if i == 0 or cfg.kinetics is None else make_field(net, cfg, model)[0], D, w,
-                      cfg.amplitude, control=cfg.control, steps_per_cycle=cfg.steps_per_cycle,
+        f_i = field_ if i == 0 or cfg.kinetics is None else make_field(net, cfg, model)[0]
+        n = cfg.steps_per_cycle
+        if cfg.kinetics is not None:  # keep every per-step transition probability ≤ MAX_STEP_PROBABILITY
+            k_max = f_i.kinetics.p_on + f_i.kinetics.p_off
+            n = max(n, int(np.ceil(2 * np.pi / w * k_max / MAX_STEP_PROBABILITY)))
+        o = oscillate(f_i, D, w, cfg.amplitude, control=cfg.control, steps_per_cycle=n,
                       measure_cycles=cfg.measure_cycles, max_cycles=cfg.max_cycles,
                       transient_tol=cfg.transient_tol, rtol=cfg.rtol)
+        if cfg.kinetics is not None:
+            p_max = max(p_max, f_i.max_probability)
         pts.append(o)
         if progress is not None:
             progress(i + 1, len(cfg.omegas), o)
@@ -213,13 +225,19 @@ def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
                 lam = None
         t_end = 10.0 / lam[0] if lam is not None and lam[0] > 0 else 100.0 * 2 * np.pi / min(cfg.omegas)
         rel_field = field_ if cfg.kinetics is None else make_field(net, cfg, model)[0]
+        h_max = None
+        if cfg.kinetics is not None:
+            k_max = rel_field.kinetics.p_on + rel_field.kinetics.p_off
+            h_max = MAX_STEP_PROBABILITY / k_max
+            t_end = min(t_end, 20.0 / rel_field.kinetics.p_off)
         sr = step_strain(rel_field, D, cfg.amplitude if cfg.control == "strain" else 1e-3,
-                         t_first=0.01 * 2 * np.pi / max(cfg.omegas), t_end=t_end)
+                         t_first=min(0.01 * 2 * np.pi / max(cfg.omegas), 0.1 * t_end), t_end=t_end, h_max=h_max)
         out["relaxation"] = {"t": sr.t.tolist(), "G": sr.modulus.tolist(), "wall_s": sr.wall_s}
         if lam is not None:
             out["slowest_relaxation_time"] = float(1.0 / lam[0])
     if cfg.kinetics is not None:
         out["kinetics"] = dict(cfg.kinetics)
+        out["max_step_probability"] = p_max
         out["bonded_fraction_mean"] = float(np.mean([p.bonded_fraction for p in pts]))
     out["wall_s"] = time.perf_counter() - t0
     return out
