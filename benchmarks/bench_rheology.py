@@ -98,22 +98,29 @@ def sweep(a):
     print(f"ratio L-BFGS-B static / frequency-domain point {ge} {t_lb / t_fd:.0f}×")
 
 
-def labile(a):
+def spring_network(box: float):
+    """The labile benchmarks' network: F-actin at L/λ ≈ 8, springs k = 100 pN/μm, in water.
+    Returns (network, EnergyModel, drag matrix)."""
     from semiflex import Box, Monodisperse, Species
     from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
-    from semiflex.dynamics import Drag, LabileField, PermanentField, drag_matrix, frequency_response, oscillate
-    from semiflex.dynamics.plots import plot_labile_spectra
+    from semiflex.dynamics import Drag, drag_matrix
     from semiflex.energy.model import EnergyModel
+
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(box), (sp,), (Density(L_over_lambda=8.0),),
+                                       crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=3))
+    m = EnergyModel(net)
+    return net, m, drag_matrix(m, Drag.slender_body())
+
+
+def labile(a):
+    from semiflex.dynamics import LabileField, frequency_response, oscillate
+    from semiflex.dynamics.plots import plot_labile_spectra
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.kinetics.evaluator import SpringEnergy
     from semiflex.plot import save_figure
     from semiflex.store import atomic_write_text
 
-    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(a.box), (sp,), (Density(L_over_lambda=8.0),),
-                                       crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=3))
-    m = EnergyModel(net)
-    D = drag_matrix(m, Drag.slender_body())
+    net, m, D = spring_network(a.box)
     print(f"# labile rheology: {net.n_filaments} filaments, {net.n_crosslinks} spring crosslinks (k = 100 pN/μm), "
           f"{m.n_free} DOFs, k_on = 4 k_off, amplitude γ0 = {a.amplitude:g}")
     curves, data = [], {"n_dof": m.n_free, "n_crosslinks": net.n_crosslinks, "amplitude": a.amplitude, "curves": []}
@@ -125,10 +132,8 @@ def labile(a):
         for wi in w:
             T = 2 * np.pi / wi
             n = int(max(32, np.ceil(T * (kin.p_on + kin.p_off) / a.p_max)))
-            rng = np.random.default_rng(a.seed)
-            se = SpringEnergy(m)
-            se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
-            o = oscillate(LabileField(se, kin, rng), D, wi, a.amplitude, steps_per_cycle=n,
+            o = oscillate(LabileField.unloaded(m, kin, np.random.default_rng(a.seed)), D, wi, a.amplitude,
+                          steps_per_cycle=n,
                           min_transient=a.transient, measure_cycles=a.cycles)
             g1.append(o.G_storage), g2.append(o.G_loss), err.append(o.G_stderr), walls.append(o.wall_s)
             print(f"k_off = {k:6.3g}/s  ω = {wi:9.4g} rad/s  G′ = {o.G_storage:9.4g}  G″ = {o.G_loss:9.4g} "
@@ -162,28 +167,20 @@ def labile(a):
     out = Path(a.out)
     fig = plot_labile_spectra(curves, title=f"labile crosslinks (k_on = 4 k_off), {m.n_free} DOFs, γ0 = {a.amplitude:g}")
     save_figure(fig, out / "rheology_labile.png")
-    (ROOT / "docs" / "data").mkdir(parents=True, exist_ok=True)
-    atomic_write_text(ROOT / "docs" / "data" / "rheology_labile.json", json.dumps(data, indent=1))
-    print(f"wrote {out / 'rheology_labile.png'} and docs/data/rheology_labile.json")
+    Path(a.data).mkdir(parents=True, exist_ok=True)
+    atomic_write_text(Path(a.data) / "rheology_labile.json", json.dumps(data, indent=1))
+    print(f"wrote {out / 'rheology_labile.png'} and {Path(a.data) / 'rheology_labile.json'}")
 
 
 def creep(a):
     """Step stress on permanent and labile networks: J(t) with the viscous transition."""
-    from semiflex import Box, Monodisperse, Species
-    from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
-    from semiflex.dynamics import Drag, LabileField, PermanentField, drag_matrix, step_stress
+    from semiflex.dynamics import LabileField, PermanentField, step_stress
     from semiflex.dynamics.plots import plot_step_creep
-    from semiflex.energy.model import EnergyModel
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.kinetics.evaluator import SpringEnergy
     from semiflex.plot import save_figure
     from semiflex.solve.response import linear_response
 
-    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(a.box), (sp,), (Density(L_over_lambda=8.0),),
-                                       crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=3))
-    m = EnergyModel(net)
-    D = drag_matrix(m, Drag.slender_body())
+    net, m, D = spring_network(a.box)
     lr = linear_response(m)
     sigma0 = 1e-3 * lr.G
     curves = [("permanent", *_creep_curve(step_stress(PermanentField(m), D, sigma0, 1e-6, a.t_end)))]
@@ -191,11 +188,9 @@ def creep(a):
     print(f"permanent: J(0⁺)·G_affine = {curves[0][2][0] * lr.G_born:.4f}, J(t_end)·G = {curves[0][2][-1] * lr.G:.4f}")
     for k in a.koff:
         kin = Kinetics(p_off=k, p_on=4 * k)
-        rng = np.random.default_rng(a.seed)
-        se = SpringEnergy(m)
-        se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
         t0 = time.perf_counter()
-        r = step_stress(LabileField(se, kin, rng), D, sigma0, 1e-6, a.t_end, h_max=a.p_max / (5 * k))
+        r = step_stress(LabileField.unloaded(m, kin, np.random.default_rng(a.seed)), D, sigma0, 1e-6, a.t_end,
+                        h_max=a.p_max / (5 * k))
         t, J = _creep_curve(r)
         late = t > 0.5 * a.t_end
         rate = np.polyfit(t[late], J[late], 1)[0]
@@ -230,6 +225,7 @@ def main():
     lb.add_argument("--transient", type=int, default=1)
     lb.add_argument("--seed", type=int, default=1)
     lb.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    lb.add_argument("--data", default=str(ROOT / "docs" / "data"))
     c = sub.add_parser("creep")
     c.add_argument("--koff", type=float, nargs="+", default=[0.3, 3.0])
     c.add_argument("--box", type=float, default=4.0)

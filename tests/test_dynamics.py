@@ -214,17 +214,14 @@ def test_labile_crosslinks_add_low_frequency_dissipation():
     net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),),
                                        crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.1, seed=4))
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.kinetics.evaluator import SpringEnergy
 
     m = EnergyModel(net)
     D = drag_matrix(m, Drag.slender_body())
     w = 0.5  # rad/s, far below every drag relaxation rate
     perm = oscillate(PermanentField(m), D, w, 1e-3, steps_per_cycle=32)
-    rng = np.random.default_rng(1)
-    se = SpringEnergy(m)
     kin = Kinetics(p_off=0.5, p_on=2.0)
-    se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
-    lab = oscillate(LabileField(se, kin, rng), D, w, 1e-3, steps_per_cycle=48, measure_cycles=4)
+    lab = oscillate(LabileField.unloaded(m, kin, np.random.default_rng(1)), D, w, 1e-3, steps_per_cycle=48,
+                    measure_cycles=4)
     assert perm.tan_delta < 0.01
     assert lab.tan_delta > 10 * perm.tan_delta  # unbinding at ~ω dissipates
     assert lab.G_loss > 5 * lab.G_stderr  # not noise

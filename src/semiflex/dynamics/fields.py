@@ -83,6 +83,16 @@ class LabileField:
         self.n_breaks = 0
         self.n_binds = 0
 
+    @classmethod
+    def unloaded(cls, model, kinetics, rng: np.random.Generator) -> "LabileField":
+        """All sites at their reference rest vectors, each bonded with the unloaded stationary
+        probability k_on/(k_on + k_off) — a stress-free start in the kinetic steady state."""
+        from semiflex.kinetics.evaluator import SpringEnergy
+
+        se = SpringEnergy(model)
+        se.active[:] = rng.random(se.n_sites) < kinetics.bonded_fraction_unloaded
+        return cls(se, kinetics, rng)
+
     @property
     def model(self):
         """An EnergyModel with the current bond states (shares the base Hessian pattern)."""

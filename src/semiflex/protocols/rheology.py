@@ -154,16 +154,11 @@ def make_field(net, cfg: RheologyConfig, model=None):
     if cfg.kinetics is None:
         return PermanentField(model), model
     from semiflex.kinetics.bell import KBT, Kinetics
-    from semiflex.kinetics.evaluator import SpringEnergy
 
     k = cfg.kinetics
     kin = Kinetics(p_off=float(k.get("k_off", 1.0)), p_on=float(k.get("k_on", 4.0)),
                    delta=float(k.get("delta", 0.01)), kBT=float(k.get("kBT", KBT)))
-    rng = np.random.default_rng(int(k.get("seed", 1)))
-    se = SpringEnergy(model)
-    # start in the unloaded steady state (bonded fraction k_on/(k_on + k_off))
-    se.active[:] = rng.random(se.n_sites) < kin.bonded_fraction_unloaded
-    return LabileField(se, kin, rng), model
+    return LabileField.unloaded(model, kin, np.random.default_rng(int(k.get("seed", 1)))), model
 
 
 def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
