@@ -175,6 +175,17 @@ def test_time_domain_matches_frequency_domain_over_decades(net_model):
     assert o0.G_storage == pytest.approx(lr.G, rel=0.01)
 
 
+def test_bdf2_is_second_order(net_model):
+    """Halving the time step divides the error against (R1) by ~4 (measured 3.9–4.1)."""
+    net, m, D, lam = net_model
+    field = PermanentField(m)
+    w = 100 * lam
+    ex = frequency_response(m, D, [w])[0]
+    err = [abs(oscillate(field, D, w, 1e-4, steps_per_cycle=n, rtol=1e-9).G_star - ex) / abs(ex)
+           for n in (16, 32, 64)]
+    assert 3.3 < err[0] / err[1] < 4.7 and 3.3 < err[1] / err[2] < 4.7
+
+
 def test_stress_control_gives_the_same_modulus(net_model):
     net, m, D, lam = net_model
     field = PermanentField(m)
