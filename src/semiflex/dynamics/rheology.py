@@ -3,7 +3,7 @@
 Two routes to the dynamic modulus G*(ω) = G′ + iG″ (pN/μm, 2D):
 
 * **frequency domain** (permanent crosslinks, exact linear response about a relaxed state):
-  with x = Re(x̂ e^{iωt}) and γ = Re(γ0 e^{iωt}), (1) of :mod:`semiflex.dynamics.integrate`
+  with x = Re(x̂ e^{iωt}) and γ = Re(γ0 e^{iωt}), (1) of :mod:`semiflex.dynamics.overdamped`
   linearises to (E_xx + iω D) x̂ = −E_xγ γ0, so
 
       G*(ω) = (1/A) [E_γγ − E_γxᵀ (E_xx + iω D)⁻¹ E_xγ]                              (R1)
@@ -30,7 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from semiflex.errors import InputError, NotRigidError
-from semiflex.dynamics.integrate import OverdampedIntegrator, Sine, StepLoad, block_times
+from semiflex.dynamics.overdamped import OverdampedIntegrator, Sine, StepLoad, block_times
 
 __all__ = ["fit_harmonics", "Oscillation", "oscillate", "frequency_response", "relaxation_modes",
            "step_strain", "step_stress", "StepResponse", "log_omegas"]
