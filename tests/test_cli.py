@@ -146,6 +146,9 @@ def test_rheology_json_and_plot(tmp_path, capsys):
     assert len(d["omega"]) == 3 and d["max_rel_diff_time_vs_frequency"] < 0.02
     assert d["G_static"] < d["G_storage"][0] < d["G_storage"][-1] < d["G_born"]
     assert png.exists() and png.stat().st_size > 1000
+    p0 = d["points"][0]
+    assert len(p0["lissajous"]["strain"]) == len(p0["lissajous"]["stress"]) == 33  # last cycle, LAOS output
+    assert len(p0["intensity_ratios"]) == len(p0["harmonics"]["sin"]) == 7 and p0["intensity_ratios"][0] == 1.0
     # --omega on the command line overrides the file; lo:hi:n form
     assert main(["rheology", str(p), "--json", "--omega", "100:1000:2"]) == 0
     assert _json(capsys)["omega"] == pytest.approx([100.0, 1000.0])

@@ -111,6 +111,8 @@ class Oscillation:
                 "transient_cycles": self.transient_cycles, "transient_change": self.transient_change,
                 "measure_cycles": self.measure_cycles, "steps_per_cycle": self.steps_per_cycle,
                 "n_factorizations": self.n_factorizations, "n_events": self.n_events,
+                "harmonics": {"sin": self.harmonics.real.tolist(), "cos": self.harmonics.imag.tolist()},
+                "lissajous": {"strain": self.lissajous_strain.tolist(), "stress": self.lissajous_stress.tolist()},
                 "bonded_fraction": self.bonded_fraction, "G_stderr": self.G_stderr, "residual": self.residual, "wall_s": self.wall_s}
 
 
