@@ -267,7 +267,7 @@ class OverdampedIntegrator:
         if self._dpos is None:
             return (H + c0 * self.D).tocsr()
         data = H.data.copy()
-        np.add.at(data, self._dpos, c0 * self._dval)
+        data[self._dpos] += c0 * self._dval  # positions are distinct: D has no duplicates
         return sp.csr_matrix((data, H.indices, H.indptr), shape=H.shape)
 
     def _stale(self, key) -> bool:
