@@ -2,9 +2,11 @@
 
 Reference network: monodisperse Mikado, L = 2 μm, ℓ_b = 0.012 μm, L/λ ≈ 10, box W (default
 16 μm → ~1.9e3 filaments, ~1e5 DOF). Prints DOFs, linear-response time (fresh model:
-pattern + assembly + symbolic + numeric factorisation + solves), Newton time at γ = 1e-3,
-L-BFGS-B time to the same residual (capped; a capped run gives a lower bound on the
-ratio), the time of one bare numeric factorisation (the floor), and ratios. Then
+pattern + assembly + ordering + symbolic + numeric factorisation + solves; median of
+interleaved repetitions after a first, cold call that is reported separately), the floor
+(one bare factorisation of the same Hessian from scratch: ordering + numeric, timed in the
+same repetitions), Newton time at γ = 1e-3, L-BFGS-B time to the same residual (capped; a
+capped run gives a lower bound on the ratio), and ratios. Then
 linear-response time and peak memory (RSS of a fresh subprocess) vs DOFs.
 
     python benchmarks/bench_shear.py [--box 16] [--lbfgs-cap 600] [--scaling 8 16 24 36 52]
@@ -51,6 +53,7 @@ def main():
     ap.add_argument("--box", type=float, default=16.0)
     ap.add_argument("--lbfgs-cap", type=float, default=600.0, help="wall-time cap for L-BFGS-B, s")
     ap.add_argument("--tol", type=float, default=1e-6)
+    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the linear-response/floor pair")
     ap.add_argument("--scaling", type=float, nargs="*", default=[8, 16, 24, 36, 52])
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -68,27 +71,28 @@ def main_run(a):
     from semiflex.solve.response import linear_response
 
     net, rep = build(a.box)
-    m = EnergyModel(net)
     t0 = time.perf_counter()
-    lr = linear_response(m)
-    t_lin = time.perf_counter() - t0
+    lr = linear_response(EnergyModel(net))
+    t_cold = time.perf_counter() - t0  # first call in the process: includes one-off library warm-up
+    m = EnergyModel(net)
     H = m.hessian(m.zeros(), np.eye(2))
     s = SymmetricSolver()
     s.factor(H)  # symbolic analysis once
-    ts = []
-    for _ in range(3):
+    ts, tb, tl = [], [], []
+    for _ in range(a.repeat):
+        # linear response from nothing but the network: new model (pattern), new solver (ordering)
+        t0 = time.perf_counter()
+        lr = linear_response(EnergyModel(net))
+        tl.append(time.perf_counter() - t0)
+        # a bare factorisation from scratch: fill-reducing ordering + numeric factorisation
+        t0 = time.perf_counter()
+        SymmetricSolver().factor(H)
+        tb.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         s.factor(H)
         ts.append(time.perf_counter() - t0)
-    t_floor = float(np.median(ts))
-    # a bare factorisation from scratch: fill-reducing ordering + numeric factorisation
-    tb = []
-    for _ in range(3):
-        s2 = SymmetricSolver()
-        t0 = time.perf_counter()
-        s2.factor(H)
-        tb.append(time.perf_counter() - t0)
-    t_bare = float(np.median(tb))
+    t_lin, t_bare, t_floor = (float(np.median(v)) for v in (tl, tb, ts))
+    ratios = np.array(tl) / np.array(tb)  # interleaved pairs: robust to the VM's speed drifts
     gam = 1e-3
     F = simple_shear(gam)
     rn = minimize_newton(EnergyModel(net), F, tol=a.tol)
@@ -104,9 +108,12 @@ def main_run(a):
     print(f"# reference network: {net.n_filaments} filaments, L/λ = 10, box {a.box} μm, backend {lr.backend}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     print(f"DOFs                              {m.n_free}")
-    print(f"linear response (fresh)           {t_lin:8.3f} s   G = {lr.G:.6g} pN/μm")
-    print(f"bare numeric factorisation        {t_floor:8.3f} s   (refactorisation floor); linear/floor = {t_lin / t_floor:.2f}")
-    print(f"bare factorisation from scratch   {t_bare:8.3f} s   (ordering + numeric); linear/bare = {t_lin / t_bare:.2f}")
+    print(f"linear response, first call       {t_cold:8.3f} s   (cold process: one-off library warm-up included)")
+    print(f"linear response (fresh model)     {t_lin:8.3f} s   median of {a.repeat}; G = {lr.G:.6g} pN/μm")
+    print(f"bare factorisation from scratch   {t_bare:8.3f} s   (ordering + numeric: the floor); "
+          f"linear/floor = {np.median(ratios):.2f} (pairs {ratios.min():.2f}–{ratios.max():.2f})")
+    print(f"bare numeric refactorisation      {t_floor:8.3f} s   (same pattern, ordering reused); "
+          f"linear/refactorisation = {t_lin / t_floor:.2f}")
     print(f"Newton, γ = 1e-3                  {rn.wall_s:8.3f} s   converged={rn.converged} residual={rn.residual:.2e} "
           f"iterations={rn.iterations}  G = {2 * rn.energy / (m.area * gam ** 2):.6g}")
     tag = "" if rl.converged else f"  (NOT converged within the {a.lbfgs_cap:.0f} s cap: ratios are lower bounds)"

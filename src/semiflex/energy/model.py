@@ -26,10 +26,18 @@ from semiflex.errors import InputError, NumericalError
 
 @dataclass(frozen=True, eq=False)
 class _Pattern:
-    """Fixed CSR pattern of one term's node-block Hessian on the free DOFs."""
+    """Fixed sparsity pattern of E_uu on the free DOFs, built once per topology.
 
-    keep: np.ndarray  # (n_el*(2m)^2,) bool: entry has both DOFs free
-    slot: np.ndarray  # (keep.sum(),) CSR data index of each kept entry
+    Assembly is at node-block level: every element's (m × m) grid of 2×2 blocks is summed
+    into the distinct node-pair blocks (BSR layout) by ``np.bincount`` over ``slots``, and
+    the BSR data are then placed into the CSR pattern by one gather ``to_csr``.
+    """
+
+    slots: tuple  # per term: (n_el*m*m,) int64 block index of each (e, m, n); pinned → n_blocks
+    n_blocks: int
+    to_csr: np.ndarray  # (4*n_blocks,) index into the flat (n_blocks, 2, 2) BSR data
+    indptr: np.ndarray
+    indices: np.ndarray
 
 
 class EnergyModel:
@@ -185,63 +193,46 @@ class EnergyModel:
             gF += np.einsum("eva,evb->ab", ge, t.d0)
         return gF
 
-    def _element_dofs(self, t: Term):
-        """Row and column DOF (−1 if pinned) of every local Hessian entry of term t, flattened
-        in (element, m, a, n, b) order."""
-        m = t.nodes.shape[1]
-        dof = self.dof_map[2 * t.nodes[:, :, None] + np.arange(2)].reshape(t.n_elements, 2 * m)
-        r = np.repeat(dof[:, :, None], 2 * m, axis=2).ravel()
-        c = np.repeat(dof[:, None, :], 2 * m, axis=1).ravel()
-        return r, c
-
     @cached_property
-    def _patterns(self):
-        """Fixed CSR pattern of E_uu, built at node-block level (m² keys per element instead
-        of (2m)²) and expanded to DOFs analytically; the pinned node's rows/columns dropped.
-        Returns (per-term _Pattern, indptr, indices)."""
+    def _patterns(self) -> _Pattern:
+        """The fixed pattern of E_uu: distinct node-pair blocks of all elements, the pinned
+        node's row and column dropped. Measured at 1e5 DOF: ~0.06 s, against ~0.26 s for
+        the earlier version that kept per-entry (2m)² DOF slots."""
         N = self.network.n_nodes
-        keys = [(t.nodes[:, :, None] * N + t.nodes[:, None, :]).ravel() for t in self.terms]
+        nmap = np.arange(N, dtype=np.int64)
+        nmap[self.pinned] = -1
+        nmap[self.pinned + 1:] -= 1
+        Nf = N - 1
+        keys = []
+        for t in self.terms:
+            bn = nmap[t.nodes]
+            k = bn[:, :, None] * Nf + bn[:, None, :]
+            k[(bn[:, :, None] < 0) | (bn[:, None, :] < 0)] = -1
+            keys.append(k.ravel())
         allk = np.concatenate(keys)
-        order = np.argsort(allk, kind="stable")
+        order = np.argsort(allk)
         sk = allk[order]
         new = np.empty(sk.size, bool)
         new[:1] = True
         new[1:] = sk[1:] != sk[:-1]
+        n_invalid = int(np.searchsorted(sk, 0))  # the −1 keys sort first
+        new[:n_invalid] = False
         ukey = sk[new]
+        nb = ukey.size
         bslot = np.empty(allk.size, np.int64)
         bslot[order] = np.cumsum(new) - 1
-        brow = ukey // N
-        bcol = ukey % N
-        deg = np.bincount(brow, minlength=N)
-        bptr = np.concatenate([[0], np.cumsum(deg)])
-        # full 2N×2N pattern: row 2i+a holds columns 2j+b for j in the sorted neighbours of i
-        nnz_full = 4 * int(bptr[-1])
-        # data position of every (block slot, a, b)
-        rank = np.arange(ukey.size) - bptr[brow]
-        a_ = np.arange(2)[None, :, None]
-        b_ = np.arange(2)[None, None, :]
-        pos = 4 * bptr[brow][:, None, None] + a_ * 2 * deg[brow][:, None, None] + 2 * rank[:, None, None] + b_
-        row_full = 2 * brow[:, None, None] + a_ + 0 * b_
-        col_full = 2 * bcol[:, None, None] + b_ + 0 * a_
-        rf = np.empty(nnz_full, np.int64)
-        cf = np.empty(nnz_full, np.int64)
-        rf[pos.ravel()] = row_full.ravel()
-        cf[pos.ravel()] = col_full.ravel()
-        keep = (self.dof_map[rf] >= 0) & (self.dof_map[cf] >= 0)
-        newpos = np.cumsum(keep) - 1
-        indices = self.dof_map[cf[keep]]
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.dof_map[rf[keep]], minlength=self.n_free))])
-        pats, start = [], 0
-        for t, k in zip(self.terms, keys):
-            m = t.nodes.shape[1]
-            bs = bslot[start:start + k.size].reshape(t.n_elements, m, m)
+        bslot[order[:n_invalid]] = nb  # trash block, dropped after summation
+        bindptr = np.concatenate([[0], np.cumsum(np.bincount(ukey // Nf, minlength=Nf))])
+        itype = np.int32 if 2 * Nf < 2**31 else np.int64
+        bsr = sp.bsr_matrix((np.arange(4 * nb, dtype=float).reshape(nb, 2, 2),
+                             (ukey % Nf).astype(itype), bindptr.astype(itype)), shape=(2 * Nf, 2 * Nf))
+        csr = bsr.tocsr()  # scipy C++; block columns sorted → CSR columns sorted
+        slots, start = [], 0
+        for k in keys:
+            slots.append(bslot[start:start + k.size])
             start += k.size
-            # local entry (e, m, a, n, b) → full position of block (e, m, n), row a, col b
-            p_full = pos[bs][:, :, :, :, :]  # (e, m, n, a, b)
-            p_full = np.transpose(p_full, (0, 1, 3, 2, 4)).reshape(-1)  # (e, m, a, n, b)
-            ok = keep[p_full]
-            pats.append(_Pattern(ok, newpos[p_full[ok]]))
-        return pats, indptr.astype(np.int64), indices.astype(np.int32 if self.n_free < 2**31 else np.int64)
+        return _Pattern(tuple(slots), nb, csr.data.astype(np.int64), csr.indptr.astype(itype),
+                        csr.indices.astype(itype))
 
     def _local(self, t: Term, u, F):
         d = self.bond_vectors(t, u, F)
@@ -250,23 +241,35 @@ class EnergyModel:
 
     def hessian(self, x, F) -> sp.csr_matrix:
         """E_uu on the free DOFs as a CSR matrix (sorted indices, no duplicates), values
-        refilled into the fixed pattern of this topology with one ``np.bincount``."""
+        summed at node-block level into the fixed pattern of this topology (``np.bincount``) and gathered into CSR."""
         F = self._check_F(F)
         u = self.displacements(x)
         return self._hessian_from([self._local(t, u, F)[2] for t in self.terms])
 
+    @staticmethod
+    def _element_blocks(t: Term, K: np.ndarray) -> np.ndarray:
+        """Node-block Hessians Wᵀ K W of every element of term t, laid out (2, 2, e, m, n):
+        component (a, b) first so that each is a contiguous weight array for bincount.
+        Two batched matmuls (measured 2× faster than the equivalent einsum)."""
+        e, V, m = t.weights.shape
+        WK = np.matmul(t.weights.transpose(0, 2, 1), K.reshape(e, V, 4 * V))  # (e, m, (a w b))
+        WK = WK.reshape(e, m, 2, V, 2).transpose(0, 1, 2, 4, 3).reshape(e, 4 * m, V)
+        R = np.matmul(WK, t.weights).reshape(e, m, 2, 2, m)  # (e, m, a, b, n)
+        return np.ascontiguousarray(R.transpose(2, 3, 0, 1, 4))
+
     def _hessian_from(self, Ks):
-        blocks = []
-        for t, K in zip(self.terms, Ks):
-            H = np.einsum("evm,evawb,ewn->emanb", t.weights, K, t.weights, optimize=True)
-            blocks.append(H.reshape(-1))
-        pats, indptr, indices = self._patterns
-        data = np.zeros(indices.size)
-        for v, pat in zip(blocks, pats):
-            data += np.bincount(pat.slot, weights=v[pat.keep], minlength=data.size)
-        out = sp.csr_matrix((data, indices, indptr), shape=(self.n_free, self.n_free))
+        pat = self._patterns
+        nb1 = pat.n_blocks + 1
+        blocks = np.zeros((nb1, 4))
+        for t, K, slot in zip(self.terms, Ks, pat.slots):
+            Hl = self._element_blocks(t, K).reshape(4, -1)
+            for c in range(4):
+                blocks[:, c] += np.bincount(slot, weights=Hl[c], minlength=nb1)
+        data = blocks.reshape(-1)[pat.to_csr]
         if not np.all(np.isfinite(data)):
             raise NumericalError("Hessian has NaN/inf entries (stage: Hessian assembly)")
+        out = sp.csr_matrix((data, pat.indices, pat.indptr), shape=(self.n_free, self.n_free))
+        out.has_sorted_indices = True
         return out
 
     def mixed(self, x, F) -> tuple[np.ndarray, np.ndarray]:
@@ -286,11 +289,14 @@ class EnergyModel:
         HuF = np.zeros((2 * self.network.n_nodes, 4))
         HFF = np.zeros((2, 2, 2, 2))
         for t, K in zip(self.terms, Ks):
-            # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]
-            KF = np.einsum("evawc,ewb->evacb", K, t.d0)  # (n, V, 2, 2, 2): (a) × F(c,b)
-            loc = np.einsum("evm,evacb->emacb", t.weights, KF).reshape(t.n_elements, t.nodes.shape[1], 2, 4)
-            idx = 2 * t.nodes[:, :, None] + np.arange(2)  # (n, m, 2)
+            e, V, m = t.weights.shape
+            # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]:  KF[e, v, a, c, b] = Σ_w K[e,v,a,w,c] d0[e,w,b]
+            Kr = K.reshape(e, 2 * V, V, 2).transpose(0, 1, 3, 2).reshape(e, 4 * V, V)
+            KF = np.matmul(Kr, t.d0).reshape(e, V, 8)  # (e, v, (a c b))
+            loc = np.matmul(t.weights.transpose(0, 2, 1), KF).reshape(e, m, 2, 4)  # (e, m, a, (c b))
+            idx = (2 * t.nodes[:, :, None] + np.arange(2)).ravel()
             for j in range(4):
-                HuF[:, j] += np.bincount(idx.ravel(), weights=loc[..., j].ravel(), minlength=HuF.shape[0])
-            HFF += np.einsum("evb,evacd->abcd", t.d0, KF)
+                HuF[:, j] += np.bincount(idx, weights=loc[..., j].ravel(), minlength=HuF.shape[0])
+            # E_FF[a,b,c,d] = Σ_{e,v} d0[e,v,b] KF[e,v,a,c,d]
+            HFF += np.tensordot(t.d0, KF.reshape(e, V, 2, 2, 2), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
         return HuF[self.dof_map >= 0], HFF.reshape(4, 4)

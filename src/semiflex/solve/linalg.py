@@ -99,6 +99,8 @@ def _check_pair_blocks(A) -> None:
 class SymmetricSolver:
     """Factorises symmetric matrices sharing one sparsity pattern.
 
+    The matrix must be symmetric (a CSR matrix is read as its transpose, without conversion).
+
     ``factor(A, shift=0)`` factorises A + shift·I and returns a callable solve(b).
     With CHOLMOD a non-positive-definite matrix raises :class:`NotPositiveDefinite`.
     """
@@ -111,7 +113,11 @@ class SymmetricSolver:
         self.n_factorizations = 0
 
     def factor(self, A: sp.spmatrix, shift: float = 0.0):
-        A = sp.csc_matrix(A)
+        if sp.issparse(A) and A.format == "csr":
+            # A is symmetric, so its CSR arrays are those of A in CSC: no conversion pass
+            A = sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
+        else:
+            A = sp.csc_matrix(A)
         self.n_factorizations += 1
         if self.backend == "cholmod":
             A.sort_indices()
