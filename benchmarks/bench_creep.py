@@ -67,7 +67,7 @@ def cmd_speed(args):
     out = {"n_filaments": net.n_filaments, "n_sites": net.n_crosslinks, "n_nodes": net.n_nodes,
            "n_dof": 2 * net.n_nodes - 2 + 1, "build_s": tb, "cpu_count": os.cpu_count(),
            "load_avg_1min": os.getloadavg()[0]}
-    for scheme in ("gillespie", "dissertation"):
+    for scheme in (args.scheme.split(",") if args.scheme else ("gillespie", "dissertation")):
         for tol in ([args.tol] if args.tol else [1e-6, 1e-5]):
             r = _timed_run(net, cfg, args.events, scheme, tol=tol)
             r["tol"] = tol
@@ -261,6 +261,8 @@ def main(argv=None):
         s.add_argument("--config", default=str(ROOT / "examples" / "creep.toml"))
         s.add_argument("--events", type=int, default=2000 if name == "speed" else 300)
         s.add_argument("--tol", type=float, default=None)
+        if name == "speed":
+            s.add_argument("--scheme", default="", help="gillespie, dissertation or both (default)")
         if name == "study":
             s.add_argument("--cache", default="/tmp/semiflex_creep_study")
             s.add_argument("--only", default="")
