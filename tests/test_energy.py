@@ -219,6 +219,34 @@ def test_hessian_symmetric(case):
     assert asym <= 1e-12 * abs(H).max()
 
 
+@pytest.mark.parametrize("where", ["first", "middle", "last"])
+def test_hessian_equals_dense_scatter_for_any_pinned_node(case, where):
+    """The block-pattern assembly against a dense np.add.at scatter of every element's
+    Wᵀ K W into the full 2N×2N matrix, with the pinned node's rows and columns deleted —
+    for pinned nodes at the start, middle and end of the numbering (the DOF renumbering
+    around the pinned node is where a pattern bug would show). Same state: x = u − u_pinned."""
+    net = case.net
+    N = net.n_nodes
+    u = case.model.displacements(case.x)
+    p = {"first": 0, "middle": N // 2, "last": N - 1}[where]
+    m = EnergyModel(net, pinned=p)
+    x = m.flatten(u - u[p])
+    full = np.zeros((2 * N, 2 * N))
+    for t in m.terms:
+        _, _, K = t.law(m.bond_vectors(t, u - u[p], case.F), order=2)
+        blk = np.einsum("evm,evawb,ewn->emanb", t.weights, K, t.weights)  # (e, m, a, n, b)
+        dof = 2 * t.nodes[:, :, None] + np.arange(2)  # (e, m, a)
+        r = np.broadcast_to(dof[:, :, :, None, None], blk.shape)
+        c = np.broadcast_to(dof[:, None, None, :, :], blk.shape)
+        np.add.at(full, (r.ravel(), c.ravel()), blk.ravel())
+    keep = np.ones(2 * N, bool)
+    keep[2 * p: 2 * p + 2] = False
+    ref = full[np.ix_(keep, keep)]
+    H = m.hessian(x, case.F)
+    assert H.has_canonical_format
+    np.testing.assert_allclose(H.toarray(), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
 def test_mixed_uF_fd(case):
     m = case.model
     HuF, HFF = m.mixed(case.x, case.F)
