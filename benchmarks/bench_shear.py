@@ -78,7 +78,12 @@ def main_run(a):
     H = m.hessian(m.zeros(), np.eye(2))
     s = SymmetricSolver()
     s.factor(H)  # symbolic analysis once
-    ts, tb, tl = [], [], []
+    try:
+        from sksparse.cholmod import cholesky as cholmod_cholesky  # CHOLMOD's own bare call
+    except ImportError:
+        cholmod_cholesky = None
+    Hc = H.tocsc()
+    ts, tb, tl, tc = [], [], [], []
     for _ in range(a.repeat):
         # linear response from nothing but the network: new model (pattern), new solver (ordering)
         t0 = time.perf_counter()
@@ -91,6 +96,10 @@ def main_run(a):
         t0 = time.perf_counter()
         s.factor(H)
         ts.append(time.perf_counter() - t0)
+        if cholmod_cholesky is not None:
+            t0 = time.perf_counter()
+            cholmod_cholesky(Hc)
+            tc.append(time.perf_counter() - t0)
     t_lin, t_bare, t_floor = (float(np.median(v)) for v in (tl, tb, ts))
     ratios = np.array(tl) / np.array(tb)  # interleaved pairs: robust to the VM's speed drifts
     gam = 1e-3
@@ -112,6 +121,9 @@ def main_run(a):
     print(f"linear response (fresh model)     {t_lin:8.3f} s   median of {a.repeat}; G = {lr.G:.6g} pN/μm")
     print(f"bare factorisation from scratch   {t_bare:8.3f} s   (ordering + numeric: the floor); "
           f"linear/floor = {np.median(ratios):.2f} (pairs {ratios.min():.2f}–{ratios.max():.2f})")
+    if tc:
+        print(f"cholmod.cholesky(H), its defaults {float(np.median(tc)):8.3f} s   (CHOLMOD's own ordering choice); "
+              f"linear/that = {t_lin / float(np.median(tc)):.2f}")
     print(f"bare numeric refactorisation      {t_floor:8.3f} s   (same pattern, ordering reused); "
           f"linear/refactorisation = {t_lin / t_floor:.2f}")
     print(f"Newton, γ = 1e-3                  {rn.wall_s:8.3f} s   converged={rn.converged} residual={rn.residual:.2e} "
