@@ -4,6 +4,7 @@ docs/results_creep.md and docs/figures/creep_*.png.
     python benchmarks/bench_creep.py speed  [--events 2000] [--config examples/creep.toml]
     python benchmarks/bench_creep.py methods [--events 300]
     python benchmarks/bench_creep.py study  [--cache /tmp/creep_study] [--only unloaded,sweep,...]
+    python benchmarks/bench_creep.py bell   [--forces 5,10,20,30,50,100,200]
 
 ``speed`` builds the default network (examples/creep.toml: ≈250 microtubules, 25 × 25 μm,
 ≈3200 crosslinks), applies F = 10 pN and times ``--events`` event-driven (Gillespie)
@@ -12,7 +13,12 @@ events/s and the projected wall time of the dissertation's 40 000-step run. ``me
 compares the re-equilibration strategies (CHOLMOD update/downdate, PCG with the stale
 factor, refactorisation every event; bordered factor vs Schur complement).
 ``study`` runs the experiments of Figs. 6.4–6.12 and writes the figures and
-``<cache>/numbers.json``.
+``<cache>/numbers.json``. ``bell`` loads the intact network (80 % bonded) elastically and
+prints the crosslink-force distribution, the static estimate F/N_cut (N_cut: filament
+crossings of a horizontal line) and, for each force of ``--forces``, the mean Bell factor
+⟨exp(fδ/k_BT)⟩ and the bonded fraction p_on/(p_on + p_off⟨exp⟩) that rate balance allows
+before any softening — the check that the dissertation's 5–200 pN cannot be the total
+boundary force with δ = 0.01 μm (docs/results_creep.md).
 """
 
 from __future__ import annotations
@@ -95,6 +101,43 @@ def cmd_methods(args):
 
 
 # ============================================================================ study
+def cmd_bell(args):
+    from semiflex.kinetics.engine import LabileSimulation, Schedule
+
+    net, rep, cfg, _ = _network(args.config)
+    kin = cfg.kinetics
+    beta = kin.delta / kin.kBT
+    F_ref = 10.0
+    sim = LabileSimulation.create(net, kin, Schedule.creep(F_ref, None, 1e12), bonded_fraction=cfg.bonded_fraction,
+                                  seed=cfg.seed or 0, options=replace(cfg.options, checkpoint_every=0))
+    sim.start()
+    f = sim.force_magnitudes()[sim.energy.active]
+    _, d0, _ = net.segments
+    n_cut = float(np.abs(d0[:, 1]).sum() / net.box.Ly)  # mean crossings of a horizontal line
+    print(f"network: {net.n_filaments} filaments, {net.n_crosslinks} sites ({f.size} bonded), "
+          f"{n_cut:.1f} filament crossings of a horizontal line; δ/k_BT = {beta:.3f} /pN")
+    print(f"elastic state at F = {F_ref:g} pN (γ = {sim.gamma:.4e}): crosslink |f| mean {f.mean():.3f}, "
+          f"median {np.median(f):.3f}, p90 {np.percentile(f, 90):.3f}, p99 {np.percentile(f, 99):.3f}, "
+          f"max {f.max():.3f} pN; static F/N_cut = {F_ref / n_cut:.3f} pN")
+    rows = []
+    # linear elasticity (the 1 : 2 : 4 check holds to 6e-4) scales the forces with F;
+    # one force is also solved directly below as a check of that scaling
+    for F in [float(v) for v in args.forces.split(",")]:
+        fs = f * F / F_ref
+        m = float(np.mean(np.exp(beta * fs)))
+        rows.append({"F": F, "mean_f": float(fs.mean()), "bell_mean": m, "bell_max": float(np.exp(beta * fs.max())),
+                     "bonded_rate_balance": kin.p_on / (kin.p_on + kin.p_off * m)})
+        print(f"F = {F:6.1f} pN: mean |f| {fs.mean():6.3f} pN, <exp(fδ/k_BT)> = {m:9.3g}, "
+              f"largest factor {rows[-1]['bell_max']:9.3g}, p_on/(p_on + p_off<exp>) = "
+              f"{rows[-1]['bonded_rate_balance']:.3f} (unloaded {kin.p_on / (kin.p_on + kin.p_off):.3f})")
+    sim.eq.set_force(args.check_force)
+    sim.eq.relax()
+    g = sim.force_magnitudes()[sim.energy.active]
+    print(f"check: solved at F = {args.check_force:g} pN, crosslink forces / linear scaling − 1: "
+          f"max {np.max(np.abs(g - f * args.check_force / F_ref)) / g.max():.1e} (relative to the largest)")
+    print(json.dumps({"n_cut": n_cut, "beta": beta, "rows": rows}))
+
+
 def _run_cached(cache, name, fn):
     from semiflex.kinetics.results import load_result, save_result
 
@@ -227,6 +270,27 @@ def cmd_study(args):
             save_figure(plots.plot_force_change(field, (net.box.Lx, net.box.Ly),
                                                 title="Fig. 6.12: force changes after one break (F = 10 pN)"),
                         FIG / "creep_fig6_12_force_change.png")
+    if want("holds"):
+        # Fig. 6.7: jump back vs loading jump after long holds, at forces where creep is steady
+        print("Fig. 6.7: jump back after long holds", flush=True)
+        seeds = [int(x) for x in args.seeds.split(",")]
+        hold = numbers.get("holds", {})
+        for f in [float(v) for v in args.hold_forces.split(",")]:
+            for tr in [float(t) for t in args.hold_releases.split(",")]:
+                g = [creep(f, tr, tr + args.t_recover, seed=sd) for sd in seeds]
+                jb = np.array([r.release_jump / r.elastic_strain for r in g])
+                orig = np.array([r.original_at_release for r in g])
+                ratio = np.array([r.recovery_ratio for r in g])
+                hold[f"F{f:g}_rel{tr:g}"] = {
+                    "force": f, "t_release": tr, "seeds": seeds, "release_over_load_jump": jb.tolist(),
+                    "original_at_release": orig.tolist(), "ratio": ratio.tolist(),
+                    "yielded": [bool(r.yielded) for r in g]}
+                n = max(len(g) - 1, 1)
+                print(f"F = {f:g} pN, release at t = {tr:g}: originals left {orig.mean():.2f}, "
+                      f"jump back / loading jump {jb.mean():.3f} ± {jb.std(ddof=1 if len(g) > 1 else 0) / np.sqrt(n + 1):.3f} "
+                      f"(range {jb.min():.3f}–{jb.max():.3f}), Δx_f/Δx_c {ratio.mean():.2f}; "
+                      f"yielded {sum(bool(r.yielded) for r in g)}/{len(g)}", flush=True)
+        numbers["holds"] = hold
     if want("stats"):
         print("Figs. 6.10/6.11: breakage statistics (dissertation scheme)", flush=True)
         r = creep(10.0, None, args.t_creep, scheme="dissertation")
@@ -249,20 +313,24 @@ def cmd_study(args):
         save_figure(plots.plot_pair_distribution(pd, (net.box.Lx, net.box.Ly), l_c=rep.l_c,
                                                  title="Fig. 6.11: break pairs per unit area vs distance (300-break windows)"),
                     FIG / "creep_fig6_11_pairs.png")
-    npath.write_text(json.dumps(numbers, indent=1, default=float))
+    from semiflex.store import atomic_write_text
+    atomic_write_text(npath, json.dumps(numbers, indent=1, default=float))
     print(json.dumps(numbers, default=float)[:4000])
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd")
-    for name in ("speed", "methods", "study"):
+    for name in ("speed", "methods", "study", "bell"):
         s = sub.add_parser(name)
         s.add_argument("--config", default=str(ROOT / "examples" / "creep.toml"))
         s.add_argument("--events", type=int, default=2000 if name == "speed" else 300)
         s.add_argument("--tol", type=float, default=None)
         if name == "speed":
             s.add_argument("--scheme", default="", help="gillespie, dissertation or both (default)")
+        if name == "bell":
+            s.add_argument("--forces", default="2.5,5,10,20,30,50,100,200")
+            s.add_argument("--check-force", dest="check_force", type=float, default=50.0)
         if name == "study":
             s.add_argument("--cache", default="/tmp/semiflex_creep_study")
             s.add_argument("--only", default="")
@@ -275,6 +343,8 @@ def main(argv=None):
             s.add_argument("--t-unloaded", dest="t_unloaded", type=float, default=40.0)
             s.add_argument("--max-lag", dest="max_lag", type=int, default=200)
             s.add_argument("--seeds", default="1,2,3,4")
+            s.add_argument("--hold-forces", dest="hold_forces", default="2.5,5")
+            s.add_argument("--hold-releases", dest="hold_releases", default="1.5,4,8")
             s.add_argument("--ratio-forces", dest="ratio_forces", default="2.5,5,7.5,10")
             s.add_argument("--ratio-releases", dest="ratio_releases", default="0.1,1,2,5")
             s.add_argument("--max-strain", dest="max_strain", type=float, default=0.02,
@@ -282,7 +352,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.cmd is None:
         args = ap.parse_args(["speed"] + (argv or sys.argv[1:]))
-    {"speed": cmd_speed, "methods": cmd_methods, "study": cmd_study}[args.cmd](args)
+    {"speed": cmd_speed, "methods": cmd_methods, "study": cmd_study, "bell": cmd_bell}[args.cmd](args)
 
 
 if __name__ == "__main__":
