@@ -275,9 +275,15 @@ def cmd_study(args):
         print("Fig. 6.7: jump back after long holds", flush=True)
         seeds = [int(x) for x in args.seeds.split(",")]
         hold = numbers.get("holds", {})
-        for f in [float(v) for v in args.hold_forces.split(",")]:
-            for tr in [float(t) for t in args.hold_releases.split(",")]:
+        groups = []
+        hforces = [float(v) for v in args.hold_forces.split(",")]
+        hrel = args.hold_releases.split(";")
+        if len(hrel) not in (1, len(hforces)):
+            raise SystemExit("--hold-releases: one list, or one ';'-separated list per force")
+        for i, f in enumerate(hforces):
+            for tr in [float(t) for t in hrel[i if len(hrel) > 1 else 0].split(",")]:
                 g = [creep(f, tr, tr + args.t_recover, seed=sd) for sd in seeds]
+                groups.append(g)
                 jb = np.array([r.release_jump / r.elastic_strain for r in g])
                 orig = np.array([r.original_at_release for r in g])
                 ratio = np.array([r.recovery_ratio for r in g])
@@ -291,6 +297,8 @@ def cmd_study(args):
                       f"(range {jb.min():.3f}–{jb.max():.3f}), Δx_f/Δx_c {ratio.mean():.2f}; "
                       f"yielded {sum(bool(r.yielded) for r in g)}/{len(g)}", flush=True)
         numbers["holds"] = hold
+        save_figure(plots.plot_release_jumps(groups, title=f"Fig. 6.7: jump back after long holds ({len(seeds)} seeds)"),
+                    FIG / "creep_fig6_7_release_jumps.png")
     if want("stats"):
         print("Figs. 6.10/6.11: breakage statistics (dissertation scheme)", flush=True)
         r = creep(10.0, None, args.t_creep, scheme="dissertation")
@@ -344,7 +352,8 @@ def main(argv=None):
             s.add_argument("--max-lag", dest="max_lag", type=int, default=200)
             s.add_argument("--seeds", default="1,2,3,4")
             s.add_argument("--hold-forces", dest="hold_forces", default="2.5,5")
-            s.add_argument("--hold-releases", dest="hold_releases", default="1.5,4,8")
+            s.add_argument("--hold-releases", dest="hold_releases", default="1.5,4,8",
+                           help="release times; one list for all --hold-forces or one per force, ';'-separated")
             s.add_argument("--ratio-forces", dest="ratio_forces", default="2.5,5,7.5,10")
             s.add_argument("--ratio-releases", dest="ratio_releases", default="0.1,1,2,5")
             s.add_argument("--max-strain", dest="max_strain", type=float, default=0.02,

@@ -64,9 +64,10 @@ def _nonrigid_geometry(spec: NetworkSpec):
 
 
 def run_one(sp: Species, box: Box, target: float, seed: int, min_spacing: float,
-            backend: str = "auto") -> dict:
+            backend: str = "auto", interior_nodes: int = 1) -> dict:
     spec = NetworkSpec(box, (sp,), (Density(L_over_lambda=target),),
-                       crosslinks=CrosslinkSpec(min_spacing=min_spacing), seed=seed)
+                       crosslinks=CrosslinkSpec(min_spacing=min_spacing), interior_nodes=interior_nodes,
+                       seed=seed)
     nan = float("nan")
     row = {k: nan for k in COLUMNS}
     row.update(target=target, seed=seed)
@@ -268,6 +269,9 @@ def main(argv=None) -> None:
                     help="target L/λ values")
     ap.add_argument("--min-spacing", type=float, default=0.003, dest="min_spacing",
                     help="minimum crosslink spacing along a filament, μm (0 = keep all crossings)")
+    ap.add_argument("--interior-nodes", type=int, default=1, dest="interior_nodes",
+                    help="nodes between consecutive crosslinks on a filament (default 1; bending converges "
+                         "as this grows, see docs/results_master_curve.md)")
     ap.add_argument("--backend", default="auto", choices=("auto", "cholmod", "superlu"),
                     help="linear solver (auto = CHOLMOD if installed); superlu factors the "
                          "ill-conditioned E_uu of --min-spacing 0 networks that CHOLMOD rejects")
@@ -278,13 +282,14 @@ def main(argv=None) -> None:
     sp = Species.from_bending_length("actin", KAPPA, L_B, Monodisperse(L_FIL))
     box = Box.square(args.box)
     print(f"# master curve: monodisperse L = {L_FIL} μm, ℓb = {L_B} μm, box {args.box:g} μm, "
-          f"{args.seeds} seeds, min_spacing = {args.min_spacing:g} μm, backend {args.backend}",
+          f"{args.seeds} seeds, min_spacing = {args.min_spacing:g} μm, {args.interior_nodes} interior node(s) "
+          f"per span, backend {args.backend}",
           flush=True)
     T0 = time.perf_counter()
     rows = []
     for t in args.targets:
         for s in range(args.seeds):
-            r = run_one(sp, box, t, s, args.min_spacing, args.backend)
+            r = run_one(sp, box, t, s, args.min_spacing, args.backend, args.interior_nodes)
             rows.append(r)
             print(f"  target {t:6g} seed {s}: {r['status']:19} L/λ={r['L_over_lambda']:7.3f} "
                   f"n_dof={int(r['n_dof']):7d} G/Ga={r['G_over_G_affine']:.4g} "

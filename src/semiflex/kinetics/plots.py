@@ -117,6 +117,31 @@ def plot_recovery_ratio(by_force, by_time, *, title=None):
     return fig
 
 
+def plot_release_jumps(groups, *, title=None):
+    """Fig. 6.7 check: elastic jump back at release over the loading jump, against the
+    fraction of the original crosslinks left at release (mean ± s.e. over seeds, one line
+    per force). ``groups``: lists of CreepResult (one list per force and release time)."""
+    fig, ax = plt.subplots(figsize=(5.6, 4.0))
+    by_force: dict[float, list] = {}
+    for g in groups:
+        by_force.setdefault(float(g[0].force), []).append(g)
+    for i, (f, gs) in enumerate(sorted(by_force.items())):
+        x, m, e = [], [], []
+        for g in sorted(gs, key=lambda g: g[0].t_release):
+            v = np.array([r.release_jump / r.elastic_strain for r in g])
+            x.append(np.mean([r.original_at_release for r in g]))
+            m.append(v.mean())
+            e.append(v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0)
+        ax.errorbar(x, m, yerr=e, fmt="o-", color=_c(i), capsize=3, label=f"F = {f:g} pN")
+    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax.invert_xaxis()
+    ax.set_xlabel(r"fraction of original crosslinks left at release")
+    ax.set_ylabel("jump back at release / loading jump")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "elastic jump back after holds of increasing length")
+    return fig
+
+
 def _first(group):
     g = group[0]
     return g[0] if isinstance(g, (list, tuple)) else g
