@@ -23,6 +23,7 @@ import sys
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 
 def build(box, target=10.0, seed=1):
@@ -83,7 +84,12 @@ def main_run(a):
     except ImportError:
         cholmod_cholesky = None
     Hc = H.tocsc()
-    ts, tb, tl, tc = [], [], [], []
+    try:  # PARDISO (MKL) for comparison only: `pip install pypardiso` (not a dependency)
+        from pypardiso import PyPardisoSolver
+    except ImportError:
+        PyPardisoSolver = None
+    HuF = m.mixed(m.zeros(), np.eye(2))[0]
+    ts, tb, tl, tc, tpc, tpp = [], [], [], [], [], []
     for _ in range(a.repeat):
         # linear response from nothing but the network: new model (pattern), new solver (ordering)
         t0 = time.perf_counter()
@@ -100,6 +106,17 @@ def main_run(a):
             t0 = time.perf_counter()
             cholmod_cholesky(Hc)
             tc.append(time.perf_counter() - t0)
+        if PyPardisoSolver is not None:  # factorisation from scratch + the 4 solves of C_ijkl
+            t0 = time.perf_counter()
+            SymmetricSolver().factor(H)(HuF)
+            tpc.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            Hu = sp.triu(H, format="csr")
+            ps = PyPardisoSolver(mtype=2)  # real symmetric positive definite
+            ps.factorize(Hu)
+            ps.solve(Hu, HuF)
+            tpp.append(time.perf_counter() - t0)
+            ps.free_memory(everything=True)
     t_lin, t_bare, t_floor = (float(np.median(v)) for v in (tl, tb, ts))
     ratios = np.array(tl) / np.array(tb)  # interleaved pairs: robust to the VM's speed drifts
     gam = 1e-3
@@ -124,6 +141,9 @@ def main_run(a):
     if tc:
         print(f"cholmod.cholesky(H), its defaults {float(np.median(tc)):8.3f} s   (CHOLMOD's own ordering choice); "
               f"linear/that = {t_lin / float(np.median(tc)):.2f}")
+    if tpp:
+        print(f"PARDISO factor + 4 solves         {float(np.median(tpp)):8.3f} s   (pypardiso/MKL, from scratch); "
+              f"same with semiflex's CHOLMOD path {float(np.median(tpc)):.3f} s")
     print(f"bare numeric refactorisation      {t_floor:8.3f} s   (same pattern, ordering reused); "
           f"linear/refactorisation = {t_lin / t_floor:.2f}")
     print(f"Newton, γ = 1e-3                  {rn.wall_s:8.3f} s   converged={rn.converged} residual={rn.residual:.2e} "
