@@ -291,9 +291,9 @@ def cmd_study(args):
                     "force": f, "t_release": tr, "seeds": seeds, "release_over_load_jump": jb.tolist(),
                     "original_at_release": orig.tolist(), "ratio": ratio.tolist(),
                     "yielded": [bool(r.yielded) for r in g]}
-                n = max(len(g) - 1, 1)
+                se = jb.std(ddof=1) / np.sqrt(jb.size) if jb.size > 1 else 0.0
                 print(f"F = {f:g} pN, release at t = {tr:g}: originals left {orig.mean():.2f}, "
-                      f"jump back / loading jump {jb.mean():.3f} ± {jb.std(ddof=1 if len(g) > 1 else 0) / np.sqrt(n + 1):.3f} "
+                      f"jump back / loading jump {jb.mean():.3f} ± {se:.3f} "
                       f"(range {jb.min():.3f}–{jb.max():.3f}), Δx_f/Δx_c {ratio.mean():.2f}; "
                       f"yielded {sum(bool(r.yielded) for r in g)}/{len(g)}", flush=True)
         numbers["holds"] = hold

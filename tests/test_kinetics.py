@@ -199,8 +199,10 @@ def test_creep_release_recovery(net):
     assert np.all(ser["work"][ser["t"] <= 2.0] >= E[ser["t"] <= 2.0] - 1e-12)
     # the jump-back figure plots (originals left at release, jump back / loading jump)
     from semiflex.kinetics import plots
-    line = plots.plot_release_jumps([[r, r]]).axes[0].lines[0]
-    np.testing.assert_allclose(line.get_xydata()[0], [r.original_at_release, r.release_jump / r.elastic_strain])
+    fig = plots.plot_release_jumps([[r, r]])
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_xydata()[0],
+                               [r.original_at_release, r.release_jump / r.elastic_strain])
+    plots.plt.close(fig)
 
 
 # ============================================================================ checkpoints
