@@ -28,14 +28,17 @@ from semiflex.errors import InputError, NumericalError
 class _Pattern:
     """Fixed sparsity pattern of E_uu on the free DOFs, built once per topology.
 
-    Assembly is at node-block level: every element's (m × m) grid of 2×2 blocks is summed
-    into the distinct node-pair blocks (BSR layout) by ``np.bincount`` over ``slots``, and
-    the BSR data are then placed into the CSR pattern by one gather ``to_csr``.
+    The CSR pattern is that of the distinct node-pair blocks (2×2) of all elements. Assembly
+    is one ``np.bincount`` per term: ``csr_slots`` sends every entry of the term's element
+    Hessians, in the (e, m, a, b, n) layout :meth:`EnergyModel._element_blocks` produces,
+    straight to its place in the CSR data (entries of the pinned node → ``nnz``, a trash
+    slot). ``mixed_slots`` does the same for E_uF: entry (e, m, a, j) → 4·dof + j.
     """
 
-    slots: tuple  # per term: (n_el*m*m,) int64 block index of each (e, m, n); pinned → n_blocks
-    n_blocks: int
-    to_csr: np.ndarray  # (4*n_blocks,) index into the flat (n_blocks, 2, 2) BSR data
+    csr_slots: tuple  # per term: (n_el*m*2*2*m,) int64 index into CSR data; pinned → ≥ nnz
+    mixed_slots: tuple  # per term: (n_el*m*2*4,) int64 index into flat E_uF; pinned → 4*n_free + j
+    nnz: int
+    n_slots: int  # length of the scatter target: nnz + the trash slots
     indptr: np.ndarray
     indices: np.ndarray
 
@@ -196,8 +199,7 @@ class EnergyModel:
     @cached_property
     def _patterns(self) -> _Pattern:
         """The fixed pattern of E_uu: distinct node-pair blocks of all elements, the pinned
-        node's row and column dropped. Measured at 1e5 DOF: ~0.06 s, against ~0.26 s for
-        the earlier version that kept per-entry (2m)² DOF slots."""
+        node's row and column dropped, and the scatter maps of every term into it."""
         N = self.network.n_nodes
         nmap = np.arange(N, dtype=np.int64)
         nmap[self.pinned] = -1
@@ -221,18 +223,36 @@ class EnergyModel:
         nb = ukey.size
         bslot = np.empty(allk.size, np.int64)
         bslot[order] = np.cumsum(new) - 1
-        bslot[order[:n_invalid]] = nb  # trash block, dropped after summation
-        bindptr = np.concatenate([[0], np.cumsum(np.bincount(ukey // Nf, minlength=Nf))])
+        bslot[order[:n_invalid]] = nb  # trash block
+        brow = ukey // Nf
+        nbr = np.bincount(brow, minlength=Nf)  # blocks per block row
+        bindptr = np.concatenate([[0], np.cumsum(nbr)])
+        # CSR layout of 2×2 blocks with sorted block columns: row 2r + a holds, block by block,
+        # columns (2c, 2c + 1), so entry (a, b) of block s in block row r sits at
+        #     2 s + 2 bindptr[r] + 2 a nbr[r] + b
+        nnz = 4 * nb
+        base = 2 * np.arange(nb, dtype=np.int64) + 2 * bindptr[brow]
+        ab = np.arange(2)
         itype = np.int32 if 2 * Nf < 2**31 else np.int64
-        bsr = sp.bsr_matrix((np.arange(4 * nb, dtype=float).reshape(nb, 2, 2),
-                             (ukey % Nf).astype(itype), bindptr.astype(itype)), shape=(2 * Nf, 2 * Nf))
-        csr = bsr.tocsr()  # scipy C++; block columns sorted → CSR columns sorted
-        slots, start = [], 0
-        for k in keys:
-            slots.append(bslot[start:start + k.size])
+        csr = sp.bsr_matrix((np.ones((nb, 2, 2)), (ukey % Nf).astype(itype), bindptr.astype(itype)),
+                            shape=(2 * Nf, 2 * Nf)).tocsr()  # scipy C++: the CSR pattern
+        indptr, indices = csr.indptr, csr.indices
+        # an entry of the pinned node goes to a trash slot ≥ nnz
+        base = np.append(base, nnz)
+        rowoff = np.append(2 * nbr, 0)[nmap]  # per node: 2 nbr of its block row (pinned: 0)
+        csr_slots, mixed_slots, start = [], [], 0
+        dof4 = np.where(self.dof_map >= 0, 4 * self.dof_map, 4 * self.n_free)
+        for t, k in zip(self.terms, keys):
+            e, m = t.nodes.shape
+            sl = bslot[start:start + k.size].reshape(e, m, m)
             start += k.size
-        return _Pattern(tuple(slots), nb, csr.data.astype(np.int64), csr.indptr.astype(itype),
-                        csr.indices.astype(itype))
+            # layout (e, m, a, b, n) of _element_blocks
+            off = rowoff[t.nodes][:, :, None, None] * ab[:, None] + ab  # (e, m, a, b)
+            csr_slots.append(np.add(base[sl][:, :, None, None, :], off[..., None]).ravel())
+            d4 = dof4[2 * t.nodes[:, :, None] + ab]  # (e, m, a); pinned → 4 n_free
+            mixed_slots.append((d4[..., None] + np.arange(4)).ravel())
+        n_slots = nnz + 2 * int(nbr.max(initial=0)) + 2  # above every trash slot
+        return _Pattern(tuple(csr_slots), tuple(mixed_slots), nnz, n_slots, indptr, indices)
 
     def _local(self, t: Term, u, F):
         d = self.bond_vectors(t, u, F)
@@ -248,24 +268,20 @@ class EnergyModel:
 
     @staticmethod
     def _element_blocks(t: Term, K: np.ndarray) -> np.ndarray:
-        """Node-block Hessians Wᵀ K W of every element of term t, laid out (2, 2, e, m, n):
-        component (a, b) first so that each is a contiguous weight array for bincount.
+        """Node-block Hessians Wᵀ K W of every element of term t, laid out (e, m, a, b, n)
+        (row node, row component, column component, column node), contiguous.
         Two batched matmuls (measured 2× faster than the equivalent einsum)."""
         e, V, m = t.weights.shape
         WK = np.matmul(t.weights.transpose(0, 2, 1), K.reshape(e, V, 4 * V))  # (e, m, (a w b))
         WK = WK.reshape(e, m, 2, V, 2).transpose(0, 1, 2, 4, 3).reshape(e, 4 * m, V)
-        R = np.matmul(WK, t.weights).reshape(e, m, 2, 2, m)  # (e, m, a, b, n)
-        return np.ascontiguousarray(R.transpose(2, 3, 0, 1, 4))
+        return np.matmul(WK, t.weights)  # (e, (m a b), n)
 
     def _hessian_from(self, Ks):
         pat = self._patterns
-        nb1 = pat.n_blocks + 1
-        blocks = np.zeros((nb1, 4))
-        for t, K, slot in zip(self.terms, Ks, pat.slots):
-            Hl = self._element_blocks(t, K).reshape(4, -1)
-            for c in range(4):
-                blocks[:, c] += np.bincount(slot, weights=Hl[c], minlength=nb1)
-        data = blocks.reshape(-1)[pat.to_csr]
+        data = np.zeros(pat.n_slots)
+        for t, K, slot in zip(self.terms, Ks, pat.csr_slots):
+            data += np.bincount(slot, weights=self._element_blocks(t, K).ravel(), minlength=pat.n_slots)
+        data = data[:pat.nnz]
         if not np.all(np.isfinite(data)):
             raise NumericalError("Hessian has NaN/inf entries (stage: Hessian assembly)")
         out = sp.csr_matrix((data, pat.indices, pat.indptr), shape=(self.n_free, self.n_free))
@@ -286,17 +302,17 @@ class EnergyModel:
         return self._hessian_from(Ks), *self._mixed_from(Ks)
 
     def _mixed_from(self, Ks):
-        HuF = np.zeros((2 * self.network.n_nodes, 4))
+        pat = self._patterns
+        n4 = 4 * self.n_free
+        HuF = np.zeros(n4 + 4)  # + the pinned node's trash slots
         HFF = np.zeros((2, 2, 2, 2))
-        for t, K in zip(self.terms, Ks):
+        for t, K, slot in zip(self.terms, Ks, pat.mixed_slots):
             e, V, m = t.weights.shape
             # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]:  KF[e, v, a, c, b] = Σ_w K[e,v,a,w,c] d0[e,w,b]
             Kr = K.reshape(e, 2 * V, V, 2).transpose(0, 1, 3, 2).reshape(e, 4 * V, V)
             KF = np.matmul(Kr, t.d0).reshape(e, V, 8)  # (e, v, (a c b))
-            loc = np.matmul(t.weights.transpose(0, 2, 1), KF).reshape(e, m, 2, 4)  # (e, m, a, (c b))
-            idx = (2 * t.nodes[:, :, None] + np.arange(2)).ravel()
-            for j in range(4):
-                HuF[:, j] += np.bincount(idx, weights=loc[..., j].ravel(), minlength=HuF.shape[0])
+            loc = np.matmul(t.weights.transpose(0, 2, 1), KF)  # (e, m, (a c b))
+            HuF += np.bincount(slot, weights=loc.ravel(), minlength=n4 + 4)
             # E_FF[a,b,c,d] = Σ_{e,v} d0[e,v,b] KF[e,v,a,c,d]
             HFF += np.tensordot(t.d0, KF.reshape(e, V, 2, 2, 2), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
-        return HuF[self.dof_map >= 0], HFF.reshape(4, 4)
+        return HuF[:n4].reshape(self.n_free, 4), HFF.reshape(4, 4)
