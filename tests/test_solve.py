@@ -321,3 +321,26 @@ def test_rotated_shear_is_simple_shear_rotated():
     for phi in (0.0, np.pi / 6, 1.0):
         R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
         np.testing.assert_allclose(rotated_shear(0.1, phi), R @ simple_shear(0.1) @ R.T, atol=1e-15)
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_symmetric_solver_checks_symmetry(backend):
+    """A non-symmetric matrix is refused (CHOLMOD would silently use one triangle), a
+    symmetric one solves exactly, and NaN entries are named as such."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    n = 40
+    B = sp.random(n, n, density=0.1, random_state=4, format="csr")
+    A = (B @ B.T + sp.identity(n)).tocsr()
+    b = rng.standard_normal(n)
+    x = SymmetricSolver(backend).factor(A)(b)
+    np.testing.assert_allclose(A @ x, b, rtol=0, atol=1e-10)
+    N = A.tolil()
+    N[0, 5] += 1e-3  # one entry off by 1e-3 of the diagonal scale breaks symmetry
+    with pytest.raises(InputError, match="not symmetric"):
+        SymmetricSolver(backend).factor(N.tocsr())
+    A2 = A.copy()
+    A2.data[0] = np.nan
+    with pytest.raises(NumericalError, match="NaN"):
+        SymmetricSolver(backend).factor(A2)

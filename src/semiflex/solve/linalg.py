@@ -96,10 +96,30 @@ def _check_pair_blocks(A) -> None:
                                   f"(2×2 block eigenvalues {lam[i]:.2e} and {scale[i] - lam[i]:.2e}): a zero mode")
 
 
+def _check_symmetric(A: sp.csc_matrix, rtol: float = 1e-8) -> None:
+    """Raise InputError unless A is symmetric to ``rtol``: a randomised test,
+    |xᵀAy − yᵀAx| ≤ rtol·|x|ᵀ|A||y| for fixed random x, y (three sparse products, ~1 % of a
+    factorisation). An antisymmetric part fails it with probability 1; round-off in the
+    assembly of a symmetric matrix gives ~1e-16."""
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise InputError(f"matrix must be square, got shape {A.shape}")
+    rng = np.random.default_rng(12345)
+    x, y = rng.standard_normal(n), rng.standard_normal(n)
+    asym = abs(x @ (A @ y) - y @ (A @ x))
+    scale = np.abs(x) @ (abs(A) @ np.abs(y))
+    if not (np.isfinite(asym) and np.isfinite(scale)):
+        raise NumericalError("matrix has NaN/inf entries (stage: sparse factorisation)")
+    if not asym <= rtol * scale:
+        raise InputError(f"matrix is not symmetric (|xᵀAy − yᵀAx| = {asym:.3g} against a scale of "
+                         f"{scale:.3g}); SymmetricSolver factorises symmetric matrices only")
+
+
 class SymmetricSolver:
     """Factorises symmetric matrices sharing one sparsity pattern.
 
-    The matrix must be symmetric (a CSR matrix is read as its transpose, without conversion).
+    The matrix must be symmetric (a CSR matrix is read as its transpose, without conversion);
+    every ``factor`` checks that with :func:`_check_symmetric` and raises InputError if not.
 
     ``factor(A, shift=0)`` factorises A + shift·I and returns a callable solve(b).
     With CHOLMOD a non-positive-definite matrix raises :class:`NotPositiveDefinite`.
@@ -118,6 +138,7 @@ class SymmetricSolver:
             A = sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
         else:
             A = sp.csc_matrix(A)
+        _check_symmetric(A)
         self.n_factorizations += 1
         if self.backend == "cholmod":
             A.sort_indices()
