@@ -98,16 +98,17 @@ def _check_pair_blocks(A) -> None:
 
 def _check_symmetric(A: sp.csc_matrix, rtol: float = 1e-8) -> None:
     """Raise InputError unless A is symmetric to ``rtol``: a randomised test,
-    |xᵀAy − yᵀAx| ≤ rtol·|x|ᵀ|A||y| for fixed random x, y (three sparse products, ~1 % of a
-    factorisation). An antisymmetric part fails it with probability 1; round-off in the
-    assembly of a symmetric matrix gives ~1e-16."""
+    |xᵀAy − yᵀAx| ≤ rtol·(|x|ᵀ|Ay| + |y|ᵀ|Ax|) for fixed random x, y (two sparse products,
+    ~6 ms at 1e5 DOF, 1–2 % of a factorisation). An antisymmetric part fails it with
+    probability 1; round-off in the assembly of a symmetric matrix gives ~1e-16."""
     n = A.shape[0]
     if A.shape != (n, n):
         raise InputError(f"matrix must be square, got shape {A.shape}")
     rng = np.random.default_rng(12345)
     x, y = rng.standard_normal(n), rng.standard_normal(n)
-    asym = abs(x @ (A @ y) - y @ (A @ x))
-    scale = np.abs(x) @ (abs(A) @ np.abs(y))
+    Ay, Ax = A @ y, A @ x
+    asym = abs(x @ Ay - y @ Ax)
+    scale = np.abs(x) @ np.abs(Ay) + np.abs(y) @ np.abs(Ax)
     if not (np.isfinite(asym) and np.isfinite(scale)):
         raise NumericalError("matrix has NaN/inf entries (stage: sparse factorisation)")
     if not asym <= rtol * scale:
