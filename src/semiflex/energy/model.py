@@ -260,8 +260,9 @@ class EnergyModel:
         return e, ge, K
 
     def hessian(self, x, F) -> sp.csr_matrix:
-        """E_uu on the free DOFs as a CSR matrix (sorted indices, no duplicates), values
-        summed at node-block level into the fixed pattern of this topology (``np.bincount``) and gathered into CSR."""
+        """E_uu on the free DOFs as a CSR matrix (sorted indices, no duplicates): every
+        element-Hessian entry summed straight into the CSR data of the fixed pattern of this
+        topology (one ``np.bincount`` per term)."""
         F = self._check_F(F)
         u = self.displacements(x)
         return self._hessian_from([self._local(t, u, F)[2] for t in self.terms])
