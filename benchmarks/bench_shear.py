@@ -54,7 +54,7 @@ def main():
     ap.add_argument("--box", type=float, default=16.0)
     ap.add_argument("--lbfgs-cap", type=float, default=600.0, help="wall-time cap for L-BFGS-B, s")
     ap.add_argument("--tol", type=float, default=1e-6)
-    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the linear-response/floor pair")
+    ap.add_argument("--repeat", type=int, default=9, help="repetitions of the linear-response/floor pair")
     ap.add_argument("--scaling", type=float, nargs="*", default=[8, 16, 24, 36, 52])
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     a = ap.parse_args()
