@@ -40,7 +40,6 @@ from semiflex import theory  # noqa: E402
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 DEFAULT_TARGETS = (1.8, 2.0, 2.3, 2.7, 3.2, 4, 5, 6.5, 8, 10, 13, 17, 22, 30, 40)
-ROUNDOFF_REL = 1e-10  # G/G_born below this is the solver's round-off, i.e. G = 0
 L_FIL = 2.0   # μm
 L_B = 0.012   # μm
 KAPPA = 1.0
@@ -99,11 +98,10 @@ def run_one(sp: Species, box: Box, target: float, seed: int, min_spacing: float,
         row.update(geom, rigid=False, status="floppy", n_dof=0, G=0.0, G_over_G_affine=0.0,
                    G_over_G_born=0.0, wall_s=0.0)
         return row
-    G_solver = float(m["G"])
-    if G_solver <= ROUNDOFF_REL * float(m["G_born"]) or (m["stretch_fraction"] + m["bend_fraction"]
-                                                          + m.get("crosslink_fraction", 0.0)) <= 0:
-        # the factorisation succeeded but G is at the round-off level of the cancellation
-        # G_born - HuF^T E_uu^-1 HuF and the relaxed energy is <= 0: a floppy network, G = 0
+    G_solver = float(m.get("G_raw", m["G"]))
+    if m.get("floppy", False):
+        # the factorisation succeeded but G (and the relaxed harmonic energy) are at the
+        # round-off level of the Born term: measure_shear reports a floppy network, G = 0
         row.update(geom, rigid=False, status="roundoff_zero", n_dof=int(m["n_dof"]), G=0.0,
                    G_solver=G_solver, G_affine=float(m["G_affine"]), G_born=float(m["G_born"]),
                    G_over_G_affine=0.0, G_over_G_born=0.0, wall_s=float(m["wall_s"]))

@@ -78,6 +78,35 @@ def test_non_percolating_gives_zero(tmp_path, capsys):
     assert d["G"] == 0.0 and d["rigid"] is False and "percolation" in d["message"]
 
 
+FLOPPY = CONFIG.replace("seed = 2", "seed = 1").replace("W = 6.0", "W = 12.0").replace(
+    "L_over_lambda = 8.0", "L_over_lambda = 1.8")
+
+
+def test_floppy_spanning_network_gives_zero(tmp_path, capsys):
+    """Just below the rigidity threshold this realisation spans the box but is floppy: E_uu
+    factorises, and E_γγ − E_γu E_uu⁻¹ E_uγ cancels to −9e-12 pN/μm (5e-11 of the Born term)
+    while the relaxed harmonic energy, a sum of non-negative terms, is zero. G = 0 with a
+    message, not a negative modulus from a 'rigid' network."""
+    p = tmp_path / "floppy.toml"
+    p.write_text(FLOPPY)
+    assert main(["shear", str(p), "--json"]) == 0
+    d = _json(capsys)
+    assert d["G"] == 0.0 and d["rigid"] is False and "floppy" in d["message"]
+    assert abs(d["G_raw"]) < 1e-9 * d["G_born"] and d["G_energy_raw"] < 1e-10 * d["G_born"]
+    assert main(["shear", str(p)]) == 0
+    assert "G = 0" in capsys.readouterr().out
+
+
+def test_just_rigid_network_is_not_floppy(tmp_path, capsys):
+    """The rigid neighbour (seed 0, same density): G/G_Born ≈ 6e-5, reported as measured."""
+    p = tmp_path / "rigid.toml"
+    p.write_text(FLOPPY.replace("seed = 1", "seed = 0"))
+    assert main(["shear", str(p), "--json"]) == 0
+    d = _json(capsys)
+    assert d["rigid"] is True and "floppy" not in d
+    assert 1e-6 < d["G"] / d["G_born"] < 1e-3
+
+
 def test_bad_strain_is_clear_error(cfg, capsys):
     assert main(["shear", str(cfg), "--method", "newton", "--strain", "nan"]) == 2
     assert "strain" in capsys.readouterr().err

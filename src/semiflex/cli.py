@@ -143,9 +143,19 @@ def cmd_shear(args) -> int:
     shear_cfg = (doc or {}).get("shear", {})
     method = args.method or shear_cfg.get("method", "linear")
     strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
-    s = _shear(net, rep, method, strain, console, args.json)
+    try:
+        s = _shear(net, rep, method, strain, console, args.json)
+    except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
+        out = {"G": 0.0, "rigid": False, "converged": True, "message": str(exc)}
+        if args.json:
+            print(json.dumps(out))
+        else:
+            console.print(f"[yellow]G = 0[/]: {exc}")
+        return 0
     out = s.to_dict()
-    out["rigid"] = True
+    out["rigid"] = not out.get("floppy", False)
+    if not out["rigid"] and not args.json:
+        console.print(f"[yellow]G = 0[/]: {out['message']}")
     if args.json:
         print(json.dumps(_jsonable(out)))
     else:

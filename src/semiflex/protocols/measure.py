@@ -20,6 +20,7 @@ from semiflex.protocols.shear import check_strain, energy_modulus
 from semiflex.solve.response import linear_response
 
 SHEAR_METHODS = ("linear", "newton", "lbfgsb")
+FLOPPY_REL = 1e-10  # G/G_Born below this is round-off (rigid networks just above threshold: ≳ 1e-6)
 
 
 @dataclass(frozen=True)
@@ -104,11 +105,17 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
-    if method == "linear" and abs(G) <= 1e-12 * G_born:
-        # E_γγ − E_γu E_uu⁻¹ E_uγ cancelled to roundoff: a floppy spanning cluster (G = 0),
-        # reported as such with the raw value kept
-        extras_floppy = {"floppy": True, "G_raw": float(G)}
-        G = 0.0
+    if method == "linear":
+        # The harmonic energy of the relaxed field is ½ A G exactly, as a sum of non-negative
+        # element terms: no cancellation, unlike E_γγ − E_γu E_uu⁻¹ E_uγ. If either is at the
+        # round-off level of the Born term, the spanning cluster is floppy and G = 0.
+        G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
+        if min(G, G_energy) <= FLOPPY_REL * G_born:
+            extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy,
+                             "message": f"the spanning cluster is floppy: G = {G:.2g} and 2E/A = "
+                                        f"{G_energy:.2g} pN/μm are round-off of the affine modulus "
+                                        f"{G_born:.3g} pN/μm, so G = 0"}
+            G = 0.0
     # several species: G_affine and L/λ of the matrix alone, with the matrix's own ℓ_c (Ch. 4)
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
