@@ -97,6 +97,22 @@ def test_floppy_spanning_network_gives_zero(tmp_path, capsys):
     assert "G = 0" in capsys.readouterr().out
 
 
+def test_solver_refusal_gives_zero(cfg, capsys, monkeypatch):
+    """When the factorisation itself refuses E_uu (a zero pivot: floppy modes), the CLI also
+    reports G = 0 with the message instead of exiting with an error."""
+    import semiflex.protocols.measure as measure
+    from semiflex.errors import NotRigidError
+
+    def refuse(*a, **k):
+        raise NotRigidError("the stiffness matrix E_uu is not positive definite (test)")
+
+    monkeypatch.setattr(measure, "measure_shear", refuse)
+    assert main(["shear", str(cfg), "--json"]) == 0
+    d = _json(capsys)
+    assert d == {"G": 0.0, "rigid": False, "converged": True,
+                 "message": "the stiffness matrix E_uu is not positive definite (test)"}
+
+
 def test_just_rigid_network_is_not_floppy(tmp_path, capsys):
     """The rigid neighbour (seed 0, same density): G/G_Born ≈ 6e-5, reported as measured."""
     p = tmp_path / "rigid.toml"
