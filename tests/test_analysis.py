@@ -278,12 +278,34 @@ def test_zero_impurity_stretching(composite):
 
 
 # ============================================================================ buckling
-def test_buckling_affine_states_give_one(sparse):
-    net, m, _ = sparse
-    z = np.zeros((net.n_nodes, 2))
-    b = buckling_map(net, z, simple_shear(0.01), z, simple_shear(0.02), model=m, n_grid=6)
-    assert np.all(b.B[np.isfinite(b.B)] == pytest.approx(1.0))
-    assert b.B_total == pytest.approx(1.0)
+def test_buckling_total_from_definition(sparse):
+    """B_total of two non-affine finite states recomputed from (5.10) element by element:
+    E_c = stretching energy of the segments shorter than their rest length in that state,
+    E_tot = E_c + E_bend, and the same for the affine states (u = 0) as the reference."""
+    net, m, lr = sparse
+    v = lr.nonaffine_per_strain
+    rng = np.random.default_rng(7)
+    ua, ub = 0.01 * v, 0.03 * v + 2e-4 * rng.normal(size=v.shape)
+    Fa, Fb = simple_shear(0.01), simple_shear(0.03)
+    b = buckling_map(net, ua, Fa, ub, Fb, model=m, n_grid=6)
+    nodes, d0, _ = net.segments
+    l0 = np.hypot(d0[:, 0], d0[:, 1])
+
+    def parts(u, F):
+        x = m.flatten(u - u[m.pinned])
+        per = m.term_energies(x, F)
+        d = d0 @ F.T + u[nodes[:, 1]] - u[nodes[:, 0]]
+        comp = np.hypot(d[:, 0], d[:, 1]) < l0
+        ec = per["stretch"][comp].sum()
+        return ec, ec + per["bend"].sum()
+
+    (ca, ta), (cb, tb) = parts(ua, Fa), parts(ub, Fb)
+    z = np.zeros_like(v)
+    (caf, taf), (cbf, tbf) = parts(z, Fa), parts(z, Fb)
+    expect = ((cb - ca) / (tb - ta)) / ((cbf - caf) / (tbf - taf))
+    assert b.B_total == pytest.approx(expect, rel=1e-9)
+    assert b.dE_c.sum() == pytest.approx(cb - ca, rel=1e-9)
+    assert 0 < b.B_total < 1  # relaxation converts compression into bending
 
 
 def test_buckling_linear_against_direct(sparse):
@@ -359,3 +381,25 @@ def test_plots_smoke(tmp_path, composite):
         save_figure(fig, tmp_path / f"{name}.png", dpi=40)
         assert (tmp_path / f"{name}.png").stat().st_size > 500
     assert node_species_mask(net)[:, 1].sum() > 0
+
+
+# ============================================================================ affine modulus
+@pytest.mark.parametrize("S", [0.0, 0.5])
+def test_affine_modulus_against_born(S):
+    """G_affine from theory — (4.2) with the measured ℓ_c (isotropic), (5.7) (nematic) — against
+    the exact affine modulus E_γγ/A of the same realised network (geometry only, no theory),
+    at φ = 0 and π/4, where (5.7) predicts the angle dependence. Measured: within 3.2 %."""
+    from semiflex import Nematic
+    from semiflex.protocols.measure import measure_shear
+
+    kw = {} if S == 0 else {"orientation": Nematic(S)}
+    sp = Species.from_bending_length("a", 1.0, 0.012, Monodisperse(2.0), **kw)
+    net, rep = build_network(NetworkSpec(Box.square(8.0), (sp,), (Density(L_over_lambda=15.0),), seed=3))
+    s0, s45 = (measure_shear(net, rep.to_dict(), phi=phi) for phi in (0.0, np.pi / 4))
+    assert s0.G_affine_formula.startswith("(4.2)" if S == 0 else "(5.7)")
+    for s in (s0, s45):
+        assert s.G_affine == pytest.approx(s.G_born, rel=0.05)
+    if S > 0:  # the nematic anisotropy G(π/4)/G(0) = 1.30 (5.7) against 1.26 (Born)
+        assert s45.G_affine / s0.G_affine == pytest.approx(s45.G_born / s0.G_born, rel=0.05)
+        assert s45.G_born / s0.G_born > 1.15
+    assert s0.l_c == pytest.approx(s0.l_c_theory, rel=0.02)

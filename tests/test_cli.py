@@ -165,7 +165,13 @@ def test_creep_json_and_resume(tmp_path, capsys):
         assert k in a
     assert main(["creep", str(cfg), "--json", "--max-steps", "4", "--checkpoint", str(ck), "--resume"]) == 0
     b = _json(capsys)
-    assert b["sim_time"] >= a["sim_time"]
+    # the resumed run continued (a restart would repeat the same 4 steps: same seed) …
+    assert b["steps"] == a["steps"] + 4 and b["sim_time"] > a["sim_time"] and b["events"] > a["events"]
+    # … and 4 + 4 steps equal one uninterrupted run of 8
+    assert main(["creep", str(cfg), "--json", "--max-steps", "8"]) == 0
+    c = _json(capsys)
+    for k in ("steps", "events", "n_breaks", "n_binds", "sim_time", "strain_final", "bonded_fraction_final"):
+        assert b[k] == c[k], k
 
 
 RHEO = CONFIG.replace("W = 6.0", "W = 3.5") + """

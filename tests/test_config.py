@@ -39,8 +39,16 @@ def test_examples_build_with_500_filaments(path):
 
 @pytest.mark.parametrize("path", [p for p in EXAMPLES if p.stem in ("creep", "unloaded")])
 def test_creep_examples_are_valid_networks(path):
-    spec, doc = load_config(path)
+    """The creep examples build valid spring-crosslinked networks, and their [creep] tables
+    pass the creep validator."""
+    from semiflex.protocols.creep import load_creep_config
+
+    spec, cfg, doc = load_creep_config(path)
     assert spec.crosslinks.mode == "spring" and "creep" in doc
+    net, rep = build_network(spec)
+    net.validate()
+    assert net.crosslink_mode == "spring" and net.n_crosslinks > 100 and net.n_filaments > 50
+    assert cfg.t_end > 0 and cfg.kinetics.p_on > 0 and cfg.kinetics.p_off > 0
 
 
 def test_rheology_example_is_valid():

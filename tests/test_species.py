@@ -117,9 +117,10 @@ def test_user_scipy_distribution():
 
 
 def test_user_callable_distribution_deterministic():
-    d = UserLengths(lambda rng, n: 1.0 + rng.random(n), n_estimate=100_000)
+    gen = lambda rng, n: 1.0 + rng.random(n)
+    d = UserLengths(gen, n_estimate=100_000)
     assert d.mean() == pytest.approx(1.5, abs=0.01)
-    assert d.mean() == d.mean()
+    assert UserLengths(gen, n_estimate=100_000).mean() == d.mean()  # a fresh object: same fixed-seed sample
     assert d.expect(lambda L: L ** 2) == pytest.approx(7.0 / 3.0, abs=0.02)
     bad = UserLengths(lambda rng, n: -np.ones(n))
     with pytest.raises(InputError, match="positive"):

@@ -77,7 +77,7 @@ def test_run_resume_no_duplicates_and_failures(tmp_path):
     st = load_study(p)
     res = tmp_path / "results"
     s1 = run_study(st, res, workers=1)
-    assert s1.total == 4 and s1.done + s1.failed == 4 and s1.failed >= 1
+    assert s1.total == 4 and s1.done + s1.failed == 4 and s1.failed == 2
     assert all("not rigid" in reason for _, reason in s1.failures)
     s2 = run_study(st, res, workers=1)
     assert s2.skipped == 4 and s2.done == 0
@@ -127,9 +127,14 @@ def test_kill9_and_resume(tmp_path):
     proc.wait()
     n_before = len(rows(res))
     assert 1 <= n_before < 6
-    # a half-written file left by the crash must not count as done
-    for f in (res / "tiny" / "runs").glob("*.tmp*"):
-        f.unlink()
+    # Leftovers of the crash stay in place: temporary files of atomic writes, and (as a
+    # non-atomic writer would leave) a truncated HDF5 file under the final name of a run
+    # that is not in the catalogue. Neither may count as done or break the resume.
+    runs_dir = res / "tiny" / "runs"
+    done_before = {x[0] for x in rows(res)}
+    todo = [r.id for r in load_study(p).runs if r.id not in done_before]
+    (runs_dir / f".{todo[0]}.h5.tmp-crash.h5").write_bytes(b"\x89HDF\r\n\x1a\n")
+    (runs_dir / f"{todo[0]}.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(64))
     out = subprocess.run([sys.executable, "-m", "semiflex.cli", "study", "run", str(p), "--results", str(res),
                           "--workers", "1", "--json"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
@@ -137,6 +142,11 @@ def test_kill9_and_resume(tmp_path):
     assert d["skipped"] == n_before and d["done"] + d["failed"] == 6 - n_before
     r = rows(res)
     assert len(r) == 6 and len({x[0] for x in r}) == 6
+    import h5py
+
+    for rid in {x[0] for x in r}:  # every result file is whole, the planted one rewritten
+        with h5py.File(runs_dir / f"{rid}.h5", "r") as f:
+            assert f.attrs["complete"]
 
 
 @pytest.fixture
