@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import optimize, special
+from scipy import integrate, optimize, special
 
 from semiflex import theory as th
 from semiflex.analysis import nematic as nm
@@ -83,7 +83,22 @@ def test_floppy_modes_fall_faster_with_S_than_affine():
     aff = np.array([th.g_affine_nematic(1.0, rho, L, s, 0.0) for s in S]) / th.g_affine_monodisperse_rho(1.0, rho, L)
     assert np.all(np.diff(fm) < 0) and np.all(np.diff(fm2) < 0)
     assert np.all(fm < aff) and np.all(fm2 < fm)
-    assert fm[3] == pytest.approx(0.271, abs=0.005)  # value quoted in docs/results_nematic.md
+    # S = 0.7 independently: (5.9) with the tail integrals ∫ P(ℓ) ℓ⁻³ dℓ by quadrature (not
+    # E_3) and a 2D root solve started from the dense limit ℓ_min = 2ℓ_c/n, on the same n, ℓ_c
+    def ref_G(sol):
+        tail = lambda a, lc: integrate.quad(lambda x: np.exp(-x / lc) / lc * x ** -3.0, a, np.inf)[0]
+
+        def f(t):
+            aN, aI = np.exp(t)
+            return [-3 * np.log(aN) - np.log(sol.n_N * tail(aI, sol.ell_I)),
+                    -3 * np.log(aI) - np.log(sol.n_I * tail(aN, sol.ell_N))]
+
+        t0 = np.log([2 * sol.ell_N / sol.n_N, 2 * sol.ell_I / sol.n_I])
+        aN, aI = np.exp(optimize.fsolve(f, t0, xtol=1e-13))
+        return sol.rho * (sol.f_N / aN ** 3 + (1 - sol.f_N) / aI ** 3)
+
+    s0, s7 = nm.floppy_mode_solution(0.0, rho, L), nm.floppy_mode_solution(0.7, rho, L)
+    assert fm[3] == pytest.approx(ref_G(s7) / ref_G(s0), rel=1e-6)
 
 
 def test_floppy_modes_no_solution_when_too_sparse():
