@@ -349,7 +349,10 @@ def test_span_critical_strains(sparse):
     n = np.bincount(net.xl_filaments.ravel(), minlength=net.n_filaments)
     assert t.length.size <= (n - 1)[n >= 1].sum()
     assert t.length.sum() == pytest.approx(net.filament_lengths.sum(), rel=1e-9)
-    assert 0 <= t.fraction_below(0.1) <= 1
+    # γ_c = 2π²(ℓ_b/ℓ)² (Sec. 5.3) by hand, and the fraction of spans that buckle below γ
+    np.testing.assert_allclose(t.gamma_c, 2 * np.pi ** 2 * (0.012 / t.length) ** 2, rtol=1e-12)
+    g = float(np.median(t.gamma_c))
+    assert t.fraction_below(g) == pytest.approx(np.count_nonzero(t.gamma_c < g) / t.gamma_c.size)
 
 
 # ============================================================================ plots

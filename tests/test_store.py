@@ -329,11 +329,15 @@ def test_crash_keeps_previous_file(pin_net, tmp_path, monkeypatch):
     assert_same_network(net, store.load_network(p))
 
 
-def test_atomic_write_generic(tmp_path):
+def test_atomic_write_generic(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("atomic")
     p = tmp_path / "out.txt"
     store.atomic_write_text(p, "hello\n")
     assert p.read_text() == "hello\n"
-    assert os.stat(p).st_mode & 0o777 == store._default_file_mode()  # not mkstemp's 0o600
+    plain = tmp_path_factory.mktemp("plain") / "plain.txt"
+    with open(plain, "w") as fh:  # what an ordinary open() gives under this umask
+        fh.write("x")
+    assert os.stat(p).st_mode & 0o777 == os.stat(plain).st_mode & 0o777  # not mkstemp's 0o600
 
     def half(tmp):
         assert tmp.endswith(".txt") and os.path.dirname(tmp) == str(tmp_path)
