@@ -199,3 +199,34 @@ def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
     loc = {i: (stt, json.loads(m).get("G")) for i, stt, m in rows(tmp_path / "local")}
     das = {i: (stt, json.loads(m).get("G")) for i, stt, m in rows(tmp_path / "dask")}
     assert loc == das
+
+
+@pytest.mark.parametrize("patch, match", [
+    ('name = "../../escaped"', "plain folder name"),
+    ('name = "/tmp/abs"', "plain folder name"),
+    ('name = 5', "plain folder name"),
+    ('task_options = { strain = "x" }', "strain must be a number"),
+    ('task_options = { grid = 1000000 }', "grid must be an integer"),
+    ('task_options = { seed = -1 }', "seed must be an integer"),
+    ('task_options = [1]', "'task_options' must be a table"),
+    ('claims = "x"', "claims"),
+])
+def test_study_structure_is_validated(tmp_path, patch, match):
+    """Untrusted study files: the name cannot leave the results folder, tables must be
+    tables, task options are typed and bounded — all before anything runs."""
+    p = write_study(tmp_path)
+    lines = p.read_text().splitlines()
+    key = patch.split(" =")[0]
+    lines = [ln for ln in lines if not ln.startswith(key + " =")]
+    top = next(i for i, ln in enumerate(lines) if ln.startswith("["))  # before the first table
+    lines.insert(top, patch)
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError, match=match):
+        load_study(p)
+
+
+def test_study_grid_size_is_capped(tmp_path):
+    p = write_study(tmp_path, targets="[" + ", ".join(str(5.0 + i) for i in range(400)) + "]",
+                    seeds="[" + ", ".join(str(i) for i in range(400)) + "]")
+    with pytest.raises(ConfigError, match="at most 100000"):
+        load_study(p)

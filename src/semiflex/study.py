@@ -36,7 +36,9 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,6 +117,49 @@ def run_id(config: dict, task: str, options: dict) -> str:
     return hashlib.sha256(canon.encode()).hexdigest()[:20]
 
 
+_NAME = re.compile(r"[A-Za-z0-9_.-]{1,100}")
+_MAX_RUNS = 100_000
+
+
+def _need_table(doc: dict, keys, where: str) -> None:
+    for k in keys:
+        if k in doc and not isinstance(doc[k], dict):
+            raise ConfigError(f"{where}: '{k}' must be a table, got {type(doc[k]).__name__}")
+
+
+def _check_task_options(o: dict, where: str) -> None:
+    """Types and ranges of the task options (unknown keys are left to the task)."""
+    def number(k, lo=-math.inf, hi=math.inf):
+        v = o[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
+            raise ConfigError(f"{where}: {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+
+    def integer(k, lo, hi):
+        v = o[k]
+        if isinstance(v, bool) or not isinstance(v, int) or not (lo <= v <= hi):
+            raise ConfigError(f"{where}: {k} must be an integer in [{lo}, {hi}], got {v!r}")
+
+    if "strain" in o:
+        number("strain", 0.0, 1.0)
+        if not o["strain"] > 0:
+            raise ConfigError(f"{where}: strain must be positive, got {o['strain']!r}")
+    if "phi" in o:
+        number("phi", -2 * math.pi, 2 * math.pi)
+    if "seed" in o:
+        integer("seed", 0, 2**63 - 1)
+    if "grid" in o:
+        integer("grid", 2, 1000)
+    if "gammas" in o:
+        g = o["gammas"]
+        if (not isinstance(g, list) or not 0 < len(g) <= 1000
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in g)):
+            raise ConfigError(f"{where}: gammas must be a list of 1–1000 strains in (0, 1], got {g!r}")
+    if "method" in o and not isinstance(o["method"], str):
+        raise ConfigError(f"{where}: method must be a string, got {o['method']!r}")
+    if "density_species" in o and not isinstance(o["density_species"], str):
+        raise ConfigError(f"{where}: density_species must be a species name, got {o['density_species']!r}")
+
+
 def load_study(path: str | Path, preset: str = "quick") -> Study:
     """Parse and validate a study file; every run's configuration is validated here, so a bad
     study fails with one clear error before anything runs."""
@@ -131,6 +176,21 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     for k in ("name", "task", "base", "grid"):
         if k not in doc:
             raise ConfigError(f"{where}: missing '{k}'")
+    name = doc["name"]
+    if not (isinstance(name, str) and _NAME.fullmatch(name) and name not in (".", "..")):
+        raise ConfigError(f"{where}: name must be a plain folder name (letters, digits, '_', '-', '.'; "
+                          f"at most 100 characters), got {name!r}")
+    _need_table(doc, ("base", "grid", "task_options", "presets", "plot"), where)
+    if not isinstance(doc.get("series", []), list) or not all(isinstance(x, dict) for x in doc.get("series", [])):
+        raise ConfigError(f"{where}: [[series]] must be an array of tables")
+    if not isinstance(doc.get("claims", []), list) or not all(isinstance(x, dict) for x in doc.get("claims", [])):
+        raise ConfigError(f"{where}: [[claims]] must be an array of tables")
+    for pname, pre in doc.get("presets", {}).items():
+        if not isinstance(pre, dict):
+            raise ConfigError(f"{where}: presets.{pname} must be a table")
+        _need_table(pre, ("set", "grid", "task_options"), f"{where}: presets.{pname}")
+    for sr in doc.get("series", []):
+        _need_table(sr, ("set", "options"), f"{where}: series")
     task = doc["task"]
     if task not in TASKS:
         raise ConfigError(f"{where}: task must be one of {TASKS}, got {task!r}")
@@ -160,9 +220,14 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
             raise ConfigError(f"{where}: series: unknown key(s) {sorted(bad)}")
         label = str(s.get("label", ""))
         s_opts = {**options, **s.get("options", {})}
+        _check_task_options(s_opts, f"{where}: series {label!r}: task_options")
         sbase = copy.deepcopy(base)
         for k, v in s.get("set", {}).items():
             _set_path(sbase, k, v, f"{where}: series {label!r}")
+        n_points = math.prod(len(grid[k]) for k in keys) * len(series)
+        if n_points > _MAX_RUNS:
+            raise ConfigError(f"{where}: the grid and series make {n_points} runs; at most {_MAX_RUNS} "
+                              f"are allowed in one study")
         for combo in itertools.product(*(grid[k] for k in keys)):
             cfg = copy.deepcopy(sbase)
             point = {"series": label}
