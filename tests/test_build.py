@@ -795,3 +795,22 @@ def test_explicit_crosslink_list_reproduces_search():
     _, d0, _ = net.segments
     assert np.hypot(*d0.T).min() > 1e-3
     net.validate()
+
+
+def test_size_estimate_and_cap():
+    """The size estimate is checked before anything is allocated: crossings ≈ (ΣL)²/(πA)
+    within 5 % of the built isotropic network, nodes an upper estimate; a TOML-sized typo
+    (10⁹ filaments, a 10⁵ μm box) is refused with a message instead of exhausting memory."""
+    from semiflex.build import MAX_NODES
+
+    sp = Species.from_bending_length("a", 1.0, 0.012, Monodisperse(2.0))
+    spec = NetworkSpec(Box.square(10.0), (sp,), (Density(L_over_lambda=10.0),), seed=1)
+    est = spec.size_estimate()
+    net, rep = build_network(spec)
+    assert est["crossings"] == pytest.approx(rep.n_crossings, rel=0.05)
+    assert net.n_nodes <= est["nodes"] <= 3 * net.n_nodes
+    for box, dens in ((10.0, Density(count=10**9)), (1e5, Density(L_over_lambda=10.0))):
+        big = NetworkSpec(Box.square(box), (sp,), (dens,), seed=1)
+        assert big.size_estimate()["nodes"] > MAX_NODES
+        with pytest.raises(InputError, match="at most"):
+            build_network(big)

@@ -125,6 +125,10 @@ class CrosslinkSpec:
         return allowed
 
 
+MAX_FILAMENTS = 10_000_000
+MAX_NODES = 25_000_000  # 5e7 DOF: ~100 GiB for a linear response; refused before allocating
+
+
 @dataclass(frozen=True)
 class NetworkSpec:
     """Everything needed to generate a random network (validated, immutable)."""
@@ -156,6 +160,20 @@ class NetworkSpec:
 
     def counts(self) -> list[int]:
         return [count_for_density(s, d, self.box) for s, d in zip(self.species, self.densities)]
+
+    def size_estimate(self, counts: list[int] | None = None) -> dict:
+        """Expected size of the network before anything is allocated: filaments, crossings
+        ≈ (ΣL)²/(πA) (isotropic straight filaments, measured within 2 %; fewer if nematic) and an
+        upper estimate of the nodes, 2 crossings (1 + interior_nodes) + 2 filaments, or
+        ΣL/max_segment + 2 filaments if larger (measured 1.5–2× the nodes actually built)."""
+        counts = self.counts() if counts is None else counts
+        total_length = float(sum(n * s.lengths.mean() for n, s in zip(counts, self.species)))
+        crossings = total_length ** 2 / (np.pi * self.box.area)
+        nodes = 2.0 * crossings * (1 + int(self.interior_nodes)) + 2.0 * sum(counts)
+        if self.max_segment is not None:
+            nodes = max(nodes, total_length / self.max_segment + 2.0 * sum(counts))
+        return {"filaments": int(sum(counts)), "total_length": total_length, "crossings": crossings,
+                "nodes": nodes}
 
 
 @dataclass(frozen=True)
@@ -236,6 +254,13 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None) -> 
     """
     rng = np.random.default_rng(spec.seed) if rng is None else rng
     counts = spec.counts()
+    size = spec.size_estimate(counts)
+    if size["filaments"] > MAX_FILAMENTS or size["nodes"] > MAX_NODES:
+        raise InputError(
+            f"this network would have {size['filaments']:.3g} filaments and about {size['nodes']:.3g} nodes "
+            f"({2 * size['nodes']:.3g} DOF); semiflex builds at most {MAX_FILAMENTS:.3g} filaments and "
+            f"{MAX_NODES:.3g} nodes (a linear response needs ≈ 2.3 kB per DOF: 1e6 DOF took 2.3 GiB). "
+            f"Reduce the box, the density, interior_nodes or refine max_segment less")
     fs = place_random(spec.box, spec.species, counts, rng)
     crossings = find_crossings(fs)
     meta = {"seed": int(spec.seed), "counts_placed": counts}
