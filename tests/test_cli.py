@@ -212,3 +212,61 @@ def test_rheology_bad_config(tmp_path, capsys, bad, msg):
     p.write_text(CONFIG + f"\n[rheology]\n{bad}\n")
     assert main(["rheology", str(p), "--json"]) == 2
     assert msg in capsys.readouterr().err
+
+
+def _bad_inputs(tmp_path, cfg):
+    """(argv, expected message fragment) for untrusted inputs that must end in a clean error."""
+    import h5py
+
+    good = tmp_path / "good.h5"
+    assert main(["generate", str(cfg), "-o", str(good), "--json"]) == 0
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    shear_tab = tmp_path / "shear.toml"
+    shear_tab.write_text(CONFIG + '\n[shear]\nstrain = "a"\n')
+    rheo = tmp_path / "rheo.toml"
+    rheo.write_text(RHEO.replace("n = 3", "n = 1000000000"))
+    cases = [
+        (["generate", str(binary)], "not a UTF-8"),
+        (["generate", str(cfg), "-o", str(tmp_path / "nodir" / "x.h5")], "does not exist"),
+        (["generate", str(cfg), "-o", str(tmp_path)], "is a folder"),
+        (["generate", str(cfg), "-o", str(cfg)], "input file itself"),
+        (["show", str(cfg), "-o", str(tmp_path / "x.xyz")], "image format"),
+        (["shear", str(shear_tab)], "strain must be a number"),
+        (["rheology", str(rheo), "--json"], "n ≤ 200"),
+        (["demo", "--strain", "0"], "non-zero"),
+    ]
+    for name, edit, msg in (
+            ("huge.h5", lambda f: (f.__delitem__("positions"),
+                                   f.create_dataset("positions", shape=(3_000_000_000, 2), dtype="f8",
+                                                    chunks=(1024, 2))), "at most"),
+            ("nolc.h5", lambda f: f.attrs.__setitem__("report", '{"n_placed": 3}'), "'l_c'"),
+            ("box.h5", lambda f: f.attrs.__setitem__("box", f.attrs["box"].replace("6.0", "60.0")
+                                                     if isinstance(f.attrs["box"], str) else 10 * f.attrs["box"]),
+             "differs from the box")):
+        p = tmp_path / name
+        p.write_bytes(good.read_bytes())
+        with h5py.File(p, "r+") as f:
+            edit(f)
+        cases.append((["shear", str(p), "--json"], msg))
+    return cases
+
+
+def test_untrusted_inputs_fail_cleanly(cfg, tmp_path, capsys):
+    """Each bad input gives `semiflex: error: …` (exit 2) naming the problem, no traceback,
+    and allocates nothing large (a 3e9-element dataset declared in a small HDF5 file)."""
+    for argv, msg in _bad_inputs(tmp_path, cfg):
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "semiflex: error:" in err and msg in err, (argv, err)
+
+
+def test_bad_catalogue_is_a_clean_error(tmp_path):
+    from semiflex.catalogue import Catalogue
+    from semiflex.errors import InputError
+
+    p = tmp_path / "catalogue.sqlite"
+    p.write_bytes(b"not a database at all" * 100)
+    with pytest.raises(InputError, match="not a usable semiflex results catalogue"):
+        Catalogue(p)

@@ -7,10 +7,13 @@ a killed study never leaves duplicate rows or a row for a half-written file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
 import time
 from pathlib import Path
+
+from semiflex.errors import InputError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -30,15 +33,27 @@ CREATE INDEX IF NOT EXISTS runs_study ON runs (study);
 
 
 class Catalogue:
-    """A results catalogue at ``path`` (created if missing)."""
+    """A results catalogue at ``path`` (created if missing). A file that is not a catalogue
+    (not SQLite, another schema, rows that are not JSON) raises InputError naming it."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._con = sqlite3.connect(str(self.path), timeout=60)
-        self._con.execute("PRAGMA journal_mode=WAL")
-        self._con.executescript(SCHEMA)
-        self._con.commit()
+        with self._checked():
+            self._con = sqlite3.connect(str(self.path), timeout=60)
+            self._con.execute("PRAGMA journal_mode=WAL")
+            self._con.executescript(SCHEMA)
+            self._con.commit()
+            self._con.execute("SELECT id, study, point, params, status, reason, metrics, wall_s, h5, finished "
+                              "FROM runs LIMIT 0")
+
+    @contextlib.contextmanager
+    def _checked(self):
+        try:
+            yield
+        except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError) as exc:
+            raise InputError(f"{self.path} is not a usable semiflex results catalogue ({exc}); "
+                             f"move it away to start a new one") from None
 
     def close(self) -> None:
         self._con.close()
@@ -60,7 +75,8 @@ class Catalogue:
 
     def finished_ids(self, study: str | None = None) -> set[str]:
         q = "SELECT id, status, h5 FROM runs" + (" WHERE study = ?" if study else "")
-        rows = self._con.execute(q, (study,) if study else ()).fetchall()
+        with self._checked():
+            rows = self._con.execute(q, (study,) if study else ()).fetchall()
         done = set()
         for rid, status, h5 in rows:
             if status == "failed" or (h5 and Path(h5).exists()):
@@ -71,10 +87,11 @@ class Catalogue:
         q = "SELECT id, study, point, params, status, reason, metrics, wall_s, h5, finished FROM runs"
         q += (" WHERE study = ? ORDER BY id" if study else " ORDER BY id")
         out = []
-        for r in self._con.execute(q, (study,) if study else ()).fetchall():
-            out.append({"id": r[0], "study": r[1], "point": json.loads(r[2]), "params": json.loads(r[3]),
-                        "status": r[4], "reason": r[5], "metrics": json.loads(r[6] or "{}"),
-                        "wall_s": r[7], "h5": r[8], "finished": r[9]})
+        with self._checked():
+            for r in self._con.execute(q, (study,) if study else ()).fetchall():
+                out.append({"id": r[0], "study": r[1], "point": json.loads(r[2]), "params": json.loads(r[3]),
+                            "status": r[4], "reason": r[5], "metrics": json.loads(r[6] or "{}"),
+                            "wall_s": r[7], "h5": r[8], "finished": r[9]})
         return out
 
     def dataframe(self, study: str | None = None):

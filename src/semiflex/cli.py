@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semiflex.errors import NotRigidError, SemiflexError
+from semiflex.errors import InputError, NotRigidError, SemiflexError
 
 
 def _console():
@@ -60,6 +60,25 @@ def _load(path: str):
     return net, rep.to_dict(), doc
 
 
+def _distinct(inp, out, what: str) -> None:
+    """Refuse to write a result over the input it is made from."""
+    if out is not None and Path(out).resolve() == Path(inp).resolve():
+        raise InputError(f"the {what} {out} is the input file itself; choose another path")
+
+
+def _int_in(lo: int, hi: int):
+    """argparse type: an integer in [lo, hi]."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must lie in [{lo}, {hi}], got {v}")
+        return v
+    return parse
+
+
 def _generate_summary(net, rep: dict) -> dict:
     from semiflex.analysis.affine import L_over_lambda, l_c_theory
 
@@ -92,6 +111,7 @@ def cmd_generate(args) -> int:
     from semiflex.build import build_network
     from semiflex.config import load_config
 
+    _distinct(args.config, args.output, "output")
     spec, _ = load_config(args.config)
     t0 = time.perf_counter()
     net, rep = build_network(spec)
@@ -141,8 +161,12 @@ def cmd_shear(args) -> int:
             console.print(f"[yellow]G = 0[/]: {exc}")
         return 0
     shear_cfg = (doc or {}).get("shear", {})
+    if not isinstance(shear_cfg, dict) or set(shear_cfg) - {"method", "strain"}:
+        raise InputError(f"[shear] must be a table with at most the keys 'method' and 'strain', got {shear_cfg!r}")
     method = args.method or shear_cfg.get("method", "linear")
     strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
+    if isinstance(strain, bool) or not isinstance(strain, (int, float)):
+        raise InputError(f"[shear] strain must be a number, got {strain!r}")
     try:
         s = _shear(net, rep, method, strain, console, args.json)
     except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
@@ -179,6 +203,10 @@ def cmd_demo(args) -> int:
     from semiflex.protocols.shear import strain_sweep
     from semiflex.box import simple_shear
 
+    from semiflex.protocols.shear import check_strain
+
+    if check_strain(args.strain) == 0:
+        raise InputError("--strain must be non-zero (G from the Newton energy is 2E/(Aγ²))")
     console = _console()
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     spec = NetworkSpec(Box.square(args.box), (sp,), (Density(L_over_lambda=args.L_over_lambda),), seed=args.seed)
@@ -281,6 +309,7 @@ def cmd_creep(args) -> int:
     from semiflex.protocols.creep import creep_summary, load_creep_config, resume, run_creep
 
     ckpt = Path(args.checkpoint) if args.checkpoint else Path(str(args.config) + ".checkpoint.h5")
+    _distinct(args.config, ckpt, "checkpoint")
     t0 = time.perf_counter()
     console = _console()
 
@@ -487,12 +516,12 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("network", help="net.h5 or CONFIG.toml")
     an.add_argument("--what", choices=["nonaffinity", "map", "partition", "buckling"], required=True)
     an.add_argument("-o", "--output", required=True)
-    an.add_argument("--grid", type=int, default=18, help="boxes per side for maps (Fig. 4.5: 18)")
+    an.add_argument("--grid", type=_int_in(2, 1000), default=18, help="boxes per side for maps (Fig. 4.5: 18)")
     an.add_argument("--species", default=None, help="restrict node pairs to this species")
     an.add_argument("--density-species", default=None, help="correlate the Γ map with this species' density")
     an.add_argument("--zero-stretch", default=None, help="partition: set this species' μ to ~0 (Sec. 4.3)")
     an.add_argument("--strains", type=float, nargs=2, default=None, help="buckling between two strains")
-    an.add_argument("--seed", type=int, default=0)
+    an.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
     an.add_argument("--json", action="store_true")
     an.set_defaults(func=cmd_analyze)
 
@@ -552,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--L-over-lambda", dest="L_over_lambda", type=float, default=8.0)
     d.add_argument("--box", type=float, default=8.0, help="box side, μm (filaments are 2 μm)")
     d.add_argument("--strain", type=float, default=0.05)
-    d.add_argument("--seed", type=int, default=1)
+    d.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=1)
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_demo)
     return p
@@ -564,6 +593,10 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except SemiflexError as exc:
         print(f"semiflex: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path that cannot be read or written (missing folder, a directory, …)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"semiflex: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("semiflex: interrupted", file=sys.stderr)

@@ -3,6 +3,8 @@ goes through :func:`save_figure`, which writes atomically."""
 
 from __future__ import annotations
 
+import os
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -10,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from semiflex.errors import InputError  # noqa: E402
 from semiflex.store import atomic_path  # noqa: E402
 
 SPECIES_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
@@ -115,7 +118,14 @@ def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=Non
 
 
 def save_figure(fig, path, dpi=150):
-    """Save atomically (temp file + rename), then close the figure."""
+    """Save atomically (temp file + rename), then close the figure. The format comes from
+    the extension, which must be one matplotlib writes (png, pdf, svg, …)."""
+    ext = os.path.splitext(os.fspath(path))[1].lower().lstrip(".")
+    formats = fig.canvas.get_supported_filetypes()
+    if ext not in formats:
+        plt.close(fig)
+        raise InputError(f"cannot write figure {path}: the extension must name an image format, "
+                         f"one of {', '.join(sorted(formats))}")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     plt.close(fig)

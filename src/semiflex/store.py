@@ -39,6 +39,8 @@ from semiflex.errors import InputError
 from semiflex.network import Network
 from semiflex.species import Species
 
+_MAX_DATASET_ELEMENTS = 200_000_000  # 1.6 GB of float64: far above any network semiflex builds
+
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "save_network", "load_network", "load_report",
            "load_extra_attrs", "write_network_h5", "read_network_h5", "atomic_path",
            "atomic_write", "atomic_write_text", "atomic_write_bytes"]
@@ -110,6 +112,10 @@ def atomic_path(path: str | os.PathLike, *, durable: bool = True) -> Iterator[st
     """
     target = os.path.abspath(os.fspath(path))
     directory, name = os.path.split(target)
+    if not os.path.isdir(directory):
+        raise InputError(f"cannot write {path}: the folder {directory} does not exist")
+    if os.path.isdir(target):
+        raise InputError(f"cannot write {path}: it is a folder")
     suffix = os.path.splitext(name)[1]
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", suffix=suffix, dir=directory)
     os.close(fd)
@@ -323,6 +329,9 @@ class _Reader:
         if length is not None and ds.shape[0] != length:
             self.fail(f"dataset {name!r}", f"must have {length} rows to match the other "
                                            f"datasets, has shape {ds.shape}")
+        if ds.size > _MAX_DATASET_ELEMENTS:  # checked before reading: a small file can declare 1e10
+            self.fail(f"dataset {name!r}", f"declares {ds.size:.3g} elements; at most "
+                                           f"{_MAX_DATASET_ELEMENTS:.3g} are read")
         try:
             a = np.asarray(ds[()])
         except (OSError, ValueError, TypeError) as exc:
@@ -409,6 +418,8 @@ def read_network_h5(group, where: str = "network") -> Network:
     if not isinstance(meta, dict):
         r.fail("attribute 'meta'", "must be a JSON object")
     source = _read_source(group, where, len(species))
+    if not np.allclose(source.box.lengths, box.lengths, rtol=1e-12, atol=0):
+        r.fail("attribute 'box'", f"{box} differs from the box of the source filaments {source.box}")
 
     pos = r.array("positions", "f", 2)
     n = pos.shape[0]
@@ -487,6 +498,10 @@ def load_report(path: str | os.PathLike) -> dict | None:
         d = r.attr_json("report")
         if not isinstance(d, dict):
             r.fail("attribute 'report'", "must be a JSON object")
+        for k in ("l_c", "l_c_network"):  # what the measurements read
+            v = d.get(k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and np.isfinite(v)):
+                r.fail("attribute 'report'", f"{k!r} must be a positive length in μm, got {v!r}")
         return d
 
 

@@ -60,13 +60,18 @@ class RheologyConfig:
     kinetics: dict | None = None
 
 
-def _num(d, k, default, kind=float, positive=True):
+_MAX_OMEGAS = 200
+_MAX_STEPS = 100_000  # steps per cycle, cycles
+
+
+def _num(d, k, default, kind=float, positive=True, hi=np.inf, where="[rheology]"):
     v = d.get(k, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"[rheology] {k} must be a number, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (kind is int and not float(v).is_integer()):
+        raise ConfigError(f"{where} {k} must be {'an integer' if kind is int else 'a number'}, got {v!r}")
     v = kind(v)
-    if not np.isfinite(v) or (positive and v <= 0):
-        raise ConfigError(f"[rheology] {k} must be a positive number, got {v!r}")
+    if not np.isfinite(v) or (positive and v <= 0) or v > hi:
+        raise ConfigError(f"{where} {k} must be a positive number{f' ≤ {hi:g}' if np.isfinite(hi) else ''}, "
+                          f"got {v!r}")
     return v
 
 
@@ -75,14 +80,15 @@ def _omegas(v) -> tuple:
         if set(v) - {"lo", "hi", "n"} or not {"lo", "hi", "n"} <= set(v):
             raise ConfigError("[rheology] omega table needs exactly lo, hi (rad/s) and n")
         lo, hi, n = v["lo"], v["hi"], v["n"]
-        if not (isinstance(n, int) and n >= 1 and isinstance(lo, (int, float)) and isinstance(hi, (int, float))
-                and 0 < lo <= hi and np.isfinite(hi)):
-            raise ConfigError(f"[rheology] omega needs 0 < lo ≤ hi and an integer n ≥ 1, got {v}")
+        if not (isinstance(n, int) and 1 <= n <= _MAX_OMEGAS and not any(isinstance(x, bool) for x in (lo, hi, n))
+                and isinstance(lo, (int, float))
+                and isinstance(hi, (int, float)) and 0 < lo <= hi and np.isfinite(hi)):
+            raise ConfigError(f"[rheology] omega needs 0 < lo ≤ hi and an integer 1 ≤ n ≤ {_MAX_OMEGAS}, got {v}")
         return tuple(float(w) for w in np.geomspace(lo, hi, n))
-    if isinstance(v, (list, tuple)) and v and all(isinstance(w, (int, float)) and not isinstance(w, bool)
+    if isinstance(v, (list, tuple)) and 0 < len(v) <= _MAX_OMEGAS and all(isinstance(w, (int, float)) and not isinstance(w, bool)
                                                  and np.isfinite(w) and w > 0 for w in v):
         return tuple(float(w) for w in v)
-    raise ConfigError(f"[rheology] omega must be a list of positive angular frequencies (rad/s) or "
+    raise ConfigError(f"[rheology] omega must be a list of at most {_MAX_OMEGAS} positive angular frequencies (rad/s) or "
                       f"{{lo, hi, n}}, got {v!r}")
 
 
@@ -100,9 +106,18 @@ def rheology_config_from_dict(d: dict) -> RheologyConfig:
         raise ConfigError("[rheology.drag] allows eta, diameter, length or zeta_perp, zeta_par")
     if ({"zeta_perp", "zeta_par"} & set(drag)) and ({"eta", "diameter", "length"} & set(drag)):
         raise ConfigError("[rheology.drag]: give either eta/diameter(/length) or zeta_perp/zeta_par")
+    for k in drag:
+        _num(drag, k, None, where="[rheology.drag]")
     kin = d.get("kinetics")
     if kin is not None and (not isinstance(kin, dict) or set(kin) - {"k_off", "k_on", "delta", "kBT", "seed"}):
         raise ConfigError("[rheology.kinetics] allows k_off, k_on (1/s), delta (μm), kBT (pN·μm), seed")
+    for k in (kin or {}):
+        if k == "seed":
+            _num(kin, k, None, int, positive=False, hi=2.0**63 - 1, where="[rheology.kinetics]")
+            if kin[k] < 0:
+                raise ConfigError(f"[rheology.kinetics] seed must be ≥ 0, got {kin[k]!r}")
+        else:
+            _num(kin, k, None, hi=1e12, where="[rheology.kinetics]")
     for k in ("frequency_domain", "relaxation"):
         if k in d and not isinstance(d[k], bool):
             raise ConfigError(f"[rheology] {k} must be true or false")
@@ -111,8 +126,9 @@ def rheology_config_from_dict(d: dict) -> RheologyConfig:
         raise ConfigError(f"[rheology] amplitude must be a nonzero number, got {amp!r}")
     return RheologyConfig(
         omegas=_omegas(d.get("omega", {"lo": 1.0, "hi": 1e3, "n": 4})), amplitude=float(amp), control=control,
-        steps_per_cycle=_num(d, "steps_per_cycle", 64, int), measure_cycles=_num(d, "measure_cycles", 2, int),
-        max_cycles=_num(d, "max_cycles", 40, int), transient_tol=_num(d, "transient_tol", 1e-3),
+        steps_per_cycle=_num(d, "steps_per_cycle", 64, int, hi=_MAX_STEPS),
+        measure_cycles=_num(d, "measure_cycles", 2, int, hi=_MAX_STEPS),
+        max_cycles=_num(d, "max_cycles", 40, int, hi=_MAX_STEPS), transient_tol=_num(d, "transient_tol", 1e-3),
         frequency_domain=bool(d.get("frequency_domain", True)), relaxation=bool(d.get("relaxation", True)),
         rtol=_num(d, "rtol", 1e-7), drag=dict(drag), kinetics=None if kin is None else dict(kin))
 
