@@ -98,3 +98,27 @@ def test_malformed_toml(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("table, key, value, match", [
+    (None, "forces", ["a"], "forces must be a list"),
+    (None, "seed", -1, "seed must be ≥ 0"),
+    (None, "t_end", "long", "t_end must be a number"),
+    ("kinetics", "window", [0.1, 0.5, 0.9], "window must be"),
+    ("kinetics", "max_force", float("nan"), "max_force"),
+    ("kinetics", "p_off", "fast", "p_off must be a number"),
+    ("solver", "ordering", "x", "ordering must be one of"),
+    ("solver", "tol", "a", "tol must be a number"),
+])
+def test_creep_table_values_are_validated(table, key, value, match):
+    """Wrong types and values in [creep] and its sub-tables are ConfigErrors naming the key
+    (they used to surface as TypeError/ValueError/CholmodError tracebacks)."""
+    import tomllib
+
+    from semiflex.protocols.creep import creep_config_from_dict
+
+    doc = tomllib.loads(next(p for p in EXAMPLES if p.stem == "creep").read_text())["creep"]
+    creep_config_from_dict(doc)  # the example itself is valid
+    (doc if table is None else doc.setdefault(table, {}))[key] = value
+    with pytest.raises(ConfigError, match=match):
+        creep_config_from_dict(doc)

@@ -117,3 +117,36 @@ def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
         return spec_from_dict(doc), doc
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
+
+
+def check_table_types(cls, d: dict, where: str) -> None:
+    """Check the values of a TOML table against the field types of the dataclass ``cls``
+    they will construct (float, int, str, bool, X | None, tuple[...]) — so a string where a
+    number belongs is a ConfigError naming the key, not a TypeError deep inside."""
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for k, v in d.items():
+        t = hints.get(k)
+        if t is None:
+            continue
+        args = typing.get_args(t)
+        if type(None) in args:
+            if v is None:
+                continue
+            t = next(a for a in args if a is not type(None))
+        origin = typing.get_origin(t)
+        if origin is tuple:
+            inner = typing.get_args(t)[0] if typing.get_args(t) else None
+            if not isinstance(v, (list, tuple)) or (inner is not None and not all(_is(x, inner) for x in v)):
+                raise ConfigError(f"{where} {k} must be a list of {getattr(inner, '__name__', 'values')}s, got {v!r}")
+        elif t in (float, int, str, bool) and not _is(v, t):
+            raise ConfigError(f"{where} {k} must be {'a number' if t is float else 'an integer' if t is int else 'a string' if t is str else 'true or false'}, got {v!r}")
+
+
+def _is(v, t) -> bool:
+    if t is float:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+    if t is int:
+        return isinstance(v, int) and not isinstance(v, bool)
+    return isinstance(v, t)

@@ -66,11 +66,15 @@ class Kinetics:
             raise InputError(f"kinetics.delta must be ≥ 0 μm, got {self.delta!r}")
         if self.scheme not in SCHEMES:
             raise InputError(f"kinetics.scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if len(self.window) != 2:
+            raise InputError(f"kinetics.window must be [lo, hi], got {self.window!r}")
         lo, hi = (float(v) for v in self.window)
         object.__setattr__(self, "window", (lo, hi))
         if not (0 < lo < self.target < hi):
             raise InputError(f"kinetics.window must satisfy 0 < lo < target < hi, got {self.window}, "
                              f"target {self.target}")
+        if not (self.max_force > 0):  # also NaN
+            raise InputError(f"kinetics.max_force must be a positive force (pN), got {self.max_force!r}")
         if self.count not in ("off", "all"):
             raise InputError(f"kinetics.count must be 'off' or 'all', got {self.count!r}")
 

@@ -118,6 +118,9 @@ class Schedule:
         return cls(tuple(Phase(**p) for p in d["phases"]), d["t_end"])
 
 
+ORDERINGS = ("default", "natural", "amd", "metis", "nesdis", "colamd", "best")  # CHOLMOD's
+
+
 @dataclass(frozen=True)
 class EngineOptions:
     """Numerical options (none changes the physics beyond the tolerance).
@@ -154,12 +157,20 @@ class EngineOptions:
     def __post_init__(self) -> None:
         if not (self.max_strain > 0):
             raise InputError(f"max_strain must be positive, got {self.max_strain}")
+        if self.ordering not in ORDERINGS:
+            raise InputError(f"ordering must be one of {ORDERINGS}, got {self.ordering!r}")
+        for name in ("tol", "shift"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a positive number, got {v!r}")
         for name in ("refactor_every", "record_every"):
             if int(getattr(self, name)) < 1:
                 raise InputError(f"{name} must be ≥ 1, got {getattr(self, name)}")
         if int(self.checkpoint_every) < 0:
             raise InputError(f"checkpoint_every must be ≥ 0, got {self.checkpoint_every}")
         object.__setattr__(self, "snapshot_breaks", tuple(int(i) for i in self.snapshot_breaks))
+        if any(i < 0 for i in self.snapshot_breaks):
+            raise InputError(f"snapshot_breaks are event ordinals ≥ 0, got {self.snapshot_breaks}")
 
     @property
     def checkpoint_interval(self) -> int:

@@ -71,6 +71,8 @@ class CreepConfig:
     def __post_init__(self) -> None:
         if not np.isfinite(self.force):
             raise InputError(f"creep.force must be finite (pN), got {self.force}")
+        if not all(np.isfinite(f) for f in self.forces):
+            raise InputError(f"creep.forces must be finite (pN), got {self.forces}")
         if self.t_release is not None and not (0 < self.t_release < self.t_end):
             raise InputError(f"creep.t_release must lie in (0, t_end), got {self.t_release}")
         if not (self.t_end > 0):
@@ -98,14 +100,23 @@ def creep_config_from_dict(d: dict, default_seed: int = 0) -> CreepConfig:
     unknown = set(d) - _CREEP_KEYS
     if unknown:
         raise ConfigError(f"[{CREEP_TABLE}]: unknown key(s) {sorted(unknown)}; allowed: {sorted(_CREEP_KEYS)}")
+    from semiflex.config import check_table_types
+
     kw = {k: v for k, v in d.items() if k not in ("kinetics", "solver")}
+    check_table_types(CreepConfig, kw, f"[{CREEP_TABLE}]")
+    if kw.get("seed") is not None and kw["seed"] < 0:
+        raise ConfigError(f"[{CREEP_TABLE}] seed must be ≥ 0, got {kw['seed']}")
     try:
-        kin = Kinetics.from_dict(d.get("kinetics", {}))
+        kd = d.get("kinetics", {})
+        if isinstance(kd, dict):
+            check_table_types(Kinetics, kd, f"[{CREEP_TABLE}.kinetics]")
+        kin = Kinetics.from_dict(kd)
         sol = d.get("solver", {})
         if not isinstance(sol, dict) or set(sol) - _SOLVER_KEYS:
             raise ConfigError(f"[{CREEP_TABLE}.solver]: unknown key(s) "
                               f"{sorted(set(sol) - _SOLVER_KEYS) if isinstance(sol, dict) else sol}; "
                               f"allowed: {sorted(_SOLVER_KEYS)}")
+        check_table_types(EngineOptions, sol, f"[{CREEP_TABLE}.solver]")
         opts = EngineOptions.from_dict(sol)
         kw.setdefault("seed", default_seed)
         return CreepConfig(kinetics=kin, options=opts, **kw)
