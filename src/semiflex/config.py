@@ -80,6 +80,8 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
                                       for k, v in xl.items()})
         crosslinks.allowed_matrix(tuple(species))  # unknown names fail here, before anything runs
         disc = _table(doc.get("discretization", {}), "discretization", {"max_segment", "interior_nodes"})
+        check_table_types(NetworkSpec, disc, "[discretization]")
+        check_table_types(CrosslinkSpec, {k: v for k, v in xl.items() if k != "forbidden"}, "[crosslinks]")
         seed = doc.get("seed", 0)
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
