@@ -149,17 +149,21 @@ def _shear(net, rep, method, strain, console, quiet):
         return measure_shear(net, rep, method=method, strain=strain)
 
 
+def _not_rigid(exc, as_json: bool, console) -> int:
+    """G = 0 with the reason: the answer for a network without rigid spanning cluster."""
+    if as_json:
+        print(json.dumps({"G": 0.0, "rigid": False, "converged": True, "message": str(exc)}))
+    else:
+        console.print(f"[yellow]G = 0[/]: {exc}")
+    return 0
+
+
 def cmd_shear(args) -> int:
     console = _console()
     try:
         net, rep, doc = _load(args.network)
-    except NotRigidError as exc:
-        out = {"G": 0.0, "rigid": False, "converged": True, "message": str(exc)}
-        if args.json:
-            print(json.dumps(out))
-        else:
-            console.print(f"[yellow]G = 0[/]: {exc}")
-        return 0
+    except NotRigidError as exc:  # no spanning cluster
+        return _not_rigid(exc, args.json, console)
     shear_cfg = (doc or {}).get("shear", {})
     if not isinstance(shear_cfg, dict) or set(shear_cfg) - {"method", "strain"}:
         raise InputError(f"[shear] must be a table with at most the keys 'method' and 'strain', got {shear_cfg!r}")
@@ -170,12 +174,7 @@ def cmd_shear(args) -> int:
     try:
         s = _shear(net, rep, method, strain, console, args.json)
     except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
-        out = {"G": 0.0, "rigid": False, "converged": True, "message": str(exc)}
-        if args.json:
-            print(json.dumps(out))
-        else:
-            console.print(f"[yellow]G = 0[/]: {exc}")
-        return 0
+        return _not_rigid(exc, args.json, console)
     out = s.to_dict()
     out["rigid"] = not out.get("floppy", False)
     if not out["rigid"] and not args.json:
