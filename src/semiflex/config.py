@@ -142,8 +142,11 @@ def check_table_types(cls, d: dict, where: str) -> None:
             inner = typing.get_args(t)[0] if typing.get_args(t) else None
             if not isinstance(v, (list, tuple)) or (inner is not None and not all(_is(x, inner) for x in v)):
                 raise ConfigError(f"{where} {k} must be a list of {getattr(inner, '__name__', 'values')}s, got {v!r}")
-        elif t in (float, int, str, bool) and not _is(v, t):
-            raise ConfigError(f"{where} {k} must be {'a number' if t is float else 'an integer' if t is int else 'a string' if t is str else 'true or false'}, got {v!r}")
+        elif t in _KIND and not _is(v, t):
+            raise ConfigError(f"{where} {k} must be {_KIND[t]}, got {v!r}")
+
+
+_KIND = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
 
 
 def _is(v, t) -> bool:
