@@ -241,6 +241,9 @@ def _bad_inputs(tmp_path, cfg):
                                    f.create_dataset("positions", shape=(3_000_000_000, 2), dtype="f8",
                                                     chunks=(1024, 2))), "at most"),
             ("nolc.h5", lambda f: f.attrs.__setitem__("report", '{"n_placed": 3}'), "'l_c'"),
+            ("arc.h5", lambda f: f["filament_arc"].__setitem__(slice(None), -f["filament_arc"][()]),
+             "non-decreasing"),
+            ("frac.h5", lambda f: f["xl_frac"].__setitem__(slice(None), 2.0), "[0, 1]"),
             ("box.h5", lambda f: f.attrs.__setitem__("box", f.attrs["box"].replace("6.0", "60.0")
                                                      if isinstance(f.attrs["box"], str) else 10 * f.attrs["box"]),
              "differs from the box")):

@@ -445,6 +445,19 @@ def read_network_h5(group, where: str = "network") -> Network:
             arrays[name] = r.array(name, kind, ncol, nx)
     r.in_range("xl_node", arrays["xl_node"], -1, n)
     r.in_range("xl_segments", arrays["xl_segments"], -1, m - nf)
+    # arc lengths: non-decreasing along every filament, within its source filament
+    fil_of = np.repeat(np.arange(nf), np.diff(ptr))
+    same = fil_of[1:] == fil_of[:-1]
+    L_src = source.lengths[fsrc][fil_of]
+    if np.any(arc < 0) or np.any(arc > L_src * (1 + 1e-9) + 1e-9) or np.any(np.diff(arc)[same] < 0):
+        r.fail("dataset 'filament_arc'", "arc lengths must be non-decreasing along each filament and "
+                                         "lie within its source filament")
+    frac = arrays["xl_frac"]
+    if frac.size and (frac.min() < 0 or frac.max() > 1):
+        r.fail("dataset 'xl_frac'", f"fractions along a segment must lie in [0, 1], found "
+                                    f"[{frac.min():.3g}, {frac.max():.3g}]")
+    if mode == "spring" and arrays["xl_k"].size and not np.all(arrays["xl_k"] > 0):
+        r.fail("dataset 'xl_k'", "spring stiffnesses must be positive (pN/μm)")
     try:
         return Network(box=box, species=species, source=source, crosslink_mode=mode, meta=meta,
                        **arrays)
@@ -466,6 +479,16 @@ def _open_checked(path):
         raise InputError(f"{p}: not a readable HDF5 file (truncated or corrupt?): {exc}") from None
     try:
         r = _Reader(f, p)
+        links = []
+
+        def external(name, link):
+            if isinstance(link, h5py.ExternalLink):
+                links.append(name)
+
+        if hasattr(f, "visititems_links"):  # h5py ≥ 3.11
+            f.visititems_links(external)
+        if links:
+            raise InputError(f"{p}: holds external links ({', '.join(links[:3])}): a network file is self-contained")
         _check_format(r)
         c = f.attrs.get("complete", None)
         if not (c is not None and np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
