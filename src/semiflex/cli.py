@@ -286,6 +286,9 @@ def cmd_analyze(args) -> int:
             from semiflex.protocols.shear import strain_sweep
 
             g1, g2 = args.strains
+            if not g1 != g2:
+                raise InputError(f"--strains needs two different strains (B compares the energy changes "
+                                 f"between them), got {g1} and {g2}")
             sw = strain_sweep(m, [g1, g2])
             sw.require_converged()
             bm = buckling_map(net, m.displacements(sw.states[0]), simple_shear(g1),
