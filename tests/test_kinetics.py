@@ -239,13 +239,36 @@ def test_checkpoint_resume_is_bit_identical(net, scheme, tmp_path):
     assert len(full.snapshots) == len(resumed.snapshots) == 1
 
 
-def test_checkpoint_rejects_bad_files(tmp_path):
+def test_checkpoint_rejects_bad_files(net, tmp_path):
     p = tmp_path / "x.h5"
     p.write_bytes(b"not hdf5")
     with pytest.raises(InputError):
         load_checkpoint(p)
     with pytest.raises(InputError):
         load_checkpoint(tmp_path / "missing.h5")
+    # a good checkpoint, then its scalar state damaged one key at a time
+    import json
+    import shutil
+
+    import h5py
+
+    sim = _sim(net, "gillespie")
+    sim.checkpoint_path = tmp_path / "good.h5"
+    sim.run(max_steps=8)
+    assert load_checkpoint(tmp_path / "good.h5").step == 8
+    for key, value, match in (("d", None, "lack"), ("t", float("nan"), "finite"), ("step", 10**30, "counter"),
+                              ("t", "soon", "finite"), ("control", "push", "control")):
+        bad = tmp_path / f"bad_{key}.h5"
+        shutil.copy(tmp_path / "good.h5", bad)
+        with h5py.File(bad, "r+") as f:
+            sc = json.loads(f.attrs["scalars"])
+            if value is None:
+                del sc[key]
+            else:
+                sc[key] = value
+            f.attrs["scalars"] = json.dumps(sc)
+        with pytest.raises(InputError, match=match):
+            load_checkpoint(bad)
 
 
 _CHILD = r"""

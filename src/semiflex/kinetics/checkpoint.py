@@ -51,6 +51,35 @@ def _scalars(sim) -> dict:
             "n_refactor": eq.n_refactor, "n_solves": eq.n_solves, "n_updates": eq.n_updates}
 
 
+_INT_SCALARS = ("step", "n_breaks", "n_binds", "next_phase", "n_unconverged", "last_iter", "n_refactor",
+                "n_solves", "n_updates")
+_FLOAT_SCALARS = ("t", "scale", "work", "max_residual", "wall_s", "force", "d", "last_dt")
+
+
+def _check_scalars(sc, p: str) -> None:
+    """The scalar state of a checkpoint: every key present, counters integers in
+    [0, 2⁶²], the rest finite numbers, the time ≥ 0, the control one of the engine's."""
+    from semiflex.kinetics.equilibrium import CONTROLS
+
+    if not isinstance(sc, dict):
+        raise InputError(f"{p}: checkpoint scalars must be a JSON object")
+    missing = (set(_INT_SCALARS) | set(_FLOAT_SCALARS) | {"control"}) - set(sc)
+    if missing:
+        raise InputError(f"{p}: checkpoint scalars lack {sorted(missing)}")
+    for k in _INT_SCALARS:
+        v = sc[k]
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 2**62:
+            raise InputError(f"{p}: checkpoint scalar {k} must be a counter ≥ 0, got {v!r}")
+    for k in _FLOAT_SCALARS:
+        v = sc[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise InputError(f"{p}: checkpoint scalar {k} must be a finite number, got {v!r}")
+    if sc["t"] < 0:
+        raise InputError(f"{p}: checkpoint time must be ≥ 0, got {sc['t']!r}")
+    if sc["control"] not in CONTROLS:
+        raise InputError(f"{p}: checkpoint control must be one of {CONTROLS}, got {sc['control']!r}")
+
+
 def save_checkpoint(sim, path) -> str:
     """Write the complete state of ``sim`` to ``path`` atomically."""
     import h5py
@@ -143,8 +172,14 @@ def load_checkpoint(path, *, checkpoint_path=None):
                 snaps.append(s)
             rng = np.random.default_rng()
             rng.bit_generator.state = json.loads(f.attrs["rng_state"])
-        except (KeyError, ValueError, TypeError) as exc:
+        except (KeyError, ValueError, TypeError, OSError) as exc:
             raise InputError(f"{p}: corrupt checkpoint: {type(exc).__name__}: {exc}") from None
+    _check_scalars(sc, p)
+    for name, cols in (("series", series), ("events", events)):
+        if len({np.shape(v) for v in cols.values()}) > 1 or any(np.ndim(v) != 1 for v in cols.values()):
+            raise InputError(f"{p}: the {name} columns are not 1-D arrays of one length")
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"{p}: x holds non-finite values")
     n = net.n_crosslinks
     if x.ndim != 1 or active.shape != (n,) or original.shape != (n,) or r0.shape != (n, 2):
         raise InputError(f"{p}: checkpoint arrays do not match the network")
