@@ -17,7 +17,8 @@ import pytest
 
 from semiflex import Box, Monodisperse, NotRigidError, Species
 from semiflex import theory as th
-from semiflex.analysis.buckling import buckling_map, buckling_map_linear, span_critical_strains
+from semiflex.analysis.buckling import (buckling_map, buckling_map_linear, min_critical_strain_map,
+                                        span_critical_strains)
 from semiflex.analysis.maps import (correlation_function, fisher_interval, gamma_map, length_density_map,
                                     map_correlation)
 from semiflex.analysis.nonaffinity import (crosslink_spacing, node_species_mask, nonaffinity,
@@ -353,6 +354,23 @@ def test_span_critical_strains(sparse):
     np.testing.assert_allclose(t.gamma_c, 2 * np.pi ** 2 * (0.012 / t.length) ** 2, rtol=1e-12)
     g = float(np.median(t.gamma_c))
     assert t.fraction_below(g) == pytest.approx(np.count_nonzero(t.gamma_c < g) / t.gamma_c.size)
+
+
+def test_min_critical_strain_map(sparse):
+    """Per grid box, the smallest γ_c of the spans whose midpoint lies in it, by a plain
+    loop over spans with the box found by floor division of the wrapped midpoint."""
+    net, _, _ = sparse
+    t = span_critical_strains(net)
+    n = 6
+    m = min_critical_strain_map(net, n_grid=n)
+    ny, nx = m.shape
+    ref = np.full((ny, nx), np.inf)
+    for (x, y), g in zip(t.midpoint, t.gamma_c):
+        ix = min(int((x % net.box.Lx) / net.box.Lx * nx), nx - 1)
+        iy = min(int((y % net.box.Ly) / net.box.Ly * ny), ny - 1)
+        ref[iy, ix] = min(ref[iy, ix], g)
+    np.testing.assert_array_equal(m, ref)
+    assert np.isfinite(m).sum() > 0.5 * m.size
 
 
 # ============================================================================ plots

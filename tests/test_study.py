@@ -13,6 +13,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from semiflex.errors import ConfigError
@@ -230,3 +231,36 @@ def test_study_grid_size_is_capped(tmp_path):
                     seeds="[" + ", ".join(str(i) for i in range(400)) + "]")
     with pytest.raises(ConfigError, match="at most 100000"):
         load_study(p)
+
+
+def test_cli_run_status_plot_report(tmp_path, capsys):
+    """study run → status → plot through the CLI: figure files, a CSV of the runs, and a
+    report whose table and claim lines hold the seed means of that CSV."""
+    import csv
+
+    from semiflex.cli import main
+
+    p = write_study(tmp_path)
+    p.write_text(p.read_text() + '\n[[claims]]\ntext = "stiffer when denser"\nx = 8.0\n')
+    res = tmp_path / "results"
+    assert main(["study", "run", str(p), "--results", str(res), "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["study", "status", str(p), "--results", str(res), "--json"]) == 0
+    st = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (st["total"], st["done"], st["failed"], st["pending"]) == (4, 4, 0, 0)
+    out_csv = tmp_path / "runs.csv"
+    assert main(["study", "plot", str(p), "--results", str(res), "--csv", str(out_csv), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert {Path(f).suffix for f in d["figures"]} == {".png", ".svg"} and all(Path(f).stat().st_size for f in d["figures"])
+    with open(out_csv) as fh:
+        rows = list(csv.DictReader(fh))
+    by_target = {}
+    for r in rows:
+        by_target.setdefault(float(r["point.species.0.density.L_over_lambda"]), []).append(float(r["G_over_G_affine"]))
+    report = Path(d["report"]).read_text()
+    assert "4 runs, 4 done, 0 failed" in report
+    for target, ys in by_target.items():
+        assert len(ys) == 2
+        assert f"| {np.mean(ys):.3g} ± " in report
+    m8 = np.mean(by_target[8.0])
+    assert "- **Claim:** stiffer when denser" in report and f"G_over_G_affine = {m8:.3g} at" in report
