@@ -66,8 +66,12 @@ def test_floppy_modes_isotropic_limit():
     # dense limit ℓ_min → 2ℓ_c²/L (E_3(0) = 1/2)
     dense = nm.floppy_mode_solution(0.0, 2000.0, L)
     assert dense.ell_min_N == pytest.approx(2 * dense.ell_N / dense.n_N, rel=0.01)
-    # both crossing models give G(0)/G(0) = 1 and differ only through n_c
-    assert nm.floppy_mode_G_ratio([0.0], rho, L, "two_class")[0] == pytest.approx(1.0)
+    # the two crossing models differ only through n_c: isotropic 2ρL²/π (5.1) against the
+    # two-class count ρL²(1 − f) = ρL²/2 at S = 0; same equations otherwise
+    two = nm.floppy_mode_solution(0.0, rho, L, "two_class")
+    assert two.n_N == two.n_I == pytest.approx(rho * L * L / 2, rel=1e-12)
+    x_two = optimize.brentq(lambda x: 1.0 / (two.n_N * x) - special.expn(3, x), 1e-4, 0.5)
+    assert two.ell_min_N / two.ell_N == pytest.approx(x_two, rel=1e-8)
 
 
 def test_floppy_modes_rho7_scaling():
