@@ -122,3 +122,19 @@ def test_creep_table_values_are_validated(table, key, value, match):
     (doc if table is None else doc.setdefault(table, {}))[key] = value
     with pytest.raises(ConfigError, match=match):
         creep_config_from_dict(doc)
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ('L = 2.0', 'L = "2.0"', "L must be a number"),
+    ('mu = 1.0', 'mu = "1"', "mu must be a number"),
+    ('l_b = 0.012', 'l_b = true', "l_b must be a number"),
+])
+def test_species_numbers_are_not_coerced(tmp_path, old, new, match):
+    """Strings and booleans where a species number belongs are errors naming the field
+    (L = "2.0" used to pass as a number, mu = "1" failed with a Python-internal message)."""
+    src = next(p for p in EXAMPLES if p.stem == "composite").read_text()
+    assert old in src
+    p = tmp_path / "bad.toml"
+    p.write_text(src.replace(old, new, 1))
+    with pytest.raises(ConfigError, match=match):
+        load_config(p)

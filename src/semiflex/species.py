@@ -244,10 +244,17 @@ def length_distribution_from_dict(d: dict) -> LengthDistribution:
                "exponential": TruncatedExponential}
     if kind not in classes:
         raise InputError(f"unknown length distribution kind {kind!r}; expected one of mono, bidisperse, exponential")
+    for k, v in args.items():  # every parameter of these distributions is a number
+        _require_number(v, f"length distribution {kind!r}: {k}")
     try:
         return classes[kind](**args)
     except TypeError as exc:
         raise InputError(f"length distribution {kind!r}: {exc}") from None
+
+
+def _require_number(v, what: str) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InputError(f"{what} must be a number, got {v!r}")
 
 
 # ------------------------------------------------------------------------ orientations
@@ -392,6 +399,9 @@ class Species:
             raise InputError(f"species {name!r}: needs 'mu' and 'lengths'")
         lengths = length_distribution_from_dict(d["lengths"])
         orient = orientation_from_dict(d.get("orientation", {"kind": "isotropic"}))
+        for k in ("mu", "kappa", "l_b", "Lp"):
+            if k in d:
+                _require_number(d[k], f"species {name!r}: {k}")
         given = [k for k in ("kappa", "l_b", "Lp") if k in d]
         if len(given) != 1:
             raise InputError(f"species {name!r}: give exactly one of kappa, l_b, Lp (got {given})")
