@@ -31,8 +31,9 @@ class _Pattern:
     The CSR pattern is that of the distinct node-pair blocks (2×2) of all elements. Assembly
     is one ``np.bincount`` per term: ``csr_slots`` sends every entry of the term's element
     Hessians, in the (e, m, a, b, n) layout :meth:`EnergyModel._element_blocks` produces,
-    straight to its place in the CSR data (entries of the pinned node → ``nnz``, a trash
-    slot). ``mixed_slots`` does the same for E_uF: entry (e, m, a, j) → 4·dof + j.
+    straight to its place in the CSR data (entries of the pinned node → trash slots ≥
+    ``nnz``, cut off after summing). ``mixed_slots`` does the same for E_uF: entry
+    (e, m, a, j) → 4·dof + j.
     """
 
     csr_slots: tuple  # per term: (n_el*m*2*2*m,) int64 index into CSR data; pinned → ≥ nnz
