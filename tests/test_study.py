@@ -241,7 +241,8 @@ def test_cli_run_status_plot_report(tmp_path, capsys):
     from semiflex.cli import main
 
     p = write_study(tmp_path)
-    p.write_text(p.read_text() + '\n[[claims]]\ntext = "stiffer when denser"\nx = 8.0\n')
+    p.write_text(p.read_text() + '\n[[claims]]\nid = "t1"\ntext = "stiff at L/λ = 8"\ntest = "greater"\n'
+                 'metric = "G_over_G_affine"\nseries = ["tiny"]\nx = 8.0\nexpect = { value = 0.0 }\n')
     res = tmp_path / "results"
     assert main(["study", "run", str(p), "--results", str(res), "--workers", "1", "--json"]) == 0
     capsys.readouterr()
@@ -263,4 +264,6 @@ def test_cli_run_status_plot_report(tmp_path, capsys):
         assert len(ys) == 2
         assert f"| {np.mean(ys):.3g} ± " in report
     m8 = np.mean(by_target[8.0])
-    assert "- **Claim:** stiffer when denser" in report and f"G_over_G_affine = {m8:.3g} at" in report
+    row = next(line for line in report.splitlines() if line.startswith("| t1 |"))
+    # two seeds: the claim's numbers are shown, but the rule gives no verdict below 5 seeds
+    assert f"tiny: {m8:.3g} ± " in row and "**insufficient data**" in row and "seeds 1,2" in row

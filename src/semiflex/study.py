@@ -73,7 +73,7 @@ class Study:
     task_options: dict
     runs: tuple[RunSpec, ...]
     plot: dict
-    claims: tuple[dict, ...]
+    claims: tuple  # of semiflex.reproduction.Claim
     preset: str
     source: str = ""
 
@@ -154,6 +154,12 @@ def _check_task_options(o: dict, where: str) -> None:
         if (not isinstance(g, list) or not 0 < len(g) <= 1000
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in g)):
             raise ConfigError(f"{where}: gammas must be a list of 1–1000 strains in (0, 1], got {g!r}")
+    if "affine" in o:
+        from semiflex.analysis.affine import AFFINE_FORMULAS
+
+        if o["affine"] not in AFFINE_FORMULAS:
+            raise ConfigError(f"{where}: affine must be one of {AFFINE_FORMULAS} (the G_affine of the "
+                              f"figure's normalisation), got {o['affine']!r}")
     if "method" in o and not isinstance(o["method"], str):
         raise ConfigError(f"{where}: method must be a string, got {o['method']!r}")
     if "density_species" in o and not isinstance(o["density_species"], str):
@@ -195,6 +201,11 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     if task not in TASKS:
         raise ConfigError(f"{where}: task must be one of {TASKS}, got {task!r}")
     presets = doc.get("presets", {})
+    # preset names become parts of output file names (study plot): plain names only
+    for pn in (preset, *presets):
+        if not (isinstance(pn, str) and _NAME.fullmatch(pn) and pn not in (".", "..")):
+            raise ConfigError(f"{where}: preset names must be plain names (letters, digits, '_', '-', '.'; "
+                              f"at most 100 characters), got {pn!r}")
     if preset not in presets and preset not in ("quick", "full"):
         raise ConfigError(f"{where}: unknown preset {preset!r}; defined: {sorted(presets)}")
     pre = presets.get(preset, {})
@@ -246,12 +257,11 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
         raise ConfigError(f"{where}: [plot]: unknown key(s) {sorted(bad)}")
     if plot.get("kind", "line") not in ("line", "contour", "curves"):
         raise ConfigError(f"{where}: [plot].kind must be 'line', 'contour' or 'curves'")
-    for c in doc.get("claims", []):
-        bad = set(c) - {"text", "x", "metric"}
-        if bad:
-            raise ConfigError(f"{where}: [[claims]]: unknown key(s) {sorted(bad)}")
+    from semiflex.reproduction import parse_claims
+
+    claims = parse_claims(doc.get("claims", []), where, [str(s.get("label", "")) for s in series])
     return Study(doc["name"], str(doc.get("figure", "")), str(doc.get("title", doc["name"])), task, options,
-                 tuple(runs), plot, tuple(doc.get("claims", [])), preset, str(p))
+                 tuple(runs), plot, claims, preset, str(p))
 
 
 # ----------------------------------------------------------------------------- the task
@@ -274,7 +284,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
     from semiflex import store
     from semiflex.build import build_network
     from semiflex.config import spec_from_dict
-    from semiflex.errors import ConvergenceError, NotRigidError
+    from semiflex.errors import ConvergenceError, NotRigidError, OutputError
     from semiflex.protocols.measure import measure_shear
 
     t0 = time.perf_counter()
@@ -287,21 +297,21 @@ def _run_task(run: dict, out_dir: str) -> dict:
             metrics = _theory_metrics(spec)
             metrics["wall_s"] = time.perf_counter() - t0
 
-            def writer(tmp):
-                import h5py
+            def fill(f):
+                f.attrs["metrics"] = json.dumps(metrics)
+                f.attrs["run"] = json.dumps(run)
+                f.attrs["complete"] = True
 
-                with h5py.File(tmp, "w") as f:
-                    f.attrs["metrics"] = json.dumps(metrics)
-                    f.attrs["run"] = json.dumps(run)
-                    f.attrs["complete"] = True
+            from semiflex.h5safe import write_h5
 
-            store.atomic_write(h5, writer)
+            write_h5(h5, fill, libver=("earliest", "latest"))  # a full disk: OutputError, not a crash
             return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                     "wall_s": metrics["wall_s"], "h5": h5}
         net, rep = build_network(spec)
         if run["task"] == "linear":
             s = measure_shear(net, rep.to_dict(), method=opts.get("method", "linear"),
-                              strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)))
+                              strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)),
+                              affine=opts.get("affine", "auto"))
             metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
             metrics["partition"] = s.partition
             for sp_name in s.partition.get("stretch", {}):
@@ -343,13 +353,16 @@ def _run_task(run: dict, out_dir: str) -> dict:
             model = EnergyModel(net)
             gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1])
             tang = {}
+            # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
+            # director (tension), "minus" = −π/4 compresses it; ΔG_γ = G(+π/4) − G(−π/4) (Fig. 5.4)
+            director = float(spec.species[0].orientation.director)
             for name, ph in (("plus", np.pi / 4), ("minus", -np.pi / 4)):
-                sw = strain_sweep(model, gam, method="newton", phi=ph)
+                sw = strain_sweep(model, gam, method="newton", phi=ph, director=director)
                 sw.require_converged()
                 tang[name] = sw.tangent_modulus()
             from semiflex.analysis.affine import affine_modulus
 
-            Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4)
+            Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
             dG = (tang["plus"] - tang["minus"]) / Ga
             metrics = {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
                        "G_minus": list(map(float, tang["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
@@ -362,16 +375,17 @@ def _run_task(run: dict, out_dir: str) -> dict:
 
             model = EnergyModel(net)
             gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
-            phi = float(opts.get("phi", 0.0))
-            sw = strain_sweep(model, gam, method="newton", phi=phi)
+            phi = float(opts.get("phi", 0.0))  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
+            director = float(spec.species[0].orientation.director)
+            sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
             sw.require_converged()
-            Ga, _ = affine_modulus(net, rep.l_c, phi)
+            Ga, _ = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
             F_last = None
             fr = []
             from semiflex.box import rotated_shear
 
             for g_, x_ in zip(sw.gammas, sw.states):
-                part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi)))
+                part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi, director)))
                 tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
                 E = sum(tot.values())
                 fr.append(tot.get("stretch", 0.0) / E if E > 0 else float("nan"))
@@ -387,6 +401,10 @@ def _run_task(run: dict, out_dir: str) -> dict:
         store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
         return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                 "wall_s": metrics["wall_s"], "h5": h5}
+    except OutputError:
+        # the run did not fail, its file could not be stored (disk full, …): recording it as
+        # failed would skip it forever; the study stops with the error instead
+        raise
     except NotRigidError as exc:
         return {"id": rid, "status": "failed", "reason": f"not rigid (G = 0): {exc}",
                 "metrics": {"G": 0.0, "rigid": False}, "wall_s": time.perf_counter() - t0, "h5": None}
@@ -502,16 +520,56 @@ def run_study(study: Study, results_dir: str | Path, *, workers: int | None = No
             from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
             ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx) as ex:
+            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx,
+                                     initializer=_pool_worker_init, initargs=(os.getpid(),)) as ex:
                 futs = [ex.submit(run_task, p, str(runs_dir)) for p in payloads]
-                for fut in cf_completed(futs):
-                    finish(fut.result())
+                try:
+                    for fut in cf_completed(futs):
+                        finish(fut.result())
+                except BaseException:
+                    # an error (disk full, catalogue locked, …) or Ctrl-C: the runs not yet
+                    # started are dropped rather than all run to completion first
+                    ex.shutdown(wait=True, cancel_futures=True)
+                    raise
         return stats
     finally:
         stats_wall = time.perf_counter() - t0
         cat.close()
         if "stats" in locals():
             stats.wall_s = stats_wall
+
+
+def _pool_worker_init(parent_pid: int) -> None:
+    """Initializer of the local pool's worker processes: they exit when the study's driver
+    process dies (also by SIGKILL), so a killed study leaves no workers computing for nobody
+    (and the multiprocessing resource tracker, whose pipe the workers hold, exits with them).
+
+    On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``; the
+    pool's processes are started from the thread that runs :func:`run_study`, which lives as
+    long as the pool). Everywhere a daemon thread also polls ``os.getppid()`` every 0.5 s —
+    the parent's death reparents the worker — for platforms without prctl."""
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="semiflex-parent-watch", daemon=True).start()
 
 
 def study_table(study: Study, results_dir: str | Path):

@@ -44,6 +44,23 @@ def aggregate(df, x: str, y: str, by=("series",)):
     return out.rename(columns={"point.series": "series"})
 
 
+def output_paths(study, out_dir: str | Path) -> tuple[Path, Path]:
+    """(figure prefix, report path) of ``study`` in ``out_dir``: ``<name>_<preset>`` and
+    ``<name>_<preset>.md``. Both must lie directly in ``out_dir`` (InputError otherwise):
+    study and preset names are plain names, and this check keeps any future name rule
+    from writing outside the folder the user chose."""
+    from semiflex.errors import InputError
+
+    root = Path(out_dir).resolve()
+    stem = f"{study.name}_{study.preset}"
+    prefix, report = root / stem, root / f"{stem}.md"
+    for p in (prefix, report, root / f"{stem}.png", root / f"{stem}.svg"):
+        if p.parent != root or p.name in ("", ".", "..") or not p.resolve().is_relative_to(root):
+            raise InputError(f"study {study.name!r}, preset {study.preset!r}: the output {p} would lie "
+                             f"outside {root}")
+    return prefix, report
+
+
 def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     """Write ``<out_prefix>.png`` and ``.svg``; returns the paths."""
     import matplotlib
@@ -79,7 +96,7 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
             gx, gy = np.meshgrid(np.linspace(xs.min(), xs.max(), 80), np.linspace(ys.min(), ys.max(), 80))
             gz = griddata((xs, ys), zs, (gx, gy), method="cubic")
             cs = ax.contourf(gx, gy, gz, levels=12, cmap="viridis")
-            fig.colorbar(cs, ax=ax, label=LABELS.get(z, z))
+            fig.colorbar(cs, ax=ax, label=axis_label(z, done))
         ax.plot(xs, ys, ".", color="tab:blue", ms=4, label="simulations")
         ax.legend(loc="upper right", fontsize=8)
     else:
@@ -96,8 +113,8 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
         ax.set_xscale("log")
     if spec.get("logy"):
         ax.set_yscale("log")
-    ax.set_xlabel(LABELS.get(x, x))
-    ax.set_ylabel(LABELS.get(y, y))
+    ax.set_xlabel(axis_label(x, done))
+    ax.set_ylabel(axis_label(y, done))
     title = f"Fig. {study.figure}: {study.title}" if study.figure else study.title
     ax.set_title(title + f"  [{study.preset}]", fontsize=9)
     ax.grid(alpha=0.3, which="both")
@@ -106,7 +123,8 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     prefix.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for ext in ("svg", "png"):
-        p = str(prefix.with_suffix("." + ext))
+        # appended, not with_suffix: names may contain '.' ("fig3.4_quick" must not become "fig3.png")
+        p = str(prefix.parent / f"{prefix.name}.{ext}")
         if ext == "svg":
             from semiflex.store import atomic_path
 
@@ -118,8 +136,52 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     return paths
 
 
+def _formula_note(df) -> str:
+    """The G_affine normalisation(s) the runs used, e.g. '(3.5)=(A.18)'."""
+    if not len(df) or "G_affine_formula" not in df.columns:
+        return ""
+    f = sorted({str(v) for v in df["G_affine_formula"].dropna().unique()})
+    return ", ".join(f)
+
+
+def axis_label(key: str, df=None) -> str:
+    """Axis label of a metric; G/G_affine names the affine formula the runs used."""
+    lab = LABELS.get(key, key)
+    if df is not None and "over_G_affine" in key:
+        f = _formula_note(df)
+        if f:
+            lab += f"  [G_affine: {f}]"
+    return lab
+
+
+def _curve_table(done, x: str, y: str, n_points: int = 5) -> list[str]:
+    """For list-valued metrics: mean ± std of y at a few abscissae (log-interpolated per run)."""
+    rows = []
+    for series, grp in done.groupby("point.series", sort=False):
+        curves = [(np.asarray(r.get(x), float), np.asarray(r.get(y), float))
+                  for r in (a for a in grp["_arrays"]) if r.get(x) is not None and r.get(y) is not None]
+        curves = [(cx[(cx > 0) & (cy > 0)], cy[(cx > 0) & (cy > 0)]) for cx, cy in curves]
+        curves = [(cx, cy) for cx, cy in curves if cx.size >= 2]
+        if not curves:
+            rows.append(f"| {series} | – | no data | 0 |")
+            continue
+        lo = max(c[0].min() for c in curves)
+        hi = min(c[0].max() for c in curves)
+        if not lo < hi:
+            rows.append(f"| {series} | – | curves do not overlap | {len(curves)} |")
+            continue
+        for xv in np.geomspace(lo, hi, n_points):
+            vals = np.array([np.exp(np.interp(np.log(xv), np.log(cx[np.argsort(cx)]),
+                                              np.log(cy[np.argsort(cx)]))) for cx, cy in curves])
+            sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
+            rows.append(f"| {series} | {xv:.3g} | {vals.mean():.3g} ± {sd:.2g} | {vals.size} |")
+    return rows
+
+
 def report_markdown(study, df) -> str:
-    """Markdown: the dissertation's claims this study tests, with the measured numbers."""
+    """Markdown: the measured table and the dissertation's claims as tested verdicts."""
+    from semiflex.reproduction import CLAIMS_HEADER, MIN_SEEDS, claims_markdown, report_rows
+
     spec = study.plot
     x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
     n_done = int((df["status"] == "done").sum()) if len(df) else 0
@@ -127,23 +189,25 @@ def report_markdown(study, df) -> str:
     lines = [f"# Study {study.name}" + (f" — Fig. {study.figure}" if study.figure else ""), "",
              study.title, "", f"Preset `{study.preset}`: {len(study.runs)} runs, {n_done} done, {n_fail} failed.", ""]
     done = df[df["status"] == "done"] if len(df) else df
-    agg = aggregate(done, x, y)
-    if len(agg):
-        lines += [f"| series | {x} | {y} (mean ± std) | n |", "|---|---|---|---|"]
-        for _, r in agg.sort_values(["series", "x"]).iterrows():
-            lines.append(f"| {r['series']} | {r['x']:.3g} | {r['y']:.3g} ± {0 if np.isnan(r['y_std']) else r['y_std']:.2g} | {int(r['n'])} |")
+    f = _formula_note(done)
+    if f and ("over_G_affine" in y or any("over_G_affine" in c.metric for c in study.claims)):
+        lines += [f"G_affine is {f}; the exact affine (Born) modulus of each network is the column "
+                  f"`G_over_G_born` of the CSV export.", ""]
+    if spec.get("kind") == "curves":
+        lines += [f"| series | {x} | {y} (mean ± std over runs) | n |", "|---|---|---|---|"]
+        lines += _curve_table(done, x, y) if len(done) else []
         lines.append("")
-    for c in study.claims:
-        text = c.get("text", "")
-        metric = c.get("metric", y)
-        at = c.get("x")
-        lines.append(f"- **Claim:** {text}")
-        if at is not None and len(done):
-            a2 = aggregate(done, x, metric)
-            for series, grp in a2.groupby("series"):
-                i = (grp["x"] - at).abs().idxmin()
-                r = grp.loc[i]
-                lines.append(f"  - measured, {series}: {metric} = {r['y']:.3g} at {x} = {r['x']:.3g}")
+    else:
+        agg = aggregate(done, x, y)
+        if len(agg):
+            lines += [f"| series | {x} | {y} (mean ± std) | n |", "|---|---|---|---|"]
+            for _, r in agg.sort_values(["series", "x"]).iterrows():
+                sd = 0.0 if np.isnan(r["y_std"]) else r["y_std"]
+                lines.append(f"| {r['series']} | {r['x']:.3g} | {r['y']:.3g} ± {sd:.2g} | {int(r['n'])} |")
+            lines.append("")
+    if study.claims:
+        lines += [f"Claims (verdicts need ≥ {MIN_SEEDS} seeds per series; the rule is in "
+                  f"`semiflex.reproduction`):", ""] + CLAIMS_HEADER + claims_markdown(report_rows(study, df)) + [""]
     if n_fail:
         lines += ["", "Failures:"]
         for _, r in df[df["status"] == "failed"].iterrows():

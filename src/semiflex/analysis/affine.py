@@ -1,10 +1,14 @@
 """Bridges from a built network to the closed-form predictions of :mod:`semiflex.theory`.
 
-Which formula applies depends on the network: monodisperse isotropic → (4.2) with the
-measured ℓ_c of all crossings (before the minimum-spacing rule drops any); polydisperse
-isotropic → (A.18); nematic → (5.7)/(B.9). For several species the prediction is that of
-the matrix (species 0) alone, as in Chapter 4. Every function returns the value and the
-name of the formula used, so reports can say what they compared against.
+Which formula applies depends on the network and on the chapter being reproduced.
+``formula="auto"`` (the default): monodisperse isotropic → (4.2) with the measured ℓ_c of all
+crossings (before the minimum-spacing rule drops any); polydisperse isotropic → (A.18);
+nematic → (5.7)/(B.9). A figure of the dissertation uses one normalisation for all its
+series, so a study names it explicitly (:data:`AFFINE_FORMULAS`): Chapter 3 divides every
+series, monodisperse included, by (3.5) = (A.18) from the number density; Chapter 4 by (4.2)
+of the matrix; Chapter 5 by (5.7). For several species the prediction is that of the matrix
+(species 0) alone, as in Chapter 4. Every function returns the value and the name of the
+formula used, so reports can say what they compared against.
 """
 
 from __future__ import annotations
@@ -21,16 +25,41 @@ def _matrix(net):
     return sp, rho
 
 
-def affine_modulus(net, l_c: float, phi: float = 0.0) -> tuple[float, str]:
-    """Analytic affine shear modulus G_affine (pN/μm) and the equation used."""
+#: names accepted by :func:`affine_modulus` (``"3.5"`` is the same formula as ``"A.18"``)
+AFFINE_FORMULAS = ("auto", "A.18", "3.5", "4.2", "5.7")
+
+
+def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> tuple[float, str]:
+    """Analytic affine shear modulus G_affine (pN/μm) and the equation used.
+
+    ``formula``: one of :data:`AFFINE_FORMULAS`. "A.18"/"3.5": μρΛ_c/8 from the number
+    density of the matrix species (any isotropic length distribution); "4.2": πμ/(16L)
+    (L/ℓ_c + 2ℓ_c/L − 3) with the measured ``l_c`` (monodisperse only); "5.7": the nematic
+    G_affine(φ) (monodisperse only; φ is the shear angle of Sec. 5.2, see ``box.rotated_shear``).
+    """
+    from semiflex.errors import InputError
+
+    if formula not in AFFINE_FORMULAS:
+        raise InputError(f"affine formula must be one of {AFFINE_FORMULAS}, got {formula!r}")
     sp, rho = _matrix(net)
     S = sp.orientation.order_parameter
     dist = sp.lengths
-    if S > 0 and hasattr(dist, "L"):
-        return float(theory.g_affine_nematic(sp.mu, rho, dist.L, S, phi - sp.orientation.director)), "(5.7)"
-    if hasattr(dist, "L"):
+    mono = hasattr(dist, "L")
+    if formula == "auto":
+        formula = "5.7" if (S > 0 and mono) else ("4.2" if mono else "A.18")
+    if formula in ("4.2", "5.7") and not mono:
+        raise InputError(f"the affine formula ({formula}) is for monodisperse filaments; "
+                         f"use (A.18) for a length distribution")
+    if formula == "5.7":
+        return float(theory.g_affine_nematic(sp.mu, rho, dist.L, S, phi)), "(5.7)"
+    if S > 0:
+        raise InputError(f"the affine formula ({formula}) is for isotropic networks; this one has "
+                         f"S = {S:g}: use (5.7)")
+    if formula == "4.2":
         return float(theory.g_affine_monodisperse(sp.mu, dist.L, l_c)), "(4.2) with measured l_c"
-    return float(theory.g_affine_polydisperse(sp.mu, rho, dist)), "(A.18)"
+    if mono:
+        return float(theory.g_affine_monodisperse_rho(sp.mu, rho, dist.L)), "(3.5)=(A.18)"
+    return float(theory.g_affine_polydisperse(sp.mu, rho, dist)), "(3.5)=(A.18)"
 
 
 def l_c_theory(net) -> tuple[float, str]:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex.analysis.affine import L_over_lambda, affine_modulus, l_c_theory
+from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.protocols.shear import check_strain, energy_modulus
@@ -73,23 +74,27 @@ def _fractions(model, per_term) -> tuple[float, float, float, dict]:
 
 def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
                   backend: str = "auto", tol: float = 1e-6, model: EnergyModel | None = None,
-                  phi: float = 0.0, **solver_kw) -> ShearSummary:
+                  phi: float = 0.0, affine: str = "auto", **solver_kw) -> ShearSummary:
     """Shear modulus and its explanation for ``net`` (built with ``report``).
 
-    ``phi`` (radians): the shear (displacement) direction makes angle φ with x (Fig. 5.1);
-    G(φ) is compared with the affine prediction at the same angle."""
+    ``phi`` (radians): the shear angle of Sec. 5.2 from the shear (displacement) direction to
+    the director of the matrix species (x for isotropic networks); convention and sign in
+    :mod:`semiflex.box` (φ = +π/4 stretches the director, −π/4 compresses it). G(φ) is
+    compared with the affine prediction at the same angle. ``affine``: which closed
+    form G_affine is (``analysis.affine.AFFINE_FORMULAS``; a figure names its own); the exact
+    affine (Born) modulus ``G_born`` of the network is always reported beside it."""
     if method not in SHEAR_METHODS:
         raise InputError(f"--method must be one of {SHEAR_METHODS}, got {method!r}")
     strain = check_strain(strain)
     t0 = time.perf_counter()
     model = EnergyModel(net) if model is None else model
     lr = linear_response(model, backend=backend)
-    t_dir = np.array([np.cos(phi), np.sin(phi)])
-    n_dir = np.array([-np.sin(phi), np.cos(phi)])
+    director = float(net.species[0].orientation.director)
+    t_dir, n_dir = shear_axes(phi, director)
     dF = np.outer(t_dir, n_dir)
     if method == "linear":
-        G, resid, conv, be = lr.shear_modulus(phi), 0.0, True, lr.backend
-        if phi == 0.0:
+        G, resid, conv, be = lr.shear_modulus(phi, director), 0.0, True, lr.backend
+        if shear_angle(phi, director) == 0.0:  # dF is simple shear along x
             v = model.flatten(lr.nonaffine_per_strain)
         else:  # non-affine field for this shear direction: −E_uu⁻¹ E_uF · vec(dF)
             from semiflex.solve.linalg import SymmetricSolver
@@ -99,7 +104,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
     else:
         kw = {"backend": backend} if method == "newton" else {}
-        em = energy_modulus(model, strain, method=method, phi=phi, tol=tol, **kw, **solver_kw)
+        em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol, **kw, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
@@ -120,7 +125,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
         l_c_aff = report["l_c"]
-    Ga, formula = affine_modulus(net, l_c_aff, phi)
+    Ga, formula = affine_modulus(net, l_c_aff, phi, formula=affine)
     lct, lct_eq = l_c_theory(net)
     return ShearSummary(
         G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=G_born, l_c=report["l_c"],
@@ -129,5 +134,5 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
         wall_s=time.perf_counter() - t0, backend=be,
-        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi), "phi": float(phi),
+        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi, director), "phi": float(phi),
                 **extras_floppy})

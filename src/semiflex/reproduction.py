@@ -1,0 +1,387 @@
+"""Claims of the dissertation as statistical tests on study results, and the reproduction report.
+
+A study file (``studies/*.toml``) lists the dissertation's statements about its figure as
+``[[claims]]``; each names a *test* on a *metric* at a grid point of one or two *series*::
+
+    [[claims]]
+    id = "3.4a"
+    text = "at <L>/λ ≈ 2.5, ρ_l/ρ = 0.11 of long filaments (r = 5) make the network an order of
+            magnitude stiffer than a monodisperse one"     # the dissertation's words and numbers
+    test = "ratio"                        # ratio | greater | less | range | equal | trend
+    metric = "G_over_G_affine"
+    x = 2.5                               # grid point nearest this value of the plot's x metric
+    series = ["bidisperse r=5, ρl/ρ=0.11", "monodisperse"]
+    expect = { lo = 5.0, hi = 20.0 }      # the band the words allow ("an order of magnitude")
+    note = "…"                            # optional: the reason found when it differs
+
+The samples are the per-seed values of ``metric`` at the chosen point (one network per
+seed); list-valued metrics (Γ(r), G(γ)) are reduced per run first (``along`` + ``at_value``
+interpolates log–log at one abscissa, ``reduce = "loglog_slope"`` over ``range`` fits a slope).
+
+**The rule** (the same for every claim; :data:`RULES` states it in the report):
+
+* fewer than :data:`MIN_SEEDS` seeds in any series → *insufficient data*, no verdict;
+* ``greater``/``less`` (A vs B, or A vs ``expect.value``): one-sided Welch t-test at
+  α = 0.05 (on log values with ``log = true``) → *reproduced* if significant in the
+  stated direction, otherwise *differs*;
+* ``ratio``: mean(A)/mean(B) with a 95 % percentile bootstrap interval (10 000 resamples of
+  the seeds, fixed RNG) → *reproduced* if the interval meets the band [lo, hi];
+* ``range``: 95 % t-interval of mean(A) → *reproduced* if it meets [lo, hi];
+* ``equal``: two one-sided tests: the 90 % Welch interval of (mean A − mean B)/mean B lies
+  within ±``margin`` (default 0.1) → *reproduced*;
+* ``trend``: least-squares slope of the per-run values against the plot's x (log x with
+  ``logx = true``) over the points in ``x_range`` → *reproduced* if its sign is the stated
+  one with one-sided p < 0.05.
+
+Every verdict carries the numbers it was decided on (mean, standard error, n, the seeds).
+Nothing here tunes a parameter: a claim the model does not reproduce is reported as *differs*.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.errors import ConfigError
+
+MIN_SEEDS = 5
+ALPHA = 0.05
+TESTS = ("ratio", "greater", "less", "range", "equal", "trend")
+REDUCTIONS = ("loglog_slope",)
+_CLAIM_KEYS = {"id", "text", "test", "metric", "x", "at", "series", "expect", "log", "logx", "x_range",
+               "along", "at_value", "reduce", "range", "note", "margin"}
+
+RULES = {
+    "greater": "one-sided Welch t-test, α = 0.05",
+    "less": "one-sided Welch t-test, α = 0.05",
+    "ratio": "95 % bootstrap interval of mean(A)/mean(B) meets the band",
+    "range": "95 % t-interval of the mean meets the band",
+    "equal": "TOST: 90 % Welch interval of the relative difference within ±margin",
+    "trend": "least-squares slope has the stated sign, one-sided p < 0.05",
+}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One statement of the dissertation, as a test (see the module docstring)."""
+
+    id: str
+    text: str
+    test: str
+    metric: str
+    series: tuple[str, ...] = ()
+    x: float | None = None
+    at: dict = field(default_factory=dict)
+    expect: dict = field(default_factory=dict)
+    log: bool = False
+    logx: bool = False
+    x_range: tuple[float, float] | None = None
+    along: str | None = None
+    at_value: float | None = None
+    reduce: str | None = None
+    range: tuple[float, float] | None = None
+    margin: float = 0.1
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """Per-seed values of one series at one point."""
+
+    series: str
+    values: np.ndarray
+    seeds: tuple
+    x: float
+
+    @property
+    def n(self) -> int:
+        return int(self.values.size)
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.values)) if self.n else float("nan")
+
+    @property
+    def sem(self) -> float:
+        return float(np.std(self.values, ddof=1) / math.sqrt(self.n)) if self.n > 1 else float("nan")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of one claim: ``verdict`` is 'reproduced', 'differs' or 'insufficient data'."""
+
+    claim: Claim
+    verdict: str
+    measured: str
+    statistic: str
+    samples: tuple[Sample, ...]
+
+    @property
+    def rule(self) -> str:
+        return RULES[self.claim.test]
+
+
+# ----------------------------------------------------------------------------- parsing
+def _num(v, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{where} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _pair(v, where: str) -> tuple[float, float]:
+    if not isinstance(v, list) or len(v) != 2:
+        raise ConfigError(f"{where} must be a list [lo, hi], got {v!r}")
+    lo, hi = _num(v[0], where), _num(v[1], where)
+    if not lo < hi:
+        raise ConfigError(f"{where} needs lo < hi, got {v!r}")
+    return lo, hi
+
+
+def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
+    """Validate the ``[[claims]]`` of a study file into :class:`Claim` objects."""
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}: [[claims]] must be an array of tables")
+    out, ids = [], set()
+    labels = set(series_labels)
+    for i, c in enumerate(raw):
+        w = f"{where}: claims[{i}]"
+        if not isinstance(c, dict):
+            raise ConfigError(f"{w} must be a table")
+        bad = set(c) - _CLAIM_KEYS
+        if bad:
+            raise ConfigError(f"{w}: unknown key(s) {sorted(bad)}; allowed: {sorted(_CLAIM_KEYS)}")
+        for k in ("id", "text", "test", "metric"):
+            if not isinstance(c.get(k), str) or not c.get(k):
+                raise ConfigError(f"{w}: '{k}' must be a non-empty string")
+        if c["id"] in ids:
+            raise ConfigError(f"{w}: duplicate claim id {c['id']!r}")
+        ids.add(c["id"])
+        test = c["test"]
+        if test not in TESTS:
+            raise ConfigError(f"{w}: test must be one of {TESTS}, got {test!r}")
+        series = c.get("series", [])
+        if not isinstance(series, list) or not all(isinstance(s, str) for s in series):
+            raise ConfigError(f"{w}: series must be a list of series labels")
+        unknown = [s for s in series if s not in labels]
+        if unknown:
+            raise ConfigError(f"{w}: unknown series {unknown}; the study's series are {sorted(labels)}")
+        need = {"ratio": 2, "equal": 2, "range": 1, "trend": 1}.get(test)
+        expect = c.get("expect", {})
+        if not isinstance(expect, dict):
+            raise ConfigError(f"{w}: expect must be a table")
+        if test in ("greater", "less"):
+            need = 1 if "value" in expect else 2
+        if len(series) != need:
+            raise ConfigError(f"{w}: test {test!r} needs {need} series, got {len(series)}")
+        expect = {k: (_num(v, f"{w}: expect.{k}") if k != "sign" else v) for k, v in expect.items()}
+        if test in ("ratio", "range") and not ({"lo", "hi"} <= set(expect) and expect["lo"] < expect["hi"]):
+            raise ConfigError(f"{w}: test {test!r} needs expect = {{lo = .., hi = ..}} with lo < hi")
+        if test == "trend" and expect.get("sign") not in ("+", "-"):
+            raise ConfigError(f"{w}: test 'trend' needs expect = {{sign = \"+\"}} or {{sign = \"-\"}}")
+        x = c.get("x")
+        at = c.get("at", {})
+        if not isinstance(at, dict):
+            raise ConfigError(f"{w}: at must be a table of grid values")
+        if test != "trend" and x is None and not at:
+            raise ConfigError(f"{w}: give x (nearest grid point) or at (exact grid values)")
+        reduce = c.get("reduce")
+        if reduce is not None and reduce not in REDUCTIONS:
+            raise ConfigError(f"{w}: reduce must be one of {REDUCTIONS}, got {reduce!r}")
+        if (reduce or c.get("at_value") is not None) and not isinstance(c.get("along"), str):
+            raise ConfigError(f"{w}: a list-valued metric needs along = '<abscissa metric>'")
+        if reduce and "range" not in c:
+            raise ConfigError(f"{w}: reduce = {reduce!r} needs range = [lo, hi]")
+        margin = _num(c.get("margin", 0.1), f"{w}: margin")
+        if not 0 < margin < 1:
+            raise ConfigError(f"{w}: margin must lie in (0, 1), got {margin}")
+        out.append(Claim(
+            id=c["id"], text=c["text"], test=test, metric=c["metric"], series=tuple(series),
+            x=None if x is None else _num(x, f"{w}: x"), at=dict(at), expect=expect,
+            log=bool(c.get("log", False)), logx=bool(c.get("logx", False)),
+            x_range=_pair(c["x_range"], f"{w}: x_range") if "x_range" in c else None,
+            along=c.get("along"), at_value=None if c.get("at_value") is None else _num(c["at_value"], f"{w}: at_value"),
+            reduce=reduce, range=_pair(c["range"], f"{w}: range") if "range" in c else None,
+            margin=margin, note=str(c.get("note", ""))))
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------- samples
+def _run_value(row, claim: Claim) -> float:
+    """The claim's scalar for one run (a catalogue row as a dict)."""
+    if claim.along is None:
+        v = row.get(claim.metric)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else float("nan")
+    arrays = row.get("_arrays") or {}
+    xs, ys = arrays.get(claim.along), arrays.get(claim.metric)
+    if xs is None or ys is None:
+        return float("nan")
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    ok = np.isfinite(xs) & np.isfinite(ys) & (xs > 0) & (ys > 0)
+    xs, ys = xs[ok], ys[ok]
+    if claim.reduce == "loglog_slope":
+        lo, hi = claim.range
+        m = (xs >= lo) & (xs <= hi)
+        if m.sum() < 3:
+            return float("nan")
+        return float(np.polyfit(np.log(xs[m]), np.log(ys[m]), 1)[0])
+    if xs.size < 2 or not (xs.min() <= claim.at_value <= xs.max()):
+        return float("nan")
+    o = np.argsort(xs)
+    return float(np.exp(np.interp(np.log(claim.at_value), np.log(xs[o]), np.log(ys[o]))))
+
+
+def _point_cols(df):
+    return [c for c in df.columns if c.startswith("point.") and c not in ("point.seed", "point.series")]
+
+
+def samples(df, claim: Claim, x_metric: str) -> list[Sample]:
+    """Per-seed samples of each of the claim's series at its point (``x`` nearest, or ``at``)."""
+    done = df[df["status"] == "done"] if len(df) else df
+    out = []
+    for label in claim.series:
+        d = done[done["point.series"] == label] if len(done) else done
+        if len(d) == 0:
+            out.append(Sample(label, np.zeros(0), (), float("nan")))
+            continue
+        for k, v in claim.at.items():
+            col = k if k.startswith("point.") else f"point.{k}"
+            d = d[d[col] == v] if col in d.columns else d.iloc[0:0]
+        if claim.x is not None and len(d):
+            pcols = _point_cols(d)
+            xm = d.groupby(pcols, dropna=False)[x_metric].transform("mean") if pcols else d[x_metric]
+            best = (xm - claim.x).abs()
+            d = d[best == best.min()]
+        vals = np.array([_run_value(r, claim) for r in d.to_dict("records")], float)
+        seeds = tuple(d["point.seed"].tolist()) if "point.seed" in d.columns else ()
+        ok = np.isfinite(vals)
+        xv = float(d[x_metric].mean()) if x_metric in d.columns and len(d) else float("nan")
+        out.append(Sample(label, vals[ok], tuple(s for s, k in zip(seeds, ok) if k), xv))
+    return out
+
+
+def trend_sample(df, claim: Claim, x_metric: str) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """(x, value, seeds) of every run of the claim's one series within ``x_range``."""
+    done = df[df["status"] == "done"] if len(df) else df
+    d = done[done["point.series"] == claim.series[0]] if len(done) else done
+    for k, v in claim.at.items():
+        col = k if k.startswith("point.") else f"point.{k}"
+        d = d[d[col] == v] if col in d.columns else d.iloc[0:0]
+    recs = d.to_dict("records")
+    x = np.array([float(r.get(x_metric, np.nan)) for r in recs])
+    y = np.array([_run_value(r, claim) for r in recs])
+    ok = np.isfinite(x) & np.isfinite(y)
+    if claim.x_range is not None:
+        ok &= (x >= claim.x_range[0]) & (x <= claim.x_range[1])
+    seeds = tuple(r.get("point.seed") for r, k in zip(recs, ok) if k)
+    return x[ok], y[ok], seeds
+
+
+# ----------------------------------------------------------------------------- tests
+def _welch(a: np.ndarray, b: np.ndarray):
+    """(difference of means, its standard error, Welch–Satterthwaite degrees of freedom)."""
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    se = math.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if se > 0 else float("inf")
+    return float(a.mean() - b.mean()), se, df
+
+
+def _fmt(s: Sample, log: bool = False) -> str:
+    return f"{s.series}: {s.mean:.3g} ± {s.sem:.2g} (n = {s.n}, x = {s.x:.3g})"
+
+
+def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Verdict:
+    """Apply the rule of the module docstring to one claim."""
+    from scipy import stats
+
+    if claim.test == "trend":
+        x, y, seeds = trend_sample(df, claim, x_metric)
+        smp = Sample(claim.series[0], y, seeds, float("nan"))
+        n_pts = len(np.unique(np.round(x, 12)))
+        if y.size < min_seeds or n_pts < 3:
+            return Verdict(claim, "insufficient data", f"{y.size} runs at {n_pts} points", "", (smp,))
+        xx = np.log(x) if claim.logx else x
+        yy = np.log(y) if claim.log else y
+        r = stats.linregress(xx, yy)
+        t = r.slope / r.stderr if r.stderr > 0 else math.copysign(math.inf, r.slope)
+        p = stats.t.sf(t if claim.expect["sign"] == "+" else -t, y.size - 2)
+        ok = p < ALPHA
+        return Verdict(claim, "reproduced" if ok else "differs",
+                       f"slope {r.slope:.3g} ± {r.stderr:.2g} over {y.size} runs at {n_pts} points",
+                       f"one-sided p = {p:.2g}", (smp,))
+    smp = samples(df, claim, x_metric)
+    if any(s.n < min_seeds for s in smp):
+        return Verdict(claim, "insufficient data", "; ".join(_fmt(s) for s in smp),
+                       f"needs ≥ {min_seeds} seeds per series", tuple(smp))
+    tr = np.log if claim.log else (lambda v: v)
+    a = tr(smp[0].values)
+    measured = "; ".join(_fmt(s) for s in smp)
+    if claim.test in ("greater", "less"):
+        sign = 1.0 if claim.test == "greater" else -1.0
+        if len(smp) == 2:
+            diff, se, dof = _welch(a, tr(smp[1].values))
+        else:
+            ref = tr(np.array(claim.expect["value"]))
+            diff, se, dof = float(a.mean() - ref), float(a.std(ddof=1) / math.sqrt(a.size)), a.size - 1
+        t = sign * diff / se if se > 0 else math.copysign(math.inf, sign * diff)
+        p = float(stats.t.sf(t, dof))
+        return Verdict(claim, "reproduced" if p < ALPHA else "differs", measured,
+                       f"Welch t = {t:.2f}, one-sided p = {p:.2g}", tuple(smp))
+    if claim.test == "ratio":
+        b = smp[1].values
+        rng = np.random.default_rng(0)
+        ia = rng.integers(0, smp[0].n, size=(10_000, smp[0].n))
+        ib = rng.integers(0, smp[1].n, size=(10_000, smp[1].n))
+        boot = smp[0].values[ia].mean(axis=1) / b[ib].mean(axis=1)
+        lo, hi = np.percentile(boot, [2.5, 97.5])
+        ratio = smp[0].mean / smp[1].mean
+        ok = hi >= claim.expect["lo"] and lo <= claim.expect["hi"]
+        return Verdict(claim, "reproduced" if ok else "differs", measured + f"; ratio {ratio:.3g}",
+                       f"95 % interval [{lo:.3g}, {hi:.3g}] vs band [{claim.expect['lo']:g}, "
+                       f"{claim.expect['hi']:g}]", tuple(smp))
+    if claim.test == "range":
+        s0 = smp[0]
+        h = float(stats.t.ppf(0.975, s0.n - 1)) * s0.sem
+        lo, hi = s0.mean - h, s0.mean + h
+        ok = hi >= claim.expect["lo"] and lo <= claim.expect["hi"]
+        return Verdict(claim, "reproduced" if ok else "differs", measured,
+                       f"95 % interval [{lo:.3g}, {hi:.3g}] vs band [{claim.expect['lo']:g}, "
+                       f"{claim.expect['hi']:g}]", tuple(smp))
+    # equal: TOST on the relative difference
+    b = smp[1].values
+    diff, se, dof = _welch(smp[0].values, b)
+    ref = float(np.mean(b))
+    h = float(stats.t.ppf(0.95, dof)) * se if math.isfinite(dof) else 1.645 * se
+    lo, hi = (diff - h) / ref, (diff + h) / ref
+    ok = -claim.margin < lo and hi < claim.margin
+    return Verdict(claim, "reproduced" if ok else "differs", measured,
+                   f"relative difference {diff / ref:+.3g}, 90 % interval [{lo:+.3g}, {hi:+.3g}] vs "
+                   f"±{claim.margin:g}", tuple(smp))
+
+
+# ----------------------------------------------------------------------------- report
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def report_rows(study, df, min_seeds: int = MIN_SEEDS) -> list[Verdict]:
+    """Verdicts of every claim of ``study`` on its runs table ``df``."""
+    x = study.plot.get("x", "L_over_lambda")
+    return [evaluate(c, df, x, min_seeds) for c in study.claims]
+
+
+def claims_markdown(verdicts) -> list[str]:
+    """Markdown table rows (no header) of verdicts, one per claim."""
+    lines = []
+    for v in verdicts:
+        seeds = sorted({s for smp in v.samples for s in smp.seeds}, key=str)
+        note = f" — {v.claim.note}" if v.claim.note and v.verdict == "differs" else ""
+        lines.append(f"| {v.claim.id} | {_cell(v.claim.text)} | {_cell(v.measured)} | seeds "
+                     f"{','.join(map(str, seeds)) or '–'} | {_cell(v.rule)}; {_cell(v.statistic)} | "
+                     f"**{v.verdict}**{_cell(note)} |")
+    return lines
+
+
+CLAIMS_HEADER = ["| claim | the dissertation | semiflex (mean ± s.e.) | seeds | rule; statistic | verdict |",
+                 "|---|---|---|---|---|---|"]

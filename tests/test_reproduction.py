@@ -1,0 +1,122 @@
+"""The claim rule of semiflex.reproduction against scipy's own tests on synthetic run tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from semiflex.errors import ConfigError
+from semiflex.reproduction import evaluate, parse_claims
+
+SERIES = ["A", "B"]
+
+
+def table(values: dict, x_of_point: dict | None = None, arrays: dict | None = None) -> pd.DataFrame:
+    """A catalogue-like frame: values[series][point] = list of per-seed metric values."""
+    recs = []
+    for s, pts in values.items():
+        for pt, vals in pts.items():
+            for seed, v in enumerate(vals, start=1):
+                rec = {"id": f"{s}-{pt}-{seed}", "status": "done", "point.series": s, "point.seed": seed,
+                       "point.p": pt, "m": v, "xm": (x_of_point or {}).get(pt, float(pt)),
+                       "_arrays": (arrays or {}).get((s, pt, seed), {})}
+                recs.append(rec)
+    return pd.DataFrame.from_records(recs)
+
+
+def claim(**kw):
+    base = {"id": "c", "text": "t", "metric": "m"}
+    base.update(kw)
+    return parse_claims([base], "test", SERIES)[0]
+
+
+rng = np.random.default_rng(3)
+A = list(10 + rng.normal(0, 1, 6))
+B = list(1 + rng.normal(0, 0.1, 6))
+
+
+def test_greater_matches_welch_and_direction():
+    df = table({"A": {2: A}, "B": {2: B}})
+    v = evaluate(claim(test="greater", series=["A", "B"], x=2), df, "xm")
+    p = stats.ttest_ind(A, B, equal_var=False, alternative="greater").pvalue
+    assert v.verdict == "reproduced" and f"p = {p:.2g}" in v.statistic
+    v2 = evaluate(claim(test="greater", series=["B", "A"], x=2), df, "xm")
+    assert v2.verdict == "differs"
+    p2 = stats.ttest_ind(B, A, equal_var=False, alternative="greater").pvalue
+    assert f"p = {p2:.2g}" in v2.statistic
+    # against a value, on logs
+    v3 = evaluate(claim(test="less", series=["B"], x=2, log=True, expect={"value": 2.0}), df, "xm")
+    p3 = stats.ttest_1samp(np.log(B), np.log(2.0), alternative="less").pvalue
+    assert v3.verdict == "reproduced" and f"p = {p3:.2g}" in v3.statistic
+
+
+def test_ratio_band():
+    df = table({"A": {2: A}, "B": {2: B}})
+    r = np.mean(A) / np.mean(B)
+    assert 8 < r < 12
+    assert evaluate(claim(test="ratio", series=["A", "B"], x=2, expect={"lo": 5, "hi": 20}), df, "xm").verdict == "reproduced"
+    v = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect={"lo": 50, "hi": 100}), df, "xm")
+    assert v.verdict == "differs" and f"ratio {r:.3g}" in v.measured
+
+
+def test_range_equal_trend():
+    df = table({"A": {2: A, 5: [x * 1.02 for x in A]}, "B": {2: B, 5: B}})
+    assert evaluate(claim(test="range", series=["A"], x=2, expect={"lo": 9, "hi": 11}), df, "xm").verdict == "reproduced"
+    assert evaluate(claim(test="range", series=["A"], x=2, expect={"lo": 20, "hi": 30}), df, "xm").verdict == "differs"
+    # A at 5 is 2 % above A at 2: equal within 10 %, not within 0.5 %
+    same = claim(test="equal", series=["A", "A"], at={"p": 5}, margin=0.1)
+    C = list(10 + np.random.default_rng(7).normal(0, 0.1, 6))
+    df2 = table({"A": {5: [x * 1.02 for x in C]}, "B": {5: C}})
+    eq = parse_claims([{"id": "e", "text": "t", "metric": "m", "test": "equal", "series": ["A", "B"],
+                        "at": {"p": 5}, "margin": 0.1}], "t", SERIES)[0]
+    assert evaluate(eq, df2, "xm").verdict == "reproduced"
+    tight = parse_claims([{"id": "e", "text": "t", "metric": "m", "test": "equal", "series": ["A", "B"],
+                           "at": {"p": 5}, "margin": 0.005}], "t", SERIES)[0]
+    assert evaluate(tight, df2, "xm").verdict == "differs"
+    assert same.at == {"p": 5}
+    up = table({"A": {1: [1.0, 1.1, 0.9, 1.05, 0.95], 2: [2.0, 2.1, 1.9, 2.05, 1.95], 4: [4, 4.2, 3.8, 4.1, 3.9]}})
+    assert evaluate(claim(test="trend", series=["A"], expect={"sign": "+"}), up, "xm").verdict == "reproduced"
+    assert evaluate(claim(test="trend", series=["A"], expect={"sign": "-"}), up, "xm").verdict == "differs"
+
+
+def test_insufficient_seeds_give_no_verdict():
+    df = table({"A": {2: A[:4]}, "B": {2: B}})
+    v = evaluate(claim(test="greater", series=["A", "B"], x=2), df, "xm")
+    assert v.verdict == "insufficient data" and "n = 4" in v.measured
+
+
+def test_nearest_point_by_x_metric():
+    # grid point 7 has mean x-metric 2.4, point 3 has 3.1: x = 2.5 picks point 7
+    df = table({"A": {7: A, 3: [100.0] * 6}, "B": {7: B, 3: [0.0] * 6}}, x_of_point={7: 2.4, 3: 3.1})
+    v = evaluate(claim(test="greater", series=["A", "B"], x=2.5), df, "xm")
+    assert v.samples[0].values.tolist() == A and v.samples[0].x == pytest.approx(2.4)
+
+
+def test_list_metrics_interpolated_and_slope():
+    r = np.geomspace(0.1, 10, 20)
+    arrays = {("A", 1, s): {"r": r.tolist(), "m": (s * r ** -1.0).tolist()} for s in range(1, 6)}
+    df = table({"A": {1: [0.0] * 5}}, arrays=arrays)
+    c = parse_claims([{"id": "g", "text": "t", "metric": "m", "test": "range", "series": ["A"], "x": 1,
+                       "along": "r", "at_value": 2.0, "expect": {"lo": 0, "hi": 10}}], "t", SERIES)[0]
+    v = evaluate(c, df, "xm")
+    np.testing.assert_allclose(v.samples[0].values, np.arange(1, 6) / 2.0, rtol=1e-12)
+    s = parse_claims([{"id": "s", "text": "t", "metric": "m", "test": "less", "series": ["A"], "x": 1,
+                       "along": "r", "reduce": "loglog_slope", "range": [0.2, 5.0], "expect": {"value": -0.5}}],
+                     "t", SERIES)[0]
+    v = evaluate(s, df, "xm")
+    np.testing.assert_allclose(v.samples[0].values, -1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"test": "ratio", "series": ["A", "B"], "x": 1}, "expect"),
+    ({"test": "greater", "series": ["A", "Z"], "x": 1}, "unknown series"),
+    ({"test": "nonsense", "series": ["A"], "x": 1}, "test must be one of"),
+    ({"test": "greater", "series": ["A", "B"]}, "give x"),
+    ({"test": "trend", "series": ["A"], "expect": {"sign": "up"}}, "sign"),
+    ({"test": "greater", "series": ["A", "B"], "x": 1, "colour": 1}, "unknown key"),
+])
+def test_bad_claims_are_refused(bad, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_claims([{"id": "c", "text": "t", "metric": "m", **bad}], "study.toml", SERIES)
