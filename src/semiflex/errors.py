@@ -13,6 +13,14 @@ class ConfigError(InputError):
     """A TOML/JSON configuration is malformed or has an unknown or invalid field."""
 
 
+class OutputError(SemiflexError, OSError):
+    """A result file could not be written (disk full, read-only folder, quota, I/O error).
+
+    Raised after the temporary file was removed; any previous file at the target path is
+    unchanged. Being an OSError too, ``except OSError`` handlers keep working. A study records
+    no run as failed for it: the run did not fail, its output could not be stored."""
+
+
 class NotRigidError(SemiflexError):
     """The network has no rigid cluster spanning the periodic box (below rigidity percolation).
 

@@ -17,15 +17,19 @@ Layout of a network file (format ``"semiflex-network"``, version 1; see docs/for
 
 Files are written atomically (:func:`atomic_write`): a temporary file in the target's
 directory is written completely, flushed to disk and then renamed onto the target, so a
-crash never leaves a half-written file under the target name. Loading treats the file as
-untrusted input: every attribute and dataset is checked (presence, dtype kind, shape
-consistency, index ranges, finiteness) and any problem raises :class:`InputError` naming
-the offending entry. No pickle is ever used.
+crash never leaves a half-written file under the target name; a failed write (disk full, …)
+removes the temporary file and raises :class:`~semiflex.errors.OutputError`. HDF5 files are
+built in memory and written with plain file I/O (:func:`semiflex.h5safe.write_h5`). Loading
+treats the file as untrusted input: it must be a regular, self-contained HDF5 file
+(:func:`semiflex.h5safe.open_h5_readonly`), and every attribute and dataset is checked
+(presence, dtype kind, shape consistency, index ranges, finiteness); any problem raises
+:class:`InputError` naming the offending entry. No pickle is ever used.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -35,7 +39,7 @@ import numpy as np
 
 from semiflex.box import Box
 from semiflex.build.filaments import FilamentSet
-from semiflex.errors import InputError
+from semiflex.errors import InputError, OutputError, SemiflexError
 from semiflex.network import Network
 from semiflex.species import Species
 
@@ -84,16 +88,31 @@ def _default_file_mode() -> int:
 
 
 def _fsync_path(path: str, directory: bool = False) -> None:
+    """fsync a file (errors raise: a file that may not be on disk must not replace the target)
+    or a folder (best effort: some file systems cannot open or fsync folders)."""
     try:
         fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
     except OSError:
-        return
+        if directory:
+            return
+        raise
     try:
         os.fsync(fd)
-    except OSError:
-        pass
+    except OSError as exc:
+        # EINVAL/ENOTSUP: this file system has no fsync (nothing more durable is possible)
+        if not directory and exc.errno not in (errno.EINVAL, getattr(errno, "ENOTSUP", errno.EINVAL)):
+            raise
     finally:
         os.close(fd)
+
+
+def _output_error(path, exc: OSError) -> OutputError:
+    """The OutputError for a failed write of ``path`` (the temporary file is already gone)."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    hint = {errno.ENOSPC: " (the disk is full)", getattr(errno, "EDQUOT", -1): " (disk quota exceeded)",
+            errno.EROFS: " (read-only file system)"}.get(exc.errno, "")
+    return OutputError(f"cannot write {os.fspath(path)}: {why}{hint}; nothing was written "
+                       f"(an earlier file of that name is unchanged)")
 
 
 @contextlib.contextmanager
@@ -105,7 +124,9 @@ def atomic_path(path: str | os.PathLike, *, durable: bool = True) -> Iterator[st
     ends normally the file is flushed to disk (``durable``), given ordinary permissions
     and renamed onto ``path`` with :func:`os.replace` (atomic on POSIX and Windows); if
     the block raises (including KeyboardInterrupt) the temporary file is removed, any
-    existing file at ``path`` is left untouched, and the exception propagates::
+    existing file at ``path`` is left untouched, and the exception propagates — except
+    an OSError (disk full, quota, read-only, I/O error), which becomes
+    :class:`~semiflex.errors.OutputError` (also an OSError) naming ``path``::
 
         with atomic_path("fig.png") as tmp:
             fig.savefig(tmp)
@@ -117,7 +138,10 @@ def atomic_path(path: str | os.PathLike, *, durable: bool = True) -> Iterator[st
     if os.path.isdir(target):
         raise InputError(f"cannot write {path}: it is a folder")
     suffix = os.path.splitext(name)[1]
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", suffix=suffix, dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", suffix=suffix, dir=directory)
+    except OSError as exc:
+        raise _output_error(path, exc) from None
     os.close(fd)
     try:
         yield tmp
@@ -129,9 +153,11 @@ def atomic_path(path: str | os.PathLike, *, durable: bool = True) -> Iterator[st
         if durable:
             _fsync_path(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, SemiflexError):
+            raise _output_error(path, exc) from None
         raise
     if durable:
         _fsync_path(directory, directory=True)
@@ -257,22 +283,21 @@ def save_network(path: str | os.PathLike, net: Network, report=None,
     Raises InputError if a species (e.g. one with ``UserLengths``) or the metadata cannot
     be serialised; in that case no file is written. Returns ``path``.
     """
-    import h5py
+    from semiflex.h5safe import write_h5
 
     extra = None if extra_attrs is None else _to_json(dict(extra_attrs), "extra_attrs")
     # fail before touching the disk if the species cannot be stored
     _species_json(net.species)
 
-    def writer(tmp: str) -> None:
-        # HDF5 ≥ 1.10 layout: checksummed metadata and chunk indexes
-        with h5py.File(tmp, "w", libver=("v110", "latest")) as f:
-            write_network_h5(f, net, report)
-            if extra is not None:
-                f.attrs["extra"] = extra
-            f.flush()
-            f.attrs["complete"] = True
+    def fill(f) -> None:
+        write_network_h5(f, net, report)
+        if extra is not None:
+            f.attrs["extra"] = extra
+        f.attrs["complete"] = True
 
-    return atomic_write(path, writer)
+    # built in memory, then written with plain file I/O (semiflex.h5safe.write_h5: a full disk
+    # is an OutputError, not a crash); HDF5 ≥ 1.10 layout: checksummed metadata and chunk indexes
+    return write_h5(path, fill, libver=("v110", "latest"))
 
 
 # ============================================================================ reading
@@ -467,40 +492,25 @@ def read_network_h5(group, where: str = "network") -> Network:
 
 @contextlib.contextmanager
 def _open_checked(path):
-    """Open a network file for reading; check format and the ``complete`` flag."""
-    import h5py
+    """Open a network file for reading under the shared rule of
+    :func:`semiflex.h5safe.open_h5_readonly` (a regular, self-contained HDF5 file); check
+    format and the ``complete`` flag."""
+    from semiflex.h5safe import open_h5_readonly
 
     p = os.fspath(path)
-    if not os.path.exists(p):
-        raise InputError(f"{p}: no such file")
-    try:
-        f = h5py.File(p, "r")
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{p}: not a readable HDF5 file (truncated or corrupt?): {exc}") from None
-    try:
-        r = _Reader(f, p)
-        links = []
-
-        def external(name, link):
-            if isinstance(link, h5py.ExternalLink):
-                links.append(name)
-
-        if hasattr(f, "visititems_links"):  # h5py ≥ 3.11
-            f.visititems_links(external)
-        if links:
-            raise InputError(f"{p}: holds external links ({', '.join(links[:3])}): a network file is self-contained")
-        _check_format(r)
-        c = f.attrs.get("complete", None)
-        if not (c is not None and np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
-            raise InputError(f"{p}: incomplete file: the 'complete' flag is not set "
-                             f"(interrupted write?)")
-        yield f, r
-    except InputError:
-        raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
-        raise InputError(f"{p}: corrupt network file: {type(exc).__name__}: {exc}") from None
-    finally:
-        f.close()
+    with open_h5_readonly(p, "network file") as f:
+        try:
+            r = _Reader(f, p)
+            _check_format(r)
+            c = f.attrs.get("complete", None)
+            if not (c is not None and np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
+                raise InputError(f"{p}: incomplete file: the 'complete' flag is not set "
+                                 f"(interrupted write?)")
+            yield f, r
+        except InputError:
+            raise
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise InputError(f"{p}: corrupt network file: {type(exc).__name__}: {exc}") from None
 
 
 def load_network(path: str | os.PathLike) -> Network:

@@ -5,16 +5,19 @@ Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
 * root attributes: ``format``, ``format_version``, ``semiflex_version``, ``kinetics``,
   ``schedule``, ``options`` (JSON), ``rng_state`` (JSON of
   ``Generator.bit_generator.state``), ``seed`` (JSON), ``scalars`` (JSON: t, step,
-  counters, scale s, next phase, work, control, force, d, wall_s, …) and ``complete`` = True,
-  written last;
+  counters, scale s, next phase, work, control, force, d, wall_s, …), optionally
+  ``run_meta`` (JSON object of the caller's ``sim.run_meta``, e.g. the creep config hash that
+  ``semiflex creep --resume`` compares) and ``complete`` = True, written last;
 * group ``network``: the network (:func:`semiflex.store.write_network_h5`);
 * datasets ``x`` (node DOFs), ``active``, ``original`` (bool as int8), ``r0`` (spring
   reference vectors, incl. those set at rebinding);
 * groups ``series`` and ``events``: one dataset per column recorded so far;
 * group ``snapshots``: one subgroup per force-change snapshot.
 
-The file is written to a temporary name and renamed (:func:`semiflex.store.atomic_write`),
-so a run killed while writing leaves the previous checkpoint intact. Periodic checkpoints
+The file is built in memory and written to a temporary name, then renamed
+(:func:`semiflex.h5safe.write_h5`), so a run killed while writing, or a full disk, leaves the
+previous checkpoint intact; loading follows the shared rule of
+:func:`semiflex.h5safe.open_h5_readonly`. Periodic checkpoints
 are taken at the engine's refactorisation boundaries, so :func:`load_checkpoint` followed
 by ``run()`` continues bit for bit the trajectory of an uninterrupted run. A run stopped by
 ``max_steps`` also leaves a checkpoint at the stop; if that step is not a boundary the
@@ -82,68 +85,67 @@ def _check_scalars(sc, p: str) -> None:
 
 def save_checkpoint(sim, path) -> str:
     """Write the complete state of ``sim`` to ``path`` atomically."""
-    import h5py
-
     from semiflex import __version__
-    from semiflex.store import atomic_write, write_network_h5
+    from semiflex.h5safe import write_h5
+    from semiflex.store import write_network_h5
 
     series = sim.series_arrays()
     events = sim.event_arrays()
     rng_state = _json(sim.rng.bit_generator.state)
 
-    def writer(tmp: str) -> None:
-        with h5py.File(tmp, "w", libver=("v110", "latest")) as f:
-            a = f.attrs
-            a["format"] = FORMAT
-            a["format_version"] = VERSION
-            a["semiflex_version"] = str(__version__)
-            a["kinetics"] = _json(sim.kinetics.to_dict())
-            a["schedule"] = _json(sim.schedule.to_dict())
-            a["options"] = _json(sim.options.to_dict())
-            a["rng_state"] = rng_state
-            a["seed"] = _json(sim.seed)
-            a["scalars"] = _json(_scalars(sim))
-            write_network_h5(f.create_group("network"), sim.network)
-            for name, arr in (("x", sim.eq.x), ("active", sim.energy.active.astype(np.int8)),
-                              ("original", sim.original.astype(np.int8)), ("r0", sim.energy.r0)):
-                f.create_dataset(name, data=np.asarray(arr), fletcher32=True)
-            for gname, cols in (("series", series), ("events", events)):
-                g = f.create_group(gname)
-                for k, v in cols.items():
-                    g.create_dataset(k, data=v)
-            sg = f.create_group("snapshots")
-            for j, snap in enumerate(sim.snapshots):
-                h = sg.create_group(f"{j:06d}")
-                h.attrs["meta"] = _json({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
-                for k, v in snap.items():
-                    if isinstance(v, np.ndarray):
-                        h.create_dataset(k, data=v)
-            f.flush()
-            a["complete"] = True
+    run_meta = getattr(sim, "run_meta", None)
+    run_meta_json = None if run_meta is None else _json(dict(run_meta))
+
+    def fill(f) -> None:
+        a = f.attrs
+        a["format"] = FORMAT
+        a["format_version"] = VERSION
+        a["semiflex_version"] = str(__version__)
+        a["kinetics"] = _json(sim.kinetics.to_dict())
+        a["schedule"] = _json(sim.schedule.to_dict())
+        a["options"] = _json(sim.options.to_dict())
+        a["rng_state"] = rng_state
+        a["seed"] = _json(sim.seed)
+        a["scalars"] = _json(_scalars(sim))
+        if run_meta_json is not None:
+            a["run_meta"] = run_meta_json
+        write_network_h5(f.create_group("network"), sim.network)
+        for name, arr in (("x", sim.eq.x), ("active", sim.energy.active.astype(np.int8)),
+                          ("original", sim.original.astype(np.int8)), ("r0", sim.energy.r0)):
+            f.create_dataset(name, data=np.asarray(arr), fletcher32=True)
+        for gname, cols in (("series", series), ("events", events)):
+            g = f.create_group(gname)
+            for k, v in cols.items():
+                g.create_dataset(k, data=v)
+        sg = f.create_group("snapshots")
+        for j, snap in enumerate(sim.snapshots):
+            h = sg.create_group(f"{j:06d}")
+            h.attrs["meta"] = _json({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
+            for k, v in snap.items():
+                if isinstance(v, np.ndarray):
+                    h.create_dataset(k, data=v)
+        a["complete"] = True
 
     if sim.checkpoint_path is None:
         sim.checkpoint_path = os.fspath(path)
-    return atomic_write(path, writer)
+    # in memory, then plain file I/O: a full disk is an OutputError and the previous
+    # checkpoint stays whole (semiflex.h5safe.write_h5)
+    return write_h5(path, fill, libver=("v110", "latest"))
 
 
 def load_checkpoint(path, *, checkpoint_path=None):
     """Rebuild a :class:`~semiflex.kinetics.engine.LabileSimulation` from a checkpoint.
 
     Further checkpoints go to ``checkpoint_path`` (default: the same file)."""
-    import h5py
-
+    from semiflex.h5safe import open_h5_readonly
     from semiflex.kinetics.bell import Kinetics
     from semiflex.kinetics.engine import EVENT_FIELDS, SERIES_FIELDS, EngineOptions, LabileSimulation, Schedule
     from semiflex.store import read_network_h5
 
     p = os.fspath(path)
-    if not os.path.exists(p):
-        raise InputError(f"{p}: no such checkpoint")
-    try:
-        f = h5py.File(p, "r")
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{p}: not a readable HDF5 checkpoint: {exc}") from None
-    with f:
+    run_meta = None
+    # a regular, self-contained HDF5 file (no external links/storage, no virtual datasets)
+    with open_h5_readonly(p, "checkpoint") as f:
         try:
             if f.attrs.get("format") != FORMAT:
                 raise InputError(f"{p}: not a {FORMAT} file")
@@ -172,6 +174,10 @@ def load_checkpoint(path, *, checkpoint_path=None):
                 snaps.append(s)
             rng = np.random.default_rng()
             rng.bit_generator.state = json.loads(f.attrs["rng_state"])
+            if "run_meta" in f.attrs:
+                run_meta = json.loads(f.attrs["run_meta"])
+                if not isinstance(run_meta, dict):
+                    raise InputError(f"{p}: checkpoint attribute run_meta must be a JSON object")
         except (KeyError, ValueError, TypeError, OSError) as exc:
             raise InputError(f"{p}: corrupt checkpoint: {type(exc).__name__}: {exc}") from None
     _check_scalars(sc, p)
@@ -206,5 +212,6 @@ def load_checkpoint(path, *, checkpoint_path=None):
     sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in EVENT_FIELDS))]
     sim.snapshots = snaps
     sim._loaded_at = sim.step
+    sim.run_meta = run_meta
     sim.checkpoint_path = os.fspath(checkpoint_path) if checkpoint_path is not None else p
     return sim

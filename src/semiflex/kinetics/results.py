@@ -128,33 +128,31 @@ def save_result(path, res: KineticResult) -> str:
     JSON attributes)."""
     import json
 
-    import h5py
-
-    from semiflex.store import atomic_write
+    from semiflex.h5safe import write_h5
 
     meta = res.to_dict()
 
-    def writer(tmp):
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = RESULT_FORMAT
-            f.attrs["meta"] = json.dumps(meta, default=_jsonable)
-            for gname, cols in (("series", res.series), ("events", res.events)):
-                g = f.create_group(gname)
-                for k, v in cols.items():
-                    g.create_dataset(k, data=np.asarray(v))
-            for k in ("xl_filaments", "original_final", "active_final"):
-                f.create_dataset(k, data=np.asarray(getattr(res, k)))
-            sg = f.create_group("snapshots")
-            for j, snap in enumerate(res.snapshots):
-                h = sg.create_group(f"{j:06d}")
-                h.attrs["meta"] = json.dumps({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
-                                             default=_jsonable)
-                for k, v in snap.items():
-                    if isinstance(v, np.ndarray):
-                        h.create_dataset(k, data=v)
-            f.attrs["complete"] = True
+    def fill(f):
+        f.attrs["format"] = RESULT_FORMAT
+        f.attrs["meta"] = json.dumps(meta, default=_jsonable)
+        for gname, cols in (("series", res.series), ("events", res.events)):
+            g = f.create_group(gname)
+            for k, v in cols.items():
+                g.create_dataset(k, data=np.asarray(v))
+        for k in ("xl_filaments", "original_final", "active_final"):
+            f.create_dataset(k, data=np.asarray(getattr(res, k)))
+        sg = f.create_group("snapshots")
+        for j, snap in enumerate(res.snapshots):
+            h = sg.create_group(f"{j:06d}")
+            h.attrs["meta"] = json.dumps({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
+                                         default=_jsonable)
+            for k, v in snap.items():
+                if isinstance(v, np.ndarray):
+                    h.create_dataset(k, data=v)
+        f.attrs["complete"] = True
 
-    return atomic_write(path, writer)
+    # in memory, then plain file I/O (semiflex.h5safe.write_h5: a full disk is an OutputError)
+    return write_h5(path, fill, libver=("earliest", "latest"))
 
 
 
@@ -163,12 +161,12 @@ def load_result(path) -> KineticResult:
     """Read a file written by :func:`save_result`."""
     import json
 
-    import h5py
-
     from semiflex.errors import InputError
+    from semiflex.h5safe import open_h5_readonly
 
     try:
-        with h5py.File(path, "r") as f:
+        # a regular, self-contained HDF5 file (no external links/storage, no virtual datasets)
+        with open_h5_readonly(path, "kinetic result file") as f:
             if f.attrs.get("format") != RESULT_FORMAT or not bool(f.attrs.get("complete", False)):
                 raise InputError(f"{path}: not a complete {RESULT_FORMAT} file")
             meta = json.loads(f.attrs["meta"])
