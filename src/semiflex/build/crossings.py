@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiflex.build.filaments import FilamentSet
+from semiflex.errors import InputError
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,11 +82,49 @@ def _make_crossings(fs, ef, p, q, s0, ea, eb, shift_b, ta, tb):
                      if np.ndim(shift_b) else np.zeros((ea.size, 2), np.int64))
 
 
+# Work and memory bounds of the crossing search, checked before the arrays they size are
+# allocated. Measured (tracemalloc, random isotropic network, 1.07e6 chunks, 3.2e6 candidate
+# pairs, 1.03e6 crossings): ~110 B per chunk for the cell list, ~200 B per candidate pair of
+# one batch, ~100 B per crossing found (the table and its concatenation), ~1.5 μs per
+# candidate pair on a 2-core machine. At the limits: ≤ 2.8 GB + 0.4 GB + 2.5 GB, ≤ ~3 min.
+MAX_CROSSINGS = 25_000_000  # = build.MAX_NODES: every crosslink is at least one node
+MAX_CHUNKS = 25_000_000  # cell-list pieces; random networks have ~10 per filament
+MAX_PAIRS = 100_000_000  # candidate chunk pairs tested; random networks have ~3 per chunk
+_PAIR_BATCH = 2_000_000  # candidate pairs held in memory at once
+
+
+def crossing_estimate(fs: FilamentSet) -> float:
+    """Expected number of crossings of the filaments if they were isotropic and straight,
+    (ΣL)²/(πA) (within 2 % for random networks; fewer if aligned). It counts every crossing
+    of a filament with itself and with the periodic images of the others, so it is what a
+    filament winding many times round a small box costs."""
+    total = float(np.sum(fs.lengths))
+    return total * total / (np.pi * fs.box.area)
+
+
+def _too_big(what: str, n: float, limit: float, fs: FilamentSet) -> None:
+    total = float(np.sum(fs.lengths))
+    raise InputError(
+        f"the crossing search would need {what} {n:.3g} (at most {limit:.3g}): {fs.n_filaments} "
+        f"filaments of total length {total:.4g} μm in a {fs.box.Lx:g} × {fs.box.Ly:g} μm box "
+        f"(≈ {total / np.sqrt(fs.box.area):.3g} box lengths; they would cross about "
+        f"{crossing_estimate(fs):.3g} times). Use fewer, shorter filaments, a larger box, or "
+        f"filaments that do not wind round the box so often")
+
+
 def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings:
     """All crossings of the periodic filaments, periodic images included (cell list, ~O(N)).
 
     ``cell_size`` (μm) defaults to a value giving ~6 chunks per cell for this density.
+    Bounded: refuses with InputError, before allocating, when the expected crossings
+    (:func:`crossing_estimate`), the cell-list chunks or the candidate pairs exceed
+    ``MAX_CROSSINGS``, ``MAX_CHUNKS`` or ``MAX_PAIRS``, or when more than ``MAX_CROSSINGS``
+    crossings are found; candidate pairs are tested in batches of at most ``_PAIR_BATCH``
+    chunk pairs, so the peak memory is ~110 B per chunk + 0.4 GB + 100 B per crossing.
     """
+    est = crossing_estimate(fs)
+    if est > MAX_CROSSINGS:
+        _too_big("to find about", est, MAX_CROSSINGS, fs)
     box = fs.box
     Lxy = box.lengths
     ef, p, q, s0 = _edges(fs)
@@ -97,8 +136,11 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
         m = 6.0
         b = 1.27 * mean_len
         cell_size = (-b + np.sqrt(b * b + 4 * m / dens)) / 2.0
-    ncx = max(1, int(np.floor(Lxy[0] / cell_size)))
-    ncy = max(1, int(np.floor(Lxy[1] / cell_size)))
+    if not (np.isfinite(cell_size) and cell_size > 0):
+        raise InputError(f"find_crossings: cell_size must be a positive length in μm, got {cell_size!r}")
+    # at most MAX_CHUNKS cells: the cell count itself must not exhaust memory
+    ncx = int(min(max(1.0, np.floor(Lxy[0] / cell_size)), MAX_CHUNKS))
+    ncy = int(min(max(1.0, np.floor(Lxy[1] / cell_size)), max(1, MAX_CHUNKS // ncx)))
     cxy = Lxy / np.array([ncx, ncy])
     # grid origin at an irrational fraction of a cell: a crossing exactly on a cell
     # boundary (hand-built filaments with round coordinates) can have its two chunks filed
@@ -110,6 +152,9 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     kp = np.floor((p - off) / cxy).astype(np.int64)
     kq = np.floor((q - off) / cxy).astype(np.int64)
     nxy = np.abs(kq - kp)  # (E, 2) number of grid lines crossed
+    n_chunks = E + float(nxy.sum())  # an edge crossing k grid lines becomes k + 1 chunks
+    if n_chunks > MAX_CHUNKS:
+        _too_big("cell-list pieces:", n_chunks, MAX_CHUNKS, fs)
     t_parts, e_parts = [np.zeros(E), np.ones(E)], [np.arange(E), np.arange(E)]
     for ax in (0, 1):
         n = nxy[:, ax]
@@ -126,46 +171,71 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
         e_parts.append(e)
     t_all = np.concatenate(t_parts)
     e_all = np.concatenate(e_parts)
+    del t_parts, e_parts
     order = np.lexsort((t_all, e_all))
     t_all, e_all = t_all[order], e_all[order]
     same = e_all[1:] == e_all[:-1]
     c_e = e_all[:-1][same]
     c_lo = t_all[:-1][same]
     c_hi = t_all[1:][same]
+    del t_all, e_all, same, order
     keep = c_hi > c_lo
     c_e, c_lo, c_hi = c_e[keep], c_lo[keep], c_hi[keep]
     mid = p[c_e] + (0.5 * (c_lo + c_hi))[:, None] * (q[c_e] - p[c_e])
     kc = np.floor((mid - off) / cxy).astype(np.int64)
     img = np.stack([np.floor_divide(kc[:, 0], ncx), np.floor_divide(kc[:, 1], ncy)], axis=1)
     cell = np.mod(kc[:, 0], ncx) * ncy + np.mod(kc[:, 1], ncy)
+    del mid, kc
 
-    # ---- candidate pairs: all chunk pairs within each wrapped cell
+    # ---- candidate pairs: all chunk pairs within each wrapped cell, in batches
     order = np.argsort(cell, kind="stable")
     cell_s = cell[order]
     bounds = np.flatnonzero(np.diff(cell_s)) + 1
     starts = np.concatenate([[0], bounds])
     sizes = np.diff(np.concatenate([starts, [cell_s.size]]))
+    n_pairs = float(np.sum(sizes.astype(float) * (sizes - 1) / 2))
+    if n_pairs > MAX_PAIRS:
+        _too_big("candidate pairs:", n_pairs, MAX_PAIRS, fs)
     rank = np.arange(cell_s.size) - np.repeat(starts, sizes)
-    npart = np.repeat(sizes, sizes) - 1 - rank
-    tot = int(npart.sum())
-    first = np.repeat(np.arange(cell_s.size), npart)
-    pstart = np.cumsum(npart) - npart
-    second = first + 1 + (np.arange(tot) - np.repeat(pstart, npart))
-    A = order[first]
-    B = order[second]
-    ea, eb = c_e[A], c_e[B]
-    ia, ib = img[A], img[B]
-    # chunks of the same filament in the same image are pieces of one polyline: skip
-    same_inst = (ef[ea] == ef[eb]) & np.all(ia == ib, axis=1)
-    A, B, ea, eb, ia, ib = A[~same_inst], B[~same_inst], ea[~same_inst], eb[~same_inst], ia[~same_inst], ib[~same_inst]
-
-    # bring chunk b into chunk a's image: translate edge b by (ia - ib)·L
-    rel = ia - ib
-    shift_vec = rel * Lxy
-    ta, tb, ok = _segment_params(p[ea], q[ea], p[eb] + shift_vec, q[eb] + shift_vec)
-    hit = ok & (ta >= c_lo[A]) & (ta < c_hi[A]) & (tb >= c_lo[B]) & (tb < c_hi[B])
-    ea, eb, rel, ta, tb = ea[hit], eb[hit], rel[hit], ta[hit], tb[hit]
-    return _make_crossings(fs, ef, p, q, s0, ea, eb, rel, ta, tb)
+    npart = np.repeat(sizes, sizes) - 1 - rank  # partners after each chunk in its cell
+    del cell_s, rank
+    cum = np.cumsum(npart)
+    cuts = np.searchsorted(cum, np.arange(_PAIR_BATCH, int(cum[-1]) if cum.size else 0,
+                                          _PAIR_BATCH), side="right")
+    edges_b = np.unique(np.concatenate([[0], cuts, [npart.size]]))
+    found: list[Crossings] = []
+    n_found = 0
+    for b0, b1 in zip(edges_b[:-1], edges_b[1:]):
+        np_b = npart[b0:b1]
+        tot = int(np_b.sum())
+        if tot == 0:
+            continue
+        first = np.repeat(np.arange(b0, b1), np_b)
+        pstart = np.cumsum(np_b) - np_b
+        second = first + 1 + (np.arange(tot) - np.repeat(pstart, np_b))
+        A = order[first]
+        B = order[second]
+        del first, second
+        ea, eb = c_e[A], c_e[B]
+        ia, ib = img[A], img[B]
+        # chunks of the same filament in the same image are pieces of one polyline: skip
+        other = ~((ef[ea] == ef[eb]) & np.all(ia == ib, axis=1))
+        A, B, ea, eb, ia, ib = A[other], B[other], ea[other], eb[other], ia[other], ib[other]
+        # bring chunk b into chunk a's image: translate edge b by (ia - ib)·L
+        rel = ia - ib
+        shift_vec = rel * Lxy
+        ta, tb, ok = _segment_params(p[ea], q[ea], p[eb] + shift_vec, q[eb] + shift_vec)
+        hit = ok & (ta >= c_lo[A]) & (ta < c_hi[A]) & (tb >= c_lo[B]) & (tb < c_hi[B])
+        found.append(_make_crossings(fs, ef, p, q, s0, ea[hit], eb[hit], rel[hit], ta[hit], tb[hit]))
+        n_found += found[-1].n
+        if n_found > MAX_CROSSINGS:
+            _too_big("to store more than", n_found, MAX_CROSSINGS, fs)
+    if not found:
+        z = np.zeros(0)
+        return Crossings(z.astype(np.int64), z.astype(np.int64), z, z, np.zeros((0, 2), np.int64))
+    if len(found) == 1:
+        return found[0]
+    return Crossings(*(np.concatenate([getattr(c, k) for c in found]) for k in ("fa", "fb", "sa", "sb", "shift")))
 
 
 def find_crossings_bruteforce(fs: FilamentSet) -> Crossings:

@@ -10,6 +10,7 @@ filaments traced from microscopy may have many.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,6 +49,15 @@ class FilamentSet:
         object.__setattr__(self, "vertex_ptr", ptr)
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "species", sp)
+        # an edge so short that adding it does not change the arc length (1e-17 μm at s = 1 μm)
+        # would make two vertices one arc position: point_at could not tell them apart
+        da = np.diff(self.vertex_arc)[mask]
+        if np.any(da <= 0):
+            e = int(np.flatnonzero(mask)[np.flatnonzero(da <= 0)[0]])
+            fil = int(np.searchsorted(ptr, e, side="right") - 1)
+            raise InputError(f"filament {fil}: edge {e - int(ptr[fil])} is too short to change the "
+                             f"arc length (|edge| = {float(np.hypot(*seg[e])):.3g} μm at arc "
+                             f"{float(self.vertex_arc[e]):.6g} μm)")
 
     # ------------------------------------------------------------------ basic views
     @property
@@ -67,21 +77,36 @@ class FilamentSet:
         is_last[self.vertex_ptr[1:] - 1] = True
         return np.flatnonzero(~is_last)
 
-    @property
+    @cached_property
     def vertex_arc(self) -> np.ndarray:
-        """(V,) arc length of every vertex from its filament's start, μm."""
+        """(V,) arc length of every vertex from its filament's start, μm (read-only, cached).
+
+        Accumulated left to right within each filament only (so a filament's arcs do not
+        depend on the other filaments of the set): filaments with the same number of vertices
+        are the rows of one 2-D ``cumsum``. O(V log N) time and O(V) memory for any mix of
+        polyline lengths (one polyline of 10⁶ vertices: milliseconds).
+        """
         v = self.vertices
         ptr = self.vertex_ptr
-        seg = np.hypot(*np.diff(v, axis=0).T)
         arc = np.zeros(v.shape[0])
-        first = ptr[:-1]
+        d = np.diff(v, axis=0)
+        seg = np.hypot(d[:, 0], d[:, 1])
         nv = np.diff(ptr)
-        # accumulate within each filament only, so arcs do not depend on other filaments
-        for k in range(1, int(nv.max())):
-            m = nv > k
-            i = first[m] + k
-            arc[i] = arc[i - 1] + seg[i - 1]
+        order = np.argsort(nv, kind="stable")
+        counts = nv[order]
+        cut = np.flatnonzero(np.diff(counts)) + 1
+        for grp in np.split(order, cut):
+            k = int(nv[grp[0]])
+            idx = ptr[grp][:, None] + np.arange(k)[None, :]  # (m, k) vertex indices
+            arc[idx[:, 1:]] = np.cumsum(seg[idx[:, :-1]], axis=1)
+        arc.flags.writeable = False
         return arc
+
+    @cached_property
+    def _arc_key(self) -> tuple[np.ndarray, np.ndarray]:
+        """Global arc axis (offset of each filament, key of every vertex) for ``point_at``."""
+        offset = np.concatenate([[0.0], np.cumsum(self.lengths + 1.0)])[:-1]
+        return offset, np.repeat(offset, np.diff(self.vertex_ptr)) + self.vertex_arc
 
     @property
     def lengths(self) -> np.ndarray:
@@ -101,13 +126,32 @@ class FilamentSet:
             L = va[ptr[f] + 1]
             return p0 + (s / L)[:, None] * (p1 - p0)
         # general polylines: locate the edge on a global arc axis with gaps between filaments
-        offset = np.concatenate([[0.0], np.cumsum(self.lengths + 1.0)])[:-1]
-        g = np.repeat(offset, nvert) + va
-        key = offset[f] + s
-        idx = np.searchsorted(g, key, side="right") - 1
-        idx = np.clip(idx, ptr[f], ptr[f + 1] - 2)
+        # (a fast guess), then check it against the filament's own arcs: the global key
+        # rounds at the scale of the total length, so near a vertex the guess can be one
+        # edge off; those queries are located exactly by a merge on (filament, arc)
+        offset, g = self._arc_key
+        lo, hi = ptr[f], ptr[f + 1] - 2
+        idx = np.clip(np.searchsorted(g, offset[f] + s, side="right") - 1, lo, hi)
+        bad = ((s < va[idx]) & (idx > lo)) | ((s >= va[idx + 1]) & (idx < hi))
+        if bad.any():
+            idx[bad] = self._locate_exact(f[bad], s[bad])
         t = (s - va[idx]) / (va[idx + 1] - va[idx])
         return self.vertices[idx] + t[:, None] * (self.vertices[idx + 1] - self.vertices[idx])
+
+    def _locate_exact(self, f: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Edge (index of its first vertex) holding arc s of filament f: the last vertex with
+        arc ≤ s, clipped to the filament's edges; exact, by one lexsort of vertices and queries."""
+        ptr = self.vertex_ptr
+        vf = np.repeat(np.arange(self.n_filaments), np.diff(ptr))
+        fil = np.concatenate([vf, f])
+        arc = np.concatenate([self.vertex_arc, s])
+        kind = np.concatenate([np.zeros(vf.size, np.int8), np.ones(f.size, np.int8)])
+        o = np.lexsort((kind, arc, fil))  # a vertex at exactly s counts as ≤ s
+        n_before = np.cumsum(kind[o] == 0)
+        idx = np.empty(f.size, np.int64)
+        q = kind[o] == 1
+        idx[o[q] - vf.size] = n_before[q] - 1
+        return np.clip(idx, ptr[f], ptr[f + 1] - 2)
 
     def orientations(self) -> np.ndarray:
         """(N,) end-to-end direction angle of each filament, radians."""
