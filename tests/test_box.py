@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, InputError
-from semiflex.box import rotated_shear, simple_shear
+from semiflex.box import rotated_shear, shear_angle, shear_axes, simple_shear
 
 
 @pytest.fixture
@@ -76,19 +76,46 @@ def test_simple_shear():
     np.testing.assert_allclose(F @ np.array([2.0, 5.0]), [3.5, 5.0])
 
 
+@pytest.mark.parametrize("director", [0.0, 0.7])
 @pytest.mark.parametrize("phi", [0.0, 0.4, np.pi / 2, -1.1, np.pi])
-def test_rotated_shear(phi):
+def test_rotated_shear(phi, director):
+    """φ is measured from the shear direction to the director (Fig. B.1): the shear
+    direction is at lab angle director − φ, written out here by hand."""
     g = 0.05
-    F = rotated_shear(g, phi)
-    R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+    F = rotated_shear(g, phi, director)
+    a = director - phi
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     np.testing.assert_allclose(F, R @ simple_shear(g) @ R.T, atol=1e-15)
     assert np.linalg.det(F) == pytest.approx(1.0, abs=1e-14)
-    t = np.array([np.cos(phi), np.sin(phi)])
-    n = np.array([-np.sin(phi), np.cos(phi)])
+    t = np.array([np.cos(a), np.sin(a)])
+    n = np.array([-np.sin(a), np.cos(a)])
     np.testing.assert_allclose(F @ t, t, atol=1e-15)  # shear direction is invariant
     np.testing.assert_allclose(F @ n, n + g * t, atol=1e-15)
-    if phi == np.pi / 2:
+    st, sn = shear_axes(phi, director)
+    np.testing.assert_allclose(st, t, atol=1e-15)
+    np.testing.assert_allclose(sn, n, atol=1e-15)
+    assert shear_angle(phi, director) == pytest.approx(a, abs=1e-15)
+    if phi == np.pi / 2 and director == 0.0:  # t̂ = −e_y, m̂ = e_x (the same F as t̂ = e_y: φ ~ φ ± π)
         np.testing.assert_allclose(F, [[1.0, 0.0], [-g, 1.0]], atol=1e-15)
+    if phi == 0.0 and director == 0.0:
+        np.testing.assert_array_equal(F, simple_shear(g))
+
+
+@pytest.mark.parametrize("director", [0.0, 0.4, -2.0])
+def test_shear_angle_sign_stretches_or_compresses_the_director(director):
+    """Sec. 5.3: for γ > 0, φ = +π/4 stretches the director and φ = −π/4 compresses it, by
+    |F n̂|² = 1 ± γ + γ²/2 (simple shear along t̂ of a unit vector at ±π/4 from t̂)."""
+    e = np.array([np.cos(director), np.sin(director)])
+    for g in (1e-3, 0.1, 1.0):
+        lp = np.linalg.norm(rotated_shear(g, np.pi / 4, director) @ e)
+        lm = np.linalg.norm(rotated_shear(g, -np.pi / 4, director) @ e)
+        assert lp ** 2 == pytest.approx(1 + g + g * g / 2, rel=1e-14)
+        assert lm ** 2 == pytest.approx(1 - g + g * g / 2, rel=1e-14)
+        assert lp > 1 > lm
+    # the filament perpendicular to the director does the opposite
+    p = np.array([-np.sin(director), np.cos(director)])
+    assert np.linalg.norm(rotated_shear(0.1, np.pi / 4, director) @ p) < 1
+    assert np.linalg.norm(rotated_shear(0.1, -np.pi / 4, director) @ p) > 1
 
 
 def test_dict_roundtrip_and_errors():

@@ -45,11 +45,11 @@ def test_bending_length_for_inverts_L_over_lambda():
 
 
 def test_positive_phi_stretches_the_director():
-    # φ is measured from the shear direction to the director: lab shear direction = director − φ
+    # φ is measured from the shear direction to the director (semiflex.box)
     for d in (0.0, 0.4):
         e = np.array([np.cos(d), np.sin(d)])
         for phi, sign in ((np.pi / 4, +1), (-np.pi / 4, -1)):
-            F = rotated_shear(0.01, d - phi)
+            F = rotated_shear(0.01, phi, d)
             assert sign * (np.linalg.norm(F @ e) - 1.0) > 4e-3
 
 
@@ -150,9 +150,9 @@ def test_affine_energy_of_network_matches_finite_strain_affine_theory(affine_net
     model = EnergyModel(net)
     h = 1e-3
     for phi in (np.pi / 4, -np.pi / 4):
-        lab = p["director"] - phi
         g0 = 0.02
-        E = [model.energy(model.zeros(), rotated_shear(g, lab)) / model.area for g in (g0 - h, g0, g0 + h)]
+        E = [model.energy(model.zeros(), rotated_shear(g, phi, p["director"])) / model.area
+             for g in (g0 - h, g0, g0 + h)]
         G_born = (E[0] - 2 * E[1] + E[2]) / h ** 2
         G_th = nm.affine_tangent_modulus(p["mu"], p["rho"], L, p["S"], [g0], phi)[0]
         assert G_born == pytest.approx(G_th, rel=0.05)  # one 5 μm sample: measured +0.9 %, +1.1 %
@@ -240,3 +240,114 @@ def test_input_checks(sparse_net):
         nm.nematic_parameters(net, order="measured")
     with pytest.raises(InputError):
         nm.build_nematic(5.0, L, 0.012, 0.7)
+
+
+# ----------------------------------------------------------------------------- sign of φ (Sec. 5.3)
+# A strongly nematic, non-affine network (S ≈ 0.9, director along x, L/λ ≈ 6.5, 4 μm box,
+# ~7k DOF) given as a study configuration, so the API and the study task see the same network.
+_STRONG = {"seed": 0, "box": {"W": 4.0},
+           "species": [{"name": "f", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": L},
+                        "orientation": {"kind": "nematic", "S": 0.9},
+                        "density": {"L_over_lambda": 6.0}}]}
+_GAMMAS = [0.001, 0.01, 0.02]
+
+
+@pytest.fixture(scope="module")
+def strong_nematic():
+    """The network and quasi-static Newton sweeps at φ = +π/4 and −π/4 (library API)."""
+    from semiflex.build import build_network
+    from semiflex.config import spec_from_dict
+    from semiflex.protocols.shear import strain_sweep
+
+    net, rep = build_network(spec_from_dict(_STRONG))
+    model = EnergyModel(net)
+    sweeps = {}
+    for phi in (np.pi / 4, -np.pi / 4):
+        sw = strain_sweep(model, _GAMMAS, method="newton", phi=phi)
+        sw.require_converged()
+        sweeps[phi] = sw
+    return net, rep, model, sweeps
+
+
+def _affine_secant(p, gamma, phi):
+    """σ_aff(γ)/γ = (1/γ) ∫_0^γ G_γ,aff dγ' of the finite-strain affine network (Simpson)."""
+    g = np.linspace(0.0, gamma, 41)
+    return integrate.simpson(nm.affine_tangent_modulus(p["mu"], p["rho"], L, p["S"], g, phi), x=g) / gamma
+
+
+def test_compressive_branch_softens(strong_nematic):
+    """Sec. 5.3: shearing at φ = −π/4 compresses the filaments along n̂ and the non-affine
+    network softens by buckling; φ = +π/4 stretches them. Checked by geometry (the director
+    e_x is shortened by the F the sweep applied), by the relaxed filaments themselves, and by
+    the secant moduli σ/γ at finite strain."""
+    net, rep, model, sw = strong_nematic
+    p = nm.nematic_parameters(net)
+    assert p["S"] > 0.85 and abs(p["director"]) < 0.03 and nm._L_over_lambda(p, rep) < 8  # measured 0.882, 0.017, 6.5
+    ex = np.array([1.0, 0.0])
+    st = model.terms[0]
+    d0 = st.d0[:, 0, :]
+    along = np.abs(d0[:, 0]) > np.cos(np.pi / 8) * np.hypot(d0[:, 0], d0[:, 1])  # segments within π/8 of n̂
+    for phi, sign in ((np.pi / 4, +1), (-np.pi / 4, -1)):
+        s = sw[phi]
+        assert s.phi == phi and s.director == 0.0
+        for g, x in zip(s.gammas, s.states):
+            F = rotated_shear(g, phi)
+            assert sign * (np.linalg.norm(F @ ex) - 1.0) > 0.4 * g   # |F e_x|² = 1 ± γ + γ²/2
+            # this F is the one the sweep equilibrated at: the residual force is the solver's,
+            # far below the affine force of the same F
+            _, grad = model.value_and_gradient(x, F)
+            _, grad_aff = model.value_and_gradient(model.zeros(), F)
+            assert np.abs(grad).max() < 1e-4 * np.abs(grad_aff).max()
+            # the relaxed filaments along the director are stretched (+) or shortened (−)
+            dd = model.bond_vectors(st, model.displacements(x), F)[:, 0, :]
+            strain = np.hypot(dd[:, 0], dd[:, 1]) / np.hypot(d0[:, 0], d0[:, 1]) - 1.0
+            assert sign * strain[along].mean() > 0
+    g = np.asarray(_GAMMAS)
+    sec_p = sw[np.pi / 4].stress / g
+    sec_m = sw[-np.pi / 4].stress / g
+    # measured secant moduli (pN/μm): +π/4 2.14 → 2.39 → 2.57, −π/4 2.07 → 1.45 → 0.87
+    assert sec_m[-1] < 0.6 * sec_p[-1]       # the compressive branch is the soft one (0.34)
+    assert sec_m[-1] < 0.6 * sec_m[0]        # ... and it softens with strain (0.42)
+    assert sec_p[-1] > sec_p[0]              # the tension branch does not
+    # far more than the geometric (affine) asymmetry of the same strain (≈ 8 % at γ = 0.02)
+    aff = 1.0 - _affine_secant(p, g[-1], -np.pi / 4) / _affine_secant(p, g[-1], np.pi / 4)
+    assert 0.0 < aff < 0.15
+    assert 1.0 - sec_m[-1] / sec_p[-1] > 4 * aff
+
+
+def test_study_tasks_use_the_same_phi(strong_nematic, tmp_path):
+    """The study tasks (what the fig5_* studies run) mean the same φ as the library: the
+    'sweep' task at φ = −π/4 (Figs. 5.5, 5.7) reproduces the API's compressive sweep, and
+    the 'delta_G' task's G_plus/G_minus are the +π/4/−π/4 sweeps, so ΔG_γ > 0 (Fig. 5.4)."""
+    from semiflex.study import run_task
+
+    _, _, _, sw = strong_nematic
+    base = {"id": "sweep_minus", "config": _STRONG, "task": "sweep",
+            "task_options": {"gammas": _GAMMAS, "phi": -np.pi / 4}}
+    r = run_task(base, str(tmp_path))
+    assert r["status"] == "done", r["reason"]
+    np.testing.assert_allclose(r["metrics"]["stress"], sw[-np.pi / 4].stress, rtol=1e-9)
+    np.testing.assert_allclose(r["metrics"]["G_tangent"], sw[-np.pi / 4].tangent_modulus(), rtol=1e-9)
+    r = run_task({**base, "id": "dG", "task": "delta_G", "task_options": {"gammas": _GAMMAS}}, str(tmp_path))
+    assert r["status"] == "done", r["reason"]
+    m = r["metrics"]
+    np.testing.assert_allclose(m["G_plus"], sw[np.pi / 4].tangent_modulus(), rtol=1e-9)
+    np.testing.assert_allclose(m["G_minus"], sw[-np.pi / 4].tangent_modulus(), rtol=1e-9)
+    assert m["delta_G_first"] > 0 and m["delta_G_over_G_affine"][-1] > m["delta_G_first"]
+
+
+def test_fig5_studies_request_the_branches_they_show():
+    """The fig5_* study files (read as plain TOML): Fig. 5.7 runs the compressive branch
+    φ = −π/4 only; every Fig. 5.5 series runs the φ its label names."""
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "studies"
+    doc7 = tomllib.loads((root / "fig5_7.toml").read_text())
+    assert {s["options"]["phi"] for s in doc7["series"]} == {-np.pi / 4}
+    doc5 = tomllib.loads((root / "fig5_5.toml").read_text())
+    assert len(doc5["series"]) == 4
+    for s in doc5["series"]:
+        phi = s["options"]["phi"]
+        assert abs(abs(phi) - np.pi / 4) < 1e-15
+        assert ("φ = +π/4" if phi > 0 else "φ = −π/4") in s["label"]

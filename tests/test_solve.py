@@ -317,9 +317,10 @@ def test_bad_dof_vector_raises_input_error(pin):
 
 
 def test_rotated_shear_is_simple_shear_rotated():
-    """rotated_shear(γ, φ) = R(φ) simple_shear(γ) R(φ)ᵀ (used by the angle test above)."""
+    """rotated_shear(γ, φ) = R(−φ) simple_shear(γ) R(−φ)ᵀ: φ runs from the shear direction to
+    the director, here along x (semiflex.box; used by the angle test above)."""
     for phi in (0.0, np.pi / 6, 1.0):
-        R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        R = np.array([[np.cos(phi), np.sin(phi)], [-np.sin(phi), np.cos(phi)]])
         np.testing.assert_allclose(rotated_shear(0.1, phi), R @ simple_shear(0.1) @ R.T, atol=1e-15)
 
 

@@ -5,6 +5,31 @@ passed to every geometry call instead of hidden state. The *reference* box is th
 rectangle [0, Lx) × [0, Ly); a homogeneous deformation of the cell is a separate 2×2
 matrix F (``simple_shear(γ)`` gives Lees–Edwards shear), applied to reference bond
 vectors as d = F·d0 + Δu (DESIGN §1).
+
+Shear angle φ — the one convention of the whole package
+-------------------------------------------------------
+φ is the *shear orientation angle* of the dissertation (Sec. 5.2, Fig. 5.1; Appendix B,
+Fig. B.1: "the shear direction is +x and the nematic director points at an angle φ with
+respect to the x direction"): the angle, counter-clockwise positive, **from the shear
+(displacement) direction t̂ to the nematic director n̂**. Every function that takes a
+shear angle ``phi`` (``rotated_shear``, ``protocols.shear.strain_sweep`` and
+``energy_modulus``, ``solve.response.LinearResponse.shear_modulus``,
+``protocols.measure.measure_shear``, ``analysis.nematic``, the study option ``phi``) means
+this φ, with a ``director`` argument (lab angle of n̂, radians; default 0: n̂ = e_x) where
+the director is not the network's own. Equivalently the lab shear direction is
+``shear_angle(φ, director) = director − φ``: with the director along x, t̂ = (cos φ, −sin φ).
+
+Simple shear of amount γ along t̂ with gradient direction m̂ = R(+π/2) t̂ is
+F = I + γ t̂ m̂ᵀ. For γ > 0 a line element at angle ψ from t̂ is stretched by
+|F ê|² = 1 + γ sin 2ψ + γ² sin²ψ, so with ψ = φ (the director):
+
+* **φ = +π/4 stretches the director** (|F n̂|² = 1 + γ + γ²/2 > 1): the tension branch;
+* **φ = −π/4 compresses the director** (|F n̂|² = 1 − γ + γ²/2 < 1 for 0 < γ < 2): the
+  compressive branch, which softens by filament buckling (Sec. 5.3: "the network is sheared
+  at angle φ = −π/4 … applying compressive stresses to the filaments along n̂. Shearing
+  along φ = π/4 puts the nematic filaments under tension"; Figs. 5.5–5.7).
+
+At φ = 0 with the director along x this is ``simple_shear(γ)``.
 """
 
 from __future__ import annotations
@@ -88,13 +113,24 @@ def simple_shear(gamma: float) -> np.ndarray:
     return np.array([[1.0, float(gamma)], [0.0, 1.0]])
 
 
-def rotated_shear(gamma: float, phi: float) -> np.ndarray:
-    """Simple shear of amount γ whose shear (displacement) direction makes angle φ with x.
+def shear_angle(phi: float, director: float = 0.0) -> float:
+    """Lab angle (radians from x) of the shear direction t̂ for shear angle φ from t̂ to a
+    director at lab angle ``director`` (module notes): director − φ."""
+    return float(director) - float(phi)
 
-    F = I + γ R(φ) e_x e_yᵀ R(φ)ᵀ; used to shear nematic networks at angle φ to the
-    director (Fig. 5.1, B.1).
-    """
-    c, s = np.cos(phi), np.sin(phi)
-    t = np.array([c, s])
-    n = np.array([-s, c])
-    return np.eye(2) + float(gamma) * np.outer(t, n)
+
+def shear_axes(phi: float, director: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(t̂, m̂), each (2,): the shear (displacement) direction and the gradient direction
+    m̂ = R(+π/2) t̂ of shear at angle φ to the director (module notes)."""
+    a = shear_angle(phi, director)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([c, s]), np.array([-s, c])
+
+
+def rotated_shear(gamma: float, phi: float, director: float = 0.0) -> np.ndarray:
+    """Deformation gradient (2, 2) of simple shear γ at shear angle φ (module notes: φ from
+    the shear direction to the director, director at lab angle ``director``):
+    F = I + γ t̂ m̂ᵀ = R(a) simple_shear(γ) R(a)ᵀ with a = director − φ. For γ > 0, φ = +π/4
+    stretches the director and φ = −π/4 compresses it."""
+    t, m = shear_axes(phi, director)
+    return np.eye(2) + float(gamma) * np.outer(t, m)

@@ -6,10 +6,11 @@ Conventions
 * **Director frame.** Index 1 is along the director n̂, index 2 perpendicular to it. Lab
   tensors from :func:`semiflex.solve.response.linear_response` (C_ijkl = ∂²(E/A)/∂F_ij∂F_kl,
   lab axes) are rotated with :func:`director_frame`.
-* **Shear angle φ** is the angle *from the shear (displacement) direction to the director*
-  (Fig. 5.1, Fig. B.1: "the shear direction is +x and the nematic director points at an
-  angle φ with respect to x"). The lab shear direction is therefore ``director − φ``. With
-  this convention, positive shear γ at φ = +π/4 *stretches* filaments along n̂ and at
+* **Shear angle φ** is the package's one convention, defined in :mod:`semiflex.box`: the
+  angle *from the shear (displacement) direction to the director* (Fig. 5.1, Fig. B.1), so
+  the lab shear direction is ``box.shear_angle(φ, director) = director − φ``; every call
+  here passes the sample's (or nominal) director to ``rotated_shear``/``strain_sweep``/
+  ``shear_modulus``. Positive shear γ at φ = +π/4 *stretches* filaments along n̂ and at
   φ = −π/4 *compresses* them (Sec. 5.3: "shearing along φ = π/4 puts the nematic
   filaments under tension"). The linear modulus is even in φ; at exactly φ = ±π/4 the
   linear moduli of any tensor with the minor symmetries are identical (the odd terms carry
@@ -54,7 +55,7 @@ import numpy as np
 from scipy import optimize, special
 
 from semiflex import theory
-from semiflex.box import Box, rotated_shear
+from semiflex.box import Box, rotated_shear, shear_axes
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
 from semiflex.solve.response import LinearResponse, linear_response
@@ -258,15 +259,13 @@ class AngleScan:
 def shear_modulus_vs_angle(net, phis, report=None, *, response: LinearResponse | None = None,
                            model: EnergyModel | None = None, backend: str = "auto",
                            species: int = 0, order: str = "sample") -> AngleScan:
-    """Measured G(φ) = C_ijkl t_i n_j t_k n_l (lab shear direction director − φ) vs (5.7)."""
+    """Measured G(φ) = C_ijkl t_i m_j t_k m_l ((t̂, m̂) = ``box.shear_axes(φ, director)``) vs (5.7)."""
     p = nematic_parameters(net, species, order)
     lr = _response(net, response, model, backend)
     phis = np.atleast_1d(np.asarray(phis, float))
-    G = np.array([lr.shear_modulus(p["director"] - f) for f in phis])
-    t = lambda f: np.array([np.cos(f), np.sin(f)])  # noqa: E731
-    n = lambda f: np.array([-np.sin(f), np.cos(f)])  # noqa: E731
-    Gb = np.array([float(np.einsum("ijkl,i,j,k,l->", lr.C_born, t(a), n(a), t(a), n(a)))
-                   for a in p["director"] - phis])
+    G = np.array([lr.shear_modulus(f, p["director"]) for f in phis])
+    axes = [shear_axes(f, p["director"]) for f in phis]
+    Gb = np.array([float(np.einsum("ijkl,i,j,k,l->", lr.C_born, t, m, t, m)) for t, m in axes])
     Ga = np.asarray(theory.g_affine_nematic(p["mu"], p["rho"], p["L"], p["S"], phis), float) \
         if p["S"] > 0 else np.full(phis.shape, float(theory.g_affine_monodisperse_rho(p["mu"], p["rho"], p["L"])))
     return AngleScan(phis, G, Gb, np.broadcast_to(Ga, phis.shape).copy(), _L_over_lambda(p, report), p["S"])
@@ -310,21 +309,21 @@ class DeltaGGamma:
         return self.delta / self.G_affine
 
 
-def _tangent_at_states(model, sweep, phi_lab: float, solver) -> np.ndarray:
+def _tangent_at_states(model, sweep, phi: float, director: float, solver) -> np.ndarray:
     out = np.empty(sweep.gammas.size)
     for i, (g, x) in enumerate(zip(sweep.gammas, sweep.states)):
         try:
-            lr = linear_response(model, F=rotated_shear(g, phi_lab), x=x, solver=solver)
-            out[i] = lr.shear_modulus(phi_lab)
+            lr = linear_response(model, F=rotated_shear(g, phi, director), x=x, solver=solver)
+            out[i] = lr.shear_modulus(phi, director)
         except NotRigidError:  # the equilibrium found is not a strict minimum
             out[i] = np.nan
     return out
 
 
-def _stretch_fractions(model, sweep, phi_lab: float) -> np.ndarray:
+def _stretch_fractions(model, sweep, phi: float, director: float) -> np.ndarray:
     fr = np.full(sweep.gammas.size, np.nan)
     for i, (g, x) in enumerate(zip(sweep.gammas, sweep.states)):
-        part = model.partition(x, rotated_shear(g, phi_lab))
+        part = model.partition(x, rotated_shear(g, phi, director))
         s = sum(part.get("stretch", {}).values())
         b = sum(part.get("bend", {}).values())
         if s + b > 0:
@@ -380,13 +379,13 @@ def tangent_sweep(net, gammas, phi: float, report=None, *, model: EnergyModel | 
     p = nematic_parameters(net, species, order)
     g = _check_gammas(gammas)
     model = EnergyModel(net) if model is None else model
-    phi_lab = p["director"] - float(phi)
+    phi, d = float(phi), p["director"]
     solver = SymmetricSolver(backend)  # one symbolic analysis for the whole sweep (fixed pattern)
-    sw = strain_sweep(model, g, method="newton", phi=phi_lab, tol=tol, solver=solver)
+    sw = strain_sweep(model, g, method="newton", phi=phi, director=d, tol=tol, solver=solver)
     sw.require_converged()
-    return TangentSweep(gammas=g, phi=float(phi), G=_tangent_at_states(model, sw, phi_lab, solver),
-                        G_fd=sw.tangent_modulus(), G_affine=_g_affine(p, abs(float(phi))),
-                        stretch_fraction=_stretch_fractions(model, sw, phi_lab), energy=sw.energy,
+    return TangentSweep(gammas=g, phi=phi, G=_tangent_at_states(model, sw, phi, d, solver),
+                        G_fd=sw.tangent_modulus(), G_affine=_g_affine(p, abs(phi)),
+                        stretch_fraction=_stretch_fractions(model, sw, phi, d), energy=sw.energy,
                         iterations=tuple(st.iterations for st in sw.steps),
                         L_over_lambda=_L_over_lambda(p, report), S=p["S"])
 

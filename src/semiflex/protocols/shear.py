@@ -5,6 +5,9 @@ read off either from the energy, E/A = ½ G γ² + O(γ³) (as in Fig. 5.2), or 
 stress σ = (1/A) ∂E/∂γ. A finite sample responds differently to +γ and −γ, so the
 default estimate from energies is symmetric: G = [E(+γ) + E(−γ)] / (A γ²), which cancels
 the cubic term (DESIGN §2b).
+
+``phi`` is the shear angle of :mod:`semiflex.box` (from the shear direction to a director at
+lab angle ``director``, default x): φ = +π/4 stretches the director, −π/4 compresses it.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from semiflex.box import rotated_shear
+from semiflex.box import rotated_shear, shear_axes
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.solve.minimize import MinimizeResult, minimize_lbfgsb, minimize_newton
 
@@ -42,6 +45,7 @@ class StrainSweep:
 
     gammas : (n,) applied strains; energy : (n,) pN·μm; stress : (n,) σ = ∂E/∂γ / A, pN/μm;
     steps : the minimiser result of every step (all must be converged to be used).
+    phi, director : shear angle and director lab angle (radians, :mod:`semiflex.box`).
     """
 
     gammas: np.ndarray
@@ -51,6 +55,7 @@ class StrainSweep:
     phi: float
     steps: tuple[MinimizeResult, ...] = field(repr=False)
     states: tuple[np.ndarray, ...] = field(repr=False, default=())
+    director: float = 0.0
 
     @property
     def converged(self) -> bool:
@@ -79,10 +84,11 @@ class StrainSweep:
         return np.gradient(self.stress, self.gammas)
 
 
-def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, tol: float = 1e-6,
-                 x0=None, progress=None, **solver_kw) -> StrainSweep:
-    """Shear along direction φ (radians from x) through the strains ``gammas`` in order,
-    each step started from the previous equilibrium."""
+def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, director: float = 0.0,
+                 tol: float = 1e-6, x0=None, progress=None, **solver_kw) -> StrainSweep:
+    """Shear ``rotated_shear(γ, phi, director)`` (shear angle φ to the director, radians; see
+    :mod:`semiflex.box`) through the strains ``gammas`` in order, each step started from
+    the previous equilibrium. σ = t̂·(∂E/∂F)·m̂ / A along the same shear axes."""
     run = _minimizer(method)
     if method == "newton" and "solver" not in solver_kw:  # one symbolic analysis for the whole sweep
         from semiflex.solve.linalg import SymmetricSolver
@@ -91,10 +97,9 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, tol
     gammas = np.array([check_strain(g) for g in np.atleast_1d(gammas)], float)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
     steps, E, S, states = [], [], [], []
-    t = np.array([np.cos(phi), np.sin(phi)])
-    n = np.array([-np.sin(phi), np.cos(phi)])
+    t, n = shear_axes(phi, director)
     for i, g in enumerate(gammas):
-        F = rotated_shear(g, phi)
+        F = rotated_shear(g, phi, director)
         r = run(model, F, x, tol=tol, **solver_kw)
         steps.append(r)
         x = r.x
@@ -104,7 +109,8 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, tol
         S.append(float(t @ dEdF @ n) / model.area)
         if progress is not None:
             progress(i + 1, len(gammas), r)
-    return StrainSweep(gammas, np.array(E), np.array(S), model.area, float(phi), tuple(steps), tuple(states))
+    return StrainSweep(gammas, np.array(E), np.array(S), model.area, float(phi), tuple(steps), tuple(states),
+                       float(director))
 
 
 @dataclass(frozen=True)
@@ -129,9 +135,11 @@ class EnergyModulus:
 
 
 def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: float = 0.0,
-                   tol: float = 1e-6, require: bool = True, **solver_kw) -> EnergyModulus:
+                   director: float = 0.0, tol: float = 1e-6, require: bool = True,
+                   **solver_kw) -> EnergyModulus:
     """Symmetric finite-strain estimate of G from equilibria at ±γ (each from the affine map
-    of the reference state). Raises ConvergenceError unless both converged (``require``)."""
+    of the reference state), sheared at angle φ to the director (:mod:`semiflex.box`).
+    Raises ConvergenceError unless both converged (``require``)."""
     gamma = check_strain(gamma)
     if gamma == 0:
         raise InputError("the strain for an energy-based modulus must be nonzero")
@@ -141,8 +149,8 @@ def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: f
 
         solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     t0 = time.perf_counter()
-    rp = run(model, rotated_shear(gamma, phi), tol=tol, **solver_kw)
-    rm = run(model, rotated_shear(-gamma, phi), tol=tol, **solver_kw)
+    rp = run(model, rotated_shear(gamma, phi, director), tol=tol, **solver_kw)
+    rm = run(model, rotated_shear(-gamma, phi, director), tol=tol, **solver_kw)
     if require:
         rp.require("a shear modulus")
         rm.require("a shear modulus")

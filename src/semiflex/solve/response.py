@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from semiflex.box import shear_axes
 from semiflex.errors import NotRigidError
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 
@@ -45,10 +46,10 @@ class LinearResponse:
     backend: str = ""
     n_dof: int = 0
 
-    def shear_modulus(self, phi: float) -> float:
-        """G(φ) for shear whose displacement direction makes angle φ with x (Fig. 5.1)."""
-        t = np.array([np.cos(phi), np.sin(phi)])
-        n = np.array([-np.sin(phi), np.cos(phi)])
+    def shear_modulus(self, phi: float, director: float = 0.0) -> float:
+        """G(φ) = C_ijkl t_i m_j t_k m_l (pN/μm) at shear angle φ from the shear direction to
+        a director at lab angle ``director`` (Sec. 5.2; convention in :mod:`semiflex.box`)."""
+        t, n = shear_axes(phi, director)
         return float(np.einsum("ijkl,i,j,k,l->", self.C, t, n, t, n))
 
 
