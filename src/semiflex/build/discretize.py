@@ -1,13 +1,23 @@
 """From filaments and crosslinks to a discretised :class:`~semiflex.network.Network`.
 
-Pins: nodes at every crosslink (shared by both filaments), at interior polyline vertices,
-and regular interior nodes in every crosslink-to-crosslink span so it can bend: a span of
-length d gets max(ceil(d / max_segment) − 1, interior_nodes) interior nodes. Dangling
-ends beyond the outermost crosslinks are not discretised.
+Nodes that the input fixes: every crosslink (pins: one node shared by both filaments) and
+every interior polyline vertex between a chain's outermost crosslinks. A vertex that lies
+within ``MERGE_RTOL`` × the median crosslink spacing (along the filaments) of a pin — or,
+for springs, of a chain end — *is* that node (an import that lists every node of another
+code's network as a vertex gives exactly that discrete model, not a second node joined by
+a zero-length segment). Dangling ends beyond the outermost crosslinks are not discretised.
 
-Springs: every filament is discretised uniformly between its outermost crosslinks into
-max(ceil(len / max_segment), n_xl − 1 + …) segments; each crosslink is a spring between
-interpolated points of one segment on each filament (6.2–6.7).
+Pins: every span between consecutive fixed nodes (crosslinks and vertices) of length d gets
+max(ceil(d / max_segment) − 1, interior_nodes) evenly spaced interior nodes so it can bend.
+
+Springs: every span between consecutive fixed nodes (the chain ends and its vertices) of
+length d is cut into ceil(d / max_segment) equal segments — for a straight filament one
+uniform grid between its outermost crosslinks — with at least n_xl − 1 segments per
+chain; each crosslink is a spring between interpolated points of one segment on each
+filament (6.2–6.7).
+
+The node count is computed before any node array is allocated and refused above
+``semiflex.build.MAX_NODES``.
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ from semiflex.build.crossings import Crossings
 from semiflex.build.filaments import FilamentSet
 from semiflex.build.prune import entries
 from semiflex.errors import InputError
-from semiflex.network import Network
+from semiflex.network import MERGE_RTOL, Network
 
 
 def _interior_counts(d: np.ndarray, max_segment: float | None, interior_nodes: int) -> np.ndarray:
@@ -51,6 +61,46 @@ def _vertex_entries(fs: FilamentSet, fil_src: np.ndarray, lo: np.ndarray, hi: np
     ok = ch >= 0
     ok[ok] = (va[ok] > lo[ch[ok]]) & (va[ok] < hi[ch[ok]])
     return ch[ok], va[ok]
+
+
+def _merge_tolerance(f: np.ndarray, s: np.ndarray, box) -> float:
+    """MERGE_RTOL × the median spacing of consecutive crosslink entries (f, s sorted), μm."""
+    gaps = np.diff(s)[(f[1:] == f[:-1])]
+    gaps = gaps[gaps > 0]
+    typical = float(np.median(gaps)) if gaps.size else float(box.lengths.max())
+    return MERGE_RTOL * typical
+
+
+def _away_from(vf, va, f, s, tol):
+    """Mask of the vertices (chain vf, arc va) farther than tol from every entry (f, s) of
+    their chain. Exact: one lexsort of both sets, nearest entry before and after each vertex."""
+    if va.size == 0 or f.size == 0:
+        return np.ones(va.size, bool)
+    ch = np.concatenate([f, vf])
+    arc = np.concatenate([s, va])
+    is_x = np.concatenate([np.ones(f.size, bool), np.zeros(vf.size, bool)])
+    o = np.lexsort((arc, ch))
+    ch, arc, is_x = ch[o], arc[o], is_x[o]
+    pos = np.arange(o.size)
+    prev = np.maximum.accumulate(np.where(is_x, pos, -1))
+    nxt = np.minimum.accumulate(np.where(is_x, pos, o.size)[::-1])[::-1]
+    near = np.zeros(o.size, bool)
+    for j in (prev, nxt):
+        ok = (j >= 0) & (j < o.size)
+        jj = np.where(ok, j, 0)
+        near |= ok & (ch[jj] == ch) & (np.abs(arc[jj] - arc) <= tol)
+    keep = np.empty(o.size, bool)
+    keep[o] = ~near
+    return keep[f.size:]
+
+
+def _check_node_count(n: float) -> None:
+    from semiflex.build import MAX_NODES
+
+    if n > MAX_NODES:
+        raise InputError(f"the discretised network would have {n:.3g} nodes ({2 * n:.3g} DOF); "
+                         f"semiflex builds at most {MAX_NODES:.3g} nodes. Reduce interior_nodes "
+                         f"or use a larger max_segment")
 
 
 def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mode: str = "pin",
@@ -90,15 +140,26 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         f, s, cid = f[keep], s[keep], xl_node[cid[keep]]
         rep_xl = np.empty(nxn, np.int64)
         rep_xl[xl_node[::-1]] = np.arange(nx)[::-1]  # first crosslink of each node
-        # node ids: crosslink nodes 0..nxn-1, then interior nodes
-        same = f[1:] == f[:-1]
-        sp_start = s[:-1][same]
-        sp_d = np.diff(s)[same]
-        sp_fil = f[:-1][same]
+        # polyline vertices at a pin are that pin's node (a second node there would be
+        # joined to it by a zero-length segment: NaN or rounding-sized d0)
+        vf, va = _vertex_entries(fs, src, lo, hi)
+        if va.size:
+            keep_v = _away_from(vf, va, f, s, _merge_tolerance(f, s, box))
+            vf, va = vf[keep_v], va[keep_v]
+        # spans between consecutive fixed nodes (crosslinks and vertices) get interior nodes;
+        # node ids: crosslink nodes 0..nxn-1, then regular interior nodes, then vertices
+        fix_f = np.concatenate([f, vf])
+        fix_s = np.concatenate([s, va])
+        o = np.lexsort((fix_s, fix_f))
+        fix_f, fix_s = fix_f[o], fix_s[o]
+        same = fix_f[1:] == fix_f[:-1]
+        sp_start = fix_s[:-1][same]
+        sp_d = np.diff(fix_s)[same]
+        sp_fil = fix_f[:-1][same]
         nint = _interior_counts(sp_d, max_segment, interior_nodes)
+        _check_node_count(float(nxn) + float(nint.sum()) + float(va.size))
         span, arcs = _spread(sp_start, sp_d, nint)
         int_f = sp_fil[span]
-        vf, va = _vertex_entries(fs, src, lo, hi)
         n_int = arcs.size + va.size
         all_f = np.concatenate([f, int_f, vf])
         all_s = np.concatenate([s, arcs, va])
@@ -116,20 +177,49 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         fil_nodes, fil_arc = all_node, all_s
     else:
         length = hi - lo
-        nseg = np.maximum(1, np.ceil(length / max_segment).astype(np.int64)) if max_segment else np.full(nf, 1)
-        nseg = np.maximum(nseg, np.bincount(f, minlength=nf) - 1)
-        nnode = nseg + 1
-        ptr = np.concatenate([[0], np.cumsum(nnode)])
-        fil_of = np.repeat(np.arange(nf), nnode)
-        j = np.arange(ptr[-1]) - ptr[fil_of]
-        fil_arc = lo[fil_of] + length[fil_of] * j / nseg[fil_of]
+        n_xl = np.bincount(f, minlength=nf)
+        # fixed nodes: the chain ends and the polyline vertices between them (a vertex at a
+        # chain end is that end); every span between them gets its own uniform grid
         vf, va = _vertex_entries(fs, src, lo, hi)
         if va.size:
-            fil_of = np.concatenate([fil_of, vf])
-            fil_arc = np.concatenate([fil_arc, va])
-            o = np.lexsort((fil_arc, fil_of))
-            fil_of, fil_arc = fil_of[o], fil_arc[o]
-            ptr = np.concatenate([[0], np.cumsum(np.bincount(fil_of, minlength=nf))])
+            ends_f = np.concatenate([np.arange(nf), np.arange(nf)])
+            keep_v = _away_from(vf, va, ends_f, np.concatenate([lo, hi]), _merge_tolerance(f, s, box))
+            vf, va = vf[keep_v], va[keep_v]
+        has_v = np.bincount(vf, minlength=nf) > 0
+        # straight chains (no vertex): nseg = max(ceil(len / max_segment), n_xl − 1) segments
+        nseg = np.maximum(1, np.ceil(length / max_segment).astype(np.int64)) if max_segment else np.full(nf, 1)
+        nseg = np.maximum(nseg, n_xl - 1)
+        # spans: one per straight chain; chains with vertices are cut at them
+        fix_f = np.concatenate([np.arange(nf), vf, np.arange(nf)])
+        fix_s = np.concatenate([lo, va, hi])
+        o = np.lexsort((fix_s, fix_f))
+        fix_f, fix_s = fix_f[o], fix_s[o]
+        same = fix_f[1:] == fix_f[:-1]
+        sp_fil = fix_f[:-1][same]
+        sp_start = fix_s[:-1][same]
+        sp_d = np.diff(fix_s)[same]
+        bent = has_v[sp_fil]
+        sp_n = nseg[sp_fil].copy()  # straight chains: the one span is the whole chain
+        if bent.any():
+            d, fb = sp_d[bent], sp_fil[bent]
+            nb = np.ones(d.size, np.int64)
+            if max_segment:
+                nb = np.maximum(nb, np.ceil(d / max_segment).astype(np.int64))
+            short = np.bincount(fb, weights=nb, minlength=nf) < n_xl - 1
+            if short[fb].any():  # at least n_xl − 1 segments, spread in proportion to length
+                need = np.ceil(d * (n_xl[fb] - 1) / length[fb]).astype(np.int64)
+                nb = np.where(short[fb], np.maximum(nb, need), nb)
+            sp_n[bent] = nb
+        _check_node_count(float(sp_n.sum()) + float(nf))
+        # nodes: j = 0..n−1 of every span, plus the end of the last span of each chain
+        last = np.ones(sp_n.size, bool)
+        last[:-1] = sp_fil[1:] != sp_fil[:-1]
+        cnt = sp_n + last
+        sp_of = np.repeat(np.arange(sp_n.size), cnt)
+        j = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        fil_of = sp_fil[sp_of]
+        fil_arc = sp_start[sp_of] + sp_d[sp_of] * j / sp_n[sp_of]
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(fil_of, minlength=nf))])
         fil_nodes = np.arange(ptr[-1])
         pos = fs.point_at(src[fil_of], fil_arc)
         # segment containing each crosslink end; segments are numbered as Network.segments does
