@@ -75,7 +75,7 @@ def test_range_equal_trend():
     tight = parse_claims([{"id": "e", "text": "t", "metric": "m", "test": "equal", "series": ["A", "B"],
                            "at": {"p": 5}, "margin": 0.005}], "t", SERIES)[0]
     assert evaluate(tight, df2, "xm").verdict == "differs"
-    assert same.at == {"p": 5}
+    assert same.at == ({"p": 5}, {"p": 5})
     up = table({"A": {1: [1.0, 1.1, 0.9, 1.05, 0.95], 2: [2.0, 2.1, 1.9, 2.05, 1.95], 4: [4, 4.2, 3.8, 4.1, 3.9]}})
     assert evaluate(claim(test="trend", series=["A"], expect={"sign": "+"}), up, "xm").verdict == "reproduced"
     assert evaluate(claim(test="trend", series=["A"], expect={"sign": "-"}), up, "xm").verdict == "differs"
@@ -113,10 +113,34 @@ def test_list_metrics_interpolated_and_slope():
     ({"test": "ratio", "series": ["A", "B"], "x": 1}, "expect"),
     ({"test": "greater", "series": ["A", "Z"], "x": 1}, "unknown series"),
     ({"test": "nonsense", "series": ["A"], "x": 1}, "test must be one of"),
-    ({"test": "greater", "series": ["A", "B"]}, "give x"),
     ({"test": "trend", "series": ["A"], "expect": {"sign": "up"}}, "sign"),
     ({"test": "greater", "series": ["A", "B"], "x": 1, "colour": 1}, "unknown key"),
 ])
 def test_bad_claims_are_refused(bad, match):
     with pytest.raises(ConfigError, match=match):
         parse_claims([{"id": "c", "text": "t", "metric": "m", **bad}], "study.toml", SERIES)
+
+
+def test_two_points_of_one_series_and_two_sided():
+    # series A at grid point 1 vs the same series at point 9 (e.g. n_I = 0 vs n_I = max)
+    df = table({"A": {1: B, 9: A}})
+    c = parse_claims([{"id": "p", "text": "t", "metric": "m", "test": "greater", "series": ["A", "A"],
+                       "at": [{"p": 9}, {"p": 1}]}], "t", ["A"])[0]
+    v = evaluate(c, df, "xm")
+    assert v.verdict == "reproduced" and v.samples[0].values.tolist() == A and v.samples[1].values.tolist() == B
+    d = parse_claims([{"id": "d", "text": "t", "metric": "m", "test": "differ", "series": ["A", "A"],
+                       "at": [{"p": 1}, {"p": 9}]}], "t", ["A"])[0]
+    v = evaluate(d, df, "xm")
+    p = stats.ttest_ind(B, A, equal_var=False).pvalue
+    assert v.verdict == "reproduced" and f"two-sided p = {p:.2g}" in v.statistic
+    same = table({"A": {1: A, 9: [x + 1e-3 for x in A]}})
+    assert evaluate(d, same, "xm").verdict == "differs"
+
+
+def test_a_claim_must_name_its_point_when_a_series_has_several():
+    df = table({"A": {1: A, 2: A}, "B": {1: B, 2: B}})
+    c = claim(test="greater", series=["A", "B"])
+    with pytest.raises(ConfigError, match="must name one"):
+        evaluate(c, df, "xm")
+    one = table({"A": {1: A}, "B": {1: B}})
+    assert evaluate(c, one, "xm").verdict == "reproduced"

@@ -267,3 +267,24 @@ def test_cli_run_status_plot_report(tmp_path, capsys):
     row = next(line for line in report.splitlines() if line.startswith("| t1 |"))
     # two seeds: the claim's numbers are shown, but the rule gives no verdict below 5 seeds
     assert f"tiny: {m8:.3g} ± " in row and "**insufficient data**" in row and "seeds 1,2" in row
+
+
+def test_identical_runs_of_another_study_are_adopted_not_recomputed(tmp_path):
+    """Figs. 3.5/3.6 and 4.2/4.3 share their networks: the second study reuses the first's runs."""
+    a = load_study(write_study(tmp_path, name="first", seeds="[1]"))
+    b_path = write_study(tmp_path, name="second", seeds="[1, 2]")
+    b = load_study(b_path)
+    res = tmp_path / "results"
+    sa = run_study(a, res, workers=1)
+    assert sa.done == 2
+    shared = {r.id for r in a.runs} & {r.id for r in b.runs}
+    assert len(shared) == 2  # same config, task and options → same ids
+    sb = run_study(b, res, workers=1)
+    assert (sb.skipped, sb.done) == (2, 2)
+    tb = study_table(b, res)
+    ta = study_table(a, res)
+    assert len(tb) == 4
+    for rid in shared:
+        ra = ta[ta["id"] == rid].iloc[0]
+        rb = tb[tb["id"] == rid].iloc[0]
+        assert ra["G"] == rb["G"]

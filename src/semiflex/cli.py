@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -164,13 +165,11 @@ def cmd_shear(args) -> int:
         net, rep, doc = _load(args.network)
     except NotRigidError as exc:  # no spanning cluster
         return _not_rigid(exc, args.json, console)
-    shear_cfg = (doc or {}).get("shear", {})
-    if not isinstance(shear_cfg, dict) or set(shear_cfg) - {"method", "strain"}:
-        raise InputError(f"[shear] must be a table with at most the keys 'method' and 'strain', got {shear_cfg!r}")
+    from semiflex.config import shear_table
+
+    shear_cfg = shear_table(doc or {})  # already checked by load_config; the same one rule
     method = args.method or shear_cfg.get("method", "linear")
     strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
-    if isinstance(strain, bool) or not isinstance(strain, (int, float)):
-        raise InputError(f"[shear] strain must be a number, got {strain!r}")
     try:
         s = _shear(net, rep, method, strain, console, args.json)
     except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
@@ -305,23 +304,49 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def _creep_checkpoint(args) -> Path:
+    """The checkpoint path: --checkpoint, else <--results>/creep/<config stem>.checkpoint.h5
+    under the current folder (created), never next to the config (which may be read-only)."""
+    from semiflex.errors import OutputError
+
+    if args.checkpoint:
+        return Path(args.checkpoint)
+    folder = Path(args.results) / "creep"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the checkpoint folder {folder}: {exc.strerror or exc}; "
+                          f"choose one with --results or --checkpoint") from None
+    return folder / f"{Path(args.config).stem}.checkpoint.h5"
+
+
 def cmd_creep(args) -> int:
     """Creep and recovery of a network with labile (Bell's-law) crosslinks (Chapter 6)."""
     from semiflex.build import build_network
-    from semiflex.protocols.creep import creep_summary, load_creep_config, resume, run_creep
+    from semiflex.protocols.creep import (creep_config_hash, creep_summary, load_creep_config, resume,
+                                          run_creep)
 
-    ckpt = Path(args.checkpoint) if args.checkpoint else Path(str(args.config) + ".checkpoint.h5")
+    import dataclasses
+
+    spec, cfg, doc = load_creep_config(args.config)  # validated before anything is written
+    if args.force is not None:
+        cfg = dataclasses.replace(cfg, force=args.force)  # checked like the config's force
+    ckpt = _creep_checkpoint(args)
     _distinct(args.config, ckpt, "checkpoint")
+    config_hash = creep_config_hash(doc, cfg)
+    resuming = bool(args.resume and ckpt.exists())
     t0 = time.perf_counter()
     console = _console()
+    if not args.json:
+        console.print(f"checkpoint: {ckpt}" + (" (resuming)" if resuming else ""))
 
     def run(progress):
-        if args.resume and ckpt.exists():
-            return resume(ckpt, progress=progress, max_steps=args.max_steps)
-        spec, cfg, _ = load_creep_config(args.config)
+        if resuming:
+            return resume(ckpt, progress=progress, max_steps=args.max_steps, fit_from=cfg.fit_from,
+                          tail=cfg.tail, config_hash=config_hash)
         net, _ = build_network(spec)
-        kw = {"force": args.force} if args.force is not None else {}
-        return run_creep(net, cfg, checkpoint=ckpt, progress=progress, max_steps=args.max_steps, **kw)
+        return run_creep(net, cfg, checkpoint=ckpt, progress=progress, max_steps=args.max_steps,
+                         config_hash=config_hash)
 
     if args.json:
         res = run(None)
@@ -334,6 +359,7 @@ def cmd_creep(args) -> int:
             res = run(progress)
     out = creep_summary(res, wall_s=time.perf_counter() - t0)
     out["checkpoint"] = str(ckpt)
+    out["resumed"] = resuming
     if args.json:
         print(json.dumps(_jsonable(out)))
     else:
@@ -463,13 +489,14 @@ def cmd_study_status(args) -> int:
 
 def cmd_study_plot(args) -> int:
     from semiflex.study import load_study, study_table
-    from semiflex.study_plot import plot_study, write_report
+    from semiflex.study_plot import output_paths, plot_study, write_report
 
     study = load_study(_study_path(args.study), args.preset)
-    df = study_table(study, args.results)
     out_dir = Path(args.output or Path(args.results) / study.name)
-    paths = plot_study(study, df, out_dir / f"{study.name}_{study.preset}")
-    rep = write_report(study, df, out_dir / f"{study.name}_{study.preset}.md")
+    prefix, report = output_paths(study, out_dir)  # inside out_dir, checked before anything is read or written
+    df = study_table(study, args.results)
+    paths = plot_study(study, df, prefix)
+    rep = write_report(study, df, report)
     if args.csv:
         from semiflex.store import atomic_write_text
 
@@ -482,9 +509,63 @@ def cmd_study_plot(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    args.study = args.figure
-    cmd_study_run(args)
-    return cmd_study_plot(argparse.Namespace(**{**vars(args), "csv": None}))
+    """Run (resumably), plot and test the claims of one figure's study, or of all of them."""
+    from semiflex.reproduction import reproduction_markdown
+    from semiflex.store import atomic_write_text
+    from semiflex.study import load_study, run_study, study_table
+    from semiflex.study_plot import output_paths, plot_study, write_report
+
+    if args.figure == "all":
+        paths = sorted(STUDIES_DIR.glob("fig*.toml"))
+    else:
+        paths = [_study_path(args.figure)]
+    studies = [load_study(p, args.preset) for p in paths]  # every file validated before any run
+    out_root = Path(args.output) if args.output else None
+    if out_root is not None and not out_root.is_dir():
+        raise InputError(f"-o {out_root}: no such folder")
+    report_path = Path(args.report) if args.report else None
+    if report_path is not None and not report_path.parent.is_dir():
+        raise InputError(f"--report {report_path}: the folder {report_path.parent} does not exist")
+    console = _console()
+    t0 = time.perf_counter()
+    entries, out = [], {"preset": args.preset, "studies": []}
+    for study in studies:
+        st = None
+        if not args.no_run:
+            if args.json:
+                st = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler)
+            else:
+                with console.status(f"[bold]{study.name}: {len(study.runs)} runs…") as status:
+                    def cb(done, total, rec, _name=study.name):
+                        status.update(f"[bold]{_name}: {done}/{total} runs ({time.perf_counter() - t0:.0f} s)")
+
+                    st = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler,
+                                   progress=cb)
+        out_dir = out_root or Path(args.results) / study.name
+        prefix, rep = output_paths(study, out_dir)
+        df = study_table(study, args.results)
+        figs = plot_study(study, df, prefix)
+        write_report(study, df, rep)
+        rel = report_path.parent.resolve() if report_path else Path(out_dir).resolve()
+        entries.append((study, df, [str(Path(os.path.relpath(f, rel))) for f in figs if f.endswith(".png")]))
+        rec = {"study": study.name, "figure": study.figure, "runs": len(study.runs), "figures": figs,
+               "report": str(rep)}
+        if st is not None:
+            rec.update({"done": st.done, "failed": st.failed, "skipped": st.skipped})
+        out["studies"].append(rec)
+        if not args.json:
+            console.print(f"{study.name}: wrote {', '.join(figs + [str(rep)])}")
+    if report_path is not None or args.figure == "all":
+        report_path = report_path or (out_root or Path(args.results)) / f"reproduction_{args.preset}.md"
+        cmd = f"semiflex reproduce {args.figure} --preset {args.preset}"
+        atomic_write_text(report_path, reproduction_markdown(entries, args.preset, cmd))
+        out["reproduction_report"] = str(report_path)
+        if not args.json:
+            console.print(f"reproduction report: [bold]{report_path}[/]")
+    out["wall_s"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -530,8 +611,16 @@ def build_parser() -> argparse.ArgumentParser:
     cr = sub.add_parser("creep", help="creep/recovery with labile crosslinks (Chapter 6)")
     cr.add_argument("config", help="CONFIG.toml with a [creep] table (examples/creep.toml)")
     cr.add_argument("--force", type=float, default=None, help="shear force on the top boundary, pN")
-    cr.add_argument("--checkpoint", default=None, help="checkpoint file (default CONFIG.toml.checkpoint.h5)")
-    cr.add_argument("--resume", action="store_true", help="continue from the checkpoint if it exists")
+    cr.add_argument("--checkpoint", default=None,
+                    help="checkpoint file (default RESULTS/creep/<config stem>.checkpoint.h5)")
+    cr.add_argument("--results", default="semiflex-results",
+                    help="results folder for the default checkpoint (default semiflex-results)")
+    again = cr.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue from the checkpoint if it exists (refused if it was made from "
+                            "another configuration or --force)")
+    again.add_argument("--restart", action="store_true",
+                       help="start over from the configuration, replacing any existing checkpoint")
     cr.add_argument("--max-steps", type=int, default=None)
     cr.add_argument("--json", action="store_true")
     cr.set_defaults(func=cmd_creep)
@@ -568,14 +657,18 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--csv", help="also export the runs table to this CSV file")
     pl.set_defaults(func=cmd_study_plot)
 
-    rp = sub.add_parser("reproduce", help="run and plot the study of one dissertation figure")
-    rp.add_argument("figure", help="e.g. 3.4")
+    rp = sub.add_parser("reproduce", help="run, plot and test the claims of a dissertation figure (or all)")
+    rp.add_argument("figure", help="e.g. 3.4, or 'all' (every study; writes the reproduction report)")
     rp.add_argument("--preset", default="quick")
     rp.add_argument("--results", default="semiflex-results")
     rp.add_argument("--workers", type=int, default=None)
-    rp.add_argument("--scheduler", default=None)
-    rp.add_argument("-o", "--output", default=None)
-    rp.add_argument("--json", action="store_true")
+    rp.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    rp.add_argument("-o", "--output", default=None, help="folder for figures and study reports "
+                    "(default: RESULTS/<study>)")
+    rp.add_argument("--report", default=None, help="write the reproduction report here "
+                    "(default with 'all': OUTPUT/reproduction_<preset>.md)")
+    rp.add_argument("--no-run", action="store_true", help="only plot and test what is already computed")
+    rp.add_argument("--json", action="store_true", help="print one JSON object")
     rp.set_defaults(func=cmd_reproduce)
 
     d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure")

@@ -69,7 +69,7 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
                 raise ConfigError(f"species[{i}]: needs a density table (count, number_density, "
                                   f"L_over_lc or L_over_lambda)")
             d = _table(s.pop("density"), f"species[{i}].density",
-                       {"count", "number_density", "L_over_lc", "L_over_lambda", "z"})
+                       {"count", "number_density", "length_density", "L_over_lc", "L_over_lambda", "z"})
             try:
                 species.append(Species.from_dict(s))
                 dens.append(Density(**d))
@@ -82,6 +82,7 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         disc = _table(doc.get("discretization", {}), "discretization", {"max_segment", "interior_nodes"})
         check_table_types(NetworkSpec, disc, "[discretization]")
         check_table_types(CrosslinkSpec, {k: v for k, v in xl.items() if k != "forbidden"}, "[crosslinks]")
+        shear_table(doc)  # so `generate` refuses the [shear] tables that `shear` refuses
         seed = doc.get("seed", 0)
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
@@ -94,6 +95,26 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         raise ConfigError(str(exc)) from None
     except TypeError as exc:
         raise ConfigError(f"invalid configuration: {exc}") from None
+
+
+SHEAR_KEYS = ("method", "strain")
+
+
+def shear_table(doc: dict) -> dict:
+    """The ``[shear]`` table of a configuration, validated ({} if absent): at most
+    ``method`` (one of :data:`semiflex.protocols.measure.SHEAR_METHODS`) and ``strain``
+    (a number with 0 < |γ| ≤ 2). The one check of this table, used by
+    :func:`spec_from_dict` (hence ``semiflex generate``) and ``semiflex shear``."""
+    from semiflex.protocols.measure import SHEAR_METHODS
+
+    d = _table(doc.get("shear", {}), "shear", SHEAR_KEYS)
+    if "method" in d and (not isinstance(d["method"], str) or d["method"] not in SHEAR_METHODS):
+        raise ConfigError(f"[shear] method must be one of {SHEAR_METHODS}, got {d['method']!r}")
+    if "strain" in d:
+        g = d["strain"]
+        if isinstance(g, bool) or not isinstance(g, (int, float)) or not (0 < abs(g) <= 2):
+            raise ConfigError(f"[shear] strain must be a number with 0 < |strain| ≤ 2, got {g!r}")
+    return dict(d)
 
 
 def read_toml(path: str | Path, what: str = "config") -> dict:

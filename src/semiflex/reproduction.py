@@ -17,13 +17,17 @@ A study file (``studies/*.toml``) lists the dissertation's statements about its 
 The samples are the per-seed values of ``metric`` at the chosen point (one network per
 seed); list-valued metrics (Γ(r), G(γ)) are reduced per run first (``along`` + ``at_value``
 interpolates log–log at one abscissa, ``reduce = "loglog_slope"`` over ``range`` fits a slope).
+Two samples may come from different points of one series: ``at`` and ``at_value`` may be lists
+with one entry per series (e.g. n_I = 0 against n_I = 240 at fixed L/λ). ``xvar`` replaces the
+plot's x metric for ``x`` and ``trend``.
 
 **The rule** (the same for every claim; :data:`RULES` states it in the report):
 
 * fewer than :data:`MIN_SEEDS` seeds in any series → *insufficient data*, no verdict;
 * ``greater``/``less`` (A vs B, or A vs ``expect.value``): one-sided Welch t-test at
   α = 0.05 (on log values with ``log = true``) → *reproduced* if significant in the
-  stated direction, otherwise *differs*;
+  stated direction, otherwise *differs*; ``differ``: the same, two-sided (a claimed
+  dependence whose direction the text does not state);
 * ``ratio``: mean(A)/mean(B) with a 95 % percentile bootstrap interval (10 000 resamples of
   the seeds, fixed RNG) → *reproduced* if the interval meets the band [lo, hi];
 * ``range``: 95 % t-interval of mean(A) → *reproduced* if it meets [lo, hi];
@@ -48,14 +52,15 @@ from semiflex.errors import ConfigError
 
 MIN_SEEDS = 5
 ALPHA = 0.05
-TESTS = ("ratio", "greater", "less", "range", "equal", "trend")
+TESTS = ("ratio", "greater", "less", "differ", "range", "equal", "trend")
 REDUCTIONS = ("loglog_slope",)
-_CLAIM_KEYS = {"id", "text", "test", "metric", "x", "at", "series", "expect", "log", "logx", "x_range",
+_CLAIM_KEYS = {"id", "text", "test", "metric", "x", "xvar", "at", "series", "expect", "log", "logx", "x_range",
                "along", "at_value", "reduce", "range", "note", "margin"}
 
 RULES = {
     "greater": "one-sided Welch t-test, α = 0.05",
     "less": "one-sided Welch t-test, α = 0.05",
+    "differ": "two-sided Welch t-test, α = 0.05",
     "ratio": "95 % bootstrap interval of mean(A)/mean(B) meets the band",
     "range": "95 % t-interval of the mean meets the band",
     "equal": "TOST: 90 % Welch interval of the relative difference within ±margin",
@@ -73,13 +78,14 @@ class Claim:
     metric: str
     series: tuple[str, ...] = ()
     x: float | None = None
-    at: dict = field(default_factory=dict)
+    xvar: str | None = None
+    at: tuple = ()  # one dict of exact grid values per series (the same dict for all if given once)
     expect: dict = field(default_factory=dict)
     log: bool = False
     logx: bool = False
     x_range: tuple[float, float] | None = None
     along: str | None = None
-    at_value: float | None = None
+    at_value: tuple | None = None  # per series
     reduce: str | None = None
     range: tuple[float, float] | None = None
     margin: float = 0.1
@@ -171,7 +177,7 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
         expect = c.get("expect", {})
         if not isinstance(expect, dict):
             raise ConfigError(f"{w}: expect must be a table")
-        if test in ("greater", "less"):
+        if test in ("greater", "less", "differ"):
             need = 1 if "value" in expect else 2
         if len(series) != need:
             raise ConfigError(f"{w}: test {test!r} needs {need} series, got {len(series)}")
@@ -182,14 +188,20 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
             raise ConfigError(f"{w}: test 'trend' needs expect = {{sign = \"+\"}} or {{sign = \"-\"}}")
         x = c.get("x")
         at = c.get("at", {})
-        if not isinstance(at, dict):
-            raise ConfigError(f"{w}: at must be a table of grid values")
-        if test != "trend" and x is None and not at:
-            raise ConfigError(f"{w}: give x (nearest grid point) or at (exact grid values)")
+        if isinstance(at, dict):
+            at = [at] * max(len(series), 1)
+        if not (isinstance(at, list) and len(at) == max(len(series), 1) and all(isinstance(a, dict) for a in at)):
+            raise ConfigError(f"{w}: at must be a table of grid values, or a list of one table per series")
+        av = c.get("at_value")
+        if av is not None:
+            av = av if isinstance(av, list) else [av] * max(len(series), 1)
+            if len(av) != max(len(series), 1):
+                raise ConfigError(f"{w}: at_value must be a number or a list of one number per series")
+            av = tuple(_num(a, f"{w}: at_value") for a in av)
         reduce = c.get("reduce")
         if reduce is not None and reduce not in REDUCTIONS:
             raise ConfigError(f"{w}: reduce must be one of {REDUCTIONS}, got {reduce!r}")
-        if (reduce or c.get("at_value") is not None) and not isinstance(c.get("along"), str):
+        if (reduce or av is not None) and not isinstance(c.get("along"), str):
             raise ConfigError(f"{w}: a list-valued metric needs along = '<abscissa metric>'")
         if reduce and "range" not in c:
             raise ConfigError(f"{w}: reduce = {reduce!r} needs range = [lo, hi]")
@@ -198,18 +210,19 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
             raise ConfigError(f"{w}: margin must lie in (0, 1), got {margin}")
         out.append(Claim(
             id=c["id"], text=c["text"], test=test, metric=c["metric"], series=tuple(series),
-            x=None if x is None else _num(x, f"{w}: x"), at=dict(at), expect=expect,
+            x=None if x is None else _num(x, f"{w}: x"), xvar=c.get("xvar"), at=tuple(dict(a) for a in at),
+            expect=expect,
             log=bool(c.get("log", False)), logx=bool(c.get("logx", False)),
             x_range=_pair(c["x_range"], f"{w}: x_range") if "x_range" in c else None,
-            along=c.get("along"), at_value=None if c.get("at_value") is None else _num(c["at_value"], f"{w}: at_value"),
+            along=c.get("along"), at_value=av,
             reduce=reduce, range=_pair(c["range"], f"{w}: range") if "range" in c else None,
             margin=margin, note=str(c.get("note", ""))))
     return tuple(out)
 
 
 # ----------------------------------------------------------------------------- samples
-def _run_value(row, claim: Claim) -> float:
-    """The claim's scalar for one run (a catalogue row as a dict)."""
+def _run_value(row, claim: Claim, k: int = 0) -> float:
+    """The claim's scalar for one run (a catalogue row as a dict) of its k-th series."""
     if claim.along is None:
         v = row.get(claim.metric)
         return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else float("nan")
@@ -226,48 +239,70 @@ def _run_value(row, claim: Claim) -> float:
         if m.sum() < 3:
             return float("nan")
         return float(np.polyfit(np.log(xs[m]), np.log(ys[m]), 1)[0])
-    if xs.size < 2 or not (xs.min() <= claim.at_value <= xs.max()):
+    at = claim.at_value[k]
+    if xs.size < 2 or not (xs.min() <= at <= xs.max()):
         return float("nan")
     o = np.argsort(xs)
-    return float(np.exp(np.interp(np.log(claim.at_value), np.log(xs[o]), np.log(ys[o]))))
+    return float(np.exp(np.interp(np.log(at), np.log(xs[o]), np.log(ys[o]))))
 
 
 def _point_cols(df):
     return [c for c in df.columns if c.startswith("point.") and c not in ("point.seed", "point.series")]
 
 
+def pd_mean(d, col: str) -> float:
+    """Mean of a scalar column (NaN if absent or empty)."""
+    if col not in d.columns or not len(d):
+        return float("nan")
+    v = np.asarray(d[col].tolist(), dtype=object)
+    v = np.array([float(a) if isinstance(a, (int, float)) else np.nan for a in v])
+    return float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+
+
+def _select(d, at: dict):
+    """Rows of ``d`` at the exact grid values ``at`` (keys with or without 'point.')."""
+    for k, v in at.items():
+        col = k if k.startswith("point.") else f"point.{k}"
+        if col not in d.columns:
+            return d.iloc[0:0]
+        d = d[d[col].apply(lambda a, v=v: a == v if not isinstance(a, float) or not isinstance(v, (int, float))
+                           else math.isclose(a, v, rel_tol=1e-12))]
+    return d
+
+
 def samples(df, claim: Claim, x_metric: str) -> list[Sample]:
     """Per-seed samples of each of the claim's series at its point (``x`` nearest, or ``at``)."""
+    x_metric = claim.xvar or x_metric
     done = df[df["status"] == "done"] if len(df) else df
     out = []
-    for label in claim.series:
+    for j, label in enumerate(claim.series):
         d = done[done["point.series"] == label] if len(done) else done
         if len(d) == 0:
             out.append(Sample(label, np.zeros(0), (), float("nan")))
             continue
-        for k, v in claim.at.items():
-            col = k if k.startswith("point.") else f"point.{k}"
-            d = d[d[col] == v] if col in d.columns else d.iloc[0:0]
+        d = _select(d, claim.at[j] if claim.at else {})
+        pcols = _point_cols(d)
         if claim.x is not None and len(d):
-            pcols = _point_cols(d)
             xm = d.groupby(pcols, dropna=False)[x_metric].transform("mean") if pcols else d[x_metric]
             best = (xm - claim.x).abs()
             d = d[best == best.min()]
-        vals = np.array([_run_value(r, claim) for r in d.to_dict("records")], float)
+        elif pcols and len(d) and len(d[pcols].drop_duplicates()) > 1:
+            raise ConfigError(f"claim {claim.id}: series {label!r} has {len(d[pcols].drop_duplicates())} grid "
+                              f"points; the claim must name one (x = … or at = {{…}})")
+        vals = np.array([_run_value(r, claim, j) for r in d.to_dict("records")], float)
         seeds = tuple(d["point.seed"].tolist()) if "point.seed" in d.columns else ()
         ok = np.isfinite(vals)
-        xv = float(d[x_metric].mean()) if x_metric in d.columns and len(d) else float("nan")
+        xv = float(pd_mean(d, x_metric))
         out.append(Sample(label, vals[ok], tuple(s for s, k in zip(seeds, ok) if k), xv))
     return out
 
 
 def trend_sample(df, claim: Claim, x_metric: str) -> tuple[np.ndarray, np.ndarray, tuple]:
     """(x, value, seeds) of every run of the claim's one series within ``x_range``."""
+    x_metric = claim.xvar or x_metric
     done = df[df["status"] == "done"] if len(df) else df
     d = done[done["point.series"] == claim.series[0]] if len(done) else done
-    for k, v in claim.at.items():
-        col = k if k.startswith("point.") else f"point.{k}"
-        d = d[d[col] == v] if col in d.columns else d.iloc[0:0]
+    d = _select(d, claim.at[0] if claim.at else {})
     recs = d.to_dict("records")
     x = np.array([float(r.get(x_metric, np.nan)) for r in recs])
     y = np.array([_run_value(r, claim) for r in recs])
@@ -296,7 +331,7 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
     from scipy import stats
 
     if claim.test == "trend":
-        x, y, seeds = trend_sample(df, claim, x_metric)
+        x, y, seeds = trend_sample(df, claim, x_metric)  # (claim.xvar overrides x_metric)
         smp = Sample(claim.series[0], y, seeds, float("nan"))
         n_pts = len(np.unique(np.round(x, 12)))
         if y.size < min_seeds or n_pts < 3:
@@ -317,17 +352,18 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
     tr = np.log if claim.log else (lambda v: v)
     a = tr(smp[0].values)
     measured = "; ".join(_fmt(s) for s in smp)
-    if claim.test in ("greater", "less"):
-        sign = 1.0 if claim.test == "greater" else -1.0
+    if claim.test in ("greater", "less", "differ"):
+        sign = -1.0 if claim.test == "less" else 1.0
         if len(smp) == 2:
             diff, se, dof = _welch(a, tr(smp[1].values))
         else:
             ref = tr(np.array(claim.expect["value"]))
             diff, se, dof = float(a.mean() - ref), float(a.std(ddof=1) / math.sqrt(a.size)), a.size - 1
         t = sign * diff / se if se > 0 else math.copysign(math.inf, sign * diff)
-        p = float(stats.t.sf(t, dof))
+        p = float(stats.t.sf(t, dof)) if claim.test != "differ" else float(2 * stats.t.sf(abs(t), dof))
+        side = "two-sided" if claim.test == "differ" else "one-sided"
         return Verdict(claim, "reproduced" if p < ALPHA else "differs", measured,
-                       f"Welch t = {t:.2f}, one-sided p = {p:.2g}", tuple(smp))
+                       f"Welch t = {t:.2f}, {side} p = {p:.2g}", tuple(smp))
     if claim.test == "ratio":
         b = smp[1].values
         rng = np.random.default_rng(0)
@@ -385,3 +421,48 @@ def claims_markdown(verdicts) -> list[str]:
 
 CLAIMS_HEADER = ["| claim | the dissertation | semiflex (mean ± s.e.) | seeds | rule; statistic | verdict |",
                  "|---|---|---|---|---|---|"]
+
+
+def figure_order(study) -> tuple:
+    """Sort key: dissertation figure number ("3.4" → (3, 4)), then name."""
+    try:
+        return tuple(int(p) for p in str(study.figure).split(".")) + (study.name,)
+    except ValueError:
+        return (999, study.name)
+
+
+def reproduction_markdown(entries, preset: str, command: str, appendices=()) -> str:
+    """The reproduction report: one row per claim of every study, grouped by figure.
+
+    ``entries``: (study, runs DataFrame, figure paths relative to the report) per study;
+    ``appendices``: (title, markdown) sections added verbatim (e.g. Chapter 6 measurements).
+    """
+    total = {"reproduced": 0, "differs": 0, "insufficient data": 0}
+    body = []
+    for study, df, figs in sorted(entries, key=lambda e: figure_order(e[0])):
+        n_done = int((df["status"] == "done").sum()) if len(df) else 0
+        n_fail = int((df["status"] == "failed").sum()) if len(df) else 0
+        body += [f"### Fig. {study.figure}: {study.title}", "",
+                 f"Study `{study.name}`, preset `{preset}`: {len(study.runs)} runs, {n_done} done, "
+                 f"{n_fail} failed (not rigid or unconverged; reasons in the study report)."
+                 + ("".join(f" [{p}]({p})" for p in figs) if figs else ""), ""]
+        verdicts = report_rows(study, df)
+        for v in verdicts:
+            total[v.verdict] += 1
+        if verdicts:
+            body += CLAIMS_HEADER + claims_markdown(verdicts) + [""]
+        else:
+            body += ["No claim of this figure is stated as a test yet.", ""]
+    head = [f"# Reproduction of the dissertation's figures (preset `{preset}`)", "",
+            f"Generated by `{command}` from the results catalogue; do not edit by hand "
+            f"(the `note` of a claim in its study file is where a reason found for a difference goes).", "",
+            "**Rule.** Each claim is a test on per-seed values (one network per seed) at the stated point: "
+            + "; ".join(f"*{k}*: {v}" for k, v in RULES.items())
+            + f". Fewer than {MIN_SEEDS} seeds in a series gives *insufficient data* and no verdict. "
+            "A claim that does not pass is reported as *differs*, with its numbers; nothing is tuned.", "",
+            f"**Summary:** {total['reproduced']} reproduced, {total['differs']} differ, "
+            f"{total['insufficient data']} without enough data.", ""]
+    tail = []
+    for title, md in appendices:
+        tail += [f"## {title}", "", md.strip(), ""]
+    return "\n".join(head + ["## Figures of Chapters 3–5", ""] + body + tail) + "\n"

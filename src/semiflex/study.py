@@ -224,18 +224,26 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     options.update(pre.get("task_options", {}))
     series = doc.get("series") or [{"label": doc["name"]}]
     runs = []
-    keys = list(grid)
+    study_grid = grid
     for s in series:
-        bad = set(s) - {"label", "set", "options"}
+        bad = set(s) - {"label", "set", "options", "grid"}
         if bad:
             raise ConfigError(f"{where}: series: unknown key(s) {sorted(bad)}")
         label = str(s.get("label", ""))
+        # a series may replace some grid lists (e.g. a costly series on fewer densities)
+        grid = {**study_grid, **s.get("grid", {})}
+        for k, v in s.get("grid", {}).items():
+            if k not in study_grid:
+                raise ConfigError(f"{where}: series {label!r}: grid key {k!r} is not in the study's [grid]")
+            if not isinstance(v, list) or not v:
+                raise ConfigError(f"{where}: series {label!r}: grid '{k}' must be a non-empty list")
+        keys = list(grid)
         s_opts = {**options, **s.get("options", {})}
         _check_task_options(s_opts, f"{where}: series {label!r}: task_options")
         sbase = copy.deepcopy(base)
         for k, v in s.get("set", {}).items():
             _set_path(sbase, k, v, f"{where}: series {label!r}")
-        n_points = math.prod(len(grid[k]) for k in keys) * len(series)
+        n_points = len(runs) + math.prod(len(grid[k]) for k in keys) * (len(series) - len({r.series for r in runs}))
         if n_points > _MAX_RUNS:
             raise ConfigError(f"{where}: the grid and series make {n_points} runs; at most {_MAX_RUNS} "
                               f"are allowed in one study")
@@ -466,6 +474,39 @@ class RunStats:
     failures: list = field(default_factory=list)
 
 
+def _adopt_from_other_studies(study: Study, results_dir: Path, cat, done: set) -> set:
+    """Ids of this study's runs that another study in ``results_dir`` already finished.
+
+    A run id hashes the resolved configuration, task, options and code identity, so the
+    same id is the same computation: its catalogue row is copied (pointing at the other
+    study's HDF5 file) instead of computing it again (Figs. 3.5 and 3.6 share every network,
+    Figs. 4.2 and 4.3 too). Unreadable catalogues are skipped, never modified."""
+    from semiflex.catalogue import Catalogue
+    from semiflex.errors import InputError
+
+    want = {r.id: r for r in study.runs if r.id not in done}
+    adopted: set = set()
+    if not want:
+        return adopted
+    for other in sorted(results_dir.glob("*/catalogue.sqlite")):
+        if other.parent.name == study.name:
+            continue
+        try:
+            with Catalogue(other) as oc:
+                rows = [r for r in oc.rows() if r["id"] in want and r["id"] not in adopted]
+        except InputError:
+            continue
+        for row in rows:
+            if row["status"] != "done" or not row["h5"] or not Path(row["h5"]).exists():
+                continue
+            r = want[row["id"]]
+            cat.record(row["id"], study.name, r.point, {"config": r.config, "task": r.task,
+                                                        "options": r.task_options},
+                       "done", metrics=row["metrics"], wall_s=row["wall_s"], h5=row["h5"])
+            adopted.add(row["id"])
+    return adopted
+
+
 def run_study(study: Study, results_dir: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, progress: Callable[[int, int, dict], None] | None = None) -> RunStats:
     """Run every unfinished run of ``study``; record each in the catalogue as it completes.
@@ -483,6 +524,7 @@ def run_study(study: Study, results_dir: str | Path, *, workers: int | None = No
     t0 = time.perf_counter()
     try:
         done = cat.finished_ids(study.name)
+        done |= _adopt_from_other_studies(study, Path(results_dir), cat, done)
         todo = [r for r in study.runs if r.id not in done]
         stats = RunStats(total=len(study.runs), skipped=len(study.runs) - len(todo))
         by_id = {r.id: r for r in todo}

@@ -29,10 +29,12 @@ __all__ = ["Density", "CrosslinkSpec", "NetworkSpec", "BuildReport", "build_netw
 
 @dataclass(frozen=True)
 class Density:
-    """How many filaments of a species: exactly one of the four fields is set.
+    """How many filaments of a species: exactly one of the five fields is set.
 
     count : number of filaments.
     number_density : filaments per μm².
+    length_density : filament length per area ρ = N⟨L⟩/A, μm/μm² (3.7; the axes of Fig. 3.1
+        are its long and short parts times L_s).
     L_over_lc : target ⟨L⟩/ℓ_c, solved for ρ from the analytic ℓ_c (A.16, A.15, 5.2).
     L_over_lambda : target ⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1).
     """
@@ -41,14 +43,15 @@ class Density:
     number_density: float | None = None
     L_over_lc: float | None = None
     L_over_lambda: float | None = None
+    length_density: float | None = None
     z: float = 1.0 / 3.0
 
     def __post_init__(self) -> None:
-        given = [k for k in ("count", "number_density", "L_over_lc", "L_over_lambda")
+        given = [k for k in ("count", "number_density", "length_density", "L_over_lc", "L_over_lambda")
                  if getattr(self, k) is not None]
         if len(given) != 1:
-            raise InputError(f"density: give exactly one of count, number_density, L_over_lc, "
-                             f"L_over_lambda (got {given or 'none'})")
+            raise InputError(f"density: give exactly one of count, number_density, length_density, "
+                             f"L_over_lc, L_over_lambda (got {given or 'none'})")
         v = getattr(self, given[0])
         if given[0] == "count":
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -65,6 +68,8 @@ def count_for_density(species: Species, density: Density, box: Box) -> int:
         return int(density.count)
     if density.number_density is not None:
         rho = density.number_density
+    elif density.length_density is not None:
+        rho = density.length_density / species.lengths.mean()
     else:
         dist = species.lengths
         S = species.orientation.order_parameter

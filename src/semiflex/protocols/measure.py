@@ -59,6 +59,7 @@ class ShearSummary:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extras"}
         d["G_over_G_affine"] = self.G_over_G_affine
         d["G_over_G_born"] = self.G / self.G_born if self.G_born > 0 else float("nan")
+        d["l_c_over_theory"] = self.l_c / self.l_c_theory if self.l_c_theory > 0 else float("nan")
         d.update(self.extras)
         return d
 
