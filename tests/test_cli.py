@@ -151,8 +151,10 @@ def test_analyze_writes_figure(cfg, tmp_path, capsys, what):
     assert png.read_bytes()[:4] == b"\x89PNG" and d["G"] > 0
 
 
-def test_creep_json_and_resume(tmp_path, capsys):
+def test_creep_json_and_resume(tmp_path, capsys, monkeypatch):
     from pathlib import Path
+
+    monkeypatch.chdir(tmp_path)  # the default checkpoint goes to ./semiflex-results/creep/
 
     src = Path(__file__).parent.parent / "examples" / "unloaded.toml"
     cfg = tmp_path / "unloaded.toml"

@@ -40,7 +40,7 @@ from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Schedule
 from semiflex.kinetics.results import KineticResult
 
 __all__ = ["CreepConfig", "CreepResult", "run_creep", "run_unloaded", "force_sweep", "resume",
-           "creep_summary", "load_creep_config", "creep_config_from_dict", "analyse"]
+           "creep_summary", "load_creep_config", "creep_config_from_dict", "analyse", "creep_config_hash"]
 
 CREEP_TABLE = "creep"
 
@@ -259,26 +259,86 @@ def _simulation(net, cfg: CreepConfig, force: float, *, checkpoint=None, bonded_
 
 
 def run_creep(net, cfg: CreepConfig | None = None, *, force: float | None = None, checkpoint=None,
-              progress=None, max_steps: int | None = None, **overrides) -> CreepResult:
+              progress=None, max_steps: int | None = None, config_hash: str | None = None,
+              **overrides) -> CreepResult:
     """Creep (and recovery, if ``t_release`` is set) of ``net`` under ``force`` pN.
 
     ``overrides`` replace fields of ``cfg`` (e.g. ``t_release=..``, ``seed=..``).
     ``checkpoint``: path of the checkpoint file written every
     ``cfg.options.checkpoint_every`` steps (resume with :func:`resume`).
+    ``config_hash`` (:func:`creep_config_hash`) is stored in every checkpoint, so that
+    :func:`resume` can refuse a checkpoint made from another configuration.
     """
     cfg = replace(cfg or CreepConfig(), **overrides)
     f = cfg.force if force is None else float(force)
     sim = _simulation(net, cfg, f, checkpoint=checkpoint)
+    if config_hash is not None:
+        sim.run_meta = {"config_hash": str(config_hash)}
     sim.run(max_steps=max_steps, progress=progress)
     return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail)
 
 
+def _canonical(o):
+    """JSON-ready canonical form: keys sorted by json.dumps, tuples as lists, and integers
+    below 2⁵³ as floats (``W = 12`` and ``W = 12.0`` are the same configuration)."""
+    if isinstance(o, dict):
+        return {str(k): _canonical(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_canonical(v) for v in o]
+    if isinstance(o, bool) or o is None or isinstance(o, str):
+        return o
+    if isinstance(o, (int, np.integer)):
+        return float(o) if abs(int(o)) < 2**53 else int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o)
+    raise InputError(f"cannot hash a configuration value of type {type(o).__name__}: {o!r}")
+
+
+NETWORK_TABLES = ("seed", "box", "species", "crosslinks", "discretization")
+
+
+def creep_config_hash(doc: dict, cfg: CreepConfig, force: float | None = None) -> str:
+    """SHA-256 (hex) of what determines a creep run's trajectory: the network tables of the
+    TOML document ``doc`` as written (:data:`NETWORK_TABLES`; an edit of them counts as a
+    change even where it builds the same network) and the effective creep parameters —
+    ``force`` (e.g. ``--force``, default ``cfg.force``), ``t_release``, ``t_end``,
+    ``bonded_fraction``, the kinetic ``seed`` and the ``kinetics`` and ``solver`` tables with
+    their defaults. Not included: ``forces``, ``fit_from`` and ``tail``, which do not change
+    the run (only how its record is analysed or which forces a sweep uses)."""
+    import hashlib
+    import json
+
+    net_part = {k: doc[k] for k in NETWORK_TABLES if k in doc}
+    creep_part = {"force": cfg.force if force is None else float(force), "t_release": cfg.t_release,
+                  "t_end": cfg.t_end, "bonded_fraction": cfg.bonded_fraction,
+                  "seed": cfg.seed if cfg.seed is not None else 0,
+                  "kinetics": cfg.kinetics.to_dict(), "options": cfg.options.to_dict()}
+    canon = json.dumps({"network": _canonical(net_part), "creep": _canonical(creep_part), "v": 1},
+                       sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canon.encode()).hexdigest()
+
+
 def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from: float = 0.5,
-           tail: float = 0.1) -> CreepResult:
-    """Continue a run from its checkpoint to the end of its schedule."""
+           tail: float = 0.1, config_hash: str | None = None) -> CreepResult:
+    """Continue a run from its checkpoint to the end of its schedule.
+
+    With ``config_hash`` (:func:`creep_config_hash` of the configuration the caller means),
+    a checkpoint made from another configuration — or one that records no hash — is
+    refused with InputError before anything runs: continuing it would report the old run."""
     from semiflex.kinetics.checkpoint import load_checkpoint
 
     sim = load_checkpoint(checkpoint)
+    if config_hash is not None:
+        stored = (getattr(sim, "run_meta", None) or {}).get("config_hash")
+        if stored is None:
+            raise InputError(f"{checkpoint}: the checkpoint records no configuration hash (written by "
+                             f"an older semiflex?), so it cannot be checked against the configuration; "
+                             f"start over (semiflex creep --restart)")
+        if stored != config_hash:
+            raise InputError(f"{checkpoint}: the checkpoint was made from a different configuration "
+                             f"(hash {str(stored)[:12]}…, the configuration and options now give "
+                             f"{config_hash[:12]}…): resuming would continue the old run. Start over with "
+                             f"--restart, or restore the configuration the checkpoint was made from")
     sim.run(max_steps=max_steps, progress=progress)
     return analyse(sim.result(), fit_from=fit_from, tail=tail)
 
