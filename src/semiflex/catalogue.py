@@ -13,7 +13,7 @@ import sqlite3
 import time
 from pathlib import Path
 
-from semiflex.errors import InputError
+from semiflex.errors import InputError, OutputError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -32,31 +32,81 @@ CREATE INDEX IF NOT EXISTS runs_study ON runs (study);
 """
 
 
+_FULL = {sqlite3.SQLITE_FULL: "the disk is full", sqlite3.SQLITE_IOERR: "input/output error",
+         sqlite3.SQLITE_READONLY: "it is read-only", sqlite3.SQLITE_CANTOPEN: "it cannot be opened or created",
+         sqlite3.SQLITE_PERM: "permission denied"}
+_LOCKED = (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED)
+
+
+def _sqlite_error(path: Path, exc: sqlite3.Error) -> Exception:
+    """The SemiflexError for an SQLite failure on the catalogue at ``path``."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    primary = code & 0xFF if isinstance(code, int) else None
+    text = str(exc)
+    if primary is None:  # no code (older SQLite bindings): the message says what happened
+        low = text.lower()
+        primary = (sqlite3.SQLITE_FULL if "disk is full" in low or "disk full" in low
+                   else sqlite3.SQLITE_BUSY if "locked" in low
+                   else sqlite3.SQLITE_READONLY if "readonly" in low or "read-only" in low
+                   else sqlite3.SQLITE_IOERR if "disk i/o" in low else None)
+    if primary in _FULL:
+        return OutputError(f"cannot write the results catalogue {path}: {_FULL[primary]} ({text}); "
+                           f"nothing was recorded, the catalogue is unchanged")
+    if primary in _LOCKED:
+        return InputError(f"the results catalogue {path} is locked by another process (another "
+                          f"`semiflex study run` on the same results folder?) ({text}); try again when it is done")
+    return InputError(f"{path} is not a usable semiflex results catalogue ({text}); "
+                      f"move it away to start a new one")
+
+
 class Catalogue:
     """A results catalogue at ``path`` (created if missing). A file that is not a catalogue
-    (not SQLite, another schema, rows that are not JSON) raises InputError naming it."""
+    (not SQLite, corrupt, another schema, rows that are not JSON) or one locked by another
+    process raises InputError naming it; a disk-full, read-only or I/O failure raises
+    OutputError (:func:`_sqlite_error`). No sqlite3 exception leaves this class."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, *, timeout: float = 60.0):
+        """``timeout``: seconds to wait for another process's lock before InputError."""
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create the folder of the catalogue {self.path}: "
+                              f"{exc.strerror or exc}") from None
+        self._con = None
         with self._checked():
-            self._con = sqlite3.connect(str(self.path), timeout=60)
-            self._con.execute("PRAGMA journal_mode=WAL")
-            self._con.executescript(SCHEMA)
-            self._con.commit()
-            self._con.execute("SELECT id, study, point, params, status, reason, metrics, wall_s, h5, finished "
-                              "FROM runs LIMIT 0")
+            try:
+                self._con = sqlite3.connect(str(self.path), timeout=timeout)
+                self._con.execute("PRAGMA journal_mode=WAL")
+                self._con.executescript(SCHEMA)
+                self._con.commit()
+                self._con.execute("SELECT id, study, point, params, status, reason, metrics, wall_s, h5, "
+                                  "finished FROM runs LIMIT 0")
+            except BaseException:
+                if self._con is not None:
+                    self._con.close()
+                    self._con = None
+                raise
 
     @contextlib.contextmanager
     def _checked(self):
+        """Every SQLite failure as one error naming the catalogue: disk full, read-only or
+        I/O error → OutputError (nothing was recorded; a transaction is all or nothing);
+        locked by another process → InputError; anything else (not SQLite, corrupt, another
+        schema, rows that are not JSON) → InputError "not a usable catalogue"."""
         try:
             yield
-        except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError) as exc:
+        except sqlite3.Error as exc:
+            raise _sqlite_error(self.path, exc) from None
+        except (json.JSONDecodeError, TypeError) as exc:
             raise InputError(f"{self.path} is not a usable semiflex results catalogue ({exc}); "
                              f"move it away to start a new one") from None
 
     def close(self) -> None:
-        self._con.close()
+        if self._con is not None:
+            with self._checked():
+                self._con.close()
+            self._con = None
 
     def __enter__(self):
         return self
@@ -67,7 +117,7 @@ class Catalogue:
     def record(self, run_id: str, study: str, point: dict, params: dict, status: str, *,
                reason: str | None = None, metrics: dict | None = None, wall_s: float | None = None,
                h5: str | None = None) -> None:
-        with self._con:
+        with self._checked(), self._con:
             self._con.execute(
                 "INSERT OR REPLACE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (run_id, study, json.dumps(point, sort_keys=True), json.dumps(params, sort_keys=True), status,
@@ -101,7 +151,7 @@ class Catalogue:
         recs = []
         for r in self.rows(study):
             rec = {"id": r["id"], "study": r["study"], "status": r["status"], "reason": r["reason"],
-                   "wall_s": r["wall_s"]}
+                   "wall_s": r["wall_s"], "h5": r["h5"]}
             rec.update({f"point.{k}": v for k, v in r["point"].items()})
             rec.update({k: v for k, v in r["metrics"].items() if not isinstance(v, (dict, list))})
             rec["_arrays"] = {k: v for k, v in r["metrics"].items() if isinstance(v, list)}

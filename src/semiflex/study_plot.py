@@ -73,8 +73,11 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     spec = study.plot
     kind = spec.get("kind", "line")
     x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
-    fig, ax = plt.subplots(figsize=(5.5, 4.2))
     done = df[df["status"] == "done"] if len(df) else df
+    if kind == "field":
+        fig = _field_panels(study, done)
+        return _save(fig, out_prefix)
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
     if kind == "curves":
         # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas)
         for series, grp in done.groupby("point.series", sort=False) if len(done) else []:
@@ -119,6 +122,36 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     ax.set_title(title + f"  [{study.preset}]", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
+    return _save(fig, out_prefix)
+
+
+def _field_panels(study, done):
+    """Fig. 3.7: the linear-response displacement field of the first seed of each series."""
+    import matplotlib.pyplot as plt
+
+    from semiflex import store
+    from semiflex.energy.model import EnergyModel
+    from semiflex.plot_analysis import plot_displacement_field
+    from semiflex.solve.response import linear_response
+
+    groups = list(done.groupby("point.series", sort=False)) if len(done) else []
+    fig, axes = plt.subplots(1, max(1, len(groups)), figsize=(4.6 * max(1, len(groups)), 4.4), squeeze=False)
+    for ax, (series, grp) in zip(axes[0], groups):
+        row = grp.sort_values("point.seed").iloc[0]
+        net = store.load_network(row["h5"])
+        u = linear_response(EnergyModel(net)).nonaffine_per_strain
+        plot_displacement_field(net, u, ax=ax, per_unit_strain=True,
+                                title=f"{series}\nnon-affine/affine = {row.get('nonaffine_ratio', float('nan')):.3g}")
+    if not groups:
+        axes[0][0].text(0.5, 0.5, "no runs done", ha="center", va="center")
+    fig.suptitle(f"Fig. {study.figure}: {study.title}  [{study.preset}]", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def _save(fig, out_prefix) -> list[str]:
+    from semiflex.plot import save_figure
+
     prefix = Path(out_prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     paths = []
