@@ -144,3 +144,15 @@ def test_a_claim_must_name_its_point_when_a_series_has_several():
         evaluate(c, df, "xm")
     one = table({"A": {1: A}, "B": {1: B}})
     assert evaluate(c, one, "xm").verdict == "reproduced"
+
+
+def test_signed_curves_keep_their_negative_values():
+    """A curve that crosses zero (a correlation) is interpolated linearly in y, not dropped."""
+    g = [0.01, 0.02, 0.05]
+    arrays = {("A", 1, s): {"g": g, "m": [-0.2 - 0.01 * s, 0.1, -0.05 * s]} for s in range(1, 6)}
+    df = table({"A": {1: [0.0] * 5}}, arrays=arrays)
+    c = parse_claims([{"id": "n", "text": "t", "metric": "m", "test": "less", "series": ["A"],
+                       "along": "g", "at_value": 0.05, "expect": {"value": 0.0}}], "t", ["A"])[0]
+    v = evaluate(c, df, "xm")
+    np.testing.assert_allclose(v.samples[0].values, [-0.05 * s for s in range(1, 6)])
+    assert v.verdict == "reproduced"

@@ -231,19 +231,22 @@ def _run_value(row, claim: Claim, k: int = 0) -> float:
     if xs is None or ys is None:
         return float("nan")
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
-    ok = np.isfinite(xs) & np.isfinite(ys) & (xs > 0) & (ys > 0)
+    ok = np.isfinite(xs) & np.isfinite(ys) & (xs > 0)
     xs, ys = xs[ok], ys[ok]
     if claim.reduce == "loglog_slope":
         lo, hi = claim.range
         m = (xs >= lo) & (xs <= hi)
-        if m.sum() < 3:
+        if m.sum() < 3 or np.any(ys[m] <= 0):  # no log of a non-positive value: no slope
             return float("nan")
         return float(np.polyfit(np.log(xs[m]), np.log(ys[m]), 1)[0])
     at = claim.at_value[k]
     if xs.size < 2 or not (xs.min() <= at <= xs.max()):
         return float("nan")
     o = np.argsort(xs)
-    return float(np.exp(np.interp(np.log(at), np.log(xs[o]), np.log(ys[o]))))
+    xs, ys = xs[o], ys[o]
+    if np.all(ys > 0):  # log–log interpolation for positive curves (Γ(r), moduli)
+        return float(np.exp(np.interp(np.log(at), np.log(xs), np.log(ys))))
+    return float(np.interp(np.log(at), np.log(xs), ys))  # signed curves (correlations): linear in y
 
 
 def _point_cols(df):

@@ -46,7 +46,7 @@ from typing import Callable
 
 from semiflex.errors import ConfigError, SemiflexError
 
-TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory")
+TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory", "field", "buckling")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
         "presets", "plot", "claims"}
 
@@ -263,8 +263,8 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     bad = set(plot) - {"kind", "x", "y", "z", "logx", "logy", "show_failed"}
     if bad:
         raise ConfigError(f"{where}: [plot]: unknown key(s) {sorted(bad)}")
-    if plot.get("kind", "line") not in ("line", "contour", "curves"):
-        raise ConfigError(f"{where}: [plot].kind must be 'line', 'contour' or 'curves'")
+    if plot.get("kind", "line") not in ("line", "contour", "curves", "field"):
+        raise ConfigError(f"{where}: [plot].kind must be 'line', 'contour', 'curves' or 'field'")
     from semiflex.reproduction import parse_claims
 
     claims = parse_claims(doc.get("claims", []), where, [str(s.get("label", "")) for s in series])
@@ -331,6 +331,10 @@ def _run_task(run: dict, out_dir: str) -> dict:
                 if tot > 0:
                     metrics[f"stretch_share.{sp_name}"] = st_ / tot
                     metrics[f"bend_share.{sp_name}"] = bd_ / tot
+        elif run["task"] in ("field", "buckling"):
+            from semiflex.study_tasks import buckling_metrics, field_metrics
+
+            metrics = (field_metrics if run["task"] == "field" else buckling_metrics)(net, rep.to_dict(), opts)
         elif run["task"] == "nonaffinity":
             from semiflex.analysis.affine import L_over_lambda as _lol
             from semiflex.analysis.nonaffinity import nonaffinity_linear
@@ -340,6 +344,10 @@ def _run_task(run: dict, out_dir: str) -> dict:
             model = EnergyModel(net)
             lr = linear_response(model)
             v = lr.nonaffine_per_strain
+            if float(opts.get("phi", 0.0)) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
+                from semiflex.study_tasks import nonaffine_field
+
+                v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director))
             prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
             metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                        "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),

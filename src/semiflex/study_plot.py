@@ -193,7 +193,7 @@ def _curve_table(done, x: str, y: str, n_points: int = 5) -> list[str]:
     for series, grp in done.groupby("point.series", sort=False):
         curves = [(np.asarray(r.get(x), float), np.asarray(r.get(y), float))
                   for r in (a for a in grp["_arrays"]) if r.get(x) is not None and r.get(y) is not None]
-        curves = [(cx[(cx > 0) & (cy > 0)], cy[(cx > 0) & (cy > 0)]) for cx, cy in curves]
+        curves = [(cx[(cx > 0) & np.isfinite(cy)], cy[(cx > 0) & np.isfinite(cy)]) for cx, cy in curves]
         curves = [(cx, cy) for cx, cy in curves if cx.size >= 2]
         if not curves:
             rows.append(f"| {series} | – | no data | 0 |")
@@ -203,9 +203,14 @@ def _curve_table(done, x: str, y: str, n_points: int = 5) -> list[str]:
         if not lo < hi:
             rows.append(f"| {series} | – | curves do not overlap | {len(curves)} |")
             continue
+        def at(xv, cx, cy):
+            o = np.argsort(cx)
+            if np.all(cy > 0):
+                return np.exp(np.interp(np.log(xv), np.log(cx[o]), np.log(cy[o])))
+            return np.interp(np.log(xv), np.log(cx[o]), cy[o])  # signed curves: linear in y
+
         for xv in np.geomspace(lo, hi, n_points):
-            vals = np.array([np.exp(np.interp(np.log(xv), np.log(cx[np.argsort(cx)]),
-                                              np.log(cy[np.argsort(cx)]))) for cx, cy in curves])
+            vals = np.array([at(xv, cx, cy) for cx, cy in curves])
             sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
             rows.append(f"| {series} | {xv:.3g} | {vals.mean():.3g} ± {sd:.2g} | {vals.size} |")
     return rows
