@@ -32,16 +32,18 @@ import io as _stdio
 import json
 import math
 import os
+import re
+import reprlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from semiflex.box import Box
 from semiflex.build import CrosslinkSpec, network_from_filaments
-from semiflex.build.crossings import Crossings
+from semiflex.build.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
 from semiflex.build.filaments import FilamentSet
 from semiflex.errors import InputError, NotRigidError
-from semiflex.network import Network
+from semiflex.network import COINCIDENCE_TOL, Network
 from semiflex.species import Species
 from semiflex.store import atomic_write_text
 
@@ -51,13 +53,24 @@ __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "COINCIDENCE_TOL", "ImportedNetwork"
 
 FORMAT_NAME = "semiflex-filaments"
 FORMAT_VERSION = 1
-COINCIDENCE_TOL = 1e-6  # μm: explicit crosslink points must coincide to this distance
+# COINCIDENCE_TOL (semiflex.network, 1e-6 μm): explicit crosslink points must coincide to this
 _ARC_RTOL = 1e-12  # explicit arcs may exceed the filament length by this relative amount
 _MAX_SHIFT = 1 << 40
 _MAX_BOX = 1e9  # μm
 _MAX_EXTENT = 1000.0  # points must lie within this many box lengths of the box
 _MAX_INTERIOR_NODES = 10_000
 _MAX_SEGMENTS = 100_000_000  # refuse discretisations that would need more segments
+# JSON/CSV files larger than this are refused before they are read: parsing takes ~7× the
+# file size in memory (measured: a 44 MB JSON of 1e6 points peaked at 310 MB), so ≤ ~2 GB
+_MAX_FILE_BYTES = 256 * 1024 * 1024
+_MAX_MESSAGE = 1000  # characters of one error message (user strings in it are cut shorter)
+_SHOW = reprlib.Repr()  # (keyword arguments to Repr() need Python ≥ 3.12)
+_SHOW.maxstring, _SHOW.maxother, _SHOW.maxlong = 60, 60, 40
+_SHOW.maxlist, _SHOW.maxtuple, _SHOW.maxdict, _SHOW.maxlevel = 6, 6, 4, 2
+# numbers in CSV are plain ASCII decimals: float()/int() also accept "3_8", "١٢", "nan", "inf"
+_CSV_FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,4})?", re.ASCII)
+_CSV_INT = re.compile(r"[+-]?\d{1,18}", re.ASCII)
+_CSV_NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.ASCII | re.IGNORECASE)
 
 _TOP_KEYS = {"format", "version", "box", "species", "filaments", "crosslinks", "discretization"}
 _UNSET = object()
@@ -105,6 +118,8 @@ class _Ctx:
         self.src = src
 
     def fail(self, path: str | None, msg: str):
+        if len(msg) > _MAX_MESSAGE:  # a last guard; user strings are cut where they are echoed
+            msg = msg[:_MAX_MESSAGE] + f"… ({len(msg)} characters)"
         parts = [p for p in (self.src, path) if p]
         raise InputError(": ".join(parts + [msg]))
 
@@ -116,10 +131,10 @@ class _Ctx:
             self.fail(path, f"missing required field(s) {missing}")
         bad_keys = [k for k in v if not isinstance(k, str)]
         if bad_keys:
-            self.fail(path, f"field names must be strings, got {bad_keys[0]!r}")
+            self.fail(path, f"field names must be strings, got {_show(bad_keys[0])}")
         unknown = sorted(set(v) - set(required) - set(optional))
         if unknown:
-            self.fail(path, f"unknown field(s) {unknown}; allowed: {sorted(set(required) | set(optional))}")
+            self.fail(path, f"unknown field(s) {_show(unknown)}; allowed: {sorted(set(required) | set(optional))}")
         return v
 
     def num(self, v, path: str) -> float:
@@ -137,9 +152,9 @@ class _Ctx:
         if type(v) is not int:
             self.fail(path, f"expected an integer, got {_tname(v)}")
         if lo is not None and v < lo:
-            self.fail(path, f"must be ≥ {lo}, got {v}")
+            self.fail(path, f"must be ≥ {lo}, got {_show(v)}")
         if hi is not None and v >= hi:
-            self.fail(path, f"must be < {hi}, got {v}")
+            self.fail(path, f"must be < {hi}, got {_show(v)}")
         return v
 
     def str_(self, v, path: str) -> str:
@@ -155,6 +170,12 @@ class _Ctx:
         return v
 
 
+def _show(v) -> str:
+    """repr of a user-supplied value, cut to a few dozen characters (a 100 MB key must not be
+    echoed into a message)."""
+    return _SHOW.repr(v)
+
+
 def _tname(v) -> str:
     if v is None:
         return "null"
@@ -162,25 +183,36 @@ def _tname(v) -> str:
             list: "a list", dict: "an object"}.get(type(v), type(v).__name__)
 
 
-def _check_polyline(ctx: _Ctx, a: np.ndarray, box: Box, path: str) -> None:
-    """a (k, 2) float: ≥ 2 points, finite, first in the box, no repeated consecutive point."""
-    if a.shape[0] < 2:
-        ctx.fail(path, f"need at least 2 points, got {a.shape[0]}")
+def _check_polylines(ctx: _Ctx, a: np.ndarray, ptr: np.ndarray, box: Box, path) -> None:
+    """All polylines at once: a (V, 2) float, ptr (N+1,) CSR offsets, each ≥ 2 points. Points
+    finite, within _MAX_EXTENT box lengths, the first of each in the box, no point repeating
+    the previous one. ``path(i)`` names filament i's points in messages. O(V)."""
+    def first(mask):
+        k = int(np.flatnonzero(mask)[0])
+        i = int(np.searchsorted(ptr, k, side="right") - 1)
+        return i, k - int(ptr[i])
+
     bad = ~np.all(np.isfinite(a), axis=1)
     if bad.any():
-        ctx.fail(f"{path}[{int(np.flatnonzero(bad)[0])}]", "coordinates must be finite numbers")
+        i, k = first(bad)
+        ctx.fail(f"{path(i)}[{k}]", "coordinates must be finite numbers")
     far = np.any(np.abs(a) > _MAX_EXTENT * box.lengths, axis=1)
     if far.any():
-        ctx.fail(f"{path}[{int(np.flatnonzero(far)[0])}]",
-                 f"lies more than {_MAX_EXTENT:g} box lengths from the box")
-    x, y = float(a[0, 0]), float(a[0, 1])
-    if not (0.0 <= x < box.Lx and 0.0 <= y < box.Ly):
-        ctx.fail(f"{path}[0]", f"first point ({x!r}, {y!r}) must lie in the box "
-                               f"[0, {box.Lx!r}) × [0, {box.Ly!r}) (later points may leave it)")
-    rep = np.all(a[1:] == a[:-1], axis=1)
+        i, k = first(far)
+        ctx.fail(f"{path(i)}[{k}]", f"lies more than {_MAX_EXTENT:g} box lengths from the box")
+    p0 = a[ptr[:-1]]
+    out = ~((p0[:, 0] >= 0.0) & (p0[:, 0] < box.Lx) & (p0[:, 1] >= 0.0) & (p0[:, 1] < box.Ly))
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        x, y = float(p0[i, 0]), float(p0[i, 1])
+        ctx.fail(f"{path(i)}[0]", f"first point ({x!r}, {y!r}) must lie in the box "
+                                  f"[0, {box.Lx!r}) × [0, {box.Ly!r}) (later points may leave it)")
+    rep = np.zeros(a.shape[0], bool)
+    rep[1:] = np.all(a[1:] == a[:-1], axis=1)
+    rep[ptr[:-1]] = False  # the first point of a filament repeats nothing
     if rep.any():
-        ctx.fail(f"{path}[{int(np.flatnonzero(rep)[0]) + 1}]",
-                 "repeats the previous point (zero-length edge)")
+        i, k = first(rep)
+        ctx.fail(f"{path(i)}[{k}]", "repeats the previous point (zero-length edge)")
 
 
 def _loads(text: str, src: str | None):
@@ -203,13 +235,22 @@ def _loads(text: str, src: str | None):
         ctx.fail(None, f"malformed JSON: {exc}")
     except RecursionError:
         ctx.fail(None, "malformed JSON: nested too deeply")
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        ctx.fail(None, f"malformed JSON: {str(exc)[:120]}")
 
 
 def _read_text(path, what: str = "file") -> str:
     p = os.fspath(path)
     try:
         with open(p, "r", encoding="utf-8") as fh:
-            return fh.read()
+            size = os.fstat(fh.fileno()).st_size
+            if size > _MAX_FILE_BYTES:
+                raise InputError(f"{p}: {size / 2**20:.0f} MiB is larger than the {_MAX_FILE_BYTES / 2**20:.0f} "
+                                 f"MiB semiflex reads (parsing needs ~7× the file size in memory)")
+            text = fh.read(_MAX_FILE_BYTES + 1)  # bounded also where st_size says nothing (a pipe)
+            if len(text) > _MAX_FILE_BYTES:
+                raise InputError(f"{p}: larger than the {_MAX_FILE_BYTES / 2**20:.0f} MiB semiflex reads")
+            return text
     except FileNotFoundError:
         raise InputError(f"{p}: no such {what}") from None
     except UnicodeDecodeError as exc:
@@ -250,7 +291,7 @@ def _parse_species_raw(ctx: _Ctx, v) -> list[dict]:
                     optional=("kappa", "l_b", "Lp", "lengths", "orientation"))
         name = ctx.str_(d["name"], f"{p}.name")
         if name in names:
-            ctx.fail(f"{p}.name", f"duplicate species name {name!r}")
+            ctx.fail(f"{p}.name", f"duplicate species name {_show(name)}")
         names.append(name)
         for k in ("mu", "kappa", "l_b", "Lp"):
             if k in d:
@@ -285,31 +326,38 @@ def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species,
 def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
     lst = ctx.list_(v, "filaments", nonempty=True)
     index = {n: i for i, n in enumerate(names)}
-    counts, sp, pts = [], [], []
+    counts, sp, flat = [], [], []
     for i, f in enumerate(lst):
         p = f"filaments[{i}]"
         d = ctx.obj(f, p, required=("species", "points"))
         name = d["species"]
         if not isinstance(name, str) or name not in index:
-            ctx.fail(f"{p}.species", f"unknown species {name!r}; species are {names}")
+            ctx.fail(f"{p}.species", f"unknown species {_show(name)}; species are {_show(names)}")
         pl = ctx.list_(d["points"], f"{p}.points")
         if len(pl) < 2:
             ctx.fail(f"{p}.points", f"need at least 2 points, got {len(pl)}")
         for k, q in enumerate(pl):
             if (type(q) is not list or len(q) != 2 or type(q[0]) not in (int, float)
                     or type(q[1]) not in (int, float)):
-                ctx.fail(f"{p}.points[{k}]", f"expected a point [x, y] of two numbers, got {q!r}"[:200])
-        try:
-            a = np.array(pl, dtype=float)
-        except OverflowError:
-            ctx.fail(f"{p}.points", "number out of range")
-        _check_polyline(ctx, a, box, f"{p}.points")
-        counts.append(a.shape[0])
+                ctx.fail(f"{p}.points[{k}]", f"expected a point [x, y] of two numbers, got {_show(q)}")
+        counts.append(len(pl))
         sp.append(index[name])
-        pts.append(a)
+        flat.extend(pl)
     ptr = np.concatenate([[0], np.cumsum(counts)])
     try:
-        return FilamentSet(box, ptr, np.concatenate(pts), np.array(sp, dtype=np.int64))
+        a = np.array(flat, dtype=float)
+    except OverflowError:  # an integer beyond float range: find it for the message
+        for k, q in enumerate(flat):
+            try:
+                float(q[0]), float(q[1])
+            except OverflowError:
+                i = int(np.searchsorted(ptr, k, side="right") - 1)
+                ctx.fail(f"filaments[{i}].points[{k - int(ptr[i])}]", "number out of range")
+        raise
+    del flat
+    _check_polylines(ctx, a, ptr, box, lambda i: f"filaments[{i}].points")
+    try:
+        return FilamentSet(box, ptr, a, np.array(sp, dtype=np.int64))
     except InputError as exc:
         ctx.fail("filaments", str(exc))
 
@@ -320,17 +368,17 @@ def _parse_crosslinks(ctx: _Ctx, v, names: list[str], fs: FilamentSet):
     d = ctx.obj(v, "crosslinks", optional=("mode", "k", "min_spacing", "forbidden", "explicit"))
     mode = d.get("mode", "pin")
     if mode not in ("pin", "spring"):
-        ctx.fail("crosslinks.mode", f"must be 'pin' or 'spring', got {mode!r}")
+        ctx.fail("crosslinks.mode", f"must be 'pin' or 'spring', got {_show(mode)}")
     k = ctx.num(d["k"], "crosslinks.k") if "k" in d else 0.0
     ms = ctx.num(d["min_spacing"], "crosslinks.min_spacing") if "min_spacing" in d else 0.0
     forbidden = []
     for i, pair in enumerate(ctx.list_(d.get("forbidden", []), "crosslinks.forbidden")):
         p = f"crosslinks.forbidden[{i}]"
         if type(pair) is not list or len(pair) != 2:
-            ctx.fail(p, f"expected a pair [species, species], got {pair!r}")
+            ctx.fail(p, f"expected a pair [species, species], got {_show(pair)}")
         for j, x in enumerate(pair):
             if not isinstance(x, str) or x not in names:
-                ctx.fail(f"{p}[{j}]", f"unknown species {x!r}; species are {names}")
+                ctx.fail(f"{p}[{j}]", f"unknown species {_show(x)}; species are {_show(names)}")
         forbidden.append((pair[0], pair[1]))
     try:
         spec = CrosslinkSpec(mode=mode, k=k, min_spacing=ms, forbidden=tuple(forbidden))
@@ -362,7 +410,7 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
             arcs.append(s)
         shift = d["shift"]
         if type(shift) is not list or len(shift) != 2 or any(type(t) is not int for t in shift):
-            ctx.fail(f"{p}.shift", f"expected two integers [nx, ny], got {shift!r}"[:200])
+            ctx.fail(f"{p}.shift", f"expected two integers [nx, ny], got {_show(shift)}")
         if any(abs(t) > _MAX_SHIFT for t in shift):
             ctx.fail(f"{p}.shift", f"image shift {shift} is out of range")
         if a == b and shift == [0, 0]:
@@ -382,6 +430,13 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
         ctx.fail(f"crosslinks.explicit[{i}]",
                  f"the two points do not coincide: |x_a(s_a) − x_b(s_b) − shift·(Lx, Ly)| = "
                  f"{dist[i]:.3g} μm > {COINCIDENCE_TOL:g} μm")
+    i, j = c.duplicate_pairs(COINCIDENCE_TOL)
+    if i.size:
+        i, j = int(i[0]), int(j[0])
+        ctx.fail(f"crosslinks.explicit[{j}]",
+                 f"is the same crosslink as crosslinks.explicit[{i}] (filaments {int(c.fa[i])} and "
+                 f"{int(c.fb[i])}, arcs within {COINCIDENCE_TOL:g} μm, same image shift): list each "
+                 f"crosslink once (a duplicate would be a second spring)")
     return c
 
 
@@ -404,9 +459,9 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
     d = ctx.obj(doc, "(top level)", required=("format", "version", "box", "species", "filaments"),
                 optional=tuple(_TOP_KEYS))
     if d["format"] != FORMAT_NAME:
-        ctx.fail("format", f"expected {FORMAT_NAME!r}, got {d['format']!r}"[:200])
+        ctx.fail("format", f"expected {FORMAT_NAME!r}, got {_show(d['format'])}")
     if type(d["version"]) is not int or d["version"] != FORMAT_VERSION:
-        ctx.fail("version", f"this semiflex reads version {FORMAT_VERSION}, got {d['version']!r}"[:200])
+        ctx.fail("version", f"this semiflex reads version {FORMAT_VERSION}, got {_show(d['version'])}")
     box = _parse_box(ctx, d["box"])
     raw = _parse_species_raw(ctx, d["species"])
     names = [s["name"] for s in raw]
@@ -414,6 +469,13 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
     species = _make_species(ctx, raw, fs)
     spec, explicit = _parse_crosslinks(ctx, d.get("crosslinks"), names, fs)
     ms, ni = _parse_discretization(ctx, d.get("discretization"))
+    if explicit is None and crossing_estimate(fs) > MAX_CROSSINGS:
+        total = float(np.sum(fs.lengths))
+        ctx.fail("filaments", f"total length {total:.4g} μm in a {box.Lx:g} × {box.Ly:g} μm box "
+                              f"(≈ {total / np.sqrt(box.area):.3g} box lengths of filament: they wind "
+                              f"round the box that often) would cross about "
+                              f"{crossing_estimate(fs):.3g} times, (ΣL)²/(πA); the crossing search "
+                              f"finds at most {MAX_CROSSINGS:.3g}")
     if ms is not None:
         nseg = float(np.sum(np.ceil(fs.lengths / ms)))
         if nseg > _MAX_SEGMENTS:
@@ -436,6 +498,9 @@ def read_filaments_json(source) -> ImportedNetwork:
     if isinstance(source, dict):
         return _parse_document(source, None)
     if isinstance(source, str) and source.lstrip().startswith("{"):
+        if len(source) > _MAX_FILE_BYTES:
+            raise InputError(f"JSON text: {len(source):.3g} characters is more than the "
+                             f"{_MAX_FILE_BYTES / 2**20:.0f} MiB semiflex reads")
         return _parse_document(_loads(source, "JSON text"), "JSON text")
     if isinstance(source, (str, os.PathLike)):
         p = os.fspath(source)
@@ -456,14 +521,15 @@ def _discretization(net: Network, max_segment, interior_nodes):
         max_segment = disc.get("max_segment", meta.get("max_segment"))
     if interior_nodes is _UNSET:
         interior_nodes = disc.get("interior_nodes", meta.get("interior_nodes", 1))
-    try:
-        if max_segment is not None:
-            max_segment = float(max_segment)
-        interior_nodes = int(interior_nodes)
-    except (TypeError, ValueError):
+    # numbers only (net.meta may come from a file: float("3_8") would be 38.0)
+    real = isinstance(max_segment, (int, float, np.integer, np.floating)) and not isinstance(max_segment, (bool, np.bool_))
+    integer = isinstance(interior_nodes, (int, np.integer)) and not isinstance(interior_nodes, (bool, np.bool_))
+    if (max_segment is not None and not (real and math.isfinite(max_segment) and max_segment > 0)) \
+            or not (integer and 0 <= interior_nodes <= _MAX_INTERIOR_NODES):
         raise InputError(f"network_to_json: invalid discretisation settings max_segment="
-                         f"{max_segment!r}, interior_nodes={interior_nodes!r}") from None
-    return max_segment, interior_nodes
+                         f"{_show(max_segment)}, interior_nodes={_show(interior_nodes)} (a positive "
+                         f"length in μm or None, and an integer in [0, {_MAX_INTERIOR_NODES}])")
+    return (None if max_segment is None else float(max_segment)), int(interior_nodes)
 
 
 def _species_export(sp: Species, lengths: np.ndarray) -> dict:
@@ -618,7 +684,7 @@ def read_filaments_csv(path, box: Box, species) -> FilamentSet:
             ctx.fail("line 1", "empty file; expected the header filament,species,x,y")
         header = [h.strip() for h in header]
         if tuple(header) != _CSV_COLUMNS:
-            ctx.fail("line 1", f"header must be exactly filament,species,x,y, got {','.join(header)!r}"[:200])
+            ctx.fail("line 1", f"header must be exactly filament,species,x,y, got {_show(','.join(header))}")
         labels: list[int] = []
         seen: set[int] = set()
         sp: list[int] = []
@@ -631,20 +697,20 @@ def read_filaments_csv(path, box: Box, species) -> FilamentSet:
             if len(row) != 4:
                 ctx.fail(where, f"expected 4 columns (filament,species,x,y), got {len(row)}")
             lab_s, name, xs, ys = (c.strip() for c in row)
-            try:
-                lab = int(lab_s)
-            except ValueError:
-                ctx.fail(f"{where}, column filament", f"not an integer: {lab_s!r}"[:200])
+            if not _CSV_INT.fullmatch(lab_s):
+                ctx.fail(f"{where}, column filament", f"not an integer: {_show(lab_s)}")
+            lab = int(lab_s)
             if name not in index:
-                ctx.fail(f"{where}, column species", f"unknown species {name!r}; species are {names}"[:300])
+                ctx.fail(f"{where}, column species", f"unknown species {_show(name)}; species are {_show(names)}")
             xy = []
             for col, t in (("x", xs), ("y", ys)):
-                try:
-                    val = float(t)
-                except ValueError:
-                    ctx.fail(f"{where}, column {col}", f"not a number: {t!r}"[:200])
+                if not _CSV_FLOAT.fullmatch(t):  # plain decimals only: no "3_8", "nan", "inf"
+                    if _CSV_NONFINITE.fullmatch(t):
+                        ctx.fail(f"{where}, column {col}", f"must be finite, got {_show(t)}")
+                    ctx.fail(f"{where}, column {col}", f"not a number: {_show(t)}")
+                val = float(t)
                 if not math.isfinite(val):
-                    ctx.fail(f"{where}, column {col}", f"must be finite, got {t!r}")
+                    ctx.fail(f"{where}, column {col}", f"must be finite, got {_show(t)}")
                 xy.append(val)
             if lab != cur:
                 if lab in seen:
@@ -656,21 +722,23 @@ def read_filaments_csv(path, box: Box, species) -> FilamentSet:
                 pts.append([])
                 cur = lab
             elif index[name] != sp[-1]:
-                ctx.fail(f"{where}, column species", f"species {name!r} differs from "
-                                                     f"{names[sp[-1]]!r} earlier in filament {lab}")
+                ctx.fail(f"{where}, column species", f"species {_show(name)} differs from "
+                                                     f"{_show(names[sp[-1]])} earlier in filament {lab}")
             pts[-1].append((xy[0], xy[1]))
     except csv.Error as exc:
         ctx.fail(f"line {reader.line_num}", f"malformed CSV: {exc}")
     if not pts:
         ctx.fail("filaments", "the file has no vertex rows")
-    arrays = []
-    for lab, q in zip(labels, pts):
-        a = np.array(q, dtype=float).reshape(-1, 2)
-        _check_polyline(ctx, a, box, f"filament {lab} points")
-        arrays.append(a)
-    ptr = np.concatenate([[0], np.cumsum([a.shape[0] for a in arrays])])
+    counts = [len(q) for q in pts]
+    for lab, n in zip(labels, counts):
+        if n < 2:
+            ctx.fail(f"filament {lab} points", f"need at least 2 points, got {n}")
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    a = np.array([xy for q in pts for xy in q], dtype=float).reshape(-1, 2)
+    del pts
+    _check_polylines(ctx, a, ptr, box, lambda i: f"filament {labels[i]} points")
     try:
-        return FilamentSet(box, ptr, np.concatenate(arrays), np.array(sp, dtype=np.int64))
+        return FilamentSet(box, ptr, a, np.array(sp, dtype=np.int64))
     except InputError as exc:
         ctx.fail("filaments", str(exc))
 

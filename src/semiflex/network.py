@@ -18,13 +18,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from semiflex.box import Box
-from semiflex.build.filaments import FilamentSet
 from semiflex.errors import InputError
 from semiflex.species import Species
+
+if TYPE_CHECKING:  # imported at run time where needed: semiflex.build imports this module
+    from semiflex.build.filaments import FilamentSet
 
 # Tolerances of the network invariants (checked by every Network on construction, so also by
 # every file load; see Network.check_consistency and docs/formats.md).
@@ -105,6 +108,8 @@ class Network:
 
         if self.crosslink_mode not in ("pin", "spring"):
             raise InputError(f"crosslink_mode must be 'pin' or 'spring', got {str(self.crosslink_mode)[:40]!r}")
+        from semiflex.build.filaments import FilamentSet  # here: semiflex.build imports this module
+
         if not isinstance(self.source, FilamentSet):
             bad("source", f"must be a FilamentSet, got {type(self.source).__name__}")
         n = self.n_nodes
@@ -193,6 +198,20 @@ class Network:
                              f"lies {gap[j]:.3g} μm from its source filament's point at arc "
                              f"{arc[j]:.6g} μm (positions, filament_nodes, filament_arc and "
                              f"filament_source disagree)")
+        # ---- no segment too short to compute with
+        _, d0, sfil = self.segments
+        ln = np.hypot(d0[:, 0], d0[:, 1])
+        med = float(np.median(ln)) if ln.size else 0.0
+        short = ~(ln >= MIN_SEGMENT_RTOL * med) | ~(ln > 0)
+        if short.any():
+            k = int(np.flatnonzero(short)[0])
+            i = int(np.flatnonzero(same)[k])
+            bad("filament_arc", f"segment {k} (chain {int(sfil[k])}, arcs {arc[i]!r} to {arc[i + 1]!r} μm of "
+                                f"source filament {int(fsrc[sfil[k]])}) is {ln[k]:.3g} μm long, below "
+                                f"{MIN_SEGMENT_RTOL:g} × the median segment {med:.3g} μm: nodes this "
+                                f"close make the stiffness matrix singular to rounding. Move polyline "
+                                f"vertices away from crosslinks (or onto them), or set a crosslink "
+                                f"min_spacing > 0 so close crossings are dropped")
         use = np.bincount(nodes, minlength=n)
         if np.any(use == 0):
             bad("filament_nodes", f"node {int(np.flatnonzero(use == 0)[0])} lies on no chain")
@@ -232,20 +251,6 @@ class Network:
             self._check_pins(cf, cs, tol_xl, bad)
         else:
             self._check_springs(cf, cs, tol_xl, bad)
-        # ---- no segment too short to compute with
-        _, d0, sfil = self.segments
-        ln = np.hypot(d0[:, 0], d0[:, 1])
-        med = float(np.median(ln)) if ln.size else 0.0
-        short = ~(ln >= MIN_SEGMENT_RTOL * med) | ~(ln > 0)
-        if short.any():
-            k = int(np.flatnonzero(short)[0])
-            i = int(np.flatnonzero(same)[k])
-            bad("filament_arc", f"segment {k} (chain {int(sfil[k])}, arcs {arc[i]!r} to {arc[i + 1]!r} μm of "
-                                f"source filament {int(fsrc[sfil[k]])}) is {ln[k]:.3g} μm long, below "
-                                f"{MIN_SEGMENT_RTOL:g} × the median segment {med:.3g} μm: nodes this "
-                                f"close make the stiffness matrix singular to rounding. Move polyline "
-                                f"vertices away from crosslinks (or onto them), or set a crosslink "
-                                f"min_spacing > 0 so close crossings are dropped")
 
     def _entry_near(self, chain: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Index of the chain entry nearest to arc s on chain ``chain`` (exact merge)."""

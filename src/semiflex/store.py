@@ -438,7 +438,7 @@ def read_network_h5(group, where: str = "network") -> Network:
     species = _read_species(r)
     mode = r.attr_str("crosslink_mode")
     if mode not in ("pin", "spring"):
-        r.fail("attribute 'crosslink_mode'", f"must be 'pin' or 'spring', got {mode!r}")
+        r.fail("attribute 'crosslink_mode'", f"must be 'pin' or 'spring', got {mode[:40]!r}")
     meta = r.attr_json("meta")
     if not isinstance(meta, dict):
         r.fail("attribute 'meta'", "must be a JSON object")
@@ -483,10 +483,16 @@ def read_network_h5(group, where: str = "network") -> Network:
                                     f"[{frac.min():.3g}, {frac.max():.3g}]")
     if mode == "spring" and arrays["xl_k"].size and not np.all(arrays["xl_k"] > 0):
         r.fail("dataset 'xl_k'", "spring stiffnesses must be positive (pN/μm)")
+    # the Network checks that every derived table agrees with the primary ones
+    # (Network.check_consistency: positions, pins, spring attachments, species, segment
+    # lengths); its messages start with the field, which is the dataset of the same name
     try:
         return Network(box=box, species=species, source=source, crosslink_mode=mode, meta=meta,
                        **arrays)
     except InputError as exc:
+        name, sep, rest = str(exc).partition(": ")
+        if sep and name in arrays:
+            r.fail(f"dataset {name!r}", rest)
         raise InputError(f"{where}: {exc}") from None
 
 

@@ -49,6 +49,24 @@ class Crossings:
         order = np.lexsort((sb, sa, fb, fa))
         return Crossings(fa[order], fb[order], sa[order], sb[order], shift[order])
 
+    def duplicate_pairs(self, tol: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs (i, j), i < j, of entries that are one crosslink listed twice: the same two
+        filaments and image shift (either way round: (b, s_b, a, s_a, −shift) is the same
+        crosslink) with both arcs within ``tol`` μm. Neighbours in canonical order are
+        compared, so every exact duplicate is found. Returns two index arrays."""
+        swap = (self.fa > self.fb) | ((self.fa == self.fb) & (self.sa > self.sb))
+        fa = np.where(swap, self.fb, self.fa)
+        fb = np.where(swap, self.fa, self.fb)
+        sa = np.where(swap, self.sb, self.sa)
+        sb = np.where(swap, self.sa, self.sb)
+        sh = np.where(swap[:, None], -self.shift, self.shift)
+        o = np.lexsort((sb, sa, sh[:, 1], sh[:, 0], fb, fa))
+        a, b = o[:-1], o[1:]
+        dup = ((fa[a] == fa[b]) & (fb[a] == fb[b]) & np.all(sh[a] == sh[b], axis=1)
+               & (np.abs(sa[a] - sa[b]) <= tol) & (np.abs(sb[a] - sb[b]) <= tol))
+        i, j = a[dup], b[dup]
+        return np.minimum(i, j), np.maximum(i, j)
+
 
 def _edges(fs: FilamentSet):
     i0 = fs.edge_start_index

@@ -30,7 +30,7 @@ from semiflex.build.crossings import Crossings
 from semiflex.build.filaments import FilamentSet
 from semiflex.build.prune import entries
 from semiflex.errors import InputError
-from semiflex.network import MERGE_RTOL, Network
+from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 
 
 def _interior_counts(d: np.ndarray, max_segment: float | None, interior_nodes: int) -> np.ndarray:
@@ -118,6 +118,14 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
     chain[src] = np.arange(src.size)
     if np.any(chain[c.fa] < 0) or np.any(chain[c.fb] < 0):
         raise InputError("a crosslink joins a filament that was pruned")
+    box = fs.box
+    i, j = c.duplicate_pairs(POSITION_RTOL * max(1.0, float(box.lengths.max())))
+    if i.size:
+        k = int(j[0])
+        raise InputError(f"one crosslink is listed twice: filament {int(c.fa[k])} at arc "
+                         f"{float(c.sa[k]):.6g} μm to filament {int(c.fb[k])} at {float(c.sb[k]):.6g} μm, "
+                         f"image shift {c.shift[k].tolist()} (a duplicate would be a second spring "
+                         f"or a second pin at one point)")
     nf = src.size
     ca, cb = chain[c.fa], chain[c.fb]
     cc = Crossings(ca, cb, c.sa, c.sb, c.shift)
@@ -127,7 +135,6 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
     first = np.searchsorted(f, np.arange(nf), side="left")
     last = np.searchsorted(f, np.arange(nf), side="right") - 1
     lo, hi = s[first], s[last]
-    box = fs.box
     nx = c.n
 
     if mode == "pin":
