@@ -326,10 +326,75 @@ def cmd_study(args):
     print(json.dumps(numbers, default=float)[:4000])
 
 
+# ============================================================================ readings
+def _fit(t, g, lo, hi):
+    sel = (t >= lo) & (t <= hi) & (t > 0)
+    if sel.sum() < 3 or np.ptp(t[sel]) <= 0:
+        return float("nan")
+    return float(np.polyfit(t[sel], g[sel], 1)[0])
+
+
+def _reading_run_summary(rec, fit_from=0.5):
+    """Observables of one constant-force run (no release) for the readings check."""
+    from semiflex.protocols.creep import analyse
+
+    r = analyse(rec, fit_from=fit_from)
+    t, g = rec.t, rec.gamma
+    T = float(t[-1])
+    t_grid = np.round(np.arange(0.05, T + 1e-9, 0.05), 2)
+    orig = rec.original_fraction
+    s_at = [float(orig[max(int(np.searchsorted(t, tg, side="right")) - 1, 0)]) for tg in t_grid]
+    return {"boundary_force": r.force, "seed": rec.seed, "yielded": bool(rec.yielded), "t_final": T,
+            "t_end": float(rec.schedule["t_end"]), "events": rec.events_total, "wall_s": rec.wall_s,
+            "n_unconverged": rec.n_unconverged, "max_residual": rec.max_residual,
+            "elastic_strain": r.elastic_strain, "creep_rate": r.creep_rate,
+            "creep_rate_q3": _fit(t, g, 0.5 * T, 0.75 * T), "creep_rate_q4": _fit(t, g, 0.75 * T, T),
+            "bonded_fraction_second_half": r.bonded_fraction_mean_loaded,
+            "bonded_fraction_final": r.bonded_fraction_final, "strain_final": r.strain_final,
+            "original_t": t_grid.tolist(), "original_fraction": s_at}
+
+
+def cmd_readings(args):
+    """Constant-force runs at the physical boundary forces of ``--boundary-forces`` (Gillespie,
+    from 80 % bonded, no release), cached; summaries to ``--out``. Every reading of the
+    dissertation's F is a map F → boundary force (docs/results_ch6_reading.md)."""
+    from semiflex.kinetics.engine import LabileSimulation, Schedule
+
+    net, rep, cfg, _ = _network(args.config)
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    forces = [float(v) for v in args.boundary_forces.split(",")]
+    seeds = [int(v) for v in args.seeds.split(",")]
+    print(f"network: {net.n_filaments} filaments, {net.n_crosslinks} sites, {net.n_nodes} nodes, "
+          f"l_c = {rep.l_c:.3f} μm; load avg {os.getloadavg()[0]:.1f}", flush=True)
+    rows = []
+    for sd in seeds:
+        for fb in forces:
+            def fn(fb=fb, sd=sd):
+                kin = replace(cfg.kinetics, scheme=args.scheme)
+                opts = replace(cfg.options, checkpoint_every=0, max_strain=args.max_strain)
+                sim = LabileSimulation.create(net, kin, Schedule.creep(fb, None, args.t_end), bonded_fraction=0.8,
+                                              seed=sd, options=opts)
+                return sim.run().result()
+            rec = _run_cached(cache, f"reading_{args.scheme}_Fb{fb:g}_T{args.t_end:g}_s{sd}", fn)
+            rows.append(_reading_run_summary(rec, cfg.fit_from))
+            r = rows[-1]
+            print(f"F_b = {fb:7.3f} pN seed {sd}: {'RUNAWAY at t = %.3g' % r['t_final'] if r['yielded'] else 'steady'}; "
+                  f"γ_el {r['elastic_strain']:.3e}, v {r['creep_rate']:.3e} (q3 {r['creep_rate_q3']:.2e}, "
+                  f"q4 {r['creep_rate_q4']:.2e}), b(2nd half) {r['bonded_fraction_second_half']:.4f}, "
+                  f"{r['events']} events, {r['wall_s']:.0f} s", flush=True)
+    if args.out:
+        from semiflex.store import atomic_write_text
+        meta = {"config": os.path.relpath(args.config, ROOT), "n_sites": net.n_crosslinks, "n_nodes": net.n_nodes,
+                "l_c": rep.l_c, "box": [net.box.Lx, net.box.Ly], "scheme": args.scheme, "t_end": args.t_end,
+                "max_strain": args.max_strain, "kinetics": cfg.kinetics.to_dict()}
+        atomic_write_text(Path(args.out), json.dumps({"meta": meta, "runs": rows}, indent=1, default=float))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd")
-    for name in ("speed", "methods", "study", "bell"):
+    for name in ("speed", "methods", "study", "bell", "readings"):
         s = sub.add_parser(name)
         s.add_argument("--config", default=str(ROOT / "examples" / "creep.toml"))
         s.add_argument("--events", type=int, default=2000 if name == "speed" else 300)
@@ -339,6 +404,15 @@ def main(argv=None):
         if name == "bell":
             s.add_argument("--forces", default="2.5,5,10,20,30,50,100,200")
             s.add_argument("--check-force", dest="check_force", type=float, default=50.0)
+        if name == "readings":
+            s.add_argument("--cache", default="/tmp/semiflex_creep_readings")
+            s.add_argument("--boundary-forces", dest="boundary_forces",
+                           default="0.2,0.4,0.8,1.2,2,4,5,8,10,20,30,50,100,200")
+            s.add_argument("--seeds", default="1")
+            s.add_argument("--scheme", default="gillespie")
+            s.add_argument("--t-end", dest="t_end", type=float, default=4.0)
+            s.add_argument("--max-strain", dest="max_strain", type=float, default=0.02)
+            s.add_argument("--out", default="")
         if name == "study":
             s.add_argument("--cache", default="/tmp/semiflex_creep_study")
             s.add_argument("--only", default="")
@@ -361,7 +435,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.cmd is None:
         args = ap.parse_args(["speed"] + (argv or sys.argv[1:]))
-    {"speed": cmd_speed, "methods": cmd_methods, "study": cmd_study, "bell": cmd_bell}[args.cmd](args)
+    {"speed": cmd_speed, "methods": cmd_methods, "study": cmd_study, "bell": cmd_bell,
+     "readings": cmd_readings}[args.cmd](args)
 
 
 if __name__ == "__main__":

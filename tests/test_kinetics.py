@@ -2,6 +2,7 @@
 kinetic schemes, creep/recovery protocols, checkpoints (incl. kill -9 + resume), statistics."""
 
 import json
+from dataclasses import replace
 import os
 import signal
 import subprocess
@@ -445,3 +446,32 @@ def test_strain_then_stress_control_schedule(tiny):
     assert np.all(ser["control"][ser["t"] > 0.5] == 0)
     assert 0 <= sim.gamma < 3e-5  # partly recovered, some plastic strain may remain
     assert abs(sim.eq.evaluation().dE_dgamma) / tiny.box.Ly < 1e-6  # free boundary: no stress
+
+
+def test_force_definition_strain_conjugate_is_force_over_Ly(tiny):
+    """[creep] force_definition = "strain_conjugate": F is conjugate to γ (work F·γ), so the
+    physical boundary force is F/L_y. The run equals a "boundary" run at F/L_y (same seed),
+    and at the elastic jump the stress balance is ∂E/∂γ = F (σ·A = F), against ∂E/∂γ = F·L_y
+    for the boundary reading (work F·d, d = γ L_y)."""
+    from semiflex.protocols.creep import creep_config_hash
+
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    Ly = tiny.box.Ly
+    F = 0.3 * Ly
+    conj = CreepConfig(force=F, t_end=0.3, kinetics=kin, seed=3, force_definition="strain_conjugate")
+    a = run_creep(tiny, conj)
+    b = run_creep(tiny, CreepConfig(force=F / Ly, t_end=0.3, kinetics=kin, seed=3))
+    assert a.force == pytest.approx(F) and a.boundary_force == pytest.approx(F / Ly)
+    assert a.force_definition == "strain_conjugate" and b.force_definition == "boundary"
+    assert b.force == pytest.approx(F / Ly) and b.boundary_force == pytest.approx(F / Ly)
+    np.testing.assert_array_equal(a.record.gamma, b.record.gamma)
+    s = creep_summary(a)
+    assert s["force"] == pytest.approx(F) and s["boundary_force_pN"] == pytest.approx(F / Ly)
+    for fdef, dEdg in (("strain_conjugate", F), ("boundary", F * Ly)):
+        sim = LabileSimulation.create(tiny, kin, CreepConfig(force=F, force_definition=fdef).schedule(Ly=Ly),
+                                      bonded_fraction=0.8, seed=3)
+        sim.start()
+        assert sim.eq.evaluation().dE_dgamma == pytest.approx(dEdg, rel=1e-6)
+    assert creep_config_hash({}, conj) != creep_config_hash({}, replace(conj, force_definition="boundary"))
+    with pytest.raises(ConfigError, match="force_definition"):
+        creep_config_from_dict({"force_definition": "per_length"})

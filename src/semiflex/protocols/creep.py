@@ -24,6 +24,13 @@ Each returns a frozen :class:`CreepResult` with the full record
 * time-averaged bonded fractions over the second half of the run and of the loading window.
 
 Times are in simulation-time units (the unit of 1/p_off), strains dimensionless, forces pN.
+
+What the configured force F means is ``force_definition`` (:data:`FORCE_DEFINITIONS`):
+``"boundary"`` (default) — F is the total shear force on the top boundary, work F·d (6.8),
+stress σ = F/L_x; ``"strain_conjugate"`` — F is conjugate to the strain, work F·γ, so the
+physical boundary force is F/L_y (σ = F/A). Every result reports the physical
+``boundary_force`` as well as ``force`` in the configured sense (docs/results_ch6_reading.md
+measures both readings against the dissertation's statements).
 """
 
 from __future__ import annotations
@@ -43,6 +50,15 @@ __all__ = ["CreepConfig", "CreepResult", "run_creep", "run_unloaded", "force_swe
            "creep_summary", "load_creep_config", "creep_config_from_dict", "analyse", "creep_config_hash"]
 
 CREEP_TABLE = "creep"
+FORCE_DEFINITIONS = ("boundary", "strain_conjugate")
+
+
+def boundary_force(force: float, force_definition: str, Ly: float) -> float:
+    """The physical total shear force on the top boundary, pN, of a configured force F:
+    F itself (``"boundary"``: work F·d) or F/L_y (``"strain_conjugate"``: work F·γ, γ = d/L_y)."""
+    if force_definition not in FORCE_DEFINITIONS:
+        raise InputError(f"creep.force_definition must be one of {FORCE_DEFINITIONS}, got {force_definition!r}")
+    return float(force) if force_definition == "boundary" else float(force) / float(Ly)
 
 
 # ============================================================================ configuration
@@ -50,7 +66,9 @@ CREEP_TABLE = "creep"
 class CreepConfig:
     """The ``[creep]`` table of a configuration (all optional; defaults of Sec. 6.2.3).
 
-    force : shear force on the top boundary, pN. t_release : when it is removed (None =
+    force : shear force, pN, in the sense of ``force_definition`` ("boundary": the total
+    force on the top boundary; "strain_conjugate": conjugate to γ, boundary force F/L_y).
+    t_release : when it is removed (None =
     never). t_end : end of the run. bonded_fraction : initial fraction of bonded sites.
     seed : seed of the kinetic random generator (default: the network seed).
     forces : forces of a sweep. fit_from : start of the creep-rate fit as a fraction of the
@@ -65,6 +83,7 @@ class CreepConfig:
     forces: tuple[float, ...] = ()
     fit_from: float = 0.5
     tail: float = 0.1
+    force_definition: str = "boundary"
     kinetics: Kinetics = Kinetics()
     options: EngineOptions = EngineOptions()
 
@@ -81,14 +100,19 @@ class CreepConfig:
             raise InputError(f"creep.bonded_fraction must lie in [0, 1], got {self.bonded_fraction}")
         if not (0 <= self.fit_from < 1) or not (0 < self.tail <= 1):
             raise InputError("creep.fit_from must lie in [0, 1) and creep.tail in (0, 1]")
+        if self.force_definition not in FORCE_DEFINITIONS:
+            raise InputError(f"creep.force_definition must be one of {FORCE_DEFINITIONS}, "
+                             f"got {self.force_definition!r}")
         object.__setattr__(self, "forces", tuple(float(f) for f in self.forces))
 
-    def schedule(self, force: float | None = None) -> Schedule:
-        return Schedule.creep(self.force if force is None else force, self.t_release, self.t_end)
+    def schedule(self, force: float | None = None, Ly: float = 1.0) -> Schedule:
+        """The load schedule in physical boundary forces (pN) for a box of height ``Ly`` μm."""
+        f = self.force if force is None else force
+        return Schedule.creep(boundary_force(f, self.force_definition, Ly), self.t_release, self.t_end)
 
 
 _CREEP_KEYS = {"force", "t_release", "t_end", "bonded_fraction", "seed", "forces", "fit_from", "tail",
-               "kinetics", "solver"}
+               "force_definition", "kinetics", "solver"}
 _SOLVER_KEYS = {"method", "border", "ordering", "shift", "tol", "refactor_every", "record_every",
                 "checkpoint_every", "snapshot_breaks", "max_strain"}
 
@@ -170,6 +194,8 @@ class CreepResult:
     bonded_fraction_mean_loaded: float
     bonded_fraction_final: float
     strain_final: float
+    boundary_force: float = float("nan")
+    force_definition: str = "boundary"
 
     @property
     def dx_c(self) -> float:
@@ -196,11 +222,14 @@ def _at(t, y, t0, side):
     return float(y[i[0]] if side == "before" else y[i[-1]])
 
 
-def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1) -> CreepResult:
-    """Derived observables of a creep record (module docstring)."""
+def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1,
+            force_definition: str = "boundary") -> CreepResult:
+    """Derived observables of a creep record (module docstring). The record's schedule holds
+    physical boundary forces; ``force`` is reported in the sense of ``force_definition``."""
     sched = rec.schedule
     phases = sched["phases"]
-    force = float(phases[0]["value"]) if phases[0]["control"] == "stress" else float("nan")
+    f_b = float(phases[0]["value"]) if phases[0]["control"] == "stress" else float("nan")
+    force = f_b / boundary_force(1.0, force_definition, float(rec.box[1]))
     t_rel = float(phases[1]["t"]) if len(phases) > 1 else None
     t_end = float(sched["t_end"])
     t = rec.t
@@ -245,12 +274,13 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1) -> 
         bonded_fraction_mean=rec.time_average("bonded_fraction") if t.size else float("nan"),
         bonded_fraction_mean_loaded=bf_loaded,
         bonded_fraction_final=float(rec.bonded_fraction[-1]) if t.size else float("nan"),
-        strain_final=float(g[-1]) if t.size else float("nan"))
+        strain_final=float(g[-1]) if t.size else float("nan"), boundary_force=f_b,
+        force_definition=force_definition)
 
 
 # ============================================================================ running
 def _simulation(net, cfg: CreepConfig, force: float, *, checkpoint=None, bonded_fraction=None):
-    sim = LabileSimulation.create(net, cfg.kinetics, cfg.schedule(force),
+    sim = LabileSimulation.create(net, cfg.kinetics, cfg.schedule(force, Ly=net.box.Ly),
                                   bonded_fraction=cfg.bonded_fraction if bonded_fraction is None else bonded_fraction,
                                   seed=cfg.seed if cfg.seed is not None else 0, options=cfg.options)
     if checkpoint is not None:
@@ -272,10 +302,11 @@ def run_creep(net, cfg: CreepConfig | None = None, *, force: float | None = None
     cfg = replace(cfg or CreepConfig(), **overrides)
     f = cfg.force if force is None else float(force)
     sim = _simulation(net, cfg, f, checkpoint=checkpoint)
+    sim.run_meta = {"force_definition": cfg.force_definition}
     if config_hash is not None:
-        sim.run_meta = {"config_hash": str(config_hash)}
+        sim.run_meta["config_hash"] = str(config_hash)
     sim.run(max_steps=max_steps, progress=progress)
-    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail)
+    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail, force_definition=cfg.force_definition)
 
 
 def _canonical(o):
@@ -313,6 +344,8 @@ def creep_config_hash(doc: dict, cfg: CreepConfig, force: float | None = None) -
                   "t_end": cfg.t_end, "bonded_fraction": cfg.bonded_fraction,
                   "seed": cfg.seed if cfg.seed is not None else 0,
                   "kinetics": cfg.kinetics.to_dict(), "options": cfg.options.to_dict()}
+    if cfg.force_definition != "boundary":  # (absent = the default: earlier hashes stay valid)
+        creep_part["force_definition"] = cfg.force_definition
     canon = json.dumps({"network": _canonical(net_part), "creep": _canonical(creep_part), "v": 1},
                        sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()
@@ -340,7 +373,8 @@ def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from:
                              f"{config_hash[:12]}…): resuming would continue the old run. Start over with "
                              f"--restart, or restore the configuration the checkpoint was made from")
     sim.run(max_steps=max_steps, progress=progress)
-    return analyse(sim.result(), fit_from=fit_from, tail=tail)
+    fdef = (getattr(sim, "run_meta", None) or {}).get("force_definition", "boundary")
+    return analyse(sim.result(), fit_from=fit_from, tail=tail, force_definition=fdef)
 
 
 def run_unloaded(net, cfg: CreepConfig | None = None, *, bonded_fraction: float = 0.3, t_end: float | None = None,
@@ -350,7 +384,7 @@ def run_unloaded(net, cfg: CreepConfig | None = None, *, bonded_fraction: float 
                   **({"t_end": t_end} if t_end is not None else {}), **overrides)
     sim = _simulation(net, cfg, 0.0)
     sim.run(progress=progress)
-    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail)
+    return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail, force_definition=cfg.force_definition)
 
 
 def force_sweep(net, forces, cfg: CreepConfig | None = None, *, progress=None, **overrides) -> tuple[CreepResult, ...]:
@@ -370,7 +404,8 @@ def creep_summary(res: CreepResult, wall_s: float | None = None) -> dict:
         "events": ev, "steps": rec.steps, "n_breaks": rec.n_breaks, "n_binds": rec.n_binds,
         "sim_time": rec.t_final, "scheme": kin["scheme"], "p_on": kin["p_on"], "p_off": kin["p_off"],
         "delta": kin["delta"], "kBT": kin["kBT"], "bonded_fraction_unloaded": kin["p_on"] / (kin["p_on"] + kin["p_off"]),
-        "force": res.force, "t_release": res.t_release, "t_end": res.t_end, "n_sites": rec.n_sites,
+        "force": res.force, "force_definition": res.force_definition, "boundary_force_pN": res.boundary_force,
+        "t_release": res.t_release, "t_end": res.t_end, "n_sites": rec.n_sites,
         "n_filaments": rec.n_filaments, "strain_final": res.strain_final,
         "bonded_fraction_initial": float(rec.bonded_fraction[0]) if rec.t.size else None,
         "bonded_fraction_final": res.bonded_fraction_final, "bonded_fraction_mean": res.bonded_fraction_mean,
