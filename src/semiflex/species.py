@@ -15,6 +15,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy import integrate, stats
 
+from semiflex import limits
 from semiflex.errors import InputError
 
 KBT = 4.1e-3  # pN·μm
@@ -38,7 +39,7 @@ class Monodisperse:
     L: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "L", _positive("length L", self.L))
+        object.__setattr__(self, "L", limits.check("length", self.L, "length L"))
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return np.full(n, self.L)
@@ -73,10 +74,11 @@ class Bidisperse:
     long_length_fraction: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "L_short", _positive("L_short", self.L_short))
+        object.__setattr__(self, "L_short", limits.check("length", self.L_short, "L_short"))
         r = _positive("ratio r = L_l/L_s", self.ratio)
         if r < 1:
             raise InputError(f"ratio r = L_l/L_s must be ≥ 1, got {r}")
+        limits.check("length", r * self.L_short, f"L_long = ratio·L_short = {r:g}·{self.L_short:g}")
         object.__setattr__(self, "ratio", r)
         nf, lf = self.long_number_fraction, self.long_length_fraction
         if (nf is None) == (lf is None):
@@ -145,7 +147,7 @@ class TruncatedExponential:
     cutoff: float
 
     def __post_init__(self) -> None:
-        m = _positive("mean_length", self.mean_length)
+        m = limits.check("length", self.mean_length, "mean_length")
         c = float(self.cutoff)
         if not np.isfinite(c) or c < 0 or c >= m:
             raise InputError(f"exponential: cutoff ℓ0 must satisfy 0 ≤ ℓ0 < mean_length, got ℓ0={c}, mean={m}")
@@ -204,6 +206,9 @@ class UserLengths:
             out = np.asarray(self.dist(rng, n), dtype=float)
         if out.shape != (n,) or not np.all(np.isfinite(out)) or np.any(out <= 0):
             raise InputError("user length distribution must return n positive finite lengths")
+        if n:
+            limits.check("length", out.min(), "shortest length drawn from the user distribution")
+            limits.check("length", out.max(), "longest length drawn from the user distribution")
         return out
 
     def _estimate_sample(self) -> np.ndarray:
@@ -359,19 +364,30 @@ class Species:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise InputError(f"species name must be a non-empty string, got {self.name!r}")
-        object.__setattr__(self, "mu", _positive(f"species {self.name!r}: mu", self.mu))
+        object.__setattr__(self, "mu", limits.check("mu", self.mu, f"species {self.name!r}: mu"))
         object.__setattr__(self, "kappa", _positive(f"species {self.name!r}: kappa", self.kappa))
+        # the ranges of docs/formats.md ("Physical ranges"): ℓ_b, then ℓ_b/⟨L⟩
+        lb = limits.check("l_b", np.sqrt(self.kappa / self.mu),
+                          f"species {self.name!r}: l_b = sqrt(kappa/mu) = sqrt({self.kappa:g}/{self.mu:g})")
+        if hasattr(self.lengths, "mean"):
+            limits.check("lb_over_L", lb / self.lengths.mean(),
+                         f"species {self.name!r}: l_b/<L> = {lb:.3g}/{self.lengths.mean():.3g}")
 
     @classmethod
     def from_bending_length(cls, name: str, mu: float, l_b: float, lengths, orientation=Isotropic()):
         """Species with κ = μ ℓ_b² (ℓ_b = sqrt(κ/μ), Sec. 2.1.3)."""
-        return cls(name, mu, mu * _positive("l_b", l_b) ** 2, lengths, orientation)
+        l_b = limits.check("l_b", l_b, f"species {name!r}: l_b")  # before squaring: no overflow
+        mu = limits.check("mu", mu, f"species {name!r}: mu")
+        return cls(name, mu, mu * l_b ** 2, lengths, orientation)
 
     @classmethod
     def from_persistence_length(cls, name: str, mu: float, Lp: float, lengths,
                                 orientation=Isotropic(), kBT: float = KBT):
         """Species with κ = L_p k_BT (2.7); L_p in μm, k_BT in pN·μm."""
-        return cls(name, mu, _positive("Lp", Lp) * _positive("kBT", kBT), lengths, orientation)
+        Lp, kBT = _positive(f"species {name!r}: Lp", Lp), _positive("kBT", kBT)
+        mu = limits.check("mu", mu, f"species {name!r}: mu")
+        limits.check("l_b", np.sqrt(Lp * kBT / mu), f"species {name!r}: l_b = sqrt(Lp·kBT/mu) from Lp = {Lp:g}")
+        return cls(name, mu, Lp * kBT, lengths, orientation)
 
     @property
     def l_b(self) -> float:

@@ -18,6 +18,7 @@ from semiflex.build.discretize import discretize
 from semiflex.build.filaments import FilamentSet, place_random
 from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
                                   prune_degree, spanning_cluster)
+from semiflex import limits
 from semiflex.errors import InputError, NotRigidError
 from semiflex.network import Network
 from semiflex.species import Species
@@ -56,8 +57,9 @@ class Density:
         if given[0] == "count":
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InputError(f"density.count must be a non-negative integer, got {v!r}")
-        elif not np.isfinite(v) or v <= 0:
-            raise InputError(f"density.{given[0]} must be positive, got {v}")
+        else:  # counts: build.MAX_FILAMENTS, checked with the node estimate before allocating
+            limits.check(given[0], v, f"density.{given[0]}")  # ranges: semiflex.limits
+        limits.check("z", self.z, "density.z")
 
 
 def count_for_density(species: Species, density: Density, box: Box) -> int:
@@ -111,8 +113,9 @@ class CrosslinkSpec:
             raise InputError(f"crosslinks.mode must be 'pin' or 'spring', got {self.mode!r}")
         if self.mode == "spring" and not (self.k > 0):
             raise InputError(f"crosslinks.k must be a positive stiffness (pN/μm) for springs, got {self.k}")
-        if not (self.min_spacing >= 0):
-            raise InputError(f"crosslinks.min_spacing must be ≥ 0 μm, got {self.min_spacing}")
+        if self.mode == "spring":
+            limits.check("k", self.k, "crosslinks.k")
+        limits.check("min_spacing", self.min_spacing, "crosslinks.min_spacing")
         object.__setattr__(self, "forbidden", tuple(tuple(p) for p in self.forbidden))
         for p in self.forbidden:
             if len(p) != 2:
@@ -160,6 +163,11 @@ class NetworkSpec:
             raise InputError(f"discretization.max_segment must be a positive length (μm), got {self.max_segment}")
         if int(self.interior_nodes) < 0:
             raise InputError(f"discretization.interior_nodes must be ≥ 0, got {self.interior_nodes}")
+        limits.check("box_side", self.box.Lx, "box.Lx")  # ranges: semiflex.limits
+        limits.check("box_side", self.box.Ly, "box.Ly")
+        if self.max_segment is not None:
+            limits.check("max_segment", self.max_segment, "discretization.max_segment")
+        limits.check("interior_nodes", self.interior_nodes, "discretization.interior_nodes")
         if self.crosslinks.mode == "spring" and self.max_segment is None:
             raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
 
@@ -215,6 +223,8 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     removed: dict = {}
     c, removed["crosslinks_forbidden_pair"] = apply_rule(crossings, fs.species, xl.allowed_matrix(species))
     l_c_all, _ = mean_crosslink_spacing(c, n)
+    if np.isfinite(l_c_all) and l_c_all > 0:  # (none: NotRigidError below)
+        limits.check_lb_over_lc(species, l_c_all, "network")
     if len(species) > 1:  # Chapter 4: the matrix's own ℓ_c, from matrix–matrix crosslinks only
         mm = (fs.species[c.fa] == 0) & (fs.species[c.fb] == 0)
         l_c_mat, _ = mean_crosslink_spacing(c.subset(mm), n)
