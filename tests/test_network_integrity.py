@@ -415,3 +415,263 @@ def test_explicit_crossings_object_with_duplicates_refused():
                       for k in ("fa", "fb", "sa", "sb", "shift")))
     with pytest.raises(InputError, match=rf"listed twice: filament {c.fa[2]} at arc"):
         network_from_filaments(fs, (A,), explicit=dup, crosslinks=xl, max_segment=0.5)
+
+
+# ============================================================================ item 3: bounded memory and time
+_LIMITED = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (2 * 1024 ** 3, 2 * 1024 ** 3))
+from semiflex.errors import InputError
+try:
+{body}
+    print("OK")
+except InputError as exc:
+    print("InputError:", exc)
+"""
+
+
+def _run_limited(body: str, timeout: float = 120.0) -> str:
+    """Run ``body`` (indented 4 spaces) in a fresh interpreter whose address space is capped at
+    2 GiB; return its output. A MemoryError, a kill or a hang fails the test."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = _LIMITED.format(body=textwrap.indent(textwrap.dedent(body), "    "))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout
+
+
+def _winding_doc() -> dict:
+    """~2 KB of JSON: 20 filaments, each ~1100 box lengths long, in a 1 μm box."""
+    fils = [{"species": "a", "points": [[0.05 * i + 0.01, 0.3], [900.0 + 0.3 * i, 700.0 - 0.2 * i]]}
+            for i in range(20)]
+    return {"format": "semiflex-filaments", "version": 1, "box": {"Lx": 1.0, "Ly": 1.0},
+            "species": [{"name": "a", "mu": 1.0, "l_b": 0.01}], "filaments": fils}
+
+
+def test_winding_json_refused_in_bounded_memory(tmp_path):
+    import json
+
+    p = tmp_path / "wind.json"
+    p.write_text(json.dumps(_winding_doc()))
+    assert p.stat().st_size < 2500
+    out = _run_limited(f"""
+        from semiflex.io import read_filaments_json
+        read_filaments_json({str(p)!r}).build()
+    """)
+    assert out.startswith("InputError:") and "filaments: total length" in out and "cross about" in out
+    # the crossing search itself refuses too (a FilamentSet handed to the builder directly)
+    out = _run_limited(f"""
+        import json, numpy as np
+        from semiflex import Box
+        from semiflex.build import network_from_filaments
+        from semiflex.build.filaments import FilamentSet
+        from semiflex.species import Species, Monodisperse
+        doc = json.load(open({str(p)!r}))
+        pts = [np.array(f["points"]) for f in doc["filaments"]]
+        fs = FilamentSet(Box.square(1.0), np.arange(0, 2 * len(pts) + 1, 2), np.concatenate(pts),
+                         np.zeros(len(pts), int))
+        network_from_filaments(fs, (Species("a", 1.0, 1e-4, Monodisperse(1.0)),))
+    """)
+    assert out.startswith("InputError: the crossing search would need to find about"), out
+
+
+def test_piled_up_csv_refused_in_bounded_memory(tmp_path):
+    """20 000 short filaments through one spot (a 1.5 MB CSV): the expected crossings are few,
+    but every pair of them is a candidate in one cell (2e8 pairs, ~40 GB before the bound)."""
+    rng = np.random.default_rng(0)
+    n = 20000
+    ang = rng.uniform(0, np.pi, n)
+    c = 5.0 + rng.uniform(-0.01, 0.01, (n, 2))
+    d = 0.05 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    lines = ["filament,species,x,y"]
+    for i in range(n):
+        for q in (c[i] - d[i], c[i] + d[i]):
+            lines.append(f"{i},a,{float(q[0])!r},{float(q[1])!r}")
+    p = tmp_path / "pile.csv"
+    p.write_text("\n".join(lines) + "\n")
+    out = _run_limited(f"""
+        from semiflex import Box, Species, Monodisperse
+        from semiflex.io import read_filaments_csv
+        from semiflex.build import network_from_filaments
+        sp = Species("a", 1.0, 1e-4, Monodisperse(0.1))
+        fs = read_filaments_csv({str(p)!r}, Box.square(10.0), [sp])
+        network_from_filaments(fs, (sp,))
+    """)
+    assert out.startswith("InputError: the crossing search would need candidate pairs"), out
+    assert "in one cell" in out
+
+
+def test_node_count_refused_before_allocating():
+    """interior_nodes = 10⁸ handed to the builder through the Python API (the readers cap it):
+    ~10⁹ nodes, refused by the node count computed before the node arrays."""
+    out = _run_limited("""
+        import numpy as np
+        from semiflex import Box, Species, Monodisperse
+        from semiflex.build import network_from_filaments
+        from semiflex.build.filaments import FilamentSet
+        lines = [((0.1, 1.5), (3.7, 1.62)), ((0.1, 0.7), (2.9, 0.7)), ((0.45, 0.1), (0.45, 2.9)),
+                 ((1.0, 0.1), (1.2, 3.9)), ((2.65, 0.1), (2.65, 2.9))]
+        v = np.array([p for ln in lines for p in ln], float)
+        fs = FilamentSet(Box.square(3.0), np.arange(0, 11, 2), v, np.zeros(5, int))
+        sp = Species.from_bending_length("a", 1.0, 0.02, Monodisperse(2.0))
+        network_from_filaments(fs, (sp,), interior_nodes=10**8)
+    """)
+    assert out.startswith("InputError:") and "nodes" in out, out
+
+
+def test_long_polyline_in_bounded_memory():
+    """One polyline of 10⁶ vertices: arcs, lengths and points along it in a 2 GiB address
+    space (vertex_arc used to loop in Python over the vertices: ~16 s per call)."""
+    out = _run_limited("""
+        import numpy as np
+        from semiflex import Box
+        from semiflex.build.filaments import FilamentSet
+        n = 10**6
+        rng = np.random.default_rng(0)
+        v = np.cumsum(rng.normal(size=(n, 2)) * 0.005, axis=0)
+        v -= v[0] - 5.0
+        fs = FilamentSet(Box.square(10.0), np.array([0, n]), v, [0])
+        L = fs.lengths[0]
+        seg = np.hypot(*np.diff(v, axis=0).T)
+        assert L == np.cumsum(seg)[-1]
+        s = rng.uniform(0, L, 10**5)
+        p = fs.point_at(np.zeros(s.size, int), s)
+        arc = fs.vertex_arc
+        i = np.searchsorted(arc, s, side="right") - 1
+        t = (s - arc[i]) / (arc[i + 1] - arc[i])
+        assert np.abs(p - (v[i] + t[:, None] * (v[i + 1] - v[i]))).max() < 1e-9
+    """)
+    assert out.strip() == "OK", out
+
+
+def test_vertex_arc_is_the_per_filament_cumsum():
+    """Mixed polyline lengths: each filament's arcs are its own cumulative edge lengths, bit
+    for bit (independent of the other filaments), and point_at interpolates them exactly."""
+    rng = np.random.default_rng(7)
+    nv = np.concatenate([rng.integers(2, 9, 300), [5000, 2, 3000]])
+    ptr = np.concatenate([[0], np.cumsum(nv)])
+    v = np.cumsum(rng.normal(size=(ptr[-1], 2)) * 0.05, axis=0)
+    v = v - np.repeat(v[ptr[:-1]], nv, axis=0) + np.repeat(rng.uniform(0, 4, (nv.size, 2)), nv, axis=0)
+    fs = FilamentSet(Box.square(4.0), ptr, v, np.zeros(nv.size, int))
+    for i in range(nv.size):
+        w = v[ptr[i]:ptr[i + 1]]
+        want = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(w, axis=0).T))])
+        np.testing.assert_array_equal(fs.vertex_arc[ptr[i]:ptr[i + 1]], want)
+    # points at every vertex arc (the edge boundaries) and in between
+    f = np.repeat(np.arange(nv.size), nv)
+    np.testing.assert_allclose(fs.point_at(f, fs.vertex_arc), v, rtol=0, atol=1e-12)
+
+
+def test_edge_too_short_to_change_the_arc_refused():
+    """An edge of 2.2e-16 μm (one ulp of y = 1) at arc 4 μm (ulp 8.9e-16): the two vertices
+    would have one arc position and point_at could not tell them apart."""
+    w = np.array([[0.5, 1.0], [4.5, 1.0], [4.5, np.nextafter(1.0, 2.0)], [4.6, 2.0]])
+    with pytest.raises(InputError, match="filament 0: edge 1 is too short to change the arc length"):
+        FilamentSet(Box.square(5.0), [0, 4], w, [0])
+    w = w.copy()
+    w[2, 1] = 1.0 + 1e-12  # a short edge that does change the arc is a valid polyline
+    assert np.all(np.diff(FilamentSet(Box.square(5.0), [0, 4], w, [0]).vertex_arc) > 0)
+
+
+# ============================================================================ item 4: strict numbers, short messages
+CSV_HEAD = "filament,species,x,y\n"
+
+
+@pytest.mark.parametrize("bad, col", [("3_8", "x"), ("1_000.5", "x"), ("0x10", "x"), ("١٢", "x"),
+                                      ("1e5000000", "x"), ("1.5.2", "y"), ("infinity", "y"),
+                                      ("", "y")])
+def test_csv_numbers_parsed_strictly(tmp_path, bad, col):
+    x, y = (bad, "0.5") if col == "x" else ("0.5", bad)
+    p = tmp_path / "n.csv"
+    p.write_text(CSV_HEAD + f"0,a,{x},{y}\n0,a,1.0,1.0\n", encoding="utf-8")
+    with pytest.raises(InputError, match=rf"line 2, column {col}: (not a number|must be finite)"):
+        from semiflex.io import read_filaments_csv
+        read_filaments_csv(p, Box.square(3.0), ["a"])
+
+
+@pytest.mark.parametrize("lab", ["3_8", "+-3", "١", "1.0", "1" * 19])
+def test_csv_labels_parsed_strictly(tmp_path, lab):
+    from semiflex.io import read_filaments_csv
+
+    p = tmp_path / "l.csv"
+    p.write_text(CSV_HEAD + f"{lab},a,0.5,0.5\n{lab},a,1.0,1.0\n", encoding="utf-8")
+    with pytest.raises(InputError, match="line 2, column filament: not an integer"):
+        read_filaments_csv(p, Box.square(3.0), ["a"])
+
+
+def test_csv_plain_decimals_accepted(tmp_path):
+    from semiflex.io import read_filaments_csv
+
+    p = tmp_path / "ok.csv"
+    p.write_text(CSV_HEAD + "+7,a,.5,0.25e1\n+7,a, 1.,-0.5E-1 \n")
+    fs = read_filaments_csv(p, Box.square(3.0), ["a"])
+    np.testing.assert_array_equal(fs.vertices, [[0.5, 2.5], [1.0, -0.05]])
+
+
+def _base_doc():
+    return {"format": "semiflex-filaments", "version": 1, "box": {"Lx": 3.0, "Ly": 3.0},
+            "species": [{"name": "a", "mu": 1.0, "l_b": 0.01}],
+            "filaments": [{"species": "a", "points": [[0.2, 0.5], [2.8, 0.5]]}]}
+
+
+@pytest.mark.parametrize("where", ["top", "species", "filament", "format", "mode", "points"])
+def test_huge_user_strings_not_echoed(where):
+    big = "k" * 10_000_000
+    doc = _base_doc()
+    if where == "top":
+        doc[big] = 1
+    elif where == "species":
+        doc["species"][0]["name"] = big
+    elif where == "filament":
+        doc["filaments"][0]["species"] = big
+    elif where == "format":
+        doc["format"] = big
+    elif where == "mode":
+        doc["crosslinks"] = {"mode": big}
+    else:
+        doc["filaments"][0]["points"][1] = [big, 1.0]
+    with pytest.raises(InputError) as exc:
+        read_filaments_json(doc)
+    assert len(str(exc.value)) < 1000, len(str(exc.value))
+
+
+def test_huge_csv_species_not_echoed(tmp_path):
+    from semiflex.io import read_filaments_csv
+
+    p = tmp_path / "s.csv"
+    p.write_text(CSV_HEAD + "0," + "z" * 100_000 + ",0.5,0.5\n")
+    with pytest.raises(InputError, match="unknown species") as exc:
+        read_filaments_csv(p, Box.square(3.0), ["a"])
+    assert len(str(exc.value)) < 1000 + len(str(p))
+
+
+def test_json_integer_with_too_many_digits():
+    text = '{"format": "semiflex-filaments", "version": 1' + "0" * 5000 + "}"
+    with pytest.raises(InputError, match="malformed JSON"):
+        read_filaments_json(text)
+
+
+def test_file_larger_than_the_limit_refused(tmp_path, monkeypatch):
+    import json
+
+    from semiflex import io as sio
+
+    p = tmp_path / "f.json"
+    p.write_text(json.dumps(_base_doc()))
+    monkeypatch.setattr(sio, "_MAX_FILE_BYTES", 100)
+    with pytest.raises(InputError, match="MiB"):
+        read_filaments_json(str(p))
+
+
+def test_export_needs_numeric_discretisation_in_meta(straight):
+    """net.meta can come from a file: a max_segment string "3_8" is not read as 38."""
+    import dataclasses
+
+    net, _ = straight
+    for bad in ({"max_segment": "3_8", "interior_nodes": 0}, {"max_segment": None, "interior_nodes": "1"},
+                {"max_segment": None, "interior_nodes": 2.9}, {"max_segment": True, "interior_nodes": 0}):
+        with pytest.raises(InputError, match="invalid discretisation settings"):
+            network_to_json(dataclasses.replace(net, meta={"discretization": bad}))

@@ -690,41 +690,42 @@ def read_filaments_csv(path, box: Box, species) -> FilamentSet:
         sp: list[int] = []
         pts: list[list[tuple[float, float]]] = []
         cur = None
-        for row in reader:
-            where = f"line {reader.line_num}"
-            if not row or all(not c.strip() for c in row):
-                continue
+        full_f, full_i, isfinite = _CSV_FLOAT.fullmatch, _CSV_INT.fullmatch, math.isfinite
+        for row in reader:  # one pass, O(rows); the message text is made only on failure
             if len(row) != 4:
-                ctx.fail(where, f"expected 4 columns (filament,species,x,y), got {len(row)}")
-            lab_s, name, xs, ys = (c.strip() for c in row)
-            if not _CSV_INT.fullmatch(lab_s):
-                ctx.fail(f"{where}, column filament", f"not an integer: {_show(lab_s)}")
+                if not row or all(not c.strip() for c in row):
+                    continue
+                ctx.fail(f"line {reader.line_num}", f"expected 4 columns (filament,species,x,y), got {len(row)}")
+            lab_s, name, xs, ys = row[0].strip(), row[1].strip(), row[2].strip(), row[3].strip()
+            if not (full_i(lab_s) and full_f(xs) and full_f(ys) and name in index):
+                where = f"line {reader.line_num}"
+                if not full_i(lab_s):
+                    ctx.fail(f"{where}, column filament", f"not an integer: {_show(lab_s)}")
+                if name not in index:
+                    ctx.fail(f"{where}, column species", f"unknown species {_show(name)}; species are {_show(names)}")
+                for col, t in (("x", xs), ("y", ys)):  # plain decimals only: no "3_8", "nan", "inf"
+                    if not full_f(t):
+                        if _CSV_NONFINITE.fullmatch(t):
+                            ctx.fail(f"{where}, column {col}", f"must be finite, got {_show(t)}")
+                        ctx.fail(f"{where}, column {col}", f"not a number: {_show(t)}")
             lab = int(lab_s)
-            if name not in index:
-                ctx.fail(f"{where}, column species", f"unknown species {_show(name)}; species are {_show(names)}")
-            xy = []
-            for col, t in (("x", xs), ("y", ys)):
-                if not _CSV_FLOAT.fullmatch(t):  # plain decimals only: no "3_8", "nan", "inf"
-                    if _CSV_NONFINITE.fullmatch(t):
-                        ctx.fail(f"{where}, column {col}", f"must be finite, got {_show(t)}")
-                    ctx.fail(f"{where}, column {col}", f"not a number: {_show(t)}")
-                val = float(t)
-                if not math.isfinite(val):
-                    ctx.fail(f"{where}, column {col}", f"must be finite, got {_show(t)}")
-                xy.append(val)
+            x, y = float(xs), float(ys)
+            if not (isfinite(x) and isfinite(y)):
+                col, t = ("x", xs) if not isfinite(x) else ("y", ys)
+                ctx.fail(f"line {reader.line_num}, column {col}", f"must be finite, got {_show(t)}")
             if lab != cur:
                 if lab in seen:
-                    ctx.fail(f"{where}, column filament", f"filament {lab} appears again after "
-                                                          f"other filaments (its rows must be consecutive)")
+                    ctx.fail(f"line {reader.line_num}, column filament", f"filament {lab} appears again "
+                                                                        f"after other filaments (its rows must be consecutive)")
                 seen.add(lab)
                 labels.append(lab)
                 sp.append(index[name])
                 pts.append([])
                 cur = lab
             elif index[name] != sp[-1]:
-                ctx.fail(f"{where}, column species", f"species {_show(name)} differs from "
-                                                     f"{_show(names[sp[-1]])} earlier in filament {lab}")
-            pts[-1].append((xy[0], xy[1]))
+                ctx.fail(f"line {reader.line_num}, column species", f"species {_show(name)} differs from "
+                                                                    f"{_show(names[sp[-1]])} earlier in filament {lab}")
+            pts[-1].append((x, y))
     except csv.Error as exc:
         ctx.fail(f"line {reader.line_num}", f"malformed CSV: {exc}")
     if not pts:

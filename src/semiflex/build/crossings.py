@@ -120,14 +120,16 @@ def crossing_estimate(fs: FilamentSet) -> float:
     return total * total / (np.pi * fs.box.area)
 
 
-def _too_big(what: str, n: float, limit: float, fs: FilamentSet) -> None:
+def _too_big(what: str, n: float, limit: float, fs: FilamentSet, why: str) -> None:
     total = float(np.sum(fs.lengths))
     raise InputError(
         f"the crossing search would need {what} {n:.3g} (at most {limit:.3g}): {fs.n_filaments} "
-        f"filaments of total length {total:.4g} μm in a {fs.box.Lx:g} × {fs.box.Ly:g} μm box "
-        f"(≈ {total / np.sqrt(fs.box.area):.3g} box lengths; they would cross about "
-        f"{crossing_estimate(fs):.3g} times). Use fewer, shorter filaments, a larger box, or "
-        f"filaments that do not wind round the box so often")
+        f"filaments of total length {total:.4g} μm (≈ {total / np.sqrt(fs.box.area):.3g} box "
+        f"lengths) in a {fs.box.Lx:g} × {fs.box.Ly:g} μm box; {why}")
+
+
+_WINDING = ("isotropic filaments of this total length cross (ΣL)²/(πA) times: use fewer or "
+            "shorter filaments, a larger box, or filaments that wind round the box less often")
 
 
 def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings:
@@ -142,7 +144,7 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     """
     est = crossing_estimate(fs)
     if est > MAX_CROSSINGS:
-        _too_big("to find about", est, MAX_CROSSINGS, fs)
+        _too_big("to find about", est, MAX_CROSSINGS, fs, _WINDING)
     box = fs.box
     Lxy = box.lengths
     ef, p, q, s0 = _edges(fs)
@@ -172,7 +174,9 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     nxy = np.abs(kq - kp)  # (E, 2) number of grid lines crossed
     n_chunks = E + float(nxy.sum())  # an edge crossing k grid lines becomes k + 1 chunks
     if n_chunks > MAX_CHUNKS:
-        _too_big("cell-list pieces:", n_chunks, MAX_CHUNKS, fs)
+        _too_big("cell-list pieces:", n_chunks, MAX_CHUNKS, fs,
+                 f"their edges cross {n_chunks - E:.3g} cell boundaries of a {ncx} × {ncy} cell grid "
+                 f"(long edges in a dense network)")
     t_parts, e_parts = [np.zeros(E), np.ones(E)], [np.arange(E), np.arange(E)]
     for ax in (0, 1):
         n = nxy[:, ax]
@@ -213,7 +217,9 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
     sizes = np.diff(np.concatenate([starts, [cell_s.size]]))
     n_pairs = float(np.sum(sizes.astype(float) * (sizes - 1) / 2))
     if n_pairs > MAX_PAIRS:
-        _too_big("candidate pairs:", n_pairs, MAX_PAIRS, fs)
+        _too_big("candidate pairs:", n_pairs, MAX_PAIRS, fs,
+                 f"{int(sizes.max())} filament pieces lie in one cell of the cell list (filaments "
+                 f"piled on one spot cross each other pairwise)")
     rank = np.arange(cell_s.size) - np.repeat(starts, sizes)
     npart = np.repeat(sizes, sizes) - 1 - rank  # partners after each chunk in its cell
     del cell_s, rank
@@ -247,7 +253,8 @@ def find_crossings(fs: FilamentSet, cell_size: float | None = None) -> Crossings
         found.append(_make_crossings(fs, ef, p, q, s0, ea[hit], eb[hit], rel[hit], ta[hit], tb[hit]))
         n_found += found[-1].n
         if n_found > MAX_CROSSINGS:
-            _too_big("to store more than", n_found, MAX_CROSSINGS, fs)
+            _too_big("to store more than", n_found, MAX_CROSSINGS, fs,
+                     "that many crossings were found before the search was stopped")
     if not found:
         z = np.zeros(0)
         return Crossings(z.astype(np.int64), z.astype(np.int64), z, z, np.zeros((0, 2), np.int64))
