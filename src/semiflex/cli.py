@@ -55,10 +55,24 @@ def _load(path: str):
         rep = store.load_report(p)
         if rep is None:
             raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")
+        _check_ranges(net, rep, p)
         return net, rep, None
     spec, doc = load_config(p)
     net, rep = build_network(spec)
     return net, rep.to_dict(), doc
+
+
+def _check_ranges(net, rep: dict, p) -> None:
+    """A stored network obeys the physical ranges a built one does (semiflex.limits): box
+    sides, and ℓ_b/ℓ_c with the report's ℓ_c (species are checked when they are read)."""
+    from semiflex import limits
+
+    try:
+        limits.check("box_side", net.box.Lx, "box.Lx")
+        limits.check("box_side", net.box.Ly, "box.Ly")
+        limits.check_lb_over_lc(net.species, rep["l_c"], "report")
+    except InputError as exc:
+        raise InputError(f"{p}: {exc}") from None
 
 
 def _distinct(inp, out, what: str) -> None:
@@ -682,16 +696,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+MAX_MESSAGE = 600  # characters of an error line; messages may quote user input of any size
+
+
+def _one_line(msg: str) -> str:
+    """An error message as one line of at most MAX_MESSAGE characters: a value echoed from an
+    untrusted file (a 100 MB key, a 300-deep table) is cut in the middle, saying how much."""
+    msg = " ".join(str(msg).split())
+    if len(msg) <= MAX_MESSAGE:
+        return msg
+    head, tail = MAX_MESSAGE * 2 // 3, MAX_MESSAGE // 5
+    return f"{msg[:head]} …[{len(msg) - head - tail} characters cut]… {msg[-tail:]}"
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except SemiflexError as exc:
-        print(f"semiflex: error: {exc}", file=sys.stderr)
+        print(f"semiflex: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a path that cannot be read or written (missing folder, a directory, …)
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"semiflex: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"semiflex: error: {_one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("semiflex: interrupted", file=sys.stderr)
