@@ -193,6 +193,18 @@ def _mutate_json(doc: dict, kind: str, value) -> None:
         f[4]["points"] = [[1.4, 0.2], [1.4, 0.2], [1.5, 2.8]]
 
 
+def test_unmutated_inputs_succeed(tmp_path):
+    """The fuzz cases start from inputs that work: otherwise every case would be an error."""
+    p = tmp_path / "net.json"
+    p.write_text(json.dumps(_base_json()), encoding="utf-8")
+    rc, out, err = run_cli(["shear", str(p), "--json"])
+    assert rc == 0 and json.loads(out.strip().splitlines()[-1])["G"] > 0, err
+    c = tmp_path / "cfg.toml"
+    c.write_text(tomli_w.dumps(BASE_TOML), encoding="utf-8")
+    rc, out, err = run_cli(["shear", str(c), "--json"])
+    assert rc == 0 and json.loads(out.strip().splitlines()[-1])["G"] > 0, err
+
+
 @SETTINGS
 @given(muts=st.lists(st.tuples(JSON_MUTATIONS, st.sampled_from(NUMBERS + [0.43, 1e-17])), min_size=1, max_size=2))
 def test_json_networks(muts, tmp_path_factory):
