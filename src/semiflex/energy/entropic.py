@@ -1,18 +1,40 @@
 """Entropic (MacKintosh) stretching of thermally fluctuating segments, solved exactly.
 
+The law and its dimension
+-------------------------
 A segment of contour length L_arc and persistence length L_p = κ/k_BT held at end-to-end
-distance L carries the tension τ(L) given implicitly by (2.16),
+distance L under tension τ stores the thermal slack of its transverse undulations. With
+hinged ends the undulation modes are sin(q_n s), q_n = nπ/L; equipartition gives each mode
+and each transverse polarisation k_BT/(κq_n² + τ)·½ of stored length, so with ``m``
+polarisations (derivation in docs/results_entropic.md)
 
-    L_arc − L = k_BT/(2τ) [ a coth a − 1 ],        a = sqrt(τ/κ) L,
+    L_arc − L = m (k_BT/2) Σ_{n≥1} 1/(κ q_n² + τ) = (m k_BT/(4τ)) [ a coth a − 1 ],   a = sqrt(τ/κ) L.
 
-continued analytically to compression τ < 0 (a = i b, a coth a → b cot b). This module
-does not use the Padé fits (2.19–2.22) of the text: everything below is exact to
-rounding (≲1e-13 relative), with no tables.
+A planar (2D) filament has **one** transverse polarisation, ``transverse_modes = 1`` — the
+default, since the networks here are two-dimensional. The dissertation prints (2.16) with the
+prefactor k_BT/(2τ), which is MacKintosh's three-dimensional result, ``transverse_modes = 2``;
+it stays selectable. The m-mode law is (2.16) with k_BT → m k_BT/2 in the slack relation
+(L_p → 2L_p/m there; τ and κ unchanged), so one exact solver serves both.
+
+Which segment carries the slack
+-------------------------------
+The fluctuating unit is the **crosslink-to-crosslink span**: its slack is that of its whole
+rest length L0,span, not the sum of per-element slacks (which would scale as 1/(elements per
+span) and make the stiffening onset depend on the mesh). A span discretised into elements
+e with rest lengths f_e L0,span (Σ f_e = 1) is modelled as its elements in series, each
+carrying the span's law on its own share: τ_e(ℓ) = τ_span(ℓ/f_e), E_e(ℓ) = f_e E_span(ℓ/f_e).
+At a common tension the elements' lengths add to the span's L(τ) and their energies to
+E_span, so the force–extension of a span does not depend on how it is meshed (every element
+keeps a positive stiffness k_span/f_e: no zero modes of the interior nodes). Because all
+lengths are scaled by f_e, the element law is (2.16) itself with L_arc → f L_arc,
+L0 → f L0, κ → f² κ and k_BT → f k_BT. :func:`crosslink_spans` finds the spans of a pinned
+network; :func:`entropic_terms` assigns the slack per span.
 
 Formulation
 -----------
-With s = a² = τL²/κ (signed; s < 0 in compression) the bracket is s·g(s) with the
-universal function
+Below k_BT means the slack temperature m k_BT/2 (times f for a span element) and L_p = κ/k_BT
+correspondingly; with m = 2, f = 1 these are the printed (2.16)–(2.17). With s = a² = τL²/κ
+(signed; s < 0 in compression) the bracket is s·g(s) with the universal function
 
     g(s) = (√s coth √s − 1)/s = Σ_{k≥1} 2/(s + k²π²)      (Mittag-Leffler; the mode sum)
 
@@ -40,24 +62,25 @@ variables (s for |s| ≤ 1; a ∈ [1, 20] for tension, plus the closed-form inte
 a > 20 tail where coth a = 1 to 1e-17; a sinh-mapped r = √(s + π²) for compression,
 with the 1/x² Euler part π²(1/x − 1/x₁) integrated in closed form).
 
-Limits (derived from the above, checked in tests/test_entropic.py)
-------------------------------------------------------------------
-* Rest length (τ → 0, g → 1/3): L_arc − L0 = L0²/(6 L_p) *exactly*, i.e.
-  L0 = 2L_arc/(1 + √(1 + 2L_arc/(3L_p))); L_arc − L0 ≈ L_arc²/(6L_p) to leading order.
-* Small-force stiffness: dτ/dL at L0 = 90 κ²/(k_BT L0⁴) · (1 + L0/(3L_p))
-  → 90 κ²/(k_BT L_arc⁴) for L_arc ≪ L_p.
-* Full extension (a → ∞): τ = C/(L_arc − L)² − k_BT (1 + L_arc/(2L_p))/(L_arc − L) + O(1),
-  C = k_BT L_arc²/(4 L_p) = k_BT² L_arc²/(4κ) (the worm-like-chain divergence).
+Limits (physical k_BT and L_p = κ/k_BT again; m transverse polarisations; checked in
+tests/test_entropic.py)
+------------------------------------------------------------------------------------
+* Rest length (τ → 0, g → 1/3): L_arc − L0 = m L0²/(12 L_p) *exactly* (2D: L0²/(12L_p);
+  printed 3D: L0²/(6L_p)), i.e. L0 = 2L_arc/(1 + √(1 + m L_arc/(3L_p))).
+* Small-force stiffness: dτ/dL at L0 = 180 κ²/(m k_BT L0⁴) · (1 + m L0/(6L_p))
+  → 180 κ²/(k_BT L_arc⁴) in 2D, 90 κ²/(k_BT L_arc⁴) in 3D, for L_arc ≪ L_p.
+* Full extension (a → ∞): τ = C/(L_arc − L)² + O(1/(L_arc − L)), C = m² k_BT² L_arc²/(16 κ)
+  (the worm-like-chain divergence; 2D k_BT² L_arc²/(16κ), 3D k_BT² L_arc²/(4κ)).
 * Compression: b = √(−s) runs over (0, π) as L runs from L0 down to 0; the Euler
   divergence b → π is reached only at L → 0, where
-  τ = −κπ²/L² + k_BT/(L_arc − L) + O(L²), E ≈ κπ²/L — the Euler load of a rod of the
+  τ = −κπ²/L² + (m k_BT/2)/(L_arc − L) + O(L²), E ≈ κπ²/L — the Euler load of a rod of the
   current end-to-end length L (not of L_arc). So (2.16) gives a finite tension for
   every 0 < L < L_arc; the physical range of the law is exactly 0 < L < L_arc. (For
   L ≪ L0 the small-undulation derivation of (2.16) is of course no longer physical; the
   law is simply continued.)
 
-Note: (2.16) as printed is MacKintosh's 3D result (two transverse modes; each mode
-contributes k_BT/(τ + κk²π²/L²) to L_arc − L). It is implemented as printed.
+This module does not use the Padé fits (2.18)–(2.22) of the text: everything is exact to
+rounding (≲1e-13 relative), with no tables.
 
 Out of range
 ------------
@@ -329,39 +352,64 @@ def _eps_compression(c, x, xa):
 
 
 # ----------------------------------------------------------------------------- public scalar law
-def rest_length(L_arc, Lp):
-    """Zero-tension end-to-end length L0: L_arc − L0 = L0²/(6 L_p) (exact τ → 0 limit)."""
+TRANSVERSE_MODES_2D = 1   # a planar filament: one transverse polarisation (default)
+TRANSVERSE_MODES_3D = 2   # MacKintosh's 3D law, (2.16) as printed
+
+
+def check_transverse_modes(m) -> int:
+    """``transverse_modes`` must be 1 (2D, default) or 2 (3D, (2.16) as printed)."""
+    if isinstance(m, bool) or m not in (1, 2):
+        raise InputError(f"transverse_modes must be 1 (planar filament, 2D) or 2 (the printed 3D law "
+                         f"(2.16)), got {m!r}")
+    return int(m)
+
+
+def _slack_kbt(kBT, m):
+    """k_BT of the slack relation: m k_BT/2 (the printed (2.16) has m = 2)."""
+    return 0.5 * check_transverse_modes(m) * np.asarray(kBT, float)
+
+
+def rest_length(L_arc, Lp, transverse_modes=TRANSVERSE_MODES_2D):
+    """Zero-tension end-to-end length L0 (μm) of contour L_arc (μm), persistence length L_p
+    (μm): L_arc − L0 = m L0²/(12 L_p) (exact τ → 0 limit; 2D L0²/(12L_p), 3D L0²/(6L_p))."""
+    m = check_transverse_modes(transverse_modes)
     L_arc = np.asarray(L_arc, float)
-    return 2.0 * L_arc / (1.0 + np.sqrt(1.0 + 2.0 * L_arc / (3.0 * np.asarray(Lp, float))))
+    return 2.0 * L_arc / (1.0 + np.sqrt(1.0 + m * L_arc / (3.0 * np.asarray(Lp, float))))
 
 
-def contour_length(L0, Lp):
-    """Contour length whose zero-tension end-to-end length is L0: L0 + L0²/(6 L_p)."""
+def contour_length(L0, Lp, transverse_modes=TRANSVERSE_MODES_2D):
+    """Contour length (μm) whose zero-tension end-to-end length is L0: L0 + m L0²/(12 L_p)."""
+    m = check_transverse_modes(transverse_modes)
     L0 = np.asarray(L0, float)
-    return L0 + L0 * L0 / (6.0 * np.asarray(Lp, float))
+    return L0 + m * L0 * L0 / (12.0 * np.asarray(Lp, float))
 
 
-def small_force_stiffness(L_arc, kappa, kBT=KBT):
-    """dτ/dL at L0 (pN/μm): 90 κ²/(k_BT L0⁴)·(1 + L0/(3L_p)) (→ 90κ²/(k_BT L_arc⁴), L_arc ≪ L_p)."""
-    Lp = np.asarray(kappa, float) / kBT
-    L0 = rest_length(L_arc, Lp)
-    return 90.0 * np.asarray(kappa, float) * Lp * (1.0 + L0 / (3.0 * Lp)) / L0 ** 4
+def small_force_stiffness(L_arc, kappa, kBT=KBT, transverse_modes=TRANSVERSE_MODES_2D):
+    """dτ/dL at L0 (pN/μm): 180 κ²/(m k_BT L0⁴)·(1 + m L0/(6L_p)) (→ 180κ²/(k_BT L_arc⁴) in 2D,
+    90κ²/(k_BT L_arc⁴) in 3D, for L_arc ≪ L_p)."""
+    m = check_transverse_modes(transverse_modes)
+    kappa = np.asarray(kappa, float)
+    Lp = kappa / np.asarray(kBT, float)
+    L0 = rest_length(L_arc, Lp, m)
+    return 180.0 * kappa * Lp * (1.0 + m * L0 / (6.0 * Lp)) / (m * L0 ** 4)
 
 
-def extension_coefficient(L_arc, kappa, kBT=KBT):
-    """C in τ ≈ C/(L_arc − L)² as L → L_arc: C = k_BT L_arc²/(4 L_p) (pN·μm²)."""
-    Lp = np.asarray(kappa, float) / kBT
-    return kBT * np.asarray(L_arc, float) ** 2 / (4.0 * Lp)
+def extension_coefficient(L_arc, kappa, kBT=KBT, transverse_modes=TRANSVERSE_MODES_2D):
+    """C in τ ≈ C/(L_arc − L)² as L → L_arc: C = m² k_BT² L_arc²/(16 κ) (pN·μm²)."""
+    kt = _slack_kbt(kBT, transverse_modes)
+    return kt * kt * np.asarray(L_arc, float) ** 2 / (4.0 * np.asarray(kappa, float))
 
 
-def entropic_law(L, L_arc, kappa, kBT=KBT, order=2, L0=None):
-    """Exact (2.16) per element: returns (E (pN·μm), τ (pN), dτ/dL (pN/μm)); with
-    ``order`` < 2 the later entries are None. Arrays broadcast to a common shape (n,).
-    ``L0`` optionally gives the rest length (must equal :func:`rest_length` to rounding;
-    τ is then exactly 0 at L = L0). Elements outside 0 < L < L_arc give E = +inf and
-    τ, dτ/dL = NaN."""
+def entropic_law(L, L_arc, kappa, kBT=KBT, order=2, L0=None, transverse_modes=TRANSVERSE_MODES_2D):
+    """Exact m-mode law (module notes; m = ``transverse_modes``, 2 is (2.16) as printed) per
+    segment of end-to-end length L (μm), contour L_arc (μm), bending modulus κ (pN·μm²):
+    returns (E (pN·μm), τ (pN), dτ/dL (pN/μm)); with ``order`` < 2 the later entries are None.
+    Arrays broadcast to a common shape (n,). ``L0`` optionally gives the rest length (must
+    equal :func:`rest_length` to rounding; τ is then exactly 0 at L = L0). Elements outside
+    0 < L < L_arc give E = +inf and τ, dτ/dL = NaN."""
+    kBT = _slack_kbt(kBT, transverse_modes)   # the printed law at the slack temperature
     if L0 is None:
-        L0 = rest_length(L_arc, np.asarray(kappa, float) / np.asarray(kBT, float))
+        L0 = rest_length(L_arc, np.asarray(kappa, float) / kBT, TRANSVERSE_MODES_3D)
     L, L_arc, kappa, kBT, L0 = np.broadcast_arrays(*(np.asarray(v, float) for v in (L, L_arc, kappa, kBT, L0)))
     shape = L.shape
     L, L_arc, kappa, kBT, L0 = (np.ravel(v).copy() for v in (L, L_arc, kappa, kBT, L0))
@@ -409,11 +457,20 @@ def entropic_law(L, L_arc, kappa, kBT=KBT, order=2, L0=None):
 # ----------------------------------------------------------------------------- the term
 @dataclass(frozen=True, eq=False)
 class EntropicStretch(Term):
-    """Entropic stretching of each segment, exact MacKintosh law (2.16), ℓ = |d| the
-    end-to-end distance. Parameters: ``L_arc`` (n,) contour length (μm), ``kappa`` (n,)
-    bending modulus (pN·μm², L_p = κ/k_BT), ``kBT`` scalar or (n,) (pN·μm).
+    """Entropic stretching of each segment (element), exact m-mode law (module notes), ℓ = |d|
+    the element's end-to-end length.
 
-    law(d): E(ℓ) = ∫_{L0}^{ℓ} τ, dE/dd = τ n̂, d²E/dd² = (dτ/dℓ) n̂n̂ᵀ + (τ/ℓ)(I − n̂n̂ᵀ).
+    Each element is the share f = ``span_fraction`` of one crosslink-to-crosslink span (f = 1:
+    the element is its own span) and carries the span's law on that share, τ_e(ℓ) =
+    τ_span(ℓ/f), E_e(ℓ) = f E_span(ℓ/f) (module notes: the elements of a span in series).
+    Parameters, all (n,) unless stated: ``L_arc`` the element's share f·L_arc,span of its
+    span's contour length (μm); ``L0`` its zero-tension length f·L0,span (μm; default from
+    L_arc); ``kappa`` bending modulus (pN·μm², L_p = κ/k_BT); ``kBT`` scalar or (n,) (pN·μm);
+    ``span_fraction`` f in (0, 1], summing to 1 over each span; ``span`` (n,) int span index
+    (default: one span per element); ``transverse_modes`` 1 (2D, default) or 2 (the printed
+    3D (2.16)).
+
+    law(d): E(ℓ), dE/dd = τ n̂, d²E/dd² = (dτ/dℓ) n̂n̂ᵀ + (τ/ℓ)(I − n̂n̂ᵀ).
     Elements with ℓ ≤ 0 or ℓ ≥ L_arc get E = +inf and NaN derivatives (see the module
     notes); :meth:`check` raises NumericalError for them instead.
     """
@@ -422,6 +479,9 @@ class EntropicStretch(Term):
     kappa: np.ndarray = None
     kBT: np.ndarray | float = KBT
     L0: np.ndarray | None = None
+    span_fraction: np.ndarray | float = 1.0
+    span: np.ndarray | None = None
+    transverse_modes: int = TRANSVERSE_MODES_2D
 
     name = "stretch"
 
@@ -430,7 +490,8 @@ class EntropicStretch(Term):
         n = self.n_elements
         if self.d0.shape[1] != 1:
             raise InputError(f"{self.name}: one bond vector per element expected, got V={self.d0.shape[1]}")
-        for field_ in ("L_arc", "kappa", "kBT"):
+        object.__setattr__(self, "transverse_modes", check_transverse_modes(self.transverse_modes))
+        for field_ in ("L_arc", "kappa", "kBT", "span_fraction"):
             v = getattr(self, field_)
             if v is None:
                 raise InputError(f"EntropicStretch: parameter {field_} is required")
@@ -438,40 +499,68 @@ class EntropicStretch(Term):
             if not (np.all(np.isfinite(v)) and np.all(v > 0)):
                 raise InputError(f"EntropicStretch: {field_} must be positive and finite")
             object.__setattr__(self, field_, _ro(v))
-        exact = rest_length(self.L_arc, self.kappa / self.kBT)
+        f = self.span_fraction
+        if np.any(f > 1.0):
+            raise InputError("EntropicStretch: span_fraction must lie in (0, 1]")
+        span = np.arange(n) if self.span is None else np.asarray(self.span)
+        if span.shape != (n,) or not np.issubdtype(span.dtype, np.integer) or (n and span.min() < 0):
+            raise InputError(f"EntropicStretch: span must be ({n},) non-negative integer span indices")
+        if n and not np.allclose(np.bincount(span, weights=f)[np.unique(span)], 1.0, rtol=1e-12, atol=0.0):
+            raise InputError("EntropicStretch: the span fractions of each span must add up to 1")
+        object.__setattr__(self, "span", _ro(span, np.int64))
+        # the element law is the span law with every length scaled by f: κ → f²κ, k_BT → f k_BT
+        object.__setattr__(self, "_kappa_law", _ro(f * f * self.kappa))
+        object.__setattr__(self, "_kbt_law", _ro(f * self.kBT))
+        exact = rest_length(self.L_arc, self._kappa_law / self._kbt_law, self.transverse_modes)
         if self.L0 is None:
             object.__setattr__(self, "L0", _ro(exact))
         else:
             L0 = np.broadcast_to(np.asarray(self.L0, float), (n,))
             if not np.allclose(L0, exact, rtol=1e-12, atol=0.0):
                 raise InputError("EntropicStretch: L0 must be the zero-tension length of L_arc, "
-                                 "L_arc = L0 + L0²/(6 L_p)")
+                                 "L_arc = L0 + m L0²/(12 f L_p) (m transverse modes, f the span fraction)")
             object.__setattr__(self, "L0", _ro(L0))
 
     @property
     def persistence_length(self) -> np.ndarray:
+        """L_p = κ/k_BT per element, μm."""
         return self.kappa / self.kBT
 
     @property
     def rest_length(self) -> np.ndarray:
-        """Zero-tension end-to-end length L0 (μm)."""
+        """Zero-tension end-to-end length of each element, f·L0,span (μm)."""
         return self.L0
 
     @property
+    def n_spans(self) -> int:
+        return int(np.unique(self.span).size)
+
+    @property
+    def span_rest_length(self) -> np.ndarray:
+        """Zero-tension end-to-end length L0,span of each element's span (n,), μm."""
+        return self.L0 / self.span_fraction
+
+    @property
+    def span_contour_length(self) -> np.ndarray:
+        """Contour length L_arc,span of each element's span (n,), μm."""
+        return self.L_arc / self.span_fraction
+
+    @property
     def linear_stiffness(self) -> np.ndarray:
-        """dτ/dℓ at L0, pN/μm (the small-force spring constant)."""
-        Lp = self.persistence_length
-        return 90.0 * self.kappa * Lp * (1.0 + self.L0 / (3.0 * Lp)) / self.L0 ** 4
+        """dτ/dℓ of each element at its rest length, pN/μm (the span's small-force spring
+        constant k0 divided by f)."""
+        return small_force_stiffness(self.L_arc, self._kappa_law, self._kbt_law, self.transverse_modes)
 
     @property
     def linear_modulus(self) -> np.ndarray:
-        """Equivalent Hookean μ = k0·L0 (pN): HookeanStretch with this μ has the same
-        linear response about L0."""
+        """Equivalent Hookean μ = k0_el·ℓ0_el = k0_span·L0,span (pN): HookeanStretch with this μ
+        has the same linear response about L0."""
         return self.linear_stiffness * self.rest_length
 
     def tension(self, ell, order=1):
-        """(τ (pN), dτ/dℓ (pN/μm) or None) at end-to-end lengths ell (n,)."""
-        _, t, k = entropic_law(ell, self.L_arc, self.kappa, self.kBT, order=max(order, 1), L0=self.L0)
+        """(τ (pN), dτ/dℓ (pN/μm) or None) at element end-to-end lengths ell (n,)."""
+        _, t, k = entropic_law(ell, self.L_arc, self._kappa_law, self._kbt_law, order=max(order, 1),
+                               L0=self.L0, transverse_modes=self.transverse_modes)
         return t, k
 
     def out_of_range(self, d) -> np.ndarray:
@@ -493,7 +582,8 @@ class EntropicStretch(Term):
     def law(self, d, order=2):
         v = d[:, 0, :]
         ell = np.hypot(v[:, 0], v[:, 1])
-        e, tau, k = entropic_law(ell, self.L_arc, self.kappa, self.kBT, order=order, L0=self.L0)
+        e, tau, k = entropic_law(ell, self.L_arc, self._kappa_law, self._kbt_law, order=order, L0=self.L0,
+                                 transverse_modes=self.transverse_modes)
         if order == 0:
             return e, None, None
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -517,24 +607,62 @@ def _stretch_index(terms) -> int:
     return idx[0]
 
 
-def entropic_stretch(hookean: HookeanStretch, kappa, kBT=KBT) -> EntropicStretch:
-    """EntropicStretch on the elements of ``hookean`` with L_arc chosen so that the
-    zero-tension length equals each reference length |d0| (stress-free reference)."""
-    kappa = np.broadcast_to(np.asarray(kappa, float), (hookean.n_elements,))
+def crosslink_spans(net) -> np.ndarray:
+    """Span index (n_seg,) of every stretching element (``net.segments``, chain order): a new
+    span starts at the first segment of each chain and at every crosslink node, so a span is
+    the chain between two consecutive crosslinks, with its interior (bending or polyline)
+    nodes. Needs pinned crosslinks (InputError for spring networks, whose crosslinks sit
+    inside segments)."""
+    if net.crosslink_mode != "pin":
+        raise InputError("entropic stretching assigns the thermal slack per crosslink-to-crosslink span, which "
+                         "needs pinned crosslinks (crosslinks.mode = 'pin'); in a spring network the "
+                         "crosslinks sit inside segments")
+    snodes, _, sfil = net.segments
+    if snodes.shape[0] == 0:
+        return np.zeros(0, np.int64)
+    is_xl = np.zeros(net.n_nodes, bool)
+    is_xl[net.xl_node[net.xl_node >= 0]] = True
+    start = is_xl[snodes[:, 0]]
+    start[0] = True
+    start[1:] |= sfil[1:] != sfil[:-1]
+    return np.cumsum(start) - 1
+
+
+def entropic_stretch(hookean: HookeanStretch, kappa, kBT=KBT, span=None,
+                     transverse_modes=TRANSVERSE_MODES_2D) -> EntropicStretch:
+    """EntropicStretch on the elements of ``hookean``, stress free at the reference lengths
+    ℓ0 = |d0|. ``span`` (n,) groups the elements into crosslink-to-crosslink spans
+    (:func:`crosslink_spans`; default: every element its own span): each span gets the slack of
+    its rest length L0,span = Σ ℓ0 (L_arc,span = L0,span + m L0,span²/(12 L_p)) and each element
+    the share f = ℓ0/L0,span of it."""
+    n = hookean.n_elements
+    kappa = np.broadcast_to(np.asarray(kappa, float), (n,))
     L0 = hookean.rest_length
+    span = np.arange(n) if span is None else np.asarray(span, np.int64)
+    if span.shape != (n,):
+        raise InputError(f"span must have one index per element ({n}), got shape {span.shape}")
+    L0_span = np.bincount(span, weights=L0)[span]
+    f = np.minimum(L0 / L0_span, 1.0)   # (rounding can give 1 + ε for a one-element span)
+    Lp = kappa / np.asarray(kBT, float)
     return EntropicStretch(nodes=hookean.nodes, weights=hookean.weights, d0=hookean.d0,
-                           group=hookean.group, L_arc=contour_length(L0, kappa / kBT),
-                           kappa=kappa, kBT=kBT, L0=L0)
+                           group=hookean.group, L_arc=f * contour_length(L0_span, Lp, transverse_modes),
+                           kappa=kappa, kBT=kBT, L0=L0, span_fraction=f, span=span,
+                           transverse_modes=transverse_modes)
 
 
-def entropic_terms(net, kBT: float = KBT) -> list[Term]:
+def entropic_terms(net, kBT: float = KBT, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
     """:func:`~semiflex.energy.terms.network_terms` with the HookeanStretch replaced by an
-    EntropicStretch (κ of each segment's species; L_arc = L0 + L0²/(6L_p) with L0 = |d0|,
-    so the network is stress free as built). Bending and crosslink terms are unchanged."""
+    EntropicStretch: κ of each segment's species, the slack of each crosslink-to-crosslink span
+    (:func:`crosslink_spans`; L_arc,span = L0,span + m L0,span²/(12 L_p), L0,span the span's
+    reference length, so the network is stress free as built) shared by its elements in
+    series, ``transverse_modes`` 1 (2D, default) or 2 (printed 3D (2.16)). Bending and
+    crosslink terms are unchanged. The force–extension of a span does not depend on the number
+    of interior nodes."""
     terms = list(network_terms(net))
     i = _stretch_index(terms)
     kappa = np.array([s.kappa for s in net.species])[terms[i].group]
-    terms[i] = entropic_stretch(terms[i], kappa, kBT)
+    terms[i] = entropic_stretch(terms[i], kappa, kBT, span=crosslink_spans(net),
+                                transverse_modes=transverse_modes)
     return terms
 
 
@@ -544,9 +672,9 @@ def matched_hookean(term: EntropicStretch) -> HookeanStretch:
                           mu=term.linear_modulus)
 
 
-def matched_hookean_terms(net, kBT: float = KBT) -> list[Term]:
-    """network_terms with each segment's μ set to its entropic linear modulus (k0·L0)."""
-    terms = entropic_terms(net, kBT)
+def matched_hookean_terms(net, kBT: float = KBT, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
+    """network_terms with each segment's μ set to its entropic linear modulus (k0·L0 of its span)."""
+    terms = entropic_terms(net, kBT, transverse_modes)
     i = [j for j, t in enumerate(terms) if isinstance(t, EntropicStretch)][0]
     terms[i] = matched_hookean(terms[i])
     return terms
