@@ -1,13 +1,14 @@
-"""Strain stiffening of F-actin networks with the exact entropic stretching law (2.16),
+"""Strain stiffening of F-actin networks with the exact entropic stretching law (the planar,
+one-transverse-mode form of (2.16) by default; ``--transverse-modes 2`` for (2.16) as printed),
 against the Hookean law with the same linear response.
 
 Networks: monodisperse isotropic Mikado, L = 2 μm, L_p = 17 μm (κ = L_p k_BT), pinned
-crosslinks, one entropic segment per crosslink span (``interior_nodes = 0``; the span is
-the thermally fluctuating unit of (2.16)), spans shorter than ``--min-spacing`` dropped.
-μ is not a parameter: each span's stretching response comes from (2.16) with
-L_arc = L0 + L0²/(6L_p) (stress-free as built). The Hookean comparison gives every
-segment μ = k0·L0, k0 = dτ/dL at L0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)), so both models have
-the same linear modulus G_0. Two networks: A (``--box``, ``--L-over-lc``, default 10 μm, 8),
+crosslinks, spans shorter than ``--min-spacing`` dropped, ``interior_nodes = 0`` (one element
+per crosslink span; the slack belongs to the span whatever the mesh, so more interior nodes
+would change only the bending discretisation). μ is not a parameter: each span's stretching
+response comes from the entropic law with L_arc = L0 + m L0²/(12L_p) (m transverse modes;
+stress-free as built). The Hookean comparison gives every segment μ = k0·L0, k0 = dτ/dL at
+L0 = 180κ²/(m k_BT L0⁴)(1 + m L0/(6L_p)), so both models have the same linear modulus G_0. Two networks: A (``--box``, ``--L-over-lc``, default 10 μm, 8),
 which reaches γ = 0.3, and a denser B (``--dense-box``, ``--dense-L-over-lc``, default 5 μm,
 10), which strain-locks before (set ``--dense-box 0`` to skip it).
 
@@ -20,7 +21,7 @@ Solver notes. The entropic energy is +inf beyond full extension, and ``minimize_
 raises on a non-finite trial energy (``EnergyModel.value_and_gradient``), so this script
 wraps the model to return E = +inf there (the Armijo test then rejects the step). For the
 same reason ``strain_sweep`` cannot be used for the entropic law: its start for each step,
-the previous x at the new F, overstretches spans whose thermal slack L0²/(6L_p) is only
+the previous x at the new F, overstretches spans whose thermal slack m L0²/(12L_p) is only
 ~0.1–1 % of their length. The entropic sweep instead advances with adaptive sub-steps
 from a quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response), halving
 h while the predicted start is out of range or Newton fails, and stops when h < 1e-7
@@ -28,7 +29,8 @@ h while the predicted start is out of range or Newton fails, and stops when h < 
 
     python benchmarks/entropic_stiffening.py [--box 10] [--L-over-lc 8] [--dense-box 5]
         [--dense-L-over-lc 10] [--min-spacing 0.05] [--seed 1] [--gamma-max 0.3] [--steps 15]
-        [--out-png docs/figures/entropic_stiffening.png] [--out-md docs/results_entropic.md]
+        [--transverse-modes 1] [--out-png docs/figures/entropic_stiffening.png]
+        [--out-md docs/results_entropic.md]
 """
 
 from __future__ import annotations
@@ -74,12 +76,12 @@ class InfTolerantModel(EnergyModel):
             return np.inf, np.full(self.n_free, np.nan)
 
 
-def build(box, L_over_lc, min_spacing, seed):
+def build(box, L_over_lc, min_spacing, seed, modes):
     sp = Species.from_persistence_length("actin", 1.0, LP, Monodisperse(L_FIL), kBT=KBT)
     spec = NetworkSpec(Box.square(box), (sp,), (Density(L_over_lc=L_over_lc),),
                        crosslinks=CrosslinkSpec(min_spacing=min_spacing), interior_nodes=0, seed=seed)
     net, rep = build_network(spec)
-    st = entropic_terms(net, KBT)[0]
+    st = entropic_terms(net, KBT, modes)[0]
     mu_bar = float(np.median(st.linear_modulus))
     # the species μ is not used by either energy here; it only sets the solvers' force scale
     net = dataclasses.replace(net, species=(dataclasses.replace(sp, mu=mu_bar),))
@@ -157,11 +159,11 @@ def continuation_sweep(model, gammas, tol=1e-6, log=print, verbose=False, max_wa
                                   G_reached=float(lr.G), x_reached=x)
 
 
-def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, log=print):
+def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, modes, log=print):
     """Entropic and matched-Hookean sweeps of one network; returns a dict of results."""
-    net, rep, mu_bar = build(box, L_over_lc, min_spacing, seed)
-    me = InfTolerantModel(net, terms=entropic_terms(net, KBT))
-    mh = InfTolerantModel(net, terms=matched_hookean_terms(net, KBT))
+    net, rep, mu_bar = build(box, L_over_lc, min_spacing, seed, modes)
+    me = InfTolerantModel(net, terms=entropic_terms(net, KBT, modes))
+    mh = InfTolerantModel(net, terms=matched_hookean_terms(net, KBT, modes))
     st = me.terms[0]
     G0e, G0h = linear_response(me).G, linear_response(mh).G
     log(f"network box {box:g} μm, L/ℓc {L_over_lc:g}: {net.n_filaments} filaments, {net.n_nodes} nodes, "
@@ -194,7 +196,8 @@ def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, log=print):
                 tmh=swh.tangent_modulus(), ext=ext, tau=tau, n_dof=me.n_free,
                 share_e=stretch_share(me, swe.states[ie], swe.gammas[ie]),
                 share_h=stretch_share(mh, swh.states[ie], swh.gammas[ie]),
-                share_h_end=stretch_share(mh, swh.states[-1], swh.gammas[-1]), box=box, L_over_lc=L_over_lc)
+                share_h_end=stretch_share(mh, swh.states[-1], swh.gammas[-1]), box=box, L_over_lc=L_over_lc,
+                modes=modes)
 
 
 def plot(results, path):
@@ -204,7 +207,7 @@ def plot(results, path):
         G0 = r["G0e"]
         ge, gh = r["swe"].gammas, r["swh"].gammas
         ax.semilogy(np.r_[0.0, ge], np.r_[1.0, r["Ge"] / G0], "o-", color="tab:red",
-                    label="entropic (2.16): exact tangent")
+                    label=f"entropic ({'planar, m = 1' if r['modes'] == 1 else '(2.16) as printed, m = 2'}): exact tangent")
         if ge.size > 1:
             ax.semilogy(ge, r["tme"] / G0, "x", color="tab:red", ms=7, label="entropic: dσ/dγ (finite diff.)")
         ax.semilogy(np.r_[0.0, gh], np.r_[1.0, r["Gh"] / G0], "s-", color="tab:blue", ms=4,
@@ -252,7 +255,7 @@ def _section(title, r, tol):
 * Network: box {r['box']:g} μm, L/ℓ_c target {r['L_over_lc']:g} (ℓ_c of all crossings {rep.l_c:.4f} μm),
   {net.n_filaments} filaments, {net.n_nodes} nodes ({r['n_dof']} DOF), {st.n_elements} spans; span rest
   length L0 median {np.median(L0):.4f} μm (range {L0.min():.4f}–{L0.max():.4f}); thermal slack
-  (L_arc − L0)/L0 = L0/(6L_p): median {np.median((st.L_arc - L0) / L0):.2e}.
+  (L_arc − L0)/L0 = m L0/(12L_p): median {np.median((st.L_arc - L0) / L0):.2e}.
 * Matched Hookean μ = k0·L0: median {r['mu_bar']:.4g} pN (ℓ_b = √(κ/μ) = {np.sqrt(st.kappa[0] / r['mu_bar']) * 1e3:.2f} nm).
 * G_0 = {r['G0e']:.6g} pN/μm (entropic), {r['G0h']:.6g} pN/μm (Hookean): relative difference
   {abs(r['G0e'] / r['G0h'] - 1):.1e}.
@@ -291,10 +294,65 @@ def _reading(name, r):
                 f"tension-bearing set of spans is at full extension (max (ℓ − L0)/(L_arc − L0) = "
                 f"{np.nanmax(r['ext']):.6f}, max tension {np.nanmax(r['tau']):.3g} pN), the last equilibrium "
                 f"has G_γ/G_0 ~ {r['info']['G_reached'] / r['G0e']:.0e} (near-singular Hessian: order of "
-                f"magnitude only), and sub-steps down to Δγ = 1e-7 no longer converge. The pure law (2.16) "
+                f"magnitude only), and sub-steps down to Δγ = 1e-7 no longer converge. The pure entropic law "
                 f"has no enthalpic backbone compliance to take over. The Hookean network goes on to "
                 f"G_γ/G_0 = {r['Gh'][-1] / r['G0e']:.3g} at γ = {gh[-1]:.2f}.")
     return txt
+
+
+DERIVATION = """## The law for a planar filament, derived (vs the dissertation's (2.16)–(2.22))
+
+A crosslink-to-crosslink span of contour length ℓ_arc, held at end-to-end distance ℓ along x under
+tension τ, fluctuates transversely with m polarisations u_α(s), α = 1 … m: m = 1 for a filament
+confined to the plane of a 2D network, m = 2 in space. The weakly bending energy is
+
+    H = ½ ∫_0^ℓ Σ_α [ κ (u_α″)² + τ (u_α′)² ] ds.
+
+With hinged ends (u = u″ = 0 at the crosslinks) the modes are u_α = Σ_n a_{α,n} sin(q_n s),
+q_n = nπ/ℓ, and H = (ℓ/4) Σ_{α,n} (κq_n⁴ + τq_n²) a_{α,n}². Equipartition gives
+⟨a_{α,n}²⟩ = 2k_BT/[ℓ(κq_n⁴ + τq_n²)], and the contour stored in the undulations is
+
+    ℓ_arc − ℓ = ½ ∫_0^ℓ Σ_α ⟨(u_α′)²⟩ ds = ½ Σ_{α,n} (ℓ/2) q_n² ⟨a_{α,n}²⟩ = m (k_BT/2) Σ_{n≥1} 1/(κq_n² + τ).
+
+With a² = τℓ²/κ and the Mittag-Leffler series Σ_{n≥1} 1/(n²π² + a²) = (a coth a − 1)/(2a²),
+Σ_n 1/(κq_n² + τ) = (ℓ²/κ)(a coth a − 1)/(2a²) = (a coth a − 1)/(2τ), so
+
+    ℓ_arc − ℓ = (m k_BT / 4τ) [ a coth a − 1 ],   a = √(τ/κ) ℓ.                                (*)
+
+* m = 2 gives k_BT/(2τ)[a coth a − 1]: **(2.16) as printed is the three-dimensional law**
+  (MacKintosh et al., two transverse polarisations), and (2.17), x_arc − x = (1/2φ)[x√φ coth(x√φ) − 1]
+  with x = ℓ/L_p, φ = τL_p²/κ, is its dimensionless form. For the planar filaments of the 2D networks
+  simulated here m = 1: x_arc − x = (1/4φ)[x√φ coth(x√φ) − 1], half the slack at every tension.
+  Equivalently the m-mode law is (2.16) with k_BT → m k_BT/2 (L_p → 2L_p/m in the slack relation only).
+* Rest length (τ → 0, (a coth a − 1)/a² = 1/3 − a²/45 + …): ℓ_arc − ℓ0 = m k_BT ℓ0²/(12κ) =
+  **m ℓ0²/(12 L_p)**: ℓ0²/(12L_p) in 2D (the value guessed in issue #14 is right), ℓ0²/(6L_p) for the
+  printed law.
+* Small-force stiffness: from (*) at τ → 0, −dℓ = (m/4L_p)[(2ℓ0/3) dℓ − ℓ0⁴ dτ/(45κ)], so
+  k0 = dτ/dℓ = **(180κ²/(m k_BT ℓ0⁴))(1 + m ℓ0/(6L_p))**: 180κ²/(k_BT ℓ0⁴) in 2D for ℓ0 ≪ L_p (the
+  issue's k0 is right), MacKintosh's 90κ²/(k_BT ℓ0⁴) in 3D.
+* Full extension (a → ∞, a coth a − 1 → a − 1): ℓ_arc − ℓ ≈ m k_BT ℓ/(4√(τκ)), i.e.
+  τ ≈ m² k_BT² ℓ_arc²/(16κ (ℓ_arc − ℓ)²); compression: a → iπ as τ → −κπ²/ℓ², the Euler load.
+* The fits (2.18)–(2.22) (Taylor series (2.18), the two-sided Padé-type forms (2.19)–(2.21), the
+  tension fit (2.22)) approximate φ(x) of (2.17) and are not needed: `entropic_law` solves (*) exactly
+  for either m (module notes of `src/semiflex/energy/entropic.py`).
+
+**Which length carries the slack.** The fluctuating unit is the crosslink-to-crosslink span, so its
+slack is m L0²/(12L_p) of the span's rest length L0. Giving every discretisation element its own slack
+m ℓ_e²/(12L_p) instead sums to (Σ_e f_e²) m L0²/(12L_p) with f_e = ℓ_e/L0 — 1/k of the span's slack for
+k equal elements — so the stiffening onset moved with the mesh. Now each element holds the share f_e of
+its span and the span's law on it (τ_e(ℓ) = τ_span(ℓ/f_e), E_e(ℓ) = f_e E_span(ℓ/f_e)): elements in
+series, at a common tension their lengths add up to the span's ℓ(τ) and their energies to E_span.
+
+**Tests** (`tests/test_entropic.py`): (*) against the mode sum summed term by term (2·10⁵ modes plus
+the tail; 1e-8 relative, tension and compression to 0.9 of the Euler load, m = 1 and 2); brentq on the
+m-mode (2.17) (1e-9, x_arc = 0.01–10); quad of τ for E (1e-10); finite differences of τ, dτ/dℓ and of
+the element law with span shares; the limits above; and one span of L0 = 0.6 μm (L_p = 2 μm) meshed into
+1, 2, 4 and 8 unequal elements, interior nodes relaxed by an independent Newton solve, pulled from 0.5 L0
+to 0.995 of full extension: end tension and energy equal the span law to ≤ 6e-12 (asserted 1e-6), where
+the per-element slack would have held 0.50, 0.28 and 0.13 of the span's slack and 7.9×, 39× and 382×
+the tension at 1 % of the slack (m = 1). A network built with 0, 1 and 3 interior nodes gets the same span
+contour lengths, rest lengths and span stiffnesses (1e-12).
+"""
 
 
 def main():
@@ -308,24 +366,28 @@ def main():
     ap.add_argument("--gamma-max", type=float, default=0.3)
     ap.add_argument("--steps", type=int, default=15)
     ap.add_argument("--tol", type=float, default=1e-6)
+    ap.add_argument("--transverse-modes", type=int, choices=(1, 2), default=1,
+                    help="1: planar filament (2D, default); 2: (2.16) as printed (3D)")
     ap.add_argument("--out-png", default=os.path.join(ROOT, "docs", "figures", "entropic_stiffening.png"))
     ap.add_argument("--out-md", default=os.path.join(ROOT, "docs", "results_entropic.md"))
     a = ap.parse_args()
     t_all = time.perf_counter()
     gam = np.linspace(0.0, a.gamma_max, a.steps + 1)[1:]
-    results = [run_config(a.box, a.L_over_lc, a.min_spacing, a.seed, gam, a.tol)]
+    m = a.transverse_modes
+    results = [run_config(a.box, a.L_over_lc, a.min_spacing, a.seed, gam, a.tol, m)]
     if a.dense_box > 0:
-        results.append(run_config(a.dense_box, a.dense_L_over_lc, a.min_spacing, a.seed, gam, a.tol))
+        results.append(run_config(a.dense_box, a.dense_L_over_lc, a.min_spacing, a.seed, gam, a.tol, m))
     os.makedirs(os.path.dirname(os.path.abspath(a.out_png)), exist_ok=True)
     plot(results, a.out_png)
     rel = os.path.relpath(a.out_png, os.path.dirname(os.path.abspath(a.out_md)))
     cmd = (f"python benchmarks/entropic_stiffening.py --box {a.box:g} --L-over-lc {a.L_over_lc:g} "
            f"--dense-box {a.dense_box:g} --dense-L-over-lc {a.dense_L_over_lc:g} --min-spacing {a.min_spacing:g} "
-           f"--seed {a.seed} --gamma-max {a.gamma_max:g} --steps {a.steps} --tol {a.tol:g}")
+           f"--seed {a.seed} --gamma-max {a.gamma_max:g} --steps {a.steps} --tol {a.tol:g} --transverse-modes {m}")
     st = results[0]["st"]
     reading = "\n".join(_reading(n, r) for n, r in zip("AB", results))
     sections = "\n".join(_section(t, r, a.tol) for t, r in
                           zip(("Network A (sparse): to γ = %g" % a.gamma_max, "Network B (denser)"), results))
+    law = {1: "planar (one transverse mode, the default)", 2: "(2.16) as printed (two transverse modes, 3D)"}[m]
     md = f"""# Entropic (MacKintosh) stretching: strain stiffening
 
 Generated by `benchmarks/entropic_stiffening.py` ({time.strftime('%Y-%m-%d')}, Python
@@ -335,11 +397,12 @@ Generated by `benchmarks/entropic_stiffening.py` ({time.strftime('%Y-%m-%d')}, P
 
 Monodisperse isotropic Mikado networks of F-actin: L = {L_FIL:g} μm, L_p = {LP:g} μm (κ = L_p k_BT =
 {st.kappa[0]:.4g} pN·μm², k_BT = {KBT:g} pN·μm), pinned crosslinks, spans shorter than {a.min_spacing:g} μm
-dropped, one entropic segment per crosslink span (`interior_nodes = 0`: the span is the fluctuating
-unit of (2.16)). No μ is chosen: entropic `EnergyModel(net, terms=entropic_terms(net))` with
-L_arc = L0 + L0²/(6L_p) per span (stress free as built); Hookean comparison `matched_hookean_terms(net)`,
-μ = k0·L0 per span with k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)), so both have the same G_0. Simple shear
-in {a.steps} recorded steps to γ = {a.gamma_max:g}, damped Newton.
+dropped, `interior_nodes = 0` (one element per crosslink span). Law: {law}, m = {m}. No μ is chosen:
+entropic `EnergyModel(net, terms=entropic_terms(net, transverse_modes={m}))` with
+L_arc = L0 + m L0²/(12L_p) per crosslink-to-crosslink span (stress free as built); Hookean comparison
+`matched_hookean_terms(net, transverse_modes={m})`, μ = k0·L0 per span with
+k0 = 180κ²/(m k_BT L0⁴)(1 + m L0/(6L_p)), so both have the same G_0. Simple shear in {a.steps} recorded
+steps to γ = {a.gamma_max:g}, damped Newton. The derivation of the law is at the end of this page.
 
 ![G_γ/G_0 vs γ]({rel})
 
@@ -348,11 +411,14 @@ in {a.steps} recorded steps to γ = {a.gamma_max:g}, damped Newton.
 
 {reading}
 
-Spans cannot exceed L_arc, whose slack is only L0/(6L_p) ≈ 0.1–1 % of their length, so once a
+Spans cannot exceed L_arc, whose slack is only m L0/(12L_p) ≈ 0.1–1 % of their length, so once a
 tension-bearing path forms the entropic tangent modulus rises faster than the Hookean one;
 compressed spans saturate at their Euler load −κπ²/L², so compression is softer than Hookean (the
 entropic network can be slightly softer at intermediate strains, where stiffening is still mostly
-geometric: bending → stretching).
+geometric: bending → stretching). The planar law has half the slack of the printed 3D one and twice
+its small-force stiffness, so the same network stiffens more and locks earlier with m = 1 (with the
+default arguments, 2026-12-17: `--transverse-modes 2` gives G_γ/G_0 = 27.4 instead of 30.1 for network A
+at γ = 0.3 and strain locking of network B at γ* ≈ 0.1144 instead of 0.1098).
 
 ## Solver notes
 
@@ -362,18 +428,7 @@ geometric: bending → stretching).
   previous x at the new F) overstretches spans, so the script uses adaptive continuation from a
   quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response).
 
-## The law (src/semiflex/energy/entropic.py)
-
-Exact solution of (2.16), no Padé fits: with s = τL²/κ, (2.16) is G ≡ 2L_p(L_arc − L)/L² = g(s),
-g(s) = (√s coth √s − 1)/s = Σ_k 2/(s + k²π²); g is inverted per element by safeguarded Newton (to
-rounding), τ = κs/L², dτ/dL = κ[(dG/dL)/(g′(s)L²) − 2s/L³], and E = −(k_BT/2) ∫_0^s s′g′(s′)/√(1 +
-2x_arc g(s′)) ds′ by Gauss–Legendre on smooth branch variables (closed-form tail at full extension).
-Tested (tests/test_entropic.py) against brentq on (2.17) (≤ 1e-9 relative, x_arc = 0.01–10), quad of
-τ (1e-10), finite differences, and the limits: L_arc − L0 = L0²/(6L_p) exactly (≈ L_arc²/(6L_p));
-k0 = 90κ²/(k_BT L0⁴)(1 + L0/(3L_p)) → 90κ²/(k_BT L_arc⁴); τ = k_BT L_arc²/(4L_p δ²) −
-k_BT(1 + L_arc/(2L_p))/δ + κ/(4L_p²) − κ/L_arc² + O(δ), δ = L_arc − L; and in compression
-τ = −κπ²/L² + k_BT/(L_arc − L) + O(L²) — the Euler divergence is reached only as L → 0.
-"""
+{DERIVATION}"""
     atomic_write_text(a.out_md, md)
     print(f"wrote {a.out_png} and {a.out_md} ({time.perf_counter() - t_all:.0f} s)")
 
