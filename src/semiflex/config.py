@@ -25,6 +25,7 @@ Unknown keys are errors (a typo must not be silently ignored).
 
 from __future__ import annotations
 
+import sys
 import tomllib
 from pathlib import Path
 
@@ -130,6 +131,9 @@ def read_toml(path: str | Path, what: str = "config") -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays/tables recursively
+        raise ConfigError(f"{p}: malformed TOML: arrays or inline tables nested too deeply "
+                          f"(more than Python's recursion limit, {sys.getrecursionlimit()})") from None
 
 
 def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:

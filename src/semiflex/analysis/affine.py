@@ -8,14 +8,16 @@ series, so a study names it explicitly (:data:`AFFINE_FORMULAS`): Chapter 3 divi
 series, monodisperse included, by (3.5) = (A.18) from the number density; Chapter 4 by (4.2)
 of the matrix; Chapter 5 by (5.7). For several species the prediction is that of the matrix
 (species 0) alone, as in Chapter 4. Every function returns the value and the name of the
-formula used, so reports can say what they compared against.
+formula used, so reports can say what they compared against. A measured ℓ_c (from a build
+report, possibly read from an untrusted file) must be a positive length with every species'
+ℓ_b/ℓ_c in its stated range (:mod:`semiflex.limits`), else InputError.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from semiflex import theory
+from semiflex import limits, theory
 
 
 def _matrix(net):
@@ -23,6 +25,11 @@ def _matrix(net):
     n0 = int(net.meta.get("counts_placed", [np.sum(net.source.species == 0)])[0])
     rho = n0 / net.box.area
     return sp, rho
+
+
+def _check_lc(net, l_c: float) -> float:
+    limits.check_lb_over_lc(net.species, l_c, "measured l_c")
+    return float(l_c)
 
 
 #: names accepted by :func:`affine_modulus` (``"3.5"`` is the same formula as ``"A.18"``)
@@ -56,7 +63,7 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
         raise InputError(f"the affine formula ({formula}) is for isotropic networks; this one has "
                          f"S = {S:g}: use (5.7)")
     if formula == "4.2":
-        return float(theory.g_affine_monodisperse(sp.mu, dist.L, l_c)), "(4.2) with measured l_c"
+        return float(theory.g_affine_monodisperse(sp.mu, dist.L, _check_lc(net, l_c))), "(4.2) with measured l_c"
     if mono:
         return float(theory.g_affine_monodisperse_rho(sp.mu, rho, dist.L)), "(3.5)=(A.18)"
     return float(theory.g_affine_polydisperse(sp.mu, rho, dist)), "(3.5)=(A.18)"
@@ -75,6 +82,7 @@ def l_c_theory(net) -> tuple[float, str]:
 
 
 def L_over_lambda(net, l_c: float, z: float = 1.0 / 3.0) -> float:
-    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1)."""
+    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); ``l_c`` in μm."""
+    l_c = _check_lc(net, l_c)
     sp, _ = _matrix(net)
     return float(sp.lengths.mean() / theory.nonaffinity_length(l_c, sp.l_b, z))

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiflex.energy.model import EnergyModel
-from semiflex.errors import InputError
+from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy, affine
@@ -340,9 +340,21 @@ class LabileSimulation:
             self.work += self.eq.force * (self.eq.d - d0)
         else:
             self.work += self.eq.evaluation().energy - E0 if self.eq.d != d0 else 0.0
-        if not info.converged:
-            self.n_unconverged += 1
         self.max_residual = max(self.max_residual, info.residual)
+        self._require_converged(info)
+
+    def _require_converged(self, info) -> None:
+        """A re-equilibration that missed its tolerance ends the run with ConvergenceError
+        (a non-equilibrium state must not be reported as a creep result) — unless the network
+        has yielded: it then has no equilibrium and the run stops, flagged ``yielded``."""
+        if info.converged:
+            return
+        self.n_unconverged += 1
+        if not self.yielded:
+            raise ConvergenceError(
+                f"re-equilibration at step {self.step} (t = {self.t:.6g}) did not converge: residual "
+                f"force {info.residual:.3g} pN above the tolerance {self.eq.tol_abs:.3g} pN after "
+                f"{info.iterations} iterations; refusing to report results from non-equilibrium states")
 
     def _apply_phase(self, k: int) -> None:
         ph = self.schedule.phases[k]
@@ -358,6 +370,7 @@ class LabileSimulation:
             info = self.eq.relax()
             self._last_iter = info.iterations
             self.work += self.eq.evaluation().energy - E0
+            self._require_converged(info)
         self.next_phase = k + 1
         self._record()  # and just after (the elastic jump)
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from semiflex import limits
 from semiflex.analysis.affine import L_over_lambda, affine_modulus, l_c_theory
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
@@ -87,6 +88,8 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     if method not in SHEAR_METHODS:
         raise InputError(f"--method must be one of {SHEAR_METHODS}, got {method!r}")
     strain = check_strain(strain)
+    # before any solve: ℓ_b/ℓ_c where the solvers mean something (docs/formats.md, "Physical ranges")
+    limits.check_lb_over_lc(net.species, report["l_c"], "build report")
     t0 = time.perf_counter()
     model = EnergyModel(net) if model is None else model
     lr = linear_response(model, backend=backend)

@@ -9,6 +9,13 @@ one sparse factorisation and 4 back-substitutions. For simple shear (F01 = γ) t
 G = (1/A)[E_γγ − E_γu E_uu⁻¹ E_uγ]; the Born (affine) term E_γγ/A alone is the exact affine
 modulus of the same network, an upper bound on G. The non-affine displacement per unit
 strain is δu/δγ = −E_uu⁻¹ E_uγ. Moduli are 2D, pN/μm.
+
+The formula is the response of an *equilibrium*: off equilibrium the same algebra returns a
+number that is no modulus (or calls a state floppy that is merely unrelaxed). So the state
+is checked first with the project's convergence criterion (docs/architecture.md,
+"Convergence"; :func:`semiflex.solve.minimize.force_scale`): residual = max|∂E/∂u| /
+(μ_max · max(‖F − I‖_max, 1e-8)) must not exceed ``tol`` (default 1e-6, the tolerance of
+:func:`~semiflex.solve.minimize.minimize_newton`), else ConvergenceError.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex.box import shear_axes
-from semiflex.errors import NotRigidError
+from semiflex.errors import ConvergenceError, InputError, NotRigidError
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 
 _SHEAR = 1  # index of F01 in the row-major flattening
@@ -53,13 +60,36 @@ class LinearResponse:
         return float(np.einsum("ijkl,i,j,k,l->", self.C, t, n, t, n))
 
 
+def equilibrium_residual(model, x, F) -> float:
+    """The convergence measure of docs/architecture.md at (x, F): max|∂E/∂u| / force_scale
+    (dimensionless; 0 for a model without free DOFs)."""
+    from semiflex.solve.minimize import force_scale
+
+    _, g = model.value_and_gradient(x, F)
+    if not g.size:
+        return 0.0
+    r = float(np.abs(g).max() / force_scale(model, F))
+    return r if np.isfinite(r) else float("inf")
+
+
 def linear_response(model, F=None, x=None, *, backend: str = "auto",
-                    solver: SymmetricSolver | None = None) -> LinearResponse:
+                    solver: SymmetricSolver | None = None, tol: float = 1e-6) -> LinearResponse:
     """Linear response at (x, F); default the undeformed reference state (x = 0, F = I),
-    which is exactly relaxed for a stress-free network. ``x`` must be an equilibrium."""
+    which is exactly relaxed for a stress-free network.
+
+    ``x`` (n_free,) must be an equilibrium at F: if :func:`equilibrium_residual` exceeds
+    ``tol`` (in (0, 1)), ConvergenceError — relax the state first (``minimize_newton``)."""
     t0 = time.perf_counter()
     F = np.eye(2) if F is None else np.asarray(F, float)
     x = model.zeros() if x is None else np.asarray(x, float)
+    if not (0 < tol < 1):
+        raise InputError(f"tolerance must lie in (0, 1), got {tol}")
+    resid = equilibrium_residual(model, x, F)
+    if not resid <= tol:
+        raise ConvergenceError(
+            f"linear response asked at a state that is not an equilibrium: residual max|∂E/∂u|/"
+            f"(μ_max·max|F − I|) = {resid:.3g} > {tol:g}; relax it first (minimize_newton) — "
+            f"the response of an unrelaxed state is no modulus")
     solver = SymmetricSolver(backend) if solver is None else solver
     H, HuF, HFF = model.second_derivatives(x, F)
     try:
