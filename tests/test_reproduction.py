@@ -156,3 +156,35 @@ def test_signed_curves_keep_their_negative_values():
     v = evaluate(c, df, "xm")
     np.testing.assert_allclose(v.samples[0].values, [-0.05 * s for s in range(1, 6)])
     assert v.verdict == "reproduced"
+
+
+def test_reproduce_command_one_json_document_and_report(tmp_path, capsys):
+    """`semiflex reproduce STUDY --report R --json`: runs, plots, tests the claims and prints
+    exactly one JSON document; `reproduce all --no-run` plots and reports every study file
+    without computing anything."""
+    import json
+
+    from semiflex.cli import main
+    from test_study import write_study
+
+    p = write_study(tmp_path, seeds="[1, 2, 3, 4, 5]", targets="[6.0]")
+    p.write_text(p.read_text() + '\n[[claims]]\nid = "t1"\ntext = "rigid"\ntest = "greater"\n'
+                 'metric = "G_over_G_affine"\nseries = ["tiny"]\nx = 6.0\nexpect = { value = 0.0 }\n')
+    rep = tmp_path / "reproduction.md"
+    res = tmp_path / "res"
+    assert main(["reproduce", str(p), "--results", str(res), "--workers", "1", "--report", str(rep), "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1
+    d = json.loads(out[0])
+    assert d["studies"][0]["done"] == 5 and d["reproduction_report"] == str(rep)
+    text = rep.read_text()
+    assert "| t1 |" in text and "**reproduced**" in text and "seeds 1,2,3,4,5" in text
+    assert "1 reproduced, 0 differ, 0 without enough data" in text
+    # every study file of the repository loads, plots (empty) and reports without running
+    all_rep = tmp_path / "all.md"
+    assert main(["reproduce", "all", "--preset", "full", "--no-run", "--results", str(tmp_path / "empty"),
+                 "--report", str(all_rep), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip())
+    import re
+
+    assert len(d["studies"]) >= 20 and not re.search(r"\bnan\b", all_rep.read_text(), re.I)

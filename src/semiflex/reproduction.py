@@ -326,7 +326,12 @@ def _welch(a: np.ndarray, b: np.ndarray):
 
 
 def _fmt(s: Sample, log: bool = False) -> str:
-    return f"{s.series}: {s.mean:.3g} ± {s.sem:.2g} (n = {s.n}, x = {s.x:.3g})"
+    """'series: mean ± s.e. (n = …, x = …)', with words instead of NaN where there is no number."""
+    if s.n == 0:
+        return f"{s.series}: no finished runs"
+    sem = f"{s.sem:.2g}" if math.isfinite(s.sem) else "–"
+    at = f", x = {s.x:.3g}" if math.isfinite(s.x) else ""
+    return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at})"
 
 
 def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Verdict:

@@ -78,7 +78,10 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
         fig = _field_panels(study, done)
         return _save(fig, out_prefix)
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
-    if kind == "curves":
+    cols = (x, y) + ((spec.get("z", "G_over_G_affine"),) if kind == "contour" else ())
+    if not len(done) or (kind != "curves" and any(c not in done.columns for c in cols)):
+        ax.text(0.5, 0.5, "no runs done yet", ha="center", va="center", transform=ax.transAxes)
+    elif kind == "curves":
         # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas)
         for series, grp in done.groupby("point.series", sort=False) if len(done) else []:
             for i, (_, r) in enumerate(grp.iterrows()):
