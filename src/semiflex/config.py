@@ -104,8 +104,8 @@ SHEAR_KEYS = ("method", "strain")
 def shear_table(doc: dict) -> dict:
     """The ``[shear]`` table of a configuration, validated ({} if absent): at most
     ``method`` (one of :data:`semiflex.protocols.measure.SHEAR_METHODS`) and ``strain``
-    (a number with 0 < |γ| ≤ 2). The one check of this table, used by
-    :func:`spec_from_dict` (hence ``semiflex generate``) and ``semiflex shear``."""
+    (a non-zero number in the stated range ``limits.LIMITS["strain"]``). The one check of this
+    table, used by :func:`spec_from_dict` (hence ``semiflex generate``) and ``semiflex shear``."""
     from semiflex.protocols.measure import SHEAR_METHODS
 
     d = _table(doc.get("shear", {}), "shear", SHEAR_KEYS)
@@ -113,8 +113,11 @@ def shear_table(doc: dict) -> dict:
         raise ConfigError(f"[shear] method must be one of {SHEAR_METHODS}, got {d['method']!r}")
     if "strain" in d:
         g = d["strain"]
-        if isinstance(g, bool) or not isinstance(g, (int, float)) or not (0 < abs(g) <= 2):
-            raise ConfigError(f"[shear] strain must be a number with 0 < |strain| ≤ 2, got {g!r}")
+        from semiflex.limits import LIMITS
+
+        lim = LIMITS["strain"]
+        if isinstance(g, bool) or not isinstance(g, (int, float)) or g == 0 or not lim.contains(g):
+            raise ConfigError(f"[shear] strain must be a non-zero number in {lim.interval()}, got {g!r}")
     return dict(d)
 
 
