@@ -543,15 +543,17 @@ def test_span_parameters_do_not_depend_on_interior_nodes():
     """The same network meshed with 0, 1, 3 interior nodes per span: the same spans with the
     same contour and rest lengths and the same span stiffness k0 = f·(element stiffness)."""
     sp = Species.from_persistence_length("actin", 1.0, 2.0, Monodisperse(2.0))
-    out = []
+    out, n_el = [], []
     for n_int in (0, 1, 3):
         spec = NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=8),),
                            crosslinks=CrosslinkSpec(min_spacing=0.05), interior_nodes=n_int, seed=2)
         st = entropic_terms(build_network(spec)[0])[0]
         first = np.unique(st.span, return_index=True)[1]
-        assert np.all(np.bincount(st.span) == n_int + 1)
+        assert np.all(np.bincount(st.span) >= n_int + 1)   # (a default ℓ_b rule may add elements)
+        n_el.append(st.n_elements)
         out.append((st.span_contour_length[first], st.span_rest_length[first],
                     (st.linear_stiffness * st.span_fraction)[first]))
+    assert n_el[0] < n_el[1] < n_el[2]   # three different meshes
     for o in out[1:]:
         for a, b in zip(o, out[0]):
             np.testing.assert_allclose(a, b, rtol=1e-12)
