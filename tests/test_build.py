@@ -338,6 +338,7 @@ def test_nematic_order_measured(S, director):
     (Species.from_bending_length("e", 1.0, LB, TruncatedExponential(2.0, 0.5)), 15.0),
     (mono(orientation=Nematic(0.6)), 15.0),
 ])
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # the exponential tail passes the box side
 def test_density_L_over_lc(sp, target):
     box = Box(12.0, 10.0)
     got = []
@@ -387,6 +388,7 @@ ARRAYS = ("positions", "filament_ptr", "filament_nodes", "filament_arc", "filame
 
 
 @pytest.mark.parametrize("mode", ["pin", "spring"])
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # the exponential tail passes the box side
 def test_same_seed_bit_identical(mode):
     sp = Species.from_bending_length("e", 1.0, LB, TruncatedExponential(2.0, 0.5), Nematic(0.4))
     xl = CrosslinkSpec(mode=mode, k=5.0) if mode == "spring" else CrosslinkSpec(min_spacing=0.05)
@@ -494,6 +496,7 @@ def tilted_grid():
             + [((x, 0.2), (x + 0.3, 10.9)) for x in (0.6, 1.4, 2.1)])
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 def test_small_cluster_and_dangling_filaments_removed():
     box = Box.square(10.0)
     grid = tilted_grid()
@@ -517,6 +520,7 @@ def test_small_cluster_and_dangling_filaments_removed():
     net.validate()
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 def test_cluster_wrapping_one_direction_is_not_rigid():
     box = Box.square(10.0)
     segs = ([((0.3, y), (10.9, y + 0.2)) for y in (1.0, 2.0)]  # wrap in x
@@ -626,7 +630,8 @@ def test_max_segment(h, mode):
 
 @pytest.mark.parametrize("k", [0, 1, 3])
 def test_interior_nodes(k):
-    spec = NetworkSpec(Box(10.0, 8.0), (mono(),), (Density(L_over_lc=12.0),), interior_nodes=k, seed=6)
+    spec = NetworkSpec(Box(10.0, 8.0), (mono(),), (Density(L_over_lc=12.0),), interior_nodes=k, seed=6,
+                       max_segment_lb=0)  # interior_nodes alone (the ℓ_b rule off)
     net, _ = build_network(spec)
     is_xl = np.zeros(net.n_nodes, bool)
     is_xl[net.xl_node] = True
@@ -649,6 +654,92 @@ def test_interior_nodes(k):
     np.testing.assert_allclose(pa, pb + net.xl_shift * net.box.lengths, atol=1e-9)
     np.testing.assert_allclose(net.box.minimum_image(net.positions[net.xl_node] - pa), 0, atol=1e-9)
     net.validate()
+
+
+def _span_lengths_and_elements(net):
+    """(length μm, elements) of every crosslink-to-crosslink span (pins), from the nodes' arcs."""
+    is_xl = np.zeros(net.n_nodes, bool)
+    is_xl[net.xl_node] = True
+    d, n = [], []
+    for i in range(net.n_filaments):
+        lo, hi = net.filament_ptr[i], net.filament_ptr[i + 1]
+        k = np.flatnonzero(is_xl[net.filament_nodes[lo:hi]])
+        d.append(np.diff(net.filament_arc[lo:hi][k]))
+        n.append(np.diff(k))
+    return np.concatenate(d), np.concatenate(n)
+
+
+@pytest.mark.parametrize("kw, elements", [
+    ({}, lambda d: np.minimum(np.ceil(d / LB), 12)),  # the default: elements ≤ ℓ_b, ≤ 12 per span
+    (dict(max_segment_lb=2.5, max_elements_lb=4), lambda d: np.minimum(np.ceil(d / (2.5 * LB)), 4)),
+    (dict(interior_nodes=2), lambda d: np.maximum(3, np.minimum(np.ceil(d / LB), 12))),
+    (dict(max_segment=0.02, max_elements_lb=3),  # max_segment is not capped
+     lambda d: np.maximum(np.ceil(d / 0.02), np.minimum(np.ceil(d / LB), 3))),
+])
+def test_bending_length_rule(kw, elements):
+    spec = NetworkSpec(Box(8.0, 7.0), (mono(),), (Density(L_over_lc=12.0),), seed=6, **kw)
+    net, _ = build_network(spec)
+    d, n = _span_lengths_and_elements(net)
+    assert d.size > 100 and (d > 12 * LB).any() and (d < LB).any()  # both ends of the rule occur
+    np.testing.assert_array_equal(n, elements(d))
+    assert net.meta["discretization"] == {"max_segment": kw.get("max_segment"),
+                                          "interior_nodes": kw.get("interior_nodes", 0),
+                                          "max_segment_lb": kw.get("max_segment_lb", 1.0),
+                                          "max_elements_lb": kw.get("max_elements_lb", 12)}
+    net.validate()
+    # the size estimate is an upper bound of what was built
+    assert spec.size_estimate()["nodes"] >= net.n_nodes
+
+
+def test_bending_length_rule_uses_the_smallest_lb_present():
+    soft = Species.from_bending_length("soft", 1.0, 0.006, Monodisperse(2.0))
+    absent = Species.from_bending_length("absent", 1.0, 0.001, Monodisperse(2.0))  # no filaments
+    spec = NetworkSpec(Box.square(7.0), (mono(), soft, absent),
+                       (Density(L_over_lc=6.0), Density(L_over_lc=6.0), Density(count=0)), seed=2)
+    net, _ = build_network(spec)
+    d, n = _span_lengths_and_elements(net)
+    np.testing.assert_array_equal(n, np.minimum(np.ceil(d / 0.006), 12))
+
+
+def test_default_discretisation_is_the_converged_one():
+    # docs/results_mesh.md: elements ≤ ℓ_b, ≤ 12 per span, no forced interior node
+    spec = NetworkSpec(Box.square(5.0), (mono(),), (Density(count=10),))
+    assert (spec.interior_nodes, spec.max_segment, spec.max_segment_lb, spec.max_elements_lb) == (0, None, 1.0, 12)
+    sig = __import__("inspect").signature(network_from_filaments).parameters
+    assert [sig[k].default for k in ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb")] \
+        == [0, None, 1.0, 12]
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(max_segment_lb=-0.5), "max_segment_lb"),
+    (dict(max_segment_lb=float("nan")), "max_segment_lb"),
+    (dict(max_segment_lb="1"), "max_segment_lb"),
+    (dict(max_elements_lb=0), "max_elements_lb"),
+    (dict(max_elements_lb=2.0), "max_elements_lb"),
+    (dict(max_elements_lb=True), "max_elements_lb"),
+    (dict(max_elements_lb=101), "max_elements_lb"),
+])
+def test_bending_length_rule_fields_refused(kw, match):
+    with pytest.raises(InputError, match=match):
+        NetworkSpec(Box.square(5.0), (mono(),), (Density(count=10),), **kw)
+
+
+def test_filament_longer_than_box_side_warns():
+    from semiflex.errors import ModelWarning
+
+    # L = 2 μm in a 1.8 μm wide box: a warning (one message), the network is still built
+    spec = NetworkSpec(Box(1.8, 6.0), (mono(),), (Density(L_over_lc=12.0),), seed=1)
+    with pytest.warns(ModelWarning, match=r"2 μm long, longer than the box side 1\.8 μm") as rec:
+        net, _ = build_network(spec)
+    assert len(rec) == 1 and net.n_crosslinks > 0
+    # the same for user filaments
+    fs = FilamentSet(Box.square(3.0), np.array([0, 2, 4, 6, 8]),
+                     np.array([[0.1, 0.5], [3.7, 0.6], [0.1, 1.5], [3.7, 1.4],
+                               [0.5, 0.1], [0.6, 3.7], [1.5, 0.1], [1.4, 3.7]]), np.zeros(4, int))
+    with pytest.warns(ModelWarning, match="3.601 μm long"):
+        network_from_filaments(fs, (mono(),))
+    # a filament as long as the box side is not warned about (filterwarnings = error)
+    build_network(NetworkSpec(Box(2.0, 6.0), (mono(),), (Density(L_over_lc=12.0),), seed=1))
 
 
 def test_spring_attachment_points_coincide():
@@ -681,6 +772,7 @@ def test_spring_attachment_points_coincide():
 
 
 @pytest.mark.parametrize("mode", ["pin", "spring"])
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # polylines wind round the small box
 def test_polyline_network_follows_polylines(mode):
     box = Box(2.0, 1.6)
     fs = random_polylines(box, 14, 7, 0.6, seed=3, turn=0.5)
@@ -748,6 +840,7 @@ def test_forbidden_unknown_species_message():
         build_network(spec)
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 def test_three_filaments_through_one_point_share_a_pin():
     """Coincident crossings (a junction of ≥ 3 filaments) become one node, not a
     zero-length segment between two pins at the same place."""

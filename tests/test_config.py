@@ -82,10 +82,23 @@ def test_valid_minimal_config():
     (_doc(crosslinks={"mode": "glue"}), "mode"),
     (_doc(crosslinks={"mode": "spring", "k": 10.0}), "max_segment"),
     (_doc(discretization={"max_segment": 0}), "max_segment"),
+    (_doc(discretization={"max_segment_lb": -1.0}), "max_segment_lb"),
+    (_doc(discretization={"max_segment_lb": "fine"}), "max_segment_lb"),
+    (_doc(discretization={"max_elements_lb": 0}), "max_elements_lb"),
+    (_doc(discretization={"max_elements_lb": 2.5}), "max_elements_lb"),
+    (_doc(discretization={"elements_per_lb": 2}), "elements_per_lb"),
 ])
 def test_bad_config_names_the_field(doc, field):
     with pytest.raises(ConfigError, match=field):
         spec_from_dict(doc)
+
+
+def test_discretization_table():
+    spec = spec_from_dict(BASE)  # absent: NetworkSpec's defaults (docs/results_mesh.md)
+    assert (spec.interior_nodes, spec.max_segment, spec.max_segment_lb, spec.max_elements_lb) == (0, None, 1.0, 12)
+    spec = spec_from_dict(_doc(discretization={"max_segment_lb": 2, "max_elements_lb": 5,
+                                               "interior_nodes": 1, "max_segment": 0.1}))
+    assert (spec.interior_nodes, spec.max_segment, spec.max_segment_lb, spec.max_elements_lb) == (1, 0.1, 2, 5)
 
 
 def test_malformed_toml(tmp_path):

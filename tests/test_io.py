@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 
@@ -22,8 +23,14 @@ FLOAT_ARRAYS = ("positions", "filament_arc", "xl_arc", "xl_frac", "xl_k", "xl_r0
 
 ACTIN = Species.from_bending_length("actin", 1.0, 0.012, TruncatedExponential(2.0, 0.5))
 MT = Species.from_bending_length("mt", 5.0, 0.05, Monodisperse(3.0))
-SETTINGS = {"pin": dict(max_segment=None, interior_nodes=1),
+SETTINGS = {"pin": dict(max_segment=None, interior_nodes=0),
             "spring": dict(max_segment=0.1, interior_nodes=1)}
+LB_DEFAULTS = {"max_segment_lb": 1.0, "max_elements_lb": 12}  # NetworkSpec's ℓ_b rule
+
+# Several fixtures here have filaments longer than the box side on purpose (self-crossing
+# through the periodic images, e.g. grid_doc's H0 and V1); the ModelWarning this raises is
+# tested in tests/test_build.py.
+pytestmark = pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")
 
 
 def _build(mode: str):
@@ -123,7 +130,8 @@ def test_exported_species_and_settings(built):
     mode, net, _ = built
     doc = sio.network_to_json(net, **SETTINGS[mode])
     assert doc["species"] == [ACTIN.to_dict(), MT.to_dict()]
-    assert doc["discretization"] == {"max_segment": SETTINGS[mode]["max_segment"], "interior_nodes": 1}
+    assert doc["discretization"] == {"max_segment": SETTINGS[mode]["max_segment"],
+                                     "interior_nodes": SETTINGS[mode]["interior_nodes"], **LB_DEFAULTS}
     assert doc["crosslinks"]["mode"] == mode
     if mode == "spring":
         assert doc["crosslinks"]["k"] == 100.0
@@ -216,7 +224,62 @@ def test_spring_grid_and_discretisation_fields():
     assert imp.max_segment == 0.25 and imp.interior_nodes == 0
     net, _ = imp.build()
     assert net.n_crosslinks == 11 and np.all(net.xl_k == 50.0)
-    assert net.meta["discretization"] == {"max_segment": 0.25, "interior_nodes": 0}
+    assert net.meta["discretization"] == {"max_segment": 0.25, "interior_nodes": 0, **LB_DEFAULTS}
+
+
+def _spans(net):
+    """(length μm, elements) of every crosslink-to-crosslink span of a pinned network."""
+    is_xl = np.zeros(net.n_nodes, bool)
+    is_xl[net.xl_node] = True
+    d, n = [], []
+    for f in range(net.n_filaments):
+        lo, hi = net.filament_ptr[f], net.filament_ptr[f + 1]
+        k = np.flatnonzero(is_xl[net.filament_nodes[lo:hi]])
+        d.extend(np.diff(net.filament_arc[lo:hi][k]).tolist())
+        n.extend(np.diff(k).tolist())
+    return np.array(d), np.array(n)
+
+
+@pytest.mark.parametrize("disc, expect", [
+    (None, lambda d: np.minimum(np.ceil(d / 0.01), 12)),  # absent: elements ≤ ℓ_b, ≤ 12 per span
+    ({"interior_nodes": 1, "max_segment_lb": 0}, lambda d: np.full(d.shape, 2.0)),  # rule off
+    ({"max_segment_lb": 20.0, "max_elements_lb": 3}, lambda d: np.minimum(np.ceil(d / 0.2), 3)),
+    ({"max_segment_lb": 20.0, "max_elements_lb": 3, "interior_nodes": 4}, lambda d: np.full(d.shape, 5.0)),
+])
+def test_bending_length_rule_in_json(disc, expect):
+    doc = grid_doc()  # ℓ_b = 0.01 μm
+    if disc is not None:
+        doc["discretization"] = disc
+    imp = sio.read_filaments_json(doc)
+    net, _ = imp.build()
+    d, n = _spans(net)
+    assert d.size > 5 and np.array_equal(n, expect(d))
+    exported = sio.network_to_json(net)["discretization"]  # recorded in meta, exported as given
+    assert exported == {"max_segment": None, "interior_nodes": imp.interior_nodes,
+                        "max_segment_lb": imp.max_segment_lb, "max_elements_lb": imp.max_elements_lb}
+    assert {k: exported[k] for k in (disc or {})} == (disc or {})
+
+
+@pytest.mark.parametrize("disc, msg", [
+    ({"max_segment_lb": -1.0}, "discretization.max_segment_lb: must lie in"),
+    ({"max_segment_lb": "1"}, "discretization.max_segment_lb: expected a number"),
+    ({"max_elements_lb": 0}, "discretization.max_elements_lb: must be ≥ 1"),
+    ({"max_elements_lb": 1.5}, "discretization.max_elements_lb: expected an integer"),
+    ({"max_elements_lb": 101}, "discretization.max_elements_lb: must be <"),
+])
+def test_bending_length_rule_fields_refused(disc, msg):
+    doc = grid_doc()
+    doc["discretization"] = disc
+    with pytest.raises(InputError, match=msg):
+        sio.read_filaments_json(doc)
+
+
+def test_export_of_network_built_before_the_lb_rule():
+    # a discretisation record without the ℓ_b keys predates the rule: exported with it off
+    net, _ = sio.build_from_json({**grid_doc(), "discretization": {"interior_nodes": 1, "max_segment_lb": 0}})
+    old = dataclasses.replace(net, meta={**net.meta, "discretization": {"max_segment": None, "interior_nodes": 1}})
+    doc = sio.network_to_json(old)
+    assert doc["discretization"]["max_segment_lb"] == 0.0
 
 
 def test_forbidden_pairs_and_min_spacing_parsed():

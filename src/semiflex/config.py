@@ -16,9 +16,11 @@ Example (all lengths μm, forces pN)::
     mode = "pin"                # or "spring" (needs k, pN/μm)
     min_spacing = 0.003
     forbidden = [["mt", "mt"]]
-    [discretization]
-    max_segment = 0.1           # optional
-    interior_nodes = 1
+    [discretization]            # all optional; defaults: docs/results_mesh.md
+    max_segment_lb = 1.0        # elements ≤ 1.0 × ℓ_b (smallest species ℓ_b); 0 = off
+    max_elements_lb = 12        # … but that rule gives a crosslink span at most 12 elements
+    interior_nodes = 0          # at least this many interior nodes per span
+    max_segment = 0.1           # μm, elements ≤ this (required for springs)
 
 Unknown keys are errors (a typo must not be silently ignored).
 """
@@ -80,7 +82,8 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         crosslinks = CrosslinkSpec(**{k: (tuple(tuple(p) for p in v) if k == "forbidden" else v)
                                       for k, v in xl.items()})
         crosslinks.allowed_matrix(tuple(species))  # unknown names fail here, before anything runs
-        disc = _table(doc.get("discretization", {}), "discretization", {"max_segment", "interior_nodes"})
+        disc = _table(doc.get("discretization", {}), "discretization",
+                      {"max_segment", "interior_nodes", "max_segment_lb", "max_elements_lb"})
         check_table_types(NetworkSpec, disc, "[discretization]")
         check_table_types(CrosslinkSpec, {k: v for k, v in xl.items() if k != "forbidden"}, "[crosslinks]")
         shear_table(doc)  # so `generate` refuses the [shear] tables that `shear` refuses
@@ -88,7 +91,9 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
         return NetworkSpec(box=box, species=tuple(species), densities=tuple(dens), crosslinks=crosslinks,
-                           max_segment=disc.get("max_segment"), interior_nodes=disc.get("interior_nodes", 1),
+                           **{k: disc[k] for k in ("interior_nodes", "max_segment_lb", "max_elements_lb")
+                              if k in disc},
+                           max_segment=disc.get("max_segment"),
                            seed=seed)
     except ConfigError:
         raise

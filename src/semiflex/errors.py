@@ -34,3 +34,9 @@ class ConvergenceError(SemiflexError):
 
 class NumericalError(SemiflexError, ArithmeticError):
     """NaN or inf appeared; the message names the stage."""
+
+
+class ModelWarning(UserWarning):
+    """The input is accepted and the result computed, but the model may not describe what
+    the user intends (e.g. a filament longer than the box side meets its own periodic image).
+    Issued with :func:`warnings.warn`; the CLI prints it as one line ``semiflex: warning: …``."""

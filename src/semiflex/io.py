@@ -8,7 +8,8 @@ JSON (format ``"semiflex-filaments"``, version 1; full description in docs/forma
      "filaments": [{"species": "actin", "points": [[0.2, 0.5], [3.8, 0.5]]}, ...],
      "crosslinks": {"mode": "pin", "min_spacing": 0.0, "forbidden": [],
                     "explicit": [{"a": 0, "s_a": 0.3, "b": 3, "s_b": 0.3, "shift": [0, 0]}]},
-     "discretization": {"max_segment": null, "interior_nodes": 1}}
+     "discretization": {"max_segment": null, "interior_nodes": 0, "max_segment_lb": 1.0,
+                        "max_elements_lb": 12}}
 
 Points are in μm, unwrapped: the first point of a filament lies in the box
 [0, Lx) × [0, Ly), later points may leave it (filaments are periodic). Without
@@ -39,7 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiflex.box import Box
-from semiflex.build import CrosslinkSpec, network_from_filaments
+from semiflex.build import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
+                            MAX_ELEMENTS_LB, CrosslinkSpec, network_from_filaments)
 from semiflex.build.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
 from semiflex.build.filaments import FilamentSet
 from semiflex.errors import InputError, NotRigidError
@@ -84,7 +86,8 @@ class ImportedNetwork:
     box : periodic box; species : tuple of Species (``filaments.species`` indexes it);
     filaments : the polylines; crosslinks : rule/mode/stiffness; explicit : the explicit
     crosslink list (filament indices into ``filaments``) or None for the crossing search;
-    max_segment, interior_nodes : discretisation settings.
+    max_segment, interior_nodes, max_segment_lb, max_elements_lb : discretisation settings
+    (those of :class:`semiflex.build.NetworkSpec`, same defaults).
     """
 
     box: Box
@@ -94,6 +97,8 @@ class ImportedNetwork:
     explicit: Crossings | None
     max_segment: float | None
     interior_nodes: int
+    max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB
+    max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
 
     def build(self):
         """(Network, BuildReport) via :func:`semiflex.build.network_from_filaments`.
@@ -103,10 +108,13 @@ class ImportedNetwork:
         """
         net, report = network_from_filaments(
             self.filaments, self.species, crosslinks=self.crosslinks, explicit=self.explicit,
-            max_segment=self.max_segment, interior_nodes=self.interior_nodes)
+            max_segment=self.max_segment, interior_nodes=self.interior_nodes,
+            max_segment_lb=self.max_segment_lb, max_elements_lb=self.max_elements_lb)
         meta = dict(net.meta)
         meta.setdefault("discretization", {"max_segment": self.max_segment,
-                                           "interior_nodes": int(self.interior_nodes)})
+                                           "interior_nodes": int(self.interior_nodes),
+                                           "max_segment_lb": float(self.max_segment_lb),
+                                           "max_elements_lb": int(self.max_elements_lb)})
         return dataclasses.replace(net, meta=meta), report
 
 
@@ -441,17 +449,25 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
 
 
 def _parse_discretization(ctx: _Ctx, v):
+    """(max_segment, interior_nodes, max_segment_lb, max_elements_lb); absent keys → the
+    defaults of semiflex.build.NetworkSpec."""
     if v is None:
-        return None, 1
-    d = ctx.obj(v, "discretization", optional=("max_segment", "interior_nodes"))
+        return None, DEFAULT_INTERIOR_NODES, DEFAULT_MAX_SEGMENT_LB, DEFAULT_MAX_ELEMENTS_LB
+    d = ctx.obj(v, "discretization", optional=("max_segment", "interior_nodes", "max_segment_lb",
+                                               "max_elements_lb"))
     ms = d.get("max_segment")
     if ms is not None:
         ms = ctx.num(ms, "discretization.max_segment")
         if ms <= 0:
             ctx.fail("discretization.max_segment", f"must be a positive length in μm, got {ms!r}")
-    ni = ctx.int_(d.get("interior_nodes", 1), "discretization.interior_nodes", 0,
+    ni = ctx.int_(d.get("interior_nodes", DEFAULT_INTERIOR_NODES), "discretization.interior_nodes", 0,
                   _MAX_INTERIOR_NODES + 1)
-    return ms, ni
+    lb = ctx.num(d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), "discretization.max_segment_lb")
+    if not 0 <= lb <= 1e3:
+        ctx.fail("discretization.max_segment_lb", f"must lie in [0, 1000] (units of ℓ_b; 0 = off), got {lb!r}")
+    nlb = ctx.int_(d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB), "discretization.max_elements_lb", 1,
+                   MAX_ELEMENTS_LB + 1)
+    return ms, ni, lb, nlb
 
 
 def _parse_document(doc, src: str | None) -> ImportedNetwork:
@@ -468,7 +484,7 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
     fs = _parse_filaments(ctx, d["filaments"], box, names)
     species = _make_species(ctx, raw, fs)
     spec, explicit = _parse_crosslinks(ctx, d.get("crosslinks"), names, fs)
-    ms, ni = _parse_discretization(ctx, d.get("discretization"))
+    ms, ni, lb, nlb = _parse_discretization(ctx, d.get("discretization"))
     if explicit is None and crossing_estimate(fs) > MAX_CROSSINGS:
         total = float(np.sum(fs.lengths))
         ctx.fail("filaments", f"total length {total:.4g} μm in a {box.Lx:g} × {box.Ly:g} μm box "
@@ -485,7 +501,8 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
         ctx.fail("discretization.max_segment", "required for spring crosslinks "
                                                "(uniform segments, Sec. 6.2.1)")
     return ImportedNetwork(box=box, species=species, filaments=fs, crosslinks=spec,
-                           explicit=explicit, max_segment=ms, interior_nodes=ni)
+                           explicit=explicit, max_segment=ms, interior_nodes=ni, max_segment_lb=lb,
+                           max_elements_lb=nlb)
 
 
 def read_filaments_json(source) -> ImportedNetwork:
@@ -514,6 +531,26 @@ def build_from_json(source):
 
 
 # ============================================================================ JSON writing
+def _lb_rule(net: Network, max_segment_lb, max_elements_lb):
+    """The ℓ_b rule used to build ``net``: the arguments, else net.meta["discretization"]
+    (a record without the keys predates the rule: off), else the defaults."""
+    meta = net.meta if isinstance(net.meta, dict) else {}
+    disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else None
+    if max_segment_lb is _UNSET:
+        max_segment_lb = DEFAULT_MAX_SEGMENT_LB if disc is None else disc.get("max_segment_lb", 0.0)
+    if max_elements_lb is _UNSET:
+        max_elements_lb = DEFAULT_MAX_ELEMENTS_LB if disc is None else disc.get("max_elements_lb",
+                                                                               DEFAULT_MAX_ELEMENTS_LB)
+    real = isinstance(max_segment_lb, (int, float, np.integer, np.floating)) and not isinstance(max_segment_lb, (bool, np.bool_))
+    integer = isinstance(max_elements_lb, (int, np.integer)) and not isinstance(max_elements_lb, (bool, np.bool_))
+    if not (real and math.isfinite(max_segment_lb) and 0 <= max_segment_lb <= 1e3) \
+            or not (integer and 1 <= max_elements_lb <= MAX_ELEMENTS_LB):
+        raise InputError(f"network_to_json: invalid discretisation settings max_segment_lb="
+                         f"{_show(max_segment_lb)}, max_elements_lb={_show(max_elements_lb)} (a number in "
+                         f"[0, 1000] and an integer in [1, {MAX_ELEMENTS_LB}])")
+    return float(max_segment_lb), int(max_elements_lb)
+
+
 def _discretization(net: Network, max_segment, interior_nodes):
     meta = net.meta if isinstance(net.meta, dict) else {}
     disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else {}
@@ -543,7 +580,7 @@ def _species_export(sp: Species, lengths: np.ndarray) -> dict:
 
 def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
                     max_segment=_UNSET, interior_nodes=_UNSET, all_filaments: bool = False,
-                    verify: bool = True) -> dict:
+                    verify: bool = True, max_segment_lb=_UNSET, max_elements_lb=_UNSET) -> dict:
     """Export a built network as a ``semiflex-filaments`` dict (and file, if ``path``).
 
     The export holds the source polylines of the network's load-bearing filaments (in
@@ -555,7 +592,9 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
 
     ``max_segment`` / ``interior_nodes`` : the discretisation used to build ``net``; taken
     from ``net.meta["discretization"]`` (or ``net.meta["max_segment"]``/
-    ``["interior_nodes"]``) when not given, else None / 1. ``verify`` rebuilds the export
+    ``["interior_nodes"]``) when not given, else None / 1. ``max_segment_lb`` /
+    ``max_elements_lb`` (the ℓ_b rule): given, else from ``net.meta["discretization"]`` (a
+    record without them predates the rule: 0, i.e. off), else the defaults. ``verify`` rebuilds the export
     and raises InputError if it does not reproduce the network's node structure (e.g.
     wrong discretisation settings). Species with a non-serialisable length distribution
     are exported with ``{"kind": "mono", "L": <mean length of their filaments>}``.
@@ -564,6 +603,7 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     if not isinstance(net, Network):
         raise InputError(f"network_to_json: expected a Network, got {type(net).__name__}")
     ms, ni = _discretization(net, max_segment, interior_nodes)
+    lb, nlb = _lb_rule(net, max_segment_lb, max_elements_lb)
     if net.crosslink_mode == "spring" and ms is None:
         raise InputError("network_to_json: a spring network needs max_segment (pass the value "
                          "used to build it)")
@@ -598,7 +638,8 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     xl["explicit"] = explicit
     doc = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "box": net.box.to_dict(),
            "species": species, "filaments": filaments, "crosslinks": xl,
-           "discretization": {"max_segment": ms, "interior_nodes": ni}}
+           "discretization": {"max_segment": ms, "interior_nodes": ni, "max_segment_lb": lb,
+                              "max_elements_lb": nlb}}
     if verify:
         _verify_export(net, doc)
     if path is not None:
@@ -619,8 +660,9 @@ def _verify_export(net: Network, doc: dict) -> None:
     if not same:
         raise InputError(
             "network_to_json: the exported description does not rebuild this network "
-            f"({net2.n_nodes} vs {net.n_nodes} nodes): pass the max_segment= and "
-            "interior_nodes= used to build it (or record them in net.meta['discretization'])")
+            f"({net2.n_nodes} vs {net.n_nodes} nodes): pass the max_segment=, interior_nodes=, "
+            "max_segment_lb= and max_elements_lb= used to build it (or record them in "
+            "net.meta['discretization'])")
 
 
 def _fmt(v, indent: int, width: int = 140) -> str:

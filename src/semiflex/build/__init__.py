@@ -8,6 +8,7 @@ filaments (optionally with an explicit crosslink list instead of the crossing se
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +20,7 @@ from semiflex.build.filaments import FilamentSet, place_random
 from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
                                   prune_degree, spanning_cluster)
 from semiflex import limits
-from semiflex.errors import InputError, NotRigidError
+from semiflex.errors import InputError, ModelWarning, NotRigidError
 from semiflex.network import Network
 from semiflex.species import Species
 
@@ -133,21 +134,63 @@ class CrosslinkSpec:
         return allowed
 
 
+# Default discretisation (docs/results_mesh.md): every crosslink span gets elements no longer
+# than ℓ_b (the smallest bending length of the species), from this rule at most 12 elements per
+# span, and no interior node is forced (a span shorter than ℓ_b is one element). Within 1 % of
+# the mesh-converged linear G at L/λ = 2.5–30 for ℓ_b/L = 0.0015–0.024 (worst seed −0.74 %).
+DEFAULT_INTERIOR_NODES = 0
+DEFAULT_MAX_SEGMENT_LB = 1.0
+DEFAULT_MAX_ELEMENTS_LB = 12
+MAX_ELEMENTS_LB = 100  # as the interior_nodes limit
+
+
+def bending_length_segment(species, max_segment_lb: float, present=None) -> float | None:
+    """The element length bound of the ℓ_b rule, μm: ``max_segment_lb`` × the smallest ℓ_b
+    of ``species`` (of those whose index is in ``present``, if given and not empty); None
+    when the rule is off (``max_segment_lb`` = 0)."""
+    if not max_segment_lb:
+        return None
+    sel = [species[int(i)] for i in present] if present is not None and len(present) else list(species)
+    return float(max_segment_lb) * min(float(s.l_b) for s in sel)
+
+
+def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
+    if (isinstance(max_segment_lb, bool) or not isinstance(max_segment_lb, (int, float, np.number))
+            or not np.isfinite(max_segment_lb) or not 0 <= max_segment_lb <= 1e3):
+        raise InputError(f"discretization.max_segment_lb must be a number in [0, 1000] (element length "
+                         f"bound in units of ℓ_b; 0 turns the rule off), got {max_segment_lb!r}")
+    if (isinstance(max_elements_lb, bool) or not isinstance(max_elements_lb, (int, np.integer))
+            or not 1 <= max_elements_lb <= MAX_ELEMENTS_LB):
+        raise InputError(f"discretization.max_elements_lb must be an integer in [1, {MAX_ELEMENTS_LB}] "
+                         f"(elements per crosslink span from the ℓ_b rule), got {max_elements_lb!r}")
+
+
 MAX_FILAMENTS = 10_000_000
 MAX_NODES = 25_000_000  # 5e7 DOF: ~100 GiB for a linear response; refused before allocating
 
 
 @dataclass(frozen=True)
 class NetworkSpec:
-    """Everything needed to generate a random network (validated, immutable)."""
+    """Everything needed to generate a random network (validated, immutable).
+
+    Discretisation of pinned networks: a crosslink span of length d (μm) gets
+    max(interior_nodes, ceil(d / max_segment) − 1, min(ceil(d / (max_segment_lb·ℓ_b)),
+    max_elements_lb) − 1) interior nodes, ℓ_b the smallest bending length of the species.
+    Defaults (0, None, 1.0, 12): elements ≤ ℓ_b, at most 12 per span from that rule, chosen
+    by the convergence study docs/results_mesh.md (G within 1 % of the converged mesh).
+    ``max_segment_lb = 0`` turns the ℓ_b rule off (with ``interior_nodes = 1`` that is the
+    earlier default mesh, 9–18 % low in G at L/λ ≈ 2.5–5). Spring networks use max_segment only.
+    """
 
     box: Box
     species: tuple[Species, ...]
     densities: tuple[Density, ...]
     crosslinks: CrosslinkSpec = CrosslinkSpec()
     max_segment: float | None = None
-    interior_nodes: int = 1
+    interior_nodes: int = DEFAULT_INTERIOR_NODES
     seed: int = 0
+    max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB
+    max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "species", tuple(self.species))
@@ -168,6 +211,7 @@ class NetworkSpec:
         if self.max_segment is not None:
             limits.check("max_segment", self.max_segment, "discretization.max_segment")
         limits.check("interior_nodes", self.interior_nodes, "discretization.interior_nodes")
+        _check_lb_rule(self.max_segment_lb, self.max_elements_lb)
         if self.crosslinks.mode == "spring" and self.max_segment is None:
             raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
 
@@ -178,13 +222,20 @@ class NetworkSpec:
         """Expected size of the network before anything is allocated: filaments, crossings
         ≈ (ΣL)²/(πA) (isotropic straight filaments, measured within 2 %; fewer if nematic) and an
         upper estimate of the nodes, 2 crossings (1 + interior_nodes) + 2 filaments, or
-        ΣL/max_segment + 2 filaments if larger (measured 1.5–2× the nodes actually built)."""
+        ΣL/max_segment + 2 filaments if larger (measured 1.5–2× the nodes actually built), or
+        2 crossings + min(ΣL/(max_segment_lb·ℓ_b), 2 crossings (max_elements_lb − 1)) + 2
+        filaments for the ℓ_b rule if larger."""
         counts = self.counts() if counts is None else counts
         total_length = float(sum(n * s.lengths.mean() for n, s in zip(counts, self.species)))
         crossings = total_length ** 2 / (np.pi * self.box.area)
         nodes = 2.0 * crossings * (1 + int(self.interior_nodes)) + 2.0 * sum(counts)
         if self.max_segment is not None:
             nodes = max(nodes, total_length / self.max_segment + 2.0 * sum(counts))
+        h_lb = bending_length_segment(self.species, self.max_segment_lb,
+                                      [i for i, c in enumerate(counts) if c > 0])
+        if h_lb is not None and self.crosslinks.mode == "pin":
+            nodes = max(nodes, 2.0 * crossings + 2.0 * sum(counts)
+                        + min(total_length / h_lb, 2.0 * crossings * (int(self.max_elements_lb) - 1)))
         return {"filaments": int(sum(counts)), "total_length": total_length, "crossings": crossings,
                 "nodes": nodes}
 
@@ -213,11 +264,29 @@ def _order_parameter(angles: np.ndarray) -> float:
     return float(np.abs(np.mean(np.exp(2j * angles)))) if angles.size else 0.0
 
 
+def _warn_long_filaments(fs: FilamentSet) -> None:
+    """ModelWarning when a filament is longer than the shorter box side: it can cross its own
+    periodic image, and the box is too small for the network to stand for an infinite one."""
+    if fs.n_filaments == 0:
+        return
+    L = float(fs.lengths.max())
+    side = float(min(fs.box.Lx, fs.box.Ly))
+    if L > side * (1.0 + 1e-9):  # lengths from vertex differences carry round-off
+        warnings.warn(ModelWarning(
+            f"a filament is {L:.4g} μm long, longer than the box side {side:.4g} μm: it can cross its own "
+            f"periodic image; use a box of at least 2× the longest filament for bulk properties"),
+            stacklevel=4)
+
+
 def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
-              max_segment, interior_nodes, meta) -> tuple[Network, BuildReport]:
+              max_segment, interior_nodes, meta, max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB,
+              max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB) -> tuple[Network, BuildReport]:
+    _check_lb_rule(max_segment_lb, max_elements_lb)
+    _warn_long_filaments(fs)
     n = fs.n_filaments
     meta = dict(meta)
-    meta["discretization"] = {"max_segment": max_segment, "interior_nodes": int(interior_nodes)}
+    meta["discretization"] = {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
+                              "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)}
     meta["crosslinks"] = {"mode": xl.mode, "k": float(xl.k), "min_spacing": float(xl.min_spacing),
                           "forbidden": [list(p) for p in xl.forbidden]}
     removed: dict = {}
@@ -249,7 +318,10 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
                                        - removed["crosslinks_min_spacing"] - c.n)
     l_c_net, nper = mean_crosslink_spacing(c, n)
     net = discretize(fs, species, c, span, mode=xl.mode, max_segment=max_segment,
-                     interior_nodes=interior_nodes, k=xl.k, meta=meta)
+                     interior_nodes=interior_nodes, k=xl.k, meta=meta,
+                     lb_segment=(bending_length_segment(species, max_segment_lb, np.unique(fs.species[span]))
+                                 if xl.mode == "pin" else None),
+                     lb_max_elements=int(max_elements_lb))
     lengths = fs.lengths
     dangling = float(lengths[span].sum() - net.filament_lengths.sum())
     counts = {s.name: int(np.sum(net.filament_species == i)) for i, s in enumerate(species)}
@@ -280,18 +352,21 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None) -> 
     crossings = find_crossings(fs)
     meta = {"seed": int(spec.seed), "counts_placed": counts}
     return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
-                     int(spec.interior_nodes), meta)
+                     int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb)
 
 
 def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpec = CrosslinkSpec(),
                            explicit: Crossings | None = None, max_segment: float | None = None,
-                           interior_nodes: int = 1) -> tuple[Network, BuildReport]:
+                           interior_nodes: int = DEFAULT_INTERIOR_NODES,
+                           max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB,
+                           max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB) -> tuple[Network, BuildReport]:
     """Build a network from given filaments; crosslinks from the crossing search, or the
-    explicit list ``explicit`` (filament a at arc s_a joined to b at s_b, image shift)."""
+    explicit list ``explicit`` (filament a at arc s_a joined to b at s_b, image shift).
+    The discretisation settings are those of :class:`NetworkSpec` (same defaults)."""
     if fs.species.size and (fs.species.min() < 0 or fs.species.max() >= len(species)):
         raise InputError("a filament names a species index that does not exist")
     if crosslinks.mode == "spring" and max_segment is None:
         raise InputError("spring network needs max_segment (uniform segments, Sec. 6.2.1)")
     crossings = find_crossings(fs) if explicit is None else explicit
     return _pipeline(fs, tuple(species), crossings, crosslinks, max_segment, int(interior_nodes),
-                     {"source": "user"})
+                     {"source": "user"}, max_segment_lb, max_elements_lb)

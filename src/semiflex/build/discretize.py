@@ -8,7 +8,9 @@ code's network as a vertex gives exactly that discrete model, not a second node 
 a zero-length segment). Dangling ends beyond the outermost crosslinks are not discretised.
 
 Pins: every span between consecutive fixed nodes (crosslinks and vertices) of length d gets
-max(ceil(d / max_segment) − 1, interior_nodes) evenly spaced interior nodes so it can bend.
+max(ceil(d / max_segment) − 1, interior_nodes, min(ceil(d / lb_segment), lb_max_elements) − 1)
+evenly spaced interior nodes so it can bend (``lb_segment`` = ℓ_b by default: see
+``semiflex.build.NetworkSpec`` and docs/results_mesh.md).
 
 Springs: every span between consecutive fixed nodes (the chain ends and its vertices) of
 length d is cut into ceil(d / max_segment) equal segments — for a straight filament one
@@ -33,10 +35,16 @@ from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 
 
-def _interior_counts(d: np.ndarray, max_segment: float | None, interior_nodes: int) -> np.ndarray:
+def _interior_counts(d: np.ndarray, max_segment: float | None, interior_nodes: int,
+                     lb_segment: float | None = None, lb_max_elements: int = 12) -> np.ndarray:
+    """Interior nodes of spans of lengths ``d`` (μm): at least ``interior_nodes``, enough for
+    elements ≤ ``max_segment`` μm, and enough for elements ≤ ``lb_segment`` μm (the bending
+    length rule) but from that rule at most ``lb_max_elements`` elements per span."""
     n = np.full(d.shape, int(interior_nodes), dtype=np.int64)
     if max_segment is not None:
         n = np.maximum(n, np.ceil(d / max_segment).astype(np.int64) - 1)
+    if lb_segment is not None:
+        n = np.maximum(n, np.minimum(np.ceil(d / lb_segment), int(lb_max_elements)).astype(np.int64) - 1)
     return np.maximum(n, 0)
 
 
@@ -105,8 +113,12 @@ def _check_node_count(n: float) -> None:
 
 def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mode: str = "pin",
                max_segment: float | None = None, interior_nodes: int = 1, k: float = 0.0,
-               meta: dict | None = None) -> Network:
-    """Build the Network of the filaments in ``alive`` joined by the crossings ``c``."""
+               meta: dict | None = None, lb_segment: float | None = None,
+               lb_max_elements: int = 12) -> Network:
+    """Build the Network of the filaments in ``alive`` joined by the crossings ``c``.
+
+    ``lb_segment`` (μm, pins only): spans also get elements ≤ lb_segment, but from this rule
+    at most ``lb_max_elements`` per span (see :func:`_interior_counts`)."""
     if mode not in ("pin", "spring"):
         raise InputError(f"crosslink mode must be 'pin' or 'spring', got {mode!r}")
     if max_segment is not None and not (max_segment > 0):
@@ -163,7 +175,7 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         sp_start = fix_s[:-1][same]
         sp_d = np.diff(fix_s)[same]
         sp_fil = fix_f[:-1][same]
-        nint = _interior_counts(sp_d, max_segment, interior_nodes)
+        nint = _interior_counts(sp_d, max_segment, interior_nodes, lb_segment, lb_max_elements)
         _check_node_count(float(nxn) + float(nint.sum()) + float(va.size))
         span, arcs = _spread(sp_start, sp_d, nint)
         int_f = sp_fil[span]
