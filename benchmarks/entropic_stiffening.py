@@ -79,7 +79,8 @@ class InfTolerantModel(EnergyModel):
 def build(box, L_over_lc, min_spacing, seed, modes):
     sp = Species.from_persistence_length("actin", 1.0, LP, Monodisperse(L_FIL), kBT=KBT)
     spec = NetworkSpec(Box.square(box), (sp,), (Density(L_over_lc=L_over_lc),),
-                       crosslinks=CrosslinkSpec(min_spacing=min_spacing), interior_nodes=0, seed=seed)
+                       crosslinks=CrosslinkSpec(min_spacing=min_spacing), interior_nodes=0,
+                       max_segment_lb=0, seed=seed)   # one element per span (no ℓ_b element rule)
     net, rep = build_network(spec)
     st = entropic_terms(net, KBT, modes)[0]
     mu_bar = float(np.median(st.linear_modulus))

@@ -1,9 +1,10 @@
 """The ``semiflex`` command. The only module that prints.
 
     semiflex generate CONFIG.toml -o net.h5 [--json]
-    semiflex show net.h5|CONFIG.toml -o net.png
-    semiflex shear CONFIG.toml|net.h5 [--strain γ] [--method linear|newton|lbfgsb] [--json]
+    semiflex show CONFIG.toml|net.json|net.h5 -o net.png
+    semiflex shear CONFIG.toml|net.json|net.h5 [--strain γ] [--method linear|newton|lbfgsb] [--json]
     semiflex rheology CONFIG.toml [--omega ω … | lo:hi:n] [--amplitude a] [--control strain|stress] [--plot F] [--json]
+    semiflex converge CONFIG.toml [--tol 0.01] [--max-levels 5] [--max-dof 2e6] [--json]
     semiflex demo [-o demo.png] [--json]
 """
 
@@ -13,13 +14,15 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from semiflex.errors import InputError, NotRigidError, SemiflexError
+from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexError
 
 
 def _console():
@@ -43,14 +46,46 @@ def _jsonable(obj):
     return obj
 
 
+NETWORK_FORMATS = ("a TOML configuration (.toml), a semiflex-filaments JSON (.json) or an HDF5 "
+                   "network (.h5, .hdf5)")
+
+
+def _network_format(p: Path) -> str:
+    """"toml", "json" or "hdf5": by the extension, else by the content (HDF5 signature, a JSON
+    object); anything else is an InputError naming the file and the formats taken."""
+    ext = p.suffix.lower()
+    if ext in (".h5", ".hdf5"):
+        return "hdf5"
+    if ext in (".json", ".toml"):
+        return ext[1:]
+    try:
+        with open(p, "rb") as f:
+            head = f.read(64)
+    except OSError as exc:
+        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return "hdf5"
+    if head.lstrip().startswith(b"{"):
+        return "json"
+    raise InputError(f"{p}: unknown network format (extension {ext or 'none'!r}, content neither HDF5 "
+                     f"nor a JSON object); give {NETWORK_FORMATS}")
+
+
 def _load(path: str):
-    """Network and build-report dict from a TOML config or an HDF5 network file."""
+    """Network, build-report dict and TOML document (None for a file that is not a TOML
+    configuration) from any of :data:`NETWORK_FORMATS`."""
     from semiflex import store
     from semiflex.build import build_network
     from semiflex.config import load_config
 
     p = Path(path)
-    if p.suffix.lower() in (".h5", ".hdf5"):
+    kind = _network_format(p)
+    if kind == "json":
+        from semiflex.io import build_from_json
+
+        net, rep = build_from_json(p)
+        return net, rep.to_dict(), None
+    if kind == "hdf5":
         net = store.load_network(p)
         rep = store.load_report(p)
         if rep is None:
@@ -200,6 +235,45 @@ def cmd_shear(args) -> int:
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
         _print_table("shear (moduli in pN/μm, lengths in μm)", {k: out[k] for k in keys}, console)
+    return 0
+
+
+def cmd_converge(args) -> int:
+    """Refine the mesh of one network until G changes by less than --tol; print the table."""
+    from rich.table import Table
+
+    from semiflex.config import load_config
+    from semiflex.protocols.converge import converge_mesh
+
+    if Path(args.config).suffix.lower() != ".toml":
+        raise InputError(f"semiflex converge needs a TOML config (it rebuilds the network at every mesh), "
+                         f"got {args.config}")
+    spec, _ = load_config(args.config)
+    console = _console()
+
+    def progress(lv):
+        if not args.json:
+            console.print(f"  level {lv.level}: {lv.describe()}, {lv.n_dof} DOF, G = {lv.G:.6g} pN/μm "
+                          f"({lv.wall_s:.2f} s)")
+    try:
+        res = converge_mesh(spec, tol=args.tol, max_levels=args.max_levels, max_dof=args.max_dof,
+                            progress=progress)
+    except NotRigidError as exc:
+        return _not_rigid(exc, args.json, console)
+    if args.json:
+        print(json.dumps(_jsonable({"config": str(args.config), **res.to_dict()})))
+        return 0
+    t = Table(title=f"mesh convergence of G, {args.config} ({res.crosslink_mode}, L/λ = {res.L_over_lambda:.3g})")
+    for col in ("level", "mesh", "DOF", "G (pN/μm)", "|ΔG|/G", "G/G∞ − 1", "wall (s)"):
+        t.add_column(col, justify="left" if col == "mesh" else "right")
+    for lv in res.levels:
+        t.add_row(str(lv.level), lv.describe(), str(lv.n_dof), f"{lv.G:.6g}",
+                  "" if math.isnan(lv.rel_change) else f"{lv.rel_change:.2e}",
+                  "" if math.isnan(lv.error_vs_extrapolated) else f"{100 * lv.error_vs_extrapolated:+.2f} %",
+                  f"{lv.wall_s:.2f}")
+    console.print(t)
+    console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} pN/μm (Richardson, error ∝ elements⁻²), "
+                  f"the configured mesh is {100 * res.error_first:.2f} % off")
     return 0
 
 
@@ -582,10 +656,26 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that reads ``-1e-3``, ``-2.5E+2`` or ``-.5`` as a number, not an option.
+
+    argparse takes an argument that starts with '-' for an option unless it matches its
+    negative-number pattern, which (Python ≤ 3.12) knows no exponent: ``--strain -1e-3`` ended
+    in "expected one argument". The wider pattern applies to every option of every subcommand
+    (argparse builds subparsers with the parser's own class); no semiflex option looks like a
+    negative number, so nothing else changes."""
+
+    _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NEGATIVE_NUMBER
+
+
 def build_parser() -> argparse.ArgumentParser:
     from semiflex import __version__
 
-    p = argparse.ArgumentParser(prog="semiflex", description="Mechanics of 2D semiflexible filament networks "
+    p = _Parser(prog="semiflex", description="Mechanics of 2D semiflexible filament networks "
                                 "(units: μm, pN, s).")
     p.add_argument("--version", action="version", version=f"semiflex {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -597,20 +687,20 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("show", help="draw a network (filaments by species, crosslinks, box)")
-    s.add_argument("network", help="net.h5 or CONFIG.toml")
+    s.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     s.add_argument("-o", "--output", required=True)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_show)
 
     sh = sub.add_parser("shear", help="shear modulus G and its explanation")
-    sh.add_argument("network", help="CONFIG.toml or net.h5")
+    sh.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     sh.add_argument("--strain", type=float, default=None, help="strain for newton/lbfgsb (default 1e-3)")
     sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None)
     sh.add_argument("--json", action="store_true")
     sh.set_defaults(func=cmd_shear)
 
     an = sub.add_parser("analyze", help="non-affinity, Γ maps, energy partition, buckling (figures)")
-    an.add_argument("network", help="net.h5 or CONFIG.toml")
+    an.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     an.add_argument("--what", choices=["nonaffinity", "map", "partition", "buckling"], required=True)
     an.add_argument("-o", "--output", required=True)
     an.add_argument("--grid", type=_int_in(2, 1000), default=18, help="boxes per side for maps (Fig. 4.5: 18)")
@@ -685,6 +775,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", action="store_true", help="print one JSON object")
     rp.set_defaults(func=cmd_reproduce)
 
+    cv = sub.add_parser("converge", help="refine the mesh of one network until G changes by < --tol")
+    cv.add_argument("config", help="CONFIG.toml (the same network at every mesh)")
+    cv.add_argument("--tol", type=float, default=0.01, help="relative change of G that stops (default 0.01)")
+    cv.add_argument("--max-levels", dest="max_levels", type=_int_in(1, 12), default=5,
+                    help="at most this many refinements (each doubles the elements per span)")
+    cv.add_argument("--max-dof", dest="max_dof", type=_int_in(100, 10**9), default=2_000_000,
+                    help="no mesh above this many DOF (≈ 2.3 kB each for the linear response)")
+    cv.add_argument("--json", action="store_true", help="print one JSON object")
+    cv.set_defaults(func=cmd_converge)
+
     d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure")
     d.add_argument("-o", "--output", default="semiflex-demo.png")
     d.add_argument("--L-over-lambda", dest="L_over_lambda", type=float, default=8.0)
@@ -709,8 +809,23 @@ def _one_line(msg: str) -> str:
     return f"{msg[:head]} …[{len(msg) - head - tail} characters cut]… {msg[-tail:]}"
 
 
+def _show_model_warning(message, category, filename, lineno, file=None, line=None, _orig=warnings.showwarning):
+    """ModelWarning as one line on stderr; other warnings as Python shows them."""
+    if issubclass(category, ModelWarning):
+        print(f"semiflex: warning: {_one_line(message)}", file=sys.stderr)
+    else:
+        _orig(message, category, filename, lineno, file, line)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():  # restored on return (main may run inside another program)
+        warnings.simplefilter("default", ModelWarning)  # shown once per message, never an error
+        warnings.showwarning = _show_model_warning
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return int(args.func(args) or 0)
     except SemiflexError as exc:
