@@ -327,12 +327,25 @@ def test_study_tasks_use_the_same_phi(strong_nematic, tmp_path):
     r = run_task(base, str(tmp_path))
     assert r["status"] == "done", r["reason"]
     np.testing.assert_allclose(r["metrics"]["stress"], sw[-np.pi / 4].stress, rtol=1e-9)
-    np.testing.assert_allclose(r["metrics"]["G_tangent"], sw[-np.pi / 4].tangent_modulus(), rtol=1e-9)
+    np.testing.assert_allclose(r["metrics"]["G_tangent_fd"], sw[-np.pi / 4].tangent_modulus(), rtol=1e-9)
+    # the task's tangent is exact: the linear response about each deformed equilibrium
+    from semiflex.box import rotated_shear
+    from semiflex.energy.model import EnergyModel
+    from semiflex.solve.response import linear_response
+
+    net = strong_nematic[0]
+    model, d = EnergyModel(net), float(net.species[0].orientation.director)
+    exact = {ph: [linear_response(model, F=rotated_shear(g, ph, d), x=x).shear_modulus(ph, d)
+                  for g, x in zip(sw[ph].gammas, sw[ph].states)] for ph in (np.pi / 4, -np.pi / 4)}
+    np.testing.assert_allclose(r["metrics"]["G_tangent"], exact[-np.pi / 4], rtol=1e-9)
+    # … and agrees with the central difference of σ at the interior strains
+    np.testing.assert_allclose(r["metrics"]["G_tangent"][1:-1], sw[-np.pi / 4].tangent_modulus()[1:-1], rtol=0.1)
     r = run_task({**base, "id": "dG", "task": "delta_G", "task_options": {"gammas": _GAMMAS}}, str(tmp_path))
     assert r["status"] == "done", r["reason"]
     m = r["metrics"]
-    np.testing.assert_allclose(m["G_plus"], sw[np.pi / 4].tangent_modulus(), rtol=1e-9)
-    np.testing.assert_allclose(m["G_minus"], sw[-np.pi / 4].tangent_modulus(), rtol=1e-9)
+    np.testing.assert_allclose(m["G_plus"], exact[np.pi / 4], rtol=1e-9)
+    np.testing.assert_allclose(m["G_minus"], exact[-np.pi / 4], rtol=1e-9)
+    np.testing.assert_allclose(m["G_plus_fd"], sw[np.pi / 4].tangent_modulus(), rtol=1e-9)
     assert m["delta_G_first"] > 0 and m["delta_G_over_G_affine"][-1] > m["delta_G_first"]
 
 

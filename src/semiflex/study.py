@@ -25,7 +25,7 @@ label), a *grid* of parameter lists (cartesian product; dotted paths into the co
     y = "G_over_G_affine"
 
 Every run is identified by the SHA-256 of its canonical parameters (resolved network
-config, task, options, code version); its network and metrics go to ``runs/<id>.h5``
+config, task, options, code identity, linear-algebra backend); its network and metrics go to ``runs/<id>.h5``
 (atomic), then one catalogue row. Re-running skips finished ids; results do not depend on
 where a run executed (local pool, in-process, or Dask workers).
 """
@@ -106,13 +106,23 @@ def _set_path(doc: dict, path: str, value, where: str) -> None:
 
 
 def code_version() -> str:
+    """The code that computes a run: ``<__version__>+<code identity>``, the identity being the
+    SHA-256 of the package's syntax trees without docstrings (:func:`semiflex.provenance.code_identity`:
+    comment and docstring edits keep stored results, any change to the code does not)."""
     from semiflex import __version__
+    from semiflex.provenance import code_identity
 
-    return __version__
+    return f"{__version__}+{code_identity()}"
 
 
 def run_id(config: dict, task: str, options: dict) -> str:
-    canon = json.dumps({"config": config, "task": task, "options": options, "version": code_version()},
+    """Cache key of a run (20 hex digits): SHA-256 of its canonical parameters, the code
+    (:func:`code_version`) and the linear-algebra backend this machine resolves "auto" to
+    (CHOLMOD or SuperLU: different algorithms, so different results)."""
+    from semiflex.solve.linalg import resolve_backend
+
+    canon = json.dumps({"config": config, "task": task, "options": options, "version": code_version(),
+                        "linear_solver": resolve_backend("auto")},
                        sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()[:20]
 
@@ -294,6 +304,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
     from semiflex.config import spec_from_dict
     from semiflex.errors import ConvergenceError, NotRigidError, OutputError
     from semiflex.protocols.measure import measure_shear
+    from semiflex.provenance import provenance
 
     t0 = time.perf_counter()
     rid = run["id"]
@@ -304,6 +315,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
         if run["task"] == "theory":
             metrics = _theory_metrics(spec)
             metrics["wall_s"] = time.perf_counter() - t0
+            metrics["provenance"] = provenance()  # code identity and linear solver of this result
 
             def fill(f):
                 f.attrs["metrics"] = json.dumps(metrics)
@@ -372,16 +384,19 @@ def _run_task(run: dict, out_dir: str) -> dict:
             # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
             # director (tension), "minus" = −π/4 compresses it; ΔG_γ = G(+π/4) − G(−π/4) (Fig. 5.4)
             director = float(spec.species[0].orientation.director)
+            fd = {}
             for name, ph in (("plus", np.pi / 4), ("minus", -np.pi / 4)):
                 sw = strain_sweep(model, gam, method="newton", phi=ph, director=director)
                 sw.require_converged()
-                tang[name] = sw.tangent_modulus()
+                tang[name] = _exact_tangents(model, sw, ph, director)
+                fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
             from semiflex.analysis.affine import affine_modulus
 
             Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
             dG = (tang["plus"] - tang["minus"]) / Ga
             metrics = {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
-                       "G_minus": list(map(float, tang["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
+                       "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
+                       "G_minus_fd": list(map(float, fd["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
                        "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": _lol(net, rep.l_c),
                        "n_dof": model.n_free, "l_c": rep.l_c}
         else:  # sweep
@@ -395,11 +410,11 @@ def _run_task(run: dict, out_dir: str) -> dict:
             director = float(spec.species[0].orientation.director)
             sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
             sw.require_converged()
-            Ga, _ = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
-            F_last = None
+            Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
             fr = []
             from semiflex.box import rotated_shear
 
+            K = _exact_tangents(model, sw, phi, director)
             for g_, x_ in zip(sw.gammas, sw.states):
                 part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi, director)))
                 tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
@@ -408,12 +423,13 @@ def _run_task(run: dict, out_dir: str) -> dict:
             metrics = {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),
                        "stress": list(map(float, sw.stress)), "G_fit": sw.modulus_fit(),
                        "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
-                       "G_tangent": list(map(float, sw.tangent_modulus())),
-                       "G_tangent_over_G_affine": list(map(float, sw.tangent_modulus() / Ga)),
+                       "G_tangent": list(map(float, K)), "G_tangent_over_G_affine": list(map(float, K / Ga)),
+                       "G_tangent_fd": list(map(float, sw.tangent_modulus())), "G_affine_formula": Ga_formula,
                        "stretch_fraction_vs_gamma": fr, "L_over_lambda": _lol(net, rep.l_c),
                        "n_dof": model.n_free, "l_c": rep.l_c}
         metrics.update(_composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
+        metrics["provenance"] = provenance()  # code identity and linear solver of this result
         store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
         return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                 "wall_s": metrics["wall_s"], "h5": h5}
@@ -427,6 +443,27 @@ def _run_task(run: dict, out_dir: str) -> dict:
     except (ConvergenceError, SemiflexError, np.linalg.LinAlgError) as exc:
         return {"id": rid, "status": "failed", "reason": f"{type(exc).__name__}: {exc}", "metrics": {},
                 "wall_s": time.perf_counter() - t0, "h5": None}
+
+
+def _exact_tangents(model, sweep, phi: float, director: float):
+    """Exact tangent modulus G_γ = dσ/dγ = (1/A) d²E/dγ² (pN/μm) at every equilibrium of a
+    sweep: the linear response about the deformed state (x_γ, F_γ) along the shear axes of φ
+    (not a one-sided difference of σ, which is biased at the first strain). NaN where the
+    equilibrium found is not a strict minimum."""
+    import numpy as np
+
+    from semiflex.box import rotated_shear
+    from semiflex.errors import NotRigidError
+    from semiflex.solve.response import linear_response
+
+    out = []
+    for g, x in zip(sweep.gammas, sweep.states):
+        try:
+            lr = linear_response(model, F=rotated_shear(g, phi, director), x=x)
+            out.append(lr.shear_modulus(phi, director))
+        except NotRigidError:
+            out.append(float("nan"))
+    return np.array(out)
 
 
 def _composition_metrics(spec, L_over_lambda=None) -> dict:
