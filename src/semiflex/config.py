@@ -122,7 +122,7 @@ def shear_table(doc: dict) -> dict:
 
         lim = LIMITS["strain"]
         if isinstance(g, bool) or not isinstance(g, (int, float)) or g == 0 or not lim.contains(g):
-            raise ConfigError(f"[shear] strain must be a non-zero number in {lim.interval()}, got {g!r}")
+            raise ConfigError(f"[shear] strain must be a number in {lim.interval()} other than 0, got {g!r}")
     return dict(d)
 
 

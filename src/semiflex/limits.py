@@ -83,14 +83,16 @@ LIMITS: dict[str, Limit] = {
     "lb_over_lc": Limit(
         "ℓ_b/ℓ_c (each species against the mean crosslink spacing of the network)", 1e-4, 100.0, "",
         "where the residual criterion and linear response are meaningful",
-        "measured on a W = 6 μm, L = 2 μm, L/ℓ_c = 8 network (ℓ_c = 0.28 μm). Lower: bending forces "
+        "measured on a W = 6 μm, L = 2 μm, L/ℓ_c = 8 network (ℓ_c = 0.28 μm), with the default mesh "
+        "(elements ≤ ℓ_b, ≤ 12 per span) and with one interior node per span. Lower: bending forces "
         "are ~(ℓ_b/ℓ_c)² of the tension μγ that the residual criterion divides by, and "
-        "G/G_Born ≈ 14 (ℓ_b/ℓ_c)²; at ℓ_b/ℓ_c = 3.6e-6 Newton stalled (residual 3.7e-5) and "
-        "G/G_Born = 1.7e-10 is the floppy threshold (measure.FLOPPY_REL = 1e-10), at 3.6e-5 both "
-        "still agree to the O(γ) non-linearity. Upper: G stops depending on ℓ_b (G/G_Born = 0.656, "
-        "0.700, 0.701 at 3.6, 36, 357) while the condition number grows as (ℓ_b/ℓ)²: Newton's "
-        "residual stalls above 1e-6 from ℓ_b/ℓ_c ≈ 36 (an honest ConvergenceError) and the linear "
-        "response drifts by 2e-4 at 357, 2e-3 at 3600, 16 % at 3.6e5"),
+        "G/G_Born ≈ 15 (ℓ_b/ℓ_c)²; at ℓ_b/ℓ_c = 3.6e-6 Newton stalled (residual 2–4e-5) and "
+        "G/G_Born = 2e-10 is at the floppy threshold (measure.FLOPPY_REL = 1e-10); from 3.6e-5 up "
+        "Newton and linear response agree to the O(γ) non-linearity. Upper: G stops depending on "
+        "ℓ_b (G/G_Born = 0.65, 0.700, 0.701 at 3.6, 36, 357) while the condition number grows as "
+        "(ℓ_b/ℓ)²: Newton's residual stalls above 1e-6 from ℓ_b/ℓ_c ≈ 36 (interior node) or 357 "
+        "(default mesh) — an honest ConvergenceError — and the linear response drifts "
+        "(2e-3 at 3600 and 1.2 % at 36000 with the interior node, 6e-4 at 36000 with the default mesh)"),
     "number_density": Limit(
         "number_density", 0.0, 1e8, "1/μm²",
         "a positive number of filaments per μm²",

@@ -88,10 +88,11 @@ class CreepConfig:
     options: EngineOptions = EngineOptions()
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.force):
-            raise InputError(f"creep.force must be finite (pN), got {self.force}")
-        if not all(np.isfinite(f) for f in self.forces):
-            raise InputError(f"creep.forces must be finite (pN), got {self.forces}")
+        from semiflex import limits  # the stated range of a force (docs/formats.md)
+
+        limits.check("force", self.force, "creep.force")
+        for f in self.forces:
+            limits.check("force", f, "creep.forces")
         if self.t_release is not None and not (0 < self.t_release < self.t_end):
             raise InputError(f"creep.t_release must lie in (0, t_end), got {self.t_release}")
         if not (self.t_end > 0):

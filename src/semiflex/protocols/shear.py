@@ -33,10 +33,10 @@ def _minimizer(method: str):
 
 
 def check_strain(gamma: float) -> float:
-    g = float(gamma)
-    if not np.isfinite(g) or abs(g) > 2.0:
-        raise InputError(f"shear strain must be finite with |γ| ≤ 2, got {gamma!r}")
-    return g
+    """γ as a float inside its stated range (semiflex.limits, docs/formats.md), else InputError."""
+    from semiflex import limits
+
+    return limits.check("strain", gamma, "shear strain γ")
 
 
 @dataclass(frozen=True)
