@@ -22,6 +22,15 @@ except ImportError:  # pragma: no cover - depends on the machine
 
 BACKENDS = ("auto", "cholmod", "superlu")
 
+#: what each backend does — recorded with results (semiflex.provenance), because the algorithm,
+#: and with it the last digits of every number and which singular matrices are refused, differs
+METHODS = {
+    "cholmod": "CHOLMOD Cholesky (scikit-sparse), METIS ordering of the node graph, symbolic "
+               "analysis reused per pattern; refuses non-positive-definite matrices",
+    "superlu": "SuperLU LU (scipy) with COLAMD ordering; zero modes refused by 2x2 node-block "
+               "Rayleigh quotients only (cannot certify positive definiteness)",
+}
+
 
 class NotPositiveDefinite(NumericalError):
     """The matrix is not positive definite (an unstable/floppy or buckling direction)."""

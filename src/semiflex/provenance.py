@@ -1,0 +1,86 @@
+"""What produced a result: the identity of the code and the linear-algebra backend.
+
+Stored results (study runs, their catalogue keys, creep checkpoints, kinetic results) record
+:func:`provenance`, and the study cache key includes :func:`code_identity` and the backend, so
+a resumed study never reuses a result computed by other code or another solver.
+
+:func:`code_identity` is the SHA-256 of the abstract syntax trees of every module under
+``src/semiflex`` (``ast.dump`` without line numbers, with module, class and function
+docstrings removed), computed once per process. Editing comments, docstrings, blank lines or
+formatting therefore keeps stored results valid; any change to what the code does (a constant,
+an expression, a default argument, a new module) gives a new identity. The AST representation
+belongs to the Python version, so a new Python minor version also gives a new identity — on
+the safe side: results are recomputed, never silently mixed. Libraries (numpy, scipy,
+scikit-sparse) are recorded with their versions, but are not part of the key.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+import platform
+from pathlib import Path
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _without_docstrings(tree: ast.AST) -> ast.AST:
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def source_identity(files: dict[str, str]) -> str:
+    """SHA-256 (hex) of modules given as {relative path: source text}: each path and the
+    ``ast.dump`` of its docstring-free tree, in sorted path order."""
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        tree = _without_docstrings(ast.parse(files[rel], filename=rel))
+        h.update(rel.encode("utf-8") + b"\0")
+        h.update(ast.dump(tree, annotate_fields=True, include_attributes=False).encode("utf-8") + b"\0")
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def code_identity() -> str:
+    """SHA-256 (64 hex digits) of the semiflex package's code, see the module docstring."""
+    files = {f.relative_to(_PACKAGE).as_posix(): f.read_text(encoding="utf-8")
+             for f in _PACKAGE.rglob("*.py") if "__pycache__" not in f.parts}
+    return source_identity(files)
+
+
+def linear_solver(backend: str = "auto") -> dict:
+    """{"backend": "cholmod" | "superlu", "method": what it does} for ``backend`` as resolved
+    on this machine ("auto": CHOLMOD when scikit-sparse is installed, else SuperLU)."""
+    from semiflex.solve.linalg import METHODS, resolve_backend
+
+    b = resolve_backend(backend)
+    return {"backend": b, "method": METHODS[b]}
+
+
+def _version(module: str) -> str | None:
+    from importlib import metadata
+
+    try:
+        return metadata.version(module)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def provenance(backend: str = "auto", **extra) -> dict:
+    """JSON-ready record of what produces a result here: semiflex version, code identity, the
+    linear solver (:func:`linear_solver`), Python and library versions; ``extra`` (e.g. the
+    equilibration method of a kinetic run) is added as given."""
+    from semiflex import __version__
+
+    out = {"semiflex_version": __version__, "code_sha256": code_identity(),
+           "linear_solver": linear_solver(backend), "python": platform.python_version(),
+           "numpy": _version("numpy"), "scipy": _version("scipy"),
+           "scikit_sparse": _version("scikit-sparse")}
+    out.update(extra)
+    return out
