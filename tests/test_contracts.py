@@ -175,10 +175,9 @@ def test_ranges_are_documented_in_formats_md():
     """docs/formats.md prints the table of semiflex.limits: every key with its range."""
     text = (ROOT / "docs" / "formats.md").read_text(encoding="utf-8")
     assert "Physical ranges" in text
-    for key, lim in limits.LIMITS.items():
-        row = next((ln for ln in text.splitlines() if ln.startswith(f"| `{key}` |")), None)
-        assert row is not None, key
-        assert lim.interval() in row and lim.unit in row
+    assert limits.markdown_table() in text  # the table itself, unchanged
+    for key, lim in limits.LIMITS.items():  # … and it has one row per range
+        assert f"| `{key}` | {lim.what} | {lim.interval()} | {lim.unit} |" in text, key
 
 
 # ============================================================================ item 7: creep
@@ -240,3 +239,164 @@ def test_linear_response_refuses_a_state_off_equilibrium(relaxed):
 
     r = minimize_newton(m, simple_shear(1e-3)).require()
     assert linear_response(m, F=simple_shear(1e-3), x=r.x).G == pytest.approx(lr.G, rel=1e-2)
+
+
+# ============================================================================ item 9: provenance
+def test_code_identity_ignores_docstrings_and_comments_but_not_code():
+    from semiflex.provenance import source_identity
+
+    base = {"a.py": 'def f(x):\n    """Doc."""\n    return x + 1\n', "b.py": "Y = 2\n"}
+    same = {"a.py": '# a comment\n\ndef f(x):\n    """Other words."""\n\n    return x + 1  # why\n',
+            "b.py": '"""Module doc."""\nY = 2\n'}
+    changed = {"a.py": 'def f(x):\n    """Doc."""\n    return x + 2\n', "b.py": "Y = 2\n"}
+    renamed = {"c.py": base["a.py"], "b.py": base["b.py"]}
+    h = source_identity(base)
+    assert len(h) == 64 and source_identity(same) == h
+    assert source_identity(changed) != h and source_identity(renamed) != h
+
+
+def test_code_identity_is_the_package_source():
+    """The package identity is source_identity of the files under src/semiflex, read here."""
+    import semiflex
+    from semiflex.provenance import code_identity, source_identity
+
+    pkg = Path(semiflex.__file__).resolve().parent
+    files = {f.relative_to(pkg).as_posix(): f.read_text(encoding="utf-8") for f in pkg.rglob("*.py")
+             if "__pycache__" not in f.parts}
+    assert "study.py" in files and "solve/linalg.py" in files
+    assert code_identity() == source_identity(files)
+
+
+def test_run_id_keys_on_code_and_backend(monkeypatch):
+    """Same parameters, other code or another linear solver → another cache key (the old key
+    hashed __version__, unchanged across 83 commits)."""
+    import semiflex.provenance as pv
+    import semiflex.solve.linalg as la
+    from semiflex import study
+
+    cfg = {"box": {"W": 6.0}}
+    a = study.run_id(cfg, "linear", {})
+    assert study.run_id(cfg, "linear", {}) == a
+    monkeypatch.setattr(pv, "code_identity", lambda: "0" * 64)
+    b = study.run_id(cfg, "linear", {})
+    assert b != a
+    other = "superlu" if la.resolve_backend("auto") == "cholmod" else "cholmod"
+    monkeypatch.setattr(la, "resolve_backend", lambda backend: other)
+    assert study.run_id(cfg, "linear", {}) not in (a, b)
+
+
+def test_run_records_code_identity_and_linear_solver(tmp_path):
+    import h5py
+
+    from semiflex.provenance import code_identity
+    from semiflex.solve.linalg import resolve_backend
+    from semiflex.study import run_task
+
+    doc = {"seed": 1, "box": {"W": 6.0}, "species": [{"name": "a", "mu": 1.0, "l_b": 0.012,
+           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 8.0}}]}
+    for task in ("theory", "linear"):
+        rec = run_task({"id": f"r{task}", "config": doc, "task": task, "task_options": {}}, str(tmp_path))
+        assert rec["status"] == "done", rec
+        prov = rec["metrics"]["provenance"]
+        assert prov["code_sha256"] == code_identity()
+        assert prov["linear_solver"]["backend"] == resolve_backend("auto")
+        with h5py.File(rec["h5"], "r") as f:
+            raw = f.attrs["metrics"] if "metrics" in f.attrs else json.loads(f.attrs["extra"])["metrics"]
+            stored = json.loads(raw) if isinstance(raw, (str, bytes)) else raw
+        assert stored["provenance"]["code_sha256"] == code_identity()
+
+
+# ============================================================================ item 9: the CLI
+@pytest.mark.parametrize("argv,dest,value", [
+    (["shear", "n.toml", "--strain", "-1e-3"], "strain", -1e-3),
+    (["shear", "n.toml", "--strain", "-2.5E-2"], "strain", -2.5e-2),
+    (["shear", "n.toml", "--strain", "-.5"], "strain", -0.5),
+    (["creep", "c.toml", "--force", "-1e1"], "force", -10.0),
+    (["rheology", "r.toml", "--amplitude", "-1e-2"], "amplitude", -1e-2),
+    (["analyze", "n.toml", "--what", "buckling", "-o", "b.png", "--strains", "-1e-3", "2e-3"],
+     "strains", [-1e-3, 2e-3]),
+    (["demo", "--strain", "-5e-2"], "strain", -5e-2),
+])
+def test_negative_numbers_in_scientific_notation(argv, dest, value):
+    from semiflex.cli import build_parser
+
+    assert getattr(build_parser().parse_args(argv), dest) == value
+
+
+def test_options_are_still_options():
+    from semiflex.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["shear", "n.toml", "--strain", "-x"])
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["shear", "n.toml", "-e5"])
+
+
+def test_shear_with_negative_strain_runs(tmp_path, capsys):
+    """γ = −1e-3 by Newton: the energy modulus equals the linear-response G (to O(γ))."""
+    p = _write(tmp_path, CONFIG)
+    assert main(["shear", str(p), "--json"]) == 0
+    lin = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert main(["shear", str(p), "--method", "newton", "--strain", "-1e-3", "--json"]) == 0
+    nt = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert nt["strain"] == -1e-3 and nt["converged"]
+    assert nt["G"] == pytest.approx(lin["G"], rel=1e-2)
+
+
+@pytest.fixture(scope="module")
+def net_json(tmp_path_factory):
+    """A network built from CONFIG, written as semiflex-filaments JSON."""
+    from semiflex.config import load_config
+    from semiflex.io import network_to_json
+
+    d = tmp_path_factory.mktemp("json")
+    p = _write(d, CONFIG)
+    spec, _ = load_config(p)
+    net, _ = build_network(spec)
+    js = d / "net.json"
+    network_to_json(net, js)
+    return p, js
+
+
+def test_every_network_command_takes_json(net_json, tmp_path, capsys):
+    """shear, show and analyze read a semiflex-filaments JSON (they used to parse it as TOML).
+    The JSON network is the built network again: the same G as from the TOML, and as the
+    library's own build of the JSON."""
+    from semiflex.energy.model import EnergyModel
+    from semiflex.io import build_from_json
+    from semiflex.solve.response import linear_response
+
+    toml, js = net_json
+    assert main(["shear", str(toml), "--json"]) == 0
+    from_toml = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert main(["shear", str(js), "--json"]) == 0
+    from_json = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    net, _ = build_from_json(js)
+    G_lib = linear_response(EnergyModel(net)).G
+    assert from_json["G"] == pytest.approx(G_lib, rel=1e-12)
+    assert from_json["G"] == pytest.approx(from_toml["G"], rel=1e-9)
+    png = tmp_path / "n.png"
+    assert main(["show", str(js), "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    capsys.readouterr()
+    out = tmp_path / "part.png"
+    assert main(["analyze", str(js), "--what", "partition", "-o", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["G"] == pytest.approx(G_lib, rel=1e-12) and out.exists()
+
+
+def test_network_format_by_content_and_unknown_formats(net_json, tmp_path, capsys):
+    toml, js = net_json
+    other = tmp_path / "network.data"  # no known extension: recognised by its content
+    other.write_bytes(js.read_bytes())
+    assert main(["shear", str(other), "--json"]) == 0
+    capsys.readouterr()
+    junk = tmp_path / "net.cfg"
+    junk.write_text("W = 6\n")
+    assert main(["shear", str(junk)]) == 2
+    err = _err(capsys)
+    assert str(junk) in err and "unknown network format" in err and ".json" in err and ".h5" in err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something-else"}')
+    assert main(["show", str(bad), "-o", str(tmp_path / "x.png")]) == 2
+    assert str(bad) in _err(capsys)
