@@ -181,6 +181,17 @@ def test_ranges_are_documented_in_formats_md():
 
 
 # ============================================================================ item 7: creep
+def test_creep_with_absurd_modulus_is_refused(tmp_path, capsys):
+    """μ = 1.3e304 pN in a [creep] configuration (the run used to report 22 unconverged steps)."""
+    text = (ROOT / "examples" / "creep.toml").read_text(encoding="utf-8")
+    p = _write(tmp_path, re.sub(r"(?m)^mu = [0-9.e+]+", "mu = 1.3e304", text))
+    assert "mu = 1.3e304" in p.read_text()
+    assert main(["creep", str(p), "--json", "--checkpoint", str(tmp_path / "ck.h5")]) == 2
+    err = _err(capsys)
+    assert "mu" in err and "stated range" in err and str(p) in err
+    assert not (tmp_path / "ck.h5").exists()
+
+
 def test_creep_with_unconverged_equilibria_fails():
     """Re-equilibration that cannot reach its tolerance (here 1e-15·k_BT/δ, below the
     round-off of the element forces) ends the run with ConvergenceError; the old engine
