@@ -140,6 +140,13 @@ def test_lb_over_L_of_a_species():
         Species.from_bending_length("a", 1.0, 1.01 * lim.hi * 2.0, Monodisperse(2.0))
 
 
+def test_lb_over_lc_on_the_command_line_names_the_file(tmp_path, capsys):
+    p = _write(tmp_path, CONFIG.replace("l_b = 0.012", "l_b = 1e-6"))  # ℓ_b/ℓ_c ≈ 4e-6
+    assert main(["shear", str(p), "--json"]) == 2
+    err = _err(capsys)
+    assert str(p) in err and "l_b/l_c" in err
+
+
 def test_lb_over_lc_refused_once_the_crossings_are_known():
     """ℓ_b/ℓ_c is checked against the measured ℓ_c of the network (BuildReport.l_c, computed
     here independently from a build at an allowed ℓ_b: the crossings do not depend on ℓ_b)."""
@@ -407,6 +414,25 @@ def test_network_format_by_content_and_unknown_formats(net_json, tmp_path, capsy
     assert main(["shear", str(junk)]) == 2
     err = _err(capsys)
     assert str(junk) in err and "unknown network format" in err and ".json" in err and ".h5" in err
+    # the same network scaled by 1e-4 (box, points, crosslink arcs, ℓ_b): a box outside its range
+    doc = json.loads(js.read_text())
+    doc["box"] = {k: v * 1e-4 for k, v in doc["box"].items()}
+    for f in doc["filaments"]:
+        f["points"] = [[x * 1e-4, y * 1e-4] for x, y in f["points"]]
+    for e in doc["crosslinks"]["explicit"]:
+        e["s_a"], e["s_b"] = e["s_a"] * 1e-4, e["s_b"] * 1e-4
+    doc["species"][0]["kappa"] *= 1e-8
+    small = tmp_path / "small.json"
+    small.write_text(json.dumps(doc))
+    assert main(["shear", str(small)]) == 2
+    err = _err(capsys)
+    assert str(small) in err and "box.Lx" in err and "stated range" in err
+    # … and the ℓ_b/ℓ_c check of the build names the file too (ℓ_b not scaled: ratio 1e4 × too big)
+    doc["species"][0]["kappa"] *= 1e8
+    small.write_text(json.dumps(doc))
+    assert main(["shear", str(small)]) == 2
+    err = _err(capsys)
+    assert str(small) in err and "l_b/l_c" in err
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "something-else"}')
     assert main(["show", str(bad), "-o", str(tmp_path / "x.png")]) == 2

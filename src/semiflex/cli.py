@@ -83,7 +83,11 @@ def _load(path: str):
     if kind == "json":
         from semiflex.io import build_from_json
 
-        net, rep = build_from_json(p)
+        try:
+            net, rep = build_from_json(p)
+        except InputError as exc:  # the build's own checks (e.g. ℓ_b/ℓ_c) do not know the file
+            raise (exc if str(p) in str(exc) else InputError(f"{p}: {exc}")) from None
+        _check_ranges(net, rep.to_dict(), p)
         return net, rep.to_dict(), None
     if kind == "hdf5":
         net = store.load_network(p)
@@ -93,13 +97,17 @@ def _load(path: str):
         _check_ranges(net, rep, p)
         return net, rep, None
     spec, doc = load_config(p)
-    net, rep = build_network(spec)
+    try:
+        net, rep = build_network(spec)
+    except InputError as exc:  # checks that need the crossings (ℓ_b/ℓ_c) do not know the file
+        raise (exc if str(p) in str(exc) else InputError(f"{p}: {exc}")) from None
     return net, rep.to_dict(), doc
 
 
 def _check_ranges(net, rep: dict, p) -> None:
-    """A stored network obeys the physical ranges a built one does (semiflex.limits): box
-    sides, and ℓ_b/ℓ_c with the report's ℓ_c (species are checked when they are read)."""
+    """A stored (HDF5) or described (JSON) network obeys the physical ranges of a built one
+    (semiflex.limits): box sides, and ℓ_b/ℓ_c with the report's ℓ_c (species are checked
+    when they are read)."""
     from semiflex import limits
 
     try:
