@@ -475,3 +475,58 @@ def test_force_definition_strain_conjugate_is_force_over_Ly(tiny):
     assert creep_config_hash({}, conj) != creep_config_hash({}, replace(conj, force_definition="boundary"))
     with pytest.raises(ConfigError, match="force_definition"):
         creep_config_from_dict({"force_definition": "per_length"})
+
+
+def test_creep_rate_plot_marks_runaway_at_the_top_not_as_a_rate():
+    """Fig. 6.6: a run stopped by runaway unbinding has no creep rate; its (huge, meaningless)
+    fitted slope must not set the axis — it is marked at 3× the largest steady rate."""
+    from semiflex.kinetics import plots
+
+    fig = plots.plot_creep_rate([5.0, 10.0, 20.0], [1e-6, 3e-6, 4e5], yielded=[False, False, True])
+    steady, runaway = fig.axes[0].lines[:2]
+    np.testing.assert_allclose(steady.get_xydata(), [[5.0, 1e-6], [10.0, 3e-6]])
+    np.testing.assert_allclose(runaway.get_xydata(), [[20.0, 9e-6]])
+    plots.plt.close(fig)
+
+
+def test_set_bonds_batched_update_equals_one_site_at_a_time(tiny):
+    """The dissertation scheme toggles several sites per step with one multiple-rank factor
+    update per kind (set_bonds). Same bond states, r0 and cached evaluation as set_bond site by
+    site; the updated factor solves with the new stiffness (against a fresh factorisation),
+    and the relaxed state is the equilibrium of direct minimisation."""
+    from semiflex.solve.linalg import available_backends
+
+    if "cholmod" not in available_backends():
+        pytest.skip("factor updates need CHOLMOD (scikit-sparse)")
+    m = EnergyModel(tiny)
+    rng = np.random.default_rng(4)
+    act = rng.random(tiny.n_crosslinks) < 0.8
+    a = Equilibrator(SpringEnergy(m, active=act), control="stress", force=0.3, tol=1e-7)
+    b = Equilibrator(SpringEnergy(m, active=act), control="stress", force=0.3, tol=1e-7)
+    for eq in (a, b):
+        assert eq.relax().converged
+        eq.refactor()
+    on_sites = np.flatnonzero(~act)
+    off = rng.choice(np.flatnonzero(act), 3, replace=False)
+    on = rng.choice(on_sites, 2, replace=False)
+    a.set_bonds(off, on)
+    for i in off:
+        b.set_bond(i, False)
+    for i in on:
+        b.set_bond(i, True)
+    assert a.n_updates == 2 and b.n_updates == 5
+    np.testing.assert_array_equal(a.energy.active, b.energy.active)
+    np.testing.assert_array_equal(a.energy.r0, b.energy.r0)
+    np.testing.assert_allclose(a.evaluation().grad, b.evaluation().grad, rtol=0, atol=1e-12)
+    assert np.all(a.spring_forces()[on] == 0)  # rebound with zero force
+    # the batch-updated factor solves with the stiffness of the new bond states
+    g = a.gradient()
+    fresh = Equilibrator(SpringEnergy(m, active=a.energy.active.copy(), r0=a.energy.r0.copy()),
+                         control="stress", force=0.3, x=a.x, gamma=a.gamma)
+    fresh.refactor()
+    p = -a._step(g)  # (K_new + ε I) p = g with the ε of a's factorisation
+    np.testing.assert_allclose(fresh._K @ p + a._eps * p, g, rtol=0, atol=1e-9 * np.abs(g).max())
+    np.testing.assert_allclose(p, -b._step(g), rtol=0, atol=1e-9 * np.abs(p).max())
+    assert a.relax().converged
+    ref = stress_equilibrium(a.energy.model(), 0.3, tol=1e-9)
+    assert a.gamma == pytest.approx(ref.gamma, rel=1e-6)

@@ -483,10 +483,10 @@ class LabileSimulation:
             for i in breaks:
                 self._log(BREAK, i, f[i])
             self.original[breaks] = False
-            for i in breaks:
-                self.eq.set_bond(i, False)
-            for i in binds:  # zero force at the (unrelaxed) current positions, Fig. 6.3(c–d)
-                self.eq.set_bond(i, True)
+            # zero force at the (unrelaxed) current positions, Fig. 6.3(c–d); one factor
+            # update for all breaks and one for all rebinds of the step
+            self.eq.set_bonds(breaks, binds)
+            for i in binds:
                 self._log(BIND, i, np.zeros(2))
             self.n_breaks += int(breaks.size)
             self.n_binds += int(binds.size)

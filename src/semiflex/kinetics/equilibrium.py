@@ -328,26 +328,90 @@ class Equilibrator:
         idx, w = self.energy.spring_jacobian(i)
         k = float(self.energy.k[i])
         sk = np.sqrt(k)
-        rows, cols, vals = [], [], []
-        for a in range(2):
-            m = idx[a] >= 0
-            rows.append(idx[a][m])
-            cols.append(np.full(int(m.sum()), a))
-            vals.append(sk * w[m])
         dv = float(self.energy.r0[i, 1]) / self.Ly
         n = self.n_u + (1 if (self.bordered and self.border == "factor") else 0)
-        if self.bordered and self.border == "factor" and dv != 0.0:
-            rows.append(np.array([self.n_u]))
-            cols.append(np.array([0]))
-            vals.append(np.array([sk * dv]))
-        C = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, 2))
+        rows, vals = [], []
+        for a in range(2):  # column a: the a-components of the 4 nodes (distinct DOFs)
+            m = idx[a] >= 0
+            r, v = idx[a][m], sk * w[m]
+            if a == 0 and self.bordered and self.border == "factor" and dv != 0.0:
+                r, v = np.append(r, self.n_u), np.append(v, sk * dv)
+            o = np.argsort(r)
+            rows.append(r[o])
+            vals.append(v[o])
+        ptr = np.array([0, rows[0].size, rows[0].size + rows[1].size])
+        C = sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, 2))
         bx = np.zeros(0)
         if self.bordered and self.border == "schur" and dv != 0.0:
             m = idx[0] >= 0
             bx = (idx[0][m], k * w[m] * dv, k * dv * dv)
         return C, bx, k
 
+    def _columns_many(self, sites) -> sp.csc_matrix:
+        """The columns √k·J of several springs side by side, (n × 2m) sparse, for one
+        multiple-rank update of the bordered factor (``border="factor"``)."""
+        en = self.energy
+        sites = np.asarray(sites, np.int64)
+        nodes = en.xl.nodes[sites]  # (m, 4)
+        w = en.xl.weights[sites, 0]  # (m, 4)
+        dm = en.base.dof_map
+        sk = np.sqrt(np.asarray(en.k[sites], float))[:, None]
+        dv = np.asarray(en.r0[sites, 1], float) / self.Ly
+        n = self.n_u + 1
+        rows, vals, counts = [], [], []
+        for j in range(sites.size):
+            for a in range(2):
+                idx = dm[2 * nodes[j] + a]
+                m = idx >= 0
+                r, v = idx[m], sk[j] * w[j][m]
+                if a == 0 and dv[j] != 0.0:
+                    r, v = np.append(r, self.n_u), np.append(v, sk[j, 0] * dv[j])
+                o = np.argsort(r)
+                rows.append(r[o])
+                vals.append(v[o])
+                counts.append(r.size)
+        ptr = np.concatenate([[0], np.cumsum(counts)])
+        return sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, 2 * sites.size))
+
     # ------------------------------------------------------------------ bond changes
+    def _zero_force_r0(self, i: int) -> None:
+        """Give spring i the reference vector with zero force at the current state."""
+        en = self.energy
+        ev = self.evaluation()
+        F = self.F
+        # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
+        r0 = en.r0[i]
+        wx = ev.r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
+        wy = ev.r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
+        det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+        en.r0[i, 0] = -(F[1, 1] * wx - F[0, 1] * wy) / det
+        en.r0[i, 1] = -(-F[1, 0] * wx + F[0, 0] * wy) / det
+
+    def _patch_evaluation(self, i: int, bonded: bool) -> None:
+        """Keep the cached evaluation exact after site i changed: a rebound spring has zero
+        force (only its vector becomes 0); a broken one loses its energy and forces."""
+        en = self.energy
+        ev = self._eval
+        if ev is None:
+            return
+        if bonded:
+            r = ev.r.copy()
+            r[i] = 0.0
+            self._eval = Evaluation(ev.energy, ev.parts, ev.grad, ev.dE_dgamma, r)
+            return
+        r = ev.r[i]
+        k = float(en.k[i])
+        idx, w = en.spring_jacobian(i)
+        grad = ev.grad.copy()
+        for a in range(2):
+            m = idx[a] >= 0
+            grad[idx[a][m]] -= k * r[a] * w[m]
+        e = 0.5 * k * float(r @ r)
+        parts = dict(ev.parts)
+        parts["crosslink"] -= e
+        self._eval = Evaluation(ev.energy - e, parts, grad,
+                                ev.dE_dgamma - k * float(r[0]) * float(en.r0[i, 1]), ev.r)
+
     def set_bond(self, i: int, bonded: bool) -> None:
         """Break (``bonded=False``) or rebind site i. A rebound spring gets zero force at the
         current state: r0 = −F⁻¹ W·u. The factor (or the low-rank list) follows."""
@@ -356,15 +420,7 @@ class Equilibrator:
         if bool(en.active[i]) == bool(bonded):
             return
         if bonded:
-            ev = self.evaluation()
-            F = self.F
-            # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
-            r0 = en.r0[i]
-            wx = ev.r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
-            wy = ev.r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
-            det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
-            en.r0[i, 0] = -(F[1, 1] * wx - F[0, 1] * wy) / det
-            en.r0[i, 1] = -(-F[1, 0] * wx + F[0, 0] * wy) / det
+            self._zero_force_r0(i)
         if not self._have_factor:
             en.active[i] = bool(bonded)  # the next refactorisation sees the new state
         else:
@@ -387,28 +443,39 @@ class Equilibrator:
                 self._b[rows] += sign * vals
                 self._c += sign * cc
         self._z = None
-        if bonded:
-            # zero force at the current state: the gradient is unchanged, keep the evaluation
-            ev = self._eval
-            if ev is not None:
-                r = ev.r.copy()
-                r[i] = 0.0
-                self._eval = Evaluation(ev.energy, ev.parts, ev.grad, ev.dE_dgamma, r)
-        else:
-            ev = self._eval
-            if ev is not None:  # remove the broken spring's share of the energy and forces
-                r = ev.r[i]
-                k = float(en.k[i])
-                idx, w = en.spring_jacobian(i)
-                grad = ev.grad.copy()
-                for a in range(2):
-                    m = idx[a] >= 0
-                    grad[idx[a][m]] -= k * r[a] * w[m]
-                e = 0.5 * k * float(r @ r)
-                parts = dict(ev.parts)
-                parts["crosslink"] -= e
-                self._eval = Evaluation(ev.energy - e, parts, grad,
-                                        ev.dE_dgamma - k * float(r[0]) * float(en.r0[i, 1]), ev.r)
+        self._patch_evaluation(i, bool(bonded))
+
+    def set_bonds(self, off, on) -> None:
+        """Break the sites ``off``, then rebind the sites ``on`` (the same states, r0 and
+        cached evaluation as :meth:`set_bond` one site at a time), with one multiple-rank
+        factor update per kind instead of one rank-2 update per site (``method="update"``,
+        bordered factor or strain control; otherwise one site at a time)."""
+        en = self.energy
+        off = [int(i) for i in dict.fromkeys(int(j) for j in off) if en.active[int(i)]]
+        on = [int(i) for i in dict.fromkeys(int(j) for j in on) if not en.active[int(i)]]
+        batch = (self._have_factor and self.method == "update" and self.bordered and self.border == "factor"
+                 and len(off) + len(on) > 1)
+        if not batch:
+            for i in off:
+                self.set_bond(i, False)
+            for i in on:
+                self.set_bond(i, True)
+            return
+        if off:
+            C = self._columns_many(off)  # with the r0 they had while bonded
+            for i in off:
+                en.active[i] = False
+                self._patch_evaluation(i, False)
+            self._factor.update(C, subtract=True)
+            self.n_updates += 1
+        if on:
+            for i in on:
+                self._zero_force_r0(i)
+                en.active[i] = True
+                self._patch_evaluation(i, True)
+            self._factor.update(self._columns_many(on), subtract=False)
+            self.n_updates += 1
+        self._z = None
 
     def reset(self) -> None:
         """Drop the cached evaluation and the factorisation (a fresh start: used at the

@@ -47,6 +47,16 @@ def affine(F, v) -> np.ndarray:
     return out
 
 
+def _add_affine(out, F, v) -> None:
+    """out += F·v row-wise for (n, 2) arrays, in place. Simple shear F = I + γ e_x e_yᵀ (the
+    stress-controlled state) skips the zero and unit entries; the sums are the same numbers."""
+    if F[1, 0] == 0.0 and F[0, 0] == 1.0 and F[1, 1] == 1.0:
+        out[:, 0] += v[:, 0] + F[0, 1] * v[:, 1]
+        out[:, 1] += v[:, 1]
+    else:
+        out += affine(F, v)
+
+
 @dataclass(frozen=True)
 class Evaluation:
     """One evaluation. Energies pN·μm, forces pN.
@@ -184,7 +194,8 @@ class SpringEnergy:
         x = np.asarray(x, float)
         F = np.asarray(F, float)
         sl_s, sl_b, sl_x = self._sl
-        allv = (self._B @ x).reshape(-1, 2) + affine(F, self._D0)
+        allv = (self._B @ x).reshape(-1, 2)
+        _add_affine(allv, F, self._D0)  # += F·d0, in place
         G = np.empty_like(allv)  # ∂E/∂(bond vector) for every row
         # stretching
         d = allv[sl_s]
@@ -220,6 +231,6 @@ class SpringEnergy:
         # ∂E/∂γ = Σ over all bond vectors of (∂E/∂d)_x · d0_y (d = F d0 + W u, ∂F/∂γ = e_x e_yᵀ)
         dEdg = dot(G[:, 0], self._D0[:, 1])
         E = Es + Eb + Ex
-        if not np.isfinite(E) or not np.all(np.isfinite(grad)):
+        if not (np.isfinite(E) and np.isfinite(dot(grad, grad))):  # a NaN/inf anywhere propagates
             raise NumericalError("energy or gradient is NaN/inf (stage: labile-network evaluation)")
         return Evaluation(E, {"stretch": Es, "bend": Eb, "crosslink": Ex}, grad, dEdg, r)

@@ -37,13 +37,22 @@ def plot_bonded_fraction(runs, ax=None, *, title=None):
     return fig or ax.figure
 
 
+def _flab(r) -> str:
+    """'F = 10 pN', with the physical boundary force when F is defined otherwise
+    (``force_definition = "strain_conjugate"``: boundary force F/L_y)."""
+    fdef = getattr(r, "force_definition", "boundary")
+    if fdef == "boundary":
+        return f"F = {r.force:g} pN"
+    return f"F = {r.force:g} pN (boundary {r.boundary_force:.3g} pN)"
+
+
 def plot_creep(results, *, title=None):
     """Fig. 6.5: shear strain (top) and bonded fraction (bottom) vs t for several forces.
     ``results``: CreepResult objects."""
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True)
     for i, r in enumerate(results):
         rec = r.record
-        lab = f"F = {r.force:g} pN" + (f" (runaway unbinding: stopped at γ > max, t = {rec.t_final:.2g})"
+        lab = _flab(r) + (f" (runaway unbinding: stopped at γ > max, t = {rec.t_final:.2g})"
                                        if r.yielded else "")
         a1.plot(rec.t, rec.gamma, color=_c(i), lw=0.9, label=lab)
         a2.plot(rec.t, rec.bonded_fraction, color=_c(i), lw=0.7)
@@ -63,19 +72,22 @@ def plot_creep(results, *, title=None):
     return fig
 
 
-def plot_creep_rate(forces, rates, ax=None, *, yielded=None, title=None):
+def plot_creep_rate(forces, rates, ax=None, *, yielded=None, title=None, xlabel="shear force F (pN)"):
     """Fig. 6.6: creep rate vs force on a log-linear plot."""
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(5.6, 4.2))
-    ax.semilogy(forces, rates, "o-", color="tab:red")
-    if yielded is not None:
-        fy = [f for f, y in zip(forces, yielded) if y]
-        ry = [r for r, y in zip(rates, yielded) if y]
-        ax.semilogy(fy, ry, "x", ms=10, color="k", label="runaway unbinding (yield)")
-        if fy:
-            ax.legend(fontsize=8)
-    ax.set_xlabel("shear force F (pN)")
+    yielded = [False] * len(forces) if yielded is None else list(yielded)
+    fs = [f for f, y in zip(forces, yielded) if not y]
+    rs = [r for r, y in zip(rates, yielded) if not y]
+    ax.semilogy(fs, rs, "o-", color="tab:red", label="steady creep")
+    fy = [f for f, y in zip(forces, yielded) if y]
+    if fy:
+        # a runaway has no creep rate: mark it at the top of the axis instead of a number
+        top = 3.0 * max(rs) if rs else 1.0
+        ax.semilogy(fy, [top] * len(fy), "x", ms=10, color="k", label="runaway unbinding (no steady creep)")
+        ax.legend(fontsize=8)
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("creep rate dγ/dt (per unit simulation time)")
     ax.set_title(title or "creep rate vs load")
     return fig or ax.figure
@@ -95,22 +107,22 @@ def plot_recovery(results, *, title=None):
     ax.set_xlabel("simulation time")
     ax.set_ylabel("shear strain γ")
     ax.legend(fontsize=7)
-    ax.set_title(title or f"creep and recovery, F = {results[0].force:g} pN (dashed: residual Δx_f)")
+    ax.set_title(title or f"creep and recovery, {_flab(results[0])} (dashed: residual Δx_f)")
     return fig
 
 
-def plot_recovery_ratio(by_force, by_time, *, title=None):
+def plot_recovery_ratio(by_force, by_time, *, title=None, xlabel="F (pN)"):
     """Fig. 6.8: Δx_f/Δx_c vs force at a fixed release time (left) and vs release time at
     a fixed force (right). Arguments: lists of CreepResult."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.6, 4.0))
     if by_force:
         _ratio_panel(a1, by_force, "force")
         a1.set_title(f"released at t = {_first(by_force).t_release:g}")
-    a1.set_xlabel("F (pN)")
+    a1.set_xlabel(xlabel)
     a1.set_ylabel(r"$\Delta x_f / \Delta x_c$")
     if by_time:
         _ratio_panel(a2, by_time, "t_release")
-        a2.set_title(f"F = {_first(by_time).force:g} pN")
+        a2.set_title(_flab(_first(by_time)))
     a2.set_xlabel("release time")
     a2.set_ylabel(r"$\Delta x_f / \Delta x_c$")
     fig.suptitle(title or "plastic residue over creep deformation")
