@@ -295,7 +295,7 @@ def test_run_id_keys_on_code_and_backend(monkeypatch):
     cfg = {"box": {"W": 6.0}}
     a = study.run_id(cfg, "linear", {})
     assert study.run_id(cfg, "linear", {}) == a
-    monkeypatch.setattr(pv, "code_identity", lambda: "0" * 64)
+    monkeypatch.setattr(pv, "study_code_identity", lambda: "0" * 64)
     b = study.run_id(cfg, "linear", {})
     assert b != a
     other = "superlu" if la.resolve_backend("auto") == "cholmod" else "cholmod"
@@ -437,3 +437,36 @@ def test_network_format_by_content_and_unknown_formats(net_json, tmp_path, capsy
     bad.write_text('{"format": "something-else"}')
     assert main(["show", str(bad), "-o", str(tmp_path / "x.png")]) == 2
     assert str(bad) in _err(capsys)
+
+
+def test_study_identity_leaves_out_only_modules_no_study_task_imports(tmp_path):
+    """study_code_identity() skips STUDY_EXCLUDED (CLI, reports, kinetics, …) so that editing
+    them keeps stored study results; every study task is run here in a fresh interpreter and
+    none of the excluded modules may have been imported by it."""
+    import subprocess
+    import sys
+
+    from semiflex.provenance import STUDY_EXCLUDED, code_identity, study_code_identity
+
+    assert study_code_identity() != code_identity()
+    code = f"""
+import json, sys
+from semiflex.study import run_task
+doc = {{"seed": 1, "box": {{"W": 5.0}}, "species": [{{"name": "a", "mu": 1.0, "l_b": 0.012,
+       "lengths": {{"kind": "mono", "L": 2.0}}, "density": {{"L_over_lc": 9.0}}}},
+       {{"name": "mt", "mu": 1.0, "kappa": 0.036, "lengths": {{"kind": "mono", "L": 4.0}},
+        "density": {{"count": 4}}}}], "crosslinks": {{"forbidden": [["mt", "mt"]]}}}}
+tasks = [("theory", {{}}), ("linear", {{"affine": "4.2"}}), ("nonaffinity", {{"density_species": "mt", "grid": 4}}),
+         ("nonaffinity", {{"phi": 0.5}}), ("field", {{}}), ("sweep", {{"gammas": [0.001, 0.002]}}),
+         ("delta_G", {{"gammas": [0.001]}}), ("buckling", {{"gammas": [0.002, 0.004], "grid": 4}})]
+for i, (task, opts) in enumerate(tasks):
+    rec = run_task({{"id": f"r{{i}}", "config": doc, "task": task, "task_options": opts}}, {str(tmp_path)!r})
+    assert rec["status"] == "done", (task, rec["reason"])
+print(json.dumps(sorted(m for m in sys.modules if m.startswith("semiflex"))))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    loaded = json.loads(r.stdout.strip().splitlines()[-1])
+    excluded = [e[:-3].replace("/", ".") if e.endswith(".py") else e.replace("/", ".") for e in STUDY_EXCLUDED]
+    bad = [m for m in loaded for e in excluded if m == f"semiflex.{e}" or m.startswith(f"semiflex.{e}.")]
+    assert not bad, f"study tasks imported modules left out of the study identity: {bad}"

@@ -46,12 +46,36 @@ def source_identity(files: dict[str, str]) -> str:
     return h.hexdigest()
 
 
+def _package_files(exclude: tuple[str, ...] = ()) -> dict[str, str]:
+    out = {}
+    for f in _PACKAGE.rglob("*.py"):
+        rel = f.relative_to(_PACKAGE).as_posix()
+        if "__pycache__" in f.parts or any(rel == e or rel.startswith(e.rstrip("/") + "/") for e in exclude):
+            continue
+        out[rel] = f.read_text(encoding="utf-8")
+    return out
+
+
 @functools.lru_cache(maxsize=1)
 def code_identity() -> str:
     """SHA-256 (64 hex digits) of the semiflex package's code, see the module docstring."""
-    files = {f.relative_to(_PACKAGE).as_posix(): f.read_text(encoding="utf-8")
-             for f in _PACKAGE.rglob("*.py") if "__pycache__" not in f.parts}
-    return source_identity(files)
+    return source_identity(_package_files())
+
+
+#: modules and packages a study run (``semiflex.study.run_task``) never imports: the command
+#: line, figures and reports, file import, and the time-dependent protocols. They do not enter
+#: :func:`study_code_identity`; tests/test_contracts.py runs every study task and checks that
+#: none of them was imported, so this list cannot silently go stale.
+STUDY_EXCLUDED = ("cli.py", "plot.py", "plot_analysis.py", "study_plot.py", "reproduction.py", "io.py",
+                  "kinetics", "dynamics", "protocols/creep.py", "protocols/rheology.py")
+
+
+@functools.lru_cache(maxsize=1)
+def study_code_identity() -> str:
+    """SHA-256 of the code a study run executes: :func:`code_identity` without the modules
+    of :data:`STUDY_EXCLUDED`. A change to the kinetics, the CLI or the report writer then
+    keeps stored study results; a change to anything a run computes with does not."""
+    return source_identity(_package_files(STUDY_EXCLUDED))
 
 
 def linear_solver(backend: str = "auto") -> dict:

@@ -106,13 +106,20 @@ def _set_path(doc: dict, path: str, value, where: str) -> None:
 
 
 def code_version() -> str:
-    """The code that computes a run: ``<__version__>+<code identity>``, the identity being the
-    SHA-256 of the package's syntax trees without docstrings (:func:`semiflex.provenance.code_identity`:
-    comment and docstring edits keep stored results, any change to the code does not)."""
+    """The code that computes a run: ``<__version__>+<identity>``, the identity being the SHA-256
+    of the syntax trees, without docstrings, of every module a study run can execute
+    (:func:`semiflex.provenance.study_code_identity`: comment and docstring edits, and changes to
+    the CLI, reports, kinetics or dynamics, keep stored results; any other code change does not)."""
     from semiflex import __version__
-    from semiflex.provenance import code_identity
+    from semiflex.provenance import study_code_identity
 
-    return f"{__version__}+{code_identity()}"
+    return f"{__version__}+{study_code_identity()}"
+
+
+def _study_identity() -> str:
+    from semiflex.provenance import study_code_identity
+
+    return study_code_identity()
 
 
 def run_id(config: dict, task: str, options: dict) -> str:
@@ -315,7 +322,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
         if run["task"] == "theory":
             metrics = _theory_metrics(spec)
             metrics["wall_s"] = time.perf_counter() - t0
-            metrics["provenance"] = provenance()  # code identity and linear solver of this result
+            metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
 
             def fill(f):
                 f.attrs["metrics"] = json.dumps(metrics)
@@ -429,7 +436,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
                        "n_dof": model.n_free, "l_c": rep.l_c}
         metrics.update(_composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
-        metrics["provenance"] = provenance()  # code identity and linear solver of this result
+        metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
         store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
         return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                 "wall_s": metrics["wall_s"], "h5": h5}
