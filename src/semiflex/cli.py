@@ -619,6 +619,9 @@ def cmd_reproduce(args) -> int:
     out_root = Path(args.output) if args.output else None
     if out_root is not None and not out_root.is_dir():
         raise InputError(f"-o {out_root}: no such folder")
+    for a in args.appendix:
+        if not Path(a).is_file():
+            raise InputError(f"--appendix {a}: no such file")
     report_path = Path(args.report) if args.report else None
     if report_path is not None and not report_path.parent.is_dir():
         raise InputError(f"--report {report_path}: the folder {report_path.parent} does not exist")
@@ -653,8 +656,12 @@ def cmd_reproduce(args) -> int:
             console.print(f"{study.name}: wrote {', '.join(figs + [str(rep)])}")
     if report_path is not None or args.figure == "all":
         report_path = report_path or (out_root or Path(args.results)) / f"reproduction_{args.preset}.md"
-        cmd = f"semiflex reproduce {args.figure} --preset {args.preset}"
-        atomic_write_text(report_path, reproduction_markdown(entries, args.preset, cmd))
+        from semiflex.reproduction import appendix_from_note
+
+        cmd = f"semiflex reproduce {args.figure} --preset {args.preset}" + "".join(
+            f" --appendix {a}" for a in args.appendix)
+        appendices = [appendix_from_note(a) for a in args.appendix]
+        atomic_write_text(report_path, reproduction_markdown(entries, args.preset, cmd, appendices))
         out["reproduction_report"] = str(report_path)
         if not args.json:
             console.print(f"reproduction report: [bold]{report_path}[/]")
@@ -780,6 +787,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--report", default=None, help="write the reproduction report here "
                     "(default with 'all': OUTPUT/reproduction_<preset>.md)")
     rp.add_argument("--no-run", action="store_true", help="only plot and test what is already computed")
+    rp.add_argument("--appendix", action="append", default=[], metavar="NOTE.md",
+                    help="add the verdict paragraph and verdict tables of a results note (e.g. "
+                         "docs/results_ch6_reading.md) to the report; repeatable")
     rp.add_argument("--json", action="store_true", help="print one JSON object")
     rp.set_defaults(func=cmd_reproduce)
 

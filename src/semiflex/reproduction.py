@@ -474,3 +474,26 @@ def reproduction_markdown(entries, preset: str, command: str, appendices=()) -> 
     for title, md in appendices:
         tail += [f"## {title}", "", md.strip(), ""]
     return "\n".join(head + ["## Figures of Chapters 3–5", ""] + body + tail) + "\n"
+
+
+def appendix_from_note(path) -> tuple[str, str]:
+    """(title, markdown) of a results note for the report: its title, its **Verdict.**
+    paragraph and its tables of statements and verdicts (sections whose heading contains
+    'verdict'), with a link to the whole note."""
+    from pathlib import Path
+
+    text = Path(path).read_text(encoding="utf-8")
+    lines = text.splitlines()
+    title = next((ln.lstrip("# ").strip() for ln in lines if ln.startswith("# ")), Path(path).stem)
+    out, keep = [], False
+    i = text.find("**Verdict.**")
+    if i >= 0:  # the verdict and what follows it, up to the next section
+        j = text.find("\n## ", i)
+        out += [text[i:j if j >= 0 else len(text)].strip(), ""]
+    for ln in lines:
+        if ln.startswith("## "):
+            keep = "verdict" in ln.lower()
+        if keep:
+            out.append(ln)
+    out += ["", f"The measurements, commands and seeds behind every entry: [{Path(path).name}]({Path(path).name})."]
+    return title, "\n".join(out)
