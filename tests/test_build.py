@@ -701,6 +701,15 @@ def test_bending_length_rule_uses_the_smallest_lb_present():
     np.testing.assert_array_equal(n, np.minimum(np.ceil(d / 0.006), 12))
 
 
+def test_bending_length_rule_element_floor():
+    # ℓ_b = 2e-4 μm: elements are not made shorter than 1e-3 μm (the max_segment range, limits.py)
+    sp = Species.from_bending_length("soft", 1.0, 2e-4, Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=12.0),), seed=4))
+    d, n = _span_lengths_and_elements(net)
+    assert (d < 0.012).any() and (d > 0.012).any()
+    np.testing.assert_array_equal(n, np.minimum(np.ceil(d / 1e-3), 12))
+
+
 def test_default_discretisation_is_the_converged_one():
     # docs/results_mesh.md: elements ≤ ℓ_b, ≤ 12 per span, no forced interior node
     spec = NetworkSpec(Box.square(5.0), (mono(),), (Density(count=10),))

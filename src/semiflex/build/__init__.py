@@ -135,9 +135,10 @@ class CrosslinkSpec:
 
 
 # Default discretisation (docs/results_mesh.md): every crosslink span gets elements no longer
-# than ℓ_b (the smallest bending length of the species), from this rule at most 12 elements per
-# span, and no interior node is forced (a span shorter than ℓ_b is one element). Within 1 % of
-# the mesh-converged linear G at L/λ = 2.5–30 for ℓ_b/L = 0.0015–0.024 (worst seed −0.74 %).
+# than ℓ_b (the smallest bending length of the species; not below 1e-3 μm), from this rule at
+# most 12 elements per span, and no interior node is forced (a span shorter than ℓ_b is one
+# element). Within 1 % of the mesh-converged linear G at L/λ = 2.5–30 for ℓ_b/L = 0.0015–0.024
+# (worst seed −0.74 %).
 DEFAULT_INTERIOR_NODES = 0
 DEFAULT_MAX_SEGMENT_LB = 1.0
 DEFAULT_MAX_ELEMENTS_LB = 12
@@ -146,12 +147,15 @@ MAX_ELEMENTS_LB = 100  # as the interior_nodes limit
 
 def bending_length_segment(species, max_segment_lb: float, present=None) -> float | None:
     """The element length bound of the ℓ_b rule, μm: ``max_segment_lb`` × the smallest ℓ_b
-    of ``species`` (of those whose index is in ``present``, if given and not empty); None
-    when the rule is off (``max_segment_lb`` = 0)."""
+    of ``species`` (of those whose index is in ``present``, if given and not empty), but not
+    below the lower end of the stated range of max_segment (1e-3 μm, semiflex.limits: shorter
+    elements make E_uu ill-conditioned — with ℓ_b = 1.4e-4 μm, elements of ℓ_b made G from
+    the Schur complement and from the harmonic energy differ by 3.5e-4, at 1e-3 μm by 7e-5,
+    for the same accuracy in G); None when the rule is off (``max_segment_lb`` = 0)."""
     if not max_segment_lb:
         return None
     sel = [species[int(i)] for i in present] if present is not None and len(present) else list(species)
-    return float(max_segment_lb) * min(float(s.l_b) for s in sel)
+    return max(float(max_segment_lb) * min(float(s.l_b) for s in sel), limits.LIMITS["max_segment"].lo)
 
 
 def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
@@ -174,8 +178,9 @@ class NetworkSpec:
     """Everything needed to generate a random network (validated, immutable).
 
     Discretisation of pinned networks: a crosslink span of length d (μm) gets
-    max(interior_nodes, ceil(d / max_segment) − 1, min(ceil(d / (max_segment_lb·ℓ_b)),
-    max_elements_lb) − 1) interior nodes, ℓ_b the smallest bending length of the species.
+    max(interior_nodes, ceil(d / max_segment) − 1, min(ceil(d / h_b), max_elements_lb) − 1)
+    interior nodes, h_b = max(max_segment_lb·ℓ_b, 1e-3 μm) with ℓ_b the smallest bending length
+    of the species (:func:`bending_length_segment`).
     Defaults (0, None, 1.0, 12): elements ≤ ℓ_b, at most 12 per span from that rule, chosen
     by the convergence study docs/results_mesh.md (G within 1 % of the converged mesh).
     ``max_segment_lb = 0`` turns the ℓ_b rule off (with ``interior_nodes = 1`` that is the
@@ -223,7 +228,7 @@ class NetworkSpec:
         ≈ (ΣL)²/(πA) (isotropic straight filaments, measured within 2 %; fewer if nematic) and an
         upper estimate of the nodes, 2 crossings (1 + interior_nodes) + 2 filaments, or
         ΣL/max_segment + 2 filaments if larger (measured 1.5–2× the nodes actually built), or
-        2 crossings + min(ΣL/(max_segment_lb·ℓ_b), 2 crossings (max_elements_lb − 1)) + 2
+        2 crossings + min(ΣL/h_b, 2 crossings (max_elements_lb − 1)) + 2
         filaments for the ℓ_b rule if larger."""
         counts = self.counts() if counts is None else counts
         total_length = float(sum(n * s.lengths.mean() for n, s in zip(counts, self.species)))
