@@ -69,8 +69,12 @@ def composite():
     """Matrix (L/ℓ_c = 25, L/λ = 3) with 6 stiff impurities that never crosslink each other."""
     a = Species.from_bending_length("actin", 1.0, lb_for(3.0), Monodisperse(L))
     mt = Species.from_bending_length("mt", 100.0, 0.5, Monodisperse(4.0))
+    # two elements per span (max_segment_lb = 0): the identities tested on it hold on any mesh,
+    # and with ℓ_b = 1.4e-4 μm the default mesh (12 elements per span) costs 7× the DOF and
+    # leaves the Schur-complement G 7e-5 from the harmonic energy (1e-7 on this mesh)
     net, _ = build_network(NetworkSpec(Box.square(6.0), (a, mt), (Density(L_over_lc=25.0), Density(count=6)),
-                                       crosslinks=CrosslinkSpec(forbidden=(("mt", "mt"),)), seed=3))
+                                       crosslinks=CrosslinkSpec(forbidden=(("mt", "mt"),)), seed=3,
+                                       max_segment_lb=0, interior_nodes=1))
     return _solve(net)
 
 

@@ -177,6 +177,9 @@ def test_creep_json_and_resume(tmp_path, capsys, monkeypatch):
 
 
 RHEO = CONFIG.replace("W = 6.0", "W = 3.5") + """
+[discretization]   # two elements per span: this checks the command, not the mesh (4× faster)
+max_segment_lb = 0
+interior_nodes = 1
 [rheology]
 omega = { lo = 10.0, hi = 1.0e4, n = 3 }
 amplitude = 1.0e-4

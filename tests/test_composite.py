@@ -9,6 +9,8 @@ physics assertions (Figs. 4.2–4.3) use margins set from docs/results_composite
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -58,7 +60,11 @@ def test_robust_response_on_network_with_dangling_zero_mode():
     # notices depends on roundoff along its pivot order (CHOLMOD with AMD refused E_uu, with
     # METIS it returns a pivot of 1e-19 of the largest; SuperLU never refuses): either way the
     # answer must be the same, because the mode does not couple to shear
-    net, rep, spec, lc = cp.build_composite(12.0, 1.5, 4 / 144, seed=0, l_b=0.002)
+    # the mesh of two elements per span (max_segment_lb = 0), on which this network was found
+    spec = dataclasses.replace(cp.composite_spec(12.0, 1.5, 4 / 144, seed=0, l_b=0.002),
+                               max_segment_lb=0, interior_nodes=1)
+    lc, _ = cp.matrix_crosslink_spacing(spec)
+    net, rep = build_network(spec)
     model = EnergyModel(net)
     try:
         plain, detected = linear_response(model), False

@@ -139,7 +139,11 @@ def test_fit_harmonics_recovers_coefficients():
 @pytest.fixture(scope="module")
 def net_model():
     sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8.0),), seed=2))
+    # two elements per crosslink span (the mesh before the ℓ_b rule): these tests check the
+    # integrators and the frequency/time-domain identities, which hold on any mesh; the
+    # default mesh has 3.5× the DOF and made this file 3.4× slower (docs/results_mesh.md)
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8.0),), seed=2,
+                                       max_segment_lb=0, interior_nodes=1))
     m = EnergyModel(net)
     D = drag_matrix(m, Drag.slender_body())
     lam, _ = relaxation_modes(m, D, k=1)

@@ -36,7 +36,9 @@ def species_pair(mu_b=4.0, kappa_b=2.0e-3):
 
 def build(mode, species=None, seed=3):
     species = species_pair() if species is None else species
-    kw = (dict(crosslinks=CrosslinkSpec(min_spacing=0.05)) if mode == "pin" else
+    # pins: two elements per span (max_segment_lb = 0), the size these derivative checks were
+    # made for (500 < DOF < 5000); the energy terms do not depend on the mesh rule
+    kw = (dict(crosslinks=CrosslinkSpec(min_spacing=0.05), max_segment_lb=0, interior_nodes=1) if mode == "pin" else
           dict(crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.2))
     net, _ = build_network(NetworkSpec(Box.square(4.0), species, (Density(count=30), Density(count=30)),
                                        seed=seed, **kw))

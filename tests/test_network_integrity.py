@@ -115,7 +115,8 @@ def test_straight_interior_node_placement_unchanged():
     """Straight filaments with interior_nodes > 0: the interior nodes of every span sit at
     start + d·j/(k+1), as an independent loop over the pins computes them."""
     spec = NetworkSpec(Box.square(5.0), (A,), (Density(L_over_lc=12.0),), interior_nodes=2,
-                       crosslinks=CrosslinkSpec(min_spacing=0.01), seed=5)
+                       crosslinks=CrosslinkSpec(min_spacing=0.01), seed=5,
+                       max_segment_lb=0)  # interior_nodes alone (the ℓ_b rule off)
     net, _ = build_network(spec)
     is_xl = np.zeros(net.n_nodes, bool)
     is_xl[net.xl_node] = True
@@ -130,6 +131,7 @@ def test_straight_interior_node_placement_unchanged():
             np.testing.assert_allclose(arcs[a + 1:b], want, rtol=0, atol=1e-12)
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 @pytest.mark.parametrize("mode", ["pin", "spring"])
 def test_polyline_vertex_where_a_regular_node_would_be(mode):
     """A collinear vertex placed exactly where the straight filament's regular node is (pins:
@@ -191,6 +193,7 @@ def test_zero_length_segment_refused():
                     filament_arc=arc, meta={}, **{k: v for k, v in f.items()})
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 def test_close_crossings_without_min_spacing_refused_with_advice():
     """Two crossings 1e-7 μm apart (min_spacing = 0; farther apart than the 3e-9 μm within which
     crossings are one junction): a segment of 1e-7 μm, below 1e-6 × the median segment, is
@@ -205,10 +208,11 @@ def test_close_crossings_without_min_spacing_refused_with_advice():
     v = np.array([p for ln in lines for p in ln], float)
     fs = FilamentSet(box, np.arange(0, 2 * len(lines) + 1, 2), v, np.zeros(len(lines), int))
     with pytest.raises(InputError, match="min_spacing"):
-        network_from_filaments(fs, (A,), crosslinks=CrosslinkSpec(min_spacing=0.0), interior_nodes=0)
+        network_from_filaments(fs, (A,), crosslinks=CrosslinkSpec(min_spacing=0.0), interior_nodes=0,
+                               max_segment_lb=0)  # one element per span: median segment ≈ 0.5 μm
     # with the dissertation's minimum spacing the close pin is dropped and the network builds
     net, rep = network_from_filaments(fs, (A,), crosslinks=CrosslinkSpec(min_spacing=0.003),
-                                      interior_nodes=0)
+                                      interior_nodes=0, max_segment_lb=0)
     assert rep.removed["crosslinks_min_spacing"] >= 1
 
 
@@ -399,6 +403,7 @@ def test_duplicate_explicit_crosslink_refused(straight, mode):
             read_filaments_json(d)
 
 
+@pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")  # box-spanning hand-made lines
 def test_explicit_crossings_object_with_duplicates_refused():
     """The same check where a Crossings table is handed to the builder directly."""
     box = Box.square(3.0)

@@ -146,7 +146,10 @@ def check_summary(s, net, m):
     assert tot["stretch"] / E == pytest.approx(s.stretch_fraction, rel=1e-12)
     assert tot["bend"] / E == pytest.approx(s.bend_fraction, rel=1e-12)
     gamma2 = 1.0 if s.method == "linear" else s.strain**2
-    assert E == pytest.approx(0.5 * s.G * m.area * gamma2, rel=1e-10 if s.method == "linear" else 1e-3)
+    # linear: G = E_γγ − E_γu E_uu⁻¹ E_uγ loses about G_born/G digits to cancellation (E does
+    # not: a sum of non-negative element energies); 1e-12 per unit of that ratio, 1e-10 at least
+    rel = max(1e-10, 1e-12 * s.G_born / s.G) if s.method == "linear" else 1e-3
+    assert E == pytest.approx(0.5 * s.G * m.area * gamma2, rel=rel)
 
 
 def test_measure_shear_dense_is_stretch_dominated(dense):

@@ -23,6 +23,11 @@ ACTIN = Species.from_bending_length("actin", 1.0, 0.012, TruncatedExponential(2.
 MT = Species.from_bending_length("mt", 5.0, 0.05, Monodisperse(3.0))
 
 
+# the exponential length tail of ACTIN passes the box side (a 9.5 μm filament in the pin
+# network): the ModelWarning it raises is tested in tests/test_build.py
+pytestmark = pytest.mark.filterwarnings("ignore::semiflex.errors.ModelWarning")
+
+
 def _build(mode: str):
     if mode == "pin":
         spec = NetworkSpec(Box(8.0, 7.0), (ACTIN, MT), (Density(count=110), Density(count=40)),
