@@ -27,6 +27,8 @@ measured below: G_ref = G_k15 + (G_k15 − G_k7)/3. ``k31`` rows (32 elements) c
         [--box 10 8 6 5] [--l-b 0.012] [--meshes ...] [--out docs/data/mesh_convergence.csv]
     python benchmarks/mesh_convergence.py summary [--csv docs/data/mesh_convergence.csv]
         [--out docs/data/mesh_summary.csv]
+    python benchmarks/mesh_convergence.py report       # the tables of docs/results_mesh.md
+    python benchmarks/mesh_convergence.py minspacing   # G_ref vs crosslinks.min_spacing
 
 ``run`` appends one CSV row per (target, box, seed, mesh) as soon as it is measured and
 skips rows already in the file, so it can be run in chunks. ``summary`` prints the table of
@@ -238,6 +240,89 @@ def summary(args) -> None:
             w.writerows(out)
 
 
+def _groups(path: str):
+    """(target, box, l_b, min_spacing) → mesh → dict of arrays over seeds (err vs G_ref, DOF,
+    DOF/k1, time/k1), from the raw CSV (networks without k7/k15/k1 rows are skipped)."""
+    out = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for (target, W, seed, l_b, msp), meshes in _load(path).items():
+        G_ref = reference(meshes)
+        if G_ref is None or "k1" not in meshes:
+            continue
+        b = meshes["k1"]
+        tb = float(b["model_s"]) + float(b["measure_s"])
+        for m, r in meshes.items():
+            g = out[(target, W, l_b, msp)][m]
+            g["err"].append(float(r["G"]) / G_ref - 1.0)
+            g["dof"].append(int(r["n_dof"]))
+            g["dof_ratio"].append(int(r["n_dof"]) / int(b["n_dof"]))
+            g["time_ratio"].append((float(r["model_s"]) + float(r["measure_s"])) / tb)
+            g["bend"].append(float(r["bend_fraction"]))
+    return out
+
+
+def _row(key, m, g) -> str:
+    e = np.array(g["err"])
+    worst = e[np.argmax(np.abs(e))]
+    sd = f"{100 * e.std(ddof=1):.2f}" if e.size > 1 else "–"
+    return (f"| {key[0]:g} | {key[1]:g} | {key[2]:g} | {m} | {e.size} | {np.mean(g['dof']):.3g} | "
+            f"{np.mean(g['dof_ratio']):.2f} | {100 * e.mean():+.2f} ± {sd} % | {100 * worst:+.2f} % |")
+
+
+def report(args) -> None:
+    """The tables of docs/results_mesh.md."""
+    groups = _groups(args.csv)
+    head = ("| L/λ | box μm | ℓ_b μm | mesh | seeds | DOF | DOF / k1 | G error mean ± sd | worst seed |\n"
+            "|---|---|---|---|---|---|---|---|---|")
+    print("Table 1 — the dissertation's ℓ_b = 0.012 μm (L = 2 μm), main boxes\n")
+    print(head)
+    for key in sorted(groups):
+        if key[2] == L_B and key[3] == 0.003 and DEFAULT_BOX.get(key[0]) == key[1]:
+            for m in ("k1", "k3", "k7", "h0.035", "k0+b2", "b1n12m0"):
+                if m in groups[key]:
+                    print(_row(key, m, groups[key][m]))
+    print("\nTable 2 — other bending lengths\n")
+    print(head)
+    for key in sorted(groups, key=lambda k: (k[2], k[0])):
+        if key[2] != L_B and key[3] == 0.003:
+            for m in ("k1", "k7", "k0+b2", "b2n12m1", "b1.5n12m0", "b1n12m0"):
+                if m in groups[key]:
+                    print(_row(key, m, groups[key][m]))
+    print("\nTable 3 — box size (ℓ_b = 0.012 μm)\n")
+    print(head)
+    for key in sorted(groups):
+        if key[2] == L_B and key[3] == 0.003 and sum(k[0] == key[0] and k[2] == L_B for k in groups) > 1:
+            for m in ("k1", "k0+b2", "b1n12m0"):
+                if m in groups[key]:
+                    print(_row(key, m, groups[key][m]))
+    print("\nTable 4 — order of convergence: n elements per span, mean error × n² (ℓ_b = 0.012 μm)\n")
+    print("| L/λ | box μm | " + " | ".join(f"k{k} (n = {k + 1})" for k in (1, 3, 7, 15, 31)) + " |")
+    print("|---|---|" + "---|" * 5)
+    for key in sorted(groups):
+        if key[2] == L_B and key[3] == 0.003 and "k31" in groups[key]:
+            cells = []
+            for k in (1, 3, 7, 15, 31):
+                e = np.mean(groups[key][f"k{k}"]["err"])
+                cells.append(f"{100 * e:+.3f} % ({e * (k + 1) ** 2:+.3f})")
+            print(f"| {key[0]:g} | {key[1]:g} | " + " | ".join(cells) + " |")
+
+
+def minspacing(args) -> None:
+    """G_ref at each min_spacing relative to min_spacing 0.003 μm (same filaments; the
+    crosslinks kept differ), mean ± sd over seeds."""
+    nets = _load(args.csv)
+    base = {(t, W, s, lb): reference(m) for (t, W, s, lb, msp), m in nets.items() if msp == 0.003}
+    rows = defaultdict(list)
+    for (t, W, s, lb, msp), m in nets.items():
+        g, b = reference(m), base.get((t, W, s, lb))
+        if msp != 0.003 and g is not None and b is not None:
+            rows[(t, W, lb, msp)].append(g / b - 1.0)
+    print("| L/λ | box μm | ℓ_b μm | min_spacing μm | seeds | G_ref / G_ref(0.003) − 1 |\n|---|---|---|---|---|---|")
+    for k in sorted(rows):
+        e = np.array(rows[k])
+        sd = f"{100 * e.std(ddof=1):.2f}" if e.size > 1 else "–"
+        print(f"| {k[0]:g} | {k[1]:g} | {k[2]:g} | {k[3]:g} | {e.size} | {100 * e.mean():+.2f} ± {sd} % |")
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -254,6 +339,10 @@ def main(argv=None) -> None:
     s.add_argument("--csv", default=os.path.join(ROOT, "docs", "data", "mesh_convergence.csv"))
     s.add_argument("--out", default=os.path.join(ROOT, "docs", "data", "mesh_summary.csv"))
     s.set_defaults(func=summary)
+    for name, fn in (("report", report), ("minspacing", minspacing)):
+        q = sub.add_parser(name)
+        q.add_argument("--csv", default=os.path.join(ROOT, "docs", "data", "mesh_convergence.csv"))
+        q.set_defaults(func=fn)
     args = p.parse_args(argv)
     args.func(args)
 
