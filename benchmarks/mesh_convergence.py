@@ -17,6 +17,7 @@ interior nodes (``build/discretize.py``). The meshes compared:
   b<c>n<N>m<m>  clip(ceil(d / (c·ℓ_b)), m + 1, N) elements per span (the rule of the default:
               b1n12m0 = elements ≤ ℓ_b, at most 12 per span, no minimum)
   t<N>a<a>m<m>  N elements in spans longer than a·ℓ_b, m + 1 in shorter ones
+  default     NetworkSpec's default discretisation (all other meshes turn its ℓ_b rule off)
 The last two replace discretize._interior_counts for the one build (this script only).
 
 The mesh-converged reference G_ref of each network is the Richardson extrapolation of the
@@ -29,6 +30,7 @@ measured below: G_ref = G_k15 + (G_k15 − G_k7)/3. ``k31`` rows (32 elements) c
         [--out docs/data/mesh_summary.csv]
     python benchmarks/mesh_convergence.py report       # the tables of docs/results_mesh.md
     python benchmarks/mesh_convergence.py minspacing   # G_ref vs crosslinks.min_spacing
+    python benchmarks/mesh_convergence.py cost [--box 12] # DOF and time: old mesh vs default
 
 ``run`` appends one CSV row per (target, box, seed, mesh) as soon as it is measured and
 skips rows already in the file, so it can be run in chunks. ``summary`` prints the table of
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import importlib
 import math
 import os
@@ -52,8 +55,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
 from semiflex import Box, Monodisperse, Species  # noqa: E402
-from semiflex.build import (CrosslinkSpec, Density, NetworkSpec, find_crossings,  # noqa: E402
-                            network_from_filaments)
+from semiflex.build import (CrosslinkSpec, Density, NetworkSpec, build_network,  # noqa: E402
+                            find_crossings, network_from_filaments)
 from semiflex.build.filaments import place_random  # noqa: E402
 from semiflex.build.prune import mean_crosslink_spacing  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
@@ -148,17 +151,22 @@ def run(args) -> None:
                 l_c, _ = mean_crosslink_spacing(c, fs.n_filaments)  # all crossings (one species)
                 for mesh in todo:
                     rule = span_rule(mesh, args.l_b)
-                    k, ms = (0, None) if rule else parse_mesh(mesh, args.l_b, l_c)
+                    if mesh == "default":  # what NetworkSpec() builds (the ℓ_b rule of the release)
+                        disc = {}
+                        k, ms = "", None
+                    else:  # the mesh alone: the ℓ_b rule of NetworkSpec off
+                        k, ms = (0, None) if rule else parse_mesh(mesh, args.l_b, l_c)
+                        disc = dict(max_segment=ms, interior_nodes=k, max_segment_lb=0)
                     row = dict(target=target, box=W, seed=seed, mesh=mesh, interior_nodes=k,
                                max_segment="" if ms is None else ms, l_b=args.l_b,
                                min_spacing=args.min_spacing)
                     try:
                         if rule:  # this benchmark only: replace the per-span count of discretize.py
                             saved = _disc._interior_counts
-                            _disc._interior_counts = lambda d, _ms, _k: rule(d)
+                            _disc._interior_counts = lambda d, *_: rule(d)
                         try:
                             net, rep = network_from_filaments(fs, spec.species, crosslinks=spec.crosslinks,
-                                                              explicit=c, max_segment=ms, interior_nodes=k)
+                                                              explicit=c, **disc)
                         finally:
                             if rule:
                                 _disc._interior_counts = saved
@@ -323,6 +331,31 @@ def minspacing(args) -> None:
         print(f"| {k[0]:g} | {k[1]:g} | {k[2]:g} | {k[3]:g} | {e.size} | {100 * e.mean():+.2f} ± {sd} % |")
 
 
+def cost(args) -> None:
+    """DOF and wall time of measure_shear (EnergyModel + linear response + partition; best of
+    ``--repeat``) for the old mesh (two elements per span) and the default, one network per
+    L/λ in a ``--box`` μm box; appends to ``--out``."""
+    sp = species()
+    new = not os.path.exists(args.out)
+    with open(args.out, "a", newline="") as fh:
+        w = csv.DictWriter(fh, ("target", "box", "seed", "mesh", "n_dof", "G", "measure_s", "threads"))
+        if new:
+            w.writeheader()
+        for target in args.targets:
+            spec = NetworkSpec(Box(args.box, args.box), (sp,), (Density(L_over_lambda=target),), seed=args.seed)
+            for mesh, disc in (("k1", dict(max_segment_lb=0, interior_nodes=1)), ("default", {})):
+                net, rep = build_network(dataclasses.replace(spec, **disc))
+                best = math.inf
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    s = measure_shear(net, rep.to_dict(), method="linear")
+                    best = min(best, time.perf_counter() - t0)
+                w.writerow(dict(target=target, box=args.box, seed=args.seed, mesh=mesh, n_dof=s.n_dof,
+                                G=repr(s.G), measure_s=round(best, 3), threads=os.environ.get("OMP_NUM_THREADS", "")))
+                fh.flush()
+                print(f"L/λ={target:g} W={args.box:g} {mesh:8s} dof={s.n_dof:8d} G={s.G:.6g} t={best:.2f}s", flush=True)
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -339,6 +372,13 @@ def main(argv=None) -> None:
     s.add_argument("--csv", default=os.path.join(ROOT, "docs", "data", "mesh_convergence.csv"))
     s.add_argument("--out", default=os.path.join(ROOT, "docs", "data", "mesh_summary.csv"))
     s.set_defaults(func=summary)
+    c = sub.add_parser("cost")
+    c.add_argument("--targets", type=float, nargs="+", default=[2.5, 5.0, 10.0, 30.0])
+    c.add_argument("--box", type=float, default=12.0)
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--repeat", type=int, default=2)
+    c.add_argument("--out", default=os.path.join(ROOT, "docs", "data", "mesh_cost.csv"))
+    c.set_defaults(func=cost)
     for name, fn in (("report", report), ("minspacing", minspacing)):
         q = sub.add_parser(name)
         q.add_argument("--csv", default=os.path.join(ROOT, "docs", "data", "mesh_convergence.csv"))

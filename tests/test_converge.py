@@ -78,7 +78,9 @@ def test_table_consistent_and_converged(result):
     ratio = np.abs(np.diff(G))[:-1] / np.abs(np.diff(G))[1:]
     assert np.all((ratio > 2.5) & (ratio < 6.0)), ratio
     assert result.converged and rel[-1] < result.tol and np.all(rel[:-1] >= result.tol)
-    G_ext = G[-1] + (G[-1] - G[-2]) / 3
+    p = np.log2((G[-2] - G[-3]) / (G[-1] - G[-2]))  # observed order, ≈ 2 for pins
+    assert result.order_observed and result.order == pytest.approx(p, rel=1e-12) and 1.5 < p < 2.5
+    G_ext = G[-1] + (G[-1] - G[-2]) / (2 ** p - 1)
     assert result.G == G[-1] and result.G_extrapolated == pytest.approx(G_ext, rel=1e-14)
     np.testing.assert_allclose([x.error_vs_extrapolated for x in lv], G / G_ext - 1, rtol=1e-10)
     assert result.error_first == pytest.approx(abs(G[0] / G_ext - 1), rel=1e-10)
@@ -109,6 +111,11 @@ def test_spring_network_refines_max_segment():
     assert [lv.max_segment for lv in res.levels] == [0.2 / 2 ** i for i in range(len(res.levels))]
     assert all(lv.element_lb is None for lv in res.levels) and res.crosslink_mode == "spring"
     assert len(res.levels) >= 2 and all(lv.G > 0 for lv in res.levels)
+    # two levels: the nominal first order of springs (interpolated attachments)
+    two = converge_mesh(spec, tol=0.5, max_levels=3)
+    assert len(two.levels) == 2 and not two.order_observed and two.order == 1.0
+    g0, g1 = two.levels[0].G, two.levels[1].G
+    assert two.G_extrapolated == pytest.approx(g1 + (g1 - g0), rel=1e-14)
 
 
 def test_max_dof_and_levels_stop():

@@ -280,8 +280,9 @@ def cmd_converge(args) -> int:
                   "" if math.isnan(lv.error_vs_extrapolated) else f"{100 * lv.error_vs_extrapolated:+.2f} %",
                   f"{lv.wall_s:.2f}")
     console.print(t)
-    console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} pN/μm (Richardson, error ∝ elements⁻²), "
-                  f"the configured mesh is {100 * res.error_first:.2f} % off")
+    how = "observed" if res.order_observed else "nominal"
+    console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} pN/μm (Richardson, error ∝ h^{res.order:.2g}, "
+                  f"{how} order), the configured mesh is {100 * res.error_first:.2f} % off")
     return 0
 
 

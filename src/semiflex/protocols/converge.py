@@ -8,10 +8,12 @@ crosslinks, same pruning). Each refinement doubles the elements of every crossli
     max_elements_lb N → 2N       (spring networks: max_segment h → h/2 only).
 
 G is the exact linear response (:func:`~semiflex.protocols.measure.measure_shear`, method
-"linear") at every level, until |G_i − G_{i−1}| / G_i < ``tol``. With this element the error
-of G falls as (elements per span)⁻² (measured in docs/results_mesh.md), so the error of the
-last level is estimated as |G_i − G_{i−1}|/3 and the extrapolated G_∞ = G_i + (G_i − G_{i−1})/3
-(Richardson); each level's error against G_∞ is reported too.
+"linear") at every level, until |G_i − G_{i−1}| / G_i < ``tol``. The error of G falls as
+h^p: p = 2 for pinned networks ((elements per span)⁻², docs/results_mesh.md), p = 1 for
+spring networks (crosslinks interpolated inside segments: examples/creep.toml halves its
+change per level, measured); with three or more levels p is the observed
+log2(ΔG_{i−1}/ΔG_i) instead (clipped to [0.5, 4]). The extrapolated
+G_∞ = G_i + (G_i − G_{i−1})/(2^p − 1) (Richardson) estimates the error of every level.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ DISCRETIZATION_FIELDS = ("interior_nodes", "max_segment", "max_segment_lb", "max
 DEFAULT_TOL = 0.01
 DEFAULT_MAX_LEVELS = 5
 DEFAULT_MAX_DOF = 2_000_000  # a linear response needs ≈ 2.3 kB per DOF (build.MAX_NODES): ~4.6 GB
+NOMINAL_ORDER = {"pin": 2.0, "spring": 1.0}
 
 
 @dataclass(frozen=True)
@@ -75,9 +78,10 @@ class ConvergeResult:
     """The mesh sequence of one network and its verdict.
 
     converged : the last relative change is below ``tol``; ``reason`` says why it stopped.
-    G : of the finest mesh; G_extrapolated : Richardson G_∞ (NaN with one level);
-    error_estimate : |G − G_∞| / G_∞ of the finest mesh; error_first : of the first mesh
-    (the configured one)."""
+    G : of the finest mesh; G_extrapolated : Richardson G_∞ (NaN with one level) with the
+    convergence order ``order`` (observed from the last three levels if ``order_observed``,
+    else the nominal one); error_estimate : |G − G_∞| / G_∞ of the finest mesh; error_first :
+    of the first mesh (the configured one)."""
 
     levels: tuple[MeshLevel, ...]
     tol: float
@@ -85,6 +89,8 @@ class ConvergeResult:
     reason: str
     G: float
     G_extrapolated: float
+    order: float
+    order_observed: bool
     error_estimate: float
     error_first: float
     crosslink_mode: str
@@ -173,9 +179,14 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
             reason = "stopped: interior_nodes would exceed its stated range (100, semiflex.limits)"
             break
         disc = nxt
+    p, observed = NOMINAL_ORDER[mode], False
+    if len(levels) >= 3 and levels[-1].G != 0:
+        d1, d0 = levels[-1].G - levels[-2].G, levels[-2].G - levels[-3].G
+        if d1 != 0 and d0 / d1 > 0:
+            p, observed = float(np.clip(np.log2(d0 / d1), 0.5, 4.0)), True
     if len(levels) >= 2 and levels[-1].G != 0:
         g1, g0 = levels[-1].G, levels[-2].G
-        G_ext = g1 + (g1 - g0) / 3.0
+        G_ext = g1 + (g1 - g0) / (2.0 ** p - 1.0)
         levels = [dataclasses.replace(lv, error_vs_extrapolated=lv.G / G_ext - 1.0) for lv in levels]
         err, err_first = abs(g1 - G_ext) / abs(G_ext), abs(levels[0].G / G_ext - 1.0)
     else:
@@ -183,6 +194,7 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
     last = levels[-1]
     return ConvergeResult(
         levels=tuple(levels), tol=float(tol), converged=bool(len(levels) >= 2 and last.rel_change < tol),
-        reason=reason, G=last.G, G_extrapolated=G_ext, error_estimate=err, error_first=err_first,
+        reason=reason, G=last.G, G_extrapolated=G_ext, order=p, order_observed=observed,
+        error_estimate=err, error_first=err_first,
         crosslink_mode=mode, L_over_lambda=float(summary.L_over_lambda), n_filaments=int(summary.n_filaments),
         n_crosslinks=int(summary.n_crosslinks))
