@@ -828,19 +828,21 @@ def _one_line(msg: str) -> str:
     return f"{msg[:head]} …[{len(msg) - head - tail} characters cut]… {msg[-tail:]}"
 
 
-def _show_model_warning(message, category, filename, lineno, file=None, line=None, _orig=warnings.showwarning):
-    """ModelWarning as one line on stderr; other warnings as Python shows them."""
-    if issubclass(category, ModelWarning):
-        print(f"semiflex: warning: {_one_line(message)}", file=sys.stderr)
-    else:
-        _orig(message, category, filename, lineno, file, line)
+def _model_warning_printer(orig):
+    """showwarning: ModelWarning as one line on stderr, other warnings passed to ``orig``."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ModelWarning):
+            print(f"semiflex: warning: {_one_line(message)}", file=sys.stderr)
+        else:
+            orig(message, category, filename, lineno, file, line)
+    return show
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     with warnings.catch_warnings():  # restored on return (main may run inside another program)
         warnings.simplefilter("default", ModelWarning)  # shown once per message, never an error
-        warnings.showwarning = _show_model_warning
+        warnings.showwarning = _model_warning_printer(warnings.showwarning)
         return _run(args)
 
 

@@ -184,7 +184,7 @@ class NetworkSpec:
     Defaults (0, None, 1.0, 12): elements ≤ ℓ_b, at most 12 per span from that rule, chosen
     by the convergence study docs/results_mesh.md (G within 1 % of the converged mesh).
     ``max_segment_lb = 0`` turns the ℓ_b rule off (with ``interior_nodes = 1`` that is the
-    earlier default mesh, 9–18 % low in G at L/λ ≈ 2.5–5). Spring networks use max_segment only.
+    earlier default mesh, 7–18 % low in G at L/λ = 2.5–5). Spring networks use max_segment only.
     """
 
     box: Box
