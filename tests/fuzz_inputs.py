@@ -64,8 +64,8 @@ def run_cli(args: list[str]) -> tuple[int, str, str]:
 def check_outcome(rc: int, err: str, path: str) -> None:
     """Success, or exactly one error line naming the file."""
     assert rc in (0, 2), f"exit status {rc}: {err[-2000:]}"
-    if rc == 2:
-        lines = err.strip().splitlines()
+    if rc == 2:  # warnings (semiflex: warning: …) may precede the one error line
+        lines = [ln for ln in err.strip().splitlines() if not ln.startswith("semiflex: warning: ")]
         assert len(lines) == 1, f"not one line: {err[-2000:]}"
         assert lines[0].startswith("semiflex: error: "), lines[0][:500]
         assert len(lines[0]) <= 700, f"a {len(lines[0])}-character message echoes the input"
@@ -142,8 +142,16 @@ def test_toml_configs(muts, drop, tmp_path_factory):
 
 # ----------------------------------------------------------------------------- JSON
 def _base_json() -> dict:
-    pts = [[[0.1, 0.3], [2.9, 0.4]], [[0.2, 2.5], [2.8, 2.4]], [[0.5, 0.1], [0.6, 2.9]],
-           [[2.2, 0.05], [2.3, 2.95]], [[1.4, 0.2], [1.5, 2.8]], [[0.1, 1.5], [2.9, 1.6]]]
+    # filaments along three directions (≈ 0°, 60°, 120°: a grid of two directions is floppy in
+    # shear), each longer than the 3 μm box so that the crosslinked cluster wraps it both ways
+    import math as _m
+
+    pts = []
+    for k, ang in enumerate((0.03, _m.pi / 3, 2 * _m.pi / 3)):
+        for j, off in enumerate((0.35, 1.35, 2.35)):
+            x0, y0 = ((0.1 + 0.2 * k, off) if k == 0 else (off, 0.1 + 0.2 * j))
+            L = 3.5 if k == 0 else 3.5 / abs(_m.sin(ang))
+            pts.append([[x0, y0], [x0 + L * _m.cos(ang), y0 + L * _m.sin(ang)]])
     return {"format": "semiflex-filaments", "version": 1, "box": {"Lx": 3.0, "Ly": 3.0},
             "species": [{"name": "actin", "mu": 1.0, "l_b": 0.05}],
             "filaments": [{"species": "actin", "points": p} for p in pts],
@@ -159,7 +167,7 @@ JSON_MUTATIONS = st.sampled_from([
 
 def _mutate_json(doc: dict, kind: str, value) -> None:
     f = doc["filaments"]
-    if len(f) < 6 and kind != "empty_filaments":  # emptied by an earlier mutation
+    if len(f) < 9 and kind != "empty_filaments":  # emptied by an earlier mutation
         return
     if kind == "winding":  # one filament winding many times round the box
         f[0]["points"] = [[0.1, 0.3], [0.1 + 2900.0, 0.3 + 1.0]]
