@@ -596,3 +596,28 @@ def test_shear_table_checked_by_generate_and_shear(tmp_path, capsys, table, msg)
     good = tmp_path / "g.toml"
     good.write_text(NET_TOML.format(W=4.0) + '\n[shear]\nmethod = "newton"\nstrain = 2e-3\n')
     assert main(["generate", str(good), "--json"]) == 0
+
+
+def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys, monkeypatch):
+    """Checkpoints and results record what computed them (code identity, linear solver,
+    re-equilibration method); a resume under other code is refused instead of mixing two
+    algorithms in one trajectory."""
+    import semiflex.provenance as pv
+
+    monkeypatch.chdir(tmp_path)
+    cfg = _creep_files(tmp_path)
+    ck = tmp_path / "ck.h5"
+    assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    prov = d["provenance"]
+    assert prov["code_sha256"] == pv.code_identity() and prov["equilibration"] in ("update", "pcg", "refactor")
+    assert prov["linear_solver"]["backend"] in ("cholmod", "superlu")
+    # the same code resumes …
+    assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 0
+    capsys.readouterr()
+    # … other code does not
+    pv.code_identity.cache_clear()
+    monkeypatch.setattr(pv, "code_identity", lambda: "f" * 64)
+    assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "computed with a different semiflex code" in err and "--restart" in err

@@ -50,6 +50,7 @@ class KineticResult:
     original_final: np.ndarray = field(repr=False)
     active_final: np.ndarray = field(repr=False)
     yielded: bool = False
+    provenance: dict = field(default_factory=dict)  # code identity, linear solver, equilibration method
 
     @classmethod
     def from_simulation(cls, sim) -> "KineticResult":
@@ -66,7 +67,7 @@ class KineticResult:
                    max_residual=sim.max_residual, n_refactor=sim.eq.n_refactor,
                    n_solves=sim.eq.n_solves, xl_filaments=_ro(sim.network.xl_filaments),
                    original_final=_ro(sim.original), active_final=_ro(sim.energy.active),
-                   yielded=bool(sim.yielded))
+                   yielded=bool(sim.yielded), provenance=_provenance_of(sim))
 
     # ------------------------------------------------------------------ series helpers
     @property
@@ -115,8 +116,18 @@ class KineticResult:
         """Everything but the arrays (JSON-friendly)."""
         keys = ("kinetics", "schedule", "options", "n_sites", "n_filaments", "box", "seed", "steps",
                 "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
-                "n_refactor", "n_solves", "yielded")
+                "n_refactor", "n_solves", "yielded", "provenance")
         return {k: getattr(self, k) for k in keys}
+
+
+def _provenance_of(sim) -> dict:
+    """The run's provenance as recorded when it started (``sim.run_meta``), else as now."""
+    stored = (getattr(sim, "run_meta", None) or {}).get("provenance")
+    if isinstance(stored, dict):
+        return dict(stored)
+    from semiflex.provenance import provenance
+
+    return provenance(sim.eq.backend, equilibration=sim.eq.method)
 
 
 # ============================================================================ files
@@ -183,4 +194,6 @@ def load_result(path) -> KineticResult:
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(f"{path}: cannot read kinetic result: {exc}") from None
     meta["box"] = tuple(meta["box"])
+    if not isinstance(meta.get("provenance", {}), dict):
+        raise InputError(f"{path}: kinetic result attribute provenance must be a JSON object")
     return KineticResult(series=series, events=events, snapshots=tuple(snaps), **meta, **arrays)

@@ -303,11 +303,39 @@ def run_creep(net, cfg: CreepConfig | None = None, *, force: float | None = None
     cfg = replace(cfg or CreepConfig(), **overrides)
     f = cfg.force if force is None else float(force)
     sim = _simulation(net, cfg, f, checkpoint=checkpoint)
-    sim.run_meta = {"force_definition": cfg.force_definition}
+    sim.run_meta = {"force_definition": cfg.force_definition, "provenance": _provenance(sim)}
     if config_hash is not None:
         sim.run_meta["config_hash"] = str(config_hash)
     sim.run(max_steps=max_steps, progress=progress)
     return analyse(sim.result(), fit_from=cfg.fit_from, tail=cfg.tail, force_definition=cfg.force_definition)
+
+
+def _provenance(sim) -> dict:
+    """What computes this run (semiflex.provenance): the code identity, the linear solver and
+    the re-equilibration method (CHOLMOD factor updates, PCG or refactorisation: the
+    algorithm depends on what is installed)."""
+    from semiflex.provenance import provenance
+
+    eq = sim.eq
+    return provenance(eq.backend, equilibration=eq.method)
+
+
+def _check_same_code(checkpoint, sim) -> None:
+    """Refuse to continue a trajectory with other code or another solver than began it: the
+    result would be neither run (checkpoints record provenance since this check exists)."""
+    stored = (getattr(sim, "run_meta", None) or {}).get("provenance")
+    if not isinstance(stored, dict):
+        raise InputError(f"{checkpoint}: the checkpoint records no provenance (written by an older "
+                         f"semiflex), so it cannot be checked that the same code continues it; start "
+                         f"over (semiflex creep --restart)")
+    now = _provenance(sim)
+    for key, what in (("code_sha256", "semiflex code"), ("linear_solver", "linear solver"),
+                      ("equilibration", "re-equilibration method")):
+        if stored.get(key) != now.get(key):
+            raise InputError(f"{checkpoint}: the checkpoint was computed with a different {what} "
+                             f"({str(stored.get(key))[:40]} against {str(now.get(key))[:40]} now): "
+                             f"continuing would mix two algorithms in one trajectory; start over with "
+                             f"--restart")
 
 
 def _canonical(o):
@@ -362,6 +390,7 @@ def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from:
     from semiflex.kinetics.checkpoint import load_checkpoint
 
     sim = load_checkpoint(checkpoint)
+    _check_same_code(checkpoint, sim)
     if config_hash is not None:
         stored = (getattr(sim, "run_meta", None) or {}).get("config_hash")
         if stored is None:
@@ -418,4 +447,5 @@ def creep_summary(res: CreepResult, wall_s: float | None = None) -> dict:
         "yielded": rec.yielded, "n_unconverged": rec.n_unconverged, "max_residual_pN": rec.max_residual,
         "n_refactor": rec.n_refactor, "n_solves": rec.n_solves, "wall_s": wall,
         "events_per_s": ev / wall if wall > 0 else None, "seed": rec.seed,
+        "provenance": rec.provenance,
     }
