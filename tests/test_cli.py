@@ -236,7 +236,7 @@ def _bad_inputs(tmp_path, cfg):
         (["generate", str(cfg), "-o", str(tmp_path / "nodir" / "x.h5")], "does not exist"),
         (["generate", str(cfg), "-o", str(tmp_path)], "is a folder"),
         (["generate", str(cfg), "-o", str(cfg)], "input file itself"),
-        (["show", str(cfg), "-o", str(tmp_path / "x.xyz")], "image format"),
+        (["show", str(cfg), "-o", str(tmp_path / "x.xyz")], "image extension"),
         (["shear", str(shear_tab)], "strain must be a number"),
         (["rheology", str(rheo), "--json"], "n ≤ 200"),
         (["demo", "--strain", "0"], "non-zero"),

@@ -26,9 +26,21 @@ from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexErr
 
 
 def _console():
+    """rich console on stdout; when stdout is not a terminal nothing is cut to 80 columns."""
     from rich.console import Console
 
-    return Console(stderr=False, highlight=False)
+    c = Console(stderr=False, highlight=False)
+    if not c.is_terminal:
+        c = Console(stderr=False, highlight=False, width=10_000, soft_wrap=True)
+    return c
+
+
+def _num(v, fmt: str, console) -> str:
+    """A number for a table: formatted with ``fmt`` on a terminal, full precision (repr) when
+    the output is piped or redirected (a table is then data, not a view)."""
+    if isinstance(v, (float, np.floating)) and not console.is_terminal:
+        return repr(float(v))
+    return format(v, fmt) if isinstance(v, (int, float, np.floating, np.integer)) else str(v)
 
 
 def _jsonable(obj):
@@ -157,6 +169,11 @@ def _print_table(title: str, rows: dict, console) -> None:
     from rich.table import Table
 
     t = Table(title=title, show_header=False)
+    if not console.is_terminal:  # piped: plain "key: value" lines, every digit kept
+        console.print(title)
+        for k, v in rows.items():
+            console.print(f"{k}: {repr(float(v)) if isinstance(v, (float, np.floating)) else v}")
+        return
     for k, v in rows.items():
         if isinstance(v, float):
             v = f"{v:.6g}"
@@ -362,6 +379,7 @@ def cmd_analyze(args) -> int:
 
         gm = gamma_map(net, v, linear=True, n_grid=args.grid, species=args.species)
         fig = plot_gamma_map(gm, net=net, overlay_species=args.density_species)
+        grids = {"Gamma": gm.values, "n_pairs": gm.n_pairs}
         if args.density_species:
             corr = map_correlation(gm, length_density_map(net, args.density_species, n_grid=args.grid), net.box)
             out["correlation"] = {"pearson": corr.pearson, "ci_low": corr.ci_low, "ci_high": corr.ci_high,
@@ -393,12 +411,36 @@ def cmd_analyze(args) -> int:
             bm = buckling_map_linear(net, v, model=m)
         fig = plot_buckling_map(bm)
         out["B_total"] = float(bm.B_total)
+        grids = {"B": bm.B, "dE_c": bm.dE_c, "dE_tot": bm.dE_tot}
+    if args.what in ("map", "buckling"):  # the numbers behind the picture, beside it
+        out["data"] = _write_grid_csv(Path(args.output).with_suffix(".csv"), net.box, grids)
     save_figure(fig, args.output)
     if args.json:
         print(json.dumps(_jsonable(out)))
     else:
         _console().print(f"wrote {args.output} (G = {lr.G:.6g} pN/μm)")
     return 0
+
+
+def _write_grid_csv(path: Path, box, grids: dict) -> str:
+    """Grid maps (ny, nx; map[iy, ix] over the reference box) as CSV: one row per box with its
+    indices, centre (μm) and every map's value (full precision; empty where NaN)."""
+    import csv
+    import io
+
+    from semiflex.store import atomic_write_text
+
+    first = next(iter(grids.values()))
+    ny, nx = first.shape
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["ix", "iy", "x_um", "y_um", *grids])
+    for iy in range(ny):
+        for ix in range(nx):
+            vals = [float(g[iy, ix]) for g in grids.values()]
+            w.writerow([ix, iy, repr((ix + 0.5) * box.Lx / nx), repr((iy + 0.5) * box.Ly / ny),
+                        *("" if not math.isfinite(v) else repr(v) for v in vals)])
+    return atomic_write_text(path, buf.getvalue())
 
 
 def _creep_checkpoint(args) -> Path:
@@ -472,6 +514,12 @@ def cmd_rheology(args) -> int:
     from semiflex.build import build_network
     from semiflex.protocols.rheology import load_rheology_config, run_rheology, validate_omegas
 
+    from semiflex.config import read_toml
+
+    if "rheology" not in read_toml(args.config):
+        raise InputError(f"{args.config}: has no [rheology] table, so it does not say what to measure "
+                         f"(frequencies, amplitude, drag); copy the table of examples/rheology.toml "
+                         f"(a sweep of 7 frequencies takes minutes on 1e4 DOF)")
     spec, cfg = load_rheology_config(args.config)
     if args.omega:
         cfg = dataclasses.replace(cfg, omegas=validate_omegas(args.omega))
@@ -525,14 +573,21 @@ STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 
 
 def _study_path(name: str) -> Path:
-    p = Path(name)
-    if p.exists():
+    """A path that exists is used as given (relative to the current folder); something that
+    looks like a path (a folder part or .toml) must exist; a bare name (``fig3_4``, ``3.4``) is
+    looked up among the studies of this installation."""
+    p = Path(name).expanduser()
+    if p.is_file():
         return p
-    for cand in (STUDIES_DIR / name, STUDIES_DIR / f"{name}.toml",
-                 STUDIES_DIR / f"fig{name.replace('.', '_')}.toml"):
-        if cand.exists():
+    if p.exists():
+        raise InputError(f"{p}: is not a study file")
+    if len(p.parts) > 1 or p.suffix.lower() == ".toml":
+        raise InputError(f"{p}: no such study file (from {Path.cwd()})")
+    for cand in (STUDIES_DIR / f"{name}.toml", STUDIES_DIR / f"fig{name.replace('.', '_')}.toml"):
+        if cand.is_file():
             return cand
-    raise SemiflexError(f"no study file {name!r} (looked in {STUDIES_DIR})")
+    known = ", ".join(sorted(q.stem for q in STUDIES_DIR.glob("fig*.toml")))
+    raise InputError(f"no study named {name!r}: give a study file path, or one of {known}")
 
 
 def cmd_study_run(args) -> int:
@@ -568,7 +623,12 @@ def cmd_study_status(args) -> int:
     from semiflex.study import load_study, study_table
 
     study = load_study(_study_path(args.study), args.preset)
-    df = study_table(study, args.results)
+    if (Path(args.results) / study.name / "catalogue.sqlite").is_file():
+        df = study_table(study, args.results)
+    else:  # nothing has run here yet: report that, and create nothing
+        import pandas as pd
+
+        df = pd.DataFrame({"status": [], "id": [], "reason": []})
     n_done = int((df["status"] == "done").sum()) if len(df) else 0
     fails = df[df["status"] == "failed"] if len(df) else df
     out = {"study": study.name, "preset": study.preset, "total": len(study.runs), "done": n_done,
@@ -684,6 +744,7 @@ class _Parser(argparse.ArgumentParser):
     _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)  # examples keep their lines
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = self._NEGATIVE_NUMBER
 
@@ -696,26 +757,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"semiflex {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    g = sub.add_parser("generate", help="build a random network from a TOML config")
+    g = sub.add_parser("generate", help="build a random network from a TOML config",
+                       epilog=_examples("semiflex generate examples/mono.toml -o net.h5",
+                                        "semiflex generate examples/bidisperse.toml --json"))
     g.add_argument("config")
     g.add_argument("-o", "--output", help="write the network to this HDF5 file")
     g.add_argument("--json", action="store_true", help="print one JSON object")
-    g.set_defaults(func=cmd_generate)
+    g.set_defaults(func=cmd_generate, _inputs=("config",), _outputs={"output": "file"})
 
-    s = sub.add_parser("show", help="draw a network (filaments by species, crosslinks, box)")
+    s = sub.add_parser("show", help="draw a network (filaments by species, crosslinks, box)",
+                       epilog=_examples("semiflex show net.h5 -o net.png", "semiflex show my_network.json -o mine.pdf"))
     s.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     s.add_argument("-o", "--output", required=True)
     s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_show)
+    s.set_defaults(func=cmd_show, _inputs=("network",), _outputs={"output": "figure"})
 
-    sh = sub.add_parser("shear", help="shear modulus G and its explanation")
+    sh = sub.add_parser("shear", help="shear modulus G and its explanation", epilog=_examples(
+        "semiflex shear examples/mono.toml", "semiflex shear my_traced_network.json --json",
+        "semiflex shear net.h5 --method newton --strain -1e-3") + "\n\n" + METHOD_HELP)
     sh.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     sh.add_argument("--strain", type=float, default=None, help="strain for newton/lbfgsb (default 1e-3)")
-    sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None)
+    sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None,
+                    help="linear (default: exact, one factorisation), newton (equilibria at ±γ), "
+                         "lbfgsb (the dissertation's method; slow) — see below")
     sh.add_argument("--json", action="store_true")
-    sh.set_defaults(func=cmd_shear)
+    sh.set_defaults(func=cmd_shear, _inputs=("network",))
 
-    an = sub.add_parser("analyze", help="non-affinity, Γ maps, energy partition, buckling (figures)")
+    an = sub.add_parser("analyze", help="non-affinity, Γ maps, energy partition, buckling (figures)",
+                        epilog=_examples("semiflex analyze net.h5 --what nonaffinity -o gamma.png",
+                                         "semiflex analyze examples/composite.toml --what map --density-species mt -o map.png",
+                                         "semiflex analyze net.h5 --what buckling --strains 0.01 0.02 -o B.png")
+                        + "\n\nmap and buckling also write their grid as CSV beside the figure (same name, .csv).")
     an.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     an.add_argument("--what", choices=["nonaffinity", "map", "partition", "buckling"], required=True)
     an.add_argument("-o", "--output", required=True)
@@ -726,9 +798,11 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--strains", type=float, nargs=2, default=None, help="buckling between two strains")
     an.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
     an.add_argument("--json", action="store_true")
-    an.set_defaults(func=cmd_analyze)
+    an.set_defaults(func=cmd_analyze, _inputs=("network",), _outputs={"output": "figure"})
 
-    cr = sub.add_parser("creep", help="creep/recovery with labile crosslinks (Chapter 6)")
+    cr = sub.add_parser("creep", help="creep/recovery with labile crosslinks (Chapter 6)",
+                        epilog=_examples("semiflex creep examples/creep.toml", "semiflex creep examples/creep.toml --force 50 --json",
+                                         "semiflex creep examples/creep.toml --resume"))
     cr.add_argument("config", help="CONFIG.toml with a [creep] table (examples/creep.toml)")
     cr.add_argument("--force", type=float, default=None, help="shear force on the top boundary, pN")
     cr.add_argument("--checkpoint", default=None,
@@ -743,23 +817,25 @@ def build_parser() -> argparse.ArgumentParser:
                        help="start over from the configuration, replacing any existing checkpoint")
     cr.add_argument("--max-steps", type=int, default=None)
     cr.add_argument("--json", action="store_true")
-    cr.set_defaults(func=cmd_creep)
+    cr.set_defaults(func=cmd_creep, _inputs=("config",), _outputs={"checkpoint": "file"})
 
-    rh = sub.add_parser("rheology", help="G′(ω), G″(ω) with viscous drag; LAOS; relaxation G(t)")
+    rh = sub.add_parser("rheology", help="G′(ω), G″(ω) with viscous drag; LAOS; relaxation G(t)",
+                        epilog=_examples("semiflex rheology examples/rheology.toml --plot rheology.png",
+                                         "semiflex rheology examples/rheology.toml --omega 0.1:100:7 --json"))
     rh.add_argument("config", help="CONFIG.toml with a [rheology] table (examples/rheology.toml)")
     rh.add_argument("--omega", nargs="+", default=None, help="angular frequencies rad/s, or lo:hi:n (log-spaced)")
     rh.add_argument("--amplitude", type=float, default=None, help="strain γ0 (or stress σ0 pN/μm with --control stress)")
     rh.add_argument("--control", choices=["strain", "stress"], default=None)
     rh.add_argument("--plot", default=None, help="write the figure (PNG/SVG) here")
     rh.add_argument("--json", action="store_true")
-    rh.set_defaults(func=cmd_rheology)
+    rh.set_defaults(func=cmd_rheology, _inputs=("config",), _outputs={"plot": "figure"})
 
     st = sub.add_parser("study", help="parameter studies (one per dissertation figure)")
     ss = st.add_subparsers(dest="study_command", required=True)
 
     def common(q, out=False):
         q.add_argument("study", help="STUDY.toml or a name in studies/ (e.g. fig3_4 or 3.4)")
-        q.add_argument("--preset", default="quick")
+        q.add_argument("--preset", default="quick", help=PRESET_HELP)
         q.add_argument("--results", default="semiflex-results", help="results directory")
         q.add_argument("--json", action="store_true")
 
@@ -775,11 +851,13 @@ def build_parser() -> argparse.ArgumentParser:
     common(pl)
     pl.add_argument("-o", "--output", help="directory for figure and report")
     pl.add_argument("--csv", help="also export the runs table to this CSV file")
-    pl.set_defaults(func=cmd_study_plot)
+    pl.set_defaults(func=cmd_study_plot, _outputs={"output": "folder", "csv": "file"})
 
-    rp = sub.add_parser("reproduce", help="run, plot and test the claims of a dissertation figure (or all)")
+    rp = sub.add_parser("reproduce", help="run, plot and test the claims of a dissertation figure (or all)",
+                        epilog=_examples("semiflex reproduce 3.4", "semiflex reproduce all --preset full --workers 2",
+                                         "semiflex reproduce all --preset full --no-run -o docs/figures --report docs/reproduction.md"))
     rp.add_argument("figure", help="e.g. 3.4, or 'all' (every study; writes the reproduction report)")
-    rp.add_argument("--preset", default="quick")
+    rp.add_argument("--preset", default="quick", help=PRESET_HELP)
     rp.add_argument("--results", default="semiflex-results")
     rp.add_argument("--workers", type=int, default=None)
     rp.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
@@ -792,9 +870,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="add the verdict paragraph and verdict tables of a results note (e.g. "
                          "docs/results_ch6_reading.md) to the report; repeatable")
     rp.add_argument("--json", action="store_true", help="print one JSON object")
-    rp.set_defaults(func=cmd_reproduce)
+    rp.set_defaults(func=cmd_reproduce, _outputs={"output": "folder", "report": "file"})
 
-    cv = sub.add_parser("converge", help="refine the mesh of one network until G changes by < --tol")
+    cv = sub.add_parser("converge", help="refine the mesh of one network until G changes by < --tol",
+                        epilog=_examples("semiflex converge examples/mono.toml", "semiflex converge examples/creep.toml --json"))
     cv.add_argument("config", help="CONFIG.toml (the same network at every mesh)")
     cv.add_argument("--tol", type=float, default=0.01, help="relative change of G that stops (default 0.01)")
     cv.add_argument("--max-levels", dest="max_levels", type=_int_in(1, 12), default=5,
@@ -802,17 +881,32 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("--max-dof", dest="max_dof", type=_int_in(100, 10**9), default=2_000_000,
                     help="no mesh above this many DOF (≈ 2.3 kB each for the linear response)")
     cv.add_argument("--json", action="store_true", help="print one JSON object")
-    cv.set_defaults(func=cmd_converge)
+    cv.set_defaults(func=cmd_converge, _inputs=("config",))
 
-    d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure")
+    d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure",
+                       epilog=_examples("semiflex demo -o demo.png", "semiflex demo --L-over-lambda 3 --box 10 -o sparse.png"))
     d.add_argument("-o", "--output", default="semiflex-demo.png")
     d.add_argument("--L-over-lambda", dest="L_over_lambda", type=float, default=8.0)
     d.add_argument("--box", type=float, default=8.0, help="box side, μm (filaments are 2 μm)")
     d.add_argument("--strain", type=float, default=0.05)
     d.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=1)
     d.add_argument("--json", action="store_true")
-    d.set_defaults(func=cmd_demo)
+    d.set_defaults(func=cmd_demo, _outputs={"output": "figure"})
     return p
+
+
+METHOD_HELP = """methods (one network, 1e5 DOF on 2 cores: about 1 s for linear, a few s for newton):
+  linear  exact linear response G = (E_γγ − E_γu E_uu⁻¹ E_uγ)/A from one sparse factorisation; no strain.
+  newton  damped Newton equilibria at ±γ (--strain), G from their energies: finite-strain check.
+  lbfgsb  the dissertation's L-BFGS-B minimiser at ±γ: the baseline, 100× or more slower than linear
+          (minutes to hours above 1e4 DOF); use it to compare with the dissertation's procedure."""
+
+PRESET_HELP = ("which preset of the study file: 'quick' (a smoke test: smaller boxes, one seed, no "
+               "verdicts) or 'full' (the dissertation's parameters, ≥ 5 seeds; hours on 2 cores)")
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {ln}" for ln in lines)
 
 
 MAX_MESSAGE = 600  # characters of an error line; messages may quote user input of any size
@@ -846,8 +940,43 @@ def main(argv=None) -> int:
         return _run(args)
 
 
+IMAGE_FORMATS = ("eps", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif", "tiff", "webp")
+
+
+def _preflight(args) -> None:
+    """Check every input file and output path of the command before any work starts (a
+    missing output folder must not cost the whole computation). ``args._inputs``: names of
+    the attributes that are input files; ``args._outputs``: {attribute: "figure" | "file" |
+    "folder"}."""
+    inputs = [Path(getattr(args, a)) for a in getattr(args, "_inputs", ()) if getattr(args, a, None)]
+    for p in inputs:
+        if not p.exists():
+            raise InputError(f"{p}: no such file")
+        if not p.is_file():
+            raise InputError(f"{p}: is not a file")
+    for attr, kind in getattr(args, "_outputs", {}).items():
+        v = getattr(args, attr, None)
+        if not v:
+            continue
+        p = Path(v)
+        opt = "--" + attr.replace("_", "-") if attr != "output" else "-o"
+        if kind == "folder":
+            if not p.is_dir():
+                raise InputError(f"{opt} {p}: no such folder")
+            continue
+        if p.is_dir():
+            raise InputError(f"{opt} {p}: is a folder; give a file name")
+        if not p.resolve().parent.is_dir():
+            raise InputError(f"{opt} {p}: the folder {p.resolve().parent} does not exist")
+        if any(p.resolve() == q.resolve() for q in inputs):
+            raise InputError(f"{opt} {p} is the input file itself; choose another path")
+        if kind == "figure" and p.suffix.lower().lstrip(".") not in IMAGE_FORMATS:
+            raise InputError(f"{opt} {p}: a figure needs an image extension, one of {', '.join(IMAGE_FORMATS)}")
+
+
 def _run(args) -> int:
     try:
+        _preflight(args)
         return int(args.func(args) or 0)
     except SemiflexError as exc:
         print(f"semiflex: error: {_one_line(exc)}", file=sys.stderr)
