@@ -114,3 +114,21 @@ def test_analyze_map_writes_its_data_beside_the_figure(tmp_path, capsys):
     xs = sorted({float(r["x_um"]) for r in rows})
     np.testing.assert_allclose(xs, [0.5, 1.5, 2.5, 3.5])
     assert any(r["Gamma"] for r in rows)
+
+
+@pytest.mark.parametrize("method", ["lbfgsb", "newton"])
+def test_max_time_gives_no_modulus_and_slow_methods_warn_first(method, tmp_path, capsys, monkeypatch):
+    import semiflex.cli as cli
+
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL)
+    monkeypatch.setattr(cli, "LBFGSB_WARN_DOF", 10)
+    assert main(["shear", str(cfg), "--method", method, "--max-time", "1e-9", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""  # nothing that could be read as a result
+    err = captured.err.strip().splitlines()
+    assert err[-1].startswith("semiflex: error: stopped at --max-time") and "no modulus" in err[-1]
+    assert (method == "lbfgsb") == any(ln.startswith("semiflex: warning: L-BFGS-B") for ln in err)
+    if method == "newton":  # without the limit the same run converges and reports G
+        assert main(["shear", str(cfg), "--method", method, "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["converged"] is True

@@ -215,13 +215,52 @@ def cmd_show(args) -> int:
     return 0
 
 
-def _shear(net, rep, method, strain, console, quiet):
+def _shear(net, rep, method, strain, console, quiet, max_time=None):
+    """measure_shear with a wall-clock limit (``max_time`` s: the minimiser is stopped and the
+    unconverged run refused, never reported) and, on a terminal, the iteration count."""
     from semiflex.protocols.measure import measure_shear
 
-    if quiet:
-        return measure_shear(net, rep, method=method, strain=strain)
-    with console.status(f"[bold]shearing ({method}, {net.n_dof} DOF)…"):
-        return measure_shear(net, rep, method=method, strain=strain)
+    t0 = time.perf_counter()
+    state = {"it": 0, "status": None}
+
+    class _TimeUp(SemiflexError):
+        pass
+
+    def callback(*a, **_k):
+        state["it"] += 1
+        el = time.perf_counter() - t0
+        resid = f", residual {a[2]:.2e}" if method == "newton" and len(a) >= 3 else ""
+        if state["status"] is not None and (method == "newton" or state["it"] % 10 == 0):
+            state["status"].update(f"[bold]shearing ({method}, {net.n_dof} DOF): iteration {state['it']}{resid}, "
+                                   f"{el:.0f} s" + (f" of at most {max_time:g} s" if max_time else ""))
+        if max_time is not None and el > max_time:
+            # scipy's L-BFGS-B stops on StopIteration (an unconverged result, refused below);
+            # the Newton loop is left by an exception
+            raise StopIteration if method == "lbfgsb" else _TimeUp("time limit")
+
+    kw = {"callback": callback} if method != "linear" else {}
+    try:
+        if quiet:
+            return measure_shear(net, rep, method=method, strain=strain, **kw)
+        with console.status(f"[bold]shearing ({method}, {net.n_dof} DOF)…") as st:
+            state["status"] = st
+            return measure_shear(net, rep, method=method, strain=strain, **kw)
+    except SemiflexError as exc:
+        if max_time is not None and time.perf_counter() - t0 > max_time:
+            raise SemiflexError(f"stopped at --max-time {max_time:g} s after {state['it']} iterations, "
+                                f"unconverged, so no modulus is reported ({exc})") from None
+        raise
+
+
+LBFGSB_WARN_DOF = 20_000  # above this, L-BFGS-B takes minutes (not converged in 150 s at 1e5 DOF)
+
+
+def _warn_slow_method(method: str, n_dof: int) -> None:
+    if method == "lbfgsb" and n_dof > LBFGSB_WARN_DOF:
+        print(f"semiflex: warning: L-BFGS-B on {n_dof} DOF will likely take more than a minute "
+              f"(measured: not converged after 150 s at 1e5 DOF, docs/results.md); --method linear gives "
+              f"the exact G in about {max(0.1, n_dof / 1e5):.1g} s; --max-time limits the run",
+              file=sys.stderr)
 
 
 def _not_rigid(exc, as_json: bool, console) -> int:
@@ -244,8 +283,11 @@ def cmd_shear(args) -> int:
     shear_cfg = shear_table(doc or {})  # already checked by load_config; the same one rule
     method = args.method or shear_cfg.get("method", "linear")
     strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
+    _warn_slow_method(method, net.n_dof)
+    if args.max_time is not None and not args.max_time > 0:
+        raise InputError(f"--max-time must be a positive number of seconds, got {args.max_time}")
     try:
-        s = _shear(net, rep, method, strain, console, args.json)
+        s = _shear(net, rep, method, strain, console, args.json, args.max_time)
     except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
         return _not_rigid(exc, args.json, console)
     out = s.to_dict()
@@ -780,6 +822,9 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--method", choices=["linear", "newton", "lbfgsb"], default=None,
                     help="linear (default: exact, one factorisation), newton (equilibria at ±γ), "
                          "lbfgsb (the dissertation's method; slow) — see below")
+    sh.add_argument("--max-time", dest="max_time", type=float, default=None, metavar="S",
+                    help="stop newton/lbfgsb after S seconds of wall time: an unconverged run is "
+                         "refused (exit 2), never reported as a modulus")
     sh.add_argument("--json", action="store_true")
     sh.set_defaults(func=cmd_shear, _inputs=("network",))
 
