@@ -365,19 +365,31 @@ def cmd_demo(args) -> int:
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     spec = NetworkSpec(Box.square(args.box), (sp,), (Density(L_over_lambda=args.L_over_lambda),), seed=args.seed)
     t0 = time.perf_counter()
-    net, rep = build_network(spec)
-    model = EnergyModel(net)
-    lin = measure_shear(net, rep.to_dict(), method="linear", model=model)
-    gam = args.strain
-    sweep = strain_sweep(model, [gam], method="newton")
-    sweep.require_converged()
-    G_newton = 2 * sweep.energy[-1] / (model.area * gam**2)
-    F = simple_shear(gam)
-    per = model.term_energies(sweep.states[-1], F)
-    fig = plot_energy_map(net, model, sweep.states[-1], F, per,
-                          title=f"L/λ = {lin.L_over_lambda:.1f}, shown at γ = {gam:g}; linear response: "
-                                f"G/G_affine = {lin.G_over_G_affine:.2f}, stretching {100 * lin.stretch_fraction:.0f} %")
-    save_figure(fig, args.output)
+    import contextlib
+
+    status = contextlib.nullcontext() if args.json else console.status("[bold]demo: building the network…")
+    with status as st:
+        def stage(msg):
+            if st is not None:
+                st.update(f"[bold]demo: {msg} ({time.perf_counter() - t0:.0f} s)")
+
+        net, rep = build_network(spec)
+        stage(f"linear response of {net.n_dof} DOF…")
+        model = EnergyModel(net)
+        lin = measure_shear(net, rep.to_dict(), method="linear", model=model)
+        gam = args.strain
+        stage(f"Newton equilibrium at γ = {gam:g}…")
+        sweep = strain_sweep(model, [gam], method="newton")
+        sweep.require_converged()
+        stage("drawing the figure…")
+        G_newton = 2 * sweep.energy[-1] / (model.area * gam**2)
+        F = simple_shear(gam)
+        per = model.term_energies(sweep.states[-1], F)
+        fig = plot_energy_map(net, model, sweep.states[-1], F, per,
+                              title=f"L/λ = {lin.L_over_lambda:.1f}, deformed at γ = {gam:g} (Newton)\n"
+                                    f"linear response: G/G_affine = {lin.G_over_G_affine:.2f}, "
+                                    f"{100 * lin.stretch_fraction:.0f} % of the energy in stretching")
+        save_figure(fig, args.output)
     out = lin.to_dict()
     out.update({"G_newton": G_newton, "newton_strain": gam, "newton_converged": sweep.converged,
                 "figure": str(args.output), "wall_s": time.perf_counter() - t0})

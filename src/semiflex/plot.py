@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
 
 from semiflex.errors import InputError  # noqa: E402
 from semiflex.store import atomic_path  # noqa: E402
@@ -71,9 +72,17 @@ def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
     return fig or ax.figure
 
 
+#: bending (blue) → both (dark grey) → stretching (red): visible at its centre on white
+ENERGY_CMAP = LinearSegmentedColormap.from_list("bend_stretch", ["#2166ac", "#404040", "#b2182b"])
+
+
 def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=None):
     """Deformed network coloured by the stretching share of each segment's energy
-    (red = stretching, blue = bending), like the close-up of Fig. 5.1."""
+    (red = stretching, blue = bending, dark grey = both), like the close-up of Fig. 5.1.
+
+    Line width and opacity grow as √(energy per unit length / its maximum), so the elements
+    that store the energy stand out whatever the mesh; the colour map is dark at its centre,
+    so segments that share their energy between the two modes stay visible on white."""
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.5, 6))
@@ -92,8 +101,10 @@ def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=Non
         np.add.at(eb_seg, same + 1, 0.5 * eb)
     tot = es + eb_seg
     frac = np.where(tot > 0, es / np.where(tot > 0, tot, 1), 0.5)
-    w = tot / tot.max() if tot.max() > 0 else np.ones(nseg)
-    cmap = plt.get_cmap("coolwarm")
+    _, d0, _ = net.segments
+    dens = tot / np.maximum(np.hypot(d0[:, 0], d0[:, 1]), 1e-300)  # energy per length, pN
+    w = dens / dens.max() if dens.max() > 0 else np.ones(nseg)
+    cmap = ENERGY_CMAP
     colors = cmap(frac)
     colors[:, 3] = 0.25 + 0.75 * np.sqrt(w)
     lw = 0.4 + 2.0 * np.sqrt(w)
@@ -112,8 +123,9 @@ def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=Non
     ax.set_ylabel("y (μm)")
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
     cb = (fig or ax.figure).colorbar(sm, ax=ax, fraction=0.046, pad=0.04)
-    cb.set_label("stretching share of segment energy (0 = bending, 1 = stretching)")
-    ax.set_title(title or "energy partition")
+    cb.set_label("stretching share of the segment's energy (0 = bending, 1 = stretching);\n"
+                 "line width and opacity ∝ √(energy per length / its maximum)", fontsize=8)
+    ax.set_title(title or "energy partition", fontsize=9, loc="left", wrap=True)
     return fig or ax.figure
 
 

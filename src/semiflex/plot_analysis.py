@@ -64,7 +64,9 @@ def plot_nonaffinity(profiles, ax=None, *, labels=None, x: str = "r/lc", errorba
                      title: str | None = None, reference_slope: float | None = -2.0):
     """Γ(r) (3.13) of one or several :class:`~semiflex.analysis.nonaffinity.NonaffinityProfile`
     on log–log axes, against r/ℓ_c (``x="r/lc"``) or r in μm (``x="r"``). A dashed
-    r^``reference_slope`` guide (the uncorrelated large-r limit Γ ∝ r⁻²) is drawn if set."""
+    r^``reference_slope`` guide (the uncorrelated large-r limit Γ ∝ r⁻²) is drawn if set,
+    over the outer third of the first profile, and beside it the log–log slope fitted to that
+    same range of the data (so the guide is not mistaken for a fit)."""
     if not isinstance(profiles, (list, tuple)):
         profiles = [profiles]
     labels = [p.label for p in profiles] if labels is None else list(labels)
@@ -84,10 +86,12 @@ def plot_nonaffinity(profiles, ax=None, *, labels=None, x: str = "r/lc", errorba
         ok = np.isfinite(p.nonaffinity) & (p.nonaffinity > 0)
         xv = (p.r_over_lc if x == "r/lc" else p.r)[ok]
         if xv.size > 2:
-            x0, x1 = xv[-max(2, xv.size // 3)], xv[-1]
-            y0 = p.nonaffinity[ok][-max(2, xv.size // 3)] * 2
+            k0 = -max(2, xv.size // 3)
+            x0, x1 = xv[k0], xv[-1]
+            y0 = p.nonaffinity[ok][k0] * 2
+            fit = np.polyfit(np.log(xv[k0:]), np.log(p.nonaffinity[ok][k0:]), 1)[0]
             ax.plot([x0, x1], [y0, y0 * (x1 / x0) ** reference_slope], "k--", lw=0.8,
-                    label=f"∝ r^{reference_slope:g}")
+                    label=f"guide ∝ r^{reference_slope:g} (uncorrelated limit); fitted slope here: {fit:.2f}")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("r / ℓ_c" if x == "r/lc" else "r (μm)")
