@@ -132,3 +132,17 @@ def test_max_time_gives_no_modulus_and_slow_methods_warn_first(method, tmp_path,
     if method == "newton":  # without the limit the same run converges and reports G
         assert main(["shear", str(cfg), "--method", method, "--json"]) == 0
         assert json.loads(capsys.readouterr().out)["converged"] is True
+
+
+def test_imported_network_is_normalised_by_its_own_born_modulus(tmp_path, capsys):
+    """The closed forms describe random Mikado networks; a user's network is compared with its
+    own exact affine (Born) modulus, and the output says so."""
+    from fuzz_inputs import _base_json
+
+    p = tmp_path / "mine.json"
+    p.write_text(json.dumps(_base_json()))
+    assert main(["shear", str(p), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["G_affine_formula"].startswith("Born") and d["G_affine"] == d["G_born"]
+    assert d["G_over_G_affine"] == pytest.approx(d["G"] / d["G_born"], rel=1e-15)
+    assert "partition_per_strain2" in d

@@ -133,8 +133,8 @@ def fractions(s):
 
 
 def check_summary(s, net, m):
-    """Consistency of one ShearSummary; its partition holds the energy of the measured state:
-    ½ G A per unit strain² for linear response, ≈ ½ G A γ² for an equilibrium at γ."""
+    """Consistency of one ShearSummary; its partition holds the energy of the measured state
+    per unit strain²: ½ G A exactly for linear response, ≈ ½ G A for an equilibrium at γ."""
     assert fractions(s).sum() == pytest.approx(1.0, abs=1e-12)
     assert np.all(fractions(s) >= 0)
     assert 0 < s.G <= s.G_born
@@ -145,7 +145,8 @@ def check_summary(s, net, m):
     E = sum(tot.values())
     assert tot["stretch"] / E == pytest.approx(s.stretch_fraction, rel=1e-12)
     assert tot["bend"] / E == pytest.approx(s.bend_fraction, rel=1e-12)
-    gamma2 = 1.0 if s.method == "linear" else s.strain**2
+    gamma2 = 1.0  # per unit strain² for every method (to_dict names it partition_per_strain2)
+    assert s.to_dict()["partition_per_strain2"] is part and "partition" not in s.to_dict()
     # linear: G = E_γγ − E_γu E_uu⁻¹ E_uγ loses about G_born/G digits to cancellation (E does
     # not: a sum of non-negative element energies); 1e-12 per unit of that ratio, 1e-10 at least
     rel = max(1e-10, 1e-12 * s.G_born / s.G) if s.method == "linear" else 1e-3

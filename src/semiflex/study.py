@@ -366,7 +366,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
             if float(opts.get("phi", 0.0)) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
                 from semiflex.study_tasks import nonaffine_field
 
-                v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director))
+                v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)
             prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
             metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                        "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),

@@ -17,19 +17,14 @@ from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 
 
-def nonaffine_field(model: EnergyModel, phi: float = 0.0, director: float = 0.0) -> np.ndarray:
+def nonaffine_field(model: EnergyModel, phi: float = 0.0, director: float = 0.0, lr=None) -> np.ndarray:
     """δu/δγ (n_nodes, 2), μm per unit strain, of shear at angle φ about the reference state:
-    −E_uu⁻¹ E_uF vec(dF) with dF = d rotated_shear/dγ (one factorisation)."""
-    from semiflex.errors import NotRigidError
-    from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+    −E_uu⁺ E_uF vec(dF) with dF = d rotated_shear/dγ, from the linear response ``lr`` (computed
+    if not given; zero modes handled there)."""
+    from semiflex.solve.response import linear_response
 
-    dF = rotated_shear(1.0, phi, director) - np.eye(2)
-    H, HuF, _ = model.second_derivatives(model.zeros(), np.eye(2))
-    try:
-        v = -SymmetricSolver("auto").factor(H)(HuF @ dF.ravel())
-    except NotPositiveDefinite as exc:
-        raise NotRigidError(f"E_uu is not positive definite ({exc}): floppy network, G = 0") from None
-    return model.displacements(v)
+    lr = linear_response(model) if lr is None else lr
+    return model.displacements(lr.nonaffine_field(rotated_shear(1.0, phi, director) - np.eye(2)))
 
 
 def field_metrics(net, rep, opts: dict) -> dict:

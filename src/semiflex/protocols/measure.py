@@ -27,7 +27,12 @@ FLOPPY_REL = 1e-10  # G/G_Born below this is round-off (rigid networks just abov
 
 @dataclass(frozen=True)
 class ShearSummary:
-    """Shear measurement of one network. Moduli in pN/μm, lengths in μm, times in s."""
+    """Shear measurement of one network. Moduli in pN/μm, lengths in μm, times in s.
+
+    ``partition``: energy by term and species per unit strain² (pN·μm), for every method — the
+    harmonic energy of the linear response, or E(γ)/γ² of the equilibrium at +γ (``to_dict``
+    calls it ``partition_per_strain2``). ``G_affine_formula`` names the normaliser: a closed form
+    of the dissertation for generated networks, the exact Born modulus for imported ones."""
 
     G: float
     G_affine: float
@@ -57,7 +62,8 @@ class ShearSummary:
         return self.G / self.G_affine if self.G_affine > 0 else float("nan")
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extras"}
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k not in ("extras", "partition")}
+        d["partition_per_strain2"] = self.partition  # pN·μm per unit strain², any method
         d["G_over_G_affine"] = self.G_over_G_affine
         d["G_over_G_born"] = self.G / self.G_born if self.G_born > 0 else float("nan")
         d["l_c_over_theory"] = self.l_c / self.l_c_theory if self.l_c_theory > 0 else float("nan")
@@ -100,17 +106,15 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         G, resid, conv, be = lr.shear_modulus(phi, director), 0.0, True, lr.backend
         if shear_angle(phi, director) == 0.0:  # dF is simple shear along x
             v = model.flatten(lr.nonaffine_per_strain)
-        else:  # non-affine field for this shear direction: −E_uu⁻¹ E_uF · vec(dF)
-            from semiflex.solve.linalg import SymmetricSolver
-
-            H, HuF, _ = model.second_derivatives(model.zeros(), np.eye(2))
-            v = -SymmetricSolver(backend).factor(H)(HuF @ dF.ravel())
+        else:  # non-affine field for this shear direction: −E_uu⁺ E_uF · vec(dF), same factorisation
+            v = lr.nonaffine_field(dF)
         per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
     else:
         kw = {"backend": backend} if method == "newton" else {}
         em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol, **kw, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
-        per = model.term_energies(em.plus.x, np.eye(2) + strain * dF)
+        # energies per unit strain², like the linear response's: one definition of the partition
+        per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(2) + strain * dF).items()}
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
@@ -129,7 +133,12 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
         l_c_aff = report["l_c"]
-    Ga, formula = affine_modulus(net, l_c_aff, phi, formula=affine)
+    if affine == "auto" and (net.meta or {}).get("source") == "user":
+        # an imported network is not a random Mikado network: the closed forms do not describe
+        # it, its own exact affine (Born) modulus does
+        Ga, formula = G_born, "Born (the exact affine modulus of this user network)"
+    else:
+        Ga, formula = affine_modulus(net, l_c_aff, phi, formula=affine)
     lct, lct_eq = l_c_theory(net)
     return ShearSummary(
         G=float(G), G_affine=Ga, G_affine_formula=formula, G_born=G_born, l_c=report["l_c"],
@@ -139,4 +148,5 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
         wall_s=time.perf_counter() - t0, backend=be,
         extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi, director), "phi": float(phi),
+                "zero_modes": bool(lr.zero_modes),
                 **extras_floppy})

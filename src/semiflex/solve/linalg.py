@@ -125,6 +125,9 @@ def _check_symmetric(A: sp.csc_matrix, rtol: float = 1e-8) -> None:
                          f"{scale:.3g}); SymmetricSolver factorises symmetric matrices only")
 
 
+ZERO_PIVOT_RTOL = 1e-13  # SuperLU: a pivot below this fraction of the largest is a zero mode
+
+
 class SymmetricSolver:
     """Factorises symmetric matrices sharing one sparsity pattern.
 
@@ -183,4 +186,12 @@ class SymmetricSolver:
             lu = spla.splu(M, permc_spec="COLAMD")
         except RuntimeError as exc:  # exactly singular
             raise NotPositiveDefinite(f"singular matrix: {exc}") from None
+        # a zero mode that roundoff turned into a tiny pivot: LU succeeds, but the solution has
+        # an arbitrary large component along the mode (measured: G off by 4e-4 on a network with
+        # one hinged sub-cluster). Refuse, as CHOLMOD does, so the caller can handle the mode
+        # (not for a shifted matrix: its pivots are of the order of the shift by design).
+        piv = np.abs(lu.U.diagonal())
+        if not shift and piv.size and not piv.min() > ZERO_PIVOT_RTOL * piv.max():
+            raise NotPositiveDefinite(f"SuperLU pivot {piv.min():.2e} ≤ {ZERO_PIVOT_RTOL:g} × the largest "
+                                      f"({piv.max():.2e}): a zero mode")
         return lu.solve

@@ -41,7 +41,10 @@ class LinearResponse:
     C : (2, 2, 2, 2) elastic tensor C_ijkl = ∂²(E/A)/∂F_ij∂F_kl after relaxation
         (at zero prestress C_1212 = G and the tensor has the symmetries of (5.6)).
     C_born : the affine (unrelaxed) tensor.
-    nonaffine_per_strain : (n_nodes, 2) δu/δγ for simple shear, μm per unit strain.
+    nonaffine_per_strain : (n_nodes, 2) δu/δγ for simple shear, μm per unit strain (with zero
+        modes: the minimum-norm field, no component along them).
+    zero_modes : {} when E_uu was positive definite; else how the pseudo-inverse response was
+        obtained (reason, the two shifts, the relative change of the extrapolation).
     """
 
     G: float
@@ -52,6 +55,13 @@ class LinearResponse:
     wall_s: float = 0.0
     backend: str = ""
     n_dof: int = 0
+    zero_modes: dict = field(default_factory=dict)  # non-empty if E_uu was singular (see _response_with_zero_modes)
+    nonaffine_basis: np.ndarray | None = field(default=None, repr=False)  # (n_free, 4) −E_uu⁺E_uF
+
+    def nonaffine_field(self, dF) -> np.ndarray:
+        """δu/δs (n_free,) flat, μm per unit s, for the cell deformation F = I + s·dF (dF (2, 2)):
+        −E_uu⁺ E_uF vec(dF), from the same factorisation (flatten with the model's layout)."""
+        return self.nonaffine_basis @ np.asarray(dF, float).ravel()
 
     def shear_modulus(self, phi: float, director: float = 0.0) -> float:
         """G(φ) = C_ijkl t_i m_j t_k m_l (pN/μm) at shear angle φ from the shear direction to
@@ -92,21 +102,67 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
             f"the response of an unrelaxed state is no modulus")
     solver = SymmetricSolver(backend) if solver is None else solver
     H, HuF, HFF = model.second_derivatives(x, F)
+    A = model.area
+    zero = {}
     try:
         solve = solver.factor(H)
         Y = solve(HuF)  # (n_free, 4)
+        if not np.all(np.isfinite(Y)):
+            raise NotPositiveDefinite("non-finite solution")
+        C4 = (HFF - HuF.T @ Y) / A
     except NotPositiveDefinite as exc:
-        raise NotRigidError(
-            f"the stiffness matrix E_uu is not positive definite ({exc}): the network has floppy "
-            f"modes or is unstable at this state, so it has no finite linear response") from None
-    if not np.all(np.isfinite(Y)):
-        raise NotRigidError("the stiffness matrix E_uu is singular: the network has floppy modes")
-    A = model.area
-    C4 = (HFF - HuF.T @ Y) / A
+        C4, Y, zero = _response_with_zero_modes(solver, H, HuF, HFF, A, str(exc))
     C4 = 0.5 * (C4 + C4.T)
     born = HFF / A
     u_per = model.displacements(-Y[:, _SHEAR])
     return LinearResponse(G=float(C4[_SHEAR, _SHEAR]), G_born=float(born[_SHEAR, _SHEAR]),
                           C=C4.reshape(2, 2, 2, 2), C_born=born.reshape(2, 2, 2, 2),
                           nonaffine_per_strain=u_per, wall_s=time.perf_counter() - t0,
-                          backend=solver.backend, n_dof=model.n_free)
+                          backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
+                          nonaffine_basis=-Y)
+
+
+#: relative shifts ε (× the median diagonal of E_uu) of the two regularised factorisations
+ZERO_MODE_SHIFTS = (1e-10, 1e-12)
+ZERO_MODE_RTOL = 1e-5  # accepted |C(0) − C(ε₂)| relative to the Born term
+
+
+def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
+    """The moduli when E_uu is singular: C = (1/A)[E_FF − E_Fu E_uu⁺ E_uF] with the
+    pseudo-inverse.
+
+    A network whose spanning cluster carries a rigid sub-cluster hinged at one pin (it can turn
+    about it at no cost), or any other mechanism the cell deformation does not drive, has zero
+    modes in E_uu but finite moduli: the elastic energy is bounded below, so the full Hessian is
+    positive semidefinite and E_uF lies in the range of E_uu; the minimum over u is then reached
+    on that range. It is computed by Tikhonov regularisation, (E_uu + εI)⁻¹ → E_uu⁺ as ε → 0 on
+    the range (error O(ε)), at the two shifts of :data:`ZERO_MODE_SHIFTS`, extrapolated linearly
+    to ε = 0 and accepted only if the extrapolation changes C by at most ZERO_MODE_RTOL of the
+    Born term (ConvergenceError otherwise). A matrix that is not even semidefinite (an unstable
+    state) fails the shifted factorisation: NotRigidError, as before. A network that is floppy
+    as a whole comes out with C ≈ 0 (measure_shear then reports G = 0 as floppy).
+    Returns (C4 (4, 4), Y = E_uu⁺ E_uF (n, 4), info dict)."""
+    d = H.diagonal()
+    scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+    Cs, Ys = [], []
+    for rel in ZERO_MODE_SHIFTS:
+        try:
+            Y = solver.factor(H, shift=rel * scale)(HuF)
+        except NotPositiveDefinite as exc:
+            raise NotRigidError(
+                f"the stiffness matrix E_uu is not positive semidefinite ({exc}; unshifted: {why}): "
+                f"the network is unstable at this state, so it has no linear response") from None
+        if not np.all(np.isfinite(Y)):
+            raise NotRigidError("the regularised stiffness matrix E_uu + εI is singular: no linear response")
+        Cs.append((HFF - HuF.T @ Y) / A)
+        Ys.append(Y)
+    e1, e2 = ZERO_MODE_SHIFTS
+    C0 = Cs[1] + (Cs[1] - Cs[0]) * e2 / (e1 - e2)
+    born = np.abs(np.diag(HFF / A)).max()
+    err = float(np.abs(C0 - Cs[1]).max() / born) if born > 0 else 0.0
+    if not err <= ZERO_MODE_RTOL:
+        raise ConvergenceError(
+            f"E_uu has zero modes ({why}) and the regularised moduli did not converge as ε → 0 "
+            f"(change {err:.2g} of the Born term at ε = {e2:g}·median diagonal): no modulus reported")
+    info = {"reason": why, "shifts": [e1 * scale, e2 * scale], "extrapolation_change": err}
+    return C0, Ys[1], info

@@ -1,0 +1,63 @@
+"""Linear response of networks whose E_uu has zero modes that shear does not drive (a rigid
+sub-cluster hinged at one pin): the moduli are finite, the Schur complement with the
+pseudo-inverse. Checked against a dense eigen-decomposition and against Newton equilibria."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from semiflex.build import build_network
+from semiflex.config import spec_from_dict
+from semiflex.energy.model import EnergyModel
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
+from semiflex.solve.response import linear_response
+
+
+def _net(seed, ratio=10.0, frac=0.35, target=3.0):
+    doc = {"seed": seed, "box": {"W": 4.0}, "species": [{"name": "a", "mu": 1.0, "l_b": 0.012,
+           "lengths": {"kind": "bidisperse", "L_short": 1.0, "ratio": ratio, "long_length_fraction": frac},
+           "density": {"L_over_lambda": target}}],
+           "discretization": {"max_segment_lb": 0.0, "interior_nodes": 1}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # filaments longer than the box: intended here
+        return build_network(spec_from_dict(doc))[0]
+
+
+def _dense_pinv_moduli(model):
+    H, HuF, HFF = model.second_derivatives(model.zeros(), np.eye(2))
+    w, V = np.linalg.eigh(H.toarray())
+    keep = w > 1e-13 * w.max()  # exact zeros (±1e-14 relative); soft bending modes start near 1e-10
+    B = V.T @ HuF
+    null = V[:, ~keep].T @ HuF
+    C = (HFF - B[keep].T @ (B[keep] / w[keep, None])) / model.area
+    return C, int((~keep).sum()), float(np.abs(null).max() / np.abs(HuF).max())
+
+
+@pytest.mark.parametrize("backend", available_backends())
+@pytest.mark.parametrize("seed, ratio, frac, target", [(37, 10.0, 0.35, 3.0), (17, 5.0, 0.36, 3.5)])
+def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, target, backend):
+    net = _net(seed, ratio, frac, target)
+    model = EnergyModel(net)
+    H, _, _ = model.second_derivatives(model.zeros(), np.eye(2))
+    with pytest.raises(NotPositiveDefinite):  # E_uu really is singular, and the backend says so
+        SymmetricSolver(backend).factor(H)
+    C, n_null, coupling = _dense_pinv_moduli(model)
+    assert n_null >= 1 and coupling < 1e-8  # zero modes, not driven by the cell deformation
+    lr = linear_response(model, backend=backend)
+    assert lr.zero_modes and lr.zero_modes["extrapolation_change"] < 1e-5
+    assert lr.G > 1e-3 * lr.G_born  # a rigid network, not G = 0
+    np.testing.assert_allclose(lr.C.reshape(4, 4), C, rtol=0, atol=1e-6 * C[1, 1])
+    # Newton at a small finite strain (damped: it does not need E_uu⁻¹) agrees
+    from semiflex.protocols.shear import energy_modulus
+
+    em = energy_modulus(model, 1e-4, method="newton")
+    assert em.G == pytest.approx(lr.G, rel=2e-3)
+
+
+def test_positive_definite_networks_are_unchanged(tmp_path):
+    net = _net(1, 5.0, 0.36, 8.0)
+    lr = linear_response(EnergyModel(net))
+    assert lr.zero_modes == {}
