@@ -345,3 +345,53 @@ def test_symmetric_solver_checks_symmetry(backend):
     A2.data[0] = np.nan
     with pytest.raises(NumericalError, match="NaN"):
         SymmetricSolver(backend).factor(A2)
+
+
+def test_both_backends_certify_definiteness_and_follow_the_same_newton_path():
+    """SuperLU in symmetric mode gives the inertia by its pivots: an indefinite matrix is refused
+    as by CHOLMOD, so damped Newton shifts at the same iterations and both backends reach the
+    same equilibrium (before, SuperLU took unshifted steps on indefinite Hessians and ended in
+    another equilibrium: the demo's Newton G differed by 0.2–4 %)."""
+    import scipy.sparse as sp
+
+    from semiflex.box import simple_shear
+    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.energy.model import EnergyModel
+    from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
+    from semiflex.solve.minimize import minimize_newton
+    from semiflex import Box, Monodisperse, Species
+
+    n = 12
+    L = sp.diags([2 * np.ones(n), -np.ones(n - 1), -np.ones(n - 1)], [0, -1, 1])
+    A = sp.kronsum(L, L).tocsc()
+    lam = np.linalg.eigvalsh(A.toarray())
+    for backend in available_backends():
+        SymmetricSolver(backend).factor(A)  # positive definite: accepted
+        with pytest.raises(NotPositiveDefinite):
+            SymmetricSolver(backend).factor(A, shift=-0.5 * (lam[2] + lam[3]))  # two negative eigenvalues
+    if "cholmod" not in available_backends():
+        return
+    sp_ = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=6.0),), seed=1))
+    m = EnergyModel(net)
+    r = {b: minimize_newton(m, simple_shear(0.05), backend=b) for b in ("cholmod", "superlu")}
+    assert r["cholmod"].converged and r["superlu"].converged
+    assert r["cholmod"].iterations == r["superlu"].iterations
+    assert r["superlu"].energy == pytest.approx(r["cholmod"].energy, rel=1e-12)
+    np.testing.assert_allclose(r["superlu"].x, r["cholmod"].x, atol=1e-9)
+
+
+def test_newton_refuses_a_saddle_but_accepts_zero_modes():
+    """A stationary point with negative curvature is not reported as an equilibrium; zero modes
+    (flat directions) are no negative curvature."""
+    from semiflex.solve.minimize import _positive_semidefinite
+
+    import scipy.sparse as sp
+
+    solver = SymmetricSolver("auto")
+    n = 10
+    L = sp.diags([2 * np.ones(n), -np.ones(n - 1), -np.ones(n - 1)], [0, -1, 1]).tocsc()
+    lam0 = np.linalg.eigvalsh(L.toarray())[0]
+    assert _positive_semidefinite(solver, L)
+    assert _positive_semidefinite(solver, (L - lam0 * sp.identity(n)).tocsc())  # singular, PSD
+    assert not _positive_semidefinite(solver, (L - 1.5 * lam0 * sp.identity(n)).tocsc())  # a negative eigenvalue

@@ -47,7 +47,7 @@ def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, ta
     C, n_null, coupling = _dense_pinv_moduli(model)
     assert n_null >= 1 and coupling < 1e-8  # zero modes, not driven by the cell deformation
     lr = linear_response(model, backend=backend)
-    assert lr.zero_modes and lr.zero_modes["extrapolation_change"] < 1e-5
+    assert lr.zero_modes and lr.zero_modes["residual"] <= 1e-9 and lr.zero_modes["iterations"] < 100
     assert lr.G > 1e-3 * lr.G_born  # a rigid network, not G = 0
     np.testing.assert_allclose(lr.C.reshape(4, 4), C, rtol=0, atol=1e-6 * C[1, 1])
     # Newton at a small finite strain (damped: it does not need E_uu⁻¹) agrees

@@ -27,8 +27,8 @@ BACKENDS = ("auto", "cholmod", "superlu")
 METHODS = {
     "cholmod": "CHOLMOD Cholesky (scikit-sparse), METIS ordering of the node graph, symbolic "
                "analysis reused per pattern; refuses non-positive-definite matrices",
-    "superlu": "SuperLU LU (scipy) with COLAMD ordering; zero modes refused by 2x2 node-block "
-               "Rayleigh quotients only (cannot certify positive definiteness)",
+    "superlu": "SuperLU LU (scipy) in symmetric mode with diagonal pivots and minimum-degree "
+               "ordering on A + A^T; positive definiteness certified by the signs of the pivots",
 }
 
 
@@ -129,7 +129,8 @@ ZERO_PIVOT_RTOL = 1e-13  # SuperLU: a pivot below this fraction of the largest i
 
 
 class SymmetricSolver:
-    """Factorises symmetric matrices sharing one sparsity pattern.
+    """Factorises symmetric matrices sharing one sparsity pattern. Both backends certify
+    positive definiteness (CHOLMOD by Cholesky, SuperLU by the signs of its diagonal pivots).
 
     The matrix must be symmetric (a CSR matrix is read as its transpose, without conversion);
     every ``factor`` checks that with :func:`_check_symmetric` and raises InputError if not.
@@ -165,7 +166,9 @@ class SymmetricSolver:
                 Pt.sort_indices()
                 self._pmap = (Pt.data - 1).astype(np.int64)
                 self._pstruct = (Pt.indices.copy(), Pt.indptr.copy())
-                self._symbolic = _cholmod.analyze(Pt, mode="auto", ordering_method="natural")
+                # supernodal LLᵀ always: a simplicial factor is LDLᵀ, which CHOLMOD computes for an
+                # indefinite matrix without complaint (measured: no error with two negative eigenvalues)
+                self._symbolic = _cholmod.analyze(Pt, mode="supernodal", ordering_method="natural")
                 self._pattern_key = key
             Ap = sp.csc_matrix((A.data[self._pmap], *self._pstruct), shape=A.shape)
             try:
@@ -183,15 +186,22 @@ class SymmetricSolver:
         M = A + shift * sp.identity(A.shape[0], format="csc") if shift else A
         _check_pair_blocks(M)
         try:
-            lu = spla.splu(M, permc_spec="COLAMD")
+            # symmetric mode with diagonal pivots: P A Pᵀ = L U with U = D Lᵀ, so the signs of the
+            # pivots are the inertia of A (Sylvester) and A is positive definite iff all are
+            # positive — SuperLU then certifies definiteness as CHOLMOD does (an indefinite
+            # Hessian sent Newton to another equilibrium). Minimum degree on A + Aᵀ: 2.5× less
+            # fill and time than COLAMD on a 4.5e4-DOF network (measured).
+            lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options={"SymmetricMode": True})
         except RuntimeError as exc:  # exactly singular
             raise NotPositiveDefinite(f"singular matrix: {exc}") from None
-        # a zero mode that roundoff turned into a tiny pivot: LU succeeds, but the solution has
-        # an arbitrary large component along the mode (measured: G off by 4e-4 on a network with
-        # one hinged sub-cluster). Refuse, as CHOLMOD does, so the caller can handle the mode
-        # (not for a shifted matrix: its pivots are of the order of the shift by design).
-        piv = np.abs(lu.U.diagonal())
-        if not shift and piv.size and not piv.min() > ZERO_PIVOT_RTOL * piv.max():
-            raise NotPositiveDefinite(f"SuperLU pivot {piv.min():.2e} ≤ {ZERO_PIVOT_RTOL:g} × the largest "
-                                      f"({piv.max():.2e}): a zero mode")
+        piv = lu.U.diagonal()
+        if not np.array_equal(lu.perm_r, lu.perm_c):  # SuperLU left the diagonal: no inertia
+            raise NotPositiveDefinite("SuperLU had to pivot off the diagonal (a zero or tiny pivot)")
+        if piv.size and (piv.min() <= 0 or (not shift and not piv.min() > ZERO_PIVOT_RTOL * np.abs(piv).max())):
+            # a negative pivot: indefinite; a roundoff-sized one: a zero mode (LU would succeed, but
+            # the solution has an arbitrary component along the mode: G off by 4e-4, measured); not
+            # for a shifted matrix, whose smallest pivots are of the order of the shift by design
+            raise NotPositiveDefinite(f"SuperLU pivots: {int((piv <= 0).sum())} ≤ 0, smallest {piv.min():.2e} "
+                                      f"against {np.abs(piv).max():.2e}: not positive definite")
         return lu.solve

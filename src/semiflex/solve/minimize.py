@@ -103,10 +103,16 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     tau = 0.0
     converged = False
     stalled = 0
+    shifted = False  # whether the last factorisation needed τ > 0 (E_uu not positive definite)
     for it in range(1, maxiter + 1):
         resid = np.abs(g).max() / fs
         if resid <= tol:
-            converged, msg = True, "residual force below tolerance"
+            if shifted and not _positive_semidefinite(solver, model.hessian(x, F)):
+                # forces vanish but E_uu has negative curvature: a saddle point, not an
+                # equilibrium to report (zero modes, e.g. a hinged sub-cluster, are fine)
+                msg = _SADDLE
+            else:
+                converged, msg = True, "residual force below tolerance"
             it -= 1
             break
         if stalled >= 4:
@@ -129,6 +135,7 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         else:
             msg = "could not find a descent direction"
             break
+        shifted = tau > 0.0
         # backtracking Armijo line search
         step, gp = 1.0, float(g @ p)
         for _ in range(50):
@@ -158,6 +165,24 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     else:
         it = maxiter
     resid = float(np.abs(g).max() / fs)
-    converged = converged or resid <= tol
+    if not converged and resid <= tol and msg != _SADDLE:  # reached at the last iteration
+        converged = not shifted or _positive_semidefinite(solver, model.hessian(x, F))
+        if not converged:
+            msg = _SADDLE
     return MinimizeResult(x, float(E), bool(converged), it, resid, fs, time.perf_counter() - t0,
                           "newton", msg, nev, solver.n_factorizations, solver.backend)
+
+
+_SADDLE = "converged to a stationary point that is not a minimum (E_uu has negative curvature)"
+PSD_SHIFT = 1e-10  # × the mean diagonal: curvature below −PSD_SHIFT·scale counts as negative
+
+
+def _positive_semidefinite(solver, H) -> bool:
+    """Whether E_uu has no negative curvature: E_uu + εI (ε = PSD_SHIFT × its mean diagonal)
+    factorises (both backends certify definiteness). Zero modes pass; a saddle does not."""
+    eps = PSD_SHIFT * float(np.abs(H.diagonal()).mean())
+    try:
+        solver.factor(H, shift=eps)
+        return True
+    except NotPositiveDefinite:
+        return False

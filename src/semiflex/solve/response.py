@@ -122,9 +122,9 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
                           nonaffine_basis=-Y)
 
 
-#: relative shifts ε (× the median diagonal of E_uu) of the two regularised factorisations
-ZERO_MODE_SHIFTS = (1e-10, 1e-12)
-ZERO_MODE_RTOL = 1e-5  # accepted |C(0) − C(ε₂)| relative to the Born term
+ZERO_MODE_SHIFT = 1e-12  # ε of the regularised factorisation, × the median diagonal of E_uu
+ZERO_MODE_GTOL = 1e-12   # iteration stops when C changes by ≤ this × the Born term (+ 1e-9 of C)
+ZERO_MODE_MAXITER = 100
 
 
 def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
@@ -134,35 +134,43 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     A network whose spanning cluster carries a rigid sub-cluster hinged at one pin (it can turn
     about it at no cost), or any other mechanism the cell deformation does not drive, has zero
     modes in E_uu but finite moduli: the elastic energy is bounded below, so the full Hessian is
-    positive semidefinite and E_uF lies in the range of E_uu; the minimum over u is then reached
-    on that range. It is computed by Tikhonov regularisation, (E_uu + εI)⁻¹ → E_uu⁺ as ε → 0 on
-    the range (error O(ε)), at the two shifts of :data:`ZERO_MODE_SHIFTS`, extrapolated linearly
-    to ε = 0 and accepted only if the extrapolation changes C by at most ZERO_MODE_RTOL of the
-    Born term (ConvergenceError otherwise). A matrix that is not even semidefinite (an unstable
-    state) fails the shifted factorisation: NotRigidError, as before. A network that is floppy
-    as a whole comes out with C ≈ 0 (measure_shear then reports G = 0 as floppy).
-    Returns (C4 (4, 4), Y = E_uu⁺ E_uF (n, 4), info dict)."""
+    positive semidefinite and E_uF lies in the range of E_uu; the minimum over u is reached on
+    that range. Y = E_uu⁺ E_uF is computed by iterated Tikhonov regularisation with one
+    factorisation of E_uu + εI (ε = ZERO_MODE_SHIFT × the median diagonal):
+    Y ← Y + (E_uu + εI)⁻¹ (E_uF − E_uu Y), which leaves the zero modes untouched and converges
+    on the range (by ε/(λ + ε) per iteration for an eigenvalue λ), until C changes by less than
+    ZERO_MODE_GTOL × the Born term + 1e-9 × C (ConvergenceError if that is not reached in
+    ZERO_MODE_MAXITER iterations). A matrix that is not even semidefinite (an unstable state)
+    fails the shifted factorisation: NotRigidError. A network that is floppy as a whole comes out
+    with C at round-off (measure_shear then reports G = 0).
+    Returns (C4 (4, 4), Y (n, 4), info dict)."""
     d = H.diagonal()
     scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
-    Cs, Ys = [], []
-    for rel in ZERO_MODE_SHIFTS:
-        try:
-            Y = solver.factor(H, shift=rel * scale)(HuF)
-        except NotPositiveDefinite as exc:
-            raise NotRigidError(
-                f"the stiffness matrix E_uu is not positive semidefinite ({exc}; unshifted: {why}): "
-                f"the network is unstable at this state, so it has no linear response") from None
-        if not np.all(np.isfinite(Y)):
-            raise NotRigidError("the regularised stiffness matrix E_uu + εI is singular: no linear response")
-        Cs.append((HFF - HuF.T @ Y) / A)
-        Ys.append(Y)
-    e1, e2 = ZERO_MODE_SHIFTS
-    C0 = Cs[1] + (Cs[1] - Cs[0]) * e2 / (e1 - e2)
-    born = np.abs(np.diag(HFF / A)).max()
-    err = float(np.abs(C0 - Cs[1]).max() / born) if born > 0 else 0.0
-    if not err <= ZERO_MODE_RTOL:
+    eps = ZERO_MODE_SHIFT * scale
+    try:
+        solve = solver.factor(H, shift=eps)
+    except NotPositiveDefinite as exc:
+        raise NotRigidError(
+            f"the stiffness matrix E_uu is not positive semidefinite ({exc}; unshifted: {why}): "
+            f"the network is unstable at this state, so it has no linear response") from None
+    born = float(np.abs(np.diag(HFF)).max() / A) or 1.0
+    Y = np.zeros_like(HuF)
+    R = HuF.copy()
+    C = HFF / A
+    change = np.inf
+    for it in range(1, ZERO_MODE_MAXITER + 1):
+        Y = Y + solve(R)
+        R = HuF - H @ Y
+        C_new = (HFF - HuF.T @ Y) / A
+        if not np.all(np.isfinite(C_new)):
+            raise NotRigidError("the regularised solve of E_uu gave NaN/inf: no linear response")
+        change = float(np.abs(C_new - C).max())
+        C = C_new
+        if change <= ZERO_MODE_GTOL * born + 1e-9 * float(np.abs(C).max()):
+            break
+    else:
         raise ConvergenceError(
-            f"E_uu has zero modes ({why}) and the regularised moduli did not converge as ε → 0 "
-            f"(change {err:.2g} of the Born term at ε = {e2:g}·median diagonal): no modulus reported")
-    info = {"reason": why, "shifts": [e1 * scale, e2 * scale], "extrapolation_change": err}
-    return C0, Ys[1], info
+            f"E_uu has zero modes ({why}) and the pseudo-inverse iteration did not settle: C still "
+            f"changed by {change:.2g} pN/μm after {ZERO_MODE_MAXITER} iterations; no modulus reported")
+    res = float(np.abs(R).max() / (np.abs(HuF).max() or 1.0))
+    return C, Y, {"reason": why, "shift": eps, "iterations": it, "residual": res, "last_change": change}
