@@ -347,8 +347,6 @@ def cmd_converge(args) -> int:
 
 def cmd_demo(args) -> int:
     """Build a network near the affine/non-affine crossover, shear it, draw the energy map."""
-    import numpy as np
-
     from semiflex import Box, Monodisperse, Species
     from semiflex.build import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel

@@ -68,8 +68,6 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from semiflex.plot import save_figure
-
     spec = study.plot
     kind = spec.get("kind", "line")
     x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
