@@ -188,3 +188,19 @@ def test_reproduce_command_one_json_document_and_report(tmp_path, capsys):
     import re
 
     assert len(d["studies"]) >= 20 and not re.search(r"\bnan\b", all_rep.read_text(), re.I)
+
+
+def test_x_far_from_every_point_gives_no_verdict():
+    # the nearest point of B lies at x-metric 0.9 while the claim asks for 3.5 (a series that does not
+    # reach x, or an x metric other than the claim's variable): comparing there compares unlike points
+    df = table({"A": {1: A}, "B": {1: B}}, x_of_point={1: 3.5})
+    df.loc[df["point.series"] == "B", "xm"] = 0.9
+    v = evaluate(claim(test="greater", series=["A", "B"], x=3.5), df, "xm")
+    assert v.verdict == "insufficient data" and "nearest 0.9" in v.measured
+    # a series without the x metric at all says so instead of "no finished runs"
+    df["xm"] = np.where(df["point.series"] == "B", np.nan, df["xm"])
+    v = evaluate(claim(test="greater", series=["A", "B"], x=3.5), df, "xm")
+    assert v.verdict == "insufficient data" and "no value of xm" in v.measured
+    # within 15 % of x it is still that point
+    df["xm"] = 3.1
+    assert evaluate(claim(test="greater", series=["A", "B"], x=3.5), df, "xm").verdict == "reproduced"

@@ -9,7 +9,7 @@ A study file (``studies/*.toml``) lists the dissertation's statements about its 
             magnitude stiffer than a monodisperse one"     # the dissertation's words and numbers
     test = "ratio"                        # ratio | greater | less | range | equal | trend
     metric = "G_over_G_affine"
-    x = 2.5                               # grid point nearest this value of the plot's x metric
+    x = 2.5                               # grid point nearest this value of the plot's x metric (within 15 %)
     series = ["bidisperse r=5, ρl/ρ=0.11", "monodisperse"]
     expect = { lo = 5.0, hi = 20.0 }      # the band the words allow ("an order of magnitude")
     note = "…"                            # optional: the reason found when it differs
@@ -100,6 +100,7 @@ class Sample:
     values: np.ndarray
     seeds: tuple
     x: float
+    why: str = ""  # why there are no values, where that is not simply "no finished runs"
 
     @property
     def n(self) -> int:
@@ -273,6 +274,11 @@ def _select(d, at: dict):
     return d
 
 
+#: a claim's ``x`` selects a series' nearest grid point only if its mean x metric lies within this
+#: fraction of x (grid values are targets; the measured <L>/λ scatters ~2 % about them)
+X_MATCH_RTOL = 0.15
+
+
 def samples(df, claim: Claim, x_metric: str) -> list[Sample]:
     """Per-seed samples of each of the claim's series at its point (``x`` nearest, or ``at``)."""
     x_metric = claim.xvar or x_metric
@@ -286,8 +292,20 @@ def samples(df, claim: Claim, x_metric: str) -> list[Sample]:
         d = _select(d, claim.at[j] if claim.at else {})
         pcols = _point_cols(d)
         if claim.x is not None and len(d):
-            xm = d.groupby(pcols, dropna=False)[x_metric].transform("mean") if pcols else d[x_metric]
-            best = (xm - claim.x).abs()
+            xcol = d[x_metric] if x_metric in d.columns else None
+            xm = None if xcol is None else (d.groupby(pcols, dropna=False)[x_metric].transform("mean")
+                                            if pcols else xcol)
+            if xm is None or not np.isfinite(xm.astype(float)).any():
+                out.append(Sample(label, np.zeros(0), (), float("nan"), f"no value of {x_metric} to place x"))
+                continue
+            best = (xm.astype(float) - claim.x).abs()
+            near = float(xm[best == best.min()].iloc[0])
+            if abs(near - claim.x) > X_MATCH_RTOL * abs(claim.x):
+                # the nearest point is not at the claim's x (a series that does not reach it, or an
+                # x metric other than the claim's variable): comparing there would compare unlike points
+                out.append(Sample(label, np.zeros(0), (), near,
+                                  f"no point near {x_metric} = {claim.x:g} (nearest {near:.3g})"))
+                continue
             d = d[best == best.min()]
         elif pcols and len(d) and len(d[pcols].drop_duplicates()) > 1:
             raise ConfigError(f"claim {claim.id}: series {label!r} has {len(d[pcols].drop_duplicates())} grid "
@@ -328,7 +346,7 @@ def _welch(a: np.ndarray, b: np.ndarray):
 def _fmt(s: Sample, log: bool = False) -> str:
     """'series: mean ± s.e. (n = …, x = …)', with words instead of NaN where there is no number."""
     if s.n == 0:
-        return f"{s.series}: no finished runs"
+        return f"{s.series}: {s.why or 'no finished runs'}"
     sem = f"{s.sem:.2g}" if math.isfinite(s.sem) else "–"
     at = f", x = {s.x:.3g}" if math.isfinite(s.x) else ""
     return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at})"
