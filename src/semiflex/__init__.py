@@ -4,9 +4,18 @@ Units throughout: lengths in μm, forces in pN, energies in pN·μm, time in s;
 2D moduli (G, C_ijkl) in pN/μm; k_BT = 4.1e-3 pN·μm at room temperature.
 Equation numbers refer to M. Bai, *Modeling the Mechanics of the Cytoskeleton*
 (PhD dissertation, UCLA 2012).
+
+The public names below are loaded on first use (PEP 562 module ``__getattr__``), so that
+``import semiflex`` — and with it every ``semiflex`` command, ``--help`` and ``--version``
+included — does not pay for numpy and scipy submodules it does not need
+(tests/test_startup.py).
 """
 
-from semiflex.box import Box
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from semiflex.errors import (
     ConfigError,
     ConvergenceError,
@@ -15,19 +24,48 @@ from semiflex.errors import (
     NumericalError,
     SemiflexError,
 )
-from semiflex.species import (
-    Bidisperse,
-    Isotropic,
-    Monodisperse,
-    Nematic,
-    Species,
-    TruncatedExponential,
-    UserLengths,
-)
 
 __version__ = "0.1.0"
 KBT = 4.1e-3
 """Thermal energy at room temperature, pN·μm."""
+
+#: public name -> module that defines it, imported on first access
+_LAZY = {
+    "Box": "semiflex.box",
+    "Species": "semiflex.species",
+    "Monodisperse": "semiflex.species",
+    "Bidisperse": "semiflex.species",
+    "TruncatedExponential": "semiflex.species",
+    "UserLengths": "semiflex.species",
+    "Isotropic": "semiflex.species",
+    "Nematic": "semiflex.species",
+}
+
+if TYPE_CHECKING:  # static analysers and IDEs see the eager form
+    from semiflex.box import Box
+    from semiflex.species import (
+        Bidisperse,
+        Isotropic,
+        Monodisperse,
+        Nematic,
+        Species,
+        TruncatedExponential,
+        UserLengths,
+    )
+
+
+def __getattr__(name: str):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'semiflex' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value  # later look-ups do not come back here
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "Box", "Species", "Monodisperse", "Bidisperse", "TruncatedExponential", "UserLengths",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
-from scipy import integrate, stats
+import scipy  # submodules load on first use (SciPy ≥ 1.9): scipy.integrate only for expect()
 
 from semiflex import limits
 from semiflex.errors import InputError
@@ -169,7 +169,7 @@ class TruncatedExponential:
         ell, l0 = self.scale, self.cutoff
         # substitute L = l0 + ell*t, t ~ Exp(1); Gauss–Laguerre is exact for polynomials and
         # very accurate for the smooth integrands of A.15; quad checks the tail.
-        val, _ = integrate.quad(lambda t: float(np.asarray(f(np.array([l0 + ell * t])))[0]) * np.exp(-t),
+        val, _ = scipy.integrate.quad(lambda t: float(np.asarray(f(np.array([l0 + ell * t])))[0]) * np.exp(-t),
                                 0.0, np.inf, epsabs=1e-13, epsrel=1e-11, limit=200)
         return float(val)
 

@@ -36,7 +36,7 @@ from __future__ import annotations
 from typing import Any, Callable, Protocol
 
 import numpy as np
-from scipy import integrate, optimize, special
+import scipy  # scipy.integrate/.optimize/.special load on first use (SciPy ≥ 1.9), not at import
 
 from semiflex.errors import InputError
 
@@ -164,7 +164,7 @@ def poisson_crossings(rho, L, mean_L):
 def _series(lam: np.ndarray, coef: np.ndarray) -> np.ndarray:
     """e^{-λ} Σ_{n=2}^{30} coef_n λ^n / n!  (exact to machine precision for λ < 0.5)."""
     n = _SERIES_N
-    logfact = special.gammaln(n + 1.0)
+    logfact = scipy.special.gammaln(n + 1.0)
     terms = coef[None, :] * np.exp(n[None, :] * np.log(lam[:, None]) - logfact[None, :])
     return np.exp(-lam) * terms.sum(axis=1)
 
@@ -503,12 +503,12 @@ def _alpha_scalar(S: float) -> float:
         return 0.0
 
     def f(a: float) -> float:
-        return special.i1e(a) / special.i0e(a) - S
+        return scipy.special.i1e(a) / scipy.special.i0e(a) - S
 
     hi = max(1.0, 2.0 / (1.0 - S))  # I1/I0 ≈ 1 − 1/(2α): root ≈ 1/(2(1−S)) < hi
     while f(hi) < 0.0:
         hi *= 2.0
-    return float(optimize.brentq(f, 0.0, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=500))
+    return float(scipy.optimize.brentq(f, 0.0, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=500))
 
 
 def nematic_alpha(S):
@@ -536,7 +536,7 @@ def nematic_alpha(S):
 def _pdf_alpha(theta, alpha: float):
     """(B.11) in overflow-safe form: e^{α(cos 2θ − 1)} / (2π i0e(α))."""
     theta = np.asarray(theta, dtype=float)
-    return np.exp(alpha * (np.cos(2.0 * theta) - 1.0)) / (2.0 * np.pi * special.i0e(alpha))
+    return np.exp(alpha * (np.cos(2.0 * theta) - 1.0)) / (2.0 * np.pi * scipy.special.i0e(alpha))
 
 
 def nematic_pdf(theta, S, director=0.0):
@@ -568,7 +568,7 @@ def _nc_quad_scalar(theta: float, pref: float, alpha: float) -> float:
     # integrand peaks where θ + ψ ≡ 0 (mod π)
     psi_star = np.mod(-theta, np.pi)
     pts = [psi_star] if 1e-9 < psi_star < np.pi - 1e-9 else None
-    val, _ = integrate.quad(lambda psi: np.sin(psi) * _pdf_alpha(theta + psi, alpha), 0.0, np.pi,
+    val, _ = scipy.integrate.quad(lambda psi: np.sin(psi) * _pdf_alpha(theta + psi, alpha), 0.0, np.pi,
                             points=pts, epsabs=_EPSABS, epsrel=_EPSREL, limit=_QUAD_LIMIT)
     return pref * val
 
@@ -612,10 +612,10 @@ def _nc_closed(theta, rho: float, L: float, alpha: float):
         return np.full(theta.shape, 2.0 * rho * L * L / np.pi)
     c, s = np.cos(theta), np.sin(theta)
     r = np.sqrt(2.0 * alpha)
-    i0e = special.i0e(alpha)
+    i0e = scipy.special.i0e(alpha)
     # e^{-α} erfi(√(2α) c)/I0(α) = (2/√π) D(√(2α)c) e^{α(cos2θ−1)} / i0e(α);   e^{α}/I0(α) = 1/i0e(α)
-    t1 = c * (2.0 / np.sqrt(np.pi)) * special.dawsn(r * c) * np.exp(alpha * (np.cos(2.0 * theta) - 1.0))
-    t2 = s * special.erf(r * s)
+    t1 = c * (2.0 / np.sqrt(np.pi)) * scipy.special.dawsn(r * c) * np.exp(alpha * (np.cos(2.0 * theta) - 1.0))
+    t2 = s * scipy.special.erf(r * s)
     return rho * L * L / (np.sqrt(2.0 * np.pi * alpha) * i0e) * (t1 + t2)
 
 
@@ -667,7 +667,7 @@ def _nematic_average(f: Callable[[float], float], alpha: float) -> float:
 
     Uses the symmetries θ → −θ, θ → θ + π: ⟨f⟩ = 4 ∫_0^{π/2} P f dθ.
     """
-    val, _ = integrate.quad(lambda t: _pdf_alpha(t, alpha) * f(t), 0.0, 0.5 * np.pi,
+    val, _ = scipy.integrate.quad(lambda t: _pdf_alpha(t, alpha) * f(t), 0.0, 0.5 * np.pi,
                             epsabs=_EPSABS, epsrel=_EPSREL, limit=_QUAD_LIMIT)
     return 4.0 * val
 
@@ -764,7 +764,7 @@ def affine_elastic_tensor(mu, rho, L, S, director=0.0) -> np.ndarray:
     moments = np.empty(5)  # k = number of sin factors in cos^{4-k} sin^k
     a, b = director - 0.5 * np.pi, director + 0.5 * np.pi
     for k in range(5):
-        val, _ = integrate.quad(lambda t: weight(t) * np.cos(t) ** (4 - k) * np.sin(t) ** k, a, b,
+        val, _ = scipy.integrate.quad(lambda t: weight(t) * np.cos(t) ** (4 - k) * np.sin(t) ** k, a, b,
                                 points=[director], epsabs=1e-14 * (1.0 + alpha), epsrel=_EPSREL,
                                 limit=_QUAD_LIMIT)
         moments[k] = 2.0 * val
@@ -882,7 +882,7 @@ def dangling_end_pdf(L_end, L, rho, mean_L):
     u = np.asarray(u, dtype=float)
     inside = (u >= 0.0) & (u <= L)
     uc = np.clip(u, 0.0, L)
-    p = om * om * uc * np.exp(-om * uc / L) / (L * L * special.gammainc(2.0, om))
+    p = om * om * uc * np.exp(-om * uc / L) / (L * L * scipy.special.gammainc(2.0, om))
     return _scalar_out(np.where(inside, p, 0.0))
 
 
@@ -905,7 +905,7 @@ def dangling_end_mean(L, rho, mean_L) -> float:
     rho = _pos("number density rho", rho, allow_array=False)
     mean_L = _pos("mean filament length mean_L", mean_L, allow_array=False)
     om = 2.0 * rho * L * mean_L / np.pi
-    return float(L / om * 2.0 * special.gammainc(3.0, om) / special.gammainc(2.0, om))
+    return float(L / om * 2.0 * scipy.special.gammainc(3.0, om) / scipy.special.gammainc(2.0, om))
 
 
 # ----------------------------------------------------------------------------- density inversion
@@ -926,7 +926,7 @@ def _invert_rho(func: Callable[[float], float], target: float, scale: float, wha
         n += 1
         if n > 60:
             raise InputError(f"{what} = {target:g} is not reachable for any finite density")
-    return float(optimize.brentq(lambda r: func(r) - target, lo, hi, xtol=1e-300, rtol=1e-13,
+    return float(scipy.optimize.brentq(lambda r: func(r) - target, lo, hi, xtol=1e-300, rtol=1e-13,
                                  maxiter=500))
 
 

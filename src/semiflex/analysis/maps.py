@@ -34,8 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy  # scipy.stats loads on first use (SciPy ≥ 1.9): only the confidence band needs it
 from scipy.spatial import cKDTree
-from scipy.stats import norm
 
 from semiflex.analysis.nonaffinity import (angle_deviation, annulus_pairs, check_field, crosslink_spacing,
                                            select_nodes, species_index, strain_of)
@@ -253,7 +253,7 @@ def fisher_interval(rho: float, n: int, confidence: float = 0.95) -> tuple[float
     if n <= 3 or not np.isfinite(rho):
         return float("nan"), float("nan")
     z = np.arctanh(np.clip(rho, -1 + 1e-15, 1 - 1e-15))
-    h = norm.ppf(0.5 + confidence / 2) / np.sqrt(n - 3)
+    h = scipy.stats.norm.ppf(0.5 + confidence / 2) / np.sqrt(n - 3)
     return float(np.tanh(z - h)), float(np.tanh(z + h))
 
 

@@ -52,7 +52,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize, special
+import scipy  # scipy.optimize/.special load on first use (SciPy ≥ 1.9)
 
 from semiflex import theory
 from semiflex.box import Box, rotated_shear, shear_axes
@@ -516,12 +516,12 @@ def _solve_floppy(nN: float, nI: float, lN: float, lI: float) -> tuple[float, fl
     """Smallest root of (5.9) in terms of x_c = ℓ_min,c/ℓ_c; returns (ℓ_min,N, ℓ_min,I)."""
 
     def aI_of(aN: float) -> float:
-        return (nI * special.expn(3, aN / lN) / (lN * aN * aN)) ** (-1.0 / 3.0)
+        return (nI * scipy.special.expn(3, aN / lN) / (lN * aN * aN)) ** (-1.0 / 3.0)
 
     def resid(t: float) -> float:  # t = log(ℓ_min,N/ℓ_N)
         aN = lN * np.exp(t)
         aI = aI_of(aN)
-        e3 = special.expn(3, aI / lI)
+        e3 = scipy.special.expn(3, aI / lI)
         if not (e3 > 0):
             return -np.inf if np.isfinite(aI) else np.inf
         return -3.0 * np.log(aN) - np.log(nN * e3 / (lI * aI * aI))
@@ -535,7 +535,7 @@ def _solve_floppy(nN: float, nI: float, lN: float, lI: float) -> tuple[float, fl
         idx = np.flatnonzero(ok[:-1] & ok[1:] & (sign[:-1] > 0) & (sign[1:] < 0))
         if idx.size == 0:
             return float("nan"), float("nan")
-        t = optimize.brentq(resid, grid[idx[0]], grid[idx[0] + 1], xtol=1e-14, rtol=1e-13, maxiter=200)
+        t = scipy.optimize.brentq(resid, grid[idx[0]], grid[idx[0] + 1], xtol=1e-14, rtol=1e-13, maxiter=200)
     aN = lN * float(np.exp(t))
     return aN, float(aI_of(aN))
 

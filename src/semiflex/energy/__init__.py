@@ -1,8 +1,49 @@
-"""Energy terms (stretching: Hookean or entropic; bending; crosslink springs) and the model."""
+"""Energy terms (stretching: Hookean or entropic; bending; crosslink springs) and the model.
 
-from semiflex.energy.entropic import EntropicStretch, entropic_terms, matched_hookean_terms
-from semiflex.energy.model import EnergyModel
-from semiflex.energy.terms import Bending, CrosslinkSpring, HookeanStretch, Term, network_terms
+The names are loaded on first use (PEP 562), so that ``semiflex.energy.model`` does not
+import the entropic law's scipy.special constants with it."""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+_LAZY = {
+    "EntropicStretch": "semiflex.energy.entropic", "entropic_terms": "semiflex.energy.entropic",
+    "matched_hookean_terms": "semiflex.energy.entropic", "EnergyModel": "semiflex.energy.model",
+    "Bending": "semiflex.energy.terms", "CrosslinkSpring": "semiflex.energy.terms",
+    "HookeanStretch": "semiflex.energy.terms", "Term": "semiflex.energy.terms",
+    "network_terms": "semiflex.energy.terms",
+}
+
+if TYPE_CHECKING:
+    from semiflex.energy.entropic import (
+        EntropicStretch,
+        entropic_terms,
+        matched_hookean_terms,
+    )
+    from semiflex.energy.model import EnergyModel
+    from semiflex.energy.terms import (
+        Bending,
+        CrosslinkSpring,
+        HookeanStretch,
+        Term,
+        network_terms,
+    )
+
+
+def __getattr__(name: str):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'semiflex.energy' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = ["EnergyModel", "Term", "HookeanStretch", "Bending", "CrosslinkSpring", "EntropicStretch",
            "network_terms", "entropic_terms", "matched_hookean_terms"]

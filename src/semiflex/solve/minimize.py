@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import minimize as _sp_minimize
+import scipy  # scipy.optimize loads on first use (SciPy ≥ 1.9): only L-BFGS-B needs it
 
 from semiflex.errors import ConvergenceError, InputError, NumericalError
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
@@ -74,9 +74,9 @@ def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_
         nev[0] += 1
         return model.value_and_gradient(x, F)
 
-    res = _sp_minimize(fun, x0, jac=True, method="L-BFGS-B", callback=callback,
-                       options={"maxiter": maxiter, "maxfun": 4 * maxiter, "maxcor": m,
-                                "gtol": tol * fs, "ftol": 1e-300})
+    res = scipy.optimize.minimize(fun, x0, jac=True, method="L-BFGS-B", callback=callback,
+                                  options={"maxiter": maxiter, "maxfun": 4 * maxiter, "maxcor": m,
+                                           "gtol": tol * fs, "ftol": 1e-300})
     E, g = model.value_and_gradient(res.x, F)
     resid = float(np.abs(g).max() / fs) if g.size else 0.0
     return MinimizeResult(res.x, E, bool(resid <= tol), int(res.nit), resid, fs,

@@ -1,0 +1,83 @@
+"""Start-up cost: what importing the command line and its light paths pull in.
+
+Every ``semiflex`` call imports ``semiflex.cli``; scipy.stats, .integrate and .optimize,
+matplotlib, h5py, pandas and dask cost seconds together and are loaded only by the commands
+that use them (issue 16, item 3). Each check runs in a fresh interpreter, because this test
+process has long imported everything. No timings here: benchmarks/bench_startup.py measures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("scipy.stats", "scipy.integrate", "scipy.optimize", "matplotlib", "h5py", "pandas", "dask")
+
+
+def _loaded_after(code: str, modules=HEAVY) -> list[str]:
+    """The members of ``modules`` in sys.modules after running ``code`` in a fresh interpreter."""
+    probe = (f"{code}\nimport json, sys\n"
+             f"print(json.dumps(sorted(m for m in {list(modules)!r} if m in sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                         env=os.environ.copy())
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_cli_loads_no_heavy_module():
+    assert _loaded_after("import semiflex.cli") == []
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_load_no_scipy(flag):
+    """--version and --help need argparse and numpy only: no scipy submodule at all."""
+    code = ("import contextlib, io\nfrom semiflex.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            f"    try:\n        main([{flag!r}])\n    except SystemExit:\n        pass")
+    assert _loaded_after(code, HEAVY + ("scipy", "scipy.sparse", "rich")) == []
+
+
+def test_shear_path_loads_no_unused_scipy_submodule():
+    """The modules of `semiflex shear --method linear` on a stored network: scipy.optimize
+    (L-BFGS-B, root finding), scipy.integrate and scipy.special (closed forms that need
+    them) are loaded when a computation calls them, not with the modules."""
+    code = "import semiflex.cli, semiflex.protocols.measure, semiflex.store, semiflex.config"
+    assert _loaded_after(code, HEAVY + ("scipy.special",)) == []
+
+
+def test_lazy_public_names():
+    import semiflex
+    import semiflex.energy
+    from semiflex import Box, Species
+    from semiflex.box import Box as Box_
+    from semiflex.energy import EntropicStretch
+    from semiflex.energy.entropic import EntropicStretch as ES_
+    from semiflex.species import Species as Species_
+
+    assert Box is Box_ and Species is Species_ and EntropicStretch is ES_
+    for name in semiflex.__all__:
+        assert name in dir(semiflex) and getattr(semiflex, name) is not None
+    for name in semiflex.energy.__all__:
+        assert name in dir(semiflex.energy) and getattr(semiflex.energy, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'Nope'"):
+        semiflex.Nope  # noqa: B018
+    with pytest.raises(ImportError):
+        from semiflex import Nope  # noqa: F401
+
+
+def _semiflex_command() -> list[str]:
+    exe = shutil.which("semiflex")
+    return [exe] if exe else [sys.executable, "-m", "semiflex.cli"]
+
+
+def test_version_command():
+    import semiflex
+
+    out = subprocess.run(_semiflex_command() + ["--version"], capture_output=True, text=True, timeout=120, check=False,
+                         env=os.environ.copy())
+    assert out.returncode == 0, out.stderr
+    assert semiflex.__version__ in out.stdout
