@@ -204,7 +204,9 @@ def test_rheology_json_and_plot(tmp_path, capsys):
     assert png.exists() and png.stat().st_size > 1000
     p0 = d["points"][0]
     assert len(p0["lissajous"]["strain"]) == len(p0["lissajous"]["stress"]) == 33  # last cycle, LAOS output
-    assert len(p0["intensity_ratios"]) == len(p0["harmonics"]["sin"]) == 7 and p0["intensity_ratios"][0] == 1.0
+    assert len(p0["intensity_ratios"]) == len(p0["harmonics"]["sin"]) == 7
+    # I_1/I_1: np.abs (vectorised) and abs (libm hypot) may differ by an ulp (numpy ≥ 2.4)
+    assert p0["intensity_ratios"][0] == pytest.approx(1.0, rel=1e-12)
     # --omega on the command line overrides the file; lo:hi:n form
     assert main(["rheology", str(p), "--json", "--omega", "100:1000:2"]) == 0
     assert _json(capsys)["omega"] == pytest.approx([100.0, 1000.0])
