@@ -1,0 +1,170 @@
+"""What a user waits for: whole-process times of `semiflex` commands beside their baselines, in one run.
+
+Issue 16, items 3 and 4 (targets in brackets):
+
+* ``python -c "import numpy"`` vs ``semiflex --version`` vs ``semiflex --help``  [≤ 1.3× numpy]
+* ``semiflex shear <15k-DOF network> --method linear --json`` whole process vs the run's own
+  ``wall_s`` + numpy's import (same round)  [≤ 2×]; for the TOML configuration (built on the fly:
+  placement, crossings and the density solved from L/λ are outside ``wall_s``) and for the same
+  network stored by ``semiflex generate`` (HDF5: what start-up alone costs)
+* ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
+
+The 15k-DOF network is examples/mono.toml with a W = 3 μm box (14 860 DOF on the default mesh;
+W = 6 μm gives 58k). Every measurement is a fresh process; the commands of one round run back
+to back in a rotating order and the ratios are taken per round (paired), so that a machine
+whose load changes affects numerator and denominator alike. Medians over rounds are printed
+with the load average before and after. ``--with-cholesky`` also runs
+benchmarks/bench_cholesky.py (item 1's factor+solve figures) if that script is present.
+
+    python benchmarks/bench_startup.py [--rounds 7] [--skip-demo] [--with-cholesky] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def semiflex_command() -> list[str]:
+    """The console script installed beside this interpreter (not a version-manager shim, which
+    would add its own start-up to one side of the comparison only); else the one on PATH; else
+    ``python -m semiflex.cli``."""
+    here = Path(sys.executable).parent / "semiflex"
+    if here.exists():
+        return [str(here)]
+    found = shutil.which("semiflex")
+    return [found] if found else [sys.executable, "-m", "semiflex.cli"]
+
+
+def timed(cmd: list[str], cwd: str | None = None) -> tuple[float, str]:
+    """Whole-process wall time (s) of ``cmd`` and its stdout; a failure stops the benchmark."""
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
+    dt = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({out.returncode}):\n{out.stderr[-2000:]}")
+    return dt, out.stdout
+
+
+def load() -> str:
+    try:
+        return "load average %.2f %.2f %.2f" % os.getloadavg()
+    except OSError:
+        return "load average unknown"
+
+
+def shear_config(dest: Path, W: float) -> Path:
+    """examples/mono.toml with the box side W (μm)."""
+    text = (ROOT / "examples" / "mono.toml").read_text(encoding="utf-8")
+    new, n = re.subn(r"(?m)^W = [0-9.eE+-]+", f"W = {W!r}", text)
+    if n != 1:
+        raise SystemExit("examples/mono.toml: no single 'W = …' line to change")
+    p = dest / f"mono_W{W:g}.toml"
+    p.write_text(new, encoding="utf-8")
+    return p
+
+
+def med(xs) -> float:
+    return float(statistics.median(xs))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds (default 7)")
+    ap.add_argument("--box", type=float, default=3.0, help="box side W of the shear network, μm (default 3: ~15k DOF)")
+    ap.add_argument("--shear-config", help="a network file or TOML configuration instead of mono.toml with --box")
+    ap.add_argument("--skip-demo", action="store_true", help="leave out `semiflex demo`")
+    ap.add_argument("--demo-rounds", type=int, default=1)
+    ap.add_argument("--with-cholesky", action="store_true",
+                    help="also run benchmarks/bench_cholesky.py (item 1) if present")
+    ap.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    args = ap.parse_args(argv)
+
+    sf = semiflex_command()
+    py = sys.executable
+    res: dict = {"python": py, "semiflex": " ".join(sf), "load_before": load(), "rounds": args.rounds}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        cfg = Path(args.shear_config) if args.shear_config else shear_config(tmp, args.box)
+        variants = {"toml": str(cfg)}
+        if cfg.suffix == ".toml":  # the same network stored: start-up without the build
+            timed(sf + ["generate", str(cfg), "-o", str(tmp / "net.h5"), "--json"])
+            variants["h5"] = str(tmp / "net.h5")
+        # warm the file cache once (the first import after an install compiles .pyc files)
+        for cmd in ([py, "-c", "import numpy"], sf + ["--version"]):
+            timed(cmd)
+        jobs = {
+            "numpy": [py, "-c", "import numpy"],
+            "version": sf + ["--version"],
+            "help": sf + ["--help"],
+            **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
+        }
+        t = {k: [] for k in jobs}
+        wall = {k: [] for k in variants}
+        n_dof = None
+        names = list(jobs)
+        for r in range(args.rounds):
+            order = names[r % len(names):] + names[:r % len(names)]  # rotate: no fixed position
+            for k in order:
+                dt, out = timed(jobs[k])
+                t[k].append(dt)
+                if k.startswith("shear_"):
+                    d = json.loads(out)
+                    wall[k[6:]].append(float(d["wall_s"]))
+                    n_dof = d["n_dof"]
+        npy = t["numpy"]
+        res["n_dof"] = n_dof
+        res["median_s"] = {k: med(v) for k, v in t.items()}
+        res["ratio_to_numpy"] = {k: med([a / b for a, b in zip(t[k], npy)]) for k in ("version", "help")}
+        res["shear"] = {k: {"process_s": med(t[f"shear_{k}"]), "wall_s": med(wall[k]),
+                            "ratio_to_wall_plus_numpy": med([p / (w + n) for p, w, n in
+                                                             zip(t[f"shear_{k}"], wall[k], npy)])}
+                        for k in variants}
+        if not args.skip_demo:
+            demo = [timed(sf + ["demo", "-o", str(tmp / "demo.png"), "--json"])[0] for _ in range(args.demo_rounds)]
+            res["demo_s"] = med(demo)
+    res["load_after"] = load()
+
+    chol = ROOT / "benchmarks" / "bench_cholesky.py"
+    if args.with_cholesky:
+        if chol.exists():
+            res["cholesky"] = subprocess.run([py, str(chol)], capture_output=True, text=True).stdout
+        else:
+            res["cholesky"] = "benchmarks/bench_cholesky.py not present"
+
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    m = res["median_s"]
+    print(f"semiflex start-up ({res['semiflex']}; {args.rounds} interleaved rounds, medians; paired ratios)")
+    print(f"  {res['load_before']} before, {res['load_after']} after")
+    print(f"  python -c 'import numpy'   {m['numpy']:7.3f} s")
+    for k in ("version", "help"):
+        ok = "ok" if res["ratio_to_numpy"][k] <= 1.3 else "OVER"
+        print(f"  semiflex --{k:<8s}        {m[k]:7.3f} s   {res['ratio_to_numpy'][k]:5.2f}× numpy  "
+              f"(target ≤ 1.3×: {ok})")
+    for k, s in res["shear"].items():
+        ok = "ok" if s["ratio_to_wall_plus_numpy"] <= 2.0 else "OVER"
+        print(f"  semiflex shear ({k}, {n_dof} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
+              f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok})")
+    if "demo_s" in res:
+        print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
+              f"{'ok' if res['demo_s'] <= 20 else 'OVER'})")
+    if "cholesky" in res:
+        print("\n" + res["cholesky"].rstrip())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
