@@ -67,12 +67,12 @@ def sweep(a):
     cap = a.lbfgs_cap
     deadline = time.perf_counter() + cap
 
-    def cb(xk):
+    def cb(p):  # semiflex.progress: stop L-BFGS-B at the deadline (an unconverged result)
         if time.perf_counter() > deadline:
             raise StopIteration
 
     t0 = time.perf_counter()
-    rl = minimize_lbfgsb(m, simple_shear(1e-4), tol=1e-6, callback=cb)
+    rl = minimize_lbfgsb(m, simple_shear(1e-4), tol=1e-6, progress=cb)
     t_lb = time.perf_counter() - t0
     print(f"# rheology benchmark: {a.config}, {net.n_filaments} filaments, OPENBLAS_NUM_THREADS="
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")

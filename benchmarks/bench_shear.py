@@ -124,12 +124,12 @@ def main_run(a):
     rn = minimize_newton(EnergyModel(net), F, tol=a.tol)
     deadline = time.perf_counter() + a.lbfgs_cap
 
-    def cb(xk):
+    def cb(p):  # semiflex.progress: stop L-BFGS-B at the deadline (an unconverged result)
         if time.perf_counter() > deadline:
             raise StopIteration
 
     t0 = time.perf_counter()
-    rl = minimize_lbfgsb(m, F, tol=a.tol, callback=cb)
+    rl = minimize_lbfgsb(m, F, tol=a.tol, progress=cb)
     t_lb = time.perf_counter() - t0
     print(f"# reference network: {net.n_filaments} filaments, L/λ = 10, box {a.box} μm, backend {lr.backend}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")

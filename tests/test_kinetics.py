@@ -283,7 +283,7 @@ sim = _sim(net, "gillespie", ck=16)
 sim.checkpoint_path = {ck!r}
 print("started", flush=True)
 # slow down after step 64 so the parent can kill it mid-run (does not touch the trajectory)
-sim.run(max_steps={n}, progress=lambda s: time.sleep(0.01) if s.step > 64 else None)
+sim.run(max_steps={n}, progress=lambda p: time.sleep(0.01) if p.info["step"] > 64 else None)
 print("finished", flush=True)
 """
 

@@ -189,8 +189,8 @@ def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
     run_study(st, tmp_path / "local", workers=1)
     seen = []
 
-    def progress(done, total, rec):
-        seen.append(rec["id"])
+    def progress(p):
+        seen.append(p.info["id"])
         if len(seen) == 1:  # kill one worker while the others are still running
             workers[0].send_signal(signal.SIGKILL)
 

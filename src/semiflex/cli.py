@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import re
@@ -33,6 +34,113 @@ def _console():
     if not c.is_terminal:
         c = Console(stderr=False, highlight=False, width=10_000, soft_wrap=True)
     return c
+
+
+#: how a progress bar names each stage of semiflex.progress
+STAGE_LABELS = {"build": "building the network", "response": "linear response", "minimise": "minimising",
+                "sweep": "strain steps", "kinetics": "creep (simulated time)", "rheology": "frequencies",
+                "cycles": "cycles", "integrate": "time steps", "converge": "mesh levels", "study": "runs",
+                "reproduce": "reproduce: runs"}
+_INFO_HIDDEN = ("record", "level", "step", "study", "id", "method")  # not shown as "key value"
+
+
+def _info_text(info) -> str:
+    """A Progress.info for a bar: its ``step`` text, then the scalar fields as ``key value``."""
+    parts = [info["step"]] if isinstance(info.get("step"), str) else []
+    for k, v in info.items():
+        if k in _INFO_HIDDEN:
+            continue
+        if isinstance(v, (bool, str, int, np.integer)):
+            parts.append(f"{k} {v}")
+        elif isinstance(v, (float, np.floating)):
+            parts.append(f"{k} {float(v):.3g}")
+    return ", ".join(parts)
+
+
+def _progress_bars(args):
+    """A context manager giving the callback that shows :mod:`semiflex.progress` reports as
+    bars (:class:`_ProgressBars`), or None — with ``--json``, or when stdout or stderr is not a
+    terminal: piped or redirected output gets no bars and no escape codes."""
+    import contextlib
+
+    if getattr(args, "json", False) or not (sys.stdout.isatty() and sys.stderr.isatty()):
+        return contextlib.nullcontext(None)
+    return _ProgressBars(_console())
+
+
+class _ProgressBars:
+    """One rich bar per stage of :mod:`semiflex.progress` reports, with the count, the elapsed
+    and remaining time and the report's info, drawn on the terminal above nothing: the bars
+    are removed when the command ends (its result is printed after). Updates of one stage are
+    drawn at most every MIN_INTERVAL s; a stage whose ``done`` goes back (the next strain,
+    frequency or study) restarts its bar."""
+
+    MIN_INTERVAL = 0.1
+
+    def __init__(self, console):
+        from rich.progress import BarColumn, Progress, ProgressColumn, TextColumn
+        from rich.text import Text
+
+        def hms(s: float) -> str:
+            s = int(max(0.0, s))
+            return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+        class Times(ProgressColumn):
+            """elapsed, and the remaining time where the total is known and a rate measured"""
+
+            def render(self, task):
+                rem = task.time_remaining if task.total is not None else None
+                return Text(f"{hms(task.elapsed or 0.0)}" + (f", {hms(rem)} left" if rem is not None else ""),
+                            style="progress.elapsed")
+
+        self._bars = Progress(TextColumn("[bold]{task.description}"), BarColumn(bar_width=24),
+                              TextColumn("{task.fields[count]}"), Times(), TextColumn("{task.fields[info]}"),
+                              console=console, transient=True)
+        self._tasks: dict = {}  # (stage, study) → [task id, last done, time of the last drawn update]
+
+    def __enter__(self):
+        self._bars.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self._bars.__exit__(*exc)
+
+    def __call__(self, p) -> None:
+        key = (p.stage, p.info.get("study"))
+        now = time.monotonic()
+        label = f"{p.info['study']}: runs" if p.stage == "study" and p.info.get("study") else \
+            STAGE_LABELS.get(p.stage, p.stage)
+        if p.total is None:
+            count = f"{p.done:.4g}"
+        else:
+            count = f"{p.done:.4g}/{p.total:.4g}" if isinstance(p.done, float) else f"{p.done}/{p.total}"
+        fields = {"count": count, "info": _info_text(p.info)}
+        entry = self._tasks.get(key)
+        if entry is None:
+            tid = self._bars.add_task(label, total=p.total, completed=p.done, visible=p.done != p.total, **fields)
+            self._tasks[key] = [tid, p.done, now]
+            return
+        tid, last, when = entry
+        if p.done < last:  # the stage started again
+            self._bars.reset(tid, total=p.total, completed=p.done, visible=True, **fields)
+        elif now - when < self.MIN_INTERVAL and p.done != p.total:
+            entry[1] = p.done
+            return
+        else:  # a finished stage leaves the display (until it starts again)
+            self._bars.update(tid, total=p.total, completed=p.done, visible=p.done != p.total, **fields)
+        entry[1], entry[2] = p.done, now
+
+
+def _tee(*callbacks):
+    """One progress callback that calls each of ``callbacks`` that is not None (None if none is)."""
+    cbs = [c for c in callbacks if c is not None]
+    if not cbs:
+        return None
+
+    def cb(p):
+        for c in cbs:
+            c(p)
+    return cb
 
 
 def _num(v, fmt: str, console) -> str:
@@ -83,9 +191,9 @@ def _network_format(p: Path) -> str:
                      f"nor a JSON object); give {NETWORK_FORMATS}")
 
 
-def _load(path: str):
+def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
-    configuration) from any of :data:`NETWORK_FORMATS`."""
+    configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
     from semiflex import store
     from semiflex.build import build_network
     from semiflex.config import load_config
@@ -110,7 +218,7 @@ def _load(path: str):
         return net, rep, None
     spec, doc = load_config(p)
     try:
-        net, rep = build_network(spec)
+        net, rep = build_network(spec, progress=progress)
     except InputError as exc:  # checks that need the crossings (ℓ_b/ℓ_c) do not know the file
         raise (exc if str(p) in str(exc) else InputError(f"{p}: {exc}")) from None
     return net, rep.to_dict(), doc
@@ -189,7 +297,8 @@ def cmd_generate(args) -> int:
     _distinct(args.config, args.output, "output")
     spec, _ = load_config(args.config)
     t0 = time.perf_counter()
-    net, rep = build_network(spec)
+    with _progress_bars(args) as bars:
+        net, rep = build_network(spec, progress=bars)
     summary = _generate_summary(net, rep.to_dict())
     summary["wall_s"] = time.perf_counter() - t0
     if args.output:
@@ -205,7 +314,8 @@ def cmd_generate(args) -> int:
 def cmd_show(args) -> int:
     from semiflex.plot import plot_network, save_figure
 
-    net, rep, _ = _load(args.network)
+    with _progress_bars(args) as bars:
+        net, rep, _ = _load(args.network, progress=bars)
     fig = plot_network(net)
     save_figure(fig, args.output)
     if not args.json:
@@ -215,36 +325,29 @@ def cmd_show(args) -> int:
     return 0
 
 
-def _shear(net, rep, method, strain, console, quiet, max_time=None):
+def _shear(net, rep, method, strain, bars=None, max_time=None):
     """measure_shear with a wall-clock limit (``max_time`` s: the minimiser is stopped and the
-    unconverged run refused, never reported) and, on a terminal, the iteration count."""
+    unconverged run refused, never reported); ``bars``: the progress display (or None)."""
     from semiflex.protocols.measure import measure_shear
 
     t0 = time.perf_counter()
-    state = {"it": 0, "status": None}
+    state = {"it": 0}
 
     class _TimeUp(SemiflexError):
         pass
 
-    def callback(*a, **_k):
+    def limit(p):
+        if p.stage != "minimise":
+            return
         state["it"] += 1
-        el = time.perf_counter() - t0
-        resid = f", residual {a[2]:.2e}" if method == "newton" and len(a) >= 3 else ""
-        if state["status"] is not None and (method == "newton" or state["it"] % 10 == 0):
-            state["status"].update(f"[bold]shearing ({method}, {net.n_dof} DOF): iteration {state['it']}{resid}, "
-                                   f"{el:.0f} s" + (f" of at most {max_time:g} s" if max_time else ""))
-        if max_time is not None and el > max_time:
+        if time.perf_counter() - t0 > max_time:
             # scipy's L-BFGS-B stops on StopIteration (an unconverged result, refused below);
             # the Newton loop is left by an exception
             raise StopIteration if method == "lbfgsb" else _TimeUp("time limit")
 
-    kw = {"callback": callback} if method != "linear" else {}
+    progress = _tee(limit if max_time is not None else None, bars)
     try:
-        if quiet:
-            return measure_shear(net, rep, method=method, strain=strain, **kw)
-        with console.status(f"[bold]shearing ({method}, {net.n_dof} DOF)…") as st:
-            state["status"] = st
-            return measure_shear(net, rep, method=method, strain=strain, **kw)
+        return measure_shear(net, rep, method=method, strain=strain, progress=progress)
     except SemiflexError as exc:
         if max_time is not None and time.perf_counter() - t0 > max_time:
             raise SemiflexError(f"stopped at --max-time {max_time:g} s after {state['it']} iterations, "
@@ -274,22 +377,23 @@ def _not_rigid(exc, as_json: bool, console) -> int:
 
 def cmd_shear(args) -> int:
     console = _console()
-    try:
-        net, rep, doc = _load(args.network)
-    except NotRigidError as exc:  # no spanning cluster
-        return _not_rigid(exc, args.json, console)
-    from semiflex.config import shear_table
-
-    shear_cfg = shear_table(doc or {})  # already checked by load_config; the same one rule
-    method = args.method or shear_cfg.get("method", "linear")
-    strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
-    _warn_slow_method(method, net.n_dof)
     if args.max_time is not None and not args.max_time > 0:
         raise InputError(f"--max-time must be a positive number of seconds, got {args.max_time}")
-    try:
-        s = _shear(net, rep, method, strain, console, args.json, args.max_time)
-    except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
-        return _not_rigid(exc, args.json, console)
+    with _progress_bars(args) as bars:
+        try:
+            net, rep, doc = _load(args.network, progress=bars)
+        except NotRigidError as exc:  # no spanning cluster
+            return _not_rigid(exc, args.json, console)
+        from semiflex.config import shear_table
+
+        shear_cfg = shear_table(doc or {})  # already checked by load_config; the same one rule
+        method = args.method or shear_cfg.get("method", "linear")
+        strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
+        _warn_slow_method(method, net.n_dof)
+        try:
+            s = _shear(net, rep, method, strain, bars, args.max_time)
+        except NotRigidError as exc:  # spans the box, but E_uu is singular: floppy modes
+            return _not_rigid(exc, args.json, console)
     out = s.to_dict()
     out["rigid"] = not out.get("floppy", False)
     if not out["rigid"] and not args.json:
@@ -318,13 +422,15 @@ def cmd_converge(args) -> int:
     spec, _ = load_config(args.config)
     console = _console()
 
-    def progress(lv):
-        if not args.json:
+    def level_line(p):
+        if p.stage == "converge" and not args.json:
+            lv = p.info["level"]
             console.print(f"  level {lv.level}: {lv.describe()}, {lv.n_dof} DOF, G = {lv.G:.6g} pN/μm "
                           f"({lv.wall_s:.2f} s)")
     try:
-        res = converge_mesh(spec, tol=args.tol, max_levels=args.max_levels, max_dof=args.max_dof,
-                            progress=progress)
+        with _progress_bars(args) as bars:
+            res = converge_mesh(spec, tol=args.tol, max_levels=args.max_levels, max_dof=args.max_dof,
+                                progress=_tee(level_line, bars))
     except NotRigidError as exc:
         return _not_rigid(exc, args.json, console)
     if args.json:
@@ -346,41 +452,48 @@ def cmd_converge(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """Build a network near the affine/non-affine crossover, shear it, draw the energy map."""
+    """Build a network near the affine/non-affine crossover, shear it, draw the energy map;
+    each stage is announced, and its result and wall time printed when it ends (not with --json)."""
     from semiflex import Box, Monodisperse, Species
+    from semiflex.box import simple_shear
     from semiflex.build import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel
     from semiflex.plot import plot_energy_map, save_figure
     from semiflex.protocols.measure import measure_shear
-    from semiflex.protocols.shear import strain_sweep
-    from semiflex.box import simple_shear
-
-    from semiflex.protocols.shear import check_strain
+    from semiflex.protocols.shear import check_strain, strain_sweep
 
     if check_strain(args.strain) == 0:
         raise InputError("--strain must be non-zero (G from the Newton energy is 2E/(Aγ²))")
     console = _console()
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     spec = NetworkSpec(Box.square(args.box), (sp,), (Density(L_over_lambda=args.L_over_lambda),), seed=args.seed)
+    gam = args.strain
     t0 = time.perf_counter()
-    import contextlib
+    clock = [t0]
 
-    status = contextlib.nullcontext() if args.json else console.status("[bold]demo: building the network…")
-    with status as st:
-        def stage(msg):
-            if st is not None:
-                st.update(f"[bold]demo: {msg} ({time.perf_counter() - t0:.0f} s)")
+    def stage(k: int, what: str) -> None:
+        if not args.json:
+            console.print(f"demo [{k}/4] {what}…")
+        clock[0] = time.perf_counter()
 
-        net, rep = build_network(spec)
-        stage(f"linear response of {net.n_dof} DOF…")
+    def done(result: str) -> None:
+        if not args.json:
+            console.print(f"        {result} ({time.perf_counter() - clock[0]:.1f} s)")
+
+    with _progress_bars(args) as bars:
+        stage(1, f"build: 2 μm F-actin-like filaments in a {args.box:g} μm box at L/λ = {args.L_over_lambda:g}")
+        net, rep = build_network(spec, progress=bars)
+        done(f"{net.n_filaments} filaments, {net.n_crosslinks} crosslinks, {net.n_nodes} nodes")
+        stage(2, "response: exact linear response (one sparse factorisation)")
         model = EnergyModel(net)
-        lin = measure_shear(net, rep.to_dict(), method="linear", model=model)
-        gam = args.strain
-        stage(f"Newton equilibrium at γ = {gam:g}…")
-        sweep = strain_sweep(model, [gam], method="newton")
+        lin = measure_shear(net, rep.to_dict(), method="linear", model=model, progress=bars)
+        done(f"G = {lin.G:.4g} pN/μm, G/G_affine = {lin.G_over_G_affine:.2f}, {lin.backend}")
+        stage(3, f"shear: Newton equilibrium at γ = {gam:g} (finite strain)")
+        sweep = strain_sweep(model, [gam], method="newton", progress=bars)
         sweep.require_converged()
-        stage("drawing the figure…")
         G_newton = 2 * sweep.energy[-1] / (model.area * gam**2)
+        done(f"G from the energy = {G_newton:.4g} pN/μm, {sweep.steps[-1].iterations} iterations")
+        stage(4, f"figure: energy partition of the deformed network → {args.output}")
         F = simple_shear(gam)
         per = model.term_energies(sweep.states[-1], F)
         fig = plot_energy_map(net, model, sweep.states[-1], F, per,
@@ -388,6 +501,7 @@ def cmd_demo(args) -> int:
                                     f"linear response: G/G_affine = {lin.G_over_G_affine:.2f}, "
                                     f"{100 * lin.stretch_fraction:.0f} % of the energy in stretching")
         save_figure(fig, args.output)
+        done(f"{len(net.segments[0])} segments drawn")
     out = lin.to_dict()
     out.update({"G_newton": G_newton, "newton_strain": gam, "newton_converged": sweep.converged,
                 "figure": str(args.output), "wall_s": time.perf_counter() - t0})
@@ -531,23 +645,14 @@ def cmd_creep(args) -> int:
     if not args.json:
         console.print(f"checkpoint: {ckpt}" + (" (resuming)" if resuming else ""))
 
-    def run(progress):
+    with _progress_bars(args) as bars:
         if resuming:
-            return resume(ckpt, progress=progress, max_steps=args.max_steps, fit_from=cfg.fit_from,
-                          tail=cfg.tail, config_hash=config_hash)
-        net, _ = build_network(spec)
-        return run_creep(net, cfg, checkpoint=ckpt, progress=progress, max_steps=args.max_steps,
-                         config_hash=config_hash)
-
-    if args.json:
-        res = run(None)
-    else:
-        with console.status("[bold]creep: running events…") as status:
-            def progress(sim):
-                status.update(f"[bold]creep: t = {sim.t:.4g} / {sim.schedule.t_end:.4g}, "
-                              f"{sim.n_breaks} breaks, {sim.n_binds} rebinds")
-
-            res = run(progress)
+            res = resume(ckpt, progress=bars, max_steps=args.max_steps, fit_from=cfg.fit_from,
+                         tail=cfg.tail, config_hash=config_hash)
+        else:
+            net, _ = build_network(spec, progress=bars)
+            res = run_creep(net, cfg, checkpoint=ckpt, progress=bars, max_steps=args.max_steps,
+                            config_hash=config_hash)
     out = creep_summary(res, wall_s=time.perf_counter() - t0)
     out["checkpoint"] = str(ckpt)
     out["resumed"] = resuming
@@ -581,20 +686,10 @@ def cmd_rheology(args) -> int:
         cfg = dataclasses.replace(cfg, amplitude=args.amplitude)
     if args.control is not None:
         cfg = dataclasses.replace(cfg, control=args.control)
-    net, _ = build_network(spec)
     console = _console()
-    if args.json:
-        out = run_rheology(net, cfg)
-    else:
-        with console.status("[bold]rheology: building…") as status:
-            t0 = time.perf_counter()
-
-            def progress(i, n, o):
-                rate = i / (time.perf_counter() - t0)
-                status.update(f"[bold]rheology: {i}/{n} frequencies ({rate * 60:.1f}/min); last ω = {o.omega:.3g} "
-                              f"rad/s: G′ = {o.G_storage:.4g}, G″ = {o.G_loss:.4g} pN/μm")
-
-            out = run_rheology(net, cfg, progress=progress)
+    with _progress_bars(args) as bars:
+        net, _ = build_network(spec, progress=bars)
+        out = run_rheology(net, cfg, progress=bars)
     pts = out.pop("_points")
     if args.plot:
         from semiflex.dynamics.plots import plot_rheology
@@ -643,24 +738,12 @@ def _study_path(name: str) -> Path:
 
 
 def cmd_study_run(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from semiflex.study import load_study, run_study
 
     study = load_study(_study_path(args.study), args.preset)
     t0 = time.perf_counter()
-    if args.json:
-        stats = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler)
-    else:
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), console=_console()) as prog:
-            task = prog.add_task(study.name, total=len(study.runs), rate="")
-
-            def cb(done, total, rec):
-                el = time.perf_counter() - t0
-                prog.update(task, completed=done, rate=f"{60 * done / max(el, 1e-9):.1f} runs/min")
-
-            stats = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler, progress=cb)
+    with _progress_bars(args) as bars:
+        stats = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler, progress=bars)
     out = {"study": study.name, "preset": study.preset, "total": stats.total, "skipped": stats.skipped,
            "done": stats.done, "failed": stats.failed, "wall_s": time.perf_counter() - t0,
            "runs_per_min": 60 * (stats.done + stats.failed) / max(time.perf_counter() - t0, 1e-9)}
@@ -717,6 +800,16 @@ def cmd_study_plot(args) -> int:
     return 0
 
 
+def _reproduce_overall(bars, n_before: int, n_all: int):
+    """A study's "study" reports as stage "reproduce": runs finished over all studies."""
+    from semiflex.progress import report
+
+    def cb(p):
+        if p.stage == "study":
+            report(bars, "reproduce", n_before + p.done, n_all)
+    return cb
+
+
 def cmd_reproduce(args) -> int:
     """Run (resumably), plot and test the claims of one figure's study, or of all of them."""
     from semiflex.reproduction import reproduction_markdown
@@ -741,32 +834,30 @@ def cmd_reproduce(args) -> int:
     console = _console()
     t0 = time.perf_counter()
     entries, out = [], {"preset": args.preset, "studies": []}
-    for study in studies:
-        st = None
-        if not args.no_run:
-            if args.json:
-                st = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler)
-            else:
-                with console.status(f"[bold]{study.name}: {len(study.runs)} runs…") as status:
-                    def cb(done, total, rec, _name=study.name):
-                        status.update(f"[bold]{_name}: {done}/{total} runs ({time.perf_counter() - t0:.0f} s)")
-
-                    st = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler,
-                                   progress=cb)
-        out_dir = out_root or Path(args.results) / study.name
-        prefix, rep = output_paths(study, out_dir)
-        df = study_table(study, args.results)
-        figs = plot_study(study, df, prefix)
-        write_report(study, df, rep)
-        rel = report_path.parent.resolve() if report_path else Path(out_dir).resolve()
-        entries.append((study, df, [str(Path(os.path.relpath(f, rel))) for f in figs if f.endswith(".png")]))
-        rec = {"study": study.name, "figure": study.figure, "runs": len(study.runs), "figures": figs,
-               "report": str(rep)}
-        if st is not None:
-            rec.update({"done": st.done, "failed": st.failed, "skipped": st.skipped})
-        out["studies"].append(rec)
-        if not args.json:
-            console.print(f"{study.name}: wrote {', '.join(figs + [str(rep)])}")
+    n_all, n_before = sum(len(s.runs) for s in studies), 0
+    with _progress_bars(args) as bars:
+        for study in studies:
+            st = None
+            if not args.no_run:
+                # each study's own bar, and one over all of them (stage "reproduce")
+                overall = None if bars is None else _reproduce_overall(bars, n_before, n_all)
+                st = run_study(study, args.results, workers=args.workers, scheduler=args.scheduler,
+                               progress=_tee(bars, overall))
+            n_before += len(study.runs)
+            out_dir = out_root or Path(args.results) / study.name
+            prefix, rep = output_paths(study, out_dir)
+            df = study_table(study, args.results)
+            figs = plot_study(study, df, prefix)
+            write_report(study, df, rep)
+            rel = report_path.parent.resolve() if report_path else Path(out_dir).resolve()
+            entries.append((study, df, [str(Path(os.path.relpath(f, rel))) for f in figs if f.endswith(".png")]))
+            rec = {"study": study.name, "figure": study.figure, "runs": len(study.runs), "figures": figs,
+                   "report": str(rep)}
+            if st is not None:
+                rec.update({"done": st.done, "failed": st.failed, "skipped": st.skipped})
+            out["studies"].append(rec)
+            if not args.json:
+                console.print(f"{study.name}: wrote {', '.join(figs + [str(rep)])}")
     if report_path is not None or args.figure == "all":
         report_path = report_path or (out_root or Path(args.results)) / f"reproduction_{args.preset}.md"
         from semiflex.reproduction import appendix_from_note
@@ -807,6 +898,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="semiflex", description="Mechanics of 2D semiflexible filament networks "
                                 "(units: μm, pN, s).")
     p.add_argument("--version", action="version", version=f"semiflex {__version__}")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="diagnostics on stderr: -v what each solver did, -vv every step (before the command)")
     sub = p.add_subparsers(dest="command", required=True)
 
     g = sub.add_parser("generate", help="build a random network from a TOML config",
@@ -992,7 +1085,43 @@ def main(argv=None) -> int:
     with warnings.catch_warnings():  # restored on return (main may run inside another program)
         warnings.simplefilter("default", ModelWarning)  # shown once per message, never an error
         warnings.showwarning = _model_warning_printer(warnings.showwarning)
-        return _run(args)
+        with _logging(args.verbose):
+            return _run(args)
+
+
+class _StderrHandler(logging.Handler):
+    """One line per record on the *current* sys.stderr (a progress display that redirects
+    stderr then keeps its bars below the line)."""
+
+    def emit(self, record):
+        try:
+            print(self.format(record), file=sys.stderr)
+        except Exception:  # pragma: no cover - logging must never end the command
+            self.handleError(record)
+
+
+class _logging:
+    """While the command runs, the library's diagnostics (loggers ``semiflex.*``, :mod:`logging`)
+    on stderr: warnings always, INFO with -v, DEBUG with -vv; undone on exit (main may run
+    inside another program)."""
+
+    def __init__(self, verbose: int):
+        self.level = logging.WARNING if verbose <= 0 else logging.INFO if verbose == 1 else logging.DEBUG
+
+    def __enter__(self):
+        self.log = logging.getLogger("semiflex")
+        self.handler = _StderrHandler()
+        self.handler.setFormatter(logging.Formatter("semiflex: %(levelname)s: %(name)s: %(message)s"))
+        self.saved = self.log.level, self.log.propagate
+        self.log.addHandler(self.handler)
+        self.log.setLevel(self.level)
+        self.log.propagate = False
+        return self
+
+    def __exit__(self, *exc):
+        self.log.removeHandler(self.handler)
+        self.log.setLevel(self.saved[0])
+        self.log.propagate = self.saved[1]
 
 
 IMAGE_FORMATS = ("eps", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif", "tiff", "webp")

@@ -42,9 +42,9 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from semiflex.errors import ConfigError, SemiflexError
+from semiflex.progress import ProgressCallback, report
 
 TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory", "field", "buckling")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
@@ -560,8 +560,12 @@ def _adopt_from_other_studies(study: Study, results_dir: Path, cat, done: set) -
 
 
 def run_study(study: Study, results_dir: str | Path, *, workers: int | None = None,
-              scheduler: str | None = None, progress: Callable[[int, int, dict], None] | None = None) -> RunStats:
+              scheduler: str | None = None, progress: ProgressCallback | None = None) -> RunStats:
     """Run every unfinished run of ``study``; record each in the catalogue as it completes.
+
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"study"`` as each run ends: done = runs
+    finished (the skipped ones included) of ``len(study.runs)``, info ``study``, ``id``,
+    ``status`` ("done" | "failed") and ``record`` (the run's record dict).
 
     ``scheduler`` = "tcp://host:port" sends the runs to an existing Dask distributed cluster
     (retried elsewhere if a worker dies); otherwise a local process pool of ``workers``
@@ -592,8 +596,8 @@ def run_study(study: Study, results_dir: str | Path, *, workers: int | None = No
             else:
                 stats.failed += 1
                 stats.failures.append((r.point, rec["reason"]))
-            if progress is not None:
-                progress(stats.skipped + stats.done + stats.failed, stats.total, rec)
+            report(progress, "study", stats.skipped + stats.done + stats.failed, stats.total,
+                   study=study.name, id=rec["id"], status=rec["status"], record=rec)
 
         payloads = [_as_dict(r) for r in todo]
         if not payloads:

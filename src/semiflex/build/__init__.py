@@ -8,6 +8,7 @@ filaments (optionally with an explicit crosslink list instead of the crossing se
 
 from __future__ import annotations
 
+import logging
 import warnings
 from dataclasses import dataclass, field
 
@@ -22,7 +23,11 @@ from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslin
 from semiflex import limits
 from semiflex.errors import InputError, ModelWarning, NotRigidError
 from semiflex.network import Network
+from semiflex.progress import ProgressCallback
+from semiflex.progress import report as report_progress
 from semiflex.species import Species
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Density", "CrosslinkSpec", "NetworkSpec", "BuildReport", "build_network",
            "network_from_filaments", "count_for_density", "FilamentSet", "Crossings",
@@ -285,7 +290,9 @@ def _warn_long_filaments(fs: FilamentSet) -> None:
 
 def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
               max_segment, interior_nodes, meta, max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB,
-              max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB) -> tuple[Network, BuildReport]:
+              max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB,
+              progress: ProgressCallback | None = None) -> tuple[Network, BuildReport]:
+    report_progress(progress, "build", 2, BUILD_STEPS, step="pruning", n_crossings=int(crossings.n))
     _check_lb_rule(max_segment_lb, max_elements_lb)
     _warn_long_filaments(fs)
     n = fs.n_filaments
@@ -322,6 +329,7 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     removed["crosslinks_pruned"] = int(crossings.n - removed["crosslinks_forbidden_pair"]
                                        - removed["crosslinks_min_spacing"] - c.n)
     l_c_net, nper = mean_crosslink_spacing(c, n)
+    report_progress(progress, "build", 3, BUILD_STEPS, step="discretising", n_crosslinks=int(c.n))
     net = discretize(fs, species, c, span, mode=xl.mode, max_segment=max_segment,
                      interior_nodes=interior_nodes, k=xl.k, meta=meta,
                      lb_segment=(bending_length_segment(species, max_segment_lb, np.unique(fs.species[span]))
@@ -336,13 +344,22 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
         counts_by_species=counts, S_measured=_order_parameter(fs.orientations()),
         crosslinks_per_filament=float(2 * c.n / max(1, int(span.sum()))),
         mean_length=float(lengths.mean()), dangling_length_removed=dangling)
+    report_progress(progress, "build", BUILD_STEPS, BUILD_STEPS, step="done", n_dof=int(net.n_dof))
+    log.info("network: %d filaments, %d crosslinks, %d DOF (%d placed, %d crossings)", net.n_filaments,
+             net.n_crosslinks, net.n_dof, n, crossings.n)
     return net, report
 
 
-def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None) -> tuple[Network, BuildReport]:
+BUILD_STEPS = 4  # placing, crossing search, pruning, discretising: the "build" progress stage
+
+
+def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
+                  progress: ProgressCallback | None = None) -> tuple[Network, BuildReport]:
     """Generate a random network from ``spec``; ``rng`` defaults to ``default_rng(spec.seed)``.
 
     Same seed → bit-identical network. Raises NotRigidError if nothing spans the box.
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"build"``: done = steps finished of
+    :data:`BUILD_STEPS`, info ``step`` (the one running now) and the counts known so far.
     """
     rng = np.random.default_rng(spec.seed) if rng is None else rng
     counts = spec.counts()
@@ -353,11 +370,15 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None) -> 
             f"({2 * size['nodes']:.3g} DOF); semiflex builds at most {MAX_FILAMENTS:.3g} filaments and "
             f"{MAX_NODES:.3g} nodes (a linear response needs ≈ 2.3 kB per DOF: 1e6 DOF took 2.3 GiB). "
             f"Reduce the box, the density, interior_nodes or refine max_segment less")
+    report_progress(progress, "build", 0, BUILD_STEPS, step="placing filaments",
+                    n_filaments=int(size["filaments"]))
     fs = place_random(spec.box, spec.species, counts, rng)
+    report_progress(progress, "build", 1, BUILD_STEPS, step="finding crossings", n_filaments=fs.n_filaments)
     crossings = find_crossings(fs)
     meta = {"seed": int(spec.seed), "counts_placed": counts}
     return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
-                     int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb)
+                     int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb,
+                     progress=progress)
 
 
 def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpec = CrosslinkSpec(),

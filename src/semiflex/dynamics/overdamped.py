@@ -40,6 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from semiflex.errors import ConvergenceError, InputError
+from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 
 __all__ = ["Sine", "StepLoad", "Trajectory", "OverdampedIntegrator", "integrate", "block_times"]
@@ -390,9 +391,10 @@ class OverdampedIntegrator:
         dEg, E = self._last
         return dEg / self.field.area, E
 
-    def run(self, times, progress=None) -> Trajectory:
+    def run(self, times, progress: ProgressCallback | None = None) -> Trajectory:
         """Step through the increasing ``times`` (s; the first must be the current time) and
-        record every one."""
+        record every one. ``progress`` (:mod:`semiflex.progress`) gets stage ``"integrate"``
+        after every recorded time: done = times recorded of ``len(times)``, info ``t_s``."""
         times = np.asarray(times, float)
         if times.ndim != 1 or times.size < 2 or not np.all(np.diff(times) > 0):
             raise InputError("times must be an increasing 1D array of at least 2 values")
@@ -426,11 +428,12 @@ class OverdampedIntegrator:
             if labile:
                 bf[i] = self.field.bonded_fraction
             if progress is not None:
-                progress(i + 1, n)
+                report(progress, "integrate", i + 1, n, t_s=float(times[i]))
         return g, s, e, bf
 
 
-def integrate(field, drag, loading, times, *, control: str = "strain", progress=None, **options) -> Trajectory:
+def integrate(field, drag, loading, times, *, control: str = "strain",
+              progress: ProgressCallback | None = None, **options) -> Trajectory:
     """Run (1)–(2) from the unstrained state over ``times`` (starting at 0); see
     :class:`OverdampedIntegrator` for the options."""
     return OverdampedIntegrator(field, drag, loading, control=control, **options).run(times, progress)

@@ -31,6 +31,7 @@ import scipy.sparse.linalg as spla
 
 from semiflex.errors import InputError, NotRigidError
 from semiflex.dynamics.overdamped import OverdampedIntegrator, Sine, StepLoad, block_times
+from semiflex.progress import ProgressCallback, report
 
 __all__ = ["fit_harmonics", "Oscillation", "oscillate", "frequency_response", "relaxation_modes",
            "step_strain", "step_stress", "StepResponse", "log_omegas"]
@@ -127,9 +128,13 @@ def _G_star(t, gamma, stress, omega, amp, control, n_harm=1):
 def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "strain",
               steps_per_cycle: int = 128, measure_cycles: int = 2, min_transient: int = 1,
               max_cycles: int = 40, transient_tol: float = 1e-3, n_harmonics: int = 7,
-              fixed=None, rtol: float = 1e-7, backend: str = "auto", progress=None) -> Oscillation:
+              fixed=None, rtol: float = 1e-7, backend: str = "auto",
+              progress: ProgressCallback | None = None) -> Oscillation:
     """Oscillatory shear at ω (rad/s) with amplitude γ0 (strain control) or σ0 (pN/μm, stress
-    control), from the unstrained state; see the module docstring for the procedure."""
+    control), from the unstrained state; see the module docstring for the procedure.
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"cycles"`` after every cycle: done =
+    cycles, total None (the run stops once G* settles), info ``omega_rad_s``, ``max_cycles``;
+    and a last report with total = done."""
     if steps_per_cycle < 16 or measure_cycles < 1 or min_transient < 0 or max_cycles < min_transient + measure_cycles:
         raise InputError("need steps_per_cycle ≥ 16, measure_cycles ≥ 1, max_cycles ≥ min_transient + measure_cycles")
     if amplitude == 0:
@@ -152,8 +157,7 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
         cyc.append(tr)
         Gk, _ = _G_star(tr.t, tr.gamma, tr.stress, omega, amplitude, control)
         Gs.append(Gk)
-        if progress is not None:
-            progress(len(cyc), None)
+        report(progress, "cycles", len(cyc), None, omega_rad_s=float(omega), max_cycles=int(max_cycles))
         if len(Gs) >= 2:
             change = abs(Gs[-1] - Gs[-2]) / abs(Gs[-1]) if Gs[-1] != 0 else abs(Gs[-1] - Gs[-2])
         if n_tr is None and stochastic and len(Gs) >= min_transient:
@@ -165,6 +169,7 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
     if n_tr is None:
         raise InputError(f"the oscillation at ω = {omega:g} rad/s did not reach a steady state in "
                          f"{max_cycles} cycles (last change {change:.1e}); raise max_cycles")
+    report(progress, "cycles", len(cyc), len(cyc), omega_rad_s=float(omega), max_cycles=int(max_cycles))
     meas = cyc[n_tr:n_tr + measure_cycles]
     t = np.concatenate([m.t[1:] for m in meas])
     g = np.concatenate([m.gamma[1:] for m in meas])

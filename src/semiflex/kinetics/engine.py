@@ -43,6 +43,7 @@ from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy, affine
+from semiflex.progress import ProgressCallback, report
 
 __all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS"]
 
@@ -499,6 +500,11 @@ class LabileSimulation:
             self._last_iter = 0
         self.t = t_new
 
+    def _report(self, progress: ProgressCallback) -> None:
+        report(progress, "kinetics", float(self.t), float(self.schedule.t_end), step=int(self.step),
+               events=int(self.n_breaks + self.n_binds), breaks=int(self.n_breaks), rebinds=int(self.n_binds),
+               strain=float(self.gamma), bonded_fraction=self.bonded_fraction)
+
     # ------------------------------------------------------------------ driver
     def start(self) -> None:
         """Apply the first load phase (t = 0) if not done yet."""
@@ -507,11 +513,17 @@ class LabileSimulation:
             self._relax()  # the initial state (normally already in equilibrium)
             self._apply_phase(0)
 
-    def run(self, max_steps: int | None = None, progress=None) -> "LabileSimulation":
+    def run(self, max_steps: int | None = None,
+            progress: ProgressCallback | None = None) -> "LabileSimulation":
         """Advance until ``schedule.t_end`` (or at most ``max_steps`` more steps). Writes
         checkpoints to ``self.checkpoint_path`` every ``options.checkpoint_interval`` steps
         (at refactorisation boundaries: a resumed run is bit-identical), and once more when
-        it stops early because of ``max_steps``."""
+        it stops early because of ``max_steps``.
+
+        ``progress`` (:mod:`semiflex.progress`) gets stage ``"kinetics"`` at the start and after
+        every step: done = simulated time t of total ``schedule.t_end`` (units of 1/p_off),
+        info ``step``, ``events`` (breaks + rebinds), ``breaks``, ``rebinds``, ``strain`` γ
+        and ``bonded_fraction``."""
         from semiflex.kinetics.checkpoint import save_checkpoint
 
         t0 = time.perf_counter()
@@ -521,6 +533,8 @@ class LabileSimulation:
         n_done = 0
         ck = opts.checkpoint_interval
         gill = self.kinetics.scheme == "gillespie"
+        if progress is not None:
+            self._report(progress)
         try:
             while not self.finished and (max_steps is None or n_done < max_steps):
                 if self.step % opts.refactor_every == 0 and self._boundary != self.step:
@@ -543,7 +557,7 @@ class LabileSimulation:
                 if self.step % opts.record_every == 0:
                     self._record()
                 if progress is not None:
-                    progress(self)
+                    self._report(progress)
             if self.finished and (not self._series or self._series[-1][1] != self.step
                                   or self._series[-1][0] != self.t):
                 self._record()

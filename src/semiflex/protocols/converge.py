@@ -29,6 +29,7 @@ from semiflex.build import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment
                             network_from_filaments)
 from semiflex.build.filaments import place_random
 from semiflex.errors import InputError
+from semiflex.progress import ProgressCallback, report
 from semiflex.protocols.measure import measure_shear
 
 DISCRETIZATION_FIELDS = ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb")
@@ -118,10 +119,13 @@ def refine(disc: dict, mode: str = "pin") -> dict:
 
 
 def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: int = DEFAULT_MAX_LEVELS,
-                  max_dof: int = DEFAULT_MAX_DOF, backend: str = "auto", progress=None) -> ConvergeResult:
+                  max_dof: int = DEFAULT_MAX_DOF, backend: str = "auto",
+                  progress: ProgressCallback | None = None) -> ConvergeResult:
     """Refine the mesh of the network of ``spec`` until G changes by less than ``tol``
     (relative), at most ``max_levels`` refinements, no mesh above ``max_dof`` (estimated
-    before it is built). ``progress(level: MeshLevel)`` is called after each level.
+    before it is built). ``progress`` (:mod:`semiflex.progress`) gets stage ``"converge"``
+    after each level: done = levels finished of at most ``max_levels + 1``, info ``level``
+    (the :class:`MeshLevel`), ``n_dof``, ``G`` pN/μm; and each level's ``"response"``.
 
     Raises NotRigidError if the network has no rigid spanning cluster (G = 0)."""
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (0 < tol < 1):
@@ -148,7 +152,7 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
         t0 = time.perf_counter()
         net, rep = network_from_filaments(fs, spec.species, crosslinks=spec.crosslinks, explicit=crossings,
                                           **disc)
-        summary = measure_shear(net, rep.to_dict(), method="linear", backend=backend)
+        summary = measure_shear(net, rep.to_dict(), method="linear", backend=backend, progress=progress)
         wall = time.perf_counter() - t0
         G = float(summary.G)
         prev = levels[-1].G if levels else math.nan
@@ -160,8 +164,7 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
                        element_lb=h_lb, n_dof=int(summary.n_dof), G=G, rel_change=rel,
                        error_vs_extrapolated=math.nan, wall_s=wall)
         levels.append(lv)
-        if progress is not None:
-            progress(lv)
+        report(progress, "converge", i + 1, max_levels + 1, level=lv, n_dof=lv.n_dof, G=lv.G)
         if G == 0:
             reason = "G = 0 (floppy spanning cluster): nothing to converge"
             break

@@ -299,6 +299,8 @@ def run_creep(net, cfg: CreepConfig | None = None, *, force: float | None = None
     ``cfg.options.checkpoint_every`` steps (resume with :func:`resume`).
     ``config_hash`` (:func:`creep_config_hash`) is stored in every checkpoint, so that
     :func:`resume` can refuse a checkpoint made from another configuration.
+    ``progress`` (:mod:`semiflex.progress`): stage ``"kinetics"`` after every event or step
+    (:meth:`~semiflex.kinetics.engine.LabileSimulation.run`).
     """
     cfg = replace(cfg or CreepConfig(), **overrides)
     f = cfg.force if force is None else float(force)

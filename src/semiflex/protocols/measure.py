@@ -82,7 +82,7 @@ def _fractions(model, per_term) -> tuple[float, float, float, dict]:
 
 def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
                   backend: str = "auto", tol: float = 1e-6, model: EnergyModel | None = None,
-                  phi: float = 0.0, affine: str = "auto", **solver_kw) -> ShearSummary:
+                  phi: float = 0.0, affine: str = "auto", progress=None, **solver_kw) -> ShearSummary:
     """Shear modulus and its explanation for ``net`` (built with ``report``).
 
     ``phi`` (radians): the shear angle of Sec. 5.2 from the shear (displacement) direction to
@@ -90,7 +90,9 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     :mod:`semiflex.box` (φ = +π/4 stretches the director, −π/4 compresses it). G(φ) is
     compared with the affine prediction at the same angle. ``affine``: which closed
     form G_affine is (``analysis.affine.AFFINE_FORMULAS``; a figure names its own); the exact
-    affine (Born) modulus ``G_born`` of the network is always reported beside it."""
+    affine (Born) modulus ``G_born`` of the network is always reported beside it.
+    ``progress`` (:mod:`semiflex.progress`): the ``"response"`` stages of the linear response,
+    then (newton, lbfgsb) the ``"minimise"`` iterations of the equilibria at ±γ."""
     if method not in SHEAR_METHODS:
         raise InputError(f"--method must be one of {SHEAR_METHODS}, got {method!r}")
     strain = check_strain(strain)
@@ -98,7 +100,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     limits.check_lb_over_lc(net.species, report["l_c"], "build report")
     t0 = time.perf_counter()
     model = EnergyModel(net) if model is None else model
-    lr = linear_response(model, backend=backend)
+    lr = linear_response(model, backend=backend, progress=progress)
     director = float(net.species[0].orientation.director)
     t_dir, n_dir = shear_axes(phi, director)
     dF = np.outer(t_dir, n_dir)
@@ -111,7 +113,8 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
     else:
         kw = {"backend": backend} if method == "newton" else {}
-        em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol, **kw, **solver_kw)
+        em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol,
+                            progress=progress, **kw, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(2) + strain * dF).items()}

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex.errors import ConfigError, InputError
+from semiflex.progress import ProgressCallback, report
 
 __all__ = ["RheologyConfig", "rheology_config_from_dict", "load_rheology_config", "run_rheology"]
 
@@ -177,10 +178,14 @@ def make_field(net, cfg: RheologyConfig, model=None):
     return LabileField.unloaded(model, kin, np.random.default_rng(int(k.get("seed", 1)))), model
 
 
-def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
+def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None = None) -> dict:
     """Frequency sweep (time domain; plus the exact spectrum for permanent crosslinks), the
     relaxation modulus, and the static references. Returns a JSON-ready summary dict with
-    arrays as lists; the Oscillation objects under "_points" (not JSON)."""
+    arrays as lists; the Oscillation objects under "_points" (not JSON).
+
+    ``progress`` (:mod:`semiflex.progress`): the static ``"response"``, then stage
+    ``"rheology"`` (done = frequencies finished of ``len(cfg.omegas)``, info ``omega_rad_s``
+    and the last G′, G″ in pN/μm) with the ``"cycles"`` of each frequency."""
     from semiflex.dynamics.drag import drag_matrix
     from semiflex.dynamics.rheology import frequency_response, oscillate, step_strain
     from semiflex.errors import NotRigidError
@@ -193,7 +198,7 @@ def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
                  "control": cfg.control, "amplitude": cfg.amplitude, "labile": cfg.kinetics is not None,
                  "drag": _drag(net, cfg.drag).to_dict()}
     try:
-        lr = linear_response(model)
+        lr = linear_response(model, progress=progress)
         out["G_static"], out["G_born"] = lr.G, lr.G_born
     except NotRigidError as exc:
         out["G_static"], out["G_born"], out["static_note"] = 0.0, None, str(exc)
@@ -201,6 +206,7 @@ def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
         out["static_note"] = "G_static and G_born are those of the network with every site bonded"
     pts = []
     p_max = 0.0
+    report(progress, "rheology", 0, len(cfg.omegas), omega_rad_s=float(cfg.omegas[0]))
     for i, w in enumerate(cfg.omegas):
         f_i = field_ if i == 0 or cfg.kinetics is None else make_field(net, cfg, model)[0]
         n = cfg.steps_per_cycle
@@ -209,12 +215,12 @@ def run_rheology(net, cfg: RheologyConfig, *, progress=None) -> dict:
             n = max(n, int(np.ceil(2 * np.pi / w * k_max / MAX_STEP_PROBABILITY)))
         o = oscillate(f_i, D, w, cfg.amplitude, control=cfg.control, steps_per_cycle=n,
                       measure_cycles=cfg.measure_cycles, max_cycles=cfg.max_cycles,
-                      transient_tol=cfg.transient_tol, rtol=cfg.rtol)
+                      transient_tol=cfg.transient_tol, rtol=cfg.rtol, progress=progress)
         if cfg.kinetics is not None:
             p_max = max(p_max, f_i.max_probability)
         pts.append(o)
-        if progress is not None:
-            progress(i + 1, len(cfg.omegas), o)
+        report(progress, "rheology", i + 1, len(cfg.omegas), omega_rad_s=float(o.omega),
+               G_storage=float(o.G_storage), G_loss=float(o.G_loss))
     out["omega"] = [p.omega for p in pts]
     out["G_storage"] = [p.G_storage for p in pts]
     out["G_loss"] = [p.G_loss for p in pts]

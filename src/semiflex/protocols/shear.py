@@ -19,6 +19,7 @@ import numpy as np
 
 from semiflex.box import rotated_shear, shear_axes
 from semiflex.errors import ConvergenceError, InputError
+from semiflex.progress import ProgressCallback, report
 from semiflex.solve.minimize import MinimizeResult, minimize_lbfgsb, minimize_newton
 
 METHODS = ("newton", "lbfgsb")
@@ -85,10 +86,13 @@ class StrainSweep:
 
 
 def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, director: float = 0.0,
-                 tol: float = 1e-6, x0=None, progress=None, **solver_kw) -> StrainSweep:
+                 tol: float = 1e-6, x0=None, progress: ProgressCallback | None = None,
+                 **solver_kw) -> StrainSweep:
     """Shear ``rotated_shear(γ, phi, director)`` (shear angle φ to the director, radians; see
     :mod:`semiflex.box`) through the strains ``gammas`` in order, each step started from
-    the previous equilibrium. σ = t̂·(∂E/∂F)·m̂ / A along the same shear axes."""
+    the previous equilibrium. σ = t̂·(∂E/∂F)·m̂ / A along the same shear axes.
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"sweep"`` (done = strain steps
+    finished, info gamma and energy pN·μm) and the minimiser's ``"minimise"`` of every step."""
     run = _minimizer(method)
     if method == "newton" and "solver" not in solver_kw:  # one symbolic analysis for the whole sweep
         from semiflex.solve.linalg import SymmetricSolver
@@ -100,15 +104,15 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, dir
     t, n = shear_axes(phi, director)
     for i, g in enumerate(gammas):
         F = rotated_shear(g, phi, director)
-        r = run(model, F, x, tol=tol, **solver_kw)
+        r = run(model, F, x, tol=tol, progress=progress, **solver_kw)
         steps.append(r)
         x = r.x
         states.append(x)
         E.append(r.energy)
         dEdF = model.gradient_F(x, F)
         S.append(float(t @ dEdF @ n) / model.area)
-        if progress is not None:
-            progress(i + 1, len(gammas), r)
+        report(progress, "sweep", i + 1, len(gammas), gamma=float(g), energy=float(r.energy),
+               converged=r.converged)
     return StrainSweep(gammas, np.array(E), np.array(S), model.area, float(phi), tuple(steps), tuple(states),
                        float(director))
 
@@ -136,10 +140,11 @@ class EnergyModulus:
 
 def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: float = 0.0,
                    director: float = 0.0, tol: float = 1e-6, require: bool = True,
-                   **solver_kw) -> EnergyModulus:
+                   progress: ProgressCallback | None = None, **solver_kw) -> EnergyModulus:
     """Symmetric finite-strain estimate of G from equilibria at ±γ (each from the affine map
     of the reference state), sheared at angle φ to the director (:mod:`semiflex.box`).
-    Raises ConvergenceError unless both converged (``require``)."""
+    Raises ConvergenceError unless both converged (``require``). ``progress``: the
+    minimiser's ``"minimise"`` reports of both equilibria (:mod:`semiflex.progress`)."""
     gamma = check_strain(gamma)
     if gamma == 0:
         raise InputError("the strain for an energy-based modulus must be nonzero")
@@ -149,8 +154,8 @@ def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: f
 
         solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     t0 = time.perf_counter()
-    rp = run(model, rotated_shear(gamma, phi, director), tol=tol, **solver_kw)
-    rm = run(model, rotated_shear(-gamma, phi, director), tol=tol, **solver_kw)
+    rp = run(model, rotated_shear(gamma, phi, director), tol=tol, progress=progress, **solver_kw)
+    rm = run(model, rotated_shear(-gamma, phi, director), tol=tol, progress=progress, **solver_kw)
     if require:
         rp.require("a shear modulus")
         rm.require("a shear modulus")

@@ -9,15 +9,18 @@ is the tension in a filament stretched affinely by the applied strain (pN). A re
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from scipy.optimize import minimize as _sp_minimize
 
 from semiflex.errors import ConvergenceError, InputError, NumericalError
+from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -58,40 +61,66 @@ def _check_tol(tol):
 
 
 def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_000, m: int = 10,
-                    callback: Callable | None = None) -> MinimizeResult:
+                    progress: ProgressCallback | None = None) -> MinimizeResult:
     """L-BFGS-B (scipy) on E(u; F), the dissertation's method (Sec. 2.2), as the baseline.
 
     Stops when max|g| ≤ tol·force_scale (``pgtol``); the relative-reduction test on f that
     stopped the original code early is disabled (``ftol`` at machine precision).
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"minimise"`` after every iteration:
+    done = iterations, total None, info energy (pN·μm) and residual (the convergence measure,
+    NaN when the iterate is not the last point evaluated), and a last report with total = done
+    and ``converged``; raising StopIteration in it stops the run with an unconverged result.
     """
     _check_tol(tol)
     t0 = time.perf_counter()
     x0 = model.zeros() if x0 is None else np.asarray(x0, float)
     fs = force_scale(model, F)
     nev = [0]
+    last = {}  # the last evaluated point, its energy and gradient (for the progress report)
 
     def fun(x):
         nev[0] += 1
-        return model.value_and_gradient(x, F)
+        E_, g_ = model.value_and_gradient(x, F)
+        if progress is not None:
+            last.update(x=np.array(x), E=E_, g=g_)  # a copy: the optimiser may reuse its buffer
+        return E_, g_
+
+    callback = None
+    if progress is not None:
+        it = [0]
+
+        def callback(xk):
+            it[0] += 1
+            same = "x" in last and np.array_equal(last["x"], xk)
+            report(progress, "minimise", it[0], None, method="lbfgsb",
+                   energy=float(last["E"]) if same else float("nan"),
+                   residual=float(np.abs(last["g"]).max() / fs) if same and last["g"].size else float("nan"))
 
     res = _sp_minimize(fun, x0, jac=True, method="L-BFGS-B", callback=callback,
                        options={"maxiter": maxiter, "maxfun": 4 * maxiter, "maxcor": m,
                                 "gtol": tol * fs, "ftol": 1e-300})
     E, g = model.value_and_gradient(res.x, F)
     resid = float(np.abs(g).max() / fs) if g.size else 0.0
+    if progress is not None:  # the last report: total = done, the minimisation has ended
+        n_it = max(int(res.nit), it[0])
+        report(progress, "minimise", n_it, n_it, method="lbfgsb", energy=float(E), residual=resid,
+               converged=bool(resid <= tol))
+    log.info("lbfgsb: %s after %d iterations, residual %.3g", res.message, res.nit, resid)
     return MinimizeResult(res.x, E, bool(resid <= tol), int(res.nit), resid, fs,
                           time.perf_counter() - t0, "lbfgsb", str(res.message), nev[0])
 
 
 def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
                     backend: str = "auto", solver: SymmetricSolver | None = None,
-                    callback: Callable | None = None) -> MinimizeResult:
+                    progress: ProgressCallback | None = None) -> MinimizeResult:
     """Damped Newton on the assembled sparse Hessian.
 
     Each iteration factorises E_uu (+ τI if it is not positive definite, τ grown ×10 until
     the factorisation succeeds and gives a descent direction) and backtracks along the
     Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
-    convergence is quadratic.
+    convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
+    ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
+    residual and the shift τ; and a last report with total = done and ``converged``.
     """
     _check_tol(tol)
     t0 = time.perf_counter()
@@ -160,8 +189,9 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         no_drop = (E - En) <= 1e-13 * abs(E) and np.abs(gn).max() >= 0.9 * np.abs(g).max()
         stalled = stalled + 1 if no_drop else 0
         x, E, g = xn, En, gn
-        if callback is not None:
-            callback(it, E, float(np.abs(g).max() / fs))
+        if progress is not None:
+            report(progress, "minimise", it, None, method="newton", energy=float(E),
+                   residual=float(np.abs(g).max() / fs), shift=float(tau))
     else:
         it = maxiter
     resid = float(np.abs(g).max() / fs)
@@ -169,7 +199,13 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         converged = not shifted or _positive_semidefinite(solver, model.hessian(x, F))
         if not converged:
             msg = _SADDLE
-    return MinimizeResult(x, float(E), bool(converged), it, resid, fs, time.perf_counter() - t0,
+    wall = time.perf_counter() - t0
+    if progress is not None:  # the last report: total = done, the minimisation has ended
+        report(progress, "minimise", it, it, method="newton", energy=float(E), residual=resid,
+               converged=bool(converged))
+    log.info("newton: %s after %d iterations, residual %.3g, %d factorisations (%s), %.2f s",
+             msg, it, resid, solver.n_factorizations, solver.backend, wall)
+    return MinimizeResult(x, float(E), bool(converged), it, resid, fs, wall,
                           "newton", msg, nev, solver.n_factorizations, solver.backend)
 
 

@@ -20,6 +20,7 @@ is checked first with the project's convergence criterion (docs/architecture.md,
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -27,7 +28,10 @@ import numpy as np
 
 from semiflex.box import shear_axes
 from semiflex.errors import ConvergenceError, InputError, NotRigidError
+from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+
+log = logging.getLogger(__name__)
 
 _SHEAR = 1  # index of F01 in the row-major flattening
 
@@ -83,12 +87,16 @@ def equilibrium_residual(model, x, F) -> float:
 
 
 def linear_response(model, F=None, x=None, *, backend: str = "auto",
-                    solver: SymmetricSolver | None = None, tol: float = 1e-6) -> LinearResponse:
+                    solver: SymmetricSolver | None = None, tol: float = 1e-6,
+                    progress: ProgressCallback | None = None) -> LinearResponse:
     """Linear response at (x, F); default the undeformed reference state (x = 0, F = I),
     which is exactly relaxed for a stress-free network.
 
     ``x`` (n_free,) must be an equilibrium at F: if :func:`equilibrium_residual` exceeds
-    ``tol`` (in (0, 1)), ConvergenceError — relax the state first (``minimize_newton``)."""
+    ``tol`` (in (0, 1)), ConvergenceError — relax the state first (``minimize_newton``).
+    ``progress`` (:mod:`semiflex.progress`) gets stage ``"response"``: done = steps finished
+    of 3 (assemble the second derivatives, factorise E_uu, solve), info ``step`` (the one
+    running now) and ``n_dof``."""
     t0 = time.perf_counter()
     F = np.eye(2) if F is None else np.asarray(F, float)
     x = model.zeros() if x is None else np.asarray(x, float)
@@ -101,11 +109,15 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
             f"(μ_max·max|F − I|) = {resid:.3g} > {tol:g}; relax it first (minimize_newton) — "
             f"the response of an unrelaxed state is no modulus")
     solver = SymmetricSolver(backend) if solver is None else solver
+    n = model.n_free
+    report(progress, "response", 0, 3, step="assembling E_uu, E_uF, E_FF", n_dof=n)
     H, HuF, HFF = model.second_derivatives(x, F)
     A = model.area
     zero = {}
     try:
+        report(progress, "response", 1, 3, step=f"factorising E_uu ({solver.backend})", n_dof=n)
         solve = solver.factor(H)
+        report(progress, "response", 2, 3, step="solving for the non-affine field", n_dof=n)
         Y = solve(HuF)  # (n_free, 4)
         if not np.all(np.isfinite(Y)):
             raise NotPositiveDefinite("non-finite solution")
@@ -115,9 +127,13 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     C4 = 0.5 * (C4 + C4.T)
     born = HFF / A
     u_per = model.displacements(-Y[:, _SHEAR])
+    report(progress, "response", 3, 3, step="done", n_dof=n)
+    wall = time.perf_counter() - t0
+    log.info("linear response: %d DOF, %s, G = %.6g pN/μm%s, %.2f s", n, solver.backend,
+             C4[_SHEAR, _SHEAR], " (zero modes)" if zero else "", wall)
     return LinearResponse(G=float(C4[_SHEAR, _SHEAR]), G_born=float(born[_SHEAR, _SHEAR]),
                           C=C4.reshape(2, 2, 2, 2), C_born=born.reshape(2, 2, 2, 2),
-                          nonaffine_per_strain=u_per, wall_s=time.perf_counter() - t0,
+                          nonaffine_per_strain=u_per, wall_s=wall,
                           backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
                           nonaffine_basis=-Y)
 
