@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
+from matplotlib.colors import LinearSegmentedColormap, to_rgba_array  # noqa: E402
 
 from semiflex.errors import InputError  # noqa: E402
 from semiflex.store import atomic_path  # noqa: E402
@@ -32,15 +32,36 @@ def _segments_xy(net, u=None, F=None, gamma_shift=True):
     return np.stack([start, end], axis=1), sfil
 
 
-def _draw_images(ax, segs, colors, lw, box, F):
-    """Draw segments and their periodic copies that reach into the box."""
+VIEW_MARGIN = 0.05  # × the view's size: a copy this far outside the view cannot reach into it
+
+
+def _draw_images(ax, segs, colors, lw, box, F, view):
+    """Draw the segments ``segs`` (n, 2, 2), μm, and their periodic copies (the 3 × 3 images of
+    the cell F·box) that reach into ``view`` = (xmin, xmax, ymin, ymax), μm, as one collection,
+    image after image in the same order as nine. A copy wholly outside the view (by more than
+    VIEW_MARGIN of its size, far more than half a line width) would only be clipped: leaving it
+    out changes no pixel and saves most of the drawing time (9× fewer paths)."""
     L = box.lengths
     a1 = F @ np.array([L[0], 0.0])
     a2 = F @ np.array([0.0, L[1]])
+    n = segs.shape[0]
+    colors = to_rgba_array(colors)
+    colors = np.broadcast_to(colors, (n, 4)) if colors.shape[0] == 1 else colors
+    lw = np.broadcast_to(np.asarray(lw, float), (n,))
+    x0, x1, y0, y1 = view
+    m = VIEW_MARGIN * max(x1 - x0, y1 - y0)
+    lo, hi = segs.min(axis=1), segs.max(axis=1)
+    parts = []
     for i in (-1, 0, 1):
         for j in (-1, 0, 1):
             sh = i * a1 + j * a2
-            ax.add_collection(LineCollection(segs + sh, colors=colors, linewidths=lw))
+            keep = np.flatnonzero((hi[:, 0] + sh[0] >= x0 - m) & (lo[:, 0] + sh[0] <= x1 + m)
+                                  & (hi[:, 1] + sh[1] >= y0 - m) & (lo[:, 1] + sh[1] <= y1 + m))
+            parts.append((segs[keep] + sh, keep))
+    keep = np.concatenate([k for _, k in parts])
+    # autolim=False: the callers set the limits to the view (the data limits of 10⁵ paths cost seconds)
+    ax.add_collection(LineCollection(np.concatenate([s for s, _ in parts]), colors=colors[keep],
+                                     linewidths=lw[keep]), autolim=False)
 
 
 def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
@@ -52,7 +73,7 @@ def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
     sp = net.filament_species[sfil]
     colors = [SPECIES_COLORS[s % len(SPECIES_COLORS)] for s in sp]
     lw = np.where(sp == 0, 0.6, 1.4)
-    _draw_images(ax, segs, colors, lw, net.box, np.eye(2))
+    _draw_images(ax, segs, colors, lw, net.box, np.eye(2), (0.0, net.box.Lx, 0.0, net.box.Ly))
     if show_crosslinks and net.n_crosslinks:
         if net.crosslink_mode == "pin":
             p = net.positions[np.unique(net.xl_node)]
@@ -108,16 +129,16 @@ def plot_energy_map(net, model, x, F, per_term, ax=None, *, title=None, zoom=Non
     colors = cmap(frac)
     colors[:, 3] = 0.25 + 0.75 * np.sqrt(w)
     lw = 0.4 + 2.0 * np.sqrt(w)
-    _draw_images(ax, segs, colors, lw, net.box, F)
     corners = np.array([[0, 0], [net.box.Lx, 0], [net.box.Lx, net.box.Ly], [0, net.box.Ly], [0, 0]]) @ F.T
-    ax.plot(corners[:, 0], corners[:, 1], "k-", lw=1)
     if zoom is not None:
         cx, cy, half = zoom
-        ax.set_xlim(cx - half, cx + half)
-        ax.set_ylim(cy - half, cy + half)
+        view = (cx - half, cx + half, cy - half, cy + half)
     else:
-        ax.set_xlim(corners[:, 0].min(), corners[:, 0].max())
-        ax.set_ylim(0, net.box.Ly)
+        view = (corners[:, 0].min(), corners[:, 0].max(), 0.0, net.box.Ly)
+    _draw_images(ax, segs, colors, lw, net.box, F, view)
+    ax.plot(corners[:, 0], corners[:, 1], "k-", lw=1)
+    ax.set_xlim(view[0], view[1])
+    ax.set_ylim(view[2], view[3])
     ax.set_aspect("equal")
     ax.set_xlabel("x (μm)")
     ax.set_ylabel("y (μm)")
