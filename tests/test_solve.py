@@ -2,8 +2,8 @@
 
 Independent references used here: the two minimisers against each other (sparse Newton
 vs scipy's L-BFGS-B, which share only the energy and gradient), the exact linear-response
-modulus against finite-strain energy moduli from both, the two sparse factorisations
-(CHOLMOD vs SuperLU) against each other, and the symmetries a rotation-invariant energy at
+modulus against finite-strain energy moduli from both, the sparse factorisations
+(CHOLMOD, cholespy, SuperLU) against each other, and the symmetries a rotation-invariant energy at
 zero prestress imposes on the elastic tensor (C_ijkl = C_jikl = C_klij, Born bound G ≤ G_born).
 """
 
@@ -27,6 +27,9 @@ LBFGS_TOL = 5e-5  # L-BFGS-B is slow on these stiff problems; 5e-5 keeps energie
 NEWTON_TOL = 1e-9
 
 needs_cholmod = pytest.mark.skipif("cholmod" not in available_backends(), reason="scikit-sparse missing")
+needs_cholespy = pytest.mark.skipif("cholespy" not in available_backends(), reason="cholespy missing")
+#: the backends installed here other than SuperLU, which every one of them is checked against
+CHOLESKY = [b for b in available_backends() if b != "superlu"]
 
 
 # ------------------------------------------------------------------ networks
@@ -146,13 +149,13 @@ def test_linear_response_equals_lbfgsb_energy_modulus(spring, lbfgs_cache):
     assert G == pytest.approx(lr.G, rel=1e-3)
 
 
-@needs_cholmod
+@pytest.mark.parametrize("backend", CHOLESKY)
 @pytest.mark.parametrize("which", ["pin", "spring"])
-def test_backends_agree(request, which):
+def test_backends_agree(request, which, backend):
     _, _, m = request.getfixturevalue(which)
-    a = linear_response(m, backend="cholmod")
+    a = linear_response(m, backend=backend)
     b = linear_response(m, backend="superlu")
-    assert (a.backend, b.backend) == ("cholmod", "superlu")
+    assert (a.backend, b.backend) == (backend, "superlu")
     assert b.G == pytest.approx(a.G, rel=1e-8)
     np.testing.assert_allclose(b.C, a.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
     np.testing.assert_allclose(b.nonaffine_per_strain, a.nonaffine_per_strain, rtol=0,
@@ -241,20 +244,20 @@ def test_energy_modulus_without_require_reports_unconverged(spring):
 
 
 # ------------------------------------------------------------------ indefinite Hessian
-@needs_cholmod
-def test_newton_through_indefinite_hessian(spring, lbfgs_cache):
+@pytest.mark.parametrize("backend", available_backends())
+def test_newton_through_indefinite_hessian(spring, lbfgs_cache, backend):
     """At γ = 0.3 the affine starting state compresses filaments: E_uu is indefinite there,
     so Newton must shift it. It must still reach a minimum at least as low as L-BFGS-B's."""
     _, _, m = spring
     F = simple_shear(0.3)
     with pytest.raises(NotPositiveDefinite):
-        SymmetricSolver("cholmod").factor(m.hessian(m.zeros(), F))
-    rn = minimize_newton(m, F, tol=1e-6)
+        SymmetricSolver(backend).factor(m.hessian(m.zeros(), F))
+    rn = minimize_newton(m, F, tol=1e-6, backend=backend)
     assert rn.converged and rn.residual <= 1e-6, rn.message
     rl = lbfgs_cache(0.3).require()
     assert rn.energy <= rl.energy * (1 + 1e-6)
     # Newton's end point is a minimum, not a saddle: the Hessian there is positive definite
-    SymmetricSolver("cholmod").factor(m.hessian(rn.x, F))
+    SymmetricSolver(backend).factor(m.hessian(rn.x, F))
 
 
 # ------------------------------------------------------------------ bad input
@@ -347,11 +350,11 @@ def test_symmetric_solver_checks_symmetry(backend):
         SymmetricSolver(backend).factor(A2)
 
 
-def test_both_backends_certify_definiteness_and_follow_the_same_newton_path():
+def test_all_backends_certify_definiteness_and_follow_the_same_newton_path():
     """SuperLU in symmetric mode gives the inertia by its pivots: an indefinite matrix is refused
-    as by CHOLMOD, so damped Newton shifts at the same iterations and both backends reach the
-    same equilibrium (before, SuperLU took unshifted steps on indefinite Hessians and ended in
-    another equilibrium: the demo's Newton G differed by 0.2–4 %)."""
+    as by CHOLMOD (and cholespy), so damped Newton shifts at the same iterations and every backend
+    reaches the same equilibrium (before, SuperLU took unshifted steps on indefinite Hessians and
+    ended in another equilibrium: the demo's Newton G differed by 0.2–4 %)."""
     import scipy.sparse as sp
 
     from semiflex.box import simple_shear
@@ -369,16 +372,17 @@ def test_both_backends_certify_definiteness_and_follow_the_same_newton_path():
         SymmetricSolver(backend).factor(A)  # positive definite: accepted
         with pytest.raises(NotPositiveDefinite):
             SymmetricSolver(backend).factor(A, shift=-0.5 * (lam[2] + lam[3]))  # two negative eigenvalues
-    if "cholmod" not in available_backends():
+    if len(available_backends()) < 2:
         return
     sp_ = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=6.0),), seed=1))
     m = EnergyModel(net)
-    r = {b: minimize_newton(m, simple_shear(0.05), backend=b) for b in ("cholmod", "superlu")}
-    assert r["cholmod"].converged and r["superlu"].converged
-    assert r["cholmod"].iterations == r["superlu"].iterations
-    assert r["superlu"].energy == pytest.approx(r["cholmod"].energy, rel=1e-12)
-    np.testing.assert_allclose(r["superlu"].x, r["cholmod"].x, atol=1e-9)
+    r = {b: minimize_newton(m, simple_shear(0.05), backend=b) for b in available_backends()}
+    for b in available_backends():
+        assert r[b].converged
+        assert r[b].iterations == r["superlu"].iterations, b
+        assert r[b].energy == pytest.approx(r["superlu"].energy, rel=1e-12), b
+        np.testing.assert_allclose(r[b].x, r["superlu"].x, atol=1e-9, err_msg=b)
 
 
 def test_newton_refuses_a_saddle_but_accepts_zero_modes():
@@ -395,3 +399,85 @@ def test_newton_refuses_a_saddle_but_accepts_zero_modes():
     assert _positive_semidefinite(solver, L)
     assert _positive_semidefinite(solver, (L - lam0 * sp.identity(n)).tocsc())  # singular, PSD
     assert not _positive_semidefinite(solver, (L - 1.5 * lam0 * sp.identity(n)).tocsc())  # a negative eigenvalue
+
+
+# ------------------------------------------------------------------ backend choice (issue 16)
+def _grid(n=12, periodic=False):
+    """2D grid Laplacian (n² DOF; DOF pairs 2k, 2k+1 are neighbours, so every 2×2 diagonal block
+    is positive definite): Dirichlet → positive definite, periodic → one exact zero mode."""
+    import scipy.sparse as sp
+
+    d = [2 * np.ones(n), -np.ones(n - 1), -np.ones(n - 1)]
+    L = sp.diags(d + ([[-1.0], [-1.0]] if periodic else []), [0, -1, 1] + ([n - 1, -(n - 1)] if periodic else []))
+    return sp.kronsum(L, L).tocsc()
+
+
+def test_auto_prefers_cholmod_then_cholespy_then_superlu_and_records_it(monkeypatch, pin):
+    """``auto`` runs the first installed of CHOLMOD (scikit-sparse), cholespy, SuperLU; the
+    linear response and the provenance record name the one that ran (the scikit-sparse and
+    cholespy handles are hidden in-process to reach every branch)."""
+    import semiflex.solve.linalg as la
+    from semiflex.provenance import linear_solver
+
+    _, _, m = pin
+    expect = "cholmod" if la._cholmod is not None else "cholespy" if la._cholespy is not None else "superlu"
+    assert la.resolve_backend("auto") == expect
+    monkeypatch.setattr(la, "_cholmod", None)
+    if la._cholespy is not None:
+        assert la.available_backends() == ["cholespy", "superlu"]
+        assert la.resolve_backend("auto") == "cholespy"
+        lr = linear_response(m)
+        assert lr.backend == "cholespy"
+        assert linear_solver()["backend"] == "cholespy" and "cholespy" in linear_solver()["method"]
+        with pytest.raises(InputError, match="scikit-sparse"):
+            la.resolve_backend("cholmod")
+    monkeypatch.setattr(la, "_cholespy", None)
+    assert la.available_backends() == ["superlu"]
+    assert linear_response(m).backend == "superlu" and linear_solver()["backend"] == "superlu"
+    with pytest.raises(InputError, match="cholespy"):
+        SymmetricSolver("cholespy")
+
+
+@needs_cholespy
+def test_cholespy_backend_solves_shifts_and_refuses_like_cholmod():
+    """Solutions for one and several right-hand sides, A + shift·I, and refusals that come from
+    CHOLMOD inside cholespy — not from the 2×2-block pre-check, which these matrices pass: one
+    negative eigenvalue, and an exact zero mode (periodic grid Laplacian, λ = 0 to round-off)."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import _check_pair_blocks
+
+    A = _grid()
+    n = A.shape[0]
+    lam = np.linalg.eigvalsh(A.toarray())
+    rng = np.random.default_rng(0)
+    B = rng.standard_normal((n, 3))
+    solve = SymmetricSolver("cholespy").factor(A.tocsr())
+    np.testing.assert_allclose(A @ solve(B), B, rtol=0, atol=1e-12 * np.abs(B).max())
+    np.testing.assert_allclose(A @ solve(B[:, 0]), B[:, 0], rtol=0, atol=1e-12 * np.abs(B).max())
+    shifted = SymmetricSolver("cholespy").factor(A, shift=0.5)
+    np.testing.assert_allclose((A + 0.5 * sp.identity(n)) @ shifted(B), B, rtol=0, atol=1e-12 * np.abs(B).max())
+    indefinite = (A - 0.5 * (lam[0] + lam[1]) * sp.identity(n)).tocsc()
+    for M, shift in ((indefinite, 0.0), (A, -0.5 * (lam[0] + lam[1])), (_grid(periodic=True), 0.0)):
+        _check_pair_blocks(M + shift * sp.identity(n))  # passes: the refusal below is CHOLMOD's
+        with pytest.raises(NotPositiveDefinite, match="cholespy"):
+            SymmetricSolver("cholespy").factor(M, shift=shift)
+
+
+@needs_cholespy
+def test_cholespy_refusal_prints_nothing():
+    """CHOLMOD inside cholespy prints "CHOLMOD warning: not positive definite" with C's printf on
+    standard output at every refusal (damped Newton provokes them on purpose), which would land
+    in the middle of ``--json`` output; semiflex switches SuiteSparse's printing off."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, scipy.sparse as sp\n"
+            "from semiflex.solve.linalg import SymmetricSolver, NotPositiveDefinite, CHOLESPY_SILENT\n"
+            "A = sp.csc_matrix(np.array([[2.0, 0, 3.0, 0], [0, 2.0, 0, 0], [3.0, 0, 2.0, 0], [0, 0, 0, 1.0]]))\n"
+            "try:\n    SymmetricSolver('cholespy').factor(A)\nexcept NotPositiveDefinite:\n"
+            "    import sys; sys.stderr.write('refused %s' % CHOLESPY_SILENT)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
+    assert r.returncode == 0 and r.stderr.strip().endswith("refused True"), r.stderr
+    assert r.stdout == ""

@@ -1,10 +1,16 @@
-"""Sparse symmetric solves: CHOLMOD (scikit-sparse) when installed, SuperLU otherwise.
+"""Sparse symmetric solves: CHOLMOD (scikit-sparse, the ``fast`` extra), else CHOLMOD from the
+cholespy wheel, else SuperLU.
 
-CHOLMOD's symbolic analysis (fill-reducing ordering) is done once per sparsity pattern
-and reused for every numeric factorisation of a matrix with the same pattern
-(``cholesky_inplace``) — the cheap path for Newton iterations and repeated linear-response
-solves (DESIGN §2). SuperLU (scipy) is the fallback that always installs; it cannot
-certify positive definiteness, so callers check descent directions themselves.
+* ``cholmod`` — scikit-sparse: the symbolic analysis (fill-reducing ordering on the node graph)
+  is done once per sparsity pattern and reused for every numeric factorisation of a matrix with
+  the same pattern (``cholesky_inplace``) — the cheap path for Newton iterations and repeated
+  linear-response solves (DESIGN §2) — and factors can be updated (kinetics).
+* ``cholespy`` — the same library (CHOLMOD, simplicial LLᵀ, nested-dissection ordering) from a
+  self-contained wheel that pip installs everywhere it has wheels; it cannot reuse the ordering,
+  so every factorisation pays it again, and it has no updates (benchmarks/bench_cholesky.py).
+* ``superlu`` — scipy's LU in symmetric mode, the fallback that always installs.
+
+All three certify positive definiteness (raise :class:`NotPositiveDefinite`).
 """
 
 from __future__ import annotations
@@ -19,14 +25,21 @@ try:  # optional fast path
     from sksparse import cholmod as _cholmod
 except ImportError:  # pragma: no cover - depends on the machine
     _cholmod = None
+try:  # CHOLMOD from a wheel (a required dependency where cholespy has wheels: pyproject.toml)
+    import cholespy as _cholespy
+except ImportError:  # pragma: no cover - depends on the machine
+    _cholespy = None
 
-BACKENDS = ("auto", "cholmod", "superlu")
+BACKENDS = ("auto", "cholmod", "cholespy", "superlu")
 
 #: what each backend does — recorded with results (semiflex.provenance), because the algorithm,
 #: and with it the last digits of every number and which singular matrices are refused, differs
 METHODS = {
     "cholmod": "CHOLMOD Cholesky (scikit-sparse), METIS ordering of the node graph, symbolic "
                "analysis reused per pattern; refuses non-positive-definite matrices",
+    "cholespy": "CHOLMOD simplicial Cholesky LL^T (cholespy wheel, bundled SuiteSparse), METIS nested-"
+                "dissection ordering recomputed at every factorisation (no symbolic reuse); refuses "
+                "non-positive-definite matrices",
     "superlu": "SuperLU LU (scipy) in symmetric mode with diagonal pivots and minimum-degree "
                "ordering on A + A^T; positive definiteness certified by the signs of the pivots",
 }
@@ -37,18 +50,53 @@ class NotPositiveDefinite(NumericalError):
 
 
 def available_backends() -> list[str]:
-    return (["cholmod"] if _cholmod is not None else []) + ["superlu"]
+    """The backends installed here, in the order ``auto`` prefers them."""
+    return ((["cholmod"] if _cholmod is not None else []) + (["cholespy"] if _cholespy is not None else [])
+            + ["superlu"])
 
 
 def resolve_backend(backend: str) -> str:
+    """The backend that ``backend`` runs here ("auto": the first of :func:`available_backends`)."""
     if backend not in BACKENDS:
         raise InputError(f"linear solver backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "auto":
-        return "cholmod" if _cholmod is not None else "superlu"
+        return available_backends()[0]
     if backend == "cholmod" and _cholmod is None:
         raise InputError("backend 'cholmod' needs scikit-sparse (pip install 'semiflex[fast]', "
                          "after apt-get install libsuitesparse-dev)")
+    if backend == "cholespy" and _cholespy is None:
+        raise InputError("backend 'cholespy' needs the cholespy wheel (pip install cholespy; it has no "
+                         "wheel for this platform if that fails)")
     return backend
+
+
+def _silence_cholespy() -> bool:
+    """Switch off the printing of cholespy's bundled SuiteSparse: CHOLMOD prints "CHOLMOD warning:
+    not positive definite …" with C's printf — to standard output, in the middle of ``--json``
+    output — every time it refuses a matrix, which damped Newton does on purpose.
+
+    SuiteSparse (≤ 6) documents ``SuiteSparse_config.printf_func = NULL`` as the way to turn its
+    printing off; the struct is {malloc, calloc, realloc, free, printf, hypot, divcomplex}. The
+    wheel exports it, and the write is done only after checking that the hypot and divcomplex
+    slots hold the library's own functions (so the layout is that one); otherwise nothing is
+    changed and False is returned (the message then still appears on standard output)."""
+    import ctypes
+    import sys
+
+    try:
+        lib = ctypes.CDLL(sys.modules["cholespy._cholespy_core"].__file__)
+        cfg = (ctypes.c_void_p * 7).in_dll(lib, "SuiteSparse_config")
+        own = [ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
+               for f in ("SuiteSparse_hypot", "SuiteSparse_divcomplex")]
+    except (KeyError, AttributeError, OSError, ValueError):  # pragma: no cover - another build
+        return False
+    if [cfg[5], cfg[6]] != own:  # pragma: no cover - another SuiteSparse layout
+        return False
+    cfg[4] = None
+    return True
+
+
+CHOLESPY_SILENT = _silence_cholespy() if _cholespy is not None else False
 
 
 def node_block_ordering(A: sp.spmatrix) -> np.ndarray:
@@ -129,14 +177,15 @@ ZERO_PIVOT_RTOL = 1e-13  # SuperLU: a pivot below this fraction of the largest i
 
 
 class SymmetricSolver:
-    """Factorises symmetric matrices sharing one sparsity pattern. Both backends certify
-    positive definiteness (CHOLMOD by Cholesky, SuperLU by the signs of its diagonal pivots).
+    """Factorises symmetric matrices sharing one sparsity pattern. Every backend certifies
+    positive definiteness (CHOLMOD and cholespy by Cholesky, SuperLU by the signs of its
+    diagonal pivots).
 
     The matrix must be symmetric (a CSR matrix is read as its transpose, without conversion);
     every ``factor`` checks that with :func:`_check_symmetric` and raises InputError if not.
 
-    ``factor(A, shift=0)`` factorises A + shift·I and returns a callable solve(b).
-    With CHOLMOD a non-positive-definite matrix raises :class:`NotPositiveDefinite`.
+    ``factor(A, shift=0)`` factorises A + shift·I and returns a callable solve(b) (b of shape
+    (n,) or (n, k)). A non-positive-definite matrix raises :class:`NotPositiveDefinite`.
     """
 
     def __init__(self, backend: str = "auto"):
@@ -185,6 +234,8 @@ class SymmetricSolver:
             return solve
         M = A + shift * sp.identity(A.shape[0], format="csc") if shift else A
         _check_pair_blocks(M)
+        if self.backend == "cholespy":
+            return _cholespy_factor(M)
         try:
             # symmetric mode with diagonal pivots: P A Pᵀ = L U with U = D Lᵀ, so the signs of the
             # pivots are the inertia of A (Sylvester) and A is positive definite iff all are
@@ -205,3 +256,34 @@ class SymmetricSolver:
             raise NotPositiveDefinite(f"SuperLU pivots: {int((piv <= 0).sum())} ≤ 0, smallest {piv.min():.2e} "
                                       f"against {np.abs(piv).max():.2e}: not positive definite")
         return lu.solve
+
+
+def _cholespy_factor(M: sp.csc_matrix):
+    """CHOLMOD's simplicial LLᵀ of the symmetric matrix M through cholespy, as a solve(b).
+
+    cholespy hands CHOLMOD the lower triangle (stype −1) and orders it by nested dissection
+    (METIS) at every call; CHOLMOD stops at the first pivot ≤ 0, which cholespy raises as a
+    ValueError → :class:`NotPositiveDefinite` (an exact zero mode included: measured on the
+    hinged networks of tests/test_zero_modes.py and on a periodic grid Laplacian)."""
+    n = M.shape[0]
+    if n == 0:
+        return lambda b: np.zeros_like(np.asarray(b, float))
+    Lo = sp.tril(M, format="csc")
+    Lo.sort_indices()
+    if Lo.nnz >= 2**31:  # cholespy takes 32-bit indices
+        raise InputError(f"matrix too large for the cholespy backend ({Lo.nnz} entries in its lower "
+                         f"triangle, at most 2^31 − 1); install the fast extra (scikit-sparse)")
+    try:
+        f = _cholespy.CholeskySolverD(n, Lo.indptr.astype(np.int32), Lo.indices.astype(np.int32),
+                                      np.ascontiguousarray(Lo.data, dtype=float), _cholespy.MatrixType.CSC)
+    except ValueError as exc:
+        if "positive definite" in str(exc):
+            raise NotPositiveDefinite(f"cholespy (CHOLMOD): {exc}") from None
+        raise
+
+    def solve(b):
+        b = np.ascontiguousarray(b, dtype=float)
+        x = np.empty_like(b)
+        f.solve(b, x)
+        return x
+    return solve
