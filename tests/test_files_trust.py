@@ -610,8 +610,9 @@ def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--json"]) == 0
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     prov = d["provenance"]
-    assert prov["code_sha256"] == pv.code_identity() and prov["equilibration"] in ("update", "pcg", "refactor")
-    assert prov["linear_solver"]["backend"] in ("cholmod", "superlu")
+    assert prov["code_sha256"] == pv.code_identity() and prov["equilibration"] in ("update", "lowrank", "pcg",
+                                                                                   "refactor")
+    assert prov["linear_solver"]["backend"] in ("cholmod", "cholespy", "superlu")
     # the same code resumes …
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 0
     capsys.readouterr()

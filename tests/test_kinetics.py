@@ -73,9 +73,20 @@ def test_spring_energy_matches_energy_model(net):
     assert ev.parts["stretch"] == pytest.approx(sum(part["stretch"].values()), rel=1e-12)
 
 
-@pytest.mark.parametrize("method,border", [("update", "factor"), ("update", "schur"),
-                                           ("pcg", "factor"), ("refactor", "factor")])
-def test_reequilibration_matches_direct_minimisation(tiny, method, border):
+def _wheel_backends():
+    from semiflex.solve.linalg import available_backends
+
+    return [b for b in available_backends() if b != "cholmod"]
+
+
+@pytest.mark.parametrize("method,border,backend", [("update", "factor", "auto"), ("update", "schur", "auto"),
+                                                   ("pcg", "factor", "auto"), ("refactor", "factor", "auto")]
+                         + [("lowrank", bd, b) for b in _wheel_backends() for bd in ("factor", "schur")]
+                         + [("lowrank-2", "factor", _wheel_backends()[0])])
+def test_reequilibration_matches_direct_minimisation(tiny, method, border, backend):
+    """Every re-equilibration method reaches the equilibrium of the current bond states
+    (``lowrank-2``: Woodbury with max_rank = 4, so the factor is dropped and rebuilt every
+    second event)."""
     from semiflex.solve.linalg import available_backends
 
     if method == "update" and "cholmod" not in available_backends():
@@ -84,7 +95,8 @@ def test_reequilibration_matches_direct_minimisation(tiny, method, border):
     rng = np.random.default_rng(1)
     act = rng.random(tiny.n_crosslinks) < 0.85
     se = SpringEnergy(m, active=act)
-    eq = Equilibrator(se, control="stress", force=0.3, method=method, border=border, tol=1e-7)
+    kw = {"method": "lowrank", "max_rank": 4} if method == "lowrank-2" else {"method": method}
+    eq = Equilibrator(se, control="stress", force=0.3, border=border, tol=1e-7, backend=backend, **kw)
     assert eq.relax().converged
     for i in rng.choice(tiny.n_crosslinks, 8, replace=False):
         eq.set_bond(i, not se.active[i])
@@ -94,6 +106,46 @@ def test_reequilibration_matches_direct_minimisation(tiny, method, border):
     assert ref.converged
     assert eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
     np.testing.assert_allclose(eq.x, ref.x[:-1], atol=1e-8 * np.abs(ref.x).max())
+    if method == "lowrank-2":
+        assert eq.n_refactor >= 3  # 8 events, at most 2 per factor
+
+
+def test_lowrank_solve_is_the_solve_with_the_current_stiffness(tiny):
+    """Sherman–Morrison–Woodbury on the factor of the last refactorisation solves exactly with the
+    stiffness after the toggled springs (checked against a direct solve of the assembled matrix)."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.stress import bordered
+
+    m = EnergyModel(tiny)
+    rng = np.random.default_rng(4)
+    se = SpringEnergy(m, active=rng.random(tiny.n_crosslinks) < 0.85)
+    eq = Equilibrator(se, control="stress", force=0.3, method="lowrank", backend=_wheel_backends()[0], tol=1e-7)
+    eq.relax()
+    eq.refactor()
+    for i in rng.choice(tiny.n_crosslinks, 6, replace=False):
+        eq.set_bond(i, not se.active[i])
+    H, b, c = eq.stiffness()  # same state: differs from the factored stiffness by the toggles only
+    A = sp.csc_matrix(bordered(H, b, c))
+    A = A + eq._eps * sp.identity(A.shape[0])
+    rhs = rng.standard_normal(A.shape[0])
+    direct = sp.linalg.spsolve(A.tocsc(), rhs)
+    np.testing.assert_allclose(eq._solve_factored(rhs), direct, rtol=0, atol=1e-8 * np.abs(direct).max())
+    assert eq._lr["r"] == 12
+
+
+def test_without_scikit_sparse_kinetics_picks_the_wheel_and_lowrank(monkeypatch, tiny):
+    """scikit-sparse hidden: the equilibrator runs the best installed backend with Woodbury
+    (``lowrank``), not CG preconditioned by a stale factor (``pcg``, 5–50× slower, measured)."""
+    import semiflex.solve.linalg as la
+
+    monkeypatch.setattr(la, "_cholmod", None)
+    se = SpringEnergy(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
+    eq = Equilibrator(se, control="stress", force=0.3)
+    assert eq.backend == la.available_backends()[0] != "cholmod"
+    assert eq.method == "lowrank"
+    with pytest.raises(InputError, match="scikit-sparse"):
+        Equilibrator(se, method="update")
 
 
 def test_rebinding_is_force_free_and_strain_control(tiny):

@@ -42,12 +42,27 @@ def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, ta
     net = _net(seed, ratio, frac, target)
     model = EnergyModel(net)
     H, _, _ = model.second_derivatives(model.zeros(), np.eye(2))
-    with pytest.raises(NotPositiveDefinite):  # E_uu really is singular, and the backend says so
-        SymmetricSolver(backend).factor(H)
+    if backend == "cholespy":
+        # CHOLMOD's simplicial factor refuses an exact zero mode only when round-off makes its
+        # pivot ≤ 0 (measured: seed 37 refused, seed 17 not); either way the moduli below must
+        # be the pseudo-inverse ones, and linear_response must not let the zero mode into Y
+        try:
+            SymmetricSolver(backend).factor(H)
+        except NotPositiveDefinite:
+            pass
+    else:
+        with pytest.raises(NotPositiveDefinite):  # E_uu really is singular, and the backend says so
+            SymmetricSolver(backend).factor(H)
     C, n_null, coupling = _dense_pinv_moduli(model)
     assert n_null >= 1 and coupling < 1e-8  # zero modes, not driven by the cell deformation
     lr = linear_response(model, backend=backend)
-    assert lr.zero_modes and lr.zero_modes["residual"] <= 1e-9 and lr.zero_modes["iterations"] < 100
+    if lr.zero_modes:
+        assert lr.zero_modes["residual"] <= 1e-9 and lr.zero_modes["iterations"] < 100
+    else:  # a factor that accepted the singular E_uu: its solution must not lie along a zero mode
+        assert backend == "cholespy"
+        Y = -lr.nonaffine_basis
+        q = np.einsum("ij,ij->j", Y, H @ Y) / np.einsum("ij,ij->j", Y, Y)
+        assert q.min() > 1e-12 * np.median(H.diagonal())
     assert lr.G > 1e-3 * lr.G_born  # a rigid network, not G = 0
     np.testing.assert_allclose(lr.C.reshape(4, 4), C, rtol=0, atol=1e-6 * C[1, 1])
     # Newton at a small finite strain (damped: it does not need E_uu⁻¹) agrees

@@ -79,8 +79,9 @@ def study_code_identity() -> str:
 
 
 def linear_solver(backend: str = "auto") -> dict:
-    """{"backend": "cholmod" | "superlu", "method": what it does} for ``backend`` as resolved
-    on this machine ("auto": CHOLMOD when scikit-sparse is installed, else SuperLU)."""
+    """{"backend": "cholmod" | "cholespy" | "superlu", "method": what it does} for ``backend`` as
+    resolved on this machine ("auto": CHOLMOD from scikit-sparse when installed, else cholespy's,
+    else SuperLU)."""
     from semiflex.solve.linalg import METHODS, resolve_backend
 
     b = resolve_backend(backend)
@@ -105,6 +106,6 @@ def provenance(backend: str = "auto", **extra) -> dict:
     out = {"semiflex_version": __version__, "code_sha256": code_identity(),
            "linear_solver": linear_solver(backend), "python": platform.python_version(),
            "numpy": _version("numpy"), "scipy": _version("scipy"),
-           "scikit_sparse": _version("scikit-sparse")}
+           "scikit_sparse": _version("scikit-sparse"), "cholespy": _version("cholespy")}
     out.update(extra)
     return out

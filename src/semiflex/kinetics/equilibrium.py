@@ -8,10 +8,18 @@ assembling and factorising the Hessian again, :class:`Equilibrator` keeps one fa
 * ``method="update"`` (default with CHOLMOD): applies the rank-2 change to the factor with
   CHOLMOD's update/downdate (``Factor.update_inplace(C, subtract=…)``, C the sparse (n × 2)
   columns √k·J), so the factor always represents the current linear stiffness;
+* ``method="lowrank"`` (default without scikit-sparse): leaves the factor K₀ as it was at the
+  last refactorisation and solves exactly with the current stiffness K = K₀ + U S Uᵀ (U: the
+  columns √k·J of every spring toggled since, S = ±1) by the Sherman–Morrison–Woodbury formula
+  K⁻¹b = K₀⁻¹b − Z (S + UᵀZ)⁻¹ UᵀK₀⁻¹b with Z = K₀⁻¹U, two solves per event to extend Z; when U
+  has more than ``max_rank`` columns the stiffness is refactorised instead. Any backend (the
+  cholespy wheel has no factor updates);
 * ``method="pcg"``: leaves the factor as it was at the last refactorisation and solves the
   Newton system of the current (updated) stiffness by conjugate gradients preconditioned
   with it (the toggled springs are applied as a low-rank correction);
 * ``method="refactor"``: assembles and factorises afresh after every event (baseline).
+
+Measured events/s of each (benchmarks/bench_cholesky.py ``--kinetics``) are in README.md.
 
 The Newton iteration then uses the exact gradient (fast evaluator) with this stiffness
 ("modified Newton": the geometric part of the Hessian is frozen at the last
@@ -44,15 +52,11 @@ import scipy.sparse.linalg as spla
 
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.evaluator import Evaluation, SpringEnergy, dot
-from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
+from semiflex.solve import linalg as _la
+from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 from semiflex.solve.stress import bordered, shear_deformation
 
-try:  # CHOLMOD for factor updates
-    from sksparse import cholmod as _cholmod
-except ImportError:  # pragma: no cover - depends on the machine
-    _cholmod = None
-
-METHODS = ("auto", "update", "pcg", "refactor")
+METHODS = ("auto", "update", "lowrank", "pcg", "refactor")
 BORDERS = ("factor", "schur")
 CONTROLS = ("stress", "strain")
 
@@ -86,14 +90,15 @@ class _Factor:
     def factor(self, A: sp.spmatrix, shift: float) -> None:
         A = sp.csc_matrix(A)
         if self.backend == "cholmod":
+            cholmod = _la._cholmod  # scikit-sparse (the one handle tests hide)
             key = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
             if self._f is None or key != self._key:
                 kw = {} if self.ordering == "default" else {"ordering_method": self.ordering}
-                self._f = _cholmod.analyze(A, mode="simplicial", **kw)
+                self._f = cholmod.analyze(A, mode="simplicial", **kw)
                 self._key = key
             try:
                 self._f.cholesky_inplace(A, beta=shift)
-            except _cholmod.CholmodNotPositiveDefiniteError as exc:
+            except cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefinite(str(exc)) from None
         else:
             self._solve = self._solver.factor(A, shift=shift)
@@ -117,7 +122,11 @@ class Equilibrator:
     force : shear force F, pN (stress control). gamma : strain (strain control; the initial
         d = γ L_y under stress control).
     F0 : deformation at d = 0 (default I).
-    method, border : see the module docstring.
+    method, border : see the module docstring ("auto": "update" with CHOLMOD from scikit-sparse,
+        else "lowrank").
+    backend : linear solver (:mod:`semiflex.solve.linalg`; "auto": the best installed).
+    max_rank : ``lowrank``: refactorise when more than this many columns (2 per toggled spring)
+        have accumulated.
     tol : residual tolerance relative to ``f_unit`` (pN).
     shift : regularisation ε relative to the mean |diagonal| of the stiffness.
     """
@@ -125,7 +134,8 @@ class Equilibrator:
     def __init__(self, energy: SpringEnergy, *, control: str = "stress", force: float = 0.0,
                  gamma: float = 0.0, F0=None, method: str = "auto", border: str = "factor",
                  tol: float = 1e-6, f_unit: float = 0.41, shift: float = 1e-8, max_iter: int = 30,
-                 backend: str = "auto", ordering: str = "default", krylov_iter: int = 8, x=None):
+                 backend: str = "auto", ordering: str = "default", krylov_iter: int = 8, x=None,
+                 max_rank: int = 128):
         if control not in CONTROLS:
             raise InputError(f"control must be one of {CONTROLS}, got {control!r}")
         if method not in METHODS:
@@ -134,11 +144,14 @@ class Equilibrator:
             raise InputError(f"border must be one of {BORDERS}, got {border!r}")
         if not (0 < tol < 1) or not (f_unit > 0) or not (shift >= 0):
             raise InputError(f"need 0 < tol < 1, f_unit > 0, shift ≥ 0 (got {tol}, {f_unit}, {shift})")
-        be = ("cholmod" if "cholmod" in available_backends() else "superlu") if backend == "auto" else backend
+        be = _la.resolve_backend(backend)
         if method == "auto":
-            method = "update" if be == "cholmod" else "pcg"
+            method = "update" if be == "cholmod" else "lowrank"
         if method == "update" and be != "cholmod":
-            raise InputError("method 'update' needs CHOLMOD (scikit-sparse); use 'pcg' or 'refactor'")
+            raise InputError("method 'update' needs CHOLMOD from scikit-sparse (the fast extra); "
+                             "use 'lowrank', 'pcg' or 'refactor'")
+        if int(max_rank) < 2:
+            raise InputError(f"max_rank must be ≥ 2, got {max_rank}")
         self.energy = energy
         self.network = energy.network
         self.Ly = float(self.network.box.Ly)
@@ -154,6 +167,7 @@ class Equilibrator:
         self.max_iter = int(max_iter)
         self.ordering = ordering
         self.krylov_iter = int(krylov_iter)
+        self.max_rank = int(max_rank)
         self.max_refactors = 4  # per relax, before the damped-Newton fallback
         self.n_u = energy.n_free
         self.x = np.zeros(self.n_u) if x is None else np.array(x, float)
@@ -164,6 +178,8 @@ class Equilibrator:
         self._have_factor = False
         self._eval: Evaluation | None = None
         self._pending = []  # pcg: low-rank corrections since the last factorisation
+        self._lr = None  # lowrank: (U sparse (n × r), signs (r,), Z = K₀⁻¹U (n × r), capacitance S + UᵀZ)
+        self._lr_lu = None  # LU of the capacitance matrix, when current
         self._K = None
         self._z = None  # schur: K⁻¹ b
         self._res_ev, self._res_key, self._res = None, None, 0.0
@@ -319,6 +335,7 @@ class Equilibrator:
         self._K = A
         self._b, self._c = b, c
         self._pending = []
+        self._lr, self._lr_lu = None, None
         self._z = None
         self._have_factor = True
         self.n_refactor += 1
@@ -435,6 +452,8 @@ class Equilibrator:
                 self.n_updates += 1
             elif self.method == "pcg":
                 self._pending.append((C, sign))
+            elif self.method == "lowrank":
+                self._add_lowrank(C, sign)
             else:
                 self._have_factor = False  # "refactor": rebuilt before the next solve
             if self.bordered and self.border == "schur" and len(bx):
@@ -484,6 +503,63 @@ class Equilibrator:
         self._have_factor = False
 
     # ------------------------------------------------------------------ solves
+    def _add_lowrank(self, C: sp.csc_matrix, sign: float) -> None:
+        """``lowrank``: append the columns C (n × 2, sparse) with sign ±1 to K = K₀ + U S Uᵀ —
+        Z gains K₀⁻¹C (one solve with two right-hand sides), the capacitance S + UᵀZ a border.
+        U is kept as padded (row, value) arrays (≤ 5 entries per column), Z and the capacitance
+        in arrays grown by doubling. Past ``max_rank`` columns the factor is dropped
+        (refactorised before the next solve)."""
+        lr = self._lr
+        k = C.shape[1]
+        r = 0 if lr is None else lr["r"]
+        if r + k > self.max_rank:
+            self._lr, self._lr_lu = None, None
+            self._have_factor = False
+            return
+        cnt = np.diff(C.indptr)
+        w = max(5, int(cnt.max()))
+        idx = np.zeros((k, w), np.int64)
+        val = np.zeros((k, w))
+        for j in range(k):
+            sl = slice(C.indptr[j], C.indptr[j + 1])
+            idx[j, :cnt[j]], val[j, :cnt[j]] = C.indices[sl], C.data[sl]
+        Zc = self._factor.solve(C.toarray()).reshape(C.shape)  # K₀⁻¹ C, (n, k)
+        if lr is None or r + k > lr["Z"].shape[1] or w > lr["idx"].shape[1]:
+            cap_cols = min(self.max_rank, max(16, 2 * (r + k)))
+            new = {"idx": np.zeros((cap_cols, w), np.int64), "val": np.zeros((cap_cols, w)),
+                   "Z": np.empty((Zc.shape[0], cap_cols)), "cap": np.empty((cap_cols, cap_cols)), "r": r}
+            if lr is not None:
+                ow = lr["idx"].shape[1]
+                new["idx"][:r, :ow], new["val"][:r, :ow] = lr["idx"][:r], lr["val"][:r]
+                new["Z"][:, :r], new["cap"][:r, :r] = lr["Z"][:, :r], lr["cap"][:r, :r]
+            lr = self._lr = new
+        W = lr["idx"].shape[1]
+        lr["idx"][r:r + k, :w], lr["val"][r:r + k, :w] = idx, val
+        lr["idx"][r:r + k, w:], lr["val"][r:r + k, w:] = 0, 0.0
+        Z = lr["Z"]
+        Z[:, r:r + k] = Zc
+        # capacitance border: U_oldᵀ Zc, Cᵀ Z_old and S + Cᵀ Zc (U's entries gathered from the rows)
+        I, V = lr["idx"][:r + k, :W], lr["val"][:r + k, :W]
+        lr["cap"][:r + k, r:r + k] = np.einsum("rw,rwk->rk", V, Zc[I])
+        lr["cap"][r:r + k, :r] = np.einsum("kw,kwr->kr", V[r:], Z[I[r:], :r])
+        lr["cap"][r:r + k, r:r + k] += np.diag(np.full(k, float(sign)))
+        lr["r"] = r + k
+        self._lr_lu = None
+
+    def _solve_lowrank(self, rhs: np.ndarray) -> np.ndarray:
+        """K⁻¹ rhs by Sherman–Morrison–Woodbury on the current factor (``lowrank``)."""
+        import scipy.linalg as sla
+
+        y = self._factor.solve(rhs)
+        lr = self._lr
+        if lr is None or lr["r"] == 0:
+            return y
+        r = lr["r"]
+        if self._lr_lu is None:
+            self._lr_lu = sla.lu_factor(lr["cap"][:r, :r], check_finite=True)
+        Uty = (lr["val"][:r] * y[lr["idx"][:r]]).sum(axis=1)
+        return y - lr["Z"][:, :r] @ sla.lu_solve(self._lr_lu, Uty)
+
     def _apply_K(self, v: np.ndarray) -> np.ndarray:
         out = self._K @ v
         for C, sign in self._pending:
@@ -493,6 +569,8 @@ class Equilibrator:
     def _solve_factored(self, rhs: np.ndarray) -> np.ndarray:
         """Solve with the current stiffness in the factored space."""
         self.n_solves += 1
+        if self.method == "lowrank":
+            return self._solve_lowrank(rhs)
         if self.method != "pcg" or not self._pending:
             return self._factor.solve(rhs)
         n = rhs.size

@@ -10,7 +10,12 @@ cholespy wheel, else SuperLU.
   so every factorisation pays it again, and it has no updates (benchmarks/bench_cholesky.py).
 * ``superlu`` — scipy's LU in symmetric mode, the fallback that always installs.
 
-All three certify positive definiteness (raise :class:`NotPositiveDefinite`).
+All three certify positive definiteness (raise :class:`NotPositiveDefinite`). An exact zero mode
+(λ = 0 up to round-off) is refused deterministically by SuperLU only (its pivots are compared
+with a relative threshold); CHOLMOD, in either package, refuses it when round-off makes its
+pivot ≤ 0 and otherwise solves with an arbitrary component along the mode (measured: the
+semiflex CHOLMOD path passes a periodic grid Laplacian with a pivot of 6e-15 of the largest,
+cholespy refuses it; both refuse the hinged networks of tests/test_zero_modes.py).
 """
 
 from __future__ import annotations
@@ -261,10 +266,11 @@ class SymmetricSolver:
 def _cholespy_factor(M: sp.csc_matrix):
     """CHOLMOD's simplicial LLᵀ of the symmetric matrix M through cholespy, as a solve(b).
 
-    cholespy hands CHOLMOD the lower triangle (stype −1) and orders it by nested dissection
-    (METIS) at every call; CHOLMOD stops at the first pivot ≤ 0, which cholespy raises as a
-    ValueError → :class:`NotPositiveDefinite` (an exact zero mode included: measured on the
-    hinged networks of tests/test_zero_modes.py and on a periodic grid Laplacian)."""
+    cholespy hands CHOLMOD the lower triangle (stype −1; an upper triangle would be read as the
+    diagonal alone) and orders it by nested dissection (METIS) at every call; CHOLMOD stops at
+    the first pivot ≤ 0, which cholespy raises as a ValueError → :class:`NotPositiveDefinite`.
+    The caller has run :func:`_check_pair_blocks`, as for SuperLU. Returns solve(b), b (n,) or
+    (n, k), in the units of b / A."""
     n = M.shape[0]
     if n == 0:
         return lambda b: np.zeros_like(np.asarray(b, float))
