@@ -76,3 +76,38 @@ def test_positive_definite_networks_are_unchanged(tmp_path):
     net = _net(1, 5.0, 0.36, 8.0)
     lr = linear_response(EnergyModel(net))
     assert lr.zero_modes == {}
+
+
+@pytest.mark.parametrize("amplitude", [1e3, 1e9])
+def test_a_factor_that_accepts_a_zero_mode_cannot_pollute_the_response(amplitude):
+    """A factorisation that accepts the singular E_uu returns a solution with an arbitrary
+    component along a zero mode (what CHOLMOD's simplicial LLᵀ may do when round-off leaves the
+    mode's pivot positive: the component is (v·b)/pivot, round-off over round-off). E_uF has no
+    component along the mode, so the moduli stay the pseudo-inverse ones; a component that
+    dominates the solution (pivot far below the coupling's round-off) is caught by the Rayleigh
+    quotient of the solution, and linear_response takes the pseudo-inverse path."""
+    net = _net(37, 10.0, 0.35, 3.0)
+    model = EnergyModel(net)
+    H, _, _ = model.second_derivatives(model.zeros(), np.eye(2))
+    w, V = np.linalg.eigh(H.toarray())
+    keep = w > 1e-13 * w.max()
+    v = V[:, ~keep][:, 0]
+
+    class Accepting(SymmetricSolver):
+        def factor(self, A, shift=0.0):
+            if shift > 0:
+                return super().factor(A, shift=shift)
+
+            def solve(b):  # the pseudo-inverse solution plus a zero-mode component
+                b = np.asarray(b, float)
+                y = V[:, keep] @ ((V[:, keep].T @ b) / w[keep, None])
+                return y + amplitude * np.outer(v, np.ones(b.shape[1]))
+            return solve
+
+    C, n_null, _ = _dense_pinv_moduli(model)
+    lr = linear_response(model, solver=Accepting("superlu"))
+    np.testing.assert_allclose(lr.C.reshape(4, 4), C, rtol=0, atol=1e-6 * C[1, 1])
+    if amplitude > 1e6:  # the solution is the zero mode: refused, pseudo-inverse path
+        assert lr.zero_modes and "zero mode" in lr.zero_modes["reason"]
+    else:
+        assert lr.zero_modes == {}

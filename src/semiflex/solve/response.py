@@ -121,6 +121,7 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
         Y = solve(HuF)  # (n_free, 4)
         if not np.all(np.isfinite(Y)):
             raise NotPositiveDefinite("non-finite solution")
+        _refuse_zero_mode_solution(H, Y)
         C4 = (HFF - HuF.T @ Y) / A
     except NotPositiveDefinite as exc:
         C4, Y, zero = _response_with_zero_modes(solver, H, HuF, HFF, A, str(exc))
@@ -136,6 +137,28 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
                           nonaffine_per_strain=u_per, wall_s=wall,
                           backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
                           nonaffine_basis=-Y)
+
+
+def _refuse_zero_mode_solution(H, Y) -> None:
+    """NotPositiveDefinite if a column y of Y = E_uu⁻¹ E_uF lies along a zero mode.
+
+    A factorisation that accepts an exactly singular E_uu (CHOLMOD's simplicial LLᵀ does when
+    round-off leaves the pivot of a zero mode slightly positive) returns y with an arbitrary,
+    possibly huge, component along the mode. The Rayleigh quotient q = yᵀE_uu y / yᵀy bounds the
+    smallest eigenvalue from above and is dominated by it when that component is large, so
+    q < ZERO_MODE_SHIFT × the median diagonal of E_uu (an eigenvalue the regularised path treats
+    as zero) sends the response to :func:`_response_with_zero_modes`. Soft bending modes lie
+    orders of magnitude above (≈1e-6 of the median diagonal at ℓ_b = 0.012 μm, measured)."""
+    if Y.size == 0:
+        return
+    d = H.diagonal()
+    scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+    yy = np.einsum("ij,ij->j", Y, Y)
+    q = np.einsum("ij,ij->j", Y, H @ Y)
+    live = yy > 0
+    if np.any(q[live] < ZERO_MODE_SHIFT * scale * yy[live]):
+        raise NotPositiveDefinite("the solution lies along a zero mode of E_uu (Rayleigh quotient "
+                                  f"{float((q[live] / yy[live]).min()):.3g} < {ZERO_MODE_SHIFT:g} × median diagonal)")
 
 
 ZERO_MODE_SHIFT = 1e-12  # ε of the regularised factorisation, × the median diagonal of E_uu
