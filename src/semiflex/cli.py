@@ -337,7 +337,7 @@ def _shear(net, rep, method, strain, bars=None, max_time=None):
         pass
 
     def limit(p):
-        if p.stage != "minimise":
+        if p.stage != "minimise" or p.total is not None:  # total set: the last report, the run has ended
             return
         state["it"] += 1
         if time.perf_counter() - t0 > max_time:

@@ -296,8 +296,16 @@ def run_task(run: dict, out_dir: str) -> dict:
 
     BLAS runs single-threaded inside a run, whichever way it is executed: a study is
     parallel across runs, and a fixed thread count makes the floating-point summation
-    order, hence every stored number, the same in-process, on a pool or on Dask."""
+    order, hence every stored number, the same in-process, on a pool or on Dask. threadpoolctl
+    limits only the libraries already loaded, so every library with a BLAS that a run calls
+    (SciPy's LAPACK, sparse solvers and L-BFGS-B, the CHOLMOD backends) is loaded first: SciPy's
+    submodules load lazily, and one loaded inside the block would run with all threads."""
+    import scipy.linalg
+    import scipy.optimize
+    import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
+
+    import semiflex.solve.linalg  # noqa: F401  (scikit-sparse, cholespy)
 
     with threadpool_limits(limits=1):
         return _run_task(run, out_dir)
