@@ -150,6 +150,7 @@ def net_model():
     return net, m, D, lam[0]
 
 
+@pytest.mark.slow
 def test_frequency_domain_limits(net_model):
     net, m, D, lam = net_model
     lr = linear_response(m)
@@ -179,6 +180,7 @@ def test_time_domain_matches_frequency_domain_over_decades(net_model):
     assert o0.G_storage == pytest.approx(lr.G, rel=0.01)
 
 
+@pytest.mark.slow
 def test_bdf2_is_second_order(net_model):
     """Halving the time step divides the error against (R1) by ~4 (measured 3.9–4.1)."""
     net, m, D, lam = net_model
@@ -214,6 +216,7 @@ def test_step_strain_and_step_stress_limits(net_model):
     assert np.all(np.diff(c.compliance) >= -1e-6 / lr.G)
 
 
+@pytest.mark.slow
 def test_laos_higher_harmonics_grow_with_amplitude(net_model):
     net, m, D, lam = net_model
     field = PermanentField(m)
