@@ -13,7 +13,7 @@ included — does not pay for numpy and scipy submodules it does not need
 
 from __future__ import annotations
 
-import importlib
+from semiflex._lazy import lazy_names
 from typing import TYPE_CHECKING
 
 from semiflex.errors import (
@@ -54,17 +54,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager form
     )
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'semiflex' has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod), name)
-    globals()[name] = value  # later look-ups do not come back here
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names('semiflex', _LAZY, globals())
 
 
 __all__ = [

@@ -5,7 +5,7 @@ import the entropic law's scipy.special constants with it."""
 
 from __future__ import annotations
 
-import importlib
+from semiflex._lazy import lazy_names
 from typing import TYPE_CHECKING
 
 _LAZY = {
@@ -32,17 +32,7 @@ if TYPE_CHECKING:
     )
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'semiflex.energy' has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names('semiflex.energy', _LAZY, globals())
 
 
 __all__ = ["EnergyModel", "Term", "HookeanStretch", "Bending", "CrosslinkSpring", "EntropicStretch",
