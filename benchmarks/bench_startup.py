@@ -7,6 +7,8 @@ Issue 16, items 3 and 4 (targets in brackets):
   ``wall_s`` + numpy's import (same round)  [≤ 2×]; for the TOML configuration (built on the fly:
   placement, crossings and the density solved from L/λ are outside ``wall_s``) and for the same
   network stored by ``semiflex generate`` (HDF5: what start-up alone costs)
+* the import floor: ``import numpy, scipy.sparse, h5py`` and the installed CHOLMOD wrapper, which
+  any linear response of a stored network loads; the shear is also given against wall_s + floor
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
 
 The 15k-DOF network is examples/mono.toml with a W = 3 μm box (14 860 DOF on the default mesh;
@@ -75,6 +77,13 @@ def shear_config(dest: Path, W: float) -> Path:
     return p
 
 
+#: the libraries a linear response of a stored network needs (numpy, scipy.sparse, h5py and the
+#: sparse Cholesky that is installed): the part of the start-up below which semiflex cannot go
+FLOOR = ("import numpy, scipy.sparse, h5py\n"
+         "try:\n    import sksparse.cholmod\nexcept ImportError:\n"
+         "    try:\n        import cholespy\n    except ImportError:\n        pass")
+
+
 def med(xs) -> float:
     return float(statistics.median(xs))
 
@@ -106,6 +115,8 @@ def main(argv=None) -> int:
             timed(cmd)
         jobs = {
             "numpy": [py, "-c", "import numpy"],
+            # what any sparse solve of a stored network must load: not semiflex's to remove
+            "floor": [py, "-c", FLOOR],
             "version": sf + ["--version"],
             "help": sf + ["--help"],
             **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
@@ -129,7 +140,9 @@ def main(argv=None) -> int:
         res["ratio_to_numpy"] = {k: med([a / b for a, b in zip(t[k], npy)]) for k in ("version", "help")}
         res["shear"] = {k: {"process_s": med(t[f"shear_{k}"]), "wall_s": med(wall[k]),
                             "ratio_to_wall_plus_numpy": med([p / (w + n) for p, w, n in
-                                                             zip(t[f"shear_{k}"], wall[k], npy)])}
+                                                             zip(t[f"shear_{k}"], wall[k], npy)]),
+                            "ratio_to_wall_plus_floor": med([p / (w + f) for p, w, f in
+                                                             zip(t[f"shear_{k}"], wall[k], t["floor"])])}
                         for k in variants}
         if not args.skip_demo:
             demo = [timed(sf + ["demo", "-o", str(tmp / "demo.png"), "--json"])[0] for _ in range(args.demo_rounds)]
@@ -150,6 +163,7 @@ def main(argv=None) -> int:
     print(f"semiflex start-up ({res['semiflex']}; {args.rounds} interleaved rounds, medians; paired ratios)")
     print(f"  {res['load_before']} before, {res['load_after']} after")
     print(f"  python -c 'import numpy'   {m['numpy']:7.3f} s")
+    print(f"  import floor               {m['floor']:7.3f} s   (numpy, scipy.sparse, h5py, CHOLMOD wrapper)")
     for k in ("version", "help"):
         ok = "ok" if res["ratio_to_numpy"][k] <= 1.3 else "OVER"
         print(f"  semiflex --{k:<8s}        {m[k]:7.3f} s   {res['ratio_to_numpy'][k]:5.2f}× numpy  "
@@ -157,7 +171,8 @@ def main(argv=None) -> int:
     for k, s in res["shear"].items():
         ok = "ok" if s["ratio_to_wall_plus_numpy"] <= 2.0 else "OVER"
         print(f"  semiflex shear ({k}, {n_dof} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
-              f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok})")
+              f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok}); "
+              f"{s['ratio_to_wall_plus_floor']:5.2f}× (wall_s + import floor)")
     if "demo_s" in res:
         print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
               f"{'ok' if res['demo_s'] <= 20 else 'OVER'})")

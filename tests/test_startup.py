@@ -16,6 +16,20 @@ import sys
 
 import pytest
 
+SMALL_TOML = """
+seed = 1
+[box]
+W = 4.0
+[[species]]
+name = "actin"
+mu = 1.0
+l_b = 0.012
+lengths = { kind = "mono", L = 2.0 }
+density = { L_over_lambda = 4.0 }
+[crosslinks]
+mode = "pin"
+"""
+
 HEAVY = ("scipy.stats", "scipy.integrate", "scipy.optimize", "matplotlib", "h5py", "pandas", "dask")
 
 
@@ -34,11 +48,11 @@ def test_importing_the_cli_loads_no_heavy_module():
 
 @pytest.mark.parametrize("flag", ["--version", "--help"])
 def test_version_and_help_load_no_scipy(flag):
-    """--version and --help need argparse and numpy only: no scipy submodule at all."""
+    """--version and --help need argparse only: not numpy, scipy or rich."""
     code = ("import contextlib, io\nfrom semiflex.cli import main\n"
             "with contextlib.redirect_stdout(io.StringIO()):\n"
             f"    try:\n        main([{flag!r}])\n    except SystemExit:\n        pass")
-    assert _loaded_after(code, HEAVY + ("scipy", "scipy.sparse", "rich")) == []
+    assert _loaded_after(code, HEAVY + ("numpy", "scipy", "scipy.sparse", "rich")) == []
 
 
 def test_shear_path_loads_no_unused_scipy_submodule():
@@ -46,7 +60,28 @@ def test_shear_path_loads_no_unused_scipy_submodule():
     (L-BFGS-B, root finding), scipy.integrate and scipy.special (closed forms that need
     them) are loaded when a computation calls them, not with the modules."""
     code = "import semiflex.cli, semiflex.protocols.measure, semiflex.store, semiflex.config"
-    assert _loaded_after(code, HEAVY + ("scipy.special",)) == []
+    assert _loaded_after(code, HEAVY + ("scipy.special", "scipy.linalg", "scipy.sparse.linalg",
+                                        "scipy.sparse.csgraph")) == []
+
+
+def test_json_shear_of_a_stored_network_loads_no_rich_and_no_dense_linalg(tmp_path):
+    """`semiflex shear NET.h5 --method linear --json` with CHOLMOD: no rich (nothing is drawn),
+    no scipy.linalg or scipy.sparse.linalg (SuperLU and the dense solvers are loaded by the
+    paths that use them); the run itself is checked to have happened."""
+    import semiflex.solve.linalg as la
+
+    if la.resolve_backend("auto") == "superlu":
+        pytest.skip("the SuperLU fallback loads scipy.sparse.linalg by design")
+    from semiflex.cli import main
+
+    net = tmp_path / "net.h5"
+    cfg = tmp_path / "n.toml"
+    cfg.write_text(SMALL_TOML, encoding="utf-8")
+    assert main(["generate", str(cfg), "-o", str(net), "--json"]) == 0
+    code = ("import contextlib, io, json\nfrom semiflex.cli import main\nbuf = io.StringIO()\n"
+            f"with contextlib.redirect_stdout(buf):\n    rc = main(['shear', {str(net)!r}, '--json'])\n"
+            "assert rc == 0 and json.loads(buf.getvalue())['G'] > 0")
+    assert _loaded_after(code, ("rich", "scipy.linalg", "scipy.sparse.linalg", "matplotlib")) == []
 
 
 def test_lazy_public_names():

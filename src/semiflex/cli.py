@@ -14,6 +14,7 @@ import argparse
 import json
 import logging
 import math
+import numbers
 import os
 import re
 import sys
@@ -21,19 +22,30 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexError
 
 
-def _console():
-    """rich console on stdout; when stdout is not a terminal nothing is cut to 80 columns."""
-    from rich.console import Console
+class _LazyConsole:
+    """rich console on stdout, made on first use (a ``--json`` run never pays rich's import);
+    when stdout is not a terminal nothing is cut to 80 columns."""
 
-    c = Console(stderr=False, highlight=False)
-    if not c.is_terminal:
-        c = Console(stderr=False, highlight=False, width=10_000, soft_wrap=True)
-    return c
+    def __init__(self):
+        self._c = None
+
+    def __getattr__(self, name):
+        if self._c is None:
+            from rich.console import Console
+
+            c = Console(stderr=False, highlight=False)
+            if not c.is_terminal:
+                c = Console(stderr=False, highlight=False, width=10_000, soft_wrap=True)
+            self._c = c
+        return getattr(self._c, name)
+
+
+def _console():
+    """The command's console (:class:`_LazyConsole`)."""
+    return _LazyConsole()
 
 
 #: how a progress bar names each stage of semiflex.progress
@@ -50,9 +62,9 @@ def _info_text(info) -> str:
     for k, v in info.items():
         if k in _INFO_HIDDEN:
             continue
-        if isinstance(v, (bool, str, int, np.integer)):
+        if isinstance(v, (bool, str, numbers.Integral)):
             parts.append(f"{k} {v}")
-        elif isinstance(v, (float, np.floating)):
+        elif isinstance(v, numbers.Real):
             parts.append(f"{k} {float(v):.3g}")
     return ", ".join(parts)
 
@@ -143,12 +155,17 @@ def _tee(*callbacks):
     return cb
 
 
+def _is_float(v) -> bool:
+    """A float or numpy float (not an int, numpy int or bool); no numpy import needed."""
+    return isinstance(v, numbers.Real) and not isinstance(v, numbers.Integral)
+
+
 def _num(v, fmt: str, console) -> str:
     """A number for a table: formatted with ``fmt`` on a terminal, full precision (repr) when
     the output is piped or redirected (a table is then data, not a view)."""
-    if isinstance(v, (float, np.floating)) and not console.is_terminal:
+    if _is_float(v) and not console.is_terminal:
         return repr(float(v))
-    return format(v, fmt) if isinstance(v, (int, float, np.floating, np.integer)) else str(v)
+    return format(v, fmt) if isinstance(v, numbers.Real) else str(v)
 
 
 def _jsonable(obj):
@@ -156,13 +173,18 @@ def _jsonable(obj):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
+    if isinstance(obj, (bool, str)) or obj is None:
+        return obj
+    if isinstance(obj, numbers.Integral):  # int, numpy integers
+        return int(obj)
+    if isinstance(obj, numbers.Real):  # float, numpy floats
         v = float(obj)
         return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
+    np = sys.modules.get("numpy")  # no numpy loaded: no numpy values to convert
+    if np is not None and isinstance(obj, np.ndarray):
         return _jsonable(obj.tolist())
+    if np is not None and isinstance(obj, np.bool_):
+        return bool(obj)
     return obj
 
 
@@ -280,7 +302,7 @@ def _print_table(title: str, rows: dict, console) -> None:
     if not console.is_terminal:  # piped: plain "key: value" lines, every digit kept
         console.print(title)
         for k, v in rows.items():
-            console.print(f"{k}: {repr(float(v)) if isinstance(v, (float, np.floating)) else v}")
+            console.print(f"{k}: {repr(float(v)) if _is_float(v) else v}")
         return
     for k, v in rows.items():
         if isinstance(v, float):

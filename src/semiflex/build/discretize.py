@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from semiflex.build.crossings import Crossings
 from semiflex.build.filaments import FilamentSet
@@ -154,6 +153,8 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         # node; separate nodes would leave zero-length segments (|d0| = 0) between them
         dup = (f[1:] == f[:-1]) & (np.diff(s) <= 1e-9 * max(1.0, float(box.lengths.max())))
         g = coo_matrix((np.ones(int(dup.sum())), (cid[:-1][dup], cid[1:][dup])), shape=(nx, nx))
+        from scipy.sparse.csgraph import connected_components  # loads scipy.sparse.linalg: on use
+
         nxn, xl_node = connected_components(g, directed=False)  # no duplicates: xl_node = 0..nx-1
         keep = np.concatenate([[True], ~dup])
         f, s, cid = f[keep], s[keep], xl_node[cid[keep]]

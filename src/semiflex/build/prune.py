@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from semiflex.build.crossings import Crossings
 
@@ -71,6 +70,8 @@ def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, in
             # cycles (e.g. three filaments crossing in a tiny triangle). Break every
             # cluster of close pairs at its first later crosslink in the same pass
             # (one per pass made the rule O(N²) in dense networks).
+            from scipy.sparse.csgraph import connected_components  # loads scipy.linalg: on use
+
             g = coo_matrix((np.ones(later.size), (earlier, later)), shape=(c.n, c.n))
             _, lab = connected_components(g, directed=True, connection="weak")
             _, first = np.unique(lab[later], return_index=True)
@@ -109,6 +110,8 @@ def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
     keep = np.zeros(n, bool)
     if c.n == 0:
         return keep, 0
+    from scipy.sparse.csgraph import breadth_first_order, connected_components  # loads scipy.linalg
+
     g = coo_matrix((np.ones(c.n), (c.fa, c.fb)), shape=(n, n)).tocsr()
     ncomp, label = connected_components(g, directed=False)
     sizes = np.bincount(label[alive], minlength=ncomp)

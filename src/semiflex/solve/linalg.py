@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from semiflex.errors import InputError, NumericalError
 
@@ -247,6 +246,8 @@ class SymmetricSolver:
             # positive — SuperLU then certifies definiteness as CHOLMOD does (an indefinite
             # Hessian sent Newton to another equilibrium). Minimum degree on A + Aᵀ: 2.5× less
             # fill and time than COLAMD on a 4.5e4-DOF network (measured).
+            import scipy.sparse.linalg as spla  # here only: the CHOLMOD paths never load it
+
             lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options={"SymmetricMode": True})
         except RuntimeError as exc:  # exactly singular
