@@ -260,6 +260,27 @@ def test_newton_through_indefinite_hessian(spring, lbfgs_cache, backend):
     SymmetricSolver(backend).factor(m.hessian(rn.x, F))
 
 
+def test_newton_end_game_is_fast_through_an_indefinite_start(spring):
+    """Through the indefinite start at γ = 0.3 the shift τ must rise above zero and shrink as
+    the minimum nears (the policy of solve.minimize, TAU_*): the last steps are Newton steps
+    with a vanishing shift, so each of the last two cuts the residual at least 100× on the
+    way to a tight tolerance (a shift kept at the scale of the soft modes gives the slow,
+    linear end game that 1e-10 would take tens of iterations to reach)."""
+    _, _, m = spring
+    trace = []
+
+    def seen(p):
+        if p.stage == "minimise" and p.total is None:
+            trace.append((p.info["shift"], p.info["residual"]))
+
+    r = minimize_newton(m, simple_shear(0.3), tol=1e-10, progress=seen)
+    assert r.converged, r.message
+    shifts = [s for s, _ in trace]
+    res = [x for _, x in trace]
+    assert max(shifts) > 0.0 and shifts[-1] < 1e-3 * max(shifts)
+    assert res[-1] <= 1e-10 and res[-2] <= 1e-2 * res[-3] and res[-1] <= 1e-2 * res[-2]
+
+
 # ------------------------------------------------------------------ bad input
 def test_nan_displacements(pin):
     """From the code: value_and_gradient and hessian check for NaN/inf and raise

@@ -110,14 +110,30 @@ def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_
                           time.perf_counter() - t0, "lbfgsb", str(res.message), nev[0])
 
 
+#: The shift τ of :func:`minimize_newton` (E_uu + τI) follows the most negative curvature of
+#: E_uu: each iteration starts from the last τ / TAU_DECREASE and multiplies by TAU_INCREASE
+#: until the factorisation succeeds (the first shift is TAU_START × mean|diag E_uu|); a τ that
+#: falls below TAU_FLOOR × mean|diag E_uu| becomes 0 (plain Newton, quadratic convergence).
+#: Under finite shear the affine start buckles filaments and E_uu stays indefinite for many
+#: iterations: the earlier policy (÷100, ×10, never back to 0) cost two failed factorisations
+#: per such iteration, and τ over-damped the step by up to 10×. With (3, 3): 40 factorisations
+#: instead of 108 for the demo network at γ = 0.05 (80k DOF, same energy to 1e-12), 65 instead
+#: of 179 at γ = 0.1 (where the earlier policy stopped in a local minimum 1e-3 higher), equal
+#: counts where E_uu is positive definite (benchmarks/bench_newton_shift.py).
+TAU_DECREASE = 3.0
+TAU_INCREASE = 3.0
+TAU_FLOOR = 1e-10
+TAU_START = 1e-10
+
+
 def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
                     backend: str = "auto", solver: SymmetricSolver | None = None,
                     progress: ProgressCallback | None = None) -> MinimizeResult:
     """Damped Newton on the assembled sparse Hessian.
 
-    Each iteration factorises E_uu (+ τI if it is not positive definite, τ grown ×10 until
-    the factorisation succeeds and gives a descent direction) and backtracks along the
-    Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
+    Each iteration factorises E_uu (+ τI if it is not positive definite: τ grown ×TAU_INCREASE
+    from the last τ/TAU_DECREASE until the factorisation succeeds and gives a descent
+    direction) and backtracks along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
     residual and the shift τ; and a last report with total = done and ``converged``.
@@ -151,7 +167,8 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
             break
         H = model.hessian(x, F)
         dscale = float(np.abs(H.diagonal()).mean())
-        tau = 0.0 if tau == 0.0 else tau / 100.0
+        tau = tau / TAU_DECREASE
+        tau = 0.0 if tau < TAU_FLOOR * dscale else tau
         for _ in range(60):
             try:
                 solve = solver.factor(H, shift=tau)
@@ -160,7 +177,7 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
                     break
             except NotPositiveDefinite:
                 pass
-            tau = max(10.0 * tau, 1e-10 * dscale)
+            tau = max(TAU_INCREASE * tau, TAU_START * dscale)
         else:
             msg = "could not find a descent direction"
             break

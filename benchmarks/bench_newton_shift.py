@@ -1,0 +1,99 @@
+"""Newton's shift policy under finite shear: factorisations and time, old policy beside the current.
+
+:func:`semiflex.solve.minimize.minimize_newton` factorises E_uu + τI; τ follows the most negative
+curvature (module constants TAU_DECREASE, TAU_INCREASE, TAU_FLOOR). At finite strain the
+affine start buckles filaments and E_uu stays indefinite for many iterations, so the policy
+decides how many factorisations fail before one succeeds and how strongly τ damps the step.
+This script runs the same strain steps with the earlier policy (100, 10, 0) and the current one
+on the same networks, interleaved (old, new, new, old, ...), and prints iterations,
+factorisations (failed ones included), wall time and the energy reached. Both must converge;
+where the energies differ beyond 1e-9 (relative) the two reached different local minima, and the
+lower one is named.
+
+    python benchmarks/bench_newton_shift.py [--rounds 2] [--quick]
+
+Networks (F-actin-like, ℓ_b = 0.012 μm, L = 2 μm, pins): the demo's (8 μm box, L/λ = 8, γ = 0.05,
+80k DOF), a 6 μm box at L/λ = 8 sheared to γ = 0.1, one at L/λ = 3 (γ = 0.05) and one at
+γ = 0.001 (E_uu positive definite: no shift needed). ``--quick`` keeps the 6 μm ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+import semiflex.solve.minimize as mz
+from semiflex import Box, Monodisperse, Species
+from semiflex.build import Density, NetworkSpec, build_network
+from semiflex.energy.model import EnergyModel
+from semiflex.protocols.shear import strain_sweep
+from semiflex.solve.linalg import SymmetricSolver
+
+OLD = (100.0, 10.0, 0.0)  # ÷, ×, floor (τ was never set back to 0); both start at TAU_START
+NEW = (mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR)
+CASES = [  # (box W μm, L/λ, seed, γ)
+    (8.0, 8.0, 1, 0.05),
+    (6.0, 8.0, 3, 0.1),
+    (6.0, 3.0, 2, 0.05),
+    (6.0, 8.0, 4, 0.001),
+]
+
+
+def one(model, gamma: float, policy) -> dict:
+    mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR = policy
+    solver = SymmetricSolver("auto")
+    count = [0]
+    factor = solver.factor
+
+    def counted(H, shift=0.0):
+        count[0] += 1
+        return factor(H, shift=shift)
+
+    solver.factor = counted
+    t0 = time.perf_counter()
+    s = strain_sweep(model, [gamma], method="newton", solver=solver)
+    dt = time.perf_counter() - t0
+    mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR = NEW
+    return {"s": dt, "it": s.steps[-1].iterations, "fac": count[0], "E": float(s.energy[-1]),
+            "converged": bool(s.converged), "backend": solver.backend}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=2, help="interleaved pairs per network (default 2)")
+    ap.add_argument("--quick", action="store_true", help="only the 6 μm networks")
+    args = ap.parse_args(argv)
+    print(f"Newton shift policy (τ ÷, ×, floor): old {OLD} vs current {NEW}; load average "
+          f"{'%.2f %.2f %.2f' % os.getloadavg()}")
+    sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    for W, Ll, seed, g in CASES:
+        if args.quick and W > 6.0:
+            continue
+        net, _ = build_network(NetworkSpec(Box.square(W), (sp,), (Density(L_over_lambda=Ll),), seed=seed))
+        model = EnergyModel(net)
+        res = {"old": [], "new": []}
+        for r in range(args.rounds):
+            for k in (("old", "new") if r % 2 == 0 else ("new", "old")):
+                res[k].append(one(model, g, OLD if k == "old" else NEW))
+        o, n = res["old"][0], res["new"][0]
+        ratio = statistics.median(a["s"] / b["s"] for a, b in zip(res["old"], res["new"]))
+        dE = (o["E"] - n["E"]) / abs(n["E"])
+        where = "same minimum" if abs(dE) <= 1e-9 else ("current lower" if dE > 0 else "old lower")
+        print(f"  W {W:g} μm, L/λ {Ll:g}, seed {seed}, γ {g:g}, {model.n_free} DOF ({n['backend']}):")
+        for k, x in (("old", o), ("current", n)):
+            ts = ", ".join(f"{a['s']:.1f}" for a in res["old" if k == "old" else "new"])
+            print(f"    {k:8s} {x['it']:3d} iterations, {x['fac']:3d} factorisations, {ts} s, "
+                  f"E {x['E']:.12g} pN·μm, converged {x['converged']}")
+        print(f"    old/current time {ratio:.2f}× (median of paired rounds); energies: {where} "
+              f"(relative difference {dE:.1e})")
+        if not (o["converged"] and n["converged"]):
+            print("    NOT CONVERGED: the comparison is void")
+    print(f"  load average after {'%.2f %.2f %.2f' % os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
