@@ -517,6 +517,27 @@ def test_entropic_terms_replace_only_stretch(net):
     assert isinstance(terms[1], Bending)
 
 
+def test_entropic_slack_at_each_species_temperature():
+    """entropic_terms takes k_BT from each segment's species by default: a species given
+    L_p = 2 μm at twice room temperature has the same L_p (hence the same slack
+    L0²/(12 L_p)) as one given L_p = 2 μm at room temperature, although its κ is twice as
+    large; an explicit kBT still overrides it for every segment."""
+    spans = {}
+    for kBT in (4.1e-3, 8.2e-3):
+        sp = Species.from_persistence_length("actin", 1.0, 2.0, Monodisperse(2.0), kBT=kBT)
+        spec = NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=8),),
+                           crosslinks=CrosslinkSpec(min_spacing=0.05), interior_nodes=1, seed=2)
+        st = entropic_terms(build_network(spec)[0])[0]
+        np.testing.assert_array_equal(np.broadcast_to(st.kBT, (st.n_elements,)), kBT)
+        L0s = st.span_rest_length
+        np.testing.assert_allclose(st.span_contour_length, L0s + L0s ** 2 / (12 * 2.0), rtol=1e-14)
+        spans[kBT] = (st, build_network(spec)[0])
+    _, net_hot = spans[8.2e-3]
+    forced = entropic_terms(net_hot, kBT=4.1e-3)[0]  # κ twice as large at room temperature: L_p = 4 μm
+    L0s = forced.span_rest_length
+    np.testing.assert_allclose(forced.span_contour_length, L0s + L0s ** 2 / (12 * 4.0), rtol=1e-14)
+
+
 def test_crosslink_spans_run_from_crosslink_to_crosslink(net):
     """Every span starts at a chain start or a crosslink node, no crosslink node lies inside a
     span, and each span's elements are consecutive segments of one filament."""

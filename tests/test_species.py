@@ -185,6 +185,23 @@ def test_species_moduli():
     assert p.persistence_length == pytest.approx(17.0)
 
 
+def test_persistence_length_at_the_species_own_temperature():
+    """A species given L_p at another temperature reports that L_p back (it used to divide by
+    room temperature's k_BT whatever the species was built with), keeps its k_BT through
+    to_dict/from_dict, and a room-temperature species' dictionary is unchanged (no kBT key)."""
+    hot = Species.from_persistence_length("hot", 3.0, 17.0, Monodisperse(1.0), kBT=8.2e-3)
+    assert hot.kappa == pytest.approx(17.0 * 8.2e-3, rel=1e-15)
+    assert hot.persistence_length == pytest.approx(17.0, rel=1e-15)
+    assert hot.kBT == 8.2e-3 and Species.from_dict(hot.to_dict()) == hot
+    room = Species.from_persistence_length("room", 3.0, 17.0, Monodisperse(1.0))
+    assert "kBT" not in room.to_dict() and room.kBT == KBT
+    given = Species.from_dict({"name": "t", "mu": 3.0, "Lp": 17.0, "kBT": 8.2e-3,
+                               "lengths": {"kind": "mono", "L": 1.0}})
+    assert given.kappa == pytest.approx(17.0 * 8.2e-3, rel=1e-15) and given.persistence_length == pytest.approx(17.0)
+    with pytest.raises(InputError, match="kBT"):
+        Species("bad", 1.0, 1e-3, Monodisperse(1.0), kBT=-1.0)
+
+
 @pytest.mark.parametrize("sp", [
     Species("a", 1.0, 1e-4, Monodisperse(2.0)),
     Species("b", 5.0, 0.2, Bidisperse(1.0, 5.0, long_length_fraction=0.3), Nematic(0.4, 0.3)),

@@ -9,6 +9,7 @@ and HDF5 files round-trip exactly.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -353,6 +354,8 @@ class Species:
     kappa : bending modulus κ, pN·μm² (κ = L_p k_BT, 2.7; see ``from_persistence_length``).
     lengths : length distribution.
     orientation : orientation distribution (default isotropic).
+    kBT : thermal energy k_BT, pN·μm, at which L_p = κ/k_BT is quoted (default room temperature,
+        4.1e-3; ``from_persistence_length`` records the one it was given).
     """
 
     name: str
@@ -360,12 +363,14 @@ class Species:
     kappa: float
     lengths: LengthDistribution
     orientation: OrientationDistribution = Isotropic()
+    kBT: float = KBT
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise InputError(f"species name must be a non-empty string, got {self.name!r}")
         object.__setattr__(self, "mu", limits.check("mu", self.mu, f"species {self.name!r}: mu"))
         object.__setattr__(self, "kappa", _positive(f"species {self.name!r}: kappa", self.kappa))
+        object.__setattr__(self, "kBT", _positive(f"species {self.name!r}: kBT", self.kBT))
         # the ranges of docs/formats.md ("Physical ranges"): ℓ_b, then ℓ_b/⟨L⟩
         lb = limits.check("l_b", np.sqrt(self.kappa / self.mu),
                           f"species {self.name!r}: l_b = sqrt(kappa/mu) = sqrt({self.kappa:g}/{self.mu:g})")
@@ -387,7 +392,7 @@ class Species:
         Lp, kBT = _positive(f"species {name!r}: Lp", Lp), _positive("kBT", kBT)
         mu = limits.check("mu", mu, f"species {name!r}: mu")
         limits.check("l_b", np.sqrt(Lp * kBT / mu), f"species {name!r}: l_b = sqrt(Lp·kBT/mu) from Lp = {Lp:g}")
-        return cls(name, mu, Lp * kBT, lengths, orientation)
+        return cls(name, mu, Lp * kBT, lengths, orientation, kBT)
 
     @property
     def l_b(self) -> float:
@@ -396,18 +401,21 @@ class Species:
 
     @property
     def persistence_length(self) -> float:
-        """L_p = κ / k_BT, μm."""
-        return self.kappa / KBT
+        """L_p = κ / k_BT, μm, at the species' own k_BT (``kBT``)."""
+        return self.kappa / self.kBT
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "mu": self.mu, "kappa": self.kappa,
-                "lengths": self.lengths.to_dict(), "orientation": self.orientation.to_dict()}
+        d = {"name": self.name, "mu": self.mu, "kappa": self.kappa,
+             "lengths": self.lengths.to_dict(), "orientation": self.orientation.to_dict()}
+        if self.kBT != KBT:  # room temperature is left out: files and identities stay as they were
+            d["kBT"] = self.kBT
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Species":
         if not isinstance(d, dict):
             raise InputError(f"species must be a table, got {d!r}")
-        unknown = set(d) - {"name", "mu", "kappa", "l_b", "Lp", "lengths", "orientation"}
+        unknown = set(d) - {"name", "mu", "kappa", "l_b", "Lp", "lengths", "orientation", "kBT"}
         if unknown:
             raise InputError(f"species: unknown field(s) {sorted(unknown)}")
         name = d.get("name")
@@ -415,14 +423,16 @@ class Species:
             raise InputError(f"species {name!r}: needs 'mu' and 'lengths'")
         lengths = length_distribution_from_dict(d["lengths"])
         orient = orientation_from_dict(d.get("orientation", {"kind": "isotropic"}))
-        for k in ("mu", "kappa", "l_b", "Lp"):
+        for k in ("mu", "kappa", "l_b", "Lp", "kBT"):
             if k in d:
                 _require_number(d[k], f"species {name!r}: {k}")
         given = [k for k in ("kappa", "l_b", "Lp") if k in d]
         if len(given) != 1:
             raise InputError(f"species {name!r}: give exactly one of kappa, l_b, Lp (got {given})")
+        kBT = d.get("kBT", KBT)
         if given[0] == "kappa":
-            return cls(name, d["mu"], d["kappa"], lengths, orient)
+            return cls(name, d["mu"], d["kappa"], lengths, orient, kBT)
         if given[0] == "l_b":
-            return cls.from_bending_length(name, d["mu"], d["l_b"], lengths, orient)
-        return cls.from_persistence_length(name, d["mu"], d["Lp"], lengths, orient)
+            sp = cls.from_bending_length(name, d["mu"], d["l_b"], lengths, orient)
+            return sp if kBT == KBT else dataclasses.replace(sp, kBT=kBT)
+        return cls.from_persistence_length(name, d["mu"], d["Lp"], lengths, orient, kBT)

@@ -650,17 +650,20 @@ def entropic_stretch(hookean: HookeanStretch, kappa, kBT=KBT, span=None,
                            transverse_modes=transverse_modes)
 
 
-def entropic_terms(net, kBT: float = KBT, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
+def entropic_terms(net, kBT: float | None = None, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
     """:func:`~semiflex.energy.terms.network_terms` with the HookeanStretch replaced by an
     EntropicStretch: κ of each segment's species, the slack of each crosslink-to-crosslink span
     (:func:`crosslink_spans`; L_arc,span = L0,span + m L0,span²/(12 L_p), L0,span the span's
     reference length, so the network is stress free as built) shared by its elements in
     series, ``transverse_modes`` 1 (2D, default) or 2 (printed 3D (2.16)). Bending and
     crosslink terms are unchanged. The force–extension of a span does not depend on the number
-    of interior nodes."""
+    of interior nodes. ``kBT`` (pN·μm): one value for every segment, or None (default): each
+    segment at its species' ``Species.kBT``."""
     terms = list(network_terms(net))
     i = _stretch_index(terms)
     kappa = np.array([s.kappa for s in net.species])[terms[i].group]
+    if kBT is None:  # each segment at its species' temperature (Species.kBT, room temperature by default)
+        kBT = np.array([s.kBT for s in net.species])[terms[i].group]
     terms[i] = entropic_stretch(terms[i], kappa, kBT, span=crosslink_spans(net),
                                 transverse_modes=transverse_modes)
     return terms
@@ -672,7 +675,7 @@ def matched_hookean(term: EntropicStretch) -> HookeanStretch:
                           mu=term.linear_modulus)
 
 
-def matched_hookean_terms(net, kBT: float = KBT, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
+def matched_hookean_terms(net, kBT: float | None = None, transverse_modes: int = TRANSVERSE_MODES_2D) -> list[Term]:
     """network_terms with each segment's μ set to its entropic linear modulus (k0·L0 of its span)."""
     terms = entropic_terms(net, kBT, transverse_modes)
     i = [j for j, t in enumerate(terms) if isinstance(t, EntropicStretch)][0]
