@@ -32,7 +32,8 @@ class _LazyConsole:
     def __init__(self):
         self._c = None
 
-    def __getattr__(self, name):
+    def real(self):
+        """The rich Console itself (for rich objects that take one, e.g. Progress)."""
         if self._c is None:
             from rich.console import Console
 
@@ -40,7 +41,10 @@ class _LazyConsole:
             if not c.is_terminal:
                 c = Console(stderr=False, highlight=False, width=10_000, soft_wrap=True)
             self._c = c
-        return getattr(self._c, name)
+        return self._c
+
+    def __getattr__(self, name):
+        return getattr(self.real(), name)
 
 
 def _console():
@@ -77,7 +81,7 @@ def _progress_bars(args):
 
     if getattr(args, "json", False) or not (sys.stdout.isatty() and sys.stderr.isatty()):
         return contextlib.nullcontext(None)
-    return _ProgressBars(_console())
+    return _ProgressBars(_console().real())
 
 
 class _ProgressBars:
@@ -1104,6 +1108,8 @@ def _model_warning_printer(orig):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if "matplotlib" not in sys.modules:  # the command draws files, never windows; a program that
+        os.environ.setdefault("MPLBACKEND", "Agg")  # runs main() after loading matplotlib keeps its own
     with warnings.catch_warnings():  # restored on return (main may run inside another program)
         warnings.simplefilter("default", ModelWarning)  # shown once per message, never an error
         warnings.showwarning = _model_warning_printer(warnings.showwarning)

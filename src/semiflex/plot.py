@@ -1,20 +1,19 @@
-"""Figures (matplotlib, Agg backend). Functions take results and return the Figure; saving
-goes through :func:`save_figure`, which writes atomically."""
+"""Figures (matplotlib). Functions take results and return the Figure; saving goes through
+:func:`save_figure`, which writes atomically. Importing this module leaves matplotlib's backend
+as the program chose it (a notebook keeps its inline figures); the ``semiflex`` command draws
+with Agg (``MPLBACKEND``, set by :func:`semiflex.cli.main`)."""
 
 from __future__ import annotations
 
 import os
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.colors import LinearSegmentedColormap, to_rgba_array
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.colors import LinearSegmentedColormap, to_rgba_array  # noqa: E402
-
-from semiflex.errors import InputError  # noqa: E402
-from semiflex.store import atomic_path  # noqa: E402
+from semiflex.errors import InputError
+from semiflex.store import atomic_path
 
 SPECIES_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
 

@@ -1,6 +1,6 @@
 """Figures of the deformation analyses (:mod:`semiflex.analysis`): every function takes
-analysis results and returns a matplotlib Figure (Agg backend); save with
-:func:`semiflex.plot.save_figure` (atomic).
+analysis results and returns a matplotlib Figure (in the program's backend, see semiflex.plot);
+save with :func:`semiflex.plot.save_figure` (atomic).
 
 * :func:`plot_nonaffinity` — Γ(r) vs r/ℓ_c, log–log, several curves (Figs. 3.8, 4.4).
 * :func:`plot_gamma_map` — a grid map (Γ, length density, B) as an image with colour bar,
@@ -14,14 +14,11 @@ analysis results and returns a matplotlib Figure (Agg backend); save with
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.colors import LogNorm, TwoSlopeNorm  # noqa: E402
-from matplotlib.tri import Triangulation  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.colors import LogNorm, TwoSlopeNorm
+from matplotlib.tri import Triangulation
 
 SPECIES_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
 

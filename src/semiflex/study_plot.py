@@ -63,9 +63,6 @@ def output_paths(study, out_dir: str | Path) -> tuple[Path, Path]:
 
 def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     """Write ``<out_prefix>.png`` and ``.svg``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     spec = study.plot
