@@ -31,7 +31,7 @@ def test_fuzz_inputs_under_a_memory_cap(tmp_path):
     here = Path(__file__).parent
     report = tmp_path / "rss.txt"
     code = ("import resource, sys, pytest\n"
-            f"rc = pytest.main([{str(here / 'fuzz_inputs.py')!r}, '-q', '-p', 'no:cacheprovider', "
+            f"rc = pytest.main([{str(here / 'fuzz_inputs.py')!r}, '-q', '-n', '0', '-p', 'no:cacheprovider', "
             f"'-W', 'ignore::DeprecationWarning', '--basetemp', {str(tmp_path / 'base')!r}])\n"
             f"open({str(report)!r}, 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))\n"
             "sys.exit(int(rc))\n")
