@@ -111,3 +111,30 @@ def test_a_factor_that_accepts_a_zero_mode_cannot_pollute_the_response(amplitude
         assert lr.zero_modes and "zero mode" in lr.zero_modes["reason"]
     else:
         assert lr.zero_modes == {}
+
+
+def test_pseudo_inverse_iteration_stops_at_its_round_off_floor():
+    """The composite matrix of Fig. 4.2 at L/λ = 1 (ℓ_b = 0.001 μm, 18 804 DOF, no impurities,
+    seed 0) has E_uu singular for every backend. Its pseudo-inverse iteration settles in five
+    iterations at a change of 1–4e-12 × the Born term, which is round-off of E_FF − E_Fu Y and
+    lay on either side of the old stopping rule (1e-12 × Born) by chance: the same converged
+    modulus was reported with one backend and refused with another. It must now come out with
+    every backend, the same to 1e-6, with the floor reached named, and equal to the modulus
+    from the element energies of its own relaxed field."""
+    from semiflex.analysis import composite as cp
+
+    Gs = []
+    for be in available_backends():
+        m = cp.composite_point(10.0, 1.0, 0.0, 0, backend=be)
+        assert m.rigid
+        tot = sum(sum(d.values()) for d in m.energies.values())
+        assert 2 * tot / 10.0 ** 2 == pytest.approx(m.G, rel=1e-6)
+        Gs.append(m.G)
+    assert max(Gs) == pytest.approx(min(Gs), rel=1e-6)
+    # the response itself: the zero-mode path ran and says how it stopped, with a small floor
+    net = cp.build_composite(10.0, 1.0, 0.0, seed=0)[0]
+    for be in available_backends():
+        lr = linear_response(EnergyModel(net), backend=be)
+        assert lr.zero_modes["stopped"] in ("change below tolerance", "round-off floor"), lr.zero_modes
+        assert lr.zero_modes["floor"] <= 1e-10 * lr.G_born
+        assert lr.G == pytest.approx(min(Gs), rel=1e-6)

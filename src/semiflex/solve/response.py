@@ -164,6 +164,7 @@ def _refuse_zero_mode_solution(H, Y) -> None:
 ZERO_MODE_SHIFT = 1e-12  # ε of the regularised factorisation, × the median diagonal of E_uu
 ZERO_MODE_GTOL = 1e-12   # iteration stops when C changes by ≤ this × the Born term (+ 1e-9 of C)
 ZERO_MODE_MAXITER = 100
+ZERO_MODE_FLOOR = 1e-10  # a change of C that stops falling below this × the Born term is round-off
 
 
 def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
@@ -178,8 +179,13 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     factorisation of E_uu + εI (ε = ZERO_MODE_SHIFT × the median diagonal):
     Y ← Y + (E_uu + εI)⁻¹ (E_uF − E_uu Y), which leaves the zero modes untouched and converges
     on the range (by ε/(λ + ε) per iteration for an eigenvalue λ), until C changes by less than
-    ZERO_MODE_GTOL × the Born term + 1e-9 × C (ConvergenceError if that is not reached in
-    ZERO_MODE_MAXITER iterations). A matrix that is not even semidefinite (an unstable state)
+    ZERO_MODE_GTOL × the Born term + 1e-9 × C, or until the change has stopped falling (three
+    iterations without halving its smallest value) at a level of at most ZERO_MODE_FLOOR × the
+    Born term: that level is the round-off of E_FF − E_Fu Y (measured 1–4e-12 × Born on an
+    18 804-DOF network at L/λ = 1, where the first rule alone accepted or refused the same
+    converged C by chance). ConvergenceError if neither is reached in ZERO_MODE_MAXITER
+    iterations. The info dict gives the last change and the floor (pN/μm), which bound the
+    error of C. A matrix that is not even semidefinite (an unstable state)
     fails the shifted factorisation: NotRigidError. A network that is floppy as a whole comes out
     with C at round-off (measure_shear then reports G = 0).
     Returns (C4 (4, 4), Y (n, 4), info dict)."""
@@ -196,7 +202,8 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     Y = np.zeros_like(HuF)
     R = HuF.copy()
     C = HFF / A
-    change = np.inf
+    change = best = np.inf
+    stale, stopped = 0, "change below tolerance"
     for it in range(1, ZERO_MODE_MAXITER + 1):
         Y = Y + solve(R)
         R = HuF - H @ Y
@@ -207,9 +214,17 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
         C = C_new
         if change <= ZERO_MODE_GTOL * born + 1e-9 * float(np.abs(C).max()):
             break
+        if change < 0.5 * best:
+            best, stale = change, 0
+        else:
+            stale += 1
+        if stale >= 3 and best <= ZERO_MODE_FLOOR * born:
+            stopped = "round-off floor"
+            break
     else:
         raise ConvergenceError(
             f"E_uu has zero modes ({why}) and the pseudo-inverse iteration did not settle: C still "
             f"changed by {change:.2g} pN/μm after {ZERO_MODE_MAXITER} iterations; no modulus reported")
     res = float(np.abs(R).max() / (np.abs(HuF).max() or 1.0))
-    return C, Y, {"reason": why, "shift": eps, "iterations": it, "residual": res, "last_change": change}
+    return C, Y, {"reason": why, "shift": eps, "iterations": it, "residual": res, "last_change": change,
+                  "floor": min(best, change), "stopped": stopped}
