@@ -33,7 +33,14 @@ def test_fuzz_inputs_under_a_memory_cap(tmp_path):
     code = ("import resource, sys, pytest\n"
             f"rc = pytest.main([{str(here / 'fuzz_inputs.py')!r}, '-q', '-n', '0', '-p', 'no:cacheprovider', "
             f"'-W', 'ignore::DeprecationWarning', '--basetemp', {str(tmp_path / 'base')!r}])\n"
-            f"open({str(report)!r}, 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))\n"
+            # VmHWM: the peak of this program's own memory map. ru_maxrss would also count the
+            # pages of the forked parent before exec (a pytest worker that has run other files).
+            "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "try:\n"
+            "    peak = next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM:'))\n"
+            "except (OSError, StopIteration):\n"
+            "    pass\n"
+            f"open({str(report)!r}, 'w').write(str(peak))\n"
             "sys.exit(int(rc))\n")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900,
