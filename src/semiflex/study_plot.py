@@ -140,6 +140,10 @@ def _field_panels(study, done):
         u = linear_response(EnergyModel(net)).nonaffine_per_strain
         plot_displacement_field(net, u, ax=ax, per_unit_strain=True,
                                 title=f"{series}\nnon-affine/affine = {row.get('nonaffine_ratio', float('nan')):.3g}")
+        # 1e5 segments and arrows per panel: drawn as pixels in the SVG too (the full preset's
+        # vector file was 493 MB); axes, labels and text stay vector
+        for artist in ax.collections:
+            artist.set_rasterized(True)
     if not groups:
         axes[0][0].text(0.5, 0.5, "no runs done", ha="center", va="center")
     fig.suptitle(f"Fig. {study.figure}: {study.title}  [{study.preset}]", fontsize=9)
@@ -160,7 +164,7 @@ def _save(fig, out_prefix) -> list[str]:
             from semiflex.store import atomic_path
 
             with atomic_path(p) as tmp:
-                fig.savefig(tmp, format="svg", bbox_inches="tight")
+                fig.savefig(tmp, format="svg", bbox_inches="tight", dpi=200)  # dpi: rasterised parts only
         else:
             save_figure(fig, p)
         paths.append(p)
