@@ -25,9 +25,9 @@ from semiflex.errors import (
     SemiflexError,
 )
 
+from semiflex.units import KBT  # thermal energy at room temperature, pN·μm (defined once)
+
 __version__ = "0.1.0"
-KBT = 4.1e-3
-"""Thermal energy at room temperature, pN·μm."""
 
 #: public name -> module that defines it, imported on first access
 _LAZY = {

@@ -19,7 +19,7 @@ import scipy  # submodules load on first use (SciPy ≥ 1.9): scipy.integrate on
 from semiflex import limits
 from semiflex.errors import InputError
 
-KBT = 4.1e-3  # pN·μm
+from semiflex.units import KBT  # pN·μm, defined once
 
 
 def _positive(name: str, value: float) -> float:

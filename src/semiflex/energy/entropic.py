@@ -101,7 +101,7 @@ from scipy.special import zeta
 from semiflex.energy.terms import HookeanStretch, Term, _ro, network_terms
 from semiflex.errors import InputError, NumericalError
 
-KBT = 4.1e-3  # pN·μm
+from semiflex.units import KBT  # pN·μm, defined once
 PI = np.pi
 PI2 = PI * PI
 

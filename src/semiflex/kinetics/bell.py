@@ -20,7 +20,7 @@ import numpy as np
 
 from semiflex.errors import InputError
 
-KBT = 4.1e-3  # pN·μm
+from semiflex.units import KBT  # pN·μm, defined once
 
 SCHEMES = ("dissertation", "gillespie")
 
