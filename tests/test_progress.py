@@ -165,19 +165,7 @@ def test_reproduce_reports_monotone_runs(tmp_path, monkeypatch, capsys):
 
 # ------------------------------------------------------------------ the command line
 
-TINY_TOML = """
-seed = 1
-[box]
-W = 4.0
-[[species]]
-name = "actin"
-mu = 1.0
-l_b = 0.012
-lengths = { kind = "mono", L = 2.0 }
-density = { L_over_lambda = 4.0 }
-[crosslinks]
-mode = "pin"
-"""
+from networks import TINY_TOML  # noqa: E402  (tests/networks.py)
 
 
 def _env():

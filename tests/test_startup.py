@@ -16,19 +16,7 @@ import sys
 
 import pytest
 
-SMALL_TOML = """
-seed = 1
-[box]
-W = 4.0
-[[species]]
-name = "actin"
-mu = 1.0
-l_b = 0.012
-lengths = { kind = "mono", L = 2.0 }
-density = { L_over_lambda = 4.0 }
-[crosslinks]
-mode = "pin"
-"""
+from networks import TINY_TOML as SMALL_TOML  # tests/networks.py
 
 HEAVY = ("scipy.stats", "scipy.integrate", "scipy.optimize", "matplotlib", "h5py", "pandas", "dask")
 
