@@ -162,6 +162,9 @@ def main(argv=None) -> int:
     m = res["median_s"]
     print(f"semiflex start-up ({res['semiflex']}; {args.rounds} interleaved rounds, medians; paired ratios)")
     print(f"  {res['load_before']} before, {res['load_after']} after")
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        print("  PYTHONDONTWRITEBYTECODE is set: semiflex's modules are compiled at every start (a user's "
+              "install caches them); unset it for the figures a user sees")
     print(f"  python -c 'import numpy'   {m['numpy']:7.3f} s")
     print(f"  import floor               {m['floor']:7.3f} s   (numpy, scipy.sparse, h5py, CHOLMOD wrapper)")
     for k in ("version", "help"):
