@@ -69,7 +69,7 @@ def test_study_path_from_another_folder_and_status_creates_nothing(tmp_path, cap
     scratch = tmp_path / "scratch"
     scratch.mkdir()
     monkeypatch.chdir(scratch)
-    rel = os.path.relpath(ROOT / "studies" / "fig3_4.toml", scratch)
+    rel = os.path.relpath(ROOT / "src" / "semiflex" / "studies" / "fig3_4.toml", scratch)
     assert main(["study", "status", rel, "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["study"] == "fig3_4" and d["done"] == 0 and d["pending"] == d["total"] > 0

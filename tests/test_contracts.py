@@ -470,3 +470,24 @@ print(json.dumps(sorted(m for m in sys.modules if m.startswith("semiflex"))))
     excluded = [e[:-3].replace("/", ".") if e.endswith(".py") else e.replace("/", ".") for e in STUDY_EXCLUDED]
     bad = [m for m in loaded for e in excluded if m == f"semiflex.{e}" or m.startswith(f"semiflex.{e}.")]
     assert not bad, f"study tasks imported modules left out of the study identity: {bad}"
+
+
+def test_studies_ship_with_the_package():
+    """`semiflex reproduce` and `semiflex study run fig3_4` find their study files in the
+    installed package (src/semiflex/studies/, package data in pyproject.toml), not in a source
+    checkout: every study file matches the declared package-data glob."""
+    import fnmatch
+    import importlib.resources
+    import tomllib
+    from pathlib import Path
+
+    from semiflex.cli import STUDIES_DIR
+
+    root = Path(__file__).resolve().parents[1]
+    shipped = importlib.resources.files("semiflex") / "studies"
+    names = sorted(p.name for p in Path(str(shipped)).glob("*.toml"))
+    assert len(names) >= 20 and "fig3_4.toml" in names
+    assert Path(str(shipped)).resolve() == STUDIES_DIR.resolve()
+    globs = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["setuptools"]["package-data"]["semiflex"]
+    for n in names:
+        assert any(fnmatch.fnmatch(f"studies/{n}", g) for g in globs), n

@@ -355,7 +355,7 @@ def test_fig5_studies_request_the_branches_they_show():
     import tomllib
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1] / "studies"
+    root = Path(__file__).resolve().parents[1] / "src" / "semiflex" / "studies"
     doc7 = tomllib.loads((root / "fig5_7.toml").read_text())
     assert {s["options"]["phi"] for s in doc7["series"]} == {-np.pi / 4}
     doc5 = tomllib.loads((root / "fig5_5.toml").read_text())

@@ -742,7 +742,7 @@ def cmd_rheology(args) -> int:
     return 0
 
 
-STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
+STUDIES_DIR = Path(__file__).resolve().parent / "studies"  # package data: works from any install
 
 
 def _study_path(name: str) -> Path:
@@ -1008,7 +1008,7 @@ def build_parser() -> argparse.ArgumentParser:
     ss = st.add_subparsers(dest="study_command", required=True)
 
     def common(q, out=False):
-        q.add_argument("study", help="STUDY.toml or a name in studies/ (e.g. fig3_4 or 3.4)")
+        q.add_argument("study", help="STUDY.toml or the name of a shipped study (src/semiflex/studies/, e.g. fig3_4 or 3.4)")
         q.add_argument("--preset", default="quick", help=PRESET_HELP)
         q.add_argument("--results", default="semiflex-results", help="results directory")
         q.add_argument("--json", action="store_true")

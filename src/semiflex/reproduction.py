@@ -1,6 +1,6 @@
 """Claims of the dissertation as statistical tests on study results, and the reproduction report.
 
-A study file (``studies/*.toml``) lists the dissertation's statements about its figure as
+A study file (``src/semiflex/studies/*.toml``, shipped with the package) lists the dissertation's statements about its figure as
 ``[[claims]]``; each names a *test* on a *metric* at a grid point of one or two *series*::
 
     [[claims]]
