@@ -522,17 +522,16 @@ def test_entropic_slack_at_each_species_temperature():
     L_p = 2 μm at twice room temperature has the same L_p (hence the same slack
     L0²/(12 L_p)) as one given L_p = 2 μm at room temperature, although its κ is twice as
     large; an explicit kBT still overrides it for every segment."""
-    spans = {}
     for kBT in (4.1e-3, 8.2e-3):
         sp = Species.from_persistence_length("actin", 1.0, 2.0, Monodisperse(2.0), kBT=kBT)
         spec = NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=8),),
                            crosslinks=CrosslinkSpec(min_spacing=0.05), interior_nodes=1, seed=2)
-        st = entropic_terms(build_network(spec)[0])[0]
+        net_kbt = build_network(spec)[0]
+        st = entropic_terms(net_kbt)[0]
         np.testing.assert_array_equal(np.broadcast_to(st.kBT, (st.n_elements,)), kBT)
         L0s = st.span_rest_length
         np.testing.assert_allclose(st.span_contour_length, L0s + L0s ** 2 / (12 * 2.0), rtol=1e-14)
-        spans[kBT] = (st, build_network(spec)[0])
-    _, net_hot = spans[8.2e-3]
+    net_hot = net_kbt  # the last one built: k_BT = 8.2e-3
     forced = entropic_terms(net_hot, kBT=4.1e-3)[0]  # κ twice as large at room temperature: L_p = 4 μm
     L0s = forced.span_rest_length
     np.testing.assert_allclose(forced.span_contour_length, L0s + L0s ** 2 / (12 * 4.0), rtol=1e-14)
