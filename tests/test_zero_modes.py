@@ -138,3 +138,37 @@ def test_pseudo_inverse_iteration_stops_at_its_round_off_floor():
         assert lr.zero_modes["stopped"] in ("change below tolerance", "round-off floor"), lr.zero_modes
         assert lr.zero_modes["floor"] <= 1e-10 * lr.G_born
         assert lr.G == pytest.approx(min(Gs), rel=1e-6)
+
+
+def test_soft_modes_far_below_the_shift_are_resolved():
+    """E_uu with exact zero modes and soft modes at 1e-3 … 10 × the shift ε of the regularised
+    factorisation (the Fig. 4.6 full-preset network at L/λ = 1, ℓ_b = 0.001 μm has such bending
+    modes). The moduli need every soft mode: contribution b²/λ each. The iterated Tikhonov step
+    contracts by ε/(λ + ε), 0.999 per iteration for λ = 1e-3 ε, and cannot settle in 100
+    iterations; conjugate gradients preconditioned by the same factor must give the exact
+    pseudo-inverse moduli. E_uu is diagonal so that its soft eigenvalues are exact, not round-off;
+    the coupling is built so that the exact moduli are the identity / A."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.response import ZERO_MODE_SHIFT, _response_with_zero_modes
+
+    rng = np.random.default_rng(4)
+    n = 60
+    w = rng.uniform(0.5, 2.0, n)
+    scale = float(np.median(w[3:]))
+    soft = np.array([1e-3, 1e-2, 0.1, 1.0, 10.0]) * ZERO_MODE_SHIFT
+    w[3:8] = soft * scale
+    w[:3] = 0.0  # exact zero modes, not coupled to the cell deformation
+    scale = float(np.median(w[w > 0]))
+    w[3:8] = soft * scale  # relative to the median the factorisation uses
+    B = rng.normal(size=(n, 4)) * np.sqrt(w)[:, None]  # b_k ~ √λ_k: every mode contributes O(1)
+    B[:3] = 0.0
+    live = w > 0
+    Schur = B[live].T @ (B[live] / w[live, None])
+    A = 2.5
+    HFF = Schur + np.eye(4)
+    for be in available_backends():
+        C, Y, info = _response_with_zero_modes(SymmetricSolver(be), sp.diags(w).tocsc(), B, HFF, A, "test")
+        np.testing.assert_allclose(C, np.eye(4) / A, rtol=0, atol=1e-9)
+        assert info["iterations"] < 30, info
+        assert np.abs(Y[:3]).max() == 0.0  # the zero modes are never touched

@@ -175,19 +175,29 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     about it at no cost), or any other mechanism the cell deformation does not drive, has zero
     modes in E_uu but finite moduli: the elastic energy is bounded below, so the full Hessian is
     positive semidefinite and E_uF lies in the range of E_uu; the minimum over u is reached on
-    that range. Y = E_uu⁺ E_uF is computed by iterated Tikhonov regularisation with one
-    factorisation of E_uu + εI (ε = ZERO_MODE_SHIFT × the median diagonal):
-    Y ← Y + (E_uu + εI)⁻¹ (E_uF − E_uu Y), which leaves the zero modes untouched and converges
-    on the range (by ε/(λ + ε) per iteration for an eigenvalue λ), until C changes by less than
-    ZERO_MODE_GTOL × the Born term + 1e-9 × C, or until the change has stopped falling (three
+    that range. Y = E_uu⁺ E_uF is computed by conjugate gradients on E_uu Y = E_uF (the four
+    columns side by side), preconditioned by one factorisation of E_uu + εI (ε = ZERO_MODE_SHIFT
+    × the median diagonal). The preconditioner shares E_uu's eigenvectors, so from Y = 0 every
+    iterate stays on the range and the zero modes are never touched; the preconditioned
+    spectrum is λ/(λ + ε), clustered at 1 except for the soft modes with λ ≲ ε, which CG
+    resolves in about one iteration each. (The iterated Tikhonov step used before,
+    Y ← Y + (E_uu + εI)⁻¹(E_uF − E_uu Y), contracts by ε/(λ + ε) per iteration: on the full-preset
+    Fig. 4.6 network at L/λ = 1, ℓ_b = 0.001 μm, seed 1, 120 962 DOF, its change of C was still
+    6.8e-10 pN/μm after 100 iterations; CG reaches the round-off floor in 4.) The
+    iteration stops when C changes by less than
+    ZERO_MODE_GTOL × the Born term + 1e-9 × C, or when the change has stopped falling (three
     iterations without halving its smallest value) at a level of at most ZERO_MODE_FLOOR × the
     Born term: that level is the round-off of E_FF − E_Fu Y (measured 1–4e-12 × Born on an
     18 804-DOF network at L/λ = 1, where the first rule alone accepted or refused the same
     converged C by chance). ConvergenceError if neither is reached in ZERO_MODE_MAXITER
     iterations. The info dict gives the last change and the floor (pN/μm), which bound the
     error of C. A matrix that is not even semidefinite (an unstable state)
-    fails the shifted factorisation: NotRigidError. A network that is floppy as a whole comes out
+    fails the shifted factorisation, or gives a direction of negative curvature in CG:
+    NotRigidError. A network that is floppy as a whole comes out
     with C at round-off (measure_shear then reports G = 0).
+    The loop is written out rather than calling scipy.sparse.linalg.cg because it stops on
+    the change of C over all four columns together, which scipy's residual test cannot express
+    (the residual has its own floor, ~1e-8 of E_uF, set by ε and round-off).
     Returns (C4 (4, 4), Y (n, 4), info dict)."""
     d = H.diagonal()
     scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
@@ -201,12 +211,29 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     born = float(np.abs(np.diag(HFF)).max() / A) or 1.0
     Y = np.zeros_like(HuF)
     R = HuF.copy()
+    Z = solve(R)
+    P = Z.copy()
+    rz = np.einsum("ij,ij->j", R, Z)
     C = HFF / A
     change = best = np.inf
     stale, stopped = 0, "change below tolerance"
     for it in range(1, ZERO_MODE_MAXITER + 1):
-        Y = Y + solve(R)
-        R = HuF - H @ Y
+        HP = H @ P
+        pHp = np.einsum("ij,ij->j", P, HP)
+        pp = np.einsum("ij,ij->j", P, P)
+        if np.any(pHp < -ZERO_MODE_SHIFT * scale * pp):
+            raise NotRigidError("E_uu has a direction of negative curvature (conjugate gradients on "
+                                f"the singular system, unshifted: {why}): the network is unstable at "
+                                "this state, so it has no linear response")
+        live = (pHp > 0) & (rz > 0)
+        alpha = np.where(live, rz / np.where(live, pHp, 1.0), 0.0)
+        Y = Y + P * alpha
+        R = R - HP * alpha
+        Z = solve(R)
+        rz_new = np.einsum("ij,ij->j", R, Z)
+        beta = np.where(live, rz_new / np.where(live, rz, 1.0), 0.0)
+        P = Z + P * beta
+        rz = rz_new
         C_new = (HFF - HuF.T @ Y) / A
         if not np.all(np.isfinite(C_new)):
             raise NotRigidError("the regularised solve of E_uu gave NaN/inf: no linear response")
@@ -223,8 +250,8 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
             break
     else:
         raise ConvergenceError(
-            f"E_uu has zero modes ({why}) and the pseudo-inverse iteration did not settle: C still "
+            f"E_uu has zero modes ({why}) and the pseudo-inverse iteration (preconditioned CG) did not settle: C still "
             f"changed by {change:.2g} pN/μm after {ZERO_MODE_MAXITER} iterations; no modulus reported")
-    res = float(np.abs(R).max() / (np.abs(HuF).max() or 1.0))
+    res = float(np.abs(HuF - H @ Y).max() / (np.abs(HuF).max() or 1.0))
     return C, Y, {"reason": why, "shift": eps, "iterations": it, "residual": res, "last_change": change,
                   "floor": min(best, change), "stopped": stopped}
