@@ -204,3 +204,58 @@ def test_x_far_from_every_point_gives_no_verdict():
     # within 15 % of x it is still that point
     df["xm"] = 3.1
     assert evaluate(claim(test="greater", series=["A", "B"], x=3.5), df, "xm").verdict == "reproduced"
+
+
+def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys):
+    """Runs stored by an earlier code version are not shown by default (their ids hash that
+    code). ``reproduce --no-run --any-code`` matches them by configuration, takes the one
+    finished last where two versions computed the same run, and the report names each
+    figure's code identities; --any-code with a run is refused."""
+    import json
+    import sqlite3
+
+    from semiflex.cli import main
+    from semiflex.study import load_study, study_table
+    from test_study import write_study
+
+    p = write_study(tmp_path, seeds="[1, 2, 3, 4, 5]", targets="[6.0]")
+    p.write_text(p.read_text() + '\n[[claims]]\nid = "t1"\ntext = "rigid"\ntest = "greater"\n'
+                 'metric = "G_over_G_affine"\nseries = ["tiny"]\nx = 6.0\nexpect = { value = 0.0 }\n')
+    res = tmp_path / "res"
+    assert main(["reproduce", str(p), "--results", str(res), "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    study = load_study(p)
+    con = sqlite3.connect(str(res / "tiny" / "catalogue.sqlite"))
+    rows = con.execute("SELECT id, metrics, finished FROM runs").fetchall()
+    assert len(rows) == 5
+    # rewrite the rows as computed by two other code versions: "a…" for every run, and a later
+    # "b…" recomputation of one run whose G differs (the row the table must show for that run)
+    for i, (rid, metrics, fin) in enumerate(rows):
+        m = json.loads(metrics)
+        m["provenance"]["study_code_sha256"] = "a" * 64
+        con.execute("UPDATE runs SET id = ?, metrics = ?, finished = ? WHERE id = ?",
+                    ("old" + rid[3:], json.dumps(m), 1000.0 + i, rid))
+        if i == 0:
+            m2 = dict(m, provenance=dict(m["provenance"], study_code_sha256="b" * 64), G=m["G"] * 2)
+            con.execute("INSERT INTO runs SELECT ?, study, point, params, status, reason, ?, wall_s, h5, ? "
+                        "FROM runs WHERE id = ?", ("new" + rid[3:], json.dumps(m2), 2000.0, "old" + rid[3:]))
+            G_new = m2["G"]
+    con.commit()
+    con.close()
+    assert len(study_table(study, res)) == 0  # nothing of the current code
+    df = study_table(study, res, any_code=True)
+    assert len(df) == 5 and sorted(df["code"].str[0]) == ["a"] * 4 + ["b"]
+    assert df.loc[df["code"].str.startswith("b"), "G"].item() == G_new
+    rep = tmp_path / "rep.md"
+    assert main(["reproduce", str(p), "--results", str(res), "--no-run", "--report", str(rep), "--json"]) == 0
+    capsys.readouterr()
+    assert "0 done" in rep.read_text() and "Every run shown was computed by" in rep.read_text()
+    assert main(["reproduce", str(p), "--results", str(res), "--no-run", "--any-code", "--report", str(rep),
+                 "--json"]) == 0
+    capsys.readouterr()
+    text = rep.read_text()
+    assert "5 done" in text and "more than one version of the code" in text
+    assert "`aaaaaaaaaaaa` (4 runs), `bbbbbbbbbbbb` (1 run)" in text
+    assert "--no-run --any-code" in text
+    assert main(["reproduce", str(p), "--results", str(res), "--any-code"]) != 0
+    assert "needs --no-run" in capsys.readouterr().err

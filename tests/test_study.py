@@ -88,6 +88,9 @@ def test_run_resume_no_duplicates_and_failures(tmp_path):
     assert set(df["status"]) <= {"done", "failed"}
     done = df[df["status"] == "done"]
     assert (done["G"] > 0).all() and (done["G_over_G_affine"] < 1).all()
+    from semiflex.provenance import study_code_identity
+
+    assert set(df["code"]) == {study_code_identity()}  # failed runs name their code too
     # a deleted result file means the run is not done any more
     files = sorted((res / "tiny" / "runs").glob("*.h5"))
     files[0].unlink()

@@ -145,13 +145,17 @@ class Catalogue:
         return out
 
     def dataframe(self, study: str | None = None):
-        """Rows as a pandas DataFrame: id, status, reason, wall_s, point.* and metric columns."""
+        """Rows as a pandas DataFrame: id, status, reason, wall_s, h5, finished (Unix time), code (the
+        study code identity that computed the run, from its provenance; None for rows written
+        before failed runs recorded it), point.* and metric columns."""
         import pandas as pd
 
         recs = []
         for r in self.rows(study):
+            prov = r["metrics"].get("provenance")
             rec = {"id": r["id"], "study": r["study"], "status": r["status"], "reason": r["reason"],
-                   "wall_s": r["wall_s"], "h5": r["h5"]}
+                   "wall_s": r["wall_s"], "h5": r["h5"], "finished": r["finished"],
+                   "code": prov.get("study_code_sha256") if isinstance(prov, dict) else None}
             rec.update({f"point.{k}": v for k, v in r["point"].items()})
             rec.update({k: v for k, v in r["metrics"].items() if not isinstance(v, (dict, list))})
             rec["_arrays"] = {k: v for k, v in r["metrics"].items() if isinstance(v, list)}

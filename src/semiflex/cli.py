@@ -854,6 +854,9 @@ def cmd_reproduce(args) -> int:
     for a in args.appendix:
         if not Path(a).is_file():
             raise InputError(f"--appendix {a}: no such file")
+    if args.any_code and not args.no_run:
+        raise InputError("--any-code reports stored runs of other code versions; it needs --no-run "
+                         "(a run computes with this code, whose runs the default report shows)")
     report_path = Path(args.report) if args.report else None
     if report_path is not None and not report_path.parent.is_dir():
         raise InputError(f"--report {report_path}: the folder {report_path.parent} does not exist")
@@ -872,7 +875,7 @@ def cmd_reproduce(args) -> int:
             n_before += len(study.runs)
             out_dir = out_root or Path(args.results) / study.name
             prefix, rep = output_paths(study, out_dir)
-            df = study_table(study, args.results)
+            df = study_table(study, args.results, any_code=args.any_code)
             figs = plot_study(study, df, prefix)
             write_report(study, df, rep)
             rel = report_path.parent.resolve() if report_path else Path(out_dir).resolve()
@@ -888,7 +891,8 @@ def cmd_reproduce(args) -> int:
         report_path = report_path or (out_root or Path(args.results)) / f"reproduction_{args.preset}.md"
         from semiflex.reproduction import appendix_from_note
 
-        cmd = f"semiflex reproduce {args.figure} --preset {args.preset}" + "".join(
+        cmd = f"semiflex reproduce {args.figure} --preset {args.preset}" + (
+            " --no-run --any-code" if args.any_code else "") + "".join(
             f" --appendix {a}" for a in args.appendix)
         appendices = [appendix_from_note(a) for a in args.appendix]
         atomic_write_text(report_path, reproduction_markdown(entries, args.preset, cmd, appendices))
@@ -1040,6 +1044,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--report", default=None, help="write the reproduction report here "
                     "(default with 'all': OUTPUT/reproduction_<preset>.md)")
     rp.add_argument("--no-run", action="store_true", help="only plot and test what is already computed")
+    rp.add_argument("--any-code", action="store_true",
+                    help="with --no-run: also show runs computed by earlier code versions (matched by "
+                         "configuration; the report names each figure's code identities)")
     rp.add_argument("--appendix", action="append", default=[], metavar="NOTE.md",
                     help="add the verdict paragraph and verdict tables of a results note (e.g. "
                          "docs/results_ch6_reading.md) to the report; repeatable")

@@ -452,11 +452,13 @@ def _run_task(run: dict, out_dir: str) -> dict:
         # the run did not fail, its file could not be stored (disk full, …): recording it as
         # failed would skip it forever; the study stops with the error instead
         raise
-    except NotRigidError as exc:
+    except NotRigidError as exc:  # failed runs name their code too (a report of mixed code says which)
         return {"id": rid, "status": "failed", "reason": f"not rigid (G = 0): {exc}",
-                "metrics": {"G": 0.0, "rigid": False}, "wall_s": time.perf_counter() - t0, "h5": None}
+                "metrics": {"G": 0.0, "rigid": False, "provenance": provenance(study_code_sha256=_study_identity())},
+                "wall_s": time.perf_counter() - t0, "h5": None}
     except (ConvergenceError, SemiflexError, np.linalg.LinAlgError) as exc:
-        return {"id": rid, "status": "failed", "reason": f"{type(exc).__name__}: {exc}", "metrics": {},
+        return {"id": rid, "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
+                "metrics": {"provenance": provenance(study_code_sha256=_study_identity())},
                 "wall_s": time.perf_counter() - t0, "h5": None}
 
 
@@ -678,11 +680,33 @@ def _pool_worker_init(parent_pid: int) -> None:
     threading.Thread(target=watch, name="semiflex-parent-watch", daemon=True).start()
 
 
-def study_table(study: Study, results_dir: str | Path):
-    """DataFrame of this study's current runs (only ids of this preset)."""
+def _params_key(config: dict, task: str, options: dict) -> str:
+    return json.dumps({"config": config, "task": task, "options": options}, sort_keys=True, default=str)
+
+
+def study_table(study: Study, results_dir: str | Path, *, any_code: bool = False):
+    """DataFrame of this study's runs (only runs of this preset; columns as
+    :meth:`semiflex.catalogue.Catalogue.dataframe`).
+
+    Default: the runs of the current code (their ids hash the code identity). ``any_code``:
+    every run of this preset's configurations whatever code computed it, matched by
+    configuration, task and options; where several code versions computed the same run, the
+    one finished last. Its ``code`` column says which code each row is from (a report of such a
+    table must name them: :func:`semiflex.reproduction.reproduction_markdown` does)."""
     from semiflex.catalogue import Catalogue
 
     with Catalogue(Path(results_dir) / study.name / "catalogue.sqlite") as cat:
         df = cat.dataframe(study.name)
-    ids = {r.id for r in study.runs}
-    return df[df["id"].isin(ids)] if len(df) else df
+        rows = cat.rows(study.name) if any_code else []
+    if not len(df):
+        return df
+    if not any_code:
+        return df[df["id"].isin({r.id for r in study.runs})]
+    want = {_params_key(r.config, r.task, r.task_options) for r in study.runs}
+    best: dict = {}
+    for row in rows:
+        p = row["params"]
+        key = _params_key(p.get("config"), p.get("task"), p.get("options"))
+        if key in want and (key not in best or (row["finished"] or 0) > (best[key]["finished"] or 0)):
+            best[key] = row
+    return df[df["id"].isin({r["id"] for r in best.values()})]
