@@ -14,7 +14,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 

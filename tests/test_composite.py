@@ -18,7 +18,6 @@ from semiflex.analysis import composite as cp
 from semiflex.build import build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
-from semiflex.solve.linalg import available_backends
 from semiflex.solve.response import linear_response
 
 L = 2.0

@@ -246,6 +246,31 @@ def test_labile_crosslinks_add_low_frequency_dissipation():
     assert lab.n_events > 0 and lab.bonded_fraction == pytest.approx(0.8, abs=0.06)
 
 
+def test_a_non_finite_residual_at_the_predictor_halves_the_step(net_model, monkeypatch):
+    """A residual that is NaN at the first iteration of a step (nothing to go back to) splits
+    the step, and after max_split halvings ends in ConvergenceError — it was an
+    UnboundLocalError (the retreat used the previous iterate, which the first has not got)."""
+    from semiflex.errors import ConvergenceError
+
+    net, m, D, lam = net_model
+    integ = OverdampedIntegrator(PermanentField(m), D, StepLoad(1e-4))
+    real = integ._residual
+    calls = {"n": 0}
+
+    def nan_first(*a, **k):
+        calls["n"] += 1
+        Rx, Rg, dEg, E, gmax = real(*a, **k)
+        return Rx * np.nan, Rg, dEg, E, gmax
+
+    monkeypatch.setattr(integ, "_residual", nan_first)
+    with pytest.raises(ConvergenceError, match="halvings"):
+        integ.step(0.1 / lam)
+    assert integ.n_splits == integ.max_split and calls["n"] == integ.max_split + 1  # depth first: the first half fails
+    monkeypatch.setattr(integ, "_residual", real)
+    integ.step(0.1 / lam)  # the same integrator, with finite residuals, steps on
+    assert np.isfinite(integ.x).all()
+
+
 def test_bad_inputs(net_model):
     net, m, D, lam = net_model
     field = PermanentField(m)

@@ -167,7 +167,7 @@ class Network:
         tol_pos = POSITION_RTOL * scale
         tol_xl = COINCIDENCE_TOL + 2 * tol_pos
         ptr, nodes, arc = self.filament_ptr, self.filament_nodes, self.filament_arc
-        nf, n, nx = self.n_filaments, self.n_nodes, self.n_crosslinks
+        nf, n = self.n_filaments, self.n_nodes
         fsrc = self.filament_source
         # ---- chains
         if np.unique(fsrc).size != nf:

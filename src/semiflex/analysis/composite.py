@@ -244,7 +244,6 @@ def measure_composite(net, report, l_c_matrix: float, *, backend: str = "auto",
     import time
 
     t0 = time.perf_counter()
-    rd = report.to_dict() if hasattr(report, "to_dict") else dict(report)
     mat = net.species[0]
     if mat.name != MATRIX:
         raise InputError(f"species 0 must be the matrix {MATRIX!r}, got {mat.name!r}")

@@ -90,7 +90,6 @@ def _segment_params(pa, qa, pb, qb):
 
 def _make_crossings(fs, ef, p, q, s0, ea, eb, shift_b, ta, tb):
     """Crossing table for edge pairs (ea, eb) where edge eb is translated by shift_b·L."""
-    L = fs.box.lengths
     la = np.hypot(*(q[ea] - p[ea]).T)
     lb = np.hypot(*(q[eb] - p[eb]).T)
     sa = s0[ea] + ta * la

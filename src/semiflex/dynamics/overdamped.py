@@ -340,6 +340,7 @@ class OverdampedIntegrator:
         key = (c0, self.field.version)
         fresh = False
         it_step = 0
+        x_prev, gamma_prev, res_prev = x, gamma, np.inf  # the last iterate (set from the first on)
         while True:
             rate = float(self.loading.rate(t1)) if self.control == "strain" else c0 * gamma + gs_term
             Rx, Rg, dEg, E, gmax = self._residual(x, gamma, rate, xs_term, c0, sig)
@@ -350,6 +351,8 @@ class OverdampedIntegrator:
             if res <= self.rtol:
                 break
             if not np.isfinite(res) or (it_step > 0 and res > 2 * res_prev):
+                if it_step == 0:  # nothing to go back to: the step itself is too long
+                    raise _Diverged(f"non-finite residual ({res}) at the predictor")
                 if fresh:
                     raise _Diverged(f"residual {res_prev:.1e} → {res:.1e} with a fresh matrix")
                 x, gamma, res = x_prev, gamma_prev, res_prev  # back, and refactorise there
