@@ -582,3 +582,34 @@ def test_set_bonds_batched_update_equals_one_site_at_a_time(tiny):
     assert a.relax().converged
     ref = stress_equilibrium(a.energy.model(), 0.3, tol=1e-9)
     assert a.gamma == pytest.approx(ref.gamma, rel=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["cholmod", "cholespy", "superlu"])
+def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
+    """The re-equilibration grows its shift when the stiffness does not factorise (a buckled,
+    indefinite K). CHOLMOD's simplicial factor — the one it can update, used by the kinetics —
+    is LDLᵀ and accepted an indefinite matrix without complaint (measured: 6 of 271
+    factorisations in a creep run at 2.4 pN on the 96-filament test network had a negative
+    pivot), so only that backend went on with an indefinite Newton matrix. Every backend
+    must refuse, and accept the same matrix once shifted past its negative eigenvalue."""
+    import scipy.sparse as sp
+
+    from semiflex.kinetics.equilibrium import _Factor
+    from semiflex.solve.linalg import NotPositiveDefinite, available_backends
+
+    if backend not in available_backends():
+        pytest.skip(f"{backend} not installed")
+    rng = np.random.default_rng(0)
+    n = 40
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = np.linspace(1.0, 5.0, n)
+    w[7] = -0.3  # one negative eigenvalue
+    M = (Q * w) @ Q.T
+    A = sp.csc_matrix((M + M.T) * 0.5)
+    f = _Factor(backend)
+    with pytest.raises(NotPositiveDefinite):
+        f.factor(A, 0.0)
+    f.factor(A, 0.5)  # A + 0.5 I is positive definite
+    b = rng.normal(size=n)
+    x = f.solve(b)
+    np.testing.assert_allclose((A + 0.5 * sp.identity(n)) @ x, b, atol=1e-10)

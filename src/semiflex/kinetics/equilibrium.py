@@ -100,6 +100,14 @@ class _Factor:
                 self._f.cholesky_inplace(A, beta=shift)
             except cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefinite(str(exc)) from None
+            # a simplicial factor (the one CHOLMOD can update) is LDLᵀ, which CHOLMOD computes
+            # for an indefinite matrix without complaint: the signs of D are the inertia
+            # (Sylvester), so refuse as the other backends do (a buckled state then gets a
+            # larger shift in Equilibrator.refactor instead of an indefinite Newton matrix)
+            D = self._f.D()
+            if D.size and not D.min() > 0:  # the analysis stays: the retry has the same pattern
+                raise NotPositiveDefinite(f"LDLᵀ pivots: {int((D <= 0).sum())} ≤ 0 (smallest {D.min():.3g}): "
+                                          f"not positive definite")
         else:
             self._solve = self._solver.factor(A, shift=shift)
 
