@@ -351,7 +351,7 @@ def cmd_study(args):
         save_figure(plots.plot_pair_distribution(pd, (net.box.Lx, net.box.Ly), l_c=rep.l_c,
                                                  title="Fig. 6.11: break pairs per unit area vs distance (300-break windows)"),
                     FIG / "creep_fig6_11_pairs.png")
-    from semiflex.store import atomic_write_text
+    from semiflex.atomic import atomic_write_text
     atomic_write_text(npath, json.dumps(numbers, indent=1, default=float))
     print(json.dumps(numbers, default=float)[:4000])
 
@@ -380,7 +380,7 @@ def cmd_mesh(args):
                      "energy": dict(sim.eq.evaluation().parts)})
         print(json.dumps(rows[-1]), flush=True)
     if args.out:
-        from semiflex.store import atomic_write_text
+        from semiflex.atomic import atomic_write_text
         atomic_write_text(Path(args.out), json.dumps({
             "description": "Mesh effect on the elastic state of the Ch. 6 network (boundary force 10 pN, 80 % "
                            "bonded, seed 1): python benchmarks/bench_creep.py mesh", "rows": rows}, indent=1))
@@ -454,7 +454,7 @@ def cmd_readings(args):
     clock = _step_clock(net, cfg, cache) if args.judge else None
     verdicts = _judge_readings(rows, net, n_cut, cfg.kinetics, clock) if args.judge else None
     if args.out:
-        from semiflex.store import atomic_write_text
+        from semiflex.atomic import atomic_write_text
         meta = {"config": os.path.relpath(args.config, ROOT), "n_sites": net.n_crosslinks, "n_nodes": net.n_nodes,
                 "l_c": rep.l_c, "box": [net.box.Lx, net.box.Ly], "n_cut": n_cut, "scheme": args.scheme,
                 "t_end": args.t_end, "max_strain": args.max_strain, "kinetics": cfg.kinetics.to_dict()}

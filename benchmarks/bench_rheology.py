@@ -118,7 +118,7 @@ def labile(a):
     from semiflex.dynamics.plots import plot_labile_spectra
     from semiflex.kinetics.bell import Kinetics
     from semiflex.plot import save_figure
-    from semiflex.store import atomic_write_text
+    from semiflex.atomic import atomic_write_text
 
     net, m, D = spring_network(a.box)
     print(f"# labile rheology: {net.n_filaments} filaments, {net.n_crosslinks} spring crosslinks (k = 100 pN/μm), "

@@ -55,7 +55,7 @@ from semiflex.errors import NumericalError  # noqa: E402
 from semiflex.protocols.shear import StrainSweep, strain_sweep  # noqa: E402
 from semiflex.solve.minimize import minimize_newton  # noqa: E402
 from semiflex.solve.response import linear_response  # noqa: E402
-from semiflex.store import atomic_write_text  # noqa: E402
+from semiflex.atomic import atomic_write_text  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 KBT = 4.1e-3

@@ -35,7 +35,7 @@ from semiflex.build.filaments import place_random  # noqa: E402
 from semiflex.build.prune import apply_rule, enforce_min_spacing, mean_crosslink_spacing  # noqa: E402
 from semiflex.errors import NotRigidError  # noqa: E402
 from semiflex.protocols.measure import measure_shear  # noqa: E402
-from semiflex.store import atomic_write_text  # noqa: E402
+from semiflex.atomic import atomic_write_text  # noqa: E402
 from semiflex import theory  # noqa: E402
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))

@@ -172,7 +172,7 @@ def test_report_with_absurd_l_c_is_refused(tmp_path, capsys):
         assert main(cmd) == 2
         err = _err(capsys)
         assert str(h5) in err and "l_b/l_c" in err
-    from semiflex.analysis.affine import L_over_lambda
+    from semiflex.affine import L_over_lambda
 
     with pytest.raises(InputError):
         L_over_lambda(net, 1e-300)

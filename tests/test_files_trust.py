@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-from semiflex import store
+from semiflex import atomic, store
 from semiflex.build import build_network
 from semiflex.catalogue import Catalogue
 from semiflex.cli import main
@@ -177,14 +177,14 @@ def test_library_writers_on_full_disk(small_fs, good_files):
     net, rep = store.load_network(good_files / "net.h5"), store.load_report(good_files / "net.h5")
     record = load_result(good_files / "res.h5")
     txt = small_fs / "a.txt"
-    store.atomic_write_text(txt, "old\n")
+    atomic.atomic_write_text(txt, "old\n")
     _fill(small_fs)
     with pytest.raises(OutputError, match="disk is full"):
         store.save_network(small_fs / "n.h5", net, rep)
     with pytest.raises(OutputError, match="disk is full"):
         save_result(small_fs / "r.h5", record)
     with pytest.raises(OSError):  # OutputError is an OSError: old handlers still apply
-        store.atomic_write_text(txt, "x" * 1_000_000)
+        atomic.atomic_write_text(txt, "x" * 1_000_000)
     assert txt.read_text() == "old\n"
     assert sorted(os.listdir(small_fs)) == ["a.txt", "filler"]
 

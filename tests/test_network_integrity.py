@@ -17,7 +17,7 @@ from semiflex import Box, InputError, Monodisperse, Species
 from semiflex import store
 from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network, network_from_filaments
 from semiflex.build.crossings import Crossings
-from semiflex.build.filaments import FilamentSet
+from semiflex.filaments import FilamentSet
 from semiflex.energy.model import EnergyModel
 from semiflex.io import network_to_json, read_filaments_json
 from semiflex.network import MIN_SEGMENT_RTOL, Network
@@ -472,7 +472,7 @@ def test_winding_json_refused_in_bounded_memory(tmp_path):
         import json, numpy as np
         from semiflex import Box
         from semiflex.build import network_from_filaments
-        from semiflex.build.filaments import FilamentSet
+        from semiflex.filaments import FilamentSet
         from semiflex.species import Species, Monodisperse
         doc = json.load(open({str(p)!r}))
         pts = [np.array(f["points"]) for f in doc["filaments"]]
@@ -516,7 +516,7 @@ def test_node_count_refused_before_allocating():
         import numpy as np
         from semiflex import Box, Species, Monodisperse
         from semiflex.build import network_from_filaments
-        from semiflex.build.filaments import FilamentSet
+        from semiflex.filaments import FilamentSet
         lines = [((0.1, 1.5), (3.7, 1.62)), ((0.1, 0.7), (2.9, 0.7)), ((0.45, 0.1), (0.45, 2.9)),
                  ((1.0, 0.1), (1.2, 3.9)), ((2.65, 0.1), (2.65, 2.9))]
         v = np.array([p for ln in lines for p in ln], float)
@@ -533,7 +533,7 @@ def test_long_polyline_in_bounded_memory():
     out = _run_limited("""
         import numpy as np
         from semiflex import Box
-        from semiflex.build.filaments import FilamentSet
+        from semiflex.filaments import FilamentSet
         n = 10**6
         rng = np.random.default_rng(0)
         v = np.cumsum(rng.normal(size=(n, 2)) * 0.005, axis=0)

@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from semiflex import Box, InputError, Monodisperse, Species, TruncatedExponential, UserLengths
-from semiflex import store
+from semiflex import atomic, store
 from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.network import Network
 
@@ -337,7 +337,7 @@ def test_crash_keeps_previous_file(pin_net, tmp_path, monkeypatch):
 def test_atomic_write_generic(tmp_path_factory):
     tmp_path = tmp_path_factory.mktemp("atomic")
     p = tmp_path / "out.txt"
-    store.atomic_write_text(p, "hello\n")
+    atomic.atomic_write_text(p, "hello\n")
     assert p.read_text() == "hello\n"
     plain = tmp_path_factory.mktemp("plain") / "plain.txt"
     with open(plain, "w") as fh:  # what an ordinary open() gives under this umask
@@ -351,18 +351,18 @@ def test_atomic_write_generic(tmp_path_factory):
         raise ValueError("boom")
 
     with pytest.raises(ValueError, match="boom"):
-        store.atomic_write(p, half)
+        atomic.atomic_write(p, half)
     assert p.read_text() == "hello\n"
     assert os.listdir(tmp_path) == ["out.txt"]
 
     with pytest.raises(OSError):
-        with store.atomic_path(tmp_path / "x.bin") as tmp:
+        with atomic.atomic_path(tmp_path / "x.bin") as tmp:
             with open(tmp, "wb") as fh:
                 fh.write(b"1")
             raise OSError("full")
     assert os.listdir(tmp_path) == ["out.txt"]
 
-    store.atomic_write_bytes(tmp_path / "b.bin", b"\x00\x01")
+    atomic.atomic_write_bytes(tmp_path / "b.bin", b"\x00\x01")
     assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
 
 
@@ -370,6 +370,6 @@ def test_atomic_write_keeps_mode_of_existing(tmp_path):
     p = tmp_path / "r.json"
     p.write_text("{}")
     os.chmod(p, 0o640)
-    store.atomic_write_text(p, "[]")
+    atomic.atomic_write_text(p, "[]")
     assert os.stat(p).st_mode & 0o777 == 0o640
     assert p.read_text() == "[]"

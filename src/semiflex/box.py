@@ -4,7 +4,7 @@ Following JAX-MD's ``periodic_general`` and freud's ``Box``, the box is a frozen
 passed to every geometry call instead of hidden state. The *reference* box is the
 rectangle [0, Lx) × [0, Ly); a homogeneous deformation of the cell is a separate 2×2
 matrix F (``simple_shear(γ)`` gives Lees–Edwards shear), applied to reference bond
-vectors as d = F·d0 + Δu (DESIGN §1).
+vectors as d = F·d0 + Δu (docs/architecture.md, "Elements are linear in (u, F)").
 
 Shear angle φ — the one convention of the whole package
 -------------------------------------------------------

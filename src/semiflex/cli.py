@@ -284,7 +284,7 @@ def _int_in(lo: int, hi: int):
 
 
 def _generate_summary(net, rep: dict) -> dict:
-    from semiflex.analysis.affine import L_over_lambda, l_c_theory
+    from semiflex.affine import L_over_lambda, l_c_theory
 
     sp = net.species[0]
     lct, eq = l_c_theory(net)
@@ -620,7 +620,7 @@ def _write_grid_csv(path: Path, box, grids: dict) -> str:
     import csv
     import io
 
-    from semiflex.store import atomic_write_text
+    from semiflex.atomic import atomic_write_text
 
     first = next(iter(grids.values()))
     ny, nx = first.shape
@@ -816,7 +816,7 @@ def cmd_study_plot(args) -> int:
     paths = plot_study(study, df, prefix)
     rep = write_report(study, df, report)
     if args.csv:
-        from semiflex.store import atomic_write_text
+        from semiflex.atomic import atomic_write_text
 
         atomic_write_text(args.csv, df.to_csv(index=False))
     if args.json:
@@ -839,7 +839,7 @@ def _reproduce_overall(bars, n_before: int, n_all: int):
 def cmd_reproduce(args) -> int:
     """Run (resumably), plot and test the claims of one figure's study, or of all of them."""
     from semiflex.reproduction import reproduction_markdown
-    from semiflex.store import atomic_write_text
+    from semiflex.atomic import atomic_write_text
     from semiflex.study import load_study, run_study, study_table
     from semiflex.study_plot import output_paths, plot_study, write_report
 

@@ -106,13 +106,14 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
 SHEAR_KEYS = ("method", "strain")
 
 
+SHEAR_METHODS = ("linear", "newton", "lbfgsb")  # of semiflex.protocols.measure.measure_shear
+
+
 def shear_table(doc: dict) -> dict:
     """The ``[shear]`` table of a configuration, validated ({} if absent): at most
-    ``method`` (one of :data:`semiflex.protocols.measure.SHEAR_METHODS`) and ``strain``
+    ``method`` (one of :data:`SHEAR_METHODS`) and ``strain``
     (a non-zero number in the stated range ``limits.LIMITS["strain"]``). The one check of this
     table, used by :func:`spec_from_dict` (hence ``semiflex generate``) and ``semiflex shear``."""
-    from semiflex.protocols.measure import SHEAR_METHODS
-
     d = _table(doc.get("shear", {}), "shear", SHEAR_KEYS)
     if "method" in d and (not isinstance(d["method"], str) or d["method"] not in SHEAR_METHODS):
         raise ConfigError(f"[shear] method must be one of {SHEAR_METHODS}, got {d['method']!r}")

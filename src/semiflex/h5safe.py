@@ -17,11 +17,11 @@ first offending entries; nothing is read from it. The walk visits at most
 
 Writing (:func:`write_h5`): the file is built in memory with HDF5's ``core`` driver (no
 backing store) and its bytes are then written with plain Python I/O through
-:func:`semiflex.store.atomic_write_bytes`. HDF5 itself never writes to the disk: when the
+:func:`semiflex.atomic.atomic_write_bytes`. HDF5 itself never writes to the disk: when the
 HDF5 library hits ENOSPC while writing or closing a file on disk, h5py reports errors from
 object destructors and then crashes the interpreter (segmentation fault), leaving its
 temporary file behind. Python's own ``write`` raises ``OSError(ENOSPC)`` instead, which
-:func:`semiflex.store.atomic_path` turns into :class:`~semiflex.errors.OutputError` after
+:func:`semiflex.atomic.atomic_path` turns into :class:`~semiflex.errors.OutputError` after
 removing the temporary file (the previous file at the target stays as it was). The cost is
 memory: the whole file is held in memory once (plus one copy while it is written out) —
 the same order as the arrays being saved.
@@ -134,13 +134,13 @@ def open_h5_readonly(path: str | os.PathLike, what: str = "HDF5 file") -> Iterat
 def write_h5(path: str | os.PathLike, fill: Callable[[Any], Any], *, libver=("v110", "latest"),
              durable: bool = True) -> str:
     """Write an HDF5 file atomically: ``fill(f)`` populates an in-memory h5py File, whose
-    bytes then replace ``path`` (:func:`semiflex.store.atomic_write_bytes`). If ``fill``
+    bytes then replace ``path`` (:func:`semiflex.atomic.atomic_write_bytes`). If ``fill``
     raises, nothing is written. Disk full or any other write failure raises
     :class:`~semiflex.errors.OutputError`, with no temporary file left and any previous file
     at ``path`` unchanged. Returns ``path`` as a string."""
     import h5py
 
-    from semiflex.store import atomic_write_bytes
+    from semiflex.atomic import atomic_write_bytes
 
     # a name that is never created: with backing_store=False the core driver keeps the file in memory
     name = f"semiflex-in-memory-{uuid.uuid4().hex}.h5"

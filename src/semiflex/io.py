@@ -43,11 +43,11 @@ from semiflex.box import Box
 from semiflex.build import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
                             MAX_ELEMENTS_LB, CrosslinkSpec, network_from_filaments)
 from semiflex.build.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
-from semiflex.build.filaments import FilamentSet
+from semiflex.filaments import FilamentSet
 from semiflex.errors import InputError, NotRigidError
 from semiflex.network import COINCIDENCE_TOL, Network
 from semiflex.species import Species
-from semiflex.store import atomic_write_text
+from semiflex.atomic import atomic_write_text
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "COINCIDENCE_TOL", "ImportedNetwork",
            "read_filaments_json", "build_from_json", "network_to_json", "dumps_filaments_json",

@@ -3,7 +3,7 @@
 Pure data plus invariants; no solver state. Geometry of every element is stored as
 *reference bond vectors* d0 that already include the periodic image shift, so that under a
 homogeneous deformation F and non-affine node displacements u a bond becomes
-d = F·d0 + (u_j − u_i) (DESIGN §1). Lees–Edwards periodicity then needs no special case.
+d = F·d0 + (u_j − u_i) (docs/architecture.md, "Elements are linear in (u, F)"). Lees–Edwards periodicity then needs no special case.
 
 Crosslinks come in two kinds (Sec. 2.1.4):
 
@@ -18,16 +18,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from semiflex.box import Box
 from semiflex.errors import InputError
+from semiflex.filaments import FilamentSet
 from semiflex.species import Species
-
-if TYPE_CHECKING:  # imported at run time where needed: semiflex.build imports this module
-    from semiflex.build.filaments import FilamentSet
 
 # Tolerances of the network invariants (checked by every Network on construction, so also by
 # every file load; see Network.check_consistency and docs/formats.md).
@@ -108,8 +105,6 @@ class Network:
 
         if self.crosslink_mode not in ("pin", "spring"):
             raise InputError(f"crosslink_mode must be 'pin' or 'spring', got {str(self.crosslink_mode)[:40]!r}")
-        from semiflex.build.filaments import FilamentSet  # here: semiflex.build imports this module
-
         if not isinstance(self.source, FilamentSet):
             bad("source", f"must be a FilamentSet, got {type(self.source).__name__}")
         n = self.n_nodes

@@ -13,7 +13,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import LinearSegmentedColormap, to_rgba_array
 
 from semiflex.errors import InputError
-from semiflex.store import atomic_path
+from semiflex.atomic import atomic_path
 
 SPECIES_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
 

@@ -78,6 +78,16 @@ def study_code_identity() -> str:
     return source_identity(_package_files(STUDY_EXCLUDED))
 
 
+def code_version() -> str:
+    """The code that computes a study run: ``<__version__>+<identity>``, the identity being the
+    SHA-256 of the syntax trees, without docstrings, of every module a study run can execute
+    (:func:`study_code_identity`: comment and docstring edits, and changes to the CLI, reports,
+    kinetics or dynamics, keep stored results; any other code change does not)."""
+    from semiflex import __version__
+
+    return f"{__version__}+{study_code_identity()}"
+
+
 def linear_solver(backend: str = "auto") -> dict:
     """{"backend": "cholmod" | "cholespy" | "superlu", "method": what it does} for ``backend`` as
     resolved on this machine ("auto": CHOLMOD from scikit-sparse when installed, else cholespy's,

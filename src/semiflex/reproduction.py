@@ -475,8 +475,7 @@ def reproduction_markdown(entries, preset: str, command: str, appendices=()) -> 
     ``entries``: (study, runs DataFrame, figure paths relative to the report) per study;
     ``appendices``: (title, markdown) sections added verbatim (e.g. Chapter 6 measurements).
     """
-    from semiflex.provenance import linear_solver, study_code_identity
-    from semiflex.study import code_version
+    from semiflex.provenance import code_version, linear_solver, study_code_identity
 
     current = study_code_identity()
     total = {"reproduced": 0, "differs": 0, "insufficient data": 0}

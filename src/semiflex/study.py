@@ -45,6 +45,7 @@ from pathlib import Path
 
 from semiflex.errors import ConfigError, SemiflexError
 from semiflex.progress import ProgressCallback, report
+from semiflex.provenance import code_version
 
 TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory", "field", "buckling")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
@@ -105,17 +106,6 @@ def _set_path(doc: dict, path: str, value, where: str) -> None:
         raise ConfigError(f"{where}: '{path}' does not name a field")
 
 
-def code_version() -> str:
-    """The code that computes a run: ``<__version__>+<identity>``, the identity being the SHA-256
-    of the syntax trees, without docstrings, of every module a study run can execute
-    (:func:`semiflex.provenance.study_code_identity`: comment and docstring edits, and changes to
-    the CLI, reports, kinetics or dynamics, keep stored results; any other code change does not)."""
-    from semiflex import __version__
-    from semiflex.provenance import study_code_identity
-
-    return f"{__version__}+{study_code_identity()}"
-
-
 def _study_identity() -> str:
     from semiflex.provenance import study_code_identity
 
@@ -124,7 +114,7 @@ def _study_identity() -> str:
 
 def run_id(config: dict, task: str, options: dict) -> str:
     """Cache key of a run (20 hex digits): SHA-256 of its canonical parameters, the code
-    (:func:`code_version`) and the linear-algebra backend this machine resolves "auto" to
+    (:func:`semiflex.provenance.code_version`) and the linear-algebra backend this machine resolves "auto" to
     (CHOLMOD or SuperLU: different algorithms, so different results)."""
     from semiflex.solve.linalg import resolve_backend
 
@@ -172,7 +162,7 @@ def _check_task_options(o: dict, where: str) -> None:
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in g)):
             raise ConfigError(f"{where}: gammas must be a list of 1–1000 strains in (0, 1], got {g!r}")
     if "affine" in o:
-        from semiflex.analysis.affine import AFFINE_FORMULAS
+        from semiflex.affine import AFFINE_FORMULAS
 
         if o["affine"] not in AFFINE_FORMULAS:
             raise ConfigError(f"{where}: affine must be one of {AFFINE_FORMULAS} (the G_affine of the "
@@ -363,7 +353,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
 
             metrics = (field_metrics if run["task"] == "field" else buckling_metrics)(net, rep.to_dict(), opts)
         elif run["task"] == "nonaffinity":
-            from semiflex.analysis.affine import L_over_lambda as _lol
+            from semiflex.affine import L_over_lambda as _lol
             from semiflex.analysis.nonaffinity import nonaffinity_linear
             from semiflex.energy.model import EnergyModel
             from semiflex.solve.response import linear_response
@@ -389,7 +379,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
                 metrics.update({"map_correlation": float(corr.pearson), "map_correlation_ci_low": float(corr.ci_low),
                                 "map_correlation_ci_high": float(corr.ci_high)})
         elif run["task"] == "delta_G":
-            from semiflex.analysis.affine import L_over_lambda as _lol
+            from semiflex.affine import L_over_lambda as _lol
             from semiflex.energy.model import EnergyModel
             from semiflex.protocols.shear import strain_sweep
 
@@ -405,7 +395,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
                 sw.require_converged()
                 tang[name] = _exact_tangents(model, sw, ph, director)
                 fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
-            from semiflex.analysis.affine import affine_modulus
+            from semiflex.affine import affine_modulus
 
             Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
             dG = (tang["plus"] - tang["minus"]) / Ga
@@ -415,7 +405,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
                        "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": _lol(net, rep.l_c),
                        "n_dof": model.n_free, "l_c": rep.l_c}
         else:  # sweep
-            from semiflex.analysis.affine import L_over_lambda as _lol, affine_modulus
+            from semiflex.affine import L_over_lambda as _lol, affine_modulus
             from semiflex.energy.model import EnergyModel
             from semiflex.protocols.shear import strain_sweep
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semiflex.store import atomic_write_text
+from semiflex.atomic import atomic_write_text
 
 LABELS = {
     "L_over_lambda": r"$\langle L\rangle/\lambda$",
@@ -161,7 +161,7 @@ def _save(fig, out_prefix) -> list[str]:
         # appended, not with_suffix: names may contain '.' ("fig3.4_quick" must not become "fig3.png")
         p = str(prefix.parent / f"{prefix.name}.{ext}")
         if ext == "svg":
-            from semiflex.store import atomic_path
+            from semiflex.atomic import atomic_path
 
             with atomic_path(p) as tmp:
                 fig.savefig(tmp, format="svg", bbox_inches="tight", dpi=200)  # dpi: rasterised parts only

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from semiflex.analysis.affine import L_over_lambda
+from semiflex.affine import L_over_lambda
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError

@@ -13,7 +13,7 @@ Measured quantities
   modulus G_affine (4.2) with ℓ_c of the matrix: the mean spacing of *all* matrix–matrix
   crossings along matrix filaments (before the minimum-spacing rule), recomputed from the
   same placement (the matrix filaments are drawn first, so for a given seed the matrix is
-  identical at every impurity density). ``analysis.affine.affine_modulus`` gives (4.2)
+  identical at every impurity density). ``semiflex.affine.affine_modulus`` gives (4.2)
   for species 0 = the matrix.
 * The energy partition of the linear response (exact harmonic energies of the non-affine
   mode per unit strain², ``EnergyModel.quadratic_energies``) by term and species; the
@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex import theory
-from semiflex.analysis.affine import affine_modulus
+from semiflex.affine import affine_modulus
 from semiflex.box import Box
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError

@@ -16,8 +16,9 @@ import numpy as np
 
 from semiflex.box import Box
 from semiflex.build.crossings import Crossings, find_crossings, find_crossings_bruteforce
-from semiflex.build.discretize import discretize
-from semiflex.build.filaments import FilamentSet, place_random
+from semiflex.build.discretize import MAX_NODES, discretize
+from semiflex.build.filaments import place_random
+from semiflex.filaments import FilamentSet
 from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
                                   prune_degree, spanning_cluster)
 from semiflex import limits
@@ -175,7 +176,6 @@ def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
 
 
 MAX_FILAMENTS = 10_000_000
-MAX_NODES = 25_000_000  # 5e7 DOF: ~100 GiB for a linear response; refused before allocating
 
 
 @dataclass(frozen=True)

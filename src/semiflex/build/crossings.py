@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiflex.build.filaments import FilamentSet
+from semiflex.filaments import FilamentSet
 from semiflex.errors import InputError
 
 

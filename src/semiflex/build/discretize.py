@@ -19,7 +19,7 @@ chain; each crosslink is a spring between interpolated points of one segment on 
 filament (6.2–6.7).
 
 The node count is computed before any node array is allocated and refused above
-``semiflex.build.MAX_NODES``.
+``MAX_NODES``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 
 from semiflex.build.crossings import Crossings
-from semiflex.build.filaments import FilamentSet
+from semiflex.filaments import FilamentSet
 from semiflex.build.prune import entries
 from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
@@ -101,9 +101,10 @@ def _away_from(vf, va, f, s, tol):
     return keep[f.size:]
 
 
-def _check_node_count(n: float) -> None:
-    from semiflex.build import MAX_NODES
+MAX_NODES = 25_000_000  # 5e7 DOF: ~100 GiB for a linear response; refused before allocating
 
+
+def _check_node_count(n: float) -> None:
     if n > MAX_NODES:
         raise InputError(f"the discretised network would have {n:.3g} nodes ({2 * n:.3g} DOF); "
                          f"semiflex builds at most {MAX_NODES:.3g} nodes. Reduce interior_nodes "

@@ -3,7 +3,7 @@
 Every term owns arrays over its elements: ``nodes`` (n_el, m) node indices, ``weights``
 (n_el, V, m) and ``d0`` (n_el, V, 2) such that the element's V bond vectors are
 
-    d[e, v] = F · d0[e, v] + Σ_m weights[e, v, m] · u[nodes[e, m]]            (DESIGN §1)
+    d[e, v] = F · d0[e, v] + Σ_m weights[e, v, m] · u[nodes[e, m]]            (docs/architecture.md)
 
 i.e. linear in the non-affine displacements u and in the cell deformation F. A term only
 implements its scalar law: energy, ∂E/∂d and ∂²E/∂d² per element, given d. The model

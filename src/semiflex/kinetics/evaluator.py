@@ -6,7 +6,7 @@ of times. :class:`SpringEnergy` evaluates exactly the same energy as
 and crosslink springs), but
 
 * maps the free DOFs to all bond vectors with one precomputed sparse matrix (the linear map
-  d = F·d0 + W·u of every element, DESIGN §1) instead of per-call gathers and einsums, and
+  d = F·d0 + W·u of every element, docs/architecture.md) instead of per-call gathers and einsums, and
   scatters the gradient back with its transpose;
 * keeps the crosslink states *mutable*: ``active`` (bonded or open) and the reference
   vectors ``r0`` of the springs (a spring rebound at a deformed state gets r0 such that its

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex import limits
-from semiflex.analysis.affine import L_over_lambda, affine_modulus, l_c_theory
+from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory
+from semiflex.config import SHEAR_METHODS
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.protocols.shear import check_strain, energy_modulus
 from semiflex.solve.response import linear_response
 
-SHEAR_METHODS = ("linear", "newton", "lbfgsb")
 FLOPPY_REL = 1e-10  # G/G_Born below this is round-off (rigid networks just above threshold: ≳ 1e-6)
 
 
@@ -89,7 +89,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     the director of the matrix species (x for isotropic networks); convention and sign in
     :mod:`semiflex.box` (φ = +π/4 stretches the director, −π/4 compresses it). G(φ) is
     compared with the affine prediction at the same angle. ``affine``: which closed
-    form G_affine is (``analysis.affine.AFFINE_FORMULAS``; a figure names its own); the exact
+    form G_affine is (``semiflex.affine.AFFINE_FORMULAS``; a figure names its own); the exact
     affine (Born) modulus ``G_born`` of the network is always reported beside it.
     ``progress`` (:mod:`semiflex.progress`): the ``"response"`` stages of the linear response,
     then (newton, lbfgsb) the ``"minimise"`` iterations of the equilibria at ±γ."""

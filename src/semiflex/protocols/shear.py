@@ -4,7 +4,7 @@ Every step is equilibrated from the previous step's state (quasi-static loading)
 read off either from the energy, E/A = ½ G γ² + O(γ³) (as in Fig. 5.2), or from the
 stress σ = (1/A) ∂E/∂γ. A finite sample responds differently to +γ and −γ, so the
 default estimate from energies is symmetric: G = [E(+γ) + E(−γ)] / (A γ²), which cancels
-the cubic term (DESIGN §2b).
+the cubic term.
 
 ``phi`` is the shear angle of :mod:`semiflex.box` (from the shear direction to a director at
 lab angle ``director``, default x): φ = +π/4 stretches the director, −π/4 compresses it.

@@ -4,7 +4,7 @@ cholespy wheel, else SuperLU.
 * ``cholmod`` — scikit-sparse: the symbolic analysis (fill-reducing ordering on the node graph)
   is done once per sparsity pattern and reused for every numeric factorisation of a matrix with
   the same pattern (``cholesky_inplace``) — the cheap path for Newton iterations and repeated
-  linear-response solves (DESIGN §2) — and factors can be updated (kinetics).
+  linear-response solves — and factors can be updated (kinetics).
 * ``cholespy`` — the same library (CHOLMOD, simplicial LLᵀ, nested-dissection ordering) from a
   self-contained wheel that pip installs everywhere it has wheels; it cannot reuse the ordering,
   so every factorisation pays it again, and it has no updates (benchmarks/bench_cholesky.py).

@@ -1,4 +1,4 @@
-"""Exact linear response from the Hessian (DESIGN §1, the JAX-MD ``athermal_moduli`` idea).
+"""Exact linear response from the Hessian (the JAX-MD ``athermal_moduli`` idea).
 
 At a relaxed state (u*, F0) the second derivatives of E with respect to the cell
 deformation, after the non-affine relaxation of the nodes, are
