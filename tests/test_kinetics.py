@@ -594,8 +594,7 @@ def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
     must refuse, and accept the same matrix once shifted past its negative eigenvalue."""
     import scipy.sparse as sp
 
-    from semiflex.kinetics.equilibrium import _Factor
-    from semiflex.solve.linalg import NotPositiveDefinite, available_backends
+    from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor, available_backends
 
     if backend not in available_backends():
         pytest.skip(f"{backend} not installed")
@@ -606,7 +605,8 @@ def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
     w[7] = -0.3  # one negative eigenvalue
     M = (Q * w) @ Q.T
     A = sp.csc_matrix((M + M.T) * 0.5)
-    f = _Factor(backend)
+    f = UpdatableFactor(backend)
+    assert f.can_update == (backend == "cholmod")
     with pytest.raises(NotPositiveDefinite):
         f.factor(A, 0.0)
     f.factor(A, 0.5)  # A + 0.5 I is positive definite

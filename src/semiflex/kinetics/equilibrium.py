@@ -53,7 +53,7 @@ import scipy.sparse.linalg as spla
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.evaluator import Evaluation, SpringEnergy, dot
 from semiflex.solve import linalg as _la
-from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor
 from semiflex.solve.stress import bordered, shear_deformation
 
 METHODS = ("auto", "update", "lowrank", "pcg", "refactor")
@@ -74,50 +74,6 @@ class RelaxInfo:
     residual: float
     converged: bool
     fallback: bool = False
-
-
-class _Factor:
-    """A factorisation of a symmetric positive definite matrix with solve and rank updates."""
-
-    def __init__(self, backend: str, ordering: str = "default"):
-        self.backend = backend
-        self.ordering = ordering
-        self._f = None
-        self._key = None
-        self._solver = None if backend == "cholmod" else SymmetricSolver(backend)
-        self._solve = None
-
-    def factor(self, A: sp.spmatrix, shift: float) -> None:
-        A = sp.csc_matrix(A)
-        if self.backend == "cholmod":
-            cholmod = _la._cholmod  # scikit-sparse (the one handle tests hide)
-            key = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
-            if self._f is None or key != self._key:
-                kw = {} if self.ordering == "default" else {"ordering_method": self.ordering}
-                self._f = cholmod.analyze(A, mode="simplicial", **kw)
-                self._key = key
-            try:
-                self._f.cholesky_inplace(A, beta=shift)
-            except cholmod.CholmodNotPositiveDefiniteError as exc:
-                raise NotPositiveDefinite(str(exc)) from None
-            # a simplicial factor (the one CHOLMOD can update) is LDLᵀ, which CHOLMOD computes
-            # for an indefinite matrix without complaint: the signs of D are the inertia
-            # (Sylvester), so refuse as the other backends do (a buckled state then gets a
-            # larger shift in Equilibrator.refactor instead of an indefinite Newton matrix)
-            D = self._f.D()
-            if D.size and not D.min() > 0:  # the analysis stays: the retry has the same pattern
-                raise NotPositiveDefinite(f"LDLᵀ pivots: {int((D <= 0).sum())} ≤ 0 (smallest {D.min():.3g}): "
-                                          f"not positive definite")
-        else:
-            self._solve = self._solver.factor(A, shift=shift)
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        if self.backend == "cholmod":
-            return np.asarray(self._f(b)).reshape(np.shape(b))
-        return self._solve(b)
-
-    def update(self, C: sp.csc_matrix, subtract: bool) -> None:
-        self._f.update_inplace(C, subtract=subtract)
 
 
 class Equilibrator:
@@ -182,7 +138,7 @@ class Equilibrator:
         self.d = float(gamma) * self.Ly
         self._ref = energy.reference_model()  # every spring bonded, pattern built once
         self._slots = None
-        self._factor = _Factor(be, ordering)
+        self._factor = UpdatableFactor(be, ordering)
         self._have_factor = False
         self._eval: Evaluation | None = None
         self._pending = []  # pcg: low-rank corrections since the last factorisation

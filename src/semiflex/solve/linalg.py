@@ -16,6 +16,12 @@ with a relative threshold); CHOLMOD, in either package, refuses it when round-of
 pivot ≤ 0 and otherwise solves with an arbitrary component along the mode (measured: the
 semiflex CHOLMOD path passes a periodic grid Laplacian with a pivot of 6e-15 of the largest,
 cholespy refuses it; both refuse the hinged networks of tests/test_zero_modes.py).
+
+Two entry points, the only code in semiflex that calls a factorisation library:
+:class:`SymmetricSolver` (``factor(A, shift)`` → solve; supernodal LLᵀ with the ordering on
+the node graph, kept per pattern) for minimisers, linear response and dynamics, and
+:class:`UpdatableFactor` (``factor``, ``solve``, ``update``; ``can_update``) for the kinetics,
+whose crosslinks break and rebind between solves.
 """
 
 from __future__ import annotations
@@ -262,6 +268,64 @@ class SymmetricSolver:
             raise NotPositiveDefinite(f"SuperLU pivots: {int((piv <= 0).sum())} ≤ 0, smallest {piv.min():.2e} "
                                       f"against {np.abs(piv).max():.2e}: not positive definite")
         return lu.solve
+
+
+class UpdatableFactor:
+    """One factorisation of a symmetric positive-definite A + shift·I, kept for solves and, with
+    CHOLMOD from scikit-sparse, updated in place by rank-k changes (a crosslink breaking or
+    rebinding: the kinetics' re-equilibration).
+
+    ``can_update`` says whether :meth:`update` exists for this backend (scikit-sparse's CHOLMOD
+    only; the others re-solve by the Woodbury formula, in the caller). With CHOLMOD the factor
+    is simplicial (the kind CHOLMOD can update) and its symbolic analysis is kept while the
+    pattern stays the same (``ordering``: "default" = CHOLMOD's choice, or a CHOLMOD ordering
+    name); other backends factorise through :class:`SymmetricSolver`. A matrix that is not
+    positive definite raises :class:`NotPositiveDefinite` on every backend: the simplicial
+    factor is LDLᵀ, which CHOLMOD computes for an indefinite matrix without complaint, so the
+    signs of D (the inertia, by Sylvester's law) are checked."""
+
+    def __init__(self, backend: str = "auto", ordering: str = "default"):
+        self.backend = resolve_backend(backend)
+        self.ordering = ordering
+        self._f = None
+        self._key = None
+        self._solver = None if self.backend == "cholmod" else SymmetricSolver(self.backend)
+        self._solve = None
+
+    @property
+    def can_update(self) -> bool:
+        return self.backend == "cholmod"
+
+    def factor(self, A: sp.spmatrix, shift: float = 0.0) -> None:
+        A = sp.csc_matrix(A)
+        if self.backend != "cholmod":
+            self._solve = self._solver.factor(A, shift=shift)
+            return
+        key = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
+        if self._f is None or key != self._key:
+            kw = {} if self.ordering == "default" else {"ordering_method": self.ordering}
+            self._f = _cholmod.analyze(A, mode="simplicial", **kw)
+            self._key = key
+        try:
+            self._f.cholesky_inplace(A, beta=shift)
+        except _cholmod.CholmodNotPositiveDefiniteError as exc:
+            raise NotPositiveDefinite(str(exc)) from None
+        D = self._f.D()
+        if D.size and not D.min() > 0:  # the analysis stays: a retry has the same pattern
+            raise NotPositiveDefinite(f"LDLᵀ pivots: {int((D <= 0).sum())} ≤ 0 (smallest {D.min():.3g}): "
+                                      f"not positive definite")
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """x with (A + shift·I) x = b; b of shape (n,) or (n, k)."""
+        if self.backend == "cholmod":
+            return np.asarray(self._f(b)).reshape(np.shape(b))
+        return self._solve(b)
+
+    def update(self, C: sp.csc_matrix, subtract: bool) -> None:
+        """Replace the factored matrix A by A ± C Cᵀ (C: n × k sparse), in place."""
+        if not self.can_update:
+            raise InputError(f"the {self.backend} backend cannot update a factor (scikit-sparse's CHOLMOD can)")
+        self._f.update_inplace(C, subtract=subtract)
 
 
 def _cholespy_factor(M: sp.csc_matrix):
