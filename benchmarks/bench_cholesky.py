@@ -199,7 +199,7 @@ def reference_matrix(box):
     import numpy as np
 
     from semiflex import Box, Monodisperse, Species
-    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.generate import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel
 
     spc = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
@@ -277,7 +277,7 @@ def definiteness(cands):
 def _hinged_hessian():
     import numpy as np
 
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.config import spec_from_dict
     from semiflex.energy.model import EnergyModel
 
@@ -300,7 +300,7 @@ def kinetics(steps, rounds):
     import numpy as np
 
     import semiflex.solve.linalg as la
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.kinetics.engine import LabileSimulation, Schedule
     from dataclasses import replace
 

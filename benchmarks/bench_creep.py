@@ -44,7 +44,7 @@ FIG = ROOT / "docs" / "figures"
 
 
 def _network(config):
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.protocols.creep import load_creep_config
 
     spec, cfg, _ = load_creep_config(config)
@@ -360,7 +360,7 @@ def cmd_study(args):
 def cmd_mesh(args):
     """Elastic state at F (boundary) 10 pN, 80 % bonded, for several max_segment: node count,
     elastic strain, crosslink-force statistics; the Ch. 6 mesh must resolve ℓ_c."""
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.kinetics.engine import LabileSimulation, Schedule
     from semiflex.protocols.creep import load_creep_config
 

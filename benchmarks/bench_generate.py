@@ -3,7 +3,7 @@
 Monodisperse isotropic filaments (L = 2 μm) at fixed L/ℓc (default 20); the square box
 grows with N so the number density stays constant. Each row is the median of
 ``--repeat`` builds (different seeds) of three stages of the build pipeline
-(semiflex.build._pipeline, run stage by stage with the same functions):
+(semiflex.generate._pipeline, run stage by stage with the same functions):
 
   place+cross : random placement and the cell-list crossing search
   prune       : crosslink rule, ℓc, min-spacing rule, degree pruning, spanning cluster
@@ -27,10 +27,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from semiflex import Box, Monodisperse, Species  # noqa: E402
 from semiflex import theory  # noqa: E402
-from semiflex.build import CrosslinkSpec, find_crossings  # noqa: E402
-from semiflex.build.discretize import discretize  # noqa: E402
-from semiflex.build.filaments import place_random  # noqa: E402
-from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,  # noqa: E402
+from semiflex.generate import CrosslinkSpec, find_crossings  # noqa: E402
+from semiflex.generate.discretize import discretize  # noqa: E402
+from semiflex.generate.filaments import place_random  # noqa: E402
+from semiflex.generate.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,  # noqa: E402
                                   prune_degree, spanning_cluster)
 
 SIZES = (1_000, 3_000, 10_000, 30_000, 100_000)

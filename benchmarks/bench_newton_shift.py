@@ -27,7 +27,7 @@ import time
 
 import semiflex.solve.minimize as mz
 from semiflex import Box, Monodisperse, Species
-from semiflex.build import Density, NetworkSpec, build_network
+from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.shear import strain_sweep
 from semiflex.solve.linalg import SymmetricSolver

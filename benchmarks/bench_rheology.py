@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def sweep(a):
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.dynamics import PermanentField, drag_matrix, frequency_response, oscillate, relaxation_modes
     from semiflex.energy.model import EnergyModel
     from semiflex.protocols.rheology import _drag, load_rheology_config
@@ -102,7 +102,7 @@ def spring_network(box: float):
     """The labile benchmarks' network: F-actin at L/λ ≈ 8, springs k = 100 pN/μm, in water.
     Returns (network, EnergyModel, drag matrix)."""
     from semiflex import Box, Monodisperse, Species
-    from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+    from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
     from semiflex.dynamics import Drag, drag_matrix
     from semiflex.energy.model import EnergyModel
 

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 def build(box, target=10.0, seed=1):
     from semiflex import Box, Monodisperse, Species
-    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.generate import Density, NetworkSpec, build_network
 
     sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
     return build_network(NetworkSpec(Box.square(box), (sp,), (Density(L_over_lambda=target),), seed=seed))

@@ -48,7 +48,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from semiflex import Box, Monodisperse, Species  # noqa: E402
 from semiflex.box import simple_shear  # noqa: E402
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network  # noqa: E402
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network  # noqa: E402
 from semiflex.energy.entropic import entropic_terms, matched_hookean_terms  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
 from semiflex.errors import NumericalError  # noqa: E402

@@ -30,9 +30,9 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
 from semiflex import Box, Monodisperse, Species  # noqa: E402
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network, find_crossings  # noqa: E402
-from semiflex.build.filaments import place_random  # noqa: E402
-from semiflex.build.prune import apply_rule, enforce_min_spacing, mean_crosslink_spacing  # noqa: E402
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network, find_crossings  # noqa: E402
+from semiflex.generate.filaments import place_random  # noqa: E402
+from semiflex.generate.prune import apply_rule, enforce_min_spacing, mean_crosslink_spacing  # noqa: E402
 from semiflex.errors import NotRigidError  # noqa: E402
 from semiflex.protocols.measure import measure_shear  # noqa: E402
 from semiflex.atomic import atomic_write_text  # noqa: E402

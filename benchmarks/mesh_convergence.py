@@ -7,7 +7,7 @@ is placed and its crossings found ONCE; only the discretisation changes between 
 response (``measure_shear(method="linear")``).
 
 A crosslink-to-crosslink span of length d gets max(ceil(d / max_segment) − 1, interior_nodes)
-interior nodes (``build/discretize.py``). The meshes compared:
+interior nodes (``generate/discretize.py``). The meshes compared:
 
   k<n>        interior_nodes = n, no max_segment (n + 1 equal elements per span)
   h<c>         interior_nodes = 0, max_segment = c μm (elements ≤ c; "h0.035" is the issue's
@@ -55,15 +55,15 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
 from semiflex import Box, Monodisperse, Species  # noqa: E402
-from semiflex.build import (CrosslinkSpec, Density, NetworkSpec, build_network,  # noqa: E402
+from semiflex.generate import (CrosslinkSpec, Density, NetworkSpec, build_network,  # noqa: E402
                             find_crossings, network_from_filaments)
-from semiflex.build.filaments import place_random  # noqa: E402
-from semiflex.build.prune import mean_crosslink_spacing  # noqa: E402
+from semiflex.generate.filaments import place_random  # noqa: E402
+from semiflex.generate.prune import mean_crosslink_spacing  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
 from semiflex.errors import NotRigidError  # noqa: E402
 from semiflex.protocols.measure import measure_shear  # noqa: E402
 
-_disc = importlib.import_module("semiflex.build.discretize")  # the module (semiflex.build.discretize is also a function)
+_disc = importlib.import_module("semiflex.generate.discretize")  # the module (semiflex.generate.discretize is also a function)
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 L_FIL = 2.0    # μm
 L_B = 0.012    # μm

@@ -14,7 +14,7 @@ import numpy as np
 
 from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
-from semiflex.build import Density, NetworkSpec, build_network
+from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.plot import plot_energy_map, save_figure
 from semiflex.protocols.measure import measure_shear

@@ -26,7 +26,7 @@ from semiflex.analysis.nonaffinity import (crosslink_spacing, node_species_mask,
 from semiflex.analysis.partition import (energy_partition, energy_partition_linear, terms_without_stretching,
                                          zero_stretch_model)
 from semiflex.box import simple_shear
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.solve.response import linear_response

@@ -1,4 +1,4 @@
-"""Tests of the network generator (semiflex.build).
+"""Tests of the network generator (semiflex.generate).
 
 Independent references used here: an explicit per-edge-pair, per-image loop for the
 crossings of periodic polylines (no cell list, no vectorisation); the closed forms of
@@ -19,7 +19,7 @@ from scipy.sparse.csgraph import connected_components
 from semiflex import (Bidisperse, Box, InputError, Monodisperse, Nematic, NotRigidError, Species,
                       TruncatedExponential)
 from semiflex import theory as th
-from semiflex.build import (CrosslinkSpec, Density, FilamentSet, NetworkSpec, build_network,
+from semiflex.generate import (CrosslinkSpec, Density, FilamentSet, NetworkSpec, build_network,
                             count_for_density, find_crossings, find_crossings_bruteforce,
                             network_from_filaments)
 
@@ -561,7 +561,7 @@ def _triangles(n_tri, d=0.004):
     fb = np.concatenate([cc, b, cc])
     sa = np.concatenate([base, base - 0.25 * d, base])           # X on a, Y on a, Z on b
     sb = np.concatenate([base, base + 0.25 * d, base + 0.25 * d])  # X on c, Y on b, Z on c
-    from semiflex.build import Crossings
+    from semiflex.generate import Crossings
     return Crossings(fa, fb, sa, sb, np.zeros((3 * n_tri, 2), np.int64))
 
 
@@ -570,7 +570,7 @@ def test_min_spacing_cyclic_triangles_fast():
     stall the "drop the later one" rule; breaking one cycle per pass is O(N²)."""
     import time
 
-    from semiflex.build.prune import enforce_min_spacing, entries
+    from semiflex.generate.prune import enforce_min_spacing, entries
 
     n_tri = 6000
     c = _triangles(n_tri)
@@ -903,7 +903,7 @@ def test_size_estimate_and_cap():
     """The size estimate is checked before anything is allocated: crossings ≈ (ΣL)²/(πA)
     within 5 % of the built isotropic network, nodes an upper estimate; a TOML-sized typo
     (10⁹ filaments, a 10⁵ μm box) is refused with a message instead of exhausting memory."""
-    from semiflex.build import MAX_NODES
+    from semiflex.generate import MAX_NODES
 
     sp = Species.from_bending_length("a", 1.0, 0.012, Monodisperse(2.0))
     spec = NetworkSpec(Box.square(10.0), (sp,), (Density(L_over_lambda=10.0),), seed=1)

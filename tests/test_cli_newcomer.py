@@ -28,7 +28,7 @@ density = { L_over_lc = 9.0 }
 @pytest.fixture
 def no_work(monkeypatch):
     """Any network build or linear response fails the test: the command must stop before."""
-    import semiflex.build as build
+    import semiflex.generate as build
     import semiflex.solve.response as response
 
     def boom(*a, **k):

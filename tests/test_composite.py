@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from semiflex.analysis import composite as cp
-from semiflex.build import build_network
+from semiflex.generate import build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
 from semiflex.solve.response import linear_response

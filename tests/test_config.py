@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from semiflex.build import build_network
+from semiflex.generate import build_network
 from semiflex.config import load_config, spec_from_dict
 from semiflex.errors import ConfigError
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, Monodisperse, Species, limits
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.cli import main
 from semiflex.errors import ConfigError, ConvergenceError, InputError
 

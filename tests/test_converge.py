@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, InputError, Monodisperse, NotRigidError, Species
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.cli import main
 from semiflex.protocols.converge import DISCRETIZATION_FIELDS, converge_mesh, refine
 from semiflex.protocols.measure import measure_shear

@@ -13,7 +13,7 @@ import pytest
 
 from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
-from semiflex.build import Density, NetworkSpec, build_network
+from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.shear import strain_sweep
 

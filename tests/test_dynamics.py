@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, Monodisperse, Species
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.dynamics import (Drag, LabileField, OverdampedIntegrator, PermanentField, StepLoad, drag_matrix,
                                fit_harmonics, frequency_response, oscillate, relaxation_modes, step_strain,
                                step_stress)

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, Monodisperse, Species
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import Bending, CrosslinkSpring, HookeanStretch
 

@@ -17,7 +17,7 @@ from scipy import integrate, optimize
 
 from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.entropic import (EntropicStretch, contour_length, crosslink_spans, entropic_law,
                                       entropic_stretch, entropic_terms, extension_coefficient,
                                       matched_hookean_terms, rest_length, small_force_stiffness)

@@ -21,7 +21,7 @@ import h5py
 import pytest
 
 from semiflex import atomic, store
-from semiflex.build import build_network
+from semiflex.generate import build_network
 from semiflex.catalogue import Catalogue
 from semiflex.cli import main
 from semiflex.config import spec_from_dict

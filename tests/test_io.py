@@ -13,7 +13,7 @@ from scipy import stats
 
 from semiflex import Box, InputError, Monodisperse, Species, TruncatedExponential, UserLengths
 from semiflex import io as sio
-from semiflex.build import (CrosslinkSpec, Density, NetworkSpec, build_network, find_crossings,
+from semiflex.generate import (CrosslinkSpec, Density, NetworkSpec, build_network, find_crossings,
                             find_crossings_bruteforce)
 from semiflex.network import Network
 

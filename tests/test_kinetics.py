@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, Monodisperse, Species
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import ConfigError, InputError
 from semiflex.kinetics.bell import Kinetics
@@ -326,7 +326,7 @@ def test_checkpoint_rejects_bad_files(net, tmp_path):
 
 _CHILD = r"""
 import sys
-from semiflex.build import build_network
+from semiflex.generate import build_network
 sys.path.insert(0, {tests!r})
 from test_kinetics import _spec, _sim
 net = build_network(_spec())[0]

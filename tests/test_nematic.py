@@ -255,7 +255,7 @@ _GAMMAS = [0.001, 0.01, 0.02]
 @pytest.fixture(scope="module")
 def strong_nematic():
     """The network and quasi-static Newton sweeps at φ = +π/4 and −π/4 (library API)."""
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.config import spec_from_dict
     from semiflex.protocols.shear import strain_sweep
 

@@ -15,8 +15,8 @@ import pytest
 
 from semiflex import Box, InputError, Monodisperse, Species
 from semiflex import store
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network, network_from_filaments
-from semiflex.build.crossings import Crossings
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network, network_from_filaments
+from semiflex.generate.crossings import Crossings
 from semiflex.filaments import FilamentSet
 from semiflex.energy.model import EnergyModel
 from semiflex.io import network_to_json, read_filaments_json
@@ -411,7 +411,7 @@ def test_explicit_crossings_object_with_duplicates_refused():
              ((1.0, 0.1), (1.2, 3.9)), ((2.65, 0.1), (2.65, 2.9))]
     v = np.array([p for ln in lines for p in ln], float)
     fs = FilamentSet(box, np.arange(0, 2 * len(lines) + 1, 2), v, np.zeros(len(lines), int))
-    from semiflex.build import find_crossings
+    from semiflex.generate import find_crossings
 
     c = find_crossings(fs)
     xl = CrosslinkSpec(mode="spring", k=1.0)
@@ -471,7 +471,7 @@ def test_winding_json_refused_in_bounded_memory(tmp_path):
     out = _run_limited(f"""
         import json, numpy as np
         from semiflex import Box
-        from semiflex.build import network_from_filaments
+        from semiflex.generate import network_from_filaments
         from semiflex.filaments import FilamentSet
         from semiflex.species import Species, Monodisperse
         doc = json.load(open({str(p)!r}))
@@ -500,7 +500,7 @@ def test_piled_up_csv_refused_in_bounded_memory(tmp_path):
     out = _run_limited(f"""
         from semiflex import Box, Species, Monodisperse
         from semiflex.io import read_filaments_csv
-        from semiflex.build import network_from_filaments
+        from semiflex.generate import network_from_filaments
         sp = Species("a", 1.0, 1e-4, Monodisperse(0.1))
         fs = read_filaments_csv({str(p)!r}, Box.square(10.0), [sp])
         network_from_filaments(fs, (sp,))
@@ -515,7 +515,7 @@ def test_node_count_refused_before_allocating():
     out = _run_limited("""
         import numpy as np
         from semiflex import Box, Species, Monodisperse
-        from semiflex.build import network_from_filaments
+        from semiflex.generate import network_from_filaments
         from semiflex.filaments import FilamentSet
         lines = [((0.1, 1.5), (3.7, 1.62)), ((0.1, 0.7), (2.9, 0.7)), ((0.45, 0.1), (0.45, 2.9)),
                  ((1.0, 0.1), (1.2, 3.9)), ((2.65, 0.1), (2.65, 2.9))]

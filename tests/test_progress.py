@@ -17,7 +17,7 @@ import pytest
 
 from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.kinetics.bell import Kinetics
 from semiflex.progress import Progress, report

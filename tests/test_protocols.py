@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, ConvergenceError, InputError, Monodisperse, NotRigidError, Species
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.measure import measure_shear
 from semiflex.protocols.shear import energy_modulus, strain_sweep

@@ -15,7 +15,7 @@ import pytest
 from semiflex import (Box, ConvergenceError, InputError, Monodisperse, Nematic, NumericalError,
                       Species)
 from semiflex.box import rotated_shear, simple_shear
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.measure import measure_shear
 from semiflex.protocols.shear import energy_modulus
@@ -379,7 +379,7 @@ def test_all_backends_certify_definiteness_and_follow_the_same_newton_path():
     import scipy.sparse as sp
 
     from semiflex.box import simple_shear
-    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.generate import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel
     from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends
     from semiflex.solve.minimize import minimize_newton

@@ -12,7 +12,7 @@ from scipy import stats
 
 from semiflex import Box, InputError, Monodisperse, Species, TruncatedExponential, UserLengths
 from semiflex import atomic, store
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.network import Network
 
 ARRAYS = ("positions", "filament_ptr", "filament_nodes", "filament_arc", "filament_species",

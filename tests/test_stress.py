@@ -6,7 +6,7 @@ import scipy.sparse as sp
 
 from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.solve.minimize import minimize_newton

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 
-from semiflex.build import build_network
+from semiflex.generate import build_network
 from semiflex.config import spec_from_dict
 from semiflex.energy.model import EnergyModel
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver, available_backends

@@ -221,7 +221,7 @@ def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
     configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
     from semiflex import store
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.config import load_config
 
     p = Path(path)
@@ -317,7 +317,7 @@ def _print_table(title: str, rows: dict, console) -> None:
 
 def cmd_generate(args) -> int:
     from semiflex import store
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.config import load_config
 
     _distinct(args.config, args.output, "output")
@@ -482,7 +482,7 @@ def cmd_demo(args) -> int:
     each stage is announced, and its result and wall time printed when it ends (not with --json)."""
     from semiflex import Box, Monodisperse, Species
     from semiflex.box import simple_shear
-    from semiflex.build import Density, NetworkSpec, build_network
+    from semiflex.generate import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel
     from semiflex.plot import plot_energy_map, save_figure
     from semiflex.protocols.measure import measure_shear
@@ -653,7 +653,7 @@ def _creep_checkpoint(args) -> Path:
 
 def cmd_creep(args) -> int:
     """Creep and recovery of a network with labile (Bell's-law) crosslinks (Chapter 6)."""
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.protocols.creep import (creep_config_hash, creep_summary, load_creep_config, resume,
                                           run_creep)
 
@@ -694,7 +694,7 @@ def cmd_rheology(args) -> int:
     """Oscillatory rheology G′(ω), G″(ω) with viscous drag (Sec. 7.2), relaxation G(t)."""
     import dataclasses
 
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.protocols.rheology import load_rheology_config, run_rheology, validate_omegas
 
     from semiflex.config import read_toml

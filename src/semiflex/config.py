@@ -32,7 +32,7 @@ import tomllib
 from pathlib import Path
 
 from semiflex.box import Box
-from semiflex.build import CrosslinkSpec, Density, NetworkSpec
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec
 from semiflex.errors import ConfigError, InputError
 from semiflex.species import Species
 

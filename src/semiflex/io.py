@@ -40,9 +40,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiflex.box import Box
-from semiflex.build import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
+from semiflex.generate import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
                             MAX_ELEMENTS_LB, CrosslinkSpec, network_from_filaments)
-from semiflex.build.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
+from semiflex.generate.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
 from semiflex.filaments import FilamentSet
 from semiflex.errors import InputError, NotRigidError
 from semiflex.network import COINCIDENCE_TOL, Network
@@ -87,7 +87,7 @@ class ImportedNetwork:
     filaments : the polylines; crosslinks : rule/mode/stiffness; explicit : the explicit
     crosslink list (filament indices into ``filaments``) or None for the crossing search;
     max_segment, interior_nodes, max_segment_lb, max_elements_lb : discretisation settings
-    (those of :class:`semiflex.build.NetworkSpec`, same defaults).
+    (those of :class:`semiflex.generate.NetworkSpec`, same defaults).
     """
 
     box: Box
@@ -101,7 +101,7 @@ class ImportedNetwork:
     max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
 
     def build(self):
-        """(Network, BuildReport) via :func:`semiflex.build.network_from_filaments`.
+        """(Network, BuildReport) via :func:`semiflex.generate.network_from_filaments`.
 
         The discretisation settings are recorded in ``net.meta["discretization"]`` so
         that :func:`network_to_json` can re-export the network without being told them.
@@ -450,7 +450,7 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
 
 def _parse_discretization(ctx: _Ctx, v):
     """(max_segment, interior_nodes, max_segment_lb, max_elements_lb); absent keys → the
-    defaults of semiflex.build.NetworkSpec."""
+    defaults of semiflex.generate.NetworkSpec."""
     if v is None:
         return None, DEFAULT_INTERIOR_NODES, DEFAULT_MAX_SEGMENT_LB, DEFAULT_MAX_ELEMENTS_LB
     d = ctx.obj(v, "discretization", optional=("max_segment", "interior_nodes", "max_segment_lb",

@@ -1,8 +1,8 @@
 """The stated range of every physical input, with the reason for each bound — in one table.
 
 Every constructor that takes a physical number (:class:`~semiflex.species.Species` and its
-length distributions, :class:`~semiflex.build.NetworkSpec` with its box,
-:class:`~semiflex.build.Density`, :class:`~semiflex.build.CrosslinkSpec`, the strain of
+length distributions, :class:`~semiflex.generate.NetworkSpec` with its box,
+:class:`~semiflex.generate.Density`, :class:`~semiflex.generate.CrosslinkSpec`, the strain of
 :func:`~semiflex.protocols.shear.check_strain`, the creep force) checks it with
 :func:`check`, which raises :class:`~semiflex.errors.InputError` naming the field, the value,
 the range and the reason. Two ranges are ratios that only a network knows: ℓ_b/⟨L⟩ (checked
@@ -54,7 +54,7 @@ LIMITS: dict[str, Limit] = {
         "float64 headroom: the area Lx·Ly and the crossing estimate (ΣL)²/(πA) must be representable "
         "(W = 1e-200 gave A = 0); at 1e5 μm a position still has ε·W = 2e-11 μm absolute precision, "
         "1e8 below the default pin spacing 0.003 μm. Boxes with more than 1e7 filaments are refused "
-        "separately (build.MAX_FILAMENTS)."),
+        "separately (generate.MAX_FILAMENTS)."),
     "length": Limit(
         "filament length (L, L_short, L_long, mean_length, cutoff)", 1e-3, 1e4, "μm",
         "beyond every cytoskeletal filament by decades",
@@ -136,7 +136,7 @@ LIMITS: dict[str, Limit] = {
         "discretization.max_segment", 1e-3, 1e4, "μm",
         "shorter segments make E_uu ill-conditioned",
         "below the default pin spacing 0.003 μm the bending stiffness κ/ℓ³ of the segments "
-        "makes E_uu ill-conditioned (" + _EPS_REASON + "); the node limit (build.MAX_NODES) "
+        "makes E_uu ill-conditioned (" + _EPS_REASON + "); the node limit (generate.MAX_NODES) "
         "refuses fine meshes of big networks separately"),
     "interior_nodes": Limit(
         "discretization.interior_nodes", 0, 100, "",

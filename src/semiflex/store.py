@@ -154,7 +154,7 @@ def save_network(path: str | os.PathLike, net: Network, report=None,
                  extra_attrs: dict | None = None) -> str:
     """Save a network to an HDF5 file, atomically.
 
-    ``report`` : the :class:`~semiflex.build.BuildReport` (or its dict), stored as JSON.
+    ``report`` : the :class:`~semiflex.generate.BuildReport` (or its dict), stored as JSON.
     ``extra_attrs`` : any JSON-serialisable dict (numpy scalars/arrays allowed), stored as
     the JSON attribute ``extra`` and returned by :func:`load_extra_attrs`.
     Raises InputError if a species (e.g. one with ``UserLengths``) or the metadata cannot

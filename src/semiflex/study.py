@@ -305,7 +305,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
     import numpy as np
 
     from semiflex import store
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
     from semiflex.config import spec_from_dict
     from semiflex.errors import ConvergenceError, NotRigidError, OutputError
     from semiflex.protocols.measure import measure_shear

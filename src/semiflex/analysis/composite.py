@@ -85,7 +85,7 @@ def composite_spec(W: float, L_over_lambda: float, n_I: float, *, seed: int = 0,
     round(n_I·W²). With no impurities the spec has the matrix species only (same matrix
     filaments for the same seed, since the matrix is placed first).
     """
-    from semiflex.build import CrosslinkSpec, Density, NetworkSpec
+    from semiflex.generate import CrosslinkSpec, Density, NetworkSpec
 
     if not (n_I >= 0 and np.isfinite(n_I)):
         raise InputError(f"impurity density n_I must be ≥ 0 (1/μm²), got {n_I}")
@@ -104,9 +104,9 @@ def matrix_crosslink_spacing(spec) -> tuple[float, int]:
     """ℓ_c (μm) of the matrix (species 0): mean spacing of all matrix–matrix crossings along
     matrix filaments, before the minimum-spacing rule (A.9), from the same placement as
     ``build_network(spec)``; also the number of matrix filaments placed."""
-    from semiflex.build import find_crossings
-    from semiflex.build.filaments import place_random
-    from semiflex.build.prune import mean_crosslink_spacing
+    from semiflex.generate import find_crossings
+    from semiflex.generate.filaments import place_random
+    from semiflex.generate.prune import mean_crosslink_spacing
 
     rng = np.random.default_rng(spec.seed)
     counts = spec.counts()
@@ -120,7 +120,7 @@ def matrix_crosslink_spacing(spec) -> tuple[float, int]:
 def build_composite(W: float, L_over_lambda: float, n_I: float, **kw):
     """Build a composite (see :func:`composite_spec`). Returns (net, report, spec, l_c_matrix).
     Raises NotRigidError if no cluster spans the box."""
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
 
     spec = composite_spec(W, L_over_lambda, n_I, **kw)
     lc, _ = matrix_crosslink_spacing(spec)
@@ -275,7 +275,7 @@ def composite_point(W: float, L_over_lambda: float, n_I: float, seed: int = 0, *
                     **kw) -> CompositeMeasurement:
     """Build and measure one composite; a network with no spanning cluster or floppy under
     shear is returned with rigid=False and G = 0 (its matrix ℓ_c and L/λ still measured)."""
-    from semiflex.build import build_network
+    from semiflex.generate import build_network
 
     spec = composite_spec(W, L_over_lambda, n_I, seed=seed, **kw)
     lc, n_m = matrix_crosslink_spacing(spec)

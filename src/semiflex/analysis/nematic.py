@@ -130,9 +130,9 @@ def build_nematic(W: float, L: float, l_b: float, S: float, *, L_over_lambda: fl
     """Build a monodisperse nematic network (species "f") in a W×W periodic box.
 
     Give the density either as a target ``L_over_lambda`` (analytic ℓ_c of 5.2) or as
-    ``number_density`` ρ (1/μm²). Returns (net, report) of :func:`semiflex.build.build_network`.
+    ``number_density`` ρ (1/μm²). Returns (net, report) of :func:`semiflex.generate.build_network`.
     """
-    from semiflex.build import CrosslinkSpec, Density, NetworkSpec, build_network
+    from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
     from semiflex.species import Isotropic, Monodisperse, Nematic, Species
 
     if (L_over_lambda is None) == (number_density is None):

@@ -1,6 +1,6 @@
 """Mesh convergence of the shear modulus of one network (``semiflex converge``).
 
-The network of a :class:`~semiflex.build.NetworkSpec` is placed and its crossings are found
+The network of a :class:`~semiflex.generate.NetworkSpec` is placed and its crossings are found
 once; then only the discretisation changes (paired comparison: same filaments, same
 crosslinks, same pruning). Each refinement doubles the elements of every crosslink span:
 
@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiflex.build import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment, find_crossings,
+from semiflex.generate import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment, find_crossings,
                             network_from_filaments)
-from semiflex.build.filaments import place_random
+from semiflex.generate.filaments import place_random
 from semiflex.errors import InputError
 from semiflex.progress import ProgressCallback, report
 from semiflex.protocols.measure import measure_shear
@@ -35,7 +35,7 @@ from semiflex.protocols.measure import measure_shear
 DISCRETIZATION_FIELDS = ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb")
 DEFAULT_TOL = 0.01
 DEFAULT_MAX_LEVELS = 5
-DEFAULT_MAX_DOF = 2_000_000  # a linear response needs ≈ 2.3 kB per DOF (build.MAX_NODES): ~4.6 GB
+DEFAULT_MAX_DOF = 2_000_000  # a linear response needs ≈ 2.3 kB per DOF (generate.MAX_NODES): ~4.6 GB
 NOMINAL_ORDER = {"pin": 2.0, "spring": 1.0}
 
 

@@ -10,7 +10,7 @@ a zero-length segment). Dangling ends beyond the outermost crosslinks are not di
 Pins: every span between consecutive fixed nodes (crosslinks and vertices) of length d gets
 max(ceil(d / max_segment) − 1, interior_nodes, min(ceil(d / lb_segment), lb_max_elements) − 1)
 evenly spaced interior nodes so it can bend (``lb_segment`` = ℓ_b by default: see
-``semiflex.build.NetworkSpec`` and docs/results_mesh.md).
+``semiflex.generate.NetworkSpec`` and docs/results_mesh.md).
 
 Springs: every span between consecutive fixed nodes (the chain ends and its vertices) of
 length d is cut into ceil(d / max_segment) equal segments — for a straight filament one
@@ -27,9 +27,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix
 
-from semiflex.build.crossings import Crossings
+from semiflex.generate.crossings import Crossings
 from semiflex.filaments import FilamentSet
-from semiflex.build.prune import entries
+from semiflex.generate.prune import entries
 from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 

@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex.box import Box
-from semiflex.build.crossings import Crossings, find_crossings, find_crossings_bruteforce
-from semiflex.build.discretize import MAX_NODES, discretize
-from semiflex.build.filaments import place_random
+from semiflex.generate.crossings import Crossings, find_crossings, find_crossings_bruteforce
+from semiflex.generate.discretize import MAX_NODES, discretize
+from semiflex.generate.filaments import place_random
 from semiflex.filaments import FilamentSet
-from semiflex.build.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
+from semiflex.generate.prune import (apply_rule, enforce_min_spacing, mean_crosslink_spacing,
                                   prune_degree, spanning_cluster)
 from semiflex import limits
 from semiflex.errors import InputError, ModelWarning, NotRigidError
@@ -64,7 +64,7 @@ class Density:
         if given[0] == "count":
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InputError(f"density.count must be a non-negative integer, got {v!r}")
-        else:  # counts: build.MAX_FILAMENTS, checked with the node estimate before allocating
+        else:  # counts: generate.MAX_FILAMENTS, checked with the node estimate before allocating
             limits.check(given[0], v, f"density.{given[0]}")  # ranges: semiflex.limits
         limits.check("z", self.z, "density.z")
 

@@ -104,7 +104,7 @@ def _make_crossings(fs, ef, p, q, s0, ea, eb, shift_b, ta, tb):
 # pairs, 1.03e6 crossings): ~110 B per chunk for the cell list, ~200 B per candidate pair of
 # one batch, ~100 B per crossing found (the table and its concatenation), ~1.5 μs per
 # candidate pair on a 2-core machine. At the limits: ≤ 2.8 GB + 0.4 GB + 2.5 GB, ≤ ~3 min.
-MAX_CROSSINGS = 25_000_000  # = build.MAX_NODES: every crosslink is at least one node
+MAX_CROSSINGS = 25_000_000  # = generate.MAX_NODES: every crosslink is at least one node
 MAX_CHUNKS = 25_000_000  # cell-list pieces; random networks have ~10 per filament
 MAX_PAIRS = 100_000_000  # candidate chunk pairs tested; random networks have ~3 per chunk
 _PAIR_BATCH = 2_000_000  # candidate pairs held in memory at once

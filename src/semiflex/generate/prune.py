@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix
 
-from semiflex.build.crossings import Crossings
+from semiflex.generate.crossings import Crossings
 
 
 def entries(c: Crossings):
