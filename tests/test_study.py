@@ -290,3 +290,33 @@ def test_identical_runs_of_another_study_are_adopted_not_recomputed(tmp_path):
         ra = ta[ta["id"] == rid].iloc[0]
         rb = tb[tb["id"] == rid].iloc[0]
         assert ra["G"] == rb["G"]
+
+
+def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
+    """The task registry (semiflex.study_tasks.TASKS) is the only dispatch: every task in it
+    runs on a tiny network and returns its metrics; an option the task does not read (a
+    misspelling such as 'gamma' for 'gammas') is a ConfigError before anything runs."""
+    from semiflex.study_tasks import TASKS
+
+    expect = {"linear": "G_over_G_affine", "sweep": "G_tangent", "delta_G": "delta_G_over_G_affine",
+              "nonaffinity": "Gamma", "theory": "l_c_theory", "field": "nonaffine_ratio", "buckling": "B_total"}
+    assert set(TASKS) == set(expect)  # a new task needs a line here (and so a test)
+    small = {"sweep": "gammas = [0.001, 0.002]", "delta_G": "gammas = [0.001, 0.002]",
+             "buckling": "gammas = [0.002, 0.004]\ngrid = 4"}
+    for name, key in expect.items():
+        p = write_study(tmp_path, targets="[6.0]", seeds="[1]", name=f"t_{name}")
+        text = p.read_text().replace('task = "linear"', f'task = "{name}"')
+        if name in small:
+            text = text.replace("[base]", "[task_options]\n" + small[name] + "\n[base]", 1)
+        p.write_text(text)
+        st = load_study(p)
+        s = run_study(st, tmp_path / "res", workers=1)
+        assert s.done == 1, (name, s.failures)
+        df = study_table(st, tmp_path / "res")
+        m = df.iloc[0]
+        assert key in m.index or key in m["_arrays"], (name, list(m.index))
+        bad = tmp_path / f"bad_{name}.toml"
+        bad.write_text(p.read_text().replace("[base]", "[task_options]\ngamma = [0.001]\n[base]", 1)
+                       if name not in small else p.read_text().replace("gammas =", "gamma =").replace("grid = 4", "gird = 4"))
+        with pytest.raises(ConfigError, match="does not read the option"):
+            load_study(bad)

@@ -46,8 +46,8 @@ from pathlib import Path
 from semiflex.errors import ConfigError, SemiflexError
 from semiflex.progress import ProgressCallback, report
 from semiflex.provenance import code_version
+from semiflex.study_tasks import TASKS, composition_metrics
 
-TASKS = ("linear", "sweep", "delta_G", "nonaffinity", "theory", "field", "buckling")
 _TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
         "presets", "plot", "claims"}
 
@@ -206,7 +206,7 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
         _need_table(sr, ("set", "options"), f"{where}: series")
     task = doc["task"]
     if task not in TASKS:
-        raise ConfigError(f"{where}: task must be one of {TASKS}, got {task!r}")
+        raise ConfigError(f"{where}: task must be one of {tuple(TASKS)}, got {task!r}")
     presets = doc.get("presets", {})
     # preset names become parts of output file names (study plot): plain names only
     for pn in (preset, *presets):
@@ -247,6 +247,10 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
         keys = list(grid)
         s_opts = {**options, **s.get("options", {})}
         _check_task_options(s_opts, f"{where}: series {label!r}: task_options")
+        unread = sorted(set(s_opts) - set(TASKS[task].options))
+        if unread:  # a misspelt option would silently run with the default
+            raise ConfigError(f"{where}: series {label!r}: task {task!r} does not read the option(s) {unread}; "
+                              f"it reads {list(TASKS[task].options) or 'none'}")
         sbase = copy.deepcopy(base)
         for k, v in s.get("set", {}).items():
             _set_path(sbase, k, v, f"{where}: series {label!r}")
@@ -308,7 +312,6 @@ def _run_task(run: dict, out_dir: str) -> dict:
     from semiflex.generate import build_network
     from semiflex.config import spec_from_dict
     from semiflex.errors import ConvergenceError, NotRigidError, OutputError
-    from semiflex.protocols.measure import measure_shear
     from semiflex.provenance import provenance
 
     t0 = time.perf_counter()
@@ -317,8 +320,9 @@ def _run_task(run: dict, out_dir: str) -> dict:
     try:
         spec = spec_from_dict(run["config"])
         opts = run["task_options"]
-        if run["task"] == "theory":
-            metrics = _theory_metrics(spec)
+        task = TASKS[run["task"]]
+        if not task.builds_network:  # "theory": closed forms at the configured density
+            metrics = task.run(None, None, spec, opts)
             metrics["wall_s"] = time.perf_counter() - t0
             metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
 
@@ -333,106 +337,8 @@ def _run_task(run: dict, out_dir: str) -> dict:
             return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                     "wall_s": metrics["wall_s"], "h5": h5}
         net, rep = build_network(spec)
-        if run["task"] == "linear":
-            s = measure_shear(net, rep.to_dict(), method=opts.get("method", "linear"),
-                              strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)),
-                              affine=opts.get("affine", "auto"))
-            metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
-            metrics["partition"] = s.partition
-            for sp_name in s.partition.get("stretch", {}):
-                st_ = s.partition["stretch"][sp_name]
-                bd_ = s.partition.get("bend", {}).get(sp_name, 0.0)
-                if st_ + bd_ > 0:
-                    metrics[f"stretch_fraction.{sp_name}"] = st_ / (st_ + bd_)
-                tot = sum(sum(v.values()) if isinstance(v, dict) else v for v in s.partition.values())
-                if tot > 0:
-                    metrics[f"stretch_share.{sp_name}"] = st_ / tot
-                    metrics[f"bend_share.{sp_name}"] = bd_ / tot
-        elif run["task"] in ("field", "buckling"):
-            from semiflex.study_tasks import buckling_metrics, field_metrics
-
-            metrics = (field_metrics if run["task"] == "field" else buckling_metrics)(net, rep.to_dict(), opts)
-        elif run["task"] == "nonaffinity":
-            from semiflex.affine import L_over_lambda as _lol
-            from semiflex.analysis.nonaffinity import nonaffinity_linear
-            from semiflex.energy.model import EnergyModel
-            from semiflex.solve.response import linear_response
-
-            model = EnergyModel(net)
-            lr = linear_response(model)
-            v = lr.nonaffine_per_strain
-            if float(opts.get("phi", 0.0)) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
-                from semiflex.study_tasks import nonaffine_field
-
-                v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)
-            prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
-            metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
-                       "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
-                       "L_over_lambda": _lol(net, rep.l_c), "G": lr.G, "n_dof": model.n_free, "l_c": rep.l_c}
-            dens_sp = opts.get("density_species")
-            if dens_sp:
-                from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
-
-                grid = int(opts.get("grid", 18))
-                gm = gamma_map(net, v, linear=True, n_grid=grid)
-                corr = map_correlation(gm, length_density_map(net, dens_sp, n_grid=grid), net.box)
-                metrics.update({"map_correlation": float(corr.pearson), "map_correlation_ci_low": float(corr.ci_low),
-                                "map_correlation_ci_high": float(corr.ci_high)})
-        elif run["task"] == "delta_G":
-            from semiflex.affine import L_over_lambda as _lol
-            from semiflex.energy.model import EnergyModel
-            from semiflex.protocols.shear import strain_sweep
-
-            model = EnergyModel(net)
-            gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1])
-            tang = {}
-            # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
-            # director (tension), "minus" = −π/4 compresses it; ΔG_γ = G(+π/4) − G(−π/4) (Fig. 5.4)
-            director = float(spec.species[0].orientation.director)
-            fd = {}
-            for name, ph in (("plus", np.pi / 4), ("minus", -np.pi / 4)):
-                sw = strain_sweep(model, gam, method="newton", phi=ph, director=director)
-                sw.require_converged()
-                tang[name] = _exact_tangents(model, sw, ph, director)
-                fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
-            from semiflex.affine import affine_modulus
-
-            Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
-            dG = (tang["plus"] - tang["minus"]) / Ga
-            metrics = {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
-                       "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
-                       "G_minus_fd": list(map(float, fd["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
-                       "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": _lol(net, rep.l_c),
-                       "n_dof": model.n_free, "l_c": rep.l_c}
-        else:  # sweep
-            from semiflex.affine import L_over_lambda as _lol, affine_modulus
-            from semiflex.energy.model import EnergyModel
-            from semiflex.protocols.shear import strain_sweep
-
-            model = EnergyModel(net)
-            gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
-            phi = float(opts.get("phi", 0.0))  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
-            director = float(spec.species[0].orientation.director)
-            sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
-            sw.require_converged()
-            Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
-            fr = []
-            from semiflex.box import rotated_shear
-
-            K = _exact_tangents(model, sw, phi, director)
-            for g_, x_ in zip(sw.gammas, sw.states):
-                part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi, director)))
-                tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
-                E = sum(tot.values())
-                fr.append(tot.get("stretch", 0.0) / E if E > 0 else float("nan"))
-            metrics = {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),
-                       "stress": list(map(float, sw.stress)), "G_fit": sw.modulus_fit(),
-                       "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
-                       "G_tangent": list(map(float, K)), "G_tangent_over_G_affine": list(map(float, K / Ga)),
-                       "G_tangent_fd": list(map(float, sw.tangent_modulus())), "G_affine_formula": Ga_formula,
-                       "stretch_fraction_vs_gamma": fr, "L_over_lambda": _lol(net, rep.l_c),
-                       "n_dof": model.n_free, "l_c": rep.l_c}
-        metrics.update(_composition_metrics(spec, metrics.get("L_over_lambda")))
+        metrics = task.run(net, rep, spec, opts)
+        metrics.update(composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
         metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
         store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
@@ -450,65 +356,6 @@ def _run_task(run: dict, out_dir: str) -> dict:
         return {"id": rid, "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
                 "metrics": {"provenance": provenance(study_code_sha256=_study_identity())},
                 "wall_s": time.perf_counter() - t0, "h5": None}
-
-
-def _exact_tangents(model, sweep, phi: float, director: float):
-    """Exact tangent modulus G_γ = dσ/dγ = (1/A) d²E/dγ² (pN/μm) at every equilibrium of a
-    sweep: the linear response about the deformed state (x_γ, F_γ) along the shear axes of φ
-    (not a one-sided difference of σ, which is biased at the first strain). NaN where the
-    equilibrium found is not a strict minimum."""
-    import numpy as np
-
-    from semiflex.box import rotated_shear
-    from semiflex.errors import NotRigidError
-    from semiflex.solve.response import linear_response
-
-    out = []
-    for g, x in zip(sweep.gammas, sweep.states):
-        try:
-            lr = linear_response(model, F=rotated_shear(g, phi, director), x=x)
-            out.append(lr.shear_modulus(phi, director))
-        except NotRigidError:
-            out.append(float("nan"))
-    return np.array(out)
-
-
-def _composition_metrics(spec, L_over_lambda=None) -> dict:
-    """Length densities (μm/μm²) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s (Fig. 3.1)."""
-    from semiflex.species import Bidisperse
-
-    counts = spec.counts()
-    A = spec.box.area
-    out = {"length_density": float(sum(n * s.lengths.mean() for s, n in zip(spec.species, counts)) / A),
-           "number_density": float(counts[0] / A), "n_placed_total": int(sum(counts))}
-    d = spec.species[0].lengths
-    if isinstance(d, Bidisperse):
-        x = d.number_fraction
-        n = counts[0]
-        out["rho_long_Ls"] = float(n * x * d.L_long / A * d.L_short)
-        out["rho_short_Ls"] = float(n * (1 - x) * d.L_short / A * d.L_short)
-        out["long_length_fraction"] = float(d.length_fraction)
-        if L_over_lambda:
-            lam = d.mean() / L_over_lambda
-            out["long_over_lambda"] = float(x * d.L_long / lam)  # N_l L_l / (N λ), Fig. 3.3
-            out["short_over_lambda"] = float((1 - x) * d.L_short / lam)
-    if len(spec.species) > 1:
-        out["impurity_density"] = float(counts[1] / A)
-    out["S_target"] = float(spec.species[0].orientation.order_parameter)
-    return out
-
-
-def _theory_metrics(spec) -> dict:
-    """Closed-form ℓ_c and ⟨L⟩/λ of species 0 at the configured density (no network built)."""
-    from semiflex import theory
-
-    sp = spec.species[0]
-    rho = spec.counts()[0] / spec.box.area
-    d = sp.lengths
-    lc = theory.lc_monodisperse(rho, d.L) if hasattr(d, "L") else theory.lc_polydisperse(rho, d)
-    out = {"l_c_theory": float(lc), "L_over_lambda": float(d.mean() / theory.nonaffinity_length(lc, sp.l_b))}
-    out.update(_composition_metrics(spec, out["L_over_lambda"]))
-    return out
 
 
 def _as_dict(r: RunSpec) -> dict:

@@ -1,4 +1,5 @@
-"""Study tasks for the figures that need more than a modulus: displacement fields (Fig. 3.7),
+"""The study tasks — one registry, :data:`TASKS`, the only dispatch of a study run — and the
+metrics of the figures that need more than a modulus: displacement fields (Fig. 3.7),
 non-affinity at a shear angle (the inset of Fig. 5.2) and the spatial correlation of the
 buckling measure B under finite shear (Figs. 5.8–5.9).
 
@@ -8,6 +9,9 @@ pN, strains dimensionless. The shear angle φ is that of Sec. 5.2 (:mod:`semifle
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -102,3 +106,193 @@ def buckling_metrics(net, rep, opts: dict) -> dict:
     out.update({"gammas": gammas, "L_over_lambda": L_over_lambda(net, rep["l_c"]), "n_dof": model.n_free,
                 "l_c": rep["l_c"], "phi": phi})
     return out
+
+
+def exact_tangents(model, sweep, phi: float, director: float):
+    """Exact tangent modulus G_γ = dσ/dγ = (1/A) d²E/dγ² (pN/μm) at every equilibrium of a
+    sweep: the linear response about the deformed state (x_γ, F_γ) along the shear axes of φ
+    (not a one-sided difference of σ, which is biased at the first strain). NaN where the
+    equilibrium found is not a strict minimum."""
+    import numpy as np
+
+    from semiflex.box import rotated_shear
+    from semiflex.errors import NotRigidError
+    from semiflex.solve.response import linear_response
+
+    out = []
+    for g, x in zip(sweep.gammas, sweep.states):
+        try:
+            lr = linear_response(model, F=rotated_shear(g, phi, director), x=x)
+            out.append(lr.shear_modulus(phi, director))
+        except NotRigidError:
+            out.append(float("nan"))
+    return np.array(out)
+
+
+def composition_metrics(spec, L_over_lambda=None) -> dict:
+    """Length densities (μm/μm²) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s (Fig. 3.1)."""
+    from semiflex.species import Bidisperse
+
+    counts = spec.counts()
+    A = spec.box.area
+    out = {"length_density": float(sum(n * s.lengths.mean() for s, n in zip(spec.species, counts)) / A),
+           "number_density": float(counts[0] / A), "n_placed_total": int(sum(counts))}
+    d = spec.species[0].lengths
+    if isinstance(d, Bidisperse):
+        x = d.number_fraction
+        n = counts[0]
+        out["rho_long_Ls"] = float(n * x * d.L_long / A * d.L_short)
+        out["rho_short_Ls"] = float(n * (1 - x) * d.L_short / A * d.L_short)
+        out["long_length_fraction"] = float(d.length_fraction)
+        if L_over_lambda:
+            lam = d.mean() / L_over_lambda
+            out["long_over_lambda"] = float(x * d.L_long / lam)  # N_l L_l / (N λ), Fig. 3.3
+            out["short_over_lambda"] = float((1 - x) * d.L_short / lam)
+    if len(spec.species) > 1:
+        out["impurity_density"] = float(counts[1] / A)
+    out["S_target"] = float(spec.species[0].orientation.order_parameter)
+    return out
+
+
+def theory_metrics(spec) -> dict:
+    """Closed-form ℓ_c and ⟨L⟩/λ of species 0 at the configured density (no network built)."""
+    from semiflex import theory
+
+    sp = spec.species[0]
+    rho = spec.counts()[0] / spec.box.area
+    d = sp.lengths
+    lc = theory.lc_monodisperse(rho, d.L) if hasattr(d, "L") else theory.lc_polydisperse(rho, d)
+    out = {"l_c_theory": float(lc), "L_over_lambda": float(d.mean() / theory.nonaffinity_length(lc, sp.l_b))}
+    out.update(composition_metrics(spec, out["L_over_lambda"]))
+    return out
+
+# ============================================================================ the task registry
+def linear_metrics(net, rep, spec, opts: dict) -> dict:
+    """``linear``: :func:`~semiflex.protocols.measure.measure_shear` (G, G/G_affine, Born term,
+    partition) plus the stretch fraction and the stretch and bend shares of each species."""
+    from semiflex.protocols.measure import measure_shear
+
+    s = measure_shear(net, rep.to_dict(), method=opts.get("method", "linear"),
+                      strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)),
+                      affine=opts.get("affine", "auto"))
+    metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
+    metrics["partition"] = s.partition
+    for sp_name in s.partition.get("stretch", {}):
+        st_ = s.partition["stretch"][sp_name]
+        bd_ = s.partition.get("bend", {}).get(sp_name, 0.0)
+        if st_ + bd_ > 0:
+            metrics[f"stretch_fraction.{sp_name}"] = st_ / (st_ + bd_)
+        tot = sum(sum(v.values()) if isinstance(v, dict) else v for v in s.partition.values())
+        if tot > 0:
+            metrics[f"stretch_share.{sp_name}"] = st_ / tot
+            metrics[f"bend_share.{sp_name}"] = bd_ / tot
+    return metrics
+
+
+def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
+    """``nonaffinity``: Γ(r) of the linear-response field (Sec. 3.3; at shear angle ``phi``, the
+    Δ(r) of the Fig. 5.2 inset), and with ``density_species`` the correlation of the Γ map with
+    that species' length-density map (``grid`` boxes per side)."""
+    from semiflex.analysis.nonaffinity import nonaffinity_linear
+    from semiflex.solve.response import linear_response
+
+    model = EnergyModel(net)
+    lr = linear_response(model)
+    v = lr.nonaffine_per_strain
+    if float(opts.get("phi", 0.0)) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
+        v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)
+    prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
+    metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
+               "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
+               "L_over_lambda": L_over_lambda(net, rep.l_c), "G": lr.G, "n_dof": model.n_free, "l_c": rep.l_c}
+    dens_sp = opts.get("density_species")
+    if dens_sp:
+        from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
+
+        grid = int(opts.get("grid", 18))
+        gm = gamma_map(net, v, linear=True, n_grid=grid)
+        corr = map_correlation(gm, length_density_map(net, dens_sp, n_grid=grid), net.box)
+        metrics.update({"map_correlation": float(corr.pearson), "map_correlation_ci_low": float(corr.ci_low),
+                        "map_correlation_ci_high": float(corr.ci_high)})
+    return metrics
+
+
+def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
+    """``delta_G``: exact tangent moduli along +π/4 and −π/4 to the matrix director over the
+    strains ``gammas`` and ΔG_γ/G_affine = (G(+π/4) − G(−π/4))/G_affine (Fig. 5.4)."""
+    from semiflex.affine import affine_modulus
+    from semiflex.protocols.shear import strain_sweep
+
+    model = EnergyModel(net)
+    gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1])
+    tang = {}
+    # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
+    # director (tension), "minus" = −π/4 compresses it; ΔG_γ = G(+π/4) − G(−π/4) (Fig. 5.4)
+    director = float(spec.species[0].orientation.director)
+    fd = {}
+    for name, ph in (("plus", np.pi / 4), ("minus", -np.pi / 4)):
+        sw = strain_sweep(model, gam, method="newton", phi=ph, director=director)
+        sw.require_converged()
+        tang[name] = exact_tangents(model, sw, ph, director)
+        fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
+    Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
+    dG = (tang["plus"] - tang["minus"]) / Ga
+    return {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
+            "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
+            "G_minus_fd": list(map(float, fd["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
+            "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": L_over_lambda(net, rep.l_c),
+            "n_dof": model.n_free, "l_c": rep.l_c}
+
+
+def sweep_metrics(net, rep, spec, opts: dict) -> dict:
+    """``sweep``: a Newton strain sweep at shear angle ``phi`` over ``gammas``: energies,
+    stresses, the fitted and exact tangent moduli (over G_affine) and the stretch fraction."""
+    from semiflex.affine import affine_modulus
+    from semiflex.protocols.shear import strain_sweep
+
+    model = EnergyModel(net)
+    gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
+    phi = float(opts.get("phi", 0.0))  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
+    director = float(spec.species[0].orientation.director)
+    sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
+    sw.require_converged()
+    Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
+    fr = []
+    K = exact_tangents(model, sw, phi, director)
+    for g_, x_ in zip(sw.gammas, sw.states):
+        part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi, director)))
+        tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+        E = sum(tot.values())
+        fr.append(tot.get("stretch", 0.0) / E if E > 0 else float("nan"))
+    return {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),
+            "stress": list(map(float, sw.stress)), "G_fit": sw.modulus_fit(),
+            "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
+            "G_tangent": list(map(float, K)), "G_tangent_over_G_affine": list(map(float, K / Ga)),
+            "G_tangent_fd": list(map(float, sw.tangent_modulus())), "G_affine_formula": Ga_formula,
+            "stretch_fraction_vs_gamma": fr, "L_over_lambda": L_over_lambda(net, rep.l_c),
+            "n_dof": model.n_free, "l_c": rep.l_c}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One study task: ``run(net, rep, spec, opts) → metrics`` (JSON-able; lists are curves),
+    with ``net``/``rep`` the built network and its BuildReport (None when ``builds_network`` is
+    False), ``spec`` the NetworkSpec and ``opts`` the run's task options, of which ``options``
+    are the names it reads (a study giving any other is refused: a misspelt option would
+    silently run with the default)."""
+
+    name: str
+    run: Callable
+    options: tuple = ()
+    builds_network: bool = True
+
+
+TASKS: dict = {t.name: t for t in (
+    Task("linear", linear_metrics, ("method", "strain", "phi", "affine")),
+    Task("sweep", sweep_metrics, ("gammas", "phi", "affine")),
+    Task("delta_G", delta_G_metrics, ("gammas", "affine")),
+    Task("nonaffinity", nonaffinity_metrics, ("phi", "seed", "density_species", "grid")),
+    Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), (), builds_network=False),
+    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep.to_dict(), opts), ()),
+    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep.to_dict(), opts), ("gammas", "phi", "grid")),
+)}
