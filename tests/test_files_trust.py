@@ -622,3 +622,60 @@ def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 2
     err = capsys.readouterr().err
     assert "computed with a different semiflex code" in err and "--restart" in err
+
+
+@pytest.mark.parametrize("tamper, match", [
+    ("unknown_meta_key", "attribute meta: keys"),
+    ("meta_wrong_type", "meta.n_sites must be int"),
+    ("missing_column", "group series: columns"),
+    ("ragged_column", "one length"),
+    ("text_column", "must be numeric"),
+    ("future_version", "format_version 99"),
+    ("flipped_byte", "cannot read kinetic result"),
+])
+def test_kinetic_result_file_is_validated(good_files, tmp_path, tamper, match):
+    """Kinetic result files are untrusted input like the others: a version, Fletcher-32
+    checksums, exactly the expected attributes and columns. A crafted attribute was passed to
+    the KineticResult constructor as a keyword (TypeError traceback), a missing column loaded
+    and failed later, and a flipped data byte loaded silently."""
+    import json
+
+    import numpy as np
+
+    from semiflex.kinetics.results import RESULT_VERSION, load_result
+
+    good = good_files / "res.h5"
+    with h5py.File(good, "r") as f:
+        assert f.attrs["format_version"] == RESULT_VERSION and f["series/gamma"].fletcher32
+    bad = tmp_path / "bad.h5"
+    shutil.copy(good, bad)
+    if tamper == "flipped_byte":
+        with h5py.File(bad, "r") as f:
+            off = f["series/gamma"].id.get_chunk_info(0).byte_offset
+        with open(bad, "r+b") as fh:
+            fh.seek(off + 3)
+            b = fh.read(1)
+            fh.seek(off + 3)
+            fh.write(bytes([b[0] ^ 0xFF]))
+    else:
+        with h5py.File(bad, "r+") as f:
+            meta = json.loads(f.attrs["meta"])
+            if tamper == "unknown_meta_key":
+                f.attrs["meta"] = json.dumps({**meta, "__class__": "x"})
+            elif tamper == "meta_wrong_type":
+                f.attrs["meta"] = json.dumps({**meta, "n_sites": "many"})
+            elif tamper == "missing_column":
+                del f["series/gamma"]
+            elif tamper == "ragged_column":
+                g = f["series/gamma"][()]
+                del f["series/gamma"]
+                f["series"].create_dataset("gamma", data=g[:-1])
+            elif tamper == "text_column":
+                n = f["series/gamma"].shape[0]
+                del f["series/gamma"]
+                f["series"].create_dataset("gamma", data=np.array(["x"] * n, dtype="S1"))
+            elif tamper == "future_version":
+                f.attrs["format_version"] = 99
+    load_result(good)
+    with pytest.raises(InputError, match=match):
+        load_result(bad)

@@ -43,16 +43,11 @@ from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy, affine
+from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
 from semiflex.progress import ProgressCallback, report
 
 __all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS"]
 
-# columns of the recorded time series (one row per sample)
-SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "control", "n_bonded",
-                 "n_original", "E_stretch", "E_bend", "E_crosslink", "work", "residual",
-                 "iterations", "dt")
-# columns of the event log (one row per unbinding / rebinding event)
-EVENT_FIELDS = ("t", "step", "kind", "site", "f", "fx", "fy", "x", "y")
 BREAK, BIND = -1, 1
 _CONTROL_CODE = {"stress": 0, "strain": 1}
 

@@ -1,8 +1,8 @@
 """The frozen record of a labile-crosslink run.
 
 :class:`KineticResult` holds the time series (one row per recorded step; columns
-:data:`~semiflex.kinetics.engine.SERIES_FIELDS`), the event log (one row per unbinding or
-rebinding; columns :data:`~semiflex.kinetics.engine.EVENT_FIELDS`), force-change
+:data:`SERIES_FIELDS`), the event log (one row per unbinding or
+rebinding; columns :data:`EVENT_FIELDS`), force-change
 snapshots, the parameters and the counters. Units: time in simulation-time units (those
 of 1/p_off), strain dimensionless, displacements μm, forces pN, energies pN·μm.
 """
@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from semiflex.store import json_default as _jsonable
 
-__all__ = ["KineticResult"]
+__all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "RESULT_FORMAT", "RESULT_VERSION"]
+
+# columns of the recorded time series (one row per sample)
+SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "control", "n_bonded",
+                 "n_original", "E_stretch", "E_bend", "E_crosslink", "work", "residual",
+                 "iterations", "dt")
+# columns of the event log (one row per unbinding / rebinding event)
+EVENT_FIELDS = ("t", "step", "kind", "site", "f", "fx", "fy", "x", "y")
 
 
 def _ro(a):
@@ -114,10 +121,7 @@ class KineticResult:
 
     def to_dict(self) -> dict:
         """Everything but the arrays (JSON-friendly)."""
-        keys = ("kinetics", "schedule", "options", "n_sites", "n_filaments", "box", "seed", "steps",
-                "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
-                "n_refactor", "n_solves", "yielded", "provenance")
-        return {k: getattr(self, k) for k in keys}
+        return {k: getattr(self, k) for k in _META_KEYS}
 
 
 def _provenance_of(sim) -> dict:
@@ -132,11 +136,20 @@ def _provenance_of(sim) -> dict:
 
 # ============================================================================ files
 RESULT_FORMAT = "semiflex-kinetic-result"
+RESULT_VERSION = 1  # 1: format_version attribute, Fletcher-32 checksums; files without it are version 0
+_META_KEYS = ("kinetics", "schedule", "options", "n_sites", "n_filaments", "box", "seed", "steps",
+              "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
+              "n_refactor", "n_solves", "yielded", "provenance")
+_META_TYPES = {"kinetics": dict, "schedule": dict, "options": dict, "provenance": dict, "box": list,
+               "yielded": bool, "n_sites": int, "n_filaments": int, "steps": int, "n_breaks": int,
+               "n_binds": int, "n_unconverged": int, "n_refactor": int, "n_solves": int,
+               "t_final": (int, float), "wall_s": (int, float), "max_residual": (int, float)}
 
 
 def save_result(path, res: KineticResult) -> str:
-    """Write a :class:`KineticResult` to HDF5 (atomically; arrays as datasets, the rest as
-    JSON attributes)."""
+    """Write a :class:`KineticResult` to HDF5 (atomically; arrays as datasets with Fletcher-32
+    checksums, the rest as JSON attributes; ``format``, ``format_version`` and, written last,
+    ``complete``)."""
     import json
 
     from semiflex.h5safe import write_h5
@@ -145,13 +158,14 @@ def save_result(path, res: KineticResult) -> str:
 
     def fill(f):
         f.attrs["format"] = RESULT_FORMAT
+        f.attrs["format_version"] = RESULT_VERSION
         f.attrs["meta"] = json.dumps(meta, default=_jsonable)
         for gname, cols in (("series", res.series), ("events", res.events)):
             g = f.create_group(gname)
             for k, v in cols.items():
-                g.create_dataset(k, data=np.asarray(v))
+                g.create_dataset(k, data=np.asarray(v), fletcher32=True)
         for k in ("xl_filaments", "original_final", "active_final"):
-            f.create_dataset(k, data=np.asarray(getattr(res, k)))
+            f.create_dataset(k, data=np.asarray(getattr(res, k)), fletcher32=True)
         sg = f.create_group("snapshots")
         for j, snap in enumerate(res.snapshots):
             h = sg.create_group(f"{j:06d}")
@@ -159,7 +173,7 @@ def save_result(path, res: KineticResult) -> str:
                                          default=_jsonable)
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
-                    h.create_dataset(k, data=v)
+                    h.create_dataset(k, data=v, fletcher32=True)
         f.attrs["complete"] = True
 
     # in memory, then plain file I/O (semiflex.h5safe.write_h5: a full disk is an OutputError)
@@ -168,32 +182,70 @@ def save_result(path, res: KineticResult) -> str:
 
 
 
+def _numeric(a, where: str):
+    from semiflex.errors import InputError
+
+    a = np.asarray(a)
+    if a.dtype.kind not in "biuf":
+        raise InputError(f"{where}: must be numeric, got dtype {a.dtype}")
+    return _ro(a)
+
+
 def load_result(path) -> KineticResult:
-    """Read a file written by :func:`save_result`."""
+    """Read a file written by :func:`save_result`: untrusted input, checked — a regular,
+    self-contained HDF5 file (:func:`semiflex.h5safe.open_h5_readonly`) of this format and a
+    known version, complete, checksums intact (version ≥ 1), exactly the expected attributes
+    with their JSON types, and the series and event columns of :data:`SERIES_FIELDS` and
+    :data:`EVENT_FIELDS` as numeric 1-D arrays of one length each. Anything else is an
+    InputError naming the entry."""
     import json
 
     from semiflex.errors import InputError
     from semiflex.h5safe import open_h5_readonly
+
+    def bad(msg):
+        raise InputError(f"{path}: kinetic result {msg}")
 
     try:
         # a regular, self-contained HDF5 file (no external links/storage, no virtual datasets)
         with open_h5_readonly(path, "kinetic result file") as f:
             if f.attrs.get("format") != RESULT_FORMAT or not bool(f.attrs.get("complete", False)):
                 raise InputError(f"{path}: not a complete {RESULT_FORMAT} file")
+            version = f.attrs.get("format_version", 0)
+            if not isinstance(version, (int, np.integer)) or not 0 <= int(version) <= RESULT_VERSION:
+                shown = int(version) if isinstance(version, (int, np.integer)) else repr(version)
+                bad(f"format_version {shown}: this semiflex reads versions 0–{RESULT_VERSION}")
             meta = json.loads(f.attrs["meta"])
-            series = {k: _ro(f["series"][k][()]) for k in f["series"]}
-            events = {k: _ro(f["events"][k][()]) for k in f["events"]}
-            arrays = {k: _ro(f[k][()]) for k in ("xl_filaments", "original_final", "active_final")}
+            cols = {}
+            for gname, names in (("series", SERIES_FIELDS), ("events", EVENT_FIELDS)):
+                if set(f[gname]) != set(names):
+                    bad(f"group {gname}: columns {sorted(f[gname])}, expected {list(names)}")
+                cols[gname] = {k: _numeric(f[gname][k][()], f"{path}: {gname}/{k}") for k in names}
+                lens = {c.shape for c in cols[gname].values()}
+                if len(lens) != 1 or len(next(iter(lens))) != 1:
+                    bad(f"group {gname}: columns must be 1-D of one length, got shapes {sorted(lens)}")
+            arrays = {k: _numeric(f[k][()], f"{path}: {k}") for k in ("xl_filaments", "original_final", "active_final")}
             snaps = []
             for key in sorted(f["snapshots"]):
                 h = f["snapshots"][key]
                 s = json.loads(h.attrs["meta"])
+                if not isinstance(s, dict):
+                    bad(f"snapshot {key}: meta must be a JSON object")
                 for k in h:
-                    s[k] = _ro(h[k][()])
+                    s[k] = _numeric(h[k][()], f"{path}: snapshots/{key}/{k}")
                 snaps.append(s)
-    except (OSError, KeyError, ValueError) as exc:
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:  # a failed checksum is an OSError
         raise InputError(f"{path}: cannot read kinetic result: {exc}") from None
+    if not isinstance(meta, dict) or set(meta) != set(_META_KEYS):
+        got = sorted(meta) if isinstance(meta, dict) else type(meta).__name__
+        bad(f"attribute meta: keys {got}, expected {sorted(_META_KEYS)}")
+    for k, t in _META_TYPES.items():
+        v = meta[k]
+        if not isinstance(v, t) or (t is not bool and isinstance(v, bool)):  # True is no count
+            bad(f"attribute meta.{k} must be {getattr(t, '__name__', t)}, got {type(v).__name__}")
+    if len(meta["box"]) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in meta["box"]):
+        bad(f"attribute meta.box must be [Lx, Ly], got {meta['box']!r}")
     meta["box"] = tuple(meta["box"])
-    if not isinstance(meta.get("provenance", {}), dict):
-        raise InputError(f"{path}: kinetic result attribute provenance must be a JSON object")
-    return KineticResult(series=series, events=events, snapshots=tuple(snaps), **meta, **arrays)
+    return KineticResult(series=cols["series"], events=cols["events"], snapshots=tuple(snaps), **meta, **arrays)
