@@ -1,15 +1,19 @@
 """The energy model: sums its terms over the flat degree-of-freedom vector.
 
 DOFs are the non-affine node displacements u (μm), flattened node-major
-(u_0x, u_0y, u_1x, …), with the two global translation modes removed by pinning one
-node (``pinned``). The cell deformation F (2×2) is an explicit argument, so E(u, F) and
+(u_0x, u_0y, [u_0z,] u_1x, …), with the D global translation modes removed by pinning one
+node (``pinned``). The cell deformation F (D×D) is an explicit argument, so E(u, F) and
 all its first and second derivatives in u and F are available:
 
-* ``gradient`` → ∂E/∂u (n_free,) and ∂E/∂F (2, 2)
+* ``gradient`` → ∂E/∂u (n_free,) and ∂E/∂F (D, D)
 * ``hessian``  → E_uu (sparse CSR, n_free²) assembled into a pattern fixed per topology
-* ``mixed``    → E_uF (n_free, 4) and E_FF (4, 4), F flattened row-major (F00, F01, F10, F11)
+* ``mixed``    → E_uF (n_free, D²) and E_FF (D², D²), F flattened row-major (F00, F01, …)
 
-Energies in pN·μm; forces in pN.
+Nothing here assumes two dimensions: D is the last axis of the terms' ``d0`` (2 for the
+planar networks of the dissertation, 3 for a network in a periodic cube), and the model needs
+of its network only ``n_nodes``, ``box`` (``area`` in 2D, ``volume`` in 3D: the measure the
+moduli are per), ``species`` (for the partition) and ``filament_nodes`` (the default pinned
+node). Energies in pN·μm; forces in pN.
 """
 
 from __future__ import annotations
@@ -28,16 +32,16 @@ from semiflex.errors import InputError, NumericalError
 class _Pattern:
     """Fixed sparsity pattern of E_uu on the free DOFs, built once per topology.
 
-    The CSR pattern is that of the distinct node-pair blocks (2×2) of all elements. Assembly
+    The CSR pattern is that of the distinct node-pair blocks (D×D) of all elements. Assembly
     is one ``np.bincount`` per term: ``csr_slots`` sends every entry of the term's element
     Hessians, in the (e, m, a, b, n) layout :meth:`EnergyModel._element_blocks` produces,
     straight to its place in the CSR data (entries of the pinned node → trash slots ≥
     ``nnz``, cut off after summing). ``mixed_slots`` does the same for E_uF: entry
-    (e, m, a, j) → 4·dof + j.
+    (e, m, a, j) → D²·dof + j.
     """
 
-    csr_slots: tuple  # per term: (n_el*m*2*2*m,) int64 index into CSR data; pinned → ≥ nnz
-    mixed_slots: tuple  # per term: (n_el*m*2*4,) int64 index into flat E_uF; pinned → 4*n_free + j
+    csr_slots: tuple  # per term: (n_el*m*D*D*m,) int64 index into CSR data; pinned → ≥ nnz
+    mixed_slots: tuple  # per term: (n_el*m*D*D²,) int64 index into flat E_uF; pinned → D²*n_free + j
     nnz: int
     n_slots: int  # length of the scatter target: nnz + the trash slots
     indptr: np.ndarray
@@ -51,53 +55,60 @@ class EnergyModel:
     ----------
     network : the :class:`~semiflex.network.Network`.
     terms : energy terms (default :func:`network_terms`).
-    pinned : node whose displacement is fixed to 0 (removes the 2 translation modes);
+    pinned : node whose displacement is fixed to 0 (removes the D translation modes);
         default the first node of the first filament.
+
+    ``dim`` (D) is taken from the terms; ``area`` is the box's area (2D, μm²) or volume (3D,
+    μm³), the measure every modulus is per.
     """
 
     def __init__(self, network, terms: list[Term] | None = None, pinned: int | None = None):
         self.network = network
         self.terms = tuple(network_terms(network) if terms is None else terms)
+        dims = {int(t.d0.shape[2]) for t in self.terms}
+        if len(dims) > 1:
+            raise InputError(f"energy terms of different dimensions {sorted(dims)}")
+        D = self.dim = dims.pop() if dims else 2
         n = network.n_nodes
         self.pinned = int(network.filament_nodes[0] if pinned is None else pinned)
         if not 0 <= self.pinned < n:
             raise InputError(f"pinned node {pinned} does not exist")
-        dof_map = np.arange(2 * n, dtype=np.int64)
-        dof_map[2 * self.pinned: 2 * self.pinned + 2] = -1
-        dof_map[2 * self.pinned + 2:] -= 2
+        dof_map = np.arange(D * n, dtype=np.int64)
+        dof_map[D * self.pinned: D * self.pinned + D] = -1
+        dof_map[D * self.pinned + D:] -= D
         self.dof_map = dof_map
         self.dof_map.flags.writeable = False
-        self.n_free = 2 * n - 2
-        self.area = network.box.area
+        self.n_free = D * n - D
+        self.area = network.box.area if D == 2 else network.box.volume
 
     # ---------------------------------------------------------------- DOF helpers
     def displacements(self, x: np.ndarray) -> np.ndarray:
-        """(n_nodes, 2) displacements from the flat free DOF vector x (n_free,)."""
+        """(n_nodes, D) displacements from the flat free DOF vector x (n_free,)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_free,):
             raise InputError(f"DOF vector must have shape ({self.n_free},), got {x.shape}")
         if not np.all(np.isfinite(x)):
             raise NumericalError("displacements contain NaN/inf (stage: DOF vector given to the energy)")
-        u = np.zeros(2 * self.network.n_nodes)
+        u = np.zeros(self.dim * self.network.n_nodes)
         u[self.dof_map >= 0] = x
-        return u.reshape(-1, 2)
+        return u.reshape(-1, self.dim)
 
     def flatten(self, u: np.ndarray) -> np.ndarray:
-        """Free DOF vector of node displacements u (n_nodes, 2) (pinned node's u dropped)."""
+        """Free DOF vector of node displacements u (n_nodes, D) (pinned node's u dropped)."""
         return np.asarray(u, float).reshape(-1)[self.dof_map >= 0]
 
     def zeros(self) -> np.ndarray:
         return np.zeros(self.n_free)
 
-    @staticmethod
-    def _check_F(F) -> np.ndarray:
+    def _check_F(self, F) -> np.ndarray:
         F = np.asarray(F, dtype=float)
-        if F.shape != (2, 2) or not np.all(np.isfinite(F)):
-            raise InputError(f"deformation F must be a finite 2×2 matrix, got {F!r}")
+        D = self.dim
+        if F.shape != (D, D) or not np.all(np.isfinite(F)):
+            raise InputError(f"deformation F must be a finite {D}×{D} matrix, got {F!r}")
         return F
 
     def bond_vectors(self, term: Term, u: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """d[e, v] = F·d0[e, v] + Σ_m W[e, v, m] u[nodes[e, m]]  (n_el, V, 2)."""
+        """d[e, v] = F·d0[e, v] + Σ_m W[e, v, m] u[nodes[e, m]]  (n_el, V, D)."""
         du = np.einsum("evm,emk->evk", term.weights, u[term.nodes])
         return np.einsum("ab,evb->eva", F, term.d0) + du
 
@@ -152,20 +163,21 @@ class EnergyModel:
         return E, g
 
     def value_gradient_F(self, x, F) -> tuple[float, np.ndarray, np.ndarray]:
-        """E, ∂E/∂x (n_free,) and ∂E/∂F (2, 2) from one evaluation of every term's law."""
+        """E, ∂E/∂x (n_free,) and ∂E/∂F (D, D) from one evaluation of every term's law."""
         return self._value_gradients(x, F, with_F=True)
 
     def _value_gradients(self, x, F, with_F: bool):
         F = self._check_F(F)
         u = self.displacements(x)
         E = 0.0
-        g = np.zeros(2 * self.network.n_nodes)
-        gF = np.zeros((2, 2))
+        D = self.dim
+        g = np.zeros(D * self.network.n_nodes)
+        gF = np.zeros((D, D))
         for t in self.terms:
             e, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
             E += e.sum()
             gn = np.einsum("evm,evk->emk", t.weights, ge)
-            idx = 2 * t.nodes[:, :, None] + np.arange(2)
+            idx = D * t.nodes[:, :, None] + np.arange(D)
             g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
             if with_F:
                 gF += np.einsum("eva,evb->ab", ge, t.d0)
@@ -188,10 +200,10 @@ class EnergyModel:
         return m
 
     def gradient_F(self, x, F) -> np.ndarray:
-        """∂E/∂F (2, 2), pN·μm; for simple shear ∂E/∂γ = ∂E/∂F01 (the shear force × height)."""
+        """∂E/∂F (D, D), pN·μm; for simple shear ∂E/∂γ = ∂E/∂F01 (the shear force × height)."""
         F = self._check_F(F)
         u = self.displacements(x)
-        gF = np.zeros((2, 2))
+        gF = np.zeros((self.dim, self.dim))
         for t in self.terms:
             _, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
             gF += np.einsum("eva,evb->ab", ge, t.d0)
@@ -202,6 +214,7 @@ class EnergyModel:
         """The fixed pattern of E_uu: distinct node-pair blocks of all elements, the pinned
         node's row and column dropped, and the scatter maps of every term into it."""
         N = self.network.n_nodes
+        D = self.dim
         nmap = np.arange(N, dtype=np.int64)
         nmap[self.pinned] = -1
         nmap[self.pinned + 1:] -= 1
@@ -228,21 +241,22 @@ class EnergyModel:
         brow = ukey // Nf
         nbr = np.bincount(brow, minlength=Nf)  # blocks per block row
         bindptr = np.concatenate([[0], np.cumsum(nbr)])
-        # CSR layout of 2×2 blocks with sorted block columns: row 2r + a holds, block by block,
-        # columns (2c, 2c + 1), so entry (a, b) of block s in block row r sits at
-        #     2 s + 2 bindptr[r] + 2 a nbr[r] + b
-        nnz = 4 * nb
-        base = 2 * np.arange(nb, dtype=np.int64) + 2 * bindptr[brow]
-        ab = np.arange(2)
-        itype = np.int32 if 2 * Nf < 2**31 else np.int64
-        csr = sp.bsr_matrix((np.ones((nb, 2, 2)), (ukey % Nf).astype(itype), bindptr.astype(itype)),
-                            shape=(2 * Nf, 2 * Nf)).tocsr()  # scipy C++: the CSR pattern
+        # CSR layout of D×D blocks with sorted block columns: row D r + a holds, block by block,
+        # columns (D c, …, D c + D − 1), so entry (a, b) of block s in block row r sits at
+        #     D s + D (D − 1) bindptr[r] + D a nbr[r] + b
+        nnz = D * D * nb
+        base = D * np.arange(nb, dtype=np.int64) + D * (D - 1) * bindptr[brow]
+        ab = np.arange(D)
+        itype = np.int32 if D * Nf < 2**31 else np.int64
+        csr = sp.bsr_matrix((np.ones((nb, D, D)), (ukey % Nf).astype(itype), bindptr.astype(itype)),
+                            shape=(D * Nf, D * Nf)).tocsr()  # scipy C++: the CSR pattern
         indptr, indices = csr.indptr, csr.indices
         # an entry of the pinned node goes to a trash slot ≥ nnz
         base = np.append(base, nnz)
-        rowoff = np.append(2 * nbr, 0)[nmap]  # per node: 2 nbr of its block row (pinned: 0)
+        rowoff = np.append(D * nbr, 0)[nmap]  # per node: D nbr of its block row (pinned: 0)
         csr_slots, mixed_slots, start = [], [], 0
-        dof4 = np.where(self.dof_map >= 0, 4 * self.dof_map, 4 * self.n_free)
+        D2 = D * D
+        dof4 = np.where(self.dof_map >= 0, D2 * self.dof_map, D2 * self.n_free)
         for t, k in zip(self.terms, keys):
             e, m = t.nodes.shape
             sl = bslot[start:start + k.size].reshape(e, m, m)
@@ -250,9 +264,9 @@ class EnergyModel:
             # layout (e, m, a, b, n) of _element_blocks
             off = rowoff[t.nodes][:, :, None, None] * ab[:, None] + ab  # (e, m, a, b)
             csr_slots.append(np.add(base[sl][:, :, None, None, :], off[..., None]).ravel())
-            d4 = dof4[2 * t.nodes[:, :, None] + ab]  # (e, m, a); pinned → 4 n_free
-            mixed_slots.append((d4[..., None] + np.arange(4)).ravel())
-        n_slots = nnz + 2 * int(nbr.max(initial=0)) + 2  # above every trash slot
+            d4 = dof4[D * t.nodes[:, :, None] + ab]  # (e, m, a); pinned → D² n_free
+            mixed_slots.append((d4[..., None] + np.arange(D2)).ravel())
+        n_slots = nnz + D * (D - 1) * int(nbr.max(initial=0)) + D  # above every trash slot
         return _Pattern(tuple(csr_slots), tuple(mixed_slots), nnz, n_slots, indptr, indices)
 
     def _local(self, t: Term, u, F):
@@ -274,8 +288,9 @@ class EnergyModel:
         (row node, row component, column component, column node), contiguous.
         Two batched matmuls (measured 2× faster than the equivalent einsum)."""
         e, V, m = t.weights.shape
-        WK = np.matmul(t.weights.transpose(0, 2, 1), K.reshape(e, V, 4 * V))  # (e, m, (a w b))
-        WK = WK.reshape(e, m, 2, V, 2).transpose(0, 1, 2, 4, 3).reshape(e, 4 * m, V)
+        D = t.d0.shape[2]
+        WK = np.matmul(t.weights.transpose(0, 2, 1), K.reshape(e, V, D * D * V))  # (e, m, (a w b))
+        WK = WK.reshape(e, m, D, V, D).transpose(0, 1, 2, 4, 3).reshape(e, D * D * m, V)
         return np.matmul(WK, t.weights)  # (e, (m a b), n)
 
     def _hessian_from(self, Ks):
@@ -291,7 +306,7 @@ class EnergyModel:
         return out
 
     def mixed(self, x, F) -> tuple[np.ndarray, np.ndarray]:
-        """E_uF (n_free, 4) and E_FF (4, 4) with F flattened row-major."""
+        """E_uF (n_free, D²) and E_FF (D², D²) with F flattened row-major."""
         F = self._check_F(F)
         u = self.displacements(x)
         return self._mixed_from([self._local(t, u, F)[2] for t in self.terms])
@@ -305,16 +320,18 @@ class EnergyModel:
 
     def _mixed_from(self, Ks):
         pat = self._patterns
-        n4 = 4 * self.n_free
-        HuF = np.zeros(n4 + 4)  # + the pinned node's trash slots
-        HFF = np.zeros((2, 2, 2, 2))
+        D = self.dim
+        D2 = D * D
+        n4 = D2 * self.n_free
+        HuF = np.zeros(n4 + D2)  # + the pinned node's trash slots
+        HFF = np.zeros((D, D, D, D))
         for t, K, slot in zip(self.terms, Ks, pat.mixed_slots):
             e, V, m = t.weights.shape
             # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]:  KF[e, v, a, c, b] = Σ_w K[e,v,a,w,c] d0[e,w,b]
-            Kr = K.reshape(e, 2 * V, V, 2).transpose(0, 1, 3, 2).reshape(e, 4 * V, V)
-            KF = np.matmul(Kr, t.d0).reshape(e, V, 8)  # (e, v, (a c b))
+            Kr = K.reshape(e, D * V, V, D).transpose(0, 1, 3, 2).reshape(e, D2 * V, V)
+            KF = np.matmul(Kr, t.d0).reshape(e, V, D2 * D)  # (e, v, (a c b))
             loc = np.matmul(t.weights.transpose(0, 2, 1), KF)  # (e, m, (a c b))
-            HuF += np.bincount(slot, weights=loc.ravel(), minlength=n4 + 4)
+            HuF += np.bincount(slot, weights=loc.ravel(), minlength=n4 + D2)
             # E_FF[a,b,c,d] = Σ_{e,v} d0[e,v,b] KF[e,v,a,c,d]
-            HFF += np.tensordot(t.d0, KF.reshape(e, V, 2, 2, 2), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
-        return HuF[:n4].reshape(self.n_free, 4), HFF.reshape(4, 4)
+            HFF += np.tensordot(t.d0, KF.reshape(e, V, D, D, D), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
+        return HuF[:n4].reshape(self.n_free, D2), HFF.reshape(D2, D2)

@@ -1,7 +1,8 @@
 """Energy terms as parameter tables with a local law (the OpenMM-force pattern).
 
 Every term owns arrays over its elements: ``nodes`` (n_el, m) node indices, ``weights``
-(n_el, V, m) and ``d0`` (n_el, V, 2) such that the element's V bond vectors are
+(n_el, V, m) and ``d0`` (n_el, V, D) — D = 2, or 3 for a network in a periodic cube —
+such that the element's V bond vectors are
 
     d[e, v] = F · d0[e, v] + Σ_m weights[e, v, m] · u[nodes[e, m]]            (docs/architecture.md)
 
@@ -44,7 +45,8 @@ class Term:
         object.__setattr__(self, "d0", _ro(self.d0))
         object.__setattr__(self, "group", _ro(self.group, np.int64))
         n, m = self.nodes.shape
-        if self.weights.shape[0] != n or self.weights.shape[2] != m or self.d0.shape != (n, self.weights.shape[1], 2):
+        if (self.weights.ndim != 3 or self.d0.ndim != 3 or self.weights.shape[0] != n or self.weights.shape[2] != m
+                or self.d0.shape[:2] != (n, self.weights.shape[1]) or self.d0.shape[2] not in (2, 3)):
             raise InputError(f"{self.name}: inconsistent element table shapes {self.nodes.shape}, "
                              f"{self.weights.shape}, {self.d0.shape}")
 
@@ -53,7 +55,7 @@ class Term:
         return int(self.nodes.shape[0])
 
     def law(self, d: np.ndarray, order: int = 2):
-        """Return (energy (n,), dE/dd (n, V, 2) or None, d²E/dd² (n, V, 2, V, 2) or None)."""
+        """Return (energy (n,), dE/dd (n, V, D) or None, d²E/dd² (n, V, D, V, D) or None)."""
         raise NotImplementedError
 
 
@@ -72,13 +74,13 @@ class HookeanStretch(Term):
 
     @property
     def rest_length(self) -> np.ndarray:
-        return np.hypot(self.d0[:, 0, 0], self.d0[:, 0, 1])
+        return _length(self.d0[:, 0, :])
 
     def law(self, d, order=2):
         L0 = self.rest_length
         k = self.mu / L0
         v = d[:, 0, :]
-        ell = np.hypot(v[:, 0], v[:, 1])
+        ell = _length(v)
         ext = ell - L0
         e = 0.5 * k * ext * ext
         if order == 0:
@@ -91,8 +93,8 @@ class HookeanStretch(Term):
         a = k * (1.0 - L0 / ell)
         b = k * L0 / ell
         K = b[:, None, None] * nhat[:, :, None] * nhat[:, None, :]
-        K[:, 0, 0] += a
-        K[:, 1, 1] += a
+        for i in range(v.shape[1]):
+            K[:, i, i] += a
         return e, g, K[:, None, :, None, :]
 
 
@@ -109,6 +111,9 @@ class Bending(Term):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.d0.shape[2] != 2:
+            raise InputError("bend: this law is the planar turning angle; a 3D bending law is not "
+                             "implemented yet")
         object.__setattr__(self, "kappa", _ro(self.kappa))
 
     @property
@@ -151,6 +156,14 @@ class Bending(Term):
         return e, g, K
 
 
+def _length(v: np.ndarray) -> np.ndarray:
+    """|v| of each row of v (n, D): hypot in 2D (as every stored 2D result was computed),
+    the square root of the sum of squares in 3D."""
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 def _turning_angle(d1, d2):
     cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
     dot = d1[..., 0] * d2[..., 0] + d1[..., 1] * d2[..., 1]
@@ -178,15 +191,17 @@ class CrosslinkSpring(Term):
     def law(self, d, order=2):
         k = np.where(self.active, self.k, 0.0)
         v = d[:, 0, :]
-        e = 0.5 * k * (v[:, 0] ** 2 + v[:, 1] ** 2)
+        D = v.shape[1]
+        r2 = v[:, 0] ** 2 + v[:, 1] ** 2 if D == 2 else np.einsum("ij,ij->i", v, v)
+        e = 0.5 * k * r2
         if order == 0:
             return e, None, None
         g = k[:, None, None] * v[:, None, :]
         if order == 1:
             return e, g, None
-        K = np.zeros((k.size, 1, 2, 1, 2))
-        K[:, 0, 0, 0, 0] = k
-        K[:, 0, 1, 0, 1] = k
+        K = np.zeros((k.size, 1, D, 1, D))
+        for i in range(D):
+            K[:, 0, i, 0, i] = k
         return e, g, K
 
 

@@ -52,7 +52,7 @@ class MinimizeResult:
 def force_scale(model, F) -> float:
     F = model._check_F(F)
     mu = max(s.mu for s in model.network.species)
-    return float(mu * max(np.abs(np.asarray(F) - np.eye(2)).max(), 1e-8))
+    return float(mu * max(np.abs(np.asarray(F) - np.eye(F.shape[0])).max(), 1e-8))
 
 
 def _check_tol(tol):

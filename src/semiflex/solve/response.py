@@ -42,8 +42,9 @@ class LinearResponse:
 
     G : shear modulus (pN/μm) for simple shear along x (Lees–Edwards).
     G_born : exact affine modulus E_γγ/A of the same network.
-    C : (2, 2, 2, 2) elastic tensor C_ijkl = ∂²(E/A)/∂F_ij∂F_kl after relaxation
-        (at zero prestress C_1212 = G and the tensor has the symmetries of (5.6)).
+    C : (D, D, D, D) elastic tensor C_ijkl = ∂²(E/A)/∂F_ij∂F_kl after relaxation, A the area
+        (2D) or volume (3D) (at zero prestress C_xyxy = G and the tensor has the symmetries of
+        (5.6)).
     C_born : the affine (unrelaxed) tensor.
     nonaffine_per_strain : (n_nodes, 2) δu/δγ for simple shear, μm per unit strain (with zero
         modes: the minimum-norm field, no component along them).
@@ -60,7 +61,7 @@ class LinearResponse:
     backend: str = ""
     n_dof: int = 0
     zero_modes: dict = field(default_factory=dict)  # non-empty if E_uu was singular (see _response_with_zero_modes)
-    nonaffine_basis: np.ndarray | None = field(default=None, repr=False)  # (n_free, 4) −E_uu⁺E_uF
+    nonaffine_basis: np.ndarray | None = field(default=None, repr=False)  # (n_free, D²) −E_uu⁺E_uF
 
     def nonaffine_field(self, dF) -> np.ndarray:
         """δu/δs (n_free,) flat, μm per unit s, for the cell deformation F = I + s·dF (dF (2, 2)):
@@ -98,7 +99,8 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     of 3 (assemble the second derivatives, factorise E_uu, solve), info ``step`` (the one
     running now) and ``n_dof``."""
     t0 = time.perf_counter()
-    F = np.eye(2) if F is None else np.asarray(F, float)
+    D = getattr(model, "dim", 2)
+    F = np.eye(D) if F is None else np.asarray(F, float)
     x = model.zeros() if x is None else np.asarray(x, float)
     if not (0 < tol < 1):
         raise InputError(f"tolerance must lie in (0, 1), got {tol}")
@@ -118,7 +120,7 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
         report(progress, "response", 1, 3, step=f"factorising E_uu ({solver.backend})", n_dof=n)
         solve = solver.factor(H)
         report(progress, "response", 2, 3, step="solving for the non-affine field", n_dof=n)
-        Y = solve(HuF)  # (n_free, 4)
+        Y = solve(HuF)  # (n_free, D²)
         if not np.all(np.isfinite(Y)):
             raise NotPositiveDefinite("non-finite solution")
         _refuse_zero_mode_solution(H, Y)
@@ -133,7 +135,7 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     log.info("linear response: %d DOF, %s, G = %.6g pN/μm%s, %.2f s", n, solver.backend,
              C4[_SHEAR, _SHEAR], " (zero modes)" if zero else "", wall)
     return LinearResponse(G=float(C4[_SHEAR, _SHEAR]), G_born=float(born[_SHEAR, _SHEAR]),
-                          C=C4.reshape(2, 2, 2, 2), C_born=born.reshape(2, 2, 2, 2),
+                          C=C4.reshape(D, D, D, D), C_born=born.reshape(D, D, D, D),
                           nonaffine_per_strain=u_per, wall_s=wall,
                           backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
                           nonaffine_basis=-Y)

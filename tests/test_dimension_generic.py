@@ -1,0 +1,136 @@
+"""The core is dimension-generic (issue 17): the same EnergyModel, linear response and Newton
+code path that computes every planar result runs on a 3D face-centred-cubic spring lattice in a
+periodic cube, whose elastic constants are known exactly. Nearest-neighbour springs of
+stiffness k on an FCC lattice of cubic lattice constant a (each node has 12 neighbours at
+a/√2, every node a centre of inversion, so the response is affine):
+
+    C11 = 2k/a,   C12 = C44 = k/a          (moduli per volume, pN/μm²)
+
+A disordered lattice (random spring constants) relaxes non-affinely: there linear response
+and Newton equilibria at a small finite strain must agree, and the energy, gradient, Hessian
+and mixed derivatives must match finite differences.
+"""
+
+from __future__ import annotations
+
+import itertools
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from semiflex.energy.model import EnergyModel
+from semiflex.energy.terms import Bending, HookeanStretch
+from semiflex.errors import InputError
+from semiflex.solve.minimize import minimize_newton
+from semiflex.solve.response import linear_response
+
+
+def fcc(n_cells: int, a: float, k, rng=None):
+    """(network-like object, stretch term) of an n³-cell FCC spring lattice in a periodic cube.
+    ``k``: spring stiffness (pN/μm), a number or one per bond."""
+    basis = np.array([[0, 0, 0], [0, 1, 1], [1, 0, 1], [1, 1, 0]])  # in units of a/2
+    cells = 2 * np.array(list(itertools.product(range(n_cells), repeat=3)))
+    keys = (cells[:, None, :] + basis[None]).reshape(-1, 3)  # integer positions, a/2 units
+    index = {tuple(p): i for i, p in enumerate(keys)}
+    half = [v for v in itertools.product((-1, 0, 1), repeat=3)
+            if sum(map(abs, v)) == 2 and v > (0, 0, 0)]  # 6 of the 12 neighbour vectors
+    nodes, d0 = [], []
+    for i, p in enumerate(keys):
+        for v in half:
+            j = index[tuple((p + v) % (2 * n_cells))]
+            nodes.append((i, j))
+            d0.append(np.array(v) * a / 2)
+    nodes, d0 = np.array(nodes), np.array(d0)[:, None, :]
+    nb = len(nodes)
+    kk = np.broadcast_to(np.asarray(k, float), (nb,))
+    L0 = a / np.sqrt(2.0)
+    term = HookeanStretch(nodes=nodes, weights=np.broadcast_to([[-1.0, 1.0]], (nb, 1, 2)), d0=d0,
+                          group=np.zeros(nb, np.int64), mu=kk * L0)  # k = μ/ℓ0
+    L = n_cells * a
+    net = SimpleNamespace(n_nodes=len(keys), filament_nodes=np.array([0]),
+                          box=SimpleNamespace(volume=L**3, lengths=np.array([L, L, L])),
+                          species=(SimpleNamespace(name="spring", mu=float(kk.max() * L0)),))
+    return net, term
+
+
+@pytest.mark.parametrize("n_cells", [2, 3])
+def test_fcc_spring_lattice_has_the_exact_elastic_constants(n_cells):
+    a, k = 0.5, 20.0
+    net, term = fcc(n_cells, a, k)
+    model = EnergyModel(net, [term], pinned=0)
+    assert model.dim == 3 and model.n_free == 3 * (4 * n_cells**3 - 1) and model.area == (n_cells * a) ** 3
+    lr = linear_response(model)
+    C = lr.C
+    assert C.shape == (3, 3, 3, 3)
+    for (i, j, kk, l), want in (((0, 0, 0, 0), 2 * k / a), ((1, 1, 1, 1), 2 * k / a), ((2, 2, 2, 2), 2 * k / a),
+                                ((0, 0, 1, 1), k / a), ((1, 1, 2, 2), k / a), ((0, 0, 2, 2), k / a),
+                                ((0, 1, 0, 1), k / a), ((1, 2, 1, 2), k / a), ((0, 2, 0, 2), k / a)):
+        assert C[i, j, kk, l] == pytest.approx(want, rel=1e-10), (i, j, kk, l)
+    assert lr.G == pytest.approx(k / a, rel=1e-10)  # C_xyxy: simple shear along x
+    np.testing.assert_allclose(C, lr.C_born, rtol=0, atol=1e-10 * k / a)  # affine: inversion symmetry
+
+
+def test_disordered_3d_lattice_linear_response_agrees_with_newton():
+    """Random spring constants: the nodes relax, G < G_born, and the energy modulus of Newton
+    equilibria at ±γ agrees with the linear response (the same checks the planar networks have)."""
+    rng = np.random.default_rng(7)
+    net, term = fcc(2, 0.5, rng.uniform(5.0, 40.0, 6 * 32))
+    model = EnergyModel(net, [term], pinned=0)
+    lr = linear_response(model)
+    assert lr.G < 0.99 * lr.G_born
+    g = 1e-4
+    E = []
+    for s in (g, -g):
+        F = np.eye(3)
+        F[0, 1] = s
+        r = minimize_newton(model, F, tol=1e-10)
+        assert r.converged
+        E.append(r.energy)
+    G_newton = (E[0] + E[1]) / (model.area * g * g)
+    assert G_newton == pytest.approx(lr.G, rel=1e-6)
+
+
+def test_3d_energy_derivatives_match_finite_differences():
+    rng = np.random.default_rng(3)
+    net, term = fcc(2, 0.5, rng.uniform(5.0, 40.0, 6 * 32))
+    model = EnergyModel(net, [term], pinned=0)
+    x = rng.normal(scale=0.02, size=model.n_free)
+    F = np.eye(3) + rng.normal(scale=0.03, size=(3, 3))
+    E, g, gF = model.value_gradient_F(x, F)
+    h = 1e-6
+    for i in rng.choice(model.n_free, 12, replace=False):
+        e = np.zeros(model.n_free)
+        e[i] = h
+        fd = (model.energy(x + e, F) - model.energy(x - e, F)) / (2 * h)
+        assert fd == pytest.approx(g[i], rel=1e-6, abs=1e-8)
+    for a in range(3):
+        for b in range(3):
+            dF = np.zeros((3, 3))
+            dF[a, b] = h
+            fd = (model.energy(x, F + dF) - model.energy(x, F - dF)) / (2 * h)
+            assert fd == pytest.approx(gF[a, b], rel=1e-6, abs=1e-8)
+    H, HuF, HFF = model.second_derivatives(x, F)
+    for i in rng.choice(model.n_free, 8, replace=False):
+        e = np.zeros(model.n_free)
+        e[i] = h
+        col = (model.value_and_gradient(x + e, F)[1] - model.value_and_gradient(x - e, F)[1]) / (2 * h)
+        np.testing.assert_allclose(H[:, i].toarray().ravel(), col, rtol=1e-5, atol=1e-6)
+    for j in range(9):
+        dF = np.zeros(9)
+        dF[j] = h
+        dF = dF.reshape(3, 3)
+        colu = (model.value_and_gradient(x, F + dF)[1] - model.value_and_gradient(x, F - dF)[1]) / (2 * h)
+        np.testing.assert_allclose(HuF[:, j], colu, rtol=1e-5, atol=1e-6)
+        colF = (model.value_gradient_F(x, F + dF)[2] - model.value_gradient_F(x, F - dF)[2]).ravel() / (2 * h)
+        np.testing.assert_allclose(HFF[:, j], colF, rtol=1e-5, atol=1e-6)
+
+
+def test_3d_refuses_what_is_still_planar():
+    net, term = fcc(2, 0.5, 10.0)
+    model = EnergyModel(net, [term], pinned=0)
+    with pytest.raises(InputError, match="3×3"):
+        model.energy(model.zeros(), np.eye(2))
+    with pytest.raises(InputError, match="3D bending"):
+        Bending(nodes=np.zeros((1, 3), np.int64), weights=np.zeros((1, 2, 3)), d0=np.ones((1, 2, 3)),
+                group=np.zeros(1, np.int64), kappa=np.ones(1))
