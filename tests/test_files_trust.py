@@ -200,7 +200,7 @@ def test_creep_checkpoint_on_full_disk(small_fs, tmp_path):
     line = _one_error_line(proc)
     assert str(ck) in line and "No space left" in line
     assert ck.read_bytes() == before and _temp_files(small_fs) == []
-    from semiflex.kinetics.checkpoint import load_checkpoint
+    from semiflex.kinetics.engine import load_checkpoint
 
     assert load_checkpoint(ck).step == 4
 
@@ -371,7 +371,7 @@ def good_files(tmp_path_factory):
 
 
 def _loaders():
-    from semiflex.kinetics.checkpoint import load_checkpoint
+    from semiflex.kinetics.engine import load_checkpoint
     from semiflex.kinetics.results import load_result
 
     # (file, loader, a dataset whose numbers the loader reads)
@@ -427,7 +427,7 @@ _FIFO_CHILD = r"""
 import sys
 from semiflex.errors import InputError
 from semiflex import store
-from semiflex.kinetics.checkpoint import load_checkpoint
+from semiflex.kinetics.engine import load_checkpoint
 from semiflex.kinetics.results import load_result
 loader = {"net": store.load_network, "ck": load_checkpoint, "res": load_result}[sys.argv[1]]
 try:

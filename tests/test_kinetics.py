@@ -18,7 +18,7 @@ from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import ConfigError, InputError
 from semiflex.kinetics.bell import Kinetics
-from semiflex.kinetics.checkpoint import load_checkpoint
+from semiflex.kinetics.engine import load_checkpoint
 from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Phase, Schedule
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy

@@ -18,7 +18,8 @@ The file is built in memory and written to a temporary name, then renamed
 (:func:`semiflex.h5safe.write_h5`), so a run killed while writing, or a full disk, leaves the
 previous checkpoint intact; loading follows the shared rule of
 :func:`semiflex.h5safe.open_h5_readonly`. Periodic checkpoints
-are taken at the engine's refactorisation boundaries, so :func:`load_checkpoint` followed
+are taken at the engine's refactorisation boundaries, so
+:func:`semiflex.kinetics.engine.load_checkpoint` followed
 by ``run()`` continues bit for bit the trajectory of an uninterrupted run. A run stopped by
 ``max_steps`` also leaves a checkpoint at the stop; if that step is not a boundary the
 resumed run starts from a fresh factorisation (the same events, states equal to ≈ 1e-10).
@@ -37,7 +38,7 @@ from semiflex.store import json_default
 FORMAT = "semiflex-kinetics-checkpoint"
 VERSION = 1
 
-__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "VERSION"]
+__all__ = ["save_checkpoint", "read_checkpoint", "FORMAT", "VERSION"]
 
 
 def _json(o) -> str:
@@ -133,13 +134,16 @@ def save_checkpoint(sim, path) -> str:
     return write_h5(path, fill, libver=("v110", "latest"))
 
 
-def load_checkpoint(path, *, checkpoint_path=None):
-    """Rebuild a :class:`~semiflex.kinetics.engine.LabileSimulation` from a checkpoint.
-
-    Further checkpoints go to ``checkpoint_path`` (default: the same file)."""
+def read_checkpoint(path) -> dict:
+    """The checked state of a checkpoint, as plain values (the engine rebuilds its simulation
+    from it: :func:`semiflex.kinetics.engine.load_checkpoint`): ``kinetics`` (Kinetics),
+    ``schedule`` and ``options`` (dicts for the engine's from_dict), ``scalars``, ``seed``,
+    ``network``, ``x``, ``active``, ``original``, ``r0``, ``series``, ``events``,
+    ``snapshots``, ``rng`` (Generator in its saved state), ``run_meta`` and ``path``.
+    InputError for anything that is not a complete, consistent checkpoint of this version."""
     from semiflex.h5safe import open_h5_readonly
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.kinetics.engine import EVENT_FIELDS, SERIES_FIELDS, EngineOptions, LabileSimulation, Schedule
+    from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS
     from semiflex.store import read_network_h5
 
     p = os.fspath(path)
@@ -154,8 +158,10 @@ def load_checkpoint(path, *, checkpoint_path=None):
             if not bool(f.attrs.get("complete", False)):
                 raise InputError(f"{p}: incomplete checkpoint (interrupted write)")
             kin = Kinetics.from_dict(json.loads(f.attrs["kinetics"]))
-            sched = Schedule.from_dict(json.loads(f.attrs["schedule"]))
-            opts = EngineOptions.from_dict(json.loads(f.attrs["options"]))
+            sched = json.loads(f.attrs["schedule"])
+            opts = json.loads(f.attrs["options"])
+            if not isinstance(sched, dict) or not isinstance(opts, dict):
+                raise InputError(f"{p}: checkpoint attributes schedule and options must be JSON objects")
             sc = json.loads(f.attrs["scalars"])
             seed = json.loads(f.attrs["seed"])
             net = read_network_h5(f["network"], f"{p}:network")
@@ -189,29 +195,6 @@ def load_checkpoint(path, *, checkpoint_path=None):
     n = net.n_crosslinks
     if x.ndim != 1 or active.shape != (n,) or original.shape != (n,) or r0.shape != (n, 2):
         raise InputError(f"{p}: checkpoint arrays do not match the network")
-    sim = LabileSimulation(net, kin, sched, opts, rng, active, original, r0=r0, seed=seed)
-    if x.shape != (sim.energy.n_free,):
-        raise InputError(f"{p}: x has the wrong length for the network")
-    eq = sim.eq
-    eq.set_control(sc["control"], force=sc["force"])
-    eq.x = x
-    eq.d = float(sc["d"])
-    eq.reset()
-    eq.n_refactor, eq.n_solves, eq.n_updates = sc["n_refactor"], sc["n_solves"], sc["n_updates"]
-    sim.t = float(sc["t"])
-    sim.step = int(sc["step"])
-    sim.n_breaks, sim.n_binds = int(sc["n_breaks"]), int(sc["n_binds"])
-    sim.scale = float(sc["scale"])
-    sim.next_phase = int(sc["next_phase"])
-    sim.work = float(sc["work"])
-    sim.n_unconverged = int(sc["n_unconverged"])
-    sim.max_residual = float(sc["max_residual"])
-    sim.wall_s = float(sc["wall_s"])
-    sim._last_iter, sim._last_dt = int(sc["last_iter"]), float(sc["last_dt"])
-    sim._series = [tuple(row) for row in zip(*(series[k].tolist() for k in SERIES_FIELDS))]
-    sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in EVENT_FIELDS))]
-    sim.snapshots = snaps
-    sim._loaded_at = sim.step
-    sim.run_meta = run_meta
-    sim.checkpoint_path = os.fspath(checkpoint_path) if checkpoint_path is not None else p
-    return sim
+    return {"kinetics": kin, "schedule": sched, "options": opts, "scalars": sc, "seed": seed, "network": net,
+            "x": x, "active": active, "original": original, "r0": r0, "series": series, "events": events,
+            "snapshots": snaps, "rng": rng, "run_meta": run_meta, "path": p}

@@ -46,7 +46,8 @@ from semiflex.kinetics.evaluator import SpringEnergy, affine
 from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
 from semiflex.progress import ProgressCallback, report
 
-__all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS"]
+__all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS",
+           "load_checkpoint"]
 
 BREAK, BIND = -1, 1
 _CONTROL_CODE = {"stress": 0, "strain": 1}
@@ -201,7 +202,7 @@ class LabileSimulation:
 
     Build with :meth:`create`; advance with :meth:`run`; :meth:`result` freezes the record.
     Checkpoints: :func:`semiflex.kinetics.checkpoint.save_checkpoint` /
-    :func:`~semiflex.kinetics.checkpoint.load_checkpoint`.
+    :func:`load_checkpoint`.
     """
 
     def __init__(self, net, kinetics: Kinetics, schedule: Schedule, options: EngineOptions,
@@ -590,3 +591,51 @@ class LabileSimulation:
         from semiflex.kinetics.results import KineticResult
 
         return KineticResult.from_simulation(self)
+
+
+def load_checkpoint(path, *, checkpoint_path=None) -> "LabileSimulation":
+    """Rebuild a :class:`LabileSimulation` from a checkpoint
+    (:mod:`semiflex.kinetics.checkpoint`: the file is read and checked by ``read_checkpoint``).
+    Further checkpoints go to ``checkpoint_path`` (default: the same file)."""
+    import os
+
+    from semiflex.kinetics.checkpoint import read_checkpoint
+
+    st = read_checkpoint(path)
+    p = st["path"]
+    try:
+        sched = Schedule.from_dict(st["schedule"])
+        opts = EngineOptions.from_dict(st["options"])
+    except InputError:
+        raise
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"{p}: corrupt checkpoint: {type(exc).__name__}: {exc}") from None
+    net, kin, sc = st["network"], st["kinetics"], st["scalars"]
+    x, active, original, r0 = st["x"], st["active"], st["original"], st["r0"]
+    series, events, snaps, run_meta = st["series"], st["events"], st["snapshots"], st["run_meta"]
+    sim = LabileSimulation(net, kin, sched, opts, st["rng"], active, original, r0=r0, seed=st["seed"])
+    if x.shape != (sim.energy.n_free,):
+        raise InputError(f"{p}: x has the wrong length for the network")
+    eq = sim.eq
+    eq.set_control(sc["control"], force=sc["force"])
+    eq.x = x
+    eq.d = float(sc["d"])
+    eq.reset()
+    eq.n_refactor, eq.n_solves, eq.n_updates = sc["n_refactor"], sc["n_solves"], sc["n_updates"]
+    sim.t = float(sc["t"])
+    sim.step = int(sc["step"])
+    sim.n_breaks, sim.n_binds = int(sc["n_breaks"]), int(sc["n_binds"])
+    sim.scale = float(sc["scale"])
+    sim.next_phase = int(sc["next_phase"])
+    sim.work = float(sc["work"])
+    sim.n_unconverged = int(sc["n_unconverged"])
+    sim.max_residual = float(sc["max_residual"])
+    sim.wall_s = float(sc["wall_s"])
+    sim._last_iter, sim._last_dt = int(sc["last_iter"]), float(sc["last_dt"])
+    sim._series = [tuple(row) for row in zip(*(series[k].tolist() for k in SERIES_FIELDS))]
+    sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in EVENT_FIELDS))]
+    sim.snapshots = snaps
+    sim._loaded_at = sim.step
+    sim.run_meta = run_meta
+    sim.checkpoint_path = os.fspath(checkpoint_path) if checkpoint_path is not None else p
+    return sim

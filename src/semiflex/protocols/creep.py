@@ -389,7 +389,7 @@ def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from:
     With ``config_hash`` (:func:`creep_config_hash` of the configuration the caller means),
     a checkpoint made from another configuration — or one that records no hash — is
     refused with InputError before anything runs: continuing it would report the old run."""
-    from semiflex.kinetics.checkpoint import load_checkpoint
+    from semiflex.kinetics.engine import load_checkpoint
 
     sim = load_checkpoint(checkpoint)
     _check_same_code(checkpoint, sim)
