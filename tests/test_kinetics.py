@@ -613,3 +613,51 @@ def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
     b = rng.normal(size=n)
     x = f.solve(b)
     np.testing.assert_allclose((A + 0.5 * sp.identity(n)) @ x, b, atol=1e-10)
+
+
+def test_entropic_stretching_with_labile_crosslinks(tmp_path):
+    """Any filament law works with labile crosslinks (issue 17): SpringEnergy evaluates an
+    EntropicStretch through the term's own law on its sparse bond-vector operator, equal to
+    the EnergyModel of the same terms; the re-equilibration reaches the entropic equilibrium
+    of the current bond states (against stress control on the EnergyModel), which differs from
+    the Hookean one; a labile run with these terms runs, and refuses a checkpoint (which would
+    resume with the Hookean law). Actin-like filaments (L_p = 17 μm): with microtubules
+    (2000 μm) a 0.3 μm segment's entropic stiffness is 3.6e8 pN/μm, and forces cannot be
+    resolved below ~1e-7 pN (round-off × stiffness × length)."""
+    from semiflex.energy.entropic import EntropicStretch, entropic_stretch
+    from semiflex.energy.terms import network_terms
+    from semiflex.units import KBT
+
+    kappa = 17 * KBT
+    net = build_network(NetworkSpec(Box(5.0, 5.0), (Species("actin", kappa / 0.01**2, kappa, Monodisperse(3.0)),),
+                                    (Density(count=50),), crosslinks=CrosslinkSpec(mode="spring", k=1e3),
+                                    max_segment=0.3, seed=2))[0]
+    # spring network: crosslinks sit inside segments, so each segment is its own span
+    terms = list(network_terms(net))
+    terms[0] = entropic_stretch(terms[0], np.full(terms[0].n_elements, kappa))
+    m = EnergyModel(net, terms)
+    assert isinstance(m.terms[0], EntropicStretch)
+    rng = np.random.default_rng(2)
+    act = rng.random(net.n_crosslinks) < 0.85
+    se = SpringEnergy(m, active=act)
+    x = rng.normal(size=m.n_free) * 1e-6
+    F = np.array([[1.0, 2e-4], [0.0, 1.0]])
+    ev = se.evaluate(x, F)
+    E, g = se.model().value_and_gradient(x, F)
+    assert ev.energy == pytest.approx(E, rel=1e-12)
+    np.testing.assert_allclose(ev.grad, g, atol=1e-10 * np.abs(g).max())
+    assert ev.dE_dgamma == pytest.approx(se.model().gradient_F(x, F)[0, 1], rel=1e-10)
+    eq = Equilibrator(se, control="stress", force=0.3, tol=1e-7)
+    assert eq.relax().converged
+    ref = stress_equilibrium(se.model(), 0.3, tol=1e-9)
+    assert ref.converged and eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
+    hook = Equilibrator(SpringEnergy(EnergyModel(net), active=act), control="stress", force=0.3, tol=1e-7)
+    assert hook.relax().converged and hook.gamma > 2 * eq.gamma  # measured 0.00069 vs 0.00027
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    sim = LabileSimulation.create(net, kin, Schedule.creep(0.3, None, 2.0), seed=3, terms=terms)
+    sim.run()
+    assert sim.finished and sim.n_unconverged == 0 and sim.n_breaks > 0
+    sim2 = LabileSimulation.create(net, kin, Schedule.creep(0.3, None, 2.0), seed=3, terms=terms)
+    sim2.checkpoint_path = str(tmp_path / "ck.h5")
+    with pytest.raises(InputError, match="cannot be checkpointed"):
+        sim2.run()

@@ -86,6 +86,9 @@ def _check_scalars(sc, p: str) -> None:
 
 def save_checkpoint(sim, path) -> str:
     """Write the complete state of ``sim`` to ``path`` atomically."""
+    if getattr(sim, "custom_terms", False):
+        raise InputError("a run with energy terms other than the network's Hookean ones cannot be "
+                         "checkpointed: the checkpoint stores the network, not the laws")
     from semiflex import __version__
     from semiflex.h5safe import write_h5
     from semiflex.store import write_network_h5

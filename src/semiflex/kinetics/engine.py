@@ -207,7 +207,7 @@ class LabileSimulation:
 
     def __init__(self, net, kinetics: Kinetics, schedule: Schedule, options: EngineOptions,
                  rng: np.random.Generator, active: np.ndarray, original: np.ndarray,
-                 r0: np.ndarray | None = None, seed=None):
+                 r0: np.ndarray | None = None, seed=None, terms=None):
         if net.crosslink_mode != "spring":
             raise InputError("labile crosslinks need a spring network (crosslinks.mode = 'spring')")
         self.network = net
@@ -216,7 +216,11 @@ class LabileSimulation:
         self.options = options
         self.rng = rng
         self.seed = seed
-        self.energy = SpringEnergy(EnergyModel(net), active=active, r0=r0)
+        # terms: the network's energy terms with another law for the filaments (e.g.
+        # semiflex.energy.entropic.entropic_terms); None = network_terms (Hookean). A checkpoint
+        # stores the network, not the laws, so a run with other terms cannot be checkpointed
+        self.custom_terms = terms is not None
+        self.energy = SpringEnergy(EnergyModel(net, terms), active=active, r0=r0)
         self.original = np.array(original, bool)
         p0 = schedule.phases[0]
         # unloaded until the first phase is applied (so its elastic jump is recorded)
@@ -248,9 +252,12 @@ class LabileSimulation:
     # ------------------------------------------------------------------ construction
     @classmethod
     def create(cls, net, kinetics: Kinetics, schedule: Schedule, *, bonded_fraction: float = 0.8,
-               seed: int = 0, options: EngineOptions | None = None, active=None) -> "LabileSimulation":
+               seed: int = 0, options: EngineOptions | None = None, active=None,
+               terms=None) -> "LabileSimulation":
         """Initial bond states: each site bonded with probability ``bonded_fraction``
-        (independently, from the run's generator) unless ``active`` is given."""
+        (independently, from the run's generator) unless ``active`` is given. ``terms``: the
+        energy terms (default the network's Hookean ones; e.g. ``entropic_terms(net)`` for
+        entropic stretching with labile crosslinks; such a run cannot be checkpointed)."""
         if not (0.0 <= float(bonded_fraction) <= 1.0):
             raise InputError(f"bonded_fraction must lie in [0, 1], got {bonded_fraction}")
         rng = np.random.default_rng(seed)
@@ -258,7 +265,7 @@ class LabileSimulation:
         act = (rng.random(n) < bonded_fraction) if active is None else np.asarray(active, bool)
         if act.shape != (n,):
             raise InputError(f"active must have shape ({n},)")
-        sim = cls(net, kinetics, schedule, options or EngineOptions(), rng, act, act.copy(), seed=seed)
+        sim = cls(net, kinetics, schedule, options or EngineOptions(), rng, act, act.copy(), seed=seed, terms=terms)
         return sim
 
     # ------------------------------------------------------------------ observables
@@ -522,6 +529,10 @@ class LabileSimulation:
         and ``bonded_fraction``."""
         from semiflex.kinetics.checkpoint import save_checkpoint
 
+        if self.custom_terms and self.checkpoint_path is not None:
+            raise InputError("a run with energy terms other than the network's Hookean ones cannot be "
+                             "checkpointed (the checkpoint stores the network, not the laws): unset "
+                             "checkpoint_path")
         t0 = time.perf_counter()
         wall0 = self.wall_s
         self.start()

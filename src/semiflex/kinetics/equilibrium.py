@@ -50,7 +50,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from semiflex.errors import ConvergenceError, InputError
+from semiflex.errors import ConvergenceError, InputError, NumericalError
 from semiflex.kinetics.evaluator import Evaluation, SpringEnergy, dot
 from semiflex.solve import linalg as _la
 from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor
@@ -647,7 +647,10 @@ class Equilibrator:
             for alpha in (1.0, 0.5, 0.25, 0.125, 0.0625):
                 self.x, self.d, self._eval = x_old, d_old, ev_old
                 self._apply(p, alpha)
-                new = self.residual()
+                try:
+                    new = self.residual()
+                except NumericalError:  # the trial state lies outside the law's domain (an
+                    new = float("inf")  # entropic segment stretched past its contour length)
                 if not np.isfinite(new):
                     continue
                 if new <= 0.5 * res:

@@ -109,29 +109,34 @@ class SpringEnergy:
         by = {t.name: t for t in model.terms}
         if set(by) - {"stretch", "bend", "crosslink"} or "crosslink" not in by or "stretch" not in by:
             raise InputError(f"SpringEnergy needs stretch/bend/crosslink terms, got {sorted(by)}")
-        self.stretch: HookeanStretch = by["stretch"]
-        self.bend: Bending | None = by.get("bend")
+        self.stretch = by["stretch"]
+        self.bend = by.get("bend")
         self.xl: CrosslinkSpring = by["crosslink"]
         if not isinstance(self.xl, CrosslinkSpring):
             raise InputError("the crosslink term must be a CrosslinkSpring")
-        # the fast laws below are those of these exact classes (not e.g. an entropic stretch)
-        if type(self.stretch) is not HookeanStretch or (self.bend is not None and type(self.bend) is not Bending):
-            raise InputError(f"labile-crosslink kinetics supports HookeanStretch and Bending terms only, got "
-                             f"{type(self.stretch).__name__} and {type(self.bend).__name__}")
+        if model.dim != 2 or self.stretch.d0.shape[1] != 1 or (self.bend is not None and self.bend.d0.shape[1] != 2):
+            raise InputError("SpringEnergy needs planar stretch elements (one bond vector) and bending elements (two)")
+        # HookeanStretch and Bending have the hand-vectorised laws below (what every stored
+        # kinetic result was computed with); any other law of these elements — e.g. the
+        # entropic stretch — is evaluated by the term's own law on the same bond vectors
+        self._fast_stretch = type(self.stretch) is HookeanStretch
+        self._fast_bend = self.bend is not None and type(self.bend) is Bending
         self.n_free = model.n_free
         dm = model.dof_map
         ops = [_operator(self.stretch, dm, self.n_free)]
         d0 = [np.array(self.stretch.d0[:, 0, :])]
-        self._L0 = self.stretch.rest_length.copy()
-        self._ks = self.stretch.mu / self._L0
-        ns = self._L0.size
+        ns = self.stretch.n_elements
+        if self._fast_stretch:
+            self._L0 = self.stretch.rest_length.copy()
+            self._ks = self.stretch.mu / self._L0
         nb = 0
         if self.bend is not None:
             ops.append(_operator(self.bend, dm, self.n_free))
             d0.append(np.ascontiguousarray(self.bend.d0.reshape(-1, 2)))
-            self._kb = self.bend.stiffness.copy()
-            self._th0 = self.bend.theta0.copy()
-            self._curved = bool(np.any(self._th0 != 0))
+            if self._fast_bend:
+                self._kb = self.bend.stiffness.copy()
+                self._th0 = self.bend.theta0.copy()
+                self._curved = bool(np.any(self._th0 != 0))
             nb = self.bend.n_elements
         ops.append(_operator(self.xl, dm, self.n_free))
         n = self.xl.n_elements
@@ -199,13 +204,22 @@ class SpringEnergy:
         G = np.empty_like(allv)  # ∂E/∂(bond vector) for every row
         # stretching
         d = allv[sl_s]
-        ell = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # (np.hypot is ~20× slower)
-        ext = ell - self._L0
-        Es = 0.5 * dot(self._ks * ext, ext)
-        G[sl_s] = (self._ks * ext / ell)[:, None] * d
+        if self._fast_stretch:
+            ell = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # (np.hypot is ~20× slower)
+            ext = ell - self._L0
+            Es = 0.5 * dot(self._ks * ext, ext)
+            G[sl_s] = (self._ks * ext / ell)[:, None] * d
+        else:
+            e, ge, _ = self.stretch.law(d[:, None, :], order=1)
+            Es = float(e.sum())
+            G[sl_s] = ge[:, 0, :]
         # bending, θ = atan2(d1 × d2, d1 · d2)
         Eb = 0.0
-        if self.bend is not None:
+        if self.bend is not None and not self._fast_bend:
+            e, ge, _ = self.bend.law(allv[sl_b].reshape(-1, 2, 2), order=1)
+            Eb = float(e.sum())
+            G[sl_b] = ge.reshape(-1, 2)
+        elif self.bend is not None:
             db = allv[sl_b].reshape(-1, 4)
             x1, y1, x2, y2 = db[:, 0], db[:, 1], db[:, 2], db[:, 3]
             th = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
