@@ -166,24 +166,34 @@ class EnergyModel:
         """E, ∂E/∂x (n_free,) and ∂E/∂F (D, D) from one evaluation of every term's law."""
         return self._value_gradients(x, F, with_F=True)
 
-    def _value_gradients(self, x, F, with_F: bool):
+    def value_gradient_shear(self, x, F) -> tuple[float, np.ndarray, float]:
+        """E, ∂E/∂x (n_free,) and ∂E/∂F_xy (pN·μm; for simple shear F = F0 + γ e_x e_yᵀ this is
+        ∂E/∂γ) from one evaluation of every term's law: what stress control needs per step."""
+        return self._value_gradients(x, F, with_F="shear")
+
+    def _value_gradients(self, x, F, with_F):
         F = self._check_F(F)
         u = self.displacements(x)
         E = 0.0
         D = self.dim
         g = np.zeros(D * self.network.n_nodes)
         gF = np.zeros((D, D))
+        dEdg = 0.0
         for t in self.terms:
             e, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
             E += e.sum()
             gn = np.einsum("evm,evk->emk", t.weights, ge)
             idx = D * t.nodes[:, :, None] + np.arange(D)
             g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
-            if with_F:
+            if with_F == "shear":
+                dEdg += float(np.einsum("ev,ev->", ge[..., 0], t.d0[..., 1]))
+            elif with_F:
                 gF += np.einsum("eva,evb->ab", ge, t.d0)
-        if not np.isfinite(E) or not np.all(np.isfinite(g)):
+        if not np.isfinite(E) or not np.all(np.isfinite(g)) or not np.isfinite(dEdg):
             raise NumericalError("energy or gradient is NaN/inf (stage: energy evaluation); "
                                  "a segment may have collapsed to zero length")
+        if with_F == "shear":
+            return float(E), g[self.dof_map >= 0], dEdg
         return float(E), g[self.dof_map >= 0], gF
 
     def with_terms(self, terms: list[Term]) -> "EnergyModel":

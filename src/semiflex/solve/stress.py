@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from semiflex.errors import InputError, NumericalError
+from semiflex.errors import InputError
 
 _SHEAR = 1  # index of F01 in the row-major flattening of F
 
@@ -123,24 +123,6 @@ class StressControlled:
         return self.model.displacements(self.split(x_ext)[0])
 
     # ------------------------------------------------------------------ evaluation
-    def _grad_parts(self, x, F):
-        """E, ∂E/∂x and ∂E/∂γ in one pass over the terms."""
-        m = self.model
-        u = m.displacements(x)
-        E = 0.0
-        g = np.zeros(2 * self.network.n_nodes)
-        dEdg = 0.0
-        for t in m.terms:
-            e, ge, _ = t.law(m.bond_vectors(t, u, F), order=1)
-            E += e.sum()
-            gn = np.einsum("evm,evk->emk", t.weights, ge)
-            idx = 2 * t.nodes[:, :, None] + np.arange(2)
-            g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
-            dEdg += float(np.einsum("ev,ev->", ge[..., 0], t.d0[..., 1]))
-        if not np.isfinite(E) or not np.all(np.isfinite(g)) or not np.isfinite(dEdg):
-            raise NumericalError("energy or gradient is NaN/inf (stage: stress-controlled evaluation)")
-        return float(E), g[m.dof_map >= 0], dEdg
-
     def elastic_energy(self, x_ext, F0=None) -> float:
         """E(u, F) without the work term, pN·μm."""
         x, _ = self.split(x_ext)
@@ -154,13 +136,13 @@ class StressControlled:
         """Π and ∂Π/∂x_ext; the last component is (1/L_y) ∂E/∂γ − F, a force in pN."""
         x, d = self.split(x_ext)
         F = self.deformation(x_ext, F0)
-        E, g, dEdg = self._grad_parts(x, F)
+        E, g, dEdg = self.model.value_gradient_shear(x, F)
         return E - self.force * d, np.concatenate([g, [dEdg / self.Ly - self.force]])
 
     def stress(self, x_ext, F0=None) -> float:
         """Shear stress σ = (1/A) ∂E/∂γ, pN/μm (= F/L_x at equilibrium)."""
         x, _ = self.split(x_ext)
-        return self._grad_parts(x, self.deformation(x_ext, F0))[2] / self.area
+        return self.model.value_gradient_shear(x, self.deformation(x_ext, F0))[2] / self.area
 
     def hessian(self, x_ext, F0=None) -> sp.csr_matrix:
         """The bordered Hessian (n_free × n_free, CSR, sorted indices, dense border)."""
