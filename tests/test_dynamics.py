@@ -285,3 +285,18 @@ def test_bad_inputs(net_model):
         oscillate(field, D, 1.0, 0.0)
     with pytest.raises(InputError):
         frequency_response(m, D, [-1.0])
+
+
+def test_entropic_stretching_in_the_overdamped_dynamics(net_model):
+    """A term added to the EnergyModel reaches the dynamics too (issue 17): with entropic
+    stretching, the slow-oscillation storage modulus G′(ω → 0) of the time domain is the
+    static linear response of the entropic model, not of the Hookean one."""
+    from semiflex.energy.entropic import entropic_terms
+
+    net, m, D, lam = net_model
+    me = EnergyModel(net, entropic_terms(net))
+    Ge = linear_response(me).G
+    Gh = linear_response(m).G
+    assert abs(Ge - Gh) > 1e-3 * Gh  # the two laws give different networks
+    o = oscillate(PermanentField(me), D, 1e-3 * lam, 1e-5, steps_per_cycle=32)
+    assert o.G_storage == pytest.approx(Ge, rel=2e-3)

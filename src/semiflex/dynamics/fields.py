@@ -43,7 +43,8 @@ class PermanentField:
         self.Ly = float(model.network.box.Ly)
         self.dof_map = model.dof_map
         self.version = 0
-        self.force_scale = float(max(t.mu.max() for t in model.terms if t.name == "stretch"))
+        # the stretching modulus μ of the species (every stretch law has one, entropic too)
+        self.force_scale = float(max(sp.mu for sp in model.network.species))
 
     def evaluate(self, x, gamma):
         E, g, gF = self.model.value_gradient_F(x, simple_shear(gamma))
@@ -78,7 +79,7 @@ class LabileField:
         self.Ly = float(energy.network.box.Ly)
         self.dof_map = energy.base.dof_map
         self.version = 0
-        self.force_scale = float(energy.stretch.mu.max())
+        self.force_scale = float(max(sp.mu for sp in energy.network.species))
         self.max_probability = 0.0
         self.n_breaks = 0
         self.n_binds = 0
