@@ -22,6 +22,7 @@ import time
 import warnings
 from pathlib import Path
 
+from semiflex.jsonio import plain
 from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexError
 
 
@@ -172,26 +173,6 @@ def _num(v, fmt: str, console) -> str:
     return format(v, fmt) if isinstance(v, numbers.Real) else str(v)
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (bool, str)) or obj is None:
-        return obj
-    if isinstance(obj, numbers.Integral):  # int, numpy integers
-        return int(obj)
-    if isinstance(obj, numbers.Real):  # float, numpy floats
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    np = sys.modules.get("numpy")  # no numpy loaded: no numpy values to convert
-    if np is not None and isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if np is not None and isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 NETWORK_FORMATS = ("a TOML configuration (.toml), a semiflex-filaments JSON (.json) or an HDF5 "
                    "network (.h5, .hdf5)")
 
@@ -331,7 +312,7 @@ def cmd_generate(args) -> int:
         store.save_network(args.output, net, report=rep.to_dict())
         summary["output"] = str(args.output)
     if args.json:
-        print(json.dumps(_jsonable(summary)))
+        print(json.dumps(plain(summary)))
     else:
         _print_table(f"network from {args.config}", summary, _console())
     return 0
@@ -425,7 +406,7 @@ def cmd_shear(args) -> int:
     if not out["rigid"] and not args.json:
         console.print(f"[yellow]G = 0[/]: {out['message']}")
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         keys = ["G", "G_affine", "G_over_G_affine", "G_born", "G_affine_formula", "l_c", "l_c_theory",
                 "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
@@ -460,7 +441,7 @@ def cmd_converge(args) -> int:
     except NotRigidError as exc:
         return _not_rigid(exc, args.json, console)
     if args.json:
-        print(json.dumps(_jsonable({"config": str(args.config), **res.to_dict()})))
+        print(json.dumps(plain({"config": str(args.config), **res.to_dict()})))
         return 0
     t = Table(title=f"mesh convergence of G, {args.config} ({res.crosslink_mode}, L/λ = {res.L_over_lambda:.3g})")
     for col in ("level", "mesh", "DOF", "G (pN/μm)", "|ΔG|/G", "G/G∞ − 1", "wall (s)"):
@@ -532,7 +513,7 @@ def cmd_demo(args) -> int:
     out.update({"G_newton": G_newton, "newton_strain": gam, "newton_converged": sweep.converged,
                 "figure": str(args.output), "wall_s": time.perf_counter() - t0})
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         keys = ["G", "G_newton", "G_affine", "G_over_G_affine", "G_born", "L_over_lambda", "l_c", "l_c_theory",
                 "stretch_fraction", "bend_fraction", "n_filaments", "n_crosslinks", "n_dof", "backend", "wall_s"]
@@ -608,7 +589,7 @@ def cmd_analyze(args) -> int:
         out["data"] = _write_grid_csv(Path(args.output).with_suffix(".csv"), net.box, grids)
     save_figure(fig, args.output)
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         _console().print(f"wrote {args.output} (G = {lr.G:.6g} pN/μm)")
     return 0
@@ -683,7 +664,7 @@ def cmd_creep(args) -> int:
     out["checkpoint"] = str(ckpt)
     out["resumed"] = resuming
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         _print_table("creep (strain dimensionless, force pN, time in units of 1/p_off)",
                      {k: v for k, v in out.items() if not isinstance(v, (dict, list))}, console)
@@ -725,7 +706,7 @@ def cmd_rheology(args) -> int:
                     args.plot)
         out["plot"] = args.plot
     if args.json:
-        print(json.dumps(_jsonable({k: v for k, v in out.items()})))
+        print(json.dumps(plain({k: v for k, v in out.items()})))
         return 0
     from rich.table import Table
 
@@ -774,7 +755,7 @@ def cmd_study_run(args) -> int:
            "done": stats.done, "failed": stats.failed, "wall_s": time.perf_counter() - t0,
            "runs_per_min": 60 * (stats.done + stats.failed) / max(time.perf_counter() - t0, 1e-9)}
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         _print_table(f"study {study.name} ({study.preset})", out, _console())
     return 0
@@ -796,7 +777,7 @@ def cmd_study_status(args) -> int:
            "failed": len(fails), "pending": len(study.runs) - len(df),
            "failures": [{"id": r["id"], "reason": r["reason"]} for _, r in fails.iterrows()] if len(fails) else []}
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     else:
         c = _console()
         _print_table(f"study {study.name} ({study.preset})", {k: v for k, v in out.items() if k != "failures"}, c)
@@ -901,7 +882,7 @@ def cmd_reproduce(args) -> int:
             console.print(f"reproduction report: [bold]{report_path}[/]")
     out["wall_s"] = time.perf_counter() - t0
     if args.json:
-        print(json.dumps(_jsonable(out)))
+        print(json.dumps(plain(out)))
     return 0
 
 

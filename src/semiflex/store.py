@@ -35,6 +35,7 @@ import os
 import numpy as np
 
 
+from semiflex.jsonio import default
 from semiflex.box import Box
 from semiflex.errors import InputError
 from semiflex.filaments import FilamentSet
@@ -70,24 +71,9 @@ _SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", 2), ("species", "
 
 
 # ============================================================================ JSON helpers
-def json_default(o):
-    """``json.dumps(default=...)`` hook for numpy scalars/arrays and tuples/sets (used by every writer)."""
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (tuple, set, frozenset)):
-        return list(o)
-    raise TypeError(f"object of type {type(o).__name__} is not JSON serialisable")
-
-
 def _to_json(value, what: str) -> str:
     try:
-        return json.dumps(value, default=json_default)
+        return json.dumps(value, default=default)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{what} cannot be stored: {exc}") from None
 

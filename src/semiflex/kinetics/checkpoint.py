@@ -33,7 +33,7 @@ import os
 import numpy as np
 
 from semiflex.errors import InputError
-from semiflex.store import json_default
+from semiflex.jsonio import default
 
 FORMAT = "semiflex-kinetics-checkpoint"
 VERSION = 1
@@ -42,7 +42,7 @@ __all__ = ["save_checkpoint", "read_checkpoint", "FORMAT", "VERSION"]
 
 
 def _json(o) -> str:
-    return json.dumps(o, default=json_default, allow_nan=True)
+    return json.dumps(o, default=default, allow_nan=True)
 
 
 def _scalars(sim) -> dict:

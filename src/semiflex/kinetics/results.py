@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from semiflex.store import json_default as _jsonable
+from semiflex.jsonio import default
 
 __all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "RESULT_FORMAT", "RESULT_VERSION"]
 
@@ -159,7 +159,7 @@ def save_result(path, res: KineticResult) -> str:
     def fill(f):
         f.attrs["format"] = RESULT_FORMAT
         f.attrs["format_version"] = RESULT_VERSION
-        f.attrs["meta"] = json.dumps(meta, default=_jsonable)
+        f.attrs["meta"] = json.dumps(meta, default=default)
         for gname, cols in (("series", res.series), ("events", res.events)):
             g = f.create_group(gname)
             for k, v in cols.items():
@@ -170,7 +170,7 @@ def save_result(path, res: KineticResult) -> str:
         for j, snap in enumerate(res.snapshots):
             h = sg.create_group(f"{j:06d}")
             h.attrs["meta"] = json.dumps({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
-                                         default=_jsonable)
+                                         default=default)
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
                     h.create_dataset(k, data=v, fletcher32=True)
