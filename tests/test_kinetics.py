@@ -661,3 +661,22 @@ def test_entropic_stretching_with_labile_crosslinks(tmp_path):
     sim2.checkpoint_path = str(tmp_path / "ck.h5")
     with pytest.raises(InputError, match="cannot be checkpointed"):
         sim2.run()
+
+
+def test_a_downdate_that_leaves_the_factor_indefinite_is_refused():
+    """A broken bond can leave the old state unstable: the CHOLMOD downdate of A = B + ccᵀ by
+    c, with B indefinite, must refuse (the re-equilibration then drops the factor and
+    refactorises with its shift policy) instead of going on with an indefinite factor."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor, available_backends
+
+    if "cholmod" not in available_backends():
+        pytest.skip("factor updates need CHOLMOD (scikit-sparse)")
+    B = np.diag([2.0, -0.5, 1.0, 3.0])
+    c = np.array([[0.0], [1.0], [0.0], [0.0]])
+    f = UpdatableFactor("cholmod")
+    f.factor(sp.csc_matrix(B + c @ c.T), 0.0)  # diag(2, 0.5, 1, 3): positive definite
+    f.update(sp.csc_matrix(c * 0.5), subtract=True)  # −0.25: still positive definite
+    with pytest.raises(NotPositiveDefinite, match="downdate"):
+        f.update(sp.csc_matrix(c), subtract=True)  # −1 more: the (2, 2) pivot is −0.75

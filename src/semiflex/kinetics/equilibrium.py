@@ -152,6 +152,7 @@ class Equilibrator:
         self.n_hessvec = 0
         self.n_solves = 0
         self.n_updates = 0
+        self.n_dropped = 0  # factors dropped because a downdate left them indefinite
 
     # ------------------------------------------------------------------ state
     @property
@@ -412,8 +413,7 @@ class Equilibrator:
                 C, bx, k = self._columns(i)
             sign = 1.0 if bonded else -1.0
             if self.method == "update":
-                self._factor.update(C, subtract=not bonded)
-                self.n_updates += 1
+                self._update_factor(C, subtract=not bonded)
             elif self.method == "pcg":
                 self._pending.append((C, sign))
             elif self.method == "lowrank":
@@ -449,16 +449,26 @@ class Equilibrator:
             for i in off:
                 en.active[i] = False
                 self._patch_evaluation(i, False)
-            self._factor.update(C, subtract=True)
-            self.n_updates += 1
+            self._update_factor(C, subtract=True)
         if on:
             for i in on:
                 self._zero_force_r0(i)
                 en.active[i] = True
                 self._patch_evaluation(i, True)
-            self._factor.update(self._columns_many(on), subtract=False)
-            self.n_updates += 1
+            if self._have_factor:
+                self._update_factor(self._columns_many(on), subtract=False)
         self._z = None
+
+    def _update_factor(self, C, subtract: bool) -> None:
+        """Rank update of the kept factor; a downdate that leaves it indefinite drops it, so
+        the next solve refactorises at the current state with the shift policy of
+        :meth:`refactor` (as every backend does for an indefinite stiffness)."""
+        try:
+            self._factor.update(C, subtract=subtract)
+            self.n_updates += 1
+        except NotPositiveDefinite:
+            self._have_factor = False
+            self.n_dropped += 1
 
     def reset(self) -> None:
         """Drop the cached evaluation and the factorisation (a fresh start: used at the

@@ -322,10 +322,18 @@ class UpdatableFactor:
         return self._solve(b)
 
     def update(self, C: sp.csc_matrix, subtract: bool) -> None:
-        """Replace the factored matrix A by A ± C Cᵀ (C: n × k sparse), in place."""
+        """Replace the factored matrix A by A ± C Cᵀ (C: n × k sparse), in place. A downdate
+        that leaves A indefinite (a broken bond that makes the old state unstable) raises
+        :class:`NotPositiveDefinite`, like a factorisation of it would; the factor is then
+        unusable until the next :meth:`factor`."""
         if not self.can_update:
             raise InputError(f"the {self.backend} backend cannot update a factor (scikit-sparse's CHOLMOD can)")
         self._f.update_inplace(C, subtract=subtract)
+        if subtract:
+            D = self._f.D()  # 0.1 ms at 26k DOF: the signs of D are the inertia
+            if D.size and not D.min() > 0:
+                raise NotPositiveDefinite(f"after a downdate: LDLᵀ pivots {int((D <= 0).sum())} ≤ 0 "
+                                          f"(smallest {D.min():.3g}): not positive definite")
 
 
 def _cholespy_factor(M: sp.csc_matrix):
