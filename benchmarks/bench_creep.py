@@ -163,9 +163,10 @@ def _run_cached(cache, name, fn):
 
 
 def cmd_study(args):
-    from semiflex.kinetics import plots, stats
+    from semiflex.kinetics import stats
+    from semiflex.viz import kinetics as plots
     from semiflex.kinetics.engine import LabileSimulation
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
     from semiflex.protocols.creep import analyse
 
     only = set(args.only.split(",")) if args.only else None
@@ -470,9 +471,9 @@ TEXT_ORIGINALS = ((0.23, 0.98), (0.82, 0.54), (3.95, 0.18))  # Figs. 6.7/6.8: re
 def _reading_figures(cache, args, cfg, figdir):
     """Figs. 6.5/6.6 with F read as the total boundary force (the runs of seed 1 at 5, 10, 20 pN
     and every force of the sweep): creep_fig6_5_creep_boundary.png, creep_fig6_6_rate_boundary.png."""
-    from semiflex.kinetics import plots
+    from semiflex.viz import kinetics as plots
     from semiflex.kinetics.results import load_result
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
     from semiflex.protocols.creep import analyse
 
     def get(fb, sd):

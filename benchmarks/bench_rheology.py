@@ -115,9 +115,9 @@ def spring_network(box: float):
 
 def labile(a):
     from semiflex.dynamics import LabileField, frequency_response, oscillate
-    from semiflex.dynamics.plots import plot_labile_spectra
+    from semiflex.viz.dynamics import plot_labile_spectra
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
     from semiflex.atomic import atomic_write_text
 
     net, m, D = spring_network(a.box)
@@ -175,9 +175,9 @@ def labile(a):
 def creep(a):
     """Step stress on permanent and labile networks: J(t) with the viscous transition."""
     from semiflex.dynamics import LabileField, PermanentField, step_stress
-    from semiflex.dynamics.plots import plot_step_creep
+    from semiflex.viz.dynamics import plot_step_creep
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
     from semiflex.solve.response import linear_response
 
     net, m, D = spring_network(a.box)

@@ -202,7 +202,7 @@ def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, modes, log=print)
 
 
 def plot(results, path):
-    from semiflex.plot import plt, save_figure
+    from semiflex.viz.figures import plt, save_figure
     fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.6), squeeze=False)
     for ax, r in zip(axes[0], results):
         G0 = r["G0e"]

@@ -178,7 +178,7 @@ def plot(rows: list[dict], summ: list[dict], path: str, title: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
 
     fig, axs = plt.subplots(1, 3, figsize=(16, 4.8))
     ax = axs[0]

@@ -16,7 +16,7 @@ from semiflex import Box, Monodisperse, Species
 from semiflex.box import simple_shear
 from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
-from semiflex.plot import plot_energy_map, save_figure
+from semiflex.viz.figures import plot_energy_map, save_figure
 from semiflex.protocols.measure import measure_shear
 from semiflex.solve.response import linear_response
 

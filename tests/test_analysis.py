@@ -1,5 +1,5 @@
 """Tests of the deformation analyses (semiflex.analysis.nonaffinity / maps / partition /
-buckling) and their figures (semiflex.plot_analysis).
+buckling) and their figures (semiflex.viz.analysis).
 
 Independent references: an O(n²) all-pairs evaluation of Γ(r) with explicit minimum images
 (no KD-tree); the closed form Γ = 3A²k²/16 of the smooth field u = A sin(ky) x̂ at small r;
@@ -381,8 +381,8 @@ def test_min_critical_strain_map(sparse):
 def test_plots_smoke(tmp_path, composite):
     import matplotlib.figure
 
-    from semiflex.plot import save_figure
-    from semiflex.plot_analysis import (plot_buckling_map, plot_displacement_field, plot_gamma_map,
+    from semiflex.viz.figures import save_figure
+    from semiflex.viz.analysis import (plot_buckling_map, plot_displacement_field, plot_gamma_map,
                                         plot_map_correlation, plot_nonaffinity, plot_partition)
 
     net, m, lr = composite

@@ -45,7 +45,7 @@ def _all_nine_copies(ax, segs, colors, lw, box, F, view):
 def test_figures_are_pixel_identical_to_drawing_every_copy(sheared, kind, tmp_path, monkeypatch):
     import matplotlib.image as mpimg
 
-    from semiflex import plot
+    from semiflex.viz import figures as plot
 
     net, m, x, F, per = sheared
 

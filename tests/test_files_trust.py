@@ -506,7 +506,7 @@ def test_study_plot_stays_inside_results(tmp_path):
 
     from types import SimpleNamespace
 
-    from semiflex.study_plot import output_paths
+    from semiflex.viz.study import output_paths
 
     for name, preset in (("../up", "quick"), ("ok", "../../x"), ("ok", "a/b")):
         with pytest.raises(InputError, match="outside"):

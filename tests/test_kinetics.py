@@ -251,7 +251,7 @@ def test_creep_release_recovery(net):
     E = ser["E_stretch"] + ser["E_bend"] + ser["E_crosslink"]
     assert np.all(ser["work"][ser["t"] <= 2.0] >= E[ser["t"] <= 2.0] - 1e-12)
     # the jump-back figure plots (originals left at release, jump back / loading jump)
-    from semiflex.kinetics import plots
+    from semiflex.viz import kinetics as plots
     fig = plots.plot_release_jumps([[r, r]])
     np.testing.assert_allclose(fig.axes[0].lines[0].get_xydata()[0],
                                [r.original_at_release, r.release_jump / r.elastic_strain])
@@ -434,9 +434,9 @@ def test_pair_distribution_uniform_and_clustered():
 
 
 def test_result_file_round_trip_plots_and_force_field(creep_runs, tmp_path, net):
-    from semiflex.kinetics import plots
+    from semiflex.viz import kinetics as plots
     from semiflex.kinetics.engine import _site_geometry
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
 
     r = creep_runs[1]
     p = save_result(tmp_path / "r.h5", r.record)
@@ -532,7 +532,7 @@ def test_force_definition_strain_conjugate_is_force_over_Ly(tiny):
 def test_creep_rate_plot_marks_runaway_at_the_top_not_as_a_rate():
     """Fig. 6.6: a run stopped by runaway unbinding has no creep rate; its (huge, meaningless)
     fitted slope must not set the axis — it is marked at 3× the largest steady rate."""
-    from semiflex.kinetics import plots
+    from semiflex.viz import kinetics as plots
 
     fig = plots.plot_creep_rate([5.0, 10.0, 20.0], [1e-6, 3e-6, 4e5], yielded=[False, False, True])
     steady, runaway = fig.axes[0].lines[:2]

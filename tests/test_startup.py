@@ -75,8 +75,8 @@ def test_json_shear_of_a_stored_network_loads_no_rich_and_no_dense_linalg(tmp_pa
 def test_plot_modules_keep_the_programs_matplotlib_backend():
     """Importing semiflex's figure modules must not switch matplotlib's backend (a notebook's
     inline backend, a GUI): they used to call matplotlib.use("Agg") at import."""
-    code = ("import matplotlib\nmatplotlib.use('svg')\nimport semiflex.plot, semiflex.plot_analysis, "
-            "semiflex.study_plot\nprint(matplotlib.get_backend())")
+    code = ("import matplotlib\nmatplotlib.use('svg')\nimport semiflex.viz.figures, semiflex.viz.analysis, "
+            "semiflex.viz.study\nprint(matplotlib.get_backend())")
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.strip().splitlines()[-1] == "svg"

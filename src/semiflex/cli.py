@@ -319,7 +319,7 @@ def cmd_generate(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from semiflex.plot import plot_network, save_figure
+    from semiflex.viz.figures import plot_network, save_figure
 
     with _progress_bars(args) as bars:
         net, rep, _ = _load(args.network, progress=bars)
@@ -465,7 +465,7 @@ def cmd_demo(args) -> int:
     from semiflex.box import simple_shear
     from semiflex.generate import Density, NetworkSpec, build_network
     from semiflex.energy.model import EnergyModel
-    from semiflex.plot import plot_energy_map, save_figure
+    from semiflex.viz.figures import plot_energy_map, save_figure
     from semiflex.protocols.measure import measure_shear
     from semiflex.protocols.shear import check_strain, strain_sweep
 
@@ -525,7 +525,7 @@ def cmd_demo(args) -> int:
 def cmd_analyze(args) -> int:
     """Deformation analyses of a network at linear response (or between two strains)."""
     from semiflex.energy.model import EnergyModel
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
     from semiflex.solve.response import linear_response
 
     net, rep, _ = _load(args.network)
@@ -541,14 +541,14 @@ def cmd_analyze(args) -> int:
     out["G"] = lr.G
     if args.what == "nonaffinity":
         from semiflex.analysis.nonaffinity import nonaffinity_linear
-        from semiflex.plot_analysis import plot_nonaffinity
+        from semiflex.viz.analysis import plot_nonaffinity
 
         prof = nonaffinity_linear(net, v, seed=args.seed)
         fig = plot_nonaffinity(prof)
         out["profile"] = prof.to_dict() if hasattr(prof, "to_dict") else None
     elif args.what == "map":
         from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
-        from semiflex.plot_analysis import plot_gamma_map
+        from semiflex.viz.analysis import plot_gamma_map
 
         gm = gamma_map(net, v, linear=True, n_grid=args.grid, species=args.species)
         fig = plot_gamma_map(gm, net=net, overlay_species=args.density_species)
@@ -559,7 +559,7 @@ def cmd_analyze(args) -> int:
                                   "n_boxes": corr.n}
     elif args.what == "partition":
         from semiflex.analysis.partition import energy_partition_linear
-        from semiflex.plot_analysis import plot_partition
+        from semiflex.viz.analysis import plot_partition
 
         part = energy_partition_linear(net, v, model=m)
         fig = plot_partition(part)
@@ -567,7 +567,7 @@ def cmd_analyze(args) -> int:
     else:  # buckling
         from semiflex.analysis.buckling import buckling_map, buckling_map_linear
         from semiflex.box import simple_shear
-        from semiflex.plot_analysis import plot_buckling_map
+        from semiflex.viz.analysis import plot_buckling_map
 
         if args.strains:
             from semiflex.protocols.shear import strain_sweep
@@ -699,8 +699,8 @@ def cmd_rheology(args) -> int:
         out = run_rheology(net, cfg, progress=bars)
     pts = out.pop("_points")
     if args.plot:
-        from semiflex.dynamics.plots import plot_rheology
-        from semiflex.plot import save_figure
+        from semiflex.viz.dynamics import plot_rheology
+        from semiflex.viz.figures import save_figure
 
         save_figure(plot_rheology({**out, "_points": pts}, title=f"{Path(args.config).name}: {out['n_dof']} DOFs"),
                     args.plot)
@@ -788,7 +788,7 @@ def cmd_study_status(args) -> int:
 
 def cmd_study_plot(args) -> int:
     from semiflex.study import load_study, study_table
-    from semiflex.study_plot import output_paths, plot_study, write_report
+    from semiflex.viz.study import output_paths, plot_study, write_report
 
     study = load_study(_study_path(args.study), args.preset)
     out_dir = Path(args.output or Path(args.results) / study.name)
@@ -822,7 +822,7 @@ def cmd_reproduce(args) -> int:
     from semiflex.reproduction import reproduction_markdown
     from semiflex.atomic import atomic_write_text
     from semiflex.study import load_study, run_study, study_table
-    from semiflex.study_plot import output_paths, plot_study, write_report
+    from semiflex.viz.study import output_paths, plot_study, write_report
 
     if args.figure == "all":
         paths = sorted(STUDIES_DIR.glob("fig*.toml"))

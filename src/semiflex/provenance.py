@@ -66,7 +66,7 @@ def code_identity() -> str:
 #: line, figures and reports, file import, and the time-dependent protocols. They do not enter
 #: :func:`study_code_identity`; tests/test_contracts.py runs every study task and checks that
 #: none of them was imported, so this list cannot silently go stale.
-STUDY_EXCLUDED = ("cli.py", "plot.py", "plot_analysis.py", "study_plot.py", "reproduction.py", "io.py",
+STUDY_EXCLUDED = ("cli.py", "viz", "reproduction.py", "io.py",
                   "kinetics", "dynamics", "protocols/creep.py", "protocols/rheology.py")
 
 

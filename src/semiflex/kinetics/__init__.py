@@ -10,7 +10,7 @@
 * :mod:`~semiflex.kinetics.results` — :class:`KineticResult` (+ HDF5 save/load);
 * :mod:`~semiflex.kinetics.checkpoint` — atomic HDF5 checkpoints, bit-exact resume;
 * :mod:`~semiflex.kinetics.stats` — breakage statistics (Figs. 6.10–6.12);
-* :mod:`~semiflex.kinetics.plots` — Figs. 6.4–6.12.
+* :mod:`~semiflex.viz.kinetics` — Figs. 6.4–6.12.
 
 Protocols (creep, recovery, unloaded test, force sweep) are in
 :mod:`semiflex.protocols.creep`.

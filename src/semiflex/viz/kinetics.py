@@ -1,12 +1,12 @@
 """Figures of the labile-crosslink chapter (Figs. 6.4–6.12). Each function returns the
-Figure; save with :func:`semiflex.plot.save_figure` (atomic). Times in simulation-time
+Figure; save with :func:`semiflex.viz.figures.save_figure` (atomic). Times in simulation-time
 units (1/p_off), strains dimensionless, forces pN."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from semiflex.plot import plt
+from semiflex.viz.figures import plt
 
 __all__ = ["plot_bonded_fraction", "plot_creep", "plot_creep_rate", "plot_recovery",
            "plot_recovery_ratio", "plot_energies", "plot_autocorrelation", "plot_pair_distribution",

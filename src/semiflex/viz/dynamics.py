@@ -1,12 +1,12 @@
 """Rheology figures: G′, G″ vs ω (log–log), Lissajous loops, relaxation modulus G(t).
-Each function returns the Figure; save with :func:`semiflex.plot.save_figure` (atomic).
+Each function returns the Figure; save with :func:`semiflex.viz.figures.save_figure` (atomic).
 Moduli in pN/μm (2D), ω in rad/s, t in s."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from semiflex.plot import plt
+from semiflex.viz.figures import plt
 
 __all__ = ["plot_spectrum", "plot_lissajous", "plot_relaxation", "plot_rheology", "plot_labile_spectra",
            "plot_step_creep"]

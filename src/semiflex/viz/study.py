@@ -129,7 +129,7 @@ def _field_panels(study, done):
 
     from semiflex import store
     from semiflex.energy.model import EnergyModel
-    from semiflex.plot_analysis import plot_displacement_field
+    from semiflex.viz.analysis import plot_displacement_field
     from semiflex.solve.response import linear_response
 
     groups = list(done.groupby("point.series", sort=False)) if len(done) else []
@@ -152,7 +152,7 @@ def _field_panels(study, done):
 
 
 def _save(fig, out_prefix) -> list[str]:
-    from semiflex.plot import save_figure
+    from semiflex.viz.figures import save_figure
 
     prefix = Path(out_prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Figures of the deformation analyses (:mod:`semiflex.analysis`): every function takes
-analysis results and returns a matplotlib Figure (in the program's backend, see semiflex.plot);
-save with :func:`semiflex.plot.save_figure` (atomic).
+analysis results and returns a matplotlib Figure (in the program's backend, see semiflex.viz.figures);
+save with :func:`semiflex.viz.figures.save_figure` (atomic).
 
 * :func:`plot_nonaffinity` — Γ(r) vs r/ℓ_c, log–log, several curves (Figs. 3.8, 4.4).
 * :func:`plot_gamma_map` — a grid map (Γ, length density, B) as an image with colour bar,
