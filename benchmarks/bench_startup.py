@@ -11,14 +11,17 @@ Issue 16, items 3 and 4 (targets in brackets):
   any linear response of a stored network loads; the shear is also given against wall_s + floor
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
 
-The 15k-DOF network is examples/mono.toml with a W = 3 μm box (14 860 DOF on the default mesh;
-W = 6 μm gives 58k). Every measurement is a fresh process; the commands of one round run back
+The networks are examples/mono.toml with W = 3 μm (14 860 DOF on the default mesh) and
+W = 6 μm (58 458 DOF; the box the issue names). Every measurement is a fresh process; the commands of one round run back
 to back in a rotating order and the ratios are taken per round (paired), so that a machine
 whose load changes affects numerator and denominator alike. Medians over rounds are printed
-with the load average before and after. ``--with-cholesky`` also runs
+with the load average before and after. The children run with bytecode caching on (a user's
+install compiles semiflex once; ``PYTHONDONTWRITEBYTECODE`` is removed from their environment
+after a warm-up that writes the cache) unless ``--no-pyc-cache``. ``--with-cholesky`` also runs
 benchmarks/bench_cholesky.py (item 1's factor+solve figures) if that script is present.
 
-    python benchmarks/bench_startup.py [--rounds 7] [--skip-demo] [--with-cholesky] [--json]
+    python benchmarks/bench_startup.py [--rounds 7] [--box 3 6] [--skip-demo] [--no-pyc-cache]
+                                       [--with-cholesky] [--json]
 """
 
 from __future__ import annotations
@@ -49,10 +52,14 @@ def semiflex_command() -> list[str]:
     return [found] if found else [sys.executable, "-m", "semiflex.cli"]
 
 
+#: the environment of every measured process (set in main)
+CHILD_ENV: dict | None = None
+
+
 def timed(cmd: list[str], cwd: str | None = None) -> tuple[float, str]:
     """Whole-process wall time (s) of ``cmd`` and its stdout; a failure stops the benchmark."""
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=CHILD_ENV)
     dt = time.perf_counter() - t0
     if out.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({out.returncode}):\n{out.stderr[-2000:]}")
@@ -91,27 +98,40 @@ def med(xs) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds (default 7)")
-    ap.add_argument("--box", type=float, default=3.0, help="box side W of the shear network, μm (default 3: ~15k DOF)")
+    ap.add_argument("--box", type=float, nargs="+", default=[3.0, 6.0],
+                    help="box sides W of the shear networks, μm (default 3 6: 15k and 58k DOF)")
     ap.add_argument("--shear-config", help="a network file or TOML configuration instead of mono.toml with --box")
     ap.add_argument("--skip-demo", action="store_true", help="leave out `semiflex demo`")
     ap.add_argument("--demo-rounds", type=int, default=1)
     ap.add_argument("--with-cholesky", action="store_true",
                     help="also run benchmarks/bench_cholesky.py (item 1) if present")
+    ap.add_argument("--no-pyc-cache", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE as set (every start compiles semiflex)")
     ap.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     args = ap.parse_args(argv)
+    global CHILD_ENV
+    CHILD_ENV = dict(os.environ)
+    if not args.no_pyc_cache:
+        CHILD_ENV.pop("PYTHONDONTWRITEBYTECODE", None)
 
     sf = semiflex_command()
     py = sys.executable
     res: dict = {"python": py, "semiflex": " ".join(sf), "load_before": load(), "rounds": args.rounds}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        cfg = Path(args.shear_config) if args.shear_config else shear_config(tmp, args.box)
-        variants = {"toml": str(cfg)}
-        if cfg.suffix == ".toml":  # the same network stored: start-up without the build
-            timed(sf + ["generate", str(cfg), "-o", str(tmp / "net.h5"), "--json"])
-            variants["h5"] = str(tmp / "net.h5")
+        cfgs = ({"file": Path(args.shear_config)} if args.shear_config else
+                {f"W{W:g}": shear_config(tmp, W) for W in args.box})
+        variants = {}
+        for tag, cfg in cfgs.items():
+            variants[f"toml {tag}"] = str(cfg)
+            if cfg.suffix == ".toml":  # the same network stored: start-up without the build
+                h5 = tmp / f"net_{tag}.h5"
+                timed(sf + ["generate", str(cfg), "-o", str(h5), "--json"])
+                variants[f"h5 {tag}"] = str(h5)
         # warm the file cache once (the first import after an install compiles .pyc files)
-        for cmd in ([py, "-c", "import numpy"], sf + ["--version"]):
+        # (and, with the cache on, writes them: one shear of each network loads every module)
+        for cmd in ([py, "-c", "import numpy"], sf + ["--version"],
+                    *[sf + ["shear", v, "--method", "linear", "--json"] for v in variants.values()]):
             timed(cmd)
         jobs = {
             "numpy": [py, "-c", "import numpy"],
@@ -123,7 +143,7 @@ def main(argv=None) -> int:
         }
         t = {k: [] for k in jobs}
         wall = {k: [] for k in variants}
-        n_dof = None
+        n_dof = {}
         names = list(jobs)
         for r in range(args.rounds):
             order = names[r % len(names):] + names[:r % len(names)]  # rotate: no fixed position
@@ -133,12 +153,12 @@ def main(argv=None) -> int:
                 if k.startswith("shear_"):
                     d = json.loads(out)
                     wall[k[6:]].append(float(d["wall_s"]))
-                    n_dof = d["n_dof"]
+                    n_dof[k[6:]] = d["n_dof"]
         npy = t["numpy"]
         res["n_dof"] = n_dof
         res["median_s"] = {k: med(v) for k, v in t.items()}
         res["ratio_to_numpy"] = {k: med([a / b for a, b in zip(t[k], npy)]) for k in ("version", "help")}
-        res["shear"] = {k: {"process_s": med(t[f"shear_{k}"]), "wall_s": med(wall[k]),
+        res["shear"] = {k: {"n_dof": n_dof[k], "process_s": med(t[f"shear_{k}"]), "wall_s": med(wall[k]),
                             "ratio_to_wall_plus_numpy": med([p / (w + n) for p, w, n in
                                                              zip(t[f"shear_{k}"], wall[k], npy)]),
                             "ratio_to_wall_plus_floor": med([p / (w + f) for p, w, f in
@@ -162,7 +182,7 @@ def main(argv=None) -> int:
     m = res["median_s"]
     print(f"semiflex start-up ({res['semiflex']}; {args.rounds} interleaved rounds, medians; paired ratios)")
     print(f"  {res['load_before']} before, {res['load_after']} after")
-    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+    if (CHILD_ENV or {}).get("PYTHONDONTWRITEBYTECODE"):
         print("  PYTHONDONTWRITEBYTECODE is set: semiflex's modules are compiled at every start (a user's "
               "install caches them); unset it for the figures a user sees")
     print(f"  python -c 'import numpy'   {m['numpy']:7.3f} s")
@@ -173,7 +193,7 @@ def main(argv=None) -> int:
               f"(target ≤ 1.3×: {ok})")
     for k, s in res["shear"].items():
         ok = "ok" if s["ratio_to_wall_plus_numpy"] <= 2.0 else "OVER"
-        print(f"  semiflex shear ({k}, {n_dof} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
+        print(f"  semiflex shear ({k}, {s['n_dof']} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
               f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok}); "
               f"{s['ratio_to_wall_plus_floor']:5.2f}× (wall_s + import floor)")
     if "demo_s" in res:
