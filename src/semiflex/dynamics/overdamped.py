@@ -39,11 +39,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from semiflex.driver import Driver
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
 
-__all__ = ["Sine", "StepLoad", "Trajectory", "OverdampedIntegrator", "integrate", "block_times"]
+__all__ = ["Sine", "StepLoad", "Trajectory", "OverdampedIntegrator", "OutputTimes", "integrate", "block_times"]
 
 CONTROLS = ("strain", "stress")
 
@@ -418,21 +419,56 @@ class OverdampedIntegrator:
 
     def _run(self, times, progress):
         n = times.size
-        g = np.empty(n)
-        s = np.empty(n)
-        e = np.empty(n)
-        labile = hasattr(self.field, "bonded_fraction")
-        bf = np.empty(n) if labile else None
-        for i in range(n):
-            if i:
-                self.step(times[i] - self.t)
-            g[i] = self.gamma
-            s[i], e[i] = self.observe()
-            if labile:
-                bf[i] = self.field.bonded_fraction
-            if progress is not None:
-                report(progress, "integrate", i + 1, n, t_s=float(times[i]))
-        return g, s, e, bf
+        rec = _Recorder(self, n)
+        drv = Driver(OutputTimes(self, times)).attach(rec)
+        if progress is not None:
+            drv.attach(lambda s: report(progress, "integrate", s.nsteps + 1, n, t_s=float(s.times[s.nsteps])))
+        drv.run()
+        return rec.g, rec.s, rec.e, rec.bf
+
+
+class OutputTimes:
+    """:class:`semiflex.driver.Stepper` of an :class:`OverdampedIntegrator` through increasing
+    output times ``times`` (s; ``times[0]`` is the integrator's current time): one step
+    integrates to the next output time (the integrator chooses its own internal steps)."""
+
+    def __init__(self, integrator: "OverdampedIntegrator", times):
+        self.integrator = integrator
+        self.times = times
+        self._i = 0
+
+    @property
+    def nsteps(self) -> int:
+        return self._i
+
+    @property
+    def finished(self) -> bool:
+        return self._i >= self.times.size - 1
+
+    def start(self) -> None:
+        pass
+
+    def advance(self) -> None:
+        it = self.integrator
+        it.step(self.times[self._i + 1] - it.t)
+        self._i += 1
+
+
+class _Recorder:
+    """Observer: γ, σ, E (and the bonded fraction of a labile field) at every output time."""
+
+    def __init__(self, integrator: "OverdampedIntegrator", n: int):
+        self.integrator = integrator
+        self.labile = hasattr(integrator.field, "bonded_fraction")
+        self.g, self.s, self.e = np.empty(n), np.empty(n), np.empty(n)
+        self.bf = np.empty(n) if self.labile else None
+
+    def __call__(self, grid: OutputTimes) -> None:
+        i, it = grid.nsteps, self.integrator
+        self.g[i] = it.gamma
+        self.s[i], self.e[i] = it.observe()
+        if self.labile:
+            self.bf[i] = it.field.bonded_fraction
 
 
 def integrate(field, drag, loading, times, *, control: str = "strain",

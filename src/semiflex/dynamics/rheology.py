@@ -31,6 +31,7 @@ import scipy.sparse.linalg as spla
 
 from semiflex.errors import InputError, NotRigidError
 from semiflex.dynamics.overdamped import OverdampedIntegrator, Sine, StepLoad, block_times
+from semiflex.driver import Driver
 from semiflex.progress import ProgressCallback, report
 
 __all__ = ["fit_harmonics", "Oscillation", "oscillate", "frequency_response", "relaxation_modes",
@@ -125,6 +126,54 @@ def _G_star(t, gamma, stress, omega, amp, control, n_harm=1):
     return amp / H[0], H
 
 
+class _Cycles:
+    """:class:`semiflex.driver.Stepper` of :func:`oscillate`: one step is one cycle of the
+    drive; finished once the transient is over (G* changed by ≤ ``transient_tol`` between two
+    cycles; a fixed ``min_transient`` cycles with stochastic kinetics) and ``measure_cycles``
+    more cycles ran, or after ``max_cycles`` (then ``n_transient`` is None)."""
+
+    def __init__(self, integ, omega, amplitude, control, n, min_transient, measure_cycles, max_cycles,
+                 transient_tol, stochastic):
+        self.integ, self.omega, self.amplitude, self.control = integ, omega, amplitude, control
+        self.T = 2 * np.pi / omega
+        self.n, self.min_transient, self.measure_cycles = n, min_transient, measure_cycles
+        self.max_cycles, self.transient_tol, self.stochastic = max_cycles, transient_tol, stochastic
+        self.trajectories: list = []  # per cycle: Trajectory (t, γ, σ, bonded)
+        self.G: list = []
+        self.change = np.inf
+        self.n_transient = None
+
+    @property
+    def nsteps(self) -> int:
+        return len(self.trajectories)
+
+    @property
+    def finished(self) -> bool:
+        k = len(self.trajectories)
+        return k >= self.max_cycles or (self.n_transient is not None
+                                        and k >= self.n_transient + self.measure_cycles)
+
+    def start(self) -> None:
+        pass
+
+    def advance(self) -> None:
+        integ, n, k = self.integ, self.n, len(self.trajectories)
+        times = integ.t + self.T * np.arange(n + 1) / n
+        times[-1] = (k + 1) * self.T
+        tr = integ.run(times)
+        self.trajectories.append(tr)
+        Gk, _ = _G_star(tr.t, tr.gamma, tr.stress, self.omega, self.amplitude, self.control)
+        Gs = self.G
+        Gs.append(Gk)
+        if len(Gs) >= 2:
+            self.change = abs(Gs[-1] - Gs[-2]) / abs(Gs[-1]) if Gs[-1] != 0 else abs(Gs[-1] - Gs[-2])
+        if self.n_transient is None and self.stochastic and len(Gs) >= self.min_transient:
+            self.n_transient = self.min_transient  # stochastic kinetics: a fixed transient, then statistics
+        elif (self.n_transient is None and len(Gs) >= self.min_transient + 1
+              and self.change <= self.transient_tol):
+            self.n_transient = len(Gs) - 1  # everything before the last (stable) cycle is transient
+
+
 def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "strain",
               steps_per_cycle: int = 128, measure_cycles: int = 2, min_transient: int = 1,
               max_cycles: int = 40, transient_tol: float = 1e-3, n_harmonics: int = 7,
@@ -142,30 +191,14 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
     t0 = time.perf_counter()
     loading = Sine(float(amplitude), float(omega))
     integ = OverdampedIntegrator(field, drag, loading, control=control, fixed=fixed, rtol=rtol, backend=backend)
-    T = 2 * np.pi / omega
     n = steps_per_cycle
-    stochastic = hasattr(field, "kinetic_step")
-    cyc = []  # per cycle: (t, γ, σ, bonded)
-    Gs = []
-    change = np.inf
-    n_tr = None
-    while len(cyc) < max_cycles:
-        k = len(cyc)
-        times = integ.t + T * np.arange(n + 1) / n
-        times[-1] = (k + 1) * T
-        tr = integ.run(times)
-        cyc.append(tr)
-        Gk, _ = _G_star(tr.t, tr.gamma, tr.stress, omega, amplitude, control)
-        Gs.append(Gk)
-        report(progress, "cycles", len(cyc), None, omega_rad_s=float(omega), max_cycles=int(max_cycles))
-        if len(Gs) >= 2:
-            change = abs(Gs[-1] - Gs[-2]) / abs(Gs[-1]) if Gs[-1] != 0 else abs(Gs[-1] - Gs[-2])
-        if n_tr is None and stochastic and len(Gs) >= min_transient:
-            n_tr = min_transient  # stochastic kinetics: a fixed transient, then statistics
-        elif n_tr is None and len(Gs) >= min_transient + 1 and change <= transient_tol:
-            n_tr = len(Gs) - 1  # everything before the last (stable) cycle is transient
-        if n_tr is not None and len(cyc) >= n_tr + measure_cycles:
-            break
+    cycles = _Cycles(integ, omega, amplitude, control, n, min_transient, measure_cycles, max_cycles,
+                     transient_tol, stochastic=hasattr(field, "kinetic_step"))
+    drv = Driver(cycles).attach(
+        lambda c: report(progress, "cycles", c.nsteps, None, omega_rad_s=float(omega), max_cycles=int(max_cycles)),
+        at_start=False)
+    drv.run()
+    cyc, Gs, n_tr, change = cycles.trajectories, cycles.G, cycles.n_transient, cycles.change
     if n_tr is None:
         raise InputError(f"the oscillation at ω = {omega:g} rad/s did not reach a steady state in "
                          f"{max_cycles} cycles (last change {change:.1e}); raise max_cycles")

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -44,6 +45,7 @@ from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.equilibrium import Equilibrator
 from semiflex.kinetics.evaluator import SpringEnergy, affine
 from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
+from semiflex.driver import Driver
 from semiflex.progress import ProgressCallback, report
 
 __all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS",
@@ -248,6 +250,7 @@ class LabileSimulation:
         self._dof_map = self.energy.base.dof_map
         self._boundary = -1  # step of the last refactorisation boundary handled
         self._loaded_at = -1  # step of the checkpoint this object was loaded from
+        self._saved_at = None  # step of the last checkpoint written by run()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -509,6 +512,12 @@ class LabileSimulation:
                strain=float(self.gamma), bonded_fraction=self.bonded_fraction)
 
     # ------------------------------------------------------------------ driver
+    @property
+    def nsteps(self) -> int:
+        """Kinetic steps taken (events with ``gillespie``, time steps with ``dissertation``);
+        the :class:`semiflex.driver.Stepper` count, continued by a resumed run."""
+        return int(self.step)
+
     def start(self) -> None:
         """Apply the first load phase (t = 0) if not done yet."""
         if self.next_phase == 0:
@@ -516,12 +525,56 @@ class LabileSimulation:
             self._relax()  # the initial state (normally already in equilibrium)
             self._apply_phase(0)
 
+    def advance(self) -> None:
+        """One unit of the :class:`semiflex.driver.Stepper` protocol: at a refactorisation
+        boundary a fresh factorisation first; then either the load change that is due (not a
+        step: ``nsteps`` is unchanged, the driver tests ``finished`` again) or one kinetic
+        step."""
+        if self.step % self.options.refactor_every == 0 and self._boundary != self.step:
+            self.eq.reset()
+            self._boundary = self.step
+        if self.t >= self._phase_time():
+            self._apply_phase(self.next_phase)
+            return
+        if self.kinetics.scheme == "gillespie":
+            self._gillespie_event()
+        else:
+            self._dissertation_step()
+        self.step += 1
+
+    def driver(self, progress: ProgressCallback | None = None) -> Driver:
+        """A :class:`semiflex.driver.Driver` of this simulation with its own observers
+        attached: the time series (every ``options.record_every`` steps) and, when
+        ``progress`` is given, a ``"kinetics"`` report at the start and after every step.
+        Attach more (e.g. :meth:`checkpoint_observer`) before running it."""
+        drv = Driver(self)
+        drv.attach(LabileSimulation._record, self.options.record_every, at_start=False)
+        if progress is not None:
+            drv.attach(lambda s: s._report(progress))
+        return drv
+
+    def checkpoint_observer(self, wall: Callable[[], float]):
+        """An observer that writes ``checkpoint_path`` every ``options.checkpoint_interval``
+        steps (a multiple of ``refactor_every``: the next step starts with a fresh
+        factorisation, so a resumed run is bit-identical), except at the step the run was
+        loaded at and once the run is finished. ``wall()`` is the wall time to store."""
+        from semiflex.kinetics.checkpoint import save_checkpoint
+
+        def observe(s: "LabileSimulation") -> None:
+            if s.finished or s._loaded_at == s.step:
+                return
+            s.wall_s = wall()
+            save_checkpoint(s, s.checkpoint_path)
+            s._saved_at = s.step
+
+        return observe
+
     def run(self, max_steps: int | None = None,
             progress: ProgressCallback | None = None) -> "LabileSimulation":
-        """Advance until ``schedule.t_end`` (or at most ``max_steps`` more steps). Writes
-        checkpoints to ``self.checkpoint_path`` every ``options.checkpoint_interval`` steps
-        (at refactorisation boundaries: a resumed run is bit-identical), and once more when
-        it stops early because of ``max_steps``.
+        """Advance until ``schedule.t_end`` (or at most ``max_steps`` more steps) with
+        :meth:`driver`. Writes checkpoints to ``self.checkpoint_path`` every
+        ``options.checkpoint_interval`` steps (:meth:`checkpoint_observer`), and once more
+        when it stops early because of ``max_steps``.
 
         ``progress`` (:mod:`semiflex.progress`) gets stage ``"kinetics"`` at the start and after
         every step: done = simulated time t of total ``schedule.t_end`` (units of 1/p_off),
@@ -535,48 +588,30 @@ class LabileSimulation:
                              "checkpoint_path")
         t0 = time.perf_counter()
         wall0 = self.wall_s
-        self.start()
-        opts = self.options
-        n_done = 0
-        ck = opts.checkpoint_interval
-        gill = self.kinetics.scheme == "gillespie"
-        if progress is not None:
-            self._report(progress)
+
+        def wall() -> float:
+            return wall0 + time.perf_counter() - t0
+
+        drv = self.driver(progress)
+        ck = self.options.checkpoint_interval
+        if ck and self.checkpoint_path is not None:
+            drv.attach(self.checkpoint_observer(wall), ck, at_start=False)
+        self._saved_at = None
         try:
-            while not self.finished and (max_steps is None or n_done < max_steps):
-                if self.step % opts.refactor_every == 0 and self._boundary != self.step:
-                    # a refactorisation boundary: checkpoint first (a resumed run starts here)
-                    if (ck and self.checkpoint_path is not None and self.step > 0
-                            and self.step % ck == 0 and self._loaded_at != self.step):
-                        self.wall_s = wall0 + time.perf_counter() - t0
-                        save_checkpoint(self, self.checkpoint_path)
-                    self.eq.reset()
-                    self._boundary = self.step
-                if self.t >= self._phase_time():
-                    self._apply_phase(self.next_phase)
-                    continue
-                if gill:
-                    self._gillespie_event()
-                else:
-                    self._dissertation_step()
-                self.step += 1
-                n_done += 1
-                if self.step % opts.record_every == 0:
-                    self._record()
-                if progress is not None:
-                    self._report(progress)
+            n_done = drv.run(max_steps)
             if self.finished and (not self._series or self._series[-1][1] != self.step
                                   or self._series[-1][0] != self.t):
                 self._record()
-            elif not self.finished and self.checkpoint_path is not None and n_done > 0:
+            elif (not self.finished and self.checkpoint_path is not None and n_done > 0
+                  and self._saved_at != self.step):
                 # stopped early (max_steps): leave a checkpoint to resume from. Exact
                 # (bit-identical continuation) when the step is a refactorisation boundary;
                 # otherwise the resumed run starts with a fresh factorisation (same physics,
                 # equal to roundoff).
-                self.wall_s = wall0 + time.perf_counter() - t0
+                self.wall_s = wall()
                 save_checkpoint(self, self.checkpoint_path)
         finally:
-            self.wall_s = wall0 + time.perf_counter() - t0
+            self.wall_s = wall()
         return self
 
     # ------------------------------------------------------------------ results
