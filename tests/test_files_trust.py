@@ -376,7 +376,7 @@ def _loaders():
 
     # (file, loader, a dataset whose numbers the loader reads)
     return {"net.h5": (store.load_network, "positions"), "ck.h5": (load_checkpoint, "x"),
-            "res.h5": (load_result, "series/gamma")}
+            "res.h5": (load_result, "observables/gamma/value")}
 
 
 def _tampered(good: Path, tmp: Path, kind: str, other: Path) -> Path:
@@ -627,7 +627,9 @@ def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys
 @pytest.mark.parametrize("tamper, match", [
     ("unknown_meta_key", "attribute meta: keys"),
     ("meta_wrong_type", "meta.n_sites must be int"),
-    ("missing_column", "group series: columns"),
+    ("missing_column", "group observables: columns"),
+    ("shifted_steps", "step and time differ"),
+    ("no_h5md", "no /h5md group"),
     ("ragged_column", "one length"),
     ("text_column", "must be numeric"),
     ("future_version", "format_version 99"),
@@ -646,12 +648,12 @@ def test_kinetic_result_file_is_validated(good_files, tmp_path, tamper, match):
 
     good = good_files / "res.h5"
     with h5py.File(good, "r") as f:
-        assert f.attrs["format_version"] == RESULT_VERSION and f["series/gamma"].fletcher32
+        assert f.attrs["format_version"] == RESULT_VERSION and f["observables/gamma/value"].fletcher32
     bad = tmp_path / "bad.h5"
     shutil.copy(good, bad)
     if tamper == "flipped_byte":
         with h5py.File(bad, "r") as f:
-            off = f["series/gamma"].id.get_chunk_info(0).byte_offset
+            off = f["observables/gamma/value"].id.get_chunk_info(0).byte_offset
         with open(bad, "r+b") as fh:
             fh.seek(off + 3)
             b = fh.read(1)
@@ -665,17 +667,60 @@ def test_kinetic_result_file_is_validated(good_files, tmp_path, tamper, match):
             elif tamper == "meta_wrong_type":
                 f.attrs["meta"] = json.dumps({**meta, "n_sites": "many"})
             elif tamper == "missing_column":
-                del f["series/gamma"]
+                del f["observables/gamma"]
             elif tamper == "ragged_column":
-                g = f["series/gamma"][()]
-                del f["series/gamma"]
-                f["series"].create_dataset("gamma", data=g[:-1])
+                g = f["observables/gamma/value"][()]
+                del f["observables/gamma/value"]
+                f["observables/gamma"].create_dataset("value", data=g[:-1])
             elif tamper == "text_column":
-                n = f["series/gamma"].shape[0]
-                del f["series/gamma"]
-                f["series"].create_dataset("gamma", data=np.array(["x"] * n, dtype="S1"))
+                n = f["observables/gamma/value"].shape[0]
+                del f["observables/gamma/value"]
+                f["observables/gamma"].create_dataset("value", data=np.array(["x"] * n, dtype="S1"))
+            elif tamper == "shifted_steps":  # one observable on other steps than the rest
+                st = f["observables/work/step"][()]
+                del f["observables/work/step"]
+                f["observables/work"].create_dataset("step", data=st + 1)
+            elif tamper == "no_h5md":
+                del f["h5md"]
             elif tamper == "future_version":
                 f.attrs["format_version"] = 99
     load_result(good)
     with pytest.raises(InputError, match=match):
         load_result(bad)
+
+
+def test_kinetic_result_series_are_h5md_observables_and_older_files_still_load(good_files, tmp_path):
+    """Version 2 stores the time series with H5MD 1.1 conventions (/h5md with its version,
+    /observables/<name>/{step,time,value}, one shared step and time, a unit per dataset), so
+    that H5MD tools read them; a version-1 file (the series in /series) loads to the same record."""
+    import numpy as np
+
+    from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS, SERIES_UNITS, load_result
+
+    good = good_files / "res.h5"
+    res = load_result(good)
+    with h5py.File(good, "r") as f:
+        assert tuple(f["h5md"].attrs["version"]) == (1, 1)
+        assert f["h5md/author"].attrs["name"] and f["h5md/creator"].attrs["version"]
+        obs = f["observables"]
+        assert set(obs) == set(SERIES_FIELDS) - {"t", "step"}
+        for k in obs:
+            g = obs[k]
+            assert g["value"].attrs["unit"] == SERIES_UNITS[k] and g["time"].attrs["unit"] == "1/p_off"
+            assert g["step"].id == obs["gamma/step"].id  # hard links: one dataset
+            np.testing.assert_array_equal(g["value"][()], res.series[k])
+        np.testing.assert_array_equal(obs["gamma/time"][()], res.series["t"])
+        assert all("unit" in f["events"][k].attrs for k in EVENT_FIELDS)
+    old = tmp_path / "v1.h5"
+    shutil.copy(good, old)
+    with h5py.File(old, "r+") as f:  # the version-1 layout, written by hand
+        s = f.create_group("series")
+        for k in SERIES_FIELDS:
+            s.create_dataset(k, data=res.series[k], fletcher32=True)
+        del f["observables"], f["h5md"]
+        f.attrs["format_version"] = 1
+    back = load_result(old)
+    for k in SERIES_FIELDS:
+        np.testing.assert_array_equal(back.series[k], res.series[k])
+    for k in EVENT_FIELDS:
+        np.testing.assert_array_equal(back.events[k], res.events[k])

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from semiflex.jsonio import default
 
-__all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "RESULT_FORMAT", "RESULT_VERSION"]
+__all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "SERIES_UNITS", "EVENT_UNITS", "RESULT_FORMAT",
+           "RESULT_VERSION"]
 
 # columns of the recorded time series (one row per sample)
 SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "control", "n_bonded",
@@ -22,6 +23,20 @@ SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "contr
                  "iterations", "dt")
 # columns of the event log (one row per unbinding / rebinding event)
 EVENT_FIELDS = ("t", "step", "kind", "site", "f", "fx", "fy", "x", "y")
+
+#: unit of every column, written as the ``unit`` attribute of its dataset (UDUNITS-style
+#: strings, "1" for dimensionless numbers and counts; simulation time is in units of 1/p_off,
+#: which are seconds when the rates are given in 1/s). ``displacement`` is the boundary
+#: displacement d, ``force`` the boundary force under stress control (NaN under strain
+#: control), ``residual`` the largest residual force after re-equilibration.
+SERIES_UNITS = {"t": "1/p_off", "step": "1", "events": "1", "gamma": "1", "displacement": "um",
+                "force": "pN", "control": "1", "n_bonded": "1", "n_original": "1",
+                "E_stretch": "pN um", "E_bend": "pN um", "E_crosslink": "pN um", "work": "pN um",
+                "residual": "pN", "iterations": "1", "dt": "1/p_off"}
+EVENT_UNITS = {"t": "1/p_off", "step": "1", "kind": "1", "site": "1", "f": "pN", "fx": "pN", "fy": "pN",
+               "x": "um", "y": "um"}
+#: the series columns stored as H5MD observables (t and step are their shared time and step)
+OBSERVABLES = tuple(k for k in SERIES_FIELDS if k not in ("t", "step"))
 
 
 def _ro(a):
@@ -136,7 +151,11 @@ def _provenance_of(sim) -> dict:
 
 # ============================================================================ files
 RESULT_FORMAT = "semiflex-kinetic-result"
-RESULT_VERSION = 1  # 1: format_version attribute, Fletcher-32 checksums; files without it are version 0
+#: 2: the time series as H5MD observables (/h5md, /observables/<name>/{step,time,value}, a unit
+#: attribute per dataset); 1: format_version attribute, Fletcher-32 checksums, series in
+#: /series; files without format_version are version 0. All three are read.
+RESULT_VERSION = 2
+H5MD_VERSION = (1, 1)
 _META_KEYS = ("kinetics", "schedule", "options", "n_sites", "n_filaments", "box", "seed", "steps",
               "n_breaks", "n_binds", "t_final", "wall_s", "n_unconverged", "max_residual",
               "n_refactor", "n_solves", "yielded", "provenance")
@@ -160,10 +179,31 @@ def save_result(path, res: KineticResult) -> str:
         f.attrs["format"] = RESULT_FORMAT
         f.attrs["format_version"] = RESULT_VERSION
         f.attrs["meta"] = json.dumps(meta, default=default)
-        for gname, cols in (("series", res.series), ("events", res.events)):
-            g = f.create_group(gname)
-            for k, v in cols.items():
-                g.create_dataset(k, data=np.asarray(v), fletcher32=True)
+        # H5MD 1.1 (https://www.nongnu.org/h5md/): the series as observables sharing one step
+        # and one time dataset (hard links), each dataset with its unit
+        h = f.create_group("h5md")
+        h.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
+        h.create_group("author").attrs["name"] = "semiflex"
+        cr = h.create_group("creator")
+        cr.attrs["name"] = "semiflex"
+        prov = meta.get("provenance", {})
+        cr.attrs["version"] = f"{prov.get('semiflex_version', 'unknown')}+{prov.get('code_sha256', 'unknown')}"
+        h.create_group("modules").create_group("units").attrs["version"] = np.array((1, 0), dtype=np.int32)
+        obs = f.create_group("observables")
+        step = time = None
+        for k in OBSERVABLES:
+            g = obs.create_group(k)
+            if step is None:
+                step = g.create_dataset("step", data=np.asarray(res.series["step"]), fletcher32=True)
+                time = g.create_dataset("time", data=np.asarray(res.series["t"]), fletcher32=True)
+                time.attrs["unit"] = SERIES_UNITS["t"]
+            else:
+                g["step"], g["time"] = step, time
+            v = g.create_dataset("value", data=np.asarray(res.series[k]), fletcher32=True)
+            v.attrs["unit"] = SERIES_UNITS[k]
+        ev = f.create_group("events")
+        for k, v in res.events.items():
+            ev.create_dataset(k, data=np.asarray(v), fletcher32=True).attrs["unit"] = EVENT_UNITS[k]
         for k in ("xl_filaments", "original_final", "active_final"):
             f.create_dataset(k, data=np.asarray(getattr(res, k)), fletcher32=True)
         sg = f.create_group("snapshots")
@@ -191,12 +231,38 @@ def _numeric(a, where: str):
     return _ro(a)
 
 
+def _read_series(f, version: int, path, bad) -> dict:
+    """The series columns of a version-2 file: H5MD 1.1 (``/h5md`` with its version) and one
+    group ``/observables/<name>`` with ``step``, ``time`` and ``value`` per column of
+    :data:`OBSERVABLES`, all on the same steps and times."""
+    h = f.get("h5md")
+    if h is None or tuple(np.asarray(h.attrs.get("version", ())).tolist()) != H5MD_VERSION:
+        bad(f"(version {version}) has no /h5md group of H5MD version {H5MD_VERSION}")
+    obs = f["observables"]
+    if set(obs) != set(OBSERVABLES):
+        bad(f"group observables: columns {sorted(obs)}, expected {list(OBSERVABLES)}")
+    out = {}
+    for k in OBSERVABLES:
+        g = obs[k]
+        if set(g) != {"step", "time", "value"}:
+            bad(f"observables/{k}: entries {sorted(g)}, expected ['step', 'time', 'value']")
+        step = _numeric(g["step"][()], f"{path}: observables/{k}/step")
+        time = _numeric(g["time"][()], f"{path}: observables/{k}/time")
+        if "step" not in out:
+            out["t"], out["step"] = time, step
+        elif not (np.array_equal(step, out["step"]) and np.array_equal(time, out["t"], equal_nan=True)):
+            bad(f"observables/{k}: step and time differ from those of observables/{OBSERVABLES[0]}")
+        out[k] = _numeric(g["value"][()], f"{path}: observables/{k}/value")
+    return {k: out[k] for k in SERIES_FIELDS}
+
+
 def load_result(path) -> KineticResult:
     """Read a file written by :func:`save_result`: untrusted input, checked — a regular,
     self-contained HDF5 file (:func:`semiflex.h5safe.open_h5_readonly`) of this format and a
     known version, complete, checksums intact (version ≥ 1), exactly the expected attributes
     with their JSON types, and the series and event columns of :data:`SERIES_FIELDS` and
-    :data:`EVENT_FIELDS` as numeric 1-D arrays of one length each. Anything else is an
+    :data:`EVENT_FIELDS` as numeric 1-D arrays of one length each (version 2: the series as
+    H5MD observables on one set of steps and times; versions 0–1: the group ``series``). Anything else is an
     InputError naming the entry."""
     import json
 
@@ -216,11 +282,12 @@ def load_result(path) -> KineticResult:
                 shown = int(version) if isinstance(version, (int, np.integer)) else repr(version)
                 bad(f"format_version {shown}: this semiflex reads versions 0–{RESULT_VERSION}")
             meta = json.loads(f.attrs["meta"])
-            cols = {}
+            cols = {"series": _read_series(f, int(version), path, bad) if version >= 2 else None}
             for gname, names in (("series", SERIES_FIELDS), ("events", EVENT_FIELDS)):
-                if set(f[gname]) != set(names):
-                    bad(f"group {gname}: columns {sorted(f[gname])}, expected {list(names)}")
-                cols[gname] = {k: _numeric(f[gname][k][()], f"{path}: {gname}/{k}") for k in names}
+                if cols.get(gname) is None:
+                    if set(f[gname]) != set(names):
+                        bad(f"group {gname}: columns {sorted(f[gname])}, expected {list(names)}")
+                    cols[gname] = {k: _numeric(f[gname][k][()], f"{path}: {gname}/{k}") for k in names}
                 lens = {c.shape for c in cols[gname].values()}
                 if len(lens) != 1 or len(next(iter(lens))) != 1:
                     bad(f"group {gname}: columns must be 1-D of one length, got shapes {sorted(lens)}")
