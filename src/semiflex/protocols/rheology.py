@@ -29,10 +29,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Annotated, Literal, Optional, Union
 
 import numpy as np
+from pydantic import Field, field_validator, model_validator
 
 from semiflex.errors import ConfigError, InputError
+from semiflex.schema import Finite, Positive, Table, parse
 from semiflex.progress import ProgressCallback, report
 
 __all__ = ["RheologyConfig", "rheology_config_from_dict", "load_rheology_config", "run_rheology"]
@@ -41,9 +44,9 @@ TABLE = "rheology"
 # labile crosslinks: steps per cycle are raised so that no site's per-step probability of
 # breaking or binding (at the unloaded rates) exceeds this (first-order operator splitting)
 MAX_STEP_PROBABILITY = 0.1
-_KEYS = {"omega", "amplitude", "control", "steps_per_cycle", "measure_cycles", "max_cycles",
-         "transient_tol", "frequency_domain", "relaxation", "drag", "kinetics", "rtol"}
-
+_MAX_OMEGAS = 200
+_MAX_STEPS = 100_000  # steps per cycle, cycles
+_MAX_RATE = 1e12
 
 @dataclass(frozen=True)
 class RheologyConfig:
@@ -61,77 +64,95 @@ class RheologyConfig:
     kinetics: dict | None = None
 
 
-_MAX_OMEGAS = 200
-_MAX_STEPS = 100_000  # steps per cycle, cycles
+
+# ----------------------------------------------------------------------------- the [rheology] schema
+Rate = Annotated[float, Field(gt=0, le=_MAX_RATE, allow_inf_nan=False)]
+Count = Annotated[int, Field(ge=1, le=_MAX_STEPS)]
 
 
-def _num(d, k, default, kind=float, positive=True, hi=np.inf, where="[rheology]"):
-    v = d.get(k, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (kind is int and not float(v).is_integer()):
-        raise ConfigError(f"{where} {k} must be {'an integer' if kind is int else 'a number'}, got {v!r}")
-    v = kind(v)
-    if not np.isfinite(v) or (positive and v <= 0) or v > hi:
-        raise ConfigError(f"{where} {k} must be a positive number{f' ≤ {hi:g}' if np.isfinite(hi) else ''}, "
-                          f"got {v!r}")
-    return v
+class OmegaRange(Table):
+    """``omega = {lo, hi, n}``: n angular frequencies log-spaced from lo to hi."""
+
+    lo: Positive = Field(description="lowest angular frequency, rad/s")
+    hi: Positive = Field(description="highest angular frequency, rad/s (≥ lo)")
+    n: Annotated[int, Field(ge=1, le=_MAX_OMEGAS)] = Field(description="number of frequencies")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.hi < self.lo:
+            raise ValueError(f"needs lo ≤ hi, got lo = {self.lo:g}, hi = {self.hi:g}")
+        return self
 
 
-def _omegas(v) -> tuple:
-    if isinstance(v, dict):
-        if set(v) - {"lo", "hi", "n"} or not {"lo", "hi", "n"} <= set(v):
-            raise ConfigError("[rheology] omega table needs exactly lo, hi (rad/s) and n")
-        lo, hi, n = v["lo"], v["hi"], v["n"]
-        if not (isinstance(n, int) and 1 <= n <= _MAX_OMEGAS and not any(isinstance(x, bool) for x in (lo, hi, n))
-                and isinstance(lo, (int, float))
-                and isinstance(hi, (int, float)) and 0 < lo <= hi and np.isfinite(hi)):
-            raise ConfigError(f"[rheology] omega needs 0 < lo ≤ hi and an integer 1 ≤ n ≤ {_MAX_OMEGAS}, got {v}")
-        return tuple(float(w) for w in np.geomspace(lo, hi, n))
-    if isinstance(v, (list, tuple)) and 0 < len(v) <= _MAX_OMEGAS and all(isinstance(w, (int, float)) and not isinstance(w, bool)
-                                                 and np.isfinite(w) and w > 0 for w in v):
-        return tuple(float(w) for w in v)
-    raise ConfigError(f"[rheology] omega must be a list of at most {_MAX_OMEGAS} positive angular frequencies (rad/s) or "
-                      f"{{lo, hi, n}}, got {v!r}")
+class DragTable(Table):
+    """``[rheology.drag]``: slender-body drag from the solvent (eta, diameter, optional length)
+    or the friction coefficients per length directly (zeta_perp, optional zeta_par)."""
+
+    eta: Optional[Positive] = Field(None, description="solvent viscosity, pN·s/μm² (= Pa·s); default 1e-3 (water)")
+    diameter: Optional[Positive] = Field(None, description="filament diameter, μm; default 0.007 (F-actin)")
+    length: Optional[Positive] = Field(None, description="rod length of the slender-body formula, μm; "
+                                                         "default the mean filament length")
+    zeta_perp: Optional[Positive] = Field(None, description="perpendicular friction per length, pN·s/μm²")
+    zeta_par: Optional[Positive] = Field(None, description="parallel friction per length, pN·s/μm²; "
+                                                           "default zeta_perp/2")
+
+    @model_validator(mode="after")
+    def _one_family(self):
+        given = {k for k, v in self.__dict__.items() if v is not None}
+        if given & {"zeta_perp", "zeta_par"} and given & {"eta", "diameter", "length"}:
+            raise ValueError("give either eta/diameter(/length) or zeta_perp/zeta_par")
+        return self
+
+
+class RheologyKineticsTable(Table):
+    """``[rheology.kinetics]``: labile crosslinks (Bell's law) during the oscillation."""
+
+    k_off: Optional[Rate] = Field(None, description="unloaded unbinding rate, 1/s")
+    k_on: Optional[Rate] = Field(None, description="rebinding rate of an open site, 1/s")
+    delta: Optional[Rate] = Field(None, description="Bell distance, μm")
+    kBT: Optional[Rate] = Field(None, description="thermal energy, pN·μm")
+    seed: Optional[Annotated[int, Field(ge=0, le=2**63 - 1)]] = Field(None, description="random seed")
+
+
+class RheologyTable(Table):
+    """``[rheology]``: oscillatory shear with viscous drag (see the module docstring)."""
+
+    omega: Union[OmegaRange, Annotated[list[Positive], Field(min_length=1, max_length=_MAX_OMEGAS)]] = Field(
+        default_factory=lambda: OmegaRange(lo=1.0, hi=1e3, n=4),
+        description="angular frequencies, rad/s: a list, or {lo, hi, n} log-spaced")
+    amplitude: Finite = Field(1e-3, description="strain amplitude (control = strain) or stress amplitude, "
+                                                "pN/μm (control = stress); nonzero")
+    control: Literal["strain", "stress"] = Field("strain", description="what the drive prescribes")
+    steps_per_cycle: Count = Field(64, description="time steps per cycle")
+    measure_cycles: Count = Field(2, description="cycles averaged after the transient")
+    max_cycles: Count = Field(40, description="give up if no steady state by then")
+    transient_tol: Positive = Field(1e-3, description="relative change of G* between cycles that ends the transient")
+    frequency_domain: bool = Field(True, description="also the exact frequency-domain G*(ω) (permanent crosslinks)")
+    relaxation: bool = Field(True, description="also the relaxation modulus G(t)")
+    rtol: Positive = Field(1e-7, description="relative force residual of every implicit step")
+    drag: DragTable = Field(default_factory=DragTable)
+    kinetics: Optional[RheologyKineticsTable] = None
+
+    @field_validator("amplitude")
+    @classmethod
+    def _nonzero(cls, v):
+        if v == 0:
+            raise ValueError("amplitude must be nonzero")
+        return v
 
 
 def rheology_config_from_dict(d: dict) -> RheologyConfig:
-    if not isinstance(d, dict):
-        raise ConfigError("[rheology] must be a table")
-    unknown = set(d) - _KEYS
-    if unknown:
-        raise ConfigError(f"[rheology]: unknown key(s) {sorted(unknown)}; allowed: {sorted(_KEYS)}")
-    control = d.get("control", "strain")
-    if control not in ("strain", "stress"):
-        raise ConfigError(f"[rheology] control must be 'strain' or 'stress', got {control!r}")
-    drag = d.get("drag", {})
-    if not isinstance(drag, dict) or set(drag) - {"eta", "diameter", "length", "zeta_perp", "zeta_par"}:
-        raise ConfigError("[rheology.drag] allows eta, diameter, length or zeta_perp, zeta_par")
-    if ({"zeta_perp", "zeta_par"} & set(drag)) and ({"eta", "diameter", "length"} & set(drag)):
-        raise ConfigError("[rheology.drag]: give either eta/diameter(/length) or zeta_perp/zeta_par")
-    for k in drag:
-        _num(drag, k, None, where="[rheology.drag]")
-    kin = d.get("kinetics")
-    if kin is not None and (not isinstance(kin, dict) or set(kin) - {"k_off", "k_on", "delta", "kBT", "seed"}):
-        raise ConfigError("[rheology.kinetics] allows k_off, k_on (1/s), delta (μm), kBT (pN·μm), seed")
-    for k in (kin or {}):
-        if k == "seed":
-            _num(kin, k, None, int, positive=False, hi=2.0**63 - 1, where="[rheology.kinetics]")
-            if kin[k] < 0:
-                raise ConfigError(f"[rheology.kinetics] seed must be ≥ 0, got {kin[k]!r}")
-        else:
-            _num(kin, k, None, hi=1e12, where="[rheology.kinetics]")
-    for k in ("frequency_domain", "relaxation"):
-        if k in d and not isinstance(d[k], bool):
-            raise ConfigError(f"[rheology] {k} must be true or false")
-    amp = d.get("amplitude", 1e-3)
-    if isinstance(amp, bool) or not isinstance(amp, (int, float)) or not np.isfinite(amp) or amp == 0:
-        raise ConfigError(f"[rheology] amplitude must be a nonzero number, got {amp!r}")
+    """Validate a ``[rheology]`` table (:class:`RheologyTable`, strict; ConfigError)."""
+    t = parse(RheologyTable, d, TABLE)
+    om = t.omega
+    omegas = (tuple(float(w) for w in np.geomspace(om.lo, om.hi, om.n)) if isinstance(om, OmegaRange)
+              else tuple(float(w) for w in om))
     return RheologyConfig(
-        omegas=_omegas(d.get("omega", {"lo": 1.0, "hi": 1e3, "n": 4})), amplitude=float(amp), control=control,
-        steps_per_cycle=_num(d, "steps_per_cycle", 64, int, hi=_MAX_STEPS),
-        measure_cycles=_num(d, "measure_cycles", 2, int, hi=_MAX_STEPS),
-        max_cycles=_num(d, "max_cycles", 40, int, hi=_MAX_STEPS), transient_tol=_num(d, "transient_tol", 1e-3),
-        frequency_domain=bool(d.get("frequency_domain", True)), relaxation=bool(d.get("relaxation", True)),
-        rtol=_num(d, "rtol", 1e-7), drag=dict(drag), kinetics=None if kin is None else dict(kin))
+        omegas=omegas, amplitude=float(t.amplitude), control=t.control, steps_per_cycle=t.steps_per_cycle,
+        measure_cycles=t.measure_cycles, max_cycles=t.max_cycles, transient_tol=t.transient_tol,
+        frequency_domain=t.frequency_domain, relaxation=t.relaxation, rtol=t.rtol,
+        drag=t.drag.model_dump(exclude_none=True),
+        kinetics=None if t.kinetics is None else t.kinetics.model_dump(exclude_none=True))
 
 
 def load_rheology_config(path):
@@ -258,6 +279,12 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
         out["bonded_fraction_mean"] = float(np.mean([p.bonded_fraction for p in pts]))
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def _omegas(v) -> tuple:
+    """The angular frequencies of an ``omega`` entry (list or {lo, hi, n}), validated by the
+    :class:`RheologyTable` schema (ConfigError)."""
+    return rheology_config_from_dict({"omega": v}).omegas
 
 
 def validate_omegas(omegas) -> tuple:

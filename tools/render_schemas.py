@@ -1,0 +1,47 @@
+"""Write the JSON Schema of every schema-described input table into docs/formats.md, between
+the markers ``<!-- schema:NAME -->`` and ``<!-- /schema:NAME -->`` (tests/test_schema.py checks
+that the file is current).
+
+    python tools/render_schemas.py          # rewrite docs/formats.md
+    python tools/render_schemas.py --check  # exit 1 if it is out of date
+"""
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+FORMATS = ROOT / "docs" / "formats.md"
+
+
+def tables() -> dict:
+    """name → (Table subclass) of every table described by semiflex.schema."""
+    from semiflex.protocols.rheology import RheologyTable
+
+    return {"rheology": RheologyTable}
+
+
+def rendered(text: str) -> str:
+    from semiflex.schema import json_schema
+
+    for name, model in tables().items():
+        pat = re.compile(rf"(<!-- schema:{name} -->\n).*?(<!-- /schema:{name} -->)", re.S)
+        if not pat.search(text):
+            raise SystemExit(f"{FORMATS}: no <!-- schema:{name} --> … <!-- /schema:{name} --> block")
+        block = "```json\n" + json_schema(model, name) + "\n```\n"
+        text = pat.sub(lambda m: m.group(1) + block + m.group(2), text)
+    return text
+
+
+def main(argv) -> int:
+    old = FORMATS.read_text(encoding="utf-8")
+    new = rendered(old)
+    if "--check" in argv:
+        return 0 if new == old else 1
+    FORMATS.write_text(new, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
