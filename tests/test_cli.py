@@ -239,7 +239,7 @@ def _bad_inputs(tmp_path, cfg):
         (["generate", str(cfg), "-o", str(cfg)], "input file itself"),
         (["show", str(cfg), "-o", str(tmp_path / "x.xyz")], "image extension"),
         (["shear", str(shear_tab)], "strain must be a number"),
-        (["rheology", str(rheo), "--json"], "n ≤ 200"),
+        (["rheology", str(rheo), "--json"], "n: input should be less than or equal to 200"),
         (["demo", "--strain", "0"], "non-zero"),
     ]
     for name, edit, msg in (

@@ -114,14 +114,14 @@ def test_missing_file(tmp_path):
 
 
 @pytest.mark.parametrize("table, key, value, match", [
-    (None, "forces", ["a"], "forces must be a list"),
-    (None, "seed", -1, "seed must be ≥ 0"),
-    (None, "t_end", "long", "t_end must be a number"),
-    ("kinetics", "window", [0.1, 0.5, 0.9], "window must be"),
-    ("kinetics", "max_force", float("nan"), "max_force"),
-    ("kinetics", "p_off", "fast", "p_off must be a number"),
-    ("solver", "ordering", "x", "ordering must be one of"),
-    ("solver", "tol", "a", "tol must be a number"),
+    (None, "forces", ["a"], r"forces\[0\]: input should be a valid number"),
+    (None, "seed", -1, "seed: input should be greater than or equal to 0"),
+    (None, "t_end", "long", "t_end: input should be a valid number"),
+    ("kinetics", "window", [0.1, 0.5, 0.9], "window: list should have at most 2 items"),
+    ("kinetics", "max_force", float("nan"), "max_force: input should be a finite number"),
+    ("kinetics", "p_off", "fast", r"creep.kinetics\] p_off: input should be a valid number"),
+    ("solver", "ordering", "x", r"creep.solver\] ordering: input should be 'default'"),
+    ("solver", "tol", "a", "tol: input should be a valid number"),
 ])
 def test_creep_table_values_are_validated(table, key, value, match):
     """Wrong types and values in [creep] and its sub-tables are ConfigErrors naming the key

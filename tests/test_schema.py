@@ -76,3 +76,28 @@ def test_every_error_is_reported_at_once_and_long_inputs_are_cut():
     assert "rtol" in msg and "max_cycles" in msg and "control" in msg and len(msg) < 600
     with pytest.raises(ConfigError, match="must be a table"):
         rheology_config_from_dict([1, 2])
+
+
+def test_creep_table():
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.kinetics.engine import EngineOptions
+    from semiflex.protocols.creep import CreepConfig, creep_config_from_dict
+
+    c = creep_config_from_dict({}, default_seed=7)
+    assert c == CreepConfig(seed=7)  # the defaults are the dataclasses' (Sec. 6.2.3)
+    c = creep_config_from_dict({"force": 5, "forces": [1, 2], "kinetics": {"window": [0.4, 2], "scheme": "dissertation"},
+                                "solver": {"snapshot_breaks": [0, 3], "refactor_every": 64}})
+    assert c.force == 5.0 and c.forces == (1.0, 2.0)
+    assert c.kinetics == Kinetics(window=(0.4, 2.0), scheme="dissertation")
+    assert c.options == EngineOptions(snapshot_breaks=(0, 3), refactor_every=64)
+    for table, where, what in [
+        ({"solver": {"refactor_every": 64.0}}, "[creep.solver] refactor_every", "valid integer"),
+        ({"kinetics": {"scheme": "euler"}}, "[creep.kinetics] scheme", "'dissertation' or 'gillespie'"),
+        ({"kinetics": {"window": [1.0]}}, "[creep.kinetics] window", "at least 2 items"),
+        ({"seed": True}, "[creep] seed", "valid integer"),
+        ({"bonded_fraction": 1.5}, "[creep] bonded_fraction", "less than or equal to 1"),
+        ({"t_release": 30.0}, "[creep]", "t_release must lie in (0, t_end)"),  # the dataclass's range check
+    ]:
+        with pytest.raises(ConfigError) as ei:
+            creep_config_from_dict(table)
+        assert where in str(ei.value) and what in str(ei.value), str(ei.value)

@@ -17,9 +17,10 @@ FORMATS = ROOT / "docs" / "formats.md"
 
 def tables() -> dict:
     """name → (Table subclass) of every table described by semiflex.schema."""
+    from semiflex.protocols.creep import CreepTable
     from semiflex.protocols.rheology import RheologyTable
 
-    return {"rheology": RheologyTable}
+    return {"creep": CreepTable, "rheology": RheologyTable}
 
 
 def rendered(text: str) -> str:

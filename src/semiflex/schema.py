@@ -11,7 +11,8 @@ not the number 1, ``64.0`` is not the integer 64, ``"1e-3"`` is not a number, ``
 is asked for: ``amplitude = 1`` is 1.0).
 
 Tables described here so far: ``[rheology]`` with ``[rheology.drag]`` and
-``[rheology.kinetics]`` (:mod:`semiflex.protocols.rheology`). The other tables still use
+``[rheology.kinetics]`` (:mod:`semiflex.protocols.rheology`), ``[creep]`` with
+``[creep.kinetics]`` and ``[creep.solver]`` (:mod:`semiflex.protocols.creep`). The other tables still use
 their own validators (docs/redesign_inventory.md lists them).
 """
 

@@ -41,9 +41,16 @@ from pathlib import Path
 
 import numpy as np
 
+from typing import Annotated, Literal, Optional
+
+from pydantic import Field
+
 from semiflex.errors import ConfigError, InputError
-from semiflex.kinetics.bell import Kinetics
-from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Schedule
+from semiflex.kinetics.bell import SCHEMES, Kinetics
+from semiflex.kinetics.engine import ORDERINGS, EngineOptions, LabileSimulation, Schedule
+from semiflex.kinetics.equilibrium import BORDERS
+from semiflex.kinetics.equilibrium import METHODS as EQ_METHODS
+from semiflex.schema import Finite, Positive, PositiveInt, Table, parse
 from semiflex.kinetics.results import KineticResult
 
 __all__ = ["CreepConfig", "CreepResult", "run_creep", "run_unloaded", "force_sweep", "resume",
@@ -112,42 +119,76 @@ class CreepConfig:
         return Schedule.creep(boundary_force(f, self.force_definition, Ly), self.t_release, self.t_end)
 
 
-_CREEP_KEYS = {"force", "t_release", "t_end", "bonded_fraction", "seed", "forces", "fit_from", "tail",
-               "force_definition", "kinetics", "solver"}
-_SOLVER_KEYS = {"method", "border", "ordering", "shift", "tol", "refactor_every", "record_every",
-                "checkpoint_every", "snapshot_breaks", "max_strain"}
+# ----------------------------------------------------------------------------- the [creep] schema
+class CreepKineticsTable(Table):
+    """``[creep.kinetics]``: Bell's law and the time-stepping scheme (:class:`Kinetics`)."""
+
+    p_off: Optional[Positive] = Field(None, description="unloaded unbinding rate, per unit simulation time")
+    p_on: Optional[Positive] = Field(None, description="rebinding rate of an open site, per unit simulation time")
+    delta: Optional[Annotated[float, Field(ge=0, allow_inf_nan=False)]] = Field(None, description="Bell distance δ, μm")
+    kBT: Optional[Positive] = Field(None, description="thermal energy, pN·μm")
+    scheme: Optional[Literal[SCHEMES]] = Field(None, description="dissertation (Sec. 6.2.3) or gillespie (Sec. 7.2)")
+    window: Optional[Annotated[list[Positive], Field(min_length=2, max_length=2)]] = Field(
+        None, description="[lo, hi] expected unbinding events per step of the dissertation scheme")
+    target: Optional[Positive] = Field(None, description="expected events per step after a rescaling")
+    count: Optional[Literal["off", "all"]] = Field(None, description="what the window counts")
+    max_force: Optional[Positive] = Field(None, description="forces above this are clipped in the exponential, pN")
+
+
+class CreepSolverTable(Table):
+    """``[creep.solver]``: numerical options of the re-equilibration (:class:`EngineOptions`)."""
+
+    method: Optional[Literal[EQ_METHODS]] = Field(None, description="re-equilibration after an event")
+    border: Optional[Literal[BORDERS]] = Field(None, description="stress control: bordered factor or Schur complement")
+    ordering: Optional[Literal[ORDERINGS]] = Field(None, description="CHOLMOD fill-reducing ordering")
+    shift: Optional[Positive] = Field(None, description="regularisation ε relative to the mean |diagonal|")
+    tol: Optional[Positive] = Field(None, description="equilibrium tolerance relative to k_BT/δ")
+    refactor_every: Optional[PositiveInt] = Field(None, description="steps between fresh factorisations")
+    record_every: Optional[PositiveInt] = Field(None, description="keep every n-th step of the time series")
+    checkpoint_every: Optional[Annotated[int, Field(ge=0)]] = Field(None, description="steps between checkpoints; 0 never")
+    snapshot_breaks: Optional[list[Annotated[int, Field(ge=0)]]] = Field(
+        None, description="unbinding-event ordinals whose force-change field is stored")
+    max_strain: Optional[Positive] = Field(None, description="|γ| above which the run stops as yielded")
+
+
+class CreepTable(Table):
+    """``[creep]``: creep and recovery with labile crosslinks (:class:`CreepConfig`); every key
+    optional, the defaults are those of Sec. 6.2.3."""
+
+    force: Optional[Finite] = Field(None, description="shear force, pN, in the sense of force_definition")
+    t_release: Optional[Positive] = Field(None, description="when the force is removed (absent: never)")
+    t_end: Optional[Positive] = Field(None, description="end of the run")
+    bonded_fraction: Optional[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]] = Field(
+        None, description="initial fraction of bonded sites")
+    seed: Optional[Annotated[int, Field(ge=0, le=2**63 - 1)]] = Field(
+        None, description="seed of the kinetic random generator (default: the network seed)")
+    forces: Optional[list[Finite]] = Field(None, description="forces of a sweep, pN")
+    fit_from: Optional[Annotated[float, Field(ge=0, lt=1)]] = Field(
+        None, description="start of the creep-rate fit, fraction of the loading window")
+    tail: Optional[Annotated[float, Field(gt=0, le=1)]] = Field(None, description="tail fraction averaged for final values")
+    force_definition: Optional[Literal[FORCE_DEFINITIONS]] = Field(
+        None, description="boundary (work F·d) or strain_conjugate (work F·γ)")
+    kinetics: CreepKineticsTable = Field(default_factory=CreepKineticsTable)
+    solver: CreepSolverTable = Field(default_factory=CreepSolverTable)
 
 
 def creep_config_from_dict(d: dict, default_seed: int = 0) -> CreepConfig:
-    """Validate a ``[creep]`` table (with sub-tables ``kinetics`` and ``solver``)."""
-    if not isinstance(d, dict):
-        raise ConfigError(f"[{CREEP_TABLE}] must be a table")
-    unknown = set(d) - _CREEP_KEYS
-    if unknown:
-        raise ConfigError(f"[{CREEP_TABLE}]: unknown key(s) {sorted(unknown)}; allowed: {sorted(_CREEP_KEYS)}")
-    from semiflex.config import check_table_types
-
-    kw = {k: v for k, v in d.items() if k not in ("kinetics", "solver")}
-    check_table_types(CreepConfig, kw, f"[{CREEP_TABLE}]")
-    if kw.get("seed") is not None and kw["seed"] < 0:
-        raise ConfigError(f"[{CREEP_TABLE}] seed must be ≥ 0, got {kw['seed']}")
+    """Validate a ``[creep]`` table (:class:`CreepTable`, strict; ConfigError) and build the
+    :class:`CreepConfig` (whose constructors check the physical ranges)."""
+    t = parse(CreepTable, d, CREEP_TABLE)
+    kw = t.model_dump(exclude_none=True, exclude={"kinetics", "solver"})
+    if "forces" in kw:
+        kw["forces"] = tuple(kw["forces"])
+    kw.setdefault("seed", default_seed)
+    kd = t.kinetics.model_dump(exclude_none=True)
+    if "window" in kd:
+        kd["window"] = tuple(kd["window"])
+    sd = t.solver.model_dump(exclude_none=True)
+    if "snapshot_breaks" in sd:
+        sd["snapshot_breaks"] = tuple(sd["snapshot_breaks"])
     try:
-        kd = d.get("kinetics", {})
-        if isinstance(kd, dict):
-            check_table_types(Kinetics, kd, f"[{CREEP_TABLE}.kinetics]")
-        kin = Kinetics.from_dict(kd)
-        sol = d.get("solver", {})
-        if not isinstance(sol, dict) or set(sol) - _SOLVER_KEYS:
-            raise ConfigError(f"[{CREEP_TABLE}.solver]: unknown key(s) "
-                              f"{sorted(set(sol) - _SOLVER_KEYS) if isinstance(sol, dict) else sol}; "
-                              f"allowed: {sorted(_SOLVER_KEYS)}")
-        check_table_types(EngineOptions, sol, f"[{CREEP_TABLE}.solver]")
-        opts = EngineOptions.from_dict(sol)
-        kw.setdefault("seed", default_seed)
-        return CreepConfig(kinetics=kin, options=opts, **kw)
-    except ConfigError:
-        raise
-    except (InputError, TypeError) as exc:
+        return CreepConfig(kinetics=Kinetics(**kd), options=EngineOptions(**sd), **kw)
+    except InputError as exc:
         raise ConfigError(f"[{CREEP_TABLE}]: {exc}") from None
 
 
