@@ -208,9 +208,11 @@ def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
     ('name = "../../escaped"', "plain folder name"),
     ('name = "/tmp/abs"', "plain folder name"),
     ('name = 5', "plain folder name"),
-    ('task_options = { strain = "x" }', "strain must be a number"),
-    ('task_options = { grid = 1000000 }', "grid must be an integer"),
-    ('task_options = { seed = -1 }', "seed must be an integer"),
+    ('task_options = { strain = "x" }', "strain: input should be a valid number"),
+    ('task_options = { strain = 2.0 }', "strain: input should be less than or equal to 1"),
+    ('task_options = { phi = 100.0 }', "phi: input should be less than or equal to 6.28"),
+    ('task_options = { method = "fast" }', "method: input should be 'linear', 'newton' or 'lbfgsb'"),
+    ('task_options = { seed = -1 }', r"task 'linear': \[task_options\]: unknown key\(s\) \['seed'\]"),
     ('task_options = [1]', "'task_options' must be a table"),
     ('claims = "x"', "claims"),
 ])
@@ -318,5 +320,11 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
         bad = tmp_path / f"bad_{name}.toml"
         bad.write_text(p.read_text().replace("[base]", "[task_options]\ngamma = [0.001]\n[base]", 1)
                        if name not in small else p.read_text().replace("gammas =", "gamma =").replace("grid = 4", "gird = 4"))
-        with pytest.raises(ConfigError, match="does not read the option"):
+        with pytest.raises(ConfigError, match=r"\[task_options\]: unknown key\(s\)"):
             load_study(bad)
+    # the typed options: defaults filled in, values checked
+    assert TASKS["sweep"].parse_options({}) == {"gammas": [1e-3, 2e-3, 5e-3, 1e-2], "phi": 0.0, "affine": "auto"}
+    assert TASKS["nonaffinity"].parse_options({"seed": 3})["seed"] == 3
+    assert TASKS["theory"].options == ()
+    with pytest.raises(ConfigError, match="grid: input should be greater than or equal to 2"):
+        TASKS["buckling"].parse_options({"grid": 1})

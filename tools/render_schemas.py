@@ -19,15 +19,18 @@ def tables() -> dict:
     """name → (Table subclass) of every table described by semiflex.schema."""
     from semiflex.protocols.creep import CreepTable
     from semiflex.protocols.rheology import RheologyTable
+    from semiflex.study_tasks import TASKS
 
-    return {"creep": CreepTable, "rheology": RheologyTable}
+    out = {"creep": CreepTable, "rheology": RheologyTable}
+    out.update({f"task_options.{t.name}": t.Options for t in TASKS.values() if t.options})
+    return out
 
 
 def rendered(text: str) -> str:
     from semiflex.schema import json_schema
 
     for name, model in tables().items():
-        pat = re.compile(rf"(<!-- schema:{name} -->\n).*?(<!-- /schema:{name} -->)", re.S)
+        pat = re.compile(rf"(<!-- schema:{re.escape(name)} -->\n).*?(<!-- /schema:{re.escape(name)} -->)", re.S)
         if not pat.search(text):
             raise SystemExit(f"{FORMATS}: no <!-- schema:{name} --> … <!-- /schema:{name} --> block")
         block = "```json\n" + json_schema(model, name) + "\n```\n"

@@ -134,45 +134,6 @@ def _need_table(doc: dict, keys, where: str) -> None:
             raise ConfigError(f"{where}: '{k}' must be a table, got {type(doc[k]).__name__}")
 
 
-def _check_task_options(o: dict, where: str) -> None:
-    """Types and ranges of the task options (unknown keys are left to the task)."""
-    def number(k, lo=-math.inf, hi=math.inf):
-        v = o[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
-            raise ConfigError(f"{where}: {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
-
-    def integer(k, lo, hi):
-        v = o[k]
-        if isinstance(v, bool) or not isinstance(v, int) or not (lo <= v <= hi):
-            raise ConfigError(f"{where}: {k} must be an integer in [{lo}, {hi}], got {v!r}")
-
-    if "strain" in o:
-        number("strain", 0.0, 1.0)
-        if not o["strain"] > 0:
-            raise ConfigError(f"{where}: strain must be positive, got {o['strain']!r}")
-    if "phi" in o:
-        number("phi", -2 * math.pi, 2 * math.pi)
-    if "seed" in o:
-        integer("seed", 0, 2**63 - 1)
-    if "grid" in o:
-        integer("grid", 2, 1000)
-    if "gammas" in o:
-        g = o["gammas"]
-        if (not isinstance(g, list) or not 0 < len(g) <= 1000
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in g)):
-            raise ConfigError(f"{where}: gammas must be a list of 1–1000 strains in (0, 1], got {g!r}")
-    if "affine" in o:
-        from semiflex.affine import AFFINE_FORMULAS
-
-        if o["affine"] not in AFFINE_FORMULAS:
-            raise ConfigError(f"{where}: affine must be one of {AFFINE_FORMULAS} (the G_affine of the "
-                              f"figure's normalisation), got {o['affine']!r}")
-    if "method" in o and not isinstance(o["method"], str):
-        raise ConfigError(f"{where}: method must be a string, got {o['method']!r}")
-    if "density_species" in o and not isinstance(o["density_species"], str):
-        raise ConfigError(f"{where}: density_species must be a species name, got {o['density_species']!r}")
-
-
 def load_study(path: str | Path, preset: str = "quick") -> Study:
     """Parse and validate a study file; every run's configuration is validated here, so a bad
     study fails with one clear error before anything runs."""
@@ -246,11 +207,10 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
                 raise ConfigError(f"{where}: series {label!r}: grid '{k}' must be a non-empty list")
         keys = list(grid)
         s_opts = {**options, **s.get("options", {})}
-        _check_task_options(s_opts, f"{where}: series {label!r}: task_options")
-        unread = sorted(set(s_opts) - set(TASKS[task].options))
-        if unread:  # a misspelt option would silently run with the default
-            raise ConfigError(f"{where}: series {label!r}: task {task!r} does not read the option(s) {unread}; "
-                              f"it reads {list(TASKS[task].options) or 'none'}")
+        try:  # types, bounds, and no option the task does not read (a misspelt one would run the default)
+            TASKS[task].parse_options(s_opts)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: series {label!r}, task {task!r}: {exc}") from None
         sbase = copy.deepcopy(base)
         for k, v in s.get("set", {}).items():
             _set_path(sbase, k, v, f"{where}: series {label!r}")
@@ -319,8 +279,8 @@ def _run_task(run: dict, out_dir: str) -> dict:
     h5 = str(Path(out_dir) / f"{rid}.h5")
     try:
         spec = spec_from_dict(run["config"])
-        opts = run["task_options"]
         task = TASKS[run["task"]]
+        opts = task.parse_options(run["task_options"])
         if not task.builds_network:  # "theory": closed forms at the configured density
             metrics = task.run(None, None, spec, opts)
             metrics["wall_s"] = time.perf_counter() - t0

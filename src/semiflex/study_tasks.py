@@ -11,14 +11,17 @@ pN, strains dimensionless. The shear angle φ is that of Sec. 5.2 (:mod:`semifle
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Annotated, Callable, Literal, Optional
 
 import numpy as np
+from pydantic import Field
 
-from semiflex.affine import L_over_lambda
+from semiflex.affine import AFFINE_FORMULAS, L_over_lambda
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
+from semiflex.config import SHEAR_METHODS
 from semiflex.errors import InputError
+from semiflex.schema import Table, parse
 
 
 def nonaffine_field(model: EnergyModel, phi: float = 0.0, director: float = 0.0, lr=None) -> np.ndarray:
@@ -76,12 +79,12 @@ def buckling_metrics(net, rep, opts: dict) -> dict:
     from semiflex.analysis.buckling import buckling_map
     from semiflex.protocols.shear import strain_sweep
 
-    gammas = [float(g) for g in opts.get("gammas", [0.002, 0.005, 0.01, 0.02, 0.04])]
+    gammas = [float(g) for g in opts["gammas"]]
     if len(gammas) < 1 or any(g <= 0 for g in gammas) or gammas != sorted(gammas):
         raise InputError(f"buckling task: gammas must be increasing positive strains, got {gammas}")
-    phi = float(opts.get("phi", 0.0))
+    phi = float(opts["phi"])
     director = float(net.species[0].orientation.director)
-    n_grid = int(opts.get("grid", 18))
+    n_grid = int(opts["grid"])
     model = EnergyModel(net)
     sw = strain_sweep(model, gammas, method="newton", phi=phi, director=director)
     sw.require_converged()
@@ -172,9 +175,9 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
     partition) plus the stretch fraction and the stretch and bend shares of each species."""
     from semiflex.protocols.measure import measure_shear
 
-    s = measure_shear(net, rep.to_dict(), method=opts.get("method", "linear"),
-                      strain=opts.get("strain", 1e-3), phi=float(opts.get("phi", 0.0)),
-                      affine=opts.get("affine", "auto"))
+    s = measure_shear(net, rep.to_dict(), method=opts["method"],
+                      strain=opts["strain"], phi=float(opts["phi"]),
+                      affine=opts["affine"])
     metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
     metrics["partition"] = s.partition
     for sp_name in s.partition.get("stretch", {}):
@@ -199,17 +202,17 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     model = EnergyModel(net)
     lr = linear_response(model)
     v = lr.nonaffine_per_strain
-    if float(opts.get("phi", 0.0)) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
+    if float(opts["phi"]) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
         v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)
-    prof = nonaffinity_linear(net, v, seed=int(opts.get("seed", 0)))
+    prof = nonaffinity_linear(net, v, seed=int(opts["seed"]))
     metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
                "L_over_lambda": L_over_lambda(net, rep.l_c), "G": lr.G, "n_dof": model.n_free, "l_c": rep.l_c}
-    dens_sp = opts.get("density_species")
+    dens_sp = opts["density_species"]
     if dens_sp:
         from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
 
-        grid = int(opts.get("grid", 18))
+        grid = int(opts["grid"])
         gm = gamma_map(net, v, linear=True, n_grid=grid)
         corr = map_correlation(gm, length_density_map(net, dens_sp, n_grid=grid), net.box)
         metrics.update({"map_correlation": float(corr.pearson), "map_correlation_ci_low": float(corr.ci_low),
@@ -224,7 +227,7 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
-    gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1])
+    gam = opts["gammas"]
     tang = {}
     # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
     # director (tension), "minus" = −π/4 compresses it; ΔG_γ = G(+π/4) − G(−π/4) (Fig. 5.4)
@@ -235,7 +238,7 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
         sw.require_converged()
         tang[name] = exact_tangents(model, sw, ph, director)
         fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
-    Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts.get("affine", "auto"))
+    Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts["affine"])
     dG = (tang["plus"] - tang["minus"]) / Ga
     return {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
             "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
@@ -251,12 +254,12 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
-    gam = opts.get("gammas", [1e-3, 2e-3, 5e-3, 1e-2])
-    phi = float(opts.get("phi", 0.0))  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
+    gam = opts["gammas"]
+    phi = float(opts["phi"])  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
     director = float(spec.species[0].orientation.director)
     sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
     sw.require_converged()
-    Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts.get("affine", "auto"))
+    Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts["affine"])
     fr = []
     K = exact_tangents(model, sw, phi, director)
     for g_, x_ in zip(sw.gammas, sw.states):
@@ -273,26 +276,91 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
             "n_dof": model.n_free, "l_c": rep.l_c}
 
 
+# ----------------------------------------------------------------------------- typed options
+Strain = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
+Angle = Annotated[float, Field(ge=-2 * np.pi, le=2 * np.pi, allow_inf_nan=False)]
+Strains = Annotated[list[Strain], Field(min_length=1, max_length=1000)]
+Grid = Annotated[int, Field(ge=2, le=1000)]
+_PHI = "shear angle φ to the director, rad (Sec. 5.2)"
+_AFFINE = "the G_affine of the figure's normalisation (semiflex.affine)"
+
+
+class LinearOptions(Table):
+    """Task ``linear``: G from one shear (the linear response by default)."""
+
+    method: Literal[SHEAR_METHODS] = Field("linear", description="linear response, newton or lbfgsb")
+    strain: Strain = Field(1e-3, description="strain of the newton/lbfgsb energy modulus")
+    phi: Angle = Field(0.0, description=_PHI)
+    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+
+
+class SweepOptions(Table):
+    """Task ``sweep``: a quasi-static strain sweep (tangent moduli, energy partition)."""
+
+    gammas: Strains = Field([1e-3, 2e-3, 5e-3, 1e-2], description="strains in (0, 1]")
+    phi: Angle = Field(0.0, description=_PHI)
+    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+
+
+class DeltaGOptions(Table):
+    """Task ``delta_G``: the difference of the moduli along ±π/4 (Fig. 5.5)."""
+
+    gammas: Strains = Field([1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1], description="strains in (0, 1]")
+    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+
+
+class NonaffinityOptions(Table):
+    """Task ``nonaffinity``: Γ(r) (and Δ(r) at φ ≠ 0) of the linear response."""
+
+    phi: Angle = Field(0.0, description=_PHI)
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = Field(0, description="seed of the sampled pairs")
+    density_species: Optional[str] = Field(None, description="species whose density map is correlated")
+    grid: Grid = Field(18, description="cells per side of the maps")
+
+
+class BucklingOptions(Table):
+    """Task ``buckling``: the buckling measure B and its correlations under finite shear."""
+
+    gammas: Strains = Field([0.002, 0.005, 0.01, 0.02, 0.04], description="strains in (0, 1]")
+    phi: Angle = Field(0.0, description=_PHI)
+    grid: Grid = Field(18, description="cells per side of the B map")
+
+
+class NoOptions(Table):
+    """A task that reads no options."""
+
+
 @dataclass(frozen=True)
 class Task:
     """One study task: ``run(net, rep, spec, opts) → metrics`` (JSON-able; lists are curves),
     with ``net``/``rep`` the built network and its BuildReport (None when ``builds_network`` is
-    False), ``spec`` the NetworkSpec and ``opts`` the run's task options, of which ``options``
-    are the names it reads (a study giving any other is refused: a misspelt option would
-    silently run with the default)."""
+    False), ``spec`` the NetworkSpec and ``opts`` the run's task options validated by
+    ``Options`` (a :class:`semiflex.schema.Table`: types, bounds, defaults; an option it does
+    not declare is refused, so a misspelt option cannot silently run with the default) and
+    passed as a dict with every option."""
 
     name: str
     run: Callable
-    options: tuple = ()
+    Options: type = NoOptions
     builds_network: bool = True
+
+    @property
+    def options(self) -> tuple:
+        """The names of the options this task reads."""
+        return tuple(self.Options.model_fields)
+
+    def parse_options(self, raw: dict, where: str = "task_options") -> dict:
+        """Every option of this task, from ``raw`` and the defaults (ConfigError naming the
+        key). The run identity hashes ``raw`` as written, not this."""
+        return parse(self.Options, raw, where).model_dump()
 
 
 TASKS: dict = {t.name: t for t in (
-    Task("linear", linear_metrics, ("method", "strain", "phi", "affine")),
-    Task("sweep", sweep_metrics, ("gammas", "phi", "affine")),
-    Task("delta_G", delta_G_metrics, ("gammas", "affine")),
-    Task("nonaffinity", nonaffinity_metrics, ("phi", "seed", "density_species", "grid")),
-    Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), (), builds_network=False),
-    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep.to_dict(), opts), ()),
-    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep.to_dict(), opts), ("gammas", "phi", "grid")),
+    Task("linear", linear_metrics, LinearOptions),
+    Task("sweep", sweep_metrics, SweepOptions),
+    Task("delta_G", delta_G_metrics, DeltaGOptions),
+    Task("nonaffinity", nonaffinity_metrics, NonaffinityOptions),
+    Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False),
+    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep.to_dict(), opts)),
+    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep.to_dict(), opts), BucklingOptions),
 )}
