@@ -161,3 +161,25 @@ def test_integrator_oscillation_and_sweep_report_through_observers(spring_net):
     done = [(r.done, r.info["gamma"]) for r in sw_reports if r.stage == "sweep"]
     assert done == [(1, 0.01), (2, 0.02), (3, 0.03)]
     assert sw.converged
+
+
+def test_each_steps_through_a_sequence():
+    from semiflex.driver import Each
+
+    seen = []
+    e = Each([1, 2, 3], lambda v: v * v)
+    assert e.last is None
+    Driver(e).attach(lambda s: seen.append((s.nsteps, s.last))).run()
+    assert e.results == [1, 4, 9] and seen == [(0, None), (1, 1), (2, 4), (3, 9)]
+
+
+def test_force_sweep_is_one_creep_run_per_force(spring_net):
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.protocols.creep import CreepConfig, force_sweep, run_creep
+
+    cfg = CreepConfig(t_end=0.2, kinetics=Kinetics(p_off=0.2, p_on=0.8, delta=0.05), seed=3)
+    sweep = force_sweep(spring_net, [0.05, 0.1], cfg)
+    assert [r.force for r in sweep] == [0.05, 0.1]
+    one = run_creep(spring_net, cfg, force=0.1)
+    np.testing.assert_array_equal(sweep[1].record.gamma, one.record.gamma)
+    assert sweep[1].record.gamma[-1] > sweep[0].record.gamma[-1] > 0

@@ -4,7 +4,8 @@ A computation that advances in units of work — a kinetic Monte Carlo event or 
 (:class:`semiflex.kinetics.engine.LabileSimulation`), an overdamped integrator step to the
 next output time (:class:`semiflex.dynamics.overdamped.OverdampedIntegrator`), an oscillation
 cycle (:func:`semiflex.dynamics.rheology.oscillate`), a strain of a quasi-static sweep
-(:func:`semiflex.protocols.shear.strain_sweep`) — is a :class:`Stepper`. :class:`Driver`
+(:func:`semiflex.protocols.shear.strain_sweep`), a point of a frequency or force sweep
+(:class:`Each`) — is a :class:`Stepper`. :class:`Driver`
 runs any of them the same way, and everything that watches a run is an *observer* attached to
 the driver: recorders of time series, checkpoint writers, progress reports (the callbacks of
 :mod:`semiflex.progress`), logging. A new protocol writes ``start``/``advance``/``finished``
@@ -39,7 +40,7 @@ from typing import Callable, Iterator, Optional, Protocol, runtime_checkable
 
 from semiflex.errors import InputError
 
-__all__ = ["Stepper", "Observer", "Driver"]
+__all__ = ["Stepper", "Observer", "Driver", "Each"]
 
 
 @runtime_checkable
@@ -123,3 +124,34 @@ class Driver:
         for _ in self.irun(max_steps):
             pass
         return self.steps_taken
+
+
+class Each:
+    """:class:`Stepper` over a sequence: step k computes ``fn(items[k])`` and appends it to
+    ``results`` (a sweep whose points are independent computations: the frequencies of
+    :func:`semiflex.protocols.rheology.run_rheology`, the forces of
+    :func:`semiflex.protocols.creep.force_sweep`)."""
+
+    def __init__(self, items, fn: Callable):
+        self.items = list(items)
+        self.fn = fn
+        self.results: list = []
+
+    @property
+    def nsteps(self) -> int:
+        return len(self.results)
+
+    @property
+    def finished(self) -> bool:
+        return len(self.results) >= len(self.items)
+
+    @property
+    def last(self):
+        """The result of the last step (None before the first)."""
+        return self.results[-1] if self.results else None
+
+    def start(self) -> None:
+        pass
+
+    def advance(self) -> None:
+        self.results.append(self.fn(self.items[len(self.results)]))

@@ -45,6 +45,7 @@ from typing import Annotated, Literal, Optional
 
 from pydantic import Field
 
+from semiflex.driver import Driver, Each
 from semiflex.errors import ConfigError, InputError
 from semiflex.kinetics.bell import SCHEMES, Kinetics
 from semiflex.kinetics.engine import ORDERINGS, EngineOptions, LabileSimulation, Schedule
@@ -463,7 +464,9 @@ def run_unloaded(net, cfg: CreepConfig | None = None, *, bonded_fraction: float 
 def force_sweep(net, forces, cfg: CreepConfig | None = None, *, progress=None, **overrides) -> tuple[CreepResult, ...]:
     """One creep run per force, same network, same kinetic seed."""
     cfg = replace(cfg or CreepConfig(), **overrides)
-    return tuple(run_creep(net, cfg, force=f, progress=progress) for f in forces)
+    sweep = Each(forces, lambda f: run_creep(net, cfg, force=f, progress=progress))
+    Driver(sweep).run()
+    return tuple(sweep.results)
 
 
 # ============================================================================ summary

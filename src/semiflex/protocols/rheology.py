@@ -34,6 +34,7 @@ from typing import Annotated, Literal, Optional, Union
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from semiflex.driver import Driver, Each
 from semiflex.errors import ConfigError, InputError
 from semiflex.schema import Finite, Positive, Table, parse
 from semiflex.progress import ProgressCallback, report
@@ -225,10 +226,11 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
         out["G_static"], out["G_born"], out["static_note"] = 0.0, None, str(exc)
     if cfg.kinetics is not None:
         out["static_note"] = "G_static and G_born are those of the network with every site bonded"
-    pts = []
     p_max = 0.0
-    report(progress, "rheology", 0, len(cfg.omegas), omega_rad_s=float(cfg.omegas[0]))
-    for i, w in enumerate(cfg.omegas):
+
+    def point(iw):
+        nonlocal p_max
+        i, w = iw
         f_i = field_ if i == 0 or cfg.kinetics is None else make_field(net, cfg, model)[0]
         n = cfg.steps_per_cycle
         if cfg.kinetics is not None:  # keep every per-step transition probability ≤ MAX_STEP_PROBABILITY
@@ -239,9 +241,19 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
                       transient_tol=cfg.transient_tol, rtol=cfg.rtol, progress=progress)
         if cfg.kinetics is not None:
             p_max = max(p_max, f_i.max_probability)
-        pts.append(o)
-        report(progress, "rheology", i + 1, len(cfg.omegas), omega_rad_s=float(o.omega),
-               G_storage=float(o.G_storage), G_loss=float(o.G_loss))
+        return o
+
+    def show(s: Each) -> None:
+        o = s.last
+        if o is None:
+            report(progress, "rheology", 0, len(cfg.omegas), omega_rad_s=float(cfg.omegas[0]))
+        else:
+            report(progress, "rheology", s.nsteps, len(cfg.omegas), omega_rad_s=float(o.omega),
+                   G_storage=float(o.G_storage), G_loss=float(o.G_loss))
+
+    sweep = Each(enumerate(cfg.omegas), point)
+    Driver(sweep).attach(show).run()
+    pts = sweep.results
     out["omega"] = [p.omega for p in pts]
     out["G_storage"] = [p.G_storage for p in pts]
     out["G_loss"] = [p.G_loss for p in pts]
