@@ -19,6 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from semiflex import Box
 from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import Bending, HookeanStretch
 from semiflex.errors import InputError
@@ -49,7 +50,7 @@ def fcc(n_cells: int, a: float, k, rng=None):
                           group=np.zeros(nb, np.int64), mu=kk * L0)  # k = μ/ℓ0
     L = n_cells * a
     net = SimpleNamespace(n_nodes=len(keys), filament_nodes=np.array([0]),
-                          box=SimpleNamespace(volume=L**3, lengths=np.array([L, L, L])),
+                          box=Box.cube(L),
                           species=(SimpleNamespace(name="spring", mu=float(kk.max() * L0)),))
     return net, term
 
@@ -134,3 +135,44 @@ def test_3d_refuses_what_is_still_planar():
     with pytest.raises(InputError, match="3D bending"):
         Bending(nodes=np.zeros((1, 3), np.int64), weights=np.zeros((1, 2, 3)), d0=np.ones((1, 2, 3)),
                 group=np.zeros(1, np.int64), kappa=np.ones(1))
+
+
+def test_3d_stress_control_gives_gamma_equal_sigma_over_G():
+    """Stress control is dimension-generic: a shear force f on the top face of the disordered
+    FCC lattice gives γ = σ/G with σ = f L_y / V (force per face area) and G the linear
+    response's C_xyxy, and the stress it reports is σ."""
+    from semiflex.solve.stress import stress_equilibrium
+
+    rng = np.random.default_rng(7)
+    net, term = fcc(2, 0.5, rng.uniform(5.0, 40.0, 6 * 32))
+    model = EnergyModel(net, [term], pinned=0)
+    G = linear_response(model).G
+    f = 1e-3  # pN
+    eq = stress_equilibrium(model, f, tol=1e-10)
+    assert eq.converged
+    sigma = f * net.box.Ly / net.box.volume
+    assert eq.stress == pytest.approx(sigma, rel=1e-6)
+    assert eq.gamma == pytest.approx(sigma / G, rel=1e-4)  # linear regime: γ ~ 1e-5
+
+
+def test_box_in_two_and_three_dimensions():
+    b2, b3 = Box(2.0, 3.0), Box(2.0, 3.0, 4.0)
+    assert (b2.dim, b3.dim) == (2, 3) and b2.measure == 6.0 and b3.measure == b3.volume == 24.0
+    with pytest.raises(InputError, match="volume"):
+        b3.area
+    with pytest.raises(InputError, match="area"):
+        b2.volume
+    x = np.array([[-0.5, 3.5, 9.0], [1.0, 1.0, -1e-18]])
+    w = b3.wrap(x)
+    np.testing.assert_allclose(w + b3.image(x) * b3.lengths, x, atol=1e-15)
+    assert np.all((w >= 0) & (w < b3.lengths))
+    np.testing.assert_allclose(b3.minimum_image(np.array([1.9, -2.0, 3.0])), [-0.1, 1.0, -1.0])
+    assert Box.from_dict(b3.to_dict()) == b3 and Box.from_dict(b2.to_dict()) == b2 and "Lz" not in b2.to_dict()
+    with pytest.raises(InputError, match="Lz"):
+        Box.from_dict({"Lx": 1, "Ly": 1, "Lw": 1})
+    with pytest.raises(InputError, match="positive"):
+        Box(1.0, 1.0, -1.0)
+    with pytest.raises(InputError, match="box is 2D"):
+        net, term = fcc(2, 0.5, 1.0)
+        net.box = Box(1.0, 1.0)
+        EnergyModel(net, [term], pinned=0)

@@ -2,8 +2,8 @@
 
 Following JAX-MD's ``periodic_general`` and freud's ``Box``, the box is a frozen value
 passed to every geometry call instead of hidden state. The *reference* box is the
-rectangle [0, Lx) × [0, Ly); a homogeneous deformation of the cell is a separate 2×2
-matrix F (``simple_shear(γ)`` gives Lees–Edwards shear), applied to reference bond
+rectangle [0, Lx) × [0, Ly) (or, with Lz, the cuboid [0, Lx) × [0, Ly) × [0, Lz)); a
+homogeneous deformation of the cell is a separate D×D matrix F (``simple_shear(γ)`` gives Lees–Edwards shear), applied to reference bond
 vectors as d = F·d0 + Δu (docs/architecture.md, "Elements are linear in (u, F)").
 
 Shear angle φ — the one convention of the whole package
@@ -43,14 +43,19 @@ from semiflex.errors import InputError
 
 @dataclass(frozen=True)
 class Box:
-    """Periodic rectangle of size Lx × Ly (μm)."""
+    """Periodic rectangle Lx × Ly (μm), or with ``Lz`` a periodic cuboid Lx × Ly × Lz: the
+    reference cell [0, Lx) × [0, Ly) (× [0, Lz)). Every geometry method works on positions of
+    shape (..., D) with D = :attr:`dim`."""
 
     Lx: float
     Ly: float
+    Lz: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("Lx", "Ly"):
+        for name in ("Lx", "Ly", "Lz"):
             raw = getattr(self, name)
+            if name == "Lz" and raw is None:
+                continue
             if isinstance(raw, (bool, str)):
                 raise InputError(f"box.{name} must be a number (μm), got {raw!r}")
             try:
@@ -65,24 +70,49 @@ class Box:
     def square(cls, W: float) -> "Box":
         return cls(W, W)
 
+    @classmethod
+    def cube(cls, W: float) -> "Box":
+        """A periodic cube of side W, μm."""
+        return cls(W, W, W)
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension D: 2, or 3 when Lz is given."""
+        return 2 if self.Lz is None else 3
+
     @property
     def area(self) -> float:
-        """A = Lx·Ly, μm²."""
+        """A = Lx·Ly, μm² (a 2D box; a 3D box has a :attr:`volume`)."""
+        if self.Lz is not None:
+            raise InputError("a 3D box has a volume, not an area (moduli per volume: Box.measure)")
         return self.Lx * self.Ly
 
     @property
+    def volume(self) -> float:
+        """V = Lx·Ly·Lz, μm³ (a 3D box)."""
+        if self.Lz is None:
+            raise InputError("a 2D box has an area, not a volume (moduli per area: Box.measure)")
+        return self.Lx * self.Ly * self.Lz
+
+    @property
+    def measure(self) -> float:
+        """The cell's D-dimensional measure: the area (μm², D = 2) or the volume (μm³, D = 3)
+        that moduli and stresses are taken per."""
+        return self.area if self.Lz is None else self.volume
+
+    @property
     def lengths(self) -> np.ndarray:
-        """(2,) array [Lx, Ly]."""
-        return np.array([self.Lx, self.Ly])
+        """(D,) array [Lx, Ly] or [Lx, Ly, Lz]."""
+        return np.array([self.Lx, self.Ly] if self.Lz is None else [self.Lx, self.Ly, self.Lz])
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
-        """Map positions (..., 2) into [0, Lx) × [0, Ly)."""
+        """Map positions (..., D) into the reference cell."""
         x = np.asarray(x, dtype=float)
         # clip only removes roundoff (|x| ~ 1e-18 below 0), so wrap + image·L == x to ~ε·L
         return np.clip(x - self.image(x) * self.lengths, 0.0, np.nextafter(self.lengths, 0.0))
 
     def image(self, x: np.ndarray) -> np.ndarray:
-        """Integer image index (..., 2) of unwrapped positions: x = wrap(x) + image·L."""
+        """Integer image index (..., D) of unwrapped positions: x = wrap(x) + image·L."""
         x = np.asarray(x, dtype=float)
         n = np.floor(x / self.lengths)
         # x − n·L can round to exactly L for tiny negative x: count that as the next image
@@ -90,22 +120,22 @@ class Box:
         return n.astype(np.int64)
 
     def shift(self, n: np.ndarray) -> np.ndarray:
-        """Translation vector(s) (..., 2) of integer image offset(s) n."""
+        """Translation vector(s) (..., D) of integer image offset(s) n."""
         return np.asarray(n, dtype=float) * self.lengths
 
     def minimum_image(self, d: np.ndarray) -> np.ndarray:
-        """Minimum-image version of reference displacement vectors d (..., 2)."""
+        """Minimum-image version of reference displacement vectors d (..., D)."""
         d = np.asarray(d, dtype=float)
         return d - np.round(d / self.lengths) * self.lengths
 
     def to_dict(self) -> dict:
-        return {"Lx": self.Lx, "Ly": self.Ly}
+        return {"Lx": self.Lx, "Ly": self.Ly} if self.Lz is None else {"Lx": self.Lx, "Ly": self.Ly, "Lz": self.Lz}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Box":
-        if not isinstance(d, dict) or "Lx" not in d or "Ly" not in d:
-            raise InputError(f"box must be a table with numeric 'Lx' and 'Ly' (μm), got {d!r}")
-        return cls(d["Lx"], d["Ly"])
+        if not isinstance(d, dict) or "Lx" not in d or "Ly" not in d or set(d) - {"Lx", "Ly", "Lz"}:
+            raise InputError(f"box must be a table with numeric 'Lx', 'Ly' and optionally 'Lz' (μm), got {d!r}")
+        return cls(d["Lx"], d["Ly"], d.get("Lz"))
 
 
 def simple_shear(gamma: float) -> np.ndarray:

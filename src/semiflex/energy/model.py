@@ -79,7 +79,9 @@ class EnergyModel:
         self.dof_map = dof_map
         self.dof_map.flags.writeable = False
         self.n_free = D * n - D
-        self.area = network.box.area if D == 2 else network.box.volume
+        if getattr(network.box, "dim", D) != D:
+            raise InputError(f"the terms' bond vectors are {D}D but the box is {network.box.dim}D")
+        self.area = network.box.measure
 
     # ---------------------------------------------------------------- DOF helpers
     def displacements(self, x: np.ndarray) -> np.ndarray:

@@ -83,7 +83,7 @@ class StressControlled:
     # ------------------------------------------------------------------ DOF helpers
     def _check_F(self, F0) -> np.ndarray:
         """Validate the base deformation F0 (the minimisers call this)."""
-        return self.model._check_F(np.eye(2) if F0 is None else F0)
+        return self.model._check_F(np.eye(self.model.dim) if F0 is None else F0)
 
     def with_force(self, force: float) -> "StressControlled":
         """The same model under another force (same DOF layout)."""
@@ -115,7 +115,7 @@ class StressControlled:
         return self.split(x_ext)[1] / self.Ly
 
     def deformation(self, x_ext, F0=None) -> np.ndarray:
-        F0 = np.eye(2) if F0 is None else F0
+        F0 = np.eye(self.model.dim) if F0 is None else F0
         return shear_deformation(F0, self.gamma(x_ext))
 
     def displacements(self, x_ext) -> np.ndarray:
@@ -216,7 +216,7 @@ def stress_equilibrium(model, force: float, *, F0=None, x0=None, tol: float = 1e
     from semiflex.solve.minimize import force_scale, minimize_newton
 
     sc = StressControlled(model, force)
-    F0 = np.eye(2) if F0 is None else np.asarray(F0, float)
+    F0 = np.eye(model.dim) if F0 is None else np.asarray(F0, float)
     fs = force_scale(sc, F0)
     tol_mn = tol if force == 0 else float(np.clip(tol * abs(force) / fs, 1e-15, 0.5))
     r = minimize_newton(sc, F0, sc.zeros() if x0 is None else x0, tol=tol_mn, **newton_kw)
