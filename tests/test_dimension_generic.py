@@ -176,3 +176,25 @@ def test_box_in_two_and_three_dimensions():
         net, term = fcc(2, 0.5, 1.0)
         net.box = Box(1.0, 1.0)
         EnergyModel(net, [term], pinned=0)
+
+
+def test_3d_overdamped_dynamics_time_domain_equals_frequency_domain():
+    """The overdamped dynamics (drag, BDF2 integrator, oscillation) on the disordered FCC
+    lattice: G*(ω) from the time domain agrees with the exact frequency-domain solution, and
+    G′ runs from the static G (ω → 0) to the affine G_born (ω → ∞)."""
+    from semiflex.dynamics import Drag, PermanentField, drag_matrix, frequency_response, oscillate, relaxation_modes
+
+    rng = np.random.default_rng(7)
+    net, term = fcc(2, 0.5, rng.uniform(5.0, 40.0, 6 * 32))
+    model = EnergyModel(net, [term], pinned=0)
+    lr = linear_response(model)
+    D = drag_matrix(model, Drag(zeta_perp=1.0, zeta_par=0.5))
+    assert D.shape == (model.n_free, model.n_free) and abs(D - D.T).max() == 0
+    lam, _ = relaxation_modes(model, D, k=1)
+    G = frequency_response(model, D, np.array([1e-6, 1e6]) * lam[0])
+    assert G[0].real == pytest.approx(lr.G, rel=1e-6) and G[1].real == pytest.approx(lr.G_born, rel=1e-3)
+    w = lam[0]
+    o = oscillate(PermanentField(model), D, w, 1e-4, steps_per_cycle=64)
+    exact = frequency_response(model, D, np.array([w]))[0]
+    assert o.G_storage == pytest.approx(exact.real, rel=2e-3) and o.G_loss == pytest.approx(exact.imag, rel=2e-2)
+    assert lr.G < o.G_storage < lr.G_born and o.G_loss > 0

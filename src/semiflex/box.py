@@ -138,9 +138,14 @@ class Box:
         return cls(d["Lx"], d["Ly"], d.get("Lz"))
 
 
-def simple_shear(gamma: float) -> np.ndarray:
-    """Deformation gradient of simple shear along x, F = [[1, γ], [0, 1]] (Lees–Edwards)."""
-    return np.array([[1.0, float(gamma)], [0.0, 1.0]])
+def simple_shear(gamma: float, dim: int = 2) -> np.ndarray:
+    """Deformation gradient of simple shear along x with gradient along y, F = I + γ e_x e_yᵀ
+    (Lees–Edwards): [[1, γ], [0, 1]] in 2D, the (dim, dim) identity plus γ at [0, 1] in 3D."""
+    if dim not in (2, 3):
+        raise InputError(f"simple shear is defined here in 2 or 3 dimensions, got dim = {dim!r}")
+    F = np.eye(dim)
+    F[0, 1] = float(gamma)
+    return F
 
 
 def shear_angle(phi: float, director: float = 0.0) -> float:

@@ -13,7 +13,7 @@ interaction between segments: half of each segment's drag tensor
     ℓ_s/2 · (ζ∥ t tᵀ + ζ⊥ (I − t tᵀ))
 
 goes to each of its two end nodes, so the drag matrix D (pN·s/μm) is block diagonal with
-one symmetric positive definite 2×2 block per node. The tangents are those of the
+one symmetric positive definite D×D block per node (D = 2 or 3). The tangents are those of the
 reference state (small deformations). The drag acts on the velocity of a node relative to
 the affinely sheared solvent, ṙ − γ̇ y e_x; in the non-affine coordinates u of
 :mod:`semiflex.energy.model` (r = F·X + u) this is u̇ − γ̇ u_y e_x.
@@ -77,7 +77,7 @@ def drag_matrix(model, drag: Drag) -> sp.csr_matrix:
     """Block-diagonal drag matrix D (n_free, n_free), pN·s/μm, of a model's free DOFs.
 
     The segments are the elements of the model's stretching term (``name == "stretch"``,
-    nodes (n, 2), reference vectors d0 (n, 1, 2)); every node of a load-bearing filament
+    nodes (n, 2), reference vectors d0 (n, 1, D)); every node of a load-bearing filament
     belongs to at least one, so D is positive definite on the free DOFs.
     """
     st = [t for t in model.terms if t.name == "stretch"]
@@ -85,22 +85,25 @@ def drag_matrix(model, drag: Drag) -> sp.csr_matrix:
         raise InputError("drag needs exactly one stretching term (the filament segments)")
     t = st[0]
     d0 = t.d0[:, 0, :]
-    ell = np.hypot(d0[:, 0], d0[:, 1])
+    dim = d0.shape[1]
+    ell = np.hypot.reduce(d0, axis=1)  # in 2D exactly np.hypot(x, y)
     tt = d0 / ell[:, None]
-    P = tt[:, :, None] * tt[:, None, :]  # (n, 2, 2) t tᵀ
-    blk = 0.5 * ell[:, None, None] * (drag.zeta_par * P + drag.zeta_perp * (np.eye(2) - P))
+    P = tt[:, :, None] * tt[:, None, :]  # (n, D, D) t tᵀ
+    blk = 0.5 * ell[:, None, None] * (drag.zeta_par * P + drag.zeta_perp * (np.eye(dim) - P))
     n_nodes = model.network.n_nodes
-    B = np.zeros((n_nodes, 2, 2))
+    B = np.zeros((n_nodes, dim, dim))
     for j in range(2):
         np.add.at(B, t.nodes[:, j], blk)
-    if np.any(B[:, 0, 0] + B[:, 1, 1] <= 0):
+    tr = np.trace(B, axis1=1, axis2=2)
+    if np.any(tr <= 0):
         # a node outside every segment (possible only in hand-made models) would have no drag
-        lonely = np.nonzero(B[:, 0, 0] + B[:, 1, 1] <= 0)[0]
-        keep = model.dof_map[2 * lonely] >= 0
+        lonely = np.nonzero(tr <= 0)[0]
+        keep = model.dof_map[dim * lonely] >= 0
         if np.any(keep):
             raise InputError(f"nodes {lonely[keep][:5].tolist()} belong to no segment and would have no drag")
-    rows = 2 * np.arange(n_nodes)[:, None, None] + np.arange(2)[None, :, None] + 0 * np.arange(2)[None, None, :]
-    cols = 2 * np.arange(n_nodes)[:, None, None] + np.arange(2)[None, None, :] + 0 * np.arange(2)[None, :, None]
+    ar = np.arange(dim)
+    rows = dim * np.arange(n_nodes)[:, None, None] + ar[None, :, None] + 0 * ar[None, None, :]
+    cols = dim * np.arange(n_nodes)[:, None, None] + ar[None, None, :] + 0 * ar[None, :, None]
     r = model.dof_map[rows.ravel()]
     c = model.dof_map[cols.ravel()]
     ok = (r >= 0) & (c >= 0)

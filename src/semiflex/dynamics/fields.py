@@ -42,20 +42,21 @@ class PermanentField:
         self.area = model.area
         self.Ly = float(model.network.box.Ly)
         self.dof_map = model.dof_map
+        self.dim = int(getattr(model, "dim", 2))
         self.version = 0
         # the stretching modulus μ of the species (every stretch law has one, entropic too)
         self.force_scale = float(max(sp.mu for sp in model.network.species))
 
     def evaluate(self, x, gamma):
-        E, g, gF = self.model.value_gradient_F(x, simple_shear(gamma))
+        E, g, gF = self.model.value_gradient_F(x, simple_shear(gamma, self.dim))
         return g, float(gF[0, 1]), E
 
     def jacobian(self, x, gamma):
-        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))
+        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma, self.dim))
         return H, HuF[:, _SHEAR], float(HFF[_SHEAR, _SHEAR])
 
     def partition(self, x, gamma) -> dict:
-        return self.model.partition(x, simple_shear(gamma))
+        return self.model.partition(x, simple_shear(gamma, self.dim))
 
 
 class LabileField:

@@ -179,7 +179,8 @@ class OverdampedIntegrator:
         self._backend = backend
         # S x: the u_y of every node into its u_x slot (advection by the affine solvent flow)
         dm = field.dof_map
-        ux, uy = dm[0::2], dm[1::2]
+        dim = int(getattr(field, "dim", 2))
+        ux, uy = dm[0::dim], dm[1::dim]
         ok = (ux >= 0) & (uy >= 0)
         self._sx, self._sy = ux[ok], uy[ok]
         self.t = 0.0

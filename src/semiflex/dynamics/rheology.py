@@ -226,7 +226,7 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
 
 def _reduced(model, D, x, F, fixed):
     x = model.zeros() if x is None else np.asarray(x, float)
-    F = np.eye(2) if F is None else np.asarray(F, float)
+    F = np.eye(getattr(model, "dim", 2)) if F is None else np.asarray(F, float)
     H, HuF, HFF = model.second_derivatives(x, F)
     b = HuF[:, _SHEAR]
     c = float(HFF[_SHEAR, _SHEAR])
