@@ -21,7 +21,7 @@ import pytest
 
 from semiflex import Box
 from semiflex.energy.model import EnergyModel
-from semiflex.energy.terms import Bending, HookeanStretch
+from semiflex.energy.terms import HookeanStretch
 from semiflex.errors import InputError
 from semiflex.solve.minimize import minimize_newton
 from semiflex.solve.response import linear_response
@@ -127,14 +127,11 @@ def test_3d_energy_derivatives_match_finite_differences():
         np.testing.assert_allclose(HFF[:, j], colF, rtol=1e-5, atol=1e-6)
 
 
-def test_3d_refuses_what_is_still_planar():
+def test_3d_model_refuses_a_planar_deformation_gradient():
     net, term = fcc(2, 0.5, 10.0)
     model = EnergyModel(net, [term], pinned=0)
     with pytest.raises(InputError, match="3×3"):
         model.energy(model.zeros(), np.eye(2))
-    with pytest.raises(InputError, match="3D bending"):
-        Bending(nodes=np.zeros((1, 3), np.int64), weights=np.zeros((1, 2, 3)), d0=np.ones((1, 2, 3)),
-                group=np.zeros(1, np.int64), kappa=np.ones(1))
 
 
 def test_3d_stress_control_gives_gamma_equal_sigma_over_G():

@@ -100,10 +100,21 @@ class HookeanStretch(Term):
 
 @dataclass(frozen=True, eq=False)
 class Bending(Term):
-    """Bending Σ κ/(2 ℓ̄) (θ − θ0)² over consecutive segment pairs (2.25), with the turning
-    angle θ = atan2(d1 × d2, d1 · d2) — smooth at θ = 0, unlike the arccos form (2.1–2.6).
-    ℓ̄ = (|d0_1| + |d0_2|)/2, θ0 the reference angle (0 for straight filaments).
-    Parameter ``kappa`` (n,) bending modulus, pN·μm²."""
+    """Bending Σ κ/(2 ℓ̄) (θ − θ0)² over consecutive segment pairs (2.25), ℓ̄ = (|d0_1| +
+    |d0_2|)/2, θ0 the reference angle (0 for straight filaments). Parameter ``kappa`` (n,)
+    bending modulus, pN·μm².
+
+    * 2D: the signed turning angle θ = atan2(d1 × d2, d1 · d2) — smooth at θ = 0, unlike the
+      arccos form (2.1–2.6).
+    * 3D: the angle between the segments, θ = atan2(|d1 × d2|, d1 · d2) ∈ [0, π]. θ itself has
+      a cone point at θ = 0, but θ² is smooth there: the energy is written as a function of
+      c = cos θ = d1·d2/(|d1||d2|), E = (k_b/2) g(c), g(c) = (arccos c − θ0)², whose derivatives
+      g′ = −2(θ − θ0)/sin θ and g″ = 2[sin θ − (θ − θ0) cos θ]/sin³ θ are evaluated by their
+      Taylor series in θ² for θ0 = 0 and θ < 0.1 (no division by |d1 × d2|; finite and exact to
+      round-off at θ = 0), and ∇c, ∇²c are those of the unit vectors. A reference angle below
+      :data:`STRAIGHT_3D` (1e-8 rad: the round-off of the segment vectors of a straight rod)
+      counts as straight, θ0 = 0. A bent reference (θ0 > 0) has a genuine kink at θ = 0 and at
+      θ = π, where the law refuses the state (NumericalError)."""
 
     kappa: np.ndarray = None
 
@@ -111,23 +122,25 @@ class Bending(Term):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.d0.shape[2] != 2:
-            raise InputError("bend: this law is the planar turning angle; a 3D bending law is not "
-                             "implemented yet")
         object.__setattr__(self, "kappa", _ro(self.kappa))
 
     @property
     def stiffness(self) -> np.ndarray:
         """k_b = κ/ℓ̄, pN·μm."""
-        l1 = np.hypot(self.d0[:, 0, 0], self.d0[:, 0, 1])
-        l2 = np.hypot(self.d0[:, 1, 0], self.d0[:, 1, 1])
+        l1 = _length(self.d0[:, 0])
+        l2 = _length(self.d0[:, 1])
         return self.kappa / (0.5 * (l1 + l2))
 
     @property
     def theta0(self) -> np.ndarray:
+        if self.d0.shape[2] == 3:
+            th0 = _angle_3d(self.d0[:, 0], self.d0[:, 1])
+            return np.where(th0 < STRAIGHT_3D, 0.0, th0)
         return _turning_angle(self.d0[:, 0], self.d0[:, 1])
 
     def law(self, d, order=2):
+        if d.shape[2] == 3:
+            return self._law_3d(d, order)
         kb = self.stiffness
         d1, d2 = d[:, 0, :], d[:, 1, :]
         dth = _turning_angle(d1, d2) - self.theta0
@@ -155,6 +168,71 @@ class Bending(Term):
             K[:, v, 1, v, 0] += c * (y * y - x * x)
         return e, g, K
 
+    def _law_3d(self, d, order):
+        kb, th0 = self.stiffness, self.theta0
+        d1, d2 = d[:, 0, :], d[:, 1, :]
+        th = _angle_3d(d1, d2)
+        e = 0.5 * kb * (th - th0) ** 2
+        if order == 0:
+            return e, None, None
+        r1, r2 = _length(d1), _length(d2)
+        u, v = d1 / r1[:, None], d2 / r2[:, None]
+        c = np.einsum("ij,ij->i", u, v)
+        gp, gpp = _bend_g_derivatives(th, th0)
+        w1 = v - c[:, None] * u
+        w2 = u - c[:, None] * v
+        gc = np.stack([w1 / r1[:, None], w2 / r2[:, None]], axis=1)  # ∇c: (n, 2, 3)
+        h = 0.5 * kb
+        g = (h * gp)[:, None, None] * gc
+        if order == 1:
+            return e, g, None
+        eye = np.eye(3)
+        P1 = eye - u[:, :, None] * u[:, None, :]
+        P2 = eye - v[:, :, None] * v[:, None, :]
+        H11 = -(u[:, :, None] * w1[:, None, :] + w1[:, :, None] * u[:, None, :] + c[:, None, None] * P1) \
+            / (r1 * r1)[:, None, None]
+        H22 = -(v[:, :, None] * w2[:, None, :] + w2[:, :, None] * v[:, None, :] + c[:, None, None] * P2) \
+            / (r2 * r2)[:, None, None]
+        H12 = (P2 - u[:, :, None] * w2[:, None, :]) / (r1 * r2)[:, None, None]  # ∂(∂c/∂d1)/∂d2
+        Hc = np.empty((d.shape[0], 2, 3, 2, 3))
+        Hc[:, 0, :, 0, :], Hc[:, 1, :, 1, :] = H11, H22
+        Hc[:, 0, :, 1, :], Hc[:, 1, :, 0, :] = H12, np.swapaxes(H12, 1, 2)
+        K = (h * gpp)[:, None, None, None, None] * gc[:, :, :, None, None] * gc[:, None, None, :, :] \
+            + (h * gp)[:, None, None, None, None] * Hc
+        return e, g, K
+
+
+#: reference angles (rad) below this are a straight reference (θ0 = 0) in the 3D bending law
+STRAIGHT_3D = 1e-8
+#: below this angle (rad) g′ and g″ of a straight reference come from their Taylor series:
+#: the series' truncation (θ¹²) and the direct formulas' cancellation (ε/θ²) are both ≲ 1e-13
+_BEND_SERIES_MAX = 0.1
+# θ/sin θ and (sin θ − θ cos θ)/sin³ θ as polynomials in θ², from θ⁰ to θ¹⁰
+_TH_OVER_SIN = (1.0, 1 / 6, 7 / 360, 31 / 15120, 127 / 604800, 73 / 3421440)
+_SIN_MINUS = (1 / 3, 2 / 15, 2 / 63, 4 / 675, 2 / 2079, 2764 / 19348875)
+
+
+def _bend_g_derivatives(th, th0):
+    """g′(c) and g″(c) of g(c) = (arccos c − θ0)² at θ = arccos c (3D bending law)."""
+    from semiflex.errors import NumericalError
+
+    sn, cs = np.sin(th), np.cos(th)
+    series = (th0 == 0.0) & (th < _BEND_SERIES_MAX)
+    t2 = th * th
+    gp = np.empty_like(th)
+    gpp = np.empty_like(th)
+    gp[series] = -2.0 * np.polynomial.polynomial.polyval(t2[series], _TH_OVER_SIN)
+    gpp[series] = 2.0 * np.polynomial.polynomial.polyval(t2[series], _SIN_MINUS)
+    o = ~series
+    if np.any(o):
+        if np.any(sn[o] <= 1e-8):
+            raise NumericalError("bend (3D): a bent reference element is straight or folded back "
+                                 "(θ = 0 or π): its angle energy has a kink there")
+        dth = th[o] - th0[o]
+        gp[o] = -2.0 * dth / sn[o]
+        gpp[o] = 2.0 * (sn[o] - dth * cs[o]) / sn[o] ** 3
+    return gp, gpp
+
 
 def _length(v: np.ndarray) -> np.ndarray:
     """|v| of each row of v (n, D): hypot in 2D (as every stored 2D result was computed),
@@ -162,6 +240,11 @@ def _length(v: np.ndarray) -> np.ndarray:
     if v.shape[1] == 2:
         return np.hypot(v[:, 0], v[:, 1])
     return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def _angle_3d(d1, d2):
+    """Angle between 3-vectors, θ = atan2(|d1 × d2|, d1 · d2) ∈ [0, π] (accurate near 0 and π)."""
+    return np.arctan2(_length(np.cross(d1, d2)), np.einsum("ij,ij->i", d1, d2))
 
 
 def _turning_angle(d1, d2):
