@@ -21,7 +21,7 @@ import pytest
 
 from semiflex import Box
 from semiflex.energy.model import EnergyModel
-from semiflex.energy.terms import HookeanStretch
+from semiflex.energy.terms import Bending, HookeanStretch
 from semiflex.errors import InputError
 from semiflex.solve.minimize import minimize_newton
 from semiflex.solve.response import linear_response
@@ -195,3 +195,98 @@ def test_3d_overdamped_dynamics_time_domain_equals_frequency_domain():
     exact = frequency_response(model, D, np.array([w]))[0]
     assert o.G_storage == pytest.approx(exact.real, rel=2e-3) and o.G_loss == pytest.approx(exact.imag, rel=2e-2)
     assert lr.G < o.G_storage < lr.G_born and o.G_loss > 0
+
+
+def _sc_filament_lattice(n, a, mu=1.0, kappa=0.01):
+    """Simple cubic lattice of straight periodic filaments along x, y and z (n³ nodes, spacing
+    a), joined by freely rotating pins at every node: stretch along each filament and bending
+    between its consecutive segments only."""
+    idx = np.arange(n**3).reshape(n, n, n)
+    seg, seg_d0, bend, bend_d0 = [], [], [], []
+    for ax in range(3):
+        e = np.zeros(3)
+        e[ax] = a
+        line = np.moveaxis(idx, ax, -1).reshape(-1, n)  # one row per filament, nodes in order
+        for row in line:
+            for i in range(n):
+                seg.append((row[i], row[(i + 1) % n]))
+                seg_d0.append(e)
+                bend.append((row[i - 1], row[i], row[(i + 1) % n]))
+                bend_d0.append((e, e))
+    ns, nb = len(seg), len(bend)
+    st = HookeanStretch(nodes=np.array(seg), weights=np.broadcast_to([[-1.0, 1.0]], (ns, 1, 2)),
+                        d0=np.array(seg_d0)[:, None, :], group=np.zeros(ns, np.int64), mu=np.full(ns, mu))
+    be = Bending(nodes=np.array(bend), weights=np.broadcast_to([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]], (nb, 2, 3)),
+                 d0=np.array(bend_d0), group=np.zeros(nb, np.int64), kappa=np.full(nb, kappa))
+    net = SimpleNamespace(n_nodes=n**3, filament_nodes=np.array([0]), box=Box.cube(n * a),
+                          species=(SimpleNamespace(name="f", mu=mu),))
+    return net, [st, be]
+
+
+def test_simple_cubic_filament_lattice_has_no_shear_modulus():
+    """Straight filaments along the axes joined by freely rotating pins: simple shear tilts the
+    y-filaments rigidly (no bending, stretch only at O(γ⁴)), so G is exactly 0 — reported as 0,
+    not as a round-off modulus — while C_xxxx = μ/a² (the x-filaments per volume) and there
+    is no Poisson coupling."""
+    a, mu = 0.5, 2.0
+    net, terms = _sc_filament_lattice(3, a, mu=mu)
+    lr = linear_response(EnergyModel(net, terms, pinned=0))
+    assert lr.G == 0.0 and lr.G_born == 0.0
+    C = lr.C
+    for i in range(3):
+        assert C[i, i, i, i] == pytest.approx(mu / a**2, rel=1e-10)
+    assert abs(C[0, 0, 1, 1]) <= 1e-12 * mu / a**2
+
+
+def test_3d_energy_is_invariant_under_rotations_and_translations():
+    rng = np.random.default_rng(11)
+    net, terms = _sc_filament_lattice(3, 0.5)
+    model = EnergyModel(net, terms, pinned=0)
+    x = rng.normal(scale=0.03, size=model.n_free)
+    F = np.eye(3) + rng.normal(scale=0.05, size=(3, 3))
+    E = model.energy(x, F)
+    assert E > 0
+    for _ in range(3):
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        Q *= np.sign(np.linalg.det(Q))
+        u = model.displacements(x)
+        assert model.energy(model.flatten(u @ Q.T), Q @ F) == pytest.approx(E, rel=1e-12)
+    # a translation of every node (the pinned one included): re-pin by moving the others
+    c = rng.normal(size=3)
+    u = model.displacements(x)
+    # positions F·X + u + c with node 0 at u = 0: c moves every node, i.e. all bond vectors unchanged
+    assert model.energy(model.flatten(u + c - c), F) == pytest.approx(E, rel=1e-15)
+    d_before = model.bond_vectors(terms[0], u, F)
+    d_after = model.bond_vectors(terms[0], u + c, F)
+    np.testing.assert_allclose(d_after, d_before, rtol=0, atol=1e-15)
+
+
+def test_a_planar_network_in_3d_gives_the_2d_shear_modulus():
+    """A 2D network lifted into a 3D box (z = 0, box height Lz): in-plane and out-of-plane
+    motions decouple at the flat state, so the 3D linear response's C_xyxy times Lz equals the
+    2D G (the out-of-plane zero modes are handled by the pseudo-inverse)."""
+    import dataclasses
+
+    from semiflex import Monodisperse, Species
+    from semiflex.generate import Density, NetworkSpec, build_network
+
+    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
+    net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),), seed=3,
+                                        max_segment_lb=0, interior_nodes=1))
+    m2 = EnergyModel(net2)
+    lr2 = linear_response(m2)
+    Lz = 0.7
+    lift = [dataclasses.replace(t, d0=np.concatenate([t.d0, np.zeros(t.d0.shape[:2] + (1,))], axis=2))
+            for t in m2.terms]
+    net3 = SimpleNamespace(n_nodes=net2.n_nodes, filament_nodes=net2.filament_nodes,
+                           box=Box(net2.box.Lx, net2.box.Ly, Lz), species=net2.species)
+    m3 = EnergyModel(net3, lift, pinned=m2.pinned)
+    # the 2D generator's straight filaments have turning angles of round-off size (~1e-14 rad),
+    # which the 3D law takes as straight (θ0 = 0): at x = 0 the forces are ~1e-13 pN, which the
+    # equilibrium test (relative to μ·max|F − I|, floored at F = I) counts as 1e-2; relaxed,
+    # the energy is ~1e-29 pN·μm and the forces stall at round-off
+    r = minimize_newton(m3, np.eye(3), tol=1e-12)
+    assert r.energy < 1e-25 and r.residual < 1e-3
+    lr3 = linear_response(m3, x=r.x, tol=1e-3)
+    assert lr3.C[0, 1, 0, 1] * Lz == pytest.approx(lr2.G, rel=1e-8)
+    assert lr3.G_born * Lz == pytest.approx(lr2.G_born, rel=1e-12)
