@@ -69,6 +69,10 @@ __all__ = [
     "rho_for_L_over_lc",
     "rho_for_L_over_lambda",
     "critical_buckling_strain",
+    "ISOSTATIC_Z_3D",
+    "crossings_per_rod_3d",
+    "L_over_lc_rods_3d",
+    "g_affine_rods_3d",
 ]
 
 _EPSREL = 1e-12
@@ -1035,3 +1039,68 @@ def critical_buckling_strain(lb, l):
     lb = _pos("bending length lb", lb)
     l = _pos("segment length l", l)
     return _scalar_out(2.0 * np.pi ** 2 * (np.asarray(lb) / np.asarray(l)) ** 2)
+
+
+
+# ----------------------------------------------------------------------------- 3D rod networks
+#: Maxwell's isostatic coordination of central-force networks in three dimensions, z = 2D = 6
+ISOSTATIC_Z_3D = 6
+
+
+def crossings_per_rod_3d(rho, L, r_c):
+    """Mean number ω of other rods that pass within the capture distance r_c of a rod of length
+    L in an isotropic 3D network of length density ρ (total rod length per volume, μm⁻²):
+
+        ω = (π/2) ρ L r_c       (docs/theory_3d.md, eq. 3D.1)
+
+    The excluded volume of two randomly oriented segments of lengths L and L′ whose axes come
+    within r_c is 2 r_c L L′ ⟨sin ψ⟩ with ⟨sin ψ⟩ = π/4 over the sphere (L, L′ ≫ r_c); summed over
+    the other rods, whose number per volume times mean length is ρ, it gives ω.
+
+    Parameters
+    ----------
+    rho : float or array_like
+        Length density ρ, μm of rod per μm³.
+    L : float or array_like
+        Rod length, μm.
+    r_c : float or array_like
+        Capture distance between rod axes, μm.
+    """
+    rho = _pos("length density rho", rho)
+    L = _pos("rod length L", L)
+    r_c = _pos("capture distance r_c", r_c)
+    return _scalar_out(0.5 * np.pi * np.asarray(rho) * np.asarray(L) * np.asarray(r_c))
+
+
+def L_over_lc_rods_3d(rho, L, r_c):
+    """L/ℓ_c of an isotropic monodisperse 3D rod network (docs/theory_3d.md, eq. 3D.2): the
+    crossings along a rod are Poisson with mean ω (:func:`crossings_per_rod_3d`) and uniform
+    along it, exactly as in 2D, so (A.16) holds with ω in place of λ = 2ρL²/π:
+
+        L/ℓ_c = [ω − (1 − e^{−ω})] / [1 + e^{−ω} − (2/ω)(1 − e^{−ω})],
+
+    the dangling ends pruned (ℓ_c is the mean distance between consecutive crosslinks of the
+    rods with at least two). Tends to 3 as ω → 0 and to ω + 1 at high density."""
+    om = np.asarray(crossings_per_rod_3d(rho, L, r_c), dtype=float)
+    return _scalar_out(_pair_count(om) / _span_factor(om))
+
+
+def g_affine_rods_3d(mu, rho):
+    """Affine shear modulus of an isotropic 3D network of stretchable rods, pN/μm²:
+
+        G_affine = μ ρ ⟨n_x² n_y²⟩ = μ ρ / 15      (docs/theory_3d.md, eq. 3D.3)
+
+    (a segment along n is stretched by the strain γ n_x n_y under simple shear γ; ⟨n_x² n_y²⟩ =
+    1/15 over the sphere, against ⟨cos²θ sin²θ⟩ = 1/8 on the circle in 2D). ρ is the length
+    density of the load-bearing rods (the span between their outermost crosslinks), μm⁻².
+
+    Parameters
+    ----------
+    mu : float or array_like
+        Stretching modulus μ, pN.
+    rho : float or array_like
+        Load-bearing length density, μm⁻².
+    """
+    mu = _pos("stretching modulus mu", mu)
+    rho = _pos("length density rho", rho)
+    return _scalar_out(np.asarray(mu) * np.asarray(rho) / 15.0)
