@@ -19,9 +19,10 @@ def tables() -> dict:
     """name → (Table subclass) of every table described by semiflex.schema."""
     from semiflex.protocols.creep import CreepTable
     from semiflex.protocols.rheology import RheologyTable
+    from semiflex.study import StudyTable
     from semiflex.study_tasks import TASKS
 
-    out = {"creep": CreepTable, "rheology": RheologyTable}
+    out = {"creep": CreepTable, "rheology": RheologyTable, "study": StudyTable}
     out.update({f"task_options.{t.name}": t.Options for t in TASKS.values() if t.options})
     return out
 

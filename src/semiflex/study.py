@@ -43,13 +43,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from typing import Annotated, Any, Literal, Optional
+
+from pydantic import Field, field_validator
+
 from semiflex.errors import ConfigError, SemiflexError
 from semiflex.progress import ProgressCallback, report
+from semiflex.schema import Table, parse
 from semiflex.provenance import code_version
 from semiflex.study_tasks import TASKS, composition_metrics
 
-_TOP = {"name", "figure", "title", "description", "task", "task_options", "base", "series", "grid",
-        "presets", "plot", "claims"}
 
 
 @dataclass(frozen=True)
@@ -128,10 +131,84 @@ _NAME = re.compile(r"[A-Za-z0-9_.-]{1,100}")
 _MAX_RUNS = 100_000
 
 
-def _need_table(doc: dict, keys, where: str) -> None:
-    for k in keys:
-        if k in doc and not isinstance(doc[k], dict):
-            raise ConfigError(f"{where}: '{k}' must be a table, got {type(doc[k]).__name__}")
+def _plain_name(v, what: str):
+    """``v`` if it is a plain name (it becomes part of output paths), else ValueError saying
+    ``what`` (e.g. "name must be a plain folder name") must be one."""
+    if not (isinstance(v, str) and _NAME.fullmatch(v) and v not in (".", "..")):
+        raise ValueError(f"{what} (letters, digits, '_', '-', '.'; at most 100 characters)")
+    return v
+
+
+_Grid = dict[str, Annotated[list[Any], Field(min_length=1)]]
+
+
+class _SeriesTable(Table):
+    """A ``[[series]]`` entry: a label, network settings, task options and grid lists of its own."""
+
+    label: str = ""
+    set: dict[str, Any] = Field(default_factory=dict, description="dotted network-config keys → values")
+    options: dict[str, Any] = Field(default_factory=dict, description="task options of this series")
+    grid: _Grid = Field(default_factory=dict, description="grid lists replacing the study's")
+
+
+class _PresetTable(Table):
+    """A ``[presets.NAME]`` table: settings, grid lists and task options of the preset."""
+
+    set: dict[str, Any] = Field(default_factory=dict)
+    grid: _Grid = Field(default_factory=dict)
+    task_options: dict[str, Any] = Field(default_factory=dict)
+
+
+class _PlotTable(Table):
+    """``[plot]``: what the study's figure draws."""
+
+    kind: Literal["line", "contour", "curves", "field"] = "line"
+    x: Optional[str] = None
+    y: Optional[str] = None
+    z: Optional[str] = None
+    logx: Optional[bool] = None
+    logy: Optional[bool] = None
+    show_failed: Optional[bool] = None
+
+
+class StudyTable(Table):
+    """The top level of a study file (the structure; every run's network configuration is
+    validated by :func:`semiflex.config.spec_from_dict`, the task options by the task's own
+    schema, the claims by :func:`semiflex.reproduction.parse_claims`)."""
+
+    name: Any = Field(description="plain folder name of the study's results")
+    figure: str = ""
+    title: str = ""
+    description: str = ""
+    task: str = Field(description="a registered task (semiflex.study_tasks.TASKS)")
+    task_options: dict[str, Any] = Field(default_factory=dict)
+    base: dict[str, Any] = Field(description="the network configuration every run starts from")
+    series: list[_SeriesTable] = Field(default_factory=list)
+    grid: _Grid = Field(description="grid lists: one run per combination")
+    presets: dict[str, _PresetTable] = Field(default_factory=dict)
+    plot: _PlotTable = Field(default_factory=_PlotTable)
+    claims: list[dict[str, Any]] = Field(default_factory=list)
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        return _plain_name(v, "name must be a plain folder name")
+
+    @field_validator("presets")
+    @classmethod
+    def _preset_names(cls, v):
+        for k in v:
+            _plain_name(k, "preset names must be plain names")
+        return v
+
+    @field_validator("task")
+    @classmethod
+    def _task(cls, v):
+        if v not in TASKS:
+            raise ValueError(f"task must be one of {tuple(TASKS)}")
+        return v
+
+
 
 
 def load_study(path: str | Path, preset: str = "quick") -> Study:
@@ -144,67 +221,38 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
     p = Path(path)
     doc = read_toml(p, "study")
     where = str(p)
-    unknown = set(doc) - _TOP
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP)}")
-    for k in ("name", "task", "base", "grid"):
-        if k not in doc:
-            raise ConfigError(f"{where}: missing '{k}'")
-    name = doc["name"]
-    if not (isinstance(name, str) and _NAME.fullmatch(name) and name not in (".", "..")):
-        raise ConfigError(f"{where}: name must be a plain folder name (letters, digits, '_', '-', '.'; "
-                          f"at most 100 characters), got {name!r}")
-    _need_table(doc, ("base", "grid", "task_options", "presets", "plot"), where)
-    if not isinstance(doc.get("series", []), list) or not all(isinstance(x, dict) for x in doc.get("series", [])):
-        raise ConfigError(f"{where}: [[series]] must be an array of tables")
-    if not isinstance(doc.get("claims", []), list) or not all(isinstance(x, dict) for x in doc.get("claims", [])):
-        raise ConfigError(f"{where}: [[claims]] must be an array of tables")
-    for pname, pre in doc.get("presets", {}).items():
-        if not isinstance(pre, dict):
-            raise ConfigError(f"{where}: presets.{pname} must be a table")
-        _need_table(pre, ("set", "grid", "task_options"), f"{where}: presets.{pname}")
-    for sr in doc.get("series", []):
-        _need_table(sr, ("set", "options"), f"{where}: series")
+    try:
+        parse(StudyTable, doc, "study")
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
     task = doc["task"]
-    if task not in TASKS:
-        raise ConfigError(f"{where}: task must be one of {tuple(TASKS)}, got {task!r}")
     presets = doc.get("presets", {})
-    # preset names become parts of output file names (study plot): plain names only
-    for pn in (preset, *presets):
-        if not (isinstance(pn, str) and _NAME.fullmatch(pn) and pn not in (".", "..")):
-            raise ConfigError(f"{where}: preset names must be plain names (letters, digits, '_', '-', '.'; "
-                              f"at most 100 characters), got {pn!r}")
+    # preset names become parts of output file names (study plot): plain names only (the
+    # file's preset names are checked by the schema, the one asked for here)
+    try:
+        _plain_name(preset, "preset names must be plain names")
+    except ValueError as exc:
+        raise ConfigError(f"{where}: {exc}, got {preset!r}") from None
     if preset not in presets and preset not in ("quick", "full"):
         raise ConfigError(f"{where}: unknown preset {preset!r}; defined: {sorted(presets)}")
     pre = presets.get(preset, {})
-    bad = set(pre) - {"set", "grid", "task_options"}
-    if bad:
-        raise ConfigError(f"{where}: presets.{preset}: unknown key(s) {sorted(bad)}")
     base = copy.deepcopy(doc["base"])
     for k, v in pre.get("set", {}).items():
         _set_path(base, k, v, f"{where}: presets.{preset}.set")
     grid = dict(doc["grid"])
     grid.update(pre.get("grid", {}))
-    for k, v in grid.items():
-        if not isinstance(v, list) or not v:
-            raise ConfigError(f"{where}: grid '{k}' must be a non-empty list")
     options = dict(doc.get("task_options", {}))
     options.update(pre.get("task_options", {}))
     series = doc.get("series") or [{"label": doc["name"]}]
     runs = []
     study_grid = grid
     for s in series:
-        bad = set(s) - {"label", "set", "options", "grid"}
-        if bad:
-            raise ConfigError(f"{where}: series: unknown key(s) {sorted(bad)}")
         label = str(s.get("label", ""))
         # a series may replace some grid lists (e.g. a costly series on fewer densities)
         grid = {**study_grid, **s.get("grid", {})}
         for k, v in s.get("grid", {}).items():
             if k not in study_grid:
                 raise ConfigError(f"{where}: series {label!r}: grid key {k!r} is not in the study's [grid]")
-            if not isinstance(v, list) or not v:
-                raise ConfigError(f"{where}: series {label!r}: grid '{k}' must be a non-empty list")
         keys = list(grid)
         s_opts = {**options, **s.get("options", {})}
         try:  # types, bounds, and no option the task does not read (a misspelt one would run the default)
@@ -231,11 +279,6 @@ def load_study(path: str | Path, preset: str = "quick") -> Study:
             rid = run_id(cfg, task, s_opts)
             runs.append(RunSpec(rid, doc["name"], label, point, cfg, task, s_opts))
     plot = dict(doc.get("plot", {}))
-    bad = set(plot) - {"kind", "x", "y", "z", "logx", "logy", "show_failed"}
-    if bad:
-        raise ConfigError(f"{where}: [plot]: unknown key(s) {sorted(bad)}")
-    if plot.get("kind", "line") not in ("line", "contour", "curves", "field"):
-        raise ConfigError(f"{where}: [plot].kind must be 'line', 'contour', 'curves' or 'field'")
     from semiflex.reproduction import parse_claims
 
     claims = parse_claims(doc.get("claims", []), where, [str(s.get("label", "")) for s in series])
