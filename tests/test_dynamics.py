@@ -300,3 +300,15 @@ def test_entropic_stretching_in_the_overdamped_dynamics(net_model):
     assert abs(Ge - Gh) > 1e-3 * Gh  # the two laws give different networks
     o = oscillate(PermanentField(me), D, 1e-3 * lam, 1e-5, steps_per_cycle=32)
     assert o.G_storage == pytest.approx(Ge, rel=2e-3)
+
+
+def test_relaxation_modes_are_reproducible(net_model):
+    """ARPACK from a fixed start vector: two calls give the same rates and modes bit for bit
+    (with its own random start they differed in the last digits, and so did every step
+    response timed by the slowest rate)."""
+    net, m, D, lam = net_model
+    a, Va = relaxation_modes(m, D, k=2)
+    b, Vb = relaxation_modes(m, D, k=2)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(Va, Vb)
+    assert a[0] == pytest.approx(lam, rel=1e-10)

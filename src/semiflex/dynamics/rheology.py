@@ -256,7 +256,9 @@ def frequency_response(model, drag, omegas, *, x=None, F=None, fixed=None) -> np
 
 def relaxation_modes(model, drag, k: int = 6, *, x=None, F=None, fixed=None):
     """The k slowest relaxation rates λ (1/s, ascending) and modes (n, k) of
-    E_xx v = λ D v (D-orthonormal), at the state (x, F). Relaxation times τ = 1/λ."""
+    E_xx v = λ D v (D-orthonormal), at the state (x, F). Relaxation times τ = 1/λ.
+    ARPACK starts from a fixed pseudo-random vector (seed 0) instead of its own random one, so
+    repeated calls agree bit for bit (and so do the step responses timed by λ)."""
     H, D, b, c = _reduced(model, drag, x, F, fixed)
     n = H.shape[0]
     if k >= n - 1:
@@ -265,7 +267,8 @@ def relaxation_modes(model, drag, k: int = 6, *, x=None, F=None, fixed=None):
         lam, V = sla.eigh(H.toarray(), D.toarray())
         return lam[:k], V[:, :k]
     try:
-        lam, V = spla.eigsh(H, k=k, M=D, sigma=0.0, which="LM")
+        v0 = np.random.default_rng(0).standard_normal(n)
+        lam, V = spla.eigsh(H, k=k, M=D, sigma=0.0, which="LM", v0=v0)
     except RuntimeError as exc:
         raise NotRigidError(f"E_xx is singular (floppy modes): {exc}") from None
     o = np.argsort(lam)
