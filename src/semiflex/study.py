@@ -214,9 +214,7 @@ class StudyTable(Table):
 def load_study(path: str | Path, preset: str = "quick") -> Study:
     """Parse and validate a study file; every run's configuration is validated here, so a bad
     study fails with one clear error before anything runs."""
-    from semiflex.config import spec_from_dict
-
-    from semiflex.config import read_toml
+    from semiflex.config import read_toml, spec_from_dict
 
     p = Path(path)
     doc = read_toml(p, "study")

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiflex.errors import InputError
+from semiflex.errors import InputError, NumericalError
 
 
 def _ro(a, dtype=float):
@@ -214,8 +214,6 @@ _SIN_MINUS = (1 / 3, 2 / 15, 2 / 63, 4 / 675, 2 / 2079, 2764 / 19348875)
 
 def _bend_g_derivatives(th, th0):
     """g′(c) and g″(c) of g(c) = (arccos c − θ0)² at θ = arccos c (3D bending law)."""
-    from semiflex.errors import NumericalError
-
     sn, cs = np.sin(th), np.cos(th)
     series = (th0 == 0.0) & (th < _BEND_SERIES_MAX)
     t2 = th * th

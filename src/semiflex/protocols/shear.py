@@ -19,7 +19,7 @@ import numpy as np
 
 from semiflex.box import rotated_shear, shear_axes
 from semiflex.errors import ConvergenceError, InputError
-from semiflex.driver import Driver
+from semiflex.driver import Driver, Each
 from semiflex.progress import ProgressCallback, report
 from semiflex.solve.minimize import MinimizeResult, minimize_lbfgsb, minimize_newton
 
@@ -100,46 +100,24 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, dir
 
         solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     gammas = np.array([check_strain(g) for g in np.atleast_1d(gammas)], float)
-    sweep = _Sweep(model, gammas, run, phi, director, tol, model.zeros() if x0 is None else np.asarray(x0, float),
-                   progress, solver_kw)
+    t, n = shear_axes(phi, director)
+    x = model.zeros() if x0 is None else np.asarray(x0, float)
+
+    def equilibrium(g):
+        """One step: the equilibrium at strain g, started from the previous one; (result, σ)."""
+        nonlocal x
+        F = rotated_shear(g, phi, director)
+        r = run(model, F, x, tol=tol, progress=progress, **solver_kw)
+        x = r.x
+        return r, float(t @ model.gradient_F(x, F) @ n) / model.area
+
+    sweep = Each(gammas, equilibrium)
     Driver(sweep).attach(lambda s: report(progress, "sweep", s.nsteps, len(gammas), gamma=float(gammas[s.nsteps - 1]),
-                                          energy=float(s.E[-1]), converged=s.steps[-1].converged),
+                                          energy=float(s.last[0].energy), converged=s.last[0].converged),
                          at_start=False).run()
-    return StrainSweep(gammas, np.array(sweep.E), np.array(sweep.S), model.area, float(phi), tuple(sweep.steps),
-                       tuple(sweep.states), float(director))
-
-
-class _Sweep:
-    """:class:`semiflex.driver.Stepper` of :func:`strain_sweep`: one step is the equilibrium
-    at the next strain, started from the previous one."""
-
-    def __init__(self, model, gammas, run, phi, director, tol, x, progress, solver_kw):
-        self.model, self.gammas, self.run, self.phi, self.director = model, gammas, run, phi, director
-        self.tol, self.x, self.progress, self.solver_kw = tol, x, progress, solver_kw
-        self.t, self.n = shear_axes(phi, director)
-        self.steps, self.E, self.S, self.states = [], [], [], []
-
-    @property
-    def nsteps(self) -> int:
-        return len(self.steps)
-
-    @property
-    def finished(self) -> bool:
-        return len(self.steps) >= len(self.gammas)
-
-    def start(self) -> None:
-        pass
-
-    def advance(self) -> None:
-        model = self.model
-        F = rotated_shear(self.gammas[len(self.steps)], self.phi, self.director)
-        r = self.run(model, F, self.x, tol=self.tol, progress=self.progress, **self.solver_kw)
-        self.steps.append(r)
-        self.x = r.x
-        self.states.append(self.x)
-        self.E.append(r.energy)
-        dEdF = model.gradient_F(self.x, F)
-        self.S.append(float(self.t @ dEdF @ self.n) / model.area)
+    steps = tuple(r for r, _ in sweep.results)
+    return StrainSweep(gammas, np.array([r.energy for r in steps]), np.array([sg for _, sg in sweep.results]),
+                       model.area, float(phi), steps, tuple(r.x for r in steps), float(director))
 
 
 @dataclass(frozen=True)
