@@ -1,10 +1,10 @@
 """Newton's shift policy under finite shear: factorisations and time, old policy beside the current.
 
 :func:`semiflex.solve.minimize.minimize_newton` factorises E_uu + τI; τ follows the most negative
-curvature (module constants TAU_DECREASE, TAU_INCREASE, TAU_FLOOR). At finite strain the
+curvature (the ladder of the shift policy, semiflex.solve.linalg.SHIFT). At finite strain the
 affine start buckles filaments and E_uu stays indefinite for many iterations, so the policy
 decides how many factorisations fail before one succeeds and how strongly τ damps the step.
-This script runs the same strain steps with the earlier policy (100, 10, 0) and the current one
+This script runs the same strain steps with the earlier ladder (÷100, ×10) and the current one
 on the same networks, interleaved (old, new, new, old, ...), and prints iterations,
 factorisations (failed ones included), wall time and the energy reached. Both must converge;
 where the energies differ beyond 1e-9 (relative) the two reached different local minima, and the
@@ -30,10 +30,12 @@ from semiflex import Box, Monodisperse, Species
 from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.shear import strain_sweep
-from semiflex.solve.linalg import SymmetricSolver
+from semiflex.solve.linalg import SHIFT, ShiftPolicy, SymmetricSolver
 
-OLD = (100.0, 10.0, 0.0)  # ÷, ×, floor (τ was never set back to 0); both start at TAU_START
-NEW = (mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR)
+# the earlier ladder: ÷100, ×10 (it also never set τ back to 0; here it does, below the
+# policy's negligible level, as the current one does)
+OLD = ShiftPolicy(shrink=100.0, grow=10.0)
+NEW = SHIFT
 CASES = [  # (box W μm, L/λ, seed, γ)
     (8.0, 8.0, 1, 0.05),
     (6.0, 8.0, 3, 0.1),
@@ -43,7 +45,7 @@ CASES = [  # (box W μm, L/λ, seed, γ)
 
 
 def one(model, gamma: float, policy) -> dict:
-    mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR = policy
+    mz.SHIFT = policy
     solver = SymmetricSolver("auto")
     count = [0]
     factor = solver.factor
@@ -56,7 +58,7 @@ def one(model, gamma: float, policy) -> dict:
     t0 = time.perf_counter()
     s = strain_sweep(model, [gamma], method="newton", solver=solver)
     dt = time.perf_counter() - t0
-    mz.TAU_DECREASE, mz.TAU_INCREASE, mz.TAU_FLOOR = NEW
+    mz.SHIFT = NEW
     return {"s": dt, "it": s.steps[-1].iterations, "fac": count[0], "E": float(s.energy[-1]),
             "converged": bool(s.converged), "backend": solver.backend}
 
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2, help="interleaved pairs per network (default 2)")
     ap.add_argument("--quick", action="store_true", help="only the 6 μm networks")
     args = ap.parse_args(argv)
-    print(f"Newton shift policy (τ ÷, ×, floor): old {OLD} vs current {NEW}; load average "
+    print(f"Newton shift ladder (τ ÷, ×): old {(OLD.shrink, OLD.grow)} vs current {(NEW.shrink, NEW.grow)}; load average "
           f"{'%.2f %.2f %.2f' % os.getloadavg()}")
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     for W, Ll, seed, g in CASES:

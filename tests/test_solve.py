@@ -262,7 +262,7 @@ def test_newton_through_indefinite_hessian(spring, lbfgs_cache, backend):
 
 def test_newton_end_game_is_fast_through_an_indefinite_start(spring):
     """Through the indefinite start at γ = 0.3 the shift τ must rise above zero and shrink as
-    the minimum nears (the policy of solve.minimize, TAU_*): the last steps are Newton steps
+    the minimum nears (the ladder of solve.linalg.SHIFT): the last steps are Newton steps
     with a vanishing shift, so each of the last two cuts the residual at least 100× on the
     way to a tight tolerance (a shift kept at the scale of the soft modes gives the slow,
     linear end game that 1e-10 would take tens of iterations to reach)."""
@@ -502,3 +502,40 @@ def test_cholespy_refusal_prints_nothing():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
     assert r.returncode == 0 and r.stderr.strip().endswith("refused True"), r.stderr
     assert r.stdout == ""
+
+
+def test_the_shift_policy_ladder_and_regulariser():
+    """semiflex.solve.linalg.SHIFT, the one shift policy: the escalation ladder finds the first
+    rung (1e-10 × mean|diag| × 3^k) above a negative eigenvalue; the regulariser is 1e-10 of
+    the median diagonal, which a stiff minority does not move, and climbs only to the
+    round-off level 1e-10 × mean|diag| — a matrix that needs more has negative curvature."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import SHIFT, NotPositiveDefinite
+
+    rng = np.random.default_rng(3)
+    n = 30
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = np.linspace(1.0, 2.0, n)
+    w[4] = -0.3
+    A = sp.csc_matrix(((Q * w) @ Q.T + ((Q * w) @ Q.T).T) / 2)
+    s = SHIFT.scale(A)
+    assert s == pytest.approx(np.abs(A.diagonal()).mean())
+    solver = SymmetricSolver("superlu")
+    _, tau = SHIFT.escalate(lambda t: solver.factor(A, shift=t), A)
+    k = int(np.ceil(np.log(0.3 / (1e-10 * s)) / np.log(3.0)))
+    ladder = 1e-10 * s * 3.0 ** np.arange(k - 1, k + 2)
+    assert tau == pytest.approx(ladder[ladder > 0.3][0], rel=1e-12)
+    # from a previous τ the ladder starts at τ/3: one rung down, then back up
+    _, tau2 = SHIFT.escalate(lambda t: solver.factor(A, shift=t), A, tau=tau)
+    assert tau2 == pytest.approx(tau, rel=1e-12)
+    assert not SHIFT.semidefinite(solver, A)
+    with pytest.raises(NotPositiveDefinite):
+        SHIFT.regularised(lambda t: solver.factor(A, shift=t), A)
+    # a singular semidefinite matrix with a stiff minority: ε from the median, not the mean
+    d = np.r_[np.zeros(2), np.ones(n - 7), np.full(5, 1e6)]
+    B = sp.csc_matrix(sp.diags(d))
+    assert SHIFT.typical(B) == 1.0 and SHIFT.scale(B) > 1e5
+    _, eps = SHIFT.regularised(lambda t: solver.factor(B, shift=t), B)
+    assert eps == pytest.approx(1e-10)
+    assert SHIFT.semidefinite(solver, B)

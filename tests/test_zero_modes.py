@@ -72,6 +72,31 @@ def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, ta
     assert em.G == pytest.approx(lr.G, rel=2e-3)
 
 
+@pytest.mark.parametrize("seed, ratio, frac, target", [(37, 10.0, 0.35, 3.0), (17, 5.0, 0.36, 3.5)])
+def test_the_non_affine_field_of_a_hinged_network_is_the_minimum_norm_one(seed, ratio, frac, target):
+    """With zero modes the non-affine field is −E_uu⁺E_uF (no component along the modes, which
+    shear does not drive). The preconditioned CG amplifies round-off along them by 1/ε: with
+    the earlier ε (1e-12 × the median diagonal) the field came out 5–11× off the pseudo-inverse
+    one on these networks (Γ maps, the non-affine ratio) while G was right to 1e-11; with the
+    shift policy's ε (1e-11 × the mean) it is within 3e-7. Checked against a dense
+    eigen-decomposition, for every backend that takes the pseudo-inverse path."""
+    model = EnergyModel(_net(seed, ratio, frac, target))
+    H, HuF, _ = model.second_derivatives(model.zeros(), np.eye(2))
+    w, V = np.linalg.eigh(H.toarray())
+    keep = w > 1e-13 * w.max()
+    Y = V[:, keep] @ ((V[:, keep].T @ HuF) / w[keep, None])
+    N = V[:, ~keep]
+    for be in available_backends():
+        lr = linear_response(model, backend=be)
+        if not lr.zero_modes:
+            continue
+        Yl = -lr.nonaffine_basis
+        assert np.abs(N.T @ Yl).max() <= 1e-5 * np.abs(Y).max()  # no zero-mode component
+        np.testing.assert_allclose(Yl, Y, rtol=0, atol=1e-5 * np.abs(Y).max())
+        np.testing.assert_allclose(model.flatten(lr.nonaffine_per_strain), -Y[:, 1], rtol=0,
+                                   atol=1e-5 * np.abs(Y).max())
+
+
 def test_positive_definite_networks_are_unchanged(tmp_path):
     net = _net(1, 5.0, 0.36, 8.0)
     lr = linear_response(EnergyModel(net))
@@ -150,17 +175,16 @@ def test_soft_modes_far_below_the_shift_are_resolved():
     the coupling is built so that the exact moduli are the identity / A."""
     import scipy.sparse as sp
 
-    from semiflex.solve.response import ZERO_MODE_SHIFT, _response_with_zero_modes
+    from semiflex.solve.linalg import SHIFT
+    from semiflex.solve.response import _response_with_zero_modes
 
     rng = np.random.default_rng(4)
     n = 60
     w = rng.uniform(0.5, 2.0, n)
-    scale = float(np.median(w[3:]))
-    soft = np.array([1e-3, 1e-2, 0.1, 1.0, 10.0]) * ZERO_MODE_SHIFT
-    w[3:8] = soft * scale
+    soft = np.array([1e-3, 1e-2, 0.1, 1.0, 10.0]) * SHIFT.regularise
     w[:3] = 0.0  # exact zero modes, not coupled to the cell deformation
-    scale = float(np.median(w[w > 0]))
-    w[3:8] = soft * scale  # relative to the median the factorisation uses
+    for _ in range(3):  # relative to the mean diagonal the shift policy uses (a fixed point)
+        w[3:8] = soft * SHIFT.scale(sp.diags(w))
     B = rng.normal(size=(n, 4)) * np.sqrt(w)[:, None]  # b_k ~ √λ_k: every mode contributes O(1)
     B[:3] = 0.0
     live = w > 0

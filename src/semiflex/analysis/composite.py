@@ -48,7 +48,7 @@ from semiflex.affine import affine_modulus
 from semiflex.box import Box
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
-from semiflex.solve.linalg import SymmetricSolver
+from semiflex.solve.linalg import SHIFT, SymmetricSolver
 from semiflex.solve.response import LinearResponse, linear_response
 
 __all__ = ["MATRIX", "IMPURITY", "KAPPA_RATIO", "LENGTH_RATIO", "composite_species", "composite_spec",
@@ -153,7 +153,7 @@ def robust_linear_response(model: EnergyModel, backend: str = "auto") -> tuple[L
     except NotRigidError:
         pass
     H = model.hessian(model.zeros(), np.eye(2))
-    d = float(np.abs(H.diagonal()).mean())
+    d = SHIFT.scale(H)  # the shift policy's scale, mean |diag|
     res = []
     for s in _SHIFTS:
         try:

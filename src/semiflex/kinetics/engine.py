@@ -47,6 +47,7 @@ from semiflex.kinetics.evaluator import SpringEnergy, affine
 from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
 from semiflex.driver import Driver
 from semiflex.progress import ProgressCallback, report
+from semiflex.solve.linalg import SHIFT as _SHIFT
 
 __all__ = ["Phase", "Schedule", "EngineOptions", "LabileSimulation", "SERIES_FIELDS", "EVENT_FIELDS",
            "load_checkpoint"]
@@ -145,7 +146,7 @@ class EngineOptions:
     method: str = "auto"
     border: str = "factor"
     ordering: str = "nesdis"
-    shift: float = 1e-8
+    shift: float = _SHIFT.regularise  # the shift policy's zero-mode regulariser (1e-10 × the median diagonal)
     tol: float = 1e-5
     refactor_every: int = 256
     record_every: int = 1

@@ -37,9 +37,11 @@ u-block and eliminates d by the Schur complement S = c − bᵀK⁻¹b (two solv
 K⁻¹b after each change of K, and the right-hand side), so the u-block factor is the one
 that is updated. Strain control (``control="strain"``) keeps d fixed.
 
-A small shift ε·I (ε = ``shift`` × mean |diag|) regularises the stiffness: filaments that
-lose all but one crosslink are free to rotate (a zero mode with zero force). The shift
-only enters the step, never the gradient, so equilibria are exact.
+A small shift ε·I (ε = ``shift`` × the median diagonal, by default the shift policy's regulariser,
+:data:`semiflex.solve.linalg.SHIFT`) regularises the stiffness: filaments that lose all but
+one crosslink are free to rotate (a zero mode with zero force). A stiffness that does not
+factorise (buckled, indefinite) climbs the policy's ladder. The shift only enters the step,
+never the gradient, so equilibria are exact.
 """
 
 from __future__ import annotations
@@ -92,12 +94,13 @@ class Equilibrator:
     max_rank : ``lowrank``: refactorise when more than this many columns (2 per toggled spring)
         have accumulated.
     tol : residual tolerance relative to ``f_unit`` (pN).
-    shift : regularisation ε relative to the mean |diagonal| of the stiffness.
+    shift : regularisation ε relative to the median diagonal of the stiffness (default: the
+        shift policy's regulariser, 1e-10, :data:`semiflex.solve.linalg.SHIFT`).
     """
 
     def __init__(self, energy: SpringEnergy, *, control: str = "stress", force: float = 0.0,
                  gamma: float = 0.0, F0=None, method: str = "auto", border: str = "factor",
-                 tol: float = 1e-6, f_unit: float = 0.41, shift: float = 1e-8, max_iter: int = 30,
+                 tol: float = 1e-6, f_unit: float = 0.41, shift: float = _la.SHIFT.regularise, max_iter: int = 30,
                  backend: str = "auto", ordering: str = "default", krylov_iter: int = 8, x=None,
                  max_rank: int = 128):
         if control not in CONTROLS:
@@ -280,23 +283,13 @@ class Equilibrator:
         """Assemble the stiffness at the current state and factorise it."""
         H, b, c = self.stiffness()
         A = bordered(H, b, c) if (self.bordered and self.border == "factor") else H
-        eps = self.shift_rel * float(np.abs(A.diagonal()).mean())
-        self._eps = eps
+        eps = self.shift_rel * _la.SHIFT.typical(A)
         try:
-            self._factor.factor(A, eps)
+            # an indefinite (buckled) geometric stiffness climbs the shift policy's ladder
+            _, self._eps = _la.SHIFT.escalate(lambda t: self._factor.factor(A, max(t, eps)), A)
         except NotPositiveDefinite:
-            # indefinite (buckled) geometric stiffness: grow the shift until it factorises
-            tau = max(eps, 1e-10)
-            for _ in range(30):
-                tau *= 10.0
-                try:
-                    self._factor.factor(A, tau)
-                    self._eps = tau
-                    break
-                except NotPositiveDefinite:
-                    continue
-            else:
-                raise ConvergenceError("could not factorise the stiffness even with a large shift")
+            raise ConvergenceError("could not factorise the stiffness even with a large shift") from None
+        self._eps = max(self._eps, eps)
         self._K = A
         self._b, self._c = b, c
         self._pending = []

@@ -142,7 +142,7 @@ class CreepSolverTable(Table):
     method: Optional[Literal[EQ_METHODS]] = Field(None, description="re-equilibration after an event")
     border: Optional[Literal[BORDERS]] = Field(None, description="stress control: bordered factor or Schur complement")
     ordering: Optional[Literal[ORDERINGS]] = Field(None, description="CHOLMOD fill-reducing ordering")
-    shift: Optional[Positive] = Field(None, description="regularisation ε relative to the mean |diagonal|")
+    shift: Optional[Positive] = Field(None, description="regularisation ε relative to the median diagonal of the stiffness")
     tol: Optional[Positive] = Field(None, description="equilibrium tolerance relative to k_BT/δ")
     refactor_every: Optional[PositiveInt] = Field(None, description="steps between fresh factorisations")
     record_every: Optional[PositiveInt] = Field(None, description="keep every n-th step of the time series")

@@ -17,6 +17,10 @@ pivot ≤ 0 and otherwise solves with an arbitrary component along the mode (mea
 semiflex CHOLMOD path passes a periodic grid Laplacian with a pivot of 6e-15 of the largest,
 cholespy refuses it; both refuse the hinged networks of tests/test_zero_modes.py).
 
+Every shift τ·I that semiflex adds to a stiffness matrix follows one rule, :data:`SHIFT`
+(:class:`ShiftPolicy`): the round-off threshold (against the mean |diagonal|), the zero-mode
+regulariser (against the median diagonal) and one escalation ladder for indefinite matrices.
+
 Two entry points, the only code in semiflex that calls a factorisation library:
 :class:`SymmetricSolver` (``factor(A, shift)`` → solve; supernodal LLᵀ with the ordering on
 the node graph, kept per pattern) for minimisers, linear response and dynamics, and
@@ -25,6 +29,10 @@ whose crosslinks break and rebind between solves.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -57,6 +65,110 @@ METHODS = {
 
 class NotPositiveDefinite(NumericalError):
     """The matrix is not positive definite (an unstable/floppy or buckling direction)."""
+
+
+_T = TypeVar("_T")
+
+
+@dataclass(frozen=True)
+class ShiftPolicy:
+    """The one rule by which semiflex factorises a symmetric stiffness A (pN/μm) as A + τI.
+
+    Two scales of A: ``scale(A)`` = mean |A_ii|, close to the norm that sets the round-off of
+    its assembly and factorisation, and ``typical(A)`` = the median positive A_ii, the
+    stiffness of a typical node (stiff minority elements, e.g. impurities 100× stiffer or
+    crosslink springs, move the mean by up to 1e5× and leave the median alone). Both are
+    1 where A has no positive diagonal. Two levels:
+
+    * ``negligible`` (1e-10 × scale): a curvature below −negligible·scale is negative, one
+      above it is round-off. Used to certify that A is positive semidefinite
+      (``semidefinite``: A + εI factorises; zero modes pass, a saddle does not), as the first
+      rung and the floor of the escalation ladder, and as CG's negative-curvature test.
+    * ``regularise`` (1e-10 × typical): the shift of a factor that only preconditions an
+      iteration on the exact, unshifted residual (the pseudo-inverse response's CG, the
+      kinetics' chord steps); the answer does not depend on it. Too small a shift lets
+      round-off along the zero modes, amplified by 1/ε, into the non-affine field (with
+      1e-12 × typical the field of tests/test_zero_modes.py's hinged networks came out 5–11×
+      off the pseudo-inverse one); too large a one leaves more soft bending modes below ε for
+      CG to resolve one by one (λ ≈ 7e-9 × typical at ℓ_b = 0.001 μm). ``regularised``
+      climbs from this ε to negligible·scale if round-off keeps A + εI from factorising.
+
+    ``escalate`` is the ladder for a matrix that may be indefinite (buckled filaments under
+    finite strain): from the caller's last τ divided by ``shrink`` (0 if that falls below
+    negligible·scale), τ is multiplied by ``grow`` (first rung negligible·scale) until
+    A + τI factorises and the caller accepts the result. With (3, 3) Newton needs 40
+    factorisations instead of 108 for the demo network at γ = 0.05 and 65 instead of 179 at
+    γ = 0.1 against the earlier (÷100, ×10) ladder (benchmarks/bench_newton_shift.py).
+    """
+
+    negligible: float = 1e-10
+    regularise: float = 1e-10
+    grow: float = 3.0
+    shrink: float = 3.0
+    max_rungs: int = 60
+
+    def scale(self, A) -> float:
+        """mean |A_ii| (pN/μm), or 1 where the diagonal is empty or zero."""
+        d = np.abs(A.diagonal())
+        m = float(d.mean()) if d.size else 0.0
+        return m if m > 0 else 1.0
+
+    def typical(self, A) -> float:
+        """The median positive A_ii (pN/μm), or 1 where there is none."""
+        d = A.diagonal()
+        d = d[d > 0]
+        return float(np.median(d)) if d.size else 1.0
+
+    def epsilon(self, A) -> float:
+        """The zero-mode regulariser ε = regularise × typical(A) (pN/μm)."""
+        return self.regularise * self.typical(A)
+
+    def semidefinite(self, solver, A) -> bool:
+        """Whether A has no curvature below −negligible·scale: A + negligible·scale·I
+        factorises with ``solver`` (a :class:`SymmetricSolver`)."""
+        try:
+            solver.factor(A, shift=self.negligible * self.scale(A))
+            return True
+        except NotPositiveDefinite:
+            return False
+
+    def regularised(self, factor: Callable[[float], _T], A) -> tuple[_T, float]:
+        """(factor(ε), ε) for the regulariser ε = epsilon(A), or, where round-off keeps
+        A + εI from factorising, the first rung ×grow above it that does, up to
+        negligible·scale(A); NotPositiveDefinite beyond (A has negative curvature)."""
+        eps, top = self.epsilon(A), self.negligible * self.scale(A)
+        while True:
+            try:
+                return factor(eps), eps
+            except NotPositiveDefinite:
+                if eps >= top:
+                    raise
+                eps = min(self.grow * eps, top)
+
+    def escalate(self, factor: Callable[[float], _T], A, tau: float = 0.0,
+                 accept: Callable[[_T], bool] | None = None) -> tuple[_T, float]:
+        """(factor(τ), τ) for the smallest τ on the ladder from ``tau`` / shrink at which
+        ``factor`` (a function of τ that factorises A + τI, raising NotPositiveDefinite if it
+        is not positive definite) succeeds and ``accept`` (if given) approves its result.
+        NotPositiveDefinite after ``max_rungs`` rungs."""
+        s = self.scale(A)
+        tau = tau / self.shrink
+        tau = 0.0 if tau < self.negligible * s else tau
+        for _ in range(self.max_rungs):
+            try:
+                out = factor(tau)
+                if accept is None or accept(out):
+                    return out, tau
+            except NotPositiveDefinite:
+                pass
+            tau = max(self.grow * tau, self.negligible * s)
+        raise NotPositiveDefinite(f"A + τI did not factorise (or give an accepted step) for τ up to "
+                                  f"{tau / self.grow:.3g} pN/μm ({self.max_rungs} rungs from "
+                                  f"{self.negligible:g} × the mean diagonal {s:.3g} pN/μm)")
+
+
+#: the shift policy of every factorisation in semiflex (minimisers, linear response, kinetics)
+SHIFT = ShiftPolicy()
 
 
 def available_backends() -> list[str]:

@@ -18,7 +18,7 @@ import scipy  # scipy.optimize loads on first use (SciPy ≥ 1.9): only L-BFGS-B
 
 from semiflex.errors import ConvergenceError, InputError, NumericalError
 from semiflex.progress import ProgressCallback, report
-from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+from semiflex.solve.linalg import SHIFT, NotPositiveDefinite, SymmetricSolver
 
 log = logging.getLogger(__name__)
 
@@ -110,30 +110,14 @@ def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_
                           time.perf_counter() - t0, "lbfgsb", str(res.message), nev[0])
 
 
-#: The shift τ of :func:`minimize_newton` (E_uu + τI) follows the most negative curvature of
-#: E_uu: each iteration starts from the last τ / TAU_DECREASE and multiplies by TAU_INCREASE
-#: until the factorisation succeeds (the first shift is TAU_START × mean|diag E_uu|); a τ that
-#: falls below TAU_FLOOR × mean|diag E_uu| becomes 0 (plain Newton, quadratic convergence).
-#: Under finite shear the affine start buckles filaments and E_uu stays indefinite for many
-#: iterations: the earlier policy (÷100, ×10, never back to 0) cost two failed factorisations
-#: per such iteration, and τ over-damped the step by up to 10×. With (3, 3): 40 factorisations
-#: instead of 108 for the demo network at γ = 0.05 (80k DOF, same energy to 1e-12), 65 instead
-#: of 179 at γ = 0.1 (where the earlier policy stopped in a local minimum 1e-3 higher), equal
-#: counts where E_uu is positive definite (benchmarks/bench_newton_shift.py).
-TAU_DECREASE = 3.0
-TAU_INCREASE = 3.0
-TAU_FLOOR = 1e-10
-TAU_START = 1e-10
-
-
 def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
                     backend: str = "auto", solver: SymmetricSolver | None = None,
                     progress: ProgressCallback | None = None) -> MinimizeResult:
     """Damped Newton on the assembled sparse Hessian.
 
-    Each iteration factorises E_uu (+ τI if it is not positive definite: τ grown ×TAU_INCREASE
-    from the last τ/TAU_DECREASE until the factorisation succeeds and gives a descent
-    direction) and backtracks along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
+    Each iteration factorises E_uu (+ τI if it is not positive definite: τ on the ladder of
+    :data:`semiflex.solve.linalg.SHIFT`, from the last τ/3 up by ×3 until the factorisation
+    succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0) and backtracks along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
     residual and the shift τ; and a last report with total = done and ``converged``.
@@ -166,19 +150,10 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
             it -= 1
             break
         H = model.hessian(x, F)
-        dscale = float(np.abs(H.diagonal()).mean())
-        tau = tau / TAU_DECREASE
-        tau = 0.0 if tau < TAU_FLOOR * dscale else tau
-        for _ in range(60):
-            try:
-                solve = solver.factor(H, shift=tau)
-                p = -solve(g)
-                if np.all(np.isfinite(p)) and g @ p < 0:
-                    break
-            except NotPositiveDefinite:
-                pass
-            tau = max(TAU_INCREASE * tau, TAU_START * dscale)
-        else:
+        try:
+            (solve, p), tau = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, tau,
+                                             accept=lambda sp_: bool(np.all(np.isfinite(sp_[1])) and g @ sp_[1] < 0))
+        except NotPositiveDefinite:
             msg = "could not find a descent direction"
             break
         shifted = tau > 0.0
@@ -227,15 +202,15 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
 
 
 _SADDLE = "converged to a stationary point that is not a minimum (E_uu has negative curvature)"
-PSD_SHIFT = 1e-10  # × the mean diagonal: curvature below −PSD_SHIFT·scale counts as negative
+
+
+def _newton_step(solver, H, g, tau):
+    """(solve, p): the factor of E_uu + τI and the Newton direction p = −(E_uu + τI)⁻¹ g."""
+    solve = solver.factor(H, shift=tau)
+    return solve, -solve(g)
 
 
 def _positive_semidefinite(solver, H) -> bool:
-    """Whether E_uu has no negative curvature: E_uu + εI (ε = PSD_SHIFT × its mean diagonal)
-    factorises (both backends certify definiteness). Zero modes pass; a saddle does not."""
-    eps = PSD_SHIFT * float(np.abs(H.diagonal()).mean())
-    try:
-        solver.factor(H, shift=eps)
-        return True
-    except NotPositiveDefinite:
-        return False
+    """Whether E_uu has no negative curvature (:meth:`ShiftPolicy.semidefinite`): zero modes
+    pass, a saddle does not."""
+    return SHIFT.semidefinite(solver, H)

@@ -29,7 +29,7 @@ import numpy as np
 from semiflex.box import shear_axes
 from semiflex.errors import ConvergenceError, InputError, NotRigidError
 from semiflex.progress import ProgressCallback, report
-from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+from semiflex.solve.linalg import SHIFT, NotPositiveDefinite, SymmetricSolver
 
 log = logging.getLogger(__name__)
 
@@ -148,25 +148,29 @@ def _refuse_zero_mode_solution(H, Y) -> None:
     round-off leaves the pivot of a zero mode slightly positive) returns y with an arbitrary,
     possibly huge, component along the mode. The Rayleigh quotient q = yᵀE_uu y / yᵀy bounds the
     smallest eigenvalue from above and is dominated by it when that component is large, so
-    q < ZERO_MODE_SHIFT × the median diagonal of E_uu (an eigenvalue the regularised path treats
-    as zero) sends the response to :func:`_response_with_zero_modes`. Soft bending modes lie
-    orders of magnitude above (≈1e-6 of the median diagonal at ℓ_b = 0.012 μm, measured)."""
+    q < ε (:meth:`ShiftPolicy.epsilon <semiflex.solve.linalg.ShiftPolicy.epsilon>`, 1e-10 × the
+    median diagonal of E_uu: an eigenvalue the regularised path treats as zero) sends the response
+    to :func:`_response_with_zero_modes`. Soft bending modes lie orders of magnitude above
+    (≈1e-6 of the median diagonal at ℓ_b = 0.012 μm, measured); one that fell below would only
+    take the pseudo-inverse path, which gives the same moduli for a regular E_uu."""
     if Y.size == 0:
         return
-    d = H.diagonal()
-    scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+    eps = SHIFT.epsilon(H)
     yy = np.einsum("ij,ij->j", Y, Y)
     q = np.einsum("ij,ij->j", Y, H @ Y)
     live = yy > 0
-    if np.any(q[live] < ZERO_MODE_SHIFT * scale * yy[live]):
+    if np.any(q[live] < eps * yy[live]):
         raise NotPositiveDefinite("the solution lies along a zero mode of E_uu (Rayleigh quotient "
-                                  f"{float((q[live] / yy[live]).min()):.3g} < {ZERO_MODE_SHIFT:g} × median diagonal)")
+                                  f"{float((q[live] / yy[live]).min()):.3g} < ε = {eps:.3g} pN/μm)")
 
 
-ZERO_MODE_SHIFT = 1e-12  # ε of the regularised factorisation, × the median diagonal of E_uu
 ZERO_MODE_GTOL = 1e-12   # iteration stops when C changes by ≤ this × the Born term (+ 1e-9 of C)
 ZERO_MODE_MAXITER = 100
 ZERO_MODE_FLOOR = 1e-10  # a change of C that stops falling below this × the Born term is round-off
+#: a residual |E_uF − E_uu Y| / |E_uF| above this where the pseudo-inverse iteration ends: the
+#: system has no solution (a driven zero mode); consistent ones end at ≤ 1e-8 (measured: 1e-10 to
+#: 6e-9 on the hinged test networks and the Fig. 4.6 full-preset network at L/λ = 1)
+ZERO_MODE_INCONSISTENT = 1e-6
 
 
 def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
@@ -178,8 +182,8 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     modes in E_uu but finite moduli: the elastic energy is bounded below, so the full Hessian is
     positive semidefinite and E_uF lies in the range of E_uu; the minimum over u is reached on
     that range. Y = E_uu⁺ E_uF is computed by conjugate gradients on E_uu Y = E_uF (the four
-    columns side by side), preconditioned by one factorisation of E_uu + εI (ε = ZERO_MODE_SHIFT
-    × the median diagonal). The preconditioner shares E_uu's eigenvectors, so from Y = 0 every
+    columns side by side), preconditioned by one factorisation of E_uu + εI (ε of the shift policy,
+    :data:`semiflex.solve.linalg.SHIFT`: 1e-10 × the median diagonal, more if round-off needs it). The preconditioner shares E_uu's eigenvectors, so from Y = 0 every
     iterate stays on the range and the zero modes are never touched; the preconditioned
     spectrum is λ/(λ + ε), clustered at 1 except for the soft modes with λ ≲ ε, which CG
     resolves in about one iteration each. (The iterated Tikhonov step used before,
@@ -201,11 +205,8 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     the change of C over all four columns together, which scipy's residual test cannot express
     (the residual has its own floor, ~1e-8 of E_uF, set by ε and round-off).
     Returns (C4 (4, 4), Y (n, 4), info dict)."""
-    d = H.diagonal()
-    scale = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
-    eps = ZERO_MODE_SHIFT * scale
     try:
-        solve = solver.factor(H, shift=eps)
+        solve, eps = SHIFT.regularised(lambda t: solver.factor(H, shift=t), H)
     except NotPositiveDefinite as exc:
         raise NotRigidError(
             f"the stiffness matrix E_uu is not positive semidefinite ({exc}; unshifted: {why}): "
@@ -217,13 +218,14 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     P = Z.copy()
     rz = np.einsum("ij,ij->j", R, Z)
     C = HFF / A
-    change = best = np.inf
+    change = best = least = np.inf
+    C_least, Y_least = C, Y
     stale, stopped = 0, "change below tolerance"
     for it in range(1, ZERO_MODE_MAXITER + 1):
         HP = H @ P
         pHp = np.einsum("ij,ij->j", P, HP)
         pp = np.einsum("ij,ij->j", P, P)
-        if np.any(pHp < -ZERO_MODE_SHIFT * scale * pp):
+        if np.any(pHp < -SHIFT.negligible * SHIFT.scale(H) * pp):
             raise NotRigidError("E_uu has a direction of negative curvature (conjugate gradients on "
                                 f"the singular system, unshifted: {why}): the network is unstable at "
                                 "this state, so it has no linear response")
@@ -243,17 +245,34 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
         C = C_new
         if change <= ZERO_MODE_GTOL * born + 1e-9 * float(np.abs(C).max()):
             break
+        if change <= least:  # the iterate after the smallest change: the answer at the floor
+            least, C_least, Y_least = change, C, Y
         if change < 0.5 * best:
             best, stale = change, 0
         else:
             stale += 1
         if stale >= 3 and best <= ZERO_MODE_FLOOR * born:
+            # past the floor CG loses orthogonality and wanders off (measured: the Fig. 4.2
+            # composite at L/λ = 1 settles to 1e-12 pN/μm in 10 iterations, then drifts by 4e-6
+            # of G over the next three): return the iterate at the smallest change
             stopped = "round-off floor"
+            C, Y, change = C_least, Y_least, least
             break
     else:
+        it = None
+    res = float(np.abs(HuF - H @ Y).max() / (np.abs(HuF).max() or 1.0))
+    if res > ZERO_MODE_INCONSISTENT:
+        # E_uF has a component along a zero mode: the cell deformation drives a mechanism, the
+        # energy is unbounded below along it and there is no minimum to respond with (CG then
+        # either diverges or stalls with alpha = 0 on a direction of zero curvature)
+        raise NotRigidError(
+            f"E_uu has zero modes ({why}) that the cell deformation drives: E_uu Y = E_uF has no solution "
+            f"(residual {res:.2g} of |E_uF| after the pseudo-inverse iteration), so the network is floppy "
+            "under this deformation and has no linear response")
+    if it is None:
         raise ConvergenceError(
             f"E_uu has zero modes ({why}) and the pseudo-inverse iteration (preconditioned CG) did not settle: C still "
-            f"changed by {change:.2g} pN/μm after {ZERO_MODE_MAXITER} iterations; no modulus reported")
-    res = float(np.abs(HuF - H @ Y).max() / (np.abs(HuF).max() or 1.0))
+            f"changed by {change:.2g} pN/μm after {ZERO_MODE_MAXITER} iterations (residual {res:.2g}); "
+            "no modulus reported")
     return C, Y, {"reason": why, "shift": eps, "iterations": it, "residual": res, "last_change": change,
                   "floor": min(best, change), "stopped": stopped}
