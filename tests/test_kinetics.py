@@ -309,8 +309,11 @@ def test_checkpoint_rejects_bad_files(net, tmp_path):
     sim.checkpoint_path = tmp_path / "good.h5"
     sim.run(max_steps=8)
     assert load_checkpoint(tmp_path / "good.h5").step == 8
-    for key, value, match in (("d", None, "lack"), ("t", float("nan"), "finite"), ("step", 10**30, "counter"),
-                              ("t", "soon", "finite"), ("control", "push", "control")):
+    for key, value, match in (("d", None, "d: field required"), ("t", float("nan"), "t: input should be a finite"),
+                              ("step", 10**30, "step: input should be less than or equal to 4611686018427387904"),
+                              ("step", 3.0, "step: input should be a valid integer"), ("t", -1.0, "t: input should be greater"),
+                              ("t", "soon", "t: input should be a valid number"), ("extra", 1, "unknown key"),
+                              ("control", "push", "control: input should be 'stress' or 'strain'")):
         bad = tmp_path / f"bad_{key}.h5"
         shutil.copy(tmp_path / "good.h5", bad)
         with h5py.File(bad, "r+") as f:
@@ -322,6 +325,11 @@ def test_checkpoint_rejects_bad_files(net, tmp_path):
             f.attrs["scalars"] = json.dumps(sc)
         with pytest.raises(InputError, match=match):
             load_checkpoint(bad)
+    # the schema's controls are the engine's
+    from semiflex.kinetics.checkpoint import CheckpointScalars
+    from semiflex.kinetics.equilibrium import CONTROLS
+
+    assert CheckpointScalars.model_fields["control"].annotation.__args__ == CONTROLS
 
 
 _CHILD = r"""

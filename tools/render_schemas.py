@@ -17,12 +17,14 @@ FORMATS = ROOT / "docs" / "formats.md"
 
 def tables() -> dict:
     """name → (Table subclass) of every table described by semiflex.schema."""
+    from semiflex.kinetics.checkpoint import CheckpointScalars
     from semiflex.protocols.creep import CreepTable
     from semiflex.protocols.rheology import RheologyTable
     from semiflex.study import StudyTable
     from semiflex.study_tasks import TASKS
 
-    out = {"creep": CreepTable, "rheology": RheologyTable, "study": StudyTable}
+    out = {"creep": CreepTable, "rheology": RheologyTable, "study": StudyTable,
+           "checkpoint_scalars": CheckpointScalars}
     out.update({f"task_options.{t.name}": t.Options for t in TASKS.values() if t.options})
     return out
 

@@ -13,8 +13,9 @@ is asked for: ``amplitude = 1`` is 1.0).
 Tables described here so far: ``[rheology]`` with ``[rheology.drag]`` and
 ``[rheology.kinetics]`` (:mod:`semiflex.protocols.rheology`), ``[creep]`` with
 ``[creep.kinetics]`` and ``[creep.solver]`` (:mod:`semiflex.protocols.creep`), the options of
-every study task (:mod:`semiflex.study_tasks`) and the structure of a study file
-(:class:`semiflex.study.StudyTable`). The other tables still use
+every study task (:mod:`semiflex.study_tasks`), the structure of a study file
+(:class:`semiflex.study.StudyTable`) and the scalar state of a creep checkpoint
+(:class:`semiflex.kinetics.checkpoint.CheckpointScalars`). The other tables still use
 their own validators (docs/redesign_inventory.md lists them).
 """
 

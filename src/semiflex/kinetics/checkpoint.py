@@ -29,11 +29,14 @@ from __future__ import annotations
 
 import json
 import os
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
 
-from semiflex.errors import InputError
+from semiflex.errors import ConfigError, InputError
 from semiflex.jsonio import default
+from semiflex.schema import Finite, Table, parse
 
 FORMAT = "semiflex-kinetics-checkpoint"
 VERSION = 1
@@ -55,33 +58,41 @@ def _scalars(sim) -> dict:
             "n_refactor": eq.n_refactor, "n_solves": eq.n_solves, "n_updates": eq.n_updates}
 
 
-_INT_SCALARS = ("step", "n_breaks", "n_binds", "next_phase", "n_unconverged", "last_iter", "n_refactor",
-                "n_solves", "n_updates")
-_FLOAT_SCALARS = ("t", "scale", "work", "max_residual", "wall_s", "force", "d", "last_dt")
+#: a run counter: an integer in [0, 2⁶²]
+Counter = Annotated[int, Field(ge=0, le=2**62)]
+
+
+class CheckpointScalars(Table):
+    """The scalar state of a checkpoint (attribute ``scalars``, JSON): every key present,
+    counters integers in [0, 2⁶²], the rest finite numbers, the time ≥ 0 (s), the control one
+    of the engine's."""
+
+    t: float = Field(ge=0, allow_inf_nan=False, description="simulated time (s)")
+    step: Counter
+    n_breaks: Counter
+    n_binds: Counter
+    next_phase: Counter
+    n_unconverged: Counter
+    last_iter: Counter
+    n_refactor: Counter
+    n_solves: Counter
+    n_updates: Counter
+    scale: Finite = Field(description="the rate scale s of the schedule")
+    work: Finite = Field(description="work done by the boundary force (pN·μm)")
+    max_residual: Finite
+    wall_s: Finite
+    force: Finite = Field(description="boundary force (pN)")
+    d: Finite = Field(description="boundary displacement (μm)")
+    last_dt: Finite = Field(description="last time step (s)")
+    control: Literal["stress", "strain"]
 
 
 def _check_scalars(sc, p: str) -> None:
-    """The scalar state of a checkpoint: every key present, counters integers in
-    [0, 2⁶²], the rest finite numbers, the time ≥ 0, the control one of the engine's."""
-    from semiflex.kinetics.equilibrium import CONTROLS
-
-    if not isinstance(sc, dict):
-        raise InputError(f"{p}: checkpoint scalars must be a JSON object")
-    missing = (set(_INT_SCALARS) | set(_FLOAT_SCALARS) | {"control"}) - set(sc)
-    if missing:
-        raise InputError(f"{p}: checkpoint scalars lack {sorted(missing)}")
-    for k in _INT_SCALARS:
-        v = sc[k]
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 2**62:
-            raise InputError(f"{p}: checkpoint scalar {k} must be a counter ≥ 0, got {v!r}")
-    for k in _FLOAT_SCALARS:
-        v = sc[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-            raise InputError(f"{p}: checkpoint scalar {k} must be a finite number, got {v!r}")
-    if sc["t"] < 0:
-        raise InputError(f"{p}: checkpoint time must be ≥ 0, got {sc['t']!r}")
-    if sc["control"] not in CONTROLS:
-        raise InputError(f"{p}: checkpoint control must be one of {CONTROLS}, got {sc['control']!r}")
+    """``sc`` validated as :class:`CheckpointScalars`; InputError naming the file and key."""
+    try:
+        parse(CheckpointScalars, sc, "checkpoint scalars")
+    except ConfigError as exc:
+        raise InputError(f"{p}: {exc}") from None
 
 
 def save_checkpoint(sim, path) -> str:
