@@ -330,3 +330,41 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
     assert TASKS["theory"].options == ()
     with pytest.raises(ConfigError, match="grid: input should be greater than or equal to 2"):
         TASKS["buckling"].parse_options({"grid": 1})
+
+
+def test_run_files_of_both_kinds_are_checked_files(tmp_path):
+    """A study run file is a network file with the run in its ``extra`` attribute, or, for a
+    task that builds no network (``theory``), a ``semiflex-study-run`` file with format,
+    version and the complete flag (it was a bare file of attributes). read_run_file gives
+    the metrics the catalogue holds and refuses an incomplete or foreign file."""
+    import h5py
+
+    from semiflex.errors import InputError
+    from semiflex.study import RUN_FORMAT, read_run_file
+
+    for name in ("theory", "linear"):
+        p = write_study(tmp_path, targets="[6.0]", seeds="[1]", name=f"rf_{name}")
+        p.write_text(p.read_text().replace('task = "linear"', f'task = "{name}"'))
+        st = load_study(p)
+        assert run_study(st, tmp_path / "res", workers=1).done == 1
+        df = study_table(st, tmp_path / "res")
+        files = sorted((tmp_path / "res").rglob(f"{df.iloc[0]['id']}.h5"))
+        assert len(files) == 1
+        rf = read_run_file(files[0])
+        assert rf["run"]["id"] == df.iloc[0]["id"] and rf["run"]["task"] == name
+        key = "l_c_theory" if name == "theory" else "G"
+        assert rf["metrics"][key] == df.iloc[0][key]
+        with h5py.File(files[0], "r") as f:
+            assert (f.attrs["format"] == RUN_FORMAT) == (name == "theory")
+            if name == "theory":
+                assert f.attrs["format_version"] == 1 and f.attrs["complete"]
+        if name == "theory":
+            with h5py.File(files[0], "r+") as f:
+                f.attrs["complete"] = False
+            with pytest.raises(InputError, match="incomplete study run file"):
+                read_run_file(files[0])
+    bare = tmp_path / "bare.h5"
+    with h5py.File(bare, "w") as f:
+        f.attrs["metrics"] = "{}"
+    with pytest.raises(InputError):
+        read_run_file(bare)

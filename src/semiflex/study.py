@@ -306,6 +306,47 @@ def run_task(run: dict, out_dir: str) -> dict:
         return _run_task(run, out_dir)
 
 
+#: the file of a study run whose task builds no network (``theory``): root attributes
+#: ``format``, ``format_version``, ``semiflex_version``, ``metrics`` and ``run`` (JSON) and
+#: ``complete`` = True, written last; a run that builds a network stores a network file
+#: (semiflex.store) with ``metrics`` and ``run`` in its ``extra`` attribute
+RUN_FORMAT = "semiflex-study-run"
+RUN_FORMAT_VERSION = 1
+
+
+def read_run_file(path) -> dict:
+    """{"metrics", "run"} of a study run file of either kind, checked like every HDF5 input
+    (:func:`semiflex.h5safe.open_h5_readonly`; format, version and the ``complete`` flag);
+    InputError otherwise."""
+    import os
+
+    from semiflex import store
+    from semiflex.errors import InputError
+    from semiflex.h5safe import open_h5_readonly
+
+    p = os.fspath(path)
+    out = None
+    with open_h5_readonly(p, "study run file") as f:
+        a = f.attrs
+        if a.get("format") == RUN_FORMAT:
+            if int(a.get("format_version", -1)) != RUN_FORMAT_VERSION:
+                raise InputError(f"{p}: unsupported study run file version {a.get('format_version')}")
+            if not bool(a.get("complete", False)):
+                raise InputError(f"{p}: incomplete study run file (interrupted write)")
+            try:
+                out = {"metrics": json.loads(a["metrics"]), "run": json.loads(a["run"])}
+            except (KeyError, ValueError, TypeError) as exc:
+                raise InputError(f"{p}: corrupt study run file: {type(exc).__name__}: {exc}") from None
+    if out is None:  # a network file (semiflex.store checks it) with the run in its extra attribute
+        out = store.load_extra_attrs(p)
+        if not {"metrics", "run"} <= set(out):
+            raise InputError(f"{p}: not a study run file (a network file without metrics and run)")
+        out = {"metrics": out["metrics"], "run": out["run"]}
+    if not all(isinstance(v, dict) for v in out.values()):
+        raise InputError(f"{p}: study run file attributes metrics and run must be JSON objects")
+    return out
+
+
 def _run_task(run: dict, out_dir: str) -> dict:
     import numpy as np
 
@@ -327,14 +368,19 @@ def _run_task(run: dict, out_dir: str) -> dict:
             metrics["wall_s"] = time.perf_counter() - t0
             metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
 
-            def fill(f):
+            from semiflex import __version__
+            from semiflex.h5safe import write_h5
+
+            def fill(f):  # a run without a network (docs/formats.md, "Study run files")
+                f.attrs["format"] = RUN_FORMAT
+                f.attrs["format_version"] = RUN_FORMAT_VERSION
+                f.attrs["semiflex_version"] = str(__version__)
                 f.attrs["metrics"] = json.dumps(metrics)
                 f.attrs["run"] = json.dumps(run)
                 f.attrs["complete"] = True
 
-            from semiflex.h5safe import write_h5
-
-            write_h5(h5, fill, libver=("earliest", "latest"))  # a full disk: OutputError, not a crash
+            # a full disk: OutputError, not a crash; HDF5 ≥ 1.10 layout: checksummed metadata
+            write_h5(h5, fill, libver=("v110", "latest"))
             return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                     "wall_s": metrics["wall_s"], "h5": h5}
         net, rep = build_network(spec)
