@@ -1,7 +1,7 @@
 """Filament geometry before discretisation: polylines in unwrapped coordinates.
 
 A :class:`FilamentSet` holds N filaments as polylines (CSR layout: ``vertex_ptr`` (N+1,),
-``vertices`` (V, 2) μm). The first vertex of each filament lies in the reference box; the
+``vertices`` (V, D) μm, D = the box's dimension, 2 or 3). The first vertex of each filament lies in the reference box; the
 rest continue in unwrapped coordinates, so a filament may cross the box edges and is
 understood periodically. Randomly generated filaments are straight (2 vertices); user
 filaments traced from microscopy may have many.
@@ -24,7 +24,7 @@ class FilamentSet:
 
     box: Box
     vertex_ptr: np.ndarray  # (N+1,) int64
-    vertices: np.ndarray  # (V, 2) float64, unwrapped, first vertex of each filament in box
+    vertices: np.ndarray  # (V, D) float64, unwrapped, first vertex of each filament in box
     species: np.ndarray  # (N,) int64 index into the network's species tuple
 
     def __post_init__(self) -> None:
@@ -33,8 +33,9 @@ class FilamentSet:
         sp = np.ascontiguousarray(self.species, dtype=np.int64)
         if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or np.any(np.diff(ptr) < 2):
             raise InputError("every filament needs at least 2 vertices")
-        if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] != ptr[-1]:
-            raise InputError(f"vertices must have shape ({ptr[-1]}, 2), got {v.shape}")
+        D = self.box.dim
+        if v.ndim != 2 or v.shape[1] != D or v.shape[0] != ptr[-1]:
+            raise InputError(f"vertices must have shape ({ptr[-1]}, {D}) in a {D}D box, got {v.shape}")
         if sp.shape != (ptr.size - 1,):
             raise InputError(f"species must have shape ({ptr.size - 1},), got {sp.shape}")
         if not np.all(np.isfinite(v)):
@@ -42,7 +43,7 @@ class FilamentSet:
         seg = np.diff(v, axis=0)
         mask = np.ones(len(seg), bool)
         mask[ptr[1:-1] - 1] = False  # differences that straddle two filaments
-        if np.any(np.hypot(seg[mask, 0], seg[mask, 1]) <= 0):
+        if np.any(np.hypot.reduce(seg[mask], axis=1) <= 0):
             raise InputError("filament polylines must not repeat a vertex (zero-length edge)")
         for a in (ptr, v, sp):
             a.flags.writeable = False
@@ -56,7 +57,7 @@ class FilamentSet:
             e = int(np.flatnonzero(mask)[np.flatnonzero(da <= 0)[0]])
             fil = int(np.searchsorted(ptr, e, side="right") - 1)
             raise InputError(f"filament {fil}: edge {e - int(ptr[fil])} is too short to change the "
-                             f"arc length (|edge| = {float(np.hypot(*seg[e])):.3g} μm at arc "
+                             f"arc length (|edge| = {float(np.hypot.reduce(seg[e])):.3g} μm at arc "
                              f"{float(self.vertex_arc[e]):.6g} μm)")
 
     # ------------------------------------------------------------------ basic views
@@ -90,7 +91,7 @@ class FilamentSet:
         ptr = self.vertex_ptr
         arc = np.zeros(v.shape[0])
         d = np.diff(v, axis=0)
-        seg = np.hypot(d[:, 0], d[:, 1])
+        seg = np.hypot.reduce(d, axis=1)  # = np.hypot(dx, dy) bit for bit in 2D
         nv = np.diff(ptr)
         order = np.argsort(nv, kind="stable")
         counts = nv[order]
@@ -114,7 +115,7 @@ class FilamentSet:
         return self.vertex_arc[self.vertex_ptr[1:] - 1]
 
     def point_at(self, filament: np.ndarray, arc: np.ndarray) -> np.ndarray:
-        """Unwrapped position (n, 2) of arc position ``arc`` on filament ``filament``."""
+        """Unwrapped position (n, D) of arc position ``arc`` on filament ``filament``."""
         f = np.asarray(filament, dtype=np.int64)
         s = np.asarray(arc, dtype=float)
         va = self.vertex_arc
@@ -153,8 +154,16 @@ class FilamentSet:
         idx[o[q] - vf.size] = n_before[q] - 1
         return np.clip(idx, ptr[f], ptr[f + 1] - 2)
 
+    def directions(self) -> np.ndarray:
+        """(N, D) unit end-to-end direction of each filament."""
+        ptr = self.vertex_ptr
+        d = self.vertices[ptr[1:] - 1] - self.vertices[ptr[:-1]]
+        return d / np.hypot.reduce(d, axis=1)[:, None]
+
     def orientations(self) -> np.ndarray:
-        """(N,) end-to-end direction angle of each filament, radians."""
+        """(N,) end-to-end direction angle of each filament, radians (2D boxes only)."""
+        if self.box.dim != 2:
+            raise InputError("filament angles are planar: use directions() in a 3D box")
         ptr = self.vertex_ptr
         d = self.vertices[ptr[1:] - 1] - self.vertices[ptr[:-1]]
         return np.arctan2(d[:, 1], d[:, 0])

@@ -600,6 +600,9 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     are exported with ``{"kind": "mono", "L": <mean length of their filaments>}``.
     The file is written atomically.
     """
+    if net.box.dim != 2:
+        raise InputError("the semiflex-filaments format holds planar networks; a 3D network cannot "
+                         "be exported yet")
     if not isinstance(net, Network):
         raise InputError(f"network_to_json: expected a Network, got {type(net).__name__}")
     ms, ni = _discretization(net, max_segment, interior_nodes)

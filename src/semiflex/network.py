@@ -48,7 +48,7 @@ class Network:
     ----------
     box : the reference periodic box.
     species : tuple of :class:`Species`; ``filament_species`` indexes it.
-    positions : (n_nodes, 2) reference node positions in the box, μm.
+    positions : (n_nodes, D) reference node positions in the box, μm (D = box.dim, 2 or 3).
     filament_ptr, filament_nodes : CSR node chains, one per load-bearing filament.
     filament_arc : (len(filament_nodes),) arc position of each chain node on its source
         filament, μm (so the dangling ends cut off are visible as the arc range).
@@ -58,12 +58,12 @@ class Network:
     crosslink_mode : "pin" or "spring".
     xl_filaments : (n_xl, 2) filament indices (into the chains) joined by each crosslink.
     xl_arc : (n_xl, 2) arc positions on the two source filaments, μm.
-    xl_shift : (n_xl, 2) integer image shift: x_a(s_a) = x_b(s_b) + shift·(Lx, Ly).
+    xl_shift : (n_xl, D) integer image shift: x_a(s_a) = x_b(s_b) + shift·(Lx, Ly[, Lz]).
     xl_node : (n_xl,) shared node of a pin (−1 for springs).
     xl_segments : (n_xl, 2) segment index on each filament (springs; −1 for pins).
     xl_frac : (n_xl, 2) position ξ of the attachment along that segment (springs).
     xl_k : (n_xl,) spring stiffness, pN/μm (0 for pins).
-    xl_r0 : (n_xl, 2) reference crosslink vector c_b − c_a incl. image shift (0 at a crossing).
+    xl_r0 : (n_xl, D) reference crosslink vector c_b − c_a incl. image shift (0 at a crossing).
     """
 
     box: Box
@@ -108,8 +108,11 @@ class Network:
         if not isinstance(self.source, FilamentSet):
             bad("source", f"must be a FilamentSet, got {type(self.source).__name__}")
         n = self.n_nodes
-        if self.positions.ndim != 2 or self.positions.shape[1] != 2:
-            bad("positions", f"must have shape (n_nodes, 2), got {self.positions.shape}")
+        D = self.box.dim
+        if self.positions.ndim != 2 or self.positions.shape[1] != D:
+            bad("positions", f"must have shape (n_nodes, {D}) in a {D}D box, got {self.positions.shape}")
+        if self.source.box.dim != D:
+            bad("source", f"its filaments lie in a {self.source.box.dim}D box, the network's is {D}D")
         ptr, nodes = self.filament_ptr, self.filament_nodes
         if ptr.ndim != 1 or ptr.size < 2 or ptr[0] != 0 or ptr[-1] != nodes.size:
             bad("filament_ptr", f"must run from 0 to len(filament_nodes) = {nodes.size} over ≥ 1 chain")
@@ -119,8 +122,8 @@ class Network:
             bad("filament_nodes", "index a node that does not exist")
         nf, nx = self.n_filaments, self.xl_filaments.shape[0] if self.xl_filaments.ndim == 2 else -1
         shapes = {"filament_arc": (nodes.size,), "filament_species": (nf,), "filament_source": (nf,),
-                  "xl_filaments": (nx, 2), "xl_arc": (nx, 2), "xl_shift": (nx, 2), "xl_node": (nx,),
-                  "xl_segments": (nx, 2), "xl_frac": (nx, 2), "xl_k": (nx,), "xl_r0": (nx, 2)}
+                  "xl_filaments": (nx, 2), "xl_arc": (nx, 2), "xl_shift": (nx, D), "xl_node": (nx,),
+                  "xl_segments": (nx, 2), "xl_frac": (nx, 2), "xl_k": (nx,), "xl_r0": (nx, D)}
         for name, shape in shapes.items():
             if getattr(self, name).shape != shape or nx < 0:
                 bad(name, f"must have shape {shape}, got {getattr(self, name).shape}")
@@ -185,7 +188,7 @@ class Network:
                 bad("xl_node", f"every pin needs its node in [0, {n}), found [{xn.min()}, {xn.max()}]")
             is_xl_node[xn] = True
         p = src.point_at(fsrc[fil], arc)
-        gap = np.hypot(*box.minimum_image(self.positions[nodes] - p).T)
+        gap = np.hypot.reduce(box.minimum_image(self.positions[nodes] - p), axis=1)
         lim = np.where(is_xl_node[nodes], tol_xl, tol_pos)
         if not np.all(gap <= lim):
             j = int(np.flatnonzero(~(gap <= lim))[0])
@@ -195,7 +198,7 @@ class Network:
                              f"filament_source disagree)")
         # ---- no segment too short to compute with
         _, d0, sfil = self.segments
-        ln = np.hypot(d0[:, 0], d0[:, 1])
+        ln = np.hypot.reduce(d0, axis=1)
         med = float(np.median(ln)) if ln.size else 0.0
         short = ~(ln >= MIN_SEGMENT_RTOL * med) | ~(ln > 0)
         if short.any():
@@ -221,7 +224,7 @@ class Network:
         xf, xa = self.xl_filaments, self.xl_arc
         pa = src.point_at(fsrc[xf[:, 0]], xa[:, 0])
         pb = src.point_at(fsrc[xf[:, 1]], xa[:, 1])
-        d = np.hypot(*(pa - pb - self.xl_shift * L).T)
+        d = np.hypot.reduce(pa - pb - self.xl_shift * L, axis=1)
         if not np.all(d <= tol_xl):
             i = int(np.flatnonzero(~(d <= tol_xl))[0])
             bad("xl_arc", f"crosslink {i}: x_a(s_a) and x_b(s_b) + shift·(Lx, Ly) are {d[i]:.3g} μm "
@@ -294,7 +297,7 @@ class Network:
             bad("xl_node", "springs have no shared node: every entry must be −1")
         if not np.all(self.xl_k > 0):
             bad("xl_k", "spring stiffnesses must be positive (pN/μm)")
-        r0 = np.hypot(self.xl_r0[:, 0], self.xl_r0[:, 1])
+        r0 = np.hypot.reduce(self.xl_r0, axis=1)
         if not np.all(r0 <= tol):
             bad("xl_r0", f"crosslink {int(np.flatnonzero(~(r0 <= tol))[0])}: the reference spring vector "
                          f"must be 0 (crosslinks sit at crossings)")
@@ -327,8 +330,8 @@ class Network:
 
     @property
     def n_dof(self) -> int:
-        """Non-affine displacement degrees of freedom, 2·n_nodes."""
-        return 2 * self.n_nodes
+        """Non-affine displacement degrees of freedom, D·n_nodes."""
+        return self.box.dim * self.n_nodes
 
     @property
     def n_filaments(self) -> int:
@@ -347,7 +350,7 @@ class Network:
 
     @cached_property
     def segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(nodes (n_seg, 2), d0 (n_seg, 2) μm, filament (n_seg,)) of all stretching elements."""
+        """(nodes (n_seg, 2), d0 (n_seg, D) μm, filament (n_seg,)) of all stretching elements."""
         fil = self._chain
         same = fil[1:] == fil[:-1]
         i = np.flatnonzero(same)
@@ -361,7 +364,7 @@ class Network:
 
     @cached_property
     def bends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(nodes (n_b, 3), d0 (n_b, 2, 2) μm, filament (n_b,)) of consecutive segment pairs."""
+        """(nodes (n_b, 3), d0 (n_b, 2, D) μm, filament (n_b,)) of consecutive segment pairs."""
         snodes, sd0, sfil = self.segments
         same = sfil[1:] == sfil[:-1]
         k = np.flatnonzero(same)

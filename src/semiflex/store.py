@@ -114,6 +114,9 @@ def write_network_h5(group, net: Network, report=None) -> None:
     """
     if not isinstance(net, Network):
         raise InputError(f"expected a Network, got {type(net).__name__}")
+    if net.box.dim != 2:
+        raise InputError("the semiflex-network format holds planar networks; a 3D network cannot be "
+                         "saved yet (its box and positions would not round-trip)")
     # serialise everything that can fail before writing anything
     species = _species_json(net.species)
     meta = _to_json(net.meta, "network meta")

@@ -23,7 +23,7 @@ from semiflex.errors import InputError
 
 @dataclass(frozen=True, eq=False)
 class Crossings:
-    """Crossing table; all arrays have length n (``shift`` is (n, 2) int)."""
+    """Crossing table; all arrays have length n (``shift`` is (n, D) int, D the box's dimension)."""
 
     fa: np.ndarray
     fb: np.ndarray
@@ -60,7 +60,7 @@ class Crossings:
         sa = np.where(swap, self.sb, self.sa)
         sb = np.where(swap, self.sa, self.sb)
         sh = np.where(swap[:, None], -self.shift, self.shift)
-        o = np.lexsort((sb, sa, sh[:, 1], sh[:, 0], fb, fa))
+        o = np.lexsort((sb, sa) + tuple(sh[:, k] for k in range(sh.shape[1] - 1, -1, -1)) + (fb, fa))
         a, b = o[:-1], o[1:]
         dup = ((fa[a] == fa[b]) & (fb[a] == fb[b]) & np.all(sh[a] == sh[b], axis=1)
                & (np.abs(sa[a] - sa[b]) <= tol) & (np.abs(sb[a] - sb[b]) <= tol))

@@ -106,7 +106,7 @@ MAX_NODES = 25_000_000  # 5e7 DOF: ~100 GiB for a linear response; refused befor
 
 def _check_node_count(n: float) -> None:
     if n > MAX_NODES:
-        raise InputError(f"the discretised network would have {n:.3g} nodes ({2 * n:.3g} DOF); "
+        raise InputError(f"the discretised network would have {n:.3g} nodes; "
                          f"semiflex builds at most {MAX_NODES:.3g} nodes. Reduce interior_nodes "
                          f"or use a larger max_segment")
 
@@ -187,7 +187,7 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         all_node = np.concatenate([cid, nxn + np.arange(n_int)])
         o = np.lexsort((all_s, all_f))
         all_f, all_s, all_node = all_f[o], all_s[o], all_node[o]
-        pos = np.empty((nxn + n_int, 2))
+        pos = np.empty((nxn + n_int, box.dim))
         pos[:nxn] = fs.point_at(c.fa[rep_xl], c.sa[rep_xl])
         pf = np.concatenate([int_f, vf])
         pos[nxn:] = fs.point_at(src[pf], np.concatenate([arcs, va]))
@@ -267,4 +267,4 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
                    crosslink_mode=mode, xl_filaments=np.stack([ca, cb], axis=1),
                    xl_arc=np.stack([c.sa, c.sb], axis=1), xl_shift=c.shift, xl_node=xl_node,
                    xl_segments=xl_segments, xl_frac=xl_frac, xl_k=xl_k,
-                   xl_r0=np.zeros((nx, 2)), meta=dict(meta or {}))
+                   xl_r0=np.zeros((nx, box.dim)), meta=dict(meta or {}))

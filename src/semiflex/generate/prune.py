@@ -98,18 +98,19 @@ def prune_degree(c: Crossings, n_filaments: int) -> tuple[Crossings, np.ndarray,
 
 
 def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
-    """Filaments of the cluster that wraps the periodic box in both directions.
+    """Filaments of the cluster that wraps the periodic box in every direction.
 
     Each connected cluster of filaments (linked by crosslinks) is tested for winding: with
     a spanning tree fixing each filament's image offset, every other crosslink closes a
     loop whose net image shift is a winding vector; the cluster spans if these vectors
-    have rank 2. At most one cluster can wrap both ways on a torus. Returns
+    have rank D (2 or 3, the columns of ``shift``). At most one cluster can wrap every way. Returns
     (mask of its filaments, number of clusters dropped); the mask is all False if none spans.
     """
     n = alive.size
     keep = np.zeros(n, bool)
     if c.n == 0:
         return keep, 0
+    D = c.shift.shape[1]
     from scipy.sparse.csgraph import breadth_first_order, connected_components  # loads scipy.linalg
 
     g = coo_matrix((np.ones(c.n), (c.fa, c.fb)), shape=(n, n)).tocsr()
@@ -128,7 +129,7 @@ def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
             break
         root = int(np.flatnonzero((label == comp) & alive)[0])
         order, pred = breadth_first_order(sym, root, directed=False, return_predecessors=True)
-        off = np.zeros((n, 2), np.int64)
+        off = np.zeros((n, D), np.int64)
         child = order[1:]
         parent = pred[child]
         idx = np.searchsorted(keys, parent * n + child)
@@ -136,11 +137,11 @@ def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
         # offsets along the BFS order (parents always precede children)
         off_list = off
         for ch, pa, sh in zip(child.tolist(), parent.tolist(), edge_shift.tolist()):
-            off_list[ch, 0] = off_list[pa, 0] + sh[0]
-            off_list[ch, 1] = off_list[pa, 1] + sh[1]
+            for k in range(D):
+                off_list[ch, k] = off_list[pa, k] + sh[k]
         in_comp = label[c.fa] == comp
         cyc = off[c.fa[in_comp]] + c.shift[in_comp] - off[c.fb[in_comp]]
-        if cyc.size and np.linalg.matrix_rank(cyc.astype(float).T @ cyc.astype(float)) == 2:
+        if cyc.size and np.linalg.matrix_rank(cyc.astype(float).T @ cyc.astype(float)) == D:
             keep[order] = True
             break
     n_clusters = int(np.sum(sizes > 0))

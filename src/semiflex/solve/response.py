@@ -87,6 +87,25 @@ def equilibrium_residual(model, x, F) -> float:
     return r if np.isfinite(r) else float("inf")
 
 
+#: forces below this × machine ε × max|diag E_uu| × the largest box side are round-off of their
+#: own assembly (the force of a node displaced by one ulp of its coordinate)
+ROUND_OFF_FORCE = 16.0
+
+
+def _round_off_forces(model, x, F, H) -> bool:
+    """Whether the forces at (x, F) are at the round-off of their own assembly:
+    max|∂E/∂u| ≤ ROUND_OFF_FORCE · ε · max|diag E_uu| · max(L) (pN). At the reference of a 3D
+    rod network this is all the relative test can see: the segment vectors of a straight rod
+    are parallel only to round-off (angles ≲ 1e-12 rad), which the bending law counts as
+    straight, leaving forces ~1e-11 pN, while the relative test's scale at F = I is
+    μ·1e-8 pN (measured: 6.5e-11 pN against a floor of 5.7e-10 pN on a 115k-DOF rod network)."""
+    if not H.shape[0]:
+        return True
+    _, g = model.value_and_gradient(x, F)
+    scale = float(np.abs(H.diagonal()).max()) * float(np.max(model.network.box.lengths))
+    return bool(np.abs(g).max() <= ROUND_OFF_FORCE * np.finfo(float).eps * scale)
+
+
 def linear_response(model, F=None, x=None, *, backend: str = "auto",
                     solver: SymmetricSolver | None = None, tol: float = 1e-6,
                     progress: ProgressCallback | None = None) -> LinearResponse:
@@ -94,7 +113,8 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     which is exactly relaxed for a stress-free network.
 
     ``x`` (n_free,) must be an equilibrium at F: if :func:`equilibrium_residual` exceeds
-    ``tol`` (in (0, 1)), ConvergenceError — relax the state first (``minimize_newton``).
+    ``tol`` (in (0, 1)) and the forces are above their round-off (:func:`_round_off_forces`),
+    ConvergenceError — relax the state first (``minimize_newton``).
     ``progress`` (:mod:`semiflex.progress`) gets stage ``"response"``: done = steps finished
     of 3 (assemble the second derivatives, factorise E_uu, solve), info ``step`` (the one
     running now) and ``n_dof``."""
@@ -105,15 +125,15 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     if not (0 < tol < 1):
         raise InputError(f"tolerance must lie in (0, 1), got {tol}")
     resid = equilibrium_residual(model, x, F)
-    if not resid <= tol:
-        raise ConvergenceError(
-            f"linear response asked at a state that is not an equilibrium: residual max|∂E/∂u|/"
-            f"(μ_max·max|F − I|) = {resid:.3g} > {tol:g}; relax it first (minimize_newton) — "
-            f"the response of an unrelaxed state is no modulus")
     solver = SymmetricSolver(backend) if solver is None else solver
     n = model.n_free
     report(progress, "response", 0, 3, step="assembling E_uu, E_uF, E_FF", n_dof=n)
     H, HuF, HFF = model.second_derivatives(x, F)
+    if not resid <= tol and not _round_off_forces(model, x, F, H):
+        raise ConvergenceError(
+            f"linear response asked at a state that is not an equilibrium: residual max|∂E/∂u|/"
+            f"(μ_max·max|F − I|) = {resid:.3g} > {tol:g}; relax it first (minimize_newton) — "
+            f"the response of an unrelaxed state is no modulus")
     A = model.area
     zero = {}
     try:
