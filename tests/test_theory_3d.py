@@ -85,14 +85,34 @@ def test_crossings_per_rod_match_a_monte_carlo_count():
 
 
 def test_L_over_lc_limits_and_the_2d_algebra():
+    from semiflex.theory import _L_over_lc_with_ends, contacts_per_rod_3d
+
     L, r_c = 2.0, 0.01
-    lo = L_over_lc_rods_3d(1e-6, L, r_c)
-    assert lo == pytest.approx(3.0, rel=1e-4)  # two crosslinks: ℓ_c = L/3
+    assert L_over_lc_rods_3d(1e-6, L, 1e-7) == pytest.approx(3.0, rel=1e-6)  # two crosslinks: ℓ_c = L/3
+    # two contacts at low density, a = e/2 at each end, w along: E span / L = a² + a w + w²/6
+    w, e = contacts_per_rod_3d(1e-6, L, r_c)
+    a = e / 2
+    assert L_over_lc_rods_3d(1e-6, L, r_c) == pytest.approx((w + e) ** 2 / 2 / (a * a + a * w + w * w / 6), rel=1e-5)
+    # the closed form against a direct quadrature of the span
+    from scipy.integrate import quad
+
+    for w, a in ((0.004, 0.3), (3.0, 0.2), (25.0, 1.5)):
+        span = quad(lambda y: (1 - np.exp(-a - w * y)) * (1 - np.exp(-a - w * (1 - y))), 0, 1, epsabs=1e-15)[0]
+        om = w + 2 * a
+        assert _L_over_lc_with_ends(w, 2 * a) == pytest.approx((om - 1 + np.exp(-om)) / span, rel=1e-10)
+    w, e = contacts_per_rod_3d(1.0, L, r_c)
+    assert w + e == pytest.approx(crossings_per_rod_3d(1.0, L, r_c) * (1 + 4 * r_c / L + 8 / 3 * (r_c / L) ** 2),
+                                  rel=1e-14)
     om = 200.0
     rho = om / (0.5 * np.pi * L * r_c)
-    assert L_over_lc_rods_3d(rho, L, r_c) == pytest.approx(om + 1, rel=1e-2)
-    # the same Poisson algebra as (A.16): ω plays the role of λ = 2ρL²/π
-    rho2 = np.pi * 7.0 / (2 * L * L)
-    assert L_over_lc_rods_3d(7.0 / (0.5 * np.pi * L * r_c), L, r_c) == pytest.approx(
-        L_over_lc_monodisperse(rho2, L), rel=1e-14)
+    w, e = contacts_per_rod_3d(rho, L, r_c)
+    assert L_over_lc_rods_3d(rho, L, r_c) == pytest.approx(w + e + 1, rel=1e-2)
+    # without end contacts: the same Poisson algebra as (A.16), ω in the role of λ = 2ρL²/π
+    for om in (0.3, 7.0, 40.0):
+        rho2 = np.pi * om / (2 * L * L)
+        assert _L_over_lc_with_ends(om, 0.0) == pytest.approx(L_over_lc_monodisperse(rho2, L), rel=1e-13)
+    # end contacts alone: all crosslinks at the two ends, ℓ_c = L / (n − 1)⁺ / P(both ends)
+    a = 1.5
+    assert _L_over_lc_with_ends(1e-9, 2 * a) == pytest.approx(
+        (2 * a - 1 + np.exp(-2 * a)) / (1 - np.exp(-a)) ** 2, rel=1e-6)
     assert ISOSTATIC_Z_3D == 6

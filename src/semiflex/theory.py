@@ -1072,17 +1072,57 @@ def crossings_per_rod_3d(rho, L, r_c):
     return _scalar_out(0.5 * np.pi * np.asarray(rho) * np.asarray(L) * np.asarray(r_c))
 
 
+def contacts_per_rod_3d(rho, L, r_c):
+    """Mean numbers (w, e) of contacts of a rod of length L in an isotropic monodisperse 3D
+    network of length density ρ (μm⁻²), a contact being another rod (or a periodic image) whose
+    axis segment comes within r_c of this one's — the crosslinks of
+    :func:`semiflex.generate.rods3d.build_rod_network` (docs/theory_3d.md, eq. 3D.4): w with the
+    closest point inside the rod (uniform along it), e at one of its two ends,
+
+        w = π ρ r_c (L/2 + r_c),      e = π ρ r_c² (1 + 4 r_c / (3L)),
+
+    from Onsager's excluded volume of two segments, 2 r_c L L′ sin ψ + π r_c² (L + L′) +
+    (4π/3) r_c³, split by where the closest points lie. w + e = (π/2) ρ L r_c (1 + 4 r_c/L +
+    (8/3)(r_c/L)²), which tends to (3D.1) for r_c ≪ L."""
+    rho = np.asarray(_pos("length density rho", rho), dtype=float)
+    L = np.asarray(_pos("rod length L", L), dtype=float)
+    r_c = np.asarray(_pos("capture distance r_c", r_c), dtype=float)
+    w = np.pi * rho * r_c * (0.5 * L + r_c)
+    e = np.pi * rho * r_c**2 * (1.0 + 4.0 * r_c / (3.0 * L))
+    return _scalar_out(w), _scalar_out(e)
+
+
+def _L_over_lc_with_ends(w, e):
+    """L/ℓ_c (A.9) of rods with Poisson contacts: mean w uniform along the rod and mean e/2 at
+    each end (docs/theory_3d.md, eq. 3D.5); e = 0 is the algebra of (A.16). Written without
+    cancellation (every term of the span is positive), so it holds down to ω → 0."""
+    w = np.asarray(w, dtype=float)
+    a = 0.5 * np.asarray(e, dtype=float)
+    om = w + 2.0 * a
+    s_om = om < 1e-3
+    pairs = np.where(s_om, om**2 / 2 - om**3 / 6 + om**4 / 24, om + np.expm1(-np.where(s_om, 1.0, om)))
+    s_w = w < 1e-2
+    ws = np.where(s_w, 1.0, w)
+    f = np.where(s_w, 1 - w / 2 + w**2 / 6 - w**3 / 24, -np.expm1(-ws) / ws)  # (1 − e^{−w})/w
+    k = np.where(s_w, w / 6 - w**2 / 12 + w**3 / 40 - w**4 / 180,
+                 (ws - 2 + (2 + ws) * np.exp(-ws)) / ws**2)  # [w − 2 + (2 + w)e^{−w}]/w²
+    u = -np.expm1(-a)  # 1 − e^{−a}
+    span = u * u + w * (1.0 - u) * (k + u * f)  # E[span]/L = ∫ (1 − e^{−a−wy})(1 − e^{−a−w(1−y)}) dy
+    return pairs / span
+
+
 def L_over_lc_rods_3d(rho, L, r_c):
-    """L/ℓ_c of an isotropic monodisperse 3D rod network (docs/theory_3d.md, eq. 3D.2): the
-    crossings along a rod are Poisson with mean ω (:func:`crossings_per_rod_3d`) and uniform
-    along it, exactly as in 2D, so (A.16) holds with ω in place of λ = 2ρL²/π:
+    """L/ℓ_c of an isotropic monodisperse 3D rod network whose crosslinks are the contacts
+    within r_c (:func:`contacts_per_rod_3d`; docs/theory_3d.md, eq. 3D.5): with w contacts
+    uniform along a rod and e/2 at each end, all Poisson,
 
-        L/ℓ_c = [ω − (1 − e^{−ω})] / [1 + e^{−ω} − (2/ω)(1 − e^{−ω})],
+        L/ℓ_c = (ω − 1 + e^{−ω}) / (1 − 2 e^{−e/2} (1 − e^{−w})/w + e^{−e−w}),   ω = w + e,
 
-    the dangling ends pruned (ℓ_c is the mean distance between consecutive crosslinks of the
-    rods with at least two). Tends to 3 as ω → 0 and to ω + 1 at high density."""
-    om = np.asarray(crossings_per_rod_3d(rho, L, r_c), dtype=float)
-    return _scalar_out(_pair_count(om) / _span_factor(om))
+    ℓ_c the mean distance between consecutive crosslinks of the rods with at least two (the
+    dangling ends pruned, (A.9)). For r_c ≪ L (e → 0) this is (A.16) with ω of (3D.1)
+    in place of λ = 2ρL²/π (eq. 3D.2); it tends to 3 at low density and to ω + 1 at high."""
+    w, e = contacts_per_rod_3d(rho, L, r_c)
+    return _scalar_out(_L_over_lc_with_ends(w, e))
 
 
 def g_affine_rods_3d(mu, rho):

@@ -1,0 +1,172 @@
+"""3D networks of straight rods crosslinked within a capture distance (issue 18, item 1;
+semiflex.generate.rods3d): the cell-list contact search against a brute-force search over all
+pairs and images, the kinked polylines through the contact midpoints, ℓ_c against the closed
+form of docs/theory_3d.md, and the linear response of a generated network by the same engine
+as in 2D (agreeing with Newton at finite strain)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from semiflex import Box, Monodisperse, Species, theory
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError, NotRigidError
+from semiflex.generate.prune import mean_crosslink_spacing
+from semiflex.generate.rods3d import (_closest_points, build_rod_network, contact_gaps, find_contacts,
+                                      nematic_order_3d, place_rods)
+from semiflex.solve.response import linear_response
+
+SP = Species.from_bending_length("a", 1.0, 0.05, Monodisperse(2.0))
+
+
+def _brute_force(fs, rc, images=2):
+    """Every (a, b, n) with segment distance ≤ rc between rod a and rod b shifted by n·L,
+    a ≤ b, n ≠ 0 (first non-zero component > 0) when a = b; dense over all pairs and images."""
+    box = fs.box
+    ptr = fs.vertex_ptr
+    p0 = fs.vertices[ptr[:-1]]
+    L = fs.lengths
+    u = (fs.vertices[ptr[:-1] + 1] - p0) / L[:, None]
+    out = {}
+    N = fs.n_filaments
+    for n in itertools.product(range(-images, images + 1), repeat=3):
+        n = np.array(n)
+        a, b = np.triu_indices(N)
+        if not n.any():
+            keep = a != b
+        else:
+            first = n[np.flatnonzero(n)[0]]
+            keep = (a != b) | (first > 0)
+        a, b = a[keep], b[keep]
+        q0 = p0[b] + n * box.lengths
+        s, t = _closest_points(p0[a], u[a], L[a], q0, u[b], L[b])
+        d = np.hypot.reduce(p0[a] + s[:, None] * u[a] - q0 - t[:, None] * u[b], axis=1)
+        for k in np.flatnonzero(d <= rc):
+            out[(int(a[k]), int(b[k])) + tuple(int(v) for v in n)] = (float(s[k]), float(t[k]))
+    return out
+
+
+@pytest.mark.parametrize("W, N, L, rc, seed", [(3.0, 60, 1.0, 0.15, 0), (3.0, 40, 2.9, 0.4, 4)])
+def test_contact_search_equals_brute_force(W, N, L, rc, seed):
+    """The periodic k-d tree over rod pieces finds exactly the contacts of a dense search over
+    every pair and image (the second case: rods of 5/6 of the box, which meet their own
+    periodic images), with the same closest-approach arcs."""
+    sp = Species.from_bending_length("a", 1.0, 0.05, Monodisperse(L))
+    fs = place_rods(Box(W, W, W), (sp,), (N,), np.random.default_rng(seed))
+    c = find_contacts(fs, rc)
+    got = {(int(a), int(b)) + tuple(int(v) for v in n): (float(s), float(t))
+           for a, b, s, t, n in zip(c.fa, c.fb, c.sa, c.sb, c.shift)}
+    want = _brute_force(fs, rc)
+    assert len(want) > 20 and set(got) == set(want)
+    if L > W / 2:
+        assert any(k[0] == k[1] for k in want)  # self-image contacts occur and are found
+    for k, (s, t) in want.items():
+        assert got[k] == pytest.approx((s, t), abs=1e-12)
+    assert np.all(np.hypot.reduce(contact_gaps(fs, c), axis=1) <= rc)
+
+
+def test_contact_search_refuses_what_it_cannot_do():
+    fs = place_rods(Box(3.0, 3.0, 3.0), (SP,), (10,), np.random.default_rng(0))
+    with pytest.raises(InputError, match="half"):
+        find_contacts(fs, 1.4)
+    with pytest.raises(InputError, match="positive"):
+        find_contacts(fs, 0.0)
+    with pytest.raises(InputError, match="3D box"):
+        place_rods(Box(3.0, 3.0), (SP,), (10,), np.random.default_rng(0))
+    from semiflex.generate import CrosslinkSpec
+
+    with pytest.raises(InputError, match="pinned crosslinks only"):
+        build_rod_network(Box(4.0, 4.0, 4.0), (SP,), (500,), 0.1, seed=1,
+                          crosslinks=CrosslinkSpec(mode="spring", k=10.0))
+    with pytest.raises(NotRigidError, match="all three"):
+        build_rod_network(Box(4.0, 4.0, 4.0), (SP,), (20,), 0.05, seed=1)
+
+
+def test_crosslink_spacing_matches_the_closed_form():
+    """ℓ_c of all contacts (before any rule) against (3D.5) with the end contacts of (3D.4):
+    within 2 % and 4σ over three seeds (measured: +0.1 %, σ 0.4 %)."""
+    W, N, rc = 6.0, 3000, 0.05
+    vals = []
+    for seed in range(3):
+        fs = place_rods(Box(W, W, W), (SP,), (N,), np.random.default_rng(seed))
+        lc, _ = mean_crosslink_spacing(find_contacts(fs, rc), fs.n_filaments)
+        vals.append(2.0 / lc)
+    th = theory.L_over_lc_rods_3d(N * 2.0 / W**3, 2.0, rc)
+    m, se = np.mean(vals), np.std(vals, ddof=1) / np.sqrt(len(vals))
+    assert abs(m / th - 1) < 0.02 and abs(m - th) < 4 * se + 1e-3 * th, (m, se, th)
+    # the leading-order count (3D.1) alone would be 4 % (= 2 r_c/L·2) low here: the test sees it
+    w, e = theory.contacts_per_rod_3d(N * 2.0 / W**3, 2.0, rc)
+    assert (w + e) / theory.crossings_per_rod_3d(N * 2.0 / W**3, 2.0, rc) > 1.1
+
+
+@pytest.fixture(scope="module")
+def rods():
+    net, rep = build_rod_network(Box(3.0, 3.0, 3.0), (SP,), (400,), 0.12, seed=2)  # 50k DOF
+    return net, rep
+
+
+def test_a_built_rod_network_is_pinned_at_the_contact_midpoints(rods):
+    net, rep = rods
+    assert net.box.dim == 3 and net.positions.shape[1] == 3 and net.n_dof == 3 * net.n_nodes
+    net.validate()  # every invariant of a Network, in 3D
+    # each pin is the midpoint of its two rods' closest approach, and the kinked rods pass through it
+    src = net.source
+    pa = src.point_at(net.filament_source[net.xl_filaments[:, 0]], net.xl_arc[:, 0])
+    pb = src.point_at(net.filament_source[net.xl_filaments[:, 1]], net.xl_arc[:, 1])
+    np.testing.assert_allclose(pa - pb - net.xl_shift * net.box.lengths, 0.0, atol=1e-12)
+    np.testing.assert_allclose(net.box.minimum_image(net.positions[net.xl_node] - pa), 0.0, atol=1e-9)
+    # the kinks are small (|g|/2 over the spacing) and every rod carries ≥ 2 crosslinks
+    assert rep.removed["filaments_lt2_crosslinks"] >= 0 and np.all(np.bincount(net.xl_filaments.ravel()) >= 2)
+    assert 0 < rep.l_c < 2.0 and abs(rep.S_measured) < 0.15  # isotropic placement
+
+
+def test_rod_network_linear_response_agrees_with_newton(rods):
+    """The 3D rod network through the one engine: G from the linear response (E_uu factorised
+    once) equals the energy modulus of Newton minimisations at γ = ±1e-4 (measured: 2.5e-5
+    apart, the O(γ²) of the energy), and lies below the affine (Born) bound."""
+    from semiflex.box import simple_shear
+    from semiflex.solve.minimize import minimize_newton
+
+    net, _ = rods
+    m = EnergyModel(net)
+    assert m.dim == 3
+    lr = linear_response(m)
+    assert lr.C.shape == (3, 3, 3, 3)
+    assert 0 < lr.G < lr.G_born
+    g = 1e-4
+    Es = []
+    for sign in (1, -1):
+        r = minimize_newton(m, simple_shear(sign * g, 3), tol=1e-8)
+        assert r.converged
+        Es.append(r.energy)
+    G_newton = (Es[0] + Es[1]) / (net.box.measure * g * g)  # E(±γ) = ½ V G γ² ± O(γ³)
+    assert G_newton == pytest.approx(lr.G, rel=1e-3)
+    # the symmetries of an elastic tensor at zero prestress
+    C = lr.C
+    np.testing.assert_allclose(C, C.transpose(2, 3, 0, 1), atol=1e-9 * np.abs(C).max())
+    np.testing.assert_allclose(C, C.transpose(1, 0, 2, 3), atol=1e-9 * np.abs(C).max())
+
+
+def test_nematic_order_3d():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(20000, 3))
+    v /= np.hypot.reduce(v, axis=1)[:, None]
+    assert abs(nematic_order_3d(v)) < 0.03
+    assert nematic_order_3d(np.tile([0.0, 0.0, 1.0], (5, 1))) == pytest.approx(1.0)
+    assert nematic_order_3d(np.array([[1.0, 0, 0], [0, 1.0, 0]])) == pytest.approx(0.25)
+
+
+def test_3d_networks_are_refused_by_the_planar_file_formats(rods, tmp_path):
+    """The network file formats are planar: a 3D network is refused, not written without Lz."""
+    from semiflex.io import network_to_json
+    from semiflex.store import save_network
+
+    net, _ = rods
+    with pytest.raises(InputError, match="3D network cannot be saved"):
+        save_network(tmp_path / "n.h5", net)
+    assert not (tmp_path / "n.h5").exists()
+    with pytest.raises(InputError, match="3D network cannot be exported"):
+        network_to_json(net)
