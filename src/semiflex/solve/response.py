@@ -186,7 +186,10 @@ def _refuse_zero_mode_solution(H, Y) -> None:
 
 ZERO_MODE_GTOL = 1e-12   # iteration stops when C changes by ≤ this × the Born term (+ 1e-9 of C)
 ZERO_MODE_MAXITER = 100
-ZERO_MODE_FLOOR = 1e-10  # a change of C that stops falling below this × the Born term is round-off
+#: a change of C that stops falling at or below this × the Born term is round-off (measured: 1–4e-12
+#: on 2D networks with a few zero modes, 8e-10 on a diluted FCC network with 40, where CG past that
+#: floor steps along the zero modes and C drifts off by 190 pN/μm² within a hundred iterations)
+ZERO_MODE_FLOOR = 1e-8
 #: a residual |E_uF − E_uu Y| / |E_uF| above this where the pseudo-inverse iteration ends: the
 #: system has no solution (a driven zero mode); consistent ones end at ≤ 1e-8 (measured: 1e-10 to
 #: 6e-9 on the hinged test networks and the Fig. 4.6 full-preset network at L/λ = 1)
@@ -215,9 +218,12 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     iterations without halving its smallest value) at a level of at most ZERO_MODE_FLOOR × the
     Born term: that level is the round-off of E_FF − E_Fu Y (measured 1–4e-12 × Born on an
     18 804-DOF network at L/λ = 1, where the first rule alone accepted or refused the same
-    converged C by chance). ConvergenceError if neither is reached in ZERO_MODE_MAXITER
-    iterations. The info dict gives the last change and the floor (pN/μm), which bound the
-    error of C. A matrix that is not even semidefinite (an unstable state)
+    converged C by chance; 8e-10 × Born on a diluted FCC network with 40 zero modes); the
+    iterate after the smallest change is returned, since past the floor CG steps along the
+    zero modes and C drifts. ConvergenceError if neither is reached in ZERO_MODE_MAXITER
+    iterations; NotRigidError if the residual |E_uF − E_uu Y| stays above
+    ZERO_MODE_INCONSISTENT × |E_uF| (a zero mode the deformation drives: no solution). The
+    info dict gives the last change and the floor (pN/μm), which bound the error of C. A matrix that is not even semidefinite (an unstable state)
     fails the shifted factorisation, or gives a direction of negative curvature in CG:
     NotRigidError. A network that is floppy as a whole comes out
     with C at round-off (measure_shear then reports G = 0).

@@ -1,0 +1,100 @@
+"""Diluted FCC filament networks (issue 18 item 1; semiflex.generate.lattice3d): the undiluted
+lattice gives the nearest-neighbour spring moduli exactly, dilution removes bonds with the
+stated probability, the central-force network loses rigidity where bending keeps it, and the
+phantom variant joins exactly two filaments per crosslink."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semiflex import Monodisperse, Species
+from semiflex.energy.model import EnergyModel
+from semiflex.energy.terms import network_terms
+from semiflex.errors import InputError, NotRigidError
+from semiflex.generate.lattice3d import diluted_fcc
+from semiflex.solve.response import linear_response
+
+SP = Species("f", 1.0, 1e-3, Monodisperse(1.0))
+
+
+def _central(net):
+    return EnergyModel(net, terms=[t for t in network_terms(net) if t.name != "bend"])
+
+
+@pytest.mark.parametrize("a", [1.0, 0.37])
+def test_undiluted_fcc_gives_the_spring_lattice_moduli(a):
+    """p = 1: bonds of length a/√2 with μ per bond are springs k = μ√2/a, and the FCC
+    nearest-neighbour lattice has C11 = 2k/a, C12 = C44 = k/a (to 1e-10); straight filaments
+    are not bent by an affine deformation, so bending changes nothing."""
+    net, rep = diluted_fcc(3, a, 1.0, (SP,), seed=0)
+    assert rep["bonds"] == rep["bonds_present"] == 6 * 4 * 27
+    assert net.n_nodes == 4 * 27 and net.box.dim == 3
+    k = SP.mu * np.sqrt(2.0) / a
+    for model in (_central(net), EnergyModel(net)):
+        C = linear_response(model).C
+        np.testing.assert_allclose([C[0, 0, 0, 0], C[1, 1, 1, 1], C[2, 2, 2, 2]], 2 * k / a, rtol=1e-10)
+        np.testing.assert_allclose([C[0, 0, 1, 1], C[0, 0, 2, 2], C[1, 1, 2, 2]], k / a, rtol=1e-10)
+        np.testing.assert_allclose([C[0, 1, 0, 1], C[0, 2, 0, 2], C[1, 2, 1, 2]], k / a, rtol=1e-10)
+
+
+def test_dilution_and_the_two_regimes():
+    """Bonds are kept with probability p (binomial count); below the central-force threshold
+    (near p ≈ 0.5–0.6) the network without bending has no spanning rigid cluster or G at
+    round-off, while bending keeps it rigid; with bending G is never below the central one."""
+    net, rep = diluted_fcc(5, 1.0, 0.6, (SP,), seed=3)
+    nb = rep["bonds"]
+    assert abs(rep["bonds_present"] - 0.6 * nb) < 4 * np.sqrt(nb * 0.6 * 0.4)
+    net.validate()
+    g_bend = linear_response(EnergyModel(net)).G
+    g_cf = linear_response(_central(net)).G
+    assert g_bend >= g_cf > 0
+    net, _ = diluted_fcc(5, 1.0, 0.45, (SP,), seed=3)
+    g_bend = linear_response(EnergyModel(net)).G
+    assert g_bend > 0
+    try:
+        g_cf = linear_response(_central(net)).G
+    except NotRigidError:
+        g_cf = 0.0
+    assert g_cf < 1e-9 * g_bend + 1e-12
+
+
+def test_phantom_crosslinks_join_two_filaments():
+    net, _ = diluted_fcc(4, 1.0, 0.8, (SP,), seed=2, phantom=True)
+    use = np.bincount(net.filament_nodes, minlength=net.n_nodes)
+    assert use.max() == 2  # no node on three chain entries
+    assert np.all(use[net.xl_node] == 2)
+    full, _ = diluted_fcc(4, 1.0, 0.8, (SP,), seed=2)
+    assert np.bincount(full.filament_nodes).max() > 2
+
+
+def test_refusals():
+    with pytest.raises(InputError, match="probability"):
+        diluted_fcc(3, 1.0, 0.0, (SP,))
+    with pytest.raises(InputError, match="2 cells"):
+        diluted_fcc(1, 1.0, 1.0, (SP,))
+    with pytest.raises(NotRigidError):
+        diluted_fcc(3, 1.0, 0.05, (SP,), seed=0)
+
+
+def test_many_zero_modes_give_the_pseudo_inverse_modulus_and_rigidity_is_monotone():
+    """A diluted FCC network without bending has dozens of exact zero modes (dangling bonds,
+    hinged pieces) that shear does not drive. Its G must be the pseudo-inverse one (dense
+    eigen-decomposition): CG settled in two iterations here, then, past its round-off floor,
+    stepped along the zero modes until C was 190 pN/μm² off, and the residual test called the
+    network floppy. The same seed keeps every bond of p = 0.5 at p = 0.55 (one random number
+    per bond), so a network rigid at 0.5 must be rigid at 0.55."""
+    Gs = []
+    for p in (0.5, 0.55):
+        net, _ = diluted_fcc(6, 1.0, p, (SP,), seed=1)
+        m = _central(net)
+        H, HuF, HFF = m.second_derivatives(m.zeros(), np.eye(3))
+        w, V = np.linalg.eigh(H.toarray())
+        keep = w > 1e-12 * w.max()
+        assert (~keep).sum() >= 20  # many zero modes
+        Y = V[:, keep] @ ((V[:, keep].T @ HuF) / w[keep, None])
+        G_dense = ((HFF - HuF.T @ Y) / m.area)[1, 1]
+        lr = linear_response(m)
+        assert lr.zero_modes and lr.G == pytest.approx(G_dense, rel=1e-9)
+        Gs.append(lr.G)
+    assert 0 < Gs[0] <= Gs[1]
