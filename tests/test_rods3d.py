@@ -170,3 +170,31 @@ def test_3d_networks_are_refused_by_the_planar_file_formats(rods, tmp_path):
     assert not (tmp_path / "n.h5").exists()
     with pytest.raises(InputError, match="3D network cannot be exported"):
         network_to_json(net)
+
+
+@pytest.mark.parametrize("S, director", [(0.7, (0.0, 0.0, 1.0)), (0.4, (1.0, 1.0, 0.0)), (-0.3, (0.0, 1.0, 0.0))])
+def test_nematic_rods_have_their_order_and_affine_modulus(S, director):
+    """Watson-distributed rods: the measured order about the director is S, and the sample's
+    ⟨(t·u)²(m·u)²⟩ (the stretching Born modulus per μρ of straight rods) is the closed form
+    (3D.6) — within 4 standard errors of the 4·10⁴-rod sample."""
+    from semiflex.generate.rods3d import watson_directions
+
+    u = watson_directions(40000, S, director, np.random.default_rng(5))
+    d = np.asarray(director, float) / np.linalg.norm(director)
+    c = u @ d
+    P2 = 1.5 * c * c - 0.5
+    assert abs(P2.mean() - S) < 4 * P2.std() / np.sqrt(u.shape[0])
+    q = (u[:, 0] * u[:, 1]) ** 2
+    th = theory.g_affine_rods_3d_nematic(1.0, 1.0, S, director=director)
+    assert abs(q.mean() - th) < 4 * q.std() / np.sqrt(q.size), (q.mean(), th)
+    if S > 0:
+        assert nematic_order_3d(u) == pytest.approx(S, abs=0.02)
+
+
+def test_nematic_affine_modulus_limits():
+    assert theory.g_affine_rods_3d_nematic(2.0, 3.0, 0.0) == pytest.approx(2.0 * 3.0 / 15, rel=1e-12)
+    # rods along the director z carry nothing under x-y shear; along x-y diagonal the most
+    assert theory.g_affine_rods_3d_nematic(1.0, 1.0, 0.95) < 0.01
+    assert theory.g_affine_rods_3d_nematic(1.0, 1.0, 0.95, director=(1, 1, 0)) > 0.2
+    with pytest.raises(InputError):
+        theory.watson_alpha_for_order(0.99)

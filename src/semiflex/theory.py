@@ -1144,3 +1144,62 @@ def g_affine_rods_3d(mu, rho):
     mu = _pos("stretching modulus mu", mu)
     rho = _pos("length density rho", rho)
     return _scalar_out(np.asarray(mu) * np.asarray(rho) / 15.0)
+
+
+# ----------------------------------------------------------------------------- 3D nematic rods
+def watson_moments(alpha: float) -> tuple[float, float]:
+    """⟨c²⟩ and ⟨c⁴⟩ of c = u·d for the Watson (Maier–Saupe) distribution of rod directions
+    about a director d, f(u) ∝ exp(α (u·d)²) (α = 0 isotropic: 1/3 and 1/5; α → ∞ all along d)."""
+    a = float(alpha)
+    if not np.isfinite(a):
+        raise InputError(f"alpha must be finite, got {alpha!r}")
+    c = np.linspace(-1.0, 1.0, 4001)
+    w = np.exp(a * (c * c - (1.0 if a > 0 else 0.0)))  # scaled: no overflow at large α
+    from scipy.integrate import simpson
+
+    z = simpson(w, x=c)
+    return float(simpson(w * c**2, x=c) / z), float(simpson(w * c**4, x=c) / z)
+
+
+def watson_alpha_for_order(S: float) -> float:
+    """The Watson concentration α whose rods have nematic order S = ⟨P2(u·d)⟩ =
+    (3⟨c²⟩ − 1)/2, for −0.45 ≤ S ≤ 0.95 (S = 0: α = 0)."""
+    S = float(S)
+    if not (-0.45 <= S <= 0.95):
+        raise InputError(f"3D nematic order S must lie in [-0.45, 0.95], got {S!r}")
+    if S == 0.0:
+        return 0.0
+    f = lambda a: 1.5 * watson_moments(a)[0] - 0.5 - S  # noqa: E731
+    lo, hi = (0.0, 1.0) if S > 0 else (-1.0, 0.0)
+    while f(hi) < 0:
+        hi *= 2.0
+    while f(lo) > 0:
+        lo *= 2.0
+    return float(scipy.optimize.brentq(f, lo, hi, xtol=1e-12, rtol=1e-12))
+
+
+def g_affine_rods_3d_nematic(mu, rho, S, director=(0.0, 0.0, 1.0), t=(1.0, 0.0, 0.0),
+                             m=(0.0, 1.0, 0.0)) -> float:
+    """Affine modulus μρ⟨(t·u)²(m·u)²⟩ (pN/μm²) of stretchable rods of load-bearing length
+    density ρ whose directions u follow the Watson distribution of order S about ``director``,
+    for shear along t with gradient along m (docs/theory_3d.md, eq. 3D.6). With c = u·d and
+    u = c d + √(1 − c²) e, e uniform about d:
+
+        ⟨(t·u)²(m·u)²⟩ = t∥² m∥² ⟨c⁴⟩ + (t∥²|m⊥|² + m∥²|t⊥|² + 4 t∥ m∥ t⊥·m⊥)(⟨c²⟩ − ⟨c⁴⟩)/2
+                         + (|t⊥|²|m⊥|² + 2 (t⊥·m⊥)²)(1 − 2⟨c²⟩ + ⟨c⁴⟩)/8,
+
+    which is 1/15 for S = 0 (eq. 3D.3)."""
+    d = np.asarray(director, float)
+    t = np.asarray(t, float)
+    m = np.asarray(m, float)
+    for name, v in (("director", d), ("t", t), ("m", m)):
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.linalg.norm(v) > 0:
+            raise InputError(f"{name} must be a non-zero 3-vector, got {v!r}")
+    d, t, m = d / np.linalg.norm(d), t / np.linalg.norm(t), m / np.linalg.norm(m)
+    c2, c4 = watson_moments(watson_alpha_for_order(S))
+    tp, mp = t @ d, m @ d
+    tq, mq = t - tp * d, m - mp * d
+    q = (tp * tp * mp * mp * c4
+         + (tp * tp * (mq @ mq) + mp * mp * (tq @ tq) + 4 * tp * mp * (tq @ mq)) * (c2 - c4) / 2
+         + ((tq @ tq) * (mq @ mq) + 2 * (tq @ mq) ** 2) * (1 - 2 * c2 + c4) / 8)
+    return float(_pos("stretching modulus mu", mu, allow_array=False) * _pos("length density rho", rho, allow_array=False) * q)

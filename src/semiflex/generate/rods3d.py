@@ -40,17 +40,44 @@ from semiflex.generate.prune import (apply_rule, enforce_min_spacing, mean_cross
                                      prune_degree, spanning_cluster)
 from semiflex.network import Network
 
-__all__ = ["place_rods", "find_contacts", "contact_gaps", "build_rod_network", "RodBuildReport",
+__all__ = ["place_rods", "watson_directions", "find_contacts", "contact_gaps", "build_rod_network", "RodBuildReport",
            "nematic_order_3d"]
 
 #: at most this many rod pieces go into the search (memory: ~100 bytes each)
 MAX_PIECES = 50_000_000
 
 
-def place_rods(box: Box, species, counts, rng: np.random.Generator) -> FilamentSet:
-    """Straight rods with uniform start points in the 3D ``box``, isotropic directions
-    (uniform on the sphere) and lengths from each species' distribution. ``counts[i]`` rods
-    of ``species[i]``. Same Generator state → identical output."""
+def watson_directions(n: int, S: float, director, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) unit vectors from the Watson distribution f(u) ∝ exp(α (u·d)²) whose nematic
+    order about ``director`` d is S (:func:`semiflex.theory.watson_alpha_for_order`): c = u·d
+    by the inverse of its tabulated distribution function (4001 points, linear between them),
+    the azimuth about d uniform."""
+    from semiflex import theory
+
+    d = np.asarray(director, float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+        raise InputError(f"the director must be a non-zero 3-vector, got {director!r}")
+    d = d / np.linalg.norm(d)
+    a = theory.watson_alpha_for_order(S)
+    c = np.linspace(-1.0, 1.0, 4001)
+    w = np.exp(a * (c * c - (1.0 if a > 0 else 0.0)))
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(c))])
+    cos = np.interp(rng.uniform(0.0, cdf[-1], n), cdf, c)
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    e1 = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    sin = np.sqrt(np.maximum(0.0, 1.0 - cos * cos))
+    u = cos[:, None] * d + sin[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+    return u / np.hypot.reduce(u, axis=1)[:, None]
+
+
+def place_rods(box: Box, species, counts, rng: np.random.Generator, *, S: float = 0.0,
+               director=(0.0, 0.0, 1.0)) -> FilamentSet:
+    """Straight rods with uniform start points in the 3D ``box``, directions isotropic
+    (uniform on the sphere; S = 0) or from the Watson distribution of nematic order S about
+    ``director`` (:func:`watson_directions`), and lengths from each species' distribution.
+    ``counts[i]`` rods of ``species[i]``. Same Generator state → identical output."""
     if box.dim != 3:
         raise InputError(f"place_rods needs a 3D box (Box(Lx, Ly, Lz)), got a {box.dim}D one")
     starts, dirs, lengths, sp = [], [], [], []
@@ -61,8 +88,11 @@ def place_rods(box: Box, species, counts, rng: np.random.Generator) -> FilamentS
         if n == 0:
             continue
         starts.append(rng.uniform(0.0, 1.0, size=(n, 3)) * box.lengths)
-        v = rng.normal(size=(n, 3))
-        dirs.append(v / np.hypot.reduce(v, axis=1)[:, None])
+        if S == 0.0:
+            v = rng.normal(size=(n, 3))
+            dirs.append(v / np.hypot.reduce(v, axis=1)[:, None])
+        else:
+            dirs.append(watson_directions(n, S, director, rng))
         lengths.append(s.lengths.sample(rng, n))
         sp.append(np.full(n, i))
     if not starts:
@@ -221,12 +251,14 @@ def _kinked(fs: FilamentSet, cr: Crossings) -> tuple[FilamentSet, Crossings]:
 
 
 def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | None = None,
-                      rng: np.random.Generator | None = None, crosslinks=None,
+                      rng: np.random.Generator | None = None, crosslinks=None, S: float = 0.0,
+                      director=(0.0, 0.0, 1.0),
                       max_segment: float | None = None, interior_nodes: int = 1,
                       max_segment_lb: float = 1.0, max_elements_lb: int = 12
                       ) -> tuple[Network, RodBuildReport]:
-    """A random isotropic network of straight rods in the 3D ``box`` (``counts[i]`` rods of
-    ``species[i]``), pinned where two rods pass within ``capture`` μm (module docstring).
+    """A random network of straight rods in the 3D ``box`` (``counts[i]`` rods of
+    ``species[i]``; isotropic, or of nematic order S about ``director``: :func:`place_rods`),
+    pinned where two rods pass within ``capture`` μm (module docstring).
     ``crosslinks`` (a :class:`~semiflex.generate.CrosslinkSpec`): pins only; its min_spacing
     and forbidden pairs apply. The discretisation settings are those of the 2D builder.
     Raises NotRigidError if no cluster wraps the box in all three directions."""
@@ -238,7 +270,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
                          "between rods that do not touch needs a rest length, not built yet)")
     species = tuple(species)
     rng = np.random.default_rng(seed) if rng is None else rng
-    fs = place_rods(box, species, counts, rng)
+    fs = place_rods(box, species, counts, rng, S=S, director=director)
     c = find_contacts(fs, capture)
     n = fs.n_filaments
     removed = {}
@@ -258,7 +290,8 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     c = c.subset(span[c.fa] & span[c.fb])
     l_c_net, _ = mean_crosslink_spacing(c, n)
     kfs, kc = _kinked(fs, c)
-    meta = {"source": "rods3d", "capture": float(capture),
+    meta = {"source": "rods3d", "capture": float(capture), "S": float(S),
+            "director": [float(v) for v in np.asarray(director, float)],
             "discretization": {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
                                "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)},
             "crosslinks": {"mode": "pin", "min_spacing": float(xl.min_spacing),
