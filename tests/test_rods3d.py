@@ -78,7 +78,7 @@ def test_contact_search_refuses_what_it_cannot_do():
         place_rods(Box(3.0, 3.0), (SP,), (10,), np.random.default_rng(0))
     from semiflex.generate import CrosslinkSpec
 
-    with pytest.raises(InputError, match="pinned crosslinks only"):
+    with pytest.raises(InputError, match="max_segment"):
         build_rod_network(Box(4.0, 4.0, 4.0), (SP,), (500,), 0.1, seed=1,
                           crosslinks=CrosslinkSpec(mode="spring", k=10.0))
     with pytest.raises(NotRigidError, match="all three"):
@@ -198,3 +198,37 @@ def test_nematic_affine_modulus_limits():
     assert theory.g_affine_rods_3d_nematic(1.0, 1.0, 0.95, director=(1, 1, 0)) > 0.2
     with pytest.raises(InputError):
         theory.watson_alpha_for_order(0.99)
+
+
+def test_spring_crosslinked_rods_are_central_and_consistent():
+    """Springs between rods that do not touch: rest length = the closest-approach distance, a
+    central force (a rigid rotation of the whole network costs nothing, which a zero-rest-length
+    vector spring k/2|F r0 − r0|² would not give); the linear response's field, applied at a
+    small strain, stores ½VGγ² (the quadratic form of E_uu, E_uF, E_FF of the central term).
+    The linear regime of this network is tiny: along the same field 2E/(Vγ²) is G to 1.4e-5 at
+    γ = 1e-9, 1.4e-3 at 1e-8, 14 % above at 1e-7 and 15× at 1e-6 (central springs of rest
+    length down to ~1e-3 μm, displaced sideways by far more than that); Newton at γ = 1e-4
+    stalls. Noted in docs/results_3d.md."""
+    from semiflex.box import simple_shear
+    from semiflex.energy.terms import CentralCrosslinkSpring
+    from semiflex.generate import CrosslinkSpec
+
+    net, _ = build_rod_network(Box(3.0, 3.0, 3.0), (SP,), (400,), 0.12, seed=2, max_segment=0.1,
+                               crosslinks=CrosslinkSpec(mode="spring", k=50.0))
+    net.validate()
+    r0 = np.hypot.reduce(net.xl_r0, axis=1)
+    assert np.all((r0 > 0) & (r0 <= 0.12))
+    m = EnergyModel(net)
+    xl = [t for t in m.terms if t.name == "crosslink"]
+    assert len(xl) == 1 and isinstance(xl[0], CentralCrosslinkSpring)
+    rng = np.random.default_rng(0)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q *= np.sign(np.linalg.det(Q))
+    E_rot = m.term_energies(m.zeros(), Q)
+    assert max(float(v.sum()) for v in E_rot.values()) < 1e-20  # every term is rotation invariant
+    lr = linear_response(m)
+    assert 0 < lr.G < lr.G_born
+    g = 1e-9
+    v = m.flatten(lr.nonaffine_per_strain)
+    E = m.energy(g * v, simple_shear(g, 3))
+    assert 2 * E / (net.box.measure * g * g) == pytest.approx(lr.G, rel=1e-3)

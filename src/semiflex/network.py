@@ -63,7 +63,9 @@ class Network:
     xl_segments : (n_xl, 2) segment index on each filament (springs; −1 for pins).
     xl_frac : (n_xl, 2) position ξ of the attachment along that segment (springs).
     xl_k : (n_xl,) spring stiffness, pN/μm (0 for pins).
-    xl_r0 : (n_xl, D) reference crosslink vector c_b − c_a incl. image shift (0 at a crossing).
+    xl_r0 : (n_xl, D) reference crosslink vector c_b − c_a incl. image shift: 0 at a crossing
+        (2D), the closest-approach vector of two rods for 3D springs (central springs of rest
+        length |r0|); so x_a(s_a) = x_b(s_b) + shift·L − r0.
     """
 
     box: Box
@@ -220,11 +222,11 @@ class Network:
         if np.any(shared & ~is_xl_node):
             bad("filament_nodes", f"node {int(np.flatnonzero(shared & ~is_xl_node)[0])} is shared by two "
                                   f"chain entries but is no crosslink's node (xl_node)")
-        # ---- crosslinks: the two points coincide
+        # ---- crosslinks: the two points coincide (or, 3D springs, are r0 apart)
         xf, xa = self.xl_filaments, self.xl_arc
         pa = src.point_at(fsrc[xf[:, 0]], xa[:, 0])
         pb = src.point_at(fsrc[xf[:, 1]], xa[:, 1])
-        d = np.hypot.reduce(pa - pb - self.xl_shift * L, axis=1)
+        d = np.hypot.reduce(pa - pb - self.xl_shift * L + self.xl_r0, axis=1)
         if not np.all(d <= tol_xl):
             i = int(np.flatnonzero(~(d <= tol_xl))[0])
             bad("xl_arc", f"crosslink {i}: x_a(s_a) and x_b(s_b) + shift·(Lx, Ly) are {d[i]:.3g} μm "
@@ -298,9 +300,12 @@ class Network:
         if not np.all(self.xl_k > 0):
             bad("xl_k", "spring stiffnesses must be positive (pN/μm)")
         r0 = np.hypot.reduce(self.xl_r0, axis=1)
-        if not np.all(r0 <= tol):
+        if self.box.dim == 2 and not np.all(r0 <= tol):
             bad("xl_r0", f"crosslink {int(np.flatnonzero(~(r0 <= tol))[0])}: the reference spring vector "
                          f"must be 0 (crosslinks sit at crossings)")
+        if self.box.dim == 3 and not np.all(r0 > 0):
+            bad("xl_r0", f"crosslink {int(np.flatnonzero(~(r0 > 0))[0])}: a 3D spring crosslink joins "
+                         f"two rods at their distance of closest approach, which must be > 0")
         fr = self.xl_frac.ravel()
         if fr.min() < 0 or fr.max() > 1:
             bad("xl_frac", f"fractions along a segment must lie in [0, 1], found [{fr.min():.3g}, {fr.max():.3g}]")

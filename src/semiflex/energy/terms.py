@@ -286,6 +286,29 @@ class CrosslinkSpring(Term):
         return e, g, K
 
 
+@dataclass(frozen=True, eq=False)
+class CentralCrosslinkSpring(HookeanStretch):
+    """Crosslink springs with a rest length, Σ k/2 (|r| − |r0|)² (central forces), joining
+    interpolated points of two segments like :class:`CrosslinkSpring`: the crosslinks of 3D
+    rods that do not touch (rest length = their distance of closest approach, ≤ the capture
+    distance). Parameters ``k`` (n,) pN/μm; ``d0`` = r0, the reference vector c_b − c_a
+    (μm, non-zero). Implemented as Hookean stretching with μ = k|r0|, under the crosslink's
+    name; only its length is resisted, so a crosslink adds one constraint (a pin adds D)."""
+
+    k: np.ndarray = None
+
+    name = "crosslink"
+
+    def __post_init__(self) -> None:
+        k = _ro(self.k)
+        r0 = _length(np.asarray(self.d0, float)[:, 0, :])
+        if np.any(~(r0 > 0)):
+            raise InputError("a central crosslink spring needs a non-zero rest vector r0")
+        object.__setattr__(self, "k", k)
+        object.__setattr__(self, "mu", k * r0)
+        super().__post_init__()
+
+
 def network_terms(net) -> list[Term]:
     """The energy terms of a :class:`~semiflex.network.Network`: stretching and bending of
     every filament (species moduli), plus crosslink springs for spring networks."""
@@ -308,6 +331,10 @@ def network_terms(net) -> list[Term]:
         fr = net.xl_frac
         nodes = np.concatenate([snodes[seg[:, 0]], snodes[seg[:, 1]]], axis=1)
         W = np.stack([-(1 - fr[:, 0]), -fr[:, 0], 1 - fr[:, 1], fr[:, 1]], axis=1)[:, None, :]
-        terms.append(CrosslinkSpring(nodes=nodes, weights=W, d0=net.xl_r0[:, None, :],
-                                     group=np.full(net.n_crosslinks, -1), k=net.xl_k))
+        if np.any(net.xl_r0 != 0):  # crosslinks between rods that do not touch (3D): rest lengths
+            terms.append(CentralCrosslinkSpring(nodes=nodes, weights=W, d0=net.xl_r0[:, None, :],
+                                                group=np.full(net.n_crosslinks, -1), k=net.xl_k))
+        else:
+            terms.append(CrosslinkSpring(nodes=nodes, weights=W, d0=net.xl_r0[:, None, :],
+                                         group=np.full(net.n_crosslinks, -1), k=net.xl_k))
     return terms

@@ -114,11 +114,12 @@ def _check_node_count(n: float) -> None:
 def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mode: str = "pin",
                max_segment: float | None = None, interior_nodes: int = 1, k: float = 0.0,
                meta: dict | None = None, lb_segment: float | None = None,
-               lb_max_elements: int = 12) -> Network:
+               lb_max_elements: int = 12, xl_r0: np.ndarray | None = None) -> Network:
     """Build the Network of the filaments in ``alive`` joined by the crossings ``c``.
 
     ``lb_segment`` (μm, pins only): spans also get elements ≤ lb_segment, but from this rule
-    at most ``lb_max_elements`` per span (see :func:`_interior_counts`)."""
+    at most ``lb_max_elements`` per span (see :func:`_interior_counts`). ``xl_r0`` (springs,
+    3D): the reference crosslink vectors c_b − c_a (default 0: crosslinks at crossings)."""
     if mode not in ("pin", "spring"):
         raise InputError(f"crosslink mode must be 'pin' or 'spring', got {mode!r}")
     if max_segment is not None and not (max_segment > 0):
@@ -267,4 +268,4 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
                    crosslink_mode=mode, xl_filaments=np.stack([ca, cb], axis=1),
                    xl_arc=np.stack([c.sa, c.sb], axis=1), xl_shift=c.shift, xl_node=xl_node,
                    xl_segments=xl_segments, xl_frac=xl_frac, xl_k=xl_k,
-                   xl_r0=np.zeros((nx, box.dim)), meta=dict(meta or {}))
+                   xl_r0=np.zeros((nx, box.dim)) if xl_r0 is None else xl_r0, meta=dict(meta or {}))

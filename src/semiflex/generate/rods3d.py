@@ -7,8 +7,9 @@ come closest: the closest-approach points x_a(s_a) and x_b(s_b) of the two segme
 shift n, gap g = x_a − x_b − n·L, |g| ≤ r_c). A pin joins the two rods at the midpoint of the
 closest-approach segment: each rod is routed through that point (its polyline gets a vertex
 there, kinked by an angle of order |g|/ℓ_c), so that both pass through one shared node and the
-reference state is stress free. Springs with a rest length (the central-force crosslink this
-needs) are not built yet and are refused.
+reference state is stress free. A spring joins the two straight rods at their closest points
+with a central spring of rest length |g| (:class:`~semiflex.energy.terms.CentralCrosslinkSpring`:
+only the distance is resisted, one constraint per crosslink where a pin gives three).
 
 The search is a cell list over short pieces of the rods: every rod is cut into pieces of
 length ≤ ℓ_p = max(2 r_c, L_max/64); their midpoints go into a periodic k-d tree
@@ -259,15 +260,15 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     """A random network of straight rods in the 3D ``box`` (``counts[i]`` rods of
     ``species[i]``; isotropic, or of nematic order S about ``director``: :func:`place_rods`),
     pinned where two rods pass within ``capture`` μm (module docstring).
-    ``crosslinks`` (a :class:`~semiflex.generate.CrosslinkSpec`): pins only; its min_spacing
-    and forbidden pairs apply. The discretisation settings are those of the 2D builder.
+    ``crosslinks`` (a :class:`~semiflex.generate.CrosslinkSpec`): pins at the contact midpoints
+    or central springs of stiffness k and rest length the contact distance (springs need
+    ``max_segment``); its min_spacing (pins) and forbidden pairs apply. The discretisation settings are those of the 2D builder.
     Raises NotRigidError if no cluster wraps the box in all three directions."""
     from semiflex.generate import CrosslinkSpec, bending_length_segment
 
     xl = CrosslinkSpec() if crosslinks is None else crosslinks
-    if xl.mode != "pin":
-        raise InputError("3D rod networks have pinned crosslinks only so far (a spring crosslink "
-                         "between rods that do not touch needs a rest length, not built yet)")
+    if xl.mode == "spring" and max_segment is None:
+        raise InputError("a spring network needs max_segment (uniform segments, Sec. 6.2.1)")
     species = tuple(species)
     rng = np.random.default_rng(seed) if rng is None else rng
     fs = place_rods(box, species, counts, rng, S=S, director=director)
@@ -277,7 +278,10 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     n_contacts = c.n
     l_c_all, _ = mean_crosslink_spacing(c, n)
     c, removed["crosslinks_forbidden_pair"] = apply_rule(c, fs.species, xl.allowed_matrix(species))
-    c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
+    if xl.mode == "pin":
+        c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
+    else:
+        removed["crosslinks_min_spacing"] = 0
     c, alive, removed["filaments_lt2_crosslinks"] = prune_degree(c, n)
     span, nclus = spanning_cluster(c, alive)
     if not span.any():
@@ -289,17 +293,24 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     removed["clusters_nonspanning"] = nclus
     c = c.subset(span[c.fa] & span[c.fb])
     l_c_net, _ = mean_crosslink_spacing(c, n)
-    kfs, kc = _kinked(fs, c)
+    if xl.mode == "pin":
+        kfs, kc, r0 = (*_kinked(fs, c), None)
+    else:  # straight rods; a central spring of rest length |g| at each contact
+        kfs, kc, r0 = fs, c, -contact_gaps(fs, c)
+        if np.any(~(np.hypot.reduce(r0, axis=1) > 1e-9)):
+            raise InputError("two rods touch exactly (distance < 1e-9 μm): a spring of that rest "
+                             "length has no direction; use pins, or another seed")
     meta = {"source": "rods3d", "capture": float(capture), "S": float(S),
             "director": [float(v) for v in np.asarray(director, float)],
             "discretization": {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
                                "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)},
-            "crosslinks": {"mode": "pin", "min_spacing": float(xl.min_spacing),
+            "crosslinks": {"mode": xl.mode, "k": float(xl.k), "min_spacing": float(xl.min_spacing),
                            "forbidden": [list(p) for p in xl.forbidden]}}
-    net = discretize(kfs, species, kc, span, mode="pin", max_segment=max_segment,
-                     interior_nodes=int(interior_nodes), meta=meta,
-                     lb_segment=bending_length_segment(species, max_segment_lb, np.unique(fs.species[span])),
-                     lb_max_elements=int(max_elements_lb))
+    net = discretize(kfs, species, kc, span, mode=xl.mode, max_segment=max_segment,
+                     interior_nodes=int(interior_nodes), meta=meta, k=xl.k,
+                     lb_segment=(bending_length_segment(species, max_segment_lb, np.unique(fs.species[span]))
+                                 if xl.mode == "pin" else None),
+                     lb_max_elements=int(max_elements_lb), xl_r0=r0)
     rep = RodBuildReport(n_placed=n, n_contacts=n_contacts, capture=float(capture),
                          density=float(fs.lengths.sum() / box.measure), l_c=float(l_c_all),
                          l_c_network=float(l_c_net), removed=removed,
