@@ -98,3 +98,26 @@ def test_many_zero_modes_give_the_pseudo_inverse_modulus_and_rigidity_is_monoton
         assert lr.zero_modes and lr.G == pytest.approx(G_dense, rel=1e-9)
         Gs.append(lr.G)
     assert 0 < Gs[0] <= Gs[1]
+
+
+def test_voigt_matrix_of_the_fcc_lattice():
+    """LinearResponse.voigt: the 6×6 of the undiluted FCC lattice is cubic, C11 = 2k/a on the
+    diagonal's first three entries, C12 = k/a off them, C44 = k/a on the shear diagonal, zeros
+    elsewhere; symmetric; and the 2D version is 3×3."""
+    net, _ = diluted_fcc(3, 1.0, 1.0, (SP,), seed=0)
+    V = linear_response(_central(net)).voigt()
+    k = np.sqrt(2.0)
+    want = np.zeros((6, 6))
+    want[:3, :3] = k
+    want[np.arange(3), np.arange(3)] = 2 * k
+    want[np.arange(3, 6), np.arange(3, 6)] = k
+    np.testing.assert_allclose(V, want, rtol=0, atol=1e-10)
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.generate import Density, NetworkSpec, build_network
+
+    sp = Species.from_bending_length("a", 1.0, 0.012, Monodisperse(2.0))
+    net2, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=8.0),), seed=1))
+    lr = linear_response(EnergyModel(net2))
+    V2 = lr.voigt()
+    assert V2.shape == (3, 3) and V2[2, 2] == pytest.approx(lr.G, rel=1e-12)
+    np.testing.assert_allclose(V2, V2.T, atol=1e-12 * np.abs(V2).max())

@@ -36,6 +36,10 @@ log = logging.getLogger(__name__)
 _SHEAR = 1  # index of F01 in the row-major flattening
 
 
+#: Voigt index pairs (0-based) in 2D and 3D: 11, 22, 12 and 11, 22, 33, 23, 13, 12
+VOIGT_PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))}
+
+
 @dataclass(frozen=True)
 class LinearResponse:
     """Linear elastic response of a network at a relaxed state.
@@ -67,6 +71,18 @@ class LinearResponse:
         """δu/δs (n_free,) flat, μm per unit s, for the cell deformation F = I + s·dF (dF (2, 2)):
         −E_uu⁺ E_uF vec(dF), from the same factorisation (flatten with the model's layout)."""
         return self.nonaffine_basis @ np.asarray(dF, float).ravel()
+
+    def voigt(self) -> np.ndarray:
+        """The elastic tensor in Voigt notation (pN/μm in 2D, pN/μm² in 3D): (3, 3) with the
+        index pairs 11, 22, 12 in 2D, (6, 6) with 11, 22, 33, 23, 13, 12 in 3D, so that
+        σ_I = C_IJ ε_J with engineering shear strains ε_4,5,6 = 2ε_23, 2ε_13, 2ε_12. Taken from
+        the symmetrised tensor ½(C_ijkl + C_jikl) symmetrised again in kl (at zero prestress C
+        has the minor symmetries; under prestress the antisymmetric parts, rotations, are not
+        strains and drop out)."""
+        C = np.asarray(self.C, float)
+        C = 0.25 * (C + C.transpose(1, 0, 2, 3) + C.transpose(0, 1, 3, 2) + C.transpose(1, 0, 3, 2))
+        pairs = VOIGT_PAIRS[C.shape[0]]
+        return np.array([[C[i, j, k, l] for (k, l) in pairs] for (i, j) in pairs])
 
     def shear_modulus(self, phi: float, director: float = 0.0) -> float:
         """G(φ) = C_ijkl t_i m_j t_k m_l (pN/μm) at shear angle φ from the shear direction to
