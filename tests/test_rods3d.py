@@ -232,3 +232,20 @@ def test_spring_crosslinked_rods_are_central_and_consistent():
     v = m.flatten(lr.nonaffine_per_strain)
     E = m.energy(g * v, simple_shear(g, 3))
     assert 2 * E / (net.box.measure * g * g) == pytest.approx(lr.G, rel=1e-3)
+
+
+def test_nematic_crosslink_spacing_matches_the_tilt_averaged_closed_form():
+    """Nematic rods (S = 0.7): a rod's contact count is a mixture of Poisson laws over its tilt
+    (measured variance 3.84 for a mean 3.43), and ℓ_c is the ratio of the tilt-averaged pairs
+    and spans (3D.7): within 2 % and 4σ of three seeds (measured +0.8 %); the isotropic formula
+    at the same ⟨sin ψ⟩ is 2.5 % off."""
+    W, N, rc, S = 6.0, 3000, 0.05, 0.7
+    vals = []
+    for seed in range(3):
+        fs = place_rods(Box(W, W, W), (SP,), (N,), np.random.default_rng(seed), S=S)
+        lc, _ = mean_crosslink_spacing(find_contacts(fs, rc), fs.n_filaments)
+        vals.append(2.0 / lc)
+    th = theory.L_over_lc_rods_3d(N * 2.0 / W**3, 2.0, rc, S=S)
+    m, se = np.mean(vals), np.std(vals, ddof=1) / np.sqrt(len(vals))
+    assert abs(m / th - 1) < 0.02 and abs(m - th) < 4 * se + 1e-3 * th, (m, se, th)
+    assert theory.mean_sin_angle_watson(0.0) == pytest.approx(np.pi / 4, rel=1e-7)

@@ -1072,7 +1072,30 @@ def crossings_per_rod_3d(rho, L, r_c):
     return _scalar_out(0.5 * np.pi * np.asarray(rho) * np.asarray(L) * np.asarray(r_c))
 
 
-def contacts_per_rod_3d(rho, L, r_c):
+def _watson_sin_table(S: float):
+    """(c, weight, ⟨sin ψ⟩ given c): Gauss–Legendre nodes c = u1·d of one rod (96) with their
+    Watson weights (normalised), and the mean sine of its angle to a second rod drawn from the
+    same distribution (96 nodes in c2, 96-point midpoint rule in the relative azimuth), with
+    cos ψ = c1 c2 + √((1 − c1²)(1 − c2²)) cos Δφ."""
+    a = watson_alpha_for_order(S)
+    x, wx = np.polynomial.legendre.leggauss(96)
+    wc = wx * np.exp(a * (x * x - (1.0 if a > 0 else 0.0)))
+    wc = wc / wc.sum()
+    phi = np.pi * (np.arange(96) + 0.5) / 96  # [0, π]: the integrand is even in Δφ
+    c1, c2, ph = x[:, None, None], x[None, :, None], phi[None, None, :]
+    cos = c1 * c2 + np.sqrt((1 - c1 * c1) * (1 - c2 * c2)) * np.cos(ph)
+    sin = np.sqrt(np.maximum(0.0, 1.0 - cos * cos))
+    return x, wc, np.einsum("j,ijk->i", wc, sin) / phi.size
+
+
+def mean_sin_angle_watson(S: float) -> float:
+    """⟨sin ψ⟩ of the angle between two rods drawn independently from the Watson distribution
+    of nematic order S (π/4 for S = 0; docs/theory_3d.md, 3D.7)."""
+    _, wc, sin_c = _watson_sin_table(S)
+    return float(wc @ sin_c)
+
+
+def contacts_per_rod_3d(rho, L, r_c, S: float = 0.0):
     """Mean numbers (w, e) of contacts of a rod of length L in an isotropic monodisperse 3D
     network of length density ρ (μm⁻²), a contact being another rod (or a periodic image) whose
     axis segment comes within r_c of this one's — the crosslinks of
@@ -1083,19 +1106,22 @@ def contacts_per_rod_3d(rho, L, r_c):
 
     from Onsager's excluded volume of two segments, 2 r_c L L′ sin ψ + π r_c² (L + L′) +
     (4π/3) r_c³, split by where the closest points lie. w + e = (π/2) ρ L r_c (1 + 4 r_c/L +
-    (8/3)(r_c/L)²), which tends to (3D.1) for r_c ≪ L."""
+    (8/3)(r_c/L)²), which tends to (3D.1) for r_c ≪ L. Nematic rods (Watson distribution of
+    order S): ⟨sin ψ⟩ = π/4 becomes :func:`mean_sin_angle_watson` (S); only the slab term of the
+    excluded volume depends on the angle (3D.7)."""
     rho = np.asarray(_pos("length density rho", rho), dtype=float)
     L = np.asarray(_pos("rod length L", L), dtype=float)
     r_c = np.asarray(_pos("capture distance r_c", r_c), dtype=float)
-    w = np.pi * rho * r_c * (0.5 * L + r_c)
+    sin_mean = np.pi / 4 if float(S) == 0.0 else mean_sin_angle_watson(S)
+    w = rho * r_c * (2.0 * sin_mean * L + np.pi * r_c)
     e = np.pi * rho * r_c**2 * (1.0 + 4.0 * r_c / (3.0 * L))
     return _scalar_out(w), _scalar_out(e)
 
 
-def _L_over_lc_with_ends(w, e):
-    """L/ℓ_c (A.9) of rods with Poisson contacts: mean w uniform along the rod and mean e/2 at
-    each end (docs/theory_3d.md, eq. 3D.5); e = 0 is the algebra of (A.16). Written without
-    cancellation (every term of the span is positive), so it holds down to ω → 0."""
+def _pairs_and_span(w, e):
+    """(E[(n − 1)⁺], E[span]/L) of a rod with Poisson contacts, mean w uniform along it and
+    e/2 at each end (docs/theory_3d.md, eq. 3D.5), written without cancellation (every term of
+    the span is positive) so that it holds down to ω → 0."""
     w = np.asarray(w, dtype=float)
     a = 0.5 * np.asarray(e, dtype=float)
     om = w + 2.0 * a
@@ -1107,11 +1133,18 @@ def _L_over_lc_with_ends(w, e):
     k = np.where(s_w, w / 6 - w**2 / 12 + w**3 / 40 - w**4 / 180,
                  (ws - 2 + (2 + ws) * np.exp(-ws)) / ws**2)  # [w − 2 + (2 + w)e^{−w}]/w²
     u = -np.expm1(-a)  # 1 − e^{−a}
-    span = u * u + w * (1.0 - u) * (k + u * f)  # E[span]/L = ∫ (1 − e^{−a−wy})(1 − e^{−a−w(1−y)}) dy
+    span = u * u + w * (1.0 - u) * (k + u * f)  # ∫ (1 − e^{−a−wy})(1 − e^{−a−w(1−y)}) dy
+    return pairs, span
+
+
+def _L_over_lc_with_ends(w, e):
+    """L/ℓ_c (A.9) of rods with Poisson contacts: mean w uniform along the rod and mean e/2 at
+    each end (docs/theory_3d.md, eq. 3D.5); e = 0 is the algebra of (A.16)."""
+    pairs, span = _pairs_and_span(w, e)
     return pairs / span
 
 
-def L_over_lc_rods_3d(rho, L, r_c):
+def L_over_lc_rods_3d(rho, L, r_c, S: float = 0.0):
     """L/ℓ_c of an isotropic monodisperse 3D rod network whose crosslinks are the contacts
     within r_c (:func:`contacts_per_rod_3d`; docs/theory_3d.md, eq. 3D.5): with w contacts
     uniform along a rod and e/2 at each end, all Poisson,
@@ -1120,9 +1153,23 @@ def L_over_lc_rods_3d(rho, L, r_c):
 
     ℓ_c the mean distance between consecutive crosslinks of the rods with at least two (the
     dangling ends pruned, (A.9)). For r_c ≪ L (e → 0) this is (A.16) with ω of (3D.1)
-    in place of λ = 2ρL²/π (eq. 3D.2); it tends to 3 at low density and to ω + 1 at high."""
-    w, e = contacts_per_rod_3d(rho, L, r_c)
-    return _scalar_out(_L_over_lc_with_ends(w, e))
+    in place of λ = 2ρL²/π (eq. 3D.2); it tends to 3 at low density and to ω + 1 at high.
+    ``S``: nematic order of Watson-distributed rods (3D.7): a rod's contacts are Poisson with a
+    mean that depends on its tilt to the director, and pairs and spans are averaged over the
+    tilt before their ratio is taken."""
+    if float(S) == 0.0:
+        w, e = contacts_per_rod_3d(rho, L, r_c)
+        return _scalar_out(_L_over_lc_with_ends(w, e))
+    # nematic: a rod's mean contact count depends on its own tilt c = u·d, so its count is a
+    # mixture of Poisson laws; (A.9) is the ratio of the tilt-averaged pairs and spans
+    rho = float(_pos("length density rho", rho, allow_array=False))
+    L = float(_pos("rod length L", L, allow_array=False))
+    r_c = float(_pos("capture distance r_c", r_c, allow_array=False))
+    _, wc, sin_c = _watson_sin_table(S)
+    w = rho * r_c * (2.0 * sin_c * L + np.pi * r_c)
+    e = np.pi * rho * r_c**2 * (1.0 + 4.0 * r_c / (3.0 * L))
+    pairs, span = _pairs_and_span(w, e)
+    return float((wc @ pairs) / (wc @ span))
 
 
 def g_affine_rods_3d(mu, rho):
