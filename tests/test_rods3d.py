@@ -249,3 +249,11 @@ def test_nematic_crosslink_spacing_matches_the_tilt_averaged_closed_form():
     m, se = np.mean(vals), np.std(vals, ddof=1) / np.sqrt(len(vals))
     assert abs(m / th - 1) < 0.02 and abs(m - th) < 4 * se + 1e-3 * th, (m, se, th)
     assert theory.mean_sin_angle_watson(0.0) == pytest.approx(np.pi / 4, rel=1e-7)
+
+
+def test_planar_analyses_refuse_a_3d_network(rods):
+    from semiflex.analysis.nonaffinity import nonaffinity_linear
+
+    net, _ = rods
+    with pytest.raises(InputError, match="planar"):
+        nonaffinity_linear(net, np.zeros((net.n_nodes, 3)))

@@ -104,6 +104,10 @@ def strain_of(F) -> float:
 
 
 def check_field(net, u, name="u") -> np.ndarray:
+    """``u`` as a checked (n_nodes, 2) field of ``net``. The analyses that take a field (Γ(r),
+    maps, partition by filament, buckling) are planar: a 3D network is an InputError."""
+    if net.box.dim != 2:
+        raise InputError(f"this analysis is planar (Sec. 3.3, 5.3); a {net.box.dim}D network is not supported yet")
     u = np.asarray(u, float)
     if u.shape != (net.n_nodes, 2):
         raise InputError(f"{name} must have shape (n_nodes, 2) = ({net.n_nodes}, 2), got {u.shape}")
