@@ -176,8 +176,17 @@ def find_contacts(fs: FilamentSet, capture: float) -> Crossings:
     n_img = np.where(flip[:, None], -n_img, n_img)
     keep = ~same | nz
     i, j, a, b, n_img = i[keep], j[keep], a[keep], b[keep], n_img[keep]
-    key = np.concatenate([a[:, None], b[:, None], n_img], axis=1)
-    _, first = np.unique(key, axis=0, return_index=True)
+    # one contact per (a, b, image): a packed integer key (np.unique on rows sorts void
+    # records, 7.6 s of 17 for 1e5 rods)
+    K = int(np.abs(n_img).max()) if n_img.size else 0
+    B = 2 * K + 1
+    N = fs.n_filaments
+    if float(N) * N * B**3 >= 2.0**62:
+        raise InputError(f"{N} rods with image shifts up to {K}: too many to index")
+    key = a * N + b
+    for col in range(3):
+        key = key * B + (n_img[:, col] + K)
+    _, first = np.unique(key, return_index=True)
     a, b, n_img = a[first], b[first], n_img[first]
     q0 = p0[b] + n_img * box.lengths
     s, t = _closest_points(p0[a], u[a], L[a], q0, u[b], L[b])
