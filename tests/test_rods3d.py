@@ -159,17 +159,36 @@ def test_nematic_order_3d():
     assert nematic_order_3d(np.array([[1.0, 0, 0], [0, 1.0, 0]])) == pytest.approx(0.25)
 
 
-def test_3d_networks_are_refused_by_the_planar_file_formats(rods, tmp_path):
-    """The network file formats are planar: a 3D network is refused, not written without Lz."""
-    from semiflex.io import network_to_json
-    from semiflex.store import save_network
+def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_path):
+    """A 3D network is stored as a semiflex-network file of version 2 (a box with Lz, three
+    spatial columns) and reads back array for array with the same energy model; the filament
+    JSON (planar) refuses it, and so does the command line."""
+    import h5py
 
-    net, _ = rods
-    with pytest.raises(InputError, match="3D network cannot be saved"):
-        save_network(tmp_path / "n.h5", net)
-    assert not (tmp_path / "n.h5").exists()
+    from semiflex.io import network_to_json
+    from semiflex.store import load_network, save_network
+
+    net, rep = rods
+    p = save_network(tmp_path / "n.h5", net, report=rep.to_dict())
+    with h5py.File(p, "r") as f:
+        assert f.attrs["format_version"] == 2 and '"Lz"' in f.attrs["box"]
+    back = load_network(p)
+    assert back.box == net.box
+    for name in ("positions", "filament_nodes", "filament_arc", "xl_shift", "xl_r0", "xl_arc"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(net, name))
+    np.testing.assert_array_equal(back.source.vertices, net.source.vertices)
+    assert linear_response(EnergyModel(back)).G == linear_response(EnergyModel(net)).G
+    # a version-1 (planar) file may not hold a 3D box, nor a version-2 file a 2D one
+    with h5py.File(p, "r+") as f:
+        f.attrs["format_version"] = 1
+    with pytest.raises(InputError, match="version 1 file holds a 2D network"):
+        load_network(p)
     with pytest.raises(InputError, match="3D network cannot be exported"):
         network_to_json(net)
+    from semiflex.cli import main
+
+    p2 = save_network(tmp_path / "m.h5", net, report=rep.to_dict())
+    assert main(["shear", str(p2), "--json"]) != 0
 
 
 @pytest.mark.parametrize("S, director", [(0.7, (0.0, 0.0, 1.0)), (0.4, (1.0, 1.0, 0.0)), (-0.3, (0.0, 1.0, 0.0))])

@@ -218,6 +218,9 @@ def _load(path: str, progress=None):
         return net, rep.to_dict(), None
     if kind == "hdf5":
         net = store.load_network(p)
+        if net.box.dim != 2:
+            raise InputError(f"{p} holds a {net.box.dim}D network; the command line handles planar "
+                             f"networks only so far (3D: the Python API, semiflex.generate.rods3d)")
         rep = store.load_report(p)
         if rep is None:
             raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")

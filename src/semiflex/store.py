@@ -1,10 +1,11 @@
 """HDF5 storage of built networks (atomic writing of any result file: :mod:`semiflex.atomic`).
 
-Layout of a network file (format ``"semiflex-network"``, version 1; see docs/formats.md):
+Layout of a network file (format ``"semiflex-network"``, version 1 for planar networks and 2
+for 3D ones, whose box has ``Lz`` and whose spatial arrays have 3 columns; docs/formats.md):
 
 * root attributes (all strings are UTF-8 variable-length strings, JSON where noted):
   ``format`` = "semiflex-network", ``format_version`` = 1, ``semiflex_version``,
-  ``box`` (JSON ``{"Lx", "Ly"}``), ``species`` (JSON list of ``Species.to_dict()``),
+  ``box`` (JSON ``{"Lx", "Ly"}``, with ``"Lz"`` in version 2), ``species`` (JSON list of ``Species.to_dict()``),
   ``crosslink_mode`` ("pin" | "spring"), ``meta`` (JSON), ``report`` (JSON
   ``BuildReport.to_dict()``, optional), ``extra`` (JSON object of the caller's
   ``extra_attrs``, optional) and ``complete`` = True, written last.
@@ -48,11 +49,13 @@ __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "save_network", "load_network", "loa
            "load_extra_attrs", "write_network_h5", "read_network_h5"]
 
 FORMAT_NAME = "semiflex-network"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 1  # planar networks (files of this version are unchanged since it was defined)
+FORMAT_VERSION_3D = 2  # version 2: the same layout with a box {"Lx", "Ly", "Lz"} and 3 spatial columns
+_D = "D"  # the spatial dimension as a column count (2 in version 1, the box's in version 2)
 
-# (dataset name, dtype kind "i"/"f", number of columns or None for 1-D)
+# (dataset name, dtype kind "i"/"f", number of columns or None for 1-D, or _D)
 _NETWORK_ARRAYS = (
-    ("positions", "f", 2),
+    ("positions", "f", _D),
     ("filament_ptr", "i", None),
     ("filament_nodes", "i", None),
     ("filament_arc", "f", None),
@@ -60,14 +63,14 @@ _NETWORK_ARRAYS = (
     ("filament_source", "i", None),
     ("xl_filaments", "i", 2),
     ("xl_arc", "f", 2),
-    ("xl_shift", "i", 2),
+    ("xl_shift", "i", _D),
     ("xl_node", "i", None),
     ("xl_segments", "i", 2),
     ("xl_frac", "f", 2),
     ("xl_k", "f", None),
-    ("xl_r0", "f", 2),
+    ("xl_r0", "f", _D),
 )
-_SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", 2), ("species", "i", None))
+_SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", _D), ("species", "i", None))
 
 
 # ============================================================================ JSON helpers
@@ -114,9 +117,6 @@ def write_network_h5(group, net: Network, report=None) -> None:
     """
     if not isinstance(net, Network):
         raise InputError(f"expected a Network, got {type(net).__name__}")
-    if net.box.dim != 2:
-        raise InputError("the semiflex-network format holds planar networks; a 3D network cannot be "
-                         "saved yet (its box and positions would not round-trip)")
     # serialise everything that can fail before writing anything
     species = _species_json(net.species)
     meta = _to_json(net.meta, "network meta")
@@ -127,7 +127,7 @@ def write_network_h5(group, net: Network, report=None) -> None:
 
     a = group.attrs
     a["format"] = FORMAT_NAME
-    a["format_version"] = FORMAT_VERSION
+    a["format_version"] = FORMAT_VERSION if net.box.dim == 2 else FORMAT_VERSION_3D
     a["semiflex_version"] = str(__version__)
     a["box"] = _to_json(net.box.to_dict(), "box")
     a["species"] = species
@@ -241,15 +241,19 @@ class _Reader:
                                            f"[{a.min()}, {a.max()}]")
 
 
-def _check_format(r: _Reader) -> None:
+def _check_format(r: _Reader) -> int:
+    """The file's format version (1: planar, 2: 3D); InputError for anything else."""
     fmt = r.attr_str("format")
     if fmt != FORMAT_NAME:
         r.fail("attribute 'format'", f"is {fmt!r}, expected {FORMAT_NAME!r} (not a semiflex network file)")
     if "format_version" not in r.g.attrs:
         r.fail("attribute 'format_version'", "missing")
     ver = r.g.attrs["format_version"]
-    if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer)) and int(ver) == FORMAT_VERSION):
-        r.fail("attribute 'format_version'", f"is {ver!r}; this semiflex reads version {FORMAT_VERSION}")
+    if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer))
+            and int(ver) in (FORMAT_VERSION, FORMAT_VERSION_3D)):
+        r.fail("attribute 'format_version'", f"is {ver!r}; this semiflex reads versions {FORMAT_VERSION} "
+                                             f"(planar) and {FORMAT_VERSION_3D} (3D)")
+    return int(ver)
 
 
 def _read_species(r: _Reader) -> tuple[Species, ...]:
@@ -268,14 +272,14 @@ def _read_species(r: _Reader) -> tuple[Species, ...]:
 def _read_box(r: _Reader, name: str = "box") -> Box:
     d = r.attr_json(name)
     if not isinstance(d, dict):
-        r.fail(f"attribute {name!r}", "must be a JSON object {\"Lx\": .., \"Ly\": ..}")
+        r.fail(f"attribute {name!r}", "must be a JSON object {\"Lx\": .., \"Ly\": ..[, \"Lz\": ..]}")
     try:
         return Box.from_dict(d)
     except (ValueError, TypeError) as exc:
         r.fail(f"attribute {name!r}", str(exc))
 
 
-def _read_source(group, where: str, n_species: int) -> FilamentSet:
+def _read_source(group, where: str, n_species: int, D: int = 2) -> FilamentSet:
     import h5py
 
     if "source" not in group or not isinstance(group["source"], h5py.Group):
@@ -287,7 +291,9 @@ def _read_source(group, where: str, n_species: int) -> FilamentSet:
         r.fail("dataset 'vertex_ptr'", "needs at least 2 entries (one filament)")
     if ptr[0] != 0 or np.any(np.diff(ptr) < 2):
         r.fail("dataset 'vertex_ptr'", "must start at 0 and give every filament ≥ 2 vertices")
-    verts = r.array("vertices", "f", 2, int(ptr[-1]))
+    if box.dim != D:
+        r.fail("attribute 'box'", f"the source filaments lie in a {box.dim}D box, the network's is {D}D")
+    verts = r.array("vertices", "f", D, int(ptr[-1]))
     sp = r.array("species", "i", None, int(ptr.size - 1))
     r.in_range("species", sp, 0, n_species)
     try:
@@ -299,8 +305,12 @@ def _read_source(group, where: str, n_species: int) -> FilamentSet:
 def read_network_h5(group, where: str = "network") -> Network:
     """Read and validate a network written by :func:`write_network_h5` from an h5py group."""
     r = _Reader(group, where)
-    _check_format(r)
+    version = _check_format(r)
     box = _read_box(r)
+    want = 2 if version == FORMAT_VERSION else 3
+    if box.dim != want:
+        r.fail("attribute 'box'", f"a version {version} file holds a {want}D network, but its box is {box.dim}D")
+    D = box.dim
     species = _read_species(r)
     mode = r.attr_str("crosslink_mode")
     if mode not in ("pin", "spring"):
@@ -308,11 +318,11 @@ def read_network_h5(group, where: str = "network") -> Network:
     meta = r.attr_json("meta")
     if not isinstance(meta, dict):
         r.fail("attribute 'meta'", "must be a JSON object")
-    source = _read_source(group, where, len(species))
+    source = _read_source(group, where, len(species), D)
     if not np.allclose(source.box.lengths, box.lengths, rtol=1e-12, atol=0):
         r.fail("attribute 'box'", f"{box} differs from the box of the source filaments {source.box}")
 
-    pos = r.array("positions", "f", 2)
+    pos = r.array("positions", "f", D)
     n = pos.shape[0]
     ptr = r.array("filament_ptr", "i", None)
     if ptr.size < 1 or ptr[0] != 0 or np.any(np.diff(ptr) < 2):
@@ -333,7 +343,7 @@ def read_network_h5(group, where: str = "network") -> Network:
               "filament_species": fsp, "filament_source": fsrc, "xl_filaments": xf}
     for name, kind, ncol in _NETWORK_ARRAYS:
         if name not in arrays:
-            arrays[name] = r.array(name, kind, ncol, nx)
+            arrays[name] = r.array(name, kind, D if ncol == _D else ncol, nx)
     r.in_range("xl_node", arrays["xl_node"], -1, n)
     r.in_range("xl_segments", arrays["xl_segments"], -1, m - nf)
     # arc lengths: non-decreasing along every filament, within its source filament
