@@ -276,3 +276,23 @@ def test_planar_analyses_refuse_a_3d_network(rods):
     net, _ = rods
     with pytest.raises(InputError, match="planar"):
         nonaffinity_linear(net, np.zeros((net.n_nodes, 3)))
+
+
+def test_a_3d_network_is_drawn(rods, tmp_path):
+    """plot_network dispatches a 3D network to the perspective drawing, which saves a figure
+    with one line per segment."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from semiflex.viz.figures import plot_network, save_figure
+
+    net, _ = rods
+    fig = plot_network(net)
+    ax = fig.axes[0]
+    assert ax.name == "3d"
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    lines = [c for c in ax.collections if isinstance(c, Line3DCollection)]
+    assert len(lines) == 1 and len(lines[0].get_colors()) == net.segments[0].shape[0]  # a colour per segment
+    save_figure(fig, tmp_path / "net3d.png")
+    assert (tmp_path / "net3d.png").stat().st_size > 10_000

@@ -63,8 +63,55 @@ def _draw_images(ax, segs, colors, lw, box, F, view):
                                      linewidths=lw[keep]), autolim=False)
 
 
+def plot_network_3d(net, ax=None, *, title=None, show_crosslinks=True, elev: float = 22.0,
+                    azim: float = -55.0):
+    """A 3D network in perspective (matplotlib's 3D axes): every segment drawn from its first
+    node's position in the box along its reference vector d0 (so a segment that crosses a face
+    sticks out of it, as the filament continues through the periodic image), coloured by
+    species, the box's edges drawn, pins marked. ``elev``, ``azim``: the view, degrees."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    if net.box.dim != 3:
+        raise InputError(f"plot_network_3d draws 3D networks; this one is {net.box.dim}D (plot_network)")
+    fig = None
+    if ax is None:
+        fig = plt.figure(figsize=(6.4, 6.0))
+        ax = fig.add_subplot(projection="3d")
+    nodes, d0, sfil = net.segments
+    start = net.positions[nodes[:, 0]]
+    segs = np.stack([start, start + d0], axis=1)
+    sp = net.filament_species[sfil]
+    colors = [SPECIES_COLORS[k % len(SPECIES_COLORS)] for k in sp]
+    ax.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=0.5))
+    if show_crosslinks and net.n_crosslinks and net.crosslink_mode == "pin":
+        p = net.positions[np.unique(net.xl_node)]
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=0.6, color="k", alpha=0.5, depthshade=False)
+    L = net.box.lengths
+    for a in (0, 1, 2):  # the 12 edges of the box
+        b, c = [k for k in (0, 1, 2) if k != a]
+        for u in (0.0, L[b]):
+            for v in (0.0, L[c]):
+                e = np.zeros((2, 3))
+                e[:, b], e[:, c] = u, v
+                e[1, a] = L[a]
+                ax.plot(e[:, 0], e[:, 1], e[:, 2], "k-", lw=0.8)
+    ax.set_xlim(0, L[0])
+    ax.set_ylim(0, L[1])
+    ax.set_zlim(0, L[2])
+    ax.set_box_aspect(tuple(L))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel("x (μm)")
+    ax.set_ylabel("y (μm)")
+    ax.set_zlabel("z (μm)")
+    ax.set_title(title or f"{net.n_filaments} rods, {net.n_crosslinks} crosslinks")
+    return fig or ax.figure
+
+
 def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
-    """Filaments coloured by species, box drawn, crosslinks marked (Figs. 2.2, 4.1, 5.1)."""
+    """Filaments coloured by species, box drawn, crosslinks marked (Figs. 2.2, 4.1, 5.1); a 3D
+    network is drawn by :func:`plot_network_3d`."""
+    if net.box.dim == 3:
+        return plot_network_3d(net, ax, title=title, show_crosslinks=show_crosslinks)
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 6))
