@@ -1079,7 +1079,7 @@ def _watson_sin_table(S: float):
     cos ψ = c1 c2 + √((1 − c1²)(1 − c2²)) cos Δφ."""
     a = watson_alpha_for_order(S)
     x, wx = np.polynomial.legendre.leggauss(96)
-    wc = wx * np.exp(a * (x * x - (1.0 if a > 0 else 0.0)))
+    wc = wx * watson_weight(x, a)
     wc = wc / wc.sum()
     phi = np.pi * (np.arange(96) + 0.5) / 96  # [0, π]: the integrand is even in Δφ
     c1, c2, ph = x[:, None, None], x[None, :, None], phi[None, None, :]
@@ -1194,6 +1194,13 @@ def g_affine_rods_3d(mu, rho):
 
 
 # ----------------------------------------------------------------------------- 3D nematic rods
+def watson_weight(c, alpha: float) -> np.ndarray:
+    """The Watson density exp(α c²) of c = u·d, up to a constant factor chosen so that it
+    does not overflow at large α (divided by e^α for α > 0)."""
+    c = np.asarray(c, float)
+    return np.exp(alpha * (c * c - (1.0 if alpha > 0 else 0.0)))
+
+
 def watson_moments(alpha: float) -> tuple[float, float]:
     """⟨c²⟩ and ⟨c⁴⟩ of c = u·d for the Watson (Maier–Saupe) distribution of rod directions
     about a director d, f(u) ∝ exp(α (u·d)²) (α = 0 isotropic: 1/3 and 1/5; α → ∞ all along d)."""
@@ -1201,7 +1208,7 @@ def watson_moments(alpha: float) -> tuple[float, float]:
     if not np.isfinite(a):
         raise InputError(f"alpha must be finite, got {alpha!r}")
     c = np.linspace(-1.0, 1.0, 4001)
-    w = np.exp(a * (c * c - (1.0 if a > 0 else 0.0)))  # scaled: no overflow at large α
+    w = watson_weight(c, a)
     from scipy.integrate import simpson
 
     z = simpson(w, x=c)

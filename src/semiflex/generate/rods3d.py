@@ -61,7 +61,7 @@ def watson_directions(n: int, S: float, director, rng: np.random.Generator) -> n
     d = d / np.linalg.norm(d)
     a = theory.watson_alpha_for_order(S)
     c = np.linspace(-1.0, 1.0, 4001)
-    w = np.exp(a * (c * c - (1.0 if a > 0 else 0.0)))
+    w = theory.watson_weight(c, a)
     cdf = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(c))])
     cos = np.interp(rng.uniform(0.0, cdf[-1], n), cdf, c)
     phi = rng.uniform(0.0, 2 * np.pi, n)
