@@ -916,3 +916,17 @@ def test_size_estimate_and_cap():
         assert big.size_estimate()["nodes"] > MAX_NODES
         with pytest.raises(InputError, match="at most"):
             build_network(big)
+
+
+def test_pruning_counts_points_not_crosslinks():
+    """A filament whose two crosslinks sit at one point (three filaments through it) is held at
+    one node only: prune_degree removes it, and then whatever it alone held."""
+    from semiflex.generate.crossings import Crossings
+    from semiflex.generate.prune import prune_degree
+
+    # filaments 0 and 1 cross at two points; filament 2 meets both at one point of its own (arc 0.5)
+    c = Crossings(np.array([0, 0, 2, 2]), np.array([1, 1, 0, 1]), np.array([0.2, 0.8, 0.5, 0.5]),
+                  np.array([0.3, 0.9, 0.2, 0.3]), np.zeros((4, 2), np.int64))
+    kept, alive, n = prune_degree(c, 3)
+    assert alive.tolist() == [True, True, False] and n == 1
+    assert kept.n == 2 and set(kept.fa.tolist()) == {0}

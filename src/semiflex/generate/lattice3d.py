@@ -29,7 +29,7 @@ from semiflex.errors import InputError, NotRigidError
 from semiflex.filaments import FilamentSet
 from semiflex.generate.crossings import Crossings
 from semiflex.generate.discretize import discretize
-from semiflex.generate.prune import spanning_cluster
+from semiflex.generate.prune import prune_degree, spanning_cluster
 from semiflex.network import Network
 
 __all__ = ["diluted_fcc", "FCC_DIRECTIONS"]
@@ -142,7 +142,7 @@ def diluted_fcc(n: int, a: float, p: float, species, *, seed: int | None = None,
     # image shift: x_a(s_a) = x_b(s_b) + shift·L (both points are one lattice site)
     shift = np.rint((fs.point_at(fa, sa) - fs.point_at(fb, sb)) / box.lengths).astype(np.int64)
     c = Crossings(fa, fb, sa, sb, shift)
-    c, alive, n_few = _prune_points(c, nf)
+    c, alive, n_few = prune_degree(c, nf)
     span, nclus = spanning_cluster(c, alive)
     if not span.any():
         raise NotRigidError(f"no cluster of the diluted FCC network (p = {p:g}) wraps the box in all "
@@ -159,21 +159,3 @@ def diluted_fcc(n: int, a: float, p: float, species, *, seed: int | None = None,
               "clusters_nonspanning": nclus, "crosslinks": int(c.n)}
     return net, report
 
-
-def _prune_points(c: Crossings, n: int) -> tuple[Crossings, np.ndarray, int]:
-    """Iteratively remove filaments crosslinked at fewer than 2 distinct points (a lattice
-    node joins several filaments, so counting crosslinks, as in 2D, would keep a filament held
-    at one node only) and their crosslinks. Returns (table, surviving mask, number removed)."""
-    alive = np.ones(n, bool)
-    while True:
-        f = np.concatenate([c.fa, c.fb])
-        s = np.concatenate([c.sa, c.sb])
-        o = np.lexsort((s, f))
-        f, s = f[o], s[o]
-        new = np.r_[np.ones(min(1, f.size), bool), (f[1:] != f[:-1]) | (s[1:] != s[:-1])]
-        points = np.bincount(f[new], minlength=n)
-        dead = alive & (points < 2)
-        if not dead.any():
-            return c, alive, int((~alive).sum())
-        alive &= ~dead
-        c = c.subset(alive[c.fa] & alive[c.fb])

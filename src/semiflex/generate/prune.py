@@ -81,20 +81,29 @@ def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, in
 
 
 def prune_degree(c: Crossings, n_filaments: int) -> tuple[Crossings, np.ndarray, int]:
-    """Iteratively remove filaments with fewer than 2 crosslinks and their crosslinks.
+    """Iteratively remove filaments crosslinked at fewer than 2 distinct points and their
+    crosslinks. Points, not crosslinks: several filaments through one point (a lattice node,
+    or explicit crosslinks of three filaments at one spot) are one node of each of them, and a
+    filament held at one node only carries no load (and would be a chain of one node).
 
     Returns the table, the boolean mask of surviving filaments and the number of
     filaments removed (those that had ≥ 1 crossing at the start count too).
     """
     alive = np.ones(n_filaments, bool)
+    f, s, cid = entries(c)  # sorted by filament, then arc, once: removals keep the order
+    live = np.ones(c.n, bool)
     while True:
-        deg = np.bincount(c.fa, minlength=n_filaments) + np.bincount(c.fb, minlength=n_filaments)
-        dead = alive & (deg < 2)
+        k = live[cid]
+        fk, sk = f[k], s[k]
+        new = np.ones(fk.size, bool)
+        new[1:] = (fk[1:] != fk[:-1]) | (sk[1:] != sk[:-1])
+        points = np.bincount(fk[new], minlength=n_filaments)
+        dead = alive & (points < 2)
         if not dead.any():
             break
         alive &= ~dead
-        c = c.subset(alive[c.fa] & alive[c.fb])
-    return c, alive, int((~alive).sum())
+        live &= alive[c.fa] & alive[c.fb]
+    return c.subset(live), alive, int((~alive).sum())
 
 
 def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
