@@ -1,0 +1,196 @@
+"""Diluted lattices of straight filaments, in any dimension: the shared builder of
+:func:`semiflex.generate.lattice3d.diluted_fcc` and of the 2D triangular lattice here.
+
+A Bravais lattice with integer site coordinates (``sites``, periodic modulo ``periods`` per
+axis, physical position ``site · unit`` μm) and bonds along a set of integer ``directions``:
+its bonds lie on straight lines, every line closes on itself through the periodic box. Each
+bond is present with probability ``p``; the maximal runs of consecutive present bonds on a line
+are the filaments (stretching μ per bond, bending κ between consecutive bonds of one filament,
+as for the rods of the 2D model), and at every site the filaments that pass through it are
+pinned together (freely rotating crosslinks: one shared node). A line whose bonds are all present
+is one filament that meets itself at its first node. ``phantom=True``: at each site the
+filaments through it are paired at random and only the two of a pair share a node, so every
+crosslink joins two filaments.
+
+Pruning, spanning (a cluster that wraps the box in every direction) and discretisation (a node
+at every lattice site of a filament, one element per bond) are the 2D pipeline's
+(:mod:`semiflex.generate.prune`, :func:`semiflex.generate.discretize.discretize`).
+
+The triangular lattice (:func:`diluted_triangular`) is the standard 2D model of rigidity
+percolation and of the critical strain of sub-isostatic networks: coordination z = 6p (sites
+where filaments cross count all their bonds), central-force isostatic at z = 4 (p = 2/3).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from semiflex.box import Box
+from semiflex.errors import InputError, NotRigidError
+from semiflex.filaments import FilamentSet
+from semiflex.generate.crossings import Crossings
+from semiflex.generate.discretize import discretize
+from semiflex.generate.prune import prune_degree, spanning_cluster
+from semiflex.network import Network
+
+__all__ = ["diluted_lattice", "diluted_triangular", "line_period", "TRIANGULAR_DIRECTIONS"]
+
+#: the three bond directions of the triangular lattice in units (a/2, a√3/2)
+TRIANGULAR_DIRECTIONS = np.array([[2, 0], [1, 1], [-1, 1]], np.int64)
+
+
+def line_period(d, periods) -> int:
+    """Bonds on a closed lattice line along the integer direction ``d`` on the torus of
+    ``periods``: the order of d in ⊕ Z/period, lcm over axes of period / gcd(d_k, period)."""
+    m = 1
+    for dk, pk in zip(np.asarray(d).tolist(), np.asarray(periods).tolist()):
+        m = math.lcm(m, pk // math.gcd(abs(int(dk)), pk))
+    return m
+
+
+def check_lattice_args(a: float, p: float) -> None:
+    if not (np.isfinite(a) and a > 0):
+        raise InputError(f"the lattice constant a must be a positive length in μm, got {a!r}")
+    if not (0 < p <= 1):
+        raise InputError(f"the bond occupation probability p must lie in (0, 1], got {p!r}")
+
+
+def diluted_lattice(box: Box, sites: np.ndarray, periods, unit, directions, bond_length: float, p: float,
+                    species, rng: np.random.Generator, *, phantom: bool = False, name: str = "lattice",
+                    meta: dict | None = None) -> tuple[Network, dict]:
+    """The diluted filament network of a lattice (module docstring). ``sites`` (n, D) int site
+    coordinates in [0, periods); ``unit`` (D,) μm per unit of each coordinate; ``directions``
+    (k, D) int bond vectors (each of length ``bond_length`` μm); ``box`` the periodic box of
+    sides periods · unit. Returns (network, report): bonds, filaments and what pruning removed.
+    NotRigidError if nothing is present or no cluster wraps the box in every direction."""
+    periods = np.asarray(periods, np.int64)
+    unit = np.asarray(unit, float)
+    meta = dict(meta or {})
+    index = np.full(tuple(periods.tolist()), -1, np.int64)
+    index[tuple(sites.T)] = np.arange(sites.shape[0])
+
+    D = box.dim
+    starts, ends, fil_sites = [], [], []  # per filament: first site, end site, sites along it
+    n_bonds = n_present = 0
+    for d in directions:
+        # lines along d: walk each once; a line has m bonds (it closes through the box)
+        m = line_period(d, periods)
+        seen = np.zeros(sites.shape[0], bool)
+        for s0 in range(sites.shape[0]):
+            if seen[s0]:
+                continue
+            line = (sites[s0][None, :] + np.arange(m)[:, None] * d[None, :]) % periods
+            ids = index[tuple(line.T)]
+            seen[ids] = True
+            bond = rng.random(m) < p  # bond k joins site k and k + 1 of the line
+            n_bonds += m
+            n_present += int(bond.sum())
+            if bond.all():
+                runs = [(0, m)]
+            elif not bond.any():
+                runs = []
+            else:
+                k0 = int(np.flatnonzero(~bond)[0]) + 1  # start just after a missing bond
+                b = np.roll(bond, -k0)
+                runs, k = [], 0
+                while k < m:
+                    if b[k]:
+                        j = k
+                        while j < m and b[j]:
+                            j += 1
+                        runs.append(((k + k0) % m, j - k))
+                        k = j
+                    else:
+                        k += 1
+            for first, length in runs:
+                p0 = sites[ids[first]]
+                starts.append(p0)
+                ends.append(p0 + length * d)
+                fil_sites.append(ids[(first + np.arange(length + 1)) % m])
+    if not starts:
+        raise NotRigidError("no bond is present: the network is empty (G = 0)")
+    starts = np.array(starts) * unit
+    ends = np.array(ends) * unit
+    nf = starts.shape[0]
+    verts = np.empty((2 * nf, D))
+    verts[0::2], verts[1::2] = starts, ends
+    fs = FilamentSet(box, np.arange(0, 2 * nf + 1, 2), verts, np.zeros(nf, np.int64))
+    # the filaments through each node: (filament, arc, unwrapped point)
+    bond_len = float(bond_length)
+    counts = np.array([s.size for s in fil_sites])
+    f_of = np.repeat(np.arange(nf), counts)
+    k_of = np.concatenate([np.arange(c) for c in counts])
+    site_of = np.concatenate(fil_sites)
+    arc = k_of * bond_len
+    lengths = fs.lengths
+    arc = np.minimum(arc, lengths[f_of])  # the last node at exactly the filament's length
+    o = np.lexsort((arc, f_of, site_of))
+    site_of, f_of, arc = site_of[o], f_of[o], arc[o]
+    grp = np.flatnonzero(np.r_[True, site_of[1:] != site_of[:-1]])
+    size = np.diff(np.r_[grp, site_of.size])
+    fa, fb, sa, sb = [], [], [], []
+    for g0, sz in zip(grp.tolist(), size.tolist()):
+        if sz < 2:
+            continue
+        members = np.arange(g0, g0 + sz)
+        if phantom:
+            members = rng.permutation(members)
+            pairs = members[: 2 * (sz // 2)].reshape(-1, 2)
+        else:  # every pair: all filaments through the node share its node, whichever are pruned
+            i, j = np.triu_indices(sz, 1)
+            pairs = np.stack([members[i], members[j]], axis=1)
+        fa.append(f_of[pairs[:, 0]])
+        fb.append(f_of[pairs[:, 1]])
+        sa.append(arc[pairs[:, 0]])
+        sb.append(arc[pairs[:, 1]])
+    if not fa:
+        raise NotRigidError("no two filaments share a node: the network is floppy (G = 0)")
+    fa, fb, sa, sb = (np.concatenate(v) for v in (fa, fb, sa, sb))
+    # image shift: x_a(s_a) = x_b(s_b) + shift·L (both points are one lattice site)
+    shift = np.rint((fs.point_at(fa, sa) - fs.point_at(fb, sb)) / box.lengths).astype(np.int64)
+    c = Crossings(fa, fb, sa, sb, shift)
+    c, alive, n_few = prune_degree(c, nf)
+    span, nclus = spanning_cluster(c, alive)
+    if not span.any():
+        raise NotRigidError(f"no cluster of the diluted {name} network (p = {p:g}) wraps the box in all "
+                            f"{D} directions: below rigidity percolation, G = 0")
+    c = c.subset(span[c.fa] & span[c.fb])
+    meta = {**meta, "p": float(p), "phantom": bool(phantom),
+            "discretization": {"max_segment": bond_len * (1 + 1e-9), "interior_nodes": 0}}
+    # a node at every lattice site of a filament (crosslinked or not): spans of k bonds get
+    # k − 1 interior nodes, so that every bond is one element and bends at every site
+    net = discretize(fs, tuple(species), c, span, mode="pin", max_segment=bond_len * (1 + 1e-9),
+                     interior_nodes=0, meta=meta)
+    report = {"bonds": n_bonds, "bonds_present": n_present, "filaments": nf,
+              "filaments_lt2_crosslinks": n_few, "filaments_nonspanning": int(alive.sum() - span.sum()),
+              "clusters_nonspanning": nclus, "crosslinks": int(c.n)}
+    return net, report
+
+
+def diluted_triangular(n: int, a: float, p: float, species, *, rows: int | None = None, seed: int | None = None,
+                       rng: np.random.Generator | None = None, phantom: bool = False) -> tuple[Network, dict]:
+    """The diluted triangular filament network: ``n`` sites per row of spacing ``a`` μm, ``rows``
+    rows (even; default the even number nearest 2n/√3, a near-square box) of spacing a√3/2, bond
+    occupation probability ``p`` ∈ (0, 1], filaments of ``species`` (one
+    :class:`~semiflex.species.Species`). Box n·a × rows·a√3/2. Lines along 0° close after n bonds,
+    along ±60° after lcm(2n, rows) / … bonds (:func:`line_period`). Returns (network, report)."""
+    n = int(n)
+    if n < 3:
+        raise InputError(f"need at least 3 sites per row, got {n}")
+    check_lattice_args(a, p)
+    rows = 2 * max(1, round(n / math.sqrt(3.0))) if rows is None else int(rows)
+    if rows < 2 or rows % 2:
+        raise InputError(f"the number of rows must be even and ≥ 2 (the lattice is periodic), got {rows}")
+    if 3 * n * rows > 50_000_000:
+        raise InputError(f"{n} × {rows} sites: {3 * n * rows:.3g} bonds is too many")
+    rng = np.random.default_rng(seed) if rng is None else rng
+    X, Y = np.meshgrid(np.arange(2 * n), np.arange(rows), indexing="ij")
+    keep = (X + Y) % 2 == 0
+    sites = np.stack([X[keep], Y[keep]], axis=1).astype(np.int64)  # units (a/2, a√3/2)
+    unit = np.array([0.5 * a, 0.5 * math.sqrt(3.0) * a])
+    box = Box(n * float(a), rows * unit[1])
+    return diluted_lattice(box, sites, np.array([2 * n, rows]), unit, TRIANGULAR_DIRECTIONS, float(a), p, species,
+                           rng, phantom=phantom, name="triangular",
+                           meta={"source": "triangular", "n_sites_row": n, "rows": rows, "a": float(a)})

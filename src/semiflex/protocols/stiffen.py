@@ -1,0 +1,551 @@
+"""Nonlinear shear elasticity as a rheometer measures it: K(γ), σ(γ), normal stresses.
+
+A quasi-static shear sweep by continuation. From an equilibrium (x, γ) the next strain
+γ + h is approached from the tangent predictor x + h·dx/dγ, dx/dγ = −E_uu⁻¹ E_uγ the
+non-affine field of the linear response *about the deformed state*, and corrected by damped
+Newton (:func:`~semiflex.solve.minimize.minimize_newton`). A step whose corrector fails (or
+whose predictor lies outside the energy's domain, e.g. beyond an entropic spring's full
+extension) is halved; a step that succeeds lets the next one grow by ×2 up to the spacing of
+the requested strains. At every requested strain the state is an equilibrium to the solver's
+tolerance, and there
+
+* K(γ) = (1/A) d²E*/dγ² = (1/A)[E_γγ − E_γu E_uu⁻¹ E_uγ], E* the relaxed energy, is exact
+  (:func:`~semiflex.solve.response.linear_response` at (x, F(γ)); no finite differences):
+  the *differential* (tangent) shear modulus dσ/dγ;
+* σ = (1/A) (∂E/∂F) Fᵀ is the Cauchy stress (D×D; A the area in 2D, pN/μm, or the volume in
+  3D, pN/μm²), the virial Σ f ⊗ d / A of the element forces at force balance; its shear
+  component t̂·σ·m̂ is the shear stress σ = (1/A) ∂E*/∂γ conjugate to γ (so K = dσ/dγ), its
+  diagonal the normal stresses. Sign: tension positive (continuum convention). A network that
+  pulls the rheometer's plates together — the "negative normal stress" of semiflexible
+  networks (Janmey et al., Nat. Mater. 6, 48 (2007)) — has σ_yy > 0 here; the rheometer's normal
+  stress is −σ_yy (:attr:`StiffeningCurve.normal_stress`);
+* the energy partition of the state (stretch, bend, crosslink, pN·μm) and of the differential
+  modulus (the harmonic energy ½ δqᵀ H δq of the tangent response, element by element, split
+  by term: fractions of K that sum to 1), and the root-mean-square non-affine displacement.
+
+:func:`prestress_sweep` is the stress-controlled measurement (a prestress σ0 held by the
+constant boundary force of :mod:`semiflex.solve.stress`, then the small-amplitude K about it);
+:func:`critical_strain` finds the onset strain γ_c of sub-isostatic networks by bisection.
+Shear along x with gradient along y (Lees–Edwards), or in 2D at any shear angle φ to a
+director (:mod:`semiflex.box`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from semiflex.errors import ConvergenceError, InputError, NotRigidError, NumericalError
+from semiflex.progress import ProgressCallback, report
+from semiflex.solve.minimize import minimize_newton
+from semiflex.solve.response import linear_response
+
+log = logging.getLogger(__name__)
+
+__all__ = ["StiffeningCurve", "strain_stiffening", "prestress_sweep", "strain_grid", "CriticalStrain",
+           "critical_strain", "stress_tensor"]
+
+#: corrector iterations before a step counts as failed (and is halved)
+NEWTON_MAXITER = 40
+#: the largest strain step of the continuation: a Mikado network's equilibrium branch is rough
+#: (the tangent predictor misses the corrected state by 20–40 % of its own step whether the step
+#: is 0.05 or 0.1, measured on a 7.8k-DOF network), and a large step can land in the basin of
+#: another equilibrium: one stress-controlled step 0 → σ(γ = 0.1) on that network ended at
+#: γ = 0.0998 on another branch, where a hundred stress steps end at γ = 0.1 to 1e-14 (and a hundred
+#: strain steps at the σ of one step of 0.1 to 1e-12)
+MAX_STEP = 0.01
+#: the smallest step: below it the branch ends (strain locking, or a fold of the branch)
+MIN_STEP = 1e-6
+#: a corrected state may lie at most this fraction of the predictor's step h·|dx/dγ| (max norm)
+#: from the predicted one, else the corrector has left the branch for another equilibrium (a
+#: random network has many at one strain: measured on a 7.8k-DOF Mikado network, one step
+#: 0 → 0.1 landed 0.2 % off in strain at the same stress) and the step is halved
+BRANCH_ETA = 0.5
+
+
+def _on_branch(x_new, x_pred, step_vec, h: float, L: float) -> bool:
+    """Whether the corrector stayed near the predictor: |x_new − x_pred|∞ ≤ BRANCH_ETA ·
+    |h dx/dγ|∞ + 1e-9·h·L (the last term for affine branches, where dx/dγ = 0)."""
+    return float(np.abs(x_new - x_pred).max(initial=0.0)) <= (BRANCH_ETA * float(np.abs(step_vec).max(initial=0.0))
+                                                              + 1e-9 * abs(h) * L)
+#: iterations of the unpredicted relaxations tried where the branch ends (a snap-through), and
+#: the strains beyond the last equilibrium at which they are tried, in turn
+SNAP_MAXITER = 400
+SNAP_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
+SPACINGS = ("linear", "log")
+
+
+def strain_grid(max_strain: float = 1.0, points: int = 50, spacing: str = "linear",
+                min_strain: float | None = None) -> np.ndarray:
+    """The strains a sweep records: ``points`` values up to ``max_strain`` (> 0), evenly
+    (``"linear"``: max/points, 2·max/points, …) or geometrically spaced from ``min_strain``
+    (``"log"``, default max/1000)."""
+    from semiflex import limits
+
+    gmax = limits.check("strain", max_strain, "maximum strain")
+    if not gmax > 0:
+        raise InputError(f"the maximum strain must be positive, got {max_strain!r}")
+    if int(points) != points or not 1 <= int(points) <= 100_000:
+        raise InputError(f"points must be an integer in [1, 100000], got {points!r}")
+    n = int(points)
+    if spacing == "linear":
+        return gmax * np.arange(1, n + 1) / n
+    if spacing == "log":
+        lo = gmax * 1e-3 if min_strain is None else float(min_strain)
+        if not (np.isfinite(lo) and 0 < lo < gmax):
+            raise InputError(f"the minimum strain must lie in (0, {gmax:g}), got {min_strain!r}")
+        return np.geomspace(lo, gmax, n)
+    raise InputError(f"spacing must be one of {SPACINGS}, got {spacing!r}")
+
+
+def _axes(model, phi: float, director: float):
+    """(t̂, m̂) of the shear and the deformation F(γ) = I + γ t̂ m̂ᵀ as a function."""
+    D = model.dim
+    if D == 2:
+        from semiflex.box import shear_axes
+
+        t, m = shear_axes(phi, director)
+    else:
+        if phi != 0.0 or director != 0.0:
+            raise InputError("in 3D the sweep shears along x with gradient along y (phi = director = 0)")
+        t, m = np.eye(D)[0], np.eye(D)[1]
+    return t, m, (lambda g: np.eye(D) + float(g) * np.outer(t, m))
+
+
+def stress_tensor(model, x, F) -> np.ndarray:
+    """Cauchy stress σ = (1/A) (∂E/∂F) Fᵀ (D, D) at an equilibrium (x, F): pN/μm in 2D, pN/μm²
+    in 3D, tension positive. Equal to the virial (1/A) Σ_elements f ⊗ d because the node
+    forces vanish; for the volume-preserving shears used here J = det F = 1."""
+    gF = model.gradient_F(x, F)
+    return gF @ np.asarray(F, float).T / model.area
+
+
+@dataclass(frozen=True)
+class StiffeningCurve:
+    """The nonlinear shear response at a sequence of equilibria (one entry per equilibrium).
+
+    gamma : (n,) strains. sigma : (n,) shear stress t̂·σ·m̂ (pN/μm in 2D, pN/μm² in 3D).
+    K : (n,) exact differential modulus dσ/dγ; K_born : (n,) its affine part E_γγ/A.
+    stress : (n, D, D) Cauchy stress (tension positive). energy : (n,) pN·μm.
+    energy_parts : {"stretch", "bend", "crosslink": (n,)} pN·μm of the state.
+    K_parts : {term: (n,)} fractions of K in each term (harmonic energy of the tangent response).
+    nonaffine_rms : (n,) √⟨|u − ū|²⟩ of the non-affine node displacements, μm.
+    G0, G0_born : linear-response moduli at the start (γ = 0 for a strain sweep).
+    control : "strain" or "stress"; requested : the strains (or stresses) asked for.
+    converged : every requested point was reached at a converged equilibrium;
+    stop_reason : why the sweep ended ("" when all were reached).
+    substeps, rejected, snaps, newton_iterations : continuation counters (snaps: places where
+    the branch ended and one unpredicted relaxation found a new equilibrium).
+    """
+
+    gamma: np.ndarray
+    sigma: np.ndarray
+    K: np.ndarray
+    K_born: np.ndarray
+    stress: np.ndarray = field(repr=False)
+    energy: np.ndarray = field(repr=False)
+    energy_parts: dict = field(repr=False)
+    K_parts: dict = field(repr=False)
+    nonaffine_rms: np.ndarray = field(repr=False)
+    G0: float
+    G0_born: float
+    control: str
+    requested: np.ndarray = field(repr=False)
+    converged: bool
+    stop_reason: str
+    n_dof: int
+    substeps: int = 0
+    rejected: int = 0
+    snaps: int = 0
+    newton_iterations: int = 0
+    wall_s: float = 0.0
+    phi: float = 0.0
+    director: float = 0.0
+    states: tuple = field(default=(), repr=False)
+
+    @property
+    def sigma_xx(self) -> np.ndarray:
+        return self.stress[:, 0, 0]
+
+    @property
+    def sigma_yy(self) -> np.ndarray:
+        return self.stress[:, 1, 1]
+
+    @property
+    def sigma_zz(self) -> np.ndarray | None:
+        return self.stress[:, 2, 2] if self.stress.shape[1] == 3 else None
+
+    @property
+    def normal_stress(self) -> np.ndarray:
+        """The rheometer's normal stress −σ_yy (positive: the network pushes the plates apart)."""
+        return -self.sigma_yy
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (arrays as lists), the keys of ``semiflex stiffen --json``."""
+        d = {"G0": self.G0, "G0_born": self.G0_born, "control": self.control,
+             "gamma": self.gamma.tolist(), "sigma": self.sigma.tolist(), "K": self.K.tolist(),
+             "K_born": self.K_born.tolist(), "sigma_xx": self.sigma_xx.tolist(),
+             "sigma_yy": self.sigma_yy.tolist(), "energy": self.energy.tolist(),
+             "nonaffine_rms": self.nonaffine_rms.tolist(),
+             "energy_parts": {k: v.tolist() for k, v in self.energy_parts.items()},
+             "K_fractions": {k: v.tolist() for k, v in self.K_parts.items()},
+             "converged": self.converged, "stop_reason": self.stop_reason, "n_dof": self.n_dof,
+             "points_requested": int(self.requested.size), "points_reached": int(self.gamma.size),
+             "substeps": self.substeps, "rejected": self.rejected, "snaps": self.snaps,
+             "newton_iterations": self.newton_iterations, "wall_s": self.wall_s, "phi": self.phi}
+        if self.sigma_zz is not None:
+            d["sigma_zz"] = self.sigma_zz.tolist()
+        return d
+
+
+class _Recorder:
+    """Accumulates the per-equilibrium quantities of a sweep."""
+
+    def __init__(self, model, t, m):
+        self.model, self.t, self.m = model, t, m
+        self.rows: list[dict] = []
+
+    def add(self, x, g, F, lr, dF):
+        model = self.model
+        S = stress_tensor(model, x, F)
+        part = model.partition(x, F)
+        tot = {k: (sum(v.values()) if isinstance(v, dict) else float(v)) for k, v in part.items()}
+        v = lr.nonaffine_field(dF)
+        q = model.group_totals(model.quadratic_energies(x, F, v, dF))
+        qt = {k: (sum(w.values()) if isinstance(w, dict) else float(w)) for k, w in q.items()}
+        qs = sum(qt.values())
+        u = model.displacements(x)
+        u = u - u.mean(axis=0)
+        self.rows.append(dict(
+            gamma=float(g), sigma=float(self.t @ S @ self.m), K=float(np.einsum("ijkl,i,j,k,l->", lr.C, self.t,
+                                                                                   self.m, self.t, self.m)),
+            K_born=float(np.einsum("ijkl,i,j,k,l->", lr.C_born, self.t, self.m, self.t, self.m)),
+            stress=S, energy=float(sum(tot.values())), parts=tot,
+            kparts={k: (w / qs if qs > 0 else float("nan")) for k, w in qt.items()},
+            rms=float(np.sqrt(np.mean(np.einsum("ij,ij->i", u, u)))), x=x))
+
+    def curve(self, *, G0, G0_born, control, requested, converged, stop_reason, counters, wall,
+              phi, director, keep_states) -> StiffeningCurve:
+        r = self.rows
+        names = sorted({k for row in r for k in row["parts"]}) if r else []
+        D = self.model.dim
+        return StiffeningCurve(
+            gamma=np.array([w["gamma"] for w in r]), sigma=np.array([w["sigma"] for w in r]),
+            K=np.array([w["K"] for w in r]), K_born=np.array([w["K_born"] for w in r]),
+            stress=np.array([w["stress"] for w in r]).reshape(-1, D, D),
+            energy=np.array([w["energy"] for w in r]),
+            energy_parts={k: np.array([w["parts"].get(k, 0.0) for w in r]) for k in names},
+            K_parts={k: np.array([w["kparts"].get(k, 0.0) for w in r]) for k in names},
+            nonaffine_rms=np.array([w["rms"] for w in r]), G0=float(G0), G0_born=float(G0_born),
+            control=control, requested=np.asarray(requested, float), converged=bool(converged),
+            stop_reason=stop_reason, n_dof=int(self.model.n_free), wall_s=wall, phi=float(phi),
+            director=float(director), states=tuple(w["x"] for w in r) if keep_states else (),
+            **counters)
+
+
+class _Branch:
+    """Continuation of the equilibrium branch in γ: the state, its linear response, counters."""
+
+    def __init__(self, model, Fof, dF, x, g, lr, *, tol, solver, newton_maxiter, min_step, max_step=MAX_STEP):
+        self.model, self.Fof, self.dF = model, Fof, dF
+        self.x, self.g, self.lr = x, float(g), lr
+        self.tol, self.solver, self.maxiter, self.min_step = tol, solver, newton_maxiter, min_step
+        self.max_step = float(max_step)
+        self.counters = dict(substeps=0, rejected=0, snaps=0, newton_iterations=0)
+        self.L = float(np.max(model.network.box.lengths))
+
+    def _correct(self, xp, g, maxiter, step_vec=None, step=0.0):
+        try:
+            r = minimize_newton(self.model, self.Fof(g), xp, tol=self.tol, maxiter=maxiter, solver=self.solver)
+        except NumericalError:  # the start lies outside the energy's domain (entropic full extension)
+            return None
+        self.counters["newton_iterations"] += r.iterations
+        if not r.converged:
+            return None
+        if step_vec is not None and not _on_branch(r.x, xp, step_vec, step, self.L):
+            return None
+        return r
+
+    def _stable(self, r, g):
+        """The linear response at the corrected state, or None when there is none to continue
+        from: E_uu indefinite (the corrector stopped at a saddle, or at a fold of the branch)."""
+        if r is None:
+            return None
+        try:
+            return linear_response(self.model, self.Fof(g), r.x, tol=self.tol, solver=self.solver)
+        except (NotRigidError, ConvergenceError):
+            return None
+
+    def _snap(self, target: float):
+        """Where the branch ends (steps down to min_step fail): relax from the last equilibrium,
+        without predictor, at γ + s for s in SNAP_STEPS (a start just past a fold can converge onto
+        the saddle that annihilates the branch there; a little further on, the descent leaves it).
+        Returns (result, response, s) of the first stable equilibrium found, or None."""
+        for s in SNAP_STEPS:
+            s = min(s, target - self.g)
+            r = self._correct(self.x, self.g + s, SNAP_MAXITER)
+            lr = self._stable(r, self.g + s)
+            if lr is not None:
+                return r, lr, s
+            if s >= target - self.g:
+                break
+        return None
+
+    def advance(self, target: float, h: float) -> tuple[float, str]:
+        """Continue to γ = target with first step h; returns (the next step, '' or why it ended)."""
+        while self.g < target:
+            step = min(h, self.max_step, target - self.g)
+            if target - (self.g + step) < 1e-12 * max(1.0, abs(target)):
+                step = target - self.g
+            v = self.lr.nonaffine_field(self.dF)
+            r = self._correct(self.x + step * v, self.g + step, self.maxiter, step * v, step)
+            lr = self._stable(r, self.g + step)
+            if lr is None:
+                self.counters["rejected"] += 1
+                if step > self.min_step:
+                    h = 0.5 * step
+                    continue
+                snapped = self._snap(target)
+                if snapped is None:
+                    return h, (f"no stable equilibrium found beyond γ = {self.g:.6g} (steps down to {step:.2g} "
+                               f"and relaxations up to {SNAP_STEPS[-1]:g} further failed): the branch ends "
+                               "(strain locking or an instability)")
+                r, lr, step = snapped
+                self.counters["snaps"] += 1
+            self.x, self.g, self.lr = r.x, self.g + step, lr
+            self.counters["substeps"] += 1
+            h = 2.0 * step
+        return h, ""
+
+
+def _solver(solver, backend):
+    from semiflex.solve.linalg import SymmetricSolver
+
+    return SymmetricSolver(backend) if solver is None else solver
+
+
+def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0, x0=None,
+                      tol: float = 1e-6, max_stress: float | None = None, backend: str = "auto",
+                      solver=None, newton_maxiter: int = NEWTON_MAXITER, min_step: float = MIN_STEP,
+                      max_step: float = MAX_STEP, keep_states: bool = False,
+                      progress: ProgressCallback | None = None) -> StiffeningCurve:
+    """Strain-controlled sweep through the increasing strains ``gammas`` (> 0) from the
+    reference state (``x0`` at γ = 0, default x = 0: must be an equilibrium), by continuation
+    (module docstring), recording K, σ, the stress tensor, the partitions and the non-affinity at
+    every requested strain. ``max_stress``: stop after the first point whose |σ| exceeds it.
+    The sweep stops early (``converged`` False, ``stop_reason`` says why; the points reached are
+    kept) when the branch ends. ``progress`` gets stage ``"stiffen"`` (done = points recorded,
+    total = requested, info gamma, K_over_G0, sigma). Raises NotRigidError if the network has
+    no linear response at γ = 0 (floppy)."""
+    t0 = time.perf_counter()
+    gammas = np.asarray(gammas, float).ravel()
+    if gammas.size == 0 or not np.all(np.isfinite(gammas)) or gammas[0] <= 0 or np.any(np.diff(gammas) <= 0):
+        raise InputError("the strains of a stiffening sweep must be positive and increasing")
+    if max_stress is not None and not (np.isfinite(max_stress) and max_stress > 0):
+        raise InputError(f"the stress ceiling must be a positive stress, got {max_stress!r}")
+    t, m, Fof = _axes(model, phi, director)
+    dF = np.outer(t, m)
+    solver = _solver(solver, backend)
+    x = model.zeros() if x0 is None else np.asarray(x0, float)
+    lr0 = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
+    G0 = float(np.einsum("ijkl,i,j,k,l->", lr0.C, t, m, t, m))
+    G0b = float(np.einsum("ijkl,i,j,k,l->", lr0.C_born, t, m, t, m))
+    if not (np.isfinite(max_step) and max_step > 0 and 0 < min_step <= max_step):
+        raise InputError(f"steps must satisfy 0 < min_step ≤ max_step, got {min_step!r}, {max_step!r}")
+    br = _Branch(model, Fof, dF, x, 0.0, lr0, tol=tol, solver=solver, newton_maxiter=newton_maxiter,
+                 min_step=min_step, max_step=max_step)
+    rec = _Recorder(model, t, m)
+    h = float(gammas[0])
+    why = ""
+    for k, gt in enumerate(gammas):
+        spacing = gt - (gammas[k - 1] if k else 0.0)
+        h, why = br.advance(float(gt), min(h, spacing))
+        if why:
+            break
+        rec.add(br.x, br.g, Fof(br.g), br.lr, dF)
+        row = rec.rows[-1]
+        report(progress, "stiffen", k + 1, gammas.size, gamma=float(gt), K_over_G0=row["K"] / G0 if G0 else np.nan,
+               sigma=row["sigma"])
+        log.info("stiffen: γ = %.5g, K/G0 = %.5g, σ = %.5g", gt, row["K"] / G0 if G0 else np.nan, row["sigma"])
+        if max_stress is not None and abs(row["sigma"]) > max_stress:
+            why = f"stress ceiling {max_stress:g} reached at γ = {gt:.6g}"
+            break
+    done = len(rec.rows)
+    ceiling = why.startswith("stress ceiling")
+    return rec.curve(G0=G0, G0_born=G0b, control="strain", requested=gammas,
+                     converged=(done == gammas.size) or ceiling, stop_reason=why, counters=br.counters,
+                     wall=time.perf_counter() - t0, phi=phi, director=director, keep_states=keep_states)
+
+
+def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", solver=None,
+                    newton_maxiter: int = NEWTON_MAXITER, min_step: float = MIN_STEP,
+                    max_step: float = MAX_STEP, keep_states: bool = False, progress: ProgressCallback | None = None) -> StiffeningCurve:
+    """Stress-controlled differential measurement: for each prestress σ0 in ``sigmas``
+    (increasing, > 0; pN/μm in 2D, pN/μm² in 3D) the equilibrium under the constant boundary
+    force f = σ0·A/L_y of :mod:`semiflex.solve.stress` (Sec. 6.2.2; shear along x), then the
+    small-amplitude K about it (exact linear response). Each prestress is approached from the
+    last by continuation in σ: predictor δγ = δσ/K, x + δγ·dx/dγ; Newton on the bordered
+    system; halving on failure. ``tol`` bounds the residual forces relative to the boundary
+    force (as :func:`~semiflex.solve.stress.stress_equilibrium`). Same record as
+    :func:`strain_stiffening` (``control`` = "stress", ``requested`` = the prestresses)."""
+    from semiflex.solve.minimize import force_scale
+    from semiflex.solve.stress import StressControlled
+
+    t0 = time.perf_counter()
+    sig = np.asarray(sigmas, float).ravel()
+    if sig.size == 0 or not np.all(np.isfinite(sig)) or sig[0] <= 0 or np.any(np.diff(sig) <= 0):
+        raise InputError("the prestresses of a sweep must be positive and increasing")
+    t, m, Fof = _axes(model, 0.0, 0.0)
+    dF = np.outer(t, m)
+    solver = _solver(solver, backend)
+    Ly = float(model.network.box.Ly)
+    L = float(np.max(model.network.box.lengths))
+    x = model.zeros()
+    lr = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
+    G0 = float(lr.G)
+    G0b = float(lr.G_born)
+    rec = _Recorder(model, t, m)
+    counters = dict(substeps=0, rejected=0, snaps=0, newton_iterations=0)
+    g, s_now = 0.0, 0.0
+    h = float(sig[0])
+    why = ""
+    for k, st in enumerate(sig):
+        h = min(h, st - (sig[k - 1] if k else 0.0))
+        while s_now < st:
+            K = float(lr.G)
+            ds = min(h, st - s_now, max_step * K if K > 0 else np.inf)
+            if st - (s_now + ds) < 1e-12 * abs(st):
+                ds = st - s_now
+            dg = ds / K if K > 0 else 0.0
+            sc = StressControlled(model, (s_now + ds) * model.area / Ly)
+            xp = x + dg * lr.nonaffine_field(dF)
+            xe0 = sc.join(xp, (g + dg) * Ly)
+            fs = force_scale(sc, np.eye(model.dim))
+            tol_mn = float(np.clip(tol * abs(sc.force) / fs, 1e-15, 0.5))
+            try:
+                r = minimize_newton(sc, np.eye(model.dim), xe0, tol=tol_mn, maxiter=newton_maxiter, solver=solver)
+                counters["newton_iterations"] += r.iterations
+                ok = r.converged and _on_branch(sc.split(r.x)[0], xp, xp - x, dg, L) and \
+                    abs(sc.gamma(r.x) - g - dg) <= BRANCH_ETA * abs(dg) + 1e-9 * abs(dg)
+            except NumericalError:
+                ok = False
+            if not ok:
+                counters["rejected"] += 1
+                if ds <= min_step * max(abs(st), 1e-300):
+                    why = f"no equilibrium found beyond σ = {s_now:.6g}: the branch ends"
+                    break
+                h = 0.5 * ds
+                continue
+            xn, gn = sc.split(r.x)[0], sc.gamma(r.x)
+            try:
+                lr = linear_response(model, Fof(gn), xn, tol=tol, solver=solver)
+            except ConvergenceError as exc:
+                why = f"no linear response at σ = {s_now + ds:.6g}: {exc}"
+                break
+            x, g, s_now = xn, gn, s_now + ds
+            counters["substeps"] += 1
+            h = 2.0 * ds
+        if why:
+            break
+        rec.add(x, g, Fof(g), lr, dF)
+        report(progress, "stiffen", k + 1, sig.size, gamma=float(g), K_over_G0=rec.rows[-1]["K"] / G0 if G0 else np.nan,
+               sigma=float(st))
+    return rec.curve(G0=G0, G0_born=G0b, control="stress", requested=sig, converged=len(rec.rows) == sig.size,
+                     stop_reason=why, counters=counters, wall=time.perf_counter() - t0, phi=0.0, director=0.0,
+                     keep_states=keep_states)
+
+
+@dataclass(frozen=True)
+class CriticalStrain:
+    """Onset of stretching in a sub-isostatic network: γ_c where the differential modulus K
+    first reaches ``K_threshold`` = G0^(1−level)·G_born^level, the point at fraction ``level`` (½:
+    the geometric mean) of the way on a log scale from the bending scale G0 (the linear modulus)
+    to the stretching scale G_born (the affine modulus at γ = 0), bracketed to (lo, hi) by
+    bisection; and the exponent f of K ∝ (γ − γ_c)^f fitted over ``fit_interval`` (strains; NaN
+    with ``fit_note`` when fewer than 3 points qualify). Moduli pN/μm (2D)."""
+
+    gamma_c: float
+    bracket: tuple[float, float]
+    level: float
+    K_threshold: float
+    exponent: float
+    exponent_stderr: float
+    fit_interval: tuple[float, float]
+    fit_points: int
+    fit_note: str
+    bisections: int
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def critical_strain(model, curve: StiffeningCurve, *, level: float = 0.5, rtol: float = 1e-3,
+                    fit_max_excess: float = 1.0, tol: float = 1e-6, backend: str = "auto",
+                    max_bisections: int = 40) -> CriticalStrain:
+    """γ_c of a strain sweep (:func:`strain_stiffening` with ``keep_states=True``): the first
+    recorded strain where K reaches the threshold (:class:`CriticalStrain`) brackets the onset
+    with the point before (γ = 0 before the first); the bracket is bisected, each trial continued
+    from the lower equilibrium, until its width is ≤ ``rtol``·γ_c. For κ → 0 the threshold
+    falls to 0 with G0 while K above γ_c stays on the stretching scale, so γ_c tends to the
+    critical strain of the central-force network. The exponent f of K ∝ (γ − γ_c)^f (Sharma et
+    al., Nat. Phys. 12, 584 (2016)) is the least-squares slope of log K against log(γ − γ_c) over
+    the recorded points above γ_c with K above the threshold and γ − γ_c ≤ ``fit_max_excess``·γ_c.
+    InputError if the curve has no states or never reaches the threshold."""
+    if curve.control != "strain" or not curve.states:
+        raise InputError("critical_strain needs a strain sweep run with keep_states=True")
+    if not 0 < level < 1:
+        raise InputError(f"the level is a fraction in (0, 1) of the way from G0 to G_born, got {level!r}")
+    if not (curve.G0 > 0 and curve.G0_born > curve.G0):
+        raise InputError(f"no bending-to-stretching scale: G0 = {curve.G0:.3g}, G_born = {curve.G0_born:.3g} pN/μm")
+    thr = float(curve.G0 ** (1 - level) * curve.G0_born ** level)
+    hit = np.flatnonzero(curve.K >= thr)
+    if hit.size == 0:
+        raise InputError(f"K never reaches the onset threshold {thr:.3g} pN/μm (G0 = {curve.G0:.3g}, G_born = "
+                         f"{curve.G0_born:.3g}) up to γ = {curve.gamma[-1]:.3g}: no onset in this sweep "
+                         "(extend it with a larger maximum strain)")
+    k = int(hit[0])
+    t, m, Fof = _axes(model, curve.phi, curve.director)
+    dF = np.outer(t, m)
+    solver = _solver(None, backend)
+    if k == 0:
+        lo_x, lo_g = model.zeros(), 0.0
+    else:
+        lo_x, lo_g = curve.states[k - 1], float(curve.gamma[k - 1])
+    lo, hi = lo_g, float(curve.gamma[k])
+    lr_lo = linear_response(model, Fof(lo_g), lo_x, tol=tol, solver=solver)
+    n_bis = 0
+    while hi - lo > rtol * hi and n_bis < max_bisections:
+        mid = 0.5 * (lo + hi)
+        br = _Branch(model, Fof, dF, lo_x, lo_g, lr_lo, tol=tol, solver=solver, newton_maxiter=NEWTON_MAXITER,
+                     min_step=MIN_STEP)
+        _, why = br.advance(mid, mid - lo_g)
+        n_bis += 1
+        if why:
+            raise ConvergenceError(f"bisection for γ_c: {why}")
+        K = float(np.einsum("ijkl,i,j,k,l->", br.lr.C, t, m, t, m))
+        if K >= thr:
+            hi = mid
+        else:
+            lo, lo_x, lo_g, lr_lo = mid, br.x, br.g, br.lr
+    gc = 0.5 * (lo + hi)
+    excess = curve.gamma - gc
+    sel = (excess > 0) & (curve.K >= thr) & (excess <= fit_max_excess * gc)
+    note = ""
+    if sel.sum() >= 3:
+        X, Y = np.log(excess[sel]), np.log(curve.K[sel])
+        A = np.vstack([X, np.ones_like(X)]).T
+        coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
+        s2 = float(np.sum((Y - A @ coef) ** 2)) / max(int(sel.sum()) - 2, 1)
+        f, fe = float(coef[0]), float(np.sqrt(s2 * np.linalg.inv(A.T @ A)[0, 0]))
+        interval = (float(curve.gamma[sel].min()), float(curve.gamma[sel].max()))
+    else:
+        f = fe = float("nan")
+        interval = (float("nan"), float("nan"))
+        note = (f"{int(sel.sum())} recorded points above γ_c with K above the threshold and γ − γ_c ≤ "
+                f"{fit_max_excess:g}·γ_c: too few to fit the exponent (record more points near γ_c)")
+    return CriticalStrain(gamma_c=float(gc), bracket=(float(lo), float(hi)), level=float(level), K_threshold=thr,
+                          exponent=f, exponent_stderr=fe, fit_interval=interval, fit_points=int(sel.sum()),
+                          fit_note=note, bisections=n_bis)

@@ -1,0 +1,194 @@
+"""Nonlinear shear elasticity (issue 19; semiflex.protocols.stiffen, semiflex.generate.lattice):
+the exact differential modulus K(γ) against closed forms (the triangular spring lattice, whose
+affine deformation is its equilibrium at every strain), against finite differences of σ(γ) on a
+random network, against the linear response at γ → 0; stress control against strain control;
+continuation through a failed corrector step; the critical strain of a diluted lattice."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from networks import TINY_TOML
+from semiflex import Monodisperse, Species
+from semiflex.config import spec_from_dict
+from semiflex.energy.model import EnergyModel
+from semiflex.errors import InputError
+from semiflex.generate import build_network
+from semiflex.generate.lattice import diluted_triangular, line_period
+from semiflex.protocols import stiffen
+from semiflex.protocols.stiffen import critical_strain, prestress_sweep, strain_grid, strain_stiffening
+from semiflex.solve.minimize import minimize_newton
+from semiflex.solve.response import linear_response
+
+SP = Species("f", 1.0, 1e-6, Monodisperse(1.0))
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    net, _ = build_network(spec_from_dict(tomllib.loads(TINY_TOML)))
+    return EnergyModel(net)
+
+
+def _lattice_stress(gamma, a=1.0, mu=1.0):
+    """Cauchy stress (2, 2) of the triangular Hookean spring lattice (bond a, spring k = μ/a)
+    under the affine simple shear γ (complex γ allowed, for complex-step derivatives)."""
+    s = np.zeros((2, 2), dtype=complex)
+    for th in (0.0, np.pi / 3, 2 * np.pi / 3):
+        d0 = a * np.array([np.cos(th), np.sin(th)])
+        d = np.array([d0[0] + gamma * d0[1], d0[1]])
+        ell = np.sqrt(d @ d)
+        f = mu * (ell - a) / a
+        s += f * np.outer(d, d) / ell
+    return s / (np.sqrt(3.0) / 2 * a * a)
+
+
+def test_triangular_lattice_is_the_spring_lattice():
+    """p = 1: G = √3 k/4, C11 = 3√3 k/4, C12 = √3 k/4 (k = μ/a) to 1e-12; the lines close
+    through the box after the number of bonds line_period says."""
+    a = 0.7
+    net, rep = diluted_triangular(6, a, 1.0, (SP,), seed=0)
+    assert rep["bonds"] == rep["bonds_present"] == 3 * net.n_nodes
+    assert line_period((2, 0), (12, 6)) == 6 and line_period((1, 1), (12, 6)) == 12
+    k = SP.mu / a
+    V = linear_response(EnergyModel(net)).voigt()
+    np.testing.assert_allclose([V[0, 0], V[1, 1], V[0, 1], V[2, 2]],
+                               [3 * np.sqrt(3) / 4 * k, 3 * np.sqrt(3) / 4 * k, np.sqrt(3) / 4 * k, np.sqrt(3) / 4 * k],
+                               rtol=1e-12)
+    with pytest.raises(InputError):
+        diluted_triangular(6, a, 1.0, (SP,), rows=5)
+
+
+def test_lattice_finite_strain_matches_closed_form():
+    """The undiluted triangular lattice deforms affinely at every strain, so σ(γ) is the sum over
+    its three bonds and K = dσ_xy/dγ its complex-step derivative: the sweep's σ_xy, σ_xx, σ_yy and
+    exact K agree to 1e-9 up to γ = 0.5; σ_yy = 9/(32√3)·k·γ² to second order (the normal stress
+    of Hookean springs: tension, a negative rheometer normal stress)."""
+    net, _ = diluted_triangular(6, 1.0, 1.0, (SP,), seed=0)
+    c = strain_stiffening(EnergyModel(net), strain_grid(0.5, 5), tol=1e-10)
+    assert c.converged and c.gamma.size == 5
+    for g, s_xy, s_xx, s_yy, K in zip(c.gamma, c.sigma, c.sigma_xx, c.sigma_yy, c.K):
+        S = _lattice_stress(g).real
+        K_exact = (_lattice_stress(g + 1e-30j)[0, 1].imag / 1e-30)
+        np.testing.assert_allclose([s_xy, s_xx, s_yy], [S[0, 1], S[0, 0], S[1, 1]], rtol=1e-9, atol=1e-13)
+        assert K == pytest.approx(K_exact, rel=1e-9)
+    small = strain_stiffening(EnergyModel(net), [1e-3], tol=1e-10)
+    assert small.sigma_yy[0] / 1e-6 == pytest.approx(9 / (32 * np.sqrt(3)), rel=2e-3)
+    assert small.normal_stress[0] < 0
+
+
+def test_K_at_small_strain_is_the_linear_modulus(tiny):
+    c = strain_stiffening(tiny, [1e-10])
+    G = linear_response(tiny).G
+    assert c.G0 == G
+    assert c.K[0] == pytest.approx(G, rel=1e-8)
+    assert c.sigma[0] == pytest.approx(G * 1e-10, rel=1e-6)
+
+
+def test_K_matches_finite_difference_of_stress(tiny):
+    """On a random Mikado network K at γ = 0.2 (non-affine, prestressed) equals the central
+    difference of σ(γ) between relaxed states at γ ± 1e-4, to 1e-5."""
+    c = strain_stiffening(tiny, strain_grid(0.2, 4), keep_states=True, tol=1e-10)
+    assert c.converged
+    x, g = c.states[-1], c.gamma[-1]
+
+    def sigma(gg):
+        F = np.array([[1.0, gg], [0.0, 1.0]])
+        r = minimize_newton(tiny, F, x, tol=1e-12)
+        assert r.converged
+        return tiny.gradient_F(r.x, F)[0, 1] / tiny.area
+
+    h = 1e-4
+    fd = (sigma(g + h) - sigma(g - h)) / (2 * h)
+    assert c.K[-1] == pytest.approx(fd, rel=1e-5)
+    assert c.K[-1] > 1.5 * c.G0   # the network has stiffened
+    np.testing.assert_allclose(sum(v for v in c.K_parts.values()), 1.0, rtol=1e-8)
+
+
+def test_stress_control_agrees_with_strain_control(tiny):
+    """A prestress sweep at the stresses the strain sweep recorded lands on the same strains and
+    the same K, to 1e-6."""
+    c = strain_stiffening(tiny, strain_grid(0.2, 2), tol=1e-10)
+    s = prestress_sweep(tiny, c.sigma, tol=1e-10)
+    assert s.converged and s.control == "stress"
+    np.testing.assert_allclose(s.gamma, c.gamma, rtol=1e-6)
+    np.testing.assert_allclose(s.K, c.K, rtol=1e-6)
+    np.testing.assert_allclose(s.sigma, c.sigma, rtol=1e-6)
+
+
+def test_continuation_halves_a_failed_step(tiny, monkeypatch):
+    """A corrector that fails (here: the first two Newton solves are made to fail) halves the
+    step and the sweep still reaches every strain, at the same equilibria."""
+    ref = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
+    real = stiffen.minimize_newton
+    calls = {"n": 0}
+
+    def flaky(*a, **kw):
+        calls["n"] += 1
+        r = real(*a, **kw)
+        if calls["n"] <= 2:
+            import dataclasses
+            return dataclasses.replace(r, converged=False)
+        return r
+
+    monkeypatch.setattr(stiffen, "minimize_newton", flaky)
+    c = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
+    assert c.rejected >= 2 and c.converged
+    assert c.substeps > ref.substeps
+    np.testing.assert_allclose(c.K, ref.K, rtol=1e-7)
+    np.testing.assert_allclose(c.sigma, ref.sigma, rtol=1e-7)
+
+
+def test_branch_end_is_reported_not_hidden(tiny, monkeypatch):
+    """A corrector that never converges ends the sweep with converged False and a reason, the
+    points before it kept."""
+    real = stiffen.minimize_newton
+
+    def dies(model, F, *a, **kw):
+        r = real(model, F, *a, **kw)
+        if F[0, 1] > 0.15:
+            import dataclasses
+            return dataclasses.replace(r, converged=False)
+        return r
+
+    monkeypatch.setattr(stiffen, "minimize_newton", dies)
+    c = strain_stiffening(tiny, strain_grid(0.3, 3), min_step=1e-3)
+    assert not c.converged and "branch ends" in c.stop_reason
+    assert c.gamma.tolist() == [pytest.approx(0.1)]
+
+
+def test_critical_strain_brackets_the_onset():
+    """A diluted triangular lattice below the isostatic point (p = 0.6, z ≈ 3.6) with small
+    bending stiffness: γ_c is where K crosses √(G0·G_born), checked by independent sweeps to
+    0.9 γ_c and 1.1 γ_c; above γ_c stretching carries most of K; the exponent of K ∝ (γ − γ_c)^f comes out of its fit with points."""
+    sp = Species("f", 1.0, 1e-4, Monodisperse(1.0))
+    net, _ = diluted_triangular(12, 1.0, 0.6, (sp,), seed=3)
+    m = EnergyModel(net)
+    c = strain_stiffening(m, strain_grid(0.4, 16), keep_states=True)
+    assert c.converged
+    cs = critical_strain(m, c, rtol=1e-3)
+    assert 0 < cs.gamma_c < 0.4
+    lo, hi = cs.bracket
+    assert hi - lo <= 1e-3 * hi
+    assert cs.K_threshold == pytest.approx(np.sqrt(c.G0 * c.G0_born))
+    below = strain_stiffening(m, [0.9 * cs.gamma_c])
+    above = strain_stiffening(m, [1.1 * cs.gamma_c])
+    assert below.K[0] < cs.K_threshold <= above.K[0]
+    assert above.K[0] > 2 * below.K[0]   # K rises steeply through the onset
+    assert above.K_parts["stretch"][0] > 0.5
+    assert cs.fit_points >= 3 and 0.3 < cs.exponent < 1.5
+
+
+def test_input_checks(tiny):
+    with pytest.raises(InputError):
+        strain_stiffening(tiny, [0.2, 0.1])
+    with pytest.raises(InputError):
+        strain_grid(0.0, 5)
+    with pytest.raises(InputError):
+        strain_grid(1.0, 5, "cubic")
+    np.testing.assert_allclose(strain_grid(1.0, 3, "log"), [1e-3, np.sqrt(1e-3), 1.0])
+    c = strain_stiffening(tiny, strain_grid(0.1, 2))
+    with pytest.raises(InputError):
+        critical_strain(tiny, c)  # no states kept
