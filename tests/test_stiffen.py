@@ -192,3 +192,54 @@ def test_input_checks(tiny):
     c = strain_stiffening(tiny, strain_grid(0.1, 2))
     with pytest.raises(InputError):
         critical_strain(tiny, c)  # no states kept
+
+
+def test_cli_stiffen_json_csv_figure(tmp_path, capsys):
+    """`semiflex stiffen` gives the documented keys, G0 equal to `semiflex shear`'s G, a CSV with
+    the same numbers and a figure; a stress-controlled run at the recorded stresses agrees."""
+    import json
+
+    from semiflex.cli import main
+
+    cfg = tmp_path / "net.toml"
+    cfg.write_text(TINY_TOML)
+    fig = tmp_path / "k.png"
+    assert main(["stiffen", str(cfg), "--max-strain", "0.1", "--points", "2", "--json", "-o", str(fig)]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for k in ("G0", "gamma", "sigma", "K", "sigma_xx", "sigma_yy", "converged", "n_dof", "wall_s"):
+        assert k in d
+    assert d["converged"] and len(d["gamma"]) == len(d["K"]) == 2
+    assert fig.exists() and fig.stat().st_size > 0
+    rows = (tmp_path / "k.csv").read_text().strip().splitlines()
+    head = rows[0].split(",")
+    last = dict(zip(head, map(float, rows[-1].split(","))))
+    assert last["gamma"] == d["gamma"][-1] and last["K"] == d["K"][-1] and last["sigma_yy"] == d["sigma_yy"][-1]
+    assert main(["shear", str(cfg), "--json"]) == 0
+    G = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["G"]
+    assert d["G0"] == pytest.approx(G, rel=1e-12)
+    assert main(["stiffen", str(cfg), "--control", "stress", "--max-stress", repr(d["sigma"][-1]), "--points", "2",
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["gamma"][-1] == pytest.approx(d["gamma"][-1], rel=1e-4)   # both at the solver's default tolerance
+    assert main(["stiffen", str(cfg), "--control", "stress"]) == 2   # no --max-stress: refused
+
+
+def test_negative_strains_and_the_even_normal_stress(tiny):
+    """A sweep to −γ is the sweep of the mirrored loading: on the triangular lattice (symmetric
+    under x → −x) σ_xy is odd and σ_yy even to 1e-12; the even part of the normal stress of the
+    random network is positive (the Mikado network pulls the plates together, as semiflexible
+    networks do) and grows like γ relative to σ at small strain."""
+    from semiflex.protocols.stiffen import even_normal_stress
+
+    net, _ = diluted_triangular(6, 1.0, 1.0, (SP,), seed=0)
+    lat = EnergyModel(net)
+    p, q = strain_stiffening(lat, [0.1, 0.2], tol=1e-10), strain_stiffening(lat, [-0.1, -0.2], tol=1e-10)
+    np.testing.assert_allclose(q.sigma, -p.sigma, rtol=1e-12)
+    np.testing.assert_allclose(q.sigma_yy, p.sigma_yy, rtol=1e-12)
+    np.testing.assert_allclose(q.K, p.K, rtol=1e-12)
+    g = [0.01, 0.02]
+    ev = even_normal_stress(strain_stiffening(tiny, g), strain_stiffening(tiny, [-x for x in g]))
+    assert np.all(ev["ratio"] > 0)
+    assert ev["ratio"][1] / ev["ratio"][0] == pytest.approx(2.0, rel=0.3)
+    with pytest.raises(InputError):
+        strain_stiffening(tiny, [0.1, -0.1])

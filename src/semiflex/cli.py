@@ -419,6 +419,96 @@ def cmd_shear(args) -> int:
     return 0
 
 
+#: exit status of a sweep that ended before its last point (the points reached are written)
+EXIT_PARTIAL = 3
+
+
+def cmd_stiffen(args) -> int:
+    """Nonlinear shear: K(γ), σ(γ), normal stresses by continuation (issue 19)."""
+    import numpy as np
+
+    from semiflex import limits
+    from semiflex.energy.model import EnergyModel
+    from semiflex.protocols import stiffen
+
+    console = _console()
+    if args.control == "stress" and args.max_stress is None:
+        raise InputError("--control stress needs --max-stress (the largest prestress, pN/μm)")
+    with _progress_bars(args) as bars:
+        try:
+            net, rep, _ = _load(args.network, progress=bars)
+        except NotRigidError as exc:
+            return _not_rigid(exc, args.json, console)
+        limits.check_lb_over_lc(net.species, rep["l_c"], "build report")
+        model = EnergyModel(net)
+        try:
+            if args.control == "strain":
+                curve = stiffen.strain_stiffening(
+                    model, stiffen.strain_grid(args.max_strain, args.points, args.spacing),
+                    max_stress=args.max_stress, keep_states=args.critical, progress=bars)
+            else:
+                curve = stiffen.prestress_sweep(model, stiffen.grid(args.max_stress, args.points, args.spacing),
+                                                progress=bars)
+        except NotRigidError as exc:
+            return _not_rigid(exc, args.json, console)
+        even = None
+        if args.symmetric:
+            if args.control != "strain":
+                raise InputError("--symmetric needs a strain-controlled sweep")
+            minus = stiffen.strain_stiffening(model, -curve.gamma, progress=bars)
+            even = stiffen.even_normal_stress(curve, minus)
+        crit = None
+        if args.critical:
+            if args.control != "strain":
+                raise InputError("--critical needs a strain-controlled sweep")
+            crit = stiffen.critical_strain(model, curve)
+    out = curve.to_dict()
+    out["network"] = str(args.network)
+    if crit is not None:
+        out["critical_strain"] = crit.to_dict()
+    if even is not None:
+        out["even"] = {k: v.tolist() for k, v in even.items()}
+    csv_path = args.csv or (str(Path(args.output).with_suffix(".csv")) if args.output else None)
+    if csv_path:
+        from semiflex.atomic import atomic_write_text
+
+        atomic_write_text(csv_path, curve.csv_text())
+        out["csv"] = csv_path
+    if args.output:
+        from semiflex.viz.figures import save_figure
+        from semiflex.viz.nonlinear import plot_stiffening
+
+        save_figure(plot_stiffening(curve, title=f"{Path(args.network).name}: {curve.n_dof} DOF", critical=crit,
+                                    even=even), args.output)
+        out["output"] = str(args.output)
+    if args.json:
+        print(json.dumps(plain(out)))
+    else:
+        from rich.table import Table
+
+        t = Table(title=f"{curve.control}-controlled shear (σ, K in pN/μm; G0 = {curve.G0:.5g} pN/μm)")
+        for c in ("γ", "σ", "K", "K/G0", "σ_yy/σ_xy", "stretch share of K"):
+            t.add_column(c, justify="right")
+        for i in range(curve.gamma.size):
+            sxy = curve.sigma[i]
+            t.add_row(f"{curve.gamma[i]:.4g}", f"{sxy:.4g}", f"{curve.K[i]:.4g}", f"{curve.K[i] / curve.G0:.4g}",
+                      f"{curve.sigma_yy[i] / sxy:.3g}" if sxy else "–",
+                      f"{curve.K_parts.get('stretch', np.zeros(curve.gamma.size))[i]:.3f}")
+        console.print(t)
+        summary = {k: out[k] for k in ("G0", "converged", "n_dof", "substeps", "rejected", "snaps", "wall_s")}
+        if crit is not None:
+            summary.update(gamma_c=crit.gamma_c, exponent_f=crit.exponent, f_stderr=crit.exponent_stderr)
+        for k in ("csv", "output"):
+            if k in out:
+                summary[k] = out[k]
+        _print_table("stiffen", summary, console)
+    if not curve.converged:
+        print(f"semiflex: warning: the sweep ended at γ = {curve.gamma[-1] if curve.gamma.size else 0:.4g} before its "
+              f"last point: {curve.stop_reason}", file=sys.stderr)
+        return EXIT_PARTIAL
+    return 0
+
+
 def cmd_converge(args) -> int:
     """Refine the mesh of one network until G changes by less than --tol; print the table."""
     from rich.table import Table
@@ -944,6 +1034,34 @@ def build_parser() -> argparse.ArgumentParser:
                          "refused (exit 2), never reported as a modulus")
     sh.add_argument("--json", action="store_true")
     sh.set_defaults(func=cmd_shear, _inputs=("network",))
+
+    sf = sub.add_parser("stiffen", help="nonlinear shear: exact K(γ), σ(γ), normal stresses, critical strain",
+                        epilog=_examples("semiflex stiffen examples/mono.toml -o stiffen.png",
+                                         "semiflex stiffen net.h5 --max-strain 0.5 --points 50 --json",
+                                         "semiflex stiffen net.h5 --control stress --max-stress 0.05",
+                                         "semiflex stiffen lattice.h5 --critical -o k.png")
+                        + "\n\nK = dσ/dγ is exact at every equilibrium (linear response about the deformed state). "
+                          "-o also writes the table as CSV beside the figure (same name, .csv). Exit status 3: the "
+                          "sweep ended before its last point (the points reached are written, 'converged' false).")
+    sf.add_argument("network", help="CONFIG.toml, net.json or net.h5")
+    sf.add_argument("--max-strain", dest="max_strain", type=float, default=1.0, help="largest strain (default 1)")
+    sf.add_argument("--points", type=_int_in(1, 100_000), default=50, help="equilibria recorded (default 50)")
+    sf.add_argument("--spacing", choices=["linear", "log"], default="linear",
+                    help="linear (default) or log (from max/1000) spacing of the recorded points")
+    sf.add_argument("--control", choices=["strain", "stress"], default="strain",
+                    help="strain (default) or stress: prestress σ0 up to --max-stress, then K about it")
+    sf.add_argument("--max-stress", dest="max_stress", type=float, default=None, metavar="SIGMA",
+                    help="strain control: stop past this shear stress (pN/μm); stress control: the largest prestress")
+    sf.add_argument("--critical", action="store_true",
+                    help="find the critical strain γ_c (onset of K between G0 and the affine modulus) and fit "
+                         "K ∝ (γ − γ_c)^f")
+    sf.add_argument("--symmetric", action="store_true",
+                    help="also sweep to −γ and report the normal stress's even part ½[σ_yy(γ) + σ_yy(−γ)] "
+                         "(a finite sample's σ_yy has an odd part from its anisotropy)")
+    sf.add_argument("-o", "--output", default=None, help="figure (PNG/SVG/PDF); the CSV goes beside it")
+    sf.add_argument("--csv", default=None, help="write the table here (default: beside the figure)")
+    sf.add_argument("--json", action="store_true")
+    sf.set_defaults(func=cmd_stiffen, _inputs=("network",), _outputs={"output": "figure", "csv": "file"})
 
     an = sub.add_parser("analyze", help="non-affinity, Γ maps, energy partition, buckling (figures)",
                         epilog=_examples("semiflex analyze net.h5 --what nonaffinity -o gamma.png",

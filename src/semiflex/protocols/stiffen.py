@@ -45,8 +45,8 @@ from semiflex.solve.response import linear_response
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StiffeningCurve", "strain_stiffening", "prestress_sweep", "strain_grid", "CriticalStrain",
-           "critical_strain", "stress_tensor"]
+__all__ = ["StiffeningCurve", "strain_stiffening", "prestress_sweep", "strain_grid", "grid", "CriticalStrain",
+           "critical_strain", "stress_tensor", "even_normal_stress"]
 
 #: corrector iterations before a step counts as failed (and is halved)
 NEWTON_MAXITER = 40
@@ -59,11 +59,12 @@ NEWTON_MAXITER = 40
 MAX_STEP = 0.01
 #: the smallest step: below it the branch ends (strain locking, or a fold of the branch)
 MIN_STEP = 1e-6
-#: a corrected state may lie at most this fraction of the predictor's step h·|dx/dγ| (max norm)
-#: from the predicted one, else the corrector has left the branch for another equilibrium (a
-#: random network has many at one strain: measured on a 7.8k-DOF Mikado network, one step
-#: 0 → 0.1 landed 0.2 % off in strain at the same stress) and the step is halved
-BRANCH_ETA = 0.5
+#: a corrected state may lie at most this multiple of the predictor's step h·|dx/dγ| (max norm)
+#: from the predicted one, else the corrector has jumped to another equilibrium and the step is
+#: halved: a guard against gross jumps only. A Mikado branch is rough (see MAX_STEP): a stricter
+#: 0.5 crept through one near-fold of a 58k-DOF network (examples/mono.toml at W = 6, γ ≈ 0.012)
+#: in steps down to 1.6e-4, 4× slower, for a K at γ = 0.02 different by 8e-6 of itself
+BRANCH_ETA = 2.0
 
 
 def _on_branch(x_new, x_pred, step_vec, h: float, L: float) -> bool:
@@ -78,27 +79,32 @@ SNAP_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 SPACINGS = ("linear", "log")
 
 
-def strain_grid(max_strain: float = 1.0, points: int = 50, spacing: str = "linear",
-                min_strain: float | None = None) -> np.ndarray:
-    """The strains a sweep records: ``points`` values up to ``max_strain`` (> 0), evenly
-    (``"linear"``: max/points, 2·max/points, …) or geometrically spaced from ``min_strain``
-    (``"log"``, default max/1000)."""
-    from semiflex import limits
-
-    gmax = limits.check("strain", max_strain, "maximum strain")
-    if not gmax > 0:
-        raise InputError(f"the maximum strain must be positive, got {max_strain!r}")
-    if int(points) != points or not 1 <= int(points) <= 100_000:
+def grid(max_value: float, points: int = 50, spacing: str = "linear", min_value: float | None = None) -> np.ndarray:
+    """``points`` increasing values up to ``max_value`` (> 0): evenly spaced (``"linear"``:
+    max/points, 2·max/points, …) or geometrically from ``min_value`` (``"log"``, default
+    max/1000)."""
+    if not (np.isfinite(max_value) and max_value > 0):
+        raise InputError(f"the largest value of a sweep must be positive, got {max_value!r}")
+    if isinstance(points, bool) or int(points) != points or not 1 <= int(points) <= 100_000:
         raise InputError(f"points must be an integer in [1, 100000], got {points!r}")
     n = int(points)
     if spacing == "linear":
-        return gmax * np.arange(1, n + 1) / n
+        return max_value * np.arange(1, n + 1) / n
     if spacing == "log":
-        lo = gmax * 1e-3 if min_strain is None else float(min_strain)
-        if not (np.isfinite(lo) and 0 < lo < gmax):
-            raise InputError(f"the minimum strain must lie in (0, {gmax:g}), got {min_strain!r}")
-        return np.geomspace(lo, gmax, n)
+        lo = max_value * 1e-3 if min_value is None else float(min_value)
+        if not (np.isfinite(lo) and 0 < lo < max_value):
+            raise InputError(f"the smallest value must lie in (0, {max_value:g}), got {min_value!r}")
+        return np.geomspace(lo, max_value, n)
     raise InputError(f"spacing must be one of {SPACINGS}, got {spacing!r}")
+
+
+def strain_grid(max_strain: float = 1.0, points: int = 50, spacing: str = "linear",
+                min_strain: float | None = None) -> np.ndarray:
+    """The strains a sweep records (:func:`grid`), the maximum checked against the strain range
+    of :mod:`semiflex.limits`."""
+    from semiflex import limits
+
+    return grid(limits.check("strain", max_strain, "maximum strain"), points, spacing, min_strain)
 
 
 def _axes(model, phi: float, director: float):
@@ -183,6 +189,23 @@ class StiffeningCurve:
         """The rheometer's normal stress −σ_yy (positive: the network pushes the plates apart)."""
         return -self.sigma_yy
 
+    def csv_text(self) -> str:
+        """One row per equilibrium: strain, stresses (pN/μm in 2D, pN/μm² in 3D), K, its
+        affine part, the state's energies (pN·μm), the shares of K and the non-affine rms (μm)."""
+        cols = {"gamma": self.gamma, "sigma_xy": self.sigma, "K": self.K,
+                "K_over_G0": self.K / self.G0 if self.G0 else np.full_like(self.K, np.nan),
+                "K_born": self.K_born, "sigma_xx": self.sigma_xx, "sigma_yy": self.sigma_yy}
+        if self.sigma_zz is not None:
+            cols["sigma_zz"] = self.sigma_zz
+        cols["energy"] = self.energy
+        cols.update({f"E_{k}": v for k, v in self.energy_parts.items()})
+        cols.update({f"K_share_{k}": v for k, v in self.K_parts.items()})
+        cols["nonaffine_rms"] = self.nonaffine_rms
+        lines = [",".join(cols)]
+        for i in range(self.gamma.size):
+            lines.append(",".join(repr(float(v[i])) for v in cols.values()))
+        return "\n".join(lines) + "\n"
+
     def to_dict(self) -> dict:
         """Plain JSON-ready dict (arrays as lists), the keys of ``semiflex stiffen --json``."""
         d = {"G0": self.G0, "G0_born": self.G0_born, "control": self.control,
@@ -199,6 +222,24 @@ class StiffeningCurve:
         if self.sigma_zz is not None:
             d["sigma_zz"] = self.sigma_zz.tolist()
         return d
+
+
+def even_normal_stress(plus: StiffeningCurve, minus: StiffeningCurve) -> dict:
+    """The normal stress of shear as a rheologist means it, from sweeps to +γ and −γ at the
+    same |γ|: σ_N = ½[σ_yy(γ) + σ_yy(−γ)] and σ_N,xx likewise, the part even in γ (a finite
+    random sample also has a part odd in γ, C_yyxy γ + …, from its anisotropy, which averages to
+    zero over samples of an isotropic network but not in one), with the odd shear stress
+    σ = ½[σ_xy(γ) − σ_xy(−γ)]. Returns {"gamma", "sigma", "sigma_yy", "sigma_xx", "ratio"}
+    (ratio σ_N/σ; > 0: the network pulls the plates together, a negative rheometer normal stress)."""
+    n = min(plus.gamma.size, minus.gamma.size)
+    if n == 0 or not np.allclose(plus.gamma[:n], -minus.gamma[:n], rtol=1e-12, atol=0):
+        raise InputError("the two sweeps must reach the same strains with opposite signs")
+    g = plus.gamma[:n]
+    sig = 0.5 * (plus.sigma[:n] - minus.sigma[:n])
+    syy = 0.5 * (plus.sigma_yy[:n] + minus.sigma_yy[:n])
+    sxx = 0.5 * (plus.sigma_xx[:n] + minus.sigma_xx[:n])
+    return {"gamma": g, "sigma": sig, "sigma_yy": syy, "sigma_xx": sxx,
+            "ratio": np.divide(syy, sig, out=np.full_like(sig, np.nan), where=sig != 0)}
 
 
 class _Recorder:
@@ -332,8 +373,8 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
                       solver=None, newton_maxiter: int = NEWTON_MAXITER, min_step: float = MIN_STEP,
                       max_step: float = MAX_STEP, keep_states: bool = False,
                       progress: ProgressCallback | None = None) -> StiffeningCurve:
-    """Strain-controlled sweep through the increasing strains ``gammas`` (> 0) from the
-    reference state (``x0`` at γ = 0, default x = 0: must be an equilibrium), by continuation
+    """Strain-controlled sweep through the strains ``gammas`` (all positive and increasing, or
+    all negative and decreasing: away from γ = 0) from the reference state (``x0`` at γ = 0, default x = 0: must be an equilibrium), by continuation
     (module docstring), recording K, σ, the stress tensor, the partitions and the non-affinity at
     every requested strain. ``max_stress``: stop after the first point whose |σ| exceeds it.
     The sweep stops early (``converged`` False, ``stop_reason`` says why; the points reached are
@@ -342,8 +383,11 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     no linear response at γ = 0 (floppy)."""
     t0 = time.perf_counter()
     gammas = np.asarray(gammas, float).ravel()
-    if gammas.size == 0 or not np.all(np.isfinite(gammas)) or gammas[0] <= 0 or np.any(np.diff(gammas) <= 0):
-        raise InputError("the strains of a stiffening sweep must be positive and increasing")
+    sign = 1.0 if gammas.size and gammas[0] > 0 else -1.0
+    a = sign * gammas  # |γ|, the continuation parameter
+    if gammas.size == 0 or not np.all(np.isfinite(gammas)) or a[0] <= 0 or np.any(np.diff(a) <= 0):
+        raise InputError("the strains of a stiffening sweep must move away from γ = 0: all positive and "
+                         "increasing, or all negative and decreasing")
     if max_stress is not None and not (np.isfinite(max_stress) and max_stress > 0):
         raise InputError(f"the stress ceiling must be a positive stress, got {max_stress!r}")
     t, m, Fof = _axes(model, phi, director)
@@ -355,17 +399,17 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     G0b = float(np.einsum("ijkl,i,j,k,l->", lr0.C_born, t, m, t, m))
     if not (np.isfinite(max_step) and max_step > 0 and 0 < min_step <= max_step):
         raise InputError(f"steps must satisfy 0 < min_step ≤ max_step, got {min_step!r}, {max_step!r}")
-    br = _Branch(model, Fof, dF, x, 0.0, lr0, tol=tol, solver=solver, newton_maxiter=newton_maxiter,
-                 min_step=min_step, max_step=max_step)
+    br = _Branch(model, lambda q: Fof(sign * q), sign * dF, x, 0.0, lr0, tol=tol, solver=solver,
+                 newton_maxiter=newton_maxiter, min_step=min_step, max_step=max_step)
     rec = _Recorder(model, t, m)
-    h = float(gammas[0])
+    h = float(a[0])
     why = ""
     for k, gt in enumerate(gammas):
-        spacing = gt - (gammas[k - 1] if k else 0.0)
-        h, why = br.advance(float(gt), min(h, spacing))
+        spacing = a[k] - (a[k - 1] if k else 0.0)
+        h, why = br.advance(float(a[k]), min(h, spacing))
         if why:
             break
-        rec.add(br.x, br.g, Fof(br.g), br.lr, dF)
+        rec.add(br.x, sign * br.g, Fof(sign * br.g), br.lr, dF)
         row = rec.rows[-1]
         report(progress, "stiffen", k + 1, gammas.size, gamma=float(gt), K_over_G0=row["K"] / G0 if G0 else np.nan,
                sigma=row["sigma"])
@@ -494,8 +538,8 @@ def critical_strain(model, curve: StiffeningCurve, *, level: float = 0.5, rtol: 
     al., Nat. Phys. 12, 584 (2016)) is the least-squares slope of log K against log(γ − γ_c) over
     the recorded points above γ_c with K above the threshold and γ − γ_c ≤ ``fit_max_excess``·γ_c.
     InputError if the curve has no states or never reaches the threshold."""
-    if curve.control != "strain" or not curve.states:
-        raise InputError("critical_strain needs a strain sweep run with keep_states=True")
+    if curve.control != "strain" or not curve.states or not np.all(curve.gamma > 0):
+        raise InputError("critical_strain needs a strain sweep to positive strains run with keep_states=True")
     if not 0 < level < 1:
         raise InputError(f"the level is a fraction in (0, 1) of the way from G0 to G_born, got {level!r}")
     if not (curve.G0 > 0 and curve.G0_born > curve.G0):
