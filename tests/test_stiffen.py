@@ -243,3 +243,33 @@ def test_negative_strains_and_the_even_normal_stress(tiny):
     assert ev["ratio"][1] / ev["ratio"][0] == pytest.approx(2.0, rel=0.3)
     with pytest.raises(InputError):
         strain_stiffening(tiny, [0.1, -0.1])
+
+
+def test_study_tasks_and_files():
+    """The shipped studies load with both presets; the lattice task builds its lattice from the
+    options and the configuration's species and seed; the entropic law runs in the stiffen task."""
+    from importlib.resources import files
+
+    from semiflex.study import load_study
+    from semiflex.study_tasks import TASKS
+
+    for name in ("critical_strain", "stiffening"):
+        for preset in ("quick", "full"):
+            assert load_study(files("semiflex") / "studies" / f"{name}.toml", preset).runs
+    spec = spec_from_dict({"seed": 3, "box": {"W": 5.0}, "species": [
+        {"name": "b", "mu": 1.0, "l_b": 0.01, "lengths": {"kind": "mono", "L": 1.0}, "density": {"L_over_lc": 8.0}}]})
+    t = TASKS["lattice_stiffen"]
+    m = t.run(None, None, spec, t.parse_options({"n": 12, "p": 0.6, "max_strain": 0.4, "points": 16,
+                                                 "critical": True}))
+    net, _ = diluted_triangular(12, 1.0, 0.6, spec.species, seed=3)
+    assert m["n_dof"] == EnergyModel(net).n_free and m["z_lattice"] == pytest.approx(3.6)
+    assert 0 < m["gamma_c"] < 0.4 and len(m["K"]) == 16
+    doc = {"seed": 1, "box": {"W": 4.0}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
+           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 8.0}}],
+           "discretization": {"interior_nodes": 0, "max_segment_lb": 0}, "crosslinks": {"min_spacing": 0.05}}
+    spec = spec_from_dict(doc)
+    net, rep = build_network(spec)
+    t = TASKS["stiffen"]
+    e = t.run(net, rep, spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
+    h = t.run(net, rep, spec, t.parse_options({"max_strain": 0.05, "points": 2}))
+    assert e["G0"] != h["G0"] and e["K_over_G0"][-1] > 0

@@ -276,6 +276,85 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
             "n_dof": model.n_free, "l_c": rep.l_c}
 
 
+def _stiffen_curves(net, opts: dict) -> dict:
+    """The sweep of the ``stiffen`` tasks on a built network (see :func:`stiffen_metrics`)."""
+    from semiflex.analysis.connectivity import connectivity
+    from semiflex.errors import ConvergenceError
+    from semiflex.protocols import stiffen
+
+    if opts["law"] == "entropic":
+        import dataclasses
+
+        from semiflex.energy.entropic import entropic_terms
+
+        terms = entropic_terms(net)  # (2.16), one transverse mode, each species at its k_BT
+        k0L0 = float(np.median(next(t for t in terms if t.name == "stretch").linear_modulus))
+        # the entropic law carries its own stiffness; the species' μ only sets the solvers' force
+        # scale, so it is the median span stiffness k0·L0 (as in benchmarks/entropic_stiffening.py)
+        net = dataclasses.replace(net, species=tuple(dataclasses.replace(sp, mu=k0L0) for sp in net.species))
+        model = EnergyModel(net, terms=terms)
+    else:
+        model = EnergyModel(net)
+    grid = stiffen.strain_grid(opts["max_strain"], opts["points"], opts["spacing"])
+    c = stiffen.strain_stiffening(model, grid, keep_states=opts["critical"])
+    if not c.converged:
+        raise ConvergenceError(f"the sweep ended at γ = {c.gamma[-1] if c.gamma.size else 0:.4g}: {c.stop_reason}")
+    ratio = c.sigma_yy / np.where(c.sigma != 0, c.sigma, np.nan)
+    if opts["symmetric"]:
+        minus = stiffen.strain_stiffening(model, -grid)
+        if not minus.converged:
+            raise ConvergenceError(f"the sweep to −γ ended at γ = {minus.gamma[-1] if minus.gamma.size else 0:.4g}: "
+                                   f"{minus.stop_reason}")
+        ratio = stiffen.even_normal_stress(c, minus)["ratio"]
+    out = {"gammas": c.gamma.tolist(), "K": c.K.tolist(), "K_over_G0": (c.K / c.G0).tolist(),
+           "sigma": c.sigma.tolist(), "sigma_yy": c.sigma_yy.tolist(), "normal_ratio": ratio.tolist(),
+           "stretch_share_K": c.K_parts.get("stretch", np.zeros_like(c.K)).tolist(), "G0": c.G0,
+           "G0_born": c.G0_born, "G0_over_G_born": c.G0 / c.G0_born, "K_max_over_G0": float(c.K.max() / c.G0),
+           "K_end_over_G0": float(c.K[-1] / c.G0), "normal_ratio_end": float(ratio[-1]),
+           "z": connectivity(net), "n_dof": model.n_free, "substeps": c.substeps, "snaps": c.snaps,
+           "sweep_wall_s": c.wall_s}
+    if opts["critical"]:
+        try:
+            cs = stiffen.critical_strain(model, c)
+        except InputError as exc:  # no onset within the sweep: γ_c beyond max_strain
+            out.update(gamma_c=float("nan"), exponent_f=float("nan"), critical_note=str(exc))
+        else:
+            out.update(gamma_c=cs.gamma_c, exponent_f=cs.exponent, exponent_f_stderr=cs.exponent_stderr,
+                       K_threshold=cs.K_threshold, critical_note=cs.fit_note)
+    return out
+
+
+def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
+    """``stiffen``: a strain-controlled continuation sweep to ``max_strain``
+    (:func:`semiflex.protocols.stiffen.strain_stiffening`, shear along x) with the exact
+    differential modulus at every point; with ``critical`` the onset strain γ_c and the exponent
+    f of K ∝ (γ − γ_c)^f (:func:`~semiflex.protocols.stiffen.critical_strain`); with
+    ``symmetric`` a second sweep to −γ for the even part of the normal stress. Lists, one entry
+    per strain: ``gammas``, ``K`` (pN/μm), ``K_over_G0``, ``sigma``, ``sigma_yy``,
+    ``normal_ratio`` (σ_yy/σ_xy, its even part with ``symmetric``; > 0: the network pulls the
+    plates together), ``stretch_share_K``; scalars G0, z (crosslink connectivity,
+    :mod:`semiflex.analysis.connectivity`), γ_c, f. A sweep that ends before ``max_strain`` is a
+    failed run (ConvergenceError with the reason): its curve would not be comparable."""
+    out = _stiffen_curves(net, opts)
+    out.update(L_over_lambda=L_over_lambda(net, rep.l_c), l_c=rep.l_c)
+    return out
+
+
+def lattice_stiffen_metrics(spec, opts: dict) -> dict:
+    """``lattice_stiffen``: the ``stiffen`` sweep of a diluted triangular lattice
+    (:func:`semiflex.generate.lattice.diluted_triangular`: ``n`` sites per row of spacing ``a``
+    μm, bond occupation ``p``, ``phantom``) of the configuration's first species (μ, κ) and seed;
+    the configuration's lengths, density and box are not used. Adds ``p`` and the nominal
+    ``z_lattice`` = 6p to the metrics of :func:`stiffen_metrics`."""
+    from semiflex.generate.lattice import diluted_triangular
+
+    net, _ = diluted_triangular(opts["n"], opts["a"], opts["p"], spec.species[:1], seed=spec.seed,
+                                phantom=opts["phantom"])
+    out = _stiffen_curves(net, opts)
+    out.update(p=float(opts["p"]), z_lattice=6.0 * float(opts["p"]), l_b=float(spec.species[0].l_b))
+    return out
+
+
 # ----------------------------------------------------------------------------- typed options
 Strain = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 Angle = Annotated[float, Field(ge=-2 * np.pi, le=2 * np.pi, allow_inf_nan=False)]
@@ -326,6 +405,27 @@ class BucklingOptions(Table):
     grid: Grid = Field(18, description="cells per side of the B map")
 
 
+class StiffenOptions(Table):
+    """Task ``stiffen``: a continuation sweep to large strain (K, σ, normal stress, γ_c)."""
+
+    max_strain: Strain = Field(0.5, description="largest strain, in (0, 1]")
+    points: Annotated[int, Field(ge=1, le=1000)] = Field(25, description="equilibria recorded")
+    spacing: Literal["linear", "log"] = Field("linear", description="spacing of the recorded strains")
+    critical: bool = Field(False, description="find the critical strain γ_c and the exponent f")
+    symmetric: bool = Field(False, description="also sweep to −γ: the even part of the normal stress")
+    law: Literal["hookean", "entropic"] = Field("hookean", description="stretching law: Hookean μ, or the "
+                                                "entropic force–extension (2.16) of each span (κ, k_BT)")
+
+
+class LatticeStiffenOptions(StiffenOptions):
+    """Task ``lattice_stiffen``: the ``stiffen`` sweep of a diluted triangular lattice."""
+
+    n: Annotated[int, Field(ge=3, le=2000)] = Field(16, description="sites per row")
+    a: Annotated[float, Field(gt=0, le=1e3, allow_inf_nan=False)] = Field(1.0, description="bond length, μm")
+    p: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(0.6, description="bond occupation probability")
+    phantom: bool = Field(False, description="pair the filaments at each site (binary crosslinks)")
+
+
 class NoOptions(Table):
     """A task that reads no options."""
 
@@ -363,4 +463,7 @@ TASKS: dict = {t.name: t for t in (
     Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False),
     Task("field", lambda net, rep, spec, opts: field_metrics(net, rep.to_dict(), opts)),
     Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep.to_dict(), opts), BucklingOptions),
+    Task("stiffen", stiffen_metrics, StiffenOptions),
+    Task("lattice_stiffen", lambda net, rep, spec, opts: lattice_stiffen_metrics(spec, opts), LatticeStiffenOptions,
+         builds_network=False),
 )}
