@@ -44,7 +44,13 @@ def main() -> None:
     ap.add_argument("--max-strain", type=float, default=0.5)
     ap.add_argument("--lbfgsb-steps", type=int, default=2)
     ap.add_argument("--lbfgsb-cap", type=float, default=600.0)
+    ap.add_argument("--verbose", action="store_true", help="log every refused continuation step")
     a = ap.parse_args()
+    if a.verbose:
+        import logging
+
+        logging.basicConfig(format="    %(relativeCreated)8.0f ms %(message)s")
+        logging.getLogger("semiflex.protocols.stiffen").setLevel(logging.DEBUG)
     up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; uptime: {up}")
     spec, doc = load_config(os.path.join(ROOT, "examples", "mono.toml"))
@@ -61,7 +67,13 @@ def main() -> None:
     grid = strain_grid(a.max_strain, a.points)
 
     t0 = time.perf_counter()
-    c = strain_stiffening(model, grid)
+
+    def show(p):
+        if p.stage == "stiffen":
+            print(f"  point {p.done}/{p.total}: γ = {p.info['gamma']:.3g}, K/G0 = {p.info['K_over_G0']:.4g} "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+
+    c = strain_stiffening(model, grid, progress=show)
     t_cont = time.perf_counter() - t0
     print(f"continuation: {c.gamma.size}/{grid.size} points to γ = {c.gamma[-1]:.3g} in {t_cont:.1f} s "
           f"({t_cont / max(c.gamma.size, 1):.2f} s per point; {c.substeps} substeps, {c.rejected} rejected, "

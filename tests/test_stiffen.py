@@ -119,19 +119,21 @@ def test_stress_control_agrees_with_strain_control(tiny):
 
 
 def test_continuation_halves_a_failed_step(tiny, monkeypatch):
-    """A corrector that fails (here: the first two Newton solves are made to fail) halves the
-    step and the sweep still reaches every strain, at the same equilibria."""
+    """A step whose start lies outside the energy's domain (here: the first two Newton calls are
+    made to raise, as an entropic span past full extension does) is halved, and a corrector that
+    runs out of iterations is continued from its last iterate; either way the sweep reaches every
+    strain at the same equilibria."""
+    from semiflex.errors import NumericalError
+
     ref = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
     real = stiffen.minimize_newton
     calls = {"n": 0}
 
     def flaky(*a, **kw):
         calls["n"] += 1
-        r = real(*a, **kw)
         if calls["n"] <= 2:
-            import dataclasses
-            return dataclasses.replace(r, converged=False)
-        return r
+            raise NumericalError("outside the domain (test)")
+        return real(*a, **kw)
 
     monkeypatch.setattr(stiffen, "minimize_newton", flaky)
     c = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
@@ -139,6 +141,15 @@ def test_continuation_halves_a_failed_step(tiny, monkeypatch):
     assert c.substeps > ref.substeps
     np.testing.assert_allclose(c.K, ref.K, rtol=1e-7)
     np.testing.assert_allclose(c.sigma, ref.sigma, rtol=1e-7)
+
+    def short(*a, **kw):  # every corrector stops after 1 iteration, unconverged unless continued
+        kw["maxiter"] = 1 if kw.get("maxiter") == stiffen.NEWTON_MAXITER else kw.get("maxiter")
+        return real(*a, **kw)
+
+    monkeypatch.setattr(stiffen, "minimize_newton", short)
+    d = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
+    assert d.converged and d.snaps > 0
+    np.testing.assert_allclose(d.K, ref.K, rtol=1e-6)
 
 
 def test_branch_end_is_reported_not_hidden(tiny, monkeypatch):
@@ -273,3 +284,45 @@ def test_study_tasks_and_files():
     e = t.run(net, rep, spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
     h = t.run(net, rep, spec, t.parse_options({"max_strain": 0.05, "points": 2}))
     assert e["G0"] != h["G0"] and e["K_over_G0"][-1] > 0
+
+
+def _bond_sum_stress(d0s, gamma, mu, volume):
+    """Cauchy stress (D, D) of Hookean bonds d0s (n, D) (k = μ/|d0|) under the affine simple
+    shear γ along x with gradient y (complex γ for complex-step derivatives), per ``volume``."""
+    D = d0s.shape[1]
+    s = np.zeros((D, D), dtype=complex)
+    for d0 in d0s:
+        d = d0.astype(complex)
+        d[0] = d0[0] + gamma * d0[1]
+        ell = np.sqrt(d @ d)
+        L0 = np.sqrt(d0 @ d0)
+        s += mu * (ell - L0) / L0 * np.outer(d, d) / ell
+    return s / volume
+
+
+def test_rotated_springs_and_fcc_finite_strain():
+    """Two Bravais filament lattices that deform affinely at every strain, against their bond sums:
+    springs at ±45° (the square lattice turned by 45°, 4 bonds of length b√2 in a 2b × 2b box) and
+    the 3D FCC nearest-neighbour lattice (σ_zz too); σ and K to 1e-9 at γ = 0.3."""
+    from semiflex.box import Box
+    from semiflex.generate.lattice import diluted_lattice
+    from semiflex.generate.lattice3d import diluted_fcc
+
+    b = 0.8
+    sites = np.array([[0, 0], [1, 1]])
+    net, _ = diluted_lattice(Box(2 * b, 2 * b), sites, (2, 2), (b, b), np.array([[1, 1], [1, -1]]), b * np.sqrt(2),
+                             1.0, (SP,), np.random.default_rng(0))
+    d0s = b * np.array([[1, 1], [1, 1], [1, -1], [1, -1]], float)
+    c = strain_stiffening(EnergyModel(net), [0.15, 0.3], tol=1e-10)
+    for g, S, K in zip(c.gamma, c.stress, c.K):
+        np.testing.assert_allclose(S, _bond_sum_stress(d0s, g, SP.mu, 4 * b * b).real, rtol=1e-9, atol=1e-14)
+        assert K == pytest.approx(_bond_sum_stress(d0s, g + 1e-30j, SP.mu, 4 * b * b)[0, 1].imag / 1e-30, rel=1e-9)
+    fcc, _ = diluted_fcc(2, 1.0, 1.0, (SP,), seed=0)
+    c3 = strain_stiffening(EnergyModel(fcc), [0.3], tol=1e-10)
+    nn = np.array([[s1, s2, 0] for s1 in (1, -1) for s2 in (1, -1)] + [[s1, 0, s2] for s1 in (1, -1) for s2 in (1, -1)]
+                  + [[0, s1, s2] for s1 in (1, -1) for s2 in (1, -1)], float) * 0.5   # 12 neighbours, a = 1
+    per_site = _bond_sum_stress(nn, 0.3, SP.mu, 0.25) / 2   # each bond shared by two sites; 4 sites per a³
+    np.testing.assert_allclose(c3.stress[0], per_site.real, rtol=1e-9, atol=1e-14)
+    assert c3.sigma_zz is not None and c3.sigma_zz[0] == pytest.approx(per_site[2, 2].real, rel=1e-9)
+    K3 = _bond_sum_stress(nn, 0.3 + 1e-30j, SP.mu, 0.25)[0, 1].imag / 2e-30
+    assert c3.K[0] == pytest.approx(K3, rel=1e-9)

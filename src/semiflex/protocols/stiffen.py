@@ -48,8 +48,10 @@ log = logging.getLogger(__name__)
 __all__ = ["StiffeningCurve", "strain_stiffening", "prestress_sweep", "strain_grid", "grid", "CriticalStrain",
            "critical_strain", "stress_tensor", "even_normal_stress"]
 
-#: corrector iterations before a step counts as failed (and is halved)
-NEWTON_MAXITER = 40
+#: corrector iterations before a step counts as failed (and is halved): from the tangent predictor
+#: Newton converges in 2–8 (measured on 26k–107k-DOF Mikado networks); a failed corrector costs
+#: all of them, and at 40 one failure took ~40 s at 107k DOF
+NEWTON_MAXITER = 12
 #: the largest strain step of the continuation: a Mikado network's equilibrium branch is rough
 #: (the tangent predictor misses the corrected state by 20–40 % of its own step whether the step
 #: is 0.05 or 0.1, measured on a 7.8k-DOF network), and a large step can land in the basin of
@@ -58,7 +60,7 @@ NEWTON_MAXITER = 40
 #: strain steps at the σ of one step of 0.1 to 1e-12)
 MAX_STEP = 0.01
 #: the smallest step: below it the branch ends (strain locking, or a fold of the branch)
-MIN_STEP = 1e-6
+MIN_STEP = 1e-4
 #: a corrected state may lie at most this multiple of the predictor's step h·|dx/dγ| (max norm)
 #: from the predicted one, else the corrector has jumped to another equilibrium and the step is
 #: halved: a guard against gross jumps only. A Mikado branch is rough (see MAX_STEP): a stricter
@@ -74,8 +76,13 @@ def _on_branch(x_new, x_pred, step_vec, h: float, L: float) -> bool:
                                                               + 1e-9 * abs(h) * L)
 #: iterations of the unpredicted relaxations tried where the branch ends (a snap-through), and
 #: the strains beyond the last equilibrium at which they are tried, in turn
-SNAP_MAXITER = 400
-SNAP_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
+SNAP_MAXITER = 100
+SNAP_STEPS = (1e-4, 1e-3, 1e-2)
+#: consecutive refusals after which an equilibrium off the branch is accepted as where the network
+#: snaps to (a corrector that ran out of iterations is instead continued at once, from its last
+#: iterate, up to SNAP_MAXITER: creeping through halved steps cost 280 of 411 s of the 107k-DOF
+#: benchmark sweep to γ = 0.5, docs/nonlinear.md)
+SNAP_AFTER = 3
 SPACINGS = ("linear", "log")
 
 
@@ -299,16 +306,22 @@ class _Branch:
         self.L = float(np.max(model.network.box.lengths))
 
     def _correct(self, xp, g, maxiter, step_vec=None, step=0.0):
+        """Newton from xp at γ = g: (the result if it converged on the branch, else None; the
+        last iterate, or None when the start is outside the energy's domain; whether it converged)."""
         try:
             r = minimize_newton(self.model, self.Fof(g), xp, tol=self.tol, maxiter=maxiter, solver=self.solver)
         except NumericalError:  # the start lies outside the energy's domain (entropic full extension)
-            return None
+            log.debug("γ = %.6g (step %.3g): the start is outside the energy's domain", g, step)
+            return None, None, False
         self.counters["newton_iterations"] += r.iterations
         if not r.converged:
-            return None
+            log.debug("γ = %.6g (step %.3g): corrector failed after %d iterations (%s)", g, step, r.iterations,
+                      r.message)
+            return None, r.x, False
         if step_vec is not None and not _on_branch(r.x, xp, step_vec, step, self.L):
-            return None
-        return r
+            log.debug("γ = %.6g (step %.3g): the corrector left the branch", g, step)
+            return None, r, True
+        return r, r.x, True
 
     def _stable(self, r, g):
         """The linear response at the corrected state, or None when there is none to continue
@@ -317,7 +330,8 @@ class _Branch:
             return None
         try:
             return linear_response(self.model, self.Fof(g), r.x, tol=self.tol, solver=self.solver)
-        except (NotRigidError, ConvergenceError):
+        except (NotRigidError, ConvergenceError) as exc:
+            log.debug("γ = %.6g: no linear response at the corrected state (%s)", g, exc)
             return None
 
     def _snap(self, target: float):
@@ -327,7 +341,7 @@ class _Branch:
         Returns (result, response, s) of the first stable equilibrium found, or None."""
         for s in SNAP_STEPS:
             s = min(s, target - self.g)
-            r = self._correct(self.x, self.g + s, SNAP_MAXITER)
+            r, _, _ = self._correct(self.x, self.g + s, SNAP_MAXITER)
             lr = self._stable(r, self.g + s)
             if lr is not None:
                 return r, lr, s
@@ -337,27 +351,49 @@ class _Branch:
 
     def advance(self, target: float, h: float) -> tuple[float, str]:
         """Continue to γ = target with first step h; returns (the next step, '' or why it ended)."""
+        fails = 0
         while self.g < target:
             step = min(h, self.max_step, target - self.g)
             if target - (self.g + step) < 1e-12 * max(1.0, abs(target)):
                 step = target - self.g
             v = self.lr.nonaffine_field(self.dF)
-            r = self._correct(self.x + step * v, self.g + step, self.maxiter, step * v, step)
+            xp = self.x + step * v
+            r, last, converged = self._correct(xp, self.g + step, self.maxiter, step * v, step)
             lr = self._stable(r, self.g + step)
+            snapped = None
             if lr is None:
                 self.counters["rejected"] += 1
-                if step > self.min_step:
+                fails += 1
+                if not converged and last is not None:
+                    # the corrector ran out of iterations: continued as one long relaxation from
+                    # its last iterate (past a fold it fails however small the step — measured:
+                    # steps halved from 0.01 to 3e-4 near γ = 0.14 of a 107k-DOF network, every
+                    # corrector at 12 iterations, ~8 s each)
+                    r, _, _ = self._correct(last, self.g + step, SNAP_MAXITER)
+                    lr = self._stable(r, self.g + step)
+                elif converged and fails >= SNAP_AFTER:
+                    # an equilibrium off the branch however small the step: the branch has ended
+                    # (a fold) and this is where the network snaps to
+                    r = last
+                    lr = self._stable(r, self.g + step)
+                if lr is not None:
+                    snapped = (r, lr, step)
+                if snapped is None and step > self.min_step:
                     h = 0.5 * step
                     continue
-                snapped = self._snap(target)
+                if snapped is None:
+                    snapped = self._snap(target)
                 if snapped is None:
                     return h, (f"no stable equilibrium found beyond γ = {self.g:.6g} (steps down to {step:.2g} "
                                f"and relaxations up to {SNAP_STEPS[-1]:g} further failed): the branch ends "
                                "(strain locking or an instability)")
                 r, lr, step = snapped
                 self.counters["snaps"] += 1
+                log.debug("γ = %.6g: relaxed onto a stable equilibrium (a snap-through) after %d refused steps",
+                          self.g + step, fails)
             self.x, self.g, self.lr = r.x, self.g + step, lr
             self.counters["substeps"] += 1
+            fails = 0
             h = 2.0 * step
         return h, ""
 
