@@ -78,6 +78,8 @@ def _on_branch(x_new, x_pred, step_vec, h: float, L: float) -> bool:
 #: the strains beyond the last equilibrium at which they are tried, in turn
 SNAP_MAXITER = 100
 SNAP_STEPS = (1e-4, 1e-3, 1e-2)
+#: rms of the displacement (× the largest box side) that moves a relaxation off a saddle
+SADDLE_KICK = 1e-6
 #: consecutive refusals after which an equilibrium off the branch is accepted as where the network
 #: snaps to (a corrector that ran out of iterations is instead continued at once, from its last
 #: iterate, up to SNAP_MAXITER: creeping through halved steps cost 280 of 411 s of the 107k-DOF
@@ -337,12 +339,20 @@ class _Branch:
     def _snap(self, target: float):
         """Where the branch ends (steps down to min_step fail): relax from the last equilibrium,
         without predictor, at γ + s for s in SNAP_STEPS (a start just past a fold can converge onto
-        the saddle that annihilates the branch there; a little further on, the descent leaves it).
-        Returns (result, response, s) of the first stable equilibrium found, or None."""
+        the saddle that annihilates the branch there; a little further on, the descent leaves it),
+        with 10 × SNAP_MAXITER iterations; a relaxation that ends on a saddle (zero force, E_uu
+        indefinite) is restarted from it displaced by a fixed pseudo-random field of rms
+        SADDLE_KICK × the box side (Newton cannot leave a saddle, the energy is bounded below,
+        so a minimum exists). Returns (result, response, s) of the first stable equilibrium
+        found, or None."""
         for s in SNAP_STEPS:
             s = min(s, target - self.g)
-            r, _, _ = self._correct(self.x, self.g + s, SNAP_MAXITER)
+            r, last, _ = self._correct(self.x, self.g + s, 10 * SNAP_MAXITER)
             lr = self._stable(r, self.g + s)
+            if lr is None and last is not None:
+                kick = np.random.default_rng(0).standard_normal(last.size) * (SADDLE_KICK * self.L)
+                r, _, _ = self._correct(last + kick, self.g + s, 10 * SNAP_MAXITER)
+                lr = self._stable(r, self.g + s)
             if lr is not None:
                 return r, lr, s
             if s >= target - self.g:
