@@ -303,10 +303,12 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
     from semiflex.study_tasks import TASKS
 
     expect = {"linear": "G_over_G_affine", "sweep": "G_tangent", "delta_G": "delta_G_over_G_affine",
-              "nonaffinity": "Gamma", "theory": "l_c_theory", "field": "nonaffine_ratio", "buckling": "B_total"}
+              "nonaffinity": "Gamma", "theory": "l_c_theory", "field": "nonaffine_ratio", "buckling": "B_total",
+              "stiffen": "K_over_G0", "lattice_stiffen": "z_lattice"}
     assert set(TASKS) == set(expect)  # a new task needs a line here (and so a test)
     small = {"sweep": "gammas = [0.001, 0.002]", "delta_G": "gammas = [0.001, 0.002]",
-             "buckling": "gammas = [0.002, 0.004]\ngrid = 4"}
+             "buckling": "gammas = [0.002, 0.004]\ngrid = 4", "stiffen": "max_strain = 0.02\npoints = 2",
+             "lattice_stiffen": "max_strain = 0.02\npoints = 2\nn = 6\np = 1.0"}
     for name, key in expect.items():
         p = write_study(tmp_path, targets="[6.0]", seeds="[1]", name=f"t_{name}")
         text = p.read_text().replace('task = "linear"', f'task = "{name}"')
@@ -321,7 +323,7 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
         assert key in m.index or key in m["_arrays"], (name, list(m.index))
         bad = tmp_path / f"bad_{name}.toml"
         bad.write_text(p.read_text().replace("[base]", "[task_options]\ngamma = [0.001]\n[base]", 1)
-                       if name not in small else p.read_text().replace("gammas =", "gamma =").replace("grid = 4", "gird = 4"))
+                       if name not in small else p.read_text().replace("gammas =", "gamma =").replace("grid = 4", "gird = 4").replace("points =", "pionts ="))
         with pytest.raises(ConfigError, match=r"\[task_options\]: unknown key\(s\)"):
             load_study(bad)
     # the typed options: defaults filled in, values checked
