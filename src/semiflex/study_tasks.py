@@ -264,7 +264,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     K = exact_tangents(model, sw, phi, director)
     for g_, x_ in zip(sw.gammas, sw.states):
         part = model.group_totals(model.term_energies(x_, rotated_shear(g_, phi, director)))
-        tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+        tot = model.term_totals(part)
         E = sum(tot.values())
         fr.append(tot.get("stretch", 0.0) / E if E > 0 else float("nan"))
     return {"gammas": list(map(float, sw.gammas)), "energy": list(map(float, sw.energy)),

@@ -265,7 +265,7 @@ def shear_modulus_vs_angle(net, phis, report=None, *, response: LinearResponse |
     phis = np.atleast_1d(np.asarray(phis, float))
     G = np.array([lr.shear_modulus(f, p["director"]) for f in phis])
     axes = [shear_axes(f, p["director"]) for f in phis]
-    Gb = np.array([float(np.einsum("ijkl,i,j,k,l->", lr.C_born, t, m, t, m)) for t, m in axes])
+    Gb = np.array([lr.along(t, m, born=True) for t, m in axes])
     Ga = np.asarray(theory.g_affine_nematic(p["mu"], p["rho"], p["L"], p["S"], phis), float) \
         if p["S"] > 0 else np.full(phis.shape, float(theory.g_affine_monodisperse_rho(p["mu"], p["rho"], p["L"])))
     return AngleScan(phis, G, Gb, np.broadcast_to(Ga, phis.shape).copy(), _L_over_lambda(p, report), p["S"])

@@ -159,6 +159,11 @@ class EnergyModel:
                 out[t.name] = {n: float(v) for n, v in zip(names, by)}
         return out
 
+    @staticmethod
+    def term_totals(grouped: dict) -> dict[str, float]:
+        """{term: total} from :meth:`group_totals` (or :meth:`partition`): the species split summed."""
+        return {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in grouped.items()}
+
     def value_and_gradient(self, x, F) -> tuple[float, np.ndarray]:
         """E and ∂E/∂x (n_free,) — the pair L-BFGS-B needs."""
         E, g, _ = self._value_gradients(x, F, with_F=False)

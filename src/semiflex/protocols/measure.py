@@ -73,7 +73,7 @@ class ShearSummary:
 
 def _fractions(model, per_term) -> tuple[float, float, float, dict]:
     part = model.group_totals(per_term)
-    tot = {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in part.items()}
+    tot = model.term_totals(part)
     E = sum(tot.values())
     if E <= 0:
         return 0.0, 0.0, 0.0, part

@@ -262,17 +262,16 @@ class _Recorder:
         model = self.model
         S = stress_tensor(model, x, F)
         part = model.partition(x, F)
-        tot = {k: (sum(v.values()) if isinstance(v, dict) else float(v)) for k, v in part.items()}
+        tot = model.term_totals(part)
         v = lr.nonaffine_field(dF)
         q = model.group_totals(model.quadratic_energies(x, F, v, dF))
-        qt = {k: (sum(w.values()) if isinstance(w, dict) else float(w)) for k, w in q.items()}
+        qt = model.term_totals(q)
         qs = sum(qt.values())
         u = model.displacements(x)
         u = u - u.mean(axis=0)
         self.rows.append(dict(
-            gamma=float(g), sigma=float(self.t @ S @ self.m), K=float(np.einsum("ijkl,i,j,k,l->", lr.C, self.t,
-                                                                                   self.m, self.t, self.m)),
-            K_born=float(np.einsum("ijkl,i,j,k,l->", lr.C_born, self.t, self.m, self.t, self.m)),
+            gamma=float(g), sigma=float(self.t @ S @ self.m), K=lr.along(self.t, self.m),
+            K_born=lr.along(self.t, self.m, born=True),
             stress=S, energy=float(sum(tot.values())), parts=tot,
             kparts={k: (w / qs if qs > 0 else float("nan")) for k, w in qt.items()},
             rms=float(np.sqrt(np.mean(np.einsum("ij,ij->i", u, u)))), x=x))
@@ -441,8 +440,7 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     solver = _solver(solver, backend)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
     lr0 = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
-    G0 = float(np.einsum("ijkl,i,j,k,l->", lr0.C, t, m, t, m))
-    G0b = float(np.einsum("ijkl,i,j,k,l->", lr0.C_born, t, m, t, m))
+    G0, G0b = lr0.along(t, m), lr0.along(t, m, born=True)
     if not (np.isfinite(max_step) and max_step > 0 and 0 < min_step <= max_step):
         raise InputError(f"steps must satisfy 0 < min_step ≤ max_step, got {min_step!r}, {max_step!r}")
     br = _Branch(model, lambda q: Fof(sign * q), sign * dF, x, 0.0, lr0, tol=tol, solver=solver,
@@ -615,7 +613,7 @@ def critical_strain(model, curve: StiffeningCurve, *, level: float = 0.5, rtol: 
         n_bis += 1
         if why:
             raise ConvergenceError(f"bisection for γ_c: {why}")
-        K = float(np.einsum("ijkl,i,j,k,l->", br.lr.C, t, m, t, m))
+        K = br.lr.along(t, m)
         if K >= thr:
             hi = mid
         else:

@@ -84,11 +84,15 @@ class LinearResponse:
         pairs = VOIGT_PAIRS[C.shape[0]]
         return np.array([[C[i, j, k, l] for (k, l) in pairs] for (i, j) in pairs])
 
+    def along(self, t, m, born: bool = False) -> float:
+        """C_ijkl t_i m_j t_k m_l (pN/μm in 2D, pN/μm² in 3D): the modulus of simple shear along the
+        unit vector t with gradient along m (D,) each; ``born``: of the affine tensor C_born."""
+        return float(np.einsum("ijkl,i,j,k,l->", self.C_born if born else self.C, t, m, t, m))
+
     def shear_modulus(self, phi: float, director: float = 0.0) -> float:
         """G(φ) = C_ijkl t_i m_j t_k m_l (pN/μm) at shear angle φ from the shear direction to
         a director at lab angle ``director`` (Sec. 5.2; convention in :mod:`semiflex.box`)."""
-        t, n = shear_axes(phi, director)
-        return float(np.einsum("ijkl,i,j,k,l->", self.C, t, n, t, n))
+        return self.along(*shear_axes(phi, director))
 
 
 def equilibrium_residual(model, x, F) -> float:
