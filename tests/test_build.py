@@ -534,6 +534,83 @@ def test_cluster_wrapping_one_direction_is_not_rigid():
     net.validate()
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_connected_components_match_csgraph(seed):
+    """The numpy component labelling used by pruning (kept off scipy.sparse.csgraph for
+    start-up) against csgraph: the same partition and the same numbering, on random graphs
+    with isolated nodes, self-loops, repeated edges and long chains numbered backwards."""
+    from semiflex.generate.prune import connected_components as cc
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 400))
+    m = int(rng.integers(0, 2 * n))
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    if seed % 2:  # a chain through a random permutation, the worst order for root hooking
+        perm = rng.permutation(n)
+        a, b = np.concatenate([a, perm[:-1]]), np.concatenate([b, perm[1:]])
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n, n))
+    ncomp_ref, lab_ref = connected_components(g, directed=False)
+    ncomp, lab = cc(n, a, b)
+    assert ncomp == ncomp_ref
+    np.testing.assert_array_equal(lab, lab_ref)
+
+
+def _spanning_reference(c, alive):
+    """spanning_cluster as it was written on scipy.sparse.csgraph (BFS tree, winding rank)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    n, D = alive.size, c.shift.shape[1]
+    keep = np.zeros(n, bool)
+    g = coo_matrix((np.ones(c.n), (c.fa, c.fb)), shape=(n, n)).tocsr()
+    ncomp, label = connected_components(g, directed=False)
+    sizes = np.bincount(label[alive], minlength=ncomp)
+    for comp in np.argsort(-sizes):
+        if sizes[comp] == 0:
+            break
+        root = int(np.flatnonzero((label == comp) & alive)[0])
+        order, pred = breadth_first_order(g + g.T, root, directed=False, return_predecessors=True)
+        off = np.zeros((n, D), np.int64)
+        for ch in order[1:]:  # parents precede children; the shift of one crossing of the pair
+            pa = pred[ch]
+            k = np.flatnonzero((c.fa == pa) & (c.fb == ch))
+            off[ch] = off[pa] + c.shift[k[0]] if k.size else off[pa] - c.shift[
+                np.flatnonzero((c.fa == ch) & (c.fb == pa))[0]]
+        inc = label[c.fa] == comp
+        cyc = (off[c.fa[inc]] + c.shift[inc] - off[c.fb[inc]]).astype(float)
+        if cyc.size and np.linalg.matrix_rank(cyc.T @ cyc) == D:
+            keep[order] = True
+            break
+    return keep, int(np.sum(sizes > 0)) - (1 if keep.any() else 0)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_spanning_cluster_matches_a_csgraph_reference(seed):
+    """Random crossing tables (random image shifts, 2D and 3D, several clusters) give the same
+    spanning cluster and the same count of dropped clusters as the csgraph implementation."""
+    from semiflex.generate.crossings import Crossings
+    from semiflex.generate.prune import spanning_cluster
+
+    rng = np.random.default_rng(100 + seed)
+    D = 2 + seed % 2
+    n = int(rng.integers(5, 80))
+    m = int(rng.integers(1, 3 * n))
+    fa, fb = rng.integers(0, n, m), rng.integers(0, n, m)
+    # shifts from hidden image offsets (tree-consistent) plus a few winding crossings, so that
+    # clusters wrap in 0, 1, …, D directions
+    hidden = rng.integers(-2, 3, size=(n, D))
+    shift = hidden[fb] - hidden[fa]
+    wind = rng.choice(m, size=min(m, seed % 4 + 1), replace=False)
+    shift[wind, rng.integers(0, D, wind.size)] += rng.choice([-1, 1], wind.size)
+    shift = shift.astype(np.int64)
+    c = Crossings(fa, fb, rng.random(m), rng.random(m), shift)
+    alive = np.zeros(n, bool)
+    alive[fa] = alive[fb] = True
+    keep, dropped = spanning_cluster(c, alive)
+    keep_ref, dropped_ref = _spanning_reference(c, alive)
+    np.testing.assert_array_equal(keep, keep_ref)
+    assert dropped == dropped_ref
+
+
 @pytest.mark.parametrize("dmin", [0.05, 0.2])
 def test_min_spacing(dmin):
     sp = mono()

@@ -72,6 +72,18 @@ def test_json_shear_of_a_stored_network_loads_no_rich_and_no_dense_linalg(tmp_pa
     assert _loaded_after(code, ("rich", "scipy.linalg", "scipy.sparse.linalg", "matplotlib")) == []
 
 
+def test_shear_of_a_configuration_loads_no_root_finder_and_no_hdf5(tmp_path):
+    """`semiflex shear config.toml --json` of a monodisperse isotropic network builds it from
+    its L/λ (the density inversion) without scipy.optimize or scipy.special (0.3 s of import
+    together, more than a 15k-DOF linear response) and, writing no file, without h5py."""
+    cfg = tmp_path / "n.toml"
+    cfg.write_text(SMALL_TOML, encoding="utf-8")
+    code = ("import contextlib, io, json\nfrom semiflex.cli import main\nbuf = io.StringIO()\n"
+            f"with contextlib.redirect_stdout(buf):\n    rc = main(['shear', {str(cfg)!r}, '--json'])\n"
+            "assert rc == 0 and json.loads(buf.getvalue())['G'] > 0")
+    assert _loaded_after(code, ("scipy.optimize", "scipy.special", "h5py", "matplotlib")) == []
+
+
 def test_plot_modules_keep_the_programs_matplotlib_backend():
     """Importing semiflex's figure modules must not switch matplotlib's backend (a notebook's
     inline backend, a GUI): they used to call matplotlib.use("Agg") at import."""

@@ -12,6 +12,7 @@ import pytest
 from scipy import integrate, special, stats
 
 from semiflex import theory as th
+from semiflex.errors import NumericalError
 
 N_MAX = 200
 NS = np.arange(N_MAX + 1)
@@ -494,3 +495,38 @@ def test_invalid_inputs():
         th.dangling_end_pdf(0.1, 1.0, 0.0, 1.0)
     with pytest.raises(ValueError):
         th.g_affine_monodisperse(1.0, 1.0, 0.0)
+
+
+def test_density_root_finder_agrees_with_brentq():
+    """The bracketed root finder behind the density inversion (theory._illinois, kept off
+    scipy.optimize for start-up) against scipy's brentq: the same roots to 1e-12 on the
+    inversions users ask for and on functions that stall plain regula falsi."""
+    from scipy import optimize
+
+    cases = [(th.L_over_lc_monodisperse, (2.0,), t) for t in (3.0001, 3.2, 10.0, 50.0, 500.0, 5e3)]
+    d = TwoPoint(1.0, 5.0, 0.8)
+    cases += [(lambda r, d=d: d.mean() / th.lc_polydisperse(r, d), (), t) for t in (3.0, 20.0)]
+    cases += [(lambda r: 2.0 / th.lc_nematic(r, 2.0, 0.7), (), 25.0)]
+    for func, args, target in cases:
+        def f(r):
+            return float(func(r, *args)) - target
+        lo, hi = 1e-9, 1.0
+        while f(hi) <= 0:
+            hi *= 4.0
+        ref = optimize.brentq(f, lo, hi, xtol=1e-300, rtol=1e-14, maxiter=500)
+        got = th._illinois(f, lo, hi, f(lo), f(hi), rtol=1e-13)
+        assert got == pytest.approx(ref, rel=1e-12), (target, got, ref)
+    calls = []
+    for g, a, b in [(lambda x: x**9 - 1e-3, 0.0, 4.0),      # flat, then steep: one side sticks
+                    (lambda x: np.expm1(40 * (x - 0.3)), -1.0, 1.0),
+                    (lambda x: np.cbrt(x - 0.7), 0.0, 10.0)]:
+        def counted(x, g=g):
+            calls.append(x)
+            return float(g(x))
+        n0 = len(calls)
+        ref = optimize.brentq(g, a, b, xtol=1e-300, rtol=1e-14)
+        got = th._illinois(counted, a, b, float(g(a)), float(g(b)), rtol=1e-13)
+        assert got == pytest.approx(ref, rel=1e-12)
+        assert len(calls) - n0 < 100  # superlinear, not bisection-slow or stuck
+    with pytest.raises(NumericalError):
+        th._illinois(lambda x: x**3 - 0.3, 0.0, 1.0, -0.3, 0.7, rtol=1e-13, maxiter=3)

@@ -201,7 +201,6 @@ def _network_format(p: Path) -> str:
 def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
     configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
-    from semiflex import store
     from semiflex.generate import build_network
     from semiflex.config import load_config
 
@@ -217,6 +216,8 @@ def _load(path: str, progress=None):
         _check_ranges(net, rep.to_dict(), p)
         return net, rep.to_dict(), None
     if kind == "hdf5":
+        from semiflex import store  # h5py: only for a stored network
+
         net = store.load_network(p)
         if net.box.dim != 2:
             raise InputError(f"{p} holds a {net.box.dim}D network; the command line handles planar "

@@ -33,12 +33,13 @@ Typos found in the printed equations (and corrected here):
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Protocol
 
 import numpy as np
 import scipy  # scipy.integrate/.optimize/.special load on first use (SciPy ≥ 1.9), not at import
 
-from semiflex.errors import InputError
+from semiflex.errors import InputError, NumericalError
 
 __all__ = [
     "poisson_crossings",
@@ -80,6 +81,7 @@ _EPSABS = 0.0
 _QUAD_LIMIT = 400
 _SERIES_LAMBDA = 0.5  # below this λ the Poisson sums use their power series
 _SERIES_N = np.arange(2, 31, dtype=float)  # n = 2..30: λ^30/30! < 1e-41 at λ = 0.5
+_SERIES_LOGFACT = np.array([math.lgamma(n + 1.0) for n in _SERIES_N])  # log n!
 
 
 class LengthDistribution(Protocol):
@@ -168,8 +170,7 @@ def poisson_crossings(rho, L, mean_L):
 def _series(lam: np.ndarray, coef: np.ndarray) -> np.ndarray:
     """e^{-λ} Σ_{n=2}^{30} coef_n λ^n / n!  (exact to machine precision for λ < 0.5)."""
     n = _SERIES_N
-    logfact = scipy.special.gammaln(n + 1.0)
-    terms = coef[None, :] * np.exp(n[None, :] * np.log(lam[:, None]) - logfact[None, :])
+    terms = coef[None, :] * np.exp(n[None, :] * np.log(lam[:, None]) - _SERIES_LOGFACT[None, :])
     return np.exp(-lam) * terms.sum(axis=1)
 
 
@@ -930,8 +931,41 @@ def _invert_rho(func: Callable[[float], float], target: float, scale: float, wha
         n += 1
         if n > 60:
             raise InputError(f"{what} = {target:g} is not reachable for any finite density")
-    return float(scipy.optimize.brentq(lambda r: func(r) - target, lo, hi, xtol=1e-300, rtol=1e-13,
-                                 maxiter=500))
+    return _illinois(lambda r: func(r) - target, lo, hi, f_lo, f_hi, rtol=1e-13)
+
+
+def _illinois(f: Callable[[float], float], a: float, b: float, fa: float, fb: float,
+              rtol: float, maxiter: int = 200) -> float:
+    """Root of the increasing function f on the bracket [a, b] (fa < 0 < fb): regula falsi with
+    the Illinois modification (superlinear; the bracket always holds the root), stopped when the
+    bracket is narrower than ``rtol``·|x| or f(x) = 0.
+
+    Written here instead of calling ``scipy.optimize.brentq`` only because importing
+    scipy.optimize costs 0.2–0.3 s, more than the whole linear response of a 15k-DOF network
+    (issue 16: the start-up of ``semiflex shear config.toml``); tests/test_theory.py checks it
+    against brentq to 1e-12.
+    """
+    side = 0
+    for _ in range(maxiter):
+        x = b - fb * (b - a) / (fb - fa)
+        if not a < x < b:  # roundoff at a converged bracket: bisect
+            x = 0.5 * (a + b)
+        fx = f(x)
+        if fx == 0.0:
+            return float(x)
+        if fx < 0.0:
+            a, fa = x, fx
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b, fb = x, fx
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        if b - a <= rtol * abs(x):
+            return float(x)
+    raise NumericalError(f"root bracket [{a:.17g}, {b:.17g}] did not close in {maxiter} iterations")
 
 
 def _L_over_lc_func(L, dist, S):

@@ -25,11 +25,10 @@ The node count is computed before any node array is allocated and refused above
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
 
 from semiflex.generate.crossings import Crossings
 from semiflex.filaments import FilamentSet
-from semiflex.generate.prune import entries
+from semiflex.generate.prune import connected_components, entries
 from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 
@@ -154,10 +153,8 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         # crosslinks at one point of a filament (≥ 3 filaments through a point) share one
         # node; separate nodes would leave zero-length segments (|d0| = 0) between them
         dup = (f[1:] == f[:-1]) & (np.diff(s) <= 1e-9 * max(1.0, float(box.lengths.max())))
-        g = coo_matrix((np.ones(int(dup.sum())), (cid[:-1][dup], cid[1:][dup])), shape=(nx, nx))
-        from scipy.sparse.csgraph import connected_components  # loads scipy.sparse.linalg: on use
-
-        nxn, xl_node = connected_components(g, directed=False)  # no duplicates: xl_node = 0..nx-1
+        # no duplicates: xl_node = 0..nx-1
+        nxn, xl_node = connected_components(nx, cid[:-1][dup], cid[1:][dup])
         keep = np.concatenate([[True], ~dup])
         f, s, cid = f[keep], s[keep], xl_node[cid[keep]]
         rep_xl = np.empty(nxn, np.int64)

@@ -7,7 +7,6 @@ and return new tables plus counts, so the build report can say what was removed 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
 
 from semiflex.generate.crossings import Crossings
 
@@ -70,10 +69,7 @@ def enforce_min_spacing(c: Crossings, min_spacing: float) -> tuple[Crossings, in
             # cycles (e.g. three filaments crossing in a tiny triangle). Break every
             # cluster of close pairs at its first later crosslink in the same pass
             # (one per pass made the rule O(N²) in dense networks).
-            from scipy.sparse.csgraph import connected_components  # loads scipy.linalg: on use
-
-            g = coo_matrix((np.ones(later.size), (earlier, later)), shape=(c.n, c.n))
-            _, lab = connected_components(g, directed=True, connection="weak")
+            _, lab = connected_components(c.n, earlier, later)
             _, first = np.unique(lab[later], return_index=True)
             drop = later[first]
         alive[drop] = False
@@ -106,6 +102,80 @@ def prune_degree(c: Crossings, n_filaments: int) -> tuple[Crossings, np.ndarray,
     return c.subset(live), alive, int((~alive).sum())
 
 
+def connected_components(n: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of the undirected graph on ``n`` nodes with edges ``a[i]``–``b[i]``
+    (self-loops and repeated edges allowed): (their number, each node's component, shape (n,)),
+    numbered 0, 1, … in the order of their smallest node, as
+    ``scipy.sparse.csgraph.connected_components(directed=False)`` numbers them."""
+    roots, label = np.unique(component_labels(n, a, b), return_inverse=True)
+    return int(roots.size), label.reshape(n)
+
+
+def component_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of the undirected graph on ``n`` nodes with edges ``a[i]``–``b[i]``:
+    each node's label is the smallest node index of its component, shape (n,).
+
+    Hooking of tree roots onto the smallest neighbouring root, then pointer jumping, repeated
+    until no edge joins two trees (a few rounds, each O(edges) in numpy). Written here rather than
+    calling ``scipy.sparse.csgraph.connected_components`` only because importing csgraph loads
+    scipy.sparse.linalg and scipy.linalg (0.13 s, as long as the linear response of a 15k-DOF
+    network: issue 16's start-up of ``semiflex shear config.toml``); tests/test_prune.py checks
+    it against csgraph on random graphs.
+    """
+    label = np.arange(n)
+    a = np.asarray(a, np.int64)
+    b = np.asarray(b, np.int64)
+    while True:
+        la, lb = label[a], label[b]
+        join = la != lb
+        if not join.any():
+            return label
+        la, lb = la[join], lb[join]
+        low = np.minimum(la, lb)
+        np.minimum.at(label, la, low)  # roots hook onto the smaller root: pointers only decrease,
+        np.minimum.at(label, lb, low)  # so the forest stays acyclic
+        while True:
+            up = label[label]
+            if np.array_equal(up, label):
+                break
+            label = up
+
+
+def _image_offsets(n: int, a: np.ndarray, b: np.ndarray, shift: np.ndarray, root: int) -> tuple[np.ndarray, np.ndarray]:
+    """Breadth-first spanning tree of ``root``'s component with each node's periodic image offset
+    (offset_b = offset_a + shift along an edge a→b; the reverse edge carries −shift).
+    Returns (the component's nodes in BFS order, offsets (n, D) int64: zero outside it)."""
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    sh = np.concatenate([shift, -shift])
+    o = np.argsort(src, kind="stable")
+    dst, sh = dst[o], sh[o]
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+    off = np.zeros((n, shift.shape[1]), np.int64)
+    seen = np.zeros(n, bool)
+    seen[root] = True
+    frontier = np.array([root], np.int64)
+    layers = [frontier]
+    while frontier.size:
+        start, count = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
+        total = int(count.sum())
+        if total == 0:
+            break
+        # the edge ids of every frontier node, as one index array
+        edge = np.repeat(start - np.cumsum(count) + count, count) + np.arange(total)
+        parent = np.repeat(frontier, count)
+        child = dst[edge]
+        new = ~seen[child]
+        child, parent, edge = child[new], parent[new], edge[new]
+        child, first = np.unique(child, return_index=True)  # one tree edge per newly reached node
+        off[child] = off[parent[first]] + sh[edge[first]]
+        seen[child] = True
+        frontier = child
+        layers.append(frontier)
+    return np.concatenate(layers), off
+
+
 def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
     """Filaments of the cluster that wraps the periodic box in every direction.
 
@@ -119,37 +189,16 @@ def spanning_cluster(c: Crossings, alive: np.ndarray) -> tuple[np.ndarray, int]:
     keep = np.zeros(n, bool)
     if c.n == 0:
         return keep, 0
-    D = c.shift.shape[1]
-    from scipy.sparse.csgraph import breadth_first_order, connected_components  # loads scipy.linalg
-
-    g = coo_matrix((np.ones(c.n), (c.fa, c.fb)), shape=(n, n)).tocsr()
-    ncomp, label = connected_components(g, directed=False)
-    sizes = np.bincount(label[alive], minlength=ncomp)
-    # directed lookup of one crossing per ordered pair, with the shift of b relative to a
-    key_fwd = c.fa * n + c.fb
-    key_bwd = c.fb * n + c.fa
-    keys = np.concatenate([key_fwd, key_bwd])
-    shifts = np.concatenate([c.shift, -c.shift])  # x_a = x_b + shift  ⇒ offset_b = offset_a + shift
-    o = np.argsort(keys, kind="stable")
-    keys, shifts = keys[o], shifts[o]
-    sym = g + g.T
-    for comp in np.argsort(-sizes):
+    label = component_labels(n, c.fa, c.fb)
+    sizes = np.bincount(label[alive], minlength=n)
+    for comp in np.argsort(-sizes, kind="stable"):
         if sizes[comp] == 0:
             break
         root = int(np.flatnonzero((label == comp) & alive)[0])
-        order, pred = breadth_first_order(sym, root, directed=False, return_predecessors=True)
-        off = np.zeros((n, D), np.int64)
-        child = order[1:]
-        parent = pred[child]
-        idx = np.searchsorted(keys, parent * n + child)
-        edge_shift = shifts[idx]
-        # offsets along the BFS order (parents always precede children)
-        off_list = off
-        for ch, pa, sh in zip(child.tolist(), parent.tolist(), edge_shift.tolist()):
-            for k in range(D):
-                off_list[ch, k] = off_list[pa, k] + sh[k]
+        order, off = _image_offsets(n, c.fa, c.fb, c.shift, root)
         in_comp = label[c.fa] == comp
         cyc = off[c.fa[in_comp]] + c.shift[in_comp] - off[c.fb[in_comp]]
+        D = c.shift.shape[1]
         if cyc.size and np.linalg.matrix_rank(cyc.astype(float).T @ cyc.astype(float)) == D:
             keep[order] = True
             break
