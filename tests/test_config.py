@@ -31,9 +31,14 @@ def _doc(**changes):
 
 @pytest.mark.parametrize("path", NETWORK_EXAMPLES, ids=[p.stem for p in NETWORK_EXAMPLES])
 def test_examples_build_with_500_filaments(path):
+    """Every network example builds a valid network; the random ones place ≥ 500 filaments."""
+    from semiflex.generate import NetworkSpec, build_from_spec
+
     spec, _ = load_config(path)
-    net, rep = build_network(spec)
-    assert rep.n_placed >= 500
+    net, rep = build_from_spec(spec)
+    if isinstance(spec, NetworkSpec):
+        assert rep["n_placed"] >= 500
+    assert net.box.dim == (3 if path.stem in ("mono3d", "fcc_diluted") else 2)
     net.validate()
 
 

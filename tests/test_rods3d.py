@@ -162,7 +162,7 @@ def test_nematic_order_3d():
 def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_path):
     """A 3D network is stored as a semiflex-network file of version 2 (a box with Lz, three
     spatial columns) and reads back array for array with the same energy model; the filament
-    JSON (planar) refuses it, and so does the command line."""
+    JSON (planar) refuses it; the command line reads it (its G is the API's)."""
     import h5py
 
     from semiflex.io import network_to_json
@@ -187,8 +187,17 @@ def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_pat
         network_to_json(net)
     from semiflex.cli import main
 
+    import contextlib
+    import io
+    import json
+
     p2 = save_network(tmp_path / "m.h5", net, report=rep.to_dict())
-    assert main(["shear", str(p2), "--json"]) != 0
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["shear", str(p2), "--json"]) == 0
+    out = json.loads(buf.getvalue())
+    assert out["dim"] == 3 and out["G"] == linear_response(EnergyModel(net)).G
+    assert out["l_c_theory"] is None  # built outside a configuration: no placed density recorded
 
 
 @pytest.mark.parametrize("S, director", [(0.7, (0.0, 0.0, 1.0)), (0.4, (1.0, 1.0, 0.0)), (-0.3, (0.0, 1.0, 0.0))])

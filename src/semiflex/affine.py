@@ -20,6 +20,30 @@ import numpy as np
 from semiflex import limits, theory
 
 
+#: meta["source"] of the diluted lattices (:mod:`semiflex.generate.lattice`, ``lattice3d``)
+LATTICE_SOURCES = ("triangular", "fcc")
+
+
+def network_kind(net) -> str:
+    """Which closed forms describe ``net``: "mikado" (a generated planar network, Chapters
+    3–5), "rods3d" (generated 3D rods, docs/theory_3d.md), "lattice" (a diluted lattice: no
+    closed form, its Born modulus is the affine reference) or "user" (imported filaments)."""
+    src = (net.meta or {}).get("source")
+    if src in LATTICE_SOURCES:
+        return "lattice"
+    if src == "user":
+        return "user"
+    if net.box.dim == 3:
+        return "rods3d" if src == "rods3d" else "user"
+    return "mikado"
+
+
+def _rods3d_lb_density(net) -> float:
+    """Load-bearing length density of the matrix rods (species 0): the crosslinked spans, μm⁻²."""
+    lengths = np.asarray(net.filament_lengths, float)
+    return float(lengths[np.asarray(net.filament_species) == 0].sum() / net.box.measure)
+
+
 def _matrix(net):
     sp = net.species[0]
     n0 = int(net.meta.get("counts_placed", [np.sum(net.source.species == 0)])[0])
@@ -48,6 +72,21 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
 
     if formula not in AFFINE_FORMULAS:
         raise InputError(f"affine formula must be one of {AFFINE_FORMULAS}, got {formula!r}")
+    kind = network_kind(net)
+    if kind == "rods3d":
+        if formula != "auto":
+            raise InputError(f"the affine formula ({formula}) is planar; 3D rods use (3D.3)/(3D.6) (formula 'auto')")
+        if phi != 0.0:
+            raise InputError("a 3D network is sheared along x with gradient along y (phi = 0)")
+        sp = net.species[0]
+        rho = _rods3d_lb_density(net)
+        S = float((net.meta or {}).get("S", 0.0))
+        if S == 0.0:
+            return float(theory.g_affine_rods_3d(sp.mu, rho)), "(3D.3) μρ/15, load-bearing ρ"
+        d = (net.meta or {}).get("director", (0.0, 0.0, 1.0))
+        return float(theory.g_affine_rods_3d_nematic(sp.mu, rho, S, director=d)), "(3D.6), load-bearing ρ"
+    if kind == "lattice" or net.box.dim == 3:
+        raise InputError(f"no closed-form affine modulus for a {kind} network: use its Born modulus")
     sp, rho = _matrix(net)
     S = sp.orientation.order_parameter
     dist = sp.lengths
@@ -70,7 +109,21 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
 
 
 def l_c_theory(net) -> tuple[float, str]:
-    """Analytic mean crosslink spacing ℓ_c (μm) of the matrix species and the equation used."""
+    """Analytic mean crosslink spacing ℓ_c (μm) of the matrix species and the equation used
+    (NaN and "none" where no closed form applies: polydisperse 3D rods, rods built outside a
+    configuration, imported 3D filaments)."""
+    kind = network_kind(net)
+    meta = net.meta or {}
+    if kind == "lattice":
+        a = float(meta.get("a", np.nan))  # every site of a filament is a node: ℓ_c is the bond
+        return (a / np.sqrt(2.0) if meta.get("source") == "fcc" else a), "bond length"
+    if net.box.dim == 3:
+        sp = net.species[0]
+        if kind != "rods3d" or "counts_placed" not in meta or not hasattr(sp.lengths, "L"):
+            return float("nan"), "none"
+        L = float(sp.lengths.L)
+        rho = int(meta["counts_placed"][0]) * L / net.box.measure
+        return float(L / theory.L_over_lc_rods_3d(rho, L, float(meta["capture"]), float(meta.get("S", 0.0)))), "(3D.5)"
     sp, rho = _matrix(net)
     S = sp.orientation.order_parameter
     dist = sp.lengths
@@ -82,7 +135,10 @@ def l_c_theory(net) -> tuple[float, str]:
 
 
 def L_over_lambda(net, l_c: float, z: float = 1.0 / 3.0) -> float:
-    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); ``l_c`` in μm."""
+    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); ``l_c`` in μm. NaN for 3D
+    networks and lattices, where (4.1) is not the crossover length."""
+    if net.box.dim != 2 or network_kind(net) == "lattice":
+        return float("nan")
     l_c = _check_lc(net, l_c)
     sp, _ = _matrix(net)
     return float(sp.lengths.mean() / theory.nonaffinity_length(l_c, sp.l_b, z))

@@ -154,18 +154,26 @@ def shear_angle(phi: float, director: float = 0.0) -> float:
     return float(director) - float(phi)
 
 
-def shear_axes(phi: float, director: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(t̂, m̂), each (2,): the shear (displacement) direction and the gradient direction
-    m̂ = R(+π/2) t̂ of shear at angle φ to the director (module notes)."""
+def shear_axes(phi: float, director: float = 0.0, dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(t̂, m̂), each (dim,): the shear (displacement) direction and the gradient direction
+    m̂ = R(+π/2) t̂ of shear at angle φ to the director (module notes). In 3D the shear is
+    along x with gradient along y (φ and the planar director angle must be 0)."""
+    if dim == 3:
+        if float(phi) != 0.0 or float(director) != 0.0:
+            raise InputError("a 3D network is sheared along x with gradient along y: the planar shear "
+                             "angle phi and director angle do not apply (give 0)")
+        return np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    if dim != 2:
+        raise InputError(f"shear axes are defined in 2 or 3 dimensions, got dim = {dim!r}")
     a = shear_angle(phi, director)
     c, s = np.cos(a), np.sin(a)
     return np.array([c, s]), np.array([-s, c])
 
 
-def rotated_shear(gamma: float, phi: float, director: float = 0.0) -> np.ndarray:
-    """Deformation gradient (2, 2) of simple shear γ at shear angle φ (module notes: φ from
+def rotated_shear(gamma: float, phi: float, director: float = 0.0, dim: int = 2) -> np.ndarray:
+    """Deformation gradient (dim, dim) of simple shear γ at shear angle φ (module notes: φ from
     the shear direction to the director, director at lab angle ``director``):
     F = I + γ t̂ m̂ᵀ = R(a) simple_shear(γ) R(a)ᵀ with a = director − φ. For γ > 0, φ = +π/4
-    stretches the director and φ = −π/4 compresses it."""
-    t, m = shear_axes(phi, director)
-    return np.eye(2) + float(gamma) * np.outer(t, m)
+    stretches the director and φ = −π/4 compresses it. In 3D: simple shear along x, gradient y."""
+    t, m = shear_axes(phi, director, dim)
+    return np.eye(dim) + float(gamma) * np.outer(t, m)

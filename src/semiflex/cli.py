@@ -201,7 +201,7 @@ def _network_format(p: Path) -> str:
 def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
     configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
-    from semiflex.generate import build_network
+    from semiflex.generate import build_from_spec
     from semiflex.config import load_config
 
     p = Path(path)
@@ -219,9 +219,6 @@ def _load(path: str, progress=None):
         from semiflex import store  # h5py: only for a stored network
 
         net = store.load_network(p)
-        if net.box.dim != 2:
-            raise InputError(f"{p} holds a {net.box.dim}D network; the command line handles planar "
-                             f"networks only so far (3D: the Python API, semiflex.generate.rods3d)")
         rep = store.load_report(p)
         if rep is None:
             raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")
@@ -229,10 +226,29 @@ def _load(path: str, progress=None):
         return net, rep, None
     spec, doc = load_config(p)
     try:
-        net, rep = build_network(spec, progress=progress)
+        net, rep = build_from_spec(spec, progress=progress)
     except InputError as exc:  # checks that need the crossings (ℓ_b/ℓ_c) do not know the file
         raise (exc if str(p) in str(exc) else InputError(f"{p}: {exc}")) from None
-    return net, rep.to_dict(), doc
+    return net, rep, doc
+
+
+def _random_planar_spec(spec, command: str) -> None:
+    """InputError unless ``spec`` describes a random planar network (creep and rheology: the
+    labile-crosslink kinetics and the drag are planar so far)."""
+    from semiflex.generate import NetworkSpec
+
+    if not isinstance(spec, NetworkSpec):
+        raise InputError(f"`semiflex {command}` needs a random network configuration, not a [lattice]")
+    if spec.box.dim != 2:
+        raise InputError(f"`semiflex {command}` handles planar networks only so far; this configuration is "
+                         f"3D (3D: generate, show, shear, stiffen)")
+
+
+def _planar(net, command: str) -> None:
+    """InputError unless ``net`` is planar: the commands whose physics is 2D only so far."""
+    if net.box.dim != 2:
+        raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
+                         f"{net.box.dim}D (3D: generate, show, shear, stiffen)")
 
 
 def _check_ranges(net, rep: dict, p) -> None:
@@ -271,16 +287,33 @@ def _int_in(lo: int, hi: int):
 def _generate_summary(net, rep: dict) -> dict:
     from semiflex.affine import L_over_lambda, l_c_theory
 
+    import numpy as np
+
+    from semiflex.affine import network_kind
+
     sp = net.species[0]
     lct, eq = l_c_theory(net)
-    S_target = sp.orientation.order_parameter
+    kind = network_kind(net)
+    if kind == "lattice":
+        S_target = float("nan")
+    elif net.box.dim == 3:
+        S_target = float((net.meta or {}).get("S", 0.0))
+    else:
+        S_target = sp.orientation.order_parameter
+    fil_sp = np.asarray(net.filament_species)
+    counts = rep.get("counts_by_species") or {s.name: int(np.sum(fil_sp == i)) for i, s in enumerate(net.species)}
+    mean_L = float(np.mean(net.filament_lengths)) if kind == "lattice" else sp.lengths.mean()
     return {
+        "dim": net.box.dim, "kind": kind,
         "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks, "n_nodes": net.n_nodes,
-        "n_dof": net.n_dof, "n_placed": rep["n_placed"], "l_c": rep["l_c"], "l_c_network": rep["l_c_network"],
-        "l_c_theory": lct, "l_c_theory_formula": eq, "L_over_l_c": sp.lengths.mean() / rep["l_c"],
-        "L_over_lambda": L_over_lambda(net, rep["l_c"]), "S": rep["S_measured"], "S_target": S_target,
-        "crosslinks_per_filament": rep["crosslinks_per_filament"], "removed": rep["removed"],
-        "counts_by_species": rep["counts_by_species"],
+        "n_dof": net.n_dof, "n_placed": rep.get("n_placed", rep.get("filaments")), "l_c": rep["l_c"],
+        "l_c_network": rep["l_c_network"], "l_c_theory": lct, "l_c_theory_formula": eq,
+        "L_over_l_c": mean_L / rep["l_c"], "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+        "S": rep.get("S_measured", float("nan")), "S_target": S_target,
+        "crosslinks_per_filament": rep.get("crosslinks_per_filament", 2.0 * net.n_crosslinks / max(1, net.n_filaments)),
+        "removed": rep.get("removed", {k: rep[k] for k in ("filaments_lt2_crosslinks", "filaments_nonspanning",
+                                                            "clusters_nonspanning") if k in rep}),
+        "counts_by_species": counts,
     }
 
 
@@ -302,18 +335,18 @@ def _print_table(title: str, rows: dict, console) -> None:
 
 def cmd_generate(args) -> int:
     from semiflex import store
-    from semiflex.generate import build_network
+    from semiflex.generate import build_from_spec
     from semiflex.config import load_config
 
     _distinct(args.config, args.output, "output")
     spec, _ = load_config(args.config)
     t0 = time.perf_counter()
     with _progress_bars(args) as bars:
-        net, rep = build_network(spec, progress=bars)
-    summary = _generate_summary(net, rep.to_dict())
+        net, rep = build_from_spec(spec, progress=bars)
+    summary = _generate_summary(net, rep)
     summary["wall_s"] = time.perf_counter() - t0
     if args.output:
-        store.save_network(args.output, net, report=rep.to_dict())
+        store.save_network(args.output, net, report=rep)
         summary["output"] = str(args.output)
     if args.json:
         print(json.dumps(plain(summary)))
@@ -327,7 +360,12 @@ def cmd_show(args) -> int:
 
     with _progress_bars(args) as bars:
         net, rep, _ = _load(args.network, progress=bars)
-    fig = plot_network(net)
+    if net.box.dim == 3:
+        from semiflex.viz.figures import plot_network_3d
+
+        fig = plot_network_3d(net)
+    else:
+        fig = plot_network(net)
     save_figure(fig, args.output)
     if not args.json:
         _console().print(f"wrote {args.output}")
@@ -416,7 +454,8 @@ def cmd_shear(args) -> int:
                 "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
-        _print_table("shear (moduli in pN/μm, lengths in μm)", {k: out[k] for k in keys}, console)
+        unit = "pN/μm²" if out.get("dim") == 3 else "pN/μm"
+        _print_table(f"shear (moduli in {unit}, lengths in μm)", {k: out[k] for k in ["dim"] + keys}, console)
     return 0
 
 
@@ -487,7 +526,8 @@ def cmd_stiffen(args) -> int:
     else:
         from rich.table import Table
 
-        t = Table(title=f"{curve.control}-controlled shear (σ, K in pN/μm; G0 = {curve.G0:.5g} pN/μm)")
+        unit = "pN/μm²" if net.box.dim == 3 else "pN/μm"
+        t = Table(title=f"{curve.control}-controlled shear (σ, K in {unit}; G0 = {curve.G0:.5g} {unit})")
         for c in ("γ", "σ", "K", "K/G0", "σ_yy/σ_xy", "stretch share of K"):
             t.add_column(c, justify="right")
         for i in range(curve.gamma.size):
@@ -521,6 +561,11 @@ def cmd_converge(args) -> int:
         raise InputError(f"semiflex converge needs a TOML config (it rebuilds the network at every mesh), "
                          f"got {args.config}")
     spec, _ = load_config(args.config)
+    from semiflex.generate import NetworkSpec
+
+    if not isinstance(spec, NetworkSpec):
+        raise InputError("semiflex converge refines the mesh of a random network; a [lattice] has one "
+                         "element per bond")
     console = _console()
 
     def level_line(p):
@@ -623,6 +668,7 @@ def cmd_analyze(args) -> int:
     from semiflex.solve.response import linear_response
 
     net, rep, _ = _load(args.network)
+    _planar(net, f"analyze --what {args.what}")
     m = EnergyModel(net)
     out: dict = {"what": args.what, "output": str(args.output)}
     if args.what == "partition" and args.zero_stretch:
@@ -735,6 +781,7 @@ def cmd_creep(args) -> int:
     import dataclasses
 
     spec, cfg, doc = load_creep_config(args.config)  # validated before anything is written
+    _random_planar_spec(spec, "creep")
     if args.force is not None:
         cfg = dataclasses.replace(cfg, force=args.force)  # checked like the config's force
     ckpt = _creep_checkpoint(args)
@@ -779,6 +826,7 @@ def cmd_rheology(args) -> int:
                          f"(frequencies, amplitude, drag); copy the table of examples/rheology.toml "
                          f"(a sweep of 7 frequencies takes minutes on 1e4 DOF)")
     spec, cfg = load_rheology_config(args.config)
+    _random_planar_spec(spec, "rheology")
     if args.omega:
         cfg = dataclasses.replace(cfg, omegas=validate_omegas(args.omega))
     if args.amplitude is not None:

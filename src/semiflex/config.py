@@ -22,6 +22,29 @@ Example (all lengths μm, forces pN)::
     interior_nodes = 0          # at least this many interior nodes per span
     max_segment = 0.1           # μm, elements ≤ this (required for springs)
 
+A 3D network of straight rods: ``[box]`` with ``Lz`` (or ``dim = 3`` and ``W`` for a cube)
+and a ``[rods]`` table (densities are then per μm³; ``L_over_lc`` uses the rod-contact
+formula (3D.5), ``L_over_lambda`` is planar only)::
+
+    dim = 3
+    [box]
+    W = 4.0
+    [rods]
+    capture = 0.04              # μm: rods whose axes pass within r_c are crosslinked
+    S = 0.0                     # 3D nematic order ⟨P2⟩ (Watson), director = [0, 0, 1]
+
+A diluted lattice instead of a random network (no [box], [crosslinks], [discretization])::
+
+    [lattice]
+    kind = "fcc"                # or "triangular" (2D)
+    n = 6                       # cells per side (fcc) or sites per row (triangular)
+    a = 1.0                     # lattice constant, μm
+    p = 0.8                     # bond occupation probability
+    [[species]]
+    name = "fibre"
+    mu = 1.0
+    l_b = 0.01
+
 Unknown keys are errors (a typo must not be silently ignored).
 """
 
@@ -32,11 +55,12 @@ import tomllib
 from pathlib import Path
 
 from semiflex.box import Box
-from semiflex.generate import CrosslinkSpec, Density, NetworkSpec
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, RodContacts
 from semiflex.errors import ConfigError, InputError
 from semiflex.species import Species
 
-_TOP = {"seed", "box", "species", "crosslinks", "discretization", "shear", "creep", "rheology", "name", "description"}
+_TOP = {"seed", "dim", "box", "rods", "lattice", "species", "crosslinks", "discretization", "shear", "creep",
+        "rheology", "name", "description"}
 
 
 def _table(d, name, allowed):
@@ -49,18 +73,25 @@ def _table(d, name, allowed):
 
 
 def spec_from_dict(doc: dict) -> NetworkSpec:
-    """Validate a parsed configuration into a :class:`NetworkSpec`."""
+    """Validate a parsed configuration into a :class:`NetworkSpec` (planar or 3D rods), or a
+    :class:`~semiflex.generate.lattice.LatticeSpec` when it has a [lattice] table."""
     try:
         _table(doc, "top level", _TOP)
-        box_d = _table(doc.get("box", None) or {}, "box", {"W", "Lx", "Ly"})
-        if "W" in box_d:
-            if "Lx" in box_d or "Ly" in box_d:
-                raise ConfigError("[box]: give either W or Lx and Ly")
-            box = Box(box_d["W"], box_d["W"])
-        elif "Lx" in box_d and "Ly" in box_d:
-            box = Box(box_d["Lx"], box_d["Ly"])
-        else:
-            raise ConfigError("[box]: give W (square) or Lx and Ly, in μm")
+        if "lattice" in doc:
+            return lattice_spec_from_dict(doc)
+        box = _box(doc)
+        rods = None
+        if box.dim == 3:
+            if "rods" not in doc:
+                raise ConfigError("a 3D box needs a [rods] table: capture = r_c (μm; rods whose axes pass "
+                                  "within r_c are crosslinked), optional S (⟨P2⟩) and director = [x, y, z]")
+            rods_d = _table(doc["rods"], "rods", {"capture", "S", "director"})
+            if "capture" not in rods_d:
+                raise ConfigError("[rods]: needs capture = r_c, the distance (μm) within which two rods' axes "
+                                  "are crosslinked")
+            rods = RodContacts(**rods_d)
+        elif "rods" in doc:
+            raise ConfigError("[rods] is for 3D networks (dim = 3, or [box] with Lz); this box is planar")
         sp_list = doc.get("species")
         if not isinstance(sp_list, list) or not sp_list:
             raise ConfigError("give at least one [[species]] table")
@@ -87,20 +118,70 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
         check_table_types(NetworkSpec, disc, "[discretization]")
         check_table_types(CrosslinkSpec, {k: v for k, v in xl.items() if k != "forbidden"}, "[crosslinks]")
         shear_table(doc)  # so `generate` refuses the [shear] tables that `shear` refuses
-        seed = doc.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
         return NetworkSpec(box=box, species=tuple(species), densities=tuple(dens), crosslinks=crosslinks,
                            **{k: disc[k] for k in ("interior_nodes", "max_segment_lb", "max_elements_lb")
                               if k in disc},
                            max_segment=disc.get("max_segment"),
-                           seed=seed)
+                           seed=_seed(doc), rods=rods)
     except ConfigError:
         raise
     except InputError as exc:
         raise ConfigError(str(exc)) from None
     except TypeError as exc:
         raise ConfigError(f"invalid configuration: {exc}") from None
+
+
+def _seed(doc: dict) -> int:
+    seed = doc.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return seed
+
+
+def _box(doc: dict) -> Box:
+    """The [box] of a configuration: W (a square, or a cube when ``dim = 3``), or Lx, Ly (and Lz,
+    which makes it 3D), μm."""
+    dim = doc.get("dim", None)
+    if dim is not None and (isinstance(dim, bool) or dim not in (2, 3)):
+        raise ConfigError(f"dim must be 2 or 3, got {dim!r}")
+    box_d = _table(doc.get("box", None) or {}, "box", {"W", "Lx", "Ly", "Lz"})
+    if "W" in box_d:
+        if set(box_d) != {"W"}:
+            raise ConfigError("[box]: give either W or Lx, Ly (and Lz in 3D)")
+        return Box(box_d["W"], box_d["W"], box_d["W"] if dim == 3 else None)
+    if "Lx" in box_d and "Ly" in box_d:
+        if dim == 3 and "Lz" not in box_d:
+            raise ConfigError("[box]: dim = 3 needs Lz (or give W for a cube)")
+        if dim == 2 and "Lz" in box_d:
+            raise ConfigError("[box]: Lz makes the box 3D, but dim = 2")
+        return Box(box_d["Lx"], box_d["Ly"], box_d.get("Lz"))
+    raise ConfigError("[box]: give W (square; a cube with dim = 3) or Lx and Ly (and Lz in 3D), in μm")
+
+
+def lattice_spec_from_dict(doc: dict):
+    """The [lattice] configuration (a diluted triangular or FCC lattice of straight filaments):
+    a :class:`~semiflex.generate.lattice.LatticeSpec`."""
+    from semiflex.generate.lattice import LatticeSpec
+
+    for k in ("box", "rods", "crosslinks", "discretization", "dim"):
+        if k in doc:
+            raise ConfigError(f"[lattice] sets the box, the crosslinks (a pin at every occupied site) and the mesh "
+                              f"(one element per bond); remove {k!r}")
+    lat = _table(doc["lattice"], "lattice", {"kind", "n", "a", "p", "phantom", "rows"})
+    sp_list = doc.get("species")
+    if not isinstance(sp_list, list) or len(sp_list) != 1:
+        raise ConfigError("a [lattice] needs exactly one [[species]] table (name, mu and one of kappa, l_b, Lp)")
+    s = dict(_table(sp_list[0], "species[0]", {"name", "mu", "kappa", "l_b", "Lp"}))
+    try:
+        a = lat.get("a", 1.0)
+        s["lengths"] = {"kind": "mono", "L": a}  # the bond length: lattice filaments are lines of bonds
+        species = Species.from_dict(s)
+        shear_table(doc)
+        return LatticeSpec(kind=lat.get("kind"), n=lat.get("n"), a=a, p=lat.get("p", 1.0),
+                           species=species, phantom=lat.get("phantom", False), rows=lat.get("rows"),
+                           seed=_seed(doc))
+    except InputError as exc:
+        raise ConfigError(f"[lattice]: {exc}") from None
 
 
 SHEAR_KEYS = ("method", "strain")
@@ -146,7 +227,8 @@ def read_toml(path: str | Path, what: str = "config") -> dict:
 
 
 def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
-    """Read a TOML file; returns the network spec and the raw document (for [shear] etc.)."""
+    """Read a TOML file; returns the network spec (a NetworkSpec, or a LatticeSpec for a
+    [lattice] file) and the raw document (for [shear] etc.)."""
     p = Path(path)
     doc = read_toml(p, "config")
     try:

@@ -132,6 +132,14 @@ LIMITS: dict[str, Limit] = {
         "0 keeps every crossing (spans of 1e-5 μm appear and the residual floors at ~1e-8 of the "
         "tension, see CrosslinkSpec); above 1 μm (half the dissertation's L_0 = 2 μm) the rule "
         "removes most crosslinks of any filament"),
+    "capture": Limit(
+        "rods.capture r_c", 1e-3, 1e3, "μm",
+        "between the default pin spacing and a box of rods",
+        "3D rods are crosslinked where their axes pass within r_c. Below 1e-3 μm (the default pin "
+        "spacing is 3e-3 μm) a network needs ~1/r_c² more rods for the same connectivity; above "
+        "1e3 μm every rod of any box touches every other (the rod length limit is 1e4 μm, and the "
+        "pins kink the rods by ≈ r_c/ℓ_c, docs/results_3d.md)",
+        lo_open=False),
     "max_segment": Limit(
         "discretization.max_segment", 1e-3, 1e4, "μm",
         "shorter segments make E_uu ill-conditioned",

@@ -73,6 +73,7 @@ __all__ = [
     "ISOSTATIC_Z_3D",
     "crossings_per_rod_3d",
     "L_over_lc_rods_3d",
+    "rho_for_L_over_lc_rods_3d",
     "g_affine_rods_3d",
 ]
 
@@ -1204,6 +1205,18 @@ def L_over_lc_rods_3d(rho, L, r_c, S: float = 0.0):
     e = np.pi * rho * r_c**2 * (1.0 + 4.0 * r_c / (3.0 * L))
     pairs, span = _pairs_and_span(w, e)
     return float((wc @ pairs) / (wc @ span))
+
+
+def rho_for_L_over_lc_rods_3d(target, L, r_c, S: float = 0.0) -> float:
+    """Length density ρ (μm⁻²) of monodisperse 3D rods at which (3D.5) gives L/ℓ_c = ``target``
+    (:func:`L_over_lc_rods_3d`, capture distance r_c μm, Watson order S); L/ℓ_c rises from 3 at
+    ρ → 0, so the target must exceed 3. The rod count of a box of volume V is ρV/L."""
+    target = _pos("target L/lc", target, allow_array=False)
+    L = float(_pos("rod length L", L, allow_array=False))
+    r_c = float(_pos("capture distance r_c", r_c, allow_array=False))
+    S = float(S)
+    scale = 1.0 / (L * r_c)  # ω ~ 1: one contact per rod
+    return _invert_rho(lambda r: float(L_over_lc_rods_3d(r, L, r_c, S)), target, scale, "L/lc (3D rods)")
 
 
 def g_affine_rods_3d(mu, rho):

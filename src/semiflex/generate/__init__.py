@@ -30,7 +30,7 @@ from semiflex.species import Species
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Density", "CrosslinkSpec", "NetworkSpec", "BuildReport", "build_network",
+__all__ = ["Density", "CrosslinkSpec", "RodContacts", "NetworkSpec", "BuildReport", "build_network", "build_from_spec",
            "network_from_filaments", "count_for_density", "FilamentSet", "Crossings",
            "find_crossings", "find_crossings_bruteforce"]
 
@@ -40,11 +40,12 @@ class Density:
     """How many filaments of a species: exactly one of the five fields is set.
 
     count : number of filaments.
-    number_density : filaments per μm².
+    number_density : filaments per μm² (per μm³ in a 3D box).
     length_density : filament length per area ρ = N⟨L⟩/A, μm/μm² (3.7; the axes of Fig. 3.1
-        are its long and short parts times L_s).
-    L_over_lc : target ⟨L⟩/ℓ_c, solved for ρ from the analytic ℓ_c (A.16, A.15, 5.2).
-    L_over_lambda : target ⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1).
+        are its long and short parts times L_s); per volume, μm/μm³, in a 3D box.
+    L_over_lc : target ⟨L⟩/ℓ_c, solved for ρ from the analytic ℓ_c (A.16, A.15, 5.2; in 3D the
+        rod contacts' (3D.5), monodisperse only).
+    L_over_lambda : target ⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); planar networks only.
     """
 
     count: int | None = None
@@ -69,8 +70,9 @@ class Density:
         limits.check("z", self.z, "density.z")
 
 
-def count_for_density(species: Species, density: Density, box: Box) -> int:
-    """Number of filaments of ``species`` in ``box`` for the requested density."""
+def count_for_density(species: Species, density: Density, box: Box, rods: RodContacts | None = None) -> int:
+    """Number of filaments of ``species`` in ``box`` for the requested density; a 3D box needs
+    ``rods`` (its capture distance sets L/ℓ_c)."""
     from semiflex import theory
 
     if density.count is not None:
@@ -79,6 +81,17 @@ def count_for_density(species: Species, density: Density, box: Box) -> int:
         rho = density.number_density
     elif density.length_density is not None:
         rho = density.length_density / species.lengths.mean()
+    elif box.dim == 3:
+        if density.L_over_lambda is not None:
+            raise InputError("density.L_over_lambda is defined for planar networks (λ of (4.1)); in 3D give "
+                             "L_over_lc, count, number_density or length_density")
+        if rods is None:
+            raise InputError("a 3D network needs its rod contact rule (RodContacts: the capture distance)")
+        if not hasattr(species.lengths, "L"):
+            raise InputError("a target L/ℓc for 3D rods needs monodisperse lengths ((3D.5) is for one length)")
+        L = float(species.lengths.L)
+        rho_len = theory.rho_for_L_over_lc_rods_3d(density.L_over_lc, L, rods.capture, S=rods.S)
+        return int(round(rho_len / L * box.measure))
     else:
         dist = species.lengths
         S = species.orientation.order_parameter
@@ -95,7 +108,7 @@ def count_for_density(species: Species, density: Density, box: Box) -> int:
             rho = theory.rho_for_L_over_lc(density.L_over_lc, **kw)
         else:
             rho = theory.rho_for_L_over_lambda(density.L_over_lambda, species.l_b, z=density.z, **kw)
-    return int(round(rho * box.area))
+    return int(round(rho * box.measure))
 
 
 @dataclass(frozen=True)
@@ -179,6 +192,41 @@ MAX_FILAMENTS = 10_000_000
 
 
 @dataclass(frozen=True)
+class RodContacts:
+    """How rods are placed and crosslinked in a 3D box (:mod:`semiflex.generate.rods3d`).
+
+    capture : r_c, μm: two rods (or a rod and a periodic image) whose axes pass within r_c are
+        crosslinked at their closest approach (pins at the midpoint, or springs of rest length
+        the gap).
+    S : nematic order ⟨P2(u·d)⟩ of the rod directions (Watson distribution), −0.45…0.95;
+        0 is isotropic. This is the 3D order parameter, not the planar S = I1(α)/I0(α) of a
+        species' orientation (which must stay isotropic in 3D).
+    director : the nematic axis d, a 3-vector (normalised).
+    """
+
+    capture: float
+    S: float = 0.0
+    director: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        r = self.capture
+        if isinstance(r, bool) or not isinstance(r, (int, float, np.number)) or not (np.isfinite(r) and r > 0):
+            raise InputError(f"rods.capture must be a positive distance (μm), got {r!r}")
+        limits.check("capture", float(r), "rods.capture")
+        S = self.S
+        if isinstance(S, bool) or not isinstance(S, (int, float, np.number)) or not -0.45 <= S <= 0.95:
+            raise InputError(f"rods.S (3D nematic order ⟨P2⟩) must be a number in [-0.45, 0.95], got {S!r}")
+        d = tuple(self.director) if isinstance(self.director, (list, tuple)) else None
+        if (d is None or len(d) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float, np.number))
+                                             for v in d)
+                or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0):
+            raise InputError(f"rods.director must be a non-zero 3-vector [x, y, z], got {self.director!r}")
+        object.__setattr__(self, "capture", float(r))
+        object.__setattr__(self, "S", float(S))
+        object.__setattr__(self, "director", tuple(float(v) for v in d))
+
+
+@dataclass(frozen=True)
 class NetworkSpec:
     """Everything needed to generate a random network (validated, immutable).
 
@@ -201,6 +249,7 @@ class NetworkSpec:
     seed: int = 0
     max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB
     max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
+    rods: RodContacts | None = None  # 3D boxes only: placement order and the contact rule
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "species", tuple(self.species))
@@ -218,6 +267,16 @@ class NetworkSpec:
             raise InputError(f"discretization.interior_nodes must be ≥ 0, got {self.interior_nodes}")
         limits.check("box_side", self.box.Lx, "box.Lx")  # ranges: semiflex.limits
         limits.check("box_side", self.box.Ly, "box.Ly")
+        if self.box.dim == 3:
+            limits.check("box_side", self.box.Lz, "box.Lz")
+            if self.rods is None:
+                raise InputError("a 3D network needs the rod contact rule: [rods] capture = r_c (μm)")
+            for sp in self.species:
+                if sp.orientation.order_parameter != 0.0:
+                    raise InputError(f"species {sp.name!r}: in 3D the rods' nematic order is [rods] S "
+                                     f"(⟨P2⟩ about [rods] director); the species orientation must be isotropic")
+        elif self.rods is not None:
+            raise InputError("[rods] (capture distance, 3D order) is for 3D boxes; this box is planar")
         if self.max_segment is not None:
             limits.check("max_segment", self.max_segment, "discretization.max_segment")
         limits.check("interior_nodes", self.interior_nodes, "discretization.interior_nodes")
@@ -226,7 +285,7 @@ class NetworkSpec:
             raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
 
     def counts(self) -> list[int]:
-        return [count_for_density(s, d, self.box) for s, d in zip(self.species, self.densities)]
+        return [count_for_density(s, d, self.box, self.rods) for s, d in zip(self.species, self.densities)]
 
     def size_estimate(self, counts: list[int] | None = None) -> dict:
         """Expected size of the network before anything is allocated: filaments, crossings
@@ -237,7 +296,15 @@ class NetworkSpec:
         filaments for the ℓ_b rule if larger."""
         counts = self.counts() if counts is None else counts
         total_length = float(sum(n * s.lengths.mean() for n, s in zip(counts, self.species)))
-        crossings = total_length ** 2 / (np.pi * self.box.area)
+        if self.box.dim == 3:  # contacts of rods of the mean length, (3D.4), half per rod
+            from semiflex import theory
+
+            Lm = max(total_length / max(1, sum(counts)), 1e-9)
+            rho = max(total_length / self.box.measure, 1e-300)
+            w, e = theory.contacts_per_rod_3d(rho, Lm, self.rods.capture, self.rods.S)
+            crossings = 0.5 * sum(counts) * float(w + e)
+        else:
+            crossings = total_length ** 2 / (np.pi * self.box.area)
         nodes = 2.0 * crossings * (1 + int(self.interior_nodes)) + 2.0 * sum(counts)
         if self.max_segment is not None:
             nodes = max(nodes, total_length / self.max_segment + 2.0 * sum(counts))
@@ -372,6 +439,16 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
             f"Reduce the box, the density, interior_nodes or refine max_segment less")
     report_progress(progress, "build", 0, BUILD_STEPS, step="placing filaments",
                     n_filaments=int(size["filaments"]))
+    if spec.box.dim == 3:
+        from semiflex.generate.rods3d import build_rod_network
+
+        net, rep = build_rod_network(spec.box, spec.species, counts, spec.rods.capture, rng=rng,
+                                     crosslinks=spec.crosslinks, S=spec.rods.S, director=spec.rods.director,
+                                     max_segment=spec.max_segment, interior_nodes=int(spec.interior_nodes),
+                                     max_segment_lb=spec.max_segment_lb, max_elements_lb=spec.max_elements_lb,
+                                     meta={"seed": int(spec.seed), "counts_placed": counts})
+        report_progress(progress, "build", BUILD_STEPS, BUILD_STEPS, step="done", n_dof=int(net.n_dof))
+        return net, rep
     fs = place_random(spec.box, spec.species, counts, rng)
     report_progress(progress, "build", 1, BUILD_STEPS, step="finding crossings", n_filaments=fs.n_filaments)
     crossings = find_crossings(fs)
@@ -379,6 +456,20 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
     return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
                      int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb,
                      progress=progress)
+
+
+def build_from_spec(spec, *, progress: ProgressCallback | None = None) -> tuple[Network, dict]:
+    """(network, build report as a dict) of any configuration's spec: a random network
+    (:class:`NetworkSpec`, planar or 3D rods) or a diluted lattice
+    (:class:`~semiflex.generate.lattice.LatticeSpec`)."""
+    from semiflex.generate.lattice import LatticeSpec
+
+    if isinstance(spec, LatticeSpec):
+        return spec.build(progress)
+    if not isinstance(spec, NetworkSpec):
+        raise InputError(f"not a network specification: {type(spec).__name__}")
+    net, rep = build_network(spec, progress=progress)
+    return net, rep.to_dict()
 
 
 def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpec = CrosslinkSpec(),

@@ -24,6 +24,7 @@ where filaments cross count all their bonds), central-force isostatic at z = 4 (
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,7 +36,8 @@ from semiflex.generate.discretize import discretize
 from semiflex.generate.prune import prune_degree, spanning_cluster
 from semiflex.network import Network
 
-__all__ = ["diluted_lattice", "diluted_triangular", "line_period", "TRIANGULAR_DIRECTIONS"]
+__all__ = ["diluted_lattice", "diluted_triangular", "line_period", "TRIANGULAR_DIRECTIONS", "LatticeSpec",
+           "LATTICE_KINDS"]
 
 #: the three bond directions of the triangular lattice in units (a/2, a√3/2)
 TRIANGULAR_DIRECTIONS = np.array([[2, 0], [1, 1], [-1, 1]], np.int64)
@@ -194,3 +196,76 @@ def diluted_triangular(n: int, a: float, p: float, species, *, rows: int | None 
     return diluted_lattice(box, sites, np.array([2 * n, rows]), unit, TRIANGULAR_DIRECTIONS, float(a), p, species,
                            rng, phantom=phantom, name="triangular",
                            meta={"source": "triangular", "n_sites_row": n, "rows": rows, "a": float(a)})
+
+
+LATTICE_KINDS = ("triangular", "fcc")
+
+
+@dataclass(frozen=True)
+class LatticeSpec:
+    """A diluted lattice network as a configuration describes it (``[lattice]`` in a TOML file).
+
+    kind : "triangular" (2D, :func:`diluted_triangular`; box n·a × rows·a√3/2) or "fcc" (3D,
+        :func:`semiflex.generate.lattice3d.diluted_fcc`; a cube of n cells of side a).
+    n : sites per row (triangular, ≥ 3) or cells per side (fcc, ≥ 2).
+    a : lattice constant, μm (the bond length of the triangular lattice; a/√2 in FCC).
+    p : bond occupation probability in (0, 1].
+    species : the filaments' :class:`~semiflex.species.Species` (μ, κ; its length is not used).
+    phantom : pair the filaments at each site (binary crosslinks) instead of pinning all.
+    rows : triangular only, an even number of rows (default near-square).
+    seed : the dilution's random seed.
+    """
+
+    kind: str
+    n: int
+    a: float
+    p: float
+    species: object
+    phantom: bool = False
+    rows: int | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in LATTICE_KINDS:
+            raise InputError(f"lattice kind must be one of {LATTICE_KINDS}, got {self.kind!r}")
+        for name, v in (("n", self.n), ("rows", self.rows)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))):
+                raise InputError(f"lattice {name} must be an integer, got {v!r}")
+        if self.n is None:
+            raise InputError("lattice n (sites per row, or cells per side) is required")
+        for name, v in (("a", self.a), ("p", self.p)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
+                raise InputError(f"lattice {name} must be a number, got {v!r}")
+        if not isinstance(self.phantom, (bool, np.bool_)):
+            raise InputError(f"lattice phantom must be true or false, got {self.phantom!r}")
+        if self.rows is not None and self.kind != "triangular":
+            raise InputError("lattice rows is for the triangular lattice")
+        check_lattice_args(self.a, self.p)
+        from semiflex import limits
+
+        limits.check("box_side", float(self.a) * int(self.n), "lattice box side n·a")
+
+    @property
+    def dim(self) -> int:
+        return 3 if self.kind == "fcc" else 2
+
+    def build(self, progress=None) -> tuple[Network, dict]:
+        """(network, report): the builder's counts, plus ``l_c`` = ``l_c_network`` = the bond
+        length (a crosslink at every site of a filament) and ``lattice`` (the parameters)."""
+        from semiflex.progress import report as report_progress
+
+        report_progress(progress, "build", 0, 1, step="diluting the lattice")
+        if self.kind == "fcc":
+            from semiflex.generate.lattice3d import diluted_fcc
+
+            net, rep = diluted_fcc(int(self.n), float(self.a), float(self.p), [self.species], seed=self.seed,
+                                   phantom=bool(self.phantom))
+            bond = float(self.a) / math.sqrt(2.0)
+        else:
+            net, rep = diluted_triangular(int(self.n), float(self.a), float(self.p), [self.species],
+                                          rows=self.rows, seed=self.seed, phantom=bool(self.phantom))
+            bond = float(self.a)
+        report_progress(progress, "build", 1, 1, step="done", n_dof=int(net.n_dof))
+        return net, {**rep, "l_c": bond, "l_c_network": bond,
+                     "lattice": {"kind": self.kind, "n": int(self.n), "a": float(self.a), "p": float(self.p),
+                                 "phantom": bool(self.phantom), "seed": int(self.seed)}}

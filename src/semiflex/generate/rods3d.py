@@ -264,7 +264,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
                       rng: np.random.Generator | None = None, crosslinks=None, S: float = 0.0,
                       director=(0.0, 0.0, 1.0),
                       max_segment: float | None = None, interior_nodes: int = 1,
-                      max_segment_lb: float = 1.0, max_elements_lb: int = 12
+                      max_segment_lb: float = 1.0, max_elements_lb: int = 12, meta: dict | None = None
                       ) -> tuple[Network, RodBuildReport]:
     """A random network of straight rods in the 3D ``box`` (``counts[i]`` rods of
     ``species[i]``; isotropic, or of nematic order S about ``director``: :func:`place_rods`),
@@ -272,6 +272,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     ``crosslinks`` (a :class:`~semiflex.generate.CrosslinkSpec`): pins at the contact midpoints
     or central springs of stiffness k and rest length the contact distance (springs need
     ``max_segment``); its min_spacing (pins) and forbidden pairs apply. The discretisation settings are those of the 2D builder.
+    ``meta``: entries added to the network's meta (e.g. the seed and counts of a NetworkSpec).
     Raises NotRigidError if no cluster wraps the box in all three directions."""
     from semiflex.generate import CrosslinkSpec, bending_length_segment
 
@@ -309,7 +310,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
         if np.any(~(np.hypot.reduce(r0, axis=1) > 1e-9)):
             raise InputError("two rods touch exactly (distance < 1e-9 μm): a spring of that rest "
                              "length has no direction; use pins, or another seed")
-    meta = {"source": "rods3d", "capture": float(capture), "S": float(S),
+    meta = {**(meta or {}), "source": "rods3d", "capture": float(capture), "S": float(S),
             "director": [float(v) for v in np.asarray(director, float)],
             "discretization": {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
                                "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)},

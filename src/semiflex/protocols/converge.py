@@ -133,6 +133,10 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
     for name, v, lo in (("--max-levels", max_levels, 1), ("--max-dof", max_dof, 100)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise InputError(f"{name} must be an integer ≥ {lo}, got {v!r}")
+    if spec.box.dim != 2:
+        raise InputError("mesh convergence is planar so far (it re-discretises one placement of planar "
+                         "filaments); for 3D rods compare G at refined [discretization] settings "
+                         "(docs/results_3d.md)")
     mode = spec.crosslinks.mode
     if mode == "spring" and spec.max_segment is None:
         raise InputError("spring crosslinks need discretization.max_segment")

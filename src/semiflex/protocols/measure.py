@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex import limits
-from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory
+from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, network_kind
 from semiflex.config import SHEAR_METHODS
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
@@ -100,24 +100,28 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     limits.check_lb_over_lc(net.species, report["l_c"], "build report")
     t0 = time.perf_counter()
     model = EnergyModel(net) if model is None else model
+    D = net.box.dim
+    kind = network_kind(net)
+    # a planar director angle only for planar networks (3D: shear along x, gradient along y)
+    director = float(net.species[0].orientation.director) if D == 2 else 0.0
+    t_dir, n_dir = shear_axes(phi, director, D)
     lr = linear_response(model, backend=backend, progress=progress)
-    director = float(net.species[0].orientation.director)
-    t_dir, n_dir = shear_axes(phi, director)
     dF = np.outer(t_dir, n_dir)
+    G_lin = lr.along(t_dir, n_dir)
     if method == "linear":
-        G, resid, conv, be = lr.shear_modulus(phi, director), 0.0, True, lr.backend
-        if shear_angle(phi, director) == 0.0:  # dF is simple shear along x
+        G, resid, conv, be = G_lin, 0.0, True, lr.backend
+        if D == 2 and shear_angle(phi, director) == 0.0:  # dF is simple shear along x
             v = model.flatten(lr.nonaffine_per_strain)
         else:  # non-affine field for this shear direction: −E_uu⁺ E_uF · vec(dF), same factorisation
             v = lr.nonaffine_field(dF)
-        per = model.quadratic_energies(model.zeros(), np.eye(2), v, dF)
+        per = model.quadratic_energies(model.zeros(), np.eye(D), v, dF)
     else:
         kw = {"backend": backend} if method == "newton" else {}
         em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol,
                             progress=progress, **kw, **solver_kw)
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         # energies per unit strain², like the linear response's: one definition of the partition
-        per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(2) + strain * dF).items()}
+        per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
@@ -136,10 +140,10 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
         l_c_aff = report["l_c"]
-    if affine == "auto" and (net.meta or {}).get("source") == "user":
-        # an imported network is not a random Mikado network: the closed forms do not describe
-        # it, its own exact affine (Born) modulus does
-        Ga, formula = G_born, "Born (the exact affine modulus of this user network)"
+    if affine == "auto" and kind in ("user", "lattice"):
+        # an imported network or a lattice is not a random Mikado network: the closed forms do
+        # not describe it, its own exact affine (Born) modulus does
+        Ga, formula = G_born, f"Born (the exact affine modulus of this {kind} network)"
     else:
         Ga, formula = affine_modulus(net, l_c_aff, phi, formula=affine)
     lct, lct_eq = l_c_theory(net)
@@ -150,6 +154,6 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
         wall_s=time.perf_counter() - t0, backend=be,
-        extras={"l_c_theory_formula": lct_eq, "G_linear": lr.shear_modulus(phi, director), "phi": float(phi),
+        extras={"dim": D, "kind": kind, "l_c_theory_formula": lct_eq, "G_linear": G_lin, "phi": float(phi),
                 "zero_modes": bool(lr.zero_modes),
                 **extras_floppy})

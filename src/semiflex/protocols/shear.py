@@ -157,8 +157,8 @@ def energy_modulus(model, gamma: float = 1e-3, *, method: str = "newton", phi: f
 
         solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     t0 = time.perf_counter()
-    rp = run(model, rotated_shear(gamma, phi, director), tol=tol, progress=progress, **solver_kw)
-    rm = run(model, rotated_shear(-gamma, phi, director), tol=tol, progress=progress, **solver_kw)
+    rp = run(model, rotated_shear(gamma, phi, director, model.dim), tol=tol, progress=progress, **solver_kw)
+    rm = run(model, rotated_shear(-gamma, phi, director, model.dim), tol=tol, progress=progress, **solver_kw)
     if require:
         rp.require("a shear modulus")
         rm.require("a shear modulus")

@@ -1,0 +1,250 @@
+"""3D networks from configuration files and the command line (issue 18, item 8).
+
+The configuration's 3D rods and lattices against the Python builders they stand for (same
+network, same G), the exact moduli of undiluted lattices through the CLI, and the commands that
+are planar so far refusing 3D input with a message instead of a number.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from semiflex.cli import main
+from semiflex.config import ConfigError, spec_from_dict
+from semiflex.errors import InputError
+
+RODS = """
+seed = 4
+dim = 3
+[box]
+W = 2.0
+[rods]
+capture = 0.06
+[[species]]
+name = "rod"
+mu = 1.0
+l_b = 0.05
+lengths = { kind = "mono", L = 1.0 }
+density = { L_over_lc = 9.0 }
+"""
+
+FCC = """
+seed = 2
+[lattice]
+kind = "fcc"
+n = 3
+a = 1.0
+p = {p}
+[[species]]
+name = "fibre"
+mu = 2.0
+l_b = 0.05
+"""
+
+TRI = """
+seed = 2
+[lattice]
+kind = "triangular"
+n = 6
+a = 0.5
+p = 1.0
+[[species]]
+name = "fibre"
+mu = 3.0
+l_b = 0.02
+"""
+
+
+def _run_json(capsys, *argv) -> dict:
+    capsys.readouterr()
+    assert main(list(argv) + ["--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_rod_configuration_is_the_python_builder(tmp_path, capsys):
+    """`semiflex shear rods.toml` builds the network generate.rods3d builds from the same
+    rods, capture distance and seed, and reports its exact linear G, the Born modulus and
+    (3D.3) μρ_lb/15 from the load-bearing rods, with dim = 3."""
+    import tomllib
+
+    from semiflex import Box, Monodisperse, Species, theory
+    from semiflex.energy.model import EnergyModel
+    from semiflex.generate import build_network
+    from semiflex.generate.rods3d import build_rod_network
+    from semiflex.solve.response import linear_response
+
+    cfg = _write(tmp_path, "rods.toml", RODS)
+    spec = spec_from_dict(tomllib.loads(RODS))
+    assert spec.box.dim == 3 and spec.rods.capture == 0.06
+    n = spec.counts()[0]
+    # the count solves (3D.5) for the target
+    L_lc = theory.L_over_lc_rods_3d(n * 1.0 / 8.0, 1.0, 0.06)
+    assert abs(L_lc - 9.0) < 9.0 * 1.5 / n ** 0.5  # rounding to whole rods
+    sp = Species.from_bending_length("rod", 1.0, 0.05, Monodisperse(1.0))
+    ref, _ = build_rod_network(Box(2.0, 2.0, 2.0), [sp], [n], 0.06, seed=4, interior_nodes=0)
+    net, _ = build_network(spec)
+    np.testing.assert_array_equal(net.positions, ref.positions)
+    np.testing.assert_array_equal(net.filament_nodes, ref.filament_nodes)
+    np.testing.assert_array_equal(net.xl_node, ref.xl_node)
+    G_ref = linear_response(EnergyModel(ref)).G
+    out = _run_json(capsys, "shear", str(cfg))
+    assert out["dim"] == 3 and out["kind"] == "rods3d" and out["converged"]
+    assert out["G"] == pytest.approx(G_ref, rel=1e-12)
+    rho_lb = float(ref.filament_lengths.sum() / 8.0)
+    assert out["G_affine"] == pytest.approx(rho_lb / 15.0, rel=1e-12)
+    assert 0 < out["G"] < out["G_born"]
+    assert out["L_over_lambda"] is None  # (4.1) is planar
+    # the keys of a planar shear, and dim
+    planar = _run_json(capsys, "shear", str(_write(tmp_path, "p.toml", PLANAR)))
+    assert set(planar) == set(out) and planar["dim"] == 2
+    # generate → HDF5 → shear: the same G
+    h5 = tmp_path / "rods.h5"
+    gen = _run_json(capsys, "generate", str(cfg), "-o", str(h5))
+    assert gen["dim"] == 3 and gen["n_dof"] == out["n_dof"] + 3  # one node held fixed per axis
+    assert _run_json(capsys, "shear", str(h5))["G"] == out["G"]
+
+
+PLANAR = """
+seed = 1
+[box]
+W = 4.0
+[[species]]
+name = "actin"
+mu = 1.0
+l_b = 0.012
+lengths = { kind = "mono", L = 2.0 }
+density = { L_over_lambda = 4.0 }
+"""
+
+
+def test_undiluted_lattices_from_the_cli_give_their_exact_moduli(tmp_path, capsys):
+    """p = 1 lattices of straight filaments deform affinely (straight lines stay straight, no
+    bending): FCC C44 = k/a with k = μ/(a/√2), the triangular lattice G = (√3/4) k with k = μ/a;
+    by linear response and by Newton at finite strain, and K(γ → 0) of `stiffen`."""
+    fcc = _write(tmp_path, "fcc.toml", FCC.format(p=1.0))
+    k = 2.0 / (1.0 / math.sqrt(2.0))
+    out = _run_json(capsys, "shear", str(fcc))
+    assert out["dim"] == 3 and out["kind"] == "lattice"
+    assert out["G"] == pytest.approx(k / 1.0, rel=1e-10)
+    assert out["G_born"] == pytest.approx(k, rel=1e-10) and out["bend_fraction"] < 1e-12
+    assert "Born" in out["G_affine_formula"]
+    newton = _run_json(capsys, "shear", str(fcc), "--method", "newton", "--strain", "1e-4")
+    assert newton["G"] == pytest.approx(k, rel=1e-6)
+    tri = _run_json(capsys, "shear", str(_write(tmp_path, "tri.toml", TRI)))
+    assert tri["dim"] == 2 and tri["G"] == pytest.approx(math.sqrt(3) / 4 * 3.0 / 0.5, rel=1e-10)
+    assert tri["L_over_lambda"] is None
+    st = _run_json(capsys, "stiffen", str(fcc), "--max-strain", "0.02", "--points", "2")
+    assert st["G0"] == pytest.approx(out["G"], rel=1e-12) and st["converged"]
+    assert "sigma_zz" in st and len(st["sigma_zz"]) == len(st["gamma"])
+
+
+def test_diluted_fcc_configuration_is_the_python_builder(tmp_path, capsys):
+    from semiflex import Monodisperse, Species
+    from semiflex.energy.model import EnergyModel
+    from semiflex.generate.lattice3d import diluted_fcc
+    from semiflex.solve.response import linear_response
+
+    sp = Species.from_bending_length("fibre", 2.0, 0.05, Monodisperse(1.0))
+    ref, _ = diluted_fcc(3, 1.0, 0.8, [sp], seed=2)
+    out = _run_json(capsys, "shear", str(_write(tmp_path, "fcc.toml", FCC.format(p=0.8))))
+    assert out["G"] == pytest.approx(linear_response(EnergyModel(ref)).G, rel=1e-12)
+    assert out["n_dof"] == EnergyModel(ref).n_free
+
+
+def test_show_draws_a_3d_network(tmp_path, capsys):
+    png = tmp_path / "fcc.png"
+    out = _run_json(capsys, "show", str(_write(tmp_path, "fcc.toml", FCC.format(p=1.0))), "-o", str(png))
+    assert out["output"] == str(png) and png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv", [
+    ["analyze", "{fcc}", "--what", "nonaffinity", "-o", "{tmp}/x.png"],
+    ["analyze", "{fcc}", "--what", "map", "-o", "{tmp}/x.png"],
+    ["converge", "{rods}"],
+    ["converge", "{fcc}"],
+    ["creep", "{rods}"],
+])
+def test_planar_only_commands_refuse_3d_and_lattices(tmp_path, capsys, argv):
+    """No number from a command whose physics is planar so far: exit status 2 and a message."""
+    paths = {"fcc": str(_write(tmp_path, "fcc.toml", FCC.format(p=1.0))),
+             "rods": str(_write(tmp_path, "rods.toml", RODS)), "tmp": str(tmp_path)}
+    capsys.readouterr()
+    rc = main([a.format(**paths) for a in argv])
+    captured = capsys.readouterr()
+    assert rc == 2 and captured.out == ""
+    assert any(w in captured.err for w in ("planar", "[lattice]", "[creep]")), captured.err
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"rods": None}, "needs a \\[rods\\] table"),
+    ({"dim": 2, "box": {"W": 2.0}}, "\\[rods\\] is for 3D"),
+    ({"rods": {"S": 0.1}}, "needs capture"),
+    ({"rods": {"capture": -1.0}}, "positive distance"),
+    ({"rods": {"capture": 0.05, "director": [0, 0]}}, "3-vector"),
+    ({"rods": {"capture": 0.05, "S": 0.99}}, "\\[-0.45, 0.95\\]"),
+    ({"box": {"Lx": 2.0, "Ly": 2.0}}, "dim = 3 needs Lz"),
+    ({"dim": 4}, "dim must be 2 or 3"),
+    ({"species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 1.0},
+                   "density": {"L_over_lambda": 5.0}}]}, "planar networks"),
+    ({"species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 1.0},
+                   "orientation": {"kind": "nematic", "S": 0.5}, "density": {"count": 10}}]},
+     "orientation must be isotropic"),
+])
+def test_3d_configuration_errors(change, match):
+    import tomllib
+
+    from semiflex.generate import build_network
+
+    doc = tomllib.loads(RODS)
+    for k, v in change.items():
+        if v is None:
+            doc.pop(k)
+        else:
+            doc[k] = v
+    with pytest.raises((ConfigError, InputError), match=match):
+        build_network(spec_from_dict(doc))
+
+
+@pytest.mark.parametrize("text, match", [
+    (FCC.format(p=0.8) + "[box]\nW = 3.0\n", "remove 'box'"),
+    (FCC.format(p=1.5), "\\(0, 1\\]"),
+    (FCC.format(p=0.8).replace('kind = "fcc"', 'kind = "cubic"'), "lattice kind"),
+    (FCC.format(p=0.8).replace("n = 3", "n = 2.5"), "integer"),
+    (FCC.format(p=0.8) + '[[species]]\nname = "b"\nmu = 1.0\nl_b = 0.1\n', "exactly one"),
+    (FCC.format(p=0.8).replace("[[species]]", "[[species]]\nlengths = { kind = \"mono\", L = 1.0 }"),
+     "unknown key"),
+    (TRI.replace("p = 1.0", "p = 1.0\nrows = 3"), "even"),
+])
+def test_lattice_configuration_errors(text, match):
+    import tomllib
+
+    from semiflex.generate import build_from_spec
+
+    with pytest.raises((ConfigError, InputError), match=match):
+        build_from_spec(spec_from_dict(tomllib.loads(text)))
+
+
+def test_creep_and_rheology_refuse_a_3d_configuration(tmp_path, capsys):
+    """The kinetics are planar so far: a valid [creep] / [rheology] file with a 3D box is refused
+    before anything runs or is written."""
+    from pathlib import Path
+
+    ex = Path(__file__).parent.parent / "examples"
+    for name, cmd in (("creep.toml", "creep"), ("rheology.toml", "rheology")):
+        text = (ex / name).read_text(encoding="utf-8").replace("[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1)
+        cfg = _write(tmp_path, name, text)
+        capsys.readouterr()
+        assert main([cmd, str(cfg), "--json"]) == 2
+        err = capsys.readouterr().err
+        assert "planar networks only" in err and "3D" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["creep.toml", "rheology.toml"]
