@@ -370,3 +370,73 @@ def test_run_files_of_both_kinds_are_checked_files(tmp_path):
         f.attrs["metrics"] = "{}"
     with pytest.raises(InputError):
         read_run_file(bare)
+
+
+def test_lattice_and_3d_studies_run_on_the_study_system(tmp_path):
+    """A study's base may be a [lattice] or a 3D rod configuration (issue 18): the runs build it,
+    the `linear` task measures it (G_affine = the Born modulus of a lattice; (3D.3) for rods) and
+    the grid walks lattice.p; an undiluted FCC lattice gives C44 = k/a exactly."""
+    import math
+
+    text = '''name = "t_fcc"
+title = "fcc"
+task = "linear"
+[base]
+seed = 1
+[base.lattice]
+kind = "fcc"
+n = 3
+a = 1.0
+p = 1.0
+[[base.species]]
+name = "fibre"
+mu = 1.0
+l_b = 0.01
+[[series]]
+label = "fcc"
+[grid]
+"lattice.p" = [0.8, 1.0]
+seed = [1]
+[plot]
+x = "p"
+y = "G"
+'''
+    p = tmp_path / "fcc.toml"
+    p.write_text(text, encoding="utf-8")
+    st = load_study(p)
+    s = run_study(st, tmp_path / "res", workers=1)
+    assert s.done == 2, s.failures
+    df = study_table(st, tmp_path / "res").sort_values("p")
+    assert list(df["p"]) == [0.8, 1.0] and set(df["dim"]) == {3}
+    assert df.iloc[1]["G"] == pytest.approx(math.sqrt(2.0), rel=1e-10)
+    assert 0 < df.iloc[0]["G"] < df.iloc[1]["G"]
+    assert "Born" in df.iloc[0]["G_affine_formula"]
+    rods = text.replace('name = "t_fcc"', 'name = "t_rods"').split("[base]")[0] + '''[base]
+seed = 2
+dim = 3
+[base.box]
+W = 2.0
+[base.rods]
+capture = 0.06
+[[base.species]]
+name = "rod"
+mu = 1.0
+l_b = 0.05
+lengths = { kind = "mono", L = 1.0 }
+density = { L_over_lc = 9.0 }
+[[series]]
+label = "rods"
+[grid]
+"species.0.density.L_over_lc" = [9.0]
+seed = [2]
+[plot]
+x = "L_over_lc"
+y = "G_over_G_affine"
+'''
+    p2 = tmp_path / "rods.toml"
+    p2.write_text(rods, encoding="utf-8")
+    st2 = load_study(p2)
+    assert run_study(st2, tmp_path / "res", workers=1).done == 1
+    row = study_table(st2, tmp_path / "res").iloc[0]
+    assert row["dim"] == 3 and row["kind"] == "rods3d" and "(3D.3)" in row["G_affine_formula"]
+    assert 0 < row["G_over_G_affine"] < 1

@@ -351,7 +351,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
     import numpy as np
 
     from semiflex import store
-    from semiflex.generate import build_network
+    from semiflex.generate import build_from_spec
     from semiflex.config import spec_from_dict
     from semiflex.errors import ConvergenceError, NotRigidError, OutputError
     from semiflex.provenance import provenance
@@ -383,12 +383,12 @@ def _run_task(run: dict, out_dir: str) -> dict:
             write_h5(h5, fill, libver=("v110", "latest"))
             return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                     "wall_s": metrics["wall_s"], "h5": h5}
-        net, rep = build_network(spec)
+        net, rep = build_from_spec(spec)
         metrics = task.run(net, rep, spec, opts)
         metrics.update(composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
         metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
-        store.save_network(h5, net, report=rep.to_dict(), extra_attrs={"metrics": metrics, "run": run})
+        store.save_network(h5, net, report=rep, extra_attrs={"metrics": metrics, "run": run})
         return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                 "wall_s": metrics["wall_s"], "h5": h5}
     except OutputError:

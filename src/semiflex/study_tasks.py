@@ -133,11 +133,16 @@ def exact_tangents(model, sweep, phi: float, director: float):
 
 
 def composition_metrics(spec, L_over_lambda=None) -> dict:
-    """Length densities (μm/μm²) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s (Fig. 3.1)."""
+    """Length densities (μm/μm², per μm³ in 3D) and, for bidisperse species, ρ_l·L_s and ρ_s·L_s
+    (Fig. 3.1); for a lattice its bond occupation p, size n and dimension."""
     from semiflex.species import Bidisperse
 
+    from semiflex.generate import NetworkSpec
+
+    if not isinstance(spec, NetworkSpec):  # a lattice: its occupation, no placed filaments
+        return {"p": float(spec.p), "lattice_n": int(spec.n), "dim": spec.dim}
     counts = spec.counts()
-    A = spec.box.area
+    A = spec.box.measure  # the area, or the volume of a 3D box (densities per μm³)
     out = {"length_density": float(sum(n * s.lengths.mean() for s, n in zip(spec.species, counts)) / A),
            "number_density": float(counts[0] / A), "n_placed_total": int(sum(counts))}
     d = spec.species[0].lengths
@@ -175,7 +180,7 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
     partition) plus the stretch fraction and the stretch and bend shares of each species."""
     from semiflex.protocols.measure import measure_shear
 
-    s = measure_shear(net, rep.to_dict(), method=opts["method"],
+    s = measure_shear(net, rep, method=opts["method"],
                       strain=opts["strain"], phi=float(opts["phi"]),
                       affine=opts["affine"])
     metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
@@ -207,7 +212,7 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     prof = nonaffinity_linear(net, v, seed=int(opts["seed"]))
     metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
-               "L_over_lambda": L_over_lambda(net, rep.l_c), "G": lr.G, "n_dof": model.n_free, "l_c": rep.l_c}
+               "L_over_lambda": L_over_lambda(net, rep["l_c"]), "G": lr.G, "n_dof": model.n_free, "l_c": rep["l_c"]}
     dens_sp = opts["density_species"]
     if dens_sp:
         from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
@@ -238,13 +243,13 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
         sw.require_converged()
         tang[name] = exact_tangents(model, sw, ph, director)
         fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
-    Ga, _ = affine_modulus(net, rep.l_c, np.pi / 4, formula=opts["affine"])
+    Ga, _ = affine_modulus(net, rep["l_c"], np.pi / 4, formula=opts["affine"])
     dG = (tang["plus"] - tang["minus"]) / Ga
     return {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
             "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
             "G_minus_fd": list(map(float, fd["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
-            "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": L_over_lambda(net, rep.l_c),
-            "n_dof": model.n_free, "l_c": rep.l_c}
+            "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+            "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
 def sweep_metrics(net, rep, spec, opts: dict) -> dict:
@@ -259,7 +264,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     director = float(spec.species[0].orientation.director)
     sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
     sw.require_converged()
-    Ga, Ga_formula = affine_modulus(net, rep.l_c, phi, formula=opts["affine"])
+    Ga, Ga_formula = affine_modulus(net, rep["l_c"], phi, formula=opts["affine"])
     fr = []
     K = exact_tangents(model, sw, phi, director)
     for g_, x_ in zip(sw.gammas, sw.states):
@@ -272,8 +277,8 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
             "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
             "G_tangent": list(map(float, K)), "G_tangent_over_G_affine": list(map(float, K / Ga)),
             "G_tangent_fd": list(map(float, sw.tangent_modulus())), "G_affine_formula": Ga_formula,
-            "stretch_fraction_vs_gamma": fr, "L_over_lambda": L_over_lambda(net, rep.l_c),
-            "n_dof": model.n_free, "l_c": rep.l_c}
+            "stretch_fraction_vs_gamma": fr, "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+            "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
 def _stiffen_curves(net, opts: dict) -> dict:
@@ -336,7 +341,7 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     :mod:`semiflex.analysis.connectivity`), γ_c, f. A sweep that ends before ``max_strain`` is a
     failed run (ConvergenceError with the reason): its curve would not be comparable."""
     out = _stiffen_curves(net, opts)
-    out.update(L_over_lambda=L_over_lambda(net, rep.l_c), l_c=rep.l_c)
+    out.update(L_over_lambda=L_over_lambda(net, rep["l_c"]), l_c=rep["l_c"])
     return out
 
 
@@ -433,8 +438,10 @@ class NoOptions(Table):
 @dataclass(frozen=True)
 class Task:
     """One study task: ``run(net, rep, spec, opts) → metrics`` (JSON-able; lists are curves),
-    with ``net``/``rep`` the built network and its BuildReport (None when ``builds_network`` is
-    False), ``spec`` the NetworkSpec and ``opts`` the run's task options validated by
+    with ``net``/``rep`` the built network and its build report as a dict (None when
+    ``builds_network`` is False), ``spec`` the configuration's spec
+    (:func:`semiflex.generate.build_from_spec`: a NetworkSpec, planar or 3D, or a LatticeSpec)
+    and ``opts`` the run's task options validated by
     ``Options`` (a :class:`semiflex.schema.Table`: types, bounds, defaults; an option it does
     not declare is refused, so a misspelt option cannot silently run with the default) and
     passed as a dict with every option."""
@@ -461,8 +468,8 @@ TASKS: dict = {t.name: t for t in (
     Task("delta_G", delta_G_metrics, DeltaGOptions),
     Task("nonaffinity", nonaffinity_metrics, NonaffinityOptions),
     Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False),
-    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep.to_dict(), opts)),
-    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep.to_dict(), opts), BucklingOptions),
+    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts)),
+    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions),
     Task("stiffen", stiffen_metrics, StiffenOptions),
     Task("lattice_stiffen", lambda net, rep, spec, opts: lattice_stiffen_metrics(spec, opts), LatticeStiffenOptions,
          builds_network=False),

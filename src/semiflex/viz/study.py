@@ -180,8 +180,11 @@ def _formula_note(df) -> str:
 
 
 def axis_label(key: str, df=None) -> str:
-    """Axis label of a metric; G/G_affine names the affine formula the runs used."""
+    """Axis label of a metric; G/G_affine names the affine formula the runs used; G is per
+    volume (pN/μm²) when every run is 3D (the runs' ``dim`` metric)."""
     lab = LABELS.get(key, key)
+    if key == "G" and df is not None and "dim" in df.columns and set(df["dim"].dropna().unique()) == {3}:
+        lab = r"$G$ (pN/μm²)"  # moduli per volume in 3D
     if df is not None and "over_G_affine" in key:
         f = _formula_note(df)
         if f:
