@@ -248,3 +248,73 @@ def test_creep_and_rheology_refuse_a_3d_configuration(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "planar networks only" in err and "3D" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["creep.toml", "rheology.toml"]
+
+
+# ----------------------------------------------------------------------------- filament JSON in 3D
+def _rigid_rods():
+    import tomllib
+
+    from semiflex.generate import build_network
+
+    return build_network(spec_from_dict(tomllib.loads(RODS)))[0]
+
+
+def test_3d_filament_json_round_trip(tmp_path, capsys):
+    """A 3D network exported as semiflex-filaments JSON (box with Lz, points [x, y, z], explicit
+    crosslinks with three image shifts) rebuilds node for node: the same positions and G, and the
+    export of the rebuilt network is the same document; `semiflex shear net.json` reads it."""
+    from semiflex.energy.model import EnergyModel
+    from semiflex.io import build_from_json, network_to_json
+    from semiflex.solve.response import linear_response
+
+    net = _rigid_rods()
+    doc = network_to_json(net, tmp_path / "rods.json")
+    assert set(doc["box"]) == {"Lx", "Ly", "Lz"} and len(doc["filaments"][0]["points"][0]) == 3
+    assert all(len(x["shift"]) == 3 for x in doc["crosslinks"]["explicit"])
+    back, _ = build_from_json(tmp_path / "rods.json")
+    np.testing.assert_array_equal(back.positions, net.positions)
+    np.testing.assert_array_equal(back.filament_nodes, net.filament_nodes)
+    G = linear_response(EnergyModel(net)).G
+    assert G > 0 and linear_response(EnergyModel(back)).G == G
+    assert network_to_json(back) == doc
+    out = _run_json(capsys, "shear", str(tmp_path / "rods.json"))
+    assert out["dim"] == 3 and out["kind"] == "user" and out["G"] == G
+    assert "Born" in out["G_affine_formula"]  # an imported network: its own affine modulus
+
+
+def test_3d_filament_json_errors(tmp_path):
+    from semiflex.io import network_to_json, read_filaments_json
+
+    doc = network_to_json(_rigid_rods())
+    import copy
+
+    bad = copy.deepcopy(doc)
+    bad["crosslinks"].pop("explicit")
+    with pytest.raises(InputError, match="explicit: required for 3D filaments"):
+        read_filaments_json(bad)
+    bad = copy.deepcopy(doc)
+    bad["filaments"][2]["points"][1] = [0.5, 0.5]
+    with pytest.raises(InputError, match=r"filaments\[2\].points\[1\]: expected a point \[x, y, z\] of three numbers"):
+        read_filaments_json(bad)
+    bad = copy.deepcopy(doc)
+    bad["crosslinks"]["explicit"][3]["shift"] = [0, 0]
+    with pytest.raises(InputError, match=r"explicit\[3\].shift: expected three integers"):
+        read_filaments_json(bad)
+    bad = copy.deepcopy(doc)
+    bad["filaments"][0]["points"][0][2] = 2.5  # z outside [0, Lz)
+    with pytest.raises(InputError, match=r"points\[0\]: first point .* must lie in the box"):
+        read_filaments_json(bad)
+    bad = copy.deepcopy(doc)
+    bad["crosslinks"]["explicit"][0]["s_b"] += 0.01
+    with pytest.raises(InputError, match="do not coincide"):
+        read_filaments_json(bad)
+    # a 3D spring network crosslinks rods across their gap: not expressible as coinciding points
+    import tomllib
+
+    from semiflex.generate import build_network
+
+    text = RODS.replace("[[species]]", '[crosslinks]\nmode = "spring"\nk = 10.0\n[discretization]\n'
+                                       'max_segment = 0.1\n[[species]]', 1)
+    springs, _ = build_network(spec_from_dict(tomllib.loads(text)))
+    with pytest.raises(InputError, match="non-zero rest length"):
+        network_to_json(springs)

@@ -335,7 +335,8 @@ BAD = [
     (_set(("box", "Lx"), "3"), "box.Lx: expected a number, got a string"),
     (_set(("box", "Ly"), True), "box.Ly: expected a number, got a boolean"),
     (_set(("box", "Ly"), -3.0), "box.Ly: must be a positive length"),
-    (_set(("box", "Lz"), 1.0), "box: unknown field(s) ['Lz']"),
+    (_set(("box", "Lz"), 1.0), "filaments[0].points[0]: expected a point [x, y, z] of three numbers"),  # Lz: a 3D box
+    (_set(("box", "Lw"), 1.0), "box: unknown field(s) ['Lw']"),
     (_set(("species",), []), "species: must not be empty"),
     (_delete(("species", 0, "mu")), "species[0]: missing required field(s) ['mu']"),
     (_set(("species", 0, "mu"), None), "species[0].mu: expected a number, got null"),

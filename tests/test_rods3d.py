@@ -162,7 +162,7 @@ def test_nematic_order_3d():
 def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_path):
     """A 3D network is stored as a semiflex-network file of version 2 (a box with Lz, three
     spatial columns) and reads back array for array with the same energy model; the filament
-    JSON (planar) refuses it; the command line reads it (its G is the API's)."""
+    JSON holds it too; the command line reads it (its G is the API's)."""
     import h5py
 
     from semiflex.io import network_to_json
@@ -183,8 +183,7 @@ def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_pat
         f.attrs["format_version"] = 1
     with pytest.raises(InputError, match="version 1 file holds a 2D network"):
         load_network(p)
-    with pytest.raises(InputError, match="3D network cannot be exported"):
-        network_to_json(net)
+    assert len(network_to_json(net)["box"]) == 3  # the filament JSON holds it (tests/test_cli_3d.py)
     from semiflex.cli import main
 
     import contextlib

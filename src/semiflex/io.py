@@ -192,7 +192,7 @@ def _tname(v) -> str:
 
 
 def _check_polylines(ctx: _Ctx, a: np.ndarray, ptr: np.ndarray, box: Box, path) -> None:
-    """All polylines at once: a (V, 2) float, ptr (N+1,) CSR offsets, each ≥ 2 points. Points
+    """All polylines at once: a (V, D) float, ptr (N+1,) CSR offsets, each ≥ 2 points. Points
     finite, within _MAX_EXTENT box lengths, the first of each in the box, no point repeating
     the previous one. ``path(i)`` names filament i's points in messages. O(V)."""
     def first(mask):
@@ -209,12 +209,12 @@ def _check_polylines(ctx: _Ctx, a: np.ndarray, ptr: np.ndarray, box: Box, path) 
         i, k = first(far)
         ctx.fail(f"{path(i)}[{k}]", f"lies more than {_MAX_EXTENT:g} box lengths from the box")
     p0 = a[ptr[:-1]]
-    out = ~((p0[:, 0] >= 0.0) & (p0[:, 0] < box.Lx) & (p0[:, 1] >= 0.0) & (p0[:, 1] < box.Ly))
+    out = ~np.all((p0 >= 0.0) & (p0 < box.lengths), axis=1)
     if out.any():
         i = int(np.flatnonzero(out)[0])
-        x, y = float(p0[i, 0]), float(p0[i, 1])
-        ctx.fail(f"{path(i)}[0]", f"first point ({x!r}, {y!r}) must lie in the box "
-                                  f"[0, {box.Lx!r}) × [0, {box.Ly!r}) (later points may leave it)")
+        pt = ", ".join(repr(float(v)) for v in p0[i])
+        cell = " × ".join(f"[0, {float(v)!r})" for v in box.lengths)
+        ctx.fail(f"{path(i)}[0]", f"first point ({pt}) must lie in the box {cell} (later points may leave it)")
     rep = np.zeros(a.shape[0], bool)
     rep[1:] = np.all(a[1:] == a[:-1], axis=1)
     rep[ptr[:-1]] = False  # the first point of a filament repeats nothing
@@ -282,12 +282,13 @@ def _numeric_table(ctx: _Ctx, d, path: str, must_have_kind: bool = True) -> None
 
 # ============================================================================ JSON reading
 def _parse_box(ctx: _Ctx, v) -> Box:
-    d = ctx.obj(v, "box", required=("Lx", "Ly"))
-    Lx, Ly = ctx.num(d["Lx"], "box.Lx"), ctx.num(d["Ly"], "box.Ly")
-    for k, x in (("Lx", Lx), ("Ly", Ly)):
+    """{"Lx", "Ly"} (planar) or {"Lx", "Ly", "Lz"} (3D), μm."""
+    d = ctx.obj(v, "box", required=("Lx", "Ly"), optional=("Lz",))
+    sides = {k: ctx.num(d[k], f"box.{k}") for k in ("Lx", "Ly", "Lz") if k in d}
+    for k, x in sides.items():
         if not (0 < x <= _MAX_BOX):
             ctx.fail(f"box.{k}", f"must be a positive length in μm (at most {_MAX_BOX:g}), got {x!r}")
-    return Box(Lx, Ly)
+    return Box(sides["Lx"], sides["Ly"], sides.get("Lz"))
 
 
 def _parse_species_raw(ctx: _Ctx, v) -> list[dict]:
@@ -334,6 +335,8 @@ def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species,
 def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
     lst = ctx.list_(v, "filaments", nonempty=True)
     index = {n: i for i, n in enumerate(names)}
+    D = box.dim
+    want = "[x, y]" if D == 2 else "[x, y, z]"
     counts, sp, flat = [], [], []
     for i, f in enumerate(lst):
         p = f"filaments[{i}]"
@@ -345,9 +348,9 @@ def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
         if len(pl) < 2:
             ctx.fail(f"{p}.points", f"need at least 2 points, got {len(pl)}")
         for k, q in enumerate(pl):
-            if (type(q) is not list or len(q) != 2 or type(q[0]) not in (int, float)
-                    or type(q[1]) not in (int, float)):
-                ctx.fail(f"{p}.points[{k}]", f"expected a point [x, y] of two numbers, got {_show(q)}")
+            if type(q) is not list or len(q) != D or any(type(c) not in (int, float) for c in q):
+                ctx.fail(f"{p}.points[{k}]", f"expected a point {want} of {'two' if D == 2 else 'three'} numbers, "
+                                             f"got {_show(q)}")
         counts.append(len(pl))
         sp.append(index[name])
         flat.extend(pl)
@@ -357,7 +360,7 @@ def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
     except OverflowError:  # an integer beyond float range: find it for the message
         for k, q in enumerate(flat):
             try:
-                float(q[0]), float(q[1])
+                [float(c) for c in q]
             except OverflowError:
                 i = int(np.searchsorted(ptr, k, side="right") - 1)
                 ctx.fail(f"filaments[{i}].points[{k - int(ptr[i])}]", "number out of range")
@@ -402,6 +405,8 @@ def _parse_crosslinks(ctx: _Ctx, v, names: list[str], fs: FilamentSet):
 def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
     lst = ctx.list_(v, "crosslinks.explicit", nonempty=True)
     n = fs.n_filaments
+    D = fs.box.dim
+    want = "[nx, ny]" if D == 2 else "[nx, ny, nz]"
     L = fs.lengths
     fa, fb, sa, sb, sh = [], [], [], [], []
     for i, x in enumerate(lst):
@@ -417,11 +422,11 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
                                        f"(length {float(L[f])!r} μm)")
             arcs.append(s)
         shift = d["shift"]
-        if type(shift) is not list or len(shift) != 2 or any(type(t) is not int for t in shift):
-            ctx.fail(f"{p}.shift", f"expected two integers [nx, ny], got {_show(shift)}")
+        if type(shift) is not list or len(shift) != D or any(type(t) is not int for t in shift):
+            ctx.fail(f"{p}.shift", f"expected {'two' if D == 2 else 'three'} integers {want}, got {_show(shift)}")
         if any(abs(t) > _MAX_SHIFT for t in shift):
             ctx.fail(f"{p}.shift", f"image shift {shift} is out of range")
-        if a == b and shift == [0, 0]:
+        if a == b and not any(shift):
             ctx.fail(p, f"joins filament {a} to itself in the same periodic image")
         fa.append(a)
         fb.append(b)
@@ -429,14 +434,14 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
         sb.append(arcs[1])
         sh.append(shift)
     c = Crossings(np.array(fa, np.int64), np.array(fb, np.int64), np.array(sa, float),
-                  np.array(sb, float), np.array(sh, np.int64).reshape(-1, 2))
+                  np.array(sb, float), np.array(sh, np.int64).reshape(-1, D))
     gap = fs.point_at(c.fa, c.sa) - fs.point_at(c.fb, c.sb) - c.shift * fs.box.lengths
-    dist = np.hypot(gap[:, 0], gap[:, 1])
+    dist = np.hypot.reduce(gap, axis=1)
     bad = ~(dist <= COINCIDENCE_TOL)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         ctx.fail(f"crosslinks.explicit[{i}]",
-                 f"the two points do not coincide: |x_a(s_a) − x_b(s_b) − shift·(Lx, Ly)| = "
+                 f"the two points do not coincide: |x_a(s_a) − x_b(s_b) − shift·L| = "
                  f"{dist[i]:.3g} μm > {COINCIDENCE_TOL:g} μm")
     i, j = c.duplicate_pairs(COINCIDENCE_TOL)
     if i.size:
@@ -485,6 +490,9 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
     species = _make_species(ctx, raw, fs)
     spec, explicit = _parse_crosslinks(ctx, d.get("crosslinks"), names, fs)
     ms, ni, lb, nlb = _parse_discretization(ctx, d.get("discretization"))
+    if box.dim == 3 and explicit is None:
+        ctx.fail("crosslinks.explicit", "required for 3D filaments: polylines in space do not cross, so "
+                                        "there is no crossing search; list the crosslinks (coinciding points)")
     if explicit is None and crossing_estimate(fs) > MAX_CROSSINGS:
         total = float(np.sum(fs.lengths))
         ctx.fail("filaments", f"total length {total:.4g} μm in a {box.Lx:g} × {box.Ly:g} μm box "
@@ -600,11 +608,11 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     are exported with ``{"kind": "mono", "L": <mean length of their filaments>}``.
     The file is written atomically.
     """
-    if net.box.dim != 2:
-        raise InputError("the semiflex-filaments format holds planar networks; a 3D network cannot "
-                         "be exported yet")
     if not isinstance(net, Network):
         raise InputError(f"network_to_json: expected a Network, got {type(net).__name__}")
+    if net.crosslink_mode == "spring" and np.any(net.xl_r0 != 0.0):
+        raise InputError("network_to_json: springs of non-zero rest length (3D rods crosslinked across their "
+                         "gap) cannot be exported: the format's crosslinks join coinciding points")
     ms, ni = _discretization(net, max_segment, interior_nodes)
     lb, nlb = _lb_rule(net, max_segment_lb, max_elements_lb)
     if net.crosslink_mode == "spring" and ms is None:
@@ -677,7 +685,7 @@ def _fmt(v, indent: int, width: int = 140) -> str:
         items = [f"{pad}{json.dumps(k, ensure_ascii=False)}: {_fmt(x, indent + 2, width).lstrip()}"
                  for k, x in v.items()]
         return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
-    if all(isinstance(x, list) and len(x) == 2 and all(type(y) in (int, float) for y in x)
+    if all(isinstance(x, list) and len(x) in (2, 3) and all(type(y) in (int, float) for y in x)
            for x in v):
         # a list of points: several per line
         parts = [json.dumps(x, allow_nan=False) for x in v]

@@ -159,6 +159,10 @@ def composition_metrics(spec, L_over_lambda=None) -> dict:
     if len(spec.species) > 1:
         out["impurity_density"] = float(counts[1] / A)
     out["S_target"] = float(spec.species[0].orientation.order_parameter)
+    if spec.box.dim == 3:  # the rods' reduced number density ρL³ and capture distance r_c/L
+        Lm = float(spec.species[0].lengths.mean())
+        out["rho_L3"] = float(counts[0] / A * Lm**3)
+        out["capture_over_L"] = float(spec.rods.capture / Lm)
     return out
 
 
@@ -184,6 +188,9 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
                       strain=opts["strain"], phi=float(opts["phi"]),
                       affine=opts["affine"])
     metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
+    metrics["rigid"] = 0.0 if s.extras.get("floppy") else 1.0  # 0: spans, but G is round-off (floppy)
+    metrics["L_over_l_c"] = float(np.mean(net.filament_lengths) if metrics.get("kind") == "lattice"
+                                  else net.species[0].lengths.mean()) / float(rep["l_c"])  # measured
     metrics["partition"] = s.partition
     for sp_name in s.partition.get("stretch", {}):
         st_ = s.partition["stretch"][sp_name]

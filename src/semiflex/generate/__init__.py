@@ -337,6 +337,15 @@ class BuildReport:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
+def _measured_order(fs: FilamentSet) -> float:
+    """The placed filaments' nematic order: the planar |⟨e^{2iθ}⟩|, or ⟨P2⟩ in 3D."""
+    if fs.box.dim == 3:
+        from semiflex.generate.rods3d import nematic_order_3d
+
+        return nematic_order_3d(fs.directions())
+    return _order_parameter(fs.orientations())
+
+
 def _order_parameter(angles: np.ndarray) -> float:
     return float(np.abs(np.mean(np.exp(2j * angles)))) if angles.size else 0.0
 
@@ -387,7 +396,7 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     span, nclus = spanning_cluster(c, alive)
     if not span.any():
         raise NotRigidError(
-            f"no cluster of crosslinked filaments spans the periodic box in both directions "
+            f"no cluster of crosslinked filaments spans the periodic box in every direction "
             f"({int(alive.sum())} of {n} filaments have ≥ 2 crosslinks): the network is below "
             f"rigidity percolation and its shear modulus is G = 0. Increase the density.")
     removed["filaments_nonspanning"] = int(alive.sum() - span.sum())
@@ -408,7 +417,7 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     report = BuildReport(
         n_placed=n, n_crossings=crossings.n, l_c=l_c_all, l_c_network=l_c_net, l_c_matrix=l_c_mat,
         removed=removed,
-        counts_by_species=counts, S_measured=_order_parameter(fs.orientations()),
+        counts_by_species=counts, S_measured=_measured_order(fs),
         crosslinks_per_filament=float(2 * c.n / max(1, int(span.sum()))),
         mean_length=float(lengths.mean()), dangling_length_removed=dangling)
     report_progress(progress, "build", BUILD_STEPS, BUILD_STEPS, step="done", n_dof=int(net.n_dof))
