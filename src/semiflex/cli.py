@@ -935,7 +935,7 @@ def cmd_study_plot(args) -> int:
     study = load_study(_study_path(args.study), args.preset)
     out_dir = Path(args.output or Path(args.results) / study.name)
     prefix, report = output_paths(study, out_dir)  # inside out_dir, checked before anything is read or written
-    df = study_table(study, args.results)
+    df = study_table(study, args.results, any_code=args.any_code)
     paths = plot_study(study, df, prefix)
     rep = write_report(study, df, report)
     if args.csv:
@@ -1180,6 +1180,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(pl)
     pl.add_argument("-o", "--output", help="directory for figure and report")
     pl.add_argument("--csv", help="also export the runs table to this CSV file")
+    pl.add_argument("--any-code", action="store_true",
+                    help="also use runs computed by earlier code versions (matched by configuration; the "
+                         "report names the code identities)")
     pl.set_defaults(func=cmd_study_plot, _outputs={"output": "folder", "csv": "file"})
 
     rp = sub.add_parser("reproduce", help="run, plot and test the claims of a dissertation figure (or all)",

@@ -232,6 +232,10 @@ def report_markdown(study, df) -> str:
     lines = [f"# Study {study.name}" + (f" — Fig. {study.figure}" if study.figure else ""), "",
              study.title, "", f"Preset `{study.preset}`: {len(study.runs)} runs, {n_done} done, {n_fail} failed.", ""]
     done = df[df["status"] == "done"] if len(df) else df
+    if len(df) and "code" in df.columns:  # a table of several code versions (study_table(any_code=True))
+        codes = sorted({str(c) for c in df["code"].dropna().unique()})
+        if codes:
+            lines += [f"Computed by code {', '.join(f'`{c}`' for c in codes)}.", ""]
     f = _formula_note(done)
     if f and ("over_G_affine" in y or any("over_G_affine" in c.metric for c in study.claims)):
         lines += [f"G_affine is {f}; the exact affine (Born) modulus of each network is the column "
