@@ -428,3 +428,24 @@ def test_affine_modulus_against_born(S):
         assert s45.G_affine / s0.G_affine == pytest.approx(s45.G_born / s0.G_born, rel=0.05)
         assert s45.G_born / s0.G_born > 1.15
     assert s0.l_c == pytest.approx(s0.l_c_theory, rel=0.02)
+
+
+@pytest.mark.parametrize("z0", [1.0 / 3.0, 0.7])
+def test_collapse_exponent_recovers_a_known_exponent(z0):
+    """Synthetic moduli that collapse exactly onto a sigmoid of L/λ with λ = ℓ_c(ℓ_c/ℓ_b)^z0 (five
+    bending lengths, eight densities, 1 % noise): the scan finds z0 and its range contains it;
+    a wrong exponent is rougher."""
+    from semiflex.analysis.collapse import collapse_exponent, lambda_scaled
+
+    rng = np.random.default_rng(3)
+    Llc, lb = np.meshgrid(np.linspace(8.0, 25.0, 8), [0.04, 0.02, 0.01, 0.005, 0.0025])
+    x = lambda_scaled(Llc.ravel(), lb.ravel(), z0)
+    x = x / np.median(x)  # the crossover of the master curve inside the data
+    y = x**2 / (x**2 + 1.0) * (1.0 + 0.01 * rng.standard_normal(x.size))
+    fit = collapse_exponent(Llc.ravel(), lb.ravel(), y)
+    assert abs(fit.z - z0) < 0.05 and fit.z_range[0] <= z0 <= fit.z_range[1]
+    assert fit.misfit_at(z0 + 0.5) > 5 * fit.misfit_at(fit.z)
+    with pytest.raises(InputError, match="two bending lengths"):
+        collapse_exponent(Llc[0], np.full(8, 0.01), y[:8])
+    with pytest.raises(InputError, match="positive"):
+        collapse_exponent(Llc.ravel(), lb.ravel(), np.r_[0.0, y[1:]])

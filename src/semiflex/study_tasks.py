@@ -159,6 +159,8 @@ def composition_metrics(spec, L_over_lambda=None) -> dict:
     if len(spec.species) > 1:
         out["impurity_density"] = float(counts[1] / A)
     out["S_target"] = float(spec.species[0].orientation.order_parameter)
+    out["l_b"] = float(spec.species[0].l_b)  # μm, the matrix species'
+    out["mean_length"] = float(spec.species[0].lengths.mean())
     if spec.box.dim == 3:  # the rods' reduced number density ρL³ and capture distance r_c/L
         Lm = float(spec.species[0].lengths.mean())
         out["rho_L3"] = float(counts[0] / A * Lm**3)
