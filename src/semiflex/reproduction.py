@@ -447,6 +447,10 @@ def claims_markdown(verdicts) -> list[str]:
 
 CLAIMS_HEADER = ["| claim | the dissertation | semiflex (mean ± s.e.) | seeds | rule; statistic | verdict |",
                  "|---|---|---|---|---|---|"]
+#: the header of a study that is not a figure of the dissertation (its claims come from the literature
+#: or the issue that asked for it: the study file's text says whose)
+STATEMENT_HEADER = ["| claim | statement | semiflex (mean ± s.e.) | seeds | rule; statistic | verdict |",
+                    "|---|---|---|---|---|---|"]
 
 
 def figure_order(study) -> tuple:

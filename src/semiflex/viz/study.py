@@ -223,7 +223,7 @@ def _curve_table(done, x: str, y: str, n_points: int = 5) -> list[str]:
 
 def report_markdown(study, df) -> str:
     """Markdown: the measured table and the dissertation's claims as tested verdicts."""
-    from semiflex.reproduction import CLAIMS_HEADER, MIN_SEEDS, claims_markdown, report_rows
+    from semiflex.reproduction import CLAIMS_HEADER, MIN_SEEDS, STATEMENT_HEADER, claims_markdown, report_rows
 
     spec = study.plot
     x, y = spec.get("x", "L_over_lambda"), spec.get("y", "G_over_G_affine")
@@ -254,7 +254,8 @@ def report_markdown(study, df) -> str:
             lines.append("")
     if study.claims:
         lines += [f"Claims (verdicts need ≥ {MIN_SEEDS} seeds per series; the rule is in "
-                  f"`semiflex.reproduction`):", ""] + CLAIMS_HEADER + claims_markdown(report_rows(study, df)) + [""]
+                  f"`semiflex.reproduction`):", ""] + (CLAIMS_HEADER if study.figure else STATEMENT_HEADER) \
+            + claims_markdown(report_rows(study, df)) + [""]
     if n_fail:
         lines += ["", "Failures:"]
         for _, r in df[df["status"] == "failed"].iterrows():
