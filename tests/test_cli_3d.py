@@ -318,3 +318,15 @@ def test_3d_filament_json_errors(tmp_path):
     springs, _ = build_network(spec_from_dict(tomllib.loads(text)))
     with pytest.raises(InputError, match="non-zero rest length"):
         network_to_json(springs)
+
+
+def test_analyze_partition_of_a_3d_network(tmp_path, capsys):
+    """`analyze --what partition` works in 3D (the pair-geometry analyses are refused above): its
+    fractions are those of `shear`'s partition of the same linear response."""
+    fcc = str(_write(tmp_path, "fcc.toml", FCC.format(p=0.8)))
+    part = _run_json(capsys, "analyze", fcc, "--what", "partition", "-o", str(tmp_path / "p.png"))
+    sh = _run_json(capsys, "shear", fcc)
+    fr = {k: v for k, v in part["fractions"].items()}
+    assert part["G"] == sh["G"]
+    assert fr["('stretch', 'fibre')"] == pytest.approx(sh["stretch_fraction"], rel=1e-12)
+    assert fr["('bend', 'fibre')"] == pytest.approx(sh["bend_fraction"], rel=1e-12)

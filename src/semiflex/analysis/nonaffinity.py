@@ -100,17 +100,20 @@ def select_nodes(net, nodes=None, species=None) -> np.ndarray:
 
 def strain_of(F) -> float:
     """Shear strain of a simple-shear F = I + γ t nᵀ (any direction): γ = ‖F − I‖_Frobenius."""
-    return float(np.linalg.norm(np.asarray(F, float) - np.eye(2)))
+    F = np.asarray(F, float)
+    return float(np.linalg.norm(F - np.eye(F.shape[0])))
 
 
-def check_field(net, u, name="u") -> np.ndarray:
-    """``u`` as a checked (n_nodes, 2) field of ``net``. The analyses that take a field (Γ(r),
-    maps, partition by filament, buckling) are planar: a 3D network is an InputError."""
-    if net.box.dim != 2:
-        raise InputError(f"this analysis is planar (Sec. 3.3, 5.3); a {net.box.dim}D network is not supported yet")
+def check_field(net, u, name="u", planar: bool = True) -> np.ndarray:
+    """``u`` as a checked (n_nodes, D) field of ``net``. The analyses of pair geometry (Γ(r),
+    maps, buckling) are planar (``planar``: a 3D network is an InputError); the energy
+    partition is not."""
+    D = net.box.dim
+    if planar and D != 2:
+        raise InputError(f"this analysis is planar (Sec. 3.3, 5.3); a {D}D network is not supported yet")
     u = np.asarray(u, float)
-    if u.shape != (net.n_nodes, 2):
-        raise InputError(f"{name} must have shape (n_nodes, 2) = ({net.n_nodes}, 2), got {u.shape}")
+    if u.shape != (net.n_nodes, D):
+        raise InputError(f"{name} must have shape (n_nodes, {D}) = ({net.n_nodes}, {D}), got {u.shape}")
     if not np.all(np.isfinite(u)):
         raise InputError(f"{name} has NaN/inf entries")
     return u

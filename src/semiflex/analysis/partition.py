@@ -118,10 +118,10 @@ def _model(net, model, terms):
 
 
 def energy_partition(net, u, F, *, model: EnergyModel | None = None, terms=None) -> EnergyPartition:
-    """Energy by term × species and per filament of the state (u (n_nodes, 2) μm, F (2, 2)).
+    """Energy by term × species and per filament of the state (u (n_nodes, D) μm, F (D, D)).
 
     ``model`` (or ``terms``) selects the energy terms (default the network's own)."""
-    u = check_field(net, u)
+    u = check_field(net, u, planar=False)
     model = _model(net, model, terms)
     x = model.flatten(u - u[model.pinned])  # energies depend only on differences of u
     per = model.term_energies(x, F)
@@ -130,13 +130,17 @@ def energy_partition(net, u, F, *, model: EnergyModel | None = None, terms=None)
 
 def energy_partition_linear(net, du, *, dF=None, model: EnergyModel | None = None, terms=None,
                             x0=None, F0=None) -> EnergyPartition:
-    """Harmonic energy per unit strain² of the per-unit-strain field du (n_nodes, 2) μm about
+    """Harmonic energy per unit strain² of the per-unit-strain field du (n_nodes, D) μm about
     the state (x0, F0) (default the reference), for the strain direction dF (default simple
-    shear). Multiply by γ² for the energy at small γ; Σ = G·A for simple shear."""
-    du = check_field(net, du, "du")
+    shear along x, gradient y). Multiply by γ² for the energy at small γ; Σ = G·A (G·V in 3D)
+    for simple shear."""
+    du = check_field(net, du, "du", planar=False)
     model = _model(net, model, terms)
-    dF = SHEAR_DF if dF is None else np.asarray(dF, float)
-    F0 = np.eye(2) if F0 is None else np.asarray(F0, float)
+    D = net.box.dim
+    if dF is None:
+        dF = SHEAR_DF if D == 2 else np.outer(np.eye(D)[0], np.eye(D)[1])
+    dF = np.asarray(dF, float)
+    F0 = np.eye(D) if F0 is None else np.asarray(F0, float)
     x0 = model.zeros() if x0 is None else np.asarray(x0, float)
     dx = model.flatten(du - du[model.pinned])
     per = model.quadratic_energies(x0, F0, dx, dF)
