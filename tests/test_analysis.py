@@ -449,3 +449,33 @@ def test_collapse_exponent_recovers_a_known_exponent(z0):
         collapse_exponent(Llc[0], np.full(8, 0.01), y[:8])
     with pytest.raises(InputError, match="positive"):
         collapse_exponent(Llc.ravel(), lb.ravel(), np.r_[0.0, y[1:]])
+
+
+def test_nonaffinity_of_a_planar_field_in_3d_is_the_planar_one():
+    """Γ(r) in 3D (the unsigned angle between deformed and affine pair vectors): nodes in the plane
+    z = const of a 3D box with an in-plane field give the planar Γ(r), pair for pair, linear and
+    finite; an out-of-plane field, which the planar measure cannot see, gives |Δu_z|/|r0| exactly."""
+    from types import SimpleNamespace
+
+    from semiflex.analysis.nonaffinity import angle_deviation, nonaffinity, nonaffinity_linear
+
+    rng = np.random.default_rng(5)
+    n, W = 400, 3.0
+    X2 = rng.uniform(0, W, (n, 2))
+    du2 = 0.05 * rng.standard_normal((n, 2))
+    net2 = SimpleNamespace(box=Box(W, W), positions=X2, n_nodes=n)
+    net3 = SimpleNamespace(box=Box(W, W, 1.3), positions=np.c_[X2, np.full(n, 0.65)], n_nodes=n)
+    du3 = np.c_[du2, np.zeros(n)]
+    kw = dict(l_c=0.2, edges=np.geomspace(0.02, 0.6, 7), pairs_per_bin=10**9, seed=1)
+    p2, p3 = nonaffinity_linear(net2, du2, **kw), nonaffinity_linear(net3, du3, **kw)
+    np.testing.assert_array_equal(p2.n_pairs, p3.n_pairs)
+    np.testing.assert_allclose(p3.nonaffinity, p2.nonaffinity, rtol=1e-12)
+    np.testing.assert_allclose(p3.r, p2.r, rtol=1e-14)
+    F2, F3 = np.eye(2), np.eye(3)
+    F2[0, 1] = F3[0, 1] = 0.02
+    f2, f3 = nonaffinity(net2, 0.02 * du2, F2, **kw), nonaffinity(net3, 0.02 * du3, F3, **kw)
+    np.testing.assert_allclose(f3.nonaffinity, f2.nonaffinity, rtol=1e-10)
+    r0 = np.c_[rng.standard_normal((50, 2)), np.zeros(50)]
+    w = np.c_[np.zeros((50, 2)), rng.standard_normal(50)]
+    np.testing.assert_allclose(angle_deviation(r0, w, linear=True),
+                               np.abs(w[:, 2]) / np.linalg.norm(r0, axis=1), rtol=1e-14)

@@ -168,7 +168,7 @@ def test_show_draws_a_3d_network(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [
-    ["analyze", "{fcc}", "--what", "nonaffinity", "-o", "{tmp}/x.png"],
+    ["analyze", "{fcc}", "--what", "buckling", "-o", "{tmp}/x.png"],
     ["analyze", "{fcc}", "--what", "map", "-o", "{tmp}/x.png"],
     ["converge", "{rods}"],
     ["converge", "{fcc}"],
@@ -320,9 +320,10 @@ def test_3d_filament_json_errors(tmp_path):
         network_to_json(springs)
 
 
-def test_analyze_partition_of_a_3d_network(tmp_path, capsys):
-    """`analyze --what partition` works in 3D (the pair-geometry analyses are refused above): its
-    fractions are those of `shear`'s partition of the same linear response."""
+def test_analyze_partition_and_nonaffinity_of_a_3d_network(tmp_path, capsys):
+    """`analyze --what partition` and `--what nonaffinity` work in 3D (the maps are refused above):
+    the partition's fractions are those of `shear`'s partition of the same linear response, and
+    Γ(r) of the undiluted lattice (an affine deformation) is zero."""
     fcc = str(_write(tmp_path, "fcc.toml", FCC.format(p=0.8)))
     part = _run_json(capsys, "analyze", fcc, "--what", "partition", "-o", str(tmp_path / "p.png"))
     sh = _run_json(capsys, "shear", fcc)
@@ -330,3 +331,9 @@ def test_analyze_partition_of_a_3d_network(tmp_path, capsys):
     assert part["G"] == sh["G"]
     assert fr["('stretch', 'fibre')"] == pytest.approx(sh["stretch_fraction"], rel=1e-12)
     assert fr["('bend', 'fibre')"] == pytest.approx(sh["bend_fraction"], rel=1e-12)
+    full = str(_write(tmp_path, "full.toml", FCC.format(p=1.0)))
+    na = _run_json(capsys, "analyze", full, "--what", "nonaffinity", "-o", str(tmp_path / "n.png"))
+    g = [v for v in na["profile"]["nonaffinity"] if v is not None]
+    assert g and max(g) < 1e-20
+    na8 = _run_json(capsys, "analyze", fcc, "--what", "nonaffinity", "-o", str(tmp_path / "n8.png"))
+    assert max(v for v in na8["profile"]["nonaffinity"] if v is not None) > 1e-3

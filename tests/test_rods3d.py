@@ -279,11 +279,13 @@ def test_nematic_crosslink_spacing_matches_the_tilt_averaged_closed_form():
 
 
 def test_planar_analyses_refuse_a_3d_network(rods):
-    from semiflex.analysis.nonaffinity import nonaffinity_linear
+    """The map and buckling analyses are planar (Γ(r) and the partition are not,
+    tests/test_analysis.py and tests/test_cli_3d.py)."""
+    from semiflex.analysis.maps import gamma_map
 
     net, _ = rods
     with pytest.raises(InputError, match="planar"):
-        nonaffinity_linear(net, np.zeros((net.n_nodes, 3)))
+        gamma_map(net, np.zeros((net.n_nodes, 3)), linear=True, n_grid=4)
 
 
 def test_a_3d_network_is_drawn(rods, tmp_path):

@@ -241,14 +241,14 @@ def _random_planar_spec(spec, command: str) -> None:
         raise InputError(f"`semiflex {command}` needs a random network configuration, not a [lattice]")
     if spec.box.dim != 2:
         raise InputError(f"`semiflex {command}` handles planar networks only so far; this configuration is "
-                         f"3D (3D: generate, show, shear, stiffen, analyze --what partition)")
+                         f"3D (3D: generate, show, shear, stiffen, analyze --what partition|nonaffinity)")
 
 
 def _planar(net, command: str) -> None:
     """InputError unless ``net`` is planar: the commands whose physics is 2D only so far."""
     if net.box.dim != 2:
         raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
-                         f"{net.box.dim}D (3D: generate, show, shear, stiffen, analyze --what partition)")
+                         f"{net.box.dim}D (3D: generate, show, shear, stiffen, analyze --what partition|nonaffinity)")
 
 
 def _check_ranges(net, rep: dict, p) -> None:
@@ -668,7 +668,7 @@ def cmd_analyze(args) -> int:
     from semiflex.solve.response import linear_response
 
     net, rep, _ = _load(args.network)
-    if args.what != "partition":  # the pair-geometry analyses are planar; the partition is not
+    if args.what not in ("partition", "nonaffinity"):  # the maps are planar; Γ(r) and the partition are not
         _planar(net, f"analyze --what {args.what}")
     m = EnergyModel(net)
     out: dict = {"what": args.what, "output": str(args.output)}

@@ -120,14 +120,22 @@ def check_field(net, u, name="u", planar: bool = True) -> np.ndarray:
 
 
 def angle_deviation(r0, du, F=None, *, linear=False) -> np.ndarray:
-    """Δθ = θ − θ_affine (rad) of pairs with reference separations r0 (n, 2) and relative
-    non-affine displacement du = u_j − u_i (n, 2).
+    """Δθ = θ − θ_affine (rad) of pairs with reference separations r0 (n, D) and relative
+    non-affine displacement du = u_j − u_i (n, D).
 
     linear=True: δθ − δθ_affine = r0 × du / |r0|² (du per unit strain; exact at O(γ)).
-    Otherwise exact: angle(F r0 + du) − angle(F r0) in (−π, π].
+    Otherwise exact: angle(F r0 + du) − angle(F r0) in (−π, π]. In 3D there is no sign: the
+    angle between the deformed and the affine pair vector, |r0 × du|/|r0|² and
+    atan2(|a × b|, a·b) (Γ uses Δθ², the same in 2D either way).
     """
     r0 = np.asarray(r0, float)
     du = np.asarray(du, float)
+    if r0.shape[-1] == 3:
+        if linear:
+            return np.hypot.reduce(np.cross(r0, du), axis=1) / np.einsum("ij,ij->i", r0, r0)
+        a = r0 @ np.asarray(F, float).T
+        b = a + du
+        return np.arctan2(np.hypot.reduce(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
     if linear:
         return (r0[:, 0] * du[:, 1] - r0[:, 1] * du[:, 0]) / np.einsum("ij,ij->i", r0, r0)
     a = r0 @ np.asarray(F, float).T
@@ -140,11 +148,11 @@ def angle_deviation(r0, du, F=None, *, linear=False) -> np.ndarray:
 def annulus_pairs(X, box, r_lo, r_hi, anchors, tree=None):
     """All pairs (anchor a, node j) with r_lo ≤ |min-image(X_j − X_a)| < r_hi.
 
-    X : (n, 2) wrapped positions; anchors : indices into X. Returns (i, j, r0 (m, 2))."""
+    X : (n, D) wrapped positions; anchors : indices into X. Returns (i, j, r0 (m, D))."""
     L = box.lengths
     tree = cKDTree(X, boxsize=L) if tree is None else tree
     if len(anchors) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, box.dim))
     atree = cKDTree(X[anchors], boxsize=L)
     rec = atree.sparse_distance_matrix(tree, r_hi, output_type="ndarray")
     keep = (rec["v"] >= r_lo) & (rec["v"] < r_hi) & (rec["v"] > 0)
@@ -220,13 +228,13 @@ def default_edges(net, l_c, n_bins=16, r_min=None, r_max=None) -> np.ndarray:
 
 def _profile(net, u, F, strain, linear, *, l_c, n_bins, r_min, r_max, edges, pairs_per_bin,
              max_anchors, min_anchors, seed, nodes, species, label) -> NonaffinityProfile:
-    u = check_field(net, u)
+    u = check_field(net, u, planar=False)  # Γ(r) is defined in any D (angle_deviation)
     if not np.isfinite(strain) or strain == 0:
         raise InputError("Γ(r) needs a nonzero strain γ (the field is divided by γ²)")
     l_c = crosslink_spacing(net) if l_c is None else float(l_c)
     edges = default_edges(net, l_c, n_bins, r_min, r_max) if edges is None else np.asarray(edges, float)
     if edges.max() > 0.5 * net.box.lengths.min():
-        raise InputError("bin edges beyond min(Lx, Ly)/2")
+        raise InputError("bin edges beyond half the shortest box side")
     cand = select_nodes(net, nodes, species)
     if cand.size < 2:
         raise InputError("need at least 2 nodes for pair statistics")
@@ -244,7 +252,10 @@ def _profile(net, u, F, strain, linear, *, l_c, n_bins, r_min, r_max, edges, pai
     NA = np.zeros(nb, np.int64)
     for b in range(nb):
         lo, hi = edges[b], edges[b + 1]
-        per_anchor = n * np.pi * (hi * hi - lo * lo) / net.box.area
+        if net.box.dim == 2:
+            per_anchor = n * np.pi * (hi * hi - lo * lo) / net.box.area
+        else:  # nodes in a spherical shell
+            per_anchor = n * (4.0 * np.pi / 3.0) * (hi**3 - lo**3) / net.box.measure
         na = int(min(cap, max(min_anchors, np.ceil(pairs_per_bin / max(per_anchor, 1e-300)))))
         anchors = np.sort(rng.choice(n, size=na, replace=False)) if na < n else np.arange(n)
         i, j, r0 = annulus_pairs(X, net.box, lo, hi, anchors, tree)
@@ -256,7 +267,7 @@ def _profile(net, u, F, strain, linear, *, l_c, n_bins, r_min, r_max, edges, pai
         g = dth * dth / strain**2
         G[b] = g.mean()
         S[b] = g.std(ddof=1) / np.sqrt(g.size) if g.size > 1 else np.nan
-        R[b] = np.hypot(r0[:, 0], r0[:, 1]).mean()
+        R[b] = (np.hypot(r0[:, 0], r0[:, 1]) if r0.shape[1] == 2 else np.hypot.reduce(r0, axis=1)).mean()
     return NonaffinityProfile(edges, R, G, S, NP, NA, l_c, float(strain), bool(linear), int(seed), label,
                               {"n_nodes_used": int(n), "pairs_per_bin": int(pairs_per_bin)})
 
