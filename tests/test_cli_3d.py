@@ -337,3 +337,16 @@ def test_analyze_partition_and_nonaffinity_of_a_3d_network(tmp_path, capsys):
     assert g and max(g) < 1e-20
     na8 = _run_json(capsys, "analyze", fcc, "--what", "nonaffinity", "-o", str(tmp_path / "n8.png"))
     assert max(v for v in na8["profile"]["nonaffinity"] if v is not None) > 1e-3
+
+
+def test_show_draws_the_displacement_field(tmp_path, capsys):
+    """`show --displacement`: the non-affine field per unit strain of the linear response, arrows in
+    3D (none for the affine undiluted lattice), Fig. 3.7's map in 2D; G as `shear` reports it."""
+    full = str(_write(tmp_path, "full.toml", FCC.format(p=1.0)))
+    dil = str(_write(tmp_path, "dil.toml", FCC.format(p=0.8)))
+    a = _run_json(capsys, "show", full, "--displacement", "-o", str(tmp_path / "a.png"))
+    b = _run_json(capsys, "show", dil, "--displacement", "-o", str(tmp_path / "b.png"))
+    assert a["nonaffine_rms"] < 1e-9 < 1e-3 < b["nonaffine_rms"]
+    assert b["G"] == _run_json(capsys, "shear", dil)["G"]
+    c = _run_json(capsys, "show", str(_write(tmp_path, "p.toml", PLANAR)), "--displacement", "-o", str(tmp_path / "c.png"))
+    assert c["nonaffine_rms"] > 0 and (tmp_path / "c.png").stat().st_size > 10_000

@@ -356,11 +356,30 @@ def cmd_generate(args) -> int:
 
 
 def cmd_show(args) -> int:
+    import numpy as np
+
     from semiflex.viz.figures import plot_network, save_figure
 
+    out = {"output": str(args.output)}
     with _progress_bars(args) as bars:
         net, rep, _ = _load(args.network, progress=bars)
-    if net.box.dim == 3:
+        if args.displacement:  # the non-affine field per unit strain of the exact linear response
+            from semiflex.energy.model import EnergyModel
+            from semiflex.solve.response import linear_response
+
+            lr = linear_response(EnergyModel(net), progress=bars)
+            u = lr.nonaffine_per_strain
+            du = u - u.mean(axis=0)  # μm per unit strain, without the rigid translation
+            out.update(G=lr.G, nonaffine_rms=float(np.sqrt(np.mean(np.sum(du * du, axis=1)))))
+    if args.displacement and net.box.dim == 3:
+        from semiflex.viz.figures import plot_displacement_field_3d
+
+        fig = plot_displacement_field_3d(net, u)
+    elif args.displacement:
+        from semiflex.viz.analysis import plot_displacement_field
+
+        fig = plot_displacement_field(net, u, per_unit_strain=True)
+    elif net.box.dim == 3:
         from semiflex.viz.figures import plot_network_3d
 
         fig = plot_network_3d(net)
@@ -370,7 +389,7 @@ def cmd_show(args) -> int:
     if not args.json:
         _console().print(f"wrote {args.output}")
     else:
-        print(json.dumps({"output": str(args.output)}))
+        print(json.dumps(plain(out)))
     return 0
 
 
@@ -1065,9 +1084,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=cmd_generate, _inputs=("config",), _outputs={"output": "file"})
 
     s = sub.add_parser("show", help="draw a network (filaments by species, crosslinks, box)",
-                       epilog=_examples("semiflex show net.h5 -o net.png", "semiflex show my_network.json -o mine.pdf"))
+                       epilog=_examples("semiflex show net.h5 -o net.png", "semiflex show my_network.json -o mine.pdf",
+                                        "semiflex show examples/mono3d.toml --displacement -o field.png"))
     s.add_argument("network", help="CONFIG.toml, net.json or net.h5")
     s.add_argument("-o", "--output", required=True)
+    s.add_argument("--displacement", action="store_true",
+                   help="draw the non-affine displacement field per unit shear strain of the exact linear "
+                        "response (Fig. 3.7 style in 2D, arrows in 3D)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_show, _inputs=("network",), _outputs={"output": "figure"})
 

@@ -107,6 +107,46 @@ def plot_network_3d(net, ax=None, *, title=None, show_crosslinks=True, elev: flo
     return fig or ax.figure
 
 
+def plot_displacement_field_3d(net, u, *, n_glyphs: int = 600, seed: int = 0, title=None,
+                               elev: float = 22.0, azim: float = -55.0):
+    """A 3D network (grey, :func:`plot_network_3d`) with its non-affine displacement field u
+    (n_nodes, 3) μm (e.g. δu/δγ per unit strain of the linear response) as arrows at
+    ``n_glyphs`` seeded-random nodes (its mean, a rigid translation, removed), coloured by |u| and
+    all scaled by one factor: an arrow of
+    the 95th percentile of |u| is 8 % of the largest box side, longer ones are capped at twice
+    that (the colour still says |u|; the colour bar ends at the percentile)."""
+    from semiflex.analysis.nonaffinity import check_field
+
+    u = check_field(net, u, planar=False)
+    if net.box.dim != 3:
+        raise InputError("plot_displacement_field_3d draws 3D networks (planar: viz.analysis.plot_displacement_field)")
+    fig = plt.figure(figsize=(6.8, 6.0))
+    ax = fig.add_subplot(projection="3d")
+    plot_network_3d(net, ax, show_crosslinks=False, elev=elev, azim=azim)
+    for c in ax.collections:
+        c.set_color("0.75")
+        c.set_linewidth(0.35)
+    rng = np.random.default_rng(seed)
+    k = min(int(n_glyphs), net.n_nodes)
+    gi = np.sort(rng.choice(net.n_nodes, k, replace=False))
+    X = net.box.wrap(net.positions[gi])
+    ug = u[gi] - u.mean(axis=0)  # a rigid translation (the pinned node's choice) is no deformation
+    mag = np.hypot.reduce(ug, axis=1)
+    ref = float(np.quantile(mag, 0.95)) if mag.size else 0.0  # a few soft spots move far more
+    ref = ref if ref > 0 else (float(mag.max()) if mag.size and mag.max() > 0 else 1.0)
+    scale = 0.08 * float(np.max(net.box.lengths)) / ref
+    shown = ug * (scale * np.minimum(1.0, 2.0 * ref / np.maximum(mag, 1e-300)))[:, None]  # capped at 2× ref
+    cmap = plt.get_cmap("viridis")
+    norm = plt.Normalize(0.0, ref)
+    ax.quiver(X[:, 0], X[:, 1], X[:, 2], shown[:, 0], shown[:, 1], shown[:, 2],
+              colors=cmap(norm(mag)), linewidths=0.8, arrow_length_ratio=0.25)
+    cb = fig.colorbar(plt.cm.ScalarMappable(cmap=cmap, norm=norm), ax=ax, fraction=0.035, pad=0.08, extend="max")
+    cb.set_label("|u| (μm per unit strain)")
+    ax.set_title(title or f"non-affine displacement: arrows × {scale:.3g} (capped at 2× the 95th percentile "
+                          f"{ref:.3g} μm), {net.n_filaments} rods", fontsize=9)
+    return fig
+
+
 def plot_network(net, ax=None, *, title=None, show_crosslinks=True):
     """Filaments coloured by species, box drawn, crosslinks marked (Figs. 2.2, 4.1, 5.1); a 3D
     network is drawn by :func:`plot_network_3d`."""
