@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from networks import TINY_TOML as PLANAR  # tests/networks.py: a small planar configuration
 from semiflex.cli import main
 from semiflex.config import ConfigError, spec_from_dict
 from semiflex.errors import InputError
@@ -114,17 +115,6 @@ def test_rod_configuration_is_the_python_builder(tmp_path, capsys):
     assert _run_json(capsys, "shear", str(h5))["G"] == out["G"]
 
 
-PLANAR = """
-seed = 1
-[box]
-W = 4.0
-[[species]]
-name = "actin"
-mu = 1.0
-l_b = 0.012
-lengths = { kind = "mono", L = 2.0 }
-density = { L_over_lambda = 4.0 }
-"""
 
 
 def test_undiluted_lattices_from_the_cli_give_their_exact_moduli(tmp_path, capsys):
