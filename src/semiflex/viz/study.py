@@ -18,6 +18,9 @@ LABELS = {
     "rho_short_Ls": r"$\rho_s L_s$",
     "impurity_density": r"impurity density $n_I$ (1/μm²)",
     "G": r"$G$ (pN/μm)",
+    "L_over_l_c": r"$\langle L\rangle/\ell_c$ (measured)",
+    "rigid": "fraction of rigid networks",
+    "p": "bond occupation probability $p$",
 }
 
 
