@@ -13,9 +13,10 @@ one run on the same network:
   state, stopped after ``--lbfgsb-cap`` seconds (its G is printed only if it converged).
 
 Every timing is the best of ``--repeats`` (factor, linear); the load average is printed before and
-after. ``--boxes`` sets the cube sides (μm): 2 ≈ 2.6e5 DOF, 3.2 ≈ 1.1e6 DOF at these settings.
+after. ``--boxes`` sets the cube sides (μm): 1.3 ≈ 1.5e5 DOF, 2 ≈ 5.6e5, 2.5 ≈ 1.1e6 at these settings
+(the 3D fill: 2.5 μm needs ~8 GB, 3 μm, 1.9e6 DOF, more than 13 GB).
 
-    python benchmarks/bench_linear3d.py [--boxes 1.3 2.9] [--repeats 2] [--lbfgsb-cap 120]
+    python benchmarks/bench_linear3d.py [--boxes 1.3 2.5] [--repeats 2] [--lbfgsb-cap 120]
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def _best(fn, repeats: int):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--boxes", type=float, nargs="+", default=[1.3, 2.9])
+    ap.add_argument("--boxes", type=float, nargs="+", default=[1.3, 2.5])
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--lbfgsb-cap", type=float, default=120.0, help="seconds of L-BFGS-B per network")
     ap.add_argument("--lb", type=float, default=0.0025)
