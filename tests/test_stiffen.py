@@ -281,8 +281,8 @@ def test_study_tasks_and_files():
     spec = spec_from_dict(doc)
     net, rep = build_network(spec)
     t = TASKS["stiffen"]
-    e = t.run(net, rep, spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
-    h = t.run(net, rep, spec, t.parse_options({"max_strain": 0.05, "points": 2}))
+    e = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
+    h = t.run(net, rep.to_dict(), spec, t.parse_options({"max_strain": 0.05, "points": 2}))
     assert e["G0"] != h["G0"] and e["K_over_G0"][-1] > 0
 
 
