@@ -83,8 +83,10 @@ SADDLE_KICK = 1e-6
 #: consecutive refusals after which an equilibrium off the branch is accepted as where the network
 #: snaps to (a corrector that ran out of iterations is instead continued at once, from its last
 #: iterate, up to SNAP_MAXITER: creeping through halved steps cost 280 of 411 s of the 107k-DOF
-#: benchmark sweep to γ = 0.5, docs/nonlinear.md)
-SNAP_AFTER = 3
+#: benchmark sweep to γ = 0.5, docs/nonlinear.md). 1: accepted at the first refusal. Against 3 on
+#: that sweep: 152 s instead of 284 s, 8 rejected steps instead of 23, and K at every recorded
+#: strain the same to 1.3e-6 of G0 (the halved steps found the same equilibrium after the fold)
+SNAP_AFTER = 1
 SPACINGS = ("linear", "log")
 
 
