@@ -152,6 +152,26 @@ def test_continuation_halves_a_failed_step(tiny, monkeypatch):
     np.testing.assert_allclose(d.K, ref.K, rtol=1e-6)
 
 
+def test_an_unstable_corrected_state_is_halved_not_accepted(tiny, monkeypatch):
+    """A corrector that converges near the predictor to a state without a linear response (a
+    saddle: E_uu indefinite) is refused and the step halved; it must not be taken for an
+    off-branch equilibrium and accepted (that path once crashed on it, with SNAP_AFTER = 1)."""
+    ref = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
+    real = stiffen._Branch._stable
+    calls = {"n": 0}
+
+    def unstable_once(self, r, g):
+        calls["n"] += 1
+        if calls["n"] == 2 and r is not None:  # the first corrected state of the sweep
+            return None
+        return real(self, r, g)
+
+    monkeypatch.setattr(stiffen._Branch, "_stable", unstable_once)
+    c = strain_stiffening(tiny, strain_grid(0.1, 2), tol=1e-10)
+    assert c.converged and c.rejected >= 1 and c.substeps > ref.substeps
+    np.testing.assert_allclose(c.K, ref.K, rtol=1e-7)
+
+
 def test_branch_end_is_reported_not_hidden(tiny, monkeypatch):
     """A corrector that never converges ends the sweep with converged False and a reason, the
     points before it kept."""

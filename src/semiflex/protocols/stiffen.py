@@ -382,9 +382,10 @@ class _Branch:
                     # corrector at 12 iterations, ~8 s each)
                     r, _, _ = self._correct(last, self.g + step, SNAP_MAXITER)
                     lr = self._stable(r, self.g + step)
-                elif converged and fails >= SNAP_AFTER:
-                    # an equilibrium off the branch however small the step: the branch has ended
-                    # (a fold) and this is where the network snaps to
+                elif converged and r is None and fails >= SNAP_AFTER:
+                    # an equilibrium off the branch (``last`` is that result; an on-branch state
+                    # that is unstable, a saddle, comes back as r with last = its x, and is not
+                    # accepted): the branch has ended (a fold) and this is where the network snaps to
                     r = last
                     lr = self._stable(r, self.g + step)
                 if lr is not None:
