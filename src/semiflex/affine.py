@@ -38,6 +38,14 @@ def network_kind(net) -> str:
     return "mikado"
 
 
+def measured_L_over_lc(net, l_c: float) -> float:
+    """⟨L⟩/ℓ_c with the measured ℓ_c (μm) of a build report: the matrix species' mean length, or
+    for a lattice the mean length of its filaments (lines of bonds; its species' length is the
+    bond)."""
+    L = float(np.mean(net.filament_lengths)) if network_kind(net) == "lattice" else float(net.species[0].lengths.mean())
+    return L / float(l_c)
+
+
 def _rods3d_lb_density(net) -> float:
     """Load-bearing length density of the matrix rods (species 0): the crosslinked spans, μm⁻²."""
     lengths = np.asarray(net.filament_lengths, float)

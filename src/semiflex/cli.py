@@ -23,6 +23,7 @@ import warnings
 from pathlib import Path
 
 from semiflex.jsonio import plain
+from semiflex.units import modulus_unit
 from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexError
 
 
@@ -232,23 +233,23 @@ def _load(path: str, progress=None):
     return net, rep, doc
 
 
+def _planar(net_or_spec, command: str) -> None:
+    """InputError unless ``net_or_spec`` (a network, or a configuration's spec) is planar: the
+    commands whose physics is 2D only so far."""
+    if net_or_spec.box.dim != 2:
+        raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
+                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze --what "
+                         f"partition|nonaffinity)")
+
+
 def _random_planar_spec(spec, command: str) -> None:
-    """InputError unless ``spec`` describes a random planar network (creep and rheology: the
-    labile-crosslink kinetics and the drag are planar so far)."""
+    """InputError unless ``spec`` describes a random planar network (creep, rheology and the mesh
+    refinement of converge: a [lattice] has its own mesh and no placed filaments)."""
     from semiflex.generate import NetworkSpec
 
     if not isinstance(spec, NetworkSpec):
         raise InputError(f"`semiflex {command}` needs a random network configuration, not a [lattice]")
-    if spec.box.dim != 2:
-        raise InputError(f"`semiflex {command}` handles planar networks only so far; this configuration is "
-                         f"3D (3D: generate, show, shear, stiffen, analyze --what partition|nonaffinity)")
-
-
-def _planar(net, command: str) -> None:
-    """InputError unless ``net`` is planar: the commands whose physics is 2D only so far."""
-    if net.box.dim != 2:
-        raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
-                         f"{net.box.dim}D (3D: generate, show, shear, stiffen, analyze --what partition|nonaffinity)")
+    _planar(spec, command)
 
 
 def _check_ranges(net, rep: dict, p) -> None:
@@ -285,11 +286,9 @@ def _int_in(lo: int, hi: int):
 
 
 def _generate_summary(net, rep: dict) -> dict:
-    from semiflex.affine import L_over_lambda, l_c_theory
-
     import numpy as np
 
-    from semiflex.affine import network_kind
+    from semiflex.affine import L_over_lambda, l_c_theory, measured_L_over_lc, network_kind
 
     sp = net.species[0]
     lct, eq = l_c_theory(net)
@@ -302,13 +301,12 @@ def _generate_summary(net, rep: dict) -> dict:
         S_target = sp.orientation.order_parameter
     fil_sp = np.asarray(net.filament_species)
     counts = rep.get("counts_by_species") or {s.name: int(np.sum(fil_sp == i)) for i, s in enumerate(net.species)}
-    mean_L = float(np.mean(net.filament_lengths)) if kind == "lattice" else sp.lengths.mean()
     return {
         "dim": net.box.dim, "kind": kind,
         "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks, "n_nodes": net.n_nodes,
         "n_dof": net.n_dof, "n_placed": rep.get("n_placed", rep.get("filaments")), "l_c": rep["l_c"],
         "l_c_network": rep["l_c_network"], "l_c_theory": lct, "l_c_theory_formula": eq,
-        "L_over_l_c": mean_L / rep["l_c"], "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+        "L_over_l_c": measured_L_over_lc(net, rep["l_c"]), "L_over_lambda": L_over_lambda(net, rep["l_c"]),
         "S": rep.get("S_measured", float("nan")), "S_target": S_target,
         "crosslinks_per_filament": rep.get("crosslinks_per_filament", 2.0 * net.n_crosslinks / max(1, net.n_filaments)),
         "removed": rep.get("removed", {k: rep[k] for k in ("filaments_lt2_crosslinks", "filaments_nonspanning",
@@ -473,7 +471,7 @@ def cmd_shear(args) -> int:
                 "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
-        unit = "pN/μm²" if out.get("dim") == 3 else "pN/μm"
+        unit = modulus_unit(out.get("dim", 2))
         _print_table(f"shear (moduli in {unit}, lengths in μm)", {k: out[k] for k in ["dim"] + keys}, console)
     return 0
 
@@ -545,7 +543,7 @@ def cmd_stiffen(args) -> int:
     else:
         from rich.table import Table
 
-        unit = "pN/μm²" if net.box.dim == 3 else "pN/μm"
+        unit = modulus_unit(net.box.dim)
         t = Table(title=f"{curve.control}-controlled shear (σ, K in {unit}; G0 = {curve.G0:.5g} {unit})")
         for c in ("γ", "σ", "K", "K/G0", "σ_yy/σ_xy", "stretch share of K"):
             t.add_column(c, justify="right")
@@ -580,11 +578,7 @@ def cmd_converge(args) -> int:
         raise InputError(f"semiflex converge needs a TOML config (it rebuilds the network at every mesh), "
                          f"got {args.config}")
     spec, _ = load_config(args.config)
-    from semiflex.generate import NetworkSpec
-
-    if not isinstance(spec, NetworkSpec):
-        raise InputError("semiflex converge refines the mesh of a random network; a [lattice] has one "
-                         "element per bond")
+    _random_planar_spec(spec, "converge")
     console = _console()
 
     def level_line(p):
@@ -751,7 +745,7 @@ def cmd_analyze(args) -> int:
     if args.json:
         print(json.dumps(plain(out)))
     else:
-        _console().print(f"wrote {args.output} (G = {lr.G:.6g} {'pN/μm²' if net.box.dim == 3 else 'pN/μm'})")
+        _console().print(f"wrote {args.output} (G = {lr.G:.6g} {modulus_unit(net.box.dim)})")
     return 0
 
 

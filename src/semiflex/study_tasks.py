@@ -16,7 +16,7 @@ from typing import Annotated, Callable, Literal, Optional
 import numpy as np
 from pydantic import Field
 
-from semiflex.affine import AFFINE_FORMULAS, L_over_lambda
+from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, measured_L_over_lc
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
 from semiflex.config import SHEAR_METHODS
@@ -191,8 +191,7 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
                       affine=opts["affine"])
     metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
     metrics["rigid"] = 0.0 if s.extras.get("floppy") else 1.0  # 0: spans, but G is round-off (floppy)
-    metrics["L_over_l_c"] = float(np.mean(net.filament_lengths) if metrics.get("kind") == "lattice"
-                                  else net.species[0].lengths.mean()) / float(rep["l_c"])  # measured
+    metrics["L_over_l_c"] = measured_L_over_lc(net, rep["l_c"])
     metrics["partition"] = s.partition
     for sp_name in s.partition.get("stretch", {}):
         st_ = s.partition["stretch"][sp_name]

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from semiflex.units import modulus_unit
+
 from semiflex.viz.figures import plt
 
 
@@ -41,8 +43,9 @@ def plot_stiffening(curve, title: str = "", critical=None, even=None):
         ss = np.geomspace(s[ok].min(), s[i], 20)
         ax[1].loglog(ss, k[i] * (ss / s[i]) ** 1.5, "--", color="gray", label=r"$\propto \sigma^{3/2}$")
         ax[1].axhline(G0, color="tab:orange", lw=0.8, label="G0")
-    ax[1].set_xlabel("shear stress σ (pN/μm)" if curve.stress.shape[1] == 2 else "shear stress σ (pN/μm²)")
-    ax[1].set_ylabel("K (pN/μm)" if curve.stress.shape[1] == 2 else "K (pN/μm²)")
+    unit = modulus_unit(curve.stress.shape[1])
+    ax[1].set_xlabel(f"shear stress σ ({unit})")
+    ax[1].set_ylabel(f"K ({unit})")
     ax[1].legend(fontsize=8)
     ratio = np.divide(curve.sigma_yy, curve.sigma, out=np.full_like(curve.sigma, np.nan), where=curve.sigma != 0)
     ax[2].plot(curve.gamma, ratio, "o-", ms=3, color="tab:purple",

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from semiflex.atomic import atomic_write_text
+from semiflex.units import modulus_unit
 
 LABELS = {
     "L_over_lambda": r"$\langle L\rangle/\lambda$",
@@ -187,7 +188,7 @@ def axis_label(key: str, df=None) -> str:
     volume (pN/μm²) when every run is 3D (the runs' ``dim`` metric)."""
     lab = LABELS.get(key, key)
     if key == "G" and df is not None and "dim" in df.columns and set(df["dim"].dropna().unique()) == {3}:
-        lab = r"$G$ (pN/μm²)"  # moduli per volume in 3D
+        lab = f"$G$ ({modulus_unit(3)})"  # moduli per volume in 3D
     if df is not None and "over_G_affine" in key:
         f = _formula_note(df)
         if f:
