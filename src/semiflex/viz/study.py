@@ -45,6 +45,9 @@ def aggregate(df, x: str, y: str, by=("series",)):
             d[c] = np.nan
     g = d.groupby(keys, dropna=False)
     out = g.agg(x=(x, "mean"), y=(y, "mean"), y_std=(y, "std"), n=(y, "count")).reset_index()
+    # a point whose runs have no value of x or y (a metric a series does not define, e.g. the
+    # long/short split of a monodisperse series) is not a row of the table: no NaN cells
+    out = out[out["x"].notna() & out["y"].notna() & (out["n"] > 0)]
     return out.rename(columns={"point.series": "series"})
 
 
