@@ -121,3 +121,26 @@ def test_voigt_matrix_of_the_fcc_lattice():
     V2 = lr.voigt()
     assert V2.shape == (3, 3) and V2[2, 2] == pytest.approx(lr.G, rel=1e-12)
     np.testing.assert_allclose(V2, V2.T, atol=1e-12 * np.abs(V2).max())
+
+
+def test_the_crosslink_spacing_of_a_lattice():
+    """ℓ_c from the network (the r/ℓ_c of Γ(r) and of the maps, and the build report's l_c) counts
+    each lattice site once per filament, although six FCC lines (three triangular ones) meet there
+    as several pairwise crosslinks: the undiluted pinned lattice's ℓ_c is its bond, a/√2 (FCC) and
+    a (triangular). A phantom lattice pairs the lines at a site, so a line passes some sites
+    without a crosslink, and a diluted triangular one has sites that a line passes alone: there
+    ℓ_c is longer than the bond, and the report says so (it stated the bond before)."""
+    from semiflex.analysis.nonaffinity import crosslink_spacing
+    from semiflex.generate.lattice import LatticeSpec, diluted_triangular
+
+    net, _ = diluted_fcc(3, 1.0, 1.0, (SP,), seed=1)
+    assert crosslink_spacing(net) == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
+    tri, _ = diluted_triangular(6, 0.5, 1.0, (SP,), seed=0)
+    assert crosslink_spacing(tri) == pytest.approx(0.5, rel=1e-12)
+    for kind, p, phantom, bond in (("fcc", 1.0, True, 1 / np.sqrt(2)), ("triangular", 1.0, True, 1.0),
+                                   ("triangular", 0.6, False, 1.0)):
+        n = 4 if kind == "fcc" else 12
+        spec = LatticeSpec(kind=kind, n=n, a=1.0, p=p, species=SP, seed=1, phantom=phantom)
+        lat, rep = spec.build()
+        assert rep["l_c"] == rep["l_c_network"] == crosslink_spacing(lat) > 1.01 * bond
+        assert rep["bond"] == pytest.approx(bond, rel=1e-15)

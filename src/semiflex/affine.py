@@ -123,7 +123,7 @@ def l_c_theory(net) -> tuple[float, str]:
     kind = network_kind(net)
     meta = net.meta or {}
     if kind == "lattice":
-        a = float(meta.get("a", np.nan))  # every site of a filament is a node: ℓ_c is the bond
+        a = float(meta.get("a", np.nan))  # the undiluted pinned lattice's ℓ_c: the bond (diluted or phantom: longer)
         return (a / np.sqrt(2.0) if meta.get("source") == "fcc" else a), "bond length"
     if net.box.dim == 3:
         sp = net.species[0]

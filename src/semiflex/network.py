@@ -396,6 +396,28 @@ class Network:
         o = np.lexsort((s, f))
         return f[o], s[o]
 
+    def crosslink_spacing(self) -> float:
+        """ℓ_c of the load-bearing network (μm): total first-to-last crosslink contour length over
+        the number of crosslink pairs along filaments, Σ_f (n_f − 1) (as in (A.9)), n_f counting
+        the distinct crosslink points of filament f. A lattice site where k filaments meet is one
+        point on each of them although it is stored as several pairwise crosslinks (counting the
+        entries made a lattice ℓ_c several times shorter than its bond). InputError without
+        crosslinks."""
+        f_, s_ = self.crosslink_arcs_by_filament()  # sorted by filament, then arc
+        if f_.size == 0:
+            raise InputError("the network has no crosslinks; ℓ_c is undefined")
+        distinct = np.r_[True, (f_[1:] != f_[:-1]) | (s_[1:] != s_[:-1])]
+        f_, s_ = f_[distinct], s_[distinct]
+        n = np.bincount(f_, minlength=self.n_filaments)
+        first = np.full(self.n_filaments, np.inf)
+        last = np.full(self.n_filaments, -np.inf)
+        np.minimum.at(first, f_, s_)
+        np.maximum.at(last, f_, s_)
+        m = n >= 2
+        if not m.any():
+            raise InputError("no filament has two crosslinks; ℓ_c is undefined")
+        return float((last[m] - first[m]).sum() / (n[m] - 1).sum())
+
     def validate(self, atol: float = 1e-9) -> None:
         """Check the periodic geometry: every segment's d0 joins its nodes modulo the box, to
         ``atol`` × max(1 μm, box side); and every invariant of :meth:`check_consistency`

@@ -45,18 +45,8 @@ SHEAR_DF = np.array([[0.0, 1.0], [0.0, 0.0]])
 
 # ----------------------------------------------------------------------------- helpers
 def crosslink_spacing(net) -> float:
-    """ℓ_c of the load-bearing network (μm): total first-to-last crosslink contour length over
-    the number of crosslink pairs along filaments, Σ_f (n_f − 1) (as in (A.9))."""
-    f_, s_ = net.crosslink_arcs_by_filament()
-    n = np.bincount(f_, minlength=net.n_filaments)
-    if f_.size == 0:
-        raise InputError("the network has no crosslinks; ℓ_c is undefined")
-    first = np.full(net.n_filaments, np.inf)
-    last = np.full(net.n_filaments, -np.inf)
-    np.minimum.at(first, f_, s_)
-    np.maximum.at(last, f_, s_)
-    m = n >= 2
-    return float((last[m] - first[m]).sum() / (n[m] - 1).sum())
+    """ℓ_c of the load-bearing network (μm, (A.9)): :meth:`semiflex.network.Network.crosslink_spacing`."""
+    return net.crosslink_spacing()
 
 
 def node_species_mask(net) -> np.ndarray:

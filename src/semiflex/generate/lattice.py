@@ -250,8 +250,11 @@ class LatticeSpec:
         return 3 if self.kind == "fcc" else 2
 
     def build(self, progress=None) -> tuple[Network, dict]:
-        """(network, report): the builder's counts, plus ``l_c`` = ``l_c_network`` = the bond
-        length (a crosslink at every site of a filament) and ``lattice`` (the parameters)."""
+        """(network, report): the builder's counts, plus ``l_c`` = ``l_c_network``, the crosslink
+        spacing measured on the network (:meth:`~semiflex.network.Network.crosslink_spacing`:
+        the bond where every site of a filament is a crosslink, as in the undiluted pinned
+        lattice; longer where a filament passes a site alone, as in diluted triangular lattices,
+        or unpaired, as in phantom ones), ``bond`` (μm) and ``lattice`` (the parameters)."""
         from semiflex.progress import report as report_progress
 
         report_progress(progress, "build", 0, 1, step="diluting the lattice")
@@ -266,6 +269,7 @@ class LatticeSpec:
                                           rows=self.rows, seed=self.seed, phantom=bool(self.phantom))
             bond = float(self.a)
         report_progress(progress, "build", 1, 1, step="done", n_dof=int(net.n_dof))
-        return net, {**rep, "l_c": bond, "l_c_network": bond,
+        l_c = net.crosslink_spacing()
+        return net, {**rep, "l_c": l_c, "l_c_network": l_c, "bond": bond,
                      "lattice": {"kind": self.kind, "n": int(self.n), "a": float(self.a), "p": float(self.p),
                                  "phantom": bool(self.phantom), "seed": int(self.seed)}}
