@@ -158,8 +158,6 @@ def test_show_draws_a_3d_network(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [
-    ["analyze", "{fcc}", "--what", "buckling", "-o", "{tmp}/x.png"],
-    ["analyze", "{fcc}", "--what", "map", "-o", "{tmp}/x.png"],
     ["converge", "{rods}"],
     ["converge", "{fcc}"],
     ["creep", "{rods}"],
@@ -311,7 +309,7 @@ def test_3d_filament_json_errors(tmp_path):
 
 
 def test_analyze_partition_and_nonaffinity_of_a_3d_network(tmp_path, capsys):
-    """`analyze --what partition` and `--what nonaffinity` work in 3D (the maps are refused above):
+    """`analyze --what partition` and `--what nonaffinity` work in 3D (the maps: the next test):
     the partition's fractions are those of `shear`'s partition of the same linear response, and
     Γ(r) of the undiluted lattice (an affine deformation) is zero."""
     fcc = str(_write(tmp_path, "fcc.toml", FCC.format(p=0.8)))
@@ -327,6 +325,36 @@ def test_analyze_partition_and_nonaffinity_of_a_3d_network(tmp_path, capsys):
     assert g and max(g) < 1e-20
     na8 = _run_json(capsys, "analyze", fcc, "--what", "nonaffinity", "-o", str(tmp_path / "n8.png"))
     assert max(v for v in na8["profile"]["nonaffinity"] if v is not None) > 1e-3
+
+
+def _csv_rows(path) -> list[dict]:
+    import csv
+
+    with open(path, encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_analyze_maps_of_a_3d_network(tmp_path, capsys):
+    """`analyze --what map|buckling` in 3D: z-slab figures and a CSV with one row per box of the
+    n×n×n grid (columns ix, iy, iz, x_um, y_um, z_um); the undiluted lattice deforms affinely, so
+    its Γ map is zero wherever a box has pairs, and the diluted one's is not; with
+    `--density-species` the correlation is over every box."""
+
+    full = str(_write(tmp_path, "full.toml", FCC.format(p=1.0)))
+    dil = str(_write(tmp_path, "dil.toml", FCC.format(p=0.8)))
+    a = _run_json(capsys, "analyze", full, "--what", "map", "--grid", "3", "-o", str(tmp_path / "a.png"))
+    b = _run_json(capsys, "analyze", dil, "--what", "map", "--grid", "3", "--density-species", "fibre",
+                  "-o", str(tmp_path / "b.png"))
+    rows_a, rows_b = _csv_rows(a["data"]), _csv_rows(b["data"])
+    assert len(rows_a) == len(rows_b) == 27 and list(rows_a[0])[:6] == ["ix", "iy", "iz", "x_um", "y_um", "z_um"]
+    ga = [float(r["Gamma"]) for r in rows_a if r["Gamma"]]
+    gb = [float(r["Gamma"]) for r in rows_b if r["Gamma"]]
+    assert len(ga) == 27 and max(ga) < 1e-20 and min(gb) > 1e-6
+    assert b["correlation"]["n_boxes"] == 27 and -1 <= b["correlation"]["pearson"] <= 1
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    c = _run_json(capsys, "analyze", dil, "--what", "buckling", "--grid", "3", "-o", str(tmp_path / "c.png"))
+    assert 0 < c["B_total"] <= 1 and c["G"] == _run_json(capsys, "shear", dil)["G"]
+    assert len(_csv_rows(c["data"])) == 27
 
 
 def test_show_draws_the_displacement_field(tmp_path, capsys):

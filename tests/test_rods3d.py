@@ -278,16 +278,6 @@ def test_nematic_crosslink_spacing_matches_the_tilt_averaged_closed_form():
     assert theory.mean_sin_angle_watson(0.0) == pytest.approx(np.pi / 4, rel=1e-7)
 
 
-def test_planar_analyses_refuse_a_3d_network(rods):
-    """The map and buckling analyses are planar (Γ(r) and the partition are not,
-    tests/test_analysis.py and tests/test_cli_3d.py)."""
-    from semiflex.analysis.maps import gamma_map
-
-    net, _ = rods
-    with pytest.raises(InputError, match="planar"):
-        gamma_map(net, np.zeros((net.n_nodes, 3)), linear=True, n_grid=4)
-
-
 def test_a_3d_network_is_drawn(rods, tmp_path):
     """plot_network dispatches a 3D network to the perspective drawing, which saves a figure
     with one line per segment."""

@@ -681,8 +681,6 @@ def cmd_analyze(args) -> int:
     from semiflex.solve.response import linear_response
 
     net, rep, _ = _load(args.network)
-    if args.what not in ("partition", "nonaffinity"):  # the maps are planar; Γ(r) and the partition are not
-        _planar(net, f"analyze --what {args.what}")
     m = EnergyModel(net)
     out: dict = {"what": args.what, "output": str(args.output)}
     if args.what == "partition" and args.zero_stretch:
@@ -705,7 +703,8 @@ def cmd_analyze(args) -> int:
         from semiflex.viz.analysis import plot_gamma_map
 
         gm = gamma_map(net, v, linear=True, n_grid=args.grid, species=args.species)
-        fig = plot_gamma_map(gm, net=net, overlay_species=args.density_species)
+        # 3D: z-slabs, no filament overlay (the correlation below is computed all the same)
+        fig = plot_gamma_map(gm, net=net, overlay_species=args.density_species if net.box.dim == 2 else None)
         grids = {"Gamma": gm.values, "n_pairs": gm.n_pairs}
         if args.density_species:
             corr = map_correlation(gm, length_density_map(net, args.density_species, n_grid=args.grid), net.box)
@@ -732,10 +731,11 @@ def cmd_analyze(args) -> int:
                                  f"between them), got {g1} and {g2}")
             sw = strain_sweep(m, [g1, g2])
             sw.require_converged()
-            bm = buckling_map(net, m.displacements(sw.states[0]), simple_shear(g1),
-                              m.displacements(sw.states[1]), simple_shear(g2), model=m)
+            D = net.box.dim
+            bm = buckling_map(net, m.displacements(sw.states[0]), simple_shear(g1, D),
+                              m.displacements(sw.states[1]), simple_shear(g2, D), model=m, n_grid=args.grid)
         else:
-            bm = buckling_map_linear(net, v, model=m)
+            bm = buckling_map_linear(net, v, model=m, n_grid=args.grid)
         fig = plot_buckling_map(bm)
         out["B_total"] = float(bm.B_total)
         grids = {"B": bm.B, "dE_c": bm.dE_c, "dE_tot": bm.dE_tot}
@@ -750,23 +750,26 @@ def cmd_analyze(args) -> int:
 
 
 def _write_grid_csv(path: Path, box, grids: dict) -> str:
-    """Grid maps (ny, nx; map[iy, ix] over the reference box) as CSV: one row per box with its
-    indices, centre (μm) and every map's value (full precision; empty where NaN)."""
+    """Grid maps (map[iy, ix], 3D map[iz, iy, ix], over the reference box) as CSV: one row per
+    box with its indices, centre (μm) and every map's value (full precision; empty where NaN)."""
     import csv
     import io
+    import itertools
 
     from semiflex.atomic import atomic_write_text
 
     first = next(iter(grids.values()))
-    ny, nx = first.shape
+    shape = first.shape  # (ny, nx) or (nz, ny, nx)
+    axes = "xyz"[:len(shape)]
+    h = [float(L) / n for L, n in zip(box.lengths, reversed(shape))]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["ix", "iy", "x_um", "y_um", *grids])
-    for iy in range(ny):
-        for ix in range(nx):
-            vals = [float(g[iy, ix]) for g in grids.values()]
-            w.writerow([ix, iy, repr((ix + 0.5) * box.Lx / nx), repr((iy + 0.5) * box.Ly / ny),
-                        *("" if not math.isfinite(v) else repr(v) for v in vals)])
+    w.writerow([f"i{a}" for a in axes] + [f"{a}_um" for a in axes] + list(grids))
+    for idx in itertools.product(*(range(n) for n in shape)):  # C order: x varies fastest
+        ijk = idx[::-1]
+        vals = [float(g[idx]) for g in grids.values()]
+        w.writerow([*ijk, *(repr((i + 0.5) * hk) for i, hk in zip(ijk, h)),
+                    *("" if not math.isfinite(v) else repr(v) for v in vals)])
     return atomic_write_text(path, buf.getvalue())
 
 

@@ -45,8 +45,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiflex import theory
-from semiflex.analysis.maps import correlation_function, grid_shape, grid_sum
-from semiflex.analysis.nonaffinity import SHEAR_DF, check_field, strain_of
+from semiflex.analysis.maps import box_index, correlation_function, grid_shape, grid_sum
+from semiflex.analysis.nonaffinity import check_field, strain_of
+from semiflex.box import simple_shear
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 
@@ -58,12 +59,13 @@ TOTAL = ("compressive+bend", "all")
 class BucklingMap:
     """B (5.10) per grid box and overall.
 
-    B : (ny, nx) buckling measure (NaN where ΔE_tot or the affine ratio vanishes).
-    ratio, ratio_affine : (ny, nx) ΔE_c/ΔE_tot of the network and of the affine deformation.
-    dE_c, dE_tot, dE_c_affine, dE_tot_affine : (ny, nx) energy changes per box, pN·μm
+    B : (ny, nx) buckling measure, (nz, ny, nx) in 3D (NaN where ΔE_tot or the affine ratio
+        vanishes); every map below has its shape.
+    ratio, ratio_affine : ΔE_c/ΔE_tot of the network and of the affine deformation.
+    dE_c, dE_tot, dE_c_affine, dE_tot_affine : energy changes per box, pN·μm
         (per unit strain² for ``linear``).
     B_total : B of the whole network. b_corr_distance (k,) μm, b_corr (k,): radial average of
-    the normalised autocorrelation of 1 − B; b_corr_map (ny, nx) the lag map (zero lag at [0, 0]).
+    the normalised autocorrelation of 1 − B; b_corr_map the lag map (zero lag at index 0).
     strains : (γ_a, γ_b) of the two states (``(0, 1)`` per unit strain for linear).
     """
 
@@ -129,7 +131,7 @@ def _box_energies(net, model, per, compressed, axial, total, n_grid):
 def _lengths(term, u, F):
     d = np.einsum("ab,eb->ea", F, term.d0[:, 0, :])
     d = d + np.einsum("em,emk->ek", term.weights[:, 0, :], u[term.nodes])
-    return np.hypot(d[:, 0], d[:, 1])
+    return np.linalg.norm(d, axis=1)
 
 
 def _check_modes(axial, total):
@@ -168,12 +170,12 @@ def _finish(net, dEc, dEt, dEca, dEta, axial, total, strains, linear) -> Bucklin
 
 def buckling_map(net, u_a, F_a, u_b, F_b, *, n_grid=18, model: EnergyModel | None = None,
                  axial: str = "compressive", total: str = "compressive+bend") -> BucklingMap:
-    """B (5.10) per box between two equilibrium states a → b (u (n_nodes, 2) μm, F (2, 2)),
+    """B (5.10) per box between two equilibrium states a → b (u (n_nodes, D) μm, F (D, D)),
     e.g. consecutive steps of :func:`~semiflex.protocols.shear.strain_sweep`
     (``u = model.displacements(sweep.states[i])``). Affine reference: u = 0 at F_a, F_b."""
     _check_modes(axial, total)
-    u_a = check_field(net, u_a, "u_a")
-    u_b = check_field(net, u_b, "u_b")
+    u_a = check_field(net, u_a, "u_a", planar=False)
+    u_b = check_field(net, u_b, "u_b", planar=False)
     F_a = np.asarray(F_a, float)
     F_b = np.asarray(F_b, float)
     model = EnergyModel(net) if model is None else model
@@ -197,11 +199,14 @@ def buckling_map(net, u_a, F_a, u_b, F_b, *, n_grid=18, model: EnergyModel | Non
 
 def buckling_map_linear(net, du, *, dF=None, n_grid=18, model: EnergyModel | None = None,
                         axial: str = "compressive", total: str = "compressive+bend") -> BucklingMap:
-    """B (5.10) at linear order from the per-unit-strain field du = δu/δγ (n_nodes, 2) μm
+    """B (5.10) at linear order from the per-unit-strain field du = δu/δγ (n_nodes, D) μm
     about the reference state, for strain direction dF (default simple shear), γ > 0."""
     _check_modes(axial, total)
-    du = check_field(net, du, "du")
-    dF = SHEAR_DF if dF is None else np.asarray(dF, float)
+    du = check_field(net, du, "du", planar=False)
+    D = net.box.dim
+    dF = _shear_rate(D) if dF is None else np.asarray(dF, float)
+    if dF.shape != (D, D):
+        raise InputError(f"dF must be a {D}×{D} strain direction, got shape {dF.shape}")
     model = EnergyModel(net) if model is None else model
     st = _stretch_term(model)
     x0 = model.zeros()
@@ -209,10 +214,10 @@ def buckling_map_linear(net, du, *, dF=None, n_grid=18, model: EnergyModel | Non
 
     def maps(v):
         dx = model.flatten(v - v[model.pinned])
-        per = model.quadratic_energies(x0, np.eye(2), dx, dF)
+        per = model.quadratic_energies(x0, np.eye(D), dx, dF)
         d0 = st.d0[:, 0, :]
         dd = d0 @ dF.T + np.einsum("em,emk->ek", st.weights[:, 0, :], v[st.nodes])
-        dl = np.einsum("ek,ek->e", d0, dd) / np.hypot(d0[:, 0], d0[:, 1])
+        dl = np.einsum("ek,ek->e", d0, dd) / np.linalg.norm(d0, axis=1)
         return _box_energies(net, model, per, (dl < 0).astype(float), axial, total, n_grid)
 
     Ec, Et = maps(du)
@@ -220,12 +225,17 @@ def buckling_map_linear(net, du, *, dF=None, n_grid=18, model: EnergyModel | Non
     return _finish(net, Ec, Et, Eca, Eta, axial, total, (0.0, 1.0), True)
 
 
+def _shear_rate(dim: int) -> np.ndarray:
+    """dF/dγ of simple shear along x with gradient y, (dim, dim)."""
+    return simple_shear(1.0, dim) - np.eye(dim)
+
+
 # ----------------------------------------------------------------------------- Euler thresholds
 @dataclass(frozen=True)
 class SpanThresholds:
     """Crosslink-to-crosslink spans and their affine Euler buckling strains (Sec. 5.3).
 
-    filament : (n,) chain index; length : (n,) span length ℓ, μm; midpoint : (n, 2) reference
+    filament : (n,) chain index; length : (n,) span length ℓ, μm; midpoint : (n, D) reference
     position of the span's midpoint (μm, unwrapped); gamma_c : (n,) 2π²(ℓ_b/ℓ)².
     """
 
@@ -256,12 +266,11 @@ def span_critical_strains(net) -> SpanThresholds:
 
 
 def min_critical_strain_map(net, n_grid=18) -> np.ndarray:
-    """(ny, nx) smallest γ_c of the spans whose midpoint lies in each box (inf if none)."""
+    """Smallest γ_c of the spans whose midpoint lies in each box (inf if none): a map of
+    :func:`~semiflex.analysis.maps.grid_shape` ((ny, nx); 3D (nz, ny, nx))."""
     t = span_critical_strains(net)
-    ny, nx = grid_shape(n_grid)
-    from semiflex.analysis.maps import box_index
-
-    iy, ix = box_index(net.box, t.midpoint, n_grid)
-    out = np.full(ny * nx, np.inf)
-    np.minimum.at(out, iy * nx + ix, t.gamma_c)
-    return out.reshape(ny, nx)
+    shape = grid_shape(n_grid, net.box.dim)
+    out = np.full(int(np.prod(shape)), np.inf)
+    if t.gamma_c.size:
+        np.minimum.at(out, np.ravel_multi_index(box_index(net.box, t.midpoint, n_grid), shape), t.gamma_c)
+    return out.reshape(shape)

@@ -1,11 +1,12 @@
-"""Spatial maps on an n×n grid: local non-affinity Γ (Fig. 4.5), local length density of a
-species, and their spatial correlation (Fig. 4.6).
+"""Spatial maps on an n×n grid (n×n×n in 3D): local non-affinity Γ (Fig. 4.5), local length
+density of a species, and their spatial correlation (Fig. 4.6).
 
 Grid convention (used by every map here and in :mod:`semiflex.analysis.buckling`): the
 *reference* box is divided into ny × nx equal boxes (default 18 × 18); ``map[iy, ix]``
 covers x ∈ [ix·Lx/nx, (ix+1)·Lx/nx), y ∈ [iy·Ly/ny, (iy+1)·Ly/ny), so ``imshow(map,
-origin="lower", extent=(0, Lx, 0, Ly))`` draws it in place. Positions are binned
-periodically (wrapped into the box).
+origin="lower", extent=(0, Lx, 0, Ly))`` draws it in place. In 3D the box is divided into
+nz × ny × nx boxes and ``map[iz, iy, ix]`` adds z ∈ [iz·Lz/nz, (iz+1)·Lz/nz). Positions are
+binned periodically (wrapped into the box).
 
 Local non-affinity (Fig. 4.5). As in the dissertation, Γ is computed *within each box*
 as Γ = ⟨Δθ²⟩/γ² over node pairs at one separation r (default 1.3 ℓ_c, the value of
@@ -16,7 +17,7 @@ X_i + r0/2. Δθ is :func:`~semiflex.analysis.nonaffinity.angle_deviation` (exac
 strain form, or the linearised form for per-unit-strain fields). Every node is an anchor
 (all pairs are used) unless ``max_anchors`` subsamples them (seeded).
 
-Local length density. Σ (length of the species' filament inside the box) / box area, μm⁻¹.
+Local length density. Σ (length of the species' filament inside the box) / box area, μm⁻¹ (3D: / box volume, μm⁻²).
 Each straight segment is cut exactly at the grid lines it crosses and every piece is
 deposited in the box that contains it (exact up to roundoff).
 
@@ -43,37 +44,51 @@ from semiflex.errors import InputError
 
 
 # ----------------------------------------------------------------------------- grid
-def grid_shape(n_grid) -> tuple[int, int]:
-    """(ny, nx) from an int n (n × n) or a pair (nx, ny)."""
+def grid_shape(n_grid, dim: int = 2) -> tuple:
+    """The map shape, axes reversed: (ny, nx) in 2D, (nz, ny, nx) in 3D, from an int n (n per
+    side) or per-axis counts (nx, ny) / (nx, ny, nz)."""
     if np.ndim(n_grid) == 0:
-        nx = ny = int(n_grid)
+        counts = [int(n_grid)] * dim
     else:
-        nx, ny = (int(v) for v in n_grid)
-    if nx < 1 or ny < 1:
+        counts = [int(v) for v in n_grid]
+        if len(counts) != dim:
+            raise InputError(f"a {dim}D grid needs {dim} box counts (nx, ny{', nz' if dim == 3 else ''}), "
+                             f"got {n_grid!r}")
+    if min(counts) < 1:
         raise InputError(f"grid must have at least 1 box per side, got {n_grid!r}")
-    return ny, nx
+    return tuple(reversed(counts))
 
 
-def box_index(box, X, n_grid) -> tuple[np.ndarray, np.ndarray]:
-    """(iy, ix) grid indices of positions X (..., 2), wrapped periodically."""
-    ny, nx = grid_shape(n_grid)
+def box_index(box, X, n_grid) -> tuple:
+    """Grid indices of positions X (..., D), wrapped periodically, in the map's axis order:
+    (iy, ix) in 2D, (iz, iy, ix) in 3D."""
+    shape = grid_shape(n_grid, box.dim)
     W = box.wrap(X)
-    ix = np.minimum((W[..., 0] / box.Lx * nx).astype(np.int64), nx - 1)
-    iy = np.minimum((W[..., 1] / box.Ly * ny).astype(np.int64), ny - 1)
-    return iy, ix
+    L = box.lengths
+    idx = [np.minimum((W[..., a] / L[a] * n).astype(np.int64), n - 1) for a, n in enumerate(reversed(shape))]
+    return tuple(reversed(idx))
+
+
+def _flat_index(box, X, n_grid) -> np.ndarray:
+    """Index into the raveled map (C order) of the box containing each position."""
+    return np.ravel_multi_index(box_index(box, X, n_grid), grid_shape(n_grid, box.dim))
 
 
 def grid_sum(box, X, weights, n_grid) -> np.ndarray:
-    """Σ weights per grid box of positions X (n, 2): (ny, nx)."""
-    ny, nx = grid_shape(n_grid)
-    iy, ix = box_index(box, X, n_grid)
-    return np.bincount(iy * nx + ix, weights=weights, minlength=nx * ny).reshape(ny, nx)
+    """Σ weights per grid box of positions X (n, D): a map of :func:`grid_shape`."""
+    shape = grid_shape(n_grid, box.dim)
+    return np.bincount(_flat_index(box, X, n_grid), weights=weights, minlength=int(np.prod(shape))).reshape(shape)
 
 
-def grid_centers(box, n_grid) -> tuple[np.ndarray, np.ndarray]:
-    """Box-centre coordinates (x (nx,), y (ny,)), μm."""
-    ny, nx = grid_shape(n_grid)
-    return (np.arange(nx) + 0.5) * box.Lx / nx, (np.arange(ny) + 0.5) * box.Ly / ny
+def grid_centers(box, n_grid) -> tuple:
+    """Box-centre coordinates per axis, μm: (x (nx,), y (ny,)) in 2D, (x, y, z (nz,)) in 3D."""
+    shape = grid_shape(n_grid, box.dim)
+    return tuple((np.arange(n) + 0.5) * L / n for n, L in zip(reversed(shape), box.lengths))
+
+
+def cell_measure(box, n_grid) -> float:
+    """Area (μm², 2D) or volume (μm³, 3D) of one grid box."""
+    return box.measure / float(np.prod(grid_shape(n_grid, box.dim)))
 
 
 # ----------------------------------------------------------------------------- Γ map
@@ -81,9 +96,9 @@ def grid_centers(box, n_grid) -> tuple[np.ndarray, np.ndarray]:
 class GammaMap:
     """Local non-affinity Γ per grid box (Fig. 4.5).
 
-    values : (ny, nx) Γ = ⟨Δθ²⟩/γ² of the pairs whose midpoint lies in the box (NaN where
-        fewer than ``min_pairs`` pairs); dimensionless.
-    n_pairs : (ny, nx) pairs per box.
+    values : (ny, nx) (3D: (nz, ny, nx)) Γ = ⟨Δθ²⟩/γ² of the pairs whose midpoint lies in the
+        box (NaN where fewer than ``min_pairs`` pairs); dimensionless.
+    n_pairs : pairs per box, the same shape.
     r : pair separation used, μm; rel_width : half-width of the accepted |r0| window / r.
     l_c : crosslink spacing, μm; strain : γ of the normalisation (1 for linear fields).
     species : name of the species whose nodes were used (None = all nodes).
@@ -109,11 +124,12 @@ def gamma_map(net, u, F=None, *, strain: float | None = None, linear: bool = Fal
               r: float | None = None, r_over_lc: float = 1.3, rel_width: float = 0.25,
               species=None, l_c: float | None = None, min_pairs: int = 5,
               max_anchors: int | None = None, seed: int = 0) -> GammaMap:
-    """Γ in each box of an n×n grid (Fig. 4.5; module docstring for the pair rule).
+    """Γ in each box of an n×n (3D: n×n×n) grid (Fig. 4.5; module docstring for the pair rule).
 
-    u : (n_nodes, 2) non-affine displacements (μm) at deformation F, or with ``linear=True``
-    the per-unit-strain field δu/δγ (F then unused). r defaults to ``r_over_lc``·ℓ_c."""
-    u = check_field(net, u)
+    u : (n_nodes, D) non-affine displacements (μm) at deformation F (D, D), or with
+    ``linear=True`` the per-unit-strain field δu/δγ (F then unused). r defaults to
+    ``r_over_lc``·ℓ_c."""
+    u = check_field(net, u, planar=False)
     if linear:
         g = 1.0
     else:
@@ -127,7 +143,7 @@ def gamma_map(net, u, F=None, *, strain: float | None = None, linear: bool = Fal
     r = r_over_lc * l_c if r is None else float(r)
     lo, hi = r * (1 - rel_width), r * (1 + rel_width)
     if hi >= 0.5 * net.box.lengths.min():
-        raise InputError("pair separation window reaches min(Lx, Ly)/2")
+        raise InputError("pair separation window reaches half the shortest box side")
     cand = select_nodes(net, None, species)
     X = net.box.wrap(net.positions[cand])
     tree = cKDTree(X, boxsize=net.box.lengths)
@@ -155,7 +171,8 @@ def gamma_map(net, u, F=None, *, strain: float | None = None, linear: bool = Fal
 class DensityMap:
     """Local length density of one species per grid box, μm of filament per μm² (μm⁻¹).
 
-    values : (ny, nx); total_length : Σ over the map × box area (μm); source : "network"
+    values : (ny, nx) (3D: (nz, ny, nx), μm⁻²); total_length : Σ over the map × box area
+        (μm); source : "network"
     (load-bearing chain segments) or "filaments" (full source polylines incl. dangling ends)."""
 
     values: np.ndarray
@@ -170,17 +187,16 @@ class DensityMap:
 
 
 def _deposit(box, starts, vecs, n_grid) -> np.ndarray:
-    """Exact length of straight pieces (start (n, 2), vector (n, 2), unwrapped) per grid box:
+    """Exact length of straight pieces (start (n, D), vector (n, D), unwrapped) per grid box:
     every piece is cut at the grid lines it crosses and each sub-piece, which lies in one
     box, is deposited at its (wrapped) midpoint."""
-    ny, nx = grid_shape(n_grid)
-    h = np.array([box.Lx / nx, box.Ly / ny])
+    h = box.lengths / np.array(grid_shape(n_grid, box.dim)[::-1], float)
     starts = np.asarray(starts, float)
     vecs = np.asarray(vecs, float)
     n = starts.shape[0]
     ts = [np.zeros(n), np.ones(n)]
     segs = [np.arange(n), np.arange(n)]
-    for ax in (0, 1):
+    for ax in range(box.dim):
         a = np.floor(starts[:, ax] / h[ax])
         b = np.floor((starts[:, ax] + vecs[:, ax]) / h[ax])
         lo = np.minimum(a, b).astype(np.int64)
@@ -195,18 +211,18 @@ def _deposit(box, starts, vecs, n_grid) -> np.ndarray:
     t, e = t[o], e[o]
     same = e[1:] == e[:-1]
     t1, t2, e = t[:-1][same], t[1:][same], e[:-1][same]
-    length = np.hypot(vecs[:, 0], vecs[:, 1])
+    length = np.linalg.norm(vecs, axis=1)
     mid = starts[e] + (0.5 * (t1 + t2))[:, None] * vecs[e]
     return grid_sum(box, mid, (t2 - t1) * length[e], n_grid)
 
 
 def length_density_map(net, species, *, n_grid=18, source: str = "network") -> DensityMap:
-    """Σ (length of ``species`` filament in each box) / box area, μm⁻¹ (periodic).
+    """Σ (length of ``species`` filament in each box) / box area, μm⁻¹ (3D: / box volume,
+    μm⁻²; periodic).
 
     source="network": the load-bearing chain segments (``net.segments``); "filaments": the
     full source polylines, dangling ends included."""
     si = species_index(net, species)
-    ny, nx = grid_shape(n_grid)
     if source == "network":
         nodes, d0, sfil = net.segments
         keep = net.filament_species[sfil] == si
@@ -221,9 +237,8 @@ def length_density_map(net, species, *, n_grid=18, source: str = "network") -> D
         vecs = fs.vertices[st[keep] + 1] - starts
     else:
         raise InputError(f"source must be 'network' or 'filaments', got {source!r}")
-    area = net.box.area / (nx * ny)
     lengths = _deposit(net.box, starts, vecs, n_grid)
-    return DensityMap(lengths / area, net.box, net.species[si].name, float(lengths.sum()), source)
+    return DensityMap(lengths / cell_measure(net.box, n_grid), net.box, net.species[si].name, float(lengths.sum()), source)
 
 
 # ----------------------------------------------------------------------------- correlation
@@ -235,7 +250,7 @@ class MapCorrelation:
     ci_low, ci_high : Fisher-z interval at ``confidence`` (boxes treated as independent).
     n : boxes used. distance : (k,) radial lag |Δ| (μm); function : (k,) radially averaged
     normalised cross-correlation C(|Δ|) (C(0) = pearson up to the NaN filling).
-    lag_map : (ny, nx) C(Δ) with zero lag at [0, 0] (periodic, numpy FFT order).
+    lag_map : the maps' shape, C(Δ) with zero lag at index 0 (periodic, numpy FFT order).
     """
 
     pearson: float
@@ -258,12 +273,14 @@ def fisher_interval(rho: float, n: int, confidence: float = 0.95) -> tuple[float
 
 
 def correlation_function(a, b, box, *, n_bins: int | None = None):
-    """Periodic normalised cross-correlation of two (ny, nx) maps: returns (distance (k,) μm,
-    radial average (k,), lag map (ny, nx)). NaN boxes count as the mean (δ = 0)."""
+    """Periodic normalised cross-correlation of two maps of the same shape ((ny, nx) in 2D,
+    (nz, ny, nx) in 3D): returns (distance (k,) μm, radial average (k,), lag map (the maps'
+    shape, zero lag at index 0)). NaN boxes count as the mean (δ = 0)."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
-    if a.shape != b.shape or a.ndim != 2:
-        raise InputError("maps must be 2D arrays of the same shape")
+    if a.shape != b.shape or a.ndim != box.dim:
+        raise InputError(f"maps must be {box.dim}D arrays of the same shape (one axis per box dimension), "
+                         f"got {a.shape} and {b.shape}")
     ok = np.isfinite(a) & np.isfinite(b)
     if ok.sum() < 2:
         raise InputError("fewer than 2 boxes where both maps are finite")
@@ -272,13 +289,11 @@ def correlation_function(a, b, box, *, n_bins: int | None = None):
     sa, sb = da[ok].std(), db[ok].std()
     if sa == 0 or sb == 0:
         raise InputError("a map is constant; its correlation is undefined")
-    C = np.fft.ifft2(np.conj(np.fft.fft2(da)) * np.fft.fft2(db)).real / ok.sum() / (sa * sb)
-    ny, nx = a.shape
-    hx, hy = box.Lx / nx, box.Ly / ny
-    kx = np.fft.fftfreq(nx, 1.0 / nx)
-    ky = np.fft.fftfreq(ny, 1.0 / ny)
-    D = np.hypot(kx[None, :] * hx, ky[:, None] * hy)
-    step = min(hx, hy)
+    C = np.fft.ifftn(np.conj(np.fft.fftn(da)) * np.fft.fftn(db)).real / ok.sum() / (sa * sb)
+    h = box.lengths[::-1] / np.array(a.shape, float)  # box sides in the maps' axis order
+    lags = np.meshgrid(*(np.fft.fftfreq(n, 1.0 / n) * hk for n, hk in zip(a.shape, h)), indexing="ij")
+    D = np.sqrt(sum(g * g for g in lags))
+    step = float(h.min())
     kmax = int(np.floor(D.max() / step)) + 1 if n_bins is None else int(n_bins)
     k = np.minimum(np.rint(D / step).astype(np.int64), kmax - 1)
     cnt = np.bincount(k.ravel(), minlength=kmax)

@@ -111,7 +111,6 @@ def plot_gamma_map(result, ax=None, *, net=None, overlay_species=None, log: bool
     filaments as thick white lines (the impurities of Fig. 4.5)."""
     values = np.asarray(result.values, float)
     box = result.box
-    fig, ax = _fig_ax(ax, (5.6, 4.8))
     is_gamma = hasattr(result, "rel_width")
     if log is None:
         log = is_gamma
@@ -120,6 +119,22 @@ def plot_gamma_map(result, ax=None, *, net=None, overlay_species=None, log: bool
     if log and finite.size and np.all(finite > 0):
         norm = LogNorm(vmin=vmin or finite.min(), vmax=vmax or finite.max())
         vmin = vmax = None
+    if label is None:
+        if is_gamma:
+            label = f"Γ at r = {result.r:.3g} μm ({result.r / result.l_c:.2g} ℓ_c)"
+        elif hasattr(result, "species") and hasattr(result, "total_length"):
+            unit = "μm⁻¹" if values.ndim == 2 else "μm⁻²"
+            label = f"length density of {result.species} ({unit})"
+        else:
+            label = ""
+    if values.ndim == 3:
+        if ax is not None or overlay_species is not None:
+            raise ValueError("a 3D map is drawn as z-slices in its own figure, without overlay")
+        fig = _plot_slices(values, box, cmap=cmap, norm=norm, vmin=vmin, vmax=vmax, label=label)
+        if title:
+            fig.suptitle(title)
+        return fig
+    fig, ax = _fig_ax(ax, (5.6, 4.8))
     im = ax.imshow(values, origin="lower", extent=(0, box.Lx, 0, box.Ly), cmap=cmap, norm=norm,
                    vmin=vmin, vmax=vmax, interpolation="nearest")
     if net is not None and overlay_species is not None:
@@ -130,16 +145,40 @@ def plot_gamma_map(result, ax=None, *, net=None, overlay_species=None, log: bool
         _draw_segments(ax, net, net.filament_species[sfil] == si, color="white", lw=2.2, zorder=3)
     _box_frame(ax, box)
     cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
-    if label is None:
-        if is_gamma:
-            label = f"Γ at r = {result.r:.3g} μm ({result.r / result.l_c:.2g} ℓ_c)"
-        elif hasattr(result, "species") and hasattr(result, "total_length"):
-            label = f"length density of {result.species} (μm⁻¹)"
-        else:
-            label = ""
     cb.set_label(label)
     if title:
         ax.set_title(title)
+    return fig
+
+
+def slice_indices(nz: int, n_slices: int = 4) -> list[int]:
+    """Up to ``n_slices`` evenly spaced z-slab indices of a 3D map with nz slabs."""
+    return sorted({int(k) for k in np.linspace(0, nz - 1, min(n_slices, nz)).round()})
+
+
+def _plot_slices(values, box, *, cmap, norm=None, vmin=None, vmax=None, label: str = "", n_slices: int = 4,
+                 axes=None, fig=None):
+    """A 3D map (nz, ny, nx) as z-slabs side by side, one colour scale: each panel is the
+    slab z ∈ [iz·Lz/nz, (iz+1)·Lz/nz) seen along z, drawn over the box's x–y extent."""
+    nz = values.shape[0]
+    ks = slice_indices(nz, n_slices)
+    if axes is None:
+        fig, axes = plt.subplots(1, len(ks), figsize=(3.3 * len(ks) + 1.2, 3.6), layout="constrained",
+                                 squeeze=False)
+        axes = axes[0]
+    finite = values[np.isfinite(values)]
+    if norm is None and finite.size:
+        vmin = finite.min() if vmin is None else vmin
+        vmax = finite.max() if vmax is None else vmax
+    hz = box.Lz / nz
+    im = None
+    for ax, k in zip(axes, ks):
+        im = ax.imshow(values[k], origin="lower", extent=(0, box.Lx, 0, box.Ly), cmap=cmap, norm=norm,
+                       vmin=None if norm is not None else vmin, vmax=None if norm is not None else vmax,
+                       interpolation="nearest")
+        _box_frame(ax, box)
+        ax.set_title(f"z ∈ [{k * hz:.3g}, {(k + 1) * hz:.3g}) μm", fontsize=9)
+    fig.colorbar(im, ax=list(axes), fraction=0.046, pad=0.04).set_label(label)
     return fig
 
 
@@ -282,8 +321,10 @@ def plot_buckling_map(bmap, *, title: str | None = None, clip: float = 2.0):
     box is a ratio of small energy changes and can be far outside [0, 1]); right, the
     normalised autocorrelation of 1 − B over box lags Δ (zero lag in the centre; the colour
     range is set by the non-zero lags, C(0) = 1 saturates)."""
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     box = bmap.box
+    if np.ndim(bmap.B) == 3:
+        return _plot_buckling_map_3d(bmap, title=title, clip=clip)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     im = a1.imshow(np.clip(bmap.B, -clip, clip), origin="lower", extent=(0, box.Lx, 0, box.Ly),
                    cmap="viridis", interpolation="nearest")
     _box_frame(a1, box)
@@ -306,4 +347,24 @@ def plot_buckling_map(bmap, *, title: str | None = None, clip: float = 2.0):
     a2.set_title("spatial correlation of B")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def _plot_buckling_map_3d(bmap, *, title: str | None, clip: float):
+    """3D B map: four z-slabs of B (clipped to [−clip, clip]) and the radially averaged
+    autocorrelation of 1 − B against the lag |Δ| (μm)."""
+    box = bmap.box
+    ks = slice_indices(np.shape(bmap.B)[0])
+    fig, axes = plt.subplots(1, len(ks) + 1, figsize=(3.3 * (len(ks) + 1) + 1.2, 3.6), layout="constrained",
+                             squeeze=False)
+    axes = axes[0]
+    _plot_slices(np.clip(bmap.B, -clip, clip), box, cmap="viridis", label="B (5.10)", axes=axes[:-1], fig=fig)
+    ac = axes[-1]
+    if np.size(bmap.b_corr):
+        ac.plot(bmap.b_corr_distance, bmap.b_corr, "o-", ms=3)
+    ac.axhline(0.0, color="0.6", lw=0.6)
+    ac.set_xlabel("|Δ| (μm)")
+    ac.set_ylabel("autocorrelation of 1 − B")
+    ac.set_title("spatial correlation of B", fontsize=9)
+    fig.suptitle(title or f"B per box (z-slabs); whole network B = {bmap.B_total:.3g}")
     return fig
