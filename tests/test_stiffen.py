@@ -284,7 +284,7 @@ def test_study_tasks_and_files():
     from semiflex.study import load_study
     from semiflex.study_tasks import TASKS
 
-    for name in ("critical_strain", "stiffening"):
+    for name in ("critical_strain", "critical_strain_mikado", "stiffening"):
         for preset in ("quick", "full"):
             assert load_study(files("semiflex") / "studies" / f"{name}.toml", preset).runs
     spec = spec_from_dict({"seed": 3, "box": {"W": 5.0}, "species": [
