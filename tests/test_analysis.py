@@ -451,6 +451,28 @@ def test_collapse_exponent_recovers_a_known_exponent(z0):
         collapse_exponent(Llc.ravel(), lb.ravel(), np.r_[0.0, y[1:]])
 
 
+@pytest.mark.parametrize("q0", [1.0, 2.5])
+def test_threshold_collapse_recovers_a_known_exponent(q0):
+    """Synthetic moduli on one sigmoid of X = (ℓ_b/L)(L/ℓ_c − x*)^q0 with x* = 7.5 (five bending
+    lengths, six densities just above x*, 1 % noise): the scan at the true x* finds q0; the λ form
+    (x* = 0) needs another exponent, and its best misfit is worse; data below x* are refused."""
+    from semiflex.analysis.collapse import collapse_exponent, threshold_collapse_exponent
+
+    rng = np.random.default_rng(4)
+    Llc, lb = np.meshgrid(np.linspace(9.0, 17.0, 6), [0.04, 0.02, 0.01, 0.005, 0.0025])
+    a, b = Llc.ravel(), lb.ravel()
+    x = b * (a - 7.5) ** q0
+    x = x / np.median(x)
+    y = x**2 / (x**2 + 1.0) * (1.0 + 0.01 * rng.standard_normal(x.size))
+    fit = threshold_collapse_exponent(a, b, y, 7.5)
+    assert abs(fit.z - q0) <= 0.15 and fit.z_range[0] <= q0 <= fit.z_range[1]
+    assert "7.5" in fit.variable
+    lam = collapse_exponent(a, b, y)
+    assert lam.misfit_at(lam.z) > 3 * fit.misfit_at(fit.z)
+    with pytest.raises(InputError, match="below every L/ℓ_c"):
+        threshold_collapse_exponent(a, b, y, 9.5)
+
+
 def test_nonaffinity_of_a_planar_field_in_3d_is_the_planar_one():
     """Γ(r) in 3D (the unsigned angle between deformed and affine pair vectors): nodes in the plane
     z = const of a 3D box with an in-plane field give the planar Γ(r), pair for pair, linear and
