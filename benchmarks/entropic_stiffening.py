@@ -17,15 +17,12 @@ G_γ = dσ/dγ is reported two ways: ``StrainSweep.tangent_modulus`` (central di
 the stress between the recorded strains) and the exact tangent modulus of linear response
 about each converged state (``linear_response(model, F, x)``).
 
-Solver notes. The entropic energy is +inf beyond full extension, and ``minimize_newton``
-raises on a non-finite trial energy (``EnergyModel.value_and_gradient``), so this script
-wraps the model to return E = +inf there (the Armijo test then rejects the step). For the
-same reason ``strain_sweep`` cannot be used for the entropic law: its start for each step,
-the previous x at the new F, overstretches spans whose thermal slack m L0²/(12L_p) is only
-~0.1–1 % of their length. The entropic sweep instead advances with adaptive sub-steps
-from a quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response), halving
-h while the predicted start is out of range or Newton fails, and stops when h < 1e-7
-(strain locking). Newton tolerance as in the solver (residual relative to μ̄·γ).
+Both sweeps use the package's continuation, :func:`semiflex.protocols.stiffen.strain_stiffening`
+(docs/nonlinear.md): a tangent predictor from the linear response, a Newton corrector, steps halved
+where the predicted start lies beyond an entropic span's full extension or the corrector fails.
+When the entropic network strain-locks the sweep ends (``stop_reason``) and the last equilibrium
+it reached (``gamma_reached``, ``K_reached``) is the strain-locking point γ*; the entropic sweep
+halves its steps down to 1e-7 (the package default stops at 1e-4) to approach it closely.
 
     python benchmarks/entropic_stiffening.py [--box 10] [--L-over-lc 8] [--dense-box 5]
         [--dense-L-over-lc 10] [--min-spacing 0.05] [--seed 1] [--gamma-max 0.3] [--steps 15]
@@ -51,29 +48,16 @@ from semiflex.box import simple_shear  # noqa: E402
 from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network  # noqa: E402
 from semiflex.energy.entropic import entropic_terms, matched_hookean_terms  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
-from semiflex.errors import NumericalError  # noqa: E402
-from semiflex.protocols.shear import StrainSweep, strain_sweep  # noqa: E402
-from semiflex.solve.minimize import minimize_newton  # noqa: E402
+from semiflex.protocols.shear import StrainSweep  # noqa: E402
+from semiflex.protocols.stiffen import strain_stiffening  # noqa: E402
 from semiflex.solve.response import linear_response  # noqa: E402
 from semiflex.atomic import atomic_write_text  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 KBT = 4.1e-3
+MIN_STEP_LOCK = 1e-7  # the entropic sweep creeps up to the strain-locking point in steps down to this
 LP = 17.0      # μm, F-actin
 L_FIL = 2.0    # μm
-
-
-class InfTolerantModel(EnergyModel):
-    """EnergyModel whose value_and_gradient returns E = +inf (gradient NaN) instead of raising
-    when a trial state is outside the entropic law's range, so Newton's backtracking line
-    search rejects the step. (Stopgap until minimize_newton treats non-finite trial energies
-    as failed Armijo tests itself.)"""
-
-    def value_and_gradient(self, x, F):
-        try:
-            return super().value_and_gradient(x, F)
-        except NumericalError:
-            return np.inf, np.full(self.n_free, np.nan)
 
 
 def build(box, L_over_lc, min_spacing, seed, modes):
@@ -89,95 +73,44 @@ def build(box, L_over_lc, min_spacing, seed, modes):
     return net, rep, mu_bar
 
 
-def continuation_sweep(model, gammas, tol=1e-6, log=print, verbose=False, max_wall=None):
-    """Quasi-static shear through ``gammas`` with adaptive sub-steps; start of each sub-step
-    from the quadratic predictor x + h v + h² a (v = dx/dγ from linear response, a from the
-    previous sub-step), else the linear one, halving h while the start is out of range.
-    Returns a StrainSweep over the strains reached, the exact tangent moduli there, and
-    counters."""
-    x = model.zeros()
-    g = 0.0
-    lr = linear_response(model)
-    v = model.flatten(lr.nonaffine_per_strain)
-    prev = None   # (x, γ) of the previous sub-step
-    dg = float(gammas[0])
-    steps, E, S, states, Gx, done = [], [], [], [], [], []
-    n_sub = n_rej = n_it = 0
-    t0 = time.perf_counter()
-    for gt in gammas:
-        r = None
-        while g < gt - 1e-14:
-            if max_wall is not None and time.perf_counter() - t0 > max_wall:
-                log(f"    stopped at γ = {g:.4f}: wall-time cap {max_wall:g} s")
-                break
-            if dg < 1e-7:
-                log(f"    stopped at γ = {g:.4f}: step size below 1e-7")
-                break
-            step = min(dg, gt - g)
-            F = simple_shear(g + step)
-            cands = [x + step * v]
-            if prev is not None:
-                h1 = g - prev[1]
-                acc = (prev[0] - x + h1 * v) / h1 ** 2
-                cands.insert(0, cands[0] + step * step * acc)
-            xp = next((c for c in cands if np.isfinite(model.energy(c, F))), None)
-            if xp is None:
-                if verbose:
-                    log(f"      γ = {g + step:.6f} (Δγ = {step:.2e}): predictor out of range")
-                dg = 0.5 * step
-                n_rej += 1
-                continue
-            r = minimize_newton(model, F, xp, tol=tol)
-            n_it += r.iterations
-            if verbose:
-                log(f"      γ = {g + step:.6f} (Δγ = {step:.2e}): {r.message}, {r.iterations} it, "
-                    f"residual {r.residual:.2e}")
-            if not r.converged:
-                dg = 0.5 * step
-                n_rej += 1
-                continue
-            prev = (x, g)
-            x, g = r.x, g + step
-            n_sub += 1
-            lr = linear_response(model, F, x)
-            v = model.flatten(lr.nonaffine_per_strain)
-            dg = 1.5 * step
-        if g < gt - 1e-14:
-            break
-        F = simple_shear(g)
-        done.append(gt)
-        steps.append(r)
-        states.append(x)
-        E.append(model.energy(x, F))
-        S.append(float(model.gradient_F(x, F)[0, 1]) / model.area)
-        Gx.append(lr.G)
-        log(f"    γ = {g:.3f}  G_γ = {lr.G:.5g} pN/μm  residual {r.residual:.2e} ({n_sub} sub-steps, "
-            f"{n_rej} rejected, {n_it} Newton iterations, {time.perf_counter() - t0:.1f} s)")
-    sw = StrainSweep(np.asarray(done, float), np.array(E), np.array(S), model.area, 0.0,
-                     tuple(steps), tuple(states))
-    return sw, np.array(Gx), dict(substeps=n_sub, rejected=n_rej, newton_iterations=n_it,
-                                  wall_s=time.perf_counter() - t0, gamma_reached=float(g),
-                                  G_reached=float(lr.G), x_reached=x)
+def continuation_sweep(model, gammas, tol=1e-6, log=print, min_step=1e-4):
+    """Quasi-static shear through ``gammas`` by the package's continuation
+    (:func:`semiflex.protocols.stiffen.strain_stiffening`: tangent predictor, Newton corrector,
+    step halving, snap acceptance), with the exact tangent modulus K at every recorded strain.
+    Returns a StrainSweep over the strains reached (for the finite-difference dσ/dγ), K there,
+    and counters with the last equilibrium reached (beyond the last recorded strain where the
+    entropic network strain-locks; ``min_step`` is the smallest step before the branch is given
+    up, so it sets how closely γ* is approached)."""
+    c = strain_stiffening(model, gammas, tol=tol, keep_states=True, min_step=min_step)
+    for g, K in zip(c.gamma, c.K):
+        log(f"    γ = {g:.3f}  G_γ = {K:.5g} pN/μm")
+    if not c.converged:
+        log(f"    stopped: {c.stop_reason}")
+    log(f"    {c.substeps} sub-steps, {c.rejected} rejected, {c.snaps} snaps, {c.newton_iterations} Newton "
+        f"iterations, {c.wall_s:.1f} s")
+    sw = StrainSweep(c.gamma, c.energy, c.sigma, model.area, 0.0, (), c.states)
+    return sw, c.K, dict(substeps=c.substeps, rejected=c.rejected, snaps=c.snaps,
+                         newton_iterations=c.newton_iterations, wall_s=c.wall_s, gamma_reached=c.gamma_reached,
+                         G_reached=c.K_reached, x_reached=c.state_reached, stop_reason=c.stop_reason)
 
 
 def run_config(box, L_over_lc, min_spacing, seed, gammas, tol, modes, log=print):
     """Entropic and matched-Hookean sweeps of one network; returns a dict of results."""
     net, rep, mu_bar = build(box, L_over_lc, min_spacing, seed, modes)
-    me = InfTolerantModel(net, terms=entropic_terms(net, KBT, modes))
-    mh = InfTolerantModel(net, terms=matched_hookean_terms(net, KBT, modes))
+    me = EnergyModel(net, terms=entropic_terms(net, KBT, modes))
+    mh = EnergyModel(net, terms=matched_hookean_terms(net, KBT, modes))
     st = me.terms[0]
     G0e, G0h = linear_response(me).G, linear_response(mh).G
     log(f"network box {box:g} μm, L/ℓc {L_over_lc:g}: {net.n_filaments} filaments, {net.n_nodes} nodes, "
         f"{st.n_elements} spans; L0 median {np.median(st.L0):.4f} μm; μ = k0·L0 median {mu_bar:.4g} pN; "
         f"G_0 = {G0e:.6g} (entropic) / {G0h:.6g} (Hookean) pN/μm")
     log("  entropic (continuation):")
-    swe, Ge, info = continuation_sweep(me, gammas, tol, log=log)
-    log("  Hookean (strain_sweep):")
-    t0 = time.perf_counter()
-    swh = strain_sweep(mh, gammas, method="newton", tol=tol)
-    Gh = np.array([linear_response(mh, simple_shear(g), x).G for g, x in zip(gammas, swh.states)])
-    t_h = time.perf_counter() - t0
-    log("    " + ", ".join(f"{g:.2f}: {G:.4g}" for g, G in zip(gammas, Gh)) + f" pN/μm ({t_h:.1f} s)")
+    swe, Ge, info = continuation_sweep(me, gammas, tol, log=log, min_step=MIN_STEP_LOCK)
+    log("  Hookean (continuation):")
+    swh, Gh, info_h = continuation_sweep(mh, gammas, tol, log=log)
+    if swh.gammas.size != gammas.size:
+        raise SystemExit(f"the Hookean sweep ended early: {info_h['stop_reason']}")
+    t_h = info_h["wall_s"]
     # state at the largest strain reached by the entropic sweep
     gr = info["gamma_reached"]
     F = simple_shear(gr)
@@ -250,7 +183,7 @@ def _section(title, r, tol):
     gr = info["gamma_reached"]
     ge = r["swe"].gammas
     reached = (f"reached γ = {gr:.4f} (all {len(r['swh'].gammas)} strains)" if len(ge) == len(r["swh"].gammas)
-               else f"stopped at γ = {gr:.4f} (step size < 1e-7): the network is strain-locked there")
+               else f"stopped at γ = {gr:.4f}: the network is strain-locked there ({info['stop_reason']})")
     return f"""## {title}
 
 * Network: box {r['box']:g} μm, L/ℓ_c target {r['L_over_lc']:g} (ℓ_c of all crossings {rep.l_c:.4f} μm),
@@ -261,7 +194,7 @@ def _section(title, r, tol):
 * G_0 = {r['G0e']:.6g} pN/μm (entropic), {r['G0h']:.6g} pN/μm (Hookean): relative difference
   {abs(r['G0e'] / r['G0h'] - 1):.1e}.
 * Entropic sweep: {reached}; {info['substeps']} accepted sub-steps, {info['rejected']} rejected,
-  {info['newton_iterations']} Newton iterations, {info['wall_s']:.1f} s. Hookean `strain_sweep`: {r['t_h']:.1f} s
+  {info['newton_iterations']} Newton iterations, {info['wall_s']:.1f} s. Hookean continuation: {r['t_h']:.1f} s
   (incl. linear responses). Newton tol {tol:g}.
 
 G_γ/G_0 with G_0 = {r['G0e']:.6g} pN/μm ("exact": linear response about each converged state; "dσ/dγ":
@@ -295,7 +228,7 @@ def _reading(name, r):
                 f"tension-bearing set of spans is at full extension (max (ℓ − L0)/(L_arc − L0) = "
                 f"{np.nanmax(r['ext']):.6f}, max tension {np.nanmax(r['tau']):.3g} pN), the last equilibrium "
                 f"has G_γ/G_0 ~ {r['info']['G_reached'] / r['G0e']:.0e} (near-singular Hessian: order of "
-                f"magnitude only), and sub-steps down to Δγ = 1e-7 no longer converge. The pure entropic law "
+                f"magnitude only), and the continuation finds no equilibrium beyond it. The pure entropic law "
                 f"has no enthalpic backbone compliance to take over. The Hookean network goes on to "
                 f"G_γ/G_0 = {r['Gh'][-1] / r['G0e']:.3g} at γ = {gh[-1]:.2f}.")
     return txt
@@ -418,16 +351,14 @@ compressed spans saturate at their Euler load −κπ²/L², so compression is s
 entropic network can be slightly softer at intermediate strains, where stiffening is still mostly
 geometric: bending → stretching). The planar law has half the slack of the printed 3D one and twice
 its small-force stiffness, so the same network stiffens more and locks earlier with m = 1 (with the
-default arguments, 2026-12-17: `--transverse-modes 2` gives G_γ/G_0 = 27.4 instead of 30.1 for network A
+default arguments, rerun 2026-12-24 on the package continuation: `--transverse-modes 2` gives G_γ/G_0 = 27.4 instead of 30.1 for network A
 at γ = 0.3 and strain locking of network B at γ* ≈ 0.1144 instead of 0.1098).
 
 ## Solver notes
 
-* `minimize_newton` raises on a non-finite trial energy (via `EnergyModel.value_and_gradient`); the
-  script wraps the model to return +inf instead so the Armijo backtracking rejects overstretched trial
-  points. `strain_sweep` is used for the Hookean law; for the entropic law its start for each step (the
-  previous x at the new F) overstretches spans, so the script uses adaptive continuation from a
-  quadratic tangent predictor (x + hv + h²a, v = dx/dγ from linear response).
+* Both laws are swept by `semiflex.protocols.stiffen.strain_stiffening` (tangent predictor, Newton
+  corrector, step halving where the predicted start overstretches a span or Newton fails); G_γ is
+  its exact K, the linear response about each equilibrium.
 
 {DERIVATION}"""
     atomic_write_text(a.out_md, md)

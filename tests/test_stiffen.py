@@ -13,6 +13,7 @@ import pytest
 
 from networks import TINY_TOML
 from semiflex import Monodisperse, Species
+from semiflex.box import simple_shear
 from semiflex.config import spec_from_dict
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
@@ -185,9 +186,17 @@ def test_branch_end_is_reported_not_hidden(tiny, monkeypatch):
         return r
 
     monkeypatch.setattr(stiffen, "minimize_newton", dies)
-    c = strain_stiffening(tiny, strain_grid(0.3, 3), min_step=1e-3)
+    c = strain_stiffening(tiny, strain_grid(0.3, 3), min_step=1e-3, keep_states=True)
     assert not c.converged and "branch ends" in c.stop_reason
     assert c.gamma.tolist() == [pytest.approx(0.1)]
+    # the last equilibrium reached lies between the last recorded strain and the failing one; it is
+    # an equilibrium there, and its K is the linear response about it
+    assert 0.1 < c.gamma_reached <= 0.15 + 1e-12
+    assert c.gamma_reached == pytest.approx(float(c.stop_reason.split("beyond γ = ")[1].split(" ")[0]), rel=1e-5)
+    F = simple_shear(c.gamma_reached)
+    assert np.abs(tiny.value_and_gradient(c.state_reached, F)[1]).max() < 1e-5 * max(sp.mu for sp in tiny.network.species)
+    assert c.K_reached == pytest.approx(linear_response(tiny, F, c.state_reached).G, rel=1e-9)
+    assert c.to_dict()["gamma_reached"] == c.gamma_reached
 
 
 def test_critical_strain_brackets_the_onset():

@@ -156,6 +156,9 @@ class StiffeningCurve:
     stop_reason : why the sweep ended ("" when all were reached).
     substeps, rejected, snaps, newton_iterations : continuation counters (snaps: places where
     the branch ended and one unpredicted relaxation found a new equilibrium).
+    gamma_reached, K_reached : the strain and K of the last equilibrium the continuation reached,
+    beyond the last recorded point when the sweep stopped early (where an entropic network
+    strain-locks); state_reached : its DOF vector (with ``keep_states``).
     """
 
     gamma: np.ndarray
@@ -182,6 +185,9 @@ class StiffeningCurve:
     phi: float = 0.0
     director: float = 0.0
     states: tuple = field(default=(), repr=False)
+    gamma_reached: float = float("nan")
+    K_reached: float = float("nan")
+    state_reached: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def sigma_xx(self) -> np.ndarray:
@@ -229,7 +235,8 @@ class StiffeningCurve:
              "converged": self.converged, "stop_reason": self.stop_reason, "n_dof": self.n_dof,
              "points_requested": int(self.requested.size), "points_reached": int(self.gamma.size),
              "substeps": self.substeps, "rejected": self.rejected, "snaps": self.snaps,
-             "newton_iterations": self.newton_iterations, "wall_s": self.wall_s, "phi": self.phi}
+             "newton_iterations": self.newton_iterations, "wall_s": self.wall_s, "phi": self.phi,
+             "gamma_reached": self.gamma_reached, "K_reached": self.K_reached}
         if self.sigma_zz is not None:
             d["sigma_zz"] = self.sigma_zz.tolist()
         return d
@@ -279,7 +286,8 @@ class _Recorder:
             rms=float(np.sqrt(np.mean(np.einsum("ij,ij->i", u, u)))), x=x))
 
     def curve(self, *, G0, G0_born, control, requested, converged, stop_reason, counters, wall,
-              phi, director, keep_states) -> StiffeningCurve:
+              phi, director, keep_states, reached) -> StiffeningCurve:
+        """``reached``: (γ, K, x) of the last equilibrium the continuation reached."""
         r = self.rows
         names = sorted({k for row in r for k in row["parts"]}) if r else []
         D = self.model.dim
@@ -294,7 +302,8 @@ class _Recorder:
             control=control, requested=np.asarray(requested, float), converged=bool(converged),
             stop_reason=stop_reason, n_dof=int(self.model.n_free), wall_s=wall, phi=float(phi),
             director=float(director), states=tuple(w["x"] for w in r) if keep_states else (),
-            **counters)
+            gamma_reached=float(reached[0]), K_reached=float(reached[1]),
+            state_reached=np.array(reached[2]) if keep_states else None, **counters)
 
 
 class _Branch:
@@ -468,7 +477,8 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     ceiling = why.startswith("stress ceiling")
     return rec.curve(G0=G0, G0_born=G0b, control="strain", requested=gammas,
                      converged=(done == gammas.size) or ceiling, stop_reason=why, counters=br.counters,
-                     wall=time.perf_counter() - t0, phi=phi, director=director, keep_states=keep_states)
+                     wall=time.perf_counter() - t0, phi=phi, director=director, keep_states=keep_states,
+                     reached=(sign * br.g, br.lr.along(t, m), br.x))
 
 
 def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", solver=None,
@@ -546,7 +556,7 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
                sigma=float(st))
     return rec.curve(G0=G0, G0_born=G0b, control="stress", requested=sig, converged=len(rec.rows) == sig.size,
                      stop_reason=why, counters=counters, wall=time.perf_counter() - t0, phi=0.0, director=0.0,
-                     keep_states=keep_states)
+                     keep_states=keep_states, reached=(g, lr.along(t, m), x))
 
 
 @dataclass(frozen=True)
