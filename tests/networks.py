@@ -1,4 +1,4 @@
-"""Network configurations shared by several test files (TOML text, parsed by semiflex.config)."""
+"""Networks shared by several test files: configurations as TOML text (parsed by semiflex.config), and builders."""
 
 #: a 4 μm box of 2 μm F-actin-like filaments at L/λ = 4, pins: about a second to build and shear
 TINY_TOML = """
@@ -14,3 +14,30 @@ density = { L_over_lambda = 4.0 }
 [crosslinks]
 mode = "pin"
 """
+
+
+def lifted_planar_network(Lz: float):
+    """A 2D Mikado network (3 μm box, L/λ = 6, seed 3, one interior node per span) and the same
+    network lifted into a 3D box of height Lz (μm) at z = Lz/2: (net2, model2, linear response 2,
+    net3, model3). The lifted bond vectors get a zero z component; net3 carries what the energy,
+    the response and the maps read (nodes, species, box, positions)."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.energy.model import EnergyModel
+    from semiflex.generate import Density, NetworkSpec, build_network
+    from semiflex.solve.response import linear_response
+
+    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
+    net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),), seed=3,
+                                        max_segment_lb=0, interior_nodes=1))
+    m2 = EnergyModel(net2)
+    lift = [dataclasses.replace(t, d0=np.concatenate([t.d0, np.zeros(t.d0.shape[:2] + (1,))], axis=2))
+            for t in m2.terms]
+    net3 = SimpleNamespace(n_nodes=net2.n_nodes, filament_nodes=net2.filament_nodes, species=net2.species,
+                           box=Box(net2.box.Lx, net2.box.Ly, Lz),
+                           positions=np.c_[net2.positions, np.full(net2.n_nodes, 0.5 * Lz)])
+    return net2, m2, linear_response(m2), net3, EnergyModel(net3, lift, pinned=m2.pinned)

@@ -265,22 +265,10 @@ def test_a_planar_network_in_3d_gives_the_2d_shear_modulus():
     """A 2D network lifted into a 3D box (z = 0, box height Lz): in-plane and out-of-plane
     motions decouple at the flat state, so the 3D linear response's C_xyxy times Lz equals the
     2D G (the out-of-plane zero modes are handled by the pseudo-inverse)."""
-    import dataclasses
+    from networks import lifted_planar_network
 
-    from semiflex import Monodisperse, Species
-    from semiflex.generate import Density, NetworkSpec, build_network
-
-    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
-    net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),), seed=3,
-                                        max_segment_lb=0, interior_nodes=1))
-    m2 = EnergyModel(net2)
-    lr2 = linear_response(m2)
     Lz = 0.7
-    lift = [dataclasses.replace(t, d0=np.concatenate([t.d0, np.zeros(t.d0.shape[:2] + (1,))], axis=2))
-            for t in m2.terms]
-    net3 = SimpleNamespace(n_nodes=net2.n_nodes, filament_nodes=net2.filament_nodes,
-                           box=Box(net2.box.Lx, net2.box.Ly, Lz), species=net2.species)
-    m3 = EnergyModel(net3, lift, pinned=m2.pinned)
+    net2, m2, lr2, net3, m3 = lifted_planar_network(Lz)
     # the 2D generator's straight filaments have turning angles of round-off size (~1e-14 rad),
     # which the 3D law takes as straight (θ0 = 0): at x = 0 the forces are ~1e-13 pN, which the
     # equilibrium test (relative to μ·max|F − I|, floored at F = I) counts as 1e-2; relaxed,

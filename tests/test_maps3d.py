@@ -4,11 +4,9 @@ network lifted into a 3D box with one z-slab gives the 2D maps)."""
 
 from __future__ import annotations
 
-import dataclasses
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
+from networks import lifted_planar_network
 
 from semiflex.analysis.buckling import buckling_map_linear, min_critical_strain_map
 from semiflex.analysis.maps import (_deposit, box_index, correlation_function, gamma_map, grid_centers,
@@ -74,21 +72,7 @@ def test_the_3d_correlation_of_a_plane_wave():
 def lifted():
     """A 2D Mikado network and the same network lifted into a 3D box (z = 0.75, height 1.5 μm),
     its model and its relaxed flat state (see tests/test_dimension_generic.py)."""
-    from semiflex import Monodisperse, Species
-    from semiflex.generate import Density, NetworkSpec, build_network
-
-    sp = Species.from_bending_length("actin", 1.0, 0.05, Monodisperse(2.0))
-    net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),), seed=3,
-                                        max_segment_lb=0, interior_nodes=1))
-    m2 = EnergyModel(net2)
-    lr2 = linear_response(m2)
-    Lz = 1.5
-    lift = [dataclasses.replace(t, d0=np.concatenate([t.d0, np.zeros(t.d0.shape[:2] + (1,))], axis=2))
-            for t in m2.terms]
-    net3 = SimpleNamespace(n_nodes=net2.n_nodes, filament_nodes=net2.filament_nodes, species=net2.species,
-                           box=Box(net2.box.Lx, net2.box.Ly, Lz),
-                           positions=np.c_[net2.positions, np.full(net2.n_nodes, 0.5 * Lz)])
-    m3 = EnergyModel(net3, lift, pinned=m2.pinned)
+    net2, m2, lr2, net3, m3 = lifted_planar_network(1.5)
     r = minimize_newton(m3, np.eye(3), tol=1e-12)
     return net2, m2, lr2, net3, m3, r.x
 
