@@ -259,3 +259,24 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
     assert "--no-run --any-code" in text
     assert main(["reproduce", str(p), "--results", str(res), "--any-code"]) != 0
     assert "needs --no-run" in capsys.readouterr().err
+
+
+def test_a_log_curve_plot_breaks_at_non_positive_values_and_says_so(tmp_path, monkeypatch):
+    """A differential modulus can be negative; on a log y axis such points are left out of the
+    line (NaN) and counted in the legend, instead of a line dropping off the axis."""
+    from types import SimpleNamespace
+
+    import semiflex.viz.study as vs
+
+    arrays = {("A", 1, 1): {"g": [0.1, 0.2, 0.3], "K": [1.0, -0.5, 2.0]},
+              ("A", 1, 2): {"g": [0.1, 0.2, 0.3], "K": [1.0, 0.0, 3.0]}}
+    df = table({"A": {1: [0.0, 0.0]}}, arrays=arrays)
+    study = SimpleNamespace(plot={"kind": "curves", "x": "g", "y": "K", "logy": True}, figure="", title="t",
+                            preset="quick")
+    seen = {}
+    monkeypatch.setattr(vs, "_save", lambda fig, prefix: seen.setdefault("fig", fig) and [])
+    vs.plot_study(study, df, tmp_path / "x")
+    ax = seen["fig"].axes[0]
+    ys = [line.get_ydata() for line in ax.get_lines() if len(line.get_ydata()) == 3]
+    assert len(ys) == 2 and all(np.isnan(y[1]) for y in ys) and ys[1][2] == 3.0
+    assert "2 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]

@@ -84,14 +84,23 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     if not len(done) or (kind != "curves" and any(c not in done.columns for c in cols)):
         ax.text(0.5, 0.5, "no runs done yet", ha="center", va="center", transform=ax.transAxes)
     elif kind == "curves":
-        # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas)
+        # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas); on a log
+        # y axis a value ≤ 0 (a differential modulus can be negative) breaks the curve, and the
+        # legend counts them, instead of a line diving off the axis as if to zero
+        hidden = 0
         for series, grp in done.groupby("point.series", sort=False) if len(done) else []:
             for i, (_, r) in enumerate(grp.iterrows()):
                 xs, ys = r.get("_arrays", {}).get(x), r.get("_arrays", {}).get(y)
                 if xs is None or ys is None:
                     continue
+                ys = np.asarray(ys, float)
+                if spec.get("logy"):
+                    hidden += int(np.sum(ys <= 0))
+                    ys = np.where(ys > 0, ys, np.nan)
                 ax.plot(xs, ys, marker=".", color=f"C{list(done['point.series'].unique()).index(series) % 10}",
                         label=str(series) if i == 0 else None, alpha=0.8)
+        if hidden:
+            ax.plot([], [], " ", label=f"{hidden} points ≤ 0 not shown (log axis)")
         ax.legend(fontsize=8)
     elif kind == "contour":
         z = spec.get("z", "G_over_G_affine")
