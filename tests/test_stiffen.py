@@ -17,7 +17,7 @@ from semiflex.box import simple_shear
 from semiflex.config import spec_from_dict
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
-from semiflex.generate import build_network
+from semiflex.generate import build_from_spec, build_network
 from semiflex.generate.lattice import diluted_triangular, line_period
 from semiflex.protocols import stiffen
 from semiflex.protocols.stiffen import critical_strain, prestress_sweep, strain_grid, strain_stiffening
@@ -286,8 +286,8 @@ def test_negative_strains_and_the_even_normal_stress(tiny):
 
 
 def test_study_tasks_and_files():
-    """The shipped studies load with both presets; the lattice task builds its lattice from the
-    options and the configuration's species and seed; the entropic law runs in the stiffen task."""
+    """The shipped studies load with both presets; the stiffen task runs on a [lattice]
+    configuration (its lattice, species and seed) and with the entropic law."""
     from importlib.resources import files
 
     from semiflex.study import load_study
@@ -296,13 +296,14 @@ def test_study_tasks_and_files():
     for name in ("critical_strain", "critical_strain_mikado", "stiffening"):
         for preset in ("quick", "full"):
             assert load_study(files("semiflex") / "studies" / f"{name}.toml", preset).runs
-    spec = spec_from_dict({"seed": 3, "box": {"W": 5.0}, "species": [
-        {"name": "b", "mu": 1.0, "l_b": 0.01, "lengths": {"kind": "mono", "L": 1.0}, "density": {"L_over_lc": 8.0}}]})
-    t = TASKS["lattice_stiffen"]
-    m = t.run(None, None, spec, t.parse_options({"n": 12, "p": 0.6, "max_strain": 0.4, "points": 16,
-                                                 "critical": True}))
-    net, _ = diluted_triangular(12, 1.0, 0.6, spec.species, seed=3)
-    assert m["n_dof"] == EnergyModel(net).n_free and m["z_lattice"] == pytest.approx(3.6)
+    # the stiffen task on a [lattice] configuration sweeps the lattice that LatticeSpec builds
+    lat = spec_from_dict({"seed": 3, "lattice": {"kind": "triangular", "n": 12, "a": 1.0, "p": 0.6},
+                          "species": [{"name": "b", "mu": 1.0, "l_b": 0.01}]})
+    lnet, lrep = build_from_spec(lat)
+    t = TASKS["stiffen"]
+    m = t.run(lnet, lrep, lat, t.parse_options({"max_strain": 0.4, "points": 16, "critical": True}))
+    net, _ = diluted_triangular(12, 1.0, 0.6, [lat.species], seed=3)
+    assert m["n_dof"] == EnergyModel(net).n_free == EnergyModel(lnet).n_free
     assert 0 < m["gamma_c"] < 0.4 and len(m["K"]) == 16
     doc = {"seed": 1, "box": {"W": 4.0}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
            "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 8.0}}],

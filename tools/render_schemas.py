@@ -32,7 +32,11 @@ def tables() -> dict:
 def rendered(text: str) -> str:
     from semiflex.schema import json_schema
 
-    for name, model in tables().items():
+    known = tables()
+    stale = sorted(set(re.findall(r"<!-- schema:([\w.]+) -->", text)) - set(known))
+    if stale:  # a table that no longer exists (a removed task) must not keep its schema in the docs
+        raise SystemExit(f"{FORMATS}: schema blocks of tables that no longer exist: {', '.join(stale)}")
+    for name, model in known.items():
         pat = re.compile(rf"(<!-- schema:{re.escape(name)} -->\n).*?(<!-- /schema:{re.escape(name)} -->)", re.S)
         if not pat.search(text):
             raise SystemExit(f"{FORMATS}: no <!-- schema:{name} --> … <!-- /schema:{name} --> block")

@@ -353,21 +353,6 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     return out
 
 
-def lattice_stiffen_metrics(spec, opts: dict) -> dict:
-    """``lattice_stiffen``: the ``stiffen`` sweep of a diluted triangular lattice
-    (:func:`semiflex.generate.lattice.diluted_triangular`: ``n`` sites per row of spacing ``a``
-    μm, bond occupation ``p``, ``phantom``) of the configuration's first species (μ, κ) and seed;
-    the configuration's lengths, density and box are not used. Adds ``p`` and the nominal
-    ``z_lattice`` = 6p to the metrics of :func:`stiffen_metrics`."""
-    from semiflex.generate.lattice import diluted_triangular
-
-    net, _ = diluted_triangular(opts["n"], opts["a"], opts["p"], spec.species[:1], seed=spec.seed,
-                                phantom=opts["phantom"])
-    out = _stiffen_curves(net, opts)
-    out.update(p=float(opts["p"]), z_lattice=6.0 * float(opts["p"]), l_b=float(spec.species[0].l_b))
-    return out
-
-
 # ----------------------------------------------------------------------------- typed options
 Strain = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 Angle = Annotated[float, Field(ge=-2 * np.pi, le=2 * np.pi, allow_inf_nan=False)]
@@ -430,15 +415,6 @@ class StiffenOptions(Table):
                                                 "entropic force–extension (2.16) of each span (κ, k_BT)")
 
 
-class LatticeStiffenOptions(StiffenOptions):
-    """Task ``lattice_stiffen``: the ``stiffen`` sweep of a diluted triangular lattice."""
-
-    n: Annotated[int, Field(ge=3, le=2000)] = Field(16, description="sites per row")
-    a: Annotated[float, Field(gt=0, le=1e3, allow_inf_nan=False)] = Field(1.0, description="bond length, μm")
-    p: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(0.6, description="bond occupation probability")
-    phantom: bool = Field(False, description="pair the filaments at each site (binary crosslinks)")
-
-
 class NoOptions(Table):
     """A task that reads no options."""
 
@@ -479,6 +455,4 @@ TASKS: dict = {t.name: t for t in (
     Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts)),
     Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions),
     Task("stiffen", stiffen_metrics, StiffenOptions),
-    Task("lattice_stiffen", lambda net, rep, spec, opts: lattice_stiffen_metrics(spec, opts), LatticeStiffenOptions,
-         builds_network=False),
 )}
