@@ -222,20 +222,52 @@ def test_lattice_configuration_errors(text, match):
         build_from_spec(spec_from_dict(tomllib.loads(text)))
 
 
-def test_creep_and_rheology_refuse_a_3d_configuration(tmp_path, capsys):
-    """The kinetics are planar so far: a valid [creep] / [rheology] file with a 3D box is refused
-    before anything runs or is written."""
+def test_creep_and_labile_rheology_refuse_a_3d_configuration(tmp_path, capsys):
+    """The kinetics are planar so far: a valid [creep] file, or a [rheology] with labile
+    crosslinks ([rheology.kinetics]), with a 3D box is refused before anything runs or is written."""
     from pathlib import Path
 
     ex = Path(__file__).parent.parent / "examples"
-    for name, cmd in (("creep.toml", "creep"), ("rheology.toml", "rheology")):
-        text = (ex / name).read_text(encoding="utf-8").replace("[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1)
-        cfg = _write(tmp_path, name, text)
+    rheo = (ex / "rheology.toml").read_text(encoding="utf-8").replace('mode = "pin"', 'mode = "spring"\nk = 10.0\n[discretization]\nmax_segment = 0.1')
+    for name, cmd, text, says in (
+            ("creep.toml", "creep", (ex / "creep.toml").read_text(encoding="utf-8"), "planar networks only"),
+            ("rheology.toml", "rheology", rheo + "\n[rheology.kinetics]\nk_off = 1.0\n", "random planar network")):
+        cfg = _write(tmp_path, name, text.replace("[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1))
         capsys.readouterr()
         assert main([cmd, str(cfg), "--json"]) == 2
         err = capsys.readouterr().err
-        assert "planar networks only" in err and "3D" in err, err
+        assert says in err and "3D" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["creep.toml", "rheology.toml"]
+
+
+RHEO = """
+[rheology]
+omega = { lo = 1.0e-2, hi = 1.0e3, n = 3 }
+amplitude = 1.0e-4
+steps_per_cycle = 64
+relaxation = false
+[rheology.drag]
+eta = 1.0e-3
+diameter = 0.007
+"""
+
+
+def test_rheology_of_3d_and_lattice_networks_with_permanent_crosslinks(tmp_path, capsys):
+    """`semiflex rheology` with permanent crosslinks on a diluted FCC lattice (3D) and a
+    triangular one: G′ at the lowest frequency is `shear`'s G (the static limit, 1e-6), the
+    time-domain G* agrees with the exact frequency-domain one, G″ grows with ω, and the moduli
+    are per volume in 3D (dim 3, the figure labelled pN/μm²)."""
+    for name, text in (("fcc.toml", FCC.format(p=0.8)), ("tri.toml", TRI.replace("p = 1.0", "p = 0.8"))):
+        cfg = str(_write(tmp_path, name, text + RHEO))
+        png = tmp_path / (name + ".png")
+        out = _run_json(capsys, "rheology", cfg, "--plot", str(png))
+        G = _run_json(capsys, "shear", cfg)["G"]
+        pts = out["points"]
+        assert pts[0]["G_storage"] == pytest.approx(G, rel=1e-6)
+        assert out["G_static"] == pytest.approx(G, rel=1e-12)
+        assert out["max_rel_diff_time_vs_frequency"] < 1e-2
+        assert pts[0]["G_loss"] < pts[1]["G_loss"] < pts[2]["G_loss"]
+        assert out["dim"] == (3 if name == "fcc.toml" else 2) and png.stat().st_size > 10_000
 
 
 # ----------------------------------------------------------------------------- filament JSON in 3D

@@ -238,8 +238,8 @@ def _planar(net_or_spec, command: str) -> None:
     commands whose physics is 2D only so far."""
     if net_or_spec.box.dim != 2:
         raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
-                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze --what "
-                         f"partition|nonaffinity)")
+                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze, and rheology "
+                         f"with permanent crosslinks)")
 
 
 def _random_planar_spec(spec, command: str) -> None:
@@ -833,7 +833,7 @@ def cmd_rheology(args) -> int:
     """Oscillatory rheology G′(ω), G″(ω) with viscous drag (Sec. 7.2), relaxation G(t)."""
     import dataclasses
 
-    from semiflex.generate import build_network
+    from semiflex.generate import build_from_spec
     from semiflex.protocols.rheology import load_rheology_config, run_rheology, validate_omegas
 
     from semiflex.config import read_toml
@@ -842,8 +842,7 @@ def cmd_rheology(args) -> int:
         raise InputError(f"{args.config}: has no [rheology] table, so it does not say what to measure "
                          f"(frequencies, amplitude, drag); copy the table of examples/rheology.toml "
                          f"(a sweep of 7 frequencies takes minutes on 1e4 DOF)")
-    spec, cfg = load_rheology_config(args.config)
-    _random_planar_spec(spec, "rheology")
+    spec, cfg = load_rheology_config(args.config)  # any network with permanent crosslinks; labile: planar
     if args.omega:
         cfg = dataclasses.replace(cfg, omegas=validate_omegas(args.omega))
     if args.amplitude is not None:
@@ -854,7 +853,7 @@ def cmd_rheology(args) -> int:
         cfg = dataclasses.replace(cfg, control=args.control)
     console = _console()
     with _progress_bars(args) as bars:
-        net, _ = build_network(spec, progress=bars)
+        net, _ = build_from_spec(spec, progress=bars)
         out = run_rheology(net, cfg, progress=bars)
     pts = out.pop("_points")
     if args.plot:
@@ -869,7 +868,8 @@ def cmd_rheology(args) -> int:
         return 0
     from rich.table import Table
 
-    t = Table(title=f"oscillatory shear ({cfg.control} control, amplitude {cfg.amplitude:g}); moduli pN/μm")
+    t = Table(title=f"oscillatory shear ({cfg.control} control, amplitude {cfg.amplitude:g}); moduli "
+                    f"{modulus_unit(net.box.dim)}")
     for c in ("ω rad/s", "G′", "G″", "tan δ", "exact G′", "exact G″", "transient cycles", "wall s"):
         t.add_column(c)
     fd = out.get("frequency_domain")

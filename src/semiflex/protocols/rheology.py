@@ -22,7 +22,7 @@ Example (``examples/rheology.toml``)::
     kBT = 4.1e-3                # pN·μm
     seed = 1
 
-Units: μm, pN, s; moduli are 2D (pN/μm).
+Units: μm, pN, s; moduli pN/μm in 2D, pN/μm² in 3D (``dim`` in the summary).
 """
 
 from __future__ import annotations
@@ -157,7 +157,10 @@ def rheology_config_from_dict(d: dict) -> RheologyConfig:
 
 
 def load_rheology_config(path):
-    """(NetworkSpec, RheologyConfig) from a TOML file with network tables and [rheology]."""
+    """(spec, RheologyConfig) from a TOML file with network tables and [rheology]: the spec is a
+    NetworkSpec (planar or 3D) or a LatticeSpec (:func:`semiflex.generate.build_from_spec`).
+    Permanent crosslinks work in any of them; labile ones ([rheology.kinetics]) need a random
+    planar spring network (the kinetics is 2D so far)."""
     from pathlib import Path
 
     from semiflex.config import read_toml, spec_from_dict
@@ -169,8 +172,14 @@ def load_rheology_config(path):
         cfg = rheology_config_from_dict(doc.get(TABLE, {}))
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-    if cfg.kinetics is not None and spec.crosslinks.mode != "spring":
-        raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need [crosslinks] mode = \"spring\"")
+    if cfg.kinetics is not None:
+        from semiflex.generate import NetworkSpec
+
+        if not isinstance(spec, NetworkSpec) or spec.box.dim != 2:
+            raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need a random planar network (the "
+                              "kinetics is 2D so far); permanent crosslinks work in 3D and on a [lattice]")
+        if spec.crosslinks.mode != "spring":
+            raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need [crosslinks] mode = \"spring\"")
     return spec, cfg
 
 
@@ -216,7 +225,8 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
     t0 = time.perf_counter()
     field_, model = make_field(net, cfg)
     D = drag_matrix(model, _drag(net, cfg.drag))
-    out: dict = {"n_dof": model.n_free, "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks,
+    out: dict = {"dim": net.box.dim, "n_dof": model.n_free, "n_filaments": net.n_filaments,
+                 "n_crosslinks": net.n_crosslinks,
                  "control": cfg.control, "amplitude": cfg.amplitude, "labile": cfg.kinetics is not None,
                  "drag": _drag(net, cfg.drag).to_dict()}
     try:

@@ -1,11 +1,12 @@
 """Rheology figures: G′, G″ vs ω (log–log), Lissajous loops, relaxation modulus G(t).
 Each function returns the Figure; save with :func:`semiflex.viz.figures.save_figure` (atomic).
-Moduli in pN/μm (2D), ω in rad/s, t in s."""
+Moduli in pN/μm (2D) or pN/μm² (3D: a summary's ``dim``), ω in rad/s, t in s."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from semiflex.units import modulus_unit
 from semiflex.viz.figures import plt
 
 __all__ = ["plot_spectrum", "plot_lissajous", "plot_relaxation", "plot_rheology", "plot_labile_spectra",
@@ -25,7 +26,8 @@ def plot_spectrum(summary: dict, ax=None, *, label_suffix=""):
     if fd:
         ax.loglog(w, np.abs(fd["G_storage"]), "-", color="tab:blue", lw=1, label="G′ exact (R1)")
         ax.loglog(w, np.abs(fd["G_loss"]), "-", color="tab:red", lw=1, label="G″ exact (R1)")
-    return _finish(ax, fig, summary, "affine (Born) modulus", "ω (rad/s)", "G′, G″ (pN/μm)")
+    return _finish(ax, fig, summary, "affine (Born) modulus", "ω (rad/s)",
+                   f"G′, G″ ({modulus_unit(summary.get('dim', 2))})")
 
 
 def _finish(ax, fig, summary, born_label, xlabel, ylabel):
@@ -65,7 +67,8 @@ def plot_relaxation(summary: dict, ax=None):
     r = summary["relaxation"]
     t, G = np.asarray(r["t"]), np.asarray(r["G"])
     ax.semilogx(t[1:], G[1:], "-", color="tab:purple", label="G(t), step strain")
-    return _finish(ax, fig, summary, "affine (Born) modulus, t = 0⁺", "t (s)", "G(t) (pN/μm)")
+    return _finish(ax, fig, summary, "affine (Born) modulus, t = 0⁺", "t (s)",
+                   f"G(t) ({modulus_unit(summary.get('dim', 2))})")
 
 
 def plot_rheology(summary: dict, *, title: str | None = None):
