@@ -400,3 +400,21 @@ def test_show_draws_the_displacement_field(tmp_path, capsys):
     assert b["G"] == _run_json(capsys, "shear", dil)["G"]
     c = _run_json(capsys, "show", str(_write(tmp_path, "p.toml", PLANAR)), "--displacement", "-o", str(tmp_path / "c.png"))
     assert c["nonaffine_rms"] > 0 and (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_task_command_runs_a_registered_task(tmp_path, capsys):
+    """`semiflex task NAME CONFIG`: the study registry from the command line. The linear task's G
+    is `shear`'s; options are TOML values checked by the task's schema (a misspelt or mistyped
+    one is refused, exit 2); the stiffen task returns its curves."""
+    cfg = str(_write(tmp_path, "fcc.toml", FCC.format(p=0.8)))
+    lin = _run_json(capsys, "task", "linear", cfg)
+    assert lin["task"] == "linear" and lin["G"] == _run_json(capsys, "shear", cfg)["G"]
+    assert lin["task_options"]["method"] == "linear" and "study_code_sha256" in lin["provenance"]
+    st = _run_json(capsys, "task", "stiffen", cfg, "--option", "max_strain=0.05", "--option", "points=2")
+    assert len(st["K"]) == 2 and st["K_over_G0"][0] == pytest.approx(st["K"][0] / st["G0"])
+    for bad, says in ((["--option", "gamma=0.1"], "unknown key"), (["--option", "gammas=0.1"], "valid list"),
+                      (["--option", "gammas"], "KEY=VALUE")):
+        capsys.readouterr()
+        assert main(["task", "sweep", cfg, *bad]) == 2
+        assert says in capsys.readouterr().err
+    assert main(["task", "bogus", cfg]) == 2 and "the tasks: linear" in capsys.readouterr().err

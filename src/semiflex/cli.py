@@ -567,6 +567,59 @@ def cmd_stiffen(args) -> int:
     return 0
 
 
+def _task_options(pairs) -> dict:
+    """``--option KEY=VALUE`` pairs as a task-options table: each VALUE is read as a TOML value
+    (``0.05``, ``true``, ``[0.001, 0.002]``, ``"log"``), and a bare word that is not one
+    (``linear``) as that string; the task's schema then checks names, types and bounds."""
+    import tomllib
+
+    out: dict = {}
+    for item in pairs or ():
+        key, sep, val = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise InputError(f"--option needs KEY=VALUE, got {item!r}")
+        if key in out:
+            raise InputError(f"--option {key} is given twice")
+        try:
+            out[key] = tomllib.loads(f"v = {val.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = val.strip()
+    return out
+
+
+def cmd_task(args) -> int:
+    """One registered study task (semiflex.study_tasks.TASKS) on one configuration, outside a
+    study: the metrics a study run of that task would store."""
+    from semiflex.config import load_config
+    from semiflex.generate import build_from_spec
+    from semiflex.provenance import provenance, study_code_identity
+    from semiflex.study_tasks import TASKS
+
+    if args.name not in TASKS:
+        raise InputError(f"unknown task {args.name!r}; the tasks: {', '.join(TASKS)}")
+    task = TASKS[args.name]
+    opts = task.parse_options(_task_options(args.option), where="--option")
+    spec, _ = load_config(Path(args.config))
+    t0 = time.perf_counter()
+    net = rep = None
+    with _progress_bars(args) as bars:
+        if task.builds_network:
+            try:
+                net, rep = build_from_spec(spec, progress=bars)
+            except InputError as exc:
+                raise (exc if str(args.config) in str(exc) else InputError(f"{args.config}: {exc}")) from None
+        metrics = task.run(net, rep, spec, opts)
+    out = {"task": task.name, "config": str(args.config), "task_options": opts, **metrics,
+           "wall_s": time.perf_counter() - t0, "provenance": provenance(study_code_sha256=study_code_identity())}
+    if args.json:
+        print(json.dumps(plain(out)))
+        return 0
+    scalars = {k: v for k, v in out.items() if not isinstance(v, (dict, list, tuple)) and v is not None}
+    _print_table(f"semiflex task {task.name}: {args.config} (lists: --json)", scalars, _console())
+    return 0
+
+
 def cmd_converge(args) -> int:
     """Refine the mesh of one network until G changes by less than --tol; print the table."""
     from rich.table import Table
@@ -1238,6 +1291,21 @@ def build_parser() -> argparse.ArgumentParser:
                     help="no mesh above this many DOF (≈ 2.3 kB each for the linear response)")
     cv.add_argument("--json", action="store_true", help="print one JSON object")
     cv.set_defaults(func=cmd_converge, _inputs=("config",))
+
+    tk = sub.add_parser("task", help="one study task (linear, sweep, stiffen, …) on one configuration",
+                        description="Run one task of the study registry on a TOML configuration and print "
+                                    "the metrics a study run would store (lists with --json).",
+                        epilog=_examples("semiflex task linear examples/mono.toml",
+                                         "semiflex task stiffen examples/fcc_diluted.toml --option max_strain=0.2 "
+                                         "--option critical=true --json",
+                                         "semiflex task nonaffinity examples/composite.toml --option "
+                                         "density_species=mt --option grid=12"))
+    tk.add_argument("name", help="the task (semiflex.study_tasks.TASKS; its options: docs/formats.md)")
+    tk.add_argument("config", help="network configuration (TOML)")
+    tk.add_argument("--option", action="append", metavar="KEY=VALUE",
+                    help="a task option (repeatable); VALUE is read as TOML, a bare word as a string")
+    tk.add_argument("--json", action="store_true", help="print one JSON object")
+    tk.set_defaults(func=cmd_task, _inputs=("config",))
 
     d = sub.add_parser("demo", help="build a network near the crossover, shear it, write a figure",
                        epilog=_examples("semiflex demo -o demo.png", "semiflex demo --L-over-lambda 3 --box 10 -o sparse.png"))
