@@ -144,3 +144,49 @@ def test_the_crosslink_spacing_of_a_lattice():
         lat, rep = spec.build()
         assert rep["l_c"] == rep["l_c_network"] == crosslink_spacing(lat) > 1.01 * bond
         assert rep["bond"] == pytest.approx(bond, rel=1e-15)
+
+
+def test_a_central_force_species_is_the_lattice_without_bending(tmp_path, capsys):
+    """κ = 0 (``l_b = 0`` or ``kappa = 0``): a central-force species. Its network has no bending
+    term, so its model is the stretching-only one (the same G to 1e-12 as dropping the bending
+    term of the same lattice); from a [lattice] configuration it is floppy below the
+    central-force threshold (G = 0, exit 0, ``rigid`` false) and rigid above; random and
+    imported networks and the entropic law refuse it."""
+    import json
+    import tomllib
+
+    from semiflex.cli import main
+    from semiflex.config import spec_from_dict
+    from semiflex.energy.entropic import entropic_terms
+    from semiflex.generate import Density, NetworkSpec
+
+    c0 = Species("c", 1.0, 0.0, Monodisperse(1.0))
+    assert c0.central and c0.l_b == 0.0 and not SP.central
+    assert Species.from_bending_length("c", 1.0, 0.0, Monodisperse(1.0)) == c0
+    assert Species.from_dict({"name": "c", "mu": 1.0, "l_b": 0, "lengths": {"kind": "mono", "L": 1.0}}) == c0
+    with pytest.raises(InputError, match="Lp"):
+        Species.from_dict({"name": "c", "mu": 1.0, "Lp": 0.0, "lengths": {"kind": "mono", "L": 1.0}})
+    for p in (1.0, 0.6):
+        a, _ = diluted_fcc(4, 1.0, p, (c0,), seed=3)
+        b, _ = diluted_fcc(4, 1.0, p, (Species("c", 1.0, 1e-3, Monodisperse(1.0)),), seed=3)
+        m = EnergyModel(a)
+        assert [t.name for t in m.terms] == ["stretch"]
+        assert linear_response(m).G == pytest.approx(linear_response(_central(b)).G, rel=1e-12)
+    with pytest.raises(InputError, match="floppy"):
+        from semiflex import Box
+
+        NetworkSpec(Box.square(5.0), (c0,), (Density(L_over_lc=10.0),))
+    with pytest.raises(InputError, match="bending stiffness"):
+        entropic_terms(a)
+    text = '[lattice]\nkind = "fcc"\nn = 5\na = 1.0\np = {p}\n[[species]]\nname = "c"\nmu = 1.0\nl_b = 0.0\n'
+    out = {}
+    for p in (0.45, 0.7):
+        f = tmp_path / f"c{p}.toml"
+        f.write_text(text.format(p=p), encoding="utf-8")
+        capsys.readouterr()
+        assert main(["shear", str(f), "--json"]) == 0
+        out[p] = json.loads(capsys.readouterr().out)
+        spec = spec_from_dict(tomllib.loads(text.format(p=p)))
+        assert spec.species.central
+    assert out[0.45]["G"] == 0.0 and out[0.45]["rigid"] is False and out[0.45]["bend_fraction"] == 0.0
+    assert out[0.7]["G"] > 0.1 and out[0.7]["rigid"] is True

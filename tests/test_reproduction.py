@@ -280,3 +280,22 @@ def test_a_log_curve_plot_breaks_at_non_positive_values_and_says_so(tmp_path, mo
     ys = [line.get_ydata() for line in ax.get_lines() if len(line.get_ydata()) == 3]
     assert len(ys) == 2 and all(np.isnan(y[1]) for y in ys) and ys[1][2] == 3.0
     assert "2 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_a_log_line_plot_leaves_out_zero_means(tmp_path, monkeypatch):
+    """A floppy network's G = 0 has no place on a log axis: the point is left out of its series'
+    line and counted in the legend (it used to draw the line down off the axis)."""
+    from types import SimpleNamespace
+
+    import semiflex.viz.study as vs
+
+    df = table({"A": {1: [0.0, 0.0], 2: [1.0, 1.2], 3: [2.0, 2.2]}})
+    study = SimpleNamespace(plot={"kind": "line", "x": "xm", "y": "m", "logy": True}, figure="", title="t",
+                            preset="quick")
+    seen = {}
+    monkeypatch.setattr(vs, "_save", lambda fig, prefix: seen.setdefault("fig", fig) and [])
+    vs.plot_study(study, df, tmp_path / "x")
+    ax = seen["fig"].axes[0]
+    drawn = [list(line.get_xdata()) for line in ax.get_lines() if len(line.get_xdata())]
+    assert drawn and all(xs == [2.0, 3.0] for xs in drawn)  # the line and its error-bar caps
+    assert "1 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]

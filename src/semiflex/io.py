@@ -326,9 +326,13 @@ def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species,
                 ctx.fail(f"species[{i}].lengths", "required when no filament is of this species")
             d["lengths"] = {"kind": "mono", "L": float(np.mean(mine))}
         try:
-            out.append(Species.from_dict(d))
+            sp = Species.from_dict(d)
         except (ValueError, TypeError) as exc:  # InputError is a ValueError
             ctx.fail(f"species[{i}]", str(exc))
+        if sp.central:
+            ctx.fail(f"species[{i}]", "kappa = 0 (central forces) is for [lattice] configurations; an imported "
+                                      "network needs a bending stiffness (its mesh rule is in units of l_b)")
+        out.append(sp)
     return tuple(out)
 
 

@@ -72,7 +72,7 @@ LIMITS: dict[str, Limit] = {
         "bending length ℓ_b = sqrt(κ/μ) (from kappa, l_b or Lp)", 1e-7, 1e4, "μm",
         "float64 headroom of κ = μ ℓ_b²",
         "float64 headroom for κ = μ ℓ_b² (ℓ_b = 1e200 overflowed); the ratios lb_over_L and "
-        "lb_over_lc below are the binding ones"),
+        "lb_over_lc below are the binding ones; exactly 0 is a central-force species ([lattice] only)"),
     "lb_over_L": Limit(
         "ℓ_b/⟨L⟩ of a species", 1e-8, 30.0, "",
         "needed for ℓ_b/ℓ_c in [1e-4, 100] in a network that spans the box",
@@ -195,6 +195,8 @@ def check_lb_over_lc(species, l_c: float, where: str = "network") -> None:
     if not (math.isfinite(lc) and lc > 0):
         raise InputError(f"{where}: mean crosslink spacing l_c must be a positive length in μm, got {l_c!r}")
     for s in species:
+        if getattr(s, "central", False):  # κ = 0: no bending, no ratio to bound
+            continue
         r = s.l_b / lc
         if not LIMITS["lb_over_lc"].contains(r):
             lim = LIMITS["lb_over_lc"]

@@ -351,7 +351,10 @@ class Species:
     ----------
     name : label used in crosslink rules and reports.
     mu : stretching modulus μ, pN.
-    kappa : bending modulus κ, pN·μm² (κ = L_p k_BT, 2.7; see ``from_persistence_length``).
+    kappa : bending modulus κ, pN·μm² (κ = L_p k_BT, 2.7; see ``from_persistence_length``);
+        exactly 0 for central-force filaments (:attr:`central`): a diluted lattice without
+        bending; random networks (Mikado, 3D rods, imported filaments) refuse it (they are floppy
+        without bending, and their mesh rule is in units of ℓ_b).
     lengths : length distribution.
     orientation : orientation distribution (default isotropic).
     kBT : thermal energy k_BT, pN·μm, at which L_p = κ/k_BT is quoted (default room temperature,
@@ -369,8 +372,14 @@ class Species:
         if not isinstance(self.name, str) or not self.name:
             raise InputError(f"species name must be a non-empty string, got {self.name!r}")
         object.__setattr__(self, "mu", limits.check("mu", self.mu, f"species {self.name!r}: mu"))
-        object.__setattr__(self, "kappa", _positive(f"species {self.name!r}: kappa", self.kappa))
+        if isinstance(self.kappa, (int, float, np.floating, np.integer)) and not isinstance(self.kappa, bool) \
+                and float(self.kappa) == 0.0:
+            object.__setattr__(self, "kappa", 0.0)  # central forces: no bending term, no ℓ_b ranges
+        else:
+            object.__setattr__(self, "kappa", _positive(f"species {self.name!r}: kappa", self.kappa))
         object.__setattr__(self, "kBT", _positive(f"species {self.name!r}: kBT", self.kBT))
+        if self.central:
+            return
         # the ranges of docs/formats.md ("Physical ranges"): ℓ_b, then ℓ_b/⟨L⟩
         lb = limits.check("l_b", np.sqrt(self.kappa / self.mu),
                           f"species {self.name!r}: l_b = sqrt(kappa/mu) = sqrt({self.kappa:g}/{self.mu:g})")
@@ -380,7 +389,9 @@ class Species:
 
     @classmethod
     def from_bending_length(cls, name: str, mu: float, l_b: float, lengths, orientation=Isotropic()):
-        """Species with κ = μ ℓ_b² (ℓ_b = sqrt(κ/μ), Sec. 2.1.3)."""
+        """Species with κ = μ ℓ_b² (ℓ_b = sqrt(κ/μ), Sec. 2.1.3); ℓ_b = 0 exactly: central forces."""
+        if isinstance(l_b, (int, float, np.floating, np.integer)) and not isinstance(l_b, bool) and float(l_b) == 0.0:
+            return cls(name, limits.check("mu", mu, f"species {name!r}: mu"), 0.0, lengths, orientation)
         l_b = limits.check("l_b", l_b, f"species {name!r}: l_b")  # before squaring: no overflow
         mu = limits.check("mu", mu, f"species {name!r}: mu")
         return cls(name, mu, mu * l_b ** 2, lengths, orientation)
@@ -396,8 +407,13 @@ class Species:
 
     @property
     def l_b(self) -> float:
-        """Bending length ℓ_b = sqrt(κ/μ), μm."""
+        """Bending length ℓ_b = sqrt(κ/μ), μm (0 for central forces)."""
         return float(np.sqrt(self.kappa / self.mu))
+
+    @property
+    def central(self) -> bool:
+        """κ = 0: central-force filaments (stretching only; no bending term)."""
+        return self.kappa == 0.0
 
     @property
     def persistence_length(self) -> float:

@@ -659,6 +659,10 @@ def entropic_terms(net, kBT: float | None = None, transverse_modes: int = TRANSV
     crosslink terms are unchanged. The force–extension of a span does not depend on the number
     of interior nodes. ``kBT`` (pN·μm): one value for every segment, or None (default): each
     segment at its species' ``Species.kBT``."""
+    central = [s.name for s in net.species if s.kappa == 0]
+    if central:
+        raise InputError(f"the entropic law needs a bending stiffness (L_p = κ/k_BT > 0); species {central} "
+                         f"have κ = 0 (central forces)")
     terms = list(network_terms(net))
     i = _stretch_index(terms)
     kappa = np.array([s.kappa for s in net.species])[terms[i].group]

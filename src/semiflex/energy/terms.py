@@ -311,7 +311,8 @@ class CentralCrosslinkSpring(HookeanStretch):
 
 def network_terms(net) -> list[Term]:
     """The energy terms of a :class:`~semiflex.network.Network`: stretching and bending of
-    every filament (species moduli), plus crosslink springs for spring networks."""
+    every filament (species moduli; no bending for a central-force species, κ = 0), plus
+    crosslink springs for spring networks."""
     terms: list[Term] = []
     mu = np.array([s.mu for s in net.species])
     kappa = np.array([s.kappa for s in net.species])
@@ -321,6 +322,9 @@ def network_terms(net) -> list[Term]:
     terms.append(HookeanStretch(nodes=snodes, weights=np.broadcast_to([[-1.0, 1.0]], (n, 1, 2)),
                                 d0=sd0[:, None, :], group=sgroup, mu=mu[sgroup]))
     bnodes, bd0, bfil = net.bends
+    bent = kappa[net.filament_species[bfil]] > 0  # central-force species (κ = 0) have no bending elements
+    if not bent.all():
+        bnodes, bd0, bfil = bnodes[bent], bd0[bent], bfil[bent]
     if bnodes.shape[0]:
         bgroup = net.filament_species[bfil]
         nb = bnodes.shape[0]

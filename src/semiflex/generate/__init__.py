@@ -261,6 +261,11 @@ class NetworkSpec:
         names = [s.name for s in self.species]
         if len(set(names)) != len(names):
             raise InputError(f"species names must be unique, got {names}")
+        for sp in self.species:
+            if sp.central:
+                raise InputError(f"species {sp.name!r} has no bending stiffness (kappa = 0): a random network "
+                                 f"of such filaments is floppy, and its mesh rule is in units of l_b; central "
+                                 f"forces are for a [lattice]")
         if self.max_segment is not None and not (self.max_segment > 0):
             raise InputError(f"discretization.max_segment must be a positive length (μm), got {self.max_segment}")
         if int(self.interior_nodes) < 0:

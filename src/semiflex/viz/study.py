@@ -118,10 +118,16 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
         ax.legend(loc="upper right", fontsize=8)
     else:
         agg = aggregate(done, x, y)
+        hidden = 0
         for series, grp in agg.groupby("series", sort=False):
             grp = grp.sort_values("x")
+            if spec.get("logy"):  # a mean ≤ 0 (a floppy network's G = 0) has no place on a log axis
+                hidden += int((grp["y"] <= 0).sum())
+                grp = grp[grp["y"] > 0]
             ax.errorbar(grp["x"], grp["y"], yerr=grp["y_std"].fillna(0), marker="o", ms=4, capsize=2,
                         label=str(series))
+        if hidden:
+            ax.plot([], [], " ", label=f"{hidden} points ≤ 0 not shown (log axis)")
         failed = df[df["status"] == "failed"] if len(df) else df
         if len(failed) and spec.get("show_failed", True):
             ax.plot([], [], "v", color="gray", label=f"{len(failed)} runs not rigid / failed")
