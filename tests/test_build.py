@@ -890,7 +890,7 @@ BAD = [
     (lambda: FilamentSet.straight(Box.square(3.0), [[0.0, 0.0]], [0.0], [-1.0], [0]), "lengths"),
     (lambda: Species("a", 0.0, 1.0, Monodisperse(1.0)), "mu"),
     (lambda: Species("a", 1.0, -1.0, Monodisperse(1.0)), "kappa"),
-    (lambda: Species.from_bending_length("a", 1.0, 0.0, Monodisperse(1.0)), "l_b"),
+    (lambda: Species.from_bending_length("a", 1.0, -0.01, Monodisperse(1.0)), "l_b"),  # 0: central forces
     (lambda: Box(0.0, 1.0), "Lx"),
     (lambda: Box(1.0, -2.0), "Ly"),
     (lambda: Box.square(-3.0), "Lx"),

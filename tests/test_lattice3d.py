@@ -190,3 +190,28 @@ def test_a_central_force_species_is_the_lattice_without_bending(tmp_path, capsys
         assert spec.species.central
     assert out[0.45]["G"] == 0.0 and out[0.45]["rigid"] is False and out[0.45]["bend_fraction"] == 0.0
     assert out[0.7]["G"] > 0.1 and out[0.7]["rigid"] is True
+
+
+def test_simple_cubic_lattice_is_floppy_in_shear_and_stiff_along_its_axes(tmp_path, capsys):
+    """The diluted SC builder (``[lattice] kind = "sc"``): n³ nodes, 3n³ bonds of length a; with
+    freely rotating pins the undiluted lattice has a zero-energy shear mode, reported as G = 0
+    (floppy, not a round-off modulus), while C_xxxx = C_yyyy = C_zzzz = μ/a² (a bond k = μ/a per
+    a² of cross-section) exactly; `shear` from a configuration says the same."""
+    import json
+
+    from semiflex.cli import main
+    from semiflex.generate.lattice3d import diluted_sc
+
+    for a in (1.0, 0.4):
+        net, rep = diluted_sc(3, a, 1.0, (SP,), seed=0)
+        assert net.n_nodes == 27 and rep["bonds"] == rep["bonds_present"] == 81 and net.box.Lz == 3 * a
+        lr = linear_response(EnergyModel(net))
+        assert lr.G == 0.0 and lr.G_born == 0.0  # exactly: the affine shear stretches no bond to first order
+        C = lr.C
+        np.testing.assert_allclose([C[0, 0, 0, 0], C[1, 1, 1, 1], C[2, 2, 2, 2]], SP.mu / a**2, rtol=1e-10)
+    f = tmp_path / "sc.toml"
+    f.write_text('[lattice]\nkind = "sc"\nn = 4\na = 1.0\np = 1.0\n[[species]]\nname = "f"\nmu = 2.0\n'
+                 'l_b = 0.05\n', encoding="utf-8")
+    assert main(["shear", str(f), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["G"] == 0.0 and out["rigid"] is False and out["dim"] == 3 and out["kind"] == "lattice"

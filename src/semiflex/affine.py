@@ -21,7 +21,7 @@ from semiflex import limits, theory
 
 
 #: meta["source"] of the diluted lattices (:mod:`semiflex.generate.lattice`, ``lattice3d``)
-LATTICE_SOURCES = ("triangular", "fcc")
+LATTICE_SOURCES = ("triangular", "fcc", "sc")
 
 
 def network_kind(net) -> str:

@@ -36,7 +36,7 @@ formula (3D.5), ``L_over_lambda`` is planar only)::
 A diluted lattice instead of a random network (no [box], [crosslinks], [discretization])::
 
     [lattice]
-    kind = "fcc"                # or "triangular" (2D)
+    kind = "fcc"                # or "sc" (simple cubic), "triangular" (2D)
     n = 6                       # cells per side (fcc) or sites per row (triangular)
     a = 1.0                     # lattice constant, μm
     p = 0.8                     # bond occupation probability

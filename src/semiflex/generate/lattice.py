@@ -198,17 +198,18 @@ def diluted_triangular(n: int, a: float, p: float, species, *, rows: int | None 
                            meta={"source": "triangular", "n_sites_row": n, "rows": rows, "a": float(a)})
 
 
-LATTICE_KINDS = ("triangular", "fcc")
+LATTICE_KINDS = ("triangular", "fcc", "sc")
 
 
 @dataclass(frozen=True)
 class LatticeSpec:
     """A diluted lattice network as a configuration describes it (``[lattice]`` in a TOML file).
 
-    kind : "triangular" (2D, :func:`diluted_triangular`; box n·a × rows·a√3/2) or "fcc" (3D,
-        :func:`semiflex.generate.lattice3d.diluted_fcc`; a cube of n cells of side a).
-    n : sites per row (triangular, ≥ 3) or cells per side (fcc, ≥ 2).
-    a : lattice constant, μm (the bond length of the triangular lattice; a/√2 in FCC).
+    kind : "triangular" (2D, :func:`diluted_triangular`; box n·a × rows·a√3/2), "fcc" (3D,
+        :func:`semiflex.generate.lattice3d.diluted_fcc`; a cube of n cells of side a) or "sc"
+        (3D simple cubic, :func:`semiflex.generate.lattice3d.diluted_sc`; floppy in shear with pins).
+    n : sites per row (triangular, ≥ 3) or cells per side (fcc, sc: ≥ 2).
+    a : lattice constant, μm (the bond length of the triangular and SC lattices; a/√2 in FCC).
     p : bond occupation probability in (0, 1].
     species : the filaments' :class:`~semiflex.species.Species` (μ, κ; its length is not used).
     phantom : pair the filaments at each site (binary crosslinks) instead of pinning all.
@@ -247,7 +248,7 @@ class LatticeSpec:
 
     @property
     def dim(self) -> int:
-        return 3 if self.kind == "fcc" else 2
+        return 2 if self.kind == "triangular" else 3
 
     def build(self, progress=None) -> tuple[Network, dict]:
         """(network, report): the builder's counts, plus ``l_c`` = ``l_c_network``, the crosslink
@@ -264,6 +265,12 @@ class LatticeSpec:
             net, rep = diluted_fcc(int(self.n), float(self.a), float(self.p), [self.species], seed=self.seed,
                                    phantom=bool(self.phantom))
             bond = float(self.a) / math.sqrt(2.0)
+        elif self.kind == "sc":
+            from semiflex.generate.lattice3d import diluted_sc
+
+            net, rep = diluted_sc(int(self.n), float(self.a), float(self.p), [self.species], seed=self.seed,
+                                  phantom=bool(self.phantom))
+            bond = float(self.a)
         else:
             net, rep = diluted_triangular(int(self.n), float(self.a), float(self.p), [self.species],
                                           rows=self.rows, seed=self.seed, phantom=bool(self.phantom))
