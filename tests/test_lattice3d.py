@@ -206,12 +206,15 @@ def test_simple_cubic_lattice_is_floppy_in_shear_and_stiff_along_its_axes(tmp_pa
         net, rep = diluted_sc(3, a, 1.0, (SP,), seed=0)
         assert net.n_nodes == 27 and rep["bonds"] == rep["bonds_present"] == 81 and net.box.Lz == 3 * a
         lr = linear_response(EnergyModel(net))
-        assert lr.G == 0.0 and lr.G_born == 0.0  # exactly: the affine shear stretches no bond to first order
+        # the affine shear stretches no bond to first order: E_γγ is round-off (−7e-19 at a = 0.4)
+        assert abs(lr.G) < 1e-15 * SP.mu / a**2 and abs(lr.G_born) < 1e-15 * SP.mu / a**2
         C = lr.C
         np.testing.assert_allclose([C[0, 0, 0, 0], C[1, 1, 1, 1], C[2, 2, 2, 2]], SP.mu / a**2, rtol=1e-10)
-    f = tmp_path / "sc.toml"
-    f.write_text('[lattice]\nkind = "sc"\nn = 4\na = 1.0\np = 1.0\n[[species]]\nname = "f"\nmu = 2.0\n'
-                 'l_b = 0.05\n', encoding="utf-8")
-    assert main(["shear", str(f), "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["G"] == 0.0 and out["rigid"] is False and out["dim"] == 3 and out["kind"] == "lattice"
+    for a in (1.0, 0.4):  # the command line reports exact zeros, not the round-off, and no ratio 0/0
+        f = tmp_path / "sc.toml"
+        f.write_text(f'[lattice]\nkind = "sc"\nn = 4\na = {a}\np = 1.0\n[[species]]\nname = "f"\nmu = 2.0\n'
+                     'l_b = 0.05\n', encoding="utf-8")
+        assert main(["shear", str(f), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["G"] == 0.0 and out["G_born"] == 0.0 and out["G_over_G_affine"] is None
+        assert out["rigid"] is False and out["floppy"] is True and out["dim"] == 3 and out["kind"] == "lattice"

@@ -25,6 +25,20 @@ from semiflex.solve.response import linear_response
 FLOPPY_REL = 1e-10  # G/G_Born below this is round-off (rigid networks just above threshold: ≳ 1e-6)
 
 
+def _stretch_scale(model) -> float:
+    """Σ_e μ_e ℓ_e / (area or volume) over the stretching elements (μ_e = k_e ℓ_e, or the entropic
+    law's linear modulus; ℓ_e the reference length), pN/μm (2D) or pN/μm² (3D): what every bond
+    would add if it lay along the stretch of a unit shear, an upper bound of the Born modulus
+    (isotropic 2D rods: 16 G_aff); a Born term below 1e-10 of it is round-off."""
+    for t in model.terms:
+        if t.name == "stretch":
+            k = getattr(t, "mu", None)
+            k = t.linear_modulus if k is None else k
+            ell = np.linalg.norm(t.d0[:, 0, :], axis=1)
+            return float(np.sum(np.asarray(k, float) * ell) / model.area)
+    return 0.0
+
+
 @dataclass(frozen=True)
 class ShearSummary:
     """Shear measurement of one network. Moduli in pN/μm, lengths in μm, times in s.
@@ -123,14 +137,19 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
+    scale = _stretch_scale(model)
+    born_zero = abs(G_born) <= FLOPPY_REL * scale
+    if born_zero:  # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
+        G_born = 0.0
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
     if method == "linear":
         # The harmonic energy of the relaxed field is ½ A G exactly, as a sum of non-negative
         # element terms: no cancellation, unlike E_γγ − E_γu E_uu⁻¹ E_uγ. If either is at the
-        # round-off level of the Born term, the spanning cluster is floppy and G = 0.
+        # round-off level of the Born term (of the stretching scale when that is 0 itself), the
+        # spanning cluster is floppy and G = 0.
         G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
-        if min(G, G_energy) <= FLOPPY_REL * G_born:
+        if min(G, G_energy) <= FLOPPY_REL * (scale if born_zero else G_born):
             extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy,
                              "message": f"the spanning cluster is floppy: G = {G:.2g} and 2E/A = "
                                         f"{G_energy:.2g} pN/μm are round-off of the affine modulus "
