@@ -158,7 +158,6 @@ def test_show_draws_a_3d_network(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [
-    ["converge", "{rods}"],
     ["converge", "{fcc}"],
     ["creep", "{rods}"],
 ])
@@ -418,3 +417,17 @@ def test_task_command_runs_a_registered_task(tmp_path, capsys):
         assert main(["task", "sweep", cfg, *bad]) == 2
         assert says in capsys.readouterr().err
     assert main(["task", "bogus", cfg]) == 2 and "the tasks: linear" in capsys.readouterr().err
+
+
+def test_converge_refines_the_mesh_of_3d_rods(tmp_path, capsys):
+    """`semiflex converge` on 3D rods: every level is rebuilt from the same seed, with the same
+    rods and contacts (checked by the protocol), G in pN/μm² falls into place as the mesh is
+    refined, and level 0 is `shear`'s G of the same configuration."""
+    cfg = str(_write(tmp_path, "rods.toml", RODS))
+    out = _run_json(capsys, "converge", cfg, "--max-levels", "2")
+    lv = out["levels"]
+    sh = _run_json(capsys, "shear", cfg)
+    assert len(lv) >= 2 and lv[1]["n_dof"] > lv[0]["n_dof"]
+    assert lv[0]["G"] == pytest.approx(sh["G"], rel=1e-12) and out["n_crosslinks"] == sh["n_crosslinks"]
+    assert 0 < lv[1]["rel_change"] < 0.05 and out["L_over_lambda"] is None
+    assert abs(out["error_first"]) < 0.05

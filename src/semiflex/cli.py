@@ -238,8 +238,8 @@ def _planar(net_or_spec, command: str) -> None:
     commands whose physics is 2D only so far."""
     if net_or_spec.box.dim != 2:
         raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
-                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze, and rheology "
-                         f"with permanent crosslinks)")
+                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze, converge, task, "
+                         f"and rheology with permanent crosslinks)")
 
 
 def _random_planar_spec(spec, command: str) -> None:
@@ -631,13 +631,18 @@ def cmd_converge(args) -> int:
         raise InputError(f"semiflex converge needs a TOML config (it rebuilds the network at every mesh), "
                          f"got {args.config}")
     spec, _ = load_config(args.config)
-    _random_planar_spec(spec, "converge")
+    from semiflex.generate import NetworkSpec
+
+    if not isinstance(spec, NetworkSpec):
+        raise InputError("`semiflex converge` needs a random network configuration, not a [lattice] "
+                         "(a lattice has one element per bond: nothing to refine)")
     console = _console()
+    unit = modulus_unit(spec.box.dim)
 
     def level_line(p):
         if p.stage == "converge" and not args.json:
             lv = p.info["level"]
-            console.print(f"  level {lv.level}: {lv.describe()}, {lv.n_dof} DOF, G = {lv.G:.6g} pN/μm "
+            console.print(f"  level {lv.level}: {lv.describe()}, {lv.n_dof} DOF, G = {lv.G:.6g} {unit} "
                           f"({lv.wall_s:.2f} s)")
     try:
         with _progress_bars(args) as bars:
@@ -648,8 +653,9 @@ def cmd_converge(args) -> int:
     if args.json:
         print(json.dumps(plain({"config": str(args.config), **res.to_dict()})))
         return 0
-    t = Table(title=f"mesh convergence of G, {args.config} ({res.crosslink_mode}, L/λ = {res.L_over_lambda:.3g})")
-    for col in ("level", "mesh", "DOF", "G (pN/μm)", "|ΔG|/G", "G/G∞ − 1", "wall (s)"):
+    lam = "" if math.isnan(res.L_over_lambda) else f", L/λ = {res.L_over_lambda:.3g}"
+    t = Table(title=f"mesh convergence of G, {args.config} ({res.crosslink_mode}{lam})")
+    for col in ("level", "mesh", "DOF", f"G ({unit})", "|ΔG|/G", "G/G∞ − 1", "wall (s)"):
         t.add_column(col, justify="left" if col == "mesh" else "right")
     for lv in res.levels:
         t.add_row(str(lv.level), lv.describe(), str(lv.n_dof), f"{lv.G:.6g}",
@@ -658,7 +664,7 @@ def cmd_converge(args) -> int:
                   f"{lv.wall_s:.2f}")
     console.print(t)
     how = "observed" if res.order_observed else "nominal"
-    console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} pN/μm (Richardson, error ∝ h^{res.order:.2g}, "
+    console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} {unit} (Richardson, error ∝ h^{res.order:.2g}, "
                   f"{how} order), the configured mesh is {100 * res.error_first:.2f} % off")
     return 0
 

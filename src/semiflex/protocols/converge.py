@@ -2,7 +2,9 @@
 
 The network of a :class:`~semiflex.generate.NetworkSpec` is placed and its crossings are found
 once; then only the discretisation changes (paired comparison: same filaments, same
-crosslinks, same pruning). Each refinement doubles the elements of every crosslink span:
+crosslinks, same pruning). 3D rods are rebuilt from the same seed at every level (the random
+draws place the rods and nothing else, so the rods and their contacts are the same; checked).
+Moduli pN/μm in 2D, pN/μm² in 3D. Each refinement doubles the elements of every crosslink span:
 
     interior_nodes k → 2k + 1,   max_segment h → h/2,   max_segment_lb c → c/2,
     max_elements_lb N → 2N       (spring networks: max_segment h → h/2 only).
@@ -25,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiflex.generate import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment, find_crossings,
-                            network_from_filaments)
+from semiflex.generate import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment, build_network,
+                               find_crossings, network_from_filaments)
 from semiflex.generate.filaments import place_random
 from semiflex.errors import InputError
 from semiflex.progress import ProgressCallback, report
@@ -133,17 +135,16 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
     for name, v, lo in (("--max-levels", max_levels, 1), ("--max-dof", max_dof, 100)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise InputError(f"{name} must be an integer ≥ {lo}, got {v!r}")
-    if spec.box.dim != 2:
-        raise InputError("mesh convergence is planar so far (it re-discretises one placement of planar "
-                         "filaments); for 3D rods compare G at refined [discretization] settings "
-                         "(docs/results_3d.md)")
     mode = spec.crosslinks.mode
     if mode == "spring" and spec.max_segment is None:
         raise InputError("spring crosslinks need discretization.max_segment")
-    fs = place_random(spec.box, spec.species, spec.counts(), np.random.default_rng(spec.seed))
-    crossings = find_crossings(fs)
+    planar = spec.box.dim == 2
+    if planar:
+        fs = place_random(spec.box, spec.species, spec.counts(), np.random.default_rng(spec.seed))
+        crossings = find_crossings(fs)
     disc = {k: getattr(spec, k) for k in DISCRETIZATION_FIELDS}
     levels: list[MeshLevel] = []
+    first = None  # 3D: the rods and contacts of level 0, which every level must repeat
     reason = ""
     summary = None
     for i in range(max_levels + 1):
@@ -154,8 +155,17 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
                       f"{max_dof:.3g}")
             break
         t0 = time.perf_counter()
-        net, rep = network_from_filaments(fs, spec.species, crosslinks=spec.crosslinks, explicit=crossings,
-                                          **disc)
+        if planar:
+            net, rep = network_from_filaments(fs, spec.species, crosslinks=spec.crosslinks, explicit=crossings,
+                                              **disc)
+        else:  # 3D rods: the seed's placement and contacts again (the RNG draws only the placement)
+            net, rep = build_network(s_i)
+            rods = (net.n_filaments, net.n_crosslinks, net.source.vertices)
+            if first is None:
+                first = rods
+            elif rods[:2] != first[:2] or not np.array_equal(rods[2], first[2]):
+                raise InputError(f"mesh level {i} changed the rods or their contacts ({rods[0]} filaments, "
+                                 f"{rods[1]} crosslinks, against {first[0]} and {first[1]}): not a paired comparison")
         summary = measure_shear(net, rep.to_dict(), method="linear", backend=backend, progress=progress)
         wall = time.perf_counter() - t0
         G = float(summary.G)
@@ -203,5 +213,7 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
         levels=tuple(levels), tol=float(tol), converged=bool(len(levels) >= 2 and last.rel_change < tol),
         reason=reason, G=last.G, G_extrapolated=G_ext, order=p, order_observed=observed,
         error_estimate=err, error_first=err_first,
-        crosslink_mode=mode, L_over_lambda=float(summary.L_over_lambda), n_filaments=int(summary.n_filaments),
+        crosslink_mode=mode,
+        L_over_lambda=math.nan if summary.L_over_lambda is None else float(summary.L_over_lambda),
+        n_filaments=int(summary.n_filaments),
         n_crosslinks=int(summary.n_crosslinks))
