@@ -416,7 +416,10 @@ def test_task_command_runs_a_registered_task(tmp_path, capsys):
         capsys.readouterr()
         assert main(["task", "sweep", cfg, *bad]) == 2
         assert says in capsys.readouterr().err
-    assert main(["task", "bogus", cfg]) == 2 and "the tasks: linear" in capsys.readouterr().err
+    for where in (cfg, str(tmp_path / "missing.toml")):  # a usage error, checked before the file
+        with pytest.raises(SystemExit) as exc:
+            main(["task", "bogus", where])
+        assert exc.value.code == 2 and "the tasks: linear" in capsys.readouterr().err
 
 
 def test_converge_refines_the_mesh_of_3d_rods(tmp_path, capsys):

@@ -272,6 +272,16 @@ def _distinct(inp, out, what: str) -> None:
         raise InputError(f"the {what} {out} is the input file itself; choose another path")
 
 
+def _task_name(text: str) -> str:
+    """argparse type: a task of the study registry (imported only when `semiflex task` is parsed,
+    so that the name is checked before the configuration file)."""
+    from semiflex.study_tasks import TASKS
+
+    if text not in TASKS:
+        raise argparse.ArgumentTypeError(f"unknown task {text!r}; the tasks: {', '.join(TASKS)}")
+    return text
+
+
 def _int_in(lo: int, hi: int):
     """argparse type: an integer in [lo, hi]."""
     def parse(text: str) -> int:
@@ -596,9 +606,7 @@ def cmd_task(args) -> int:
     from semiflex.provenance import provenance, study_code_identity
     from semiflex.study_tasks import TASKS
 
-    if args.name not in TASKS:
-        raise InputError(f"unknown task {args.name!r}; the tasks: {', '.join(TASKS)}")
-    task = TASKS[args.name]
+    task = TASKS[args.name]  # the name is checked when the arguments are parsed (_task_name)
     opts = task.parse_options(_task_options(args.option), where="--option")
     spec, _ = load_config(Path(args.config))
     t0 = time.perf_counter()
@@ -1306,7 +1314,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "--option critical=true --json",
                                          "semiflex task nonaffinity examples/composite.toml --option "
                                          "density_species=mt --option grid=12"))
-    tk.add_argument("name", help="the task (semiflex.study_tasks.TASKS; its options: docs/formats.md)")
+    tk.add_argument("name", type=_task_name, help="the task (semiflex.study_tasks.TASKS; its options: docs/formats.md)")
     tk.add_argument("config", help="network configuration (TOML)")
     tk.add_argument("--option", action="append", metavar="KEY=VALUE",
                     help="a task option (repeatable); VALUE is read as TOML, a bare word as a string")
