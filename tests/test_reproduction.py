@@ -261,22 +261,26 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
     assert "needs --no-run" in capsys.readouterr().err
 
 
-def test_a_log_curve_plot_breaks_at_non_positive_values_and_says_so(tmp_path, monkeypatch):
-    """A differential modulus can be negative; on a log y axis such points are left out of the
-    line (NaN) and counted in the legend, instead of a line dropping off the axis."""
+def _plotted_axes(monkeypatch, tmp_path, df, plot: dict):
+    """The axes semiflex.viz.study.plot_study draws for a frame and a [plot] table (not saved)."""
     from types import SimpleNamespace
 
     import semiflex.viz.study as vs
 
-    arrays = {("A", 1, 1): {"g": [0.1, 0.2, 0.3], "K": [1.0, -0.5, 2.0]},
-              ("A", 1, 2): {"g": [0.1, 0.2, 0.3], "K": [1.0, 0.0, 3.0]}}
-    df = table({"A": {1: [0.0, 0.0]}}, arrays=arrays)
-    study = SimpleNamespace(plot={"kind": "curves", "x": "g", "y": "K", "logy": True}, figure="", title="t",
-                            preset="quick")
+    study = SimpleNamespace(plot=plot, figure="", title="t", preset="quick")
     seen = {}
     monkeypatch.setattr(vs, "_save", lambda fig, prefix: seen.setdefault("fig", fig) and [])
     vs.plot_study(study, df, tmp_path / "x")
-    ax = seen["fig"].axes[0]
+    return seen["fig"].axes[0]
+
+
+def test_a_log_curve_plot_breaks_at_non_positive_values_and_says_so(tmp_path, monkeypatch):
+    """A differential modulus can be negative; on a log y axis such points are left out of the
+    line (NaN) and counted in the legend, instead of a line dropping off the axis."""
+    arrays = {("A", 1, 1): {"g": [0.1, 0.2, 0.3], "K": [1.0, -0.5, 2.0]},
+              ("A", 1, 2): {"g": [0.1, 0.2, 0.3], "K": [1.0, 0.0, 3.0]}}
+    df = table({"A": {1: [0.0, 0.0]}}, arrays=arrays)
+    ax = _plotted_axes(monkeypatch, tmp_path, df, {"kind": "curves", "x": "g", "y": "K", "logy": True})
     ys = [line.get_ydata() for line in ax.get_lines() if len(line.get_ydata()) == 3]
     assert len(ys) == 2 and all(np.isnan(y[1]) for y in ys) and ys[1][2] == 3.0
     assert "2 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]
@@ -285,17 +289,8 @@ def test_a_log_curve_plot_breaks_at_non_positive_values_and_says_so(tmp_path, mo
 def test_a_log_line_plot_leaves_out_zero_means(tmp_path, monkeypatch):
     """A floppy network's G = 0 has no place on a log axis: the point is left out of its series'
     line and counted in the legend (it used to draw the line down off the axis)."""
-    from types import SimpleNamespace
-
-    import semiflex.viz.study as vs
-
     df = table({"A": {1: [0.0, 0.0], 2: [1.0, 1.2], 3: [2.0, 2.2]}})
-    study = SimpleNamespace(plot={"kind": "line", "x": "xm", "y": "m", "logy": True}, figure="", title="t",
-                            preset="quick")
-    seen = {}
-    monkeypatch.setattr(vs, "_save", lambda fig, prefix: seen.setdefault("fig", fig) and [])
-    vs.plot_study(study, df, tmp_path / "x")
-    ax = seen["fig"].axes[0]
-    drawn = [list(line.get_xdata()) for line in ax.get_lines() if len(line.get_xdata())]
-    assert drawn and all(xs == [2.0, 3.0] for xs in drawn)  # the line and its error-bar caps
+    ax = _plotted_axes(monkeypatch, tmp_path, df, {"kind": "line", "x": "xm", "y": "m", "logy": True})
+    line = next(ln for ln in ax.get_lines() if len(ln.get_xdata()) == 3)  # the series' line
+    assert np.isnan(line.get_ydata()[0]) and list(line.get_ydata()[1:]) == [1.1, 2.1]
     assert "1 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]

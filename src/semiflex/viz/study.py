@@ -68,6 +68,23 @@ def output_paths(study, out_dir: str | Path) -> tuple[Path, Path]:
     return prefix, report
 
 
+def _for_log_axis(values, logy) -> tuple[np.ndarray, int]:
+    """(values with every entry ≤ 0 set to NaN on a log axis, how many): such a value (a negative
+    differential modulus, a floppy network's G = 0) breaks the line instead of drawing it down
+    off the axis as if to zero."""
+    v = np.asarray(values, float)
+    if not logy:
+        return v, 0
+    bad = v <= 0
+    return np.where(bad, np.nan, v), int(bad.sum())
+
+
+def _note_hidden(ax, hidden: int) -> None:
+    """A legend entry counting the points a log axis left out (:func:`_for_log_axis`)."""
+    if hidden:
+        ax.plot([], [], " ", label=f"{hidden} points ≤ 0 not shown (log axis)")
+
+
 def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     """Write ``<out_prefix>.png`` and ``.svg``; returns the paths."""
     import matplotlib.pyplot as plt
@@ -84,23 +101,18 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     if not len(done) or (kind != "curves" and any(c not in done.columns for c in cols)):
         ax.text(0.5, 0.5, "no runs done yet", ha="center", va="center", transform=ax.transAxes)
     elif kind == "curves":
-        # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas); on a log
-        # y axis a value ≤ 0 (a differential modulus can be negative) breaks the curve, and the
-        # legend counts them, instead of a line diving off the axis as if to zero
+        # array metrics: one curve per run (x and y are list-valued metrics, e.g. gammas)
         hidden = 0
         for series, grp in done.groupby("point.series", sort=False) if len(done) else []:
             for i, (_, r) in enumerate(grp.iterrows()):
                 xs, ys = r.get("_arrays", {}).get(x), r.get("_arrays", {}).get(y)
                 if xs is None or ys is None:
                     continue
-                ys = np.asarray(ys, float)
-                if spec.get("logy"):
-                    hidden += int(np.sum(ys <= 0))
-                    ys = np.where(ys > 0, ys, np.nan)
+                ys, n = _for_log_axis(ys, spec.get("logy"))
+                hidden += n
                 ax.plot(xs, ys, marker=".", color=f"C{list(done['point.series'].unique()).index(series) % 10}",
                         label=str(series) if i == 0 else None, alpha=0.8)
-        if hidden:
-            ax.plot([], [], " ", label=f"{hidden} points ≤ 0 not shown (log axis)")
+        _note_hidden(ax, hidden)
         ax.legend(fontsize=8)
     elif kind == "contour":
         z = spec.get("z", "G_over_G_affine")
@@ -121,13 +133,11 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
         hidden = 0
         for series, grp in agg.groupby("series", sort=False):
             grp = grp.sort_values("x")
-            if spec.get("logy"):  # a mean ≤ 0 (a floppy network's G = 0) has no place on a log axis
-                hidden += int((grp["y"] <= 0).sum())
-                grp = grp[grp["y"] > 0]
-            ax.errorbar(grp["x"], grp["y"], yerr=grp["y_std"].fillna(0), marker="o", ms=4, capsize=2,
+            ys, n = _for_log_axis(grp["y"], spec.get("logy"))  # a floppy network's mean G = 0
+            hidden += n
+            ax.errorbar(grp["x"], ys, yerr=grp["y_std"].fillna(0), marker="o", ms=4, capsize=2,
                         label=str(series))
-        if hidden:
-            ax.plot([], [], " ", label=f"{hidden} points ≤ 0 not shown (log axis)")
+        _note_hidden(ax, hidden)
         failed = df[df["status"] == "failed"] if len(df) else df
         if len(failed) and spec.get("show_failed", True):
             ax.plot([], [], "v", color="gray", label=f"{len(failed)} runs not rigid / failed")
