@@ -32,6 +32,12 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
+def _exact_zero(value) -> bool:
+    """A number (not a bool) equal to 0: κ or ℓ_b of a central-force species."""
+    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool) \
+        and float(value) == 0.0
+
+
 # ----------------------------------------------------------------------------- lengths
 @dataclass(frozen=True)
 class Monodisperse:
@@ -372,8 +378,7 @@ class Species:
         if not isinstance(self.name, str) or not self.name:
             raise InputError(f"species name must be a non-empty string, got {self.name!r}")
         object.__setattr__(self, "mu", limits.check("mu", self.mu, f"species {self.name!r}: mu"))
-        if isinstance(self.kappa, (int, float, np.floating, np.integer)) and not isinstance(self.kappa, bool) \
-                and float(self.kappa) == 0.0:
+        if _exact_zero(self.kappa):
             object.__setattr__(self, "kappa", 0.0)  # central forces: no bending term, no ℓ_b ranges
         else:
             object.__setattr__(self, "kappa", _positive(f"species {self.name!r}: kappa", self.kappa))
@@ -390,7 +395,7 @@ class Species:
     @classmethod
     def from_bending_length(cls, name: str, mu: float, l_b: float, lengths, orientation=Isotropic()):
         """Species with κ = μ ℓ_b² (ℓ_b = sqrt(κ/μ), Sec. 2.1.3); ℓ_b = 0 exactly: central forces."""
-        if isinstance(l_b, (int, float, np.floating, np.integer)) and not isinstance(l_b, bool) and float(l_b) == 0.0:
+        if _exact_zero(l_b):
             return cls(name, limits.check("mu", mu, f"species {name!r}: mu"), 0.0, lengths, orientation)
         l_b = limits.check("l_b", l_b, f"species {name!r}: l_b")  # before squaring: no overflow
         mu = limits.check("mu", mu, f"species {name!r}: mu")
