@@ -202,7 +202,6 @@ def _network_format(p: Path) -> str:
 def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
     configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
-    from semiflex.generate import build_from_spec
     from semiflex.config import load_config
 
     p = Path(path)
@@ -226,11 +225,18 @@ def _load(path: str, progress=None):
         _check_ranges(net, rep, p)
         return net, rep, None
     spec, doc = load_config(p)
-    try:
-        net, rep = build_from_spec(spec, progress=progress)
-    except InputError as exc:  # checks that need the crossings (ℓ_b/ℓ_c) do not know the file
-        raise (exc if str(p) in str(exc) else InputError(f"{p}: {exc}")) from None
+    net, rep = _build(spec, p, progress)
     return net, rep, doc
+
+
+def _build(spec, path, progress=None):
+    """(network, report dict) of a configuration's spec, an InputError naming the file ``path``."""
+    from semiflex.generate import build_from_spec
+
+    try:
+        return build_from_spec(spec, progress=progress)
+    except InputError as exc:  # checks that need the crossings (ℓ_b/ℓ_c) do not know the file
+        raise (exc if str(path) in str(exc) else InputError(f"{path}: {exc}")) from None
 
 
 def _planar(net_or_spec, command: str) -> None:
@@ -602,7 +608,6 @@ def cmd_task(args) -> int:
     """One registered study task (semiflex.study_tasks.TASKS) on one configuration, outside a
     study: the metrics a study run of that task would store."""
     from semiflex.config import load_config
-    from semiflex.generate import build_from_spec
     from semiflex.provenance import provenance, study_code_identity
     from semiflex.study_tasks import TASKS
 
@@ -613,10 +618,7 @@ def cmd_task(args) -> int:
     net = rep = None
     with _progress_bars(args) as bars:
         if task.builds_network:
-            try:
-                net, rep = build_from_spec(spec, progress=bars)
-            except InputError as exc:
-                raise (exc if str(args.config) in str(exc) else InputError(f"{args.config}: {exc}")) from None
+            net, rep = _build(spec, args.config, bars)
         metrics = task.run(net, rep, spec, opts)
     out = {"task": task.name, "config": str(args.config), "task_options": opts, **metrics,
            "wall_s": time.perf_counter() - t0, "provenance": provenance(study_code_sha256=study_code_identity())}
