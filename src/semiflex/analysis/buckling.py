@@ -46,8 +46,7 @@ import numpy as np
 
 from semiflex import theory
 from semiflex.analysis.maps import box_index, correlation_function, grid_shape, grid_sum
-from semiflex.analysis.nonaffinity import check_field, strain_of
-from semiflex.box import simple_shear
+from semiflex.analysis.nonaffinity import check_field, shear_rate, strain_of
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 
@@ -204,7 +203,7 @@ def buckling_map_linear(net, du, *, dF=None, n_grid=18, model: EnergyModel | Non
     _check_modes(axial, total)
     du = check_field(net, du, "du", planar=False)
     D = net.box.dim
-    dF = _shear_rate(D) if dF is None else np.asarray(dF, float)
+    dF = shear_rate(D) if dF is None else np.asarray(dF, float)
     if dF.shape != (D, D):
         raise InputError(f"dF must be a {D}×{D} strain direction, got shape {dF.shape}")
     model = EnergyModel(net) if model is None else model
@@ -223,11 +222,6 @@ def buckling_map_linear(net, du, *, dF=None, n_grid=18, model: EnergyModel | Non
     Ec, Et = maps(du)
     Eca, Eta = maps(zero)
     return _finish(net, Ec, Et, Eca, Eta, axial, total, (0.0, 1.0), True)
-
-
-def _shear_rate(dim: int) -> np.ndarray:
-    """dF/dγ of simple shear along x with gradient y, (dim, dim)."""
-    return simple_shear(1.0, dim) - np.eye(dim)
 
 
 # ----------------------------------------------------------------------------- Euler thresholds

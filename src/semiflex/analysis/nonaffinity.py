@@ -43,6 +43,14 @@ from semiflex.errors import InputError
 SHEAR_DF = np.array([[0.0, 1.0], [0.0, 0.0]])
 
 
+def shear_rate(dim: int) -> np.ndarray:
+    """δF = ∂F/∂γ = e_x e_yᵀ of simple shear along x with gradient y, (dim, dim)
+    (:data:`SHEAR_DF` in 2D)."""
+    dF = np.zeros((dim, dim))
+    dF[0, 1] = 1.0
+    return dF
+
+
 # ----------------------------------------------------------------------------- helpers
 def crosslink_spacing(net) -> float:
     """ℓ_c of the load-bearing network (μm, (A.9)): :meth:`semiflex.network.Network.crosslink_spacing`."""

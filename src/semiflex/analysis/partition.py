@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from semiflex.analysis.nonaffinity import SHEAR_DF, check_field, species_index, strain_of
+from semiflex.analysis.nonaffinity import check_field, shear_rate, species_index, strain_of
 from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import HookeanStretch, network_terms
 
@@ -138,7 +138,7 @@ def energy_partition_linear(net, du, *, dF=None, model: EnergyModel | None = Non
     model = _model(net, model, terms)
     D = net.box.dim
     if dF is None:
-        dF = SHEAR_DF if D == 2 else np.outer(np.eye(D)[0], np.eye(D)[1])
+        dF = shear_rate(D)
     dF = np.asarray(dF, float)
     F0 = np.eye(D) if F0 is None else np.asarray(F0, float)
     x0 = model.zeros() if x0 is None else np.asarray(x0, float)
