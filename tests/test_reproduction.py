@@ -294,3 +294,83 @@ def test_a_log_line_plot_leaves_out_zero_means(tmp_path, monkeypatch):
     line = next(ln for ln in ax.get_lines() if len(ln.get_xdata()) == 3)  # the series' line
     assert np.isnan(line.get_ydata()[0]) and list(line.get_ydata()[1:]) == [1.1, 2.1]
     assert "1 points ≤ 0 not shown (log axis)" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_paired_tests_match_scipy_ttest_rel_and_see_what_welch_cannot():
+    """Two series that are the same networks (same seeds) with a small, consistent difference
+    and a large network-to-network scatter: Welch's test cannot see the difference, the paired
+    test does (scipy.stats.ttest_rel), and the paired TOST is decided on the differences."""
+    g = np.random.default_rng(7)
+    base = 1.0 + 0.3 * g.normal(size=6)               # seed scatter ±30 %
+    a = list(base * 1.02 + 1e-3 * g.normal(size=6))   # 2 % stiffer, seed by seed
+    b = list(base)
+    df = table({"A": {2: a}, "B": {2: b}})
+    welch = evaluate(claim(test="greater", series=["A", "B"], x=2), df, "xm")
+    assert welch.verdict == "differs"
+    v = evaluate(claim(test="greater", series=["A", "B"], x=2, paired=True), df, "xm")
+    p = stats.ttest_rel(a, b, alternative="greater").pvalue
+    assert p < 0.05 and v.verdict == "reproduced" and f"p = {p:.2g}" in v.statistic
+    assert "paired t" in v.statistic and "paired t-test" in v.rule
+    assert "paired on seeds 1, 2, 3, 4, 5, 6" in v.measured
+    # two-sided, on logs: ttest_rel of the logs
+    v2 = evaluate(claim(test="differ", series=["B", "A"], x=2, paired=True, log=True), df, "xm")
+    p2 = stats.ttest_rel(np.log(b), np.log(a)).pvalue
+    assert v2.verdict == "reproduced" and f"p = {p2:.2g}" in v2.statistic
+    # equal within 5 %: the unpaired interval is as wide as the seed scatter, the paired one is not
+    assert evaluate(claim(test="equal", series=["A", "B"], x=2, margin=0.05), df, "xm").verdict == "differs"
+    eq = evaluate(claim(test="equal", series=["A", "B"], x=2, margin=0.05, paired=True), df, "xm")
+    d = np.array(a) - np.array(b)
+    h = stats.t.ppf(0.95, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size)
+    lo, hi = (d.mean() - h) / np.mean(b), (d.mean() + h) / np.mean(b)
+    assert eq.verdict == "reproduced" and f"[{lo:+.3g}, {hi:+.3g}]" in eq.statistic
+    # … and a margin the 2 % difference exceeds is refused
+    assert evaluate(claim(test="equal", series=["A", "B"], x=2, margin=0.01, paired=True), df,
+                    "xm").verdict == "differs"
+
+
+def test_paired_tests_use_only_common_seeds_and_need_enough_of_them():
+    df = table({"A": {2: A}, "B": {2: B[:4]}})  # B has seeds 1-4 only
+    v = evaluate(claim(test="greater", series=["A", "B"], x=2, paired=True), df, "xm", min_seeds=4)
+    p = stats.ttest_rel(A[:4], B[:4], alternative="greater").pvalue
+    assert v.verdict == "reproduced" and f"p = {p:.2g}" in v.statistic
+    short = evaluate(claim(test="greater", series=["A", "B"], x=2, paired=True), df, "xm", min_seeds=5)
+    assert short.verdict == "insufficient data"  # 4 pairs < 5 (though A alone has 6 seeds)
+
+
+@pytest.mark.parametrize("kw", [dict(test="range", series=["A"], expect={"lo": 0, "hi": 1}),
+                                dict(test="ratio", series=["A", "B"], expect={"lo": 0.5, "hi": 2}),
+                                dict(test="greater", series=["A"], expect={"value": 1.0}),
+                                dict(test="equal", series=["A", "B"], paired="yes")])
+def test_paired_is_refused_where_there_is_nothing_to_pair(kw):
+    kw.setdefault("paired", True)
+    with pytest.raises(ConfigError, match="paired"):
+        claim(**kw)
+
+
+def test_zeros_on_a_log_scale_are_left_out_and_counted_never_a_nan_verdict():
+    """A floppy network's G = 0 has no logarithm. Before, log(0) = −inf made the trend's slope
+    NaN and its p = 1: "differs" with exit status 0 (the master curve study, claim mc_a)."""
+    xs = [1.0, 2.0, 4.0, 8.0]
+    vals = {x: [0.0, 0.0, 1e-4, 2e-4, 3e-4] if x == 1.0 else list(x * np.array([1.0, 1.1, 0.9, 1.05, 0.95]))
+            for x in xs}
+    df = table({"A": vals})
+    v = evaluate(claim(test="trend", series=["A"], expect={"sign": "+"}, log=True, logx=True), df, "xm")
+    keep = [(x, y) for x in xs for y in vals[x] if y > 0]
+    r = stats.linregress(np.log([k[0] for k in keep]), np.log([k[1] for k in keep]))
+    assert v.verdict == "reproduced" and f"slope {r.slope:.3g}" in v.measured
+    assert "2 run(s) ≤ 0 left out" in v.measured and "over 18 runs" in v.measured
+    # a two-sample test on logs: the zeros are left out, and then too few seeds remain
+    df2 = table({"A": {2: [0.0, 0.0, 1.0, 2.0, 3.0]}, "B": {2: [1.0] * 5}})
+    g = evaluate(claim(test="greater", series=["A", "B"], x=2, log=True), df2, "xm")
+    assert g.verdict == "insufficient data" and "2 run(s) ≤ 0 left out" in g.measured
+
+
+def test_degenerate_samples_give_no_verdict_or_the_right_one():
+    same = table({"A": {2: [1.0] * 5}, "B": {2: [1.0] * 5}})
+    # no scatter and no difference is no evidence of "greater" (t = inf before)
+    assert evaluate(claim(test="greater", series=["A", "B"], x=2), same, "xm").verdict == "differs"
+    zero = table({"A": {2: [0.0] * 5}, "B": {2: [0.0] * 5}})
+    eq = evaluate(claim(test="equal", series=["A", "B"], x=2), zero, "xm")
+    assert eq.verdict == "insufficient data" and "not defined" in eq.statistic
+    r = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect={"lo": 0.5, "hi": 2}), zero, "xm")
+    assert r.verdict == "insufficient data" and "0/0" in r.statistic

@@ -33,6 +33,11 @@ plot's x metric for ``x`` and ``trend``.
 * ``range``: 95 % t-interval of mean(A) → *reproduced* if it meets [lo, hi];
 * ``equal``: two one-sided tests: the 90 % Welch interval of (mean A − mean B)/mean B lies
   within ±``margin`` (default 0.1) → *reproduced*;
+* ``paired = true`` (greater, less, differ, equal between two series that are the same
+  networks, e.g. one lattice with and without bending): the series are matched seed by seed and
+  the tests use the per-seed differences (a one-sample t statistic, n − 1 degrees of freedom)
+  instead of Welch's two-sample statistic; fewer than :data:`MIN_SEEDS` common seeds →
+  *insufficient data*;
 * ``trend``: least-squares slope of the per-run values against the plot's x (log x with
   ``logx = true``) over the points in ``x_range`` → *reproduced* if its sign is the stated
   one with one-sided p < 0.05.
@@ -55,7 +60,7 @@ ALPHA = 0.05
 TESTS = ("ratio", "greater", "less", "differ", "range", "equal", "trend")
 REDUCTIONS = ("loglog_slope",)
 _CLAIM_KEYS = {"id", "text", "test", "metric", "x", "xvar", "at", "series", "expect", "log", "logx", "x_range",
-               "along", "at_value", "reduce", "range", "note", "margin"}
+               "along", "at_value", "reduce", "range", "note", "margin", "paired"}
 
 RULES = {
     "greater": "one-sided Welch t-test, α = 0.05",
@@ -65,6 +70,15 @@ RULES = {
     "range": "95 % t-interval of the mean meets the band",
     "equal": "TOST: 90 % Welch interval of the relative difference within ±margin",
     "trend": "least-squares slope has the stated sign, one-sided p < 0.05",
+}
+
+#: the rules of ``paired = true`` claims: the two series matched seed by seed (the same
+#: networks), the t statistic of the per-seed differences (n − 1 degrees of freedom)
+PAIRED_RULES = {
+    "greater": "one-sided paired t-test (per-seed differences), α = 0.05",
+    "less": "one-sided paired t-test (per-seed differences), α = 0.05",
+    "differ": "two-sided paired t-test (per-seed differences), α = 0.05",
+    "equal": "TOST: 90 % paired-t interval of the relative difference (per-seed differences) within ±margin",
 }
 
 
@@ -90,6 +104,7 @@ class Claim:
     range: tuple[float, float] | None = None
     margin: float = 0.1
     note: str = ""
+    paired: bool = False
 
 
 @dataclass(frozen=True)
@@ -101,6 +116,7 @@ class Sample:
     seeds: tuple
     x: float
     why: str = ""  # why there are no values, where that is not simply "no finished runs"
+    left_out: int = 0  # values ≤ 0 left out of a claim on a log scale (they have no logarithm)
 
     @property
     def n(self) -> int:
@@ -127,7 +143,7 @@ class Verdict:
 
     @property
     def rule(self) -> str:
-        return RULES[self.claim.test]
+        return (PAIRED_RULES if self.claim.paired else RULES)[self.claim.test]
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -206,6 +222,12 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
             raise ConfigError(f"{w}: a list-valued metric needs along = '<abscissa metric>'")
         if reduce and "range" not in c:
             raise ConfigError(f"{w}: reduce = {reduce!r} needs range = [lo, hi]")
+        paired = c.get("paired", False)
+        if not isinstance(paired, bool):
+            raise ConfigError(f"{w}: paired must be true or false, got {paired!r}")
+        if paired and (test not in ("greater", "less", "differ", "equal") or len(series) != 2):
+            raise ConfigError(f"{w}: paired = true compares two series seed by seed: it needs test greater, "
+                              f"less, differ or equal and two series")
         margin = _num(c.get("margin", 0.1), f"{w}: margin")
         if not 0 < margin < 1:
             raise ConfigError(f"{w}: margin must lie in (0, 1), got {margin}")
@@ -217,7 +239,7 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
             x_range=_pair(c["x_range"], f"{w}: x_range") if "x_range" in c else None,
             along=c.get("along"), at_value=av,
             reduce=reduce, range=_pair(c["range"], f"{w}: range") if "range" in c else None,
-            margin=margin, note=str(c.get("note", ""))))
+            margin=margin, note=str(c.get("note", "")), paired=paired))
     return tuple(out)
 
 
@@ -343,13 +365,43 @@ def _welch(a: np.ndarray, b: np.ndarray):
     return float(a.mean() - b.mean()), se, df
 
 
+def _paired(a: Sample, b: Sample):
+    """The values of two samples matched by seed: (values of a, values of b, seeds), or a
+    sentence saying why they cannot be paired (a sample without seeds, or a seed twice)."""
+    for s in (a, b):
+        if len(s.seeds) != s.n:
+            return f"{s.series}: runs without a seed cannot be paired"
+        if len(set(s.seeds)) != s.n:
+            return f"{s.series}: a seed occurs more than once at this point, the pairs are ambiguous"
+    vb = dict(zip(b.seeds, b.values))
+    common = tuple(sorted(k for k in a.seeds if k in vb))
+    va = dict(zip(a.seeds, a.values))
+    return (np.array([va[k] for k in common], float), np.array([vb[k] for k in common], float), common)
+
+
+def _one_sample(d: np.ndarray):
+    """(mean of d, its standard error, n − 1 degrees of freedom): the paired form of :func:`_welch`."""
+    return float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size)), d.size - 1
+
+
 def _fmt(s: Sample, log: bool = False) -> str:
     """'series: mean ± s.e. (n = …, x = …)', with words instead of NaN where there is no number."""
     if s.n == 0:
         return f"{s.series}: {s.why or 'no finished runs'}"
     sem = f"{s.sem:.2g}" if math.isfinite(s.sem) else "–"
     at = f", x = {s.x:.3g}" if math.isfinite(s.x) else ""
-    return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at})"
+    out = f", {s.left_out} run(s) ≤ 0 left out of the log scale" if s.left_out else ""
+    return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at}{out})"
+
+
+def _positive(s: Sample) -> Sample:
+    """``s`` without its values ≤ 0 (counted in ``left_out``): a claim on a log scale compares
+    logarithms, and a zero (a floppy network's G) or a negative value has none."""
+    keep = s.values > 0
+    if keep.all():
+        return s
+    seeds = tuple(k for k, ok in zip(s.seeds, keep) if ok) if len(s.seeds) == s.n else s.seeds
+    return Sample(s.series, s.values[keep], seeds, s.x, s.why, s.left_out + int((~keep).sum()))
 
 
 def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Verdict:
@@ -358,46 +410,76 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
 
     if claim.test == "trend":
         x, y, seeds = trend_sample(df, claim, x_metric)  # (claim.xvar overrides x_metric)
-        smp = Sample(claim.series[0], y, seeds, float("nan"))
+        keep = (y > 0 if claim.log else np.ones(y.size, bool)) & (x > 0 if claim.logx else True)
+        n_out = int((~keep).sum())
+        x, y, seeds = x[keep], y[keep], tuple(k for k, ok in zip(seeds, keep) if ok)
+        smp = Sample(claim.series[0], y, seeds, float("nan"), left_out=n_out)
         n_pts = len(np.unique(np.round(x, 12)))
+        out = f" ({n_out} run(s) ≤ 0 left out of the log scale)" if n_out else ""
         if y.size < min_seeds or n_pts < 3:
-            return Verdict(claim, "insufficient data", f"{y.size} runs at {n_pts} points", "", (smp,))
+            return Verdict(claim, "insufficient data", f"{y.size} runs at {n_pts} points{out}", "", (smp,))
         xx = np.log(x) if claim.logx else x
         yy = np.log(y) if claim.log else y
         r = stats.linregress(xx, yy)
         t = r.slope / r.stderr if r.stderr > 0 else math.copysign(math.inf, r.slope)
         p = stats.t.sf(t if claim.expect["sign"] == "+" else -t, y.size - 2)
         ok = p < ALPHA
+        if not (math.isfinite(r.slope) and math.isfinite(p)):  # no number, no verdict
+            return Verdict(claim, "insufficient data", f"{y.size} runs at {n_pts} points{out}",
+                           "the least-squares slope is not a number", (smp,))
         return Verdict(claim, "reproduced" if ok else "differs",
-                       f"slope {r.slope:.3g} ± {r.stderr:.2g} over {y.size} runs at {n_pts} points",
+                       f"slope {r.slope:.3g} ± {r.stderr:.2g} over {y.size} runs at {n_pts} points{out}",
                        f"one-sided p = {p:.2g}", (smp,))
     smp = samples(df, claim, x_metric)
+    if claim.log and claim.test in ("greater", "less", "differ"):  # the tests on logarithms
+        smp = [_positive(s) for s in smp]
     if any(s.n < min_seeds for s in smp):
         return Verdict(claim, "insufficient data", "; ".join(_fmt(s) for s in smp),
                        f"needs ≥ {min_seeds} seeds per series", tuple(smp))
     tr = np.log if claim.log else (lambda v: v)
     a = tr(smp[0].values)
     measured = "; ".join(_fmt(s) for s in smp)
+    pairs = None
+    if claim.paired:
+        pairs = _paired(smp[0], smp[1])
+        if isinstance(pairs, str):
+            return Verdict(claim, "insufficient data", measured, pairs, tuple(smp))
+        if len(pairs[2]) < min_seeds:
+            return Verdict(claim, "insufficient data", measured,
+                           f"{len(pairs[2])} seeds in both series; needs ≥ {min_seeds} pairs", tuple(smp))
+        measured += f"; paired on seeds {', '.join(map(str, pairs[2]))}"
+    name = "paired t" if pairs is not None else "Welch t"
     if claim.test in ("greater", "less", "differ"):
         sign = -1.0 if claim.test == "less" else 1.0
-        if len(smp) == 2:
+        if pairs is not None:
+            diff, se, dof = _one_sample(tr(pairs[0]) - tr(pairs[1]))
+        elif len(smp) == 2:
             diff, se, dof = _welch(a, tr(smp[1].values))
         else:
             ref = tr(np.array(claim.expect["value"]))
             diff, se, dof = float(a.mean() - ref), float(a.std(ddof=1) / math.sqrt(a.size)), a.size - 1
-        t = sign * diff / se if se > 0 else math.copysign(math.inf, sign * diff)
+        if se > 0:
+            t = sign * diff / se
+        else:  # no scatter: the sign of the difference decides; no difference is no evidence
+            t = math.copysign(math.inf, sign * diff) if diff != 0 else 0.0
         p = float(stats.t.sf(t, dof)) if claim.test != "differ" else float(2 * stats.t.sf(abs(t), dof))
+        if not math.isfinite(p):  # no number, no verdict
+            return Verdict(claim, "insufficient data", measured, f"{name} statistic is not a number", tuple(smp))
         side = "two-sided" if claim.test == "differ" else "one-sided"
         return Verdict(claim, "reproduced" if p < ALPHA else "differs", measured,
-                       f"Welch t = {t:.2f}, {side} p = {p:.2g}", tuple(smp))
+                       f"{name} = {t:.2f}, {side} p = {p:.2g}", tuple(smp))
     if claim.test == "ratio":
         b = smp[1].values
         rng = np.random.default_rng(0)
         ia = rng.integers(0, smp[0].n, size=(10_000, smp[0].n))
         ib = rng.integers(0, smp[1].n, size=(10_000, smp[1].n))
-        boot = smp[0].values[ia].mean(axis=1) / b[ib].mean(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            boot = smp[0].values[ia].mean(axis=1) / b[ib].mean(axis=1)
+            ratio = float(np.float64(smp[0].mean) / smp[1].mean)
         lo, hi = np.percentile(boot, [2.5, 97.5])
-        ratio = smp[0].mean / smp[1].mean
+        if np.isnan([lo, hi, ratio]).any():  # 0/0: no number, no verdict
+            return Verdict(claim, "insufficient data", measured, "the ratio of the means is not a number (0/0)",
+                           tuple(smp))
         ok = hi >= claim.expect["lo"] and lo <= claim.expect["hi"]
         return Verdict(claim, "reproduced" if ok else "differs", measured + f"; ratio {ratio:.3g}",
                        f"95 % interval [{lo:.3g}, {hi:.3g}] vs band [{claim.expect['lo']:g}, "
@@ -411,15 +493,23 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
                        f"95 % interval [{lo:.3g}, {hi:.3g}] vs band [{claim.expect['lo']:g}, "
                        f"{claim.expect['hi']:g}]", tuple(smp))
     # equal: TOST on the relative difference
-    b = smp[1].values
-    diff, se, dof = _welch(smp[0].values, b)
+    if pairs is not None:
+        b = pairs[1]
+        diff, se, dof = _one_sample(pairs[0] - b)
+    else:
+        b = smp[1].values
+        diff, se, dof = _welch(smp[0].values, b)
     ref = float(np.mean(b))
+    if not (ref != 0 and math.isfinite(ref) and math.isfinite(diff) and math.isfinite(se)):
+        return Verdict(claim, "insufficient data", measured,
+                       f"the relative difference is not defined (mean of {claim.series[1]} = {ref:.3g})",
+                       tuple(smp))
     h = float(stats.t.ppf(0.95, dof)) * se if math.isfinite(dof) else 1.645 * se
     lo, hi = (diff - h) / ref, (diff + h) / ref
     ok = -claim.margin < lo and hi < claim.margin
     return Verdict(claim, "reproduced" if ok else "differs", measured,
-                   f"relative difference {diff / ref:+.3g}, 90 % interval [{lo:+.3g}, {hi:+.3g}] vs "
-                   f"±{claim.margin:g}", tuple(smp))
+                   f"relative difference {diff / ref:+.3g}, 90 % {'paired ' if pairs is not None else ''}"
+                   f"interval [{lo:+.3g}, {hi:+.3g}] vs ±{claim.margin:g}", tuple(smp))
 
 
 # ----------------------------------------------------------------------------- report
@@ -520,6 +610,8 @@ def reproduction_markdown(entries, preset: str, command: str, appendices=()) -> 
             code, "",
             "**Rule.** Each claim is a test on per-seed values (one network per seed) at the stated point: "
             + "; ".join(f"*{k}*: {v}" for k, v in RULES.items())
+            + "; with *paired = true* (two series that are the same networks): "
+            + "; ".join(f"*{k}*: {v}" for k, v in PAIRED_RULES.items())
             + f". Fewer than {MIN_SEEDS} seeds in a series gives *insufficient data* and no verdict. "
             "A claim that does not pass is reported as *differs*, with its numbers; nothing is tuned.", "",
             f"**Summary:** {total['reproduced']} reproduced, {total['differs']} differ, "
