@@ -188,8 +188,10 @@ def test_a_central_force_species_is_the_lattice_without_bending(tmp_path, capsys
         out[p] = json.loads(capsys.readouterr().out)
         spec = spec_from_dict(tomllib.loads(text.format(p=p)))
         assert spec.species.central
-    assert out[0.45]["G"] == 0.0 and out[0.45]["rigid"] is False and out[0.45]["bend_fraction"] == 0.0
+    # floppy: no deformation energy, hence no fractions of it; rigid: all of it is stretching
+    assert out[0.45]["G"] == 0.0 and out[0.45]["rigid"] is False and out[0.45]["bend_fraction"] is None
     assert out[0.7]["G"] > 0.1 and out[0.7]["rigid"] is True
+    assert out[0.7]["bend_fraction"] == 0.0 and out[0.7]["stretch_fraction"] == pytest.approx(1.0, abs=1e-12)
 
 
 def test_simple_cubic_lattice_is_floppy_in_shear_and_stiff_along_its_axes(tmp_path, capsys):
@@ -218,3 +220,4 @@ def test_simple_cubic_lattice_is_floppy_in_shear_and_stiff_along_its_axes(tmp_pa
         out = json.loads(capsys.readouterr().out)
         assert out["G"] == 0.0 and out["G_born"] == 0.0 and out["G_over_G_affine"] is None
         assert out["rigid"] is False and out["floppy"] is True and out["dim"] == 3 and out["kind"] == "lattice"
+        assert out["stretch_fraction"] is None and out["partition_per_strain2"] == {}  # no energy to split

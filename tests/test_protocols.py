@@ -221,3 +221,26 @@ def test_measure_shear_rejects_bad_arguments(mid):
         measure_shear(net, rep.to_dict(), method="newton", strain=5.0, model=m)
     with pytest.raises(InputError):
         measure_shear(net, rep.to_dict(), method="newton", strain=0.0, model=m)
+
+
+def test_a_floppy_spanning_network_has_no_energy_fractions():
+    """At the rigidity threshold a spanning cluster can be floppy: G and the relaxed energy are
+    round-off of the Born term and G is reported as 0. The split of that round-off energy into
+    stretching and bending is round-off too: before, this network (the master-curve study's
+    L/λ = 1.8, seed 4) reported stretch_fraction = −1.58 and bend_fraction = 2.58 with exit
+    status 0. Now the fractions are NaN (null in JSON) and there is no partition."""
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+    from semiflex.jsonio import plain
+
+    doc = {"seed": 4, "box": {"W": 12.0}, "crosslinks": {"min_spacing": 0.003},
+           "species": [{"name": "actin", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
+                        "density": {"L_over_lambda": 1.8}}]}
+    net, rep = build_from_spec(spec_from_dict(doc))
+    s = measure_shear(net, rep)
+    assert s.extras["floppy"] is True and s.G == 0.0
+    assert abs(s.extras["G_raw"]) < 1e-10 * s.G_born  # the raw value is round-off of the Born term
+    assert np.isnan([s.stretch_fraction, s.bend_fraction, s.crosslink_fraction]).all()
+    assert s.partition == {}
+    out = plain(s.to_dict())
+    assert out["stretch_fraction"] is None and out["bend_fraction"] is None

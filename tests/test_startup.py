@@ -70,6 +70,8 @@ def test_json_shear_of_a_stored_network_loads_no_rich_and_no_dense_linalg(tmp_pa
             f"with contextlib.redirect_stdout(buf):\n    rc = main(['shear', {str(net)!r}, '--json'])\n"
             "assert rc == 0 and json.loads(buf.getvalue())['G'] > 0")
     assert _loaded_after(code, ("rich", "scipy.linalg", "scipy.sparse.linalg", "matplotlib")) == []
+    # … nor the builders and the configuration reader, which a stored network does not need
+    assert _loaded_after(code, ("semiflex.config", "semiflex.generate")) == []
 
 
 def test_shear_of_a_configuration_loads_no_root_finder_and_no_hdf5(tmp_path):

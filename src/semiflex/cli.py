@@ -202,8 +202,6 @@ def _network_format(p: Path) -> str:
 def _load(path: str, progress=None):
     """Network, build-report dict and TOML document (None for a file that is not a TOML
     configuration) from any of :data:`NETWORK_FORMATS`; ``progress`` sees the build of a TOML one."""
-    from semiflex.config import load_config
-
     p = Path(path)
     kind = _network_format(p)
     if kind == "json":
@@ -224,6 +222,8 @@ def _load(path: str, progress=None):
             raise SemiflexError(f"{p} has no build report; regenerate it with `semiflex generate`")
         _check_ranges(net, rep, p)
         return net, rep, None
+    from semiflex.config import load_config  # the builders: only for a configuration
+
     spec, doc = load_config(p)
     net, rep = _build(spec, p, progress)
     return net, rep, doc
@@ -466,9 +466,11 @@ def cmd_shear(args) -> int:
             net, rep, doc = _load(args.network, progress=bars)
         except NotRigidError as exc:  # no spanning cluster
             return _not_rigid(exc, args.json, console)
-        from semiflex.config import shear_table
+        shear_cfg = {}
+        if doc is not None:  # a configuration (a stored network has no [shear] table)
+            from semiflex.config import shear_table
 
-        shear_cfg = shear_table(doc or {})  # already checked by load_config; the same one rule
+            shear_cfg = shear_table(doc)  # already checked by load_config; the same one rule
         method = args.method or shear_cfg.get("method", "linear")
         strain = args.strain if args.strain is not None else shear_cfg.get("strain", 1e-3)
         _warn_slow_method(method, net.n_dof)

@@ -57,6 +57,7 @@ from pathlib import Path
 from semiflex.box import Box
 from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, RodContacts
 from semiflex.errors import ConfigError, InputError
+from semiflex.solve import SHEAR_METHODS
 from semiflex.species import Species
 
 _TOP = {"seed", "dim", "box", "rods", "lattice", "species", "crosslinks", "discretization", "shear", "creep",
@@ -185,9 +186,6 @@ def lattice_spec_from_dict(doc: dict):
 
 
 SHEAR_KEYS = ("method", "strain")
-
-
-SHEAR_METHODS = ("linear", "newton", "lbfgsb")  # of semiflex.protocols.measure.measure_shear
 
 
 def shear_table(doc: dict) -> dict:

@@ -19,7 +19,7 @@ from pydantic import Field
 from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, measured_L_over_lc
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
-from semiflex.config import SHEAR_METHODS
+from semiflex.solve import SHEAR_METHODS
 from semiflex.errors import InputError
 from semiflex.schema import Table, parse
 

@@ -15,11 +15,11 @@ import numpy as np
 
 from semiflex import limits
 from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, network_kind
-from semiflex.config import SHEAR_METHODS
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError
 from semiflex.protocols.shear import check_strain, energy_modulus
+from semiflex.solve import SHEAR_METHODS
 from semiflex.solve.response import linear_response
 
 FLOPPY_REL = 1e-10  # G/G_Born below this is round-off (rigid networks just above threshold: ≳ 1e-6)
@@ -89,8 +89,9 @@ def _fractions(model, per_term) -> tuple[float, float, float, dict]:
     part = model.group_totals(per_term)
     tot = model.term_totals(part)
     E = sum(tot.values())
-    if E <= 0:
-        return 0.0, 0.0, 0.0, part
+    if not E > 0:  # no deformation energy: no fractions of it
+        nan = float("nan")
+        return nan, nan, nan, part
     return (tot.get("stretch", 0.0) / E, tot.get("bend", 0.0) / E, tot.get("crosslink", 0.0) / E, part)
 
 
@@ -155,6 +156,10 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
                                         f"{G_energy:.2g} pN/μm are round-off of the affine modulus "
                                         f"{G_born:.3g} pN/μm, so G = 0"}
             G = 0.0
+            # and the energy of the relaxed field is 0: its split into terms is round-off too
+            # (fractions of −1.6 and 2.6 were reported), so there are no fractions and no partition
+            fs = fb = fx = float("nan")
+            part = {}
     # several species: G_affine and L/λ of the matrix alone, with the matrix's own ℓ_c (Ch. 4)
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
