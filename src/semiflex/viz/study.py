@@ -144,6 +144,7 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
         ax.legend(fontsize=8)
     if spec.get("logx"):
         ax.set_xscale("log")
+        _plain_log_ticks(ax.xaxis, ax.get_xlim())
     if spec.get("logy"):
         ax.set_yscale("log")
     ax.set_xlabel(axis_label(x, done))
@@ -153,6 +154,23 @@ def plot_study(study, df, out_prefix: str | Path) -> list[str]:
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return _save(fig, out_prefix)
+
+
+def _plain_log_ticks(axis, lim) -> None:
+    """Tick labels of a log axis as plain numbers (2, 5, 10, 20 …, not 2×10⁰, which collide on
+    an axis of one or two decades); the minor ticks at 2 and 5 are labelled only on such a short
+    axis."""
+    from matplotlib import ticker
+
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    lo, hi = sorted(lim)
+    if lo > 0 and np.log10(hi / lo) <= 2.0:
+        def minor(v, _):
+            m = v / 10.0 ** np.floor(np.log10(v) + 1e-9)
+            return f"{v:g}" if round(m) in (2, 5) and abs(m - round(m)) < 1e-6 else ""
+        axis.set_minor_formatter(ticker.FuncFormatter(minor))
+    else:
+        axis.set_minor_formatter(ticker.NullFormatter())
 
 
 def _field_panels(study, done):
