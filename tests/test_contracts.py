@@ -491,3 +491,20 @@ def test_studies_ship_with_the_package():
     globs = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["setuptools"]["package-data"]["semiflex"]
     for n in names:
         assert any(fnmatch.fnmatch(f"studies/{n}", g) for g in globs), n
+
+
+def test_every_shipped_study_loads_with_both_presets_and_its_claims_parse():
+    """A study file is read (structure, task options, claims) when it is loaded; a shipped one
+    that does not load would only fail when a user runs it."""
+    from pathlib import Path
+
+    from semiflex.cli import STUDIES_DIR
+    from semiflex.study import load_study
+
+    files = sorted(Path(STUDIES_DIR).glob("*.toml"))
+    assert files
+    for p in files:
+        for preset in ("quick", "full"):
+            st = load_study(p, preset)
+            assert st.runs, (p.name, preset)
+        assert isinstance(st.claims, tuple), p.name
