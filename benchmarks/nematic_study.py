@@ -34,8 +34,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
 from semiflex import theory  # noqa: E402
-from semiflex.analysis import nematic as nm  # noqa: E402
-from semiflex.analysis.composite import robust_linear_response  # noqa: E402
+from semiflex.protocols import nematic as nm  # noqa: E402
+from semiflex.protocols.composite import robust_linear_response  # noqa: E402
 from semiflex.energy.model import EnergyModel  # noqa: E402
 from semiflex.errors import ConvergenceError, NotRigidError  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Tests of semiflex.analysis.composite (dissertation Chapter 4).
+"""Tests of semiflex.protocols.composite (dissertation Chapter 4).
 
 Independent references: the species rules of Sec. 4.2 (κ_I = 250κ, L_I = 5L, no MT–MT
 crosslinks) read back from the built network; the matrix ℓ_c recomputed from a matrix-only
@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from semiflex.analysis import composite as cp
+from semiflex.protocols import composite as cp
 from semiflex.generate import build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
@@ -122,3 +122,4 @@ def test_impurities_barely_change_affine_matrix():
     assert 1.0 < m32.G / m0.G < 1.5  # measured 1.28 (ℓ_b = 0.001 μm in the benchmark: 1.10)
     assert m0.matrix_stretch_fraction > 0.85
     assert m32.matrix_stretch_fraction == pytest.approx(m0.matrix_stretch_fraction, abs=0.05)
+

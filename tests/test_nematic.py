@@ -1,4 +1,4 @@
-"""Tests of semiflex.analysis.nematic (dissertation Chapter 5, Appendix B).
+"""Tests of semiflex.protocols.nematic (dissertation Chapter 5, Appendix B).
 
 Independent references: explicit tensor rotation identities; the isotropic floppy-mode
 equation 1/(n x) = E_3(x) solved separately; the G ∝ ρ⁷ scaling claimed in Sec. 5.3; the
@@ -15,7 +15,7 @@ import pytest
 from scipy import integrate, optimize, special
 
 from semiflex import theory as th
-from semiflex.analysis import nematic as nm
+from semiflex.protocols import nematic as nm
 from semiflex.box import rotated_shear
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError

@@ -146,7 +146,7 @@ def test_pseudo_inverse_iteration_stops_at_its_round_off_floor():
     modulus was reported with one backend and refused with another. It must now come out with
     every backend, the same to 1e-6, with the floor reached named, and equal to the modulus
     from the element energies of its own relaxed field."""
-    from semiflex.analysis import composite as cp
+    from semiflex.protocols import composite as cp
 
     Gs = []
     for be in available_backends():

@@ -14,7 +14,7 @@ respect to the x direction"): the angle, counter-clockwise positive, **from the 
 (displacement) direction t̂ to the nematic director n̂**. Every function that takes a
 shear angle ``phi`` (``rotated_shear``, ``protocols.shear.strain_sweep`` and
 ``energy_modulus``, ``solve.response.LinearResponse.shear_modulus``,
-``protocols.measure.measure_shear``, ``analysis.nematic``, the study option ``phi``) means
+``protocols.measure.measure_shear``, ``protocols.nematic``, the study option ``phi``) means
 this φ, with a ``director`` argument (lab angle of n̂, radians; default 0: n̂ = e_x) where
 the director is not the network's own. Equivalently the lab shear direction is
 ``shear_angle(φ, director) = director − φ``: with the director along x, t̂ = (cos φ, −sin φ).
