@@ -123,3 +123,28 @@ def test_impurities_barely_change_affine_matrix():
     assert m0.matrix_stretch_fraction > 0.85
     assert m32.matrix_stretch_fraction == pytest.approx(m0.matrix_stretch_fraction, abs=0.05)
 
+
+def test_energy_per_filament_metrics_sum_to_the_linear_response_energy():
+    """The `linear` task's energy_per_filament.<term>.<species> (the inset of Fig. 4.3) times the
+    number of network filaments of that species, summed, is the energy of the relaxed field
+    per unit strain², ½ A G (no crosslink springs here)."""
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+    from semiflex.study_tasks import TASKS
+
+    doc = {"seed": 2, "box": {"W": 8.0}, "crosslinks": {"forbidden": [["mt", "mt"]]},
+           "species": [{"name": "actin", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
+                        "density": {"L_over_lambda": 6.0}},
+                       {"name": "mt", "mu": 1.0, "kappa": 0.036, "lengths": {"kind": "mono", "L": 6.0},
+                        "density": {"count": 6}}]}
+    spec = spec_from_dict(doc)
+    net, rep = build_from_spec(spec)
+    task = TASKS["linear"]
+    m = task.run(net, rep, spec, task.parse_options({}))
+    total = 0.0
+    for i, sp in enumerate(net.species):
+        n = np.unique(net.filament_source[net.filament_species == i]).size
+        assert n > 0
+        total += n * (m[f"energy_per_filament.stretch.{sp.name}"] + m[f"energy_per_filament.bend.{sp.name}"])
+    assert total == pytest.approx(0.5 * net.box.area * m["G"], rel=1e-9)
+    assert m["energy_per_filament.stretch.mt"] > m["energy_per_filament.stretch.actin"] > 0

@@ -183,7 +183,9 @@ def theory_metrics(spec) -> dict:
 # ============================================================================ the task registry
 def linear_metrics(net, rep, spec, opts: dict) -> dict:
     """``linear``: :func:`~semiflex.protocols.measure.measure_shear` (G, G/G_affine, Born term,
-    partition) plus the stretch fraction and the stretch and bend shares of each species."""
+    partition) plus the stretch fraction and the stretch and bend shares of each species, and
+    the stretching and bending energy per network filament of each species per unit strain²
+    (``energy_per_filament.<stretch|bend>.<species>``, pN·μm; the inset of Fig. 4.3)."""
     from semiflex.protocols.measure import measure_shear
 
     s = measure_shear(net, rep, method=opts["method"],
@@ -202,6 +204,13 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
         if tot > 0:
             metrics[f"stretch_share.{sp_name}"] = st_ / tot
             metrics[f"bend_share.{sp_name}"] = bd_ / tot
+    # per filament of the network (the filaments placed, less those pruned as dangling)
+    for i, sp in enumerate(net.species):
+        n_fil = int(np.unique(net.filament_source[net.filament_species == i]).size)
+        for term in ("stretch", "bend"):
+            e = s.partition.get(term, {}).get(sp.name)
+            if n_fil and e is not None:
+                metrics[f"energy_per_filament.{term}.{sp.name}"] = e / n_fil
     return metrics
 
 
