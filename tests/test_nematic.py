@@ -18,7 +18,7 @@ from semiflex import theory as th
 from semiflex.protocols import nematic as nm
 from semiflex.box import rotated_shear
 from semiflex.energy.model import EnergyModel
-from semiflex.errors import InputError
+from semiflex.errors import ConfigError, InputError
 from semiflex.solve.response import linear_response
 
 L = 2.0
@@ -364,3 +364,31 @@ def test_fig5_studies_request_the_branches_they_show():
         phi = s["options"]["phi"]
         assert abs(abs(phi) - np.pi / 4) < 1e-15
         assert ("φ = +π/4" if phi > 0 else "φ = −π/4") in s["label"]
+
+
+def test_elastic_task_and_the_floppy_model_option_report_the_protocols_numbers(affine_net, sparse_net):
+    """The study task `elastic` (study appB_elastic) reports protocols.nematic.elastic_constants
+    component by component; `linear` with floppy_model = true (study fig5_3) reports the
+    floppy-mode ratio (5.9) at the network's ρ, L and requested S, and G over it."""
+    from semiflex.study_tasks import TASKS
+
+    net, rep, lr = affine_net
+    ec = nm.elastic_constants(net, rep, response=lr)
+    t = TASKS["elastic"]
+    m = t.run(net, rep.to_dict(), None, t.parse_options({}))
+    for k in ("C1111", "C2222", "C1212", "C1122"):
+        assert m[k] == pytest.approx(ec.measured[k], rel=1e-9)
+        assert m[f"{k}_over_affine"] == pytest.approx(ec.ratios()[k], rel=1e-9)
+        assert m[f"{k}_born_over_affine"] == pytest.approx(ec.born_ratios()[k], rel=1e-9)
+        assert m[f"{k}_affine"] * m[f"{k}_over_affine"] == pytest.approx(m[k], rel=1e-12)
+    assert m["max_deviation"] == pytest.approx(ec.max_deviation, rel=1e-12) and m["S"] == ec.S
+    with pytest.raises(ConfigError, match="order"):
+        t.parse_options({"order": "measured"})
+    lin = TASKS["linear"]
+    net2, rep2 = sparse_net
+    m2 = lin.run(net2, rep2.to_dict(), None, lin.parse_options({"floppy_model": True}))
+    p = nm.nematic_parameters(net2, order="nominal")
+    r = nm.floppy_mode_G_ratio(0.7, p["rho"], L)[0]
+    assert 0 < r < 1 and m2["floppy_ratio"] == pytest.approx(r, rel=1e-12)
+    assert m2["G_over_floppy"] == pytest.approx(m2["G"] / r, rel=1e-12)
+    assert "floppy_ratio" not in lin.run(net2, rep2.to_dict(), None, lin.parse_options({}))

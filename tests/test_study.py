@@ -304,7 +304,7 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
 
     expect = {"linear": "G_over_G_affine", "sweep": "G_tangent", "delta_G": "delta_G_over_G_affine",
               "nonaffinity": "Gamma", "theory": "l_c_theory", "field": "nonaffine_ratio", "buckling": "B_total",
-              "stiffen": "K_over_G0"}
+              "stiffen": "K_over_G0", "elastic": "C1212_over_affine"}
     assert set(TASKS) == set(expect)  # a new task needs a line here (and so a test)
     small = {"sweep": "gammas = [0.001, 0.002]", "delta_G": "gammas = [0.001, 0.002]",
              "buckling": "gammas = [0.002, 0.004]\ngrid = 4", "stiffen": "max_strain = 0.02\npoints = 2"}

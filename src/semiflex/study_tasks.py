@@ -204,6 +204,13 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
         if tot > 0:
             metrics[f"stretch_share.{sp_name}"] = st_ / tot
             metrics[f"bend_share.{sp_name}"] = bd_ / tot
+    if opts["floppy_model"]:  # Sec. 5.3, (5.9): G(S)/G(0) at fixed density, the prefactor unknown
+        from semiflex.protocols.nematic import floppy_mode_G_ratio, nematic_parameters
+
+        p = nematic_parameters(net, order="nominal")
+        r = float(floppy_mode_G_ratio(p["S"], p["rho"], p["L"])[0])
+        metrics["floppy_ratio"] = r
+        metrics["G_over_floppy"] = float(s.G) / r if r > 0 else float("nan")
     # per filament of the network (the filaments placed, less those pruned as dangling)
     for i, sp in enumerate(net.species):
         n_fil = int(np.unique(net.filament_source[net.filament_species == i]).size)
@@ -212,6 +219,24 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
             if n_fil and e is not None:
                 metrics[f"energy_per_filament.{term}.{sp.name}"] = e / n_fil
     return metrics
+
+
+def elastic_metrics(net, rep, spec, opts: dict) -> dict:
+    """``elastic``: C_ijkl of a nematic (or isotropic) monodisperse network in the director frame
+    (:func:`semiflex.protocols.nematic.elastic_constants`), each component over the affine
+    prediction (5.6) at the network's ρ and S (``<C>_over_affine``) and the Born tensor's over
+    (5.6) (``<C>_born_over_affine``); pN/μm."""
+    from semiflex.protocols.nematic import elastic_constants
+
+    ec = elastic_constants(net, rep, order=opts["order"])
+    m = {"L_over_lambda": ec.L_over_lambda, "S": ec.S, "S_measured": ec.S_measured, "rho": ec.rho,
+         "max_deviation": ec.max_deviation, "l_c": rep["l_c"]}
+    for k, r in ec.ratios().items():
+        m[k] = ec.measured[k]
+        m[f"{k}_affine"] = ec.affine[k]
+        m[f"{k}_over_affine"] = r
+        m[f"{k}_born_over_affine"] = ec.born_ratios()[k]
+    return m
 
 
 def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
@@ -378,6 +403,16 @@ class LinearOptions(Table):
     strain: Strain = Field(1e-3, description="strain of the newton/lbfgsb energy modulus")
     phi: Angle = Field(0.0, description=_PHI)
     affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+    floppy_model: bool = Field(False, description="also report the two-class floppy-mode model (5.9) of "
+                               "one monodisperse species at the network's ρ, L and requested S: floppy_ratio "
+                               "= G_fm(S)/G_fm(0) and G_over_floppy = G/floppy_ratio (Fig. 5.3)")
+
+
+class ElasticOptions(Table):
+    """Task ``elastic``: the elastic constants C_ijkl in the director frame against (5.6)."""
+
+    order: Literal["sample", "nominal"] = Field(
+        "sample", description="S and director measured from the placed filaments, or as requested")
 
 
 class SweepOptions(Table):
@@ -464,4 +499,5 @@ TASKS: dict = {t.name: t for t in (
     Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts)),
     Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions),
     Task("stiffen", stiffen_metrics, StiffenOptions),
+    Task("elastic", elastic_metrics, ElasticOptions),
 )}
