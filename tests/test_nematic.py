@@ -167,7 +167,7 @@ def test_elastic_constants_of_affine_network(affine_net):
     for k, v in ec.born_ratios().items():
         assert v == pytest.approx(1.0, abs=0.08), k  # measured 0.968–1.049
     # relaxation lowers every constant, by 10–25 % at L/λ ≈ 30 (the ≤ 10 % regime needs
-    # L/λ ≳ 60–100, see the benchmark); here 0.787–0.856
+    # L/λ ≳ 60–100, see the study appB_elastic); here 0.787–0.856
     for k, v in ec.ratios().items():
         assert 0.65 < v < 1.0, k
     # Born term is an upper bound of the relaxed moduli
