@@ -223,6 +223,12 @@ def test_measure_shear_rejects_bad_arguments(mid):
         measure_shear(net, rep.to_dict(), method="newton", strain=0.0, model=m)
 
 
+#: a spanning but floppy network at the rigidity threshold (the master-curve study's L/λ = 1.8, seed 4)
+FLOPPY_DOC = {"seed": 4, "box": {"W": 12.0}, "crosslinks": {"min_spacing": 0.003},
+              "species": [{"name": "actin", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
+                           "density": {"L_over_lambda": 1.8}}]}
+
+
 def test_a_floppy_spanning_network_has_no_energy_fractions():
     """At the rigidity threshold a spanning cluster can be floppy: G and the relaxed energy are
     round-off of the Born term and G is reported as 0. The split of that round-off energy into
@@ -233,10 +239,7 @@ def test_a_floppy_spanning_network_has_no_energy_fractions():
     from semiflex.generate import build_from_spec
     from semiflex.jsonio import plain
 
-    doc = {"seed": 4, "box": {"W": 12.0}, "crosslinks": {"min_spacing": 0.003},
-           "species": [{"name": "actin", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
-                        "density": {"L_over_lambda": 1.8}}]}
-    net, rep = build_from_spec(spec_from_dict(doc))
+    net, rep = build_from_spec(spec_from_dict(FLOPPY_DOC))
     s = measure_shear(net, rep)
     assert s.extras["floppy"] is True and s.G == 0.0
     assert abs(s.extras["G_raw"]) < 1e-10 * s.G_born  # the raw value is round-off of the Born term
@@ -244,3 +247,38 @@ def test_a_floppy_spanning_network_has_no_energy_fractions():
     assert s.partition == {}
     out = plain(s.to_dict())
     assert out["stretch_fraction"] is None and out["bend_fraction"] is None
+
+
+def test_quantities_of_a_floppy_networks_field_are_refused(tmp_path, capsys):
+    """Γ(r), the displacement-field ratio, C_ijkl and the `analyze` maps are made from the
+    non-affine field, which for a floppy spanning cluster is round-off. Before, the study tasks
+    reported them (and the raw round-off G, e.g. −1.7e-13) with exit status 0; now they are
+    refused with the reason (a study run fails with it; the command exits non-zero)."""
+    import json
+
+    from semiflex.cli import main
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+    from semiflex.protocols.measure import require_rigid
+    from semiflex.study_tasks import TASKS
+
+    spec = spec_from_dict(FLOPPY_DOC)
+    net, rep = build_from_spec(spec)
+    for name in ("nonaffinity", "field", "elastic"):
+        t = TASKS[name]
+        with pytest.raises(NotRigidError, match="floppy"):
+            t.run(net, rep, spec, t.parse_options({}))
+    # a rigid network passes the same check
+    ok = {**FLOPPY_DOC, "species": [{**FLOPPY_DOC["species"][0], "density": {"L_over_lambda": 5.0}}]}
+    net2, _ = build_from_spec(spec_from_dict(ok))
+    m2 = EnergyModel(net2)
+    require_rigid(m2, linear_response(m2), "Γ(r)")
+    f = tmp_path / "floppy.toml"
+    f.write_text(
+        'seed = 4\n[box]\nW = 12.0\n[crosslinks]\nmin_spacing = 0.003\n[[species]]\nname = "actin"\nmu = 1.0\n'
+        'l_b = 0.012\nlengths = { kind = "mono", L = 2.0 }\ndensity = { L_over_lambda = 1.8 }\n', encoding="utf-8")
+    assert main(["analyze", str(f), "--what", "nonaffinity", "-o", str(tmp_path / "g.png"), "--json"]) != 0
+    assert "floppy" in capsys.readouterr().err
+    assert main(["shear", str(f), "--json"]) == 0  # shear reports it: G = 0, rigid false
+    out = json.loads(capsys.readouterr().out)
+    assert out["G"] == 0.0 and out["rigid"] is False

@@ -381,7 +381,11 @@ def cmd_show(args) -> int:
             from semiflex.energy.model import EnergyModel
             from semiflex.solve.response import linear_response
 
-            lr = linear_response(EnergyModel(net), progress=bars)
+            from semiflex.protocols.measure import require_rigid
+
+            model = EnergyModel(net)
+            lr = linear_response(model, progress=bars)
+            require_rigid(model, lr, "the non-affine displacement field")
             u = lr.nonaffine_per_strain
             du = u - u.mean(axis=0)  # μm per unit strain, without the rigid translation
             out.update(G=lr.G, nonaffine_rms=float(np.sqrt(np.mean(np.sum(du * du, axis=1)))))
@@ -760,6 +764,9 @@ def cmd_analyze(args) -> int:
         m = zero_stretch_model(net, args.zero_stretch)
         out["zero_stretch"] = args.zero_stretch
     lr = linear_response(m)
+    from semiflex.protocols.measure import require_rigid
+
+    require_rigid(m, lr, f"the {args.what} analysis")  # a floppy network's field is round-off
     v = lr.nonaffine_per_strain
     out["G"] = lr.G
     if args.what == "nonaffinity":

@@ -43,8 +43,11 @@ def field_metrics(net, rep, opts: dict) -> dict:
     non-affine displacements are as large as the affine ones."""
     from semiflex.solve.response import linear_response
 
+    from semiflex.protocols.measure import require_rigid
+
     model = EnergyModel(net)
     lr = linear_response(model)
+    require_rigid(model, lr, "the non-affine displacement field")
     u = lr.nonaffine_per_strain
     X = net.positions - net.box.lengths / 2.0
     aff = X @ (rotated_shear(1.0, 0.0) - np.eye(2)).T
@@ -226,9 +229,14 @@ def elastic_metrics(net, rep, spec, opts: dict) -> dict:
     (:func:`semiflex.protocols.nematic.elastic_constants`), each component over the affine
     prediction (5.6) at the network's ρ and S (``<C>_over_affine``) and the Born tensor's over
     (5.6) (``<C>_born_over_affine``); pN/μm."""
+    from semiflex.protocols.measure import require_rigid
     from semiflex.protocols.nematic import elastic_constants
+    from semiflex.solve.response import linear_response
 
-    ec = elastic_constants(net, rep, order=opts["order"])
+    model = EnergyModel(net)
+    lr = linear_response(model)
+    require_rigid(model, lr, "C_ijkl")
+    ec = elastic_constants(net, rep, response=lr, order=opts["order"])
     m = {"L_over_lambda": ec.L_over_lambda, "S": ec.S, "S_measured": ec.S_measured, "rho": ec.rho,
          "max_deviation": ec.max_deviation, "l_c": rep["l_c"]}
     for k, r in ec.ratios().items():
@@ -246,8 +254,11 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.analysis.nonaffinity import nonaffinity_linear
     from semiflex.solve.response import linear_response
 
+    from semiflex.protocols.measure import require_rigid
+
     model = EnergyModel(net)
     lr = linear_response(model)
+    require_rigid(model, lr, "Γ(r)")
     v = lr.nonaffine_per_strain
     if float(opts["phi"]) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
         v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)

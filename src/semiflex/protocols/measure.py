@@ -17,7 +17,7 @@ from semiflex import limits
 from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, network_kind
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
-from semiflex.errors import InputError
+from semiflex.errors import InputError, NotRigidError
 from semiflex.protocols.shear import check_strain, energy_modulus
 from semiflex.solve import SHEAR_METHODS
 from semiflex.solve.response import linear_response
@@ -37,6 +37,36 @@ def _stretch_scale(model) -> float:
             ell = np.linalg.norm(t.d0[:, 0, :], axis=1)
             return float(np.sum(np.asarray(k, float) * ell) / model.area)
     return 0.0
+
+
+def floppy_message(model, G: float, G_energy: float, G_born: float) -> str | None:
+    """The one test of a floppy spanning cluster: the linear-response modulus ``G`` or the
+    relaxed energy 2E/A ``G_energy`` (a sum of non-negative element terms, free of the
+    cancellation in E_γγ − E_γu E_uu⁻¹ E_uγ) at the round-off level (:data:`FLOPPY_REL`) of the
+    Born modulus ``G_born`` (of the stretching scale when that is round-off itself). Returns the
+    reason, or None for a rigid network."""
+    scale = _stretch_scale(model)
+    born_zero = abs(G_born) <= FLOPPY_REL * scale  # E_γγ itself round-off (a simple cubic lattice)
+    if min(G, G_energy) <= FLOPPY_REL * (scale if born_zero else G_born):
+        return (f"the spanning cluster is floppy: G = {G:.2g} and 2E/A = {G_energy:.2g} pN/μm are "
+                f"round-off of the affine modulus {0.0 if born_zero else G_born:.3g} pN/μm, so G = 0")
+    return None
+
+
+def require_rigid(model, lr, what: str) -> None:
+    """Refuse (NotRigidError) a quantity computed from the non-affine field of the linear
+    response ``lr`` (Γ(r), the displacement field, C_ijkl) when the spanning cluster is floppy:
+    the field of a zero-energy mode is round-off and so is any number made from it.
+    :func:`floppy_message` decides, on simple shear (x displaced along y)."""
+    D = model.dim
+    t, m = np.eye(D)[0], np.eye(D)[1]
+    dF = np.outer(t, m)
+    G, G_born = lr.along(t, m), lr.along(t, m, born=True)
+    per = model.quadratic_energies(model.zeros(), np.eye(D), lr.nonaffine_field(dF), dF)
+    G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
+    msg = floppy_message(model, G, G_energy, G_born)
+    if msg is not None:
+        raise NotRigidError(f"{what} is not defined: {msg}")
 
 
 @dataclass(frozen=True)
@@ -138,23 +168,17 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
-    scale = _stretch_scale(model)
-    born_zero = abs(G_born) <= FLOPPY_REL * scale
-    if born_zero:  # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
+    if abs(G_born) <= FLOPPY_REL * _stretch_scale(model):
+        # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
         G_born = 0.0
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
     if method == "linear":
-        # The harmonic energy of the relaxed field is ½ A G exactly, as a sum of non-negative
-        # element terms: no cancellation, unlike E_γγ − E_γu E_uu⁻¹ E_uγ. If either is at the
-        # round-off level of the Born term (of the stretching scale when that is 0 itself), the
-        # spanning cluster is floppy and G = 0.
+        # The harmonic energy of the relaxed field is ½ A G exactly (see floppy_message).
         G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
-        if min(G, G_energy) <= FLOPPY_REL * (scale if born_zero else G_born):
-            extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy,
-                             "message": f"the spanning cluster is floppy: G = {G:.2g} and 2E/A = "
-                                        f"{G_energy:.2g} pN/μm are round-off of the affine modulus "
-                                        f"{G_born:.3g} pN/μm, so G = 0"}
+        msg = floppy_message(model, G, G_energy, G_born)
+        if msg is not None:
+            extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy, "message": msg}
             G = 0.0
             # and the energy of the relaxed field is 0: its split into terms is round-off too
             # (fractions of −1.6 and 2.6 were reported), so there are no fractions and no partition
