@@ -264,10 +264,14 @@ def test_quantities_of_a_floppy_networks_field_are_refused(tmp_path, capsys):
 
     spec = spec_from_dict(FLOPPY_DOC)
     net, rep = build_from_spec(spec)
-    for name in ("nonaffinity", "field", "elastic"):
+    for name in ("nonaffinity", "field", "elastic", "sweep", "delta_G", "buckling"):
         t = TASKS[name]
         with pytest.raises(NotRigidError, match="floppy"):
             t.run(net, rep, spec, t.parse_options({}))
+    # the Newton energy modulus of the same network is round-off too (it gave G = 1.3e-15,
+    # 'rigid', stretch fraction 0.996); now G = 0, floppy, no fractions
+    s = measure_shear(net, rep, method="newton")
+    assert s.G == 0.0 and s.extras["floppy"] is True and np.isnan(s.stretch_fraction)
     # a rigid network passes the same check
     ok = {**FLOPPY_DOC, "species": [{**FLOPPY_DOC["species"][0], "density": {"L_over_lambda": 5.0}}]}
     net2, _ = build_from_spec(spec_from_dict(ok))

@@ -89,6 +89,7 @@ def buckling_metrics(net, rep, opts: dict) -> dict:
     director = float(net.species[0].orientation.director)
     n_grid = int(opts["grid"])
     model = EnergyModel(net)
+    _require_rigid_reference(model, "the buckling measure")
     sw = strain_sweep(model, gammas, method="newton", phi=phi, director=director)
     sw.require_converged()
     a = shear_angle(phi, director)  # lab angle of the shear direction
@@ -285,6 +286,7 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
+    _require_rigid_reference(model, "ΔG_γ")
     gam = opts["gammas"]
     tang = {}
     # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
@@ -305,6 +307,16 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
             "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
+def _require_rigid_reference(model, what: str) -> None:
+    """Refuse a strain sweep in the linear regime of a network whose spanning cluster is floppy
+    (its equilibria at small γ are not unique and its moduli there are round-off); the
+    ``stiffen`` task follows such a network to the strain where it becomes rigid."""
+    from semiflex.protocols.measure import require_rigid
+    from semiflex.solve.response import linear_response
+
+    require_rigid(model, linear_response(model), f"{what} (use the stiffen task for a floppy network)")
+
+
 def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     """``sweep``: a Newton strain sweep at shear angle ``phi`` over ``gammas``: energies,
     stresses, the fitted and exact tangent moduli (over G_affine) and the stretch fraction."""
@@ -312,6 +324,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
+    _require_rigid_reference(model, "a small-strain sweep")
     gam = opts["gammas"]
     phi = float(opts["phi"])  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
     director = float(spec.species[0].orientation.director)

@@ -173,17 +173,18 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         G_born = 0.0
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
-    if method == "linear":
-        # The harmonic energy of the relaxed field is ½ A G exactly (see floppy_message).
-        G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
-        msg = floppy_message(model, G, G_energy, G_born)
-        if msg is not None:
-            extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy, "message": msg}
-            G = 0.0
-            # and the energy of the relaxed field is 0: its split into terms is round-off too
-            # (fractions of −1.6 and 2.6 were reported), so there are no fractions and no partition
-            fs = fb = fx = float("nan")
-            part = {}
+    # The energy of the relaxed state per unit strain², 2E/(A γ²): for the linear response ½ A G
+    # exactly, for newton/lbfgsb the +γ equilibrium's (see floppy_message). Either method's G of
+    # a floppy network is round-off (newton gave G = 1.3e-15, "rigid", stretch fraction 0.996).
+    G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
+    msg = floppy_message(model, G, G_energy, G_born)
+    if msg is not None:
+        extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy, "message": msg}
+        G = 0.0
+        # and the energy of the relaxed field is 0: its split into terms is round-off too
+        # (fractions of −1.6 and 2.6 were reported), so there are no fractions and no partition
+        fs = fb = fx = float("nan")
+        part = {}
     # several species: G_affine and L/λ of the matrix alone, with the matrix's own ℓ_c (Ch. 4)
     l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
     if not np.isfinite(l_c_aff):
