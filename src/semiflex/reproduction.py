@@ -390,8 +390,12 @@ def _fmt(s: Sample, log: bool = False) -> str:
         return f"{s.series}: {s.why or 'no finished runs'}"
     sem = f"{s.sem:.2g}" if math.isfinite(s.sem) else "–"
     at = f", x = {s.x:.3g}" if math.isfinite(s.x) else ""
-    out = f", {s.left_out} run(s) ≤ 0 left out of the log scale" if s.left_out else ""
-    return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at}{out})"
+    return f"{s.series}: {s.mean:.3g} ± {sem} (n = {s.n}{at}{_left_out(s.left_out, ', ')})"
+
+
+def _left_out(n: int, sep: str = " ") -> str:
+    """What a log-scale claim says of its values ≤ 0 (none: nothing)."""
+    return f"{sep}{n} run(s) ≤ 0 left out of the log scale" if n else ""
 
 
 def _positive(s: Sample) -> Sample:
@@ -415,7 +419,7 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
         x, y, seeds = x[keep], y[keep], tuple(k for k, ok in zip(seeds, keep) if ok)
         smp = Sample(claim.series[0], y, seeds, float("nan"), left_out=n_out)
         n_pts = len(np.unique(np.round(x, 12)))
-        out = f" ({n_out} run(s) ≤ 0 left out of the log scale)" if n_out else ""
+        out = f" ({_left_out(n_out, '')})" if n_out else ""
         if y.size < min_seeds or n_pts < 3:
             return Verdict(claim, "insufficient data", f"{y.size} runs at {n_pts} points{out}", "", (smp,))
         xx = np.log(x) if claim.logx else x

@@ -34,6 +34,19 @@ def nonaffine_field(model: EnergyModel, phi: float = 0.0, director: float = 0.0,
     return model.displacements(lr.nonaffine_field(rotated_shear(1.0, phi, director) - np.eye(2)))
 
 
+def _rigid_response(model, what: str):
+    """The linear response of ``model``, refused (NotRigidError naming ``what``) when the
+    spanning cluster is floppy: the non-affine field is then round-off, and so is anything made
+    from it, including the equilibria of a small-strain sweep (they are not unique); the
+    ``stiffen`` task follows a floppy network to the strain where it becomes rigid."""
+    from semiflex.protocols.measure import require_rigid
+    from semiflex.solve.response import linear_response
+
+    lr = linear_response(model)
+    require_rigid(model, lr, what)
+    return lr
+
+
 def field_metrics(net, rep, opts: dict) -> dict:
     """Fig. 3.7: size of the non-affine part of the linear-response displacement field.
 
@@ -41,13 +54,8 @@ def field_metrics(net, rep, opts: dict) -> dict:
     δu_aff = (F − I)X with X measured from the box centre (rms of the affine field
     L_y/√12 for simple shear of a square box): 0 for an affine deformation, O(1) when the
     non-affine displacements are as large as the affine ones."""
-    from semiflex.solve.response import linear_response
-
-    from semiflex.protocols.measure import require_rigid
-
     model = EnergyModel(net)
-    lr = linear_response(model)
-    require_rigid(model, lr, "the non-affine displacement field")
+    lr = _rigid_response(model, "the non-affine displacement field")
     u = lr.nonaffine_per_strain
     X = net.positions - net.box.lengths / 2.0
     aff = X @ (rotated_shear(1.0, 0.0) - np.eye(2)).T
@@ -89,7 +97,7 @@ def buckling_metrics(net, rep, opts: dict) -> dict:
     director = float(net.species[0].orientation.director)
     n_grid = int(opts["grid"])
     model = EnergyModel(net)
-    _require_rigid_reference(model, "the buckling measure")
+    _rigid_response(model, "the buckling measure (use the stiffen task for a floppy network)")
     sw = strain_sweep(model, gammas, method="newton", phi=phi, director=director)
     sw.require_converged()
     a = shear_angle(phi, director)  # lab angle of the shear direction
@@ -230,21 +238,18 @@ def elastic_metrics(net, rep, spec, opts: dict) -> dict:
     (:func:`semiflex.protocols.nematic.elastic_constants`), each component over the affine
     prediction (5.6) at the network's ρ and S (``<C>_over_affine``) and the Born tensor's over
     (5.6) (``<C>_born_over_affine``); pN/μm."""
-    from semiflex.protocols.measure import require_rigid
     from semiflex.protocols.nematic import elastic_constants
-    from semiflex.solve.response import linear_response
 
-    model = EnergyModel(net)
-    lr = linear_response(model)
-    require_rigid(model, lr, "C_ijkl")
+    lr = _rigid_response(EnergyModel(net), "C_ijkl")
     ec = elastic_constants(net, rep, response=lr, order=opts["order"])
     m = {"L_over_lambda": ec.L_over_lambda, "S": ec.S, "S_measured": ec.S_measured, "rho": ec.rho,
          "max_deviation": ec.max_deviation, "l_c": rep["l_c"]}
+    born = ec.born_ratios()
     for k, r in ec.ratios().items():
         m[k] = ec.measured[k]
         m[f"{k}_affine"] = ec.affine[k]
         m[f"{k}_over_affine"] = r
-        m[f"{k}_born_over_affine"] = ec.born_ratios()[k]
+        m[f"{k}_born_over_affine"] = born[k]
     return m
 
 
@@ -253,13 +258,9 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     Δ(r) of the Fig. 5.2 inset), and with ``density_species`` the correlation of the Γ map with
     that species' length-density map (``grid`` boxes per side)."""
     from semiflex.analysis.nonaffinity import nonaffinity_linear
-    from semiflex.solve.response import linear_response
-
-    from semiflex.protocols.measure import require_rigid
 
     model = EnergyModel(net)
-    lr = linear_response(model)
-    require_rigid(model, lr, "Γ(r)")
+    lr = _rigid_response(model, "Γ(r)")
     v = lr.nonaffine_per_strain
     if float(opts["phi"]) != 0.0:  # Δ(r) of Sec. 5.3 for shear at angle φ (Fig. 5.2 inset)
         v = nonaffine_field(model, float(opts["phi"]), float(net.species[0].orientation.director), lr)
@@ -286,7 +287,7 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
-    _require_rigid_reference(model, "ΔG_γ")
+    _rigid_response(model, "ΔG_γ (use the stiffen task for a floppy network)")
     gam = opts["gammas"]
     tang = {}
     # φ of Sec. 5.2 (semiflex.box) to the matrix director: "plus" = +π/4 stretches the
@@ -307,16 +308,6 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
             "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
-def _require_rigid_reference(model, what: str) -> None:
-    """Refuse a strain sweep in the linear regime of a network whose spanning cluster is floppy
-    (its equilibria at small γ are not unique and its moduli there are round-off); the
-    ``stiffen`` task follows such a network to the strain where it becomes rigid."""
-    from semiflex.protocols.measure import require_rigid
-    from semiflex.solve.response import linear_response
-
-    require_rigid(model, linear_response(model), f"{what} (use the stiffen task for a floppy network)")
-
-
 def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     """``sweep``: a Newton strain sweep at shear angle ``phi`` over ``gammas``: energies,
     stresses, the fitted and exact tangent moduli (over G_affine) and the stretch fraction."""
@@ -324,7 +315,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     from semiflex.protocols.shear import strain_sweep
 
     model = EnergyModel(net)
-    _require_rigid_reference(model, "a small-strain sweep")
+    _rigid_response(model, "a small-strain sweep (use the stiffen task for a floppy network)")
     gam = opts["gammas"]
     phi = float(opts["phi"])  # Sec. 5.2 shear angle to the matrix director (semiflex.box)
     director = float(spec.species[0].orientation.director)
