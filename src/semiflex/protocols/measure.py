@@ -153,13 +153,14 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     lr = linear_response(model, backend=backend, progress=progress)
     dF = np.outer(t_dir, n_dir)
     G_lin = lr.along(t_dir, n_dir)
+    if D == 2 and shear_angle(phi, director) == 0.0:  # dF is simple shear along x
+        v = model.flatten(lr.nonaffine_per_strain)
+    else:  # non-affine field for this shear direction: −E_uu⁺ E_uF · vec(dF), same factorisation
+        v = lr.nonaffine_field(dF)
+    per_lin = model.quadratic_energies(model.zeros(), np.eye(D), v, dF)
     if method == "linear":
         G, resid, conv, be = G_lin, 0.0, True, lr.backend
-        if D == 2 and shear_angle(phi, director) == 0.0:  # dF is simple shear along x
-            v = model.flatten(lr.nonaffine_per_strain)
-        else:  # non-affine field for this shear direction: −E_uu⁺ E_uF · vec(dF), same factorisation
-            v = lr.nonaffine_field(dF)
-        per = model.quadratic_energies(model.zeros(), np.eye(D), v, dF)
+        per = per_lin
     else:
         kw = {"backend": backend} if method == "newton" else {}
         em = energy_modulus(model, strain, method=method, phi=phi, director=director, tol=tol,
@@ -174,10 +175,16 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
     # The energy of the relaxed state per unit strain², 2E/(A γ²): for the linear response ½ A G
-    # exactly, for newton/lbfgsb the +γ equilibrium's (see floppy_message). Either method's G of
-    # a floppy network is round-off (newton gave G = 1.3e-15, "rigid", stretch fraction 0.996).
+    # exactly, for newton/lbfgsb the +γ equilibrium's (see floppy_message). Floppiness is a
+    # small-strain property, so the linear response decides for every method; an energy method's
+    # own G is tested too. The G of a floppy network's ±γ equilibria is round-off or what the
+    # minimiser left: newton gave G = 1.3e-15 ("rigid", stretch fraction 0.996), and 6.9e-11
+    # (3.4e-10 of the Born modulus) after a round-off change of its gradient.
+    G_energy_lin = 2.0 * float(sum(e.sum() for e in per_lin.values())) / model.area
     G_energy = 2.0 * float(sum(e.sum() for e in per.values())) / model.area
-    msg = floppy_message(model, G, G_energy, G_born)
+    msg = floppy_message(model, G_lin, G_energy_lin, G_born)
+    if msg is None and method != "linear":
+        msg = floppy_message(model, G, G_energy, G_born)
     if msg is not None:
         extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy, "message": msg}
         G = 0.0
