@@ -122,7 +122,7 @@ def cmd_bell(args):
     sim = LabileSimulation.create(net, kin, Schedule.creep(F_ref, None, 1e12), bonded_fraction=cfg.bonded_fraction,
                                   seed=cfg.seed or 0, options=replace(cfg.options, checkpoint_every=0))
     sim.start()
-    f = sim.force_magnitudes()[sim.energy.active]
+    f = sim.force_magnitudes()[sim.bonds.active]
     _, d0, _ = net.segments
     n_cut = float(np.abs(d0[:, 1]).sum() / net.box.Ly)  # mean crossings of a horizontal line
     print(f"network: {net.n_filaments} filaments, {net.n_crosslinks} sites ({f.size} bonded), "
@@ -143,7 +143,7 @@ def cmd_bell(args):
               f"{rows[-1]['bonded_rate_balance']:.3f} (unloaded {kin.p_on / (kin.p_on + kin.p_off):.3f})")
     sim.eq.set_force(args.check_force)
     sim.eq.relax()
-    g = sim.force_magnitudes()[sim.energy.active]
+    g = sim.force_magnitudes()[sim.bonds.active]
     print(f"check: solved at F = {args.check_force:g} pN, crosslink forces / linear scaling − 1: "
           f"max {np.max(np.abs(g - f * args.check_force / F_ref)) / g.max():.1e} (relative to the largest)")
     print(json.dumps({"n_cut": n_cut, "beta": beta, "rows": rows}))
@@ -372,7 +372,7 @@ def cmd_mesh(args):
         sim = LabileSimulation.create(net, cfg.kinetics, Schedule.creep(10.0, None, 1e12), bonded_fraction=0.8, seed=1,
                                       options=replace(cfg.options, checkpoint_every=0))
         sim.start()
-        f = sim.force_magnitudes()[sim.energy.active]
+        f = sim.force_magnitudes()[sim.bonds.active]
         _, d0, _ = net.segments
         rows.append({"max_segment": ms, "l_c": rep.l_c, "n_nodes": net.n_nodes, "n_sites": net.n_crosslinks,
                      "segment_mean": float(np.hypot(d0[:, 0], d0[:, 1]).mean()),

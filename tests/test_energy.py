@@ -574,3 +574,86 @@ def test_quadratic_energies_are_second_order_energies(case):
     f = dF.reshape(4)
     quad = 0.5 * (dx @ (H @ dx) + 2 * dx @ (HuF @ f) + f @ HFF @ f)
     assert sum(v.sum() for v in q.values()) == pytest.approx(quad, rel=1e-10)
+
+
+# ------------------------------------------------------------------ one evaluation path, mutable parameters
+def _element_assembly(model, x, F):
+    """E, ∂E/∂x, ∂E/∂F and per-term totals assembled element by element from the term tables
+    (einsum gathers, bincount scatter): independent of the sparse operator of evaluate."""
+    u = model.displacements(x)
+    D = model.dim
+    g = np.zeros(D * model.network.n_nodes)
+    gF = np.zeros((D, D))
+    parts = {}
+    for t in model.terms:
+        e, ge, _ = t.law(model.bond_vectors(t, u, F), order=1)
+        parts[t.name] = float(e.sum())
+        gn = np.einsum("evm,evk->emk", t.weights, ge)
+        idx = D * t.nodes[:, :, None] + np.arange(D)
+        g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
+        gF += np.einsum("eva,evb->ab", ge, t.d0)
+    return sum(parts.values()), g[model.dof_map >= 0], gF, parts
+
+
+def test_evaluate_equals_the_element_assembly(case):
+    """The operator path (d = F·d0 + B x, ∂E/∂x = Bᵀ ∂E/∂d) gives the element-table assembly's
+    E, parts, ∂E/∂x and ∂E/∂F, and the bond vectors of bond_vectors, at a general state."""
+    m = case.model
+    ev = m.evaluate(case.x, case.F)
+    E, g, gF, parts = _element_assembly(m, case.x, case.F)
+    assert ev.energy == pytest.approx(E, rel=1e-12)
+    np.testing.assert_allclose(ev.grad, g, rtol=0, atol=1e-11 * np.abs(g).max())
+    np.testing.assert_allclose(ev.gradient_F, gF, rtol=0, atol=1e-11 * np.abs(gF).max())
+    assert ev.dE_dgamma == ev.gradient_F[0, 1]
+    assert ev.parts.keys() == parts.keys()
+    for k in parts:
+        assert ev.parts[k] == pytest.approx(parts[k], rel=1e-12)
+    u = m.displacements(case.x)
+    for t in m.terms:
+        np.testing.assert_allclose(ev.vectors[t.name], m.bond_vectors(t, u, case.F), rtol=0, atol=1e-14)
+    from semiflex.energy.model import Energy
+
+    assert isinstance(m, Energy)
+
+
+def test_set_parameters_changes_the_model_in_place():
+    """A crosslink spring opened, re-stiffened and given a new rest vector through
+    set_parameters: the energy, gradient, Hessian and E_uF are those of a model built with the
+    changed term; the version counts the changes; the element tables cannot be changed."""
+    import dataclasses
+
+    from semiflex.errors import InputError
+
+    c = get_case("spring")
+    m = EnergyModel(c.net)
+    m.evaluate(c.x, c.F)  # the operator and the d0 table exist before the change
+    xl = m.term("crosslink")
+    i = np.array([0, 3, 5])
+    r0 = c.rng.normal(size=(3, 1, 2)) * 1e-3
+    m.set_parameters("crosslink", i, d0=r0, k=[50.0, 200.0, 1.0])
+    m.set_parameters("crosslink", 7, active=False)
+    assert m.version == 2
+    d0, k, act = xl.d0.copy(), xl.k.copy(), xl.active.copy()
+    d0[i], k[i], act[7] = r0, [50.0, 200.0, 1.0], False
+    ref = EnergyModel(c.net, [t if t.name != "crosslink" else dataclasses.replace(xl, d0=d0, k=k, active=act)
+                              for t in m.terms])
+    ev, evr = m.evaluate(c.x, c.F), ref.evaluate(c.x, c.F)
+    assert ev.energy == evr.energy and ev.energy != EnergyModel(c.net).evaluate(c.x, c.F).energy
+    np.testing.assert_array_equal(ev.grad, evr.grad)
+    np.testing.assert_array_equal(ev.gradient_F, evr.gradient_F)
+    H, HuF, HFF = m.second_derivatives(c.x, c.F)
+    Hr, HuFr, HFFr = ref.second_derivatives(c.x, c.F)
+    assert abs(H - Hr).max() == 0 and np.array_equal(HuF, HuFr) and np.array_equal(HFF, HFFr)
+    # a copy that shares the pattern and operator keeps its own parameters
+    other = m.with_terms(m.terms)
+    other.set_parameters("crosslink", None, active=np.ones(xl.n_elements, bool))
+    assert m.term("crosslink").active[7] == False and m.evaluate(c.x, c.F).energy == ev.energy  # noqa: E712
+    with pytest.raises(InputError, match="cannot set"):
+        m.set_parameters("crosslink", 0, nodes=xl.nodes[:1])
+    with pytest.raises(InputError, match="cannot set"):
+        m.set_parameters("crosslink", 0, stiffness=1.0)
+    with pytest.raises(InputError, match="shape"):
+        m.set_parameters("crosslink", None, k=np.ones(3))
+    with pytest.raises(InputError, match="terms named"):
+        m.set_parameters("twist", 0, k=1.0)
+    assert m.version == 2

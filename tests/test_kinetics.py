@@ -21,7 +21,7 @@ from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.engine import load_checkpoint
 from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Phase, Schedule
 from semiflex.kinetics.equilibrium import Equilibrator
-from semiflex.kinetics.evaluator import SpringEnergy
+from semiflex.kinetics.bonds import Bonds
 from semiflex.kinetics.results import load_result, save_result
 from semiflex.kinetics import stats
 from semiflex.protocols.creep import (CreepConfig, analyse, creep_config_from_dict, creep_summary,
@@ -54,23 +54,64 @@ def tiny():
 
 
 # ============================================================================ mechanics
-def test_spring_energy_matches_energy_model(net):
+def _element_table_gradient(model, x, F):
+    """E, ∂E/∂x and ∂E/∂F assembled element by element from the term tables (einsum over
+    nodes and weights, bincount onto the nodes): independent of the sparse operator of
+    EnergyModel.evaluate."""
+    u = model.displacements(x)
+    D = model.dim
+    g = np.zeros(D * model.network.n_nodes)
+    gF = np.zeros((D, D))
+    E = 0.0
+    for t in model.terms:
+        e, ge, _ = t.law(model.bond_vectors(t, u, F), order=1)
+        E += e.sum()
+        gn = np.einsum("evm,evk->emk", t.weights, ge)
+        idx = D * t.nodes[:, :, None] + np.arange(D)
+        g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
+        gF += np.einsum("eva,evb->ab", ge, t.d0)
+    return E, g[model.dof_map >= 0], gF
+
+
+def test_bond_states_in_the_model_match_a_model_built_with_them(net):
+    """Bond states and rest vectors set through Bonds (EnergyModel.set_parameters) give the
+    energy, parts, gradient and ∂E/∂F of a model built from scratch with those parameters,
+    assembled element by element (not through the operator)."""
+    import dataclasses
+
     m = EnergyModel(net)
     rng = np.random.default_rng(0)
     active = rng.random(net.n_crosslinks) < 0.7
     r0 = rng.normal(size=(net.n_crosslinks, 2)) * 1e-4
-    se = SpringEnergy(m, active=active, r0=r0)
+    bonds = Bonds(m, active=active, r0=r0)
+    assert m.version == 0 and bonds.model.version > 0  # the given model is not changed
     x = rng.normal(size=m.n_free) * 1e-3
     F = np.array([[1.0, 3e-3], [0.0, 1.0]])
-    ev = se.evaluate(x, F)
-    m2 = se.model()
-    E, g = m2.value_and_gradient(x, F)
+    ev = bonds.model.evaluate(x, F)
+    xl = dataclasses.replace(m.term("crosslink"), active=active, d0=r0[:, None, :])
+    ref = EnergyModel(net, [t if t.name != "crosslink" else xl for t in m.terms])
+    E, g, gF = _element_table_gradient(ref, x, F)
     assert ev.energy == pytest.approx(E, rel=1e-12)
     np.testing.assert_allclose(ev.grad, g, atol=1e-10 * np.abs(g).max())
-    assert ev.dE_dgamma == pytest.approx(m2.gradient_F(x, F)[0, 1], rel=1e-11)
-    part = m2.partition(x, F)
+    np.testing.assert_allclose(ev.gradient_F, gF, rtol=1e-11, atol=1e-11 * np.abs(gF).max())
+    part = ref.partition(x, F)
     assert ev.parts["crosslink"] == pytest.approx(part["crosslink"], rel=1e-12)
     assert ev.parts["stretch"] == pytest.approx(sum(part["stretch"].values()), rel=1e-12)
+    # a site changed afterwards: the same as a fresh model with the new state
+    i = int(np.flatnonzero(active)[0])
+    v = bonds.model.version
+    bonds.set(i, active=False)
+    bonds.set(i + 1, r0=(2e-4, -1e-4))
+    assert bonds.model.version == v + 2 and not bonds.active[i]
+    np.testing.assert_array_equal(bonds.r0[i + 1], [2e-4, -1e-4])
+    a2, r2 = active.copy(), r0.copy()
+    a2[i], r2[i + 1] = False, (2e-4, -1e-4)
+    ref2 = ref.with_terms([t if t.name != "crosslink" else dataclasses.replace(xl, active=a2, d0=r2[:, None, :])
+                           for t in ref.terms])
+    E2, g2, _ = _element_table_gradient(ref2, x, F)
+    ev2 = bonds.model.evaluate(x, F)
+    assert ev2.energy == pytest.approx(E2, rel=1e-12) and ev2.energy != ev.energy
+    np.testing.assert_allclose(ev2.grad, g2, atol=1e-10 * np.abs(g2).max())
 
 
 def _wheel_backends():
@@ -94,7 +135,7 @@ def test_reequilibration_matches_direct_minimisation(tiny, method, border, backe
     m = EnergyModel(tiny)
     rng = np.random.default_rng(1)
     act = rng.random(tiny.n_crosslinks) < 0.85
-    se = SpringEnergy(m, active=act)
+    se = Bonds(m, active=act)
     kw = {"method": "lowrank", "max_rank": 4} if method == "lowrank-2" else {"method": method}
     eq = Equilibrator(se, control="stress", force=0.3, border=border, tol=1e-7, backend=backend, **kw)
     assert eq.relax().converged
@@ -102,7 +143,7 @@ def test_reequilibration_matches_direct_minimisation(tiny, method, border, backe
         eq.set_bond(i, not se.active[i])
         info = eq.relax()
         assert info.converged
-    ref = stress_equilibrium(se.model(), 0.3, tol=1e-9)
+    ref = stress_equilibrium(se.model, 0.3, tol=1e-9)
     assert ref.converged
     assert eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
     np.testing.assert_allclose(eq.x, ref.x[:-1], atol=1e-8 * np.abs(ref.x).max())
@@ -119,7 +160,7 @@ def test_lowrank_solve_is_the_solve_with_the_current_stiffness(tiny):
 
     m = EnergyModel(tiny)
     rng = np.random.default_rng(4)
-    se = SpringEnergy(m, active=rng.random(tiny.n_crosslinks) < 0.85)
+    se = Bonds(m, active=rng.random(tiny.n_crosslinks) < 0.85)
     eq = Equilibrator(se, control="stress", force=0.3, method="lowrank", backend=_wheel_backends()[0], tol=1e-7)
     eq.relax()
     eq.refactor()
@@ -140,7 +181,7 @@ def test_without_scikit_sparse_kinetics_picks_the_wheel_and_lowrank(monkeypatch,
     import semiflex.solve.linalg as la
 
     monkeypatch.setattr(la, "_cholmod", None)
-    se = SpringEnergy(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
+    se = Bonds(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
     eq = Equilibrator(se, control="stress", force=0.3)
     assert eq.backend == la.available_backends()[0] != "cholmod"
     assert eq.method == "lowrank"
@@ -149,7 +190,7 @@ def test_without_scikit_sparse_kinetics_picks_the_wheel_and_lowrank(monkeypatch,
 
 
 def test_rebinding_is_force_free_and_strain_control(tiny):
-    se = SpringEnergy(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
+    se = Bonds(EnergyModel(tiny), active=np.ones(tiny.n_crosslinks, bool))
     eq = Equilibrator(se, control="strain", gamma=2e-4, tol=1e-7)
     assert eq.relax().converged
     i = int(np.argmax(np.hypot(*eq.spring_forces().T)))
@@ -561,8 +602,8 @@ def test_set_bonds_batched_update_equals_one_site_at_a_time(tiny):
     m = EnergyModel(tiny)
     rng = np.random.default_rng(4)
     act = rng.random(tiny.n_crosslinks) < 0.8
-    a = Equilibrator(SpringEnergy(m, active=act), control="stress", force=0.3, tol=1e-7)
-    b = Equilibrator(SpringEnergy(m, active=act), control="stress", force=0.3, tol=1e-7)
+    a = Equilibrator(Bonds(m, active=act), control="stress", force=0.3, tol=1e-7)
+    b = Equilibrator(Bonds(m, active=act), control="stress", force=0.3, tol=1e-7)
     for eq in (a, b):
         assert eq.relax().converged
         eq.refactor()
@@ -575,20 +616,20 @@ def test_set_bonds_batched_update_equals_one_site_at_a_time(tiny):
     for i in on:
         b.set_bond(i, True)
     assert a.n_updates == 2 and b.n_updates == 5
-    np.testing.assert_array_equal(a.energy.active, b.energy.active)
-    np.testing.assert_array_equal(a.energy.r0, b.energy.r0)
+    np.testing.assert_array_equal(a.bonds.active, b.bonds.active)
+    np.testing.assert_array_equal(a.bonds.r0, b.bonds.r0)
     np.testing.assert_allclose(a.evaluation().grad, b.evaluation().grad, rtol=0, atol=1e-12)
     assert np.all(a.spring_forces()[on] == 0)  # rebound with zero force
     # the batch-updated factor solves with the stiffness of the new bond states
     g = a.gradient()
-    fresh = Equilibrator(SpringEnergy(m, active=a.energy.active.copy(), r0=a.energy.r0.copy()),
+    fresh = Equilibrator(Bonds(m, active=a.bonds.active.copy(), r0=a.bonds.r0.copy()),
                          control="stress", force=0.3, x=a.x, gamma=a.gamma)
     fresh.refactor()
     p = -a._step(g)  # (K_new + ε I) p = g with the ε of a's factorisation
     np.testing.assert_allclose(fresh._K @ p + a._eps * p, g, rtol=0, atol=1e-9 * np.abs(g).max())
     np.testing.assert_allclose(p, -b._step(g), rtol=0, atol=1e-9 * np.abs(p).max())
     assert a.relax().converged
-    ref = stress_equilibrium(a.energy.model(), 0.3, tol=1e-9)
+    ref = stress_equilibrium(a.bonds.model, 0.3, tol=1e-9)
     assert a.gamma == pytest.approx(ref.gamma, rel=1e-6)
 
 
@@ -624,9 +665,9 @@ def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
 
 
 def test_entropic_stretching_with_labile_crosslinks(tmp_path):
-    """Any filament law works with labile crosslinks (issue 17): SpringEnergy evaluates an
-    EntropicStretch through the term's own law on its sparse bond-vector operator, equal to
-    the EnergyModel of the same terms; the re-equilibration reaches the entropic equilibrium
+    """Any filament law works with labile crosslinks (issue 17): the one energy engine
+    evaluates an EntropicStretch with the bond states of Bonds, equal to the element-table
+    assembly of the same terms; the re-equilibration reaches the entropic equilibrium
     of the current bond states (against stress control on the EnergyModel), which differs from
     the Hookean one; a labile run with these terms runs, and refuses a checkpoint (which would
     resume with the Hookean law). Actin-like filaments (L_p = 17 μm): with microtubules
@@ -647,19 +688,19 @@ def test_entropic_stretching_with_labile_crosslinks(tmp_path):
     assert isinstance(m.terms[0], EntropicStretch)
     rng = np.random.default_rng(2)
     act = rng.random(net.n_crosslinks) < 0.85
-    se = SpringEnergy(m, active=act)
+    se = Bonds(m, active=act)
     x = rng.normal(size=m.n_free) * 1e-6
     F = np.array([[1.0, 2e-4], [0.0, 1.0]])
-    ev = se.evaluate(x, F)
-    E, g = se.model().value_and_gradient(x, F)
+    ev = se.model.evaluate(x, F)
+    E, g, gF = _element_table_gradient(se.model, x, F)
     assert ev.energy == pytest.approx(E, rel=1e-12)
     np.testing.assert_allclose(ev.grad, g, atol=1e-10 * np.abs(g).max())
-    assert ev.dE_dgamma == pytest.approx(se.model().gradient_F(x, F)[0, 1], rel=1e-10)
+    assert ev.dE_dgamma == pytest.approx(gF[0, 1], rel=1e-10)
     eq = Equilibrator(se, control="stress", force=0.3, tol=1e-7)
     assert eq.relax().converged
-    ref = stress_equilibrium(se.model(), 0.3, tol=1e-9)
+    ref = stress_equilibrium(se.model, 0.3, tol=1e-9)
     assert ref.converged and eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
-    hook = Equilibrator(SpringEnergy(EnergyModel(net), active=act), control="stress", force=0.3, tol=1e-7)
+    hook = Equilibrator(Bonds(EnergyModel(net), active=act), control="stress", force=0.3, tol=1e-7)
     assert hook.relax().converged and hook.gamma > 2 * eq.gamma  # measured 0.00069 vs 0.00027
     kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
     sim = LabileSimulation.create(net, kin, Schedule.creep(0.3, None, 2.0), seed=3, terms=terms)

@@ -101,20 +101,23 @@ def test_linear_response_newton_and_stress_control(pin_net):
 def test_kinetics_and_dynamics(spring_net, pin_net):
     from semiflex.dynamics import Drag, PermanentField, drag_matrix, oscillate, relaxation_modes
     from semiflex.kinetics.equilibrium import Equilibrator
-    from semiflex.kinetics.evaluator import SpringEnergy
+    from semiflex.kinetics.bonds import Bonds
     from semiflex.solve.stress import stress_equilibrium
 
     terms = _swap(network_terms(spring_net), c=1e4)
-    se = SpringEnergy(EnergyModel(spring_net, terms), active=np.random.default_rng(1).random(spring_net.n_crosslinks) < 0.85)
+    se = Bonds(EnergyModel(spring_net, terms), active=np.random.default_rng(1).random(spring_net.n_crosslinks) < 0.85)
     x = np.random.default_rng(2).normal(size=se.n_free) * 1e-5
     F = np.array([[1.0, 1e-3], [0.0, 1.0]])
-    ev = se.evaluate(x, F)
-    E, g = se.model().value_and_gradient(x, F)
-    assert ev.energy == pytest.approx(E, rel=1e-12)
-    np.testing.assert_allclose(ev.grad, g, atol=1e-10 * np.abs(g).max())
+    ev = se.model.evaluate(x, F)
+    # the operator path against the element tables (energy) and central differences of them
+    assert ev.energy == pytest.approx(se.model.energy(x, F), rel=1e-12)
+    p = np.random.default_rng(3).normal(size=se.n_free)
+    h = 1e-7
+    fd = (se.model.energy(x + h * p, F) - se.model.energy(x - h * p, F)) / (2 * h)
+    assert float(ev.grad @ p) == pytest.approx(fd, rel=1e-5)
     eq = Equilibrator(se, control="stress", force=0.3, tol=1e-7)
     assert eq.relax().converged
-    ref = stress_equilibrium(se.model(), 0.3, tol=1e-9)
+    ref = stress_equilibrium(se.model, 0.3, tol=1e-9)
     assert ref.converged and eq.gamma == pytest.approx(ref.gamma, rel=1e-6)
     # overdamped dynamics: G′(ω → 0) is the static linear response of the new term's network
     m = EnergyModel(pin_net, _swap(network_terms(pin_net), c=1e4))

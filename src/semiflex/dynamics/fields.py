@@ -6,11 +6,12 @@ A field gives, at non-affine displacements x (n_free,) and simple shear γ
 * ``evaluate(x, γ)`` → (∂E/∂x (n_free,) pN, ∂E/∂γ pN·μm, E pN·μm);
 * ``jacobian(x, γ)`` → (E_xx CSR, E_xγ (n_free,), E_γγ) — the exact second derivatives;
 * ``version`` — an integer that changes whenever the energy function itself changes (a
-  crosslink broke or bound), so the integrator knows its factorisation is stale.
+  crosslink broke or bound: the model's parameter version), so the integrator knows its
+  factorisation is stale.
 
 :class:`PermanentField` wraps an :class:`~semiflex.energy.model.EnergyModel` (pins or
-permanent springs). :class:`LabileField` wraps the mutable
-:class:`~semiflex.kinetics.evaluator.SpringEnergy` and runs Bell's-law breaking and
+permanent springs). :class:`LabileField` holds the bond states of the model's crosslink
+springs (:class:`~semiflex.kinetics.bonds.Bonds`) and runs Bell's-law breaking and
 rebinding (Chapter 6) in physical time alongside the dynamics: in a step of length Δt every
 bonded site breaks with probability 1 − exp(−k_off(f) Δt), k_off(f) = k0 exp(f δ/k_BT)
 (6.13), and every open site binds with probability 1 − exp(−k_on Δt), at zero force (rest
@@ -20,8 +21,6 @@ largest per-step probability is tracked in ``max_probability``.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 
@@ -43,13 +42,16 @@ class PermanentField:
         self.Ly = float(model.network.box.Ly)
         self.dof_map = model.dof_map
         self.dim = int(getattr(model, "dim", 2))
-        self.version = 0
         # the stretching modulus μ of the species (every stretch law has one, entropic too)
         self.force_scale = float(max(sp.mu for sp in model.network.species))
 
+    @property
+    def version(self) -> int:
+        return self.model.version
+
     def evaluate(self, x, gamma):
-        E, g, gF = self.model.value_gradient_F(x, simple_shear(gamma, self.dim))
-        return g, float(gF[0, 1]), E
+        ev = self.model.evaluate(x, simple_shear(gamma, self.dim))
+        return ev.grad, ev.dE_dgamma, ev.energy
 
     def jacobian(self, x, gamma):
         H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma, self.dim))
@@ -64,23 +66,22 @@ class LabileField:
 
     Parameters
     ----------
-    energy : a :class:`~semiflex.kinetics.evaluator.SpringEnergy` (its ``active`` and ``r0``
-        are the bond states; they are changed in place).
+    bonds : the :class:`~semiflex.kinetics.bonds.Bonds` of the network (its model's crosslink
+        states and rest vectors change in place).
     kinetics : a :class:`~semiflex.kinetics.bell.Kinetics`; ``p_off`` = k0 and ``p_on`` =
         k_on are rates in 1/s here, ``delta`` and ``kBT`` as in Bell's law.
     rng : numpy Generator (seeded by the caller for reproducible runs).
     """
 
-    def __init__(self, energy, kinetics, rng: np.random.Generator):
-        self.energy = energy
+    def __init__(self, bonds, kinetics, rng: np.random.Generator):
+        self.bonds = bonds
         self.kinetics = kinetics
         self.rng = rng
-        self.n_free = energy.n_free
-        self.area = energy.base.area
-        self.Ly = float(energy.network.box.Ly)
-        self.dof_map = energy.base.dof_map
-        self.version = 0
-        self.force_scale = float(max(sp.mu for sp in energy.network.species))
+        self.n_free = bonds.n_free
+        self.area = bonds.model.area
+        self.Ly = float(bonds.network.box.Ly)
+        self.dof_map = bonds.dof_map
+        self.force_scale = float(max(sp.mu for sp in bonds.network.species))
         self.max_probability = 0.0
         self.n_breaks = 0
         self.n_binds = 0
@@ -89,27 +90,28 @@ class LabileField:
     def unloaded(cls, model, kinetics, rng: np.random.Generator) -> "LabileField":
         """All sites at their reference rest vectors, each bonded with the unloaded stationary
         probability k_on/(k_on + k_off) — a stress-free start in the kinetic steady state."""
-        from semiflex.kinetics.evaluator import SpringEnergy
+        from semiflex.kinetics.bonds import Bonds
 
-        se = SpringEnergy(model)
-        se.active[:] = rng.random(se.n_sites) < kinetics.bonded_fraction_unloaded
-        return cls(se, kinetics, rng)
+        bonds = Bonds(model)
+        bonds.set_state(rng.random(bonds.n_sites) < kinetics.bonded_fraction_unloaded, bonds.r0)
+        return cls(bonds, kinetics, rng)
 
     @property
     def model(self):
-        """An EnergyModel with the current bond states (shares the base Hessian pattern)."""
-        se = self.energy
-        xl = dataclasses.replace(se.xl, active=se.active.copy(), d0=se.r0[:, None, :].copy())
-        terms = [se.stretch] + ([se.bend] if se.bend is not None else []) + [xl]
-        return se.base.with_terms(terms)
+        """The EnergyModel with the current bond states."""
+        return self.bonds.model
+
+    @property
+    def version(self) -> int:
+        return self.bonds.model.version
 
     @property
     def bonded_fraction(self) -> float:
-        return float(self.energy.active.mean()) if self.energy.n_sites else 0.0
+        return float(self.bonds.active.mean()) if self.bonds.n_sites else 0.0
 
     def evaluate(self, x, gamma):
-        ev = self.energy.evaluate(x, simple_shear(gamma))
-        return ev.grad, float(ev.dE_dgamma), float(ev.energy)
+        ev = self.bonds.model.evaluate(x, simple_shear(gamma))
+        return ev.grad, ev.dE_dgamma, ev.energy
 
     def jacobian(self, x, gamma):
         H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))
@@ -121,7 +123,7 @@ class LabileField:
     def kinetic_step(self, x, gamma, dt: float) -> int:
         """Break and rebind sites over a time step dt (s) with the forces at (x, γ); returns
         the number of sites that changed state."""
-        se = self.energy
+        se = self.bonds
         if dt <= 0:
             raise InputError(f"time step must be positive, got {dt!r}")
         F = simple_shear(gamma)
@@ -135,13 +137,15 @@ class LabileField:
             return 0
         brk = flip & se.active
         bind = flip & ~se.active
+        active = se.active.copy()
+        r0 = se.r0.copy()
         if np.any(bind):
             # bind at zero force: F·r0 + W·u = 0  →  r0 = −F⁻¹ (W·u)
-            wu = r[bind] - (F @ se.r0[bind].T).T
-            se.r0[bind] = -np.linalg.solve(F, wu.T).T
-        se.active[brk] = False
-        se.active[bind] = True
+            wu = r[bind] - (F @ r0[bind].T).T
+            r0[bind] = -np.linalg.solve(F, wu.T).T
+        active[brk] = False
+        active[bind] = True
+        se.set_state(active, r0)  # one parameter change (one version) per step
         self.n_breaks += int(brk.sum())
         self.n_binds += int(bind.sum())
-        self.version += 1
         return int(flip.sum())

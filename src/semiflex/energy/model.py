@@ -14,18 +14,140 @@ planar networks of the dissertation, 3 for a network in a periodic cube), and th
 of its network only ``n_nodes``, ``box`` (``area`` in 2D, ``volume`` in 3D: the measure the
 moduli are per), ``species`` (for the partition) and ``filament_nodes`` (the default pinned
 node). Energies in pN·μm; forces in pN.
+
+First derivatives come from one path, :meth:`EnergyModel.evaluate`: one precomputed sparse
+operator B maps the free DOFs to every bond vector of every element (d = F·d0 + B x), each
+term's law runs once on its rows, and Bᵀ scatters ∂E/∂d back. Its result, an
+:class:`Evaluation`, carries E, the per-term totals, ∂E/∂x, ∂E/∂F and the bond vectors.
+Per-element parameters are mutable through :meth:`EnergyModel.set_parameters` (OpenMM's
+``setBondParameters`` + ``updateParametersInContext``): labile crosslinks change their
+state and rest vector in place, the fixed Hessian pattern and the operator are kept, and
+``version`` counts the changes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Mapping, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.sparse as sp
 
 from semiflex.energy.terms import Term, network_terms
 from semiflex.errors import InputError, NumericalError
+
+
+def dot(a, b) -> float:
+    """Σ a·b without BLAS. numpy's OpenBLAS threads dot products of > 10⁴ elements; next to
+    CHOLMOD's own BLAS threads on a busy machine that costs milliseconds per call."""
+    return float(np.einsum("i,i->", np.ravel(a), np.ravel(b)))
+
+
+def affine(F, v) -> np.ndarray:
+    """F·v for an (n, D) array of vectors v (row-wise, without BLAS)."""
+    F = np.asarray(F, float)
+    v = np.asarray(v, float)
+    if v.shape[1] == 2:
+        out = np.empty_like(v)
+        out[:, 0] = F[0, 0] * v[:, 0] + F[0, 1] * v[:, 1]
+        out[:, 1] = F[1, 0] * v[:, 0] + F[1, 1] * v[:, 1]
+        return out
+    return np.einsum("ab,nb->na", F, v)
+
+
+def _add_affine(out, F, v) -> None:
+    """out += F·v row-wise for (n, D) arrays, in place. In 2D, simple shear F = I + γ e_x e_yᵀ
+    (the stress-controlled state) skips the zero and unit entries; the sums are the same."""
+    if v.shape[1] == 2 and F[1, 0] == 0.0 and F[0, 0] == 1.0 and F[1, 1] == 1.0:
+        out[:, 0] += v[:, 0] + F[0, 1] * v[:, 1]
+        out[:, 1] += v[:, 1]
+    else:
+        out += affine(F, v)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluation of E(u, F) and its first derivatives (:meth:`EnergyModel.evaluate`).
+
+    energy : total E, pN·μm. parts : {term name: its total}, pN·μm. grad : ∂E/∂x (n_free,),
+    pN. gradient_F : ∂E/∂F (D, D), pN·μm (for simple shear F = F0 + γ e_x e_yᵀ,
+    ∂E/∂γ = ``gradient_F[0, 1]``). vectors : {term name: bond vectors (n_el, V, D), μm} at
+    this state (for the crosslink springs: r, the spring vector; an open site too).
+    """
+
+    energy: float
+    parts: Mapping[str, float]
+    grad: np.ndarray
+    gradient_F: np.ndarray
+    vectors: Mapping[str, np.ndarray]
+
+    @property
+    def dE_dgamma(self) -> float:
+        """∂E/∂F_xy, pN·μm: ∂E/∂γ of simple shear."""
+        return float(self.gradient_F[0, 1])
+
+
+@runtime_checkable
+class Energy(Protocol):
+    """The interface of the energy engine: what the solvers, protocols and integrators call
+    on a model (:class:`EnergyModel` is the implementation).
+
+    x (n_free,) are the non-affine DOFs (μm), F (D, D) the cell deformation."""
+
+    dim: int
+    n_free: int
+    area: float
+    dof_map: np.ndarray
+    version: int
+
+    def evaluate(self, x, F) -> Evaluation: ...
+
+    def value_and_gradient(self, x, F) -> tuple[float, np.ndarray]: ...
+
+    def hessian(self, x, F) -> sp.csr_matrix: ...
+
+    def mixed(self, x, F) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def second_derivatives(self, x, F) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]: ...
+
+    def partition(self, x, F) -> dict: ...
+
+    def set_parameters(self, name: str, index=None, **values) -> None: ...
+
+
+@dataclass(frozen=True, eq=False)
+class _Operator:
+    """The sparse map from free DOFs to all bond vectors: rows (element, vector, component)
+    of every term, stacked term after term; ``slices`` are each term's rows of the (rows/D, D)
+    bond-vector table, ``shapes`` its (n_el, V, D)."""
+
+    B: sp.csr_matrix
+    Bt: sp.csr_matrix
+    slices: tuple
+    shapes: tuple
+
+
+def _term_operator(term, dof_map, n_free, D) -> sp.csr_matrix:
+    """Sparse (n_el·V·D, n_free) matrix with (B x) reshaped (n_el, V, D) = Σ_m W u[nodes]."""
+    n, V, m = term.weights.shape
+    e = np.arange(n)[:, None, None, None]
+    v = np.arange(V)[None, :, None, None]
+    a = np.arange(D)[None, None, None, :]
+    rows = ((e * V + v) * D + a) + 0 * np.arange(m)[None, None, :, None]
+    cols = dof_map[D * term.nodes[:, None, :, None] + a]
+    cols = np.broadcast_to(cols, (n, V, m, D))
+    vals = np.broadcast_to(term.weights[:, :, :, None], (n, V, m, D))
+    keep = (cols >= 0) & (vals != 0)
+    B = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n * V * D, n_free))
+    B.sum_duplicates()
+    return B
+
+
+#: fields of a term that define its element tables (fixed: the Hessian pattern and the
+#: operator are built from them)
+_TABLE_FIELDS = frozenset({"nodes", "weights", "group"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +204,65 @@ class EnergyModel:
         if getattr(network.box, "dim", D) != D:
             raise InputError(f"the terms' bond vectors are {D}D but the box is {network.box.dim}D")
         self.area = network.box.measure
+        #: counts the changes of per-element parameters (:meth:`set_parameters`): a
+        #: factorisation or cached evaluation made at another version is stale
+        self.version = 0
+
+    # ---------------------------------------------------------------- parameters
+    def term(self, name: str) -> Term:
+        """The (current) term called ``name``."""
+        return self.terms[self._term_index(name)]
+
+    @cached_property
+    def _names(self) -> dict:
+        """{term name: its index} for the names that occur once (set_parameters keeps the order)."""
+        names = [t.name for t in self.terms]
+        return {n: i for i, n in enumerate(names) if names.count(n) == 1}
+
+    def _term_index(self, name: str) -> int:
+        i = self._names.get(name)
+        if i is None:
+            n = sum(t.name == name for t in self.terms)
+            raise InputError(f"the model has {n} terms named {name!r} (terms: {[t.name for t in self.terms]})")
+        return i
+
+    def set_parameters(self, name: str, index=None, **values) -> None:
+        """Change per-element parameters of the term ``name`` in place (OpenMM's
+        ``setBondParameters`` + ``updateParametersInContext``).
+
+        ``values``: parameter fields of the term (e.g. a crosslink spring's ``active`` (n,)
+        bool, ``k`` (n,) pN/μm, ``d0`` (n, 1, D) μm, its rest vector); ``index``: the elements
+        to change (an int, index array or mask; None: whole arrays of the term's shape). The
+        element tables (``nodes``, ``weights``, ``group``) cannot change: the Hessian pattern
+        and the bond-vector operator are kept. The term's own checks run on the new values.
+        Increments :attr:`version`."""
+        i = self._term_index(name)
+        t = self.terms[i]
+        fields = {f.name for f in dataclasses.fields(t)}
+        bad = sorted((set(values) & _TABLE_FIELDS) | (set(values) - fields))
+        if bad:
+            raise InputError(f"{name}: cannot set {bad} (settable: {sorted(fields - _TABLE_FIELDS)})")
+        new = {}
+        for key, v in values.items():
+            cur = getattr(t, key)
+            if index is None:
+                arr = np.array(v, dtype=cur.dtype)
+                if arr.shape != cur.shape:
+                    raise InputError(f"{name}.{key} must have shape {cur.shape}, got {arr.shape}")
+            else:
+                arr = cur.copy()
+                arr[index] = v
+            new[key] = arr
+        t2 = dataclasses.replace(t, **new)
+        terms = list(self.terms)
+        terms[i] = t2
+        self.terms = tuple(terms)
+        if "d0" in new and "_D0" in self.__dict__:
+            sl = self._ops.slices[i]
+            self._D0[sl] = t2.d0.reshape(-1, self.dim)
+            if "_D0t" in self.__dict__:
+                self._D0t[:, sl] = self._D0[sl].T
+        self.version += 1
 
     # ---------------------------------------------------------------- DOF helpers
     def displacements(self, x: np.ndarray) -> np.ndarray:
@@ -164,67 +345,118 @@ class EnergyModel:
         """{term: total} from :meth:`group_totals` (or :meth:`partition`): the species split summed."""
         return {k: (sum(v.values()) if isinstance(v, dict) else v) for k, v in grouped.items()}
 
+    # ---------------------------------------------------------------- first derivatives
+    @cached_property
+    def _ops(self) -> _Operator:
+        """The bond-vector operator of every term (built once per topology)."""
+        D = self.dim
+        mats, slices, shapes, start = [], [], [], 0
+        for t in self.terms:
+            n, V, _ = t.weights.shape
+            mats.append(_term_operator(t, self.dof_map, self.n_free, D))
+            slices.append(slice(start, start + n * V))
+            shapes.append((n, V, D))
+            start += n * V
+        B = sp.vstack(mats, format="csr") if mats else sp.csr_matrix((0, self.n_free))
+        return _Operator(B, B.T.tocsr(), tuple(slices), tuple(shapes))
+
+    @cached_property
+    def _D0(self) -> np.ndarray:
+        """Every term's reference vectors d0 as one (rows, D) table (rows as in ``_ops``);
+        :meth:`set_parameters` keeps it current."""
+        if not self.terms:
+            return np.zeros((0, self.dim))
+        return np.ascontiguousarray(np.concatenate([t.d0.reshape(-1, self.dim) for t in self.terms]))
+
+    @cached_property
+    def _D0t(self) -> np.ndarray:
+        """The (D, rows) transpose of ``_D0``, contiguous (kept current with it)."""
+        return np.ascontiguousarray(self._D0.T)
+
+    def evaluate(self, x, F) -> Evaluation:
+        """E, its parts, ∂E/∂x, ∂E/∂F and the bond vectors at (x, F), from one pass: d = F·d0
+        + B x for every element, each term's law once (order 1), ∂E/∂x = Bᵀ ∂E/∂d and
+        ∂E/∂F = Σ ∂E/∂d ⊗ d0."""
+        F = self._check_F(F)
+        x = self._check_x(x)
+        ops = self._ops
+        D0 = self._D0
+        D = self.dim
+        allv = (ops.B @ x).reshape(-1, D)
+        _add_affine(allv, F, D0)  # += F·d0, in place
+        G = np.empty_like(allv)  # ∂E/∂(bond vector), every row
+        E = 0.0
+        parts: dict = {}
+        vectors: dict = {}
+        for t, sl, shape in zip(self.terms, ops.slices, ops.shapes):
+            d = allv[sl].reshape(shape)
+            e, ge, _ = t.law(d, order=1)
+            tot = float(e.sum())
+            E += tot
+            parts[t.name] = parts.get(t.name, 0.0) + tot
+            G[sl] = ge.reshape(-1, D)
+            vectors[t.name] = d
+        grad = ops.Bt @ G.ravel()
+        # ∂E/∂F[a, b] = Σ G[:, a] D0[:, b]: contiguous columns, dot products without BLAS threads
+        Gt = np.ascontiguousarray(G.T)
+        D0t = self._D0t
+        gF = np.array([[dot(Gt[a], D0t[b]) for b in range(D)] for a in range(D)])
+        if not (np.isfinite(E) and np.isfinite(dot(grad, grad)) and np.all(np.isfinite(gF))):
+            raise NumericalError("energy or gradient is NaN/inf (stage: energy evaluation); "
+                                 "a segment may have collapsed to zero length")
+        return Evaluation(float(E), parts, grad, gF, vectors)
+
+    def bond_operator(self, name: str) -> sp.csr_matrix:
+        """The sparse (n_el·V·D, n_free) map of the term ``name``: its bond vectors are
+        ``(op @ x).reshape(n_el, V, D) + F·d0`` (rows of the model's operator, built once)."""
+        i = self._term_index(name)
+        sl = self._ops.slices[i]
+        D = self.dim
+        return self._ops.B[sl.start * D: sl.stop * D]
+
+    def _check_x(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_free,):
+            raise InputError(f"DOF vector must have shape ({self.n_free},), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise NumericalError("displacements contain NaN/inf (stage: DOF vector given to the energy)")
+        return x
+
     def value_and_gradient(self, x, F) -> tuple[float, np.ndarray]:
         """E and ∂E/∂x (n_free,) — the pair L-BFGS-B needs."""
-        E, g, _ = self._value_gradients(x, F, with_F=False)
-        return E, g
+        ev = self.evaluate(x, F)
+        return ev.energy, ev.grad
 
     def value_gradient_F(self, x, F) -> tuple[float, np.ndarray, np.ndarray]:
         """E, ∂E/∂x (n_free,) and ∂E/∂F (D, D) from one evaluation of every term's law."""
-        return self._value_gradients(x, F, with_F=True)
+        ev = self.evaluate(x, F)
+        return ev.energy, ev.grad, ev.gradient_F
 
     def value_gradient_shear(self, x, F) -> tuple[float, np.ndarray, float]:
         """E, ∂E/∂x (n_free,) and ∂E/∂F_xy (pN·μm; for simple shear F = F0 + γ e_x e_yᵀ this is
         ∂E/∂γ) from one evaluation of every term's law: what stress control needs per step."""
-        return self._value_gradients(x, F, with_F="shear")
-
-    def _value_gradients(self, x, F, with_F):
-        F = self._check_F(F)
-        u = self.displacements(x)
-        E = 0.0
-        D = self.dim
-        g = np.zeros(D * self.network.n_nodes)
-        gF = np.zeros((D, D))
-        dEdg = 0.0
-        for t in self.terms:
-            e, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
-            E += e.sum()
-            gn = np.einsum("evm,evk->emk", t.weights, ge)
-            idx = D * t.nodes[:, :, None] + np.arange(D)
-            g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
-            if with_F == "shear":
-                dEdg += float(np.einsum("ev,ev->", ge[..., 0], t.d0[..., 1]))
-            elif with_F:
-                gF += np.einsum("eva,evb->ab", ge, t.d0)
-        if not np.isfinite(E) or not np.all(np.isfinite(g)) or not np.isfinite(dEdg):
-            raise NumericalError("energy or gradient is NaN/inf (stage: energy evaluation); "
-                                 "a segment may have collapsed to zero length")
-        if with_F == "shear":
-            return float(E), g[self.dof_map >= 0], dEdg
-        return float(E), g[self.dof_map >= 0], gF
+        ev = self.evaluate(x, F)
+        return ev.energy, ev.grad, ev.dE_dgamma
 
     def with_terms(self, terms: list[Term]) -> "EnergyModel":
         """A model of the same network and pinned node with new term parameters on the same
         element tables (e.g. changed crosslink states). It shares this model's fixed Hessian
-        pattern, so no pattern is rebuilt. The node tables must be unchanged."""
+        pattern and bond-vector operator, so neither is rebuilt. The element tables (nodes,
+        weights) must be unchanged."""
         terms = tuple(terms)
         if len(terms) != len(self.terms) or any(
                 a.nodes.shape != b.nodes.shape or not np.array_equal(a.nodes, b.nodes)
+                or a.weights.shape != b.weights.shape or not np.array_equal(a.weights, b.weights)
                 for a, b in zip(terms, self.terms)):
             raise InputError("with_terms needs the same terms on the same element tables (node lists)")
         m = EnergyModel(self.network, list(terms), pinned=self.pinned)
         m.__dict__["_patterns"] = self._patterns  # computed once, here if not yet
+        m.__dict__["_ops"] = self._ops
         return m
 
     def gradient_F(self, x, F) -> np.ndarray:
         """∂E/∂F (D, D), pN·μm; for simple shear ∂E/∂γ = ∂E/∂F01 (the shear force × height)."""
-        F = self._check_F(F)
-        u = self.displacements(x)
-        gF = np.zeros((self.dim, self.dim))
-        for t in self.terms:
-            _, ge, _ = t.law(self.bond_vectors(t, u, F), order=1)
-            gF += np.einsum("eva,evb->ab", ge, t.d0)
-        return gF
+        return self.evaluate(x, F).gradient_F
 
     @cached_property
     def _patterns(self) -> _Pattern:

@@ -16,6 +16,7 @@ element for the energy partition (the species of its filament, or −1 for cross
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -72,23 +73,29 @@ class HookeanStretch(Term):
         super().__post_init__()
         object.__setattr__(self, "mu", _ro(self.mu))
 
-    @property
+    @cached_property
     def rest_length(self) -> np.ndarray:
-        return _length(self.d0[:, 0, :])
+        """ℓ0 = |d0| (n,), μm (computed once per term: its arrays are read-only)."""
+        return _ro(_length(self.d0[:, 0, :]))
+
+    @cached_property
+    def spring_constant(self) -> np.ndarray:
+        """k = μ/ℓ0 (n,), pN/μm."""
+        return _ro(self.mu / self.rest_length)
 
     def law(self, d, order=2):
         L0 = self.rest_length
-        k = self.mu / L0
+        k = self.spring_constant
         v = d[:, 0, :]
         ell = _length(v)
         ext = ell - L0
         e = 0.5 * k * ext * ext
         if order == 0:
             return e, None, None
+        if order == 1:
+            return e, ((k * ext) / ell)[:, None, None] * v[:, None, :], None
         nhat = v / ell[:, None]
         g = (k * ext)[:, None, None] * nhat[:, None, :]
-        if order == 1:
-            return e, g, None
         # K = k [ (1 − ℓ0/ℓ) I + (ℓ0/ℓ) n̂ n̂ᵀ ]
         a = k * (1.0 - L0 / ell)
         b = k * L0 / ell
@@ -124,39 +131,59 @@ class Bending(Term):
         super().__post_init__()
         object.__setattr__(self, "kappa", _ro(self.kappa))
 
-    @property
+    @cached_property
     def stiffness(self) -> np.ndarray:
         """k_b = κ/ℓ̄, pN·μm."""
         l1 = _length(self.d0[:, 0])
         l2 = _length(self.d0[:, 1])
-        return self.kappa / (0.5 * (l1 + l2))
+        return _ro(self.kappa / (0.5 * (l1 + l2)))
 
-    @property
+    @cached_property
+    def curved(self) -> bool:
+        """True if any element has a bent reference (θ0 ≠ 0)."""
+        return bool(np.any(self.theta0 != 0))
+
+    @cached_property
     def theta0(self) -> np.ndarray:
         if self.d0.shape[2] == 3:
             th0 = _angle_3d(self.d0[:, 0], self.d0[:, 1])
-            return np.where(th0 < STRAIGHT_3D, 0.0, th0)
-        return _turning_angle(self.d0[:, 0], self.d0[:, 1])
+            return _ro(np.where(th0 < STRAIGHT_3D, 0.0, th0))
+        return _ro(_turning_angle(self.d0[:, 0], self.d0[:, 1]))
 
     def law(self, d, order=2):
         if d.shape[2] == 3:
             return self._law_3d(d, order)
         kb = self.stiffness
         d1, d2 = d[:, 0, :], d[:, 1, :]
-        dth = _turning_angle(d1, d2) - self.theta0
-        dth = np.mod(dth + np.pi, 2 * np.pi) - np.pi
+        dth = _turning_angle(d1, d2)
+        if self.curved:
+            # wrap θ − θ0 into [−π, π] where it left it (a straight reference never does:
+            # atan2 is in [−π, π], and wrapping every angle would cost small angles their
+            # relative precision: mod(θ + π) − π has an absolute error of an ulp of π)
+            dth = dth - self.theta0
+            out = np.abs(dth) > np.pi
+            if np.any(out):
+                dth[out] = np.mod(dth[out] + np.pi, 2 * np.pi) - np.pi
         e = 0.5 * kb * dth * dth
         if order == 0:
             return e, None, None
         r1 = d1[:, 0] ** 2 + d1[:, 1] ** 2
         r2 = d2[:, 0] ** 2 + d2[:, 1] ** 2
-        # θ = φ(d2) − φ(d1), ∇φ(d) = (−d_y, d_x)/|d|²
+        # θ = φ(d2) − φ(d1), ∇φ(d) = (−d_y, d_x)/|d|²; the gradient written entry by entry
+        # (no stacked temporaries: the kinetics evaluate it once or twice per event)
+        c = kb * dth
+        c1 = c / r1
+        c2 = c / r2
+        g = np.empty(d.shape)
+        g[:, 0, 0] = c1 * d1[:, 1]
+        g[:, 0, 1] = -c1 * d1[:, 0]
+        g[:, 1, 0] = -c2 * d2[:, 1]
+        g[:, 1, 1] = c2 * d2[:, 0]
+        if order == 1:
+            return e, g, None
         g1 = np.stack([d1[:, 1], -d1[:, 0]], axis=1) / r1[:, None]
         g2 = np.stack([-d2[:, 1], d2[:, 0]], axis=1) / r2[:, None]
         gth = np.stack([g1, g2], axis=1)  # (n, 2, 2)
-        g = (kb * dth)[:, None, None] * gth
-        if order == 1:
-            return e, g, None
         K = kb[:, None, None, None, None] * gth[:, :, :, None, None] * gth[:, None, None, :, :]
         # ∇²φ(d) = [[2xy, y²−x²], [y²−x², −2xy]] / |d|⁴ ; θ has −∇²φ(d1) and +∇²φ(d2)
         for v, dv, rv, sign in ((0, d1, r1, -1.0), (1, d2, r2, 1.0)):

@@ -1,8 +1,9 @@
 """Labile crosslinks (Chapter 6): Bell-law unbinding, rebinding, re-equilibration, records.
 
 * :mod:`~semiflex.kinetics.bell` — :class:`Kinetics` (p_off, p_on, δ, k_BT, scheme);
-* :mod:`~semiflex.kinetics.evaluator` — :class:`SpringEnergy`, fast E/∂E/∂x/∂E/∂γ with
-  mutable bond states (agrees with :class:`~semiflex.energy.model.EnergyModel`);
+* :mod:`~semiflex.kinetics.bonds` — :class:`Bonds`, the bond states and rest vectors of the
+  crosslink springs, held by the one energy engine
+  (:meth:`~semiflex.energy.model.EnergyModel.set_parameters`);
 * :mod:`~semiflex.kinetics.equilibrium` — :class:`Equilibrator`, re-equilibration with
   CHOLMOD rank-2 updates of one factorisation (stress or strain control);
 * :mod:`~semiflex.kinetics.engine` — :class:`LabileSimulation`, the dissertation's
@@ -17,10 +18,10 @@ Protocols (creep, recovery, unloaded test, force sweep) are in
 """
 
 from semiflex.kinetics.bell import Kinetics
+from semiflex.kinetics.bonds import Bonds
 from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Phase, Schedule
 from semiflex.kinetics.equilibrium import Equilibrator, RelaxInfo
-from semiflex.kinetics.evaluator import SpringEnergy
 from semiflex.kinetics.results import KineticResult, load_result, save_result
 
 __all__ = ["Kinetics", "EngineOptions", "LabileSimulation", "Phase", "Schedule", "Equilibrator",
-           "RelaxInfo", "SpringEnergy", "KineticResult", "load_result", "save_result"]
+           "RelaxInfo", "Bonds", "KineticResult", "load_result", "save_result"]

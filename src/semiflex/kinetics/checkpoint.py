@@ -125,8 +125,8 @@ def save_checkpoint(sim, path) -> str:
         if run_meta_json is not None:
             a["run_meta"] = run_meta_json
         write_network_h5(f.create_group("network"), sim.network)
-        for name, arr in (("x", sim.eq.x), ("active", sim.energy.active.astype(np.int8)),
-                          ("original", sim.original.astype(np.int8)), ("r0", sim.energy.r0)):
+        for name, arr in (("x", sim.eq.x), ("active", sim.bonds.active.astype(np.int8)),
+                          ("original", sim.original.astype(np.int8)), ("r0", sim.bonds.r0)):
             f.create_dataset(name, data=np.asarray(arr), fletcher32=True)
         for gname, cols in (("series", series), ("events", events)):
             g = f.create_group(gname)

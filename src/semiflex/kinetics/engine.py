@@ -39,11 +39,11 @@ from typing import Callable
 
 import numpy as np
 
-from semiflex.energy.model import EnergyModel
+from semiflex.energy.model import EnergyModel, affine
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.bell import Kinetics
+from semiflex.kinetics.bonds import Bonds
 from semiflex.kinetics.equilibrium import Equilibrator
-from semiflex.kinetics.evaluator import SpringEnergy, affine
 from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
 from semiflex.driver import Driver
 from semiflex.progress import ProgressCallback, report
@@ -223,11 +223,11 @@ class LabileSimulation:
         # semiflex.energy.entropic.entropic_terms); None = network_terms (Hookean). A checkpoint
         # stores the network, not the laws, so a run with other terms cannot be checkpointed
         self.custom_terms = terms is not None
-        self.energy = SpringEnergy(EnergyModel(net, terms), active=active, r0=r0)
+        self.bonds = Bonds(EnergyModel(net, terms), active=active, r0=r0)
         self.original = np.array(original, bool)
         p0 = schedule.phases[0]
         # unloaded until the first phase is applied (so its elastic jump is recorded)
-        self.eq = Equilibrator(self.energy, control=p0.control, force=0.0, gamma=0.0,
+        self.eq = Equilibrator(self.bonds, control=p0.control, force=0.0, gamma=0.0,
                                method=options.method, border=options.border, tol=options.tol,
                                f_unit=kinetics.f_beta if np.isfinite(kinetics.f_beta) else 1.0,
                                shift=options.shift, ordering=options.ordering)
@@ -248,7 +248,7 @@ class LabileSimulation:
         self._last_iter = 0
         self._last_dt = 0.0
         self._geom = _site_geometry(net)
-        self._dof_map = self.energy.base.dof_map
+        self._dof_map = self.bonds.dof_map
         self._boundary = -1  # step of the last refactorisation boundary handled
         self._loaded_at = -1  # step of the checkpoint this object was loaded from
         self._saved_at = None  # step of the last checkpoint written by run()
@@ -275,7 +275,7 @@ class LabileSimulation:
     # ------------------------------------------------------------------ observables
     @property
     def n_sites(self) -> int:
-        return self.energy.n_sites
+        return self.bonds.n_sites
 
     @property
     def gamma(self) -> float:
@@ -283,7 +283,7 @@ class LabileSimulation:
 
     @property
     def bonded_fraction(self) -> float:
-        return float(self.energy.active.mean())
+        return float(self.bonds.active.mean())
 
     @property
     def finished(self) -> bool:
@@ -308,7 +308,7 @@ class LabileSimulation:
         of the given sites (default all), μm."""
         ref, nodes, w = self._geom
         sites = np.arange(self.n_sites) if sites is None else np.atleast_1d(sites)
-        dm = self.energy.base.dof_map
+        dm = self.bonds.dof_map
         x = self.eq.x
         nd = nodes[sites]  # (n, 2)
         u = np.zeros(nd.shape + (2,))
@@ -328,11 +328,11 @@ class LabileSimulation:
     def _sample(self) -> tuple:
         ev = self.eq.evaluation()
         e = ev.parts
-        act = self.energy.active
+        act = self.bonds.active
         return (self.t, self.step, self.n_breaks + self.n_binds, self.eq.gamma, self.eq.d,
                 self.eq.force if self.eq.control == "stress" else np.nan,
                 _CONTROL_CODE[self.eq.control], int(act.sum()), int((act & self.original).sum()),
-                e["stretch"], e["bend"], e["crosslink"], self.work, self.eq.residual(),
+                e.get("stretch", 0.0), e.get("bend", 0.0), e.get("crosslink", 0.0), self.work, self.eq.residual(),
                 self._last_iter, self._last_dt)
 
     def _record(self) -> None:
@@ -419,7 +419,7 @@ class LabileSimulation:
     # ------------------------------------------------------------------ schemes
     def _gillespie_event(self) -> None:
         kin = self.kinetics
-        act = self.energy.active
+        act = self.bonds.active
         fmag = self.force_magnitudes()
         rates = np.where(act, kin.off_rates(fmag), kin.p_on)
         cum = np.cumsum(rates)
@@ -455,7 +455,7 @@ class LabileSimulation:
 
     def _dissertation_step(self) -> None:
         kin = self.kinetics
-        act = self.energy.active
+        act = self.bonds.active
         fmag = self.force_magnitudes()
         base_off = kin.off_rates(fmag[act])
         n_open = int((~act).sum())
@@ -661,7 +661,7 @@ def load_checkpoint(path, *, checkpoint_path=None) -> "LabileSimulation":
     x, active, original, r0 = st["x"], st["active"], st["original"], st["r0"]
     series, events, snaps, run_meta = st["series"], st["events"], st["snapshots"], st["run_meta"]
     sim = LabileSimulation(net, kin, sched, opts, st["rng"], active, original, r0=r0, seed=st["seed"])
-    if x.shape != (sim.energy.n_free,):
+    if x.shape != (sim.bonds.n_free,):
         raise InputError(f"{p}: x has the wrong length for the network")
     eq = sim.eq
     eq.set_control(sc["control"], force=sc["force"])

@@ -53,7 +53,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from semiflex.errors import ConvergenceError, InputError, NumericalError
-from semiflex.kinetics.evaluator import Evaluation, SpringEnergy, dot
+from semiflex.energy.model import Evaluation, dot
+from semiflex.kinetics.bonds import Bonds
 from semiflex.solve import linalg as _la
 from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor
 from semiflex.solve.stress import bordered, shear_deformation
@@ -63,6 +64,11 @@ BORDERS = ("factor", "schur")
 CONTROLS = ("stress", "strain")
 
 __all__ = ["Equilibrator", "RelaxInfo", "METHODS", "BORDERS", "CONTROLS"]
+
+
+def _springs(ev: Evaluation) -> np.ndarray:
+    """(n_xl, 2) spring vectors r of an evaluation, μm."""
+    return ev.vectors["crosslink"][:, 0, :]
 
 
 @dataclass(frozen=True)
@@ -83,7 +89,7 @@ class Equilibrator:
 
     Parameters
     ----------
-    energy : :class:`SpringEnergy` holding the bond states (mutated by :meth:`set_bond`).
+    bonds : :class:`~semiflex.kinetics.bonds.Bonds`, the bond states (changed by :meth:`set_bond`).
     control : "stress" (force on the top boundary, d a DOF) or "strain" (γ fixed).
     force : shear force F, pN (stress control). gamma : strain (strain control; the initial
         d = γ L_y under stress control).
@@ -98,7 +104,7 @@ class Equilibrator:
         shift policy's regulariser, 1e-10, :data:`semiflex.solve.linalg.SHIFT`).
     """
 
-    def __init__(self, energy: SpringEnergy, *, control: str = "stress", force: float = 0.0,
+    def __init__(self, bonds: Bonds, *, control: str = "stress", force: float = 0.0,
                  gamma: float = 0.0, F0=None, method: str = "auto", border: str = "factor",
                  tol: float = 1e-6, f_unit: float = 0.41, shift: float = _la.SHIFT.regularise, max_iter: int = 30,
                  backend: str = "auto", ordering: str = "default", krylov_iter: int = 8, x=None,
@@ -119,8 +125,8 @@ class Equilibrator:
                              "use 'lowrank', 'pcg' or 'refactor'")
         if int(max_rank) < 2:
             raise InputError(f"max_rank must be ≥ 2, got {max_rank}")
-        self.energy = energy
-        self.network = energy.network
+        self.bonds = bonds
+        self.network = bonds.network
         self.Ly = float(self.network.box.Ly)
         self.control = control
         self.force = float(force)
@@ -136,10 +142,10 @@ class Equilibrator:
         self.krylov_iter = int(krylov_iter)
         self.max_rank = int(max_rank)
         self.max_refactors = 4  # per relax, before the damped-Newton fallback
-        self.n_u = energy.n_free
+        self.n_u = bonds.n_free
         self.x = np.zeros(self.n_u) if x is None else np.array(x, float)
         self.d = float(gamma) * self.Ly
-        self._ref = energy.reference_model()  # every spring bonded, pattern built once
+        self._ref = bonds.reference_model()  # every spring bonded, pattern built once
         self._slots = None
         self._factor = UpdatableFactor(be, ordering)
         self._have_factor = False
@@ -196,7 +202,7 @@ class Equilibrator:
 
     def evaluation(self) -> Evaluation:
         if self._eval is None:
-            self._eval = self.energy.evaluate(self.x, self.F)
+            self._eval = self.bonds.model.evaluate(self.x, self.F)
         return self._eval
 
     def gradient(self) -> np.ndarray:
@@ -221,7 +227,7 @@ class Equilibrator:
         """(n_xl, 2) force vectors k·r of the bonded springs (0 for open sites), pN."""
         ev = self.evaluation()
         if self._f_key is not ev:
-            self._f = np.where(self.energy.active[:, None], self.energy.k[:, None] * ev.r, 0.0)
+            self._f = np.where(self.bonds.active[:, None], self.bonds.k[:, None] * _springs(ev), 0.0)
             self._f_key = ev
         return self._f
 
@@ -234,7 +240,7 @@ class Equilibrator:
             rows = np.repeat(np.arange(n), np.diff(H.indptr))
             keys = rows.astype(np.int64) * n + H.indices
             dm = self._ref.dof_map
-            xl = self.energy.xl
+            xl = self.bonds.reference
             dof = dm[2 * xl.nodes[:, :, None] + np.arange(2)].reshape(-1, 8)  # (n_xl, 8), node-major
             w = xl.weights[:, 0, :]
             w8 = np.repeat(w, 2, axis=1)  # weight of each of the 8 DOFs
@@ -256,22 +262,22 @@ class Equilibrator:
         H, EuF, EFF = self._ref.second_derivatives(self.x, F)
         pos, coef, indptr, indices = self._spring_slots()
         # the reference model has every spring bonded: remove the open ones
-        off = ~self.energy.active
+        off = ~self.bonds.active
         if off.any():
-            kk = self.energy.k[off][:, None, None] * coef[off]
+            kk = self.bonds.k[off][:, None, None] * coef[off]
             p = pos[off]
             sel = p >= 0
             H = sp.csr_matrix((H.data - np.bincount(p[sel], weights=kk[sel], minlength=H.data.size),
                                H.indices, H.indptr), shape=H.shape)
         # border b = E_uγ/L_y, c = E_γγ/L_y²; the reference springs carry r0_ref (bonded):
         # replace their contribution k·W_xᵀ r0_y by that of the actual bonded state
-        en = self.energy
-        r0y_ref = np.asarray(en.xl.d0[:, 0, 1])
+        en = self.bonds
+        r0y_ref = np.asarray(en.reference.d0[:, 0, 1])
         dv = (np.where(en.active, en.r0[:, 1], 0.0) - r0y_ref) / self.Ly  # (n_xl,)
         dc = (np.where(en.active, en.r0[:, 1] ** 2, 0.0) - r0y_ref**2) / self.Ly**2
         b = EuF[:, 1] / self.Ly
         if np.any(dv != 0):
-            xl = en.xl
+            xl = en.reference
             rows = self._ref.dof_map[2 * xl.nodes]  # x-DOF of the 4 nodes, (n_xl, 4)
             vals = en.k[:, None] * xl.weights[:, 0, :] * dv[:, None]
             ok = rows >= 0
@@ -300,10 +306,10 @@ class Equilibrator:
 
     def _columns(self, i: int) -> tuple[sp.csc_matrix, np.ndarray, float]:
         """√k·J of spring i in the factored space ((n × 2) sparse), with its border part."""
-        idx, w = self.energy.spring_jacobian(i)
-        k = float(self.energy.k[i])
+        idx, w = self.bonds.jacobian(i)
+        k = float(self.bonds.k[i])
         sk = np.sqrt(k)
-        dv = float(self.energy.r0[i, 1]) / self.Ly
+        dv = float(self.bonds.r0[i, 1]) / self.Ly
         n = self.n_u + (1 if (self.bordered and self.border == "factor") else 0)
         rows, vals = [], []
         for a in range(2):  # column a: the a-components of the 4 nodes (distinct DOFs)
@@ -325,11 +331,11 @@ class Equilibrator:
     def _columns_many(self, sites) -> sp.csc_matrix:
         """The columns √k·J of several springs side by side, (n × 2m) sparse, for one
         multiple-rank update of the bordered factor (``border="factor"``)."""
-        en = self.energy
+        en = self.bonds
         sites = np.asarray(sites, np.int64)
-        nodes = en.xl.nodes[sites]  # (m, 4)
-        w = en.xl.weights[sites, 0]  # (m, 4)
-        dm = en.base.dof_map
+        nodes = en.reference.nodes[sites]  # (m, 4)
+        w = en.reference.weights[sites, 0]  # (m, 4)
+        dm = en.dof_map
         sk = np.sqrt(np.asarray(en.k[sites], float))[:, None]
         dv = np.asarray(en.r0[sites, 1], float) / self.Ly
         n = self.n_u + 1
@@ -351,32 +357,33 @@ class Equilibrator:
     # ------------------------------------------------------------------ bond changes
     def _zero_force_r0(self, i: int) -> None:
         """Give spring i the reference vector with zero force at the current state."""
-        en = self.energy
-        ev = self.evaluation()
+        en = self.bonds
+        r = _springs(self.evaluation())
         F = self.F
         # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
         r0 = en.r0[i]
-        wx = ev.r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
-        wy = ev.r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
+        wx = r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
+        wy = r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
         det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
-        en.r0[i, 0] = -(F[1, 1] * wx - F[0, 1] * wy) / det
-        en.r0[i, 1] = -(-F[1, 0] * wx + F[0, 0] * wy) / det
+        en.set(i, r0=(-(F[1, 1] * wx - F[0, 1] * wy) / det, -(-F[1, 0] * wx + F[0, 0] * wy) / det))
 
     def _patch_evaluation(self, i: int, bonded: bool) -> None:
         """Keep the cached evaluation exact after site i changed: a rebound spring has zero
         force (only its vector becomes 0); a broken one loses its energy and forces."""
-        en = self.energy
+        en = self.bonds
         ev = self._eval
         if ev is None:
             return
         if bonded:
-            r = ev.r.copy()
+            r = _springs(ev).copy()
             r[i] = 0.0
-            self._eval = Evaluation(ev.energy, ev.parts, ev.grad, ev.dE_dgamma, r)
+            vectors = dict(ev.vectors)
+            vectors["crosslink"] = r[:, None, :]
+            self._eval = Evaluation(ev.energy, ev.parts, ev.grad, ev.gradient_F, vectors)
             return
-        r = ev.r[i]
+        r = _springs(ev)[i]
         k = float(en.k[i])
-        idx, w = en.spring_jacobian(i)
+        idx, w = en.jacobian(i)
         grad = ev.grad.copy()
         for a in range(2):
             m = idx[a] >= 0
@@ -384,24 +391,28 @@ class Equilibrator:
         e = 0.5 * k * float(r @ r)
         parts = dict(ev.parts)
         parts["crosslink"] -= e
-        self._eval = Evaluation(ev.energy - e, parts, grad,
-                                ev.dE_dgamma - k * float(r[0]) * float(en.r0[i, 1]), ev.r)
+        gF = ev.gradient_F.copy()
+        r0 = en.r0[i]
+        for a in range(2):
+            for b in range(2):
+                gF[a, b] -= k * float(r[a]) * float(r0[b])
+        self._eval = Evaluation(ev.energy - e, parts, grad, gF, ev.vectors)
 
     def set_bond(self, i: int, bonded: bool) -> None:
         """Break (``bonded=False``) or rebind site i. A rebound spring gets zero force at the
         current state: r0 = −F⁻¹ W·u. The factor (or the low-rank list) follows."""
         i = int(i)
-        en = self.energy
+        en = self.bonds
         if bool(en.active[i]) == bool(bonded):
             return
         if bonded:
             self._zero_force_r0(i)
         if not self._have_factor:
-            en.active[i] = bool(bonded)  # the next refactorisation sees the new state
+            en.set(i, active=bool(bonded))  # the next refactorisation sees the new state
         else:
             if not bonded:
                 C, bx, k = self._columns(i)  # with the r0 it had while bonded
-            en.active[i] = bool(bonded)
+            en.set(i, active=bool(bonded))
             if bonded:
                 C, bx, k = self._columns(i)
             sign = 1.0 if bonded else -1.0
@@ -426,7 +437,7 @@ class Equilibrator:
         cached evaluation as :meth:`set_bond` one site at a time), with one multiple-rank
         factor update per kind instead of one rank-2 update per site (``method="update"``,
         bordered factor or strain control; otherwise one site at a time)."""
-        en = self.energy
+        en = self.bonds
         off = [int(i) for i in dict.fromkeys(int(j) for j in off) if en.active[int(i)]]
         on = [int(i) for i in dict.fromkeys(int(j) for j in on) if not en.active[int(i)]]
         batch = (self._have_factor and self.method == "update" and self.bordered and self.border == "factor"
@@ -440,13 +451,13 @@ class Equilibrator:
         if off:
             C = self._columns_many(off)  # with the r0 they had while bonded
             for i in off:
-                en.active[i] = False
+                en.set(i, active=False)
                 self._patch_evaluation(i, False)
             self._update_factor(C, subtract=True)
         if on:
             for i in on:
                 self._zero_force_r0(i)
-                en.active[i] = True
+                en.set(i, active=True)
                 self._patch_evaluation(i, True)
             if self._have_factor:
                 self._update_factor(self._columns_many(on), subtract=False)
@@ -570,7 +581,7 @@ class Equilibrator:
         self._eval = None
 
     def _ext_gradient_at(self, x, d) -> np.ndarray:
-        ev = self.energy.evaluate(x, shear_deformation(self.F0, d / self.Ly))
+        ev = self.bonds.model.evaluate(x, shear_deformation(self.F0, d / self.Ly))
         if self.bordered:
             return np.concatenate([ev.grad, [ev.dE_dgamma / self.Ly - self.force]])
         return ev.grad
@@ -684,7 +695,7 @@ class Equilibrator:
         from semiflex.solve.minimize import force_scale, minimize_newton
         from semiflex.solve.stress import StressControlled
 
-        model = self.energy.model()
+        model = self.bonds.model
         if self.bordered:
             target = StressControlled(model, self.force)
             x0 = np.concatenate([self.x, [self.d]])

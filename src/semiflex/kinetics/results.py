@@ -88,7 +88,7 @@ class KineticResult:
                    t_final=sim.t, wall_s=sim.wall_s, n_unconverged=sim.n_unconverged,
                    max_residual=sim.max_residual, n_refactor=sim.eq.n_refactor,
                    n_solves=sim.eq.n_solves, xl_filaments=_ro(sim.network.xl_filaments),
-                   original_final=_ro(sim.original), active_final=_ro(sim.energy.active),
+                   original_final=_ro(sim.original), active_final=_ro(sim.bonds.active),
                    yielded=bool(sim.yielded), provenance=_provenance_of(sim))
 
     # ------------------------------------------------------------------ series helpers
