@@ -30,9 +30,10 @@ residual does not at least halve, the Hessian is reassembled at the current stat
 refactorised; if that also stalls, the robust damped Newton of
 :func:`~semiflex.solve.minimize.minimize_newton` (line search, adaptive shifts) finishes.
 
-Stress control (:mod:`semiflex.solve.stress`) adds the boundary displacement d as the last
-DOF. ``border="factor"`` (default) factorises the bordered matrix itself (CHOLMOD orders
-the dense row last; one solve per Newton step). ``border="schur"`` factorises only the
+Stress control adds the boundary displacement d as the last DOF: Π = E − F·d and its
+gradient are those of the filter :class:`~semiflex.solve.stress.StressControlled` (the one the
+minimisers use), applied to the kept evaluations. ``border="factor"`` (default) factorises
+the bordered matrix itself (CHOLMOD orders the dense row last; one solve per Newton step). ``border="schur"`` factorises only the
 u-block and eliminates d by the Schur complement S = c − bᵀK⁻¹b (two solves per event:
 K⁻¹b after each change of K, and the right-hand side), so the u-block factor is the one
 that is updated. Strain control (``control="strain"``) keeps d fixed.
@@ -57,7 +58,7 @@ from semiflex.energy.model import Evaluation, dot
 from semiflex.kinetics.bonds import Bonds
 from semiflex.solve import linalg as _la
 from semiflex.solve.linalg import NotPositiveDefinite, UpdatableFactor
-from semiflex.solve.stress import bordered, shear_deformation
+from semiflex.solve.stress import StressControlled, bordered, shear_deformation
 
 METHODS = ("auto", "update", "lowrank", "pcg", "refactor")
 BORDERS = ("factor", "schur")
@@ -129,7 +130,7 @@ class Equilibrator:
         self.network = bonds.network
         self.Ly = float(self.network.box.Ly)
         self.control = control
-        self.force = float(force)
+        self.stress = StressControlled(bonds.model, force)  # the filter: Π = E − F·d and its gradient
         self.F0 = np.eye(2) if F0 is None else np.array(F0, float)
         self.method = method
         self.border = border
@@ -189,7 +190,7 @@ class Equilibrator:
             self._have_factor = False
         self.control = control
         if force is not None:
-            self.force = float(force)
+            self.set_force(force)
         if gamma is not None:
             self.d = float(gamma) * self.Ly
             self._eval = None
@@ -197,8 +198,13 @@ class Equilibrator:
                 self._have_factor = False  # the geometry moved by a finite jump
         self._eval = None
 
+    @property
+    def force(self) -> float:
+        """The shear force F on the top boundary (stress control), pN."""
+        return self.stress.force
+
     def set_force(self, force: float) -> None:
-        self.force = float(force)
+        self.stress = self.stress.with_force(force)
 
     def evaluation(self) -> Evaluation:
         if self._eval is None:
@@ -208,9 +214,7 @@ class Equilibrator:
     def gradient(self) -> np.ndarray:
         """∂Π/∂x_ext (pN): node forces, then (stress control) the boundary force."""
         ev = self.evaluation()
-        if self.bordered:
-            return np.concatenate([ev.grad, [ev.dE_dgamma / self.Ly - self.force]])
-        return ev.grad
+        return self.stress.extended_gradient(ev) if self.bordered else ev.grad
 
     def residual(self) -> float:
         """max |∂Π/∂x_ext|, pN."""
@@ -219,7 +223,7 @@ class Equilibrator:
         if self._res_ev is not ev or self._res_key != key:  # identity: ev is kept alive here
             r = float(np.abs(ev.grad).max()) if ev.grad.size else 0.0
             if self.bordered:
-                r = max(r, abs(ev.dE_dgamma / self.Ly - self.force))
+                r = max(r, abs(self.stress.boundary_residual(ev)))
             self._res_ev, self._res_key, self._res = ev, key, r
         return self._res
 
@@ -582,9 +586,7 @@ class Equilibrator:
 
     def _ext_gradient_at(self, x, d) -> np.ndarray:
         ev = self.bonds.model.evaluate(x, shear_deformation(self.F0, d / self.Ly))
-        if self.bordered:
-            return np.concatenate([ev.grad, [ev.dE_dgamma / self.Ly - self.force]])
-        return ev.grad
+        return self.stress.extended_gradient(ev) if self.bordered else ev.grad
 
     def _krylov_step(self, g: np.ndarray) -> np.ndarray:
         """Inexact Newton step: preconditioned CG on H p = −g, with Hessian–vector products
@@ -628,8 +630,8 @@ class Equilibrator:
 
     def _merit(self) -> float:
         """Π = E − F·d (stress control) or E (strain control), pN·μm."""
-        E = self.evaluation().energy
-        return E - self.force * self.d if self.bordered else E
+        ev = self.evaluation()
+        return self.stress.merit(ev, self.d) if self.bordered else ev.energy
 
     def relax(self) -> RelaxInfo:
         """Bring the network back to equilibrium (see the module docstring).
@@ -693,11 +695,10 @@ class Equilibrator:
     def _fallback(self, it, solves0, ref0) -> RelaxInfo:
         """Damped Newton with line search and adaptive shifts on the exact Hessian."""
         from semiflex.solve.minimize import force_scale, minimize_newton
-        from semiflex.solve.stress import StressControlled
 
         model = self.bonds.model
         if self.bordered:
-            target = StressControlled(model, self.force)
+            target = self.stress
             x0 = np.concatenate([self.x, [self.d]])
             F = self.F0
         else:

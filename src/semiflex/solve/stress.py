@@ -135,9 +135,23 @@ class StressControlled:
     def value_and_gradient(self, x_ext, F0=None) -> tuple[float, np.ndarray]:
         """Π and ∂Π/∂x_ext; the last component is (1/L_y) ∂E/∂γ − F, a force in pN."""
         x, d = self.split(x_ext)
-        F = self.deformation(x_ext, F0)
-        E, g, dEdg = self.model.value_gradient_shear(x, F)
-        return E - self.force * d, np.concatenate([g, [dEdg / self.Ly - self.force]])
+        ev = self.model.evaluate(x, self.deformation(x_ext, F0))
+        return self.merit(ev, d), self.extended_gradient(ev)
+
+    # the filter applied to an evaluation of the model at (x, F0 + (d/L_y) e_x e_yᵀ): the one
+    # definition of Π and its gradient, for the minimisers (above) and the re-equilibration of
+    # the kinetics (which keeps and patches its evaluations between events)
+    def merit(self, ev, d: float) -> float:
+        """Π = E − F·d, pN·μm."""
+        return ev.energy - self.force * float(d)
+
+    def boundary_residual(self, ev) -> float:
+        """∂Π/∂d = (1/L_y) ∂E/∂γ − F, pN: the unbalanced force on the top boundary."""
+        return ev.dE_dgamma / self.Ly - self.force
+
+    def extended_gradient(self, ev) -> np.ndarray:
+        """∂Π/∂x_ext = [∂E/∂x, ∂Π/∂d] (n_free,), pN."""
+        return np.concatenate([ev.grad, [self.boundary_residual(ev)]])
 
     def stress(self, x_ext, F0=None) -> float:
         """Shear stress σ = (1/A) ∂E/∂γ, pN/μm (= F/L_x at equilibrium)."""
