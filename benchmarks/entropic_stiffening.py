@@ -54,7 +54,7 @@ from semiflex.solve.response import linear_response  # noqa: E402
 from semiflex.atomic import atomic_write_text  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-KBT = 4.1e-3
+from semiflex.units import KBT  # noqa: E402  (pN·μm)
 MIN_STEP_LOCK = 1e-7  # the entropic sweep creeps up to the strain-locking point in steps down to this
 LP = 17.0      # μm, F-actin
 L_FIL = 2.0    # μm
