@@ -148,7 +148,9 @@ def main_run(a):
           f"linear/refactorisation = {t_lin / t_floor:.2f}")
     print(f"Newton, γ = 1e-3                  {rn.wall_s:8.3f} s   converged={rn.converged} residual={rn.residual:.2e} "
           f"iterations={rn.iterations}  G = {2 * rn.energy / (m.area * gam ** 2):.6g}")
-    tag = "" if rl.converged else f"  (NOT converged within the {a.lbfgs_cap:.0f} s cap: ratios are lower bounds)"
+    capped = t_lb >= a.lbfgs_cap
+    why = f"stopped at the {a.lbfgs_cap:.0f} s cap" if capped else f"L-BFGS-B stopped by itself: {rl.message}"
+    tag = "" if rl.converged else f"  (NOT converged, {why}: ratios are lower bounds)"
     print(f"L-BFGS-B to residual {a.tol:g}        {t_lb:8.3f} s   converged={rl.converged} residual={rl.residual:.2e} "
           f"iterations={rl.iterations}{tag}")
     rel = abs(rl.energy - rn.energy) / abs(rn.energy)
