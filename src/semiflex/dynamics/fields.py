@@ -3,7 +3,8 @@
 A field gives, at non-affine displacements x (n_free,) and simple shear γ
 (F = I + γ e_x e_yᵀ, Lees–Edwards):
 
-* ``evaluate(x, γ)`` → (∂E/∂x (n_free,) pN, ∂E/∂γ pN·μm, E pN·μm);
+* ``evaluate(x, γ)`` → the model's :class:`~semiflex.energy.model.Evaluation` at
+  F = I + γ e_x e_yᵀ (``grad`` ∂E/∂x pN, ``dE_dgamma`` ∂E/∂γ pN·μm, ``energy`` pN·μm);
 * ``jacobian(x, γ)`` → (E_xx CSR, E_xγ (n_free,), E_γγ) — the exact second derivatives;
 * ``version`` — an integer that changes whenever the energy function itself changes (a
   crosslink broke or bound: the model's parameter version), so the integrator knows its
@@ -50,8 +51,7 @@ class PermanentField:
         return self.model.version
 
     def evaluate(self, x, gamma):
-        ev = self.model.evaluate(x, simple_shear(gamma, self.dim))
-        return ev.grad, ev.dE_dgamma, ev.energy
+        return self.model.evaluate(x, simple_shear(gamma, self.dim))
 
     def jacobian(self, x, gamma):
         H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma, self.dim))
@@ -110,8 +110,7 @@ class LabileField:
         return float(self.bonds.active.mean()) if self.bonds.n_sites else 0.0
 
     def evaluate(self, x, gamma):
-        ev = self.bonds.model.evaluate(x, simple_shear(gamma))
-        return ev.grad, ev.dE_dgamma, ev.energy
+        return self.bonds.model.evaluate(x, simple_shear(gamma))
 
     def jacobian(self, x, gamma):
         H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))

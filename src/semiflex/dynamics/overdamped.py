@@ -43,6 +43,7 @@ from semiflex.driver import Driver
 from semiflex.errors import ConvergenceError, InputError
 from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import NotPositiveDefinite, SymmetricSolver
+from semiflex.solve.stress import StressControlled
 
 __all__ = ["Sine", "StepLoad", "Trajectory", "OverdampedIntegrator", "OutputTimes", "integrate", "block_times"]
 
@@ -219,14 +220,14 @@ class OverdampedIntegrator:
     def _initial_stress_balance(self) -> None:
         """Consistent start under stress control: γ(0) balances σ(0) with x = x(0)
         (a step stress is met by an affine jump — the nodes cannot move instantly)."""
-        target = float(self.loading.value(0.0)) * self.field.area
+        stress = self._stress(float(self.loading.value(0.0)))
+        Ly = self.field.Ly
         for _ in range(50):
-            _, dEg, _ = self.field.evaluate(self.x, self.gamma)
-            r = dEg - target
+            r = stress.boundary_residual(self.field.evaluate(self.x, self.gamma))  # pN
             _, _, c = self.field.jacobian(self.x, self.gamma)
-            if abs(r) <= 1e-13 * abs(target) or c <= 0:
+            if abs(r) <= 1e-13 * abs(stress.force) or c <= 0:
                 break
-            self.gamma -= r / c
+            self.gamma -= r * Ly / c
 
     def _factor(self, x, gamma, c0: float, key) -> None:
         H, h, c = self.field.jacobian(x, gamma)
@@ -283,12 +284,18 @@ class OverdampedIntegrator:
         (c_f, v_f), (c, v) = self._fac[0], key
         return v_f != v or abs(c - c_f) > 1e-6 * c
 
+    def _stress(self, sigma: float) -> StressControlled:
+        """The stress-control filter of the field's model at the stress σ (pN/μm): the
+        boundary force F = σ·A/L_y (the same filter as the minimisers and the kinetics)."""
+        return StressControlled(self.field.model, sigma * self.field.area / self.field.Ly)
+
     def _residual(self, x, gamma, rate, xs_term, c0, sig_target):
-        g, dEg, E = self.field.evaluate(x, gamma)
+        ev = self.field.evaluate(x, gamma)
+        g = ev.grad
         Rx = self.D @ (c0 * x + xs_term) - rate * (self.D @ self._S(x)) + g
         Rx = Rx if self._all else Rx[self._idx]
-        Rg = (dEg - sig_target * self.field.area) / self.field.Ly if self.control == "stress" else 0.0
-        return Rx, Rg, dEg, E, float(np.abs(g).max(initial=0.0))
+        Rg = self._stress(sig_target).boundary_residual(ev) if self.control == "stress" else 0.0
+        return Rx, Rg, ev.dE_dgamma, ev.energy, float(np.abs(g).max(initial=0.0))
 
     # ------------------------------------------------------------------ stepping
     def step(self, h: float) -> None:
@@ -391,8 +398,8 @@ class OverdampedIntegrator:
     def observe(self) -> tuple[float, float]:
         """(σ pN/μm, E pN·μm) at the current state."""
         if self._last is None:
-            _, dEg, E = self.field.evaluate(self.x, self.gamma)
-            self._last = (dEg, E)
+            ev = self.field.evaluate(self.x, self.gamma)
+            self._last = (ev.dE_dgamma, ev.energy)
         dEg, E = self._last
         return dEg / self.field.area, E
 
