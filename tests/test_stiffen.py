@@ -314,6 +314,11 @@ def test_study_tasks_and_files():
     e = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
     h = t.run(net, rep.to_dict(), spec, t.parse_options({"max_strain": 0.05, "points": 2}))
     assert e["G0"] != h["G0"] and e["K_over_G0"][-1] > 0
+    # the matched Hookean law has the entropic law's linear modulus span by span: the same G0
+    # (its linear response), and a tangent modulus of its own at finite strain
+    mh = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "matched_hookean", "max_strain": 0.05, "points": 2}))
+    assert mh["G0"] == pytest.approx(e["G0"], rel=1e-6) and mh["G0"] != h["G0"]
+    assert mh["K"][-1] != e["K"][-1]
 
 
 def _bond_sum_stress(d0s, gamma, mu, volume):

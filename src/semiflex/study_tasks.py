@@ -344,13 +344,18 @@ def _stiffen_curves(net, opts: dict) -> dict:
     from semiflex.errors import ConvergenceError
     from semiflex.protocols import stiffen
 
-    if opts["law"] == "entropic":
+    if opts["law"] in ("entropic", "matched_hookean"):
         import dataclasses
 
-        from semiflex.energy.entropic import entropic_terms
+        from semiflex.energy.entropic import entropic_terms, matched_hookean
 
         terms = entropic_terms(net)  # (2.16), one transverse mode, each species at its k_BT
-        k0L0 = float(np.median(next(t for t in terms if t.name == "stretch").linear_modulus))
+        i = next(j for j, t in enumerate(terms) if t.name == "stretch")
+        k0L0 = float(np.median(terms[i].linear_modulus))
+        if opts["law"] == "matched_hookean":
+            # Hookean spans with the entropic law's linear modulus (μ = k0·L0 per span): the same
+            # G0, so K/G0 of the two laws differ only by the entropic law's nonlinearity
+            terms[i] = matched_hookean(terms[i])
         # the entropic law carries its own stiffness; the species' μ only sets the solvers' force
         # scale, so it is the median span stiffness k0·L0 (as in benchmarks/entropic_stiffening.py)
         net = dataclasses.replace(net, species=tuple(dataclasses.replace(sp, mu=k0L0) for sp in net.species))
@@ -470,8 +475,9 @@ class StiffenOptions(Table):
     spacing: Literal["linear", "log"] = Field("linear", description="spacing of the recorded strains")
     critical: bool = Field(False, description="find the critical strain γ_c and the exponent f")
     symmetric: bool = Field(False, description="also sweep to −γ: the even part of the normal stress")
-    law: Literal["hookean", "entropic"] = Field("hookean", description="stretching law: Hookean μ, or the "
-                                                "entropic force–extension (2.16) of each span (κ, k_BT)")
+    law: Literal["hookean", "entropic", "matched_hookean"] = Field(
+        "hookean", description="stretching law: Hookean μ; the entropic force–extension (2.16) of each span "
+                               "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0)")
 
 
 class NoOptions(Table):
