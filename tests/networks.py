@@ -41,3 +41,24 @@ def lifted_planar_network(Lz: float):
                            box=Box(net2.box.Lx, net2.box.Ly, Lz),
                            positions=np.c_[net2.positions, np.full(net2.n_nodes, 0.5 * Lz)])
     return net2, m2, linear_response(m2), net3, EnergyModel(net3, lift, pinned=m2.pinned)
+
+
+def element_assembly(model, x, F):
+    """E, ∂E/∂x, ∂E/∂F and the per-term totals of ``model`` at (x, F), assembled element by
+    element from the term tables (einsum gathers of the node displacements, bincount onto the
+    nodes): independent of the sparse bond-vector operator of EnergyModel.evaluate."""
+    import numpy as np
+
+    u = model.displacements(x)
+    D = model.dim
+    g = np.zeros(D * model.network.n_nodes)
+    gF = np.zeros((D, D))
+    parts = {}
+    for t in model.terms:
+        e, ge, _ = t.law(model.bond_vectors(t, u, F), order=1)
+        parts[t.name] = float(e.sum())
+        gn = np.einsum("evm,evk->emk", t.weights, ge)
+        idx = D * t.nodes[:, :, None] + np.arange(D)
+        g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
+        gF += np.einsum("eva,evb->ab", ge, t.d0)
+    return sum(parts.values()), g[model.dof_map >= 0], gF, parts

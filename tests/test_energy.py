@@ -577,30 +577,14 @@ def test_quadratic_energies_are_second_order_energies(case):
 
 
 # ------------------------------------------------------------------ one evaluation path, mutable parameters
-def _element_assembly(model, x, F):
-    """E, ∂E/∂x, ∂E/∂F and per-term totals assembled element by element from the term tables
-    (einsum gathers, bincount scatter): independent of the sparse operator of evaluate."""
-    u = model.displacements(x)
-    D = model.dim
-    g = np.zeros(D * model.network.n_nodes)
-    gF = np.zeros((D, D))
-    parts = {}
-    for t in model.terms:
-        e, ge, _ = t.law(model.bond_vectors(t, u, F), order=1)
-        parts[t.name] = float(e.sum())
-        gn = np.einsum("evm,evk->emk", t.weights, ge)
-        idx = D * t.nodes[:, :, None] + np.arange(D)
-        g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
-        gF += np.einsum("eva,evb->ab", ge, t.d0)
-    return sum(parts.values()), g[model.dof_map >= 0], gF, parts
-
-
 def test_evaluate_equals_the_element_assembly(case):
     """The operator path (d = F·d0 + B x, ∂E/∂x = Bᵀ ∂E/∂d) gives the element-table assembly's
     E, parts, ∂E/∂x and ∂E/∂F, and the bond vectors of bond_vectors, at a general state."""
     m = case.model
     ev = m.evaluate(case.x, case.F)
-    E, g, gF, parts = _element_assembly(m, case.x, case.F)
+    from networks import element_assembly
+
+    E, g, gF, parts = element_assembly(m, case.x, case.F)
     assert ev.energy == pytest.approx(E, rel=1e-12)
     np.testing.assert_allclose(ev.grad, g, rtol=0, atol=1e-11 * np.abs(g).max())
     np.testing.assert_allclose(ev.gradient_F, gF, rtol=0, atol=1e-11 * np.abs(gF).max())

@@ -55,22 +55,10 @@ def tiny():
 
 # ============================================================================ mechanics
 def _element_table_gradient(model, x, F):
-    """E, ∂E/∂x and ∂E/∂F assembled element by element from the term tables (einsum over
-    nodes and weights, bincount onto the nodes): independent of the sparse operator of
-    EnergyModel.evaluate."""
-    u = model.displacements(x)
-    D = model.dim
-    g = np.zeros(D * model.network.n_nodes)
-    gF = np.zeros((D, D))
-    E = 0.0
-    for t in model.terms:
-        e, ge, _ = t.law(model.bond_vectors(t, u, F), order=1)
-        E += e.sum()
-        gn = np.einsum("evm,evk->emk", t.weights, ge)
-        idx = D * t.nodes[:, :, None] + np.arange(D)
-        g += np.bincount(idx.ravel(), weights=gn.ravel(), minlength=g.size)
-        gF += np.einsum("eva,evb->ab", ge, t.d0)
-    return E, g[model.dof_map >= 0], gF
+    """E, ∂E/∂x, ∂E/∂F assembled element by element (tests/networks.py), not by the operator."""
+    from networks import element_assembly
+
+    return element_assembly(model, x, F)[:3]
 
 
 def test_bond_states_in_the_model_match_a_model_built_with_them(net):
