@@ -374,3 +374,24 @@ def test_degenerate_samples_give_no_verdict_or_the_right_one():
     assert eq.verdict == "insufficient data" and "not defined" in eq.statistic
     r = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect={"lo": 0.5, "hi": 2}), zero, "xm")
     assert r.verdict == "insufficient data" and "0/0" in r.statistic
+
+
+def test_a_ratio_interval_does_not_depend_on_the_order_of_the_runs():
+    """The bootstrap resamples by position: the same runs in another catalogue order must give
+    the same interval (fcc_b's upper bound moved from 104 to 103 when the catalogue grew)."""
+    import pandas as pd
+
+    from semiflex.reproduction import Claim, evaluate
+
+    rng = np.random.default_rng(5)
+    rows = []
+    for series, scale in (("a", 10.0), ("b", 0.1)):
+        for seed in range(1, 8):
+            rows.append({"status": "done", "point.series": series, "point.seed": seed,
+                         "G": scale * (1 + 0.3 * rng.standard_normal())})
+    df = pd.DataFrame(rows)
+    claim = Claim(id="r", text="ratio", test="ratio", metric="G", series=("a", "b"), expect={"lo": 50.0, "hi": 200.0})
+    v1 = evaluate(claim, df, "p")
+    v2 = evaluate(claim, df.sample(frac=1.0, random_state=3).reset_index(drop=True), "p")
+    assert "interval" in v1.statistic and all(s.n == 7 for s in v1.samples)
+    assert v1.statistic == v2.statistic and v1.verdict == v2.verdict

@@ -332,6 +332,10 @@ def samples(df, claim: Claim, x_metric: str) -> list[Sample]:
         elif pcols and len(d) and len(d[pcols].drop_duplicates()) > 1:
             raise ConfigError(f"claim {claim.id}: series {label!r} has {len(d[pcols].drop_duplicates())} grid "
                               f"points; the claim must name one (x = … or at = {{…}})")
+        if "point.seed" in d.columns:
+            # in seed order: the bootstrap resamples by position, so a verdict's interval must not
+            # depend on the order in which the catalogue returns the runs (it moved 104 → 103)
+            d = d.sort_values("point.seed", kind="stable")
         vals = np.array([_run_value(r, claim, j) for r in d.to_dict("records")], float)
         seeds = tuple(d["point.seed"].tolist()) if "point.seed" in d.columns else ()
         ok = np.isfinite(vals)
