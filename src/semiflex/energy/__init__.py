@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 _LAZY = {
     "EntropicStretch": "semiflex.energy.entropic", "entropic_terms": "semiflex.energy.entropic",
     "matched_hookean_terms": "semiflex.energy.entropic", "EnergyModel": "semiflex.energy.model",
+    "Energy": "semiflex.energy.model", "Evaluation": "semiflex.energy.model",
     "Bending": "semiflex.energy.terms", "CrosslinkSpring": "semiflex.energy.terms",
     "HookeanStretch": "semiflex.energy.terms", "Term": "semiflex.energy.terms",
     "network_terms": "semiflex.energy.terms",
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
         entropic_terms,
         matched_hookean_terms,
     )
-    from semiflex.energy.model import EnergyModel
+    from semiflex.energy.model import Energy, EnergyModel, Evaluation
     from semiflex.energy.terms import (
         Bending,
         CrosslinkSpring,
@@ -35,5 +36,5 @@ if TYPE_CHECKING:
 __getattr__, __dir__ = lazy_names('semiflex.energy', _LAZY, globals())
 
 
-__all__ = ["EnergyModel", "Term", "HookeanStretch", "Bending", "CrosslinkSpring", "EntropicStretch",
+__all__ = ["EnergyModel", "Energy", "Evaluation", "Term", "HookeanStretch", "Bending", "CrosslinkSpring", "EntropicStretch",
            "network_terms", "entropic_terms", "matched_hookean_terms"]
