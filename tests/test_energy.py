@@ -640,4 +640,10 @@ def test_set_parameters_changes_the_model_in_place():
         m.set_parameters("crosslink", None, k=np.ones(3))
     with pytest.raises(InputError, match="terms named"):
         m.set_parameters("twist", 0, k=1.0)
+    with pytest.raises(InputError, match="bool"):  # no silent cast of 0.5 to True
+        m.set_parameters("crosslink", 0, active=0.5)
+    with pytest.raises(InputError, match="real"):
+        m.set_parameters("crosslink", 0, k=True)
+    with pytest.raises(InputError, match="finite"):
+        m.set_parameters("crosslink", 0, k=np.nan)
     assert m.version == 2

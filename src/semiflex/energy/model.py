@@ -245,6 +245,12 @@ class EnergyModel:
         new = {}
         for key, v in values.items():
             cur = getattr(t, key)
+            kind = np.asarray(v).dtype.kind
+            if (cur.dtype.kind == "b") != (kind == "b") or kind not in "biuf":
+                raise InputError(f"{name}.{key} takes {'bool' if cur.dtype.kind == 'b' else 'real'} values, "
+                                 f"got {np.asarray(v).dtype}")
+            if kind != "b" and not np.all(np.isfinite(v)):
+                raise InputError(f"{name}.{key} must be finite")
             if index is None:
                 arr = np.array(v, dtype=cur.dtype)
                 if arr.shape != cur.shape:
