@@ -312,3 +312,44 @@ def test_relaxation_modes_are_reproducible(net_model):
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(Va, Vb)
     assert a[0] == pytest.approx(lam, rel=1e-10)
+
+
+def test_labile_dynamics_of_a_planar_network_lifted_into_3d_is_the_planar_one():
+    """Labile crosslinks in D dimensions (Bonds, LabileField): a planar spring network lifted
+    into a 3D box (every bond vector gets a zero z component; the 3D bending law) under the same
+    oscillatory strain and the same random draws breaks and rebinds the same sites and gives the
+    planar G′, G″ per unit height (the z forces of an in-plane state are exactly zero). The kinetic Monte Carlo
+    re-equilibration stays planar and says so."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from semiflex.kinetics.bell import Kinetics
+    from semiflex.kinetics.bonds import Bonds
+    from semiflex.kinetics.equilibrium import Equilibrator
+
+    sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),),
+                                        crosslinks=CrosslinkSpec(mode="spring", k=100.0), max_segment=0.2, seed=4))
+    m2 = EnergyModel(net2)
+    Lz = 2.0
+    lift = [dataclasses.replace(t, d0=np.concatenate([t.d0, np.zeros(t.d0.shape[:2] + (1,))], axis=2))
+            for t in m2.terms]
+    net3 = SimpleNamespace(n_nodes=net2.n_nodes, filament_nodes=net2.filament_nodes, species=net2.species,
+                           box=Box(net2.box.Lx, net2.box.Ly, Lz), crosslink_mode="spring",
+                           positions=np.c_[net2.positions, np.full(net2.n_nodes, 0.5 * Lz)])
+    m3 = EnergyModel(net3, lift, pinned=m2.pinned)
+    assert m3.dim == 3 and m3.term("crosslink").d0.shape[2] == 3
+    kin = Kinetics(p_off=0.5, p_on=2.0)
+    out = []
+    for m in (m2, m3):
+        D = drag_matrix(m, Drag.slender_body())
+        field = LabileField.unloaded(m, kin, np.random.default_rng(1))
+        out.append((oscillate(field, D, 0.5, 1e-3, steps_per_cycle=32, measure_cycles=2), field))
+    (o2, f2), (o3, f3) = out
+    assert o2.n_events > 20 and o3.n_events == o2.n_events
+    np.testing.assert_array_equal(f3.bonds.active, f2.bonds.active)
+    # moduli per area (2D, pN/μm) and per volume (3D, pN/μm²): the slab of height Lz carries G2/Lz
+    assert o3.G_storage * Lz == pytest.approx(o2.G_storage, rel=1e-11)  # measured 6e-15
+    assert o3.G_loss * Lz == pytest.approx(o2.G_loss, rel=1e-11)  # measured 3e-14 (7309 events)
+    with pytest.raises(InputError, match="planar"):
+        Equilibrator(Bonds(m3))

@@ -81,6 +81,7 @@ class LabileField:
         self.area = bonds.model.area
         self.Ly = float(bonds.network.box.Ly)
         self.dof_map = bonds.dof_map
+        self.dim = bonds.dim
         self.force_scale = float(max(sp.mu for sp in bonds.network.species))
         self.max_probability = 0.0
         self.n_breaks = 0
@@ -110,14 +111,14 @@ class LabileField:
         return float(self.bonds.active.mean()) if self.bonds.n_sites else 0.0
 
     def evaluate(self, x, gamma):
-        return self.bonds.model.evaluate(x, simple_shear(gamma))
+        return self.bonds.model.evaluate(x, simple_shear(gamma, self.dim))
 
     def jacobian(self, x, gamma):
-        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma))
+        H, HuF, HFF = self.model.second_derivatives(x, simple_shear(gamma, self.dim))
         return H, HuF[:, _SHEAR], float(HFF[_SHEAR, _SHEAR])
 
     def partition(self, x, gamma) -> dict:
-        return self.model.partition(x, simple_shear(gamma))
+        return self.model.partition(x, simple_shear(gamma, self.dim))
 
     def kinetic_step(self, x, gamma, dt: float) -> int:
         """Break and rebind sites over a time step dt (s) with the forces at (x, γ); returns
@@ -125,9 +126,9 @@ class LabileField:
         se = self.bonds
         if dt <= 0:
             raise InputError(f"time step must be positive, got {dt!r}")
-        F = simple_shear(gamma)
+        F = simple_shear(gamma, self.dim)
         r = se.spring_vectors(x, F)
-        f = se.k * np.hypot(r[:, 0], r[:, 1])
+        f = se.k * (np.hypot(r[:, 0], r[:, 1]) if self.dim == 2 else np.linalg.norm(r, axis=1))
         k_off = self.kinetics.off_rates(f)
         p = np.where(se.active, -np.expm1(-k_off * dt), -np.expm1(-self.kinetics.p_on * dt))
         self.max_probability = max(self.max_probability, float(p.max(initial=0.0)))

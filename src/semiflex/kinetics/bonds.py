@@ -28,11 +28,11 @@ class Bonds:
 
     Parameters
     ----------
-    model : an :class:`EnergyModel` of a ``crosslink_mode == "spring"`` planar network with a
-        :class:`CrosslinkSpring` term named "crosslink" (any filament terms). It is not
+    model : an :class:`EnergyModel` of a ``crosslink_mode == "spring"`` network (2D or 3D) with
+        a :class:`CrosslinkSpring` term named "crosslink" (any filament terms). It is not
         changed: the states live in a copy (:attr:`model`, sharing its Hessian pattern).
     active : (n_xl,) initial bond states (default: the model's crosslink term's).
-    r0 : (n_xl, 2) initial rest vectors, μm (default: the term's d0, the network's xl_r0).
+    r0 : (n_xl, D) initial rest vectors, μm (default: the term's d0, the network's xl_r0).
     """
 
     def __init__(self, model: EnergyModel, active=None, r0=None):
@@ -44,16 +44,15 @@ class Bonds:
         xl = model.term("crosslink")
         if type(xl) is not CrosslinkSpring:
             raise InputError("labile crosslinks need zero-rest-length crosslink springs (CrosslinkSpring)")
-        if model.dim != 2:
-            raise InputError("labile crosslinks are planar (the kinetics run in 2D)")
         self.base = model
         self.reference: CrosslinkSpring = xl  # the sites as built (their r0 is the network's)
         self.model = model.with_terms(model.terms)
-        n = xl.n_elements
+        n, D = xl.n_elements, model.dim
+        self.dim = D
         act = xl.active if active is None else np.asarray(active, bool)
         rr = xl.d0[:, 0, :] if r0 is None else np.asarray(r0, float)
-        if act.shape != (n,) or rr.shape != (n, 2):
-            raise InputError(f"bond states need shapes ({n},) and ({n}, 2)")
+        if act.shape != (n,) or rr.shape != (n, D):
+            raise InputError(f"bond states need shapes ({n},) and ({n}, {D})")
         self.set_state(act, rr)
         self._Bx = self.model.bond_operator("crosslink")
         self._ref_model = None
@@ -82,7 +81,7 @@ class Bonds:
 
     @property
     def r0(self) -> np.ndarray:
-        """(n_xl, 2) rest vectors r0 (μm, read-only)."""
+        """(n_xl, D) rest vectors r0 (μm, read-only)."""
         return self.model.term("crosslink").d0[:, 0, :]
 
     @property
@@ -92,13 +91,13 @@ class Bonds:
 
     # ------------------------------------------------------------------ changes
     def set(self, i, *, active=None, r0=None) -> None:
-        """Set the state (``active``) and/or rest vector (``r0``, (2,) or (m, 2) μm) of the
+        """Set the state (``active``) and/or rest vector (``r0``, (D,) or (m, D) μm) of the
         site(s) ``i`` in the model."""
         values = {}
         if active is not None:
             values["active"] = active
         if r0 is not None:
-            values["d0"] = np.asarray(r0, float).reshape(-1, 1, 2) if np.ndim(i) else np.asarray(r0, float)
+            values["d0"] = np.asarray(r0, float).reshape(-1, 1, self.dim) if np.ndim(i) else np.asarray(r0, float)
         if values:
             self.model.set_parameters("crosslink", i, **values)
 
@@ -124,13 +123,14 @@ class Bonds:
     # ------------------------------------------------------------------ geometry
     def jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Free-DOF indices and weights of site i: r_a = Σ w·x[idx_a] + (F r0)_a.
-        Returns (idx (2, 4) with −1 for pinned, w (4,))."""
+        Returns (idx (D, 4) with −1 for pinned, w (4,))."""
         nodes = self.reference.nodes[i]
         w = self.reference.weights[i, 0]
         dm = self.model.dof_map
-        return np.stack([dm[2 * nodes], dm[2 * nodes + 1]]), w
+        D = self.dim
+        return np.stack([dm[D * nodes + a] for a in range(D)]), w
 
     def spring_vectors(self, x, F) -> np.ndarray:
-        """(n_xl, 2) r = F·r0 + W·u of every site (open ones too), μm."""
-        return (self._Bx @ np.asarray(x, float)).reshape(-1, 2) + affine(np.asarray(F, float), self.r0)
+        """(n_xl, D) r = F·r0 + W·u of every site (open ones too), μm."""
+        return (self._Bx @ np.asarray(x, float)).reshape(-1, self.dim) + affine(np.asarray(F, float), self.r0)
 

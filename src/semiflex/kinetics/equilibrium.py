@@ -126,6 +126,10 @@ class Equilibrator:
                              "use 'lowrank', 'pcg' or 'refactor'")
         if int(max_rank) < 2:
             raise InputError(f"max_rank must be ≥ 2, got {max_rank}")
+        if bonds.dim != 2:
+            raise InputError("the kinetic Monte Carlo re-equilibration is planar (2D networks); labile "
+                             "crosslinks in 3D run in physical time with the overdamped dynamics "
+                             "(semiflex.dynamics.LabileField)")
         self.bonds = bonds
         self.network = bonds.network
         self.Ly = float(self.network.box.Ly)
