@@ -289,12 +289,12 @@ class OverdampedIntegrator:
         boundary force F = σ·A/L_y (the same filter as the minimisers and the kinetics)."""
         return StressControlled(self.field.model, sigma * self.field.area / self.field.Ly)
 
-    def _residual(self, x, gamma, rate, xs_term, c0, sig_target):
+    def _residual(self, x, gamma, rate, xs_term, c0, stress):
         ev = self.field.evaluate(x, gamma)
         g = ev.grad
         Rx = self.D @ (c0 * x + xs_term) - rate * (self.D @ self._S(x)) + g
         Rx = Rx if self._all else Rx[self._idx]
-        Rg = self._stress(sig_target).boundary_residual(ev) if self.control == "stress" else 0.0
+        Rg = stress.boundary_residual(ev) if stress is not None else 0.0
         return Rx, Rg, ev.dE_dgamma, ev.energy, float(np.abs(g).max(initial=0.0))
 
     # ------------------------------------------------------------------ stepping
@@ -342,9 +342,9 @@ class OverdampedIntegrator:
             gamma = self.gamma + (h / self._prev[0]) * (self.gamma - gm)
         if self.control == "strain":
             gamma = float(self.loading.value(t1))
-            sig = 0.0
-        else:
-            sig = float(self.loading.value(t1))
+            stress = None
+        else:  # the stress-control filter at this step's σ
+            stress = self._stress(float(self.loading.value(t1)))
         x[self._fixed] = 0.0
         key = (c0, self.field.version)
         fresh = False
@@ -352,7 +352,7 @@ class OverdampedIntegrator:
         x_prev, gamma_prev, res_prev = x, gamma, np.inf  # the last iterate (set from the first on)
         while True:
             rate = float(self.loading.rate(t1)) if self.control == "strain" else c0 * gamma + gs_term
-            Rx, Rg, dEg, E, gmax = self._residual(x, gamma, rate, xs_term, c0, sig)
+            Rx, Rg, dEg, E, gmax = self._residual(x, gamma, rate, xs_term, c0, stress)
             if it_step == 0:
                 g0 = gmax
             fref = self.f_ref(gamma, g0)
@@ -368,7 +368,7 @@ class OverdampedIntegrator:
                 self._factor(x, gamma, c0, key)
                 fresh = True
                 Rx, Rg, dEg, E, _ = self._residual(x, gamma, (float(self.loading.rate(t1)) if self.control == "strain"
-                                                              else c0 * gamma + gs_term), xs_term, c0, sig)
+                                                              else c0 * gamma + gs_term), xs_term, c0, stress)
             if it_step >= self.max_iter:
                 raise _Diverged(f"no convergence in {self.max_iter} iterations (relative residual {res:.2e} > "
                                 f"{self.rtol:g})")

@@ -33,8 +33,8 @@ refactorised; if that also stalls, the robust damped Newton of
 Stress control adds the boundary displacement d as the last DOF: Π = E − F·d and its
 gradient are those of the filter :class:`~semiflex.solve.stress.StressControlled` (the one the
 minimisers use), applied to the kept evaluations. ``border="factor"`` (default) factorises
-the bordered matrix itself (CHOLMOD orders the dense row last; one solve per Newton step). ``border="schur"`` factorises only the
-u-block and eliminates d by the Schur complement S = c − bᵀK⁻¹b (two solves per event:
+the bordered matrix itself (CHOLMOD orders the dense row last; one solve per Newton step).
+``border="schur"`` factorises only the u-block and eliminates d by the Schur complement S = c − bᵀK⁻¹b (two solves per event:
 K⁻¹b after each change of K, and the right-hand side), so the u-block factor is the one
 that is updated. Strain control (``control="strain"``) keeps d fixed.
 
