@@ -238,7 +238,7 @@ def _bad_inputs(tmp_path, cfg):
         (["generate", str(cfg), "-o", str(tmp_path)], "is a folder"),
         (["generate", str(cfg), "-o", str(cfg)], "input file itself"),
         (["show", str(cfg), "-o", str(tmp_path / "x.xyz")], "image extension"),
-        (["shear", str(shear_tab)], "strain must be a number"),
+        (["shear", str(shear_tab)], "[shear] strain: input should be a valid number"),
         (["rheology", str(rheo), "--json"], "n: input should be less than or equal to 200"),
         (["demo", "--strain", "0"], "non-zero"),
     ]

@@ -143,9 +143,9 @@ def test_creep_table_values_are_validated(table, key, value, match):
 
 
 @pytest.mark.parametrize("old, new, match", [
-    ('L = 2.0', 'L = "2.0"', "L must be a number"),
-    ('mu = 1.0', 'mu = "1"', "mu must be a number"),
-    ('l_b = 0.012', 'l_b = true', "l_b must be a number"),
+    ('L = 2.0', 'L = "2.0"', r"\[species\[0\].lengths\] L: input should be a valid number, got '2.0'"),
+    ('mu = 1.0', 'mu = "1"', r"\[species\[0\]\] mu: input should be a valid number, got '1'"),
+    ('l_b = 0.012', 'l_b = true', r"\[species\[0\]\] l_b: input should be a valid number, got True"),
 ])
 def test_species_numbers_are_not_coerced(tmp_path, old, new, match):
     """Strings and booleans where a species number belongs are errors naming the field

@@ -582,10 +582,11 @@ def test_killed_study_leaves_no_workers(tmp_path):
 
 
 # ============================================================================ [shear]
-@pytest.mark.parametrize("table,msg", [('method = "bogus"', "method must be one of"),
-                                       ('strain = "a"', "strain must be a number"),
-                                       ("strain = 0.0", "strain must be a number"),
-                                       ("steps = 3", "unknown key")])
+@pytest.mark.parametrize("table,msg", [('method = "bogus"', "[shear] method: input should be 'linear', 'newton' or"),
+                                       ('strain = "a"', "[shear] strain: input should be a valid number"),
+                                       ("strain = 0.0", "[shear] strain: must be a number in"),
+                                       ("strain = 2.5", "[shear] strain: must be a number in"),
+                                       ("steps = 3", "[shear]: unknown key(s) ['steps']")])
 def test_shear_table_checked_by_generate_and_shear(tmp_path, capsys, table, msg):
     cfg = tmp_path / "n.toml"
     cfg.write_text(NET_TOML.format(W=4.0) + f"\n[shear]\n{table}\n")

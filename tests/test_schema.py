@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from semiflex.errors import ConfigError
+from semiflex.errors import ConfigError, InputError
 from semiflex.protocols.rheology import RheologyTable, rheology_config_from_dict
 from semiflex.schema import json_schema
 
@@ -101,3 +101,92 @@ def test_creep_table():
         with pytest.raises(ConfigError) as ei:
             creep_config_from_dict(table)
         assert where in str(ei.value) and what in str(ei.value), str(ei.value)
+
+
+# ----------------------------------------------------------------------------- network files
+_NET = {"seed": 1, "box": {"W": 8.0},
+        "species": [{"name": "a", "mu": 1.0, "l_b": 0.012, "lengths": {"kind": "mono", "L": 2.0},
+                     "density": {"count": 300}}]}
+_GRID = {"format": "semiflex-filaments", "version": 1, "box": {"Lx": 3.0, "Ly": 3.0},
+         "species": [{"name": "a", "mu": 1.0, "l_b": 0.01}],
+         "filaments": [{"species": "a", "points": p} for p in (
+             [[0.2, 0.5], [3.8, 0.8]], [[0.1, 1.5], [2.9, 1.5]], [[0.1, 2.5], [2.9, 2.5]],
+             [[0.5, 0.1], [0.5, 2.9]], [[1.5, 1.2], [1.8, 4.8]], [[2.5, 0.1], [2.5, 2.9]])]}
+
+
+def _net(**top):
+    import copy
+
+    d = copy.deepcopy(_NET)
+    d.update(top)
+    return d
+
+
+@pytest.mark.parametrize("doc, where, what", [
+    (_net(seed=1.0), "seed", "valid integer"),  # strict: 1.0 is not the integer 1
+    (_net(seed=True), "seed", "valid integer"),
+    (_net(dim=True), "dim", "2 or 3"),
+    (_net(box={"W": float("inf")}), "[box] W", "finite"),
+    (_net(box={"W": "8"}), "[box] W", "valid number"),
+    (_net(species=[{**_NET["species"][0], "density": {"count": 300.0}}]), "[species[0].density] count", "valid integer"),
+    (_net(species=[{**_NET["species"][0], "mu": True}]), "[species[0]] mu", "valid number"),
+    (_net(species=[_NET["species"][0], {**_NET["species"][0], "name": "b", "lengths": {"kind": "mono", "L": "2"}}]),
+     "[species[1].lengths] L", "valid number"),
+    (_net(species=[{**_NET["species"][0], "lengths": {"kind": "gamma"}}]), "[species[0]] lengths", "'gamma'"),
+    (_net(species=[{**_NET["species"][0], "orientation": {"kind": "nematic"}}]), "[species[0].orientation] S", "required"),
+    (_net(crosslinks={"forbidden": [["a"]]}), "[crosslinks] forbidden[0]", "at least 2 items"),
+    (_net(discretization={"interior_nodes": -1}), "[discretization] interior_nodes", "greater than or equal to 0"),
+    (_net(discretization={"max_segment_lb": True}), "[discretization] max_segment_lb", "valid number"),
+    (_net(shear={"strain": 0}), "[shear] strain", "other than 0"),
+    (_net(rheology=3), "rheology", "input should be a table"),
+    (_net(colour="red"), "top level", "unknown key(s) ['colour']; allowed: ['box', 'creep', 'crosslinks'"),
+    (_net(species=[{**_NET["species"][0], "kBT": 4.1e-3}]), "[species[0]]", "unknown key(s) ['kBT']"),
+])
+def test_network_toml_schema_names_the_key(doc, where, what):
+    """The network TOML is strict like every other table: what the file says is what it gets,
+    and the message names the key where the user wrote it (tables, list items, sub-tables)."""
+    from semiflex.config import spec_from_dict
+
+    with pytest.raises(ConfigError) as ei:
+        spec_from_dict(doc)
+    msg = str(ei.value)
+    assert f"{where}: " in msg and what in msg, msg
+
+
+def test_toml_and_json_share_the_tables_and_their_ranges():
+    """A filament JSON's species, crosslinks and discretization are the TOML's tables, and both
+    readers apply the same ranges (the JSON used to allow 10 000 interior nodes, the TOML 100)."""
+    import copy
+
+    from semiflex import config, io, tables
+
+    assert io.ImportedSpecies.__mro__[1] is tables.Stiffness and config.SpeciesTable.__mro__[1] is tables.Stiffness
+    assert io.FilamentsFile.model_fields["discretization"].annotation == (tables.DiscretizationTable | None)
+    assert config.NetworkFile.model_fields["discretization"].annotation is tables.DiscretizationTable
+    assert issubclass(io.ImportedCrosslinks, tables.CrosslinksTable)
+    for disc, what in [({"interior_nodes": 101}, "stated range [0, 100]"),
+                       ({"max_segment": 5e-4}, "stated range [0.001, 10000]"),
+                       ({"max_elements_lb": 0}, "greater than or equal to 1"),
+                       ({"max_segment_lb": 1e4}, "[0, 1000]")]:
+        msgs = []
+        for read, doc in ((config.spec_from_dict, _net(discretization=disc)),
+                          (io.read_filaments_json, {**copy.deepcopy(_GRID), "discretization": disc})):
+            with pytest.raises(ConfigError if read is config.spec_from_dict else InputError) as ei:
+                read(doc)
+            msgs.append(str(ei.value))
+        assert all(what in m for m in msgs), (disc, msgs)
+    io.read_filaments_json({**copy.deepcopy(_GRID), "discretization": {"interior_nodes": 100}})  # the bound itself
+
+
+def test_a_file_of_many_bad_values_gets_a_short_message():
+    import copy
+
+    from semiflex import io
+
+    doc = copy.deepcopy(_GRID)
+    doc["filaments"] = [{"species": "a", "points": [["x", 0.5], [1.0, 1.0]]} for _ in range(5000)]
+    with pytest.raises(InputError) as ei:
+        io.read_filaments_json(doc)
+    msg = str(ei.value)
+    assert "filaments[0].points[0][0]: input should be a valid number" in msg
+    assert "… and 4990 more" in msg and len(msg) < 1000

@@ -213,7 +213,7 @@ def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
     ('task_options = { phi = 100.0 }', "phi: input should be less than or equal to 6.28"),
     ('task_options = { method = "fast" }', "method: input should be 'linear', 'newton' or 'lbfgsb'"),
     ('task_options = { seed = -1 }', r"task 'linear': \[task_options\]: unknown key\(s\) \['seed'\]"),
-    ('task_options = [1]', "task_options: input should be a valid dictionary"),
+    ('task_options = [1]', "task_options: input should be a table"),
     ('typo = 1', r"\[study\]: unknown key\(s\) \['typo'\]"),
     ('title = 5', r"\[study\] title: input should be a valid string"),
     ('claims = "x"', "claims"),

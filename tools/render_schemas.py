@@ -15,6 +15,11 @@ ROOT = Path(__file__).resolve().parent.parent
 FORMATS = ROOT / "docs" / "formats.md"
 
 
+#: whole files (not tables of a file): their schema's title
+TITLES = {"network": "network TOML (a random network)", "lattice": "network TOML (a [lattice])",
+          "filaments": "semiflex-filaments JSON (version 1)"}
+
+
 def tables() -> dict:
     """name → (Table subclass) of every table described by semiflex.schema."""
     from semiflex.kinetics.checkpoint import CheckpointScalars
@@ -23,7 +28,11 @@ def tables() -> dict:
     from semiflex.study import StudyTable
     from semiflex.study_tasks import TASKS
 
-    out = {"creep": CreepTable, "rheology": RheologyTable, "study": StudyTable,
+    from semiflex.config import LatticeFile, NetworkFile
+    from semiflex.io import FilamentsFile
+
+    out = {"network": NetworkFile, "lattice": LatticeFile, "filaments": FilamentsFile,
+           "creep": CreepTable, "rheology": RheologyTable, "study": StudyTable,
            "checkpoint_scalars": CheckpointScalars}
     out.update({f"task_options.{t.name}": t.Options for t in TASKS.values() if t.options})
     return out
@@ -40,7 +49,7 @@ def rendered(text: str) -> str:
         pat = re.compile(rf"(<!-- schema:{re.escape(name)} -->\n).*?(<!-- /schema:{re.escape(name)} -->)", re.S)
         if not pat.search(text):
             raise SystemExit(f"{FORMATS}: no <!-- schema:{name} --> … <!-- /schema:{name} --> block")
-        block = "```json\n" + json_schema(model, name) + "\n```\n"
+        block = "```json\n" + json_schema(model, name, TITLES.get(name)) + "\n```\n"
         text = pat.sub(lambda m: m.group(1) + block + m.group(2), text)
     return text
 

@@ -53,109 +53,177 @@ from __future__ import annotations
 import sys
 import tomllib
 from pathlib import Path
+from typing import Annotated, Any, Literal, Optional
+
+from pydantic import Field, field_validator
 
 from semiflex.box import Box
-from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, RodContacts
 from semiflex.errors import ConfigError, InputError
+from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, RodContacts
+from semiflex.generate.lattice import LATTICE_KINDS
+from semiflex.schema import Finite, Table, parse
+from semiflex.tables import (Count, CrosslinksTable, DiscretizationTable, IsotropicOrientation, Lengths,
+                             Orientation, Ranged, Stiffness)
 from semiflex.solve import SHEAR_METHODS
 from semiflex.species import Species
 
-_TOP = {"seed", "dim", "box", "rods", "lattice", "species", "crosslinks", "discretization", "shear", "creep",
-        "rheology", "name", "description"}
+# ----------------------------------------------------------------------------- the schema
+# Types, keys and signs here and in semiflex.tables (the tables a filament JSON shares); the
+# physical ranges and the rules that join keys in the constructors the tables feed, once.
+
+_SEED = Annotated[int, Field(ge=0, le=2**63 - 1)]
 
 
-def _table(d, name, allowed):
-    if not isinstance(d, dict):
-        raise ConfigError(f"[{name}] must be a table, got {type(d).__name__}")
-    unknown = set(d) - set(allowed)
-    if unknown:
-        raise ConfigError(f"[{name}]: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
-    return d
+class BoxTable(Table):
+    """``[box]``: a square (a cube with ``dim = 3``) of side W, or Lx, Ly (and Lz: a 3D box), μm."""
+
+    W: Optional[Ranged] = Field(None, description="side of a square box (a cube with dim = 3), μm")
+    Lx: Optional[Ranged] = Field(None, description="box width, μm")
+    Ly: Optional[Ranged] = Field(None, description="box height (the sheared direction's normal), μm")
+    Lz: Optional[Ranged] = Field(None, description="box depth, μm; makes the box 3D")
+
+
+class DensityTable(Table):
+    """How many filaments of a species: exactly one of the five measures (and z for λ)."""
+
+    count: Optional[Count] = Field(None, description="number of filaments")
+    number_density: Optional[Ranged] = Field(None, description="filaments per μm² (per μm³ in 3D)")
+    length_density: Optional[Ranged] = Field(None, description="filament length per area, μm/μm² (per volume in 3D)")
+    L_over_lc: Optional[Ranged] = Field(None, description="⟨L⟩/ℓ_c, the mean length over the mean crosslink distance")
+    L_over_lambda: Optional[Ranged] = Field(None, description="⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); planar only")
+    z: Optional[Ranged] = Field(None, description="the exponent of λ (4.1), default 1/3")
+
+
+class SpeciesTable(Stiffness):
+    """``[[species]]`` of a random network: stiffness, lengths, orientations and density."""
+
+    lengths: Lengths
+    orientation: Orientation = Field(default_factory=lambda: IsotropicOrientation(kind="isotropic"))
+    density: DensityTable
+
+
+class LatticeSpeciesTable(Stiffness):
+    """The one ``[[species]]`` of a lattice: its stiffness (the lattice sets lengths and places)."""
+
+
+class RodsTable(Table):
+    """``[rods]``: the contact rule and the order of a 3D network of straight rods."""
+
+    capture: Ranged = Field(description="μm: rods whose axes pass within r_c are crosslinked")
+    S: Optional[Ranged] = Field(None, description="3D nematic order ⟨P2⟩ (Watson), −0.45 … 0.95")
+    director: Optional[Annotated[list[Finite], Field(min_length=3, max_length=3)]] = Field(
+        None, description="[x, y, z], default [0, 0, 1]")
+
+
+class LatticeTable(Table):
+    """``[lattice]``: a diluted lattice of straight filaments."""
+
+    kind: Literal[LATTICE_KINDS] = Field(description="triangular (2D), fcc or sc (3D)")
+    n: Annotated[int, Field(ge=1)] = Field(description="sites per row (triangular) or cells per side")
+    a: Optional[Ranged] = Field(None, description="lattice constant, μm (default 1)")
+    p: Optional[Ranged] = Field(None, description="bond occupation probability (default 1)")
+    phantom: Optional[bool] = Field(None, description="binary crosslinks: a line passes some sites unpaired")
+    rows: Optional[Annotated[int, Field(ge=1)]] = Field(None, description="rows of the triangular lattice (default n)")
+
+
+class ShearTable(Table):
+    """``[shear]``: the defaults of ``semiflex shear`` for this network."""
+
+    method: Optional[Literal[SHEAR_METHODS]] = Field(None, description="linear (exact linear response), newton or lbfgsb")
+    strain: Optional[Finite] = Field(None, description="γ of the energy methods; non-zero, range 'strain' of section 5")
+
+    @field_validator("strain")
+    @classmethod
+    def _strain_in_range(cls, g):
+        from semiflex.limits import LIMITS
+
+        lim = LIMITS["strain"]
+        if g is not None and (g == 0 or not lim.contains(g)):
+            raise ValueError(f"must be a number in {lim.interval()} other than 0")
+        return g
+
+
+class _File(Table):
+    seed: _SEED = Field(0, description="seed of the placement (and of a labile run's kinetics)")
+    shear: ShearTable = Field(default_factory=ShearTable)
+    creep: Optional[dict[str, Any]] = Field(None, description="[creep]: its own schema below")
+    rheology: Optional[dict[str, Any]] = Field(None, description="[rheology]: its own schema below")
+    name: Optional[str] = None
+    description: Optional[str] = None
+
+
+class NetworkFile(_File):
+    """A network TOML of a random network of filaments (planar) or rods (3D)."""
+
+    dim: Optional[Literal[2, 3]] = Field(None, description="3 with [box] W: a cube")
+    box: Optional[BoxTable] = None
+    rods: Optional[RodsTable] = None
+    species: Annotated[list[SpeciesTable], Field(min_length=1)]
+    crosslinks: CrosslinksTable = Field(default_factory=CrosslinksTable)
+    discretization: DiscretizationTable = Field(default_factory=DiscretizationTable)
+
+
+class LatticeFile(_File):
+    """A network TOML of a diluted lattice."""
+
+    lattice: LatticeTable
+    species: Annotated[list[LatticeSpeciesTable], Field(min_length=1, max_length=1)]
 
 
 def spec_from_dict(doc: dict) -> NetworkSpec:
     """Validate a parsed configuration into a :class:`NetworkSpec` (planar or 3D rods), or a
-    :class:`~semiflex.generate.lattice.LatticeSpec` when it has a [lattice] table."""
+    :class:`~semiflex.generate.lattice.LatticeSpec` when it has a [lattice] table: the schema
+    (:class:`NetworkFile`, :class:`LatticeFile`: types, keys, signs), then the constructors
+    (ranges, rules that join keys)."""
+    if not isinstance(doc, dict):
+        raise ConfigError(f"a configuration is a table of keys, got {type(doc).__name__}")
+    if "lattice" in doc:
+        return lattice_spec_from_dict(doc)
+    t = parse(NetworkFile, doc, "")
     try:
-        _table(doc, "top level", _TOP)
-        if "lattice" in doc:
-            return lattice_spec_from_dict(doc)
-        box = _box(doc)
-        rods = None
-        if box.dim == 3:
-            if "rods" not in doc:
-                raise ConfigError("a 3D box needs a [rods] table: capture = r_c (μm; rods whose axes pass "
-                                  "within r_c are crosslinked), optional S (⟨P2⟩) and director = [x, y, z]")
-            rods_d = _table(doc["rods"], "rods", {"capture", "S", "director"})
-            if "capture" not in rods_d:
-                raise ConfigError("[rods]: needs capture = r_c, the distance (μm) within which two rods' axes "
-                                  "are crosslinked")
-            rods = RodContacts(**rods_d)
-        elif "rods" in doc:
+        box = _box(t)
+        if box.dim == 3 and t.rods is None:
+            raise ConfigError("a 3D box needs a [rods] table: capture = r_c (μm; rods whose axes pass "
+                              "within r_c are crosslinked), optional S (⟨P2⟩) and director = [x, y, z]")
+        if box.dim == 2 and t.rods is not None:
             raise ConfigError("[rods] is for 3D networks (dim = 3, or [box] with Lz); this box is planar")
-        sp_list = doc.get("species")
-        if not isinstance(sp_list, list) or not sp_list:
-            raise ConfigError("give at least one [[species]] table")
+        rods = None
+        if t.rods is not None:
+            rd = t.rods.model_dump(exclude_none=True)
+            rods = RodContacts(**{k: (tuple(v) if k == "director" else v) for k, v in rd.items()})
         species, dens = [], []
-        for i, s in enumerate(sp_list):
-            s = dict(_table(s, f"species[{i}]", {"name", "mu", "kappa", "l_b", "Lp", "lengths",
-                                                 "orientation", "density"}))
-            if "density" not in s:
-                raise ConfigError(f"species[{i}]: needs a density table (count, number_density, "
-                                  f"L_over_lc or L_over_lambda)")
-            d = _table(s.pop("density"), f"species[{i}].density",
-                       {"count", "number_density", "length_density", "L_over_lc", "L_over_lambda", "z"})
+        for i, s in enumerate(t.species):
             try:
-                species.append(Species.from_dict(s))
-                dens.append(Density(**d))
+                species.append(Species.from_dict(s.model_dump(exclude_none=True, exclude={"density"})))
+                dens.append(Density(**s.density.model_dump(exclude_none=True)))
             except InputError as exc:
                 raise ConfigError(f"species[{i}]: {exc}") from None
-        xl = _table(doc.get("crosslinks", {}), "crosslinks", {"mode", "k", "min_spacing", "forbidden"})
-        crosslinks = CrosslinkSpec(**{k: (tuple(tuple(p) for p in v) if k == "forbidden" else v)
-                                      for k, v in xl.items()})
+        xl = t.crosslinks.model_dump(exclude_none=True)
+        if "forbidden" in xl:
+            xl["forbidden"] = tuple(tuple(p) for p in xl["forbidden"])
+        crosslinks = CrosslinkSpec(**xl)
         crosslinks.allowed_matrix(tuple(species))  # unknown names fail here, before anything runs
-        disc = _table(doc.get("discretization", {}), "discretization",
-                      {"max_segment", "interior_nodes", "max_segment_lb", "max_elements_lb"})
-        check_table_types(NetworkSpec, disc, "[discretization]")
-        check_table_types(CrosslinkSpec, {k: v for k, v in xl.items() if k != "forbidden"}, "[crosslinks]")
-        shear_table(doc)  # so `generate` refuses the [shear] tables that `shear` refuses
+        disc = t.discretization.model_dump(exclude_none=True)
         return NetworkSpec(box=box, species=tuple(species), densities=tuple(dens), crosslinks=crosslinks,
-                           **{k: disc[k] for k in ("interior_nodes", "max_segment_lb", "max_elements_lb")
-                              if k in disc},
-                           max_segment=disc.get("max_segment"),
-                           seed=_seed(doc), rods=rods)
-    except ConfigError:
-        raise
+                           **disc, seed=t.seed, rods=rods)
     except InputError as exc:
         raise ConfigError(str(exc)) from None
-    except TypeError as exc:
-        raise ConfigError(f"invalid configuration: {exc}") from None
 
 
-def _seed(doc: dict) -> int:
-    seed = doc.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return seed
-
-
-def _box(doc: dict) -> Box:
+def _box(t: NetworkFile) -> Box:
     """The [box] of a configuration: W (a square, or a cube when ``dim = 3``), or Lx, Ly (and Lz,
     which makes it 3D), μm."""
-    dim = doc.get("dim", None)
-    if dim is not None and (isinstance(dim, bool) or dim not in (2, 3)):
-        raise ConfigError(f"dim must be 2 or 3, got {dim!r}")
-    box_d = _table(doc.get("box", None) or {}, "box", {"W", "Lx", "Ly", "Lz"})
-    if "W" in box_d:
-        if set(box_d) != {"W"}:
+    b = t.box.model_dump(exclude_none=True) if t.box is not None else {}
+    if "W" in b:
+        if set(b) != {"W"}:
             raise ConfigError("[box]: give either W or Lx, Ly (and Lz in 3D)")
-        return Box(box_d["W"], box_d["W"], box_d["W"] if dim == 3 else None)
-    if "Lx" in box_d and "Ly" in box_d:
-        if dim == 3 and "Lz" not in box_d:
+        return Box(b["W"], b["W"], b["W"] if t.dim == 3 else None)
+    if "Lx" in b and "Ly" in b:
+        if t.dim == 3 and "Lz" not in b:
             raise ConfigError("[box]: dim = 3 needs Lz (or give W for a cube)")
-        if dim == 2 and "Lz" in box_d:
+        if t.dim == 2 and "Lz" in b:
             raise ConfigError("[box]: Lz makes the box 3D, but dim = 2")
-        return Box(box_d["Lx"], box_d["Ly"], box_d.get("Lz"))
+        return Box(b["Lx"], b["Ly"], b.get("Lz"))
     raise ConfigError("[box]: give W (square; a cube with dim = 3) or Lx and Ly (and Lz in 3D), in μm")
 
 
@@ -168,42 +236,29 @@ def lattice_spec_from_dict(doc: dict):
         if k in doc:
             raise ConfigError(f"[lattice] sets the box, the crosslinks (a pin at every occupied site) and the mesh "
                               f"(one element per bond); remove {k!r}")
-    lat = _table(doc["lattice"], "lattice", {"kind", "n", "a", "p", "phantom", "rows"})
-    sp_list = doc.get("species")
-    if not isinstance(sp_list, list) or len(sp_list) != 1:
+    sp = doc.get("species")
+    if not isinstance(sp, list) or len(sp) != 1:
         raise ConfigError("a [lattice] needs exactly one [[species]] table (name, mu and one of kappa, l_b, Lp)")
-    s = dict(_table(sp_list[0], "species[0]", {"name", "mu", "kappa", "l_b", "Lp"}))
+    t = parse(LatticeFile, doc, "")
+    lat = t.lattice.model_dump(exclude_none=True)
+    s = t.species[0].model_dump(exclude_none=True)
     try:
-        a = lat.get("a", 1.0)
+        a = lat.pop("a", 1.0)
         s["lengths"] = {"kind": "mono", "L": a}  # the bond length: lattice filaments are lines of bonds
-        species = Species.from_dict(s)
-        shear_table(doc)
-        return LatticeSpec(kind=lat.get("kind"), n=lat.get("n"), a=a, p=lat.get("p", 1.0),
-                           species=species, phantom=lat.get("phantom", False), rows=lat.get("rows"),
-                           seed=_seed(doc))
+        return LatticeSpec(a=a, p=lat.pop("p", 1.0), species=Species.from_dict(s), seed=t.seed, **lat)
     except InputError as exc:
         raise ConfigError(f"[lattice]: {exc}") from None
 
 
-SHEAR_KEYS = ("method", "strain")
+SHEAR_KEYS = tuple(ShearTable.model_fields)
 
 
 def shear_table(doc: dict) -> dict:
     """The ``[shear]`` table of a configuration, validated ({} if absent): at most
-    ``method`` (one of :data:`SHEAR_METHODS`) and ``strain``
-    (a non-zero number in the stated range ``limits.LIMITS["strain"]``). The one check of this
-    table, used by :func:`spec_from_dict` (hence ``semiflex generate``) and ``semiflex shear``."""
-    d = _table(doc.get("shear", {}), "shear", SHEAR_KEYS)
-    if "method" in d and (not isinstance(d["method"], str) or d["method"] not in SHEAR_METHODS):
-        raise ConfigError(f"[shear] method must be one of {SHEAR_METHODS}, got {d['method']!r}")
-    if "strain" in d:
-        g = d["strain"]
-        from semiflex.limits import LIMITS
-
-        lim = LIMITS["strain"]
-        if isinstance(g, bool) or not isinstance(g, (int, float)) or g == 0 or not lim.contains(g):
-            raise ConfigError(f"[shear] strain must be a number in {lim.interval()} other than 0, got {g!r}")
-    return dict(d)
+    ``method`` (one of :data:`SHEAR_METHODS`) and ``strain`` (a non-zero number in the stated
+    range ``limits.LIMITS["strain"]``); :class:`ShearTable`, which :func:`spec_from_dict` (hence
+    ``semiflex generate``) checks too."""
+    return parse(ShearTable, doc.get("shear", {}), "shear").model_dump(exclude_none=True)
 
 
 def read_toml(path: str | Path, what: str = "config") -> dict:
@@ -233,39 +288,3 @@ def load_config(path: str | Path) -> tuple[NetworkSpec, dict]:
         return spec_from_dict(doc), doc
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-
-
-def check_table_types(cls, d: dict, where: str) -> None:
-    """Check the values of a TOML table against the field types of the dataclass ``cls``
-    they will construct (float, int, str, bool, X | None, tuple[...]) — so a string where a
-    number belongs is a ConfigError naming the key, not a TypeError deep inside."""
-    import typing
-
-    hints = typing.get_type_hints(cls)
-    for k, v in d.items():
-        t = hints.get(k)
-        if t is None:
-            continue
-        args = typing.get_args(t)
-        if type(None) in args:
-            if v is None:
-                continue
-            t = next(a for a in args if a is not type(None))
-        origin = typing.get_origin(t)
-        if origin is tuple:
-            inner = typing.get_args(t)[0] if typing.get_args(t) else None
-            if not isinstance(v, (list, tuple)) or (inner is not None and not all(_is(x, inner) for x in v)):
-                raise ConfigError(f"{where} {k} must be a list of {getattr(inner, '__name__', 'values')}s, got {v!r}")
-        elif t in _KIND and not _is(v, t):
-            raise ConfigError(f"{where} {k} must be {_KIND[t]}, got {v!r}")
-
-
-_KIND = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
-
-
-def _is(v, t) -> bool:
-    if t is float:
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
-    if t is int:
-        return isinstance(v, int) and not isinstance(v, bool)
-    return isinstance(v, t)

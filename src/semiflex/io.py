@@ -39,15 +39,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from typing import Annotated, Literal, Optional
+
+from pydantic import ConfigDict, Field
+from typing_extensions import TypedDict  # pydantic needs typing_extensions' TypedDict before Python 3.12
+
 from semiflex.box import Box
 from semiflex.generate import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
-                            MAX_ELEMENTS_LB, CrosslinkSpec, network_from_filaments)
+                            CrosslinkSpec, check_discretization, network_from_filaments)
 from semiflex.generate.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
 from semiflex.filaments import FilamentSet
-from semiflex.errors import InputError, NotRigidError
+from semiflex.errors import ConfigError, InputError, NotRigidError
 from semiflex.network import COINCIDENCE_TOL, Network
 from semiflex.species import Species
 from semiflex.atomic import atomic_write_text
+from semiflex.schema import Finite, Table, parse
+from semiflex.tables import Count, CrosslinksTable, DiscretizationTable, Lengths, Orientation, Stiffness
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "COINCIDENCE_TOL", "ImportedNetwork",
            "read_filaments_json", "build_from_json", "network_to_json", "dumps_filaments_json",
@@ -60,7 +67,6 @@ _ARC_RTOL = 1e-12  # explicit arcs may exceed the filament length by this relati
 _MAX_SHIFT = 1 << 40
 _MAX_BOX = 1e9  # μm
 _MAX_EXTENT = 1000.0  # points must lie within this many box lengths of the box
-_MAX_INTERIOR_NODES = 10_000
 _MAX_SEGMENTS = 100_000_000  # refuse discretisations that would need more segments
 # JSON/CSV files larger than this are refused before they are read: parsing takes ~7× the
 # file size in memory (measured: a 44 MB JSON of 1e6 points peaked at 310 MB), so ≤ ~2 GB
@@ -74,7 +80,6 @@ _CSV_FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,4})?", re.ASC
 _CSV_INT = re.compile(r"[+-]?\d{1,18}", re.ASCII)
 _CSV_NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.ASCII | re.IGNORECASE)
 
-_TOP_KEYS = {"format", "version", "box", "species", "filaments", "crosslinks", "discretization"}
 _UNSET = object()
 
 
@@ -130,52 +135,6 @@ class _Ctx:
             msg = msg[:_MAX_MESSAGE] + f"… ({len(msg)} characters)"
         parts = [p for p in (self.src, path) if p]
         raise InputError(": ".join(parts + [msg]))
-
-    def obj(self, v, path: str, required=(), optional=()) -> dict:
-        if not isinstance(v, dict):
-            self.fail(path, f"expected an object {{...}}, got {_tname(v)}")
-        missing = [k for k in required if k not in v]
-        if missing:
-            self.fail(path, f"missing required field(s) {missing}")
-        bad_keys = [k for k in v if not isinstance(k, str)]
-        if bad_keys:
-            self.fail(path, f"field names must be strings, got {_show(bad_keys[0])}")
-        unknown = sorted(set(v) - set(required) - set(optional))
-        if unknown:
-            self.fail(path, f"unknown field(s) {_show(unknown)}; allowed: {sorted(set(required) | set(optional))}")
-        return v
-
-    def num(self, v, path: str) -> float:
-        if type(v) not in (int, float):
-            self.fail(path, f"expected a number, got {_tname(v)}")
-        try:
-            x = float(v)
-        except OverflowError:
-            self.fail(path, "number out of range")
-        if not math.isfinite(x):
-            self.fail(path, f"must be finite, got {v!r}")
-        return x
-
-    def int_(self, v, path: str, lo: int | None = None, hi: int | None = None) -> int:
-        if type(v) is not int:
-            self.fail(path, f"expected an integer, got {_tname(v)}")
-        if lo is not None and v < lo:
-            self.fail(path, f"must be ≥ {lo}, got {_show(v)}")
-        if hi is not None and v >= hi:
-            self.fail(path, f"must be < {hi}, got {_show(v)}")
-        return v
-
-    def str_(self, v, path: str) -> str:
-        if not isinstance(v, str) or not v:
-            self.fail(path, f"expected a non-empty string, got {_tname(v)}")
-        return v
-
-    def list_(self, v, path: str, nonempty: bool = False) -> list:
-        if not isinstance(v, list):
-            self.fail(path, f"expected a list [...], got {_tname(v)}")
-        if nonempty and not v:
-            self.fail(path, "must not be empty")
-        return v
 
 
 def _show(v) -> str:
@@ -267,52 +226,80 @@ def _read_text(path, what: str = "file") -> str:
         raise InputError(f"{p}: cannot read: {exc}") from None
 
 
-def _numeric_table(ctx: _Ctx, d, path: str, must_have_kind: bool = True) -> None:
-    """Distribution tables: a 'kind' string and otherwise numbers only."""
-    if not isinstance(d, dict):
-        ctx.fail(path, f"expected an object with a 'kind' field, got {_tname(d)}")
-    if must_have_kind and "kind" not in d:
-        ctx.fail(path, "missing required field 'kind'")
-    for k, v in d.items():
-        if k == "kind":
-            ctx.str_(v, f"{path}.kind")
-        else:
-            ctx.num(v, f"{path}.{k}")
-
-
 # ============================================================================ JSON reading
-def _parse_box(ctx: _Ctx, v) -> Box:
-    """{"Lx", "Ly"} (planar) or {"Lx", "Ly", "Lz"} (3D), μm."""
-    d = ctx.obj(v, "box", required=("Lx", "Ly"), optional=("Lz",))
-    sides = {k: ctx.num(d[k], f"box.{k}") for k in ("Lx", "Ly", "Lz") if k in d}
-    for k, x in sides.items():
-        if not (0 < x <= _MAX_BOX):
-            ctx.fail(f"box.{k}", f"must be a positive length in μm (at most {_MAX_BOX:g}), got {x!r}")
-    return Box(sides["Lx"], sides["Ly"], sides.get("Lz"))
+# ----------------------------------------------------------------------------- the schema
+_Side = Annotated[float, Field(gt=0, le=_MAX_BOX, allow_inf_nan=False)]
 
 
-def _parse_species_raw(ctx: _Ctx, v) -> list[dict]:
-    lst = ctx.list_(v, "species", nonempty=True)
+class ImportedBox(Table):
+    """``box``: the periodic reference box [0, Lx) × [0, Ly) (× [0, Lz) in 3D), μm."""
+
+    Lx: _Side = Field(description="box width, μm")
+    Ly: _Side = Field(description="box height, μm")
+    Lz: Optional[_Side] = Field(None, description="box depth, μm; makes the description 3D")
+
+
+class ImportedSpecies(Stiffness):
+    """A species of an imported network (the ``Species.to_dict()`` layout): lengths and
+    orientation are descriptive (the filaments have their own)."""
+
+    lengths: Optional[Lengths] = Field(None, description="default: mono at the mean length of its filaments")
+    orientation: Optional[Orientation] = Field(None, description="default isotropic; descriptive only")
+
+
+class ImportedFilament(TypedDict):
+    """One filament: its species and its unwrapped polyline. (A TypedDict, not a model: a file
+    holds up to millions of these, and pydantic validates a TypedDict 2-3× faster.)"""
+
+    __pydantic_config__ = ConfigDict(strict=True, extra="forbid")
+
+    species: Annotated[str, Field(description="name of one of the species")]
+    points: Annotated[list[list[Finite]], Field(
+        min_length=2, description="[x, y] (or [x, y, z]) points, μm; the first in the box, the rest unwrapped")]
+
+
+class ExplicitCrosslink(TypedDict):
+    """x_a(s_a) = x_b(s_b) + shift·(Lx, Ly[, Lz]) in the filaments' unwrapped coordinates."""
+
+    __pydantic_config__ = ConfigDict(strict=True, extra="forbid")
+
+    a: Annotated[Count, Field(description="filament index (0-based)")]
+    s_a: Annotated[Finite, Field(description="arc length along filament a, μm")]
+    b: Annotated[Count, Field(description="filament index (0-based)")]
+    s_b: Annotated[Finite, Field(description="arc length along filament b, μm")]
+    shift: Annotated[list[Annotated[int, Field(ge=-_MAX_SHIFT, le=_MAX_SHIFT)]], Field(
+        description="periodic image shift, one integer per dimension")]
+
+
+class ImportedCrosslinks(CrosslinksTable):
+    """``crosslinks``: the rules of the TOML table, and optionally the crosslinks themselves."""
+
+    explicit: Optional[Annotated[list[ExplicitCrosslink], Field(min_length=1)]] = Field(
+        None, description="used instead of the crossing search (required in 3D)")
+
+
+class FilamentsFile(Table):
+    """A ``semiflex-filaments`` JSON document (version 1)."""
+
+    format: Literal[FORMAT_NAME]
+    version: Literal[FORMAT_VERSION]
+    box: ImportedBox
+    species: Annotated[list[ImportedSpecies], Field(min_length=1)]
+    filaments: Annotated[list[ImportedFilament], Field(min_length=1)]
+    crosslinks: Optional[ImportedCrosslinks] = None
+    discretization: Optional[DiscretizationTable] = None
+
+
+def _species_raw(ctx: _Ctx, t: FilamentsFile) -> list[dict]:
     names = []
-    for i, s in enumerate(lst):
-        p = f"species[{i}]"
-        d = ctx.obj(s, p, required=("name", "mu"),
-                    optional=("kappa", "l_b", "Lp", "lengths", "orientation"))
-        name = ctx.str_(d["name"], f"{p}.name")
-        if name in names:
-            ctx.fail(f"{p}.name", f"duplicate species name {_show(name)}")
-        names.append(name)
-        for k in ("mu", "kappa", "l_b", "Lp"):
-            if k in d:
-                ctx.num(d[k], f"{p}.{k}")
-        given = [k for k in ("kappa", "l_b", "Lp") if k in d]
+    for i, s in enumerate(t.species):
+        if s.name in names:
+            ctx.fail(f"species[{i}].name", f"duplicate species name {_show(s.name)}")
+        names.append(s.name)
+        given = [k for k in ("kappa", "l_b", "Lp") if getattr(s, k) is not None]
         if len(given) != 1:
-            ctx.fail(p, f"give exactly one of kappa, l_b, Lp (got {given or 'none'})")
-        if "lengths" in d:
-            _numeric_table(ctx, d["lengths"], f"{p}.lengths")
-        if "orientation" in d:
-            _numeric_table(ctx, d["orientation"], f"{p}.orientation")
-    return lst
+            ctx.fail(f"species[{i}]", f"give exactly one of kappa, l_b, Lp (got {given or 'none'})")
+    return [s.model_dump(exclude_none=True) for s in t.species]
 
 
 def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species, ...]:
@@ -336,39 +323,24 @@ def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species,
     return tuple(out)
 
 
-def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
-    lst = ctx.list_(v, "filaments", nonempty=True)
+def _parse_filaments(ctx: _Ctx, filaments: list[ImportedFilament], box: Box, names: list[str]) -> FilamentSet:
     index = {n: i for i, n in enumerate(names)}
     D = box.dim
     want = "[x, y]" if D == 2 else "[x, y, z]"
     counts, sp, flat = [], [], []
-    for i, f in enumerate(lst):
+    for i, f in enumerate(filaments):
         p = f"filaments[{i}]"
-        d = ctx.obj(f, p, required=("species", "points"))
-        name = d["species"]
-        if not isinstance(name, str) or name not in index:
-            ctx.fail(f"{p}.species", f"unknown species {_show(name)}; species are {_show(names)}")
-        pl = ctx.list_(d["points"], f"{p}.points")
-        if len(pl) < 2:
-            ctx.fail(f"{p}.points", f"need at least 2 points, got {len(pl)}")
-        for k, q in enumerate(pl):
-            if type(q) is not list or len(q) != D or any(type(c) not in (int, float) for c in q):
+        if f["species"] not in index:
+            ctx.fail(f"{p}.species", f"unknown species {_show(f['species'])}; species are {_show(names)}")
+        for k, q in enumerate(f["points"]):
+            if len(q) != D:
                 ctx.fail(f"{p}.points[{k}]", f"expected a point {want} of {'two' if D == 2 else 'three'} numbers, "
                                              f"got {_show(q)}")
-        counts.append(len(pl))
-        sp.append(index[name])
-        flat.extend(pl)
+        counts.append(len(f["points"]))
+        sp.append(index[f["species"]])
+        flat.extend(f["points"])
     ptr = np.concatenate([[0], np.cumsum(counts)])
-    try:
-        a = np.array(flat, dtype=float)
-    except OverflowError:  # an integer beyond float range: find it for the message
-        for k, q in enumerate(flat):
-            try:
-                [float(c) for c in q]
-            except OverflowError:
-                i = int(np.searchsorted(ptr, k, side="right") - 1)
-                ctx.fail(f"filaments[{i}].points[{k - int(ptr[i])}]", "number out of range")
-        raise
+    a = np.array(flat, dtype=float)  # finite floats: the schema
     del flat
     _check_polylines(ctx, a, ptr, box, lambda i: f"filaments[{i}].points")
     try:
@@ -377,66 +349,51 @@ def _parse_filaments(ctx: _Ctx, v, box: Box, names: list[str]) -> FilamentSet:
         ctx.fail("filaments", str(exc))
 
 
-def _parse_crosslinks(ctx: _Ctx, v, names: list[str], fs: FilamentSet):
-    if v is None:
+def _parse_crosslinks(ctx: _Ctx, t: ImportedCrosslinks | None, names: list[str], fs: FilamentSet):
+    if t is None:
         return CrosslinkSpec(), None
-    d = ctx.obj(v, "crosslinks", optional=("mode", "k", "min_spacing", "forbidden", "explicit"))
-    mode = d.get("mode", "pin")
-    if mode not in ("pin", "spring"):
-        ctx.fail("crosslinks.mode", f"must be 'pin' or 'spring', got {_show(mode)}")
-    k = ctx.num(d["k"], "crosslinks.k") if "k" in d else 0.0
-    ms = ctx.num(d["min_spacing"], "crosslinks.min_spacing") if "min_spacing" in d else 0.0
-    forbidden = []
-    for i, pair in enumerate(ctx.list_(d.get("forbidden", []), "crosslinks.forbidden")):
-        p = f"crosslinks.forbidden[{i}]"
-        if type(pair) is not list or len(pair) != 2:
-            ctx.fail(p, f"expected a pair [species, species], got {_show(pair)}")
+    for i, pair in enumerate(t.forbidden or ()):
         for j, x in enumerate(pair):
-            if not isinstance(x, str) or x not in names:
-                ctx.fail(f"{p}[{j}]", f"unknown species {_show(x)}; species are {_show(names)}")
-        forbidden.append((pair[0], pair[1]))
+            if x not in names:
+                ctx.fail(f"crosslinks.forbidden[{i}][{j}]", f"unknown species {_show(x)}; species are {_show(names)}")
     try:
-        spec = CrosslinkSpec(mode=mode, k=k, min_spacing=ms, forbidden=tuple(forbidden))
+        spec = CrosslinkSpec(mode=t.mode or "pin", k=0.0 if t.k is None else t.k,
+                             min_spacing=0.0 if t.min_spacing is None else t.min_spacing,
+                             forbidden=tuple(tuple(p) for p in t.forbidden or ()))
     except InputError as exc:  # its messages already name crosslinks.<field>
         msg = str(exc)
         ctx.fail(None if msg.startswith("crosslinks.") else "crosslinks", msg)
     explicit = None
-    if "explicit" in d:
-        explicit = _parse_explicit(ctx, d["explicit"], fs)
+    if t.explicit is not None:
+        explicit = _parse_explicit(ctx, t.explicit, fs)
     return spec, explicit
 
 
-def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
-    lst = ctx.list_(v, "crosslinks.explicit", nonempty=True)
+def _parse_explicit(ctx: _Ctx, links: list[ExplicitCrosslink], fs: FilamentSet) -> Crossings:
     n = fs.n_filaments
     D = fs.box.dim
     want = "[nx, ny]" if D == 2 else "[nx, ny, nz]"
     L = fs.lengths
     fa, fb, sa, sb, sh = [], [], [], [], []
-    for i, x in enumerate(lst):
+    for i, x in enumerate(links):
         p = f"crosslinks.explicit[{i}]"
-        d = ctx.obj(x, p, required=("a", "s_a", "b", "s_b", "shift"))
-        a = ctx.int_(d["a"], f"{p}.a", 0, n)
-        b = ctx.int_(d["b"], f"{p}.b", 0, n)
-        arcs = []
-        for key, f in (("s_a", a), ("s_b", b)):
-            s = ctx.num(d[key], f"{p}.{key}")
+        for key in ("a", "b"):
+            if x[key] >= n:
+                ctx.fail(f"{p}.{key}", f"must be < {n} (the number of filaments), got {x[key]}")
+        for key, f in (("s_a", x["a"]), ("s_b", x["b"])):
+            s = x[key]
             if s < 0 or s > L[f] * (1 + _ARC_RTOL):
                 ctx.fail(f"{p}.{key}", f"arc length {s!r} μm lies outside filament {f} "
                                        f"(length {float(L[f])!r} μm)")
-            arcs.append(s)
-        shift = d["shift"]
-        if type(shift) is not list or len(shift) != D or any(type(t) is not int for t in shift):
-            ctx.fail(f"{p}.shift", f"expected {'two' if D == 2 else 'three'} integers {want}, got {_show(shift)}")
-        if any(abs(t) > _MAX_SHIFT for t in shift):
-            ctx.fail(f"{p}.shift", f"image shift {shift} is out of range")
-        if a == b and not any(shift):
-            ctx.fail(p, f"joins filament {a} to itself in the same periodic image")
-        fa.append(a)
-        fb.append(b)
-        sa.append(arcs[0])
-        sb.append(arcs[1])
-        sh.append(shift)
+        if len(x["shift"]) != D:
+            ctx.fail(f"{p}.shift", f"expected {'two' if D == 2 else 'three'} integers {want}, got {_show(x['shift'])}")
+        if x["a"] == x["b"] and not any(x["shift"]):
+            ctx.fail(p, f"joins filament {x['a']} to itself in the same periodic image")
+        fa.append(x["a"])
+        fb.append(x["b"])
+        sa.append(x["s_a"])
+        sb.append(x["s_b"])
+        sh.append(x["shift"])
     c = Crossings(np.array(fa, np.int64), np.array(fb, np.int64), np.array(sa, float),
                   np.array(sb, float), np.array(sh, np.int64).reshape(-1, D))
     gap = fs.point_at(c.fa, c.sa) - fs.point_at(c.fb, c.sb) - c.shift * fs.box.lengths
@@ -457,43 +414,38 @@ def _parse_explicit(ctx: _Ctx, v, fs: FilamentSet) -> Crossings:
     return c
 
 
-def _parse_discretization(ctx: _Ctx, v):
+def _parse_discretization(ctx: _Ctx, t: DiscretizationTable | None):
     """(max_segment, interior_nodes, max_segment_lb, max_elements_lb); absent keys → the
-    defaults of semiflex.generate.NetworkSpec."""
-    if v is None:
-        return None, DEFAULT_INTERIOR_NODES, DEFAULT_MAX_SEGMENT_LB, DEFAULT_MAX_ELEMENTS_LB
-    d = ctx.obj(v, "discretization", optional=("max_segment", "interior_nodes", "max_segment_lb",
-                                               "max_elements_lb"))
-    ms = d.get("max_segment")
-    if ms is not None:
-        ms = ctx.num(ms, "discretization.max_segment")
-        if ms <= 0:
-            ctx.fail("discretization.max_segment", f"must be a positive length in μm, got {ms!r}")
-    ni = ctx.int_(d.get("interior_nodes", DEFAULT_INTERIOR_NODES), "discretization.interior_nodes", 0,
-                  _MAX_INTERIOR_NODES + 1)
-    lb = ctx.num(d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), "discretization.max_segment_lb")
-    if not 0 <= lb <= 1e3:
-        ctx.fail("discretization.max_segment_lb", f"must lie in [0, 1000] (units of ℓ_b; 0 = off), got {lb!r}")
-    nlb = ctx.int_(d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB), "discretization.max_elements_lb", 1,
-                   MAX_ELEMENTS_LB + 1)
-    return ms, ni, lb, nlb
+    defaults of semiflex.generate.NetworkSpec; the ranges of a TOML's [discretization]."""
+    d = t.model_dump(exclude_none=True) if t is not None else {}
+    out = (d.get("max_segment"), d.get("interior_nodes", DEFAULT_INTERIOR_NODES),
+           d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB))
+    try:
+        check_discretization(*out)
+    except InputError as exc:  # its messages name discretization.<field>
+        ctx.fail(None, str(exc))
+    return out
 
 
 def _parse_document(doc, src: str | None) -> ImportedNetwork:
     ctx = _Ctx(src)
-    d = ctx.obj(doc, "(top level)", required=("format", "version", "box", "species", "filaments"),
-                optional=tuple(_TOP_KEYS))
-    if d["format"] != FORMAT_NAME:
-        ctx.fail("format", f"expected {FORMAT_NAME!r}, got {_show(d['format'])}")
-    if type(d["version"]) is not int or d["version"] != FORMAT_VERSION:
-        ctx.fail("version", f"this semiflex reads version {FORMAT_VERSION}, got {_show(d['version'])}")
-    box = _parse_box(ctx, d["box"])
-    raw = _parse_species_raw(ctx, d["species"])
+    if not isinstance(doc, dict):
+        ctx.fail("(top level)", f"expected an object {{...}}, got {_tname(doc)}")
+    if doc.get("format") != FORMAT_NAME:
+        ctx.fail("format", f"expected {FORMAT_NAME!r}, got {_show(doc.get('format'))}")
+    if type(doc.get("version")) is not int or doc["version"] != FORMAT_VERSION:
+        ctx.fail("version", f"this semiflex reads version {FORMAT_VERSION}, got {_show(doc.get('version'))}")
+    try:
+        t = parse(FilamentsFile, doc, "", paths="json")
+    except ConfigError as exc:
+        ctx.fail(None, str(exc))
+    box = Box(t.box.Lx, t.box.Ly, t.box.Lz)
+    raw = _species_raw(ctx, t)
     names = [s["name"] for s in raw]
-    fs = _parse_filaments(ctx, d["filaments"], box, names)
+    fs = _parse_filaments(ctx, t.filaments, box, names)
     species = _make_species(ctx, raw, fs)
-    spec, explicit = _parse_crosslinks(ctx, d.get("crosslinks"), names, fs)
-    ms, ni, lb, nlb = _parse_discretization(ctx, d.get("discretization"))
+    spec, explicit = _parse_crosslinks(ctx, t.crosslinks, names, fs)
+    ms, ni, lb, nlb = _parse_discretization(ctx, t.discretization)
     if box.dim == 3 and explicit is None:
         ctx.fail("crosslinks.explicit", "required for 3D filaments: polylines in space do not cross, so "
                                         "there is no crossing search; list the crosslinks (coinciding points)")
@@ -543,42 +495,28 @@ def build_from_json(source):
 
 
 # ============================================================================ JSON writing
-def _lb_rule(net: Network, max_segment_lb, max_elements_lb):
-    """The ℓ_b rule used to build ``net``: the arguments, else net.meta["discretization"]
-    (a record without the keys predates the rule: off), else the defaults."""
+def _export_discretization(net: Network, max_segment, interior_nodes, max_segment_lb, max_elements_lb):
+    """The mesh settings used to build ``net``: the arguments, else net.meta["discretization"]
+    (a record without the ℓ_b keys predates that rule: off), else the defaults; in the ranges
+    of :func:`semiflex.generate.check_discretization` (net.meta may come from a file)."""
     meta = net.meta if isinstance(net.meta, dict) else {}
     disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else None
+    d = disc or {}
+    if max_segment is _UNSET:
+        max_segment = d.get("max_segment", meta.get("max_segment"))
+    if interior_nodes is _UNSET:
+        interior_nodes = d.get("interior_nodes", meta.get("interior_nodes", 1))
     if max_segment_lb is _UNSET:
         max_segment_lb = DEFAULT_MAX_SEGMENT_LB if disc is None else disc.get("max_segment_lb", 0.0)
     if max_elements_lb is _UNSET:
         max_elements_lb = DEFAULT_MAX_ELEMENTS_LB if disc is None else disc.get("max_elements_lb",
                                                                                DEFAULT_MAX_ELEMENTS_LB)
-    real = isinstance(max_segment_lb, (int, float, np.integer, np.floating)) and not isinstance(max_segment_lb, (bool, np.bool_))
-    integer = isinstance(max_elements_lb, (int, np.integer)) and not isinstance(max_elements_lb, (bool, np.bool_))
-    if not (real and math.isfinite(max_segment_lb) and 0 <= max_segment_lb <= 1e3) \
-            or not (integer and 1 <= max_elements_lb <= MAX_ELEMENTS_LB):
-        raise InputError(f"network_to_json: invalid discretisation settings max_segment_lb="
-                         f"{_show(max_segment_lb)}, max_elements_lb={_show(max_elements_lb)} (a number in "
-                         f"[0, 1000] and an integer in [1, {MAX_ELEMENTS_LB}])")
-    return float(max_segment_lb), int(max_elements_lb)
-
-
-def _discretization(net: Network, max_segment, interior_nodes):
-    meta = net.meta if isinstance(net.meta, dict) else {}
-    disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else {}
-    if max_segment is _UNSET:
-        max_segment = disc.get("max_segment", meta.get("max_segment"))
-    if interior_nodes is _UNSET:
-        interior_nodes = disc.get("interior_nodes", meta.get("interior_nodes", 1))
-    # numbers only (net.meta may come from a file: float("3_8") would be 38.0)
-    real = isinstance(max_segment, (int, float, np.integer, np.floating)) and not isinstance(max_segment, (bool, np.bool_))
-    integer = isinstance(interior_nodes, (int, np.integer)) and not isinstance(interior_nodes, (bool, np.bool_))
-    if (max_segment is not None and not (real and math.isfinite(max_segment) and max_segment > 0)) \
-            or not (integer and 0 <= interior_nodes <= _MAX_INTERIOR_NODES):
-        raise InputError(f"network_to_json: invalid discretisation settings max_segment="
-                         f"{_show(max_segment)}, interior_nodes={_show(interior_nodes)} (a positive "
-                         f"length in μm or None, and an integer in [0, {_MAX_INTERIOR_NODES}])")
-    return (None if max_segment is None else float(max_segment)), int(interior_nodes)
+    try:
+        check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb)
+    except InputError as exc:
+        raise InputError(f"network_to_json: invalid discretisation settings: {exc}") from None
+    return ((None if max_segment is None else float(max_segment)), int(interior_nodes), float(max_segment_lb),
+            int(max_elements_lb))
 
 
 def _species_export(sp: Species, lengths: np.ndarray) -> dict:
@@ -617,8 +555,7 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     if net.crosslink_mode == "spring" and np.any(net.xl_r0 != 0.0):
         raise InputError("network_to_json: springs of non-zero rest length (3D rods crosslinked across their "
                          "gap) cannot be exported: the format's crosslinks join coinciding points")
-    ms, ni = _discretization(net, max_segment, interior_nodes)
-    lb, nlb = _lb_rule(net, max_segment_lb, max_elements_lb)
+    ms, ni, lb, nlb = _export_discretization(net, max_segment, interior_nodes, max_segment_lb, max_elements_lb)
     if net.crosslink_mode == "spring" and ms is None:
         raise InputError("network_to_json: a spring network needs max_segment (pass the value "
                          "used to build it)")

@@ -177,6 +177,22 @@ def bending_length_segment(species, max_segment_lb: float, present=None) -> floa
     return max(float(max_segment_lb) * min(float(s.l_b) for s in sel), limits.LIMITS["max_segment"].lo)
 
 
+def check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb) -> None:
+    """The ranges of the four mesh settings (a TOML's [discretization], a filament JSON's
+    "discretization"): max_segment None or in the range ``limits.LIMITS["max_segment"]``,
+    interior_nodes in ``limits.LIMITS["interior_nodes"]``, and the ℓ_b rule."""
+    if max_segment is not None:
+        if (isinstance(max_segment, bool) or not isinstance(max_segment, (int, float, np.number))
+                or not (max_segment > 0)):
+            raise InputError(f"discretization.max_segment must be a positive length (μm), got {max_segment!r}")
+        limits.check("max_segment", max_segment, "discretization.max_segment")
+    if isinstance(interior_nodes, bool) or not isinstance(interior_nodes, (int, np.integer)):
+        raise InputError(f"discretization.interior_nodes must be an integer in "
+                         f"{limits.LIMITS['interior_nodes'].interval()}, got {interior_nodes!r}")
+    limits.check("interior_nodes", interior_nodes, "discretization.interior_nodes")
+    _check_lb_rule(max_segment_lb, max_elements_lb)
+
+
 def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
     if (isinstance(max_segment_lb, bool) or not isinstance(max_segment_lb, (int, float, np.number))
             or not np.isfinite(max_segment_lb) or not 0 <= max_segment_lb <= 1e3):
@@ -266,10 +282,6 @@ class NetworkSpec:
                 raise InputError(f"species {sp.name!r} has no bending stiffness (kappa = 0): a random network "
                                  f"of such filaments is floppy, and its mesh rule is in units of l_b; central "
                                  f"forces are for a [lattice]")
-        if self.max_segment is not None and not (self.max_segment > 0):
-            raise InputError(f"discretization.max_segment must be a positive length (μm), got {self.max_segment}")
-        if int(self.interior_nodes) < 0:
-            raise InputError(f"discretization.interior_nodes must be ≥ 0, got {self.interior_nodes}")
         limits.check("box_side", self.box.Lx, "box.Lx")  # ranges: semiflex.limits
         limits.check("box_side", self.box.Ly, "box.Ly")
         if self.box.dim == 3:
@@ -282,10 +294,7 @@ class NetworkSpec:
                                      f"(⟨P2⟩ about [rods] director); the species orientation must be isotropic")
         elif self.rods is not None:
             raise InputError("[rods] (capture distance, 3D order) is for 3D boxes; this box is planar")
-        if self.max_segment is not None:
-            limits.check("max_segment", self.max_segment, "discretization.max_segment")
-        limits.check("interior_nodes", self.interior_nodes, "discretization.interior_nodes")
-        _check_lb_rule(self.max_segment_lb, self.max_elements_lb)
+        check_discretization(self.max_segment, self.interior_nodes, self.max_segment_lb, self.max_elements_lb)
         if self.crosslinks.mode == "spring" and self.max_segment is None:
             raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
 
@@ -374,7 +383,7 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
               max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB,
               progress: ProgressCallback | None = None) -> tuple[Network, BuildReport]:
     report_progress(progress, "build", 2, BUILD_STEPS, step="pruning", n_crossings=int(crossings.n))
-    _check_lb_rule(max_segment_lb, max_elements_lb)
+    check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb)
     _warn_long_filaments(fs)
     n = fs.n_filaments
     meta = dict(meta)
