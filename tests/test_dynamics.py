@@ -318,14 +318,15 @@ def test_labile_dynamics_of_a_planar_network_lifted_into_3d_is_the_planar_one():
     """Labile crosslinks in D dimensions (Bonds, LabileField): a planar spring network lifted
     into a 3D box (every bond vector gets a zero z component; the 3D bending law) under the same
     oscillatory strain and the same random draws breaks and rebinds the same sites and gives the
-    planar G′, G″ per unit height (the z forces of an in-plane state are exactly zero). The kinetic Monte Carlo
-    re-equilibration stays planar and says so."""
+    planar G′, G″ per unit height (the z forces of an in-plane state are exactly zero); so does the
+    kinetic Monte Carlo re-equilibration (Equilibrator) after breaks and a rebinding."""
     import dataclasses
     from types import SimpleNamespace
 
     from semiflex.kinetics.bell import Kinetics
     from semiflex.kinetics.bonds import Bonds
     from semiflex.kinetics.equilibrium import Equilibrator
+    from semiflex.solve import linalg as _la
 
     sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
     net2, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=6.0),),
@@ -351,5 +352,70 @@ def test_labile_dynamics_of_a_planar_network_lifted_into_3d_is_the_planar_one():
     # moduli per area (2D, pN/μm) and per volume (3D, pN/μm²): the slab of height Lz carries G2/Lz
     assert o3.G_storage * Lz == pytest.approx(o2.G_storage, rel=1e-11)  # measured 6e-15
     assert o3.G_loss * Lz == pytest.approx(o2.G_loss, rel=1e-11)  # measured 3e-14 (7309 events)
-    with pytest.raises(InputError, match="planar"):
-        Equilibrator(Bonds(m3))
+    # the kinetic Monte Carlo re-equilibration is D-generic too: the same breaks and a rebinding
+    # under stress control relax the lifted network to the planar state, for every method (to a tight
+    # tolerance: the shift ε·I scales with the median diagonal, which the z DOFs change)
+    for method in ("lowrank", "refactor", "pcg") + (("update",) if _la.resolve_backend("auto") == "cholmod" else ()):
+        eqs = []
+        for m in (m2, m3):
+            eq = Equilibrator(Bonds(m), control="stress", force=0.02, method=method, tol=1e-11)
+            assert eq.relax().converged
+            for i, bonded in ((0, False), (7, False), (12, False), (7, True)):
+                eq.set_bond(i, bonded)
+                assert eq.relax().converged
+            eqs.append(eq)
+        e2, e3 = eqs
+        assert abs(e2.gamma) > 1e-3 and e3.gamma == pytest.approx(e2.gamma, rel=1e-8)
+        u2, u3 = e2.x.reshape(-1, 2), e3.x.reshape(-1, 3)
+        # displacements along the soft modes a break leaves are set by the shift (differs): 1e-6
+        np.testing.assert_allclose(u3[:, :2], u2, rtol=0, atol=1e-6 * np.abs(u2).max())
+        assert e3.evaluation().energy == pytest.approx(e2.evaluation().energy, rel=1e-9)
+        assert np.abs(u3[:, 2]).max() < 1e-12  # no force out of the plane
+        np.testing.assert_allclose(e3.spring_forces()[:, :2], e2.spring_forces(), rtol=0, atol=1e-7)
+
+
+def test_labile_field_with_central_springs_uses_their_force_and_rebinds_at_zero_force():
+    """Labile central springs (3D rods across their gaps) in physical time: Bell's rates see
+    k | |r| − ℓ0 | (not k|r|, which a zero-rest-length spring would have), and a site that
+    rebinds gets its current length as rest length (zero force); the stress-free start has no
+    force at all."""
+    from semiflex.box import simple_shear
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+    from semiflex.kinetics.bell import Kinetics
+
+    doc = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
+           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
+                        "density": {"L_over_lc": 6.0}}],
+           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
+    net = build_from_spec(spec_from_dict(doc))[0]
+    m = EnergyModel(net)
+    kin = Kinetics(p_off=2.0, p_on=2.0, delta=0.05)
+    field = LabileField.unloaded(m, kin, np.random.default_rng(2))
+    b = field.bonds
+    assert b.central and np.all(b.r0 > 0)
+    x = np.zeros(b.n_free)
+    rng_state = field.rng.bit_generator.state
+    seen = {}
+    orig = kin.off_rates
+    field.kinetics = type("K", (), {"off_rates": lambda self, f: seen.setdefault("f", f) * 0 + orig(f),
+                                    "p_on": kin.p_on})()
+    field.kinetic_step(x, 0.0, 1e-3)
+    assert np.abs(seen["f"]).max() < 1e-9  # the reference state: every spring at its rest length
+    field.rng.bit_generator.state = rng_state
+    seen.clear()
+    gamma = 0.05
+    active0 = b.active.copy()
+    n = field.kinetic_step(x, gamma, 0.2)
+    r = b.spring_vectors(x, simple_shear(gamma, 3))
+    ell = np.linalg.norm(r, axis=1)
+    f = seen["f"]
+    assert f.max() > 0.01 and np.all(f >= 0)
+    np.testing.assert_allclose(f, b.k * np.abs(ell - b.reference.rest) * 1.0, rtol=1e-12,
+                               err_msg="Bell's law must see the central force")
+    new = b.active & ~active0
+    assert n > 0 and new.any()
+    np.testing.assert_allclose(b.r0[new], ell[new], rtol=1e-15)  # rebound at zero force
+    ev = m.with_terms(b.model.terms).evaluate(x, simple_shear(gamma, 3))
+    assert ev.parts["crosslink"] == pytest.approx(
+        0.5 * float(np.sum(np.where(b.active, b.k * (ell - b.r0) ** 2, 0.0))), rel=1e-12)

@@ -717,3 +717,97 @@ def test_a_downdate_that_leaves_the_factor_indefinite_is_refused():
     f.update(sp.csc_matrix(c * 0.5), subtract=True)  # −0.25: still positive definite
     with pytest.raises(NotPositiveDefinite, match="downdate"):
         f.update(sp.csc_matrix(c), subtract=True)  # −1 more: the (2, 2) pivot is −0.75
+
+
+# ============================================================================ 3D
+_RODS3D = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
+           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
+                        "density": {"L_over_lc": 6.0}}],
+           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
+
+
+@pytest.fixture(scope="module")
+def rods3d():
+    """3D rods joined across their gaps by central springs of rest length (rods3d)."""
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+
+    return build_from_spec(spec_from_dict(_RODS3D))[0]
+
+
+def test_central_spring_bond_changes_are_the_assembled_stiffness_change(rods3d):
+    """The signed low-rank columns of a central spring (k n̂n̂ᵀ along the spring, k(1 − ℓ0/ℓ)
+    across it, with the border of the boundary DOF) are exactly the change of the assembled
+    bordered stiffness when it breaks at a strained state, and when it rebinds there (at its
+    current length: only k n̂n̂ᵀ)."""
+    from semiflex.kinetics.bonds import Bonds
+    from semiflex.kinetics.equilibrium import Equilibrator
+    from semiflex.solve.stress import bordered
+
+    b = Bonds(EnergyModel(rods3d))
+    assert b.central and b.r0.shape == (rods3d.n_crosslinks,)
+    eq = Equilibrator(b, control="stress", force=0.02, method="refactor")
+    eq.relax()
+    assert abs(eq.gamma) > 1e-4
+
+    def K():
+        H, bb, c = eq.stiffness()
+        return bordered(H, bb, c).toarray()
+
+    f = np.linalg.norm(eq.spring_forces(), axis=1)
+    i = int(np.argmax(f))  # the most strained spring: both signs of k(1 − ℓ0/ℓ) matter
+    before = K()
+    blocks = eq._central_columns(i)
+    change = sum(s * (C @ C.T).toarray() for C, s in blocks)
+    eq.bonds.set(i, active=False)
+    eq._eval = None
+    np.testing.assert_allclose(before - K(), change, rtol=0, atol=1e-12 * np.abs(before).max())
+    eq.set_bond(i, True)  # rebinds at its current length: zero force, stiffness k n̂n̂ᵀ
+    assert np.linalg.norm(eq.spring_forces()[i]) < 1e-12
+    blocks = eq._central_columns(i)
+    assert [C.shape[1] for C, _ in blocks] == [1]
+    eq._eval = None
+    after = K()
+    eq.bonds.set(i, active=False)
+    eq._eval = None
+    np.testing.assert_allclose(after - K(), (blocks[0][0] @ blocks[0][0].T).toarray(), rtol=0,
+                               atol=1e-12 * np.abs(after).max())
+
+
+def test_kinetic_monte_carlo_of_3d_rods_with_central_springs(rods3d, tmp_path):
+    """Creep of a 3D rod network with labile central-spring crosslinks: the low-rank
+    re-equilibration (the default) gives the events and strains of refactorising after every
+    event; the record has fz and z columns; result and checkpoint files round-trip (a resumed
+    run gives the same events); the planar-only statistics refuse it."""
+    from semiflex.kinetics.results import EVENT_FIELDS_3D, load_result, save_result
+    from semiflex.kinetics.stats import pair_distribution
+
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    sched = Schedule.creep(0.3, 1.0, 2.0)
+
+    def sim(method, ck=0):
+        opts = EngineOptions(method=method, tol=1e-9, refactor_every=4, checkpoint_every=ck)
+        return LabileSimulation.create(rods3d, kin, sched, bonded_fraction=0.8, seed=7, options=opts)
+
+    ref = sim("refactor").run(max_steps=8)
+    run = sim("auto").run(max_steps=8)
+    e1, e2 = ref.event_arrays(), run.event_arrays()
+    assert set(e2) == set(EVENT_FIELDS_3D) and e2["site"].size >= 5
+    np.testing.assert_array_equal(e2["site"], e1["site"])
+    np.testing.assert_array_equal(e2["kind"], e1["kind"])
+    np.testing.assert_allclose(run.series_arrays()["gamma"], ref.series_arrays()["gamma"], rtol=1e-6, atol=1e-12)
+    assert run.n_unconverged == 0 and run.max_residual < 1e-8 * kin.f_beta
+    assert abs(run.gamma) > 1e-3 and np.any(e2["fz"] != 0)
+    save_result(tmp_path / "r3.h5", run.result())
+    back = load_result(tmp_path / "r3.h5")
+    assert back.box == tuple(float(v) for v in rods3d.box.lengths)
+    np.testing.assert_array_equal(back.events["fz"], e2["fz"])
+    with pytest.raises(InputError, match="planar"):
+        pair_distribution(back)
+    part = sim("auto", ck=4)
+    part.checkpoint_path = tmp_path / "ck3.h5"
+    part.run(max_steps=4)
+    resumed = load_checkpoint(tmp_path / "ck3.h5")
+    assert resumed.bonds.central and resumed.step == 4
+    resumed.run(max_steps=4)
+    np.testing.assert_array_equal(resumed.event_arrays()["site"], e2["site"])

@@ -128,7 +128,10 @@ class LabileField:
             raise InputError(f"time step must be positive, got {dt!r}")
         F = simple_shear(gamma, self.dim)
         r = se.spring_vectors(x, F)
-        f = se.k * (np.hypot(r[:, 0], r[:, 1]) if self.dim == 2 else np.linalg.norm(r, axis=1))
+        if se.central:  # |f| = k | |r| − ℓ0 | (springs with rest lengths: 3D rods)
+            f = se.k * np.abs(np.linalg.norm(r, axis=1) - se.r0)
+        else:
+            f = se.k * (np.hypot(r[:, 0], r[:, 1]) if self.dim == 2 else np.linalg.norm(r, axis=1))
         k_off = self.kinetics.off_rates(f)
         p = np.where(se.active, -np.expm1(-k_off * dt), -np.expm1(-self.kinetics.p_on * dt))
         self.max_probability = max(self.max_probability, float(p.max(initial=0.0)))
@@ -139,7 +142,9 @@ class LabileField:
         bind = flip & ~se.active
         active = se.active.copy()
         r0 = se.r0.copy()
-        if np.any(bind):
+        if np.any(bind) and se.central:  # bind at zero force: the rest length it has now
+            r0[bind] = np.linalg.norm(r[bind], axis=1)
+        elif np.any(bind):
             # bind at zero force: F·r0 + W·u = 0  →  r0 = −F⁻¹ (W·u)
             wu = r[bind] - (F @ r0[bind].T).T
             r0[bind] = -np.linalg.solve(F, wu.T).T

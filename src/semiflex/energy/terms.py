@@ -315,14 +315,19 @@ class CrosslinkSpring(Term):
 
 @dataclass(frozen=True, eq=False)
 class CentralCrosslinkSpring(HookeanStretch):
-    """Crosslink springs with a rest length, Σ k/2 (|r| − |r0|)² (central forces), joining
+    """Crosslink springs with a rest length, Σ k/2 (|r| − ℓ0)² (central forces), joining
     interpolated points of two segments like :class:`CrosslinkSpring`: the crosslinks of 3D
     rods that do not touch (rest length = their distance of closest approach, ≤ the capture
     distance). Parameters ``k`` (n,) pN/μm; ``d0`` = r0, the reference vector c_b − c_a
-    (μm, non-zero). Implemented as Hookean stretching with μ = k|r0|, under the crosslink's
-    name; only its length is resisted, so a crosslink adds one constraint (a pin adds D)."""
+    (μm, non-zero); ``rest`` (n,) the rest lengths ℓ0, μm (default |r0|; a labile crosslink
+    rebound at a deformed state gets the length it has there); ``active`` (n,) bool (labile
+    crosslinks: an open site has no energy). Implemented as Hookean stretching with μ = k ℓ0,
+    under the crosslink's name; only its length is resisted, so a crosslink adds one
+    constraint (a pin adds D)."""
 
     k: np.ndarray = None
+    active: np.ndarray = None
+    rest: np.ndarray = None
 
     name = "crosslink"
 
@@ -331,9 +336,26 @@ class CentralCrosslinkSpring(HookeanStretch):
         r0 = _length(np.asarray(self.d0, float)[:, 0, :])
         if np.any(~(r0 > 0)):
             raise InputError("a central crosslink spring needs a non-zero rest vector r0")
+        rest = r0 if self.rest is None else np.asarray(self.rest, float)
+        if rest.shape != r0.shape or np.any(~(rest > 0)):
+            raise InputError(f"central crosslink springs need positive rest lengths, shape {r0.shape}")
+        act = np.ones(r0.size, bool) if self.active is None else self.active
         object.__setattr__(self, "k", k)
-        object.__setattr__(self, "mu", k * r0)
+        object.__setattr__(self, "rest", _ro(rest))
+        object.__setattr__(self, "active", _ro(act, bool))
+        object.__setattr__(self, "mu", k * rest)
         super().__post_init__()
+
+    @cached_property
+    def rest_length(self) -> np.ndarray:
+        """ℓ0 (n,), μm: ``rest``."""
+        return self.rest
+
+    @cached_property
+    def spring_constant(self) -> np.ndarray:
+        """k (n,) of the bonded sites (μ/ℓ0, the arithmetic of HookeanStretch), 0 at open ones, pN/μm."""
+        k = self.mu / self.rest_length
+        return _ro(k if bool(self.active.all()) else np.where(self.active, k, 0.0))
 
 
 def network_terms(net) -> list[Term]:

@@ -1,13 +1,15 @@
 """The labile crosslinks of a spring network: bond states held by the energy model.
 
-A labile crosslink site is an element of the model's crosslink term
-(:class:`~semiflex.energy.terms.CrosslinkSpring`) whose ``active`` flag (bonded or open) and
-rest vector ``d0`` = r0 change during a run. :class:`Bonds` reads them from the model and
+A labile crosslink site is an element of the model's crosslink term whose ``active`` flag
+(bonded or open) and rest state change during a run: the rest vector ``d0`` = r0 of a
+zero-rest-length spring (:class:`~semiflex.energy.terms.CrosslinkSpring`, the planar
+networks), or the rest length ``rest`` = ℓ0 of a central spring
+(:class:`~semiflex.energy.terms.CentralCrosslinkSpring`, 3D rods joined across their gap). :class:`Bonds` reads them from the model and
 writes them with :meth:`~semiflex.energy.model.EnergyModel.set_parameters`, so the one
 energy engine evaluates the network in every state (any filament law: entropic stretching
 with labile crosslinks is the same code path), and the model's ``version`` counts the
-changes. A site rebound at a deformed state gets r0 such that its force is zero there,
-r0 = −F⁻¹ W·u (Sec. 6.2.1).
+changes. A site rebound at a deformed state gets the rest state at which its force is zero
+there: r0 = −F⁻¹ W·u (Sec. 6.2.1), or ℓ0 = the spring's current length.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import dataclasses
 import numpy as np
 
 from semiflex.energy.model import EnergyModel, affine
-from semiflex.energy.terms import CrosslinkSpring
+from semiflex.energy.terms import CentralCrosslinkSpring, CrosslinkSpring
 from semiflex.errors import InputError
 
 __all__ = ["Bonds"]
@@ -29,10 +31,12 @@ class Bonds:
     Parameters
     ----------
     model : an :class:`EnergyModel` of a ``crosslink_mode == "spring"`` network (2D or 3D) with
-        a :class:`CrosslinkSpring` term named "crosslink" (any filament terms). It is not
-        changed: the states live in a copy (:attr:`model`, sharing its Hessian pattern).
+        a :class:`CrosslinkSpring` or :class:`CentralCrosslinkSpring` term named "crosslink"
+        (any filament terms). It is not changed: the states live in a copy (:attr:`model`,
+        sharing its Hessian pattern).
     active : (n_xl,) initial bond states (default: the model's crosslink term's).
-    r0 : (n_xl, D) initial rest vectors, μm (default: the term's d0, the network's xl_r0).
+    r0 : the initial rest states (default the term's): (n_xl, D) rest vectors, μm, of
+        zero-rest-length springs; (n_xl,) rest lengths ℓ0, μm, of central springs (:attr:`central`).
     """
 
     def __init__(self, model: EnergyModel, active=None, r0=None):
@@ -42,17 +46,21 @@ class Bonds:
         if names.count("crosslink") != 1:
             raise InputError(f"labile crosslinks need one crosslink term, the model has {names}")
         xl = model.term("crosslink")
-        if type(xl) is not CrosslinkSpring:
-            raise InputError("labile crosslinks need zero-rest-length crosslink springs (CrosslinkSpring)")
+        if type(xl) not in (CrosslinkSpring, CentralCrosslinkSpring):
+            raise InputError("labile crosslinks need crosslink springs (CrosslinkSpring or CentralCrosslinkSpring), "
+                             f"got {type(xl).__name__}")
         self.base = model
-        self.reference: CrosslinkSpring = xl  # the sites as built (their r0 is the network's)
+        self.reference = xl  # the sites as built (their r0 is the network's)
+        #: True for central springs (rest lengths), False for zero-rest-length ones (rest vectors)
+        self.central = type(xl) is CentralCrosslinkSpring
         self.model = model.with_terms(model.terms)
         n, D = xl.n_elements, model.dim
         self.dim = D
         act = xl.active if active is None else np.asarray(active, bool)
-        rr = xl.d0[:, 0, :] if r0 is None else np.asarray(r0, float)
-        if act.shape != (n,) or rr.shape != (n, D):
-            raise InputError(f"bond states need shapes ({n},) and ({n}, {D})")
+        rr = (xl.rest if self.central else xl.d0[:, 0, :]) if r0 is None else np.asarray(r0, float)
+        shape = (n,) if self.central else (n, D)
+        if act.shape != (n,) or rr.shape != shape:
+            raise InputError(f"bond states need shapes ({n},) and {shape}")
         self.set_state(act, rr)
         self._Bx = self.model.bond_operator("crosslink")
         self._ref_model = None
@@ -81,7 +89,15 @@ class Bonds:
 
     @property
     def r0(self) -> np.ndarray:
-        """(n_xl, D) rest vectors r0 (μm, read-only)."""
+        """The rest states (μm, read-only): (n_xl, D) rest vectors r0 of zero-rest-length
+        springs, (n_xl,) rest lengths ℓ0 of central springs."""
+        t = self.model.term("crosslink")
+        return t.rest if self.central else t.d0[:, 0, :]
+
+    @property
+    def d0(self) -> np.ndarray:
+        """(n_xl, D) reference vectors of the bond vectors r = F·d0 + W·u, μm (the rest vectors
+        r0 of zero-rest-length springs; the fixed gaps c_b − c_a of central ones)."""
         return self.model.term("crosslink").d0[:, 0, :]
 
     @property
@@ -91,12 +107,14 @@ class Bonds:
 
     # ------------------------------------------------------------------ changes
     def set(self, i, *, active=None, r0=None) -> None:
-        """Set the state (``active``) and/or rest vector (``r0``, (D,) or (m, D) μm) of the
-        site(s) ``i`` in the model."""
+        """Set the state (``active``) and/or rest state (``r0``: a rest vector, (D,) or (m, D) μm,
+        or a central spring's rest length, μm) of the site(s) ``i`` in the model."""
         values = {}
         if active is not None:
             values["active"] = active
-        if r0 is not None:
+        if r0 is not None and self.central:
+            values["rest"] = np.asarray(r0, float)
+        elif r0 is not None:
             values["d0"] = np.asarray(r0, float).reshape(-1, 1, self.dim) if np.ndim(i) else np.asarray(r0, float)
         if values:
             self.model.set_parameters("crosslink", i, **values)
@@ -105,6 +123,10 @@ class Bonds:
         return self.active.copy(), self.r0.copy()
 
     def set_state(self, active, r0) -> None:
+        if self.central:
+            self.model.set_parameters("crosslink", None, active=np.asarray(active, bool),
+                                      rest=np.asarray(r0, float))
+            return
         self.model.set_parameters("crosslink", None, active=np.asarray(active, bool),
                                   d0=np.asarray(r0, float)[:, None, :])
 
@@ -131,6 +153,6 @@ class Bonds:
         return np.stack([dm[D * nodes + a] for a in range(D)]), w
 
     def spring_vectors(self, x, F) -> np.ndarray:
-        """(n_xl, D) r = F·r0 + W·u of every site (open ones too), μm."""
-        return (self._Bx @ np.asarray(x, float)).reshape(-1, self.dim) + affine(np.asarray(F, float), self.r0)
+        """(n_xl, D) r = F·d0 + W·u of every site (open ones too), μm."""
+        return (self._Bx @ np.asarray(x, float)).reshape(-1, self.dim) + affine(np.asarray(F, float), self.d0)
 

@@ -10,7 +10,8 @@ Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
   ``semiflex creep --resume`` compares) and ``complete`` = True, written last;
 * group ``network``: the network (:func:`semiflex.store.write_network_h5`);
 * datasets ``x`` (node DOFs), ``active``, ``original`` (bool as int8), ``r0`` (spring
-  reference vectors, incl. those set at rebinding);
+  reference vectors (n, D), incl. those set at rebinding; the rest lengths (n,) of central
+  springs, 3D rods);
 * groups ``series`` and ``events``: one dataset per column recorded so far;
 * group ``snapshots``: one subgroup per force-change snapshot.
 
@@ -157,7 +158,7 @@ def read_checkpoint(path) -> dict:
     InputError for anything that is not a complete, consistent checkpoint of this version."""
     from semiflex.h5safe import open_h5_readonly
     from semiflex.kinetics.bell import Kinetics
-    from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS
+    from semiflex.kinetics.results import SERIES_FIELDS, event_fields
     from semiflex.store import read_network_h5
 
     p = os.fspath(path)
@@ -184,7 +185,7 @@ def read_checkpoint(path) -> dict:
             original = np.array(f["original"]).astype(bool)
             r0 = np.array(f["r0"], float)
             series = {k: np.array(f["series"][k]) for k in SERIES_FIELDS}
-            events = {k: np.array(f["events"][k]) for k in EVENT_FIELDS}
+            events = {k: np.array(f["events"][k]) for k in event_fields(net.box.dim)}
             snaps = []
             for key in sorted(f["snapshots"]):
                 h = f["snapshots"][key]
@@ -207,7 +208,8 @@ def read_checkpoint(path) -> dict:
     if not np.all(np.isfinite(x)):
         raise InputError(f"{p}: x holds non-finite values")
     n = net.n_crosslinks
-    if x.ndim != 1 or active.shape != (n,) or original.shape != (n,) or r0.shape != (n, 2):
+    central = net.crosslink_mode == "spring" and bool(np.any(net.xl_r0 != 0))  # rest lengths, not vectors
+    if x.ndim != 1 or active.shape != (n,) or original.shape != (n,) or r0.shape != ((n,) if central else (n, net.box.dim)):
         raise InputError(f"{p}: checkpoint arrays do not match the network")
     return {"kinetics": kin, "schedule": sched, "options": opts, "scalars": sc, "seed": seed, "network": net,
             "x": x, "active": active, "original": original, "r0": r0, "series": series, "events": events,

@@ -44,7 +44,7 @@ from semiflex.errors import ConvergenceError, InputError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.bonds import Bonds
 from semiflex.kinetics.equilibrium import Equilibrator
-from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS  # the record's columns
+from semiflex.kinetics.results import EVENT_FIELDS, SERIES_FIELDS, event_fields  # the record's columns
 from semiflex.driver import Driver
 from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import SHIFT as _SHIFT
@@ -295,12 +295,18 @@ class LabileSimulation:
         g = self.eq.gamma
         return not np.isfinite(g) or abs(g) > self.options.max_strain
 
+    @property
+    def dim(self) -> int:
+        return self.bonds.dim
+
     def spring_forces(self) -> np.ndarray:
-        """(n_xl, 2) force vectors of the bonded springs, pN (0 at open sites)."""
+        """(n_xl, D) force vectors of the bonded springs, pN (0 at open sites)."""
         return self.eq.spring_forces()
 
     def force_magnitudes(self) -> np.ndarray:
         f = self.spring_forces()
+        if self.dim != 2:
+            return np.sqrt(np.sum(f * f, axis=1))
         return np.sqrt(f[:, 0] ** 2 + f[:, 1] ** 2)
 
     def site_positions(self, sites=None) -> np.ndarray:
@@ -310,16 +316,20 @@ class LabileSimulation:
         sites = np.arange(self.n_sites) if sites is None else np.atleast_1d(sites)
         dm = self.bonds.dof_map
         x = self.eq.x
-        nd = nodes[sites]  # (n, 2)
-        u = np.zeros(nd.shape + (2,))
-        for a in range(2):
-            dof = dm[2 * nd + a]
+        D = self.dim
+        nd = nodes[sites]  # (n, 2): the two nodes of the segment
+        u = np.zeros(nd.shape + (D,))
+        for a in range(D):
+            dof = dm[D * nd + a]
             ok = dof >= 0
             u[..., a][ok] = x[dof[ok]]
         F = self.eq.F
         pos = affine(F, ref[sites]) + w[sites, :1] * u[:, 0] + w[sites, 1:] * u[:, 1]
         # wrap in the reference frame of the sheared cell
-        Finv = np.array([[F[1, 1], -F[0, 1]], [-F[1, 0], F[0, 0]]]) / (F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0])
+        if D != 2:
+            Finv = np.linalg.inv(F)
+        else:
+            Finv = np.array([[F[1, 1], -F[0, 1]], [-F[1, 0], F[0, 0]]]) / (F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0])
         s = affine(Finv, pos)
         L = self.network.box.lengths
         s = s - np.floor(s / L) * L
@@ -386,8 +396,10 @@ class LabileSimulation:
         ph = self.schedule.phases
         return ph[self.next_phase].t if self.next_phase < len(ph) else np.inf
 
-    def _site_position(self, i: int) -> tuple[float, float]:
+    def _site_position(self, i: int) -> tuple:
         """:meth:`site_positions` of one site with scalar arithmetic (the per-event log)."""
+        if self.dim != 2:
+            return tuple(float(v) for v in self.site_positions(i)[0])
         ref, nodes, w = self._geom
         dm = self._dof_map
         x = self.eq.x
@@ -408,7 +420,13 @@ class LabileSimulation:
         return float(F[0, 0] * sx + F[0, 1] * sy), float(F[1, 0] * sx + F[1, 1] * sy)
 
     def _log(self, kind: int, site: int, f: np.ndarray) -> None:
-        px, py = self._site_position(int(site))
+        p = self._site_position(int(site))
+        if self.dim != 2:  # columns event_fields(3): f, fx, fy, fz, x, y, z
+            fv = tuple(float(c) for c in f)
+            self._events.append((self.t, self.step, kind, int(site), float(np.sqrt(sum(c * c for c in fv))),
+                                 *fv, *p))
+            return
+        px, py = p
         fx, fy = float(f[0]), float(f[1])
         self._events.append((self.t, self.step, kind, int(site), float(np.hypot(fx, fy)), fx, fy, px, py))
 
@@ -449,7 +467,7 @@ class LabileSimulation:
                                        "before": before, "after": self.spring_forces()})
         else:
             self.eq.set_bond(i, True)
-            self._log(BIND, i, np.zeros(2))
+            self._log(BIND, i, np.zeros(self.dim))
             self.n_binds += 1
             self._relax()  # zero initial force: normally no iteration at all
 
@@ -495,7 +513,7 @@ class LabileSimulation:
             # update for all breaks and one for all rebinds of the step
             self.eq.set_bonds(breaks, binds)
             for i in binds:
-                self._log(BIND, i, np.zeros(2))
+                self._log(BIND, i, np.zeros(self.dim))
             self.n_breaks += int(breaks.size)
             self.n_binds += int(binds.size)
             self._relax()
@@ -627,9 +645,10 @@ class LabileSimulation:
 
     def event_arrays(self) -> dict[str, np.ndarray]:
         rows = self._events
-        cols = list(zip(*rows)) if rows else [() for _ in EVENT_FIELDS]
+        names = event_fields(self.dim)
+        cols = list(zip(*rows)) if rows else [() for _ in names]
         out = {}
-        for name, c in zip(EVENT_FIELDS, cols):
+        for name, c in zip(names, cols):
             dt = np.int64 if name in ("step", "kind", "site") else float
             out[name] = np.array(c, dtype=dt)
         return out
@@ -680,7 +699,7 @@ def load_checkpoint(path, *, checkpoint_path=None) -> "LabileSimulation":
     sim.wall_s = float(sc["wall_s"])
     sim._last_iter, sim._last_dt = int(sc["last_iter"]), float(sc["last_dt"])
     sim._series = [tuple(row) for row in zip(*(series[k].tolist() for k in SERIES_FIELDS))]
-    sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in EVENT_FIELDS))]
+    sim._events = [tuple(row) for row in zip(*(events[k].tolist() for k in event_fields(sim.dim)))]
     sim.snapshots = snaps
     sim._loaded_at = sim.step
     sim.run_meta = run_meta

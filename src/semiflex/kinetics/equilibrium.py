@@ -1,12 +1,12 @@
 """Re-equilibration after crosslink events with a reused factorisation.
 
-After one crosslink breaks or rebinds the Hessian changes by the rank-2 term
-± k (w⊗e_x)(w⊗e_x)ᵀ ± k (w⊗e_y)(w⊗e_y)ᵀ (w: the 4 interpolation weights of the spring,
-6.2–6.7), plus — under stress control — its coupling to the boundary DOF d. Instead of
+After one crosslink breaks or rebinds the Hessian changes by the rank-D term
+± k Σ_a (w⊗e_a)(w⊗e_a)ᵀ (a = x, y and, in 3D, z; w: the 4 interpolation weights of the
+zero-rest-length spring, 6.2–6.7), plus — under stress control — its coupling to the boundary DOF d. Instead of
 assembling and factorising the Hessian again, :class:`Equilibrator` keeps one factor and
 
-* ``method="update"`` (default with CHOLMOD): applies the rank-2 change to the factor with
-  CHOLMOD's update/downdate (``Factor.update_inplace(C, subtract=…)``, C the sparse (n × 2)
+* ``method="update"`` (default with CHOLMOD): applies the rank-D change to the factor with
+  CHOLMOD's update/downdate (``Factor.update_inplace(C, subtract=…)``, C the sparse (n × D)
   columns √k·J), so the factor always represents the current linear stiffness;
 * ``method="lowrank"`` (default without scikit-sparse): leaves the factor K₀ as it was at the
   last refactorisation and solves exactly with the current stiffness K = K₀ + U S Uᵀ (U: the
@@ -68,7 +68,7 @@ __all__ = ["Equilibrator", "RelaxInfo", "METHODS", "BORDERS", "CONTROLS"]
 
 
 def _springs(ev: Evaluation) -> np.ndarray:
-    """(n_xl, 2) spring vectors r of an evaluation, μm."""
+    """(n_xl, D) spring vectors r of an evaluation, μm."""
     return ev.vectors["crosslink"][:, 0, :]
 
 
@@ -98,7 +98,7 @@ class Equilibrator:
     method, border : see the module docstring ("auto": "update" with CHOLMOD from scikit-sparse,
         else "lowrank").
     backend : linear solver (:mod:`semiflex.solve.linalg`; "auto": the best installed).
-    max_rank : ``lowrank``: refactorise when more than this many columns (2 per toggled spring)
+    max_rank : ``lowrank``: refactorise when more than this many columns (D per toggled spring)
         have accumulated.
     tol : residual tolerance relative to ``f_unit`` (pN).
     shift : regularisation ε relative to the median diagonal of the stiffness (default: the
@@ -124,18 +124,18 @@ class Equilibrator:
         if method == "update" and be != "cholmod":
             raise InputError("method 'update' needs CHOLMOD from scikit-sparse (the fast extra); "
                              "use 'lowrank', 'pcg' or 'refactor'")
-        if int(max_rank) < 2:
-            raise InputError(f"max_rank must be ≥ 2, got {max_rank}")
-        if bonds.dim != 2:
-            raise InputError("the kinetic Monte Carlo re-equilibration is planar (2D networks); labile "
-                             "crosslinks in 3D run in physical time with the overdamped dynamics "
-                             "(semiflex.dynamics.LabileField)")
+        if int(max_rank) < bonds.dim:
+            raise InputError(f"max_rank must be ≥ {bonds.dim} (the columns of one spring), got {max_rank}")
+        if bonds.central and border == "schur":
+            raise InputError("border 'schur' handles zero-rest-length springs; central crosslink springs "
+                             "(3D rods) use the bordered factor (border = 'factor')")
         self.bonds = bonds
+        self.dim = D = bonds.dim
         self.network = bonds.network
         self.Ly = float(self.network.box.Ly)
         self.control = control
         self.stress = StressControlled(bonds.model, force)  # the filter: Π = E − F·d and its gradient
-        self.F0 = np.eye(2) if F0 is None else np.array(F0, float)
+        self.F0 = np.eye(D) if F0 is None else np.array(F0, float)
         self.method = method
         self.border = border
         self.backend = be
@@ -232,29 +232,33 @@ class Equilibrator:
         return self._res
 
     def spring_forces(self) -> np.ndarray:
-        """(n_xl, 2) force vectors k·r of the bonded springs (0 for open sites), pN."""
+        """(n_xl, D) force vectors k·r of the bonded springs (0 for open sites), pN."""
         ev = self.evaluation()
         if self._f_key is not ev:
-            self._f = np.where(self.bonds.active[:, None], self.bonds.k[:, None] * _springs(ev), 0.0)
+            if self.bonds.central:  # ∂e/∂r = k (ℓ − ℓ0) n̂ (0 at open sites: k = 0 there)
+                self._f = self.bonds.model.term("crosslink").law(_springs(ev)[:, None, :], order=1)[1][:, 0, :]
+            else:
+                self._f = np.where(self.bonds.active[:, None], self.bonds.k[:, None] * _springs(ev), 0.0)
             self._f_key = ev
         return self._f
 
     # ------------------------------------------------------------------ stiffness
     def _spring_slots(self):
-        """CSR data slots of every spring's 8×8 block in the reference Hessian pattern."""
+        """CSR data slots of every spring's 4D×4D block in the reference Hessian pattern."""
         if self._slots is None:
             H = self._ref.hessian(np.zeros(self.n_u), self.F0)
             n = H.shape[0]
+            D = self.dim
             rows = np.repeat(np.arange(n), np.diff(H.indptr))
             keys = rows.astype(np.int64) * n + H.indices
             dm = self._ref.dof_map
             xl = self.bonds.reference
-            dof = dm[2 * xl.nodes[:, :, None] + np.arange(2)].reshape(-1, 8)  # (n_xl, 8), node-major
+            dof = dm[D * xl.nodes[:, :, None] + np.arange(D)].reshape(-1, 4 * D)  # (n_xl, 4D), node-major
             w = xl.weights[:, 0, :]
-            w8 = np.repeat(w, 2, axis=1)  # weight of each of the 8 DOFs
-            ax = np.tile(np.arange(2), 4)
-            r = np.repeat(dof[:, :, None], 8, axis=2)
-            c = np.repeat(dof[:, None, :], 8, axis=1)
+            w8 = np.repeat(w, D, axis=1)  # weight of each of the 4D DOFs
+            ax = np.tile(np.arange(D), 4)
+            r = np.repeat(dof[:, :, None], 4 * D, axis=2)
+            c = np.repeat(dof[:, None, :], 4 * D, axis=1)
             same_axis = (ax[:, None] == ax[None, :])[None]
             ok = (r >= 0) & (c >= 0) & same_axis
             coef = (w8[:, :, None] * w8[:, None, :]) * same_axis
@@ -267,6 +271,9 @@ class Equilibrator:
         """(K_uu CSR, b (n_u,), c): the stiffness at the current state and bond states;
         b = E_uγ/L_y, c = E_γγ/L_y² (the border of the stress-controlled Hessian)."""
         F = self.F
+        if self.bonds.central:  # the model holds the states: its own second derivatives are exact
+            H, EuF, EFF = self.bonds.model.second_derivatives(self.x, F)
+            return H, EuF[:, 1] / self.Ly, EFF[1, 1] / self.Ly**2
         H, EuF, EFF = self._ref.second_derivatives(self.x, F)
         pos, coef, indptr, indices = self._spring_slots()
         # the reference model has every spring bonded: remove the open ones
@@ -286,7 +293,7 @@ class Equilibrator:
         b = EuF[:, 1] / self.Ly
         if np.any(dv != 0):
             xl = en.reference
-            rows = self._ref.dof_map[2 * xl.nodes]  # x-DOF of the 4 nodes, (n_xl, 4)
+            rows = self._ref.dof_map[self.dim * xl.nodes]  # x-DOF of the 4 nodes, (n_xl, 4)
             vals = en.k[:, None] * xl.weights[:, 0, :] * dv[:, None]
             ok = rows >= 0
             b = b + np.bincount(rows[ok], weights=vals[ok], minlength=b.size)
@@ -313,14 +320,14 @@ class Equilibrator:
         self.n_refactor += 1
 
     def _columns(self, i: int) -> tuple[sp.csc_matrix, np.ndarray, float]:
-        """√k·J of spring i in the factored space ((n × 2) sparse), with its border part."""
+        """√k·J of spring i in the factored space ((n × D) sparse), with its border part."""
         idx, w = self.bonds.jacobian(i)
         k = float(self.bonds.k[i])
         sk = np.sqrt(k)
         dv = float(self.bonds.r0[i, 1]) / self.Ly
         n = self.n_u + (1 if (self.bordered and self.border == "factor") else 0)
         rows, vals = [], []
-        for a in range(2):  # column a: the a-components of the 4 nodes (distinct DOFs)
+        for a in range(self.dim):  # column a: the a-components of the 4 nodes (distinct DOFs)
             m = idx[a] >= 0
             r, v = idx[a][m], sk * w[m]
             if a == 0 and self.bordered and self.border == "factor" and dv != 0.0:
@@ -328,8 +335,8 @@ class Equilibrator:
             o = np.argsort(r)
             rows.append(r[o])
             vals.append(v[o])
-        ptr = np.array([0, rows[0].size, rows[0].size + rows[1].size])
-        C = sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, 2))
+        ptr = np.concatenate([[0], np.cumsum([r.size for r in rows])])
+        C = sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, self.dim))
         bx = np.zeros(0)
         if self.bordered and self.border == "schur" and dv != 0.0:
             m = idx[0] >= 0
@@ -337,7 +344,7 @@ class Equilibrator:
         return C, bx, k
 
     def _columns_many(self, sites) -> sp.csc_matrix:
-        """The columns √k·J of several springs side by side, (n × 2m) sparse, for one
+        """The columns √k·J of several springs side by side, (n × Dm) sparse, for one
         multiple-rank update of the bordered factor (``border="factor"``)."""
         en = self.bonds
         sites = np.asarray(sites, np.int64)
@@ -348,9 +355,10 @@ class Equilibrator:
         dv = np.asarray(en.r0[sites, 1], float) / self.Ly
         n = self.n_u + 1
         rows, vals, counts = [], [], []
+        D = self.dim
         for j in range(sites.size):
-            for a in range(2):
-                idx = dm[2 * nodes[j] + a]
+            for a in range(D):
+                idx = dm[D * nodes[j] + a]
                 m = idx >= 0
                 r, v = idx[m], sk[j] * w[j][m]
                 if a == 0 and dv[j] != 0.0:
@@ -360,7 +368,7 @@ class Equilibrator:
                 vals.append(v[o])
                 counts.append(r.size)
         ptr = np.concatenate([[0], np.cumsum(counts)])
-        return sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, 2 * sites.size))
+        return sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, D * sites.size))
 
     # ------------------------------------------------------------------ bond changes
     def _zero_force_r0(self, i: int) -> None:
@@ -369,7 +377,13 @@ class Equilibrator:
         r = _springs(self.evaluation())
         F = self.F
         # r = F r0 + W u → choose r0 with r = 0 (keeps the spring's own geometric term)
+        if en.central:  # the rest length it has now
+            en.set(i, r0=float(np.sqrt(r[i] @ r[i])))
+            return
         r0 = en.r0[i]
+        if self.dim != 2:
+            en.set(i, r0=np.linalg.solve(F, F @ r0 - r[i]))
+            return
         wx = r[i, 0] - (F[0, 0] * r0[0] + F[0, 1] * r0[1])
         wy = r[i, 1] - (F[1, 0] * r0[0] + F[1, 1] * r0[1])
         det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
@@ -382,6 +396,10 @@ class Equilibrator:
         ev = self._eval
         if ev is None:
             return
+        if en.central:
+            if not bonded:  # rebound at its current length: no energy, no force; r is geometric
+                self._eval = self._central_broken(ev, i)
+            return
         if bonded:
             r = _springs(ev).copy()
             r[i] = 0.0
@@ -393,7 +411,8 @@ class Equilibrator:
         k = float(en.k[i])
         idx, w = en.jacobian(i)
         grad = ev.grad.copy()
-        for a in range(2):
+        D = self.dim
+        for a in range(D):
             m = idx[a] >= 0
             grad[idx[a][m]] -= k * r[a] * w[m]
         e = 0.5 * k * float(r @ r)
@@ -401,10 +420,77 @@ class Equilibrator:
         parts["crosslink"] -= e
         gF = ev.gradient_F.copy()
         r0 = en.r0[i]
-        for a in range(2):
-            for b in range(2):
+        for a in range(D):
+            for b in range(D):
                 gF[a, b] -= k * float(r[a]) * float(r0[b])
         self._eval = Evaluation(ev.energy - e, parts, grad, gF, ev.vectors)
+
+    def _central_columns(self, i: int) -> list:
+        """The stiffness of central spring i at the current state (bonded, with its current k
+        and ℓ0) as signed blocks of columns in the factored space: K_i = J_extᵀ K_loc J_ext with
+        K_loc = k n̂n̂ᵀ + k (1 − ℓ0/ℓ)(I − n̂n̂ᵀ) (HookeanStretch), J_ext the Jacobian of r in
+        (u, d) (∂r/∂d = e_x d0_y/L_y under stress control). Returns [(C (n × m), ±1), ...]: the
+        columns √|λ| J_extᵀ v of the eigenpairs λ, v of K_loc, grouped by the sign of λ."""
+        en = self.bonds
+        D = self.dim
+        r = _springs(self.evaluation())[i]
+        ell = float(np.sqrt(r @ r))
+        k = float(en.model.term("crosslink").spring_constant[i])
+        if k == 0.0 or not ell > 0:
+            return []
+        nh = r / ell
+        a = k * (1.0 - float(en.r0[i]) / ell)
+        # orthonormal directions: n̂ and D − 1 perpendicular ones
+        basis = np.linalg.svd(nh[None, :])[2]  # rows: n̂ (up to sign), then an orthonormal complement
+        lam = np.array([k] + [a] * (D - 1))
+        idx, w = en.jacobian(i)
+        dv = float(en.d0[i, 1]) / self.Ly
+        border = self.bordered and self.border == "factor"
+        n = self.n_u + (1 if border else 0)
+        out = []
+        for sgn in (1.0, -1.0):
+            cols = [j for j in range(D) if lam[j] * sgn > 0]
+            if not cols:
+                continue
+            rows, vals = [], []
+            for j in cols:
+                v = basis[j]
+                sq = np.sqrt(abs(lam[j]))
+                rr, vv = [], []
+                for c in range(D):
+                    m = idx[c] >= 0
+                    rr.append(idx[c][m])
+                    vv.append(sq * v[c] * w[m])
+                if border and dv != 0.0:
+                    rr.append(np.array([self.n_u]))
+                    vv.append(np.array([sq * v[0] * dv]))
+                rj, vj = np.concatenate(rr), np.concatenate(vv)
+                o = np.argsort(rj)
+                rows.append(rj[o])
+                vals.append(vj[o])
+            ptr = np.concatenate([[0], np.cumsum([x.size for x in rows])])
+            out.append((sp.csc_matrix((np.concatenate(vals), np.concatenate(rows), ptr), shape=(n, len(cols))), sgn))
+        return out
+
+    def _central_broken(self, ev: Evaluation, i: int) -> Evaluation:
+        """``ev`` without the energy and forces of central spring i (broken just now)."""
+        en = self.bonds
+        r = _springs(ev)[i]
+        ell = float(np.sqrt(r @ r))
+        l0 = float(en.r0[i])
+        k = float(en.k[i]) * l0 / l0  # μ/ℓ0 with μ = k ℓ0: the law's arithmetic (CentralCrosslinkSpring)
+        ext = ell - l0
+        e = 0.5 * k * ext * ext
+        g = (k * ext / ell) * r  # ∂e/∂r
+        idx, w = en.jacobian(i)
+        grad = ev.grad.copy()
+        for a in range(self.dim):
+            m = idx[a] >= 0
+            grad[idx[a][m]] -= g[a] * w[m]
+        parts = dict(ev.parts)
+        parts["crosslink"] -= e
+        gF = ev.gradient_F - np.outer(g, en.d0[i])
+        return Evaluation(ev.energy - e, parts, grad, gF, ev.vectors)
 
     def set_bond(self, i: int, bonded: bool) -> None:
         """Break (``bonded=False``) or rebind site i. A rebound spring gets zero force at the
@@ -417,6 +503,22 @@ class Equilibrator:
             self._zero_force_r0(i)
         if not self._have_factor:
             en.set(i, active=bool(bonded))  # the next refactorisation sees the new state
+        elif en.central:
+            if not bonded:
+                blocks = self._central_columns(i)  # the stiffness it had while bonded
+            en.set(i, active=bool(bonded))
+            if bonded:
+                blocks = self._central_columns(i)
+            for C, s in blocks:
+                sign = s * (1.0 if bonded else -1.0)
+                if self.method == "update":
+                    self._update_factor(C, subtract=sign < 0)
+                elif self.method == "pcg":
+                    self._pending.append((C, sign))
+                elif self.method == "lowrank":
+                    self._add_lowrank(C, sign)
+                else:
+                    self._have_factor = False
         else:
             if not bonded:
                 C, bx, k = self._columns(i)  # with the r0 it had while bonded
@@ -443,13 +545,13 @@ class Equilibrator:
     def set_bonds(self, off, on) -> None:
         """Break the sites ``off``, then rebind the sites ``on`` (the same states, r0 and
         cached evaluation as :meth:`set_bond` one site at a time), with one multiple-rank
-        factor update per kind instead of one rank-2 update per site (``method="update"``,
+        factor update per kind instead of one rank-D update per site (``method="update"``,
         bordered factor or strain control; otherwise one site at a time)."""
         en = self.bonds
         off = [int(i) for i in dict.fromkeys(int(j) for j in off) if en.active[int(i)]]
         on = [int(i) for i in dict.fromkeys(int(j) for j in on) if not en.active[int(i)]]
         batch = (self._have_factor and self.method == "update" and self.bordered and self.border == "factor"
-                 and len(off) + len(on) > 1)
+                 and len(off) + len(on) > 1 and not en.central)
         if not batch:
             for i in off:
                 self.set_bond(i, False)
@@ -490,7 +592,7 @@ class Equilibrator:
 
     # ------------------------------------------------------------------ solves
     def _add_lowrank(self, C: sp.csc_matrix, sign: float) -> None:
-        """``lowrank``: append the columns C (n × 2, sparse) with sign ±1 to K = K₀ + U S Uᵀ —
+        """``lowrank``: append the columns C (n × D, sparse) with sign ±1 to K = K₀ + U S Uᵀ —
         Z gains K₀⁻¹C (one solve with two right-hand sides), the capacitance S + UᵀZ a border.
         U is kept as padded (row, value) arrays (≤ 5 entries per column), Z and the capacitance
         in arrays grown by doubling. Past ``max_rank`` columns the factor is dropped

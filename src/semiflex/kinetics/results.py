@@ -14,15 +14,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from semiflex.jsonio import default
 
-__all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "SERIES_UNITS", "EVENT_UNITS", "RESULT_FORMAT",
+__all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "EVENT_FIELDS_3D", "event_fields", "SERIES_UNITS", "EVENT_UNITS", "RESULT_FORMAT",
            "RESULT_VERSION"]
 
 # columns of the recorded time series (one row per sample)
 SERIES_FIELDS = ("t", "step", "events", "gamma", "displacement", "force", "control", "n_bonded",
                  "n_original", "E_stretch", "E_bend", "E_crosslink", "work", "residual",
                  "iterations", "dt")
-# columns of the event log (one row per unbinding / rebinding event)
+# columns of the event log (one row per unbinding / rebinding event): the spring force |f|
+# and its components, and the position of the site; of a 3D network: EVENT_FIELDS_3D
 EVENT_FIELDS = ("t", "step", "kind", "site", "f", "fx", "fy", "x", "y")
+EVENT_FIELDS_3D = ("t", "step", "kind", "site", "f", "fx", "fy", "fz", "x", "y", "z")
+
+
+def event_fields(dim: int) -> tuple:
+    """The event-log columns of a ``dim``-dimensional network (2 or 3)."""
+    return EVENT_FIELDS_3D if dim == 3 else EVENT_FIELDS
+
 
 #: unit of every column, written as the ``unit`` attribute of its dataset (UDUNITS-style
 #: strings, "1" for dimensionless numbers and counts; simulation time is in units of 1/p_off,
@@ -34,7 +42,7 @@ SERIES_UNITS = {"t": "1/p_off", "step": "1", "events": "1", "gamma": "1", "displ
                 "E_stretch": "pN um", "E_bend": "pN um", "E_crosslink": "pN um", "work": "pN um",
                 "residual": "pN", "iterations": "1", "dt": "1/p_off"}
 EVENT_UNITS = {"t": "1/p_off", "step": "1", "kind": "1", "site": "1", "f": "pN", "fx": "pN", "fy": "pN",
-               "x": "um", "y": "um"}
+               "fz": "pN", "x": "um", "y": "um", "z": "um"}
 #: the series columns stored as H5MD observables (t and step are their shared time and step)
 OBSERVABLES = tuple(k for k in SERIES_FIELDS if k not in ("t", "step"))
 
@@ -83,7 +91,7 @@ class KineticResult:
         box = sim.network.box
         return cls(series=ser, events=ev, snapshots=snaps, kinetics=sim.kinetics.to_dict(),
                    schedule=sim.schedule.to_dict(), options=sim.options.to_dict(),
-                   n_sites=sim.n_sites, n_filaments=sim.network.n_filaments, box=(box.Lx, box.Ly),
+                   n_sites=sim.n_sites, n_filaments=sim.network.n_filaments, box=tuple(float(v) for v in box.lengths),
                    seed=sim.seed, steps=sim.step, n_breaks=sim.n_breaks, n_binds=sim.n_binds,
                    t_final=sim.t, wall_s=sim.wall_s, n_unconverged=sim.n_unconverged,
                    max_residual=sim.max_residual, n_refactor=sim.eq.n_refactor,
@@ -283,7 +291,8 @@ def load_result(path) -> KineticResult:
                 bad(f"format_version {shown}: this semiflex reads versions 0–{RESULT_VERSION}")
             meta = json.loads(f.attrs["meta"])
             cols = {"series": _read_series(f, int(version), path, bad) if version >= 2 else None}
-            for gname, names in (("series", SERIES_FIELDS), ("events", EVENT_FIELDS)):
+            ev_names = EVENT_FIELDS_3D if set(f["events"]) == set(EVENT_FIELDS_3D) else EVENT_FIELDS
+            for gname, names in (("series", SERIES_FIELDS), ("events", ev_names)):
                 if cols.get(gname) is None:
                     if set(f[gname]) != set(names):
                         bad(f"group {gname}: columns {sorted(f[gname])}, expected {list(names)}")
@@ -312,7 +321,9 @@ def load_result(path) -> KineticResult:
         v = meta[k]
         if not isinstance(v, t) or (t is not bool and isinstance(v, bool)):  # True is no count
             bad(f"attribute meta.{k} must be {getattr(t, '__name__', t)}, got {type(v).__name__}")
-    if len(meta["box"]) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in meta["box"]):
-        bad(f"attribute meta.box must be [Lx, Ly], got {meta['box']!r}")
+    dim = 3 if ev_names is EVENT_FIELDS_3D else 2  # the event columns say the dimension; the box agrees
+    if len(meta["box"]) != dim or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in meta["box"]):
+        bad(f"attribute meta.box must be [Lx, Ly{', Lz' if dim == 3 else ''}] (the events have {dim}D columns), "
+            f"got {meta['box']!r}")
     meta["box"] = tuple(meta["box"])
     return KineticResult(series=cols["series"], events=cols["events"], snapshots=tuple(snaps), **meta, **arrays)

@@ -24,10 +24,17 @@ __all__ = ["BreakAutocorrelation", "PairDistribution", "ForceChangeField", "brea
 
 
 def breaks(rec) -> dict[str, np.ndarray]:
-    """The unbinding events of a record: {t, step, site, f, x, y} arrays."""
+    """The unbinding events of a record: {t, step, site, f, fx, fy, x, y} arrays (and fz, z
+    of a 3D run)."""
     ev = rec.events
     sel = ev["kind"] == -1
-    return {k: np.asarray(ev[k])[sel] for k in ("t", "step", "site", "f", "fx", "fy", "x", "y")}
+    return {k: np.asarray(ev[k])[sel] for k in ev if k != "kind"}
+
+
+def _planar(box, what: str) -> None:
+    """The spatial statistics are planar (annuli, the xy Lees–Edwards image): refuse a 3D run."""
+    if len(box) != 2:
+        raise InputError(f"{what} is planar (2D runs); this run is {len(box)}D")
 
 
 @dataclass(frozen=True)
@@ -148,6 +155,7 @@ def pair_distribution(rec, *, window: int = 300, r_max: float | None = None, n_b
     rebinds and breaks again within the window), which otherwise pile up at r ≈ 0.
     ``site_positions`` (n_sites, 2): also compute ``g_sites``, the same normalised pair
     density of *all* sites (what breaks at random sites would give)."""
+    _planar(rec.box, "pair_distribution")
     b = breaks(rec)
     t = b["t"]
     sel = np.ones(t.size, bool) if t_range is None else (t >= t_range[0]) & (t <= t_range[1])
@@ -229,7 +237,8 @@ def force_change_field(snapshot: dict, positions: np.ndarray, box, gamma: float 
     for s in sites:
         df[s] = 0.0  # the broken one: its own change is −f (shown separately)
     pos = np.asarray(positions, float)
-    L = np.array([box.Lx, box.Ly]) if hasattr(box, "Lx") else np.asarray(box, float)
+    L = np.asarray(box.lengths if hasattr(box, "lengths") else box, float)
+    _planar(L, "force_change_field")
     d = _min_image(pos - pos[sites[0]], gamma, L)
     dist = np.hypot(d[:, 0], d[:, 1])
     mag = np.hypot(df[:, 0], df[:, 1])
