@@ -24,6 +24,12 @@ When the entropic network strain-locks the sweep ends (``stop_reason``) and the 
 it reached (``gamma_reached``, ``K_reached``) is the strain-locking point γ*; the entropic sweep
 halves its steps down to 1e-7 (the package default stops at 1e-4) to approach it closely.
 
+The study ``stiffening`` now has this script's comparison (series "matched Hookean", claim
+stiff_d) and its strain-locking point over five seeds per density (series "… to locking", the
+stiffen task's ``lock`` option, claims stiff_e and stiff_f; docs/nonlinear.md); what is left here
+is the single-network table of docs/results_entropic.md, ``--transverse-modes 2`` and the
+two-way tangent modulus.
+
     python benchmarks/entropic_stiffening.py [--box 10] [--L-over-lc 8] [--dense-box 5]
         [--dense-L-over-lc 10] [--min-spacing 0.05] [--seed 1] [--gamma-max 0.3] [--steps 15]
         [--transverse-modes 1] [--out-png docs/figures/entropic_stiffening.png]

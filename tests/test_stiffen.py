@@ -361,3 +361,62 @@ def test_rotated_springs_and_fcc_finite_strain():
     assert c3.sigma_zz is not None and c3.sigma_zz[0] == pytest.approx(per_site[2, 2].real, rel=1e-9)
     K3 = _bond_sum_stress(nn, 0.3 + 1e-30j, SP.mu, 0.25)[0, 1].imag / 2e-30
     assert c3.K[0] == pytest.approx(K3, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_stiffen_lock_makes_the_end_of_the_branch_a_result():
+    """Task option ``lock``: a dense entropic network whose continuation ends before max_strain
+    (strain locking: no equilibrium beyond γ*, steps down to 1e-7) is a result, γ* = gamma_end
+    beyond the last recorded strain with K there far above the recorded ones; without ``lock``
+    the same sweep is a failed run; a sweep that gets to max_strain has locked = 0 and
+    gamma_end = max_strain. ``lock`` with ``symmetric`` is refused."""
+    from semiflex.errors import ConvergenceError, InputError
+    from semiflex.study_tasks import TASKS
+
+    doc = {"seed": 1, "box": {"W": 3.5}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
+           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 10.0}}],
+           "discretization": {"interior_nodes": 0, "max_segment_lb": 0}, "crosslinks": {"min_spacing": 0.05}}
+    spec = spec_from_dict(doc)
+    net, rep = build_network(spec)
+    t = TASKS["stiffen"]
+    opts = {"law": "entropic", "max_strain": 0.1, "points": 2}  # locks at γ* ≈ 0.057 (measured)
+    m = t.run(net, rep.to_dict(), spec, t.parse_options({**opts, "lock": True}))
+    assert m["locked"] == 1.0 and m["gammas"][-1] < m["gamma_end"] < 0.1
+    assert m["K_reached_over_G0"] > 100 * max(m["K_over_G0"]) and "no stable equilibrium" in m["stop_reason"]
+    with pytest.raises(ConvergenceError, match="the branch ends"):
+        t.run(net, rep.to_dict(), spec, t.parse_options(opts))
+    h = t.run(net, rep.to_dict(), spec, t.parse_options({"max_strain": 0.05, "points": 2, "lock": True}))
+    assert h["locked"] == 0.0 and h["gamma_end"] == pytest.approx(0.05, rel=1e-12)
+    with pytest.raises(InputError, match="symmetric = false"):
+        t.run(net, rep.to_dict(), spec, t.parse_options({**opts, "lock": True, "symmetric": True}))
+
+
+def test_stiffen_lock_reports_where_the_branch_ended(tiny, monkeypatch):
+    """The plumbing of ``lock`` (fast; the real strain-locking sweep is the slow test above): a
+    sweep whose branch ends is a result with γ* and K there; another early stop (a solver
+    failure) is still a failed run."""
+    import dataclasses
+
+    from semiflex.errors import ConvergenceError
+    from semiflex.protocols import stiffen
+    from semiflex.study_tasks import TASKS
+
+    real = stiffen.strain_stiffening
+    ends = {"reason": "no stable equilibrium found beyond γ = 0.0512 (...): the branch ends"}
+
+    def ended(model, grid, **kw):
+        assert kw.get("min_step") == 1e-7  # lock approaches γ* closely
+        c = real(model, grid[:1])
+        return dataclasses.replace(c, converged=False, stop_reason=ends["reason"], gamma_reached=0.0512,
+                                   K_reached=7.0 * c.G0)
+
+    monkeypatch.setattr(stiffen, "strain_stiffening", ended)
+    t = TASKS["stiffen"]
+    spec = None
+    net = tiny.network
+    m = t.run(net, {"l_c": 0.1}, spec, t.parse_options({"max_strain": 0.1, "points": 2, "lock": True}))
+    assert (m["locked"], m["gamma_end"], len(m["gammas"])) == (1.0, 0.0512, 1)
+    assert m["K_reached_over_G0"] == pytest.approx(7.0, rel=1e-12)
+    ends["reason"] = "Newton did not converge"
+    with pytest.raises(ConvergenceError, match="Newton did not converge"):
+        t.run(net, {"l_c": 0.1}, spec, t.parse_options({"max_strain": 0.1, "points": 2, "lock": True}))

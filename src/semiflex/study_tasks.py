@@ -363,8 +363,13 @@ def _stiffen_curves(net, opts: dict) -> dict:
     else:
         model = EnergyModel(net)
     grid = stiffen.strain_grid(opts["max_strain"], opts["points"], opts["spacing"])
-    c = stiffen.strain_stiffening(model, grid, keep_states=opts["critical"])
-    if not c.converged:
+    if opts["lock"] and (opts["symmetric"] or opts["critical"]):
+        raise InputError("stiffen option lock (the sweep may end at strain locking) goes with symmetric = false "
+                         "and critical = false")
+    kw = {"min_step": LOCK_MIN_STEP} if opts["lock"] else {}
+    c = stiffen.strain_stiffening(model, grid, keep_states=opts["critical"], **kw)
+    locked = not c.converged
+    if locked and not (opts["lock"] and c.gamma.size and c.stop_reason.startswith(_BRANCH_ENDS)):
         raise ConvergenceError(f"the sweep ended at γ = {c.gamma[-1] if c.gamma.size else 0:.4g}: {c.stop_reason}")
     ratio = c.sigma_yy / np.where(c.sigma != 0, c.sigma, np.nan)
     if opts["symmetric"]:
@@ -380,6 +385,9 @@ def _stiffen_curves(net, opts: dict) -> dict:
            "K_end_over_G0": float(c.K[-1] / c.G0), "normal_ratio_end": float(ratio[-1]),
            "z": connectivity(net), "n_dof": model.n_free, "substeps": c.substeps, "snaps": c.snaps,
            "sweep_wall_s": c.wall_s}
+    if opts["lock"]:  # where the branch ended: γ* and K there (max_strain if it did not)
+        out.update(locked=float(locked), gamma_end=float(c.gamma_reached if locked else c.gamma[-1]),
+                   K_reached_over_G0=float((c.K_reached if locked else c.K[-1]) / c.G0), stop_reason=c.stop_reason)
     if opts["critical"]:
         try:
             cs = stiffen.critical_strain(model, c)
@@ -401,7 +409,11 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     ``normal_ratio`` (σ_yy/σ_xy, its even part with ``symmetric``; > 0: the network pulls the
     plates together), ``stretch_share_K``; scalars G0, z (crosslink connectivity,
     :mod:`semiflex.analysis.connectivity`), γ_c, f. A sweep that ends before ``max_strain`` is a
-    failed run (ConvergenceError with the reason): its curve would not be comparable."""
+    failed run (ConvergenceError with the reason): its curve would not be comparable; with
+    ``lock`` the end of the branch (no equilibrium beyond it with steps down to 1e-7: strain
+    locking, where an entropic span reaches full extension, or a fold) is a result: ``locked``
+    (1.0 or 0.0), ``gamma_end`` (γ*, the last equilibrium; max_strain if the sweep got there),
+    ``K_reached_over_G0`` (K there) and the points recorded before it."""
     out = _stiffen_curves(net, opts)
     out.update(L_over_lambda=L_over_lambda(net, rep["l_c"]), l_c=rep["l_c"])
     return out
@@ -478,6 +490,14 @@ class StiffenOptions(Table):
     law: Literal["hookean", "entropic", "matched_hookean"] = Field(
         "hookean", description="stretching law: Hookean μ; the entropic force–extension (2.16) of each span "
                                "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0)")
+    lock: bool = Field(False, description="the end of the branch before max_strain (strain locking) is a result: "
+                                          "γ* = gamma_end, not a failed run (steps down to 1e-7)")
+
+
+#: the smallest continuation step of a ``lock`` sweep (it approaches the strain-locking point)
+LOCK_MIN_STEP = 1e-7
+#: how strain_stiffening says that its branch ended (not a solver failure)
+_BRANCH_ENDS = "no stable equilibrium found beyond"
 
 
 class NoOptions(Table):
