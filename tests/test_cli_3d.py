@@ -221,22 +221,56 @@ def test_lattice_configuration_errors(text, match):
         build_from_spec(spec_from_dict(tomllib.loads(text)))
 
 
-def test_creep_and_labile_rheology_refuse_a_3d_configuration(tmp_path, capsys):
-    """The kinetics are planar so far: a valid [creep] file, or a [rheology] with labile
-    crosslinks ([rheology.kinetics]), with a 3D box is refused before anything runs or is written."""
+CREEP3D = """
+seed = 3
+dim = 3
+[box]
+W = 2.0
+[rods]
+capture = 0.06
+[[species]]
+name = "rod"
+mu = 1.0
+l_b = 0.05
+lengths = { kind = "mono", L = 2.0 }
+density = { L_over_lc = 6.0 }
+[crosslinks]
+mode = "spring"
+k = 50.0
+[discretization]
+max_segment = 0.25
+[creep]
+force = 0.3
+force_definition = "boundary"
+t_release = 1.0
+t_end = 2.0
+[creep.kinetics]
+p_off = 0.2
+p_on = 0.8
+delta = 0.05
+"""
+
+
+def test_creep_of_3d_rods_and_labile_rheology_refuses_3d(tmp_path, capsys):
+    """`semiflex creep` runs a 3D rod network with labile central-spring crosslinks (the
+    kinetic Monte Carlo is D-generic; a few steps here) and writes its checkpoint; labile
+    rheology is planar so far and refuses a 3D configuration before anything is written."""
+    import json
     from pathlib import Path
 
+    cfg = _write(tmp_path, "c3.toml", CREEP3D)
+    capsys.readouterr()
+    assert main(["creep", str(cfg), "--json", "--max-steps", "3", "--results", str(tmp_path / "res")]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["events"] >= 3 and Path(out["checkpoint"]).is_file()
     ex = Path(__file__).parent.parent / "examples"
     rheo = (ex / "rheology.toml").read_text(encoding="utf-8").replace('mode = "pin"', 'mode = "spring"\nk = 10.0\n[discretization]\nmax_segment = 0.1')
-    for name, cmd, text, says in (
-            ("creep.toml", "creep", (ex / "creep.toml").read_text(encoding="utf-8"), "planar networks only"),
-            ("rheology.toml", "rheology", rheo + "\n[rheology.kinetics]\nk_off = 1.0\n", "random planar network")):
-        cfg = _write(tmp_path, name, text.replace("[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1))
-        capsys.readouterr()
-        assert main([cmd, str(cfg), "--json"]) == 2
-        err = capsys.readouterr().err
-        assert says in err and "3D" in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["creep.toml", "rheology.toml"]
+    rc = _write(tmp_path, "rheology.toml", (rheo + "\n[rheology.kinetics]\nk_off = 1.0\n").replace(
+        "[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1))
+    assert main(["rheology", str(rc), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "random planar network" in err and "3D" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c3.toml", "res", "rheology.toml"]
 
 
 RHEO = """

@@ -239,23 +239,13 @@ def _build(spec, path, progress=None):
         raise (exc if str(path) in str(exc) else InputError(f"{path}: {exc}")) from None
 
 
-def _planar(net_or_spec, command: str) -> None:
-    """InputError unless ``net_or_spec`` (a network, or a configuration's spec) is planar: the
-    commands whose physics is 2D only so far."""
-    if net_or_spec.box.dim != 2:
-        raise InputError(f"`semiflex {command}` handles planar networks only so far; this one is "
-                         f"{net_or_spec.box.dim}D (3D: generate, show, shear, stiffen, analyze, converge, task, "
-                         f"and rheology with permanent crosslinks)")
-
-
-def _random_planar_spec(spec, command: str) -> None:
-    """InputError unless ``spec`` describes a random planar network (creep, rheology and the mesh
-    refinement of converge: a [lattice] has its own mesh and no placed filaments)."""
+def _random_spec(spec, command: str) -> None:
+    """InputError unless ``spec`` describes a random network, planar or of 3D rods (creep: a
+    [lattice] has no labile crosslinks)."""
     from semiflex.generate import NetworkSpec
 
     if not isinstance(spec, NetworkSpec):
         raise InputError(f"`semiflex {command}` needs a random network configuration, not a [lattice]")
-    _planar(spec, command)
 
 
 def _check_ranges(net, rep: dict, p) -> None:
@@ -876,7 +866,7 @@ def cmd_creep(args) -> int:
     import dataclasses
 
     spec, cfg, doc = load_creep_config(args.config)  # validated before anything is written
-    _random_planar_spec(spec, "creep")
+    _random_spec(spec, "creep")  # planar, or 3D rods joined by central springs
     if args.force is not None:
         cfg = dataclasses.replace(cfg, force=args.force)  # checked like the config's force
     ckpt = _creep_checkpoint(args)
