@@ -154,6 +154,7 @@ class Equilibrator:
         self._slots = None
         self._factor = UpdatableFactor(be, ordering)
         self._have_factor = False
+        self._tau = 0.0  # the shift ladder's last rung (refactor starts from it ÷ shrink)
         self._eval: Evaluation | None = None
         self._pending = []  # pcg: low-rank corrections since the last factorisation
         self._lr = None  # lowrank: (U sparse (n × r), signs (r,), Z = K₀⁻¹U (n × r), capacitance S + UᵀZ)
@@ -306,11 +307,12 @@ class Equilibrator:
         A = bordered(H, b, c) if (self.bordered and self.border == "factor") else H
         eps = self.shift_rel * _la.SHIFT.typical(A)
         try:
-            # an indefinite (buckled) geometric stiffness climbs the shift policy's ladder
-            _, self._eps = _la.SHIFT.escalate(lambda t: self._factor.factor(A, max(t, eps)), A)
+            # an indefinite (buckled) geometric stiffness climbs the shift policy's ladder, from
+            # the last refactorisation's rung ÷ shrink (0 after a reset: a resumed run is the same)
+            _, self._tau = _la.SHIFT.escalate(lambda t: self._factor.factor(A, max(t, eps)), A, tau=self._tau)
         except NotPositiveDefinite:
             raise ConvergenceError("could not factorise the stiffness even with a large shift") from None
-        self._eps = max(self._eps, eps)
+        self._eps = max(self._tau, eps)
         self._K = A
         self._b, self._c = b, c
         self._pending = []
@@ -589,6 +591,7 @@ class Equilibrator:
         engine's refactorisation boundaries so that a resumed run is bit-identical)."""
         self._eval = None
         self._have_factor = False
+        self._tau = 0.0
 
     # ------------------------------------------------------------------ solves
     def _add_lowrank(self, C: sp.csc_matrix, sign: float) -> None:
