@@ -251,10 +251,11 @@ delta = 0.05
 """
 
 
-def test_creep_of_3d_rods_and_labile_rheology_refuses_3d(tmp_path, capsys):
+def test_creep_of_3d_rods_and_labile_rheology_refuses_a_lattice(tmp_path, capsys):
     """`semiflex creep` runs a 3D rod network with labile central-spring crosslinks (the
     kinetic Monte Carlo is D-generic; a few steps here) and writes its checkpoint; labile
-    rheology is planar so far and refuses a 3D configuration before anything is written."""
+    rheology takes random networks, planar or 3D, and refuses a [lattice] before anything is
+    written."""
     import json
     from pathlib import Path
 
@@ -263,13 +264,10 @@ def test_creep_of_3d_rods_and_labile_rheology_refuses_3d(tmp_path, capsys):
     assert main(["creep", str(cfg), "--json", "--max-steps", "3", "--results", str(tmp_path / "res")]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["events"] >= 3 and Path(out["checkpoint"]).is_file()
-    ex = Path(__file__).parent.parent / "examples"
-    rheo = (ex / "rheology.toml").read_text(encoding="utf-8").replace('mode = "pin"', 'mode = "spring"\nk = 10.0\n[discretization]\nmax_segment = 0.1')
-    rc = _write(tmp_path, "rheology.toml", (rheo + "\n[rheology.kinetics]\nk_off = 1.0\n").replace(
-        "[box]", "dim = 3\n[rods]\ncapture = 0.2\n[box]", 1))
+    rc = _write(tmp_path, "rheology.toml", FCC.format(p=0.8) + RHEO + "[rheology.kinetics]\nk_off = 1.0\n")
     assert main(["rheology", str(rc), "--json"]) == 2
     err = capsys.readouterr().err
-    assert "random planar network" in err and "3D" in err, err
+    assert "need a random network" in err and "[lattice]" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c3.toml", "res", "rheology.toml"]
 
 

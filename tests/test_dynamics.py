@@ -419,3 +419,30 @@ def test_labile_field_with_central_springs_uses_their_force_and_rebinds_at_zero_
     ev = m.with_terms(b.model.terms).evaluate(x, simple_shear(gamma, 3))
     assert ev.parts["crosslink"] == pytest.approx(
         0.5 * float(np.sum(np.where(b.active, b.k * (ell - b.r0) ** 2, 0.0))), rel=1e-12)
+
+
+def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
+    """Labile central springs in an oscillation (3D rods; the rheology protocol accepts them
+    now): with every site bonded and rates far below the drive (no event in the run), the
+    labile field's G′, G″ are the permanent network's, cycle for cycle."""
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+    from semiflex.kinetics.bell import Kinetics
+
+    doc = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
+           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
+                        "density": {"L_over_lc": 6.0}}],
+           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
+    net = build_from_spec(spec_from_dict(doc))[0]
+    m = EnergyModel(net)
+    D = drag_matrix(m, Drag.slender_body())
+    lab = LabileField.unloaded(m, Kinetics(p_off=1e-9, p_on=1e-3), np.random.default_rng(1))
+    assert lab.bonds.central and lab.bonds.active.all()
+    # the same cycles measured: a fixed 2-cycle transient for both (the permanent field's
+    # tolerance set so that it ends the transient at the first chance, as the stochastic rule does)
+    o_lab = oscillate(lab, D, 10.0, 1e-3, steps_per_cycle=32, measure_cycles=1, min_transient=2, max_cycles=4)
+    o_per = oscillate(PermanentField(m), D, 10.0, 1e-3, steps_per_cycle=32, measure_cycles=1, min_transient=2,
+                      max_cycles=4, transient_tol=1e9)
+    assert o_lab.n_events == 0 and lab.bonds.active.all()
+    assert o_lab.G_storage == pytest.approx(o_per.G_storage, rel=1e-9)
+    assert o_lab.G_loss == pytest.approx(o_per.G_loss, rel=1e-9)

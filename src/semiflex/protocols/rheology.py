@@ -160,7 +160,7 @@ def load_rheology_config(path):
     """(spec, RheologyConfig) from a TOML file with network tables and [rheology]: the spec is a
     NetworkSpec (planar or 3D) or a LatticeSpec (:func:`semiflex.generate.build_from_spec`).
     Permanent crosslinks work in any of them; labile ones ([rheology.kinetics]) need a random
-    planar spring network (the kinetics is 2D so far)."""
+    spring network, planar or of 3D rods (central springs with rest lengths)."""
     from pathlib import Path
 
     from semiflex.config import read_toml, spec_from_dict
@@ -175,9 +175,9 @@ def load_rheology_config(path):
     if cfg.kinetics is not None:
         from semiflex.generate import NetworkSpec
 
-        if not isinstance(spec, NetworkSpec) or spec.box.dim != 2:
-            raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need a random planar network (the "
-                              "kinetics is 2D so far); permanent crosslinks work in 3D and on a [lattice]")
+        if not isinstance(spec, NetworkSpec):
+            raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need a random network (planar, or "
+                              "3D rods), not a [lattice]; permanent crosslinks work on a [lattice] too")
         if spec.crosslinks.mode != "spring":
             raise ConfigError(f"{p}: labile crosslinks ([rheology.kinetics]) need [crosslinks] mode = \"spring\"")
     return spec, cfg
