@@ -16,6 +16,22 @@ mode = "pin"
 """
 
 
+#: 3D rods (2 μm box, L/ℓ_c = 6, seed 3) joined across their gaps by central springs with rest
+#: lengths: about 1 000 nodes and 200 labile sites, a second to build
+RODS3D_SPRINGS = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
+                  "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
+                               "density": {"L_over_lc": 6.0}}],
+                  "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
+
+
+def rods3d_spring_network():
+    """The network of :data:`RODS3D_SPRINGS`."""
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+
+    return build_from_spec(spec_from_dict(RODS3D_SPRINGS))[0]
+
+
 def lifted_planar_network(Lz: float):
     """A 2D Mikado network (3 μm box, L/λ = 6, seed 3, one interior node per span) and the same
     network lifted into a 3D box of height Lz (μm) at z = Lz/2: (net2, model2, linear response 2,

@@ -379,16 +379,11 @@ def test_labile_field_with_central_springs_uses_their_force_and_rebinds_at_zero_
     k | |r| − ℓ0 | (not k|r|, which a zero-rest-length spring would have), and a site that
     rebinds gets its current length as rest length (zero force); the stress-free start has no
     force at all."""
+    from networks import rods3d_spring_network
     from semiflex.box import simple_shear
-    from semiflex.config import spec_from_dict
-    from semiflex.generate import build_from_spec
     from semiflex.kinetics.bell import Kinetics
 
-    doc = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
-           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
-                        "density": {"L_over_lc": 6.0}}],
-           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
-    net = build_from_spec(spec_from_dict(doc))[0]
+    net = rods3d_spring_network()
     m = EnergyModel(net)
     kin = Kinetics(p_off=2.0, p_on=2.0, delta=0.05)
     field = LabileField.unloaded(m, kin, np.random.default_rng(2))
@@ -425,15 +420,10 @@ def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
     """Labile central springs in an oscillation (3D rods; the rheology protocol accepts them
     now): with every site bonded and rates far below the drive (no event in the run), the
     labile field's G′, G″ are the permanent network's, cycle for cycle."""
-    from semiflex.config import spec_from_dict
-    from semiflex.generate import build_from_spec
+    from networks import rods3d_spring_network
     from semiflex.kinetics.bell import Kinetics
 
-    doc = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
-           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
-                        "density": {"L_over_lc": 6.0}}],
-           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
-    net = build_from_spec(spec_from_dict(doc))[0]
+    net = rods3d_spring_network()
     m = EnergyModel(net)
     D = drag_matrix(m, Drag.slender_body())
     lab = LabileField.unloaded(m, Kinetics(p_off=1e-9, p_on=1e-3), np.random.default_rng(1))

@@ -720,19 +720,12 @@ def test_a_downdate_that_leaves_the_factor_indefinite_is_refused():
 
 
 # ============================================================================ 3D
-_RODS3D = {"seed": 3, "dim": 3, "box": {"W": 2.0}, "rods": {"capture": 0.06},
-           "species": [{"name": "rod", "mu": 1.0, "l_b": 0.05, "lengths": {"kind": "mono", "L": 2.0},
-                        "density": {"L_over_lc": 6.0}}],
-           "crosslinks": {"mode": "spring", "k": 50.0}, "discretization": {"max_segment": 0.25}}
-
-
 @pytest.fixture(scope="module")
 def rods3d():
     """3D rods joined across their gaps by central springs of rest length (rods3d)."""
-    from semiflex.config import spec_from_dict
-    from semiflex.generate import build_from_spec
+    from networks import rods3d_spring_network
 
-    return build_from_spec(spec_from_dict(_RODS3D))[0]
+    return rods3d_spring_network()
 
 
 def test_central_spring_bond_changes_are_the_assembled_stiffness_change(rods3d):
