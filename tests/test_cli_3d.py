@@ -221,34 +221,14 @@ def test_lattice_configuration_errors(text, match):
         build_from_spec(spec_from_dict(tomllib.loads(text)))
 
 
-CREEP3D = """
-seed = 3
-dim = 3
-[box]
-W = 2.0
-[rods]
-capture = 0.06
-[[species]]
-name = "rod"
-mu = 1.0
-l_b = 0.05
-lengths = { kind = "mono", L = 2.0 }
-density = { L_over_lc = 6.0 }
-[crosslinks]
-mode = "spring"
-k = 50.0
-[discretization]
-max_segment = 0.25
-[creep]
-force = 0.3
-force_definition = "boundary"
-t_release = 1.0
-t_end = 2.0
-[creep.kinetics]
-p_off = 0.2
-p_on = 0.8
-delta = 0.05
-"""
+def _creep3d_toml() -> str:
+    """The 3D rod spring network of tests/networks.py with a short [creep] table."""
+    import tomli_w
+    from networks import RODS3D_SPRINGS
+
+    return tomli_w.dumps({**RODS3D_SPRINGS, "creep": {
+        "force": 0.3, "force_definition": "boundary", "t_release": 1.0, "t_end": 2.0,
+        "kinetics": {"p_off": 0.2, "p_on": 0.8, "delta": 0.05}}})
 
 
 def test_creep_of_3d_rods_and_labile_rheology_refuses_a_lattice(tmp_path, capsys):
@@ -259,7 +239,7 @@ def test_creep_of_3d_rods_and_labile_rheology_refuses_a_lattice(tmp_path, capsys
     import json
     from pathlib import Path
 
-    cfg = _write(tmp_path, "c3.toml", CREEP3D)
+    cfg = _write(tmp_path, "c3.toml", _creep3d_toml())
     capsys.readouterr()
     assert main(["creep", str(cfg), "--json", "--max-steps", "3", "--results", str(tmp_path / "res")]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

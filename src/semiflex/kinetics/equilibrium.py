@@ -494,6 +494,18 @@ class Equilibrator:
         gF = ev.gradient_F - np.outer(g, en.d0[i])
         return Evaluation(ev.energy - e, parts, grad, gF, ev.vectors)
 
+    def _apply_columns(self, C: sp.csc_matrix, sign: float) -> None:
+        """The stiffness change sign·C Cᵀ, by the method's means: a factor update, a pending
+        low-rank correction (pcg), a Woodbury column (lowrank), or a refactorisation."""
+        if self.method == "update":
+            self._update_factor(C, subtract=sign < 0)
+        elif self.method == "pcg":
+            self._pending.append((C, sign))
+        elif self.method == "lowrank":
+            self._add_lowrank(C, sign)
+        else:
+            self._have_factor = False  # "refactor": rebuilt before the next solve
+
     def set_bond(self, i: int, bonded: bool) -> None:
         """Break (``bonded=False``) or rebind site i. A rebound spring gets zero force at the
         current state: r0 = −F⁻¹ W·u. The factor (or the low-rank list) follows."""
@@ -512,15 +524,7 @@ class Equilibrator:
             if bonded:
                 blocks = self._central_columns(i)
             for C, s in blocks:
-                sign = s * (1.0 if bonded else -1.0)
-                if self.method == "update":
-                    self._update_factor(C, subtract=sign < 0)
-                elif self.method == "pcg":
-                    self._pending.append((C, sign))
-                elif self.method == "lowrank":
-                    self._add_lowrank(C, sign)
-                else:
-                    self._have_factor = False
+                self._apply_columns(C, s * (1.0 if bonded else -1.0))
         else:
             if not bonded:
                 C, bx, k = self._columns(i)  # with the r0 it had while bonded
@@ -528,14 +532,7 @@ class Equilibrator:
             if bonded:
                 C, bx, k = self._columns(i)
             sign = 1.0 if bonded else -1.0
-            if self.method == "update":
-                self._update_factor(C, subtract=not bonded)
-            elif self.method == "pcg":
-                self._pending.append((C, sign))
-            elif self.method == "lowrank":
-                self._add_lowrank(C, sign)
-            else:
-                self._have_factor = False  # "refactor": rebuilt before the next solve
+            self._apply_columns(C, sign)
             if self.bordered and self.border == "schur" and len(bx):
                 rows, vals, cc = bx
                 self._b = self._b.copy()
