@@ -196,3 +196,26 @@ def test_soft_modes_far_below_the_shift_are_resolved():
         np.testing.assert_allclose(C, np.eye(4) / A, rtol=0, atol=1e-9)
         assert info["iterations"] < 30, info
         assert np.abs(Y[:3]).max() == 0.0  # the zero modes are never touched
+
+
+def test_ill_conditioned_consistent_system_is_refused_not_called_floppy():
+    """A rigid network whose E_uu is too ill-conditioned for the pseudo-inverse iteration must
+    not come out as floppy (G = 0, a wrong number): the 8 μm Mikado network at L/λ = 2.5, seed 5,
+    meshed with 32 equal elements per crosslink span (elements down to 1e-4 μm), has a linear
+    response on 8 and 16 elements per span (G ≈ 4.1e-4 pN/μm). On it, CG on E_uu Y = E_uF gets
+    the residual to 3e-7 of |E_uF| (consistent: no driven zero mode) and then diverges before C
+    settles. That is a ConvergenceError, not a NotRigidError."""
+    import scipy.sparse as sp
+
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.errors import ConvergenceError
+    from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
+    from semiflex.solve.response import _response_with_zero_modes
+
+    sp_ = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
+    spec = NetworkSpec(Box(8.0, 8.0), (sp_,), (Density(L_over_lambda=2.5),), seed=5,
+                       crosslinks=CrosslinkSpec(min_spacing=0.003), interior_nodes=31, max_segment_lb=0)
+    model = EnergyModel(build_network(spec)[0])
+    H, HuF, HFF = model.second_derivatives(np.zeros(model.n_free), np.eye(2))
+    with pytest.raises(ConvergenceError, match="not floppy"):
+        _response_with_zero_modes(SymmetricSolver("auto"), sp.csc_matrix(H), HuF, HFF, model.area, "test")

@@ -242,7 +242,9 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     iterate after the smallest change is returned, since past the floor CG steps along the
     zero modes and C drifts. ConvergenceError if neither is reached in ZERO_MODE_MAXITER
     iterations; NotRigidError if the residual |E_uF − E_uu Y| stays above
-    ZERO_MODE_INCONSISTENT × |E_uF| (a zero mode the deformation drives: no solution). The
+    ZERO_MODE_INCONSISTENT × |E_uF| at every iterate (a zero mode the deformation drives: no
+    solution), ConvergenceError if it fell below that at some iterate and rose again before C
+    settled (a consistent system CG could not resolve: ill-conditioned, not floppy). The
     info dict gives the last change and the floor (pN/μm), which bound the error of C. A matrix that is not even semidefinite (an unstable state)
     fails the shifted factorisation, or gives a direction of negative curvature in CG:
     NotRigidError. A network that is floppy as a whole comes out
@@ -267,6 +269,8 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
     change = best = least = np.inf
     C_least, Y_least = C, Y
     stale, stopped = 0, "change below tolerance"
+    scale_uF = float(np.abs(HuF).max()) or 1.0
+    res_min = np.inf  # the smallest true residual |E_uF − E_uu Y| / |E_uF| of any iterate
     for it in range(1, ZERO_MODE_MAXITER + 1):
         HP = H @ P
         pHp = np.einsum("ij,ij->j", P, HP)
@@ -289,6 +293,7 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
             raise NotRigidError("the regularised solve of E_uu gave NaN/inf: no linear response")
         change = float(np.abs(C_new - C).max())
         C = C_new
+        res_min = min(res_min, float(np.abs(HuF - H @ Y).max()) / scale_uF)
         if change <= ZERO_MODE_GTOL * born + 1e-9 * float(np.abs(C).max()):
             break
         if change <= least:  # the iterate after the smallest change: the answer at the floor
@@ -306,7 +311,18 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
             break
     else:
         it = None
-    res = float(np.abs(HuF - H @ Y).max() / (np.abs(HuF).max() or 1.0))
+    res = float(np.abs(HuF - H @ Y).max() / scale_uF)
+    if res > ZERO_MODE_INCONSISTENT and res_min <= ZERO_MODE_INCONSISTENT:
+        # an earlier iterate solved the system: it is consistent (no driven zero mode, the network
+        # is not floppy), but CG lost it again before C settled. Measured on a rigid Mikado network
+        # meshed with 32 elements per crosslink span (42 412 DOF, elements down to 1e-4 μm, E_uu's
+        # diagonal from 11 to 7.8e8 pN/μm, soft bending modes at 2ε): the residual fell to 3e-7 in
+        # four iterations, C still changed by 2e-3 of itself, and the iterates then diverged.
+        raise ConvergenceError(
+            f"E_uu has zero modes ({why}) and is too ill-conditioned for the pseudo-inverse iteration: the system "
+            f"is consistent (residual {res_min:.2g} of |E_uF| at its best iterate, so the network is not floppy), "
+            f"but C did not settle (last change {change:.2g} pN/μm, smallest {least:.2g}). No modulus reported; "
+            "a mesh without elements much shorter than ℓ_b (the default discretisation) conditions E_uu better")
     if res > ZERO_MODE_INCONSISTENT:
         # E_uF has a component along a zero mode: the cell deformation drives a mechanism, the
         # energy is unbounded below along it and there is no minimum to respond with (CG then
