@@ -16,7 +16,7 @@ from semiflex import Monodisperse, Species
 from semiflex.box import simple_shear
 from semiflex.config import spec_from_dict
 from semiflex.energy.model import EnergyModel
-from semiflex.errors import InputError
+from semiflex.errors import ConfigError, InputError
 from semiflex.generate import build_from_spec, build_network
 from semiflex.generate.lattice import diluted_triangular, line_period
 from semiflex.protocols import stiffen
@@ -319,6 +319,23 @@ def test_study_tasks_and_files():
     mh = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "matched_hookean", "max_strain": 0.05, "points": 2}))
     assert mh["G0"] == pytest.approx(e["G0"], rel=1e-6) and mh["G0"] != h["G0"]
     assert mh["K"][-1] != e["K"][-1]
+    # two transverse polarisations ((2.16) as printed) hold twice the slack: softer spans, a smaller
+    # G0 (k0 ∝ 1/m: the bending part of G0 is the same, so the ratio lies between 1/2 and 1), for both
+    # laws alike; the Hookean law has no modes to set
+    e2 = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "entropic", "transverse_modes": 2,
+                                                          "max_strain": 0.05, "points": 2}))
+    mh2 = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "matched_hookean", "transverse_modes": 2,
+                                                           "max_strain": 0.05, "points": 2}))
+    assert 0.5 < e2["G0"] / e["G0"] < 0.99
+    assert mh2["G0"] == pytest.approx(e2["G0"], rel=1e-6)
+    with pytest.raises(InputError, match="transverse_modes"):
+        t.run(net, rep.to_dict(), spec, t.parse_options({"transverse_modes": 2, "max_strain": 0.05, "points": 2}))
+    with pytest.raises(ConfigError):
+        t.parse_options({"transverse_modes": 3})
+    # dσ/dγ by finite differences of the recorded stresses approaches the exact tangent K
+    f = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 11}))
+    np.testing.assert_allclose(f["dsigma_dgamma_over_G0"][1:-1], f["K_over_G0"][1:-1], rtol=1e-2)
+    assert f["dsigma_dgamma_over_G0"][5] != f["K_over_G0"][5]  # computed, not copied
 
 
 def _bond_sum_stress(d0s, gamma, mu, volume):

@@ -338,6 +338,15 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
             "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
+def _stress_slope(gamma, sigma, G0) -> list:
+    """dσ/dγ / G0 by finite differences of the recorded stresses (second-order central inside,
+    one-sided at the ends; ``numpy.gradient`` on the uneven grid): the check on the exact tangent
+    K, which it approaches as the recorded strains get closer. NaN for a single point."""
+    if len(gamma) < 2:
+        return [float("nan")] * len(gamma)
+    return (np.gradient(np.asarray(sigma, float), np.asarray(gamma, float)) / G0).tolist()
+
+
 def _stiffen_curves(net, opts: dict) -> dict:
     """The sweep of the ``stiffen`` tasks on a built network (see :func:`stiffen_metrics`)."""
     from semiflex.analysis.connectivity import connectivity
@@ -349,7 +358,8 @@ def _stiffen_curves(net, opts: dict) -> dict:
 
         from semiflex.energy.entropic import entropic_terms, matched_hookean
 
-        terms = entropic_terms(net)  # (2.16), one transverse mode, each species at its k_BT
+        # (2.16) with one transverse mode (planar filament) or two (as printed), each species at its k_BT
+        terms = entropic_terms(net, transverse_modes=opts["transverse_modes"])
         i = next(j for j, t in enumerate(terms) if t.name == "stretch")
         k0L0 = float(np.median(terms[i].linear_modulus))
         if opts["law"] == "matched_hookean":
@@ -361,6 +371,9 @@ def _stiffen_curves(net, opts: dict) -> dict:
         net = dataclasses.replace(net, species=tuple(dataclasses.replace(sp, mu=k0L0) for sp in net.species))
         model = EnergyModel(net, terms=terms)
     else:
+        if opts["transverse_modes"] != 1:
+            raise InputError("stiffen option transverse_modes belongs to the entropic law (law = \"entropic\" "
+                             "or \"matched_hookean\")")
         model = EnergyModel(net)
     grid = stiffen.strain_grid(opts["max_strain"], opts["points"], opts["spacing"])
     if opts["lock"] and (opts["symmetric"] or opts["critical"]):
@@ -379,7 +392,8 @@ def _stiffen_curves(net, opts: dict) -> dict:
                                    f"{minus.stop_reason}")
         ratio = stiffen.even_normal_stress(c, minus)["ratio"]
     out = {"gammas": c.gamma.tolist(), "K": c.K.tolist(), "K_over_G0": (c.K / c.G0).tolist(),
-           "sigma": c.sigma.tolist(), "sigma_yy": c.sigma_yy.tolist(), "normal_ratio": ratio.tolist(),
+           "sigma": c.sigma.tolist(), "sigma_yy": c.sigma_yy.tolist(),
+           "dsigma_dgamma_over_G0": _stress_slope(c.gamma, c.sigma, c.G0), "normal_ratio": ratio.tolist(),
            "stretch_share_K": c.K_parts.get("stretch", np.zeros_like(c.K)).tolist(), "G0": c.G0,
            "G0_born": c.G0_born, "G0_over_G_born": c.G0 / c.G0_born, "K_max_over_G0": float(c.K.max() / c.G0),
            "K_end_over_G0": float(c.K[-1] / c.G0), "normal_ratio_end": float(ratio[-1]),
@@ -407,7 +421,8 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     ``symmetric`` a second sweep to −γ for the even part of the normal stress. Lists, one entry
     per strain: ``gammas``, ``K`` (pN/μm), ``K_over_G0``, ``sigma``, ``sigma_yy``,
     ``normal_ratio`` (σ_yy/σ_xy, its even part with ``symmetric``; > 0: the network pulls the
-    plates together), ``stretch_share_K``; scalars G0, z (crosslink connectivity,
+    plates together), ``stretch_share_K``, ``dsigma_dgamma_over_G0`` (finite differences of
+    σ between the recorded strains: the check on the exact K); scalars G0, z (crosslink connectivity,
     :mod:`semiflex.analysis.connectivity`), γ_c, f. A sweep that ends before ``max_strain`` is a
     failed run (ConvergenceError with the reason): its curve would not be comparable; with
     ``lock`` the end of the branch (no equilibrium beyond it with steps down to 1e-7: strain
@@ -492,6 +507,9 @@ class StiffenOptions(Table):
                                "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0)")
     lock: bool = Field(False, description="the end of the branch before max_strain (strain locking) is a result: "
                                           "γ* = gamma_end, not a failed run (steps down to 1e-7)")
+    transverse_modes: Literal[1, 2] = Field(
+        1, description="transverse polarisations of the entropic law: 1 (a planar filament) or 2 ((2.16) as printed, "
+                       "a filament in 3D); only with law entropic or matched_hookean")
 
 
 #: the smallest continuation step of a ``lock`` sweep (it approaches the strain-locking point)
