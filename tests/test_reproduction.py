@@ -337,8 +337,28 @@ def test_paired_tests_use_only_common_seeds_and_need_enough_of_them():
     assert short.verdict == "insufficient data"  # 4 pairs < 5 (though A alone has 6 seeds)
 
 
+def test_a_paired_ratio_resamples_the_seeds_in_pairs():
+    """A coarse mesh 13 % below a fine one on the same networks, with ±30 % scatter between
+    networks: the unpaired bootstrap interval of the ratio of means is as wide as the scatter
+    and meets almost any band; resampling the seeds in pairs gives an interval of ±1 % that can
+    miss one (the mesh study's claim mesh_d had [0.46, 1.66] before)."""
+    g = np.random.default_rng(3)
+    base = 1.0 + 0.3 * g.normal(size=5)
+    a, b = list(base * (0.87 + 0.005 * g.normal(size=5))), list(base)
+    df = table({"A": {2: a}, "B": {2: b}})
+    band = {"lo": 0.8, "hi": 0.85}  # excludes 0.87
+    loose = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect=band), df, "xm")
+    assert loose.verdict == "reproduced"  # the unpaired interval cannot tell
+    v = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect=band, paired=True), df, "xm")
+    assert v.verdict == "differs" and "resampled in pairs" in v.rule
+    lo, hi = (float(t) for t in v.statistic.split("[")[1].split("]")[0].split(","))
+    assert 0.85 < lo < np.mean(a) / np.mean(b) < hi < 0.89
+    ok = evaluate(claim(test="ratio", series=["A", "B"], x=2, expect={"lo": 0.85, "hi": 0.9}, paired=True),
+                  df, "xm")
+    assert ok.verdict == "reproduced" and f"ratio {np.mean(a) / np.mean(b):.3g}" in ok.measured
+
+
 @pytest.mark.parametrize("kw", [dict(test="range", series=["A"], expect={"lo": 0, "hi": 1}),
-                                dict(test="ratio", series=["A", "B"], expect={"lo": 0.5, "hi": 2}),
                                 dict(test="greater", series=["A"], expect={"value": 1.0}),
                                 dict(test="equal", series=["A", "B"], paired="yes")])
 def test_paired_is_refused_where_there_is_nothing_to_pair(kw):

@@ -33,10 +33,10 @@ plot's x metric for ``x`` and ``trend``.
 * ``range``: 95 % t-interval of mean(A) → *reproduced* if it meets [lo, hi];
 * ``equal``: two one-sided tests: the 90 % Welch interval of (mean A − mean B)/mean B lies
   within ±``margin`` (default 0.1) → *reproduced*;
-* ``paired = true`` (greater, less, differ, equal between two series that are the same
+* ``paired = true`` (greater, less, differ, equal, ratio between two series that are the same
   networks, e.g. one lattice with and without bending): the series are matched seed by seed and
   the tests use the per-seed differences (a one-sample t statistic, n − 1 degrees of freedom)
-  instead of Welch's two-sample statistic; fewer than :data:`MIN_SEEDS` common seeds →
+  instead of Welch's two-sample statistic; the ratio's bootstrap resamples the seeds in pairs; fewer than :data:`MIN_SEEDS` common seeds →
   *insufficient data*;
 * ``trend``: least-squares slope of the per-run values against the plot's x (log x with
   ``logx = true``) over the points in ``x_range`` → *reproduced* if its sign is the stated
@@ -79,6 +79,7 @@ PAIRED_RULES = {
     "less": "one-sided paired t-test (per-seed differences), α = 0.05",
     "differ": "two-sided paired t-test (per-seed differences), α = 0.05",
     "equal": "TOST: 90 % paired-t interval of the relative difference (per-seed differences) within ±margin",
+    "ratio": "95 % bootstrap interval of mean(A)/mean(B), the seeds resampled in pairs, meets the band",
 }
 
 
@@ -225,9 +226,9 @@ def parse_claims(raw, where: str, series_labels) -> tuple[Claim, ...]:
         paired = c.get("paired", False)
         if not isinstance(paired, bool):
             raise ConfigError(f"{w}: paired must be true or false, got {paired!r}")
-        if paired and (test not in ("greater", "less", "differ", "equal") or len(series) != 2):
+        if paired and (test not in ("greater", "less", "differ", "equal", "ratio") or len(series) != 2):
             raise ConfigError(f"{w}: paired = true compares two series seed by seed: it needs test greater, "
-                              f"less, differ or equal and two series")
+                              f"less, differ, equal or ratio and two series")
         margin = _num(c.get("margin", 0.1), f"{w}: margin")
         if not 0 < margin < 1:
             raise ConfigError(f"{w}: margin must lie in (0, 1), got {margin}")
@@ -477,13 +478,14 @@ def evaluate(claim: Claim, df, x_metric: str, min_seeds: int = MIN_SEEDS) -> Ver
         return Verdict(claim, "reproduced" if p < ALPHA else "differs", measured,
                        f"{name} = {t:.2f}, {side} p = {p:.2g}", tuple(smp))
     if claim.test == "ratio":
-        b = smp[1].values
+        va, vb = (pairs[0], pairs[1]) if pairs is not None else (smp[0].values, smp[1].values)
         rng = np.random.default_rng(0)
-        ia = rng.integers(0, smp[0].n, size=(10_000, smp[0].n))
-        ib = rng.integers(0, smp[1].n, size=(10_000, smp[1].n))
+        ia = rng.integers(0, va.size, size=(10_000, va.size))
+        # paired: one draw of seeds for both series, so the network-to-network scatter they share cancels
+        ib = ia if pairs is not None else rng.integers(0, vb.size, size=(10_000, vb.size))
         with np.errstate(divide="ignore", invalid="ignore"):
-            boot = smp[0].values[ia].mean(axis=1) / b[ib].mean(axis=1)
-            ratio = float(np.float64(smp[0].mean) / smp[1].mean)
+            boot = va[ia].mean(axis=1) / vb[ib].mean(axis=1)
+            ratio = float(np.float64(va.mean()) / vb.mean())
         lo, hi = np.percentile(boot, [2.5, 97.5])
         if np.isnan([lo, hi, ratio]).any():  # 0/0: no number, no verdict
             return Verdict(claim, "insufficient data", measured, "the ratio of the means is not a number (0/0)",
