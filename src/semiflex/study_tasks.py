@@ -367,7 +367,7 @@ def _stiffen_curves(net, opts: dict) -> dict:
             # G0, so K/G0 of the two laws differ only by the entropic law's nonlinearity
             terms[i] = matched_hookean(terms[i])
         # the entropic law carries its own stiffness; the species' μ only sets the solvers' force
-        # scale, so it is the median span stiffness k0·L0 (as in benchmarks/entropic_stiffening.py)
+        # scale, so it is the median span stiffness k0·L0
         net = dataclasses.replace(net, species=tuple(dataclasses.replace(sp, mu=k0L0) for sp in net.species))
         model = EnergyModel(net, terms=terms)
     else:
