@@ -245,7 +245,7 @@ def _bad_inputs(tmp_path, cfg):
     for name, edit, msg in (
             ("huge.h5", lambda f: (f.__delitem__("positions"),
                                    f.create_dataset("positions", shape=(3_000_000_000, 2), dtype="f8",
-                                                    chunks=(1024, 2))), "at most"),
+                                                    chunks=(1024, 2), fletcher32=True)), "at most"),
             ("nolc.h5", lambda f: f.attrs.__setitem__("report", '{"n_placed": 3}'), "'l_c'"),
             ("arc.h5", lambda f: f["filament_arc"].__setitem__(slice(None), -f["filament_arc"][()]),
              "non-decreasing"),

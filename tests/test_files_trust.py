@@ -672,15 +672,15 @@ def test_kinetic_result_file_is_validated(good_files, tmp_path, tamper, match):
             elif tamper == "ragged_column":
                 g = f["observables/gamma/value"][()]
                 del f["observables/gamma/value"]
-                f["observables/gamma"].create_dataset("value", data=g[:-1])
+                f["observables/gamma"].create_dataset("value", data=g[:-1], fletcher32=True)
             elif tamper == "text_column":
                 n = f["observables/gamma/value"].shape[0]
                 del f["observables/gamma/value"]
-                f["observables/gamma"].create_dataset("value", data=np.array(["x"] * n, dtype="S1"))
+                f["observables/gamma"].create_dataset("value", data=np.array(["x"] * n, dtype="S1"), fletcher32=True)
             elif tamper == "shifted_steps":  # one observable on other steps than the rest
                 st = f["observables/work/step"][()]
                 del f["observables/work/step"]
-                f["observables/work"].create_dataset("step", data=st + 1)
+                f["observables/work"].create_dataset("step", data=st + 1, fletcher32=True)
             elif tamper == "no_h5md":
                 del f["h5md"]
             elif tamper == "future_version":

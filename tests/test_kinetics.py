@@ -354,6 +354,29 @@ def test_checkpoint_rejects_bad_files(net, tmp_path):
             f.attrs["scalars"] = json.dumps(sc)
         with pytest.raises(InputError, match=match):
             load_checkpoint(bad)
+    # the shared header check: version 2 needs a checksum on every dataset; a version-1 file (the
+    # same layout, series and events without checksums) still resumes to the same state
+    def strip_checksums(f):
+        for g in ("series", "events"):
+            for k in list(f[g]):
+                v = f[g][k][()]
+                del f[g][k]
+                f[g].create_dataset(k, data=v)
+    bare = tmp_path / "bare.h5"
+    shutil.copy(tmp_path / "good.h5", bare)
+    with h5py.File(bare, "r+") as f:
+        assert f.attrs["format_version"] == 2 and f["events/t"].fletcher32
+        strip_checksums(f)
+    with pytest.raises(InputError, match="has no Fletcher-32 checksum"):
+        load_checkpoint(bare)
+    with h5py.File(bare, "r+") as f:
+        f.attrs["format_version"] = 1
+    old, good = load_checkpoint(bare), load_checkpoint(tmp_path / "good.h5")
+    assert old.step == good.step == 8 and np.array_equal(old.eq.x, good.eq.x)
+    with h5py.File(bare, "r+") as f:
+        f.attrs["format_version"] = 3
+    with pytest.raises(InputError, match="format_version 3: this semiflex reads checkpoints of versions 1, 2"):
+        load_checkpoint(bare)
     # the schema's controls are the engine's
     from semiflex.kinetics.checkpoint import CheckpointScalars
     from semiflex.kinetics.equilibrium import CONTROLS

@@ -219,7 +219,7 @@ def test_missing_dataset(pin_net, tmp_path, dataset):
 def _replace(name, data):
     def edit(f):
         del f[name]
-        f.create_dataset(name, data=data)
+        f.create_dataset(name, data=data, fletcher32=True)  # as semiflex writes: the content checks
     return edit
 
 
@@ -261,7 +261,7 @@ def test_dataset_is_group(pin_net, tmp_path):
 @pytest.mark.parametrize("attr, value, msg", [
     ("format", "something-else", "not a semiflex network file"),
     ("format_version", 99, "version"),
-    ("complete", False, r"incomplete file.*interrupted write"),
+    ("complete", False, r"incomplete semiflex network file \(interrupted write"),
     ("species", "[{\"name\": \"x\"", "'species'.*not valid JSON"),
     ("species", json.dumps([{"name": "x", "mu": -1.0, "kappa": 1.0,
                              "lengths": {"kind": "mono", "L": 1.0}}]), "species"),
@@ -289,6 +289,20 @@ def test_missing_source_group(pin_net, tmp_path):
     p = _copy_and_edit(net, tmp_path, lambda f: f.__delitem__("source"))
     with pytest.raises(InputError, match="'source': missing"):
         store.load_network(p)
+
+
+def test_a_dataset_without_checksum_is_refused(pin_net, tmp_path):
+    """Every non-scalar dataset semiflex writes carries a Fletcher-32 checksum, which HDF5 checks
+    on each read: a dataset without one (a file edited or made by another tool) could hold any
+    flipped bytes unnoticed, so the shared header check (semiflex.h5safe.check_header) refuses
+    it, with the same values that load when checksummed."""
+    net, _ = pin_net
+    p = _copy_and_edit(net, tmp_path, lambda f: (f.__delitem__("positions"),
+                                                 f.create_dataset("positions", data=net.positions)))
+    with pytest.raises(InputError, match="dataset 'positions': has no Fletcher-32 checksum"):
+        store.load_network(p)
+    ok = _copy_and_edit(net, tmp_path, _replace("positions", net.positions), name="ok.h5")
+    np.testing.assert_array_equal(store.load_network(ok).positions, net.positions)
 
 
 def test_plain_hdf5_not_network(tmp_path):

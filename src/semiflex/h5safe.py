@@ -15,6 +15,13 @@ A file breaking the rule raises :class:`~semiflex.errors.InputError` naming the 
 first offending entries; nothing is read from it. The walk visits at most
 ``MAX_LINKS`` links, so a file declaring millions of objects is refused rather than walked.
 
+Integrity (:func:`check_header`, after the open): every semiflex file carries the same header, and
+one function checks it for all of them (network files and the network group inside a checkpoint,
+study run files, kinetic results, checkpoints): the attribute ``format`` names the file's kind,
+``format_version`` is a version this code reads, ``complete`` (written last) is a true boolean, and
+every non-scalar dataset carries a Fletcher-32 checksum, which HDF5 verifies on every read (a
+flipped byte is then an error, not a wrong number). Only what follows the header is each reader's.
+
 Writing (:func:`write_h5`): the file is built in memory with HDF5's ``core`` driver (no
 backing store) and its bytes are then written with plain Python I/O through
 :func:`semiflex.atomic.atomic_write_bytes`. HDF5 itself never writes to the disk: when the
@@ -37,7 +44,8 @@ from typing import Any, Callable, Iterator
 
 from semiflex.errors import InputError
 
-__all__ = ["check_regular_file", "check_self_contained", "open_h5_readonly", "write_h5", "MAX_LINKS"]
+__all__ = ["check_regular_file", "check_self_contained", "check_header", "open_h5_readonly", "write_h5",
+           "MAX_LINKS"]
 
 MAX_LINKS = 1_000_000  # far above any file semiflex writes (a checkpoint has ~100 links)
 
@@ -111,6 +119,74 @@ def check_self_contained(f, where: str) -> None:
         _fail(f"its objects cannot be listed ({exc})")
     if bad:
         _fail("holds " + ", ".join(bad))
+
+
+def _scalar_str(v):
+    """An HDF5 string attribute as str (h5py gives str, bytes or a 0-d array); None otherwise."""
+    import numpy as np
+
+    if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "SUO":
+        v = v[()]
+    if isinstance(v, (bytes, np.bytes_)):
+        try:
+            return bytes(v).decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+    return v if isinstance(v, str) else None
+
+
+def check_header(g, where: str, *, fmt: str, versions, what: str, complete: bool = True,
+                 unversioned: int | None = None, checksums_from: int | None = 0) -> int:
+    """The integrity check of every semiflex HDF5 file (module docstring), on the File or group
+    ``g`` opened by :func:`open_h5_readonly`; returns the file's format version.
+
+    ``fmt`` : the required ``format`` attribute; ``versions`` : the versions this code reads;
+    ``what`` : the kind of file, for messages ("network file"); ``complete`` : require the
+    ``complete`` flag (False for a group inside a file, whose file has the flag);
+    ``unversioned`` : the version of a file without ``format_version`` (None: refused);
+    ``checksums_from`` : the first version whose non-scalar datasets must all carry a
+    Fletcher-32 checksum (None: never). InputError naming the attribute or dataset otherwise."""
+    import h5py
+    import numpy as np
+
+    def fail(entry, msg):
+        raise InputError(f"{where}: {entry}: {msg}")
+
+    a = g.attrs
+    if "format" not in a:
+        fail("attribute 'format'", f"missing (not a {what})")
+    got = _scalar_str(a["format"])
+    if got != fmt:
+        fail("attribute 'format'", f"is {got if got is not None else a['format']!r}, expected {fmt!r} (not a {what})")
+    if "format_version" in a:
+        ver = a["format_version"]
+        if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer)) and not isinstance(ver, (bool, np.bool_))):
+            fail("attribute 'format_version'", f"is {ver!r}, not an integer")
+        ver = int(ver)
+    elif unversioned is not None:
+        ver = unversioned
+    else:
+        fail("attribute 'format_version'", "missing")
+    if ver not in tuple(versions):
+        fail(f"format_version {ver}", f"this semiflex reads {what}s of versions "
+                                      f"{', '.join(map(str, sorted(versions)))}")
+    if complete:
+        c = a.get("complete", None)
+        if c is None:
+            fail("attribute 'complete'", f"missing: an incomplete {what} (interrupted write?)")
+        if not (np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
+            fail("attribute 'complete'", f"not set: an incomplete {what} (interrupted write?)")
+    if checksums_from is not None and ver >= checksums_from:
+        bare = []
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and obj.shape != () and not obj.fletcher32:
+                bare.append(name)
+        g.visititems(visit)
+        if bare:
+            fail(f"dataset {bare[0]!r}", f"has no Fletcher-32 checksum ({len(bare)} such datasets): not "
+                                         f"written by semiflex, refused")
+    return ver
 
 
 @contextlib.contextmanager

@@ -241,19 +241,13 @@ class _Reader:
                                            f"[{a.min()}, {a.max()}]")
 
 
-def _check_format(r: _Reader) -> int:
-    """The file's format version (1: planar, 2: 3D); InputError for anything else."""
-    fmt = r.attr_str("format")
-    if fmt != FORMAT_NAME:
-        r.fail("attribute 'format'", f"is {fmt!r}, expected {FORMAT_NAME!r} (not a semiflex network file)")
-    if "format_version" not in r.g.attrs:
-        r.fail("attribute 'format_version'", "missing")
-    ver = r.g.attrs["format_version"]
-    if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer))
-            and int(ver) in (FORMAT_VERSION, FORMAT_VERSION_3D)):
-        r.fail("attribute 'format_version'", f"is {ver!r}; this semiflex reads versions {FORMAT_VERSION} "
-                                             f"(planar) and {FORMAT_VERSION_3D} (3D)")
-    return int(ver)
+def _check_format(r: _Reader, complete: bool = False) -> int:
+    """The file's (or group's) format version (1: planar, 2: 3D) by the shared header check
+    (:func:`semiflex.h5safe.check_header`); InputError for anything else."""
+    from semiflex.h5safe import check_header
+
+    return check_header(r.g, r.where, fmt=FORMAT_NAME, versions=(FORMAT_VERSION, FORMAT_VERSION_3D),
+                        what="semiflex network file", complete=complete)
 
 
 def _read_species(r: _Reader) -> tuple[Species, ...]:
@@ -383,11 +377,7 @@ def _open_checked(path):
     with open_h5_readonly(p, "network file") as f:
         try:
             r = _Reader(f, p)
-            _check_format(r)
-            c = f.attrs.get("complete", None)
-            if not (c is not None and np.ndim(c) == 0 and isinstance(c, (bool, np.bool_)) and bool(c)):
-                raise InputError(f"{p}: incomplete file: the 'complete' flag is not set "
-                                 f"(interrupted write?)")
+            _check_format(r, complete=True)
             yield f, r
         except InputError:
             raise

@@ -322,17 +322,14 @@ def read_run_file(path) -> dict:
 
     from semiflex import store
     from semiflex.errors import InputError
-    from semiflex.h5safe import open_h5_readonly
+    from semiflex.h5safe import check_header, open_h5_readonly
 
     p = os.fspath(path)
     out = None
     with open_h5_readonly(p, "study run file") as f:
         a = f.attrs
         if a.get("format") == RUN_FORMAT:
-            if int(a.get("format_version", -1)) != RUN_FORMAT_VERSION:
-                raise InputError(f"{p}: unsupported study run file version {a.get('format_version')}")
-            if not bool(a.get("complete", False)):
-                raise InputError(f"{p}: incomplete study run file (interrupted write)")
+            check_header(f, p, fmt=RUN_FORMAT, versions=(RUN_FORMAT_VERSION,), what="study run file")
             try:
                 out = {"metrics": json.loads(a["metrics"]), "run": json.loads(a["run"])}
             except (KeyError, ValueError, TypeError) as exc:

@@ -1,6 +1,7 @@
 """Checkpoints of a labile-crosslink run (HDF5, written atomically, no pickle).
 
-Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
+Layout (format ``"semiflex-kinetics-checkpoint"``, version 2; version 1, the same layout
+without checksums on the series, events and snapshots, is still read):
 
 * root attributes: ``format``, ``format_version``, ``semiflex_version``, ``kinetics``,
   ``schedule``, ``options`` (JSON), ``rng_state`` (JSON of
@@ -13,7 +14,9 @@ Layout (format ``"semiflex-kinetics-checkpoint"``, version 1):
   reference vectors (n, D), incl. those set at rebinding; the rest lengths (n,) of central
   springs, 3D rods);
 * groups ``series`` and ``events``: one dataset per column recorded so far;
-* group ``snapshots``: one subgroup per force-change snapshot.
+* group ``snapshots``: one subgroup per force-change snapshot;
+* every non-scalar dataset with a Fletcher-32 checksum (version 2), checked with the header by
+  :func:`semiflex.h5safe.check_header`.
 
 The file is built in memory and written to a temporary name, then renamed
 (:func:`semiflex.h5safe.write_h5`), so a run killed while writing, or a full disk, leaves the
@@ -40,7 +43,9 @@ from semiflex.jsonio import default
 from semiflex.schema import Finite, Table, parse
 
 FORMAT = "semiflex-kinetics-checkpoint"
-VERSION = 1
+VERSION = 2
+#: versions read: 1 had no checksums on series, events and snapshots
+READ_VERSIONS = (1, 2)
 
 __all__ = ["save_checkpoint", "read_checkpoint", "FORMAT", "VERSION"]
 
@@ -132,14 +137,14 @@ def save_checkpoint(sim, path) -> str:
         for gname, cols in (("series", series), ("events", events)):
             g = f.create_group(gname)
             for k, v in cols.items():
-                g.create_dataset(k, data=v)
+                g.create_dataset(k, data=v, fletcher32=True)
         sg = f.create_group("snapshots")
         for j, snap in enumerate(sim.snapshots):
             h = sg.create_group(f"{j:06d}")
             h.attrs["meta"] = _json({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
-                    h.create_dataset(k, data=v)
+                    h.create_dataset(k, data=v, **({"fletcher32": True} if v.shape else {}))
         a["complete"] = True
 
     if sim.checkpoint_path is None:
@@ -156,7 +161,7 @@ def read_checkpoint(path) -> dict:
     ``network``, ``x``, ``active``, ``original``, ``r0``, ``series``, ``events``,
     ``snapshots``, ``rng`` (Generator in its saved state), ``run_meta`` and ``path``.
     InputError for anything that is not a complete, consistent checkpoint of this version."""
-    from semiflex.h5safe import open_h5_readonly
+    from semiflex.h5safe import check_header, open_h5_readonly
     from semiflex.kinetics.bell import Kinetics
     from semiflex.kinetics.results import SERIES_FIELDS, event_fields
     from semiflex.store import read_network_h5
@@ -166,12 +171,7 @@ def read_checkpoint(path) -> dict:
     # a regular, self-contained HDF5 file (no external links/storage, no virtual datasets)
     with open_h5_readonly(p, "checkpoint") as f:
         try:
-            if f.attrs.get("format") != FORMAT:
-                raise InputError(f"{p}: not a {FORMAT} file")
-            if int(f.attrs.get("format_version", -1)) != VERSION:
-                raise InputError(f"{p}: unsupported checkpoint version {f.attrs.get('format_version')}")
-            if not bool(f.attrs.get("complete", False)):
-                raise InputError(f"{p}: incomplete checkpoint (interrupted write)")
+            check_header(f, p, fmt=FORMAT, versions=READ_VERSIONS, what="checkpoint", checksums_from=2)
             kin = Kinetics.from_dict(json.loads(f.attrs["kinetics"]))
             sched = json.loads(f.attrs["schedule"])
             opts = json.loads(f.attrs["options"])

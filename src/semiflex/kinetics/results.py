@@ -275,7 +275,7 @@ def load_result(path) -> KineticResult:
     import json
 
     from semiflex.errors import InputError
-    from semiflex.h5safe import open_h5_readonly
+    from semiflex.h5safe import check_header, open_h5_readonly
 
     def bad(msg):
         raise InputError(f"{path}: kinetic result {msg}")
@@ -283,12 +283,9 @@ def load_result(path) -> KineticResult:
     try:
         # a regular, self-contained HDF5 file (no external links/storage, no virtual datasets)
         with open_h5_readonly(path, "kinetic result file") as f:
-            if f.attrs.get("format") != RESULT_FORMAT or not bool(f.attrs.get("complete", False)):
-                raise InputError(f"{path}: not a complete {RESULT_FORMAT} file")
-            version = f.attrs.get("format_version", 0)
-            if not isinstance(version, (int, np.integer)) or not 0 <= int(version) <= RESULT_VERSION:
-                shown = int(version) if isinstance(version, (int, np.integer)) else repr(version)
-                bad(f"format_version {shown}: this semiflex reads versions 0–{RESULT_VERSION}")
+            # version 0 had no format_version attribute and no checksums
+            version = check_header(f, str(path), fmt=RESULT_FORMAT, versions=range(RESULT_VERSION + 1),
+                                   what="kinetic result file", unversioned=0, checksums_from=1)
             meta = json.loads(f.attrs["meta"])
             cols = {"series": _read_series(f, int(version), path, bad) if version >= 2 else None}
             ev_names = EVENT_FIELDS_3D if set(f["events"]) == set(EVENT_FIELDS_3D) else EVENT_FIELDS
