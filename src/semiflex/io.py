@@ -19,7 +19,8 @@ point) joined to filament ``b`` at ``s_b``, with x_a(s_a) = x_b(s_b) + shift·(L
 
 Every input is treated as untrusted: any problem raises one :class:`InputError` whose
 message names the field path, e.g. ``filaments[3].points: need at least 2 points``.
-Only ``json.loads`` is used to parse (NaN/Infinity and duplicate keys are rejected).
+Only ``json.loads`` is used to parse (:func:`semiflex.jsonio.loads_strict`: NaN/Infinity and duplicate
+keys are rejected).
 
 CSV: header ``filament,species,x,y`` and one row per vertex, the rows of one filament
 consecutive and in polyline order (see :func:`read_filaments_csv`).
@@ -30,7 +31,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io as _stdio
-import json
 import math
 import os
 import re
@@ -53,6 +53,7 @@ from semiflex.errors import ConfigError, InputError, NotRigidError
 from semiflex.network import COINCIDENCE_TOL, Network
 from semiflex.species import Species
 from semiflex.atomic import atomic_write_text
+from semiflex.jsonio import loads_strict, pretty
 from semiflex.schema import Finite, Table, parse
 from semiflex.tables import Count, CrosslinksTable, DiscretizationTable, Lengths, Orientation, Stiffness
 
@@ -184,26 +185,7 @@ def _check_polylines(ctx: _Ctx, a: np.ndarray, ptr: np.ndarray, box: Box, path) 
 
 def _loads(text: str, src: str | None):
     ctx = _Ctx(src)
-
-    def no_constant(name):
-        ctx.fail(None, f"{name} is not a valid JSON number (values must be finite)")
-
-    def pairs(kv):
-        d = {}
-        for k, v in kv:
-            if k in d:
-                ctx.fail(None, f"duplicate key {k!r} in a JSON object")
-            d[k] = v
-        return d
-
-    try:
-        return json.loads(text, parse_constant=no_constant, object_pairs_hook=pairs)
-    except json.JSONDecodeError as exc:
-        ctx.fail(None, f"malformed JSON: {exc}")
-    except RecursionError:
-        ctx.fail(None, "malformed JSON: nested too deeply")
-    except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        ctx.fail(None, f"malformed JSON: {str(exc)[:120]}")
+    return loads_strict(text, lambda msg: ctx.fail(None, msg))
 
 
 def _read_text(path, what: str = "file") -> str:
@@ -617,36 +599,10 @@ def _verify_export(net: Network, doc: dict) -> None:
             "net.meta['discretization'])")
 
 
-def _fmt(v, indent: int, width: int = 140) -> str:
-    compact = json.dumps(v, ensure_ascii=False, allow_nan=False)
-    if len(compact) + indent <= width or not isinstance(v, (dict, list)) or not v:
-        return compact
-    pad = " " * (indent + 2)
-    if isinstance(v, dict):
-        items = [f"{pad}{json.dumps(k, ensure_ascii=False)}: {_fmt(x, indent + 2, width).lstrip()}"
-                 for k, x in v.items()]
-        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
-    if all(isinstance(x, list) and len(x) in (2, 3) and all(type(y) in (int, float) for y in x)
-           for x in v):
-        # a list of points: several per line
-        parts = [json.dumps(x, allow_nan=False) for x in v]
-        lines, cur = [], ""
-        for p in parts:
-            if cur and len(cur) + len(p) + indent + 4 > width:
-                lines.append(cur)
-                cur = p
-            else:
-                cur = f"{cur}, {p}" if cur else p
-        lines.append(cur)
-        return "[\n" + ",\n".join(pad + ln for ln in lines) + "\n" + " " * indent + "]"
-    items = [pad + _fmt(x, indent + 2, width) for x in v]
-    return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
-
-
 def dumps_filaments_json(doc: dict) -> str:
     """JSON text of a ``semiflex-filaments`` dict: readable (one filament / crosslink per
     line where it fits) and exact (floats are written with ``repr``, which round-trips)."""
-    return _fmt(doc, 0) + "\n"
+    return pretty(doc) + "\n"
 
 
 # ============================================================================ CSV

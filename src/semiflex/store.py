@@ -36,7 +36,7 @@ import os
 import numpy as np
 
 
-from semiflex.jsonio import default
+from semiflex.jsonio import record
 from semiflex.box import Box
 from semiflex.errors import InputError
 from semiflex.filaments import FilamentSet
@@ -74,11 +74,6 @@ _SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", _D), ("species", 
 
 
 # ============================================================================ JSON helpers
-def _to_json(value, what: str) -> str:
-    try:
-        return json.dumps(value, default=default)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{what} cannot be stored: {exc}") from None
 
 
 # ============================================================================ writing
@@ -94,7 +89,7 @@ def _write_arrays(group, net: Network) -> None:
 
 def _write_source(group, fs: FilamentSet) -> None:
     g = group.create_group("source")
-    g.attrs["box"] = _to_json(fs.box.to_dict(), "source box")
+    g.attrs["box"] = record(fs.box.to_dict(), "source box")
     for name, _, _ in _SOURCE_ARRAYS:
         _dataset(g, name, getattr(fs, name))
 
@@ -106,7 +101,7 @@ def _species_json(species) -> str:
             out.append(s.to_dict())
         except InputError as exc:
             raise InputError(f"species[{i}] ({s.name!r}) cannot be saved: {exc}") from None
-    return _to_json(out, "species")
+    return record(out, "species")
 
 
 def write_network_h5(group, net: Network, report=None) -> None:
@@ -119,17 +114,17 @@ def write_network_h5(group, net: Network, report=None) -> None:
         raise InputError(f"expected a Network, got {type(net).__name__}")
     # serialise everything that can fail before writing anything
     species = _species_json(net.species)
-    meta = _to_json(net.meta, "network meta")
+    meta = record(net.meta, "network meta")
     rep = None
     if report is not None:
-        rep = _to_json(report.to_dict() if hasattr(report, "to_dict") else dict(report), "build report")
+        rep = record(report.to_dict() if hasattr(report, "to_dict") else dict(report), "build report")
     from semiflex import __version__
 
     a = group.attrs
     a["format"] = FORMAT_NAME
     a["format_version"] = FORMAT_VERSION if net.box.dim == 2 else FORMAT_VERSION_3D
     a["semiflex_version"] = str(__version__)
-    a["box"] = _to_json(net.box.to_dict(), "box")
+    a["box"] = record(net.box.to_dict(), "box")
     a["species"] = species
     a["crosslink_mode"] = str(net.crosslink_mode)
     a["meta"] = meta
@@ -151,7 +146,7 @@ def save_network(path: str | os.PathLike, net: Network, report=None,
     """
     from semiflex.h5safe import write_h5
 
-    extra = None if extra_attrs is None else _to_json(dict(extra_attrs), "extra_attrs")
+    extra = None if extra_attrs is None else record(dict(extra_attrs), "extra_attrs")
     # fail before touching the disk if the species cannot be stored
     _species_json(net.species)
 

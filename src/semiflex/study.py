@@ -33,7 +33,6 @@ where a run executed (local pool, in-process, or Dask workers).
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
 import json
 import math
@@ -48,6 +47,7 @@ from typing import Annotated, Any, Literal, Optional
 from pydantic import Field, field_validator
 
 from semiflex.errors import ConfigError, SemiflexError
+from semiflex.jsonio import digest, record
 from semiflex.progress import ProgressCallback, report
 from semiflex.schema import Table, parse
 from semiflex.provenance import code_version
@@ -121,10 +121,8 @@ def run_id(config: dict, task: str, options: dict) -> str:
     (CHOLMOD or SuperLU: different algorithms, so different results)."""
     from semiflex.solve.linalg import resolve_backend
 
-    canon = json.dumps({"config": config, "task": task, "options": options, "version": code_version(),
-                        "linear_solver": resolve_backend("auto")},
-                       sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canon.encode()).hexdigest()[:20]
+    return digest({"config": config, "task": task, "options": options, "version": code_version(),
+                   "linear_solver": resolve_backend("auto")})[:20]
 
 
 _NAME = re.compile(r"[A-Za-z0-9_.-]{1,100}")
@@ -372,8 +370,8 @@ def _run_task(run: dict, out_dir: str) -> dict:
                 f.attrs["format"] = RUN_FORMAT
                 f.attrs["format_version"] = RUN_FORMAT_VERSION
                 f.attrs["semiflex_version"] = str(__version__)
-                f.attrs["metrics"] = json.dumps(metrics)
-                f.attrs["run"] = json.dumps(run)
+                f.attrs["metrics"] = record(metrics, "run metrics")
+                f.attrs["run"] = record(run, "run parameters")
                 f.attrs["complete"] = True
 
             # a full disk: OutputError, not a crash; HDF5 ≥ 1.10 layout: checksummed metadata

@@ -39,7 +39,7 @@ import numpy as np
 from pydantic import Field
 
 from semiflex.errors import ConfigError, InputError
-from semiflex.jsonio import default
+from semiflex.jsonio import record
 from semiflex.schema import Finite, Table, parse
 
 FORMAT = "semiflex-kinetics-checkpoint"
@@ -48,10 +48,6 @@ VERSION = 2
 READ_VERSIONS = (1, 2)
 
 __all__ = ["save_checkpoint", "read_checkpoint", "FORMAT", "VERSION"]
-
-
-def _json(o) -> str:
-    return json.dumps(o, default=default, allow_nan=True)
 
 
 def _scalars(sim) -> dict:
@@ -112,22 +108,22 @@ def save_checkpoint(sim, path) -> str:
 
     series = sim.series_arrays()
     events = sim.event_arrays()
-    rng_state = _json(sim.rng.bit_generator.state)
+    rng_state = record(sim.rng.bit_generator.state)
 
     run_meta = getattr(sim, "run_meta", None)
-    run_meta_json = None if run_meta is None else _json(dict(run_meta))
+    run_meta_json = None if run_meta is None else record(dict(run_meta))
 
     def fill(f) -> None:
         a = f.attrs
         a["format"] = FORMAT
         a["format_version"] = VERSION
         a["semiflex_version"] = str(__version__)
-        a["kinetics"] = _json(sim.kinetics.to_dict())
-        a["schedule"] = _json(sim.schedule.to_dict())
-        a["options"] = _json(sim.options.to_dict())
+        a["kinetics"] = record(sim.kinetics.to_dict())
+        a["schedule"] = record(sim.schedule.to_dict())
+        a["options"] = record(sim.options.to_dict())
         a["rng_state"] = rng_state
-        a["seed"] = _json(sim.seed)
-        a["scalars"] = _json(_scalars(sim))
+        a["seed"] = record(sim.seed)
+        a["scalars"] = record(_scalars(sim))
         if run_meta_json is not None:
             a["run_meta"] = run_meta_json
         write_network_h5(f.create_group("network"), sim.network)
@@ -141,7 +137,7 @@ def save_checkpoint(sim, path) -> str:
         sg = f.create_group("snapshots")
         for j, snap in enumerate(sim.snapshots):
             h = sg.create_group(f"{j:06d}")
-            h.attrs["meta"] = _json({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
+            h.attrs["meta"] = record({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)})
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
                     h.create_dataset(k, data=v, **({"fletcher32": True} if v.shape else {}))

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from semiflex.jsonio import default
+from semiflex.jsonio import record
 
 __all__ = ["KineticResult", "SERIES_FIELDS", "EVENT_FIELDS", "EVENT_FIELDS_3D", "event_fields", "SERIES_UNITS", "EVENT_UNITS", "RESULT_FORMAT",
            "RESULT_VERSION"]
@@ -177,8 +177,6 @@ def save_result(path, res: KineticResult) -> str:
     """Write a :class:`KineticResult` to HDF5 (atomically; arrays as datasets with Fletcher-32
     checksums, the rest as JSON attributes; ``format``, ``format_version`` and, written last,
     ``complete``)."""
-    import json
-
     from semiflex.h5safe import write_h5
 
     meta = res.to_dict()
@@ -186,7 +184,7 @@ def save_result(path, res: KineticResult) -> str:
     def fill(f):
         f.attrs["format"] = RESULT_FORMAT
         f.attrs["format_version"] = RESULT_VERSION
-        f.attrs["meta"] = json.dumps(meta, default=default)
+        f.attrs["meta"] = record(meta, "kinetic result meta")
         # H5MD 1.1 (https://www.nongnu.org/h5md/): the series as observables sharing one step
         # and one time dataset (hard links), each dataset with its unit
         h = f.create_group("h5md")
@@ -217,8 +215,8 @@ def save_result(path, res: KineticResult) -> str:
         sg = f.create_group("snapshots")
         for j, snap in enumerate(res.snapshots):
             h = sg.create_group(f"{j:06d}")
-            h.attrs["meta"] = json.dumps({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
-                                         default=default)
+            h.attrs["meta"] = record({k: v for k, v in snap.items() if not isinstance(v, np.ndarray)},
+                                    "snapshot meta")
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
                     h.create_dataset(k, data=v, fletcher32=True)

@@ -47,6 +47,7 @@ from pydantic import Field
 
 from semiflex.driver import Driver, Each
 from semiflex.errors import ConfigError, InputError
+from semiflex.jsonio import canonical, digest
 from semiflex.kinetics.bell import SCHEMES, Kinetics
 from semiflex.kinetics.engine import ORDERINGS, EngineOptions, LabileSimulation, Schedule
 from semiflex.kinetics.equilibrium import BORDERS
@@ -382,22 +383,6 @@ def _check_same_code(checkpoint, sim) -> None:
                              f"--restart")
 
 
-def _canonical(o):
-    """JSON-ready canonical form: keys sorted by json.dumps, tuples as lists, and integers
-    below 2⁵³ as floats (``W = 12`` and ``W = 12.0`` are the same configuration)."""
-    if isinstance(o, dict):
-        return {str(k): _canonical(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_canonical(v) for v in o]
-    if isinstance(o, bool) or o is None or isinstance(o, str):
-        return o
-    if isinstance(o, (int, np.integer)):
-        return float(o) if abs(int(o)) < 2**53 else int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o)
-    raise InputError(f"cannot hash a configuration value of type {type(o).__name__}: {o!r}")
-
-
 NETWORK_TABLES = ("seed", "box", "species", "crosslinks", "discretization")
 
 
@@ -409,9 +394,6 @@ def creep_config_hash(doc: dict, cfg: CreepConfig, force: float | None = None) -
     ``bonded_fraction``, the kinetic ``seed`` and the ``kinetics`` and ``solver`` tables with
     their defaults. Not included: ``forces``, ``fit_from`` and ``tail``, which do not change
     the run (only how its record is analysed or which forces a sweep uses)."""
-    import hashlib
-    import json
-
     net_part = {k: doc[k] for k in NETWORK_TABLES if k in doc}
     creep_part = {"force": cfg.force if force is None else float(force), "t_release": cfg.t_release,
                   "t_end": cfg.t_end, "bonded_fraction": cfg.bonded_fraction,
@@ -419,9 +401,7 @@ def creep_config_hash(doc: dict, cfg: CreepConfig, force: float | None = None) -
                   "kinetics": cfg.kinetics.to_dict(), "options": cfg.options.to_dict()}
     if cfg.force_definition != "boundary":  # (absent = the default: earlier hashes stay valid)
         creep_part["force_definition"] = cfg.force_definition
-    canon = json.dumps({"network": _canonical(net_part), "creep": _canonical(creep_part), "v": 1},
-                       sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canon.encode()).hexdigest()
+    return digest({"network": canonical(net_part), "creep": canonical(creep_part), "v": 1})
 
 
 def resume(checkpoint, *, progress=None, max_steps: int | None = None, fit_from: float = 0.5,
