@@ -102,6 +102,15 @@ def test_minimiser_stops_when_the_callback_raises(model):
     r = minimize_lbfgsb(model, simple_shear(0.02), progress=stop)
     assert not r.converged and r.iterations <= 4
 
+    # a deadline callback raises on every report after the deadline, the last one included (the
+    # L-BFGS-B baselines of benchmarks/bench_shear.py and bench_rheology.py crashed on it)
+    def deadline(p):
+        if p.done >= 3:
+            raise StopIteration
+
+    r2 = minimize_lbfgsb(model, simple_shear(0.02), progress=deadline)
+    assert not r2.converged and r2.iterations <= 4
+
 
 def test_creep_reports_monotone_simulated_time_with_events_strain_bonds():
     kt = 2000 * 4.1e-3

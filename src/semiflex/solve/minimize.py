@@ -103,8 +103,11 @@ def minimize_lbfgsb(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200_
     resid = float(np.abs(g).max() / fs) if g.size else 0.0
     if progress is not None:  # the last report: total = done, the minimisation has ended
         n_it = max(int(res.nit), it[0])
-        report(progress, "minimise", n_it, n_it, method="lbfgsb", energy=float(E), residual=resid,
-               converged=bool(resid <= tol))
+        try:
+            report(progress, "minimise", n_it, n_it, method="lbfgsb", energy=float(E), residual=resid,
+                   converged=bool(resid <= tol))
+        except StopIteration:  # a callback that stops the run (e.g. at a deadline): it has stopped
+            pass
     log.info("lbfgsb: %s after %d iterations, residual %.3g", res.message, res.nit, resid)
     return MinimizeResult(res.x, E, bool(resid <= tol), int(res.nit), resid, fs,
                           time.perf_counter() - t0, "lbfgsb", str(res.message), nev[0])
