@@ -1,7 +1,8 @@
 """Speed of the mechanics engine against the L-BFGS-B baseline, in one run.
 
 Reference network: monodisperse Mikado, L = 2 μm, ℓ_b = 0.012 μm, L/λ ≈ 10, box W (default
-16 μm → ~1.9e3 filaments, ~1e5 DOF). Prints DOFs, linear-response time (fresh model:
+8 μm → 480 filaments, 107 208 DOF on the default mesh; before the mesh became finer on
+2026-12-17, 16 μm gave 1e5 DOF, as in the older tables of docs/results.md). Prints DOFs, linear-response time (fresh model:
 pattern + assembly + ordering + symbolic + numeric factorisation + solves; median of
 interleaved repetitions after a first, cold call that is reported separately), the floor
 (one bare factorisation of the same Hessian from scratch: ordering + numeric, timed in the
@@ -9,7 +10,7 @@ same repetitions), Newton time at γ = 1e-3, L-BFGS-B time to the same residual 
 capped run gives a lower bound on the ratio), and ratios. Then
 linear-response time and peak memory (RSS of a fresh subprocess) vs DOFs.
 
-    python benchmarks/bench_shear.py [--box 16] [--lbfgs-cap 600] [--scaling 8 16 24 36 52]
+    python benchmarks/bench_shear.py [--box 8] [--lbfgs-cap 600] [--scaling 4 8 12 18 26]
 """
 
 from __future__ import annotations
@@ -51,11 +52,11 @@ def one_linear(box):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--box", type=float, default=16.0)
+    ap.add_argument("--box", type=float, default=8.0)
     ap.add_argument("--lbfgs-cap", type=float, default=600.0, help="wall-time cap for L-BFGS-B, s")
     ap.add_argument("--tol", type=float, default=1e-6)
     ap.add_argument("--repeat", type=int, default=9, help="repetitions of the linear-response/floor pair")
-    ap.add_argument("--scaling", type=float, nargs="*", default=[8, 16, 24, 36, 52])
+    ap.add_argument("--scaling", type=float, nargs="*", default=[4, 8, 12, 18, 26])
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child is not None:
