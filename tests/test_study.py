@@ -320,6 +320,8 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
         df = study_table(st, tmp_path / "res")
         m = df.iloc[0]
         assert key in m.index or key in m["_arrays"], (name, list(m.index))
+        # typed results: the run's stored metrics passed the task's result schema, which declares key
+        assert key in TASKS[name].metrics and len(TASKS[name].metrics) >= 4
         bad = tmp_path / f"bad_{name}.toml"
         bad.write_text(p.read_text().replace("[base]", "[task_options]\ngamma = [0.001]\n[base]", 1)
                        if name not in small else p.read_text().replace("gammas =", "gamma =").replace("grid = 4", "gird = 4").replace("points =", "pionts ="))
@@ -331,6 +333,38 @@ def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
     assert TASKS["theory"].options == ()
     with pytest.raises(ConfigError, match="grid: input should be greater than or equal to 2"):
         TASKS["buckling"].parse_options({"grid": 1})
+
+
+def test_task_results_are_typed_and_a_broken_contract_is_a_failed_run(tmp_path, monkeypatch):
+    """Every task declares the metrics each run returns (TASKS[name].Result). A run whose task
+    returns a declared metric missing or of another type (a str where a number is declared) is a
+    failed run naming the metric, not a stored result; undeclared extra metrics are allowed."""
+    import dataclasses
+
+    from semiflex import study as study_mod
+    from semiflex.errors import SemiflexError
+    from semiflex.study_tasks import TASKS, Metrics
+
+    assert all(t.Result is not Metrics for t in TASKS.values())  # every task is typed
+    lin = TASKS["linear"]
+    good = {k: 1.0 for k in lin.metrics} | {"n_dof": 10, "n_crosslinks": 3, "method": "linear",
+                                             "backend": "cholmod", "converged": True, "partition": {},
+                                             "stretch_fraction.a": 0.5}
+    assert lin.check_result(good) is good
+    with pytest.raises(SemiflexError, match="G_over_G_affine: Field required"):
+        lin.check_result({k: v for k, v in good.items() if k != "G_over_G_affine"})
+    with pytest.raises(SemiflexError, match="G: Input should be a valid number"):
+        lin.check_result({**good, "G": "0.5"})
+    # in a study: the broken task's run fails with the reason, nothing is stored as done
+    broken = dataclasses.replace(lin, run=lambda net, rep, spec, opts: {k: v for k, v in
+                                                                        lin.run(net, rep, spec, opts).items()
+                                                                        if k != "G"})
+    monkeypatch.setitem(TASKS, "linear", broken)
+    p = write_study(tmp_path, targets="[6.0]", seeds="[1]", name="t_broken")
+    s = run_study(load_study(p), tmp_path / "res", workers=1)
+    assert s.done == 0 and s.failed == 1
+    assert "G: Field required" in json.dumps(s.failures)
+    assert study_mod.TASKS["linear"] is broken
 
 
 def test_run_files_of_both_kinds_are_checked_files(tmp_path):

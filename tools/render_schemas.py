@@ -38,6 +38,23 @@ def tables() -> dict:
     return out
 
 
+def results_table() -> str:
+    """Markdown: each task's declared result metrics with their JSON types."""
+    from semiflex.study_tasks import TASKS
+
+    lines = ["| task | metrics every run returns (JSON type) |", "|---|---|"]
+    for t in TASKS.values():
+        props = t.Result.model_json_schema().get("properties", {})
+        cells = []
+        for name, p in props.items():
+            typ = p.get("type") or "/".join(x.get("type", "?") for x in p.get("anyOf", [])) or "?"
+            if typ == "array":
+                typ = f"array of {p.get('items', {}).get('type', '?')}"
+            cells.append(f"`{name}` {typ}")
+        lines.append(f"| `{t.name}` | {', '.join(cells)} |")
+    return "\n".join(lines) + "\n"
+
+
 def rendered(text: str) -> str:
     from semiflex.schema import json_schema
 
@@ -51,7 +68,11 @@ def rendered(text: str) -> str:
             raise SystemExit(f"{FORMATS}: no <!-- schema:{name} --> … <!-- /schema:{name} --> block")
         block = "```json\n" + json_schema(model, name, TITLES.get(name)) + "\n```\n"
         text = pat.sub(lambda m: m.group(1) + block + m.group(2), text)
-    return text
+    pat = re.compile(r"(<!-- results:tasks -->\n).*?(<!-- /results:tasks -->)", re.S)
+    if not pat.search(text):
+        raise SystemExit(f"{FORMATS}: no <!-- results:tasks --> … <!-- /results:tasks --> block")
+    table = results_table()
+    return pat.sub(lambda m: m.group(1) + table + m.group(2), text)
 
 
 def main(argv) -> int:

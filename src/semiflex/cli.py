@@ -615,7 +615,7 @@ def cmd_task(args) -> int:
     with _progress_bars(args) as bars:
         if task.builds_network:
             net, rep = _build(spec, args.config, bars)
-        metrics = task.run(net, rep, spec, opts)
+        metrics = task.check_result(task.run(net, rep, spec, opts))
     out = {"task": task.name, "config": str(args.config), "task_options": opts, **metrics,
            "wall_s": time.perf_counter() - t0, "provenance": provenance(study_code_sha256=study_code_identity())}
     if args.json:

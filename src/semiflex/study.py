@@ -359,7 +359,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
         task = TASKS[run["task"]]
         opts = task.parse_options(run["task_options"])
         if not task.builds_network:  # "theory": closed forms at the configured density
-            metrics = task.run(None, None, spec, opts)
+            metrics = task.check_result(task.run(None, None, spec, opts))
             metrics["wall_s"] = time.perf_counter() - t0
             metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result
 
@@ -379,7 +379,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
             return {"id": rid, "status": "done", "reason": None, "metrics": metrics,
                     "wall_s": metrics["wall_s"], "h5": h5}
         net, rep = build_from_spec(spec)
-        metrics = task.run(net, rep, spec, opts)
+        metrics = task.check_result(task.run(net, rep, spec, opts))
         metrics.update(composition_metrics(spec, metrics.get("L_over_lambda")))
         metrics["wall_s"] = time.perf_counter() - t0
         metrics["provenance"] = provenance(study_code_sha256=_study_identity())  # code identity and linear solver of this result

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 from typing import Annotated, Callable, Literal, Optional
 
 import numpy as np
-from pydantic import Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, measured_L_over_lc
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
 from semiflex.solve import SHEAR_METHODS
-from semiflex.errors import InputError
+from semiflex.errors import InputError, SemiflexError
 from semiflex.schema import Table, parse
 
 
@@ -522,6 +522,133 @@ class NoOptions(Table):
     """A task that reads no options."""
 
 
+# ----------------------------------------------------------------------------- typed results
+class Metrics(BaseModel):
+    """Base of a task's result schema: the metrics every run of the task returns, with their
+    types (strict: a str where a number is declared is refused; NaN is a float). Metrics a
+    task adds only sometimes (per species, ``critical``, ``lock``, ``floppy_model``) are
+    allowed beside them undeclared: the schema is what claims and plots can rely on."""
+
+    model_config = ConfigDict(strict=True, extra="allow", frozen=True)
+
+
+Floats = list[float]
+
+
+class TheoryResult(Metrics):
+    l_c_theory: float = Field(description="ℓ_c of the closed forms (3.3)-(3.4) or (A.15)-(A.16), μm")
+    L_over_lambda: float = Field(description="<L>/λ at that ℓ_c")
+    length_density: float
+    number_density: float
+
+
+class LinearResult(Metrics):
+    G: float = Field(description="shear modulus, pN/μm (2D) or pN/μm² (3D); 0 for a floppy network")
+    G_affine: float
+    G_born: float
+    G_over_G_affine: float
+    G_over_G_born: float
+    L_over_lambda: float
+    L_over_l_c: float
+    l_c: float
+    stretch_fraction: float
+    bend_fraction: float
+    rigid: float = Field(description="1.0, or 0.0 for a network that spans but is floppy (G is round-off)")
+    n_dof: int
+    n_crosslinks: int
+    method: str
+    backend: str
+    converged: bool
+    partition: dict = Field(description="{term: {species: energy}} per unit strain², pN·μm")
+
+
+class NonaffinityResult(Metrics):
+    r_over_lc: Floats
+    r_over_L: Floats
+    Gamma: Floats = Field(description="Γ(r) (Sec. 3.3), one entry per r")
+    G: float
+    L_over_lambda: float
+    n_dof: int
+
+
+class FieldResult(Metrics):
+    nonaffine_ratio: float
+    G: float
+    G_born: float
+    G_over_G_born: float
+    n_dof: int
+
+
+class SweepResult(Metrics):
+    gammas: Floats
+    energy: Floats
+    stress: Floats
+    G_tangent: Floats
+    G_tangent_over_G_affine: Floats
+    G_tangent_fd: Floats
+    stretch_fraction_vs_gamma: Floats
+    G_fit: float
+    G_fit_over_G_affine: float
+    G_affine: float
+    n_dof: int
+
+
+class DeltaGResult(Metrics):
+    gammas: Floats
+    G_plus: Floats
+    G_minus: Floats
+    delta_G_over_G_affine: Floats
+    delta_G_first: float
+    G_affine: float
+    n_dof: int
+
+
+class BucklingResult(Metrics):
+    gammas: Floats
+    gamma_mid: Floats
+    B_total: Floats
+    corr_compressive: Floats
+    corr_tensile: Floats
+    corr_anisotropy: Floats
+    corr_near: Floats
+    n_dof: int
+
+
+class StiffenResult(Metrics):
+    gammas: Floats
+    K: Floats = Field(description="differential modulus dσ/dγ, exact, pN/μm")
+    K_over_G0: Floats
+    sigma: Floats
+    sigma_yy: Floats
+    normal_ratio: Floats
+    stretch_share_K: Floats
+    dsigma_dgamma_over_G0: Floats
+    G0: float
+    G0_born: float
+    K_max_over_G0: float
+    K_end_over_G0: float
+    normal_ratio_end: float
+    z: float
+    n_dof: int
+    substeps: int
+    snaps: int
+
+
+class ElasticResult(Metrics):
+    S: float
+    S_measured: float
+    rho: float
+    max_deviation: float
+    C1111: float
+    C2222: float
+    C1212: float
+    C1122: float
+    C1111_over_affine: float
+    C2222_over_affine: float
+    C1212_over_affine: float
+    C1122_over_affine: float
+
+
 @dataclass(frozen=True)
 class Task:
     """One study task: ``run(net, rep, spec, opts) → metrics`` (JSON-able; lists are curves),
@@ -537,6 +664,7 @@ class Task:
     run: Callable
     Options: type = NoOptions
     builds_network: bool = True
+    Result: type = Metrics
 
     @property
     def options(self) -> tuple:
@@ -548,15 +676,33 @@ class Task:
         key). The run identity hashes ``raw`` as written, not this."""
         return parse(self.Options, raw, where).model_dump()
 
+    @property
+    def metrics(self) -> tuple:
+        """The names of the metrics every run of this task returns (its ``Result`` schema)."""
+        return tuple(self.Result.model_fields)
+
+    def check_result(self, metrics: dict) -> dict:
+        """``metrics`` if it has every metric of the task's ``Result`` schema with its type;
+        SemiflexError naming the first ones otherwise (a task that broke its contract: its
+        run is recorded as failed, never stored as a result)."""
+        try:
+            self.Result.model_validate(metrics)
+        except ValidationError as exc:
+            errs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:5])
+            raise SemiflexError(f"task {self.name!r} returned metrics that do not match its result schema "
+                                f"({exc.error_count()} errors): {errs}") from None
+        return metrics
+
 
 TASKS: dict = {t.name: t for t in (
-    Task("linear", linear_metrics, LinearOptions),
-    Task("sweep", sweep_metrics, SweepOptions),
-    Task("delta_G", delta_G_metrics, DeltaGOptions),
-    Task("nonaffinity", nonaffinity_metrics, NonaffinityOptions),
-    Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False),
-    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts)),
-    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions),
-    Task("stiffen", stiffen_metrics, StiffenOptions),
-    Task("elastic", elastic_metrics, ElasticOptions),
+    Task("linear", linear_metrics, LinearOptions, Result=LinearResult),
+    Task("sweep", sweep_metrics, SweepOptions, Result=SweepResult),
+    Task("delta_G", delta_G_metrics, DeltaGOptions, Result=DeltaGResult),
+    Task("nonaffinity", nonaffinity_metrics, NonaffinityOptions, Result=NonaffinityResult),
+    Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False, Result=TheoryResult),
+    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts), Result=FieldResult),
+    Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions,
+         Result=BucklingResult),
+    Task("stiffen", stiffen_metrics, StiffenOptions, Result=StiffenResult),
+    Task("elastic", elastic_metrics, ElasticOptions, Result=ElasticResult),
 )}
