@@ -285,6 +285,17 @@ def test_negative_strains_and_the_even_normal_stress(tiny):
         strain_stiffening(tiny, [0.1, -0.1])
 
 
+def _entropic_network(W: float, L_over_lc: float):
+    """(spec, network, build report) of an F-actin Mikado network (L = 2 μm, L_p = 17 μm) in a
+    W μm box at L/ℓ_c, one element per crosslink span, spans below 0.05 μm dropped (seed 1)."""
+    doc = {"seed": 1, "box": {"W": W}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
+           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": L_over_lc}}],
+           "discretization": {"interior_nodes": 0, "max_segment_lb": 0}, "crosslinks": {"min_spacing": 0.05}}
+    spec = spec_from_dict(doc)
+    net, rep = build_network(spec)
+    return spec, net, rep
+
+
 def test_study_tasks_and_files():
     """The shipped studies load with both presets; the stiffen task runs on a [lattice]
     configuration (its lattice, species and seed) and with the entropic law."""
@@ -305,11 +316,7 @@ def test_study_tasks_and_files():
     net, _ = diluted_triangular(12, 1.0, 0.6, [lat.species], seed=3)
     assert m["n_dof"] == EnergyModel(net).n_free == EnergyModel(lnet).n_free
     assert 0 < m["gamma_c"] < 0.4 and len(m["K"]) == 16
-    doc = {"seed": 1, "box": {"W": 4.0}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
-           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 8.0}}],
-           "discretization": {"interior_nodes": 0, "max_segment_lb": 0}, "crosslinks": {"min_spacing": 0.05}}
-    spec = spec_from_dict(doc)
-    net, rep = build_network(spec)
+    spec, net, rep = _entropic_network(4.0, 8.0)
     t = TASKS["stiffen"]
     e = t.run(net, rep.to_dict(), spec, t.parse_options({"law": "entropic", "max_strain": 0.05, "points": 2}))
     h = t.run(net, rep.to_dict(), spec, t.parse_options({"max_strain": 0.05, "points": 2}))
@@ -390,11 +397,7 @@ def test_stiffen_lock_makes_the_end_of_the_branch_a_result():
     from semiflex.errors import ConvergenceError, InputError
     from semiflex.study_tasks import TASKS
 
-    doc = {"seed": 1, "box": {"W": 3.5}, "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0,
-           "lengths": {"kind": "mono", "L": 2.0}, "density": {"L_over_lc": 10.0}}],
-           "discretization": {"interior_nodes": 0, "max_segment_lb": 0}, "crosslinks": {"min_spacing": 0.05}}
-    spec = spec_from_dict(doc)
-    net, rep = build_network(spec)
+    spec, net, rep = _entropic_network(3.5, 10.0)
     t = TASKS["stiffen"]
     opts = {"law": "entropic", "max_strain": 0.1, "points": 2}  # locks at γ* ≈ 0.057 (measured)
     m = t.run(net, rep.to_dict(), spec, t.parse_options({**opts, "lock": True}))
