@@ -44,7 +44,7 @@ from typing import Any, Callable, Iterator
 
 from semiflex.errors import InputError
 
-__all__ = ["check_regular_file", "check_self_contained", "check_header", "open_h5_readonly", "write_h5",
+__all__ = ["check_regular_file", "check_self_contained", "check_header", "attr_text", "open_h5_readonly", "write_h5",
            "MAX_LINKS"]
 
 MAX_LINKS = 1_000_000  # far above any file semiflex writes (a checkpoint has ~100 links)
@@ -121,18 +121,21 @@ def check_self_contained(f, where: str) -> None:
         _fail("holds " + ", ".join(bad))
 
 
-def _scalar_str(v):
-    """An HDF5 string attribute as str (h5py gives str, bytes or a 0-d array); None otherwise."""
+def attr_text(v) -> str:
+    """An HDF5 string attribute as str (h5py gives str, bytes or a 0-d array); ValueError saying
+    what it is otherwise (every reader's string attributes go through this)."""
     import numpy as np
 
     if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "SUO":
         v = v[()]
     if isinstance(v, (bytes, np.bytes_)):
         try:
-            return bytes(v).decode("utf-8")
+            v = bytes(v).decode("utf-8")
         except UnicodeDecodeError:
-            return None
-    return v if isinstance(v, str) else None
+            raise ValueError("is not valid UTF-8 text") from None
+    if not isinstance(v, str):
+        raise ValueError(f"must be a string, got {type(v).__name__}")
+    return v
 
 
 def check_header(g, where: str, *, fmt: str, versions, what: str, complete: bool = True,
@@ -155,9 +158,12 @@ def check_header(g, where: str, *, fmt: str, versions, what: str, complete: bool
     a = g.attrs
     if "format" not in a:
         fail("attribute 'format'", f"missing (not a {what})")
-    got = _scalar_str(a["format"])
+    try:
+        got = attr_text(a["format"])
+    except ValueError as exc:
+        fail("attribute 'format'", f"{exc} (not a {what})")
     if got != fmt:
-        fail("attribute 'format'", f"is {got if got is not None else a['format']!r}, expected {fmt!r} (not a {what})")
+        fail("attribute 'format'", f"is {got!r}, expected {fmt!r} (not a {what})")
     if "format_version" in a:
         ver = a["format_version"]
         if not (np.ndim(ver) == 0 and isinstance(ver, (int, np.integer)) and not isinstance(ver, (bool, np.bool_))):

@@ -175,17 +175,12 @@ class _Reader:
     def attr_str(self, name: str) -> str:
         if name not in self.g.attrs:
             self.fail(f"attribute {name!r}", "missing")
-        v = self.g.attrs[name]
-        if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "SUO":
-            v = v[()]
-        if isinstance(v, (bytes, np.bytes_)):
-            try:
-                v = bytes(v).decode("utf-8")
-            except UnicodeDecodeError:
-                self.fail(f"attribute {name!r}", "is not valid UTF-8 text")
-        if not isinstance(v, str):
-            self.fail(f"attribute {name!r}", f"must be a string, got {type(v).__name__}")
-        return v
+        from semiflex.h5safe import attr_text
+
+        try:
+            return attr_text(self.g.attrs[name])
+        except ValueError as exc:
+            self.fail(f"attribute {name!r}", str(exc))
 
     def attr_json(self, name: str):
         text = self.attr_str(name)
