@@ -8,7 +8,10 @@ Issue 16, items 3 and 4 (targets in brackets):
   placement, crossings and the density solved from L/λ are outside ``wall_s``) and for the same
   network stored by ``semiflex generate`` (HDF5: what start-up alone costs)
 * the import floor: ``import numpy, scipy.sparse, h5py`` and the installed CHOLMOD wrapper, which
-  any linear response of a stored network loads; the shear is also given against wall_s + floor
+  any linear response of a stored network loads (numpy's unused submodules left lazy, as the
+  command leaves them: semiflex._startup); the shear is also given against wall_s + floor
+* the first shear through ``semiflex.cli.main`` without the console entry, i.e. with numpy.f2py,
+  .testing and .ctypeslib run at scipy.sparse's import: what the deferral saves, paired
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
 
 The networks are examples/mono.toml with W = 3 μm (14 860 DOF on the default mesh) and
@@ -85,8 +88,11 @@ def shear_config(dest: Path, W: float) -> Path:
 
 
 #: the libraries a linear response of a stored network needs (numpy, scipy.sparse, h5py and the
-#: sparse Cholesky that is installed): the part of the start-up below which semiflex cannot go
-FLOOR = ("import numpy, scipy.sparse, h5py\n"
+#: sparse Cholesky that is installed), with the numpy submodules no command uses left lazy as the
+#: command leaves them: the part of the start-up below which semiflex cannot go
+FLOOR = ("from semiflex._startup import defer_unused_numpy_modules\n"
+         "defer_unused_numpy_modules()  # as the command does (semiflex.cli.console)\n"
+         "import numpy, scipy.sparse, h5py\n"
          "try:\n    import sksparse.cholmod\nexcept ImportError:\n"
          "    try:\n        import cholespy\n    except ImportError:\n        pass")
 
@@ -140,6 +146,10 @@ def main(argv=None) -> int:
             "version": sf + ["--version"],
             "help": sf + ["--help"],
             **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
+            # the first network through main() without the console entry (numpy.f2py, .testing and
+            # .ctypeslib run at scipy.sparse's import, as before semiflex._startup): its baseline
+            "plain_main": [py, "-c", "import sys; from semiflex.cli import main; sys.exit(main(sys.argv[1:]))",
+                           "shear", next(iter(variants.values())), "--method", "linear", "--json"],
         }
         t = {k: [] for k in jobs}
         wall = {k: [] for k in variants}
@@ -164,6 +174,9 @@ def main(argv=None) -> int:
                             "ratio_to_wall_plus_floor": med([p / (w + f) for p, w, f in
                                                              zip(t[f"shear_{k}"], wall[k], t["floor"])])}
                         for k in variants}
+        first = next(iter(variants))
+        res["deferral"] = {"network": first, "main_s": med(t["plain_main"]),
+                           "saved_s": med([a - b for a, b in zip(t["plain_main"], t[f"shear_{first}"])])}
         if not args.skip_demo:
             demo = [timed(sf + ["demo", "-o", str(tmp / "demo.png"), "--json"])[0] for _ in range(args.demo_rounds)]
             res["demo_s"] = med(demo)
@@ -196,6 +209,9 @@ def main(argv=None) -> int:
         print(f"  semiflex shear ({k}, {s['n_dof']} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
               f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok}); "
               f"{s['ratio_to_wall_plus_floor']:5.2f}× (wall_s + import floor)")
+    d = res["deferral"]
+    print(f"  the same shear ({d['network']}) through main(), numpy's unused submodules run: "
+          f"{d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
     if "demo_s" in res:
         print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
               f"{'ok' if res['demo_s'] <= 20 else 'OVER'})")

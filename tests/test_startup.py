@@ -128,3 +128,56 @@ def test_version_command():
                          env=os.environ.copy())
     assert out.returncode == 0, out.stderr
     assert semiflex.__version__ in out.stdout
+
+
+def test_console_entry_defers_the_numpy_modules_no_command_uses():
+    """The installed command (semiflex.cli.console) makes numpy.f2py, .testing and .ctypeslib
+    lazy: scipy.sparse's copy of numpy's namespace binds them without running them (0.17 s),
+    and a program that uses one gets the whole module on first access."""
+    code = ("import sys\nfrom semiflex._startup import defer_unused_numpy_modules\n"
+            "defer_unused_numpy_modules()\nimport numpy, scipy.sparse\n"
+            "ran = sorted(m for m in sys.modules if m.startswith(('numpy.f2py.', 'numpy.testing.')))\n"
+            "assert ran == [], ran\n"
+            "assert type(sys.modules['numpy.f2py']).__name__ == '_LazyModule'\n"
+            "numpy.testing.assert_allclose(1.0, 1.0)\n"
+            "from numpy.f2py import crackfortran\n"
+            "assert callable(numpy.f2py.run_main) and hasattr(crackfortran, 'crackfortran')\n"
+            "print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy())
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
+
+
+def test_importing_semiflex_changes_no_import_machinery():
+    """Only the console entry installs the finder; a program importing semiflex (or calling
+    main) keeps sys.meta_path as it was."""
+    code = ("import sys\nbefore = list(sys.meta_path)\nimport semiflex.cli, semiflex.protocols.measure\n"
+            "import contextlib, io\nwith contextlib.redirect_stdout(io.StringIO()):\n"
+            "    try:\n        semiflex.cli.main(['--version'])\n    except SystemExit:\n        pass\n"
+            "assert sys.meta_path == before, sys.meta_path\nprint('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy())
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
+
+
+def test_console_entry_gives_the_modulus_main_gives(tmp_path):
+    """`python -m semiflex.cli` runs the console entry (deferred modules): the same G as main()
+    in this process, and the installed script names that entry."""
+    import contextlib
+    import io
+    import tomllib
+    from pathlib import Path
+
+    from semiflex.cli import main
+
+    cfg = tmp_path / "n.toml"
+    cfg.write_text(SMALL_TOML, encoding="utf-8")
+    out = subprocess.run([sys.executable, "-m", "semiflex.cli", "shear", str(cfg), "--json"],
+                         capture_output=True, text=True, timeout=300, env=os.environ.copy())
+    assert out.returncode == 0, out.stderr
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["shear", str(cfg), "--json"]) == 0
+    g_console, g_main = json.loads(out.stdout)["G"], json.loads(buf.getvalue())["G"]
+    assert g_main > 0 and g_console == pytest.approx(g_main, rel=1e-12)
+    root = Path(__file__).resolve().parent.parent
+    scripts = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]["scripts"]
+    assert scripts["semiflex"] == "semiflex.cli:console"

@@ -1371,6 +1371,15 @@ def _model_warning_printer(orig):
     return show
 
 
+def console() -> int:
+    """The installed ``semiflex`` command: :func:`main` in a process of its own, whose unused
+    numpy submodules are loaded on first use (:mod:`semiflex._startup`)."""
+    from semiflex._startup import defer_unused_numpy_modules
+
+    defer_unused_numpy_modules()
+    return main()
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if "matplotlib" not in sys.modules:  # the command draws files, never windows; a program that
@@ -1468,4 +1477,4 @@ def _run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())
