@@ -126,6 +126,33 @@ def test_max_dof_and_levels_stop():
     assert math.isnan(res.G_extrapolated)
 
 
+def test_a_level_that_cannot_be_solved_ends_the_refinement_unconverged(monkeypatch):
+    """A mesh too fine to solve (32 elements on 3 nm spans: E_uu ill-conditioned, a
+    ConvergenceError since the pseudo-inverse fix) keeps the coarser levels and says why it
+    stopped; it used to end the command with an error and no table. On the first level the
+    error is the user's: it propagates."""
+    import semiflex.protocols.converge as conv
+    from semiflex.errors import ConvergenceError
+
+    real = conv.measure_shear
+    calls = {"n": 0}
+
+    def fails_third(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise ConvergenceError("E_uu: the pseudo-inverse iteration did not settle")
+        return real(*a, **k)
+
+    monkeypatch.setattr(conv, "measure_shear", fails_third)
+    res = converge_mesh(small_spec(), tol=1e-9, max_levels=4)
+    assert [lv.level for lv in res.levels] == [0, 1] and not res.converged
+    assert "mesh level 2 could not be solved" in res.reason and "did not settle" in res.reason
+    assert res.G == res.levels[-1].G > 0 and math.isfinite(res.G_extrapolated)
+    calls["n"] = 2  # the next call (level 0) fails
+    with pytest.raises(ConvergenceError):
+        converge_mesh(small_spec(), tol=1e-9, max_levels=4)
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(tol=0.0), "--tol"), (dict(tol=1.5), "--tol"), (dict(tol="0.1"), "--tol"),
     (dict(max_levels=0), "--max-levels"), (dict(max_dof=10), "--max-dof"),

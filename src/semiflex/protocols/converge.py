@@ -16,6 +16,9 @@ spring networks (crosslinks interpolated inside segments: examples/creep.toml ha
 change per level, measured); with three or more levels p is the observed
 log2(ΔG_{i−1}/ΔG_i) instead (clipped to [0.5, 4]). The extrapolated
 G_∞ = G_i + (G_i − G_{i−1})/(2^p − 1) (Richardson) estimates the error of every level.
+A level that cannot be solved (:class:`~semiflex.errors.ConvergenceError`: meshes much finer
+than the default put 0.1 nm elements on 3 nm spans, and E_uu becomes ill-conditioned) ends
+the refinement, unconverged, with the coarser levels kept and the reason stated.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from semiflex.generate import (MAX_ELEMENTS_LB, NetworkSpec, bending_length_segment, build_network,
                                find_crossings, network_from_filaments)
 from semiflex.generate.filaments import place_random
-from semiflex.errors import InputError
+from semiflex.errors import ConvergenceError, InputError
 from semiflex.progress import ProgressCallback, report
 from semiflex.protocols.measure import measure_shear
 
@@ -166,7 +169,15 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
             elif rods[:2] != first[:2] or not np.array_equal(rods[2], first[2]):
                 raise InputError(f"mesh level {i} changed the rods or their contacts ({rods[0]} filaments, "
                                  f"{rods[1]} crosslinks, against {first[0]} and {first[1]}): not a paired comparison")
-        summary = measure_shear(net, rep.to_dict(), method="linear", backend=backend, progress=progress)
+        try:
+            summary = measure_shear(net, rep.to_dict(), method="linear", backend=backend, progress=progress)
+        except ConvergenceError as exc:
+            if not levels:
+                raise
+            # a mesh too fine to solve (elements of 0.1 nm on the shortest spans make E_uu
+            # ill-conditioned): the coarser levels stand, the refinement ends here, unconverged
+            reason = f"stopped: mesh level {i} could not be solved ({exc})"
+            break
         wall = time.perf_counter() - t0
         G = float(summary.G)
         prev = levels[-1].G if levels else math.nan
