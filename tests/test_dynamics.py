@@ -419,7 +419,8 @@ def test_labile_field_with_central_springs_uses_their_force_and_rebinds_at_zero_
 def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
     """Labile central springs in an oscillation (3D rods; the rheology protocol accepts them
     now): with every site bonded and rates far below the drive (no event in the run), the
-    labile field's G′, G″ are the permanent network's, cycle for cycle."""
+    labile field's G′, G″ are the permanent network's, cycle for cycle, and its transient ends
+    by the permanent network's rule (a cycle without events is deterministic)."""
     from networks import rods3d_spring_network
     from semiflex.kinetics.bell import Kinetics
 
@@ -428,11 +429,31 @@ def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
     D = drag_matrix(m, Drag.slender_body())
     lab = LabileField.unloaded(m, Kinetics(p_off=1e-9, p_on=1e-3), np.random.default_rng(1))
     assert lab.bonds.central and lab.bonds.active.all()
-    # the same cycles measured: a fixed 2-cycle transient for both (the permanent field's
-    # tolerance set so that it ends the transient at the first chance, as the stochastic rule does)
-    o_lab = oscillate(lab, D, 10.0, 1e-3, steps_per_cycle=32, measure_cycles=1, min_transient=2, max_cycles=4)
-    o_per = oscillate(PermanentField(m), D, 10.0, 1e-3, steps_per_cycle=32, measure_cycles=1, min_transient=2,
-                      max_cycles=4, transient_tol=1e9)
+    # this network drifts (test_a_drifting_oscillation_is_not_a_steady_state): a loose
+    # tolerance, so that both end the transient as soon as the changes shrink
+    kw = dict(steps_per_cycle=32, measure_cycles=1, min_transient=2, max_cycles=6, transient_tol=1e9)
+    o_lab = oscillate(lab, D, 10.0, 1e-3, **kw)
+    o_per = oscillate(PermanentField(m), D, 10.0, 1e-3, **kw)
     assert o_lab.n_events == 0 and lab.bonds.active.all()
+    assert o_lab.transient_cycles == o_per.transient_cycles >= 2
     assert o_lab.G_storage == pytest.approx(o_per.G_storage, rel=1e-9)
     assert o_lab.G_loss == pytest.approx(o_per.G_loss, rel=1e-9)
+
+
+def test_a_drifting_oscillation_is_not_a_steady_state():
+    """A 3D network of floppy rods under oscillatory shear drifts: its G* changes by about
+    4e-4 |G*| per cycle for tens of cycles, below the 1e-3 tolerance, and its G′ was reported
+    10 % off the exact (R1) with exit status 0. The changes do not shrink, so it is refused;
+    a labile copy without events is refused alike (it used to get a fixed one-cycle transient)."""
+    from networks import rods3d_spring_network
+    from semiflex.kinetics.bell import Kinetics
+
+    net = rods3d_spring_network()
+    m = EnergyModel(net)
+    D = drag_matrix(m, Drag.slender_body())
+    with pytest.raises(InputError, match="did not reach a steady state"):
+        oscillate(PermanentField(m), D, 10.0, 1e-3, steps_per_cycle=32, max_cycles=6)
+    lab = LabileField.unloaded(m, Kinetics(p_off=1e-9, p_on=1e-3), np.random.default_rng(1))
+    with pytest.raises(InputError, match="did not reach a steady state"):
+        oscillate(lab, D, 10.0, 1e-3, steps_per_cycle=32, max_cycles=6)
+

@@ -13,7 +13,8 @@ Two routes to the dynamic modulus G*(ω) = G′ + iG″ (pN/μm, 2D):
   eigenvalues E_xx v = λ D v, τ = 1/λ (:func:`relaxation_modes`).
 * **time domain** (any network, also labile crosslinks and large amplitudes): integrate
   γ(t) = γ0 sin ωt (or σ(t) = σ0 sin ωt) cycle by cycle until the fitted G* of successive
-  cycles agrees to ``transient_tol`` (those cycles are discarded and reported), then fit
+  cycles agrees to ``transient_tol``, confirmed by the next cycle (with stochastic kinetics a
+  fixed number of cycles; those cycles are discarded and reported, :class:`_Cycles`), then fit
   the fundamental harmonic (plus a constant and a linear drift, which absorb the slow tail
   of modes with τ ≫ 2π/ω) over ``measure_cycles`` whole cycles: σ = σ′ sin ωt + σ″ cos ωt
   gives G′ = σ′/γ0, G″ = σ″/γ0. Higher harmonics (LAOS) and the Lissajous loop of the last
@@ -128,9 +129,24 @@ def _G_star(t, gamma, stress, omega, amp, control, n_harm=1):
 
 class _Cycles:
     """:class:`semiflex.driver.Stepper` of :func:`oscillate`: one step is one cycle of the
-    drive; finished once the transient is over (G* changed by ≤ ``transient_tol`` between two
-    cycles; a fixed ``min_transient`` cycles with stochastic kinetics) and ``measure_cycles``
-    more cycles ran, or after ``max_cycles`` (then ``n_transient`` is None)."""
+    drive; finished once the transient is over and ``measure_cycles`` more cycles ran, or
+    after ``max_cycles`` (then ``n_transient`` is None).
+
+    Deterministic cycles (permanent crosslinks, or labile ones before any site has broken or
+    bound): let Δ_k = |G*_k − G*_{k−1}| between the fits of cycles k − 1 and k. The transient
+    ends (after at least ``min_transient`` cycles) at the first cycle k with Δ_k ≤
+    ``transient_tol`` |G*|, and the end is *confirmed* by the next cycle: Δ_{k+1} ≤ the
+    tolerance, with the changes shrinking, q = Δ_{k+1}/Δ_k < 1, fast enough that the rest of a
+    geometric tail, Δ_{k+1} q/(1 − q), is within the tolerance too. An end that is not
+    confirmed is dropped and the search goes on. The confirming cycle is the first measured
+    one, so a transient that has decayed costs no extra cycle (with ``measure_cycles`` ≥ 2).
+    A slow drift (a 3D network of floppy rods: 4e-4 |G*| per cycle for tens of cycles, G′
+    10 % off the exact value) passed the one-step test and is now no steady state.
+
+    Stochastic kinetics, once a crosslink has broken or bound: the cycles scatter, so the
+    transient is a fixed ``min_transient`` cycles (or, if the events began later, every cycle
+    before the present one). A labile network whose sites do not change is deterministic and
+    meets the permanent network's rule; it used to get the fixed transient too."""
 
     def __init__(self, integ, omega, amplitude, control, n, min_transient, measure_cycles, max_cycles,
                  transient_tol, stochastic):
@@ -142,6 +158,7 @@ class _Cycles:
         self.G: list = []
         self.change = np.inf
         self.n_transient = None
+        self.confirmed = False
 
     @property
     def nsteps(self) -> int:
@@ -150,11 +167,20 @@ class _Cycles:
     @property
     def finished(self) -> bool:
         k = len(self.trajectories)
-        return k >= self.max_cycles or (self.n_transient is not None
+        return k >= self.max_cycles or (self.n_transient is not None and self.confirmed
                                         and k >= self.n_transient + self.measure_cycles)
 
     def start(self) -> None:
         pass
+
+    def _delta(self, j: int) -> float:
+        """Δ between the cycles j − 1 and j (0-based)."""
+        return abs(self.G[j] - self.G[j - 1])
+
+    def _tol(self, j: int) -> float:
+        """The tolerance on Δ at cycle j: ``transient_tol`` |G*_j| (absolute if G*_j = 0)."""
+        G = self.G[j]
+        return self.transient_tol * abs(G) if G != 0 else self.transient_tol
 
     def advance(self) -> None:
         integ, n, k = self.integ, self.n, len(self.trajectories)
@@ -163,15 +189,32 @@ class _Cycles:
         tr = integ.run(times)
         self.trajectories.append(tr)
         Gk, _ = _G_star(tr.t, tr.gamma, tr.stress, self.omega, self.amplitude, self.control)
-        Gs = self.G
-        Gs.append(Gk)
-        if len(Gs) >= 2:
-            self.change = abs(Gs[-1] - Gs[-2]) / abs(Gs[-1]) if Gs[-1] != 0 else abs(Gs[-1] - Gs[-2])
-        if self.n_transient is None and self.stochastic and len(Gs) >= self.min_transient:
-            self.n_transient = self.min_transient  # stochastic kinetics: a fixed transient, then statistics
-        elif (self.n_transient is None and len(Gs) >= self.min_transient + 1
-              and self.change <= self.transient_tol):
-            self.n_transient = len(Gs) - 1  # everything before the last (stable) cycle is transient
+        self.G.append(Gk)
+        j = len(self.G) - 1
+        if j >= 1:
+            d = self._delta(j)
+            self.change = d / abs(Gk) if Gk != 0 else d
+        if self.stochastic and integ.n_events > 0:  # the kinetics have begun: the cycles scatter
+            if self.n_transient is None and len(self.G) >= self.min_transient:
+                self.n_transient = max(self.min_transient, j)
+            self.confirmed = self.n_transient is not None
+            return
+        if j < 1:
+            return
+        if self.n_transient is not None and not self.confirmed:
+            self.confirmed = self._confirms(j)
+            if not self.confirmed:
+                self.n_transient = None  # not settled after all: look again from this cycle
+        if self.n_transient is None and j >= self.min_transient and self._delta(j) <= self._tol(j):
+            self.n_transient = j  # everything before this (stable) cycle is transient
+
+    def _confirms(self, j: int) -> bool:
+        """Does cycle j confirm the end of the transient found at cycle j − 1?"""
+        d, prev = self._delta(j), self._delta(j - 1)
+        if d > self._tol(j):
+            return False
+        q = d / prev if prev > 0 else (0.0 if d == 0 else np.inf)
+        return q < 1 and d * q / (1 - q) <= self._tol(j)
 
 
 def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "strain",
@@ -199,7 +242,7 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
         at_start=False)
     drv.run()
     cyc, Gs, n_tr, change = cycles.trajectories, cycles.G, cycles.n_transient, cycles.change
-    if n_tr is None:
+    if n_tr is None or not cycles.confirmed or len(cyc) < n_tr + measure_cycles:
         raise InputError(f"the oscillation at ω = {omega:g} rad/s did not reach a steady state in "
                          f"{max_cycles} cycles (last change {change:.1e}); raise max_cycles")
     report(progress, "cycles", len(cyc), len(cyc), omega_rad_s=float(omega), max_cycles=int(max_cycles))
