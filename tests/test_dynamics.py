@@ -451,7 +451,7 @@ def test_a_drifting_oscillation_is_not_a_steady_state():
     net = rods3d_spring_network()
     m = EnergyModel(net)
     D = drag_matrix(m, Drag.slender_body())
-    with pytest.raises(InputError, match="did not reach a steady state"):
+    with pytest.raises(InputError, match="did not reach a steady state.*not shrinking: G. drifts"):
         oscillate(PermanentField(m), D, 10.0, 1e-3, steps_per_cycle=32, max_cycles=6)
     lab = LabileField.unloaded(m, Kinetics(p_off=1e-9, p_on=1e-3), np.random.default_rng(1))
     with pytest.raises(InputError, match="did not reach a steady state"):

@@ -243,8 +243,12 @@ def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "st
     drv.run()
     cyc, Gs, n_tr, change = cycles.trajectories, cycles.G, cycles.n_transient, cycles.change
     if n_tr is None or not cycles.confirmed or len(cyc) < n_tr + measure_cycles:
+        drift = change <= transient_tol  # small changes, but they did not shrink: a drift
         raise InputError(f"the oscillation at ω = {omega:g} rad/s did not reach a steady state in "
-                         f"{max_cycles} cycles (last change {change:.1e}); raise max_cycles")
+                         f"{max_cycles} cycles (last change of G* {change:.1e} per cycle"
+                         + (f", within transient_tol {transient_tol:g} but not shrinking: G* drifts, e.g. "
+                            "floppy parts of the network wander; no modulus is reported"
+                            if drift else "") + "); raise max_cycles")
     report(progress, "cycles", len(cyc), len(cyc), omega_rad_s=float(omega), max_cycles=int(max_cycles))
     meas = cyc[n_tr:n_tr + measure_cycles]
     t = np.concatenate([m.t[1:] for m in meas])
