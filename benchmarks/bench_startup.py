@@ -10,6 +10,8 @@ Issue 16, items 3 and 4 (targets in brackets):
 * the import floor: ``import numpy, scipy.sparse, h5py`` and the installed CHOLMOD wrapper, which
   any linear response of a stored network loads (numpy's unused submodules left lazy, as the
   command leaves them: semiflex._startup); the shear is also given against wall_s + floor
+* ``import numpy, pydantic.main`` beside numpy's import: what the schema layer's library adds to
+  every TOML configuration (its ~20 models are built on top of that)
 * the first shear through ``semiflex.cli.main`` without the console entry, i.e. with numpy.f2py,
   .testing and .ctypeslib run at scipy.sparse's import: what the deferral saves, paired
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
@@ -143,6 +145,8 @@ def main(argv=None) -> int:
             "numpy": [py, "-c", "import numpy"],
             # what any sparse solve of a stored network must load: not semiflex's to remove
             "floor": [py, "-c", FLOOR],
+            # the schema layer's library, which every TOML configuration loads (models not built)
+            "pydantic": [py, "-c", "import numpy, pydantic.main"],
             "version": sf + ["--version"],
             "help": sf + ["--help"],
             **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
@@ -174,6 +178,7 @@ def main(argv=None) -> int:
                             "ratio_to_wall_plus_floor": med([p / (w + f) for p, w, f in
                                                              zip(t[f"shear_{k}"], wall[k], t["floor"])])}
                         for k in variants}
+        res["pydantic_beyond_numpy_s"] = med([a - b for a, b in zip(t["pydantic"], npy)])
         first = next(iter(variants))
         res["deferral"] = {"network": first, "main_s": med(t["plain_main"]),
                            "saved_s": med([a - b for a, b in zip(t["plain_main"], t[f"shear_{first}"])])}
@@ -209,6 +214,8 @@ def main(argv=None) -> int:
         print(f"  semiflex shear ({k}, {s['n_dof']} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
               f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok}); "
               f"{s['ratio_to_wall_plus_floor']:5.2f}× (wall_s + import floor)")
+    print(f"  pydantic's import (the schema layer of every TOML input) adds {res['pydantic_beyond_numpy_s']:.3f} s "
+          f"to numpy's (paired median); a stored network does not load it")
     d = res["deferral"]
     print(f"  the same shear ({d['network']}) through main(), numpy's unused submodules run: "
           f"{d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
