@@ -457,3 +457,19 @@ def test_a_drifting_oscillation_is_not_a_steady_state():
     with pytest.raises(InputError, match="did not reach a steady state"):
         oscillate(lab, D, 10.0, 1e-3, steps_per_cycle=32, max_cycles=6)
 
+
+
+def test_zero_modes_are_no_relaxation_time(net_model):
+    """A network with floppy parts (3D rods held by single springs) has zero modes whose rates
+    are round-off of either sign, ±2e-14 /s: the rheology protocol reported 1/λ as the slowest
+    relaxation time, −4.8e13 s. They are a NotRigidError now (the protocol then leaves the time
+    out); a rigid network's rates are unchanged, the smallest far above the round-off bound."""
+    from networks import rods3d_spring_network
+    from semiflex.errors import NotRigidError
+
+    m3 = EnergyModel(rods3d_spring_network())
+    with pytest.raises(NotRigidError, match="zero modes"):
+        relaxation_modes(m3, drag_matrix(m3, Drag.slender_body()), k=1)
+    net, m, D, lam = net_model
+    rates, _ = relaxation_modes(m, D, k=2)
+    assert rates[0] == pytest.approx(lam, rel=1e-10) and rates[0] > 1e3 * m.n_free * np.finfo(float).eps

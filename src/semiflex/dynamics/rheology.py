@@ -305,21 +305,33 @@ def relaxation_modes(model, drag, k: int = 6, *, x=None, F=None, fixed=None):
     """The k slowest relaxation rates λ (1/s, ascending) and modes (n, k) of
     E_xx v = λ D v (D-orthonormal), at the state (x, F). Relaxation times τ = 1/λ.
     ARPACK starts from a fixed pseudo-random vector (seed 0) instead of its own random one, so
-    repeated calls agree bit for bit (and so do the step responses timed by λ)."""
+    repeated calls agree bit for bit (and so do the step responses timed by λ).
+
+    A network with floppy parts has zero modes, whose "rates" are round-off of either sign
+    (±2e-14 /s on a 3D network of rods held by single springs, where they were reported as a
+    slowest relaxation time of ±5e13 s): a rate within n ε max(diag E_xx / diag D) of zero is
+    a zero mode, and the answer is a NotRigidError (no finite slowest relaxation time)."""
     H, D, b, c = _reduced(model, drag, x, F, fixed)
     n = H.shape[0]
     if k >= n - 1:
         import scipy.linalg as sla
 
         lam, V = sla.eigh(H.toarray(), D.toarray())
-        return lam[:k], V[:, :k]
-    try:
-        v0 = np.random.default_rng(0).standard_normal(n)
-        lam, V = spla.eigsh(H, k=k, M=D, sigma=0.0, which="LM", v0=v0)
-    except RuntimeError as exc:
-        raise NotRigidError(f"E_xx is singular (floppy modes): {exc}") from None
-    o = np.argsort(lam)
-    return lam[o], V[:, o]
+        lam, V = lam[:k], V[:, :k]
+    else:
+        try:
+            v0 = np.random.default_rng(0).standard_normal(n)
+            lam, V = spla.eigsh(H, k=k, M=D, sigma=0.0, which="LM", v0=v0)
+        except RuntimeError as exc:
+            raise NotRigidError(f"E_xx is singular (floppy modes): {exc}") from None
+        o = np.argsort(lam)
+        lam, V = lam[o], V[:, o]
+    round_off = n * np.finfo(float).eps * float(np.max(H.diagonal() / D.diagonal()))
+    zero = np.abs(lam) <= round_off
+    if zero.any():
+        raise NotRigidError(f"E_xx has {int(zero.sum())} zero modes among its {k} slowest (floppy parts; "
+                            f"|λ| ≤ {round_off:.1e} /s, round-off): no finite slowest relaxation time")
+    return lam, V
 
 
 @dataclass(frozen=True)
