@@ -461,9 +461,9 @@ def test_a_drifting_oscillation_is_not_a_steady_state():
 
 def test_zero_modes_are_no_relaxation_time(net_model):
     """A network with floppy parts (3D rods held by single springs) has zero modes whose rates
-    are round-off of either sign, ±2e-14 /s: the rheology protocol reported 1/λ as the slowest
-    relaxation time, −4.8e13 s. They are a NotRigidError now (the protocol then leaves the time
-    out); a rigid network's rates are unchanged, the smallest far above the round-off bound."""
+    are round-off of either sign, ±2e-14 /s, whose 1/λ = −4.8e13 s the rheology protocol took
+    for the slowest relaxation time. They are a NotRigidError now (the protocol then leaves the
+    time out); a rigid network's rates are unchanged, the smallest far above the round-off bound."""
     from networks import rods3d_spring_network
     from semiflex.errors import NotRigidError
 

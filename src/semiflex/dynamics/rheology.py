@@ -308,9 +308,9 @@ def relaxation_modes(model, drag, k: int = 6, *, x=None, F=None, fixed=None):
     repeated calls agree bit for bit (and so do the step responses timed by λ).
 
     A network with floppy parts has zero modes, whose "rates" are round-off of either sign
-    (±2e-14 /s on a 3D network of rods held by single springs, where they were reported as a
-    slowest relaxation time of ±5e13 s): a rate within n ε max(diag E_xx / diag D) of zero is
-    a zero mode, and the answer is a NotRigidError (no finite slowest relaxation time)."""
+    (±2e-14 /s on a 3D network of rods held by single springs, which would have made a slowest
+    relaxation time of ±5e13 s): a rate within n ε max(diag E_xx / diag D) of zero is a zero
+    mode, and the answer is a NotRigidError (no finite slowest relaxation time)."""
     H, D, b, c = _reduced(model, drag, x, F, fixed)
     n = H.shape[0]
     if k >= n - 1:
