@@ -73,9 +73,6 @@ _NETWORK_ARRAYS = (
 _SOURCE_ARRAYS = (("vertex_ptr", "i", None), ("vertices", "f", _D), ("species", "i", None))
 
 
-# ============================================================================ JSON helpers
-
-
 # ============================================================================ writing
 def _dataset(group, name: str, data) -> None:
     # Fletcher-32 checksums: a corrupted data chunk fails to read instead of giving wrong numbers

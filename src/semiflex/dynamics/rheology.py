@@ -210,11 +210,11 @@ class _Cycles:
 
     def _confirms(self, j: int) -> bool:
         """Does cycle j confirm the end of the transient found at cycle j − 1?"""
-        d, prev = self._delta(j), self._delta(j - 1)
-        if d > self._tol(j):
+        d, prev, tol = self._delta(j), self._delta(j - 1), self._tol(j)
+        if d > tol:
             return False
         q = d / prev if prev > 0 else (0.0 if d == 0 else np.inf)
-        return q < 1 and d * q / (1 - q) <= self._tol(j)
+        return q < 1 and d * q / (1 - q) <= tol
 
 
 def oscillate(field, drag, omega: float, amplitude: float, *, control: str = "strain",
