@@ -10,7 +10,13 @@ factorisations (failed ones included), wall time and the energy reached. Both mu
 where the energies differ beyond 1e-9 (relative) the two reached different local minima, and the
 lower one is named.
 
-    python benchmarks/bench_newton_shift.py [--rounds 2] [--quick]
+``--compare gallop`` runs the current ladder twice instead, climbing it one rung at a time and
+galloping (rungs 0, 1, 2, 4, … then bisection: the same rung, fewer refusals; what
+minimize_newton does where a refusal costs a full factorisation, cholespy and SuperLU), on the
+``--backend`` given.
+
+    python benchmarks/bench_newton_shift.py [--rounds 2] [--quick] [--compare ladder|gallop]
+                                            [--backend auto|cholmod|cholespy|superlu]
 
 Networks (F-actin-like, ℓ_b = 0.012 μm, L = 2 μm, pins): the demo's (8 μm box, L/λ = 8, γ = 0.05,
 80k DOF), a 6 μm box at L/λ = 8 sheared to γ = 0.1, one at L/λ = 3 (γ = 0.05) and one at
@@ -44,9 +50,21 @@ CASES = [  # (box W μm, L/λ, seed, γ)
 ]
 
 
-def one(model, gamma: float, policy) -> dict:
+class _Solver(SymmetricSolver):
+    """A SymmetricSolver whose ``failures_are_cheap`` is set (None: the backend's own)."""
+
+    def __init__(self, backend: str, gallop: bool | None):
+        super().__init__(backend)
+        self._gallop = gallop
+
+    @property
+    def failures_are_cheap(self) -> bool:
+        return super().failures_are_cheap if self._gallop is None else not self._gallop
+
+
+def one(model, gamma: float, policy, backend: str = "auto", gallop: bool | None = None) -> dict:
     mz.SHIFT = policy
-    solver = SymmetricSolver("auto")
+    solver = _Solver(backend, gallop)
     count = [0]
     factor = solver.factor
 
@@ -67,29 +85,38 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=2, help="interleaved pairs per network (default 2)")
     ap.add_argument("--quick", action="store_true", help="only the 6 μm networks")
+    ap.add_argument("--compare", choices=("ladder", "gallop"), default="ladder",
+                    help="ladder: the old ladder vs the current (default); gallop: climbing vs galloping")
+    ap.add_argument("--backend", default="auto", help="sparse Cholesky backend (default auto)")
     args = ap.parse_args(argv)
-    print(f"Newton shift ladder (τ ÷, ×): old {(OLD.shrink, OLD.grow)} vs current {(NEW.shrink, NEW.grow)}; load average "
-          f"{'%.2f %.2f %.2f' % os.getloadavg()}")
+    if args.compare == "ladder":
+        variants = {"old": (OLD, None), "current": (NEW, None)}
+        what = f"Newton shift ladder (τ ÷, ×): old {(OLD.shrink, OLD.grow)} vs current {(NEW.shrink, NEW.grow)}"
+    else:
+        variants = {"climb": (NEW, False), "gallop": (NEW, True)}
+        what = f"Newton shift ladder {(NEW.shrink, NEW.grow)}, climbed one rung at a time vs galloping"
+    (a, b) = variants
+    print(f"{what}; load average {'%.2f %.2f %.2f' % os.getloadavg()}")
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     for W, Ll, seed, g in CASES:
         if args.quick and W > 6.0:
             continue
         net, _ = build_network(NetworkSpec(Box.square(W), (sp,), (Density(L_over_lambda=Ll),), seed=seed))
         model = EnergyModel(net)
-        res = {"old": [], "new": []}
+        res = {a: [], b: []}
         for r in range(args.rounds):
-            for k in (("old", "new") if r % 2 == 0 else ("new", "old")):
-                res[k].append(one(model, g, OLD if k == "old" else NEW))
-        o, n = res["old"][0], res["new"][0]
-        ratio = statistics.median(a["s"] / b["s"] for a, b in zip(res["old"], res["new"]))
+            for k in ((a, b) if r % 2 == 0 else (b, a)):
+                res[k].append(one(model, g, *variants[k][:1], args.backend, variants[k][1]))
+        o, n = res[a][0], res[b][0]
+        ratio = statistics.median(x["s"] / y["s"] for x, y in zip(res[a], res[b]))
         dE = (o["E"] - n["E"]) / abs(n["E"])
-        where = "same minimum" if abs(dE) <= 1e-9 else ("current lower" if dE > 0 else "old lower")
+        where = "same minimum" if abs(dE) <= 1e-9 else (f"{b} lower" if dE > 0 else f"{a} lower")
         print(f"  W {W:g} μm, L/λ {Ll:g}, seed {seed}, γ {g:g}, {model.n_free} DOF ({n['backend']}):")
-        for k, x in (("old", o), ("current", n)):
-            ts = ", ".join(f"{a['s']:.1f}" for a in res["old" if k == "old" else "new"])
+        for k, x in ((a, o), (b, n)):
+            ts = ", ".join(f"{r_['s']:.1f}" for r_ in res[k])
             print(f"    {k:8s} {x['it']:3d} iterations, {x['fac']:3d} factorisations, {ts} s, "
                   f"E {x['E']:.12g} pN·μm, converged {x['converged']}")
-        print(f"    old/current time {ratio:.2f}× (median of paired rounds); energies: {where} "
+        print(f"    {a}/{b} time {ratio:.2f}× (median of paired rounds); energies: {where} "
               f"(relative difference {dE:.1e})")
         if not (o["converged"] and n["converged"]):
             print("    NOT CONVERGED: the comparison is void")

@@ -539,3 +539,77 @@ def test_the_shift_policy_ladder_and_regulariser():
     _, eps = SHIFT.regularised(lambda t: solver.factor(B, shift=t), B)
     assert eps == pytest.approx(1e-10)
     assert SHIFT.semidefinite(solver, B)
+
+
+@pytest.mark.parametrize("start", [0.0, 3.0])
+def test_galloping_finds_the_rung_climbing_finds_in_fewer_factorisations(start):
+    """SHIFT.escalate(gallop=True) returns the rung the one-by-one climb returns (the first at
+    which A + τI factorises and the step is accepted), with the same τ to the last bit, in
+    fewer factorisations when many rungs are refused; the last matrix factorised is the one
+    returned (a backend may keep only its latest factor); no rung at all is refused alike.
+    Its speed (cholespy's 0.35 s refusals): benchmarks/bench_newton_shift.py --backend."""
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import SHIFT
+
+    rng = np.random.default_rng(3)
+    n = 30
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    for lam_min in (-0.3, -1e-6, -40.0, 0.5):
+        w = np.linspace(1.0, 2.0, n)
+        w[4] = lam_min
+        A = sp.csc_matrix(((Q * w) @ Q.T + ((Q * w) @ Q.T).T) / 2)
+        solver = SymmetricSolver("superlu")
+        first = None  # the lowest rung that factorises (the climb's answer without `accept`)
+        for reject_first in (False, True):
+            got = {}
+            for gallop in (False, True):
+                calls = []
+
+                def factor(t):
+                    calls.append(t)
+                    solver.factor(A, shift=t)
+                    return t
+
+                def accept(t):  # optionally refuse the lowest rung that factorises
+                    return not (reject_first and t == first)
+                out, tau = SHIFT.escalate(factor, A, tau=start, accept=accept, gallop=gallop)
+                first = tau if first is None else first
+                assert out == tau and calls[-1] == tau
+                got[gallop] = (tau, len(calls))
+            assert got[True][0] == got[False][0]  # bit for bit
+            assert got[True][0] > -lam_min
+            if got[False][1] > 8:  # many refusals: galloping is cheaper
+                assert got[True][1] < got[False][1]
+    # refused at every rung, either way
+    B = sp.lil_matrix(sp.identity(n))  # eigenvalues ±1e20 from a hollow 2×2 block, beyond the top rung (1e18)
+    B[0, 0] = B[1, 1] = 0.0
+    B[0, 1] = B[1, 0] = 1e20
+    B = sp.csc_matrix(B)
+    for gallop in (False, True):
+        with pytest.raises(NotPositiveDefinite, match="did not factorise"):
+            SHIFT.escalate(lambda t: SymmetricSolver("superlu").factor(B, shift=t), B, gallop=gallop)
+
+
+def test_newton_gallops_only_where_refusals_are_dear():
+    """minimize_newton gallops with cholespy and SuperLU, whose refusals cost a full
+    factorisation, and climbs with scikit-sparse's CHOLMOD; the equilibrium is the same bit for
+    bit, and the number of factorisations falls on a buckling network."""
+    from semiflex.solve.minimize import minimize_newton
+
+    assert not SymmetricSolver("superlu").failures_are_cheap
+    if "cholmod" in available_backends():
+        assert SymmetricSolver("cholmod").failures_are_cheap
+    sp_ = Species.from_bending_length("actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=8.0),), seed=1))
+    m = EnergyModel(net)
+    F = simple_shear(0.05)
+    runs = {}
+    for cheap in (True, False):
+        solver = SymmetricSolver("superlu")
+        solver.__class__ = type("S", (SymmetricSolver,), {"failures_are_cheap": cheap})
+        r = minimize_newton(m, F, solver=solver)
+        assert r.converged
+        runs[cheap] = (r.x, solver.n_factorizations)
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    assert runs[False][1] < runs[True][1]

@@ -309,7 +309,8 @@ class Equilibrator:
         try:
             # an indefinite (buckled) geometric stiffness climbs the shift policy's ladder, from
             # the last refactorisation's rung ÷ shrink (0 after a reset: a resumed run is the same)
-            _, self._tau = _la.SHIFT.escalate(lambda t: self._factor.factor(A, max(t, eps)), A, tau=self._tau)
+            _, self._tau = _la.SHIFT.escalate(lambda t: self._factor.factor(A, max(t, eps)), A, tau=self._tau,
+                                              gallop=not self._factor.failures_are_cheap)
         except NotPositiveDefinite:
             raise ConvergenceError("could not factorise the stiffness even with a large shift") from None
         self._eps = max(self._tau, eps)

@@ -98,8 +98,9 @@ class ShiftPolicy:
     negligible·scale), τ is multiplied by ``grow`` (first rung negligible·scale) until
     A + τI factorises and the caller accepts the result. With (3, 3) Newton needs 40
     factorisations instead of 108 for the demo network at γ = 0.05 and 65 instead of 179 at
-    γ = 0.1 against the earlier (÷100, ×10) ladder (benchmarks/bench_newton_shift.py).
-    """
+    γ = 0.1 against the earlier (÷100, ×10) ladder (benchmarks/bench_newton_shift.py); galloping
+    up the same ladder (``escalate(gallop=True)``, where refusals are dear) finds the same rungs
+    in 33 and 58 (``--compare gallop``)."""
 
     negligible: float = 1e-10
     regularise: float = 1e-10
@@ -146,24 +147,62 @@ class ShiftPolicy:
                 eps = min(self.grow * eps, top)
 
     def escalate(self, factor: Callable[[float], _T], A, tau: float = 0.0,
-                 accept: Callable[[_T], bool] | None = None) -> tuple[_T, float]:
+                 accept: Callable[[_T], bool] | None = None, *, gallop: bool = False) -> tuple[_T, float]:
         """(factor(τ), τ) for the smallest τ on the ladder from ``tau`` / shrink at which
         ``factor`` (a function of τ that factorises A + τI, raising NotPositiveDefinite if it
         is not positive definite) succeeds and ``accept`` (if given) approves its result.
-        NotPositiveDefinite after ``max_rungs`` rungs."""
+        NotPositiveDefinite after ``max_rungs`` rungs.
+
+        The rungs are tried one by one from the bottom, unless ``gallop``: then rungs 0, 1, 2,
+        4, 8, … until one factorises, and bisection between it and the last that failed, so
+        that the k-th rung is found in about 2 log₂ k factorisations instead of k + 1. The rung
+        returned is the same (A + τI positive definite at one rung is so at every higher one),
+        and ``accept`` is then asked from that rung upwards, one by one, as before. It pays
+        where a failed factorisation costs as much as a successful one (cholespy and SuperLU
+        order and factorise in full before they can refuse; the first Newton iteration of the
+        demo climbs 14 rungs), not with scikit-sparse's supernodal CHOLMOD, which keeps its
+        analysis and stops at the first bad pivot (:attr:`SymmetricSolver.failures_are_cheap`)."""
         s = self.scale(A)
         tau = tau / self.shrink
-        tau = 0.0 if tau < self.negligible * s else tau
-        for _ in range(self.max_rungs):
-            try:
-                out = factor(tau)
-                if accept is None or accept(out):
-                    return out, tau
-            except NotPositiveDefinite:
-                pass
-            tau = max(self.grow * tau, self.negligible * s)
+        rungs = [0.0 if tau < self.negligible * s else tau]
+        for _ in range(self.max_rungs - 1):
+            rungs.append(max(self.grow * rungs[-1], self.negligible * s))
+        last = len(rungs) - 1
+
+        latest: list = [None, False, None]  # the rung factorised last, whether it was, the factor
+
+        def attempt(j: int):
+            """(True, factor(rung j)) or (False, None) if A + τ_j I is refused; the last call's
+            result again if it was for rung j (a backend may keep only its latest factor)."""
+            if latest[0] != j:
+                try:
+                    latest[:] = j, True, factor(rungs[j])
+                except NotPositiveDefinite:
+                    latest[:] = j, False, None
+            return latest[1], latest[2]
+
+        start = 0
+        if gallop:
+            failed, j = -1, 0
+            ok, _ = attempt(j)
+            while not ok and j < last:
+                failed, j = j, min(max(2 * j, 1), last)
+                ok, _ = attempt(j)
+            if ok:  # rung j factorises and rung `failed` does not: the first that does lies between
+                while j - failed > 1:
+                    mid = (failed + j) // 2
+                    okm, _ = attempt(mid)
+                    failed, j = (failed, mid) if okm else (mid, j)
+            # the rungs below j are refused; j is factorised again below if a probe came after it,
+            # so that a backend that keeps its latest factor (scikit-sparse's, the kinetics'
+            # UpdatableFactor) holds that of the rung returned
+            start = j if ok else len(rungs)
+        for j in range(start, len(rungs)):
+            ok, out = attempt(j)
+            if ok and (accept is None or accept(out)):
+                return out, rungs[j]
         raise NotPositiveDefinite(f"A + τI did not factorise (or give an accepted step) for τ up to "
-                                  f"{tau / self.grow:.3g} pN/μm ({self.max_rungs} rungs from "
+                                  f"{rungs[-1]:.3g} pN/μm ({self.max_rungs} rungs from "
                                   f"{self.negligible:g} × the mean diagonal {s:.3g} pN/μm)")
 
 
@@ -317,6 +356,15 @@ class SymmetricSolver:
         self._perm = None
         self.n_factorizations = 0
 
+    @property
+    def failures_are_cheap(self) -> bool:
+        """Whether refusing a matrix costs much less than factorising one: scikit-sparse's
+        supernodal CHOLMOD keeps its analysis and stops at the first bad pivot (0.013 s against
+        0.15 s on the demo's 80k-DOF Hessian, measured); cholespy orders the matrix anew at every
+        call and SuperLU factorises it in full before its pivots are read (0.35 s against 0.40 s
+        with cholespy). :meth:`ShiftPolicy.escalate` gallops where they are not."""
+        return self.backend == "cholmod"
+
     def factor(self, A: sp.spmatrix, shift: float = 0.0):
         if sp.issparse(A) and A.format == "csr":
             # A is symmetric, so its CSR arrays are those of A in CSC: no conversion pass
@@ -407,6 +455,12 @@ class UpdatableFactor:
     @property
     def can_update(self) -> bool:
         return self.backend == "cholmod"
+
+    @property
+    def failures_are_cheap(self) -> bool:
+        """False: the simplicial LDLᵀ (CHOLMOD) is refused after it is computed in full, from the
+        signs of D, and the other backends are (:attr:`SymmetricSolver.failures_are_cheap`)."""
+        return False
 
     def factor(self, A: sp.spmatrix, shift: float = 0.0) -> None:
         A = sp.csc_matrix(A)

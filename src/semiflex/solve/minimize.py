@@ -120,7 +120,10 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
 
     Each iteration factorises E_uu (+ τI if it is not positive definite: τ on the ladder of
     :data:`semiflex.solve.linalg.SHIFT`, from the last τ/3 up by ×3 until the factorisation
-    succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0) and backtracks along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
+    succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0; the rung is
+    found by galloping where the backend's refusals cost a full factorisation, the same rung in
+    fewer factorisations) and backtracks along the Newton direction until the Armijo condition
+    holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
     residual and the shift τ; and a last report with total = done and ``converged``.
@@ -155,7 +158,8 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
         H = model.hessian(x, F)
         try:
             (solve, p), tau = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, tau,
-                                             accept=lambda sp_: bool(np.all(np.isfinite(sp_[1])) and g @ sp_[1] < 0))
+                                             accept=lambda sp_: bool(np.all(np.isfinite(sp_[1])) and g @ sp_[1] < 0),
+                                             gallop=not solver.failures_are_cheap)
         except NotPositiveDefinite:
             msg = "could not find a descent direction"
             break
