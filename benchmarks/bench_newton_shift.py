@@ -13,9 +13,10 @@ lower one is named.
 ``--compare gallop`` runs the current ladder twice instead, climbing it one rung at a time and
 galloping (rungs 0, 1, 2, 4, … then bisection: the same rung, fewer refusals; what
 minimize_newton does where a refusal costs a full factorisation, cholespy and SuperLU), on the
-``--backend`` given.
+``--backend`` given; ``--compare backends`` runs the current policy on every installed backend
+(what a Newton equilibrium costs without scikit-sparse, README).
 
-    python benchmarks/bench_newton_shift.py [--rounds 2] [--quick] [--compare ladder|gallop]
+    python benchmarks/bench_newton_shift.py [--rounds 2] [--quick] [--compare ladder|gallop|backends]
                                             [--backend auto|cholmod|cholespy|superlu]
 
 Networks (F-actin-like, ℓ_b = 0.012 μm, L = 2 μm, pins): the demo's (8 μm box, L/λ = 8, γ = 0.05,
@@ -36,7 +37,7 @@ from semiflex import Box, Monodisperse, Species
 from semiflex.generate import Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.shear import strain_sweep
-from semiflex.solve.linalg import SHIFT, ShiftPolicy, SymmetricSolver
+from semiflex.solve.linalg import SHIFT, ShiftPolicy, SymmetricSolver, available_backends
 
 # the earlier ladder: ÷100, ×10 (it also never set τ back to 0; here it does, below the
 # policy's negligible level, as the current one does)
@@ -83,19 +84,24 @@ def one(model, gamma: float, policy, backend: str = "auto", gallop: bool | None 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--rounds", type=int, default=2, help="interleaved pairs per network (default 2)")
+    ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds per network (default 2)")
     ap.add_argument("--quick", action="store_true", help="only the 6 μm networks")
-    ap.add_argument("--compare", choices=("ladder", "gallop"), default="ladder",
-                    help="ladder: the old ladder vs the current (default); gallop: climbing vs galloping")
-    ap.add_argument("--backend", default="auto", help="sparse Cholesky backend (default auto)")
+    ap.add_argument("--compare", choices=("ladder", "gallop", "backends"), default="ladder",
+                    help="ladder: the old ladder vs the current (default); gallop: climbing vs galloping; "
+                         "backends: the current policy on every installed backend")
+    ap.add_argument("--backend", default="auto", help="sparse Cholesky backend (default auto; not with backends)")
     args = ap.parse_args(argv)
-    if args.compare == "ladder":
-        variants = {"old": (OLD, None), "current": (NEW, None)}
+    if args.compare == "ladder":  # name: (policy, backend, gallop)
+        variants = {"old": (OLD, args.backend, None), "current": (NEW, args.backend, None)}
         what = f"Newton shift ladder (τ ÷, ×): old {(OLD.shrink, OLD.grow)} vs current {(NEW.shrink, NEW.grow)}"
-    else:
-        variants = {"climb": (NEW, False), "gallop": (NEW, True)}
+    elif args.compare == "gallop":
+        variants = {"climb": (NEW, args.backend, False), "gallop": (NEW, args.backend, True)}
         what = f"Newton shift ladder {(NEW.shrink, NEW.grow)}, climbed one rung at a time vs galloping"
-    (a, b) = variants
+    else:
+        variants = {b: (NEW, b, None) for b in available_backends()}
+        what = "Newton with the current shift policy on every installed backend (each gallops or climbs as it does)"
+    names = list(variants)
+    first = names[0]
     print(f"{what}; load average {'%.2f %.2f %.2f' % os.getloadavg()}")
     sp = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
     for W, Ll, seed, g in CASES:
@@ -103,22 +109,23 @@ def main(argv=None) -> int:
             continue
         net, _ = build_network(NetworkSpec(Box.square(W), (sp,), (Density(L_over_lambda=Ll),), seed=seed))
         model = EnergyModel(net)
-        res = {a: [], b: []}
-        for r in range(args.rounds):
-            for k in ((a, b) if r % 2 == 0 else (b, a)):
-                res[k].append(one(model, g, *variants[k][:1], args.backend, variants[k][1]))
-        o, n = res[a][0], res[b][0]
-        ratio = statistics.median(x["s"] / y["s"] for x, y in zip(res[a], res[b]))
-        dE = (o["E"] - n["E"]) / abs(n["E"])
-        where = "same minimum" if abs(dE) <= 1e-9 else (f"{b} lower" if dE > 0 else f"{a} lower")
-        print(f"  W {W:g} μm, L/λ {Ll:g}, seed {seed}, γ {g:g}, {model.n_free} DOF ({n['backend']}):")
-        for k, x in ((a, o), (b, n)):
+        res = {k: [] for k in names}
+        for r in range(args.rounds):  # a rotating order: every variant runs first once in len(names) rounds
+            for k in names[r % len(names):] + names[:r % len(names)]:
+                res[k].append(one(model, g, *variants[k]))
+        print(f"  W {W:g} μm, L/λ {Ll:g}, seed {seed}, γ {g:g}, {model.n_free} DOF:")
+        o = res[first][0]
+        for k in names:
+            x = res[k][0]
             ts = ", ".join(f"{r_['s']:.1f}" for r_ in res[k])
-            print(f"    {k:8s} {x['it']:3d} iterations, {x['fac']:3d} factorisations, {ts} s, "
-                  f"E {x['E']:.12g} pN·μm, converged {x['converged']}")
-        print(f"    {a}/{b} time {ratio:.2f}× (median of paired rounds); energies: {where} "
-              f"(relative difference {dE:.1e})")
-        if not (o["converged"] and n["converged"]):
+            ratio = statistics.median(y["s"] / z["s"] for y, z in zip(res[k], res[first]))
+            dE = (x["E"] - o["E"]) / abs(o["E"])
+            where = "" if k == first else (f"; {ratio:.2f}× {first}'s time (median of paired rounds), " +
+                                            ("same minimum" if abs(dE) <= 1e-9 else
+                                             f"another minimum ({'lower' if dE < 0 else 'higher'}, {dE:.1e})"))
+            print(f"    {k:8s} ({x['backend']}) {x['it']:3d} iterations, {x['fac']:3d} factorisations, {ts} s, "
+                  f"E {x['E']:.12g} pN·μm, converged {x['converged']}{where}")
+        if not all(res[k][0]["converged"] for k in names):
             print("    NOT CONVERGED: the comparison is void")
     print(f"  load average after {'%.2f %.2f %.2f' % os.getloadavg()}")
     return 0

@@ -110,7 +110,7 @@ def main(argv=None) -> int:
                     help="box sides W of the shear networks, μm (default 3 6: 15k and 58k DOF)")
     ap.add_argument("--shear-config", help="a network file or TOML configuration instead of mono.toml with --box")
     ap.add_argument("--skip-demo", action="store_true", help="leave out `semiflex demo`")
-    ap.add_argument("--demo-rounds", type=int, default=1)
+    ap.add_argument("--demo-rounds", type=int, default=1, help="demo runs, median (default 1)")
     ap.add_argument("--with-cholesky", action="store_true",
                     help="also run benchmarks/bench_cholesky.py (item 1) if present")
     ap.add_argument("--no-pyc-cache", action="store_true",
@@ -183,8 +183,9 @@ def main(argv=None) -> int:
         res["deferral"] = {"network": first, "main_s": med(t["plain_main"]),
                            "saved_s": med([a - b for a, b in zip(t["plain_main"], t[f"shear_{first}"])])}
         if not args.skip_demo:
-            demo = [timed(sf + ["demo", "-o", str(tmp / "demo.png"), "--json"])[0] for _ in range(args.demo_rounds)]
-            res["demo_s"] = med(demo)
+            demo = [timed(sf + ["demo", "-o", str(tmp / "demo.png"), "--json"]) for _ in range(args.demo_rounds)]
+            res["demo_s"] = med([d for d, _ in demo])
+            res["demo_backend"] = json.loads(demo[-1][1])["backend"]
     res["load_after"] = load()
 
     chol = ROOT / "benchmarks" / "bench_cholesky.py"
@@ -221,7 +222,8 @@ def main(argv=None) -> int:
           f"{d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
     if "demo_s" in res:
         print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
-              f"{'ok' if res['demo_s'] <= 20 else 'OVER'})")
+              f"{'ok' if res['demo_s'] <= 20 else 'OVER'}; {res['demo_backend']} backend; the target is for "
+              f"a pip-only install, i.e. cholespy)")
     if "cholesky" in res:
         print("\n" + res["cholesky"].rstrip())
     return 0
