@@ -160,7 +160,7 @@ class ShiftPolicy:
         and ``accept`` is then asked from that rung upwards, one by one, as before. It pays
         where a failed factorisation costs as much as a successful one (cholespy and SuperLU
         order and factorise in full before they can refuse; the first Newton iteration of the
-        demo climbs 14 rungs), not with scikit-sparse's supernodal CHOLMOD, which keeps its
+        demo is refused 15 times, galloping 7), not with scikit-sparse's supernodal CHOLMOD, which keeps its
         analysis and stops at the first bad pivot (:attr:`SymmetricSolver.failures_are_cheap`)."""
         s = self.scale(A)
         tau = tau / self.shrink
