@@ -100,6 +100,8 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
     dist = sp.lengths
     mono = hasattr(dist, "L")
     if formula == "auto":
+        if S > 0 and not mono:  # (5.7) is monodisperse, (A.18) and (4.2) isotropic
+            return float("nan"), "none (no closed form for a nematic network with a length distribution)"
         formula = "5.7" if (S > 0 and mono) else ("4.2" if mono else "A.18")
     if formula in ("4.2", "5.7") and not mono:
         raise InputError(f"the affine formula ({formula}) is for monodisperse filaments; "
@@ -108,7 +110,8 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
         return float(theory.g_affine_nematic(sp.mu, rho, dist.L, S, phi)), "(5.7)"
     if S > 0:
         raise InputError(f"the affine formula ({formula}) is for isotropic networks; this one has "
-                         f"S = {S:g}: use (5.7)")
+                         f"S = {S:g}: use (5.7)" + ("" if mono else " (for monodisperse filaments; a length "
+                                                   "distribution has no nematic closed form)"))
     if formula == "4.2":
         return float(theory.g_affine_monodisperse(sp.mu, dist.L, _check_lc(net, l_c))), "(4.2) with measured l_c"
     if mono:
@@ -116,10 +119,26 @@ def affine_modulus(net, l_c: float, phi: float = 0.0, formula: str = "auto") -> 
     return float(theory.g_affine_polydisperse(sp.mu, rho, dist)), "(3.5)=(A.18)"
 
 
+def l_c_closed_form(rho: float, lengths, S: float = 0.0) -> tuple[float, str]:
+    """Closed-form mean crosslink spacing ℓ_c (μm) of a planar random network of one species at
+    number density ``rho`` (μm⁻²) with length distribution ``lengths`` and nematic order ``S``,
+    and the equation used: (A.16) monodisperse, (A.15) a length distribution, (5.2) nematic
+    monodisperse. A nematic network with a length distribution has no closed form in the
+    dissertation: NaN and "none" (the isotropic (A.15) is about half the measured spacing at
+    S = 0.9)."""
+    if S > 0:
+        if hasattr(lengths, "L"):
+            return float(theory.lc_nematic(rho, lengths.L, S)), "(5.2)"
+        return float("nan"), "none"
+    if hasattr(lengths, "L"):
+        return float(theory.lc_monodisperse(rho, lengths.L)), "(A.16)"
+    return float(theory.lc_polydisperse(rho, lengths)), "(A.15)"
+
+
 def l_c_theory(net) -> tuple[float, str]:
     """Analytic mean crosslink spacing ℓ_c (μm) of the matrix species and the equation used
-    (NaN and "none" where no closed form applies: polydisperse 3D rods, rods built outside a
-    configuration, imported 3D filaments)."""
+    (NaN and "none" where no closed form applies: polydisperse 3D rods or nematic planar
+    networks, rods built outside a configuration, imported 3D filaments)."""
     kind = network_kind(net)
     meta = net.meta or {}
     if kind == "lattice":
@@ -133,20 +152,34 @@ def l_c_theory(net) -> tuple[float, str]:
         rho = int(meta["counts_placed"][0]) * L / net.box.measure
         return float(L / theory.L_over_lc_rods_3d(rho, L, float(meta["capture"]), float(meta.get("S", 0.0)))), "(3D.5)"
     sp, rho = _matrix(net)
-    S = sp.orientation.order_parameter
-    dist = sp.lengths
-    if S > 0 and hasattr(dist, "L"):
-        return float(theory.lc_nematic(rho, dist.L, S)), "(5.2)"
-    if hasattr(dist, "L"):
-        return float(theory.lc_monodisperse(rho, dist.L)), "(A.16)"
-    return float(theory.lc_polydisperse(rho, dist)), "(A.15)"
+    return l_c_closed_form(rho, sp.lengths, sp.orientation.order_parameter)
 
 
-def L_over_lambda(net, l_c: float, z: float = 1.0 / 3.0) -> float:
-    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); ``l_c`` in μm. NaN for 3D
-    networks and lattices, where (4.1) is not the crossover length."""
+def matrix_l_c(net, report) -> float:
+    """The measured ℓ_c (μm) that describes the matrix (species 0) in a build report: with
+    several species its own, from matrix–matrix crosslinks only (``l_c_matrix``: Chapter 4's
+    "density of matrix crosslinks", the ℓ_c of its L/λ and G_affine), else that of all
+    crossings (``l_c``, before the minimum-spacing rule drops any)."""
+    if len(net.species) > 1:
+        v = report.get("l_c_matrix", float("nan"))
+        if v is not None and np.isfinite(v):
+            return float(v)
+    return float(report["l_c"])
+
+
+#: the exponent z of λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1) unless a network's density said otherwise
+DEFAULT_LAMBDA_Z = 1.0 / 3.0
+
+
+def L_over_lambda(net, l_c: float, z: float | None = None) -> float:
+    """⟨L⟩/λ of the matrix species with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); ``l_c`` in μm; ``z`` by
+    default the one the network's density was solved with (``meta["lambda_z"]``, written by
+    :func:`semiflex.generate.build_network`), else 1/3. NaN for 3D networks and lattices, where
+    (4.1) is not the crossover length."""
     if net.box.dim != 2 or network_kind(net) == "lattice":
         return float("nan")
+    if z is None:  # the meta of a stored network is untrusted: z in its stated range
+        z = limits.check("z", (net.meta or {}).get("lambda_z", DEFAULT_LAMBDA_Z), "network meta lambda_z")
     l_c = _check_lc(net, l_c)
     sp, _ = _matrix(net)
     return float(sp.lengths.mean() / theory.nonaffinity_length(l_c, sp.l_b, z))

@@ -16,7 +16,7 @@ from typing import Annotated, Callable, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, measured_L_over_lc
+from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, matrix_l_c, measured_L_over_lc
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
 from semiflex.solve import SHEAR_METHODS
@@ -61,7 +61,7 @@ def field_metrics(net, rep, opts: dict) -> dict:
     aff = X @ (rotated_shear(1.0, 0.0) - np.eye(2)).T
     ratio = float(np.sqrt(np.mean(np.sum(u**2, axis=1)) / np.mean(np.sum(aff**2, axis=1))))
     return {"nonaffine_ratio": ratio, "G": lr.G, "G_born": lr.G_born, "G_over_G_born": lr.G / lr.G_born,
-            "L_over_lambda": L_over_lambda(net, rep["l_c"]), "n_dof": model.n_free, "l_c": rep["l_c"]}
+            "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)), "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
 def _directional_correlation(C: np.ndarray, angle: float, lags=(1, 2)) -> float:
@@ -118,7 +118,7 @@ def buckling_metrics(net, rep, opts: dict) -> dict:
         out["corr_anisotropy"].append(c - t)
         out["corr_near"].append(float(bm.b_corr[1]) if bm.b_corr.size > 1 else float("nan"))
         u_prev, F_prev = u, F
-    out.update({"gammas": gammas, "L_over_lambda": L_over_lambda(net, rep["l_c"]), "n_dof": model.n_free,
+    out.update({"gammas": gammas, "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)), "n_dof": model.n_free,
                 "l_c": rep["l_c"], "phi": phi})
     return out
 
@@ -181,14 +181,31 @@ def composition_metrics(spec, L_over_lambda=None) -> dict:
 
 
 def theory_metrics(spec) -> dict:
-    """Closed-form ℓ_c and ⟨L⟩/λ of species 0 at the configured density (no network built)."""
+    """Closed-form ℓ_c and ⟨L⟩/λ of species 0 at the configured density (no network built): the
+    formula :func:`semiflex.affine.l_c_closed_form` picks for a planar network (NaN where none
+    applies) and λ with the density's own z (4.1); (3D.5) for monodisperse 3D rods, whose
+    L/λ is NaN ((4.1) is planar). A lattice has no density to read: InputError."""
     from semiflex import theory
+    from semiflex.affine import l_c_closed_form
+    from semiflex.generate import NetworkSpec
 
+    if not isinstance(spec, NetworkSpec):
+        raise InputError("the theory task reads the density of a random network; a lattice has none "
+                         "(its bond length is its crosslink spacing)")
     sp = spec.species[0]
-    rho = spec.counts()[0] / spec.box.area
     d = sp.lengths
-    lc = theory.lc_monodisperse(rho, d.L) if hasattr(d, "L") else theory.lc_polydisperse(rho, d)
-    out = {"l_c_theory": float(lc), "L_over_lambda": float(d.mean() / theory.nonaffinity_length(lc, sp.l_b))}
+    nan = float("nan")
+    if spec.box.dim == 3:
+        if hasattr(d, "L"):
+            rho = spec.counts()[0] * d.L / spec.box.measure
+            lc = float(d.L / theory.L_over_lc_rods_3d(rho, d.L, spec.rods.capture, spec.rods.S))
+        else:
+            lc = nan
+        out = {"l_c_theory": lc, "L_over_lambda": nan}
+    else:
+        lc, _ = l_c_closed_form(spec.counts()[0] / spec.box.area, d, sp.orientation.order_parameter)
+        L_lam = float(d.mean() / theory.nonaffinity_length(lc, sp.l_b, spec.densities[0].z)) if np.isfinite(lc) else nan
+        out = {"l_c_theory": lc, "L_over_lambda": L_lam}
     out.update(composition_metrics(spec, out["L_over_lambda"]))
     return out
 
@@ -205,7 +222,7 @@ def linear_metrics(net, rep, spec, opts: dict) -> dict:
                       affine=opts["affine"])
     metrics = {k: v for k, v in s.to_dict().items() if not isinstance(v, (dict, list))}
     metrics["rigid"] = 0.0 if s.extras.get("floppy") else 1.0  # 0: spans, but G is round-off (floppy)
-    metrics["L_over_l_c"] = measured_L_over_lc(net, rep["l_c"])
+    metrics["L_over_l_c"] = measured_L_over_lc(net, matrix_l_c(net, rep))
     metrics["partition"] = s.partition
     for sp_name in s.partition.get("stretch", {}):
         st_ = s.partition["stretch"][sp_name]
@@ -267,7 +284,7 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     prof = nonaffinity_linear(net, v, seed=int(opts["seed"]))
     metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
-               "L_over_lambda": L_over_lambda(net, rep["l_c"]), "G": lr.G, "n_dof": model.n_free, "l_c": rep["l_c"]}
+               "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)), "G": lr.G, "n_dof": model.n_free, "l_c": rep["l_c"]}
     dens_sp = opts["density_species"]
     if dens_sp:
         from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
@@ -299,12 +316,12 @@ def delta_G_metrics(net, rep, spec, opts: dict) -> dict:
         sw.require_converged()
         tang[name] = exact_tangents(model, sw, ph, director)
         fd[name] = sw.tangent_modulus() if len(gam) > 1 else np.full(len(gam), np.nan)
-    Ga, _ = affine_modulus(net, rep["l_c"], np.pi / 4, formula=opts["affine"])
+    Ga, _ = affine_modulus(net, matrix_l_c(net, rep), np.pi / 4, formula=opts["affine"])
     dG = (tang["plus"] - tang["minus"]) / Ga
     return {"gammas": list(map(float, gam)), "G_plus": list(map(float, tang["plus"])),
             "G_minus": list(map(float, tang["minus"])), "G_plus_fd": list(map(float, fd["plus"])),
             "G_minus_fd": list(map(float, fd["minus"])), "delta_G_over_G_affine": list(map(float, dG)),
-            "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+            "delta_G_first": float(dG[0]), "G_affine": Ga, "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)),
             "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
@@ -321,7 +338,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
     director = float(spec.species[0].orientation.director)
     sw = strain_sweep(model, gam, method="newton", phi=phi, director=director)
     sw.require_converged()
-    Ga, Ga_formula = affine_modulus(net, rep["l_c"], phi, formula=opts["affine"])
+    Ga, Ga_formula = affine_modulus(net, matrix_l_c(net, rep), phi, formula=opts["affine"])
     fr = []
     K = exact_tangents(model, sw, phi, director)
     for g_, x_ in zip(sw.gammas, sw.states):
@@ -334,7 +351,7 @@ def sweep_metrics(net, rep, spec, opts: dict) -> dict:
             "G_fit_over_G_affine": sw.modulus_fit() / Ga, "G_affine": Ga,
             "G_tangent": list(map(float, K)), "G_tangent_over_G_affine": list(map(float, K / Ga)),
             "G_tangent_fd": list(map(float, sw.tangent_modulus())), "G_affine_formula": Ga_formula,
-            "stretch_fraction_vs_gamma": fr, "L_over_lambda": L_over_lambda(net, rep["l_c"]),
+            "stretch_fraction_vs_gamma": fr, "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)),
             "n_dof": model.n_free, "l_c": rep["l_c"]}
 
 
@@ -430,7 +447,7 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     (1.0 or 0.0), ``gamma_end`` (γ*, the last equilibrium; max_strain if the sweep got there),
     ``K_reached_over_G0`` (K there) and the points recorded before it."""
     out = _stiffen_curves(net, opts)
-    out.update(L_over_lambda=L_over_lambda(net, rep["l_c"]), l_c=rep["l_c"])
+    out.update(L_over_lambda=L_over_lambda(net, matrix_l_c(net, rep)), l_c=rep["l_c"])
     return out
 
 

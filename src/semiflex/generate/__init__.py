@@ -119,13 +119,16 @@ class CrosslinkSpec:
     min_spacing : pins closer than this along a filament (μm) are dropped (Sec. 2.1.4).
         Default 0.003 μm, the value of the dissertation's code: shorter spans make the
         bending stiffness κ/ℓ³ of the tiny segments explode (condition numbers > 1e11,
-        forces lost in roundoff). Set 0 to keep every crossing.
+        forces lost in roundoff). Set 0 to keep every crossing. The default is absolute: where
+        it drops more than 20 % of a network's crossings (ℓ_c ≲ 0.03 μm) the build warns, more
+        than 50 % it refuses (:data:`MIN_SPACING_WARN`); a value set explicitly is taken as
+        meant (an excluded distance between crosslinkers).
     forbidden : species-name pairs that never crosslink, e.g. (("mt", "mt"),).
     """
 
     mode: str = "pin"
     k: float = 0.0
-    min_spacing: float = 0.003
+    min_spacing: float = 0.003  # = DEFAULT_MIN_SPACING (defined below the class, where the check is)
     forbidden: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
@@ -342,7 +345,7 @@ class BuildReport:
     l_c_matrix: float = float("nan")  # as l_c, matrix (species 0) crossings with the matrix only
     removed: dict = field(default_factory=dict)
     counts_by_species: dict = field(default_factory=dict)
-    S_measured: float = 0.0
+    S_measured: float = 0.0  # nematic order of the placed matrix (species 0) filaments
     crosslinks_per_filament: float = 0.0
     mean_length: float = 0.0
     dangling_length_removed: float = 0.0
@@ -352,12 +355,15 @@ class BuildReport:
 
 
 def _measured_order(fs: FilamentSet) -> float:
-    """The placed filaments' nematic order: the planar |⟨e^{2iθ}⟩|, or ⟨P2⟩ in 3D."""
+    """The nematic order of the placed filaments of the matrix (species 0, whose target S the
+    reports print beside it; another species may be isotropic): the planar |⟨e^{2iθ}⟩|, or
+    ⟨P2⟩ in 3D."""
+    matrix = np.asarray(fs.species) == 0
     if fs.box.dim == 3:
         from semiflex.generate.rods3d import nematic_order_3d
 
-        return nematic_order_3d(fs.directions())
-    return _order_parameter(fs.orientations())
+        return nematic_order_3d(fs.directions()[matrix])
+    return _order_parameter(fs.orientations()[matrix])
 
 
 def _order_parameter(angles: np.ndarray) -> float:
@@ -376,6 +382,32 @@ def _warn_long_filaments(fs: FilamentSet) -> None:
             f"a filament is {L:.4g} μm long, longer than the box side {side:.4g} μm: it can cross its own "
             f"periodic image; use a box of at least 2× the longest filament for bulk properties"),
             stacklevel=4)
+
+
+#: the default minimum pin spacing, μm (CrosslinkSpec.min_spacing)
+DEFAULT_MIN_SPACING = 0.003
+#: fractions of the crossings that the default minimum-spacing rule may drop: above the first a
+#: ModelWarning, above the second the network is refused. At 0.003 μm the rule drops 4 % of
+#: examples/mono.toml's crossings and G moves by ≤ 0.5 % if they are kept (docs/results_mesh.md,
+#: "Minimum pin spacing"); the rule is absolute, so the same network scaled down 20× loses 55 % and
+#: its G/G_affine falls 3× (L/λ and G_affine count every crossing)
+MIN_SPACING_WARN, MIN_SPACING_REFUSE = 0.2, 0.5
+
+
+def _check_min_spacing_drop(dropped: int, total: int, min_spacing: float, l_c: float) -> None:
+    """ModelWarning or InputError when the default ``min_spacing`` (μm) dropped a large fraction
+    of the ``total`` crossings of mean spacing ``l_c`` (μm): the network built is then sparser
+    than the density it was asked for, which its L/λ and G_affine still describe. A value set
+    by the user is a model choice and passes."""
+    if min_spacing != DEFAULT_MIN_SPACING or total == 0 or dropped <= MIN_SPACING_WARN * total:
+        return
+    msg = (f"the default crosslinks.min_spacing = {min_spacing:g} μm dropped {dropped} of {total} crossings "
+           f"({100 * dropped / total:.0f} %; mean spacing ℓ_c = {l_c:.3g} μm): the network is sparser than its "
+           f"density, which L/λ and G_affine describe. Set crosslinks.min_spacing: a small fraction of ℓ_c "
+           f"(the default is for ℓ_c ≳ 0.03 μm), or another value if excluded crosslinks are meant")
+    if dropped > MIN_SPACING_REFUSE * total:
+        raise InputError(msg)
+    warnings.warn(ModelWarning(msg), stacklevel=4)
 
 
 def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
@@ -402,7 +434,9 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
     else:
         l_c_mat = l_c_all
     if xl.mode == "pin":
+        n_before = c.n
         c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
+        _check_min_spacing_drop(removed["crosslinks_min_spacing"], n_before, xl.min_spacing, l_c_all)
     else:
         removed["crosslinks_min_spacing"] = 0
     c, alive, nfew = prune_degree(c, n)
@@ -475,7 +509,8 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
     fs = place_random(spec.box, spec.species, counts, rng)
     report_progress(progress, "build", 1, BUILD_STEPS, step="finding crossings", n_filaments=fs.n_filaments)
     crossings = find_crossings(fs)
-    meta = {"seed": int(spec.seed), "counts_placed": counts}
+    # λ's exponent z (4.1) of the matrix's density, so that a report's L/λ uses the same λ
+    meta = {"seed": int(spec.seed), "counts_placed": counts, "lambda_z": float(spec.densities[0].z)}
     return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
                      int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb,
                      progress=progress)

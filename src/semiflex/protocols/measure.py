@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex import limits
-from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, network_kind
+from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, matrix_l_c, network_kind
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
@@ -100,6 +100,9 @@ class ShearSummary:
     wall_s: float
     backend: str = ""
     extras: dict = field(default_factory=dict)
+    #: ℓ_c of the matrix (species 0): its own crosslinks with the matrix where there are several
+    #: species (:func:`semiflex.affine.matrix_l_c`), the ℓ_c of L/λ, G_affine and l_c_over_theory
+    l_c_matrix: float = float("nan")
 
     @property
     def G_over_G_affine(self) -> float:
@@ -110,7 +113,9 @@ class ShearSummary:
         d["partition_per_strain2"] = self.partition  # pN·μm per unit strain², any method
         d["G_over_G_affine"] = self.G_over_G_affine
         d["G_over_G_born"] = self.G / self.G_born if self.G_born > 0 else float("nan")
-        d["l_c_over_theory"] = self.l_c / self.l_c_theory if self.l_c_theory > 0 else float("nan")
+        # the closed form is the matrix's: compared with the matrix's own ℓ_c (Chapter 4)
+        lc = self.l_c_matrix if np.isfinite(self.l_c_matrix) else self.l_c
+        d["l_c_over_theory"] = lc / self.l_c_theory if self.l_c_theory > 0 else float("nan")
         d.update(self.extras)
         return d
 
@@ -193,9 +198,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         fs = fb = fx = float("nan")
         part = {}
     # several species: G_affine and L/λ of the matrix alone, with the matrix's own ℓ_c (Ch. 4)
-    l_c_aff = report.get("l_c_matrix", report["l_c"]) if len(net.species) > 1 else report["l_c"]
-    if not np.isfinite(l_c_aff):
-        l_c_aff = report["l_c"]
+    l_c_aff = matrix_l_c(net, report)
     if affine == "auto" and kind in ("user", "lattice"):
         # an imported network or a lattice is not a random Mikado network: the closed forms do
         # not describe it, its own exact affine (Born) modulus does
@@ -209,7 +212,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         stretch_fraction=fs, bend_fraction=fb, crosslink_fraction=fx, partition=part,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
-        wall_s=time.perf_counter() - t0, backend=be,
+        wall_s=time.perf_counter() - t0, backend=be, l_c_matrix=l_c_aff,
         extras={"dim": D, "kind": kind, "l_c_theory_formula": lct_eq, "G_linear": G_lin, "phi": float(phi),
                 "zero_modes": bool(lr.zero_modes),
                 **extras_floppy})
