@@ -827,3 +827,98 @@ def test_kinetic_monte_carlo_of_3d_rods_with_central_springs(rods3d, tmp_path):
     assert resumed.bonds.central and resumed.step == 4
     resumed.run(max_steps=4)
     np.testing.assert_array_equal(resumed.event_arrays()["site"], e2["site"])
+
+
+# ----------------------------------------------------------------------------- audit of stop 35
+def test_bell_rates_that_overflow_are_an_error_not_an_event():
+    """p_off · e^700 is infinite for p_off > 1.8e4 /s: Gillespie then drew τ = 0 and picked the
+    last site for ever (rc 0 with --max-steps, no end without). Now a NumericalError names the
+    cap; finite rates are unchanged."""
+    from semiflex.errors import NumericalError
+
+    k = Kinetics(p_off=2e4)
+    with pytest.raises(NumericalError, match="Bell's law overflows"):
+        k.off_rates(np.array([1.0, 300.0]))
+    assert k.off_rates(np.array([1.0]))[0] == pytest.approx(2e4 * np.exp(1.0 * k.delta / k.kBT), rel=1e-14)
+
+
+CREEP_NET = """
+name = "t"
+seed = 2
+[box]
+W = 4.0
+[[species]]
+name = "mt"
+mu = 13120.0
+Lp = 2000.0
+lengths = { kind = "mono", L = 3.0 }
+density = { count = 70 }
+[crosslinks]
+mode = "spring"
+k = 1.0e5
+[discretization]
+max_segment = 0.3
+"""
+
+
+def test_a_network_that_yields_at_loading_reports_no_strain(tmp_path, capsys):
+    """Every crosslink broken: no equilibrium exists under the load, and the run yields at once.
+    Its elastic_strain and strain_final were the 1.5e5 of a Newton step from an unconverged
+    state, with exit 0; they are now NaN (null), and the run is flagged yielded."""
+    from semiflex.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CREEP_NET + """
+[creep]
+force = 10.0
+force_definition = "strain_conjugate"
+t_release = 2.0
+t_end = 4.0
+bonded_fraction = 0.0
+[creep.kinetics]
+scheme = "gillespie"
+p_off = 0.2
+p_on = 0.8
+delta = 0.01
+kBT = 4.1e-3
+""", encoding="utf-8")
+    assert main(["creep", str(cfg), "--json", "--results", str(tmp_path / "r")]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["yielded"] is True
+    for k in ("elastic_strain", "strain_final", "creep_strain_measured"):
+        assert d[k] is None, k
+
+
+def test_the_resume_hash_covers_the_3d_and_lattice_tables():
+    """Editing [rods] (capture distance, order) or dim built another network under the same
+    hash, so --resume would have continued the old one; a planar document's hash does not
+    depend on the added names (it has none of them)."""
+    from semiflex.protocols.creep import creep_config_hash
+
+    cfg = CreepConfig()
+    base = {"seed": 1, "box": {"W": 2.0}, "species": [{"name": "a"}]}
+    h = creep_config_hash(base, cfg)
+    for extra in ({"rods": {"capture": 0.05}}, {"rods": {"capture": 0.08}}, {"dim": 3},
+                  {"lattice": {"kind": "fcc"}}):
+        assert creep_config_hash({**base, **extra}, cfg) != h, extra
+    assert creep_config_hash({**base, "rods": {"capture": 0.05}}, cfg) != creep_config_hash(
+        {**base, "rods": {"capture": 0.05, "S": 0.5}}, cfg)
+
+
+def test_the_dissertation_scheme_rebinds_at_its_rate_from_a_few_bonded_sites(net):
+    """Unloaded sites are independent two-state chains: b(t) = b∞ + (b0 − b∞) e^{−(p_on + p_off) t}.
+    From b0 ≈ 0.5 % the dissertation scheme's step (one expected unbinding) allowed p_on·Δt = 1:
+    every open site rebound in one step and b jumped to 0.999, above b∞ = 0.8. The rebinding
+    probability per step is now capped (MAX_BIND_PROBABILITY), and b follows the chain."""
+    from semiflex.kinetics.engine import MAX_BIND_PROBABILITY
+    from semiflex.protocols.creep import run_unloaded
+
+    kin = Kinetics(scheme="dissertation")
+    r = run_unloaded(net, CreepConfig(kinetics=kin, seed=1), bonded_fraction=0.005, t_end=2.0).record
+    t, b = np.asarray(r.t), np.asarray(r.bonded_fraction)
+    b0, binf, rate = b[0], kin.bonded_fraction_unloaded, kin.p_on + kin.p_off
+    assert np.all(np.asarray(r.series["dt"]) * kin.p_on <= MAX_BIND_PROBABILITY * (1 + 1e-12))
+    assert b.max() < binf + 0.05
+    for tq in (0.5, 1.0, 2.0):
+        i = int(np.searchsorted(t, tq, side="right") - 1)
+        assert abs(b[i] - (binf + (b0 - binf) * np.exp(-rate * t[i]))) < 0.04, tq  # ≈700 sites: σ ≈ 0.016

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiflex.errors import InputError
+from semiflex.errors import InputError, NumericalError
 
 from semiflex.units import KBT  # pN·μm, defined once
 
@@ -89,9 +89,19 @@ class Kinetics:
         return self.p_on / (self.p_on + self.p_off)
 
     def off_rates(self, force: np.ndarray) -> np.ndarray:
-        """k_off(f) = p_off exp(f δ/k_BT) for force magnitudes f (pN)."""
+        """k_off(f) = p_off exp(f δ/k_BT) for force magnitudes f (pN), 1/s. The exponent is
+        capped at min(max_force δ/k_BT, 700); a rate that is still not finite (p_off above
+        1.8e4 /s at the cap) is a NumericalError, not a rate: the event chosen and the time
+        step would be wrong (an infinite total rate gives τ = 0 and picks the last site)."""
         x = np.asarray(force, float) * (self.delta / self.kBT)
-        return self.p_off * np.exp(np.minimum(x, min(self.max_force * self.delta / self.kBT, 700.0)))
+        with np.errstate(over="ignore"):  # an overflow is the inf checked next
+            k = self.p_off * np.exp(np.minimum(x, min(self.max_force * self.delta / self.kBT, 700.0)))
+        if not np.all(np.isfinite(k)):
+            raise NumericalError(
+                f"Bell's law overflows: p_off = {self.p_off:g} /s times exp(f δ/k_BT) at f up to "
+                f"{float(np.nanmax(np.asarray(force, float))):.4g} pN (δ = {self.delta:g} μm) is not a finite rate; "
+                f"lower kinetics.max_force (the cap of f, pN) or p_off")
+        return k
 
     def to_dict(self) -> dict:
         return {"p_off": self.p_off, "p_on": self.p_on, "delta": self.delta, "kBT": self.kBT,

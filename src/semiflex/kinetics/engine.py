@@ -40,7 +40,7 @@ from typing import Callable
 import numpy as np
 
 from semiflex.energy.model import EnergyModel, affine
-from semiflex.errors import ConvergenceError, InputError
+from semiflex.errors import ConvergenceError, InputError, NumericalError
 from semiflex.kinetics.bell import Kinetics
 from semiflex.kinetics.bonds import Bonds
 from semiflex.kinetics.equilibrium import Equilibrator
@@ -198,6 +198,12 @@ def _site_geometry(net):
     xi = net.xl_frac[:, 0]
     ref = net.positions[nodes[seg, 0]] + xi[:, None] * d0[seg]
     return ref, nodes[seg], np.stack([1.0 - xi, xi], axis=1)
+
+
+#: the largest rebinding probability p_on·Δt of one step of the dissertation scheme. With the
+#: default rates it binds only where fewer than about 80 sites are bonded (p_on·Δt = 4/N_bonded at
+#: one expected unbinding per step); the scheme's probabilities are first order in Δt
+MAX_BIND_PROBABILITY = 0.05
 
 
 class LabileSimulation:
@@ -442,6 +448,9 @@ class LabileSimulation:
         rates = np.where(act, kin.off_rates(fmag), kin.p_on)
         cum = np.cumsum(rates)
         R = float(cum[-1])
+        if not np.isfinite(R):  # finite rates whose sum overflows: no event can be drawn
+            raise NumericalError(f"the total event rate overflows ({self.n_sites} sites, largest rate "
+                                 f"{float(rates.max()):.3g} /s); lower kinetics.max_force or p_off")
         tau = float(self.rng.exponential(1.0)) / R if R > 0 else np.inf
         u = float(self.rng.random())
         t_next = min(self._phase_time(), self.schedule.t_end)
@@ -487,6 +496,11 @@ class LabileSimulation:
         pmax = max(kin.p_on if n_open else 0.0, float(base_off.max()) if base_off.size else 0.0)
         if pmax > 0:
             s = min(s, 1.0 / pmax)
+        if n_open:
+            # the window counts unbinding only (count "off"): with few bonded sites it allowed
+            # p_on·s = 1, and every open site rebound in one step (b rose to 0.999 above the
+            # stationary 0.8); a step is first order in its probabilities, so keep p_on·s small
+            s = min(s, MAX_BIND_PROBABILITY / kin.p_on)
         self.scale = s
         t_next = min(self._phase_time(), self.schedule.t_end)
         dt = s

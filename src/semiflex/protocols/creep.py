@@ -279,7 +279,13 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1,
     t = rec.t
     g = rec.gamma
     Ly = float(rec.box[1])
-    el = _at(t, g, 0.0, "after") - _at(t, g, 0.0, "before") if t.size else float("nan")
+    nan = float("nan")
+    if rec.yielded and t.size:
+        # the last record is the state at which |γ| passed max_strain: no equilibrium (its
+        # re-equilibration is let fail, engine._require_converged), so no strain derived from it
+        t, g = t[:-1], g[:-1]
+    loaded = t.size and np.count_nonzero(np.isclose(t, 0.0, rtol=0, atol=1e-12)) >= 2  # before and after
+    el = _at(t, g, 0.0, "after") - _at(t, g, 0.0, "before") if loaded else nan
     t_load_end = min(t_rel if t_rel is not None else t_end, float(t[-1]) if t.size else t_end)
     T = t_load_end
     lo = fit_from * T
@@ -307,7 +313,7 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1,
         ratio = resid / creep_strain if creep_strain else float("nan")
     else:
         rj, resid, ratio = float("nan"), float("nan"), float("nan")
-        creep_meas = (float(g[-1]) - _at(t, g, 0.0, "after")) if t.size else float("nan")
+        creep_meas = (float(g[-1]) - _at(t, g, 0.0, "after")) if loaded else nan
         orig = float(rec.original_fraction[-1]) if t.size else float("nan")
     bf_loaded = rec.time_average("bonded_fraction", 0.5 * t_load_end, t_load_end) if t.size else float("nan")
     return CreepResult(
@@ -318,7 +324,7 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1,
         bonded_fraction_mean=rec.time_average("bonded_fraction") if t.size else float("nan"),
         bonded_fraction_mean_loaded=bf_loaded,
         bonded_fraction_final=float(rec.bonded_fraction[-1]) if t.size else float("nan"),
-        strain_final=float(g[-1]) if t.size else float("nan"), boundary_force=f_b,
+        strain_final=float(g[-1]) if (t.size and not rec.yielded) else nan, boundary_force=f_b,
         force_definition=force_definition)
 
 
@@ -383,7 +389,10 @@ def _check_same_code(checkpoint, sim) -> None:
                              f"--restart")
 
 
-NETWORK_TABLES = ("seed", "box", "species", "crosslinks", "discretization")
+#: the TOML tables and keys that build the network (a 3D one: ``dim`` and ``[rods]``, the
+#: capture distance and order; a lattice: ``[lattice]``). A planar random network's documents
+#: have none of the last three, so its hash is what it was before they were added
+NETWORK_TABLES = ("seed", "box", "species", "crosslinks", "discretization", "dim", "rods", "lattice")
 
 
 def creep_config_hash(doc: dict, cfg: CreepConfig, force: float | None = None) -> str:
