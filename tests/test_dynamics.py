@@ -473,3 +473,16 @@ def test_zero_modes_are_no_relaxation_time(net_model):
     net, m, D, lam = net_model
     rates, _ = relaxation_modes(m, D, k=2)
     assert rates[0] == pytest.approx(lam, rel=1e-10) and rates[0] > 1e3 * m.n_free * np.finfo(float).eps
+
+
+@pytest.mark.parametrize("omega", [1.0, 1e-20, 1e-300, 1e200])
+def test_the_harmonic_fit_keeps_its_signal_at_any_frequency(omega):
+    """The trend column was t − ⟨t⟩ unscaled: once a period exceeded ~1e14 s the sin and cos
+    columns were round-off beside it, and `semiflex rheology --omega 1e-300` reported
+    G′ = G″ = 0 with exit 0 (static G 0.752). The trend is now in units of the record's span."""
+    from semiflex.dynamics.rheology import fit_harmonics
+
+    t = np.linspace(0.0, 3 * 2 * np.pi / omega, 193)
+    y = 0.7 + 0.02 * (t / t[-1]) + 0.4 * np.sin(omega * t) + 0.1 * np.cos(omega * t)
+    A = fit_harmonics(t, y, omega)[0]
+    assert A.real == pytest.approx(0.4, rel=1e-9) and A.imag == pytest.approx(0.1, rel=1e-8)

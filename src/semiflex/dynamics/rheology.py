@@ -56,7 +56,10 @@ def fit_harmonics(t, y, omega: float, n_harmonics: int = 1, trend: bool = True) 
     """
     t = np.asarray(t, float)
     y = np.asarray(y, float)
-    cols = [np.ones_like(t)] + ([t - t.mean()] if trend else [])
+    # the trend in units of the record's span: unscaled, a period beyond ~1e14 s made the sin
+    # and cos columns round-off beside it, and the fit returned G′ = G″ = 0 at ω = 1e-300
+    span = float(np.ptp(t)) if t.size else 0.0
+    cols = [np.ones_like(t)] + ([(t - t.mean()) / (span if span > 0 else 1.0)] if trend else [])
     off = len(cols)
     for k in range(1, n_harmonics + 1):
         cols += [np.sin(k * omega * t), np.cos(k * omega * t)]

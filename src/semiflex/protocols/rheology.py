@@ -102,6 +102,8 @@ class DragTable(Table):
         given = {k for k, v in self.__dict__.items() if v is not None}
         if given & {"zeta_perp", "zeta_par"} and given & {"eta", "diameter", "length"}:
             raise ValueError("give either eta/diameter(/length) or zeta_perp/zeta_par")
+        if "zeta_par" in given and "zeta_perp" not in given:  # was ignored: water's drag was used
+            raise ValueError("zeta_par needs zeta_perp (zeta_perp alone gives zeta_par = zeta_perp/2)")
         return self
 
 
@@ -130,7 +132,9 @@ class RheologyTable(Table):
     transient_tol: Positive = Field(1e-3, description="relative change of G* between cycles that ends the transient")
     frequency_domain: bool = Field(True, description="also the exact frequency-domain G*(ω) (permanent crosslinks)")
     relaxation: bool = Field(True, description="also the relaxation modulus G(t)")
-    rtol: Positive = Field(1e-7, description="relative force residual of every implicit step")
+    rtol: Annotated[float, Field(gt=0, le=1e-3, allow_inf_nan=False)] = Field(
+        1e-7, description="relative force residual of every implicit step, in (0, 1e-3] (at 1 the nodes never "
+                          "moved and the affine modulus was reported; at 0.1 G″ was 18 % off)")
     drag: DragTable = Field(default_factory=DragTable)
     kinetics: Optional[RheologyKineticsTable] = None
 
