@@ -60,10 +60,17 @@ def test_dilution_and_the_two_regimes():
 
 
 def test_phantom_crosslinks_join_two_filaments():
+    """At every site a phantom crosslink joins two lines; a line with every bond present is one
+    filament closed through the box, whose first and last nodes are that site's node (three chain
+    entries there: its two ends and its partner)."""
     net, _ = diluted_fcc(4, 1.0, 0.8, (SP,), seed=2, phantom=True)
     use = np.bincount(net.filament_nodes, minlength=net.n_nodes)
-    assert use.max() == 2  # no node on three chain entries
-    assert np.all(use[net.xl_node] == 2)
+    fn, ptr = np.asarray(net.filament_nodes), np.asarray(net.filament_ptr)
+    first, last = fn[ptr[:-1]], fn[ptr[1:] - 1]
+    closed = first[first == last]
+    assert closed.size > 0  # p = 0.8, 4 cells: some lines are full
+    assert use.max() == 3 and set(np.flatnonzero(use == 3)) <= set(closed.tolist())
+    assert np.all(use[net.xl_node] >= 2)
     full, _ = diluted_fcc(4, 1.0, 0.8, (SP,), seed=2)
     assert np.bincount(full.filament_nodes).max() > 2
 
@@ -137,13 +144,17 @@ def test_the_crosslink_spacing_of_a_lattice():
     assert crosslink_spacing(net) == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
     tri, _ = diluted_triangular(6, 0.5, 1.0, (SP,), seed=0)
     assert crosslink_spacing(tri) == pytest.approx(0.5, rel=1e-12)
-    for kind, p, phantom, bond in (("fcc", 1.0, True, 1 / np.sqrt(2)), ("triangular", 1.0, True, 1.0),
-                                   ("triangular", 0.6, False, 1.0)):
+    for kind, p, phantom, bond in (("triangular", 1.0, True, 1.0), ("triangular", 0.6, False, 1.0)):
         n = 4 if kind == "fcc" else 12
         spec = LatticeSpec(kind=kind, n=n, a=1.0, p=p, species=SP, seed=1, phantom=phantom)
         lat, rep = spec.build()
         assert rep["l_c"] == rep["l_c_network"] == crosslink_spacing(lat) > 1.01 * bond
         assert rep["bond"] == pytest.approx(bond, rel=1e-15)
+    # the six lines of an FCC site pair into three crosslinks, and a full line is one closed
+    # filament that passes its first site once: at p = 1 every line is pinned at every site (a
+    # longer ℓ_c came from pairing a closed line's two ends separately, which cut it open)
+    lat, rep = LatticeSpec(kind="fcc", n=4, a=1.0, p=1.0, species=SP, seed=1, phantom=True).build()
+    assert rep["l_c"] == pytest.approx(1 / np.sqrt(2), rel=1e-12)
 
 
 def test_a_central_force_species_is_the_lattice_without_bending(tmp_path, capsys):
@@ -221,3 +232,22 @@ def test_simple_cubic_lattice_is_floppy_in_shear_and_stiff_along_its_axes(tmp_pa
         assert out["G"] == 0.0 and out["G_born"] == 0.0 and out["G_over_G_affine"] is None
         assert out["rigid"] is False and out["floppy"] is True and out["dim"] == 3 and out["kind"] == "lattice"
         assert out["stretch_fraction"] is None and out["partition_per_strain2"] == {}  # no energy to split
+
+
+@pytest.mark.parametrize("kappa", [0.0, 1e-3])
+def test_a_full_phantom_lattice_is_the_full_lattice_in_shear(kappa):
+    """At p = 1 every FCC line is a closed filament stretched affinely by the shear, phantom or
+    not: G = √2 μ/a² (the (1, ±1, 0) lines, k/(4n²a) each). The phantom build paired a closed
+    line's two ends separately and cut it open (G = 0.187 = 19 of 144 lines at n = 6); and with
+    κ = 0 the linear response read E_uF's round-off as a driven zero mode and called the network
+    floppy."""
+    from semiflex.generate.lattice import LatticeSpec
+    from semiflex.protocols.measure import measure_shear
+
+    sp = Species("f", 1.0, kappa, Monodisperse(1.0)) if kappa else Species("f", 1.0, 0.0, Monodisperse(1.0))
+    G = {}
+    for phantom in (False, True):
+        net, rep = LatticeSpec(kind="fcc", n=3, a=1.0, p=1.0, species=sp, seed=1, phantom=phantom).build()
+        G[phantom] = measure_shear(net, rep).G
+    assert G[False] == pytest.approx(np.sqrt(2.0), rel=1e-10)
+    assert G[True] == pytest.approx(G[False], rel=1e-10)

@@ -138,8 +138,17 @@ def diluted_lattice(box: Box, sites: np.ndarray, periods, unit, directions, bond
             continue
         members = np.arange(g0, g0 + sz)
         if phantom:
-            members = rng.permutation(members)
-            pairs = members[: 2 * (sz // 2)].reshape(-1, 2)
+            # a line with every bond present is one filament that meets itself at its first
+            # site (arc 0 and arc L): its two ends are joined, and the line takes part in the
+            # pairing once, as at any other site it passes; pairing the ends separately cut
+            # the line open (G of the full FCC lattice came out 19/144 of the affine value)
+            fm = f_of[members]
+            first = np.r_[True, fm[1:] != fm[:-1]]  # members are sorted by filament within a site
+            closed = members[~first]  # the second entry (arc L) of a line closing here
+            units = rng.permutation(members[first])  # = members where no line closes here: the same draw
+            pairs = units[: 2 * (units.size // 2)].reshape(-1, 2)
+            if closed.size:
+                pairs = np.concatenate([pairs, np.stack([closed - 1, closed], axis=1)])
         else:  # every pair: all filaments through the node share its node, whichever are pruned
             i, j = np.triu_indices(sz, 1)
             pairs = np.stack([members[i], members[j]], axis=1)

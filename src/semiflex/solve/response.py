@@ -260,6 +260,16 @@ def _response_with_zero_modes(solver, H, HuF, HFF, A, why: str):
             f"the stiffness matrix E_uu is not positive semidefinite ({exc}; unshifted: {why}): "
             f"the network is unstable at this state, so it has no linear response") from None
     born = float(np.abs(np.diag(HFF)).max() / A) or 1.0
+    # one element's E_uF scale, √(E_FF E_uu per node) ~ kℓ (pN): an E_uF below ~1e3 ε of it is
+    # round-off — the affine deformation leaves every node balanced (straight lines stretched
+    # uniformly, e.g. a phantom lattice of closed central-force lines), nothing drives the zero
+    # modes, and Y = 0 exactly; measured relative to |E_uF| itself that round-off read as a
+    # residual of 5e6 and the network was called floppy (G = 0 instead of its Born value √2)
+    D = max(1, int(round(np.sqrt(HFF.shape[0]))))
+    per_node = float(np.abs(np.diag(HFF)).max()) * float(np.abs(H.diagonal()).max()) / max(1.0, H.shape[0] / D)
+    if float(np.abs(HuF).max()) <= 1e3 * np.finfo(float).eps * np.sqrt(per_node):
+        return HFF / A, np.zeros_like(HuF), {"reason": why, "shift": eps, "iterations": 0, "residual": 0.0,
+                                             "last_change": 0.0, "floor": 0.0, "stopped": "E_uF is round-off"}
     Y = np.zeros_like(HuF)
     R = HuF.copy()
     Z = solve(R)
