@@ -296,3 +296,37 @@ def test_a_3d_network_is_drawn(rods, tmp_path):
     assert len(lines) == 1 and len(lines[0].get_colors()) == net.segments[0].shape[0]  # a colour per segment
     save_figure(fig, tmp_path / "net3d.png")
     assert (tmp_path / "net3d.png").stat().st_size > 10_000
+
+
+def test_the_reported_order_is_about_the_director_and_long_rods_warn(tmp_path, capsys):
+    """A target S < 0 (rods perpendicular to the director) was reported as Q's largest
+    eigenvalue, +0.21 beside S_target = −0.3; the report now gives d·Q·d. Rods longer than the
+    box side warned in 2D only."""
+    import json
+    import warnings
+
+    from semiflex.cli import main
+    from semiflex.errors import ModelWarning
+
+    assert nematic_order_3d(np.array([[1.0, 0, 0], [0, 1.0, 0]]), director=(0, 0, 1)) == pytest.approx(-0.5)
+    cfg = tmp_path / "neg.toml"
+    cfg.write_text('seed = 2\ndim = 3\n[box]\nW = 1.6\n[rods]\ncapture = 0.05\nS = -0.3\n[[species]]\n'
+                   'name = "fibre"\nmu = 1.0\nl_b = 0.05\nlengths = { kind = "mono", L = 1.0 }\n'
+                   'density = { L_over_lc = 12.0 }\n', encoding="utf-8")
+    assert main(["generate", str(cfg), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["S_target"] == -0.3 and abs(d["S"] + 0.3) < 0.05
+    from semiflex.config import load_config
+    from semiflex.generate import build_from_spec
+
+    small = tmp_path / "small.toml"
+    small.write_text(cfg.read_text(encoding="utf-8").replace("W = 1.6", "W = 0.9").replace("S = -0.3", "S = 0.0"),
+                     encoding="utf-8")
+    spec, _ = load_config(small)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        try:
+            build_from_spec(spec)
+        except Exception:  # a tiny box may not percolate: the warning comes first
+            pass
+    assert any(issubclass(x.category, ModelWarning) and "longer than the box side" in str(x.message) for x in w)

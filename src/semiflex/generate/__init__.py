@@ -376,7 +376,7 @@ def _warn_long_filaments(fs: FilamentSet) -> None:
     if fs.n_filaments == 0:
         return
     L = float(fs.lengths.max())
-    side = float(min(fs.box.Lx, fs.box.Ly))
+    side = float(np.min(fs.box.lengths))  # in 3D Lz too
     if L > side * (1.0 + 1e-9):  # lengths from vertex differences carry round-off
         warnings.warn(ModelWarning(
             f"a filament is {L:.4g} μm long, longer than the box side {side:.4g} μm: it can cross its own "

@@ -196,11 +196,19 @@ def find_contacts(fs: FilamentSet, capture: float) -> Crossings:
     return c.subset(np.lexsort((c.sb, c.sa, c.fb, c.fa)))
 
 
-def nematic_order_3d(directions: np.ndarray) -> float:
-    """S = largest eigenvalue of Q = ⟨(3 n n − I)/2⟩ over unit vectors (N, 3): 0 isotropic
-    (up to sampling, ~1/√N), 1 all parallel."""
+def nematic_order_3d(directions: np.ndarray, director=None) -> float:
+    """The order of unit vectors (N, 3) from Q = ⟨(3 n n − I)/2⟩: about ``director`` (3,),
+    d·Q·d = ⟨P2(n·d)⟩, the S a build targets (negative for rods perpendicular to d, down to
+    −1/2); without one, Q's largest eigenvalue (0 isotropic up to sampling, ~1/√N; 1 all
+    parallel; it is not the target's S for S < 0: −0.3 measured as +0.21)."""
     n = np.asarray(directions, float)
+    if n.shape[0] == 0:
+        return float("nan")
     Q = 1.5 * np.einsum("ni,nj->ij", n, n) / n.shape[0] - 0.5 * np.eye(3)
+    if director is not None:
+        d = np.asarray(director, float)
+        d = d / np.linalg.norm(d)
+        return float(d @ Q @ d)
     return float(np.linalg.eigvalsh(Q)[-1])
 
 
@@ -282,6 +290,9 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     species = tuple(species)
     rng = np.random.default_rng(seed) if rng is None else rng
     fs = place_rods(box, species, counts, rng, S=S, director=director)
+    from semiflex.generate import _warn_long_filaments  # (the package imports this module lazily)
+
+    _warn_long_filaments(fs)
     c = find_contacts(fs, capture)
     n = fs.n_filaments
     removed = {}
@@ -324,7 +335,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     rep = RodBuildReport(n_placed=n, n_contacts=n_contacts, capture=float(capture),
                          density=float(fs.lengths.sum() / box.measure), l_c=float(l_c_all),
                          l_c_network=float(l_c_net), removed=removed,
-                         S_measured=nematic_order_3d(fs.directions()),
+                         S_measured=nematic_order_3d(fs.directions()[np.asarray(fs.species) == 0], director),
                          crosslinks_per_filament=float(2 * c.n / max(1, int(span.sum()))),
                          mean_length=float(fs.lengths.mean()))
     return net, rep
