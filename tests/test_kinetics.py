@@ -922,3 +922,26 @@ def test_the_dissertation_scheme_rebinds_at_its_rate_from_a_few_bonded_sites(net
     for tq in (0.5, 1.0, 2.0):
         i = int(np.searchsorted(t, tq, side="right") - 1)
         assert abs(b[i] - (binf + (b0 - binf) * np.exp(-rate * t[i]))) < 0.04, tq  # ≈700 sites: σ ≈ 0.016
+
+
+def test_a_run_stopped_before_its_release_says_so(tmp_path, capsys):
+    """--max-steps stopped a run at t = 0.39 of t_end = 4 and the summary gave a fraction of
+    original crosslinks "at release" (0.90, the full run's 0.61) with nothing saying the run was
+    cut short. Now original_at_release is null and complete is false."""
+    from semiflex.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CREEP_NET + """
+[creep]
+force = 10.0
+force_definition = "strain_conjugate"
+t_release = 2.0
+t_end = 4.0
+bonded_fraction = 0.8
+[creep.kinetics]
+scheme = "gillespie"
+""", encoding="utf-8")
+    assert main(["creep", str(cfg), "--json", "--results", str(tmp_path / "r"), "--max-steps", "40"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["complete"] is False and d["sim_time"] < 2.0
+    assert d["original_at_release"] is None and d["release_jump"] is None

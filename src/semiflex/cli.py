@@ -1223,7 +1223,9 @@ def build_parser() -> argparse.ArgumentParser:
                         epilog=_examples("semiflex creep examples/creep.toml", "semiflex creep examples/creep.toml --force 50 --json",
                                          "semiflex creep examples/creep.toml --resume"))
     cr.add_argument("config", help="CONFIG.toml with a [creep] table (examples/creep.toml)")
-    cr.add_argument("--force", type=float, default=None, help="shear force on the top boundary, pN")
+    cr.add_argument("--force", type=float, default=None,
+                    help="the load, pN, in the sense of [creep] force_definition (\"boundary\": the shear force "
+                         "on the top boundary; \"strain_conjugate\": F conjugate to γ, a boundary force F/L_y)")
     cr.add_argument("--checkpoint", default=None,
                     help="checkpoint file (default RESULTS/creep/<config stem>.checkpoint.h5)")
     cr.add_argument("--results", default="semiflex-results",
@@ -1234,7 +1236,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "another configuration or --force)")
     again.add_argument("--restart", action="store_true",
                        help="start over from the configuration, replacing any existing checkpoint")
-    cr.add_argument("--max-steps", type=int, default=None)
+    cr.add_argument("--max-steps", type=int, default=None,
+                    help="stop after this many steps (the checkpoint can be resumed); the summary then says "
+                         "complete: false, and what needs the release is null")
     cr.add_argument("--json", action="store_true")
     cr.set_defaults(func=cmd_creep, _inputs=("config",), _outputs={"checkpoint": "file"})
 

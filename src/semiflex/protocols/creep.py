@@ -314,7 +314,9 @@ def analyse(rec: KineticResult, *, fit_from: float = 0.5, tail: float = 0.1,
     else:
         rj, resid, ratio = float("nan"), float("nan"), float("nan")
         creep_meas = (float(g[-1]) - _at(t, g, 0.0, "after")) if loaded else nan
-        orig = float(rec.original_fraction[-1]) if t.size else float("nan")
+        # a release that did not happen (the run yielded or was stopped before it) has no
+        # fraction at release; without a release scheduled it is that at the end of the load
+        orig = float(rec.original_fraction[-1]) if (t.size and t_rel is None) else nan
     bf_loaded = rec.time_average("bonded_fraction", 0.5 * t_load_end, t_load_end) if t.size else float("nan")
     return CreepResult(
         record=rec, force=force, yielded=bool(rec.yielded), t_release=t_rel, t_end=t_end, Ly=Ly, elastic_strain=float(el),
@@ -480,6 +482,8 @@ def creep_summary(res: CreepResult, wall_s: float | None = None) -> dict:
         "creep_strain_measured": res.creep_strain_measured, "residual_strain": res.residual_strain,
         "dx_f": res.dx_f, "recovery_ratio": res.recovery_ratio, "original_at_release": res.original_at_release,
         "yielded": rec.yielded, "n_unconverged": rec.n_unconverged, "max_residual_pN": rec.max_residual,
+        # whether the run reached t_end (not stopped by --max-steps or by yielding)
+        "complete": bool(rec.t.size and rec.t_final >= res.t_end * (1 - 1e-12) and not rec.yielded),
         "n_refactor": rec.n_refactor, "n_solves": rec.n_solves, "wall_s": wall,
         "events_per_s": ev / wall if wall > 0 else None, "seed": rec.seed,
         "provenance": rec.provenance,
