@@ -945,3 +945,15 @@ scheme = "gillespie"
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert d["complete"] is False and d["sim_time"] < 2.0
     assert d["original_at_release"] is None and d["release_jump"] is None
+
+
+def test_the_force_change_profile_leaves_the_broken_crosslink_out():
+    """Fig. 6.12: the broken site's Δf is set to 0 and it sat at distance 0 in the first
+    annulus, so that annulus's mean |Δf| was (n − 1)/n of the bonded sites' (3.75 for three
+    sites of |Δf| = 5)."""
+    pos = np.array([[5.0, 5.0], [5.3, 5.0], [5.0, 5.3], [4.7, 5.0], [9.0, 9.0]])
+    before = np.ones((5, 2))
+    after = before + np.array([[0, 0], [3, 4], [3, 4], [3, 4], [0, 0]], float)
+    f = stats.force_change_field({"before": before, "after": after, "sites": [0], "t": 0.0}, pos,
+                                 np.array([10.0, 10.0]), n_bins=5)
+    assert f.profile[1][0] == pytest.approx(5.0, rel=1e-12)

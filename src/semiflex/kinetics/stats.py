@@ -64,8 +64,8 @@ def break_autocorrelation(rec, *, max_lag: int = 50, bin_width: float | None = N
     """Same-filament break autocorrelation (6.15–6.17).
 
     Bins: the engine's steps (dissertation scheme: ``bin_width=None``) or time bins of
-    ``bin_width`` (event-driven runs; default: mean time per break × number of filaments
-    / 10). Each break counts for both filaments of its crosslink. ``t_range`` restricts
+    ``bin_width`` (event-driven runs; default: twice the mean time between breaks). Each break
+    counts for both filaments of its crosslink. ``t_range`` restricts
     the breaks used (e.g. the loaded window).
     """
     b = breaks(rec)
@@ -245,6 +245,7 @@ def force_change_field(snapshot: dict, positions: np.ndarray, box, gamma: float 
     edges = np.linspace(0, 0.5 * L.min(), n_bins + 1)
     idx = np.digitize(dist, edges) - 1
     ok = (idx >= 0) & (idx < n_bins) & (np.abs(before).sum(axis=1) + np.abs(after).sum(axis=1) > 0)
+    ok[list(sites)] = False  # the broken sites' Δf is set to 0 above: not a change of a bonded one
     prof = np.array([mag[ok & (idx == k)].mean() if np.any(ok & (idx == k)) else np.nan for k in range(n_bins)])
     return ForceChangeField(float(snapshot["t"]), sites, pos, df, before[sites[0]].copy(), dist,
                             (0.5 * (edges[1:] + edges[:-1]), prof))
