@@ -251,3 +251,23 @@ def test_a_full_phantom_lattice_is_the_full_lattice_in_shear(kappa):
         G[phantom] = measure_shear(net, rep).G
     assert G[False] == pytest.approx(np.sqrt(2.0), rel=1e-10)
     assert G[True] == pytest.approx(G[False], rel=1e-10)
+
+
+def test_a_lattice_through_json_keeps_its_crosslink_spacing(tmp_path):
+    """Exported as filament JSON, every lattice site becomes pairwise crosslinks (six lines: 15
+    pairs) and ℓ_c counted each pair's arc once per filament: 0.12 μm instead of the bond a/√2.
+    A shared node is now one crosslink point of each filament through it."""
+    import warnings
+
+    from semiflex.generate.lattice import LatticeSpec
+    from semiflex.io import network_to_json, read_filaments_json
+
+    net, rep = LatticeSpec(kind="fcc", n=3, a=1.0, p=0.7, species=SP, seed=1).build()
+    path = tmp_path / "fcc.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # lattice lines are longer than the box: warned, meant
+        network_to_json(net, path)
+        imported = read_filaments_json(path)
+        net2, rep2 = imported.build()
+    assert rep["l_c"] == pytest.approx(1 / np.sqrt(2), rel=1e-12)
+    assert rep2.l_c == pytest.approx(rep["l_c"], rel=1e-12)
