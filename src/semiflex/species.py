@@ -146,8 +146,7 @@ class TruncatedExponential:
     """Exponential lengths with a cutoff (3.11): P(L) = e^{-(L-ℓ0)/ℓ}/ℓ for L ≥ ℓ0.
 
     Parameterised by the mean ⟨L⟩ = ℓ0 + ℓ (3.12) and the cutoff ℓ0 (the dissertation
-    uses ℓ0 = L0/4). ``max_length_cap`` (optional) rejects and redraws longer filaments —
-    off by default; the distribution is then exactly (3.11).
+    uses ℓ0 = L0/4). There is no upper cap: the distribution is exactly (3.11).
     """
 
     mean_length: float

@@ -1209,8 +1209,9 @@ def L_over_lc_rods_3d(rho, L, r_c, S: float = 0.0):
 
 def rho_for_L_over_lc_rods_3d(target, L, r_c, S: float = 0.0) -> float:
     """Length density ρ (μm⁻²) of monodisperse 3D rods at which (3D.5) gives L/ℓ_c = ``target``
-    (:func:`L_over_lc_rods_3d`, capture distance r_c μm, Watson order S); L/ℓ_c rises from 3 at
-    ρ → 0, so the target must exceed 3. The rod count of a box of volume V is ρV/L."""
+    (:func:`L_over_lc_rods_3d`, capture distance r_c μm, Watson order S); L/ℓ_c rises from its
+    ρ → 0 limit, a little below 3 with the end contacts (2.77 at r_c/L = 0.05, 2.44 at 0.2), so
+    the target must exceed it. The rod count of a box of volume V is ρV/L."""
     target = _pos("target L/lc", target, allow_array=False)
     L = float(_pos("rod length L", L, allow_array=False))
     r_c = float(_pos("capture distance r_c", r_c, allow_array=False))
