@@ -486,3 +486,32 @@ def test_the_harmonic_fit_keeps_its_signal_at_any_frequency(omega):
     y = 0.7 + 0.02 * (t / t[-1]) + 0.4 * np.sin(omega * t) + 0.1 * np.cos(omega * t)
     A = fit_harmonics(t, y, omega)[0]
     assert A.real == pytest.approx(0.4, rel=1e-9) and A.imag == pytest.approx(0.1, rel=1e-8)
+
+
+def test_the_relaxation_modulus_is_the_modal_sum_from_its_first_time():
+    """G(t) after a step strain against the exact Σ_k β_k²/λ_k e^{−λ_k t} of (E_xx, D) (dense,
+    2 268 DOF). With the first step tied to ω alone (0.6 τ₁ at ω = 1 rad/s) G(t) was 3 % high at
+    its first time and then 0.7 % below G(∞); the grid now starts at 1e-3 τ₁ and the first
+    steps' start-up error is not reported."""
+    import scipy.linalg as sla
+
+    from semiflex.dynamics.drag import drag_matrix
+    from semiflex.protocols.rheology import _drag, rheology_config_from_dict, run_rheology
+
+    sp = Species.from_bending_length("actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),), seed=2,
+                                       max_segment_lb=0, interior_nodes=1))
+    cfg = rheology_config_from_dict({"omega": [1.0], "amplitude": 1e-4, "steps_per_cycle": 32,
+                                     "frequency_domain": False})
+    out = run_rheology(net, cfg)
+    m = EnergyModel(net)
+    H, HuF, HFF = m.second_derivatives(m.zeros(), np.eye(2))
+    D = drag_matrix(m, _drag(net, {}))
+    lam, V = sla.eigh(H.toarray(), D.toarray() if hasattr(D, "toarray") else D)
+    beta = V.T @ HuF[:, 1]  # the xy column: simple shear
+    Ginf = (HFF[1, 1] - np.sum(beta**2 / lam)) / m.area
+    t, G = np.asarray(out["relaxation"]["t"]), np.asarray(out["relaxation"]["G"])
+    exact = Ginf + np.exp(-np.outer(t, lam)) @ (beta**2 / lam) / m.area
+    assert t[1] < 0.05 / lam[0]  # it starts well before the slowest relaxation time
+    assert np.max(np.abs(G - exact) / exact) < 1e-3
+    assert np.all(G[1:] > Ginf) and np.all(np.diff(G[1:]) <= 1e-12 * G[1])  # monotone, above G(∞)

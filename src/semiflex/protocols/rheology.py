@@ -294,9 +294,18 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
             k_max = rel_field.kinetics.p_on + rel_field.kinetics.p_off
             h_max = MAX_STEP_PROBABILITY / k_max
             t_end = min(t_end, 20.0 / rel_field.kinetics.p_off)
+        # the first step resolves the highest frequency asked and the slowest relaxation time:
+        # tied to ω alone (0.01·2π/ω_max) it was 0.6 τ₁ at ω = 1 rad/s, G(t) came out 3 % high at its
+        # first time and 0.7 % below G(∞) at its second (backward Euler, then BDF2 on a coarse grid)
+        t_first = min(0.01 * 2 * np.pi / max(cfg.omegas), 0.1 * t_end)
+        if lam is not None and lam[0] > 0:
+            t_first = min(t_first, 1e-3 / lam[0])
         sr = step_strain(rel_field, D, cfg.amplitude if cfg.control == "strain" else 1e-3,
-                         t_first=min(0.01 * 2 * np.pi / max(cfg.omegas), 0.1 * t_end), t_end=t_end, h_max=h_max)
-        out["relaxation"] = {"t": sr.t.tolist(), "G": sr.modulus.tolist(), "wall_s": sr.wall_s}
+                         t_first=t_first, t_end=t_end, h_max=h_max)
+        # the first steps carry the start-up error of backward Euler (the fast modes' 1/(λh) tail:
+        # 2 % at t = h, 0.08 % at 4h on the 3 μm default network); from 8h on it is below 2e-4
+        keep = (sr.t == 0) | (sr.t >= 8 * t_first * (1 - 1e-12))
+        out["relaxation"] = {"t": sr.t[keep].tolist(), "G": sr.modulus[keep].tolist(), "wall_s": sr.wall_s}
         if lam is not None:
             out["slowest_relaxation_time"] = float(1.0 / lam[0])
     if cfg.kinetics is not None:
