@@ -861,29 +861,31 @@ max_segment = 0.3
 """
 
 
-def test_a_network_that_yields_at_loading_reports_no_strain(tmp_path, capsys):
-    """Every crosslink broken: no equilibrium exists under the load, and the run yields at once.
-    Its elastic_strain and strain_final were the 1.5e5 of a Newton step from an unconverged
-    state, with exit 0; they are now NaN (null), and the run is flagged yielded."""
+def _creep_cli(tmp_path, capsys, bonded_fraction: float, *args) -> dict:
+    """`semiflex creep --json` of CREEP_NET under 10 pN (strain-conjugate), released at t = 2,
+    ended at 4, Gillespie: the summary."""
     from semiflex.cli import main
 
     cfg = tmp_path / "c.toml"
-    cfg.write_text(CREEP_NET + """
+    cfg.write_text(CREEP_NET + f"""
 [creep]
 force = 10.0
 force_definition = "strain_conjugate"
 t_release = 2.0
 t_end = 4.0
-bonded_fraction = 0.0
+bonded_fraction = {bonded_fraction}
 [creep.kinetics]
 scheme = "gillespie"
-p_off = 0.2
-p_on = 0.8
-delta = 0.01
-kBT = 4.1e-3
 """, encoding="utf-8")
-    assert main(["creep", str(cfg), "--json", "--results", str(tmp_path / "r")]) == 0
-    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert main(["creep", str(cfg), "--json", "--results", str(tmp_path / "r"), *args]) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_a_network_that_yields_at_loading_reports_no_strain(tmp_path, capsys):
+    """Every crosslink broken: no equilibrium exists under the load, and the run yields at once.
+    Its elastic_strain and strain_final were the 1.5e5 of a Newton step from an unconverged
+    state, with exit 0; they are now NaN (null), and the run is flagged yielded."""
+    d = _creep_cli(tmp_path, capsys, 0.0)
     assert d["yielded"] is True
     for k in ("elastic_strain", "strain_final", "creep_strain_measured"):
         assert d[k] is None, k
@@ -928,21 +930,7 @@ def test_a_run_stopped_before_its_release_says_so(tmp_path, capsys):
     """--max-steps stopped a run at t = 0.39 of t_end = 4 and the summary gave a fraction of
     original crosslinks "at release" (0.90, the full run's 0.61) with nothing saying the run was
     cut short. Now original_at_release is null and complete is false."""
-    from semiflex.cli import main
-
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(CREEP_NET + """
-[creep]
-force = 10.0
-force_definition = "strain_conjugate"
-t_release = 2.0
-t_end = 4.0
-bonded_fraction = 0.8
-[creep.kinetics]
-scheme = "gillespie"
-""", encoding="utf-8")
-    assert main(["creep", str(cfg), "--json", "--results", str(tmp_path / "r"), "--max-steps", "40"]) == 0
-    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    d = _creep_cli(tmp_path, capsys, 0.8, "--max-steps", "40")
     assert d["complete"] is False and d["sim_time"] < 2.0
     assert d["original_at_release"] is None and d["release_jump"] is None
 
