@@ -271,3 +271,19 @@ def test_a_lattice_through_json_keeps_its_crosslink_spacing(tmp_path):
         net2, rep2 = imported.build()
     assert rep["l_c"] == pytest.approx(1 / np.sqrt(2), rel=1e-12)
     assert rep2.l_c == pytest.approx(rep["l_c"], rel=1e-12)
+
+
+def test_a_full_lattice_line_bends_at_every_site_it_passes():
+    """Every site of a full lattice is the same: each of the lines through it bends there. A line
+    with all its bonds present is one chain closed through the box, and its closing site had no
+    bending element (540 of 648 on FCC with n = 3), a free hinge that made G of sparse diluted
+    lattices up to 18 % low (n = 2, p = 0.45)."""
+    from semiflex.generate.lattice import LatticeSpec, diluted_triangular
+
+    net, _ = LatticeSpec(kind="fcc", n=3, a=1.0, p=1.0, species=SP, seed=1).build()
+    assert len(net.bends[0]) == 6 * 4 * 3**3  # six lines through each of the 4n³ sites
+    tri, _ = diluted_triangular(6, 0.5, 1.0, (SP,), seed=0)
+    assert len(tri.bends[0]) == 3 * 6 * 6  # three lines through each of the n² sites
+    from semiflex.energy.model import EnergyModel
+
+    assert EnergyModel(tri).term("bend").nodes.shape[0] == 3 * 36  # and the energy model has them

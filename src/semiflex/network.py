@@ -369,13 +369,32 @@ class Network:
 
     @cached_property
     def bends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(nodes (n_b, 3), d0 (n_b, 2, D) μm, filament (n_b,)) of consecutive segment pairs."""
+        """(nodes (n_b, 3), d0 (n_b, 2, D) μm, filament (n_b,)) of consecutive segment pairs.
+
+        A chain that ends on its own first node with its last segment continuing its first in a
+        straight line (a lattice line with every bond present, closed through the periodic box)
+        bends at that node too: without the pair its closing node was a free hinge (G of a
+        diluted FCC lattice, n = 2, p = 0.45, 18 % low). A chain closed at an angle (a filament
+        pinned where it crosses its own image) is pinned there, not bent."""
         snodes, sd0, sfil = self.segments
         same = sfil[1:] == sfil[:-1]
         k = np.flatnonzero(same)
         nodes = np.stack([snodes[k, 0], snodes[k, 1], snodes[k + 1, 1]], axis=1)
         d0 = np.stack([sd0[k], sd0[k + 1]], axis=1)
-        return nodes, d0, sfil[k]
+        fil = sfil[k]
+        if sfil.size:
+            starts = np.flatnonzero(np.r_[True, sfil[1:] != sfil[:-1]])
+            ends = np.r_[starts[1:], sfil.size] - 1
+            a, b = sd0[ends], sd0[starts]  # the last segment, then the first
+            closes = (snodes[ends, 1] == snodes[starts, 0]) & (ends > starts)
+            cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            straight = closes & (cos > 1.0 - 1e-12)
+            if straight.any():
+                e, st = ends[straight], starts[straight]
+                nodes = np.concatenate([nodes, np.stack([snodes[e, 0], snodes[e, 1], snodes[st, 1]], axis=1)])
+                d0 = np.concatenate([d0, np.stack([sd0[e], sd0[st]], axis=1)])
+                fil = np.concatenate([fil, sfil[e]])
+        return nodes, d0, fil
 
     def segment_of(self, filament: int) -> np.ndarray:
         """Indices of the segments of one filament chain, in order."""
