@@ -61,6 +61,7 @@ def test_defaults_and_both_omega_forms():
     ({"drag": {"eta": 1e-3, "zeta_perp": 1.0}}, "[rheology] drag", "either eta"),
     ({"drag": {"zeta_par": 0.5}}, "[rheology] drag", "zeta_par needs zeta_perp"),  # was ignored (water's drag)
     ({"rtol": 1.0}, "[rheology] rtol", "less than or equal to 0.001"),  # nodes never moved: the affine G
+    ({"transient_tol": 1.0}, "[rheology] transient_tol", "less than or equal to 0.1"),
     ({"kinetics": {"seed": -1}}, "[rheology.kinetics] seed", "greater than or equal to 0"),
     ({"kinetics": {"k_on": 1e13}}, "[rheology.kinetics] k_on", "less than or equal to 1000000000000"),
 ])

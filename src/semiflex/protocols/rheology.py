@@ -129,7 +129,9 @@ class RheologyTable(Table):
     steps_per_cycle: Count = Field(64, description="time steps per cycle")
     measure_cycles: Count = Field(2, description="cycles averaged after the transient")
     max_cycles: Count = Field(40, description="give up if no steady state by then")
-    transient_tol: Positive = Field(1e-3, description="relative change of G* between cycles that ends the transient")
+    transient_tol: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = Field(
+        1e-3, description="relative change of G* between cycles that ends the transient, in (0, 0.1] (a "
+                          "tolerance of 1 would accept the first cycle of any transient)")
     frequency_domain: bool = Field(True, description="also the exact frequency-domain G*(ω) (permanent crosslinks)")
     relaxation: bool = Field(True, description="also the relaxation modulus G(t)")
     rtol: Annotated[float, Field(gt=0, le=1e-3, allow_inf_nan=False)] = Field(
