@@ -515,3 +515,18 @@ def test_the_relaxation_modulus_is_the_modal_sum_from_its_first_time():
     assert t[1] < 0.05 / lam[0]  # it starts well before the slowest relaxation time
     assert np.max(np.abs(G - exact) / exact) < 1e-3
     assert np.all(G[1:] > Ginf) and np.all(np.diff(G[1:]) <= 1e-12 * G[1])  # monotone, above G(∞)
+
+
+def test_an_amplitude_at_the_force_round_off_is_refused_with_the_reason():
+    """γ0 = 1e-8 asks the residual test for forces below 1e-15 pN, round-off: the step 'diverged'
+    and the message did not say why; it now names the amplitude."""
+    from semiflex.errors import ConvergenceError
+    from semiflex.protocols.rheology import rheology_config_from_dict, run_rheology
+
+    sp = Species.from_bending_length("actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),), seed=2,
+                                       max_segment_lb=0, interior_nodes=1))
+    cfg = rheology_config_from_dict({"omega": [1.0], "amplitude": 1e-8, "steps_per_cycle": 32,
+                                     "frequency_domain": False, "relaxation": False})
+    with pytest.raises(ConvergenceError, match="amplitude this small"):
+        run_rheology(net, cfg)

@@ -316,8 +316,13 @@ class OverdampedIntegrator:
             self._solve_step(h)
         except _Diverged as exc:
             if depth >= self.max_split:
+                tol = self.rtol * getattr(self, "_fref_last", np.nan)
+                hint = ("" if not self._gscale < 1e-6 else
+                        f"; the residual test asks for forces below {tol:.2g} pN, at their round-off for an "
+                        f"amplitude this small (strain {self._gscale:.2g}): the linear response does not depend "
+                        f"on the amplitude, use one of 1e-6 or more")
                 raise ConvergenceError(f"overdamped step to t = {self.t + h:.6g} s diverges even after "
-                                       f"{depth} halvings of the time step ({exc})") from None
+                                       f"{depth} halvings of the time step ({exc}){hint}") from None
             self.n_splits += 1
             self._advance(h / 2, depth + 1)
             self._advance(h / 2, depth + 1)
@@ -355,7 +360,7 @@ class OverdampedIntegrator:
             Rx, Rg, dEg, E, gmax = self._residual(x, gamma, rate, xs_term, c0, stress)
             if it_step == 0:
                 g0 = gmax
-            fref = self.f_ref(gamma, g0)
+            fref = self._fref_last = self.f_ref(gamma, g0)
             res = max(float(np.abs(Rx).max(initial=0.0)), abs(Rg)) / fref
             if res <= self.rtol:
                 break
