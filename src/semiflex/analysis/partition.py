@@ -132,8 +132,8 @@ def energy_partition_linear(net, du, *, dF=None, model: EnergyModel | None = Non
                             x0=None, F0=None) -> EnergyPartition:
     """Harmonic energy per unit strain² of the per-unit-strain field du (n_nodes, D) μm about
     the state (x0, F0) (default the reference), for the strain direction dF (default simple
-    shear along x, gradient y). Multiply by γ² for the energy at small γ; Σ = G·A (G·V in 3D)
-    for simple shear."""
+    shear along x, gradient y). Multiply by γ² for the energy at small γ; Σ = ½·G·A (½·G·V in
+    3D) for simple shear, the harmonic energy E = ½ G A γ²."""
     du = check_field(net, du, "du", planar=False)
     model = _model(net, model, terms)
     D = net.box.dim
