@@ -530,3 +530,20 @@ def test_an_amplitude_at_the_force_round_off_is_refused_with_the_reason():
                                      "frequency_domain": False, "relaxation": False})
     with pytest.raises(ConvergenceError, match="amplitude this small"):
         run_rheology(net, cfg)
+
+
+def test_the_static_modulus_of_a_floppy_network_is_zero_with_the_reason():
+    """`semiflex rheology` reported the raw E_γγ − E_γu E_uu⁻¹ E_uγ of a floppy 3D rod network
+    (−6.7e-16 pN/μm²) as its G_static; it now applies the floppiness test of every shear
+    measurement: 0, with the reason. A rigid network keeps its linear-response G."""
+    from networks import rods3d_spring_network
+
+    from semiflex.protocols.rheology import static_moduli
+
+    m = EnergyModel(rods3d_spring_network())
+    s = static_moduli(m)
+    assert s["G_static"] == 0.0 and "floppy" in s["static_note"] and s["G_born"] > 0
+    sp = Species.from_bending_length("actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),), seed=2))
+    rigid = EnergyModel(net)
+    assert static_moduli(rigid)["G_static"] == pytest.approx(linear_response(rigid).G, rel=1e-12)

@@ -215,6 +215,26 @@ def make_field(net, cfg: RheologyConfig, model=None):
     return LabileField.unloaded(model, kin, np.random.default_rng(int(k.get("seed", 1)))), model
 
 
+def static_moduli(model, progress: ProgressCallback | None = None) -> dict:
+    """``G_static`` and ``G_born`` (pN/μm; pN/μm² in 3D) of the linear response, with a
+    ``static_note`` where there is none: a floppy spanning cluster gives G_static = 0 by the
+    test every shear measurement uses (:func:`semiflex.protocols.measure.floppy_message`; its
+    raw E_γγ − E_γu E_uu⁻¹ E_uγ, −6.7e-16 on a floppy 3D rod network, was reported before)."""
+    from semiflex.errors import NotRigidError
+    from semiflex.protocols.measure import require_rigid
+    from semiflex.solve.response import linear_response
+
+    try:
+        lr = linear_response(model, progress=progress)
+    except NotRigidError as exc:
+        return {"G_static": 0.0, "G_born": None, "static_note": str(exc)}
+    try:
+        require_rigid(model, lr, "the static modulus")
+    except NotRigidError as exc:
+        return {"G_static": 0.0, "G_born": lr.G_born, "static_note": str(exc)}
+    return {"G_static": lr.G, "G_born": lr.G_born}
+
+
 def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None = None) -> dict:
     """Frequency sweep (time domain; plus the exact spectrum for permanent crosslinks), the
     relaxation modulus, and the static references. Returns a JSON-ready summary dict with
@@ -226,7 +246,6 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
     from semiflex.dynamics.drag import drag_matrix
     from semiflex.dynamics.rheology import frequency_response, oscillate, step_strain
     from semiflex.errors import NotRigidError
-    from semiflex.solve.response import linear_response
 
     t0 = time.perf_counter()
     field_, model = make_field(net, cfg)
@@ -235,11 +254,7 @@ def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None 
                  "n_crosslinks": net.n_crosslinks,
                  "control": cfg.control, "amplitude": cfg.amplitude, "labile": cfg.kinetics is not None,
                  "drag": _drag(net, cfg.drag).to_dict()}
-    try:
-        lr = linear_response(model, progress=progress)
-        out["G_static"], out["G_born"] = lr.G, lr.G_born
-    except NotRigidError as exc:
-        out["G_static"], out["G_born"], out["static_note"] = 0.0, None, str(exc)
+    out.update(static_moduli(model, progress))
     if cfg.kinetics is not None:
         out["static_note"] = "G_static and G_born are those of the network with every site bonded"
     p_max = 0.0
