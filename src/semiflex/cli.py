@@ -298,6 +298,7 @@ def _generate_summary(net, rep: dict) -> dict:
 
     sp = net.species[0]
     lct, eq = l_c_theory(net)
+    lc_m = matrix_l_c(net, rep)  # the matrix's own ℓ_c where there are several species (Ch. 4)
     kind = network_kind(net)
     if kind == "lattice":
         S_target = float("nan")
@@ -312,8 +313,7 @@ def _generate_summary(net, rep: dict) -> dict:
         "n_filaments": net.n_filaments, "n_crosslinks": net.n_crosslinks, "n_nodes": net.n_nodes,
         "n_dof": net.n_dof, "n_placed": rep.get("n_placed", rep.get("filaments")), "l_c": rep["l_c"],
         "l_c_network": rep["l_c_network"], "l_c_theory": lct, "l_c_theory_formula": eq,
-        "L_over_l_c": measured_L_over_lc(net, matrix_l_c(net, rep)),
-        "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)),
+        "L_over_l_c": measured_L_over_lc(net, lc_m), "L_over_lambda": L_over_lambda(net, lc_m),
         "S": rep.get("S_measured", float("nan")), "S_target": S_target,
         "crosslinks_per_filament": rep.get("crosslinks_per_filament", 2.0 * net.n_crosslinks / max(1, net.n_filaments)),
         "removed": rep.get("removed", {k: rep[k] for k in ("filaments_lt2_crosslinks", "filaments_nonspanning",

@@ -40,6 +40,31 @@ def _ro(a, dtype):
     return a
 
 
+#: arcs (μm) closer than this on one filament are one crosslink point in ℓ_c: a node where k
+#: filaments meet is listed as k(k − 1)/2 pairwise crosslinks (a lattice site, an imported
+#: network's shared pins), each filament's arc repeated in k − 1 of them
+SAME_POINT = 1e-9
+
+
+def spacing_of_points(f: np.ndarray, s: np.ndarray, n_filaments: int) -> float:
+    """ℓ_c = Λ_c/N_c as in (A.9), μm: the first-to-last crosslink contour length of the
+    filaments with ≥ 2 crosslink points over Σ_f (n_f − 1), from crosslink entries (filament
+    ``f``, arc ``s`` μm) sorted by filament, then arc; n_f counts distinct points
+    (:data:`SAME_POINT`). NaN where no filament has two points."""
+    if f.size == 0:
+        return float("nan")
+    new_point = np.r_[True, (f[1:] != f[:-1]) | (np.diff(s) > SAME_POINT)]
+    n = np.bincount(f[new_point], minlength=n_filaments)
+    first = np.full(n_filaments, np.inf)
+    last = np.full(n_filaments, -np.inf)
+    np.minimum.at(first, f, s)
+    np.maximum.at(last, f, s)
+    m = n >= 2
+    if not m.any():
+        return float("nan")
+    return float((last[m] - first[m]).sum() / (n[m] - 1).sum())
+
+
 @dataclass(frozen=True, eq=False)
 class Network:
     """A discretised periodic filament network.
@@ -425,17 +450,10 @@ class Network:
         f_, s_ = self.crosslink_arcs_by_filament()  # sorted by filament, then arc
         if f_.size == 0:
             raise InputError("the network has no crosslinks; ℓ_c is undefined")
-        distinct = np.r_[True, (f_[1:] != f_[:-1]) | (s_[1:] != s_[:-1])]
-        f_, s_ = f_[distinct], s_[distinct]
-        n = np.bincount(f_, minlength=self.n_filaments)
-        first = np.full(self.n_filaments, np.inf)
-        last = np.full(self.n_filaments, -np.inf)
-        np.minimum.at(first, f_, s_)
-        np.maximum.at(last, f_, s_)
-        m = n >= 2
-        if not m.any():
+        lc = spacing_of_points(f_, s_, self.n_filaments)
+        if not np.isfinite(lc):
             raise InputError("no filament has two crosslinks; ℓ_c is undefined")
-        return float((last[m] - first[m]).sum() / (n[m] - 1).sum())
+        return lc
 
     def validate(self, atol: float = 1e-9) -> None:
         """Check the periodic geometry: every segment's d0 joins its nodes modulo the box, to

@@ -198,6 +198,7 @@ class OverdampedIntegrator:
         if control == "stress":
             self._initial_stress_balance()
         self._gscale = max(self._gamma_scale(), 1e-300)
+        self._fref_last = np.nan  # the force scale of the last residual test, pN (for error messages)
 
     # ------------------------------------------------------------------ helpers
     def _S(self, x):
@@ -316,7 +317,7 @@ class OverdampedIntegrator:
             self._solve_step(h)
         except _Diverged as exc:
             if depth >= self.max_split:
-                tol = self.rtol * getattr(self, "_fref_last", np.nan)
+                tol = self.rtol * self._fref_last
                 hint = ("" if not self._gscale < 1e-6 else
                         f"; the residual test asks for forces below {tol:.2g} pN, at their round-off for an "
                         f"amplitude this small (strain {self._gscale:.2g}): the linear response does not depend "

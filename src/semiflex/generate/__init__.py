@@ -111,6 +111,10 @@ def count_for_density(species: Species, density: Density, box: Box, rods: RodCon
     return int(round(rho * box.measure))
 
 
+#: the default minimum pin spacing, μm (CrosslinkSpec.min_spacing; the dissertation's code)
+DEFAULT_MIN_SPACING = 0.003
+
+
 @dataclass(frozen=True)
 class CrosslinkSpec:
     """How crossings become crosslinks.
@@ -128,7 +132,7 @@ class CrosslinkSpec:
 
     mode: str = "pin"
     k: float = 0.0
-    min_spacing: float = 0.003  # = DEFAULT_MIN_SPACING (defined below the class, where the check is)
+    min_spacing: float = DEFAULT_MIN_SPACING
     forbidden: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
@@ -384,8 +388,6 @@ def _warn_long_filaments(fs: FilamentSet) -> None:
             stacklevel=4)
 
 
-#: the default minimum pin spacing, μm (CrosslinkSpec.min_spacing)
-DEFAULT_MIN_SPACING = 0.003
 #: fractions of the crossings that the default minimum-spacing rule may drop: above the first a
 #: ModelWarning, above the second the network is refused. At 0.003 μm the rule drops 4 % of
 #: examples/mono.toml's crossings and G moves by ≤ 0.5 % if they are kept (docs/results_mesh.md,

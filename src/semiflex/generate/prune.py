@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from semiflex.generate.crossings import Crossings
+from semiflex.network import spacing_of_points
 
 
 def entries(c: Crossings):
@@ -20,33 +21,13 @@ def entries(c: Crossings):
     return f[o], s[o], cid[o]
 
 
-#: arcs (μm) closer than this on one filament are one crosslink point in ℓ_c: a node where k
-#: filaments meet is listed as k(k − 1)/2 pairwise crosslinks (an imported network's shared
-#: pins, a lattice site), each filament's arc repeated in k − 1 of them
-SAME_POINT = 1e-9
-
-
 def mean_crosslink_spacing(c: Crossings, n_filaments: int) -> tuple[float, np.ndarray]:
-    """ℓ_c = Λ_c/N_c as in (A.9): total first-to-last crosslink length of filaments with
-    ≥ 2 crosslink points over the number of consecutive pairs Σ(n−1), n the distinct points
-    of a filament (:data:`SAME_POINT`; pairwise entries at one shared node counted 1 for each,
-    which put an exported FCC lattice's ℓ_c at 0.12 μm instead of its bond, 0.71 μm). Also
-    returns the number of entries per filament."""
+    """ℓ_c of a crossing table (:func:`semiflex.network.spacing_of_points`: a node where several
+    filaments meet is one point of each; counting its pairwise entries put an exported FCC
+    lattice's ℓ_c at 0.12 μm instead of its bond, 0.71 μm), μm, NaN without two points on any
+    filament; and the number of entries per filament."""
     f, s, _ = entries(c)
-    n = np.bincount(f, minlength=n_filaments)
-    if f.size == 0:
-        return float("nan"), n
-    new_point = np.r_[True, (f[1:] != f[:-1]) | (np.diff(s) > SAME_POINT)]
-    n_points = np.bincount(f[new_point], minlength=n_filaments)
-    first = np.full(n_filaments, np.inf)
-    last = np.full(n_filaments, -np.inf)
-    np.minimum.at(first, f, s)
-    np.maximum.at(last, f, s)
-    m = n_points >= 2
-    pairs = (n_points[m] - 1).sum()
-    if pairs == 0:
-        return float("nan"), n
-    return float((last[m] - first[m]).sum() / pairs), n
+    return spacing_of_points(f, s, n_filaments), np.bincount(f, minlength=n_filaments)
 
 
 def apply_rule(c: Crossings, filament_species: np.ndarray, allowed: np.ndarray) -> tuple[Crossings, int]:
