@@ -36,6 +36,24 @@ def test_slender_body_formula():
         Drag.slender_body(diameter=1.0, length=2.0)  # not slender
 
 
+@pytest.mark.parametrize("eta", [1e250, 1e7, 1e-300])
+def test_viscosity_outside_its_range_is_refused(eta):
+    """At η = 1e250 the drag overflowed inside LAPACK, which printed into the --json output, and
+    the command exited 0; the viscosity now has a stated range (semiflex.limits)."""
+    with pytest.raises(InputError, match="outside its stated range"):
+        Drag.slender_body(eta=eta)
+    Drag.slender_body(eta=1e6)
+    Drag.slender_body(eta=1e-6)
+
+
+@pytest.mark.parametrize("zeta", [1e300, 1e-300])
+def test_friction_outside_its_range_is_refused(zeta):
+    with pytest.raises(InputError, match="zeta_perp.*outside its stated range"):
+        Drag(zeta_perp=zeta, zeta_par=1.0)
+    with pytest.raises(InputError, match="zeta_par.*outside its stated range"):
+        Drag(zeta_perp=1.0, zeta_par=zeta)
+
+
 class _Chain:
     """A bare 'network' for a hand-made model: one straight filament of n segments."""
 

@@ -156,6 +156,18 @@ LIMITS: dict[str, Limit] = {
         "Lees–Edwards shear of at most 2",
         "Lees–Edwards shear up to 2 (63°); the models are for small to moderate strain "
         "(straight filaments, Sec. 2.1)"),
+    "viscosity": Limit(
+        "rheology.drag eta (solvent viscosity)", 1e-6, 1e6, "pN·s/μm² (= Pa·s)",
+        "from below any gas to a million times water",
+        "water is 1e-3 Pa·s, glycerol 1.4, the cytoplasm's effective viscosity ≲ 10; outside "
+        "[1e-6, 1e6] the number is a unit error (1 Pa·s = 1 pN·s/μm²). Only ω·η sets the response "
+        "of a network in a solvent, so any other viscosity is a change of frequency. At η = 1e250 "
+        "the friction matrix overflowed inside LAPACK, which printed into the --json output"),
+    "friction": Limit(
+        "rheology.drag zeta_perp, zeta_par (friction per length)", 1e-7, 1e7, "pN·s/μm²",
+        "the slender-body friction of the viscosity range",
+        "ζ⊥ = 4πη/(ln(L/b) + 0.84) is 1–4 η for any slender filament, so the range is that of "
+        "the viscosity with a decade's margin"),
     "force": Limit(
         "creep force on the top boundary", -1e9, 1e9, "pN",
         "beyond the largest μ every network yields at once",

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from semiflex import limits
 from semiflex.errors import InputError
 
 __all__ = ["Drag", "drag_matrix", "WATER_VISCOSITY"]
@@ -53,15 +54,15 @@ class Drag:
     zeta_par: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "zeta_perp", _positive("drag zeta_perp", self.zeta_perp))
-        object.__setattr__(self, "zeta_par", _positive("drag zeta_par", self.zeta_par))
+        object.__setattr__(self, "zeta_perp", limits.check("friction", self.zeta_perp, "drag zeta_perp"))
+        object.__setattr__(self, "zeta_par", limits.check("friction", self.zeta_par, "drag zeta_par"))
 
     @classmethod
     def slender_body(cls, eta: float = WATER_VISCOSITY, diameter: float = 0.007,
                      length: float = 2.0) -> "Drag":
         """Slender-body drag of a rod of ``length`` L and ``diameter`` b (μm) in a solvent of
         viscosity ``eta`` (pN·s/μm²). Defaults: F-actin (b = 7 nm) of L = 2 μm in water."""
-        eta = _positive("viscosity eta (pN·s/μm²)", eta)
+        eta = limits.check("viscosity", eta, "viscosity eta (pN·s/μm²)")
         b = _positive("filament diameter (μm)", diameter)
         L = _positive("filament length (μm)", length)
         if L / b < 10:
