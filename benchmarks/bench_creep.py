@@ -289,7 +289,12 @@ def cmd_study(args):
                     FIG / "creep_fig6_8_ratio.png")
         save_figure(plots.plot_energies(by_time, title=f"Fig. 6.9: energies and work, {flabel(10.0)}"),
                     FIG / "creep_fig6_9_energies.png")
-        snaps = by_time[-1].record.snapshots
+    if want("recovery") or want("force_change"):
+        # Fig. 6.12 from the last release's run (its 100th break is snapshotted); "force_change"
+        # alone reruns that one run of "recovery"
+        trs = [float(t) for t in args.releases.split(",")]
+        last = creep(10.0, trs[-1], trs[-1] + args.t_recover, snaps=(100,))
+        snaps = last.record.snapshots
         if snaps:
             # positions: the reference crossing points (displacements are ≪ 1 μm)
             from semiflex.kinetics.engine import _site_geometry
@@ -677,7 +682,9 @@ def main(argv=None):
             s.add_argument("--figdir", default="", help="write the boundary-reading Figs. 6.5/6.6 here")
         if name == "study":
             s.add_argument("--cache", default="/tmp/semiflex_creep_study")
-            s.add_argument("--only", default="")
+            s.add_argument("--only", default="",
+                           help="comma-separated parts: unloaded, sweep, recovery, holds, stats, "
+                                "force_change (Fig. 6.12 alone: the one run of recovery it needs)")
             s.add_argument("--figdir", default=str(FIG))
             s.add_argument("--forces", default="5,10,20,30,50,100,200")
             s.add_argument("--releases", default="0.1,3.15,8.9",
