@@ -347,6 +347,54 @@ def test_buckling_finite_bookkeeping(sparse):
         buckling_map(net, ua, Fa, ub, Fb, axial="tension")
 
 
+def test_buckling_between_close_strains_resolves_the_step(sparse):
+    """A strain step far smaller than the strain starts inside the residual tolerance (measured
+    against μ·|γ|): the second state was the first one unchanged and B read the affine change,
+    0.99996 for 0.01 → 0.01000001 where the step's own B is 0.677 (audit, stop 36). Each step
+    state is now converged to the tolerance of the increments to its neighbours
+    (shear.step_tols): B of a 1e-4 step agrees with the same step solved to a 100× tighter
+    tolerance, and with a 100× longer step, and a step below round-off is refused."""
+    from semiflex.errors import ConvergenceError
+    from semiflex.protocols.shear import strain_sweep
+
+    net, m, _ = sparse
+
+    def B(g1, g2, **kw):
+        sw = strain_sweep(m, [g1, g2], **kw)
+        sw.require_converged()
+        return buckling_map(net, m.displacements(sw.states[0]), simple_shear(g1),
+                            m.displacements(sw.states[1]), simple_shear(g2), model=m, n_grid=6).B_total
+
+    near = B(0.01, 0.010001)
+    assert near == pytest.approx(B(0.01, 0.010001, tol=1e-8), rel=1e-4)
+    assert near == pytest.approx(B(0.01, 0.0101), rel=2e-3)  # B changes smoothly with the step
+    assert near < 0.95  # not the affine 1
+    with pytest.raises(ConvergenceError, match="strain increments"):
+        B(0.01, 0.01 + 1e-10)
+
+
+def test_step_tolerance_scales_with_the_increments():
+    """Both ends of every increment are resolved to tol of it (the state at 0.01 of a
+    0.01 → 0.010001 sweep solved to 1e-6 of μ·γ put B 4 % off)."""
+    from semiflex.protocols.shear import step_tols
+
+    np.testing.assert_allclose(step_tols(1e-6, [0.01]), [1e-6])  # from the reference: the whole strain
+    np.testing.assert_allclose(step_tols(1e-6, [0.01, 0.02]), [5e-7, 5e-7])
+    np.testing.assert_allclose(step_tols(1e-6, [0.01, 0.010001]), [1e-10 / 1.0001, 1e-10 / 1.0001])
+    np.testing.assert_allclose(step_tols(1e-6, [0.01, -0.01, 0.03]), [1e-6, 1e-6, 1e-6])  # capped at tol
+    np.testing.assert_allclose(step_tols(1e-6, [0.01, 0.02, 0.021]), [5e-7, 1e-6 / 21, 1e-6 / 21])
+    np.testing.assert_allclose(step_tols(1e-6, [0.01], from_reference=False), [1e-6])  # strain of x0 unknown
+    np.testing.assert_allclose(step_tols(1e-6, [0.01, 0.01]), [1e-6, 1e-6])  # a repeated strain: nothing to resolve
+
+
+def test_zero_stretch_of_the_only_species_is_refused(sparse):
+    """With no other species μ_eff = rel × its own μ only rescales the network: G ∝ rel
+    (1.7e-8 pN/μm at rel = 1e-8 was reported, audit stop 36); there is no stretch-free modulus."""
+    net, _, _ = sparse
+    with pytest.raises(InputError, match="no other species"):
+        zero_stretch_model(net, "actin")
+
+
 def test_span_critical_strains(sparse):
     net, _, _ = sparse
     t = span_critical_strains(net)

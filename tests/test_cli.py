@@ -150,6 +150,20 @@ def test_analyze_writes_figure(cfg, tmp_path, capsys, what):
     assert png.read_bytes()[:4] == b"\x89PNG" and d["G"] > 0
 
 
+@pytest.mark.parametrize("what, extra", [("map", ["--strains", "0.01", "0.3"]),
+                                         ("nonaffinity", ["--strains", "0.01", "0.3"]),
+                                         ("buckling", ["--zero-stretch", "actin"]),
+                                         ("buckling", ["--species", "actin"]),
+                                         ("partition", ["--density-species", "actin"])])
+def test_analyze_refuses_an_option_of_another_analysis(cfg, tmp_path, capsys, what, extra):
+    """--strains with map/nonaffinity returned the linear Γ, --zero-stretch and --species with
+    buckling the unmodified network, with nothing in the output to say so (audit, stop 36)."""
+    png = tmp_path / "x.png"
+    assert main(["analyze", str(cfg), "--what", what, "-o", str(png), "--json"] + extra) == 2
+    assert f"{extra[0]} applies to --what" in capsys.readouterr().err
+    assert not png.exists()
+
+
 def test_creep_json_and_resume(tmp_path, capsys, monkeypatch):
     from pathlib import Path
 

@@ -398,6 +398,11 @@ def test_analyze_maps_of_a_3d_network(tmp_path, capsys):
     c = _run_json(capsys, "analyze", dil, "--what", "buckling", "--grid", "3", "-o", str(tmp_path / "c.png"))
     assert 0 < c["B_total"] <= 1 and c["G"] == _run_json(capsys, "shear", dil)["G"]
     assert len(_csv_rows(c["data"])) == 27
+    # between two finite strains (the sweep built a 2×2 shear in 3D and failed, audit stop 36):
+    # at small strains the measure is the linear one (straight lines: harmonic to O(γ))
+    d = _run_json(capsys, "analyze", dil, "--what", "buckling", "--grid", "3", "--strains", "1e-4", "2e-4",
+                  "-o", str(tmp_path / "d.png"))
+    assert d["B_total"] == pytest.approx(c["B_total"], rel=1e-3)
 
 
 def test_show_draws_the_displacement_field(tmp_path, capsys):

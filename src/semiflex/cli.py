@@ -740,12 +740,20 @@ def cmd_demo(args) -> int:
     return 0
 
 
+#: the options of `semiflex analyze` that belong to some analyses only (the rest apply to all)
+_ANALYZE_OPTIONS = {"zero_stretch": ("partition",), "strains": ("buckling",), "species": ("nonaffinity", "map"),
+                    "density_species": ("map",)}
+
+
 def cmd_analyze(args) -> int:
     """Deformation analyses of a network at linear response (or between two strains)."""
     from semiflex.energy.model import EnergyModel
     from semiflex.viz.figures import save_figure
     from semiflex.solve.response import linear_response
 
+    for opt, whats in _ANALYZE_OPTIONS.items():  # an option of another analysis is refused, not dropped
+        if getattr(args, opt) is not None and args.what not in whats:
+            raise InputError(f"--{opt.replace('_', '-')} applies to --what {' or '.join(whats)}, not {args.what}")
     net, rep, _ = _load(args.network)
     m = EnergyModel(net)
     out: dict = {"what": args.what, "output": str(args.output)}
@@ -764,7 +772,7 @@ def cmd_analyze(args) -> int:
         from semiflex.analysis.nonaffinity import nonaffinity_linear
         from semiflex.viz.analysis import plot_nonaffinity
 
-        prof = nonaffinity_linear(net, v, seed=args.seed)
+        prof = nonaffinity_linear(net, v, seed=args.seed, species=args.species)
         fig = plot_nonaffinity(prof)
         out["profile"] = prof.to_dict() if hasattr(prof, "to_dict") else None
     elif args.what == "map":
@@ -1211,10 +1219,11 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--what", choices=["nonaffinity", "map", "partition", "buckling"], required=True)
     an.add_argument("-o", "--output", required=True)
     an.add_argument("--grid", type=_int_in(2, 1000), default=18, help="boxes per side for maps (Fig. 4.5: 18)")
-    an.add_argument("--species", default=None, help="restrict node pairs to this species")
-    an.add_argument("--density-species", default=None, help="correlate the Γ map with this species' density")
+    an.add_argument("--species", default=None, help="nonaffinity, map: restrict node pairs to this species")
+    an.add_argument("--density-species", default=None, help="map: correlate the Γ map with this species' density")
     an.add_argument("--zero-stretch", default=None, help="partition: set this species' μ to ~0 (Sec. 4.3)")
-    an.add_argument("--strains", type=float, nargs=2, default=None, help="buckling between two strains")
+    an.add_argument("--strains", type=float, nargs=2, default=None,
+                    help="buckling: between two equilibria at these strains (default: linear response)")
     an.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
     an.add_argument("--json", action="store_true")
     an.set_defaults(func=cmd_analyze, _inputs=("network",), _outputs={"output": "figure"})

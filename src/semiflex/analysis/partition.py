@@ -18,8 +18,8 @@ A zero-stretch variant (Sec. 4.3, last paragraph): :func:`terms_without_stretchi
 With pinned crosslinks and interior nodes, μ = 0 exactly leaves the interior nodes of that
 species free to slide along their (straight) filament at no energy cost — a zero mode of
 E_uu at first order, so linear response reports the network as not rigid. Use a tiny
-positive factor (e.g. 1e-6, the default of :func:`zero_stretch_model`) for linear
-response; the matrix energies are then insensitive to its value (tested).
+positive factor (:func:`zero_stretch_model` uses 1e-8 × the largest μ of the other
+species) for linear response; the matrix energies are then insensitive to its value (tested).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from semiflex.analysis.nonaffinity import check_field, shear_rate, species_index, strain_of
 from semiflex.energy.model import EnergyModel
 from semiflex.energy.terms import HookeanStretch, network_terms
+from semiflex.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -177,5 +178,9 @@ def zero_stretch_model(net, species, rel: float = 1e-8, **kw) -> EnergyModel:
     for other parameters by comparing two values of ``rel``."""
     si = species_index(net, species)
     others = [s.mu for i, s in enumerate(net.species) if i != si]
-    scale = max(others) if others else net.species[si].mu
+    if not others:  # rel × its own μ only rescales the network: G ∝ rel, no stretch-free modulus
+        raise InputError(f"zero stretch of {net.species[si].name!r}: the network has no other species, so "
+                         f"without its stretching nothing is rigid (G = 0 for straight pinned filaments); "
+                         f"the variant of Sec. 4.3 zeroes the stretching of an impurity species in a matrix")
+    scale = max(others)
     return EnergyModel(net, terms=terms_without_stretching(net, species, mu=rel * scale), **kw)

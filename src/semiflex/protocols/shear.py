@@ -64,9 +64,12 @@ class StrainSweep:
         return all(s.converged for s in self.steps)
 
     def require_converged(self) -> None:
-        bad = [g for g, s in zip(self.gammas, self.steps) if not s.converged]
+        bad = [(float(g), s) for g, s in zip(self.gammas, self.steps) if not s.converged]
         if bad:
-            raise ConvergenceError(f"strain steps {bad} did not converge; no modulus can be reported")
+            steps = ", ".join(f"γ = {g:g} ({s.message}; residual {s.residual:.3g})" for g, s in bad)
+            raise ConvergenceError(f"strain steps did not converge: {steps}; nothing is reported from them "
+                                   f"(a state is converged to the tolerance of its strain increments, so a step far "
+                                   f"smaller than its strain, |Δγ| ≲ 1e-6·|γ|, is below round-off)")
 
     def modulus_fit(self, degree: int = 4) -> float:
         """G from a polynomial fit of E/A vs γ through the origin (Fig. 5.2): 2 × the γ² coefficient."""
@@ -86,12 +89,37 @@ class StrainSweep:
         return np.gradient(self.stress, self.gammas)
 
 
+def step_tols(tol: float, gammas, from_reference: bool = True) -> np.ndarray:
+    """The residual tolerance of each state of a sweep through ``gammas`` that resolves the
+    differences between neighbouring states.
+
+    The residual is measured against μ·|γ| (:func:`~semiflex.solve.minimize.force_scale`),
+    but two neighbouring states differ only by the forces of their increment, ~μ·|Δγ|. With
+    |Δγ| < tol·|γ| the second state starts converged and returns the first unchanged, and
+    every difference of the two (the stress for K(γ), the energy changes of the buckling
+    measure B) reads the affine change alone: 0.01 → 0.01000001 gave B = 0.99996 instead of
+    0.677. Each state's tolerance is therefore ``tol`` × the smaller of |Δγ|/|γ| to its two
+    neighbours (capped at 1; the first state's lower neighbour is the reference state γ = 0
+    when ``from_reference``), so both ends of every increment are resolved to ``tol`` of it. A
+    step too small to resolve above round-off then fails to converge, and is refused, instead of
+    being reported."""
+    g = np.asarray(gammas, float)
+    out = np.full(g.shape, float(tol))
+    for i, gi in enumerate(g):
+        nb = ([g[i - 1]] if i > 0 else [0.0] if from_reference else []) + ([g[i + 1]] if i + 1 < g.size else [])
+        for h in nb:
+            if h != gi:
+                out[i] = min(out[i], tol * abs(gi - h) / max(abs(gi), abs(h)))
+    return out
+
+
 def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, director: float = 0.0,
                  tol: float = 1e-6, x0=None, progress: ProgressCallback | None = None,
                  **solver_kw) -> StrainSweep:
     """Shear ``rotated_shear(γ, phi, director)`` (shear angle φ to the director, radians; see
     :mod:`semiflex.box`) through the strains ``gammas`` in order, each step started from
-    the previous equilibrium. σ = t̂·(∂E/∂F)·m̂ / A along the same shear axes.
+    the previous equilibrium and converged to ``tol`` of the strain increments to its
+    neighbours (:func:`step_tols`). σ = t̂·(∂E/∂F)·m̂ / A along the same shear axes.
     ``progress`` (:mod:`semiflex.progress`) gets stage ``"sweep"`` (done = strain steps
     finished, info gamma and energy pN·μm) and the minimiser's ``"minimise"`` of every step."""
     run = _minimizer(method)
@@ -100,18 +128,20 @@ def strain_sweep(model, gammas, *, method: str = "newton", phi: float = 0.0, dir
 
         solver_kw["solver"] = SymmetricSolver(solver_kw.pop("backend", "auto"))
     gammas = np.array([check_strain(g) for g in np.atleast_1d(gammas)], float)
-    t, n = shear_axes(phi, director)
+    t, n = shear_axes(phi, director, model.dim)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
+    tols = step_tols(tol, gammas, from_reference=x0 is None)  # a caller's x0: its strain is unknown
 
-    def equilibrium(g):
+    def equilibrium(step):
         """One step: the equilibrium at strain g, started from the previous one; (result, σ)."""
         nonlocal x
-        F = rotated_shear(g, phi, director)
-        r = run(model, F, x, tol=tol, progress=progress, **solver_kw)
+        g, tol_g = step
+        F = rotated_shear(g, phi, director, model.dim)
+        r = run(model, F, x, tol=tol_g, progress=progress, **solver_kw)
         x = r.x
         return r, float(t @ model.gradient_F(x, F) @ n) / model.area
 
-    sweep = Each(gammas, equilibrium)
+    sweep = Each(list(zip(gammas, tols)), equilibrium)
     Driver(sweep).attach(lambda s: report(progress, "sweep", s.nsteps, len(gammas), gamma=float(gammas[s.nsteps - 1]),
                                           energy=float(s.last[0].energy), converged=s.last[0].converged),
                          at_start=False).run()
