@@ -368,6 +368,11 @@ def test_analyze_partition_and_nonaffinity_of_a_3d_network(tmp_path, capsys):
     assert g and max(g) < 1e-20
     na8 = _run_json(capsys, "analyze", fcc, "--what", "nonaffinity", "-o", str(tmp_path / "n8.png"))
     assert max(v for v in na8["profile"]["nonaffinity"] if v is not None) > 1e-3
+    # the study task states the ℓ_c its r/ℓ_c is taken over (it printed only the build
+    # report's, 6 % from it on 3D rods: audit, stop 36)
+    t = _run_json(capsys, "task", "nonaffinity", fcc)
+    assert t["l_c_profile"] == na8["profile"]["l_c"]
+    assert t["Gamma"] == na8["profile"]["nonaffinity"]  # the same seed: the same profile (JSON null where empty)
 
 
 def _csv_rows(path) -> list[dict]:
@@ -437,6 +442,24 @@ def test_task_command_runs_a_registered_task(tmp_path, capsys):
         with pytest.raises(SystemExit) as exc:
             main(["task", "bogus", where])
         assert exc.value.code == 2 and "the tasks: linear" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["field", "buckling", "sweep", "delta_G", "elastic"])
+def test_planar_tasks_refuse_a_3d_configuration(tmp_path, capsys, name):
+    """`task field` on 3D rods failed with a traceback (exit 1), `buckling` after its whole
+    Newton sweep, `sweep`/`delta_G` with an internal 'F must be 3×3' (audit, stop 36): a planar
+    task now refuses a 3D configuration before building it."""
+    cfg = str(_write(tmp_path, "rods.toml", RODS))
+    assert main(["task", name, cfg, "--json"]) == 2
+    assert f"task {name!r} is planar" in capsys.readouterr().err
+    from pathlib import Path
+
+    from semiflex.config import load_config
+    from semiflex.errors import InputError
+    from semiflex.study_tasks import TASKS
+
+    with pytest.raises(InputError, match="is planar"):  # what a study run checks too
+        TASKS[name].check_spec(load_config(Path(cfg))[0])
 
 
 def test_converge_refines_the_mesh_of_3d_rods(tmp_path, capsys):

@@ -119,6 +119,24 @@ def test_stress_control_agrees_with_strain_control(tiny):
     np.testing.assert_allclose(s.sigma, c.sigma, rtol=1e-6)
 
 
+def test_stress_control_at_small_prestress_reaches_every_point():
+    """At |γ| < 5e-3 the prestress step accepted residual forces up to 0.5·μ·1e-8 (its boundary-
+    force test, clipped), which the linear response about that state refused (it needs
+    tol·μ·|γ|): this log-spaced sweep ended at its second point with exit 3 (audit, stop 36). The
+    Newton step now meets both tests; the small-σ0 end of the curve is G0."""
+    doc = tomllib.loads(TINY_TOML)
+    doc["species"][0]["density"] = {"L_over_lambda": 10.0}
+    doc["discretization"] = {"max_segment_lb": 0}
+    net, _ = build_network(spec_from_dict(doc))
+    m = EnergyModel(net)
+    sig = stiffen.grid(0.05, 3, "log")
+    s = prestress_sweep(m, sig)
+    assert s.converged, s.stop_reason
+    assert abs(s.gamma[1]) < 5e-3
+    assert s.K[0] == pytest.approx(s.G0, rel=1e-3)
+    np.testing.assert_allclose(s.sigma, sig, rtol=1e-5)
+
+
 def test_continuation_halves_a_failed_step(tiny, monkeypatch):
     """A step whose start lies outside the energy's domain (here: the first two Newton calls are
     made to raise, as an entropic span past full extension does) is halved, and a corrector that
@@ -262,6 +280,10 @@ def test_cli_stiffen_json_csv_figure(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert s["gamma"][-1] == pytest.approx(d["gamma"][-1], rel=1e-4)   # both at the solver's default tolerance
     assert main(["stiffen", str(cfg), "--control", "stress"]) == 2   # no --max-stress: refused
+    capsys.readouterr()
+    # --max-strain does not bound a stress-controlled sweep: refused, not ignored (audit, stop 36)
+    assert main(["stiffen", str(cfg), "--control", "stress", "--max-stress", "0.01", "--max-strain", "0.01"]) == 2
+    assert "--max-strain is for strain control" in capsys.readouterr().err
 
 
 def test_negative_strains_and_the_even_normal_stress(tiny):

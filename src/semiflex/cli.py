@@ -503,7 +503,10 @@ def cmd_stiffen(args) -> int:
 
     console = _console()
     if args.control == "stress" and args.max_stress is None:
-        raise InputError("--control stress needs --max-stress (the largest prestress, pN/μm)")
+        raise InputError("--control stress needs --max-stress (the largest prestress, pN/μm; pN/μm² in 3D)")
+    if args.control == "stress" and args.max_strain is not None:  # was ignored: γ went past it
+        raise InputError("--max-strain is for strain control; a stress-controlled sweep ends at --max-stress")
+    max_strain = 1.0 if args.max_strain is None else args.max_strain
     with _progress_bars(args) as bars:
         try:
             net, rep, _ = _load(args.network, progress=bars)
@@ -514,7 +517,7 @@ def cmd_stiffen(args) -> int:
         try:
             if args.control == "strain":
                 curve = stiffen.strain_stiffening(
-                    model, stiffen.strain_grid(args.max_strain, args.points, args.spacing),
+                    model, stiffen.strain_grid(max_strain, args.points, args.spacing),
                     max_stress=args.max_stress, keep_states=args.critical, progress=bars)
             else:
                 curve = stiffen.prestress_sweep(model, stiffen.grid(args.max_stress, args.points, args.spacing),
@@ -611,6 +614,7 @@ def cmd_task(args) -> int:
     task = TASKS[args.name]  # the name is checked when the arguments are parsed (_task_name)
     opts = task.parse_options(_task_options(args.option), where="--option")
     spec, _ = load_config(Path(args.config))
+    task.check_spec(spec)
     t0 = time.perf_counter()
     net = rep = None
     with _progress_bars(args) as bars:
@@ -1191,14 +1195,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "-o also writes the table as CSV beside the figure (same name, .csv). Exit status 3: the "
                           "sweep ended before its last point (the points reached are written, 'converged' false).")
     sf.add_argument("network", help="CONFIG.toml, net.json or net.h5")
-    sf.add_argument("--max-strain", dest="max_strain", type=float, default=1.0, help="largest strain (default 1)")
+    sf.add_argument("--max-strain", dest="max_strain", type=float, default=None,
+                    help="strain control: the largest strain (default 1)")
     sf.add_argument("--points", type=_int_in(1, 100_000), default=50, help="equilibria recorded (default 50)")
     sf.add_argument("--spacing", choices=["linear", "log"], default="linear",
                     help="linear (default) or log (from max/1000) spacing of the recorded points")
     sf.add_argument("--control", choices=["strain", "stress"], default="strain",
                     help="strain (default) or stress: prestress σ0 up to --max-stress, then K about it")
     sf.add_argument("--max-stress", dest="max_stress", type=float, default=None, metavar="SIGMA",
-                    help="strain control: stop past this shear stress (pN/μm); stress control: the largest prestress")
+                    help="strain control: stop past this shear stress (pN/μm; pN/μm² in 3D); stress control: "
+                         "the largest prestress")
     sf.add_argument("--critical", action="store_true",
                     help="find the critical strain γ_c (onset of K between G0 and the affine modulus) and fit "
                          "K ∝ (γ − γ_c)^f")

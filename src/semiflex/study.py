@@ -358,6 +358,7 @@ def _run_task(run: dict, out_dir: str) -> dict:
         spec = spec_from_dict(run["config"])
         task = TASKS[run["task"]]
         opts = task.parse_options(run["task_options"])
+        task.check_spec(spec)
         if not task.builds_network:  # "theory": closed forms at the configured density
             metrics = task.check_result(task.run(None, None, spec, opts))
             metrics["wall_s"] = time.perf_counter() - t0

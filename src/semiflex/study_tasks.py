@@ -284,7 +284,8 @@ def nonaffinity_metrics(net, rep, spec, opts: dict) -> dict:
     prof = nonaffinity_linear(net, v, seed=int(opts["seed"]))
     metrics = {"r_over_lc": list(map(float, prof.r_over_lc)), "Gamma": list(map(float, prof.nonaffinity)),
                "r_over_L": list(map(float, prof.r / net.species[0].lengths.mean())),
-               "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)), "G": lr.G, "n_dof": model.n_free, "l_c": rep["l_c"]}
+               "L_over_lambda": L_over_lambda(net, matrix_l_c(net, rep)), "G": lr.G, "n_dof": model.n_free, "l_c": rep["l_c"],
+               "l_c_profile": float(prof.l_c)}
     dens_sp = opts["density_species"]
     if dens_sp:
         from semiflex.analysis.maps import gamma_map, length_density_map, map_correlation
@@ -580,7 +581,9 @@ class LinearResult(Metrics):
 
 
 class NonaffinityResult(Metrics):
-    r_over_lc: Floats
+    r_over_lc: Floats = Field(description="r over l_c_profile")
+    l_c_profile: float = Field(description="the crosslink spacing r_over_lc is taken over, μm (the spanning "
+                                           "network's, Network.crosslink_spacing; l_c is the build report's)")
     r_over_L: Floats
     Gamma: Floats = Field(description="Γ(r) (Sec. 3.3), one entry per r")
     G: float
@@ -682,6 +685,16 @@ class Task:
     Options: type = NoOptions
     builds_network: bool = True
     Result: type = Metrics
+    planar: bool = False  # shear angles, 2×2 tensors: refused for a 3D configuration
+
+    def check_spec(self, spec) -> None:
+        """InputError before anything is built if the task cannot run on ``spec`` (a planar
+        task on a 3D network: ``task field`` failed with a traceback, ``sweep`` with an
+        internal 'F must be 3×3')."""
+        dim = spec.dim if hasattr(spec, "dim") else spec.box.dim
+        if self.planar and dim != 2:
+            raise InputError(f"task {self.name!r} is planar (2D networks only: shear angles and the "
+                             f"Sec. 5.2 director frame); this configuration is {dim}D")
 
     @property
     def options(self) -> tuple:
@@ -713,13 +726,13 @@ class Task:
 
 TASKS: dict = {t.name: t for t in (
     Task("linear", linear_metrics, LinearOptions, Result=LinearResult),
-    Task("sweep", sweep_metrics, SweepOptions, Result=SweepResult),
-    Task("delta_G", delta_G_metrics, DeltaGOptions, Result=DeltaGResult),
+    Task("sweep", sweep_metrics, SweepOptions, Result=SweepResult, planar=True),
+    Task("delta_G", delta_G_metrics, DeltaGOptions, Result=DeltaGResult, planar=True),
     Task("nonaffinity", nonaffinity_metrics, NonaffinityOptions, Result=NonaffinityResult),
     Task("theory", lambda net, rep, spec, opts: theory_metrics(spec), builds_network=False, Result=TheoryResult),
-    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts), Result=FieldResult),
+    Task("field", lambda net, rep, spec, opts: field_metrics(net, rep, opts), Result=FieldResult, planar=True),
     Task("buckling", lambda net, rep, spec, opts: buckling_metrics(net, rep, opts), BucklingOptions,
-         Result=BucklingResult),
+         Result=BucklingResult, planar=True),
     Task("stiffen", stiffen_metrics, StiffenOptions, Result=StiffenResult),
-    Task("elastic", elastic_metrics, ElasticOptions, Result=ElasticResult),
+    Task("elastic", elastic_metrics, ElasticOptions, Result=ElasticResult, planar=True),
 )}

@@ -504,6 +504,7 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
     solver = _solver(solver, backend)
     Ly = float(model.network.box.Ly)
     L = float(np.max(model.network.box.lengths))
+    mu_max = max(s.mu for s in model.network.species)  # pN: the residual scale of linear_response
     x = model.zeros()
     lr = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
     G0 = float(lr.G)
@@ -525,7 +526,11 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
             xp = x + dg * lr.nonaffine_field(dF)
             xe0 = sc.join(xp, (g + dg) * Ly)
             fs = force_scale(sc, np.eye(model.dim))
-            tol_mn = float(np.clip(tol * abs(sc.force) / fs, 1e-15, 0.5))
+            # residual forces ≤ tol of the boundary force, and ≤ half of what the linear response
+            # below accepts at this strain (tol·μ·|γ|): the boundary-force test alone, clipped to
+            # 0.5·fs, accepted states that linear_response then refused at |γ| < 5e-3 (audit, stop 36)
+            target = tol * min(abs(sc.force), 0.5 * mu_max * abs(g + dg))
+            tol_mn = float(np.clip(target / fs, 1e-15, 0.5))
             try:
                 r = minimize_newton(sc, np.eye(model.dim), xe0, tol=tol_mn, maxiter=newton_maxiter, solver=solver)
                 counters["newton_iterations"] += r.iterations
