@@ -104,6 +104,21 @@ def test_gamma_matches_all_pairs_reference(sparse):
     np.testing.assert_allclose(p.nonaffinity, ref, rtol=1e-10)
 
 
+def test_gamma_standard_error_matches_the_scatter_between_seeds(sparse):
+    """The seed draws the anchors, so the scatter of Γ between seeds is the sampling error the
+    standard error states. Treating pairs as independent made it 2–8× too small here (3–16× on
+    3D rods, audit stop 36); the anchors as clusters give the scatter (median ratio ≈ 1)."""
+    net, m, lr = sparse
+    v = lr.nonaffine_per_strain
+    ps = [nonaffinity_linear(net, v, seed=s, pairs_per_bin=1000) for s in range(16)]
+    G = np.array([p.nonaffinity for p in ps])
+    sem = np.nanmean([p.sem for p in ps], axis=0)
+    sampled = ps[0].n_anchors < ps[0].meta["n_nodes_used"]  # all anchors: no scatter
+    assert sampled.sum() >= 5
+    ratio = G.std(axis=0, ddof=1)[sampled] / sem[sampled]
+    assert 0.6 < np.median(ratio) < 1.6 and ratio.max() < 3.0, ratio
+
+
 def test_gamma_of_affine_field_is_zero(sparse):
     net, _, _ = sparse
     z = np.zeros((net.n_nodes, 2))

@@ -26,8 +26,9 @@ and by n: small-r bins are then exhaustive); all their partners in the annulus a
 with a periodic ``scipy.spatial.cKDTree`` (``boxsize``) and ``sparse_distance_matrix``. The
 work per bin is O(pairs_per_bin), independent of n. Each unordered pair may enter twice
 (as (i, j) and (j, i)) when both ends are anchors; Δθ² is symmetric, so this only
-re-weights. The standard error reported treats pairs as independent and therefore
-underestimates the true sampling error (pairs sharing a node are correlated).
+re-weights. The standard error reported takes the anchors as the sampling unit
+(:func:`anchor_sem`): it is the scatter of Γ between sampling seeds, not the scatter between
+network realisations (run several seeds of the network for that).
 """
 
 from __future__ import annotations
@@ -160,6 +161,25 @@ def annulus_pairs(X, box, r_lo, r_hi, anchors, tree=None):
     return i.astype(np.int64), j, r0
 
 
+def anchor_sem(g: np.ndarray, i: np.ndarray, anchors: np.ndarray) -> float:
+    """Standard error of the pair mean ⟨g⟩ = Σ_a s_a / Σ_a n_a over the drawn anchors a (s_a, n_a:
+    the sum of g and the number of pairs of anchor a, anchors without pairs included): the
+    ratio estimator's cluster variance, na/(na − 1) Σ_a (s_a − ⟨g⟩ n_a)² / (Σ_a n_a)².
+
+    The pairs of one anchor share its displacement and those of its filament, so treating
+    pairs as independent (the standard error before stop 36) came out 3–16× smaller than the
+    scatter of Γ between sampling seeds on 3D rods; the clusters are the sampling unit."""
+    anchors = np.asarray(anchors)
+    pos = np.searchsorted(anchors, i)  # anchors are sorted; i holds anchor indices
+    s_a = np.bincount(pos, weights=g, minlength=anchors.size)
+    n_a = np.bincount(pos, minlength=anchors.size).astype(float)
+    if np.count_nonzero(n_a) < 2:
+        return float("nan")
+    na = anchors.size
+    mean = s_a.sum() / n_a.sum()
+    return float(np.sqrt(na / (na - 1) * np.sum((s_a - mean * n_a) ** 2)) / n_a.sum())
+
+
 # ----------------------------------------------------------------------------- result
 @dataclass(frozen=True)
 class NonaffinityProfile:
@@ -168,7 +188,9 @@ class NonaffinityProfile:
     r_edges : (n_bins + 1,) bin edges of the reference pair separation |r0|, μm (log-spaced).
     r : (n_bins,) mean |r0| of the pairs in each bin, μm (NaN for an empty bin).
     nonaffinity : (n_bins,) Γ(r) = ⟨Δθ²⟩/γ², dimensionless (rad² per unit strain²).
-    sem : (n_bins,) standard error of Γ treating pairs as independent (an underestimate).
+    sem : (n_bins,) standard error of Γ from the scatter between anchors (:func:`anchor_sem`:
+        the pairs of one anchor node are one cluster; spatial correlation between anchors is
+        not included). NaN with fewer than 2 anchors that have pairs.
     n_pairs, n_anchors : (n_bins,) pairs used and anchor nodes drawn per bin.
     l_c : crosslink spacing used for the bins and for r/ℓ_c, μm.
     strain : γ used for the normalisation (1.0 for per-unit-strain linear fields).
@@ -264,7 +286,7 @@ def _profile(net, u, F, strain, linear, *, l_c, n_bins, r_min, r_max, edges, pai
         dth = angle_deviation(r0, uc[j] - uc[i], F, linear=linear)
         g = dth * dth / strain**2
         G[b] = g.mean()
-        S[b] = g.std(ddof=1) / np.sqrt(g.size) if g.size > 1 else np.nan
+        S[b] = anchor_sem(g, i, anchors)
         R[b] = (np.hypot(r0[:, 0], r0[:, 1]) if r0.shape[1] == 2 else np.hypot.reduce(r0, axis=1)).mean()
     return NonaffinityProfile(edges, R, G, S, NP, NA, l_c, float(strain), bool(linear), int(seed), label,
                               {"n_nodes_used": int(n), "pairs_per_bin": int(pairs_per_bin)})
