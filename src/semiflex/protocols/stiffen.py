@@ -534,6 +534,13 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
             try:
                 r = minimize_newton(sc, np.eye(model.dim), xe0, tol=tol_mn, maxiter=newton_maxiter, solver=solver)
                 counters["newton_iterations"] += r.iterations
+                if not r.converged and r.iterations >= newton_maxiter:
+                    # ran out of iterations: continued from its last iterate as one long relaxation,
+                    # as the strain branch does (3D rods ended at σ = 4e-5 of a 5e-3 sweep without
+                    # it while strain control went on: audit, stop 36); the branch tests below apply
+                    r = minimize_newton(sc, np.eye(model.dim), r.x, tol=tol_mn, maxiter=SNAP_MAXITER, solver=solver)
+                    counters["newton_iterations"] += r.iterations
+                    counters["snaps"] += 1
                 ok = r.converged and _on_branch(sc.split(r.x)[0], xp, xp - x, dg, L) and \
                     abs(sc.gamma(r.x) - g - dg) <= BRANCH_ETA * abs(dg) + 1e-9 * abs(dg)
             except NumericalError:
