@@ -11,6 +11,8 @@ law, an independent equilibrium solve of a chain of 1–8 elements in series.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy import integrate, optimize
@@ -359,6 +361,72 @@ def test_term_law_derivatives_fd(m):
     np.testing.assert_allclose(K[:, 0, 0, 0, 1], K[:, 0, 1, 0, 0], rtol=1e-14)
     tau, _ = t.tension(ell)
     np.testing.assert_allclose(np.hypot(g[:, 0, 0], g[:, 0, 1]), np.abs(tau), rtol=1e-14)
+
+
+@pytest.mark.parametrize("m", MODES)
+def test_term_law_in_3d(m):
+    """The law of a 3D bond vector is that of its length, with gradient τ n̂ and Hessian
+    k n̂n̂ᵀ + τ/ℓ (I − n̂n̂ᵀ), checked by central differences in x, y and z. The length was
+    hypot(x, y): an element along z at rest had E = inf, and the full FCC lattice G < 0
+    (audit, stop 36)."""
+    t2, d2 = _term(m=m, seed=5)
+    rng = np.random.default_rng(5)
+    n = d2.shape[0]
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    # the planar vectors lifted to 3D and rotated: tilted out of the xy plane, same lengths
+    d3 = (np.concatenate([d2[:, 0, :], np.zeros((n, 1))], axis=1) @ R.T)[:, None, :]
+    d03 = (np.concatenate([t2.d0[:, 0, :], np.zeros((n, 1))], axis=1) @ R.T)[:, None, :]
+    t = dataclasses.replace(t2, d0=d03)
+    e2, _, _ = t2.law(d2, order=2)
+    e, g, K = t.law(d3, order=2)
+    np.testing.assert_allclose(e, e2, rtol=1e-10)  # rotation rounds the lengths
+    ell = np.sqrt(np.einsum("ij,ij->i", d3[:, 0], d3[:, 0]))
+    h = 1e-7 * np.minimum(ell, t.L_arc - ell)
+    for a in range(3):
+        dp, dm = d3.copy(), d3.copy()
+        dp[:, 0, a] += h
+        dm[:, 0, a] -= h
+        ep, gp, _ = t.law(dp, order=1)
+        em, gm, _ = t.law(dm, order=1)
+        np.testing.assert_allclose(g[:, 0, a], (ep - em) / (2 * h), rtol=1e-5, atol=1e-7 * np.abs(g).max())
+        fd = (gp[:, 0, :] - gm[:, 0, :]) / (2 * h[:, None])
+        scale = np.abs(K[:, 0, :, 0, :]).reshape(n, -1).max(axis=1)
+        assert np.all(np.abs(K[:, 0, :, 0, a] - fd).max(axis=1) <= 1e-5 * scale)
+    at_rest = (t.L0[:, None] * np.tile([0.0, 0.0, 1.0], (n, 1)))[:, None, :]  # along z
+    e0, g0, _ = t.law(at_rest, order=1)
+    np.testing.assert_allclose(e0, 0.0, atol=1e-12 * np.abs(e).max())
+    np.testing.assert_allclose(g0, 0.0, atol=1e-9 * np.abs(g).max())
+
+
+def test_full_fcc_lattice_with_the_entropic_law_is_its_closed_form():
+    """The full FCC lattice deforms affinely: G = k0/a with the span's small-force stiffness
+    k0, for either number of transverse modes, equal to the matched Hookean lattice's (it
+    was −2.5e-4 pN/μm², exit 0)."""
+    import tomllib
+
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+
+    doc = tomllib.loads('''
+seed = 1
+[lattice]
+kind = "fcc"
+n = 3
+a = 1.0
+p = 1.0
+phantom = false
+[[species]]
+name = "fibre"
+mu = 1.0
+l_b = 0.01
+''')
+    net, _ = build_from_spec(spec_from_dict(doc))
+    kappa, kBT, L0 = 1.0 * 0.01**2, 4.1e-3, 1.0 / np.sqrt(2.0)
+    for m in MODES:
+        k0 = small_force_stiffness(contour_length(L0, kappa / kBT, m), kappa, kBT, m)
+        Ge = linear_response(EnergyModel(net, terms=entropic_terms(net, transverse_modes=m))).G
+        Gh = linear_response(EnergyModel(net, terms=matched_hookean_terms(net, transverse_modes=m))).G
+        assert Ge == pytest.approx(k0 / 1.0, rel=1e-9) and Gh == pytest.approx(Ge, rel=1e-9)
 
 
 def test_term_out_of_range():

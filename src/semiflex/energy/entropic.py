@@ -565,7 +565,7 @@ class EntropicStretch(Term):
 
     def out_of_range(self, d) -> np.ndarray:
         v = d[:, 0, :]
-        ell = np.hypot(v[:, 0], v[:, 1])
+        ell = np.hypot.reduce(v, axis=1)  # any D (hypot of x, y alone read 3D wrong)
         return ~(np.isfinite(ell) & (ell > 0) & (ell < self.L_arc))
 
     def check(self, d) -> None:
@@ -573,7 +573,7 @@ class EntropicStretch(Term):
         bad = np.flatnonzero(self.out_of_range(d))
         if bad.size:
             v = d[bad, 0, :]
-            ell = np.hypot(v[:, 0], v[:, 1])
+            ell = np.hypot.reduce(v, axis=1)  # any D (hypot of x, y alone read 3D wrong)
             raise NumericalError(
                 f"entropic stretch: {bad.size} segment(s) outside the physical range 0 < ℓ < L_arc "
                 f"(first: element {bad[0]}, ℓ = {ell[0]:.6g} μm, L_arc = {self.L_arc[bad[0]]:.6g} μm); "
@@ -581,7 +581,7 @@ class EntropicStretch(Term):
 
     def law(self, d, order=2):
         v = d[:, 0, :]
-        ell = np.hypot(v[:, 0], v[:, 1])
+        ell = np.hypot.reduce(v, axis=1)  # any D (hypot of x, y alone read 3D wrong)
         e, tau, k = entropic_law(ell, self.L_arc, self._kappa_law, self._kbt_law, order=order, L0=self.L0,
                                  transverse_modes=self.transverse_modes)
         if order == 0:
@@ -594,8 +594,7 @@ class EntropicStretch(Term):
         with np.errstate(invalid="ignore", divide="ignore"):
             t_over_l = tau / ell
         K = (k - t_over_l)[:, None, None] * nhat[:, :, None] * nhat[:, None, :]
-        K[:, 0, 0] += t_over_l
-        K[:, 1, 1] += t_over_l
+        K += t_over_l[:, None, None] * np.eye(v.shape[1])  # τ/ℓ (I − n̂n̂ᵀ) + k n̂n̂ᵀ, D × D
         return e, g, K[:, None, :, None, :]
 
 
