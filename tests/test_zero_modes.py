@@ -219,3 +219,33 @@ def test_ill_conditioned_consistent_system_is_refused_not_called_floppy():
     H, HuF, HFF = model.second_derivatives(np.zeros(model.n_free), np.eye(2))
     with pytest.raises(ConvergenceError, match="not floppy"):
         _response_with_zero_modes(SymmetricSolver("auto"), sp.csc_matrix(H), HuF, HFF, model.area, "test")
+
+
+def test_stiff_springs_are_refused_not_reported_floppy(tmp_path, capsys):
+    """Spring crosslinks of k = 1e9 pN/μm on μ = 1 pN filaments set E_uu's median diagonal, so
+    the zero-mode threshold ε (1e-10 of it) lies above the softest bending mode (1e-4 pN/μm):
+    the direct solve was diverted, the pseudo-inverse path found no solution, and `shear`
+    printed G = 0, 'floppy', exit 0, where a dense solve gives G = 0.1606 pN/μm (audit, stop 36).
+    The disagreement between the paths is now refused; k = 1e8 is measured as before."""
+    from semiflex.cli import main
+    from semiflex.errors import NumericalError
+
+    def doc(k):
+        return {"seed": 2, "box": {"W": 5.0},
+                "species": [{"name": "actin", "mu": 1.0, "l_b": 0.02, "lengths": {"kind": "mono", "L": 2.0},
+                             "density": {"L_over_lc": 10.0}}],
+                "crosslinks": {"mode": "spring", "k": k, "min_spacing": 0.0},
+                "discretization": {"max_segment": 0.1}}
+
+    net, _ = build_network(spec_from_dict(doc(1e8)))
+    G8 = linear_response(EnergyModel(net)).G
+    assert 0.15 < G8 < 0.17
+    net, _ = build_network(spec_from_dict(doc(1e9)))
+    with pytest.raises(NumericalError, match="too ill-conditioned to decide"):
+        linear_response(EnergyModel(net))
+    cfg = tmp_path / "k.toml"
+    cfg.write_text('seed = 2\n[box]\nW = 5.0\n[[species]]\nname = "actin"\nmu = 1.0\nl_b = 0.02\n'
+                   'lengths = { kind = "mono", L = 2.0 }\ndensity = { L_over_lc = 10.0 }\n'
+                   '[crosslinks]\nmode = "spring"\nk = 1e9\nmin_spacing = 0.0\n[discretization]\nmax_segment = 0.1\n')
+    assert main(["shear", str(cfg), "--json"]) == 2
+    assert "too ill-conditioned to decide" in capsys.readouterr().err

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiflex.box import shear_axes
-from semiflex.errors import ConvergenceError, InputError, NotRigidError
+from semiflex.errors import ConvergenceError, InputError, NotRigidError, NumericalError
 from semiflex.progress import ProgressCallback, report
 from semiflex.solve.linalg import SHIFT, NotPositiveDefinite, SymmetricSolver
 
@@ -156,6 +156,7 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
             f"the response of an unrelaxed state is no modulus")
     A = model.area
     zero = {}
+    direct = None  # C of the unshifted direct solve, kept if the zero-mode test diverts from it
     try:
         report(progress, "response", 1, 3, step=f"factorising E_uu ({solver.backend})", n_dof=n)
         solve = solver.factor(H)
@@ -163,10 +164,15 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
         Y = solve(HuF)  # (n_free, D²)
         if not np.all(np.isfinite(Y)):
             raise NotPositiveDefinite("non-finite solution")
+        direct = (HFF - HuF.T @ Y) / A
         _refuse_zero_mode_solution(H, Y)
-        C4 = (HFF - HuF.T @ Y) / A
+        C4 = direct
     except NotPositiveDefinite as exc:
-        C4, Y, zero = _response_with_zero_modes(solver, H, HuF, HFF, A, str(exc))
+        try:
+            C4, Y, zero = _response_with_zero_modes(solver, H, HuF, HFF, A, str(exc))
+        except NotRigidError as floppy:
+            _refuse_undecidable(direct, HFF, A, exc, floppy)
+            raise
     C4 = 0.5 * (C4 + C4.T)
     born = HFF / A
     u_per = model.displacements(-Y[:, _SHEAR])
@@ -179,6 +185,33 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
                           nonaffine_per_strain=u_per, wall_s=wall,
                           backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
                           nonaffine_basis=-Y)
+
+
+#: a direct-solve G above this × the Born term is a modulus, not the round-off of a zero mode
+UNDECIDABLE_G = 1e-6
+
+
+def _refuse_undecidable(direct, HFF, A, diverted, floppy) -> None:
+    """NumericalError when the two paths disagree: E_uu factorised without a shift and its
+    solution gives a clearly finite G (above UNDECIDABLE_G × the Born term), but its softest
+    direction fell below the zero-mode threshold ε and the pseudo-inverse path then found no
+    solution (floppy). A zero mode accepted by round-off gives G at round-off; a finite G means
+    a soft mode below ε, i.e. an E_uu too ill-conditioned to tell the two apart. Measured: spring
+    crosslinks of k = 1e9–1e12 pN/μm on μ = 1 pN filaments, whose springs set the median diagonal
+    (ε = 0.1 pN/μm above the softest bending mode 1e-4), were reported floppy with G = 0 while
+    G → 0.1606 pN/μm (audit, stop 36). Nothing is reported then."""
+    if direct is None:
+        return
+    D = int(round(np.sqrt(HFF.shape[0])))
+    g = float(direct[_SHEAR, _SHEAR])
+    born = float(HFF[_SHEAR, _SHEAR]) / A
+    if np.isfinite(g) and born > 0 and g > UNDECIDABLE_G * born:
+        raise NumericalError(
+            f"E_uu is too ill-conditioned to decide whether the network is rigid: its unshifted factor gives "
+            f"G = {g:.6g} {'pN/μm' if D == 2 else 'pN/μm²'}, but {diverted}, and the pseudo-inverse path then "
+            f"finds no solution (a driven zero mode, i.e. floppy). No modulus "
+            "is reported; its stiffnesses span too many decades (e.g. crosslink springs far stiffer than the "
+            "filaments: pinned crosslinks are their limit)") from floppy
 
 
 def _refuse_zero_mode_solution(H, Y) -> None:
