@@ -182,6 +182,7 @@ def test_cli_converge_json(cfg, capsys):
     assert len(out) == 1  # one object
     d = json.loads(out[0])
     assert d["converged"] and d["levels"][-1]["rel_change"] < 0.005 and d["tol"] == 0.005
+    assert d["configured_converged"] is (abs(d["error_first"]) <= 0.005)
     G = [lv["G"] for lv in d["levels"]]
     assert d["levels"][0]["rel_change"] is None
     for a, b, lv in zip(G, G[1:], d["levels"][1:]):
@@ -195,6 +196,20 @@ def test_cli_converge_table(cfg, capsys):
     assert main(["converge", str(cfg)]) == 0
     out = capsys.readouterr().out
     assert "converged" in out and "DOF" in out and "|ΔG|/G" in out
+
+
+def test_cli_converge_says_when_the_configured_mesh_is_off(tmp_path, capsys):
+    """'converged' is the refinement's: a configured mesh of one element per span is several %
+    off G∞ while the finest levels agree; the table says so, and the JSON has
+    configured_converged (stop 36: the table said 'converged' beside 'the configured mesh is
+    1.08 % off' at tol 1 %)."""
+    p = tmp_path / "coarse.toml"
+    p.write_text(CONFIG + "[discretization]\ninterior_nodes = 0\nmax_segment_lb = 0\n")
+    assert main(["converge", str(p), "--json", "--tol", "0.01"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert abs(d["error_first"]) > 0.01 and d["configured_converged"] is False
+    assert main(["converge", str(p), "--tol", "0.01"]) == 0
+    assert "the configured mesh is not converged" in capsys.readouterr().out
 
 
 def test_cli_converge_needs_toml(tmp_path, capsys):

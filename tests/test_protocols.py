@@ -286,3 +286,24 @@ def test_quantities_of_a_floppy_networks_field_are_refused(tmp_path, capsys):
     assert main(["shear", str(f), "--json"]) == 0  # shear reports it: G = 0, rigid false
     out = json.loads(capsys.readouterr().out)
     assert out["G"] == 0.0 and out["rigid"] is False
+
+
+def test_energy_modulus_of_a_nonlinear_network_warns():
+    """Soft filaments (ℓ_b = 5e-4 μm at L/λ = 2.5) buckle below γ = 1e-3: the newton energy
+    modulus there is the secant modulus, 6 % below the linear G, and was reported with
+    converged = true and no word (audit, stop 36). It now warns; at γ = 1e-5 it does not."""
+    import warnings
+
+    from semiflex import Box, Monodisperse, Species
+    from semiflex.errors import ModelWarning
+    from semiflex.generate import Density, NetworkSpec, build_network
+
+    sp = Species.from_bending_length("actin", 1.0, 5e-4, Monodisperse(2.0))
+    net, rep = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lambda=2.5),), seed=1))
+    with pytest.warns(ModelWarning, match="nonlinear at this strain"):
+        s = measure_shear(net, rep.to_dict(), method="newton")
+    assert s.G < 0.99 * s.extras["G_linear"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ModelWarning)
+        s = measure_shear(net, rep.to_dict(), method="newton", strain=1e-5)
+    assert s.G == pytest.approx(s.extras["G_linear"], rel=1e-2)

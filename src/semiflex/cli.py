@@ -677,7 +677,17 @@ def cmd_converge(args) -> int:
     how = "observed" if res.order_observed else "nominal"
     console.print(f"{res.reason}; G∞ ≈ {res.G_extrapolated:.6g} {unit} (Richardson, error ∝ h^{res.order:.2g}, "
                   f"{how} order), the configured mesh is {100 * res.error_first:.2f} % off")
+    if res.error_first > res.tol:  # "converged" is the refinement's; the configuration's own G is not
+        console.print(f"[bold]the configured mesh is not converged to --tol {res.tol:g}[/]: its G is "
+                      f"{100 * res.error_first:.2f} % off G∞; use the mesh of level {_first_within(res)} "
+                      "(the table's mesh column; --json gives its \\[discretization] keys)")
     return 0
+
+
+def _first_within(res) -> str:
+    """The first level of a convergence table whose G is within tol of G∞ ('none' if none is)."""
+    ok = [lv.level for lv in res.levels if abs(lv.error_vs_extrapolated) <= res.tol]
+    return str(ok[0]) if ok else "none"
 
 
 def cmd_demo(args) -> int:

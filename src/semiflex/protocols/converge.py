@@ -87,7 +87,9 @@ class ConvergeResult:
     G : of the finest mesh; G_extrapolated : Richardson G_∞ (NaN with one level) with the
     convergence order ``order`` (observed from the last three levels if ``order_observed``,
     else the nominal one); error_estimate : |G − G_∞| / G_∞ of the finest mesh; error_first :
-    of the first mesh (the configured one)."""
+    of the first mesh (the configured one); configured_converged : error_first ≤ tol (the
+    refinement can converge while the configured mesh is off by more: 0.81 % between levels
+    0 and 1 with the configured mesh 1.08 % off G_∞, stop 36)."""
 
     levels: tuple[MeshLevel, ...]
     tol: float
@@ -104,8 +106,13 @@ class ConvergeResult:
     n_filaments: int
     n_crosslinks: int
 
+    @property
+    def configured_converged(self) -> bool:
+        return bool(self.error_first <= self.tol)  # NaN (one level): False
+
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "levels"}
+        d["configured_converged"] = self.configured_converged
         d["levels"] = [lv.to_dict() for lv in self.levels]
         return d
 

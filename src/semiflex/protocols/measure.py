@@ -9,6 +9,7 @@ state (ConvergenceError).
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +18,7 @@ from semiflex import limits
 from semiflex.affine import L_over_lambda, affine_modulus, l_c_theory, matrix_l_c, network_kind
 from semiflex.box import shear_angle, shear_axes
 from semiflex.energy.model import EnergyModel
-from semiflex.errors import InputError, NotRigidError
+from semiflex.errors import InputError, ModelWarning, NotRigidError
 from semiflex.protocols.shear import check_strain, energy_modulus
 from semiflex.solve import SHEAR_METHODS
 from semiflex.solve.response import linear_response
@@ -130,6 +131,11 @@ def _fractions(model, per_term) -> tuple[float, float, float, dict]:
     return (tot.get("stretch", 0.0) / E, tot.get("bend", 0.0) / E, tot.get("crosslink", 0.0) / E, part)
 
 
+#: relative difference between an energy method's G and the linear response above which the
+#: network is reported as nonlinear at the strain used (a ModelWarning)
+NONLINEAR_WARN = 0.01
+
+
 def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
                   backend: str = "auto", tol: float = 1e-6, model: EnergyModel | None = None,
                   phi: float = 0.0, affine: str = "auto", progress=None, **solver_kw) -> ShearSummary:
@@ -173,6 +179,13 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
+    if method != "linear" and conv and G_lin > 0 and abs(G / G_lin - 1.0) > NONLINEAR_WARN:
+        # the energy modulus at ±γ is a secant modulus: soft filaments buckle below γ = 1e-3 and it
+        # was 6–29 % below G with converged = true and no word (audit, stop 36)
+        warnings.warn(f"the {method} energy modulus at γ = {strain:g} is {100 * (G / G_lin - 1):+.1f} % off the "
+                      f"linear-response G = {G_lin:.6g}: the network is nonlinear at this strain, so this G is "
+                      "the secant modulus [E(+γ) + E(−γ)]/(A γ²) there, not the small-strain one (use --method "
+                      "linear, or a smaller --strain)", ModelWarning, stacklevel=2)
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     if abs(G_born) <= FLOPPY_REL * _stretch_scale(model):
         # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
