@@ -462,3 +462,33 @@ def test_stiffen_lock_reports_where_the_branch_ended(tiny, monkeypatch):
     ends["reason"] = "Newton did not converge"
     with pytest.raises(ConvergenceError, match="Newton did not converge"):
         t.run(net, {"l_c": 0.1}, spec, t.parse_options({"max_strain": 0.1, "points": 2, "lock": True}))
+
+
+def test_entropic_law_meshes_spans_by_its_own_bending_length():
+    """The ℓ_b rule of the default mesh used √(κ/μ) with the species' nominal μ, which the
+    entropic law ignores: at L_p = 17 μm that put about one element on every span and G0 came
+    out 14–18 % below the mesh-converged value (audit, stop 36). The task now meshes the same
+    placement by the law's ℓ_b = √(κ/k0L0): G0 within 1 % of 16 elements per span, for either
+    law; a configuration with the rule off keeps its own mesh."""
+    from semiflex.generate import build_from_spec
+    from semiflex.study_tasks import TASKS
+
+    base = {"seed": 1, "box": {"W": 4.0}, "crosslinks": {"mode": "pin", "min_spacing": 0.05},
+            "species": [{"name": "actin", "mu": 1.0, "Lp": 17.0, "lengths": {"kind": "mono", "L": 2.0},
+                         "density": {"L_over_lc": 8.0}}]}
+    t = TASKS["stiffen"]
+
+    def G0(doc, law):
+        spec = spec_from_dict(doc)
+        net, rep = build_from_spec(spec)
+        out = t.run(net, rep, spec, t.parse_options({"law": law, "max_strain": 0.002, "points": 1}))
+        return out["G0"], out["n_dof"]
+
+    fine = {**base, "discretization": {"interior_nodes": 15, "max_segment_lb": 0}}
+    ref, n_ref = G0(fine, "entropic")
+    for law in ("entropic", "matched_hookean"):
+        g, n = G0(base, law)
+        assert g == pytest.approx(ref, rel=1e-2), law
+    coarse = {**base, "discretization": {"interior_nodes": 0, "max_segment_lb": 0}}
+    g1, n1 = G0(coarse, "entropic")
+    assert n1 < n_ref / 5 and g1 < 0.8 * ref  # one element per span, as configured

@@ -447,9 +447,42 @@ def stiffen_metrics(net, rep, spec, opts: dict) -> dict:
     locking, where an entropic span reaches full extension, or a fold) is a result: ``locked``
     (1.0 or 0.0), ``gamma_end`` (γ*, the last equilibrium; max_strain if the sweep got there),
     ``K_reached_over_G0`` (K there) and the points recorded before it."""
+    net, rep, h_eff = _mesh_for_the_law(net, rep, spec, opts)
     out = _stiffen_curves(net, opts)
     out.update(L_over_lambda=L_over_lambda(net, matrix_l_c(net, rep)), l_c=rep["l_c"])
+    if h_eff is not None:
+        out["l_b_law"] = h_eff
     return out
+
+
+def _mesh_for_the_law(net, rep, spec, opts: dict):
+    """The network again, meshed by the ℓ_b rule with the stretching law's own bending length.
+
+    The default mesh puts elements ≤ max_segment_lb·ℓ_b on every span, ℓ_b = √(κ/μ) with the
+    species' μ. The entropic law (and its matched Hookean spans) ignores μ: a span's stretching
+    modulus is k0·L0 (:attr:`~semiflex.energy.entropic.EntropicStretch.linear_modulus`), far
+    softer, so ℓ_b,law = √(κ/k0L0) (median over the spans) is far shorter than ℓ_b. On the
+    nominal ℓ_b F-actin at L_p = 17 μm, L/ℓ_c = 8 got about one element per span and G0 came out
+    14–18 % below the mesh-converged value (audit, stop 36). The same placement and crossings are
+    meshed again (the build is deterministic in the seed); a configuration that turns the rule off
+    (max_segment_lb = 0) keeps its own mesh, and so does a lattice. Returns (net, rep, ℓ_b,law
+    (μm) or None)."""
+    if opts["law"] not in ("entropic", "matched_hookean") or not getattr(spec, "max_segment_lb", 0):
+        return net, rep, None
+    import dataclasses
+
+    from semiflex.energy.entropic import entropic_terms
+    from semiflex.generate import build_from_spec
+
+    terms = entropic_terms(net, transverse_modes=opts["transverse_modes"])
+    st = next(t for t in terms if t.name == "stretch")
+    kappa = min(float(sp.kappa) for sp in net.species)
+    l_b_law = float(np.sqrt(kappa / np.median(st.linear_modulus)))
+    l_b = min(float(sp.l_b) for sp in net.species)
+    if l_b_law >= l_b:
+        return net, rep, l_b_law
+    net2, rep2 = build_from_spec(dataclasses.replace(spec, max_segment_lb=spec.max_segment_lb * l_b_law / l_b))
+    return net2, rep2, l_b_law
 
 
 # ----------------------------------------------------------------------------- typed options
@@ -522,7 +555,8 @@ class StiffenOptions(Table):
     symmetric: bool = Field(False, description="also sweep to −γ: the even part of the normal stress")
     law: Literal["hookean", "entropic", "matched_hookean"] = Field(
         "hookean", description="stretching law: Hookean μ; the entropic force–extension (2.16) of each span "
-                               "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0)")
+                               "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0). The ℓ_b "
+                               "rule of the mesh then uses the law's √(κ/k0L0), l_b_law in the result")
     lock: bool = Field(False, description="the end of the branch before max_strain (strain locking) is a result: "
                                           "γ* = gamma_end, not a failed run (steps down to 1e-7)")
     transverse_modes: Literal[1, 2] = Field(
