@@ -228,7 +228,8 @@ def test_bars_on_a_terminal_none_when_piped_or_json_and_verbose_logging(tiny_tom
     out, rc = _on_terminal(SHEAR + ["--json"], tiny_toml)
     assert rc == 0, out
     assert BAR not in out and not ESC.search(out)
-    lines = [ln for ln in out.splitlines() if ln.strip()]
+    # (a ModelWarning goes to stderr, here merged: the network is nonlinear at the test's strain)
+    lines = [ln for ln in out.splitlines() if ln.strip() and not ln.startswith("semiflex: warning:")]
     assert len(lines) == 1
     obj = json.loads(lines[0])
     assert obj["method"] == "newton" and obj["converged"] is True and obj["G"] > 0

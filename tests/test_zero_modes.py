@@ -248,4 +248,6 @@ def test_stiff_springs_are_refused_not_reported_floppy(tmp_path, capsys):
                    'lengths = { kind = "mono", L = 2.0 }\ndensity = { L_over_lc = 10.0 }\n'
                    '[crosslinks]\nmode = "spring"\nk = 1e9\nmin_spacing = 0.0\n[discretization]\nmax_segment = 0.1\n')
     assert main(["shear", str(cfg), "--json"]) == 2
-    assert "too ill-conditioned to decide" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "too ill-conditioned to decide" in err
+    assert err.strip().endswith("(input: k.toml)")  # a batch of runs must say which input it was

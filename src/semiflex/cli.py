@@ -24,7 +24,7 @@ from pathlib import Path
 
 from semiflex.jsonio import plain
 from semiflex.units import modulus_unit
-from semiflex.errors import InputError, ModelWarning, NotRigidError, SemiflexError
+from semiflex.errors import InputError, ModelWarning, NotRigidError, OutputError, SemiflexError
 
 
 class _LazyConsole:
@@ -867,8 +867,6 @@ def _write_grid_csv(path: Path, box, grids: dict) -> str:
 def _creep_checkpoint(args) -> Path:
     """The checkpoint path: --checkpoint, else <--results>/creep/<config stem>.checkpoint.h5
     under the current folder (created), never next to the config (which may be read-only)."""
-    from semiflex.errors import OutputError
-
     if args.checkpoint:
         return Path(args.checkpoint)
     folder = Path(args.results) / "creep"
@@ -1490,12 +1488,25 @@ def _preflight(args) -> None:
             raise InputError(f"{opt} {p}: a figure needs an image extension, one of {', '.join(IMAGE_FORMATS)}")
 
 
+def _with_input(args, exc: SemiflexError) -> str:
+    """The message, naming the command's input file where the error is not about a file (a
+    network that cannot be solved, a run that did not converge): in a batch of runs the line
+    must say which input it was. Input and output errors name their file already."""
+    msg = str(exc)
+    if isinstance(exc, (InputError, OutputError)):
+        return msg
+    names = [Path(getattr(args, a)).name for a in getattr(args, "_inputs", ()) if getattr(args, a, None)]
+    if len(names) == 1 and names[0] not in msg:
+        return f"{msg} (input: {names[0]})"
+    return msg
+
+
 def _run(args) -> int:
     try:
         _preflight(args)
         return int(args.func(args) or 0)
     except SemiflexError as exc:
-        print(f"semiflex: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"semiflex: error: {_one_line(_with_input(args, exc))}", file=sys.stderr)
         return 2
     except OSError as exc:  # a path that cannot be read or written (missing folder, a directory, …)
         where = f"{exc.filename}: " if exc.filename else ""

@@ -179,13 +179,6 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
-    if method != "linear" and conv and G_lin > 0 and abs(G / G_lin - 1.0) > NONLINEAR_WARN:
-        # the energy modulus at ±γ is a secant modulus: soft filaments buckle below γ = 1e-3 and it
-        # was 6–29 % below G with converged = true and no word (audit, stop 36)
-        warnings.warn(f"the {method} energy modulus at γ = {strain:g} is {100 * (G / G_lin - 1):+.1f} % off the "
-                      f"linear-response G = {G_lin:.6g}: the network is nonlinear at this strain, so this G is "
-                      "the secant modulus [E(+γ) + E(−γ)]/(A γ²) there, not the small-strain one (use --method "
-                      "linear, or a smaller --strain)", ModelWarning, stacklevel=2)
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
     if abs(G_born) <= FLOPPY_REL * _stretch_scale(model):
         # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
@@ -203,6 +196,13 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     msg = floppy_message(model, G_lin, G_energy_lin, G_born)
     if msg is None and method != "linear":
         msg = floppy_message(model, G, G_energy, G_born)
+    if msg is None and method != "linear" and conv and G_lin > 0 and abs(G / G_lin - 1.0) > NONLINEAR_WARN:
+        # the energy modulus at ±γ is a secant modulus: soft filaments buckle below γ = 1e-3 and it
+        # was 6–29 % below G with converged = true and no word (audit, stop 36)
+        warnings.warn(f"the {method} energy modulus at γ = {strain:g} is {100 * (G / G_lin - 1):+.1f} % off the "
+                      f"linear-response G = {G_lin:.6g}: the network is nonlinear at this strain, so this G is "
+                      "the secant modulus [E(+γ) + E(−γ)]/(A γ²) there, not the small-strain one (use --method "
+                      "linear, or a smaller --strain)", ModelWarning, stacklevel=2)
     if msg is not None:
         extras_floppy = {"floppy": True, "G_raw": float(G), "G_energy_raw": G_energy, "message": msg}
         G = 0.0

@@ -211,7 +211,8 @@ def _refuse_undecidable(direct, HFF, A, diverted, floppy) -> None:
             f"G = {g:.6g} {'pN/μm' if D == 2 else 'pN/μm²'}, but {diverted}, and the pseudo-inverse path then "
             f"finds no solution (a driven zero mode, i.e. floppy). No modulus "
             "is reported; its stiffnesses span too many decades (e.g. crosslink springs far stiffer than the "
-            "filaments: pinned crosslinks are their limit)") from floppy
+            "filaments, whose limit is pinned crosslinks, or elements far shorter than ℓ_b, as from a polyline "
+            "sampled much more finely than the mesh needs)") from floppy
 
 
 def _refuse_zero_mode_solution(H, Y) -> None:
