@@ -3,9 +3,10 @@
 
 Every case is placed and its crossings found once (3D rods: rebuilt from the same seed, which
 places the same rods); only the discretisation changes. For each rule it prints G/G_ref − 1 and
-the DOF relative to the m2 rule (≥ 3 elements per span), with G the exact linear response (pN/μm in 2D, pN/μm²
-in 3D) and the reference mesh elements ≤ ℓ_b/8, ≤ 96 per span, ≥ 8 per span. The cases are the
-stiff-filament regime where the default before stop 36 (no minimum per span) was 1.1–2.2 % low,
+the DOF relative to the default before stop 37 (no minimum per span), with G the exact linear response (pN/μm in 2D, pN/μm²
+in 3D) and the reference mesh elements ≤ ℓ_b/8, ≤ 96 per span, ≥ 8 per span where none is
+shorter than ℓ_b/64. The cases are the
+stiff-filament regime where the default before stop 37 (no minimum per span) was 1.1–2.2 % low,
 the dissertation's ℓ_b = 0.012 μm for the cost, and a soft and a near-threshold network.
 
     python benchmarks/mesh_rules.py [--only stiff|diss|3d|other] [--json]
@@ -22,20 +23,26 @@ import warnings
 import numpy as np
 
 from semiflex.config import spec_from_dict
+from semiflex.errors import ConvergenceError
 from semiflex.generate import build_network, network_from_filaments
 from semiflex.generate.crossings import find_crossings
 from semiflex.generate.filaments import place_random
 from semiflex.protocols.measure import measure_shear
 
 RULES = {
-    "default (m0)": dict(max_segment_lb=1.0, max_elements_lb=12, interior_nodes=0),
-    "m1": dict(max_segment_lb=1.0, max_elements_lb=12, interior_nodes=1),
-    "m2": dict(max_segment_lb=1.0, max_elements_lb=12, interior_nodes=2),
-    "m3": dict(max_segment_lb=1.0, max_elements_lb=12, interior_nodes=3),
-    "c0.7m1": dict(max_segment_lb=0.7, max_elements_lb=12, interior_nodes=1),
-    "c0.5m1": dict(max_segment_lb=0.5, max_elements_lb=12, interior_nodes=1),
+    "m0 (default before stop 37)": dict(max_segment_lb=1.0, max_elements_lb=12, min_elements_lb=1, interior_nodes=0),
+    "m2: ≥ 3/span": dict(max_segment_lb=1.0, max_elements_lb=12, min_elements_lb=1, interior_nodes=2),
+    "m3: ≥ 4/span": dict(max_segment_lb=1.0, max_elements_lb=12, min_elements_lb=1, interior_nodes=3),
+    "default: ≥ 4/span, none < ℓ_b/8 or min_spacing": dict(max_segment_lb=1.0, max_elements_lb=12, min_elements_lb=4,
+                                             interior_nodes=0),
+    "≤ 0.5 ℓ_b, ≥ 2/span": dict(max_segment_lb=0.5, max_elements_lb=12, min_elements_lb=1, interior_nodes=1),
 }
-REFERENCE = dict(max_segment_lb=0.125, max_elements_lb=96, interior_nodes=7)
+BASE = "m0 (default before stop 37)"
+# ≥ 8 elements per span where none is shorter than ℓ_b/64 (1e-3 μm): forcing 8 on every span (the
+# first version of this script, interior_nodes = 7) put 0.4 nm elements on 3 nm spans, and at
+# ℓ_b = 0.1 μm, seed 1, E_uu could not be solved (ConvergenceError)
+REFERENCE = dict(max_segment_lb=0.125, max_elements_lb=96, min_elements_lb=8, interior_nodes=0)
+OLD_REFERENCE = dict(max_segment_lb=0.125, max_elements_lb=96, min_elements_lb=1, interior_nodes=7)
 
 
 def planar(l_b, density, W, seed):
@@ -72,13 +79,19 @@ def run_case(doc) -> dict:
         fs = place_random(spec.box, spec.species, spec.counts(), np.random.default_rng(spec.seed))
         cr = find_crossings(fs)
     out = {}
-    for name, r in {**RULES, "reference": REFERENCE}.items():
+    for name, r in {**RULES, "old reference: ≥ 8 on every span": OLD_REFERENCE, "reference": REFERENCE}.items():
         d = dict(max_segment=spec.max_segment, **r)
         if flat:
             net, rep = network_from_filaments(fs, spec.species, crosslinks=spec.crosslinks, explicit=cr, **d)
         else:
             net, rep = build_network(dataclasses.replace(spec, **d))
-        s = measure_shear(net, rep.to_dict(), method="linear")
+        try:
+            s = measure_shear(net, rep.to_dict(), method="linear")
+        except ConvergenceError as exc:  # a mesh too fine to solve (0.1 nm elements on 3 nm spans)
+            if name == "reference":
+                raise
+            out[name] = {"G": float("nan"), "n_dof": int(net.n_dof), "error": str(exc)[:120]}
+            continue
         out[name] = {"G": float(s.G), "n_dof": int(s.n_dof)}
     return out
 
@@ -96,14 +109,14 @@ def main() -> None:
         for label, doc in cases:
             t0 = time.perf_counter()
             r = run_case(doc)
-            ref, n0 = r["reference"]["G"], r["m2"]["n_dof"]
+            ref, n0 = r["reference"]["G"], r[BASE]["n_dof"]
             row = {"group": group, "case": label, "G_ref": ref, "wall_s": time.perf_counter() - t0,
-                   "rules": {k: {"error": v["G"] / ref - 1, "dof_vs_m2": v["n_dof"] / n0}
+                   "rules": {k: {"error": v["G"] / ref - 1, "dof_vs_m0": v["n_dof"] / n0}
                              for k, v in r.items() if k != "reference"}}
             rows.append(row)
             if not args.json:
                 print(f"{label}: G_ref = {ref:.6g}; " + "; ".join(
-                    f"{k} {100 * v['error']:+.2f} % ({v['dof_vs_m2']:.2f}×)" for k, v in row["rules"].items()),
+                    f"{k} {100 * v['error']:+.2f} % ({v['dof_vs_m0']:.2f}×)" for k, v in row["rules"].items()),
                     flush=True)
     if args.json:
         print(json.dumps(rows))

@@ -746,23 +746,34 @@ def _span_lengths_and_elements(net):
     return np.concatenate(d), np.concatenate(n)
 
 
+def _lb_rule(d, h, nmin, nmax, min_spacing=0.003):
+    """Elements of the ℓ_b rule written out: ≤ h each, at least nmin where none is shorter
+    than h/8 (nor than 1e-3 μm, nor than the pins' min_spacing), at most nmax."""
+    floor = max(h / 8, 1e-3, min_spacing)
+    return np.minimum(np.maximum(np.ceil(d / h), np.minimum(nmin, np.floor(d / floor))), nmax)
+
+
 @pytest.mark.parametrize("kw, elements", [
-    ({}, lambda d: np.minimum(np.ceil(d / LB), 12)),  # the default: elements ≤ ℓ_b, ≤ 12 per span
-    (dict(max_segment_lb=2.5, max_elements_lb=4), lambda d: np.minimum(np.ceil(d / (2.5 * LB)), 4)),
-    (dict(interior_nodes=2), lambda d: np.maximum(3, np.minimum(np.ceil(d / LB), 12))),
+    ({}, lambda d: _lb_rule(d, LB, 4, 12)),  # the default: elements ≤ ℓ_b, 4–12 per span, none < ℓ_b/8
+    (dict(min_elements_lb=1), lambda d: np.minimum(np.ceil(d / LB), 12)),  # the default before stop 37
+    (dict(max_segment_lb=2.5, max_elements_lb=4), lambda d: _lb_rule(d, 2.5 * LB, 4, 4)),
+    (dict(interior_nodes=2), lambda d: np.maximum(3, _lb_rule(d, LB, 4, 12))),
     (dict(max_segment=0.02, max_elements_lb=3),  # max_segment is not capped
-     lambda d: np.maximum(np.ceil(d / 0.02), np.minimum(np.ceil(d / LB), 3))),
+     lambda d: np.maximum(np.ceil(d / 0.02), _lb_rule(d, LB, 4, 3))),
 ])
 def test_bending_length_rule(kw, elements):
     spec = NetworkSpec(Box(8.0, 7.0), (mono(),), (Density(L_over_lc=12.0),), seed=6, **kw)
     net, _ = build_network(spec)
     d, n = _span_lengths_and_elements(net)
-    assert d.size > 100 and (d > 12 * LB).any() and (d < LB).any()  # both ends of the rule occur
+    # every branch of the rule occurs: spans above 12 ℓ_b, and below 4 × 3 nm (the pins' min_spacing,
+    # here above ℓ_b/8), where the minimum of 4 gives way to that floor
+    assert d.size > 100 and (d > 12 * LB).any() and (d < 0.012).sum() > 10
     np.testing.assert_array_equal(n, elements(d))
     assert net.meta["discretization"] == {"max_segment": kw.get("max_segment"),
                                           "interior_nodes": kw.get("interior_nodes", 0),
                                           "max_segment_lb": kw.get("max_segment_lb", 1.0),
-                                          "max_elements_lb": kw.get("max_elements_lb", 12)}
+                                          "max_elements_lb": kw.get("max_elements_lb", 12),
+                                          "min_elements_lb": kw.get("min_elements_lb", 4)}
     net.validate()
     # the size estimate is an upper bound of what was built
     assert spec.size_estimate()["nodes"] >= net.n_nodes
@@ -775,25 +786,29 @@ def test_bending_length_rule_uses_the_smallest_lb_present():
                        (Density(L_over_lc=6.0), Density(L_over_lc=6.0), Density(count=0)), seed=2)
     net, _ = build_network(spec)
     d, n = _span_lengths_and_elements(net)
-    np.testing.assert_array_equal(n, np.minimum(np.ceil(d / 0.006), 12))
+    np.testing.assert_array_equal(n, _lb_rule(d, 0.006, 4, 12))
 
 
 def test_bending_length_rule_element_floor():
-    # ℓ_b = 2e-4 μm: elements are not made shorter than 1e-3 μm (the max_segment range, limits.py)
+    # ℓ_b = 2e-4 μm: elements are not made shorter than 1e-3 μm (the max_segment range, limits.py),
+    # nor by the minimum of 4 per span
     sp = Species.from_bending_length("soft", 1.0, 2e-4, Monodisperse(2.0))
     net, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=12.0),), seed=4))
     d, n = _span_lengths_and_elements(net)
     assert (d < 0.012).any() and (d > 0.012).any()
-    np.testing.assert_array_equal(n, np.minimum(np.ceil(d / 1e-3), 12))
+    np.testing.assert_array_equal(n, np.minimum(np.maximum(np.ceil(d / 1e-3), np.minimum(4, np.floor(d / 1e-3))), 12))
 
 
 def test_default_discretisation_is_the_converged_one():
-    # docs/results_mesh.md: elements ≤ ℓ_b, ≤ 12 per span, no forced interior node
+    # docs/results_mesh.md: elements ≤ ℓ_b, 4–12 per span (none of the 4 shorter than ℓ_b/8), no
+    # forced interior node
     spec = NetworkSpec(Box.square(5.0), (mono(),), (Density(count=10),))
-    assert (spec.interior_nodes, spec.max_segment, spec.max_segment_lb, spec.max_elements_lb) == (0, None, 1.0, 12)
+    keys = ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb", "min_elements_lb")
+    assert tuple(getattr(spec, k) for k in keys) == (0, None, 1.0, 12, 4)
     sig = __import__("inspect").signature(network_from_filaments).parameters
-    assert [sig[k].default for k in ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb")] \
-        == [0, None, 1.0, 12]
+    assert [sig[k].default for k in keys] == [0, None, 1.0, 12, 4]
+    sig = __import__("inspect").signature(__import__("semiflex.generate.rods3d", fromlist=["x"]).build_rod_network).parameters
+    assert sig["min_elements_lb"].default == 4
 
 
 @pytest.mark.parametrize("kw, match", [

@@ -421,6 +421,7 @@ def test_network_format_by_content_and_unknown_formats(net_json, tmp_path, capsy
         f["points"] = [[x * 1e-4, y * 1e-4] for x, y in f["points"]]
     for e in doc["crosslinks"]["explicit"]:
         e["s_a"], e["s_b"] = e["s_a"] * 1e-4, e["s_b"] * 1e-4
+    doc["crosslinks"]["min_spacing"] *= 1e-4  # (an export of pins records it: the mesh's floor)
     doc["species"][0]["kappa"] *= 1e-8
     small = tmp_path / "small.json"
     small.write_text(json.dumps(doc))

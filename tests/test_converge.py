@@ -95,10 +95,19 @@ def test_refine_doubles_the_elements_of_every_span():
     d0, n0 = _spans(net0)
     d1, n1 = _spans(net1)
     np.testing.assert_array_equal(d0, d1)
-    assert np.all((n1 == 2 * n0) | (n1 == 2 * n0 - 1)) and np.any(n1 == 2 * n0)
+    # (ceil rounds up by one element at most; spans below 8 × the pins' 3 nm min_spacing are not
+    # doubled, since the minimum per span never makes an element shorter than that spacing)
+    dn = n1 - 2 * n0
+    long = d0 >= 8 * spec.crosslinks.min_spacing
+    assert long.mean() > 0.8 and dn[long].min() >= -1 and dn[long].max() <= 0 and np.mean(dn[long] == 0) > 0.8
+    assert (n1 >= n0).all()
     # an explicit max_segment and interior_nodes are refined too
-    r = refine({"interior_nodes": 2, "max_segment": 0.1, "max_segment_lb": 0.0, "max_elements_lb": 12})
-    assert r == {"interior_nodes": 5, "max_segment": 0.05, "max_segment_lb": 0.0, "max_elements_lb": 12}
+    r = refine({"interior_nodes": 2, "max_segment": 0.1, "max_segment_lb": 0.0, "max_elements_lb": 12,
+                "min_elements_lb": 4})
+    assert r == {"interior_nodes": 5, "max_segment": 0.05, "max_segment_lb": 0.0, "max_elements_lb": 12,
+                 "min_elements_lb": 4}
+    assert refine({"interior_nodes": 0, "max_segment": None, "max_segment_lb": 1.0, "max_elements_lb": 12,
+                   "min_elements_lb": 4})["min_elements_lb"] == 8
     assert refine({"interior_nodes": 0, "max_segment": 0.4, "max_segment_lb": 1.0, "max_elements_lb": 12},
                   "spring") == {"interior_nodes": 0, "max_segment": 0.2, "max_segment_lb": 1.0,
                                 "max_elements_lb": 12}
@@ -243,3 +252,29 @@ def test_cli_warns_in_one_line_when_filaments_exceed_the_box(tmp_path, capsys):
     p.write_text(CONFIG)
     assert main(["generate", str(p), "--json"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_default_mesh_is_converged_for_stiff_filaments():
+    """Stiff filaments (ℓ_b = 0.2 μm on L = 2 μm, L/λ = 10): their crosslink spans are shorter
+    than ℓ_b, and without the minimum of 4 elements per span the default was 1.1 % below the
+    converged G (docs/results_mesh.md, "Stiff filaments"). Same placement and crossings at every
+    mesh; the reference has elements ≤ ℓ_b/8 and ≥ 8 per span."""
+    import warnings
+
+    from semiflex.generate import find_crossings, network_from_filaments
+    from semiflex.generate.filaments import place_random
+
+    sp = Species.from_bending_length("stiff", 1.0, 0.2, Monodisperse(2.0))
+    spec = NetworkSpec(Box.square(8.0), (sp,), (Density(L_over_lambda=10.0),), seed=1)
+    fs = place_random(spec.box, spec.species, spec.counts(), np.random.default_rng(spec.seed))
+    cr = find_crossings(fs)
+
+    def G(**disc):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # filaments longer than a quarter box
+            net, rep = network_from_filaments(fs, spec.species, explicit=cr, **disc)
+        return measure_shear(net, rep.to_dict(), method="linear").G
+
+    ref = G(max_segment_lb=0.125, max_elements_lb=96, min_elements_lb=8)
+    assert abs(G() / ref - 1) < 0.007
+    assert G(min_elements_lb=1) / ref - 1 < -0.01  # the rule before stop 37

@@ -25,7 +25,7 @@ ACTIN = Species.from_bending_length("actin", 1.0, 0.012, TruncatedExponential(2.
 MT = Species.from_bending_length("mt", 5.0, 0.05, Monodisperse(3.0))
 SETTINGS = {"pin": dict(max_segment=None, interior_nodes=0),
             "spring": dict(max_segment=0.1, interior_nodes=1)}
-LB_DEFAULTS = {"max_segment_lb": 1.0, "max_elements_lb": 12}  # NetworkSpec's ℓ_b rule
+LB_DEFAULTS = {"max_segment_lb": 1.0, "max_elements_lb": 12, "min_elements_lb": 4}  # NetworkSpec's ℓ_b rule
 
 # Several fixtures here have filaments longer than the box side on purpose (self-crossing
 # through the periodic images, e.g. grid_doc's H0 and V1); the ModelWarning this raises is
@@ -241,9 +241,13 @@ def _spans(net):
 
 
 @pytest.mark.parametrize("disc, expect", [
-    (None, lambda d: np.minimum(np.ceil(d / 0.01), 12)),  # absent: elements ≤ ℓ_b, ≤ 12 per span
+    # absent: elements ≤ ℓ_b, 4–12 per span, none of the minimum shorter than ℓ_b/8
+    (None, lambda d: np.minimum(np.maximum(np.ceil(d / 0.01), np.minimum(4, np.floor(d / 0.00125))), 12)),
     ({"interior_nodes": 1, "max_segment_lb": 0}, lambda d: np.full(d.shape, 2.0)),  # rule off
+    # a record with max_elements_lb but no min_elements_lb was exported before that key: minimum 1
     ({"max_segment_lb": 20.0, "max_elements_lb": 3}, lambda d: np.minimum(np.ceil(d / 0.2), 3)),
+    ({"max_segment_lb": 20.0, "max_elements_lb": 3, "min_elements_lb": 2},
+     lambda d: np.minimum(np.maximum(np.ceil(d / 0.2), np.minimum(2, np.floor(d / 0.025))), 3)),
     ({"max_segment_lb": 20.0, "max_elements_lb": 3, "interior_nodes": 4}, lambda d: np.full(d.shape, 5.0)),
 ])
 def test_bending_length_rule_in_json(disc, expect):
@@ -256,7 +260,8 @@ def test_bending_length_rule_in_json(disc, expect):
     assert d.size > 5 and np.array_equal(n, expect(d))
     exported = sio.network_to_json(net)["discretization"]  # recorded in meta, exported as given
     assert exported == {"max_segment": None, "interior_nodes": imp.interior_nodes,
-                        "max_segment_lb": imp.max_segment_lb, "max_elements_lb": imp.max_elements_lb}
+                        "max_segment_lb": imp.max_segment_lb, "max_elements_lb": imp.max_elements_lb,
+                        "min_elements_lb": imp.min_elements_lb}
     assert {k: exported[k] for k in (disc or {})} == (disc or {})
 
 
@@ -266,6 +271,9 @@ def test_bending_length_rule_in_json(disc, expect):
     ({"max_elements_lb": 0}, "discretization.max_elements_lb: input should be greater than or equal to 1"),
     ({"max_elements_lb": 1.5}, "discretization.max_elements_lb: input should be a valid integer"),
     ({"max_elements_lb": 101}, r"discretization.max_elements_lb must be an integer in \[1, 100\]"),
+    ({"min_elements_lb": 0}, "discretization.min_elements_lb: input should be greater than or equal to 1"),
+    ({"min_elements_lb": 2.5}, "discretization.min_elements_lb: input should be a valid integer"),
+    ({"min_elements_lb": 101}, r"discretization.min_elements_lb must be an integer in \[1, 100\]"),
 ])
 def test_bending_length_rule_fields_refused(disc, msg):
     doc = grid_doc()

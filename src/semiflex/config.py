@@ -19,6 +19,7 @@ Example (all lengths μm, forces pN)::
     [discretization]            # all optional; defaults: docs/results_mesh.md
     max_segment_lb = 1.0        # elements ≤ 1.0 × ℓ_b (smallest species ℓ_b); 0 = off
     max_elements_lb = 12        # … but that rule gives a crosslink span at most 12 elements
+    min_elements_lb = 4         # … and at least 4 (none shorter than ℓ_b/8 or min_spacing)
     interior_nodes = 0          # at least this many interior nodes per span
     max_segment = 0.1           # μm, elements ≤ this (required for springs)
 

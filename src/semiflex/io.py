@@ -9,7 +9,7 @@ JSON (format ``"semiflex-filaments"``, version 1; full description in docs/forma
      "crosslinks": {"mode": "pin", "min_spacing": 0.0, "forbidden": [],
                     "explicit": [{"a": 0, "s_a": 0.3, "b": 3, "s_b": 0.3, "shift": [0, 0]}]},
      "discretization": {"max_segment": null, "interior_nodes": 0, "max_segment_lb": 1.0,
-                        "max_elements_lb": 12}}
+                        "max_elements_lb": 12, "min_elements_lb": 4}}
 
 Points are in μm, unwrapped: the first point of a filament lies in the box
 [0, Lx) × [0, Ly), later points may leave it (filaments are periodic). Without
@@ -46,6 +46,7 @@ from typing_extensions import TypedDict  # pydantic needs typing_extensions' Typ
 
 from semiflex.box import Box
 from semiflex.generate import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
+                               DEFAULT_MIN_ELEMENTS_LB,
                             CrosslinkSpec, check_discretization, network_from_filaments)
 from semiflex.generate.crossings import MAX_CROSSINGS, Crossings, crossing_estimate
 from semiflex.filaments import FilamentSet
@@ -92,8 +93,10 @@ class ImportedNetwork:
     box : periodic box; species : tuple of Species (``filaments.species`` indexes it);
     filaments : the polylines; crosslinks : rule/mode/stiffness; explicit : the explicit
     crosslink list (filament indices into ``filaments``) or None for the crossing search;
-    max_segment, interior_nodes, max_segment_lb, max_elements_lb : discretisation settings
-    (those of :class:`semiflex.generate.NetworkSpec`, same defaults).
+    max_segment, interior_nodes, max_segment_lb, max_elements_lb, min_elements_lb : discretisation
+    settings (those of :class:`semiflex.generate.NetworkSpec`, same defaults; a file's
+    "discretization" that records max_elements_lb but not min_elements_lb was written before
+    that key and means 1).
     """
 
     box: Box
@@ -105,6 +108,7 @@ class ImportedNetwork:
     interior_nodes: int
     max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB
     max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
+    min_elements_lb: int = DEFAULT_MIN_ELEMENTS_LB
 
     def build(self):
         """(Network, BuildReport) via :func:`semiflex.generate.network_from_filaments`.
@@ -115,12 +119,14 @@ class ImportedNetwork:
         net, report = network_from_filaments(
             self.filaments, self.species, crosslinks=self.crosslinks, explicit=self.explicit,
             max_segment=self.max_segment, interior_nodes=self.interior_nodes,
-            max_segment_lb=self.max_segment_lb, max_elements_lb=self.max_elements_lb)
+            max_segment_lb=self.max_segment_lb, max_elements_lb=self.max_elements_lb,
+            min_elements_lb=self.min_elements_lb)
         meta = dict(net.meta)
         meta.setdefault("discretization", {"max_segment": self.max_segment,
                                            "interior_nodes": int(self.interior_nodes),
                                            "max_segment_lb": float(self.max_segment_lb),
-                                           "max_elements_lb": int(self.max_elements_lb)})
+                                           "max_elements_lb": int(self.max_elements_lb),
+                                           "min_elements_lb": int(self.min_elements_lb)})
         return dataclasses.replace(net, meta=meta), report
 
 
@@ -397,11 +403,14 @@ def _parse_explicit(ctx: _Ctx, links: list[ExplicitCrosslink], fs: FilamentSet) 
 
 
 def _parse_discretization(ctx: _Ctx, t: DiscretizationTable | None):
-    """(max_segment, interior_nodes, max_segment_lb, max_elements_lb); absent keys → the
-    defaults of semiflex.generate.NetworkSpec; the ranges of a TOML's [discretization]."""
+    """(max_segment, interior_nodes, max_segment_lb, max_elements_lb, min_elements_lb); absent
+    keys → the defaults of semiflex.generate.NetworkSpec, except min_elements_lb where the file
+    records max_elements_lb (an export from before that key: 1, the mesh it was built with); the
+    ranges of a TOML's [discretization]."""
     d = t.model_dump(exclude_none=True) if t is not None else {}
+    nmin = d.get("min_elements_lb", 1 if "max_elements_lb" in d else DEFAULT_MIN_ELEMENTS_LB)
     out = (d.get("max_segment"), d.get("interior_nodes", DEFAULT_INTERIOR_NODES),
-           d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB))
+           d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB), nmin)
     try:
         check_discretization(*out)
     except InputError as exc:  # its messages name discretization.<field>
@@ -427,7 +436,7 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
     fs = _parse_filaments(ctx, t.filaments, box, names)
     species = _make_species(ctx, raw, fs)
     spec, explicit = _parse_crosslinks(ctx, t.crosslinks, names, fs)
-    ms, ni, lb, nlb = _parse_discretization(ctx, t.discretization)
+    ms, ni, lb, nlb, nmin = _parse_discretization(ctx, t.discretization)
     if box.dim == 3 and explicit is None:
         ctx.fail("crosslinks.explicit", "required for 3D filaments: polylines in space do not cross, so "
                                         "there is no crossing search; list the crosslinks (coinciding points)")
@@ -448,7 +457,7 @@ def _parse_document(doc, src: str | None) -> ImportedNetwork:
                                                "(uniform segments, Sec. 6.2.1)")
     return ImportedNetwork(box=box, species=species, filaments=fs, crosslinks=spec,
                            explicit=explicit, max_segment=ms, interior_nodes=ni, max_segment_lb=lb,
-                           max_elements_lb=nlb)
+                           max_elements_lb=nlb, min_elements_lb=nmin)
 
 
 def read_filaments_json(source) -> ImportedNetwork:
@@ -477,9 +486,11 @@ def build_from_json(source):
 
 
 # ============================================================================ JSON writing
-def _export_discretization(net: Network, max_segment, interior_nodes, max_segment_lb, max_elements_lb):
+def _export_discretization(net: Network, max_segment, interior_nodes, max_segment_lb, max_elements_lb,
+                           min_elements_lb):
     """The mesh settings used to build ``net``: the arguments, else net.meta["discretization"]
-    (a record without the ℓ_b keys predates that rule: off), else the defaults; in the ranges
+    (a record without the ℓ_b keys predates that rule: off; without min_elements_lb, its
+    minimum: 1), else the defaults; in the ranges
     of :func:`semiflex.generate.check_discretization` (net.meta may come from a file)."""
     meta = net.meta if isinstance(net.meta, dict) else {}
     disc = meta.get("discretization") if isinstance(meta.get("discretization"), dict) else None
@@ -493,12 +504,14 @@ def _export_discretization(net: Network, max_segment, interior_nodes, max_segmen
     if max_elements_lb is _UNSET:
         max_elements_lb = DEFAULT_MAX_ELEMENTS_LB if disc is None else disc.get("max_elements_lb",
                                                                                DEFAULT_MAX_ELEMENTS_LB)
+    if min_elements_lb is _UNSET:
+        min_elements_lb = DEFAULT_MIN_ELEMENTS_LB if disc is None else disc.get("min_elements_lb", 1)
     try:
-        check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb)
+        check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb, min_elements_lb)
     except InputError as exc:
         raise InputError(f"network_to_json: invalid discretisation settings: {exc}") from None
     return ((None if max_segment is None else float(max_segment)), int(interior_nodes), float(max_segment_lb),
-            int(max_elements_lb))
+            int(max_elements_lb), int(min_elements_lb))
 
 
 def _species_export(sp: Species, lengths: np.ndarray) -> dict:
@@ -512,7 +525,8 @@ def _species_export(sp: Species, lengths: np.ndarray) -> dict:
 
 def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
                     max_segment=_UNSET, interior_nodes=_UNSET, all_filaments: bool = False,
-                    verify: bool = True, max_segment_lb=_UNSET, max_elements_lb=_UNSET) -> dict:
+                    verify: bool = True, max_segment_lb=_UNSET, max_elements_lb=_UNSET,
+                    min_elements_lb=_UNSET) -> dict:
     """Export a built network as a ``semiflex-filaments`` dict (and file, if ``path``).
 
     The export holds the source polylines of the network's load-bearing filaments (in
@@ -525,8 +539,9 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     ``max_segment`` / ``interior_nodes`` : the discretisation used to build ``net``; taken
     from ``net.meta["discretization"]`` (or ``net.meta["max_segment"]``/
     ``["interior_nodes"]``) when not given, else None / 1. ``max_segment_lb`` /
-    ``max_elements_lb`` (the ℓ_b rule): given, else from ``net.meta["discretization"]`` (a
-    record without them predates the rule: 0, i.e. off), else the defaults. ``verify`` rebuilds the export
+    ``max_elements_lb`` / ``min_elements_lb`` (the ℓ_b rule): given, else from
+    ``net.meta["discretization"]`` (a record without them predates the rule: 0, i.e. off; one
+    without min_elements_lb predates the minimum: 1), else the defaults. ``verify`` rebuilds the export
     and raises InputError if it does not reproduce the network's node structure (e.g.
     wrong discretisation settings). Species with a non-serialisable length distribution
     are exported with ``{"kind": "mono", "L": <mean length of their filaments>}``.
@@ -537,7 +552,8 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     if net.crosslink_mode == "spring" and np.any(net.xl_r0 != 0.0):
         raise InputError("network_to_json: springs of non-zero rest length (3D rods crosslinked across their "
                          "gap) cannot be exported: the format's crosslinks join coinciding points")
-    ms, ni, lb, nlb = _export_discretization(net, max_segment, interior_nodes, max_segment_lb, max_elements_lb)
+    ms, ni, lb, nlb, nmin = _export_discretization(net, max_segment, interior_nodes, max_segment_lb,
+                                                   max_elements_lb, min_elements_lb)
     if net.crosslink_mode == "spring" and ms is None:
         raise InputError("network_to_json: a spring network needs max_segment (pass the value "
                          "used to build it)")
@@ -563,6 +579,10 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
                 for (a, b), (s_a, s_b), sh in zip(xf.tolist(), net.xl_arc.tolist(),
                                                   net.xl_shift.tolist())]
     xl: dict = {"mode": net.crosslink_mode}
+    rec = net.meta.get("crosslinks") if isinstance(net.meta, dict) else None
+    if net.crosslink_mode == "pin" and isinstance(rec, dict) and "min_spacing" in rec:
+        # the explicit list already keeps it; the mesh's minimum per span depends on it (its floor)
+        xl["min_spacing"] = float(rec["min_spacing"])
     if net.crosslink_mode == "spring":
         k = np.unique(net.xl_k)
         if k.size != 1:
@@ -573,7 +593,7 @@ def network_to_json(net: Network, path: str | os.PathLike | None = None, *,
     doc = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "box": net.box.to_dict(),
            "species": species, "filaments": filaments, "crosslinks": xl,
            "discretization": {"max_segment": ms, "interior_nodes": ni, "max_segment_lb": lb,
-                              "max_elements_lb": nlb}}
+                              "max_elements_lb": nlb, "min_elements_lb": nmin}}
     if verify:
         _verify_export(net, doc)
     if path is not None:
@@ -595,7 +615,7 @@ def _verify_export(net: Network, doc: dict) -> None:
         raise InputError(
             "network_to_json: the exported description does not rebuild this network "
             f"({net2.n_nodes} vs {net.n_nodes} nodes): pass the max_segment=, interior_nodes=, "
-            "max_segment_lb= and max_elements_lb= used to build it (or record them in "
+            "max_segment_lb=, max_elements_lb= and min_elements_lb= used to build it (or record them in "
             "net.meta['discretization'])")
 
 

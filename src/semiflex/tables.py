@@ -95,3 +95,5 @@ class DiscretizationTable(Table):
     max_segment_lb: Optional[Ranged] = Field(None, description="elements ≤ this × ℓ_b of the stiffest species; 0 = off")
     max_elements_lb: Optional[Annotated[int, Field(ge=1)]] = Field(
         None, description="… but the ℓ_b rule gives a crosslink span at most this many elements")
+    min_elements_lb: Optional[Annotated[int, Field(ge=1)]] = Field(
+        None, description="… and at least this many, none shorter than ℓ_b/8 or min_spacing (stiff filaments)")

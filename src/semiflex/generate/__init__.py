@@ -168,6 +168,7 @@ class CrosslinkSpec:
 DEFAULT_INTERIOR_NODES = 0
 DEFAULT_MAX_SEGMENT_LB = 1.0
 DEFAULT_MAX_ELEMENTS_LB = 12
+DEFAULT_MIN_ELEMENTS_LB = 4  # stiff filaments: docs/results_mesh.md, "Stiff filaments"
 MAX_ELEMENTS_LB = 100  # as the interior_nodes limit
 
 
@@ -184,8 +185,9 @@ def bending_length_segment(species, max_segment_lb: float, present=None) -> floa
     return max(float(max_segment_lb) * min(float(s.l_b) for s in sel), limits.LIMITS["max_segment"].lo)
 
 
-def check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb) -> None:
-    """The ranges of the four mesh settings (a TOML's [discretization], a filament JSON's
+def check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb,
+                         min_elements_lb) -> None:
+    """The ranges of the five mesh settings (a TOML's [discretization], a filament JSON's
     "discretization"): max_segment None or in the range ``limits.LIMITS["max_segment"]``,
     interior_nodes in ``limits.LIMITS["interior_nodes"]``, and the ℓ_b rule."""
     if max_segment is not None:
@@ -197,10 +199,10 @@ def check_discretization(max_segment, interior_nodes, max_segment_lb, max_elemen
         raise InputError(f"discretization.interior_nodes must be an integer in "
                          f"{limits.LIMITS['interior_nodes'].interval()}, got {interior_nodes!r}")
     limits.check("interior_nodes", interior_nodes, "discretization.interior_nodes")
-    _check_lb_rule(max_segment_lb, max_elements_lb)
+    _check_lb_rule(max_segment_lb, max_elements_lb, min_elements_lb)
 
 
-def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
+def _check_lb_rule(max_segment_lb, max_elements_lb, min_elements_lb) -> None:
     if (isinstance(max_segment_lb, bool) or not isinstance(max_segment_lb, (int, float, np.number))
             or not np.isfinite(max_segment_lb) or not 0 <= max_segment_lb <= 1e3):
         raise InputError(f"discretization.max_segment_lb must be a number in [0, 1000] (element length "
@@ -209,6 +211,10 @@ def _check_lb_rule(max_segment_lb, max_elements_lb) -> None:
             or not 1 <= max_elements_lb <= MAX_ELEMENTS_LB):
         raise InputError(f"discretization.max_elements_lb must be an integer in [1, {MAX_ELEMENTS_LB}] "
                          f"(elements per crosslink span from the ℓ_b rule), got {max_elements_lb!r}")
+    if (isinstance(min_elements_lb, bool) or not isinstance(min_elements_lb, (int, np.integer))
+            or not 1 <= min_elements_lb <= MAX_ELEMENTS_LB):
+        raise InputError(f"discretization.min_elements_lb must be an integer in [1, {MAX_ELEMENTS_LB}] "
+                         f"(least elements per crosslink span from the ℓ_b rule), got {min_elements_lb!r}")
 
 
 MAX_FILAMENTS = 10_000_000
@@ -254,11 +260,14 @@ class NetworkSpec:
     """Everything needed to generate a random network (validated, immutable).
 
     Discretisation of pinned networks: a crosslink span of length d (μm) gets
-    max(interior_nodes, ceil(d / max_segment) − 1, min(ceil(d / h_b), max_elements_lb) − 1)
-    interior nodes, h_b = max(max_segment_lb·ℓ_b, 1e-3 μm) with ℓ_b the smallest bending length
-    of the species (:func:`bending_length_segment`).
-    Defaults (0, None, 1.0, 12): elements ≤ ℓ_b, at most 12 per span from that rule, chosen
-    by the convergence study docs/results_mesh.md (G within 1 % of the converged mesh).
+    max(interior_nodes, ceil(d / max_segment) − 1, n_lb − 1) interior nodes, where the ℓ_b rule
+    gives n_lb = min(max(ceil(d / h_b), min(min_elements_lb, ⌊d / f⌋)), max_elements_lb)
+    elements: elements ≤ h_b, at least min_elements_lb where they are no shorter than h_b/8
+    (``discretize.MIN_ELEMENT_LB``), 1e-3 μm and the pins' min_spacing (f, the largest of the
+    three), at most max_elements_lb; h_b = max(max_segment_lb·ℓ_b,
+    1e-3 μm) with ℓ_b the smallest bending length of the species (:func:`bending_length_segment`).
+    Defaults (0, None, 1.0, 12, 4), chosen by the convergence study docs/results_mesh.md: G within
+    1 % of the converged mesh (0.74 % the worst case measured, stiff filaments included).
     ``max_segment_lb = 0`` turns the ℓ_b rule off (with ``interior_nodes = 1`` that is the
     earlier default mesh, 7–18 % low in G at L/λ = 2.5–5). Spring networks use max_segment only.
     """
@@ -272,6 +281,7 @@ class NetworkSpec:
     seed: int = 0
     max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB
     max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB
+    min_elements_lb: int = DEFAULT_MIN_ELEMENTS_LB
     rods: RodContacts | None = None  # 3D boxes only: placement order and the contact rule
 
     def __post_init__(self) -> None:
@@ -301,7 +311,8 @@ class NetworkSpec:
                                      f"(⟨P2⟩ about [rods] director); the species orientation must be isotropic")
         elif self.rods is not None:
             raise InputError("[rods] (capture distance, 3D order) is for 3D boxes; this box is planar")
-        check_discretization(self.max_segment, self.interior_nodes, self.max_segment_lb, self.max_elements_lb)
+        check_discretization(self.max_segment, self.interior_nodes, self.max_segment_lb, self.max_elements_lb,
+                             self.min_elements_lb)
         if self.crosslinks.mode == "spring" and self.max_segment is None:
             raise InputError("spring crosslinks need discretization.max_segment (uniform segments, Sec. 6.2.1)")
 
@@ -313,8 +324,8 @@ class NetworkSpec:
         ≈ (ΣL)²/(πA) (isotropic straight filaments, measured within 2 %; fewer if nematic) and an
         upper estimate of the nodes, 2 crossings (1 + interior_nodes) + 2 filaments, or
         ΣL/max_segment + 2 filaments if larger (measured 1.5–2× the nodes actually built), or
-        2 crossings + min(ΣL/h_b, 2 crossings (max_elements_lb − 1)) + 2
-        filaments for the ℓ_b rule if larger."""
+        2 crossings + min(max(ΣL/h_b, 2 crossings (min_elements_lb − 1)), 2 crossings
+        (max_elements_lb − 1)) + 2 filaments for the ℓ_b rule if larger."""
         counts = self.counts() if counts is None else counts
         total_length = float(sum(n * s.lengths.mean() for n, s in zip(counts, self.species)))
         if self.box.dim == 3:  # contacts of rods of the mean length, (3D.4), half per rod
@@ -333,7 +344,8 @@ class NetworkSpec:
                                       [i for i, c in enumerate(counts) if c > 0])
         if h_lb is not None and self.crosslinks.mode == "pin":
             nodes = max(nodes, 2.0 * crossings + 2.0 * sum(counts)
-                        + min(total_length / h_lb, 2.0 * crossings * (int(self.max_elements_lb) - 1)))
+                        + min(max(total_length / h_lb, 2.0 * crossings * (int(self.min_elements_lb) - 1)),
+                              2.0 * crossings * (int(self.max_elements_lb) - 1)))
         return {"filaments": int(sum(counts)), "total_length": total_length, "crossings": crossings,
                 "nodes": nodes}
 
@@ -415,14 +427,16 @@ def _check_min_spacing_drop(dropped: int, total: int, min_spacing: float, l_c: f
 def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
               max_segment, interior_nodes, meta, max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB,
               max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB,
-              progress: ProgressCallback | None = None) -> tuple[Network, BuildReport]:
+              progress: ProgressCallback | None = None,
+              min_elements_lb: int = DEFAULT_MIN_ELEMENTS_LB) -> tuple[Network, BuildReport]:
     report_progress(progress, "build", 2, BUILD_STEPS, step="pruning", n_crossings=int(crossings.n))
-    check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb)
+    check_discretization(max_segment, interior_nodes, max_segment_lb, max_elements_lb, min_elements_lb)
     _warn_long_filaments(fs)
     n = fs.n_filaments
     meta = dict(meta)
     meta["discretization"] = {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
-                              "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)}
+                              "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb),
+                              "min_elements_lb": int(min_elements_lb)}
     meta["crosslinks"] = {"mode": xl.mode, "k": float(xl.k), "min_spacing": float(xl.min_spacing),
                           "forbidden": [list(p) for p in xl.forbidden]}
     removed: dict = {}
@@ -460,7 +474,8 @@ def _pipeline(fs: FilamentSet, species, crossings: Crossings, xl: CrosslinkSpec,
                      interior_nodes=interior_nodes, k=xl.k, meta=meta,
                      lb_segment=(bending_length_segment(species, max_segment_lb, np.unique(fs.species[span]))
                                  if xl.mode == "pin" else None),
-                     lb_max_elements=int(max_elements_lb))
+                     lb_max_elements=int(max_elements_lb), lb_min_elements=int(min_elements_lb),
+                     lb_min_length=float(xl.min_spacing) if xl.mode == "pin" else 0.0)
     lengths = fs.lengths
     dangling = float(lengths[span].sum() - net.filament_lengths.sum())
     counts = {s.name: int(np.sum(net.filament_species == i)) for i, s in enumerate(species)}
@@ -505,7 +520,7 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
                                      crosslinks=spec.crosslinks, S=spec.rods.S, director=spec.rods.director,
                                      max_segment=spec.max_segment, interior_nodes=int(spec.interior_nodes),
                                      max_segment_lb=spec.max_segment_lb, max_elements_lb=spec.max_elements_lb,
-                                     meta={"seed": int(spec.seed), "counts_placed": counts})
+                                     min_elements_lb=spec.min_elements_lb, meta={"seed": int(spec.seed), "counts_placed": counts})
         report_progress(progress, "build", BUILD_STEPS, BUILD_STEPS, step="done", n_dof=int(net.n_dof))
         return net, rep
     fs = place_random(spec.box, spec.species, counts, rng)
@@ -515,7 +530,7 @@ def build_network(spec: NetworkSpec, rng: np.random.Generator | None = None, *,
     meta = {"seed": int(spec.seed), "counts_placed": counts, "lambda_z": float(spec.densities[0].z)}
     return _pipeline(fs, spec.species, crossings, spec.crosslinks, spec.max_segment,
                      int(spec.interior_nodes), meta, spec.max_segment_lb, spec.max_elements_lb,
-                     progress=progress)
+                     progress=progress, min_elements_lb=spec.min_elements_lb)
 
 
 def build_from_spec(spec, *, progress: ProgressCallback | None = None) -> tuple[Network, dict]:
@@ -536,7 +551,8 @@ def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpe
                            explicit: Crossings | None = None, max_segment: float | None = None,
                            interior_nodes: int = DEFAULT_INTERIOR_NODES,
                            max_segment_lb: float = DEFAULT_MAX_SEGMENT_LB,
-                           max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB) -> tuple[Network, BuildReport]:
+                           max_elements_lb: int = DEFAULT_MAX_ELEMENTS_LB,
+                           min_elements_lb: int = DEFAULT_MIN_ELEMENTS_LB) -> tuple[Network, BuildReport]:
     """Build a network from given filaments; crosslinks from the crossing search, or the
     explicit list ``explicit`` (filament a at arc s_a joined to b at s_b, image shift).
     The discretisation settings are those of :class:`NetworkSpec` (same defaults)."""
@@ -546,4 +562,4 @@ def network_from_filaments(fs: FilamentSet, species, *, crosslinks: CrosslinkSpe
         raise InputError("spring network needs max_segment (uniform segments, Sec. 6.2.1)")
     crossings = find_crossings(fs) if explicit is None else explicit
     return _pipeline(fs, tuple(species), crossings, crosslinks, max_segment, int(interior_nodes),
-                     {"source": "user"}, max_segment_lb, max_elements_lb)
+                     {"source": "user"}, max_segment_lb, max_elements_lb, min_elements_lb=min_elements_lb)

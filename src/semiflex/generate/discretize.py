@@ -8,9 +8,11 @@ code's network as a vertex gives exactly that discrete model, not a second node 
 a zero-length segment). Dangling ends beyond the outermost crosslinks are not discretised.
 
 Pins: every span between consecutive fixed nodes (crosslinks and vertices) of length d gets
-max(ceil(d / max_segment) − 1, interior_nodes, min(ceil(d / lb_segment), lb_max_elements) − 1)
-evenly spaced interior nodes so it can bend (``lb_segment`` = ℓ_b by default: see
-``semiflex.generate.NetworkSpec`` and docs/results_mesh.md).
+max(ceil(d / max_segment) − 1, interior_nodes, n_lb − 1) evenly spaced interior nodes so it
+can bend, with n_lb = min(max(ceil(d / lb_segment), min(lb_min_elements, ⌊d / (MIN_ELEMENT_LB ·
+lb_segment)⌋)), lb_max_elements) the elements of the bending-length rule (the floor
+MIN_ELEMENT_LB · lb_segment at least 1e-3 μm and the pins' min_spacing) (``lb_segment`` = ℓ_b by
+default: see ``semiflex.generate.NetworkSpec`` and docs/results_mesh.md).
 
 Springs: every span between consecutive fixed nodes (the chain ends and its vertices) of
 length d is cut into ceil(d / max_segment) equal segments — for a straight filament one
@@ -29,20 +31,38 @@ import numpy as np
 from semiflex.generate.crossings import Crossings
 from semiflex.filaments import FilamentSet
 from semiflex.generate.prune import connected_components, entries
+from semiflex import limits
 from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 
 
+#: the bending-length rule's minimum per span never makes an element shorter than this × lb_segment
+#: (nor than 1e-3 μm, the lower end of the max_segment range, semiflex.limits, nor than the pins'
+#: min_spacing: with ℓ_b/8 alone, 1.5 nm elements at ℓ_b = 12 nm put Newton's residual floor at
+#: 6–9e-12 and five tests that converge below 1e-11 failed, stop 37)
+#: (four per span on the 3 nm spans that the pin spacing leaves, 0.75 nm elements at ℓ_b = 12 nm,
+#: put Newton's round-off floor at 4.5e-12 of the force scale, stop 36)
+MIN_ELEMENT_LB = 0.125
+
+
 def _interior_counts(d: np.ndarray, max_segment: float | None, interior_nodes: int,
-                     lb_segment: float | None = None, lb_max_elements: int = 12) -> np.ndarray:
+                     lb_segment: float | None = None, lb_max_elements: int = 12,
+                     lb_min_elements: int = 1, lb_min_length: float = 0.0) -> np.ndarray:
     """Interior nodes of spans of lengths ``d`` (μm): at least ``interior_nodes``, enough for
-    elements ≤ ``max_segment`` μm, and enough for elements ≤ ``lb_segment`` μm (the bending
-    length rule) but from that rule at most ``lb_max_elements`` elements per span."""
+    elements ≤ ``max_segment`` μm, and from the bending length rule enough for elements ≤
+    ``lb_segment`` μm and at least ``lb_min_elements`` elements where they are no shorter than
+    ``MIN_ELEMENT_LB × lb_segment``, 1e-3 μm and ``lb_min_length`` μm (the pins' min_spacing:
+    the minimum never makes an element shorter than the shortest span the pins leave), but from
+    that rule at most ``lb_max_elements`` per span."""
     n = np.full(d.shape, int(interior_nodes), dtype=np.int64)
     if max_segment is not None:
         n = np.maximum(n, np.ceil(d / max_segment).astype(np.int64) - 1)
     if lb_segment is not None:
-        n = np.maximum(n, np.minimum(np.ceil(d / lb_segment), int(lb_max_elements)).astype(np.int64) - 1)
+        k = np.ceil(d / lb_segment)
+        if int(lb_min_elements) > 1:
+            floor = max(MIN_ELEMENT_LB * lb_segment, limits.LIMITS["max_segment"].lo, float(lb_min_length))
+            k = np.maximum(k, np.minimum(int(lb_min_elements), np.floor(d / floor)))
+        n = np.maximum(n, np.minimum(k, int(lb_max_elements)).astype(np.int64) - 1)
     return np.maximum(n, 0)
 
 
@@ -113,11 +133,13 @@ def _check_node_count(n: float) -> None:
 def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mode: str = "pin",
                max_segment: float | None = None, interior_nodes: int = 1, k: float = 0.0,
                meta: dict | None = None, lb_segment: float | None = None,
-               lb_max_elements: int = 12, xl_r0: np.ndarray | None = None) -> Network:
+               lb_max_elements: int = 12, xl_r0: np.ndarray | None = None,
+               lb_min_elements: int = 1, lb_min_length: float = 0.0) -> Network:
     """Build the Network of the filaments in ``alive`` joined by the crossings ``c``.
 
-    ``lb_segment`` (μm, pins only): spans also get elements ≤ lb_segment, but from this rule
-    at most ``lb_max_elements`` per span (see :func:`_interior_counts`). ``xl_r0`` (springs,
+    ``lb_segment`` (μm, pins only): spans also get elements ≤ lb_segment and at least
+    ``lb_min_elements`` (none shorter than MIN_ELEMENT_LB × lb_segment or ``lb_min_length``), but
+    from this rule at most ``lb_max_elements`` per span (see :func:`_interior_counts`). ``xl_r0`` (springs,
     3D): the reference crosslink vectors c_b − c_a (default 0: crosslinks at crossings)."""
     if mode not in ("pin", "spring"):
         raise InputError(f"crosslink mode must be 'pin' or 'spring', got {mode!r}")
@@ -175,7 +197,8 @@ def discretize(fs: FilamentSet, species, c: Crossings, alive: np.ndarray, *, mod
         sp_start = fix_s[:-1][same]
         sp_d = np.diff(fix_s)[same]
         sp_fil = fix_f[:-1][same]
-        nint = _interior_counts(sp_d, max_segment, interior_nodes, lb_segment, lb_max_elements)
+        nint = _interior_counts(sp_d, max_segment, interior_nodes, lb_segment, lb_max_elements, lb_min_elements,
+                                lb_min_length)
         _check_node_count(float(nxn) + float(nint.sum()) + float(va.size))
         span, arcs = _spread(sp_start, sp_d, nint)
         int_f = sp_fil[span]

@@ -272,7 +272,8 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
                       rng: np.random.Generator | None = None, crosslinks=None, S: float = 0.0,
                       director=(0.0, 0.0, 1.0),
                       max_segment: float | None = None, interior_nodes: int = 1,
-                      max_segment_lb: float = 1.0, max_elements_lb: int = 12, meta: dict | None = None
+                      max_segment_lb: float = 1.0, max_elements_lb: int = 12, meta: dict | None = None,
+                      min_elements_lb: int = 4  # generate.DEFAULT_MIN_ELEMENTS_LB
                       ) -> tuple[Network, RodBuildReport]:
     """A random network of straight rods in the 3D ``box`` (``counts[i]`` rods of
     ``species[i]``; isotropic, or of nematic order S about ``director``: :func:`place_rods`),
@@ -324,14 +325,17 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     meta = {**(meta or {}), "source": "rods3d", "capture": float(capture), "S": float(S),
             "director": [float(v) for v in np.asarray(director, float)],
             "discretization": {"max_segment": max_segment, "interior_nodes": int(interior_nodes),
-                               "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb)},
+                               "max_segment_lb": float(max_segment_lb), "max_elements_lb": int(max_elements_lb),
+                               "min_elements_lb": int(min_elements_lb)},
             "crosslinks": {"mode": xl.mode, "k": float(xl.k), "min_spacing": float(xl.min_spacing),
                            "forbidden": [list(p) for p in xl.forbidden]}}
     net = discretize(kfs, species, kc, span, mode=xl.mode, max_segment=max_segment,
                      interior_nodes=int(interior_nodes), meta=meta, k=xl.k,
                      lb_segment=(bending_length_segment(species, max_segment_lb, np.unique(fs.species[span]))
                                  if xl.mode == "pin" else None),
-                     lb_max_elements=int(max_elements_lb), xl_r0=r0)
+                     lb_max_elements=int(max_elements_lb), xl_r0=r0,
+                     lb_min_elements=int(min_elements_lb),
+                     lb_min_length=float(xl.min_spacing) if xl.mode == "pin" else 0.0)
     rep = RodBuildReport(n_placed=n, n_contacts=n_contacts, capture=float(capture),
                          density=float(fs.lengths.sum() / box.measure), l_c=float(l_c_all),
                          l_c_network=float(l_c_net), removed=removed,

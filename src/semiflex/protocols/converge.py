@@ -7,7 +7,10 @@ draws place the rods and nothing else, so the rods and their contacts are the sa
 Moduli pN/μm in 2D, pN/μm² in 3D. Each refinement doubles the elements of every crosslink span:
 
     interior_nodes k → 2k + 1,   max_segment h → h/2,   max_segment_lb c → c/2,
-    max_elements_lb N → 2N       (spring networks: max_segment h → h/2 only).
+    max_elements_lb N → 2N,      min_elements_lb m → 2m
+    (spring networks: max_segment h → h/2 only). Spans shorter than 8 × the pins' min_spacing
+    are doubled less or not at all: the minimum per span never makes an element shorter than
+    that spacing (semiflex.generate.discretize.MIN_ELEMENT_LB).
 
 G is the exact linear response (:func:`~semiflex.protocols.measure.measure_shear`, method
 "linear") at every level, until |G_i − G_{i−1}| / G_i < ``tol``. The error of G falls as
@@ -37,7 +40,7 @@ from semiflex.errors import ConvergenceError, InputError
 from semiflex.progress import ProgressCallback, report
 from semiflex.protocols.measure import measure_shear
 
-DISCRETIZATION_FIELDS = ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb")
+DISCRETIZATION_FIELDS = ("interior_nodes", "max_segment", "max_segment_lb", "max_elements_lb", "min_elements_lb")
 DEFAULT_TOL = 0.01
 DEFAULT_MAX_LEVELS = 5
 DEFAULT_MAX_DOF = 2_000_000  # a linear response needs ≈ 2.3 kB per DOF (generate.MAX_NODES): ~4.6 GB
@@ -56,6 +59,7 @@ class MeshLevel:
     max_segment: float | None
     max_segment_lb: float
     max_elements_lb: int
+    min_elements_lb: int
     element_lb: float | None
     n_dof: int
     G: float
@@ -66,7 +70,7 @@ class MeshLevel:
     def describe(self) -> str:
         parts = []
         if self.element_lb is not None:
-            parts.append(f"≤{self.max_segment_lb:g} ℓ_b (≤{self.max_elements_lb}/span)")
+            parts.append(f"≤{self.max_segment_lb:g} ℓ_b ({self.min_elements_lb}–{self.max_elements_lb}/span)")
         if self.max_segment is not None:
             parts.append(f"≤{self.max_segment:.4g} μm")
         if self.interior_nodes:
@@ -127,6 +131,7 @@ def refine(disc: dict, mode: str = "pin") -> dict:
         if out["max_segment_lb"]:
             out["max_segment_lb"] = out["max_segment_lb"] / 2.0
             out["max_elements_lb"] = min(2 * int(out["max_elements_lb"]), MAX_ELEMENTS_LB)
+            out["min_elements_lb"] = min(2 * int(out["min_elements_lb"]), MAX_ELEMENTS_LB)
     return out
 
 
@@ -193,7 +198,7 @@ def converge_mesh(spec: NetworkSpec, *, tol: float = DEFAULT_TOL, max_levels: in
                 if mode == "pin" else None)
         lv = MeshLevel(level=i, interior_nodes=int(disc["interior_nodes"]), max_segment=disc["max_segment"],
                        max_segment_lb=float(disc["max_segment_lb"]), max_elements_lb=int(disc["max_elements_lb"]),
-                       element_lb=h_lb, n_dof=int(summary.n_dof), G=G, rel_change=rel,
+                       min_elements_lb=int(disc["min_elements_lb"]), element_lb=h_lb, n_dof=int(summary.n_dof), G=G, rel_change=rel,
                        error_vs_extrapolated=math.nan, wall_s=wall)
         levels.append(lv)
         report(progress, "converge", i + 1, max_levels + 1, level=lv, n_dof=lv.n_dof, G=lv.G)
