@@ -16,8 +16,8 @@ Issue 16, items 3 and 4 (targets in brackets):
   .testing and .ctypeslib run at scipy.sparse's import: what the deferral saves, paired
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
 
-The networks are examples/mono.toml with W = 3 μm (14 860 DOF on the default mesh) and
-W = 6 μm (58 458 DOF; the box the issue names). Every measurement is a fresh process; the commands of one round run back
+The networks are examples/mono.toml with W = 3 μm (15 594 DOF on the default mesh) and
+W = 6 μm (61 712 DOF; the box the issue names). Every measurement is a fresh process; the commands of one round run back
 to back in a rotating order and the ratios are taken per round (paired), so that a machine
 whose load changes affects numerator and denominator alike. Medians over rounds are printed
 with the load average before and after. The children run with bytecode caching on (a user's
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds (default 7)")
     ap.add_argument("--box", type=float, nargs="+", default=[3.0, 6.0],
-                    help="box sides W of the shear networks, μm (default 3 6: 15k and 58k DOF)")
+                    help="box sides W of the shear networks, μm (default 3 6: 16k and 62k DOF)")
     ap.add_argument("--shear-config", help="a network file or TOML configuration instead of mono.toml with --box")
     ap.add_argument("--skip-demo", action="store_true", help="leave out `semiflex demo`")
     ap.add_argument("--demo-rounds", type=int, default=1, help="demo runs, median (default 1)")
