@@ -9,10 +9,10 @@ a zero-length segment). Dangling ends beyond the outermost crosslinks are not di
 
 Pins: every span between consecutive fixed nodes (crosslinks and vertices) of length d gets
 max(ceil(d / max_segment) − 1, interior_nodes, n_lb − 1) evenly spaced interior nodes so it
-can bend, with n_lb = min(max(ceil(d / lb_segment), min(lb_min_elements, ⌊d / (MIN_ELEMENT_LB ·
-lb_segment)⌋)), lb_max_elements) the elements of the bending-length rule (the floor
-MIN_ELEMENT_LB · lb_segment at least 1e-3 μm and the pins' min_spacing) (``lb_segment`` = ℓ_b by
-default: see ``semiflex.generate.NetworkSpec`` and docs/results_mesh.md).
+can bend, with n_lb = min(max(ceil(d / lb_segment), min(lb_min_elements, ⌊d / f⌋)),
+lb_max_elements) the elements of the bending-length rule and f = max(MIN_ELEMENT_LB · lb_segment,
+1e-3 μm, the pins' min_spacing). ``lb_segment`` is ℓ_b by default: see
+``semiflex.generate.NetworkSpec`` and docs/results_mesh.md.
 
 Springs: every span between consecutive fixed nodes (the chain ends and its vertices) of
 length d is cut into ceil(d / max_segment) equal segments — for a straight filament one
@@ -36,12 +36,11 @@ from semiflex.errors import InputError
 from semiflex.network import MERGE_RTOL, POSITION_RTOL, Network
 
 
-#: the bending-length rule's minimum per span never makes an element shorter than this × lb_segment
-#: (nor than 1e-3 μm, the lower end of the max_segment range, semiflex.limits, nor than the pins'
-#: min_spacing: with ℓ_b/8 alone, 1.5 nm elements at ℓ_b = 12 nm put Newton's residual floor at
-#: 6–9e-12 and five tests that converge below 1e-11 failed, stop 37)
-#: (four per span on the 3 nm spans that the pin spacing leaves, 0.75 nm elements at ℓ_b = 12 nm,
-#: put Newton's round-off floor at 4.5e-12 of the force scale, stop 36)
+#: the bending-length rule's minimum per span never makes an element shorter than this × lb_segment,
+#: than 1e-3 μm (the lower end of the max_segment range, semiflex.limits) or than the pins'
+#: min_spacing. Measured: four elements on every span put 0.75 nm elements on the 3 nm spans at
+#: ℓ_b = 12 nm and Newton's round-off floor at 4.5e-12 (stop 36); the ℓ_b/8 floor alone, 1.5 nm
+#: there, still left residual floors of 6–9e-12 and five tests below 1e-11 failing (stop 37)
 MIN_ELEMENT_LB = 0.125
 
 
