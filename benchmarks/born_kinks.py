@@ -3,7 +3,8 @@ crossover table).
 
 The midpoint pins kink the rods; under an affine deformation a kink's angle changes at one node,
 so its discrete bending energy κΔθ²/ℓ grows as the elements beside it shrink. The relaxed G
-converges and G_Born does not. The rods of examples/mono3d.toml in a 2 μm cube (the 3D rows of
+converges and G_Born does not; the Born modulus of stretching alone (G_Born,stretch, without
+the bending term) does not depend on the mesh. The rods of examples/mono3d.toml in a 2 μm cube (the 3D rows of
 benchmarks/mesh_rules.py), the same rods at every mesh; G in pN/μm².
 
     python benchmarks/born_kinks.py [--l-b 0.05] [--seed 1]
@@ -41,7 +42,9 @@ def main() -> None:
     for label, kw in MESHES.items():
         net, rep = build_network(dataclasses.replace(spec, **kw))
         s = measure_shear(net, rep.to_dict(), method="linear")
-        print(f"{label:36s} {s.n_dof:8d} DOF  G = {s.G:.5g}  G_Born = {s.G_born:.4g}  G/G_Born = {s.G / s.G_born:.4g}")
+        print(f"{label:36s} {s.n_dof:8d} DOF  G = {s.G:.5g}  G_Born = {s.G_born:.4g}  G/G_Born = {s.G / s.G_born:.4g}"
+              f"  G_Born,stretch = {s.G_born_stretch:.6g}  G/G_Born,stretch = {s.G / s.G_born_stretch:.5g}"
+              f"  G_aff (3D.3) = {s.G_affine:.5g}")
 
 
 if __name__ == "__main__":

@@ -104,7 +104,14 @@ def test_rod_configuration_is_the_python_builder(tmp_path, capsys):
     rho_lb = float(ref.filament_lengths.sum() / 8.0)
     assert out["G_affine"] == pytest.approx(rho_lb / 15.0, rel=1e-12)
     assert 0 < out["G"] < out["G_born"]
+    # the pins kink the rods: the mesh-converged Born modulus is that of stretching alone
+    assert out["G"] < out["G_born_stretch"] < 0.95 * out["G_born"]
+    assert out["G_over_G_born_stretch"] == pytest.approx(out["G"] / out["G_born_stretch"], rel=1e-12)
     assert out["L_over_lambda"] is None  # (4.1) is planar
+    capsys.readouterr()
+    assert main(["shear", str(cfg)]) == 0
+    text = capsys.readouterr().out
+    assert "G_born_stretch" in text and "grows as the mesh is refined" in " ".join(text.split())
     # the keys of a planar shear, and dim
     planar = _run_json(capsys, "shear", str(_write(tmp_path, "p.toml", PLANAR)))
     assert set(planar) == set(out) and planar["dim"] == 2

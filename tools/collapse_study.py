@@ -7,7 +7,7 @@ planar z = 1/3 of (4.1) beside the minimum. With ``--threshold x*`` (the rigidit
 L/ℓ_c, measured by another study) it prints instead the q of X = (ℓ_b/L)(L/ℓ_c − x*)^q
 (:func:`~semiflex.analysis.collapse.threshold_collapse_exponent`).
 
-    python tools/collapse_study.py runs.csv [--y G_over_G_born] [--min-L-over-lc 0] [--threshold X] [--json]
+    python tools/collapse_study.py runs.csv [--y G_over_G_born_stretch] [--min-L-over-lc 0] [--threshold X] [--json]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from semiflex.analysis.collapse import collapse_exponent, threshold_collapse_exp
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("csv")
-    ap.add_argument("--y", default="G_over_G_born")
+    ap.add_argument("--y", default="G_over_G_born_stretch")
     ap.add_argument("--min-L-over-lc", type=float, default=0.0, help="leave out networks below this L/ℓ_c")
     ap.add_argument("--threshold", type=float, default=None,
                     help="rigidity threshold x* in L/ℓ_c: scan q of (ℓ_b/L)(L/ℓ_c − x*)^q instead of z")

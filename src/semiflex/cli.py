@@ -480,13 +480,26 @@ def cmd_shear(args) -> int:
     if args.json:
         print(json.dumps(plain(out)))
     else:
-        keys = ["G", "G_affine", "G_over_G_affine", "G_born", "G_affine_formula", "l_c", "l_c_theory",
+        kinked = _born_has_bending(out)
+        keys = ["G", "G_affine", "G_over_G_affine", "G_born", *(["G_born_stretch"] if kinked else []),
+                "G_affine_formula", "l_c", "l_c_theory",
                 "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
         unit = modulus_unit(out.get("dim", 2))
         _print_table(f"shear (moduli in {unit}, lengths in μm)", {k: out[k] for k in ["dim"] + keys}, console)
+        if kinked:
+            console.print("[yellow]note[/]: the reference is kinked, so G_born includes the affine bending of the "
+                          "kinks, which grows as the mesh is refined; G_born_stretch (stretching and crosslinks) "
+                          "is the mesh-converged affine modulus")
     return 0
+
+
+def _born_has_bending(out: dict) -> bool:
+    """Whether a shear summary's Born modulus has a bending part above 1e-6 of it (a kinked
+    reference: ``ShearSummary`` says why that part is not mesh-converged)."""
+    b, bs = out.get("G_born", 0.0), out.get("G_born_stretch", float("nan"))
+    return bool(b > 0 and math.isfinite(bs) and abs(b - bs) > 1e-6 * b)
 
 
 #: exit status of a sweep that ended before its last point (the points reached are written)

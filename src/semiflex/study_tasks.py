@@ -597,9 +597,12 @@ class TheoryResult(Metrics):
 class LinearResult(Metrics):
     G: float = Field(description="shear modulus, pN/μm (2D) or pN/μm² (3D); 0 for a floppy network")
     G_affine: float
-    G_born: float
+    G_born: float = Field(description="exact affine modulus of the discretised network, bending included: "
+                                      "mesh-dependent where the reference is kinked (3D rods)")
+    G_born_stretch: float = Field(description="the Born modulus of stretching and crosslinks alone (mesh-converged)")
     G_over_G_affine: float
     G_over_G_born: float
+    G_over_G_born_stretch: float
     L_over_lambda: float
     L_over_l_c: float
     l_c: float

@@ -89,6 +89,14 @@ class Evaluation:
         return float(self.gradient_F[0, 1])
 
 
+def _total(parts: Mapping[str, np.ndarray], D: int) -> np.ndarray:
+    """E_FF (D², D²): the sum of its parts by term (zeros for a model without terms)."""
+    out = np.zeros((D * D, D * D))
+    for v in parts.values():
+        out += v
+    return out
+
+
 @runtime_checkable
 class Energy(Protocol):
     """The interface of the energy engine: what the solvers, protocols and integrators call
@@ -111,6 +119,8 @@ class Energy(Protocol):
     def mixed(self, x, F) -> tuple[np.ndarray, np.ndarray]: ...
 
     def second_derivatives(self, x, F) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]: ...
+
+    def second_derivatives_by_term(self, x, F) -> tuple[sp.csr_matrix, np.ndarray, dict]: ...
 
     def partition(self, x, F) -> dict: ...
 
@@ -564,10 +574,19 @@ class EnergyModel:
         """E_uF (n_free, D²) and E_FF (D², D²) with F flattened row-major."""
         F = self._check_F(F)
         u = self.displacements(x)
-        return self._mixed_from([self._local(t, u, F)[2] for t in self.terms])
+        HuF, parts = self._mixed_from([self._local(t, u, F)[2] for t in self.terms])
+        return HuF, _total(parts, self.dim)
 
     def second_derivatives(self, x, F):
         """(E_uu CSR, E_uF, E_FF) with each term's local law evaluated once."""
+        H, HuF, parts = self.second_derivatives_by_term(x, F)
+        return H, HuF, _total(parts, self.dim)
+
+    def second_derivatives_by_term(self, x, F):
+        """(E_uu CSR, E_uF, {term name: its part of E_FF (D², D²)}), pN·μm: as
+        :meth:`second_derivatives`, with the affine block split by term (terms of one name
+        summed) so that the Born modulus of one kind of energy can be read off — the bending
+        part of a kinked reference is not a mesh-converged quantity (``LinearResponse``)."""
         F = self._check_F(F)
         u = self.displacements(x)
         Ks = [self._local(t, u, F)[2] for t in self.terms]
@@ -579,7 +598,7 @@ class EnergyModel:
         D2 = D * D
         n4 = D2 * self.n_free
         HuF = np.zeros(n4 + D2)  # + the pinned node's trash slots
-        HFF = np.zeros((D, D, D, D))
+        parts: dict[str, np.ndarray] = {}
         for t, K, slot in zip(self.terms, Ks, pat.mixed_slots):
             e, V, m = t.weights.shape
             # ∂d[e,w,c]/∂F[c',b] = δ_cc' d0[e,w,b]:  KF[e, v, a, c, b] = Σ_w K[e,v,a,w,c] d0[e,w,b]
@@ -588,5 +607,6 @@ class EnergyModel:
             loc = np.matmul(t.weights.transpose(0, 2, 1), KF)  # (e, m, (a c b))
             HuF += np.bincount(slot, weights=loc.ravel(), minlength=n4 + D2)
             # E_FF[a,b,c,d] = Σ_{e,v} d0[e,v,b] KF[e,v,a,c,d]
-            HFF += np.tensordot(t.d0, KF.reshape(e, V, D, D, D), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
-        return HuF[:n4].reshape(self.n_free, D2), HFF.reshape(D2, D2)
+            HFF = np.tensordot(t.d0, KF.reshape(e, V, D, D, D), axes=([0, 1], [0, 1])).transpose(1, 0, 2, 3)
+            parts[t.name] = parts.get(t.name, 0.0) + HFF.reshape(D2, D2)
+        return HuF[:n4].reshape(self.n_free, D2), parts

@@ -77,7 +77,12 @@ class ShearSummary:
     ``partition``: energy by term and species per unit strain² (pN·μm), for every method — the
     harmonic energy of the linear response, or E(γ)/γ² of the equilibrium at +γ (``to_dict``
     calls it ``partition_per_strain2``). ``G_affine_formula`` names the normaliser: a closed form
-    of the dissertation for generated networks, the exact Born modulus for imported ones."""
+    of the dissertation for generated networks, the exact Born modulus of stretching and
+    crosslinks for imported ones. ``G_born`` is the exact affine modulus of the discretised
+    network, bending included; ``G_born_stretch`` the same without the bending term. They agree
+    for straight filaments (an affine map bends nothing). Where the reference is kinked (3D
+    rods at their pins, user polylines) the bending part grows as the mesh is refined, so
+    ``G_born`` is not mesh-converged and ``G_born_stretch`` is the normaliser to cite."""
 
     G: float
     G_affine: float
@@ -104,6 +109,8 @@ class ShearSummary:
     #: ℓ_c of the matrix (species 0): its own crosslinks with the matrix where there are several
     #: species (:func:`semiflex.affine.matrix_l_c`), the ℓ_c of L/λ, G_affine and l_c_over_theory
     l_c_matrix: float = float("nan")
+    #: the Born modulus without the bending term's part (LinearResponse.C_born_stretch), pN/μm
+    G_born_stretch: float = float("nan")
 
     @property
     def G_over_G_affine(self) -> float:
@@ -114,6 +121,7 @@ class ShearSummary:
         d["partition_per_strain2"] = self.partition  # pN·μm per unit strain², any method
         d["G_over_G_affine"] = self.G_over_G_affine
         d["G_over_G_born"] = self.G / self.G_born if self.G_born > 0 else float("nan")
+        d["G_over_G_born_stretch"] = self.G / self.G_born_stretch if self.G_born_stretch > 0 else float("nan")
         # the closed form is the matrix's: compared with the matrix's own ℓ_c (Chapter 4)
         lc = self.l_c_matrix if np.isfinite(self.l_c_matrix) else self.l_c
         d["l_c_over_theory"] = lc / self.l_c_theory if self.l_c_theory > 0 else float("nan")
@@ -180,9 +188,12 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
     G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
+    G_born_stretch = float(np.einsum("ijkl,ij,kl->", lr.C_born_stretch, dF, dF))
     if abs(G_born) <= FLOPPY_REL * _stretch_scale(model):
         # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
         G_born = 0.0
+    if abs(G_born_stretch) <= FLOPPY_REL * _stretch_scale(model):
+        G_born_stretch = 0.0
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
     # The energy of the relaxed state per unit strain², 2E/(A γ²): for the linear response ½ A G
@@ -215,7 +226,8 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
     if affine == "auto" and kind in ("user", "lattice"):
         # an imported network or a lattice is not a random Mikado network: the closed forms do
         # not describe it, its own exact affine (Born) modulus does
-        Ga, formula = G_born, f"Born (the exact affine modulus of this {kind} network)"
+        # — of its stretching and crosslinks: the bending part is mesh-dependent at kinks
+        Ga, formula = G_born_stretch, f"Born (the exact affine modulus of this {kind} network's stretching and crosslinks)"
     else:
         Ga, formula = affine_modulus(net, l_c_aff, phi, formula=affine)
     lct, lct_eq = l_c_theory(net)
@@ -225,7 +237,7 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         stretch_fraction=fs, bend_fraction=fb, crosslink_fraction=fx, partition=part,
         n_filaments=net.n_filaments, n_crosslinks=net.n_crosslinks, n_dof=model.n_free, method=method,
         strain=strain if method != "linear" else 0.0, converged=bool(conv), residual=float(resid),
-        wall_s=time.perf_counter() - t0, backend=be, l_c_matrix=l_c_aff,
+        wall_s=time.perf_counter() - t0, backend=be, l_c_matrix=l_c_aff, G_born_stretch=G_born_stretch,
         extras={"dim": D, "kind": kind, "l_c_theory_formula": lct_eq, "G_linear": G_lin, "phi": float(phi),
                 "zero_modes": bool(lr.zero_modes),
                 **extras_floppy})

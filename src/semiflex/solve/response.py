@@ -45,11 +45,19 @@ class LinearResponse:
     """Linear elastic response of a network at a relaxed state.
 
     G : shear modulus (pN/μm) for simple shear along x (Lees–Edwards).
-    G_born : exact affine modulus E_γγ/A of the same network.
+    G_born : exact affine modulus E_γγ/A of the same network (of its discretisation: see
+        ``G_born_stretch``).
     C : (D, D, D, D) elastic tensor C_ijkl = ∂²(E/A)/∂F_ij∂F_kl after relaxation, A the area
         (2D) or volume (3D) (at zero prestress C_xyxy = G and the tensor has the symmetries of
         (5.6)).
     C_born : the affine (unrelaxed) tensor.
+    C_born_bend : the bending term's part of C_born. An affine map keeps a straight filament
+        straight, so this is 0 for straight references; at a kink (the midpoint pins of 3D
+        rods, the vertices of a user polyline) the affine change of the kink angle is bent
+        over the two elements beside it, κΔθ²/ℓ, which grows without bound as the mesh is
+        refined (docs/results_3d.md). ``C_born_stretch`` = C_born − C_born_bend, the Born
+        tensor of stretching and crosslinks, is mesh-independent: the converged affine
+        normaliser.
     nonaffine_per_strain : (n_nodes, 2) δu/δγ for simple shear, μm per unit strain (with zero
         modes: the minimum-norm field, no component along them).
     zero_modes : {} when E_uu was positive definite; else how the pseudo-inverse response was
@@ -66,6 +74,18 @@ class LinearResponse:
     n_dof: int = 0
     zero_modes: dict = field(default_factory=dict)  # non-empty if E_uu was singular (see _response_with_zero_modes)
     nonaffine_basis: np.ndarray | None = field(default=None, repr=False)  # (n_free, D²) −E_uu⁺E_uF
+    C_born_bend: np.ndarray | None = field(default=None, repr=False)  # None: no bending term
+
+    @property
+    def C_born_stretch(self) -> np.ndarray:
+        """The Born tensor without the bending term's part (stretching and crosslinks), (D, D, D, D)."""
+        return self.C_born if self.C_born_bend is None else self.C_born - self.C_born_bend
+
+    @property
+    def G_born_stretch(self) -> float:
+        """Born modulus of simple shear along x without bending (pN/μm; pN/μm² in 3D)."""
+        D = self.C_born.shape[0]
+        return float(self.C_born_stretch.reshape(D * D, D * D)[_SHEAR, _SHEAR])
 
     def nonaffine_field(self, dF) -> np.ndarray:
         """δu/δs (n_free,) flat, μm per unit s, for the cell deformation F = I + s·dF (dF (2, 2)):
@@ -84,10 +104,14 @@ class LinearResponse:
         pairs = VOIGT_PAIRS[C.shape[0]]
         return np.array([[C[i, j, k, l] for (k, l) in pairs] for (i, j) in pairs])
 
-    def along(self, t, m, born: bool = False) -> float:
+    def along(self, t, m, born: bool | str = False) -> float:
         """C_ijkl t_i m_j t_k m_l (pN/μm in 2D, pN/μm² in 3D): the modulus of simple shear along the
-        unit vector t with gradient along m (D,) each; ``born``: of the affine tensor C_born."""
-        return float(np.einsum("ijkl,i,j,k,l->", self.C_born if born else self.C, t, m, t, m))
+        unit vector t with gradient along m (D,) each; ``born``: True of the affine tensor
+        C_born, "stretch" of C_born_stretch (without the bending part)."""
+        if born not in (False, True, "stretch"):
+            raise InputError(f"born must be False, True or 'stretch', got {born!r}")
+        C = {False: self.C, True: self.C_born, "stretch": self.C_born_stretch}[born]
+        return float(np.einsum("ijkl,i,j,k,l->", C, t, m, t, m))
 
     def shear_modulus(self, phi: float, director: float = 0.0) -> float:
         """G(φ) = C_ijkl t_i m_j t_k m_l (pN/μm) at shear angle φ from the shear direction to
@@ -148,7 +172,8 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
     solver = SymmetricSolver(backend) if solver is None else solver
     n = model.n_free
     report(progress, "response", 0, 3, step="assembling E_uu, E_uF, E_FF", n_dof=n)
-    H, HuF, HFF = model.second_derivatives(x, F)
+    H, HuF, parts = model.second_derivatives_by_term(x, F)
+    HFF = sum(parts.values(), np.zeros((D * D, D * D)))
     if not resid <= tol and not _round_off_forces(model, x, F, H):
         raise ConvergenceError(
             f"linear response asked at a state that is not an equilibrium: residual max|∂E/∂u|/"
@@ -184,7 +209,8 @@ def linear_response(model, F=None, x=None, *, backend: str = "auto",
                           C=C4.reshape(D, D, D, D), C_born=born.reshape(D, D, D, D),
                           nonaffine_per_strain=u_per, wall_s=wall,
                           backend=solver.backend, n_dof=model.n_free, zero_modes=zero,
-                          nonaffine_basis=-Y)
+                          nonaffine_basis=-Y,
+                          C_born_bend=(parts["bend"] / A).reshape(D, D, D, D) if "bend" in parts else None)
 
 
 #: a direct-solve G above this × the Born term is a modulus, not the round-off of a zero mode

@@ -13,6 +13,7 @@ LABELS = {
     "L_over_lambda": r"$\langle L\rangle/\lambda$",
     "G_over_G_affine": r"$G/G_{\rm affine}$",
     "G_over_G_born": r"$G/G_{\rm Born}$ (exact affine)",
+    "G_over_G_born_stretch": r"$G/G_{\rm Born,stretch}$ (exact affine, stretching)",
     "stretch_fraction": r"$E_{\rm stretch}/E$",
     "bend_fraction": r"$E_{\rm bend}/E$",
     "rho_long_Ls": r"$\rho_l L_s$",
@@ -289,7 +290,8 @@ def report_markdown(study, df) -> str:
     f = _formula_note(done)
     if f and ("over_G_affine" in y or any("over_G_affine" in c.metric for c in study.claims)):
         lines += [f"G_affine is {f}; the exact affine (Born) modulus of each network is the column "
-                  f"`G_over_G_born` of the CSV export.", ""]
+                  f"`G_over_G_born` of the CSV export (`G_over_G_born_stretch` without the bending of "
+                  f"kinks, the mesh-converged one).", ""]
     if spec.get("kind") == "curves":
         lines += [f"| series | {x} | {y} (mean ± std over runs) | n |", "|---|---|---|---|"]
         lines += _curve_table(done, x, y) if len(done) else []
