@@ -104,3 +104,15 @@ def test_a_kinked_user_network_is_normalised_by_its_stretching_born_modulus():
     assert s.G_affine == s.G_born_stretch and "stretching" in s.G_affine_formula
     with pytest.raises(Exception, match="born must be"):
         linear_response(EnergyModel(net)).along(np.eye(2)[0], np.eye(2)[1], born="bend")
+
+
+def test_the_stiffening_sweeps_stretching_scale_is_the_stretching_born_modulus():
+    """critical_strain's stretching scale G0_born (strain and stress control) is G_born_stretch,
+    which on a kinked network is below the full Born modulus (that one depends on the mesh)."""
+    from semiflex.protocols.stiffen import prestress_sweep, strain_stiffening
+
+    net, _ = _kinked_user_network()
+    m = EnergyModel(net)
+    lr = linear_response(m)
+    for c in (strain_stiffening(m, [1e-3, 2e-3]), prestress_sweep(m, [1e-5])):
+        assert c.G0_born == pytest.approx(lr.G_born_stretch, rel=1e-12) and c.G0_born < lr.G_born

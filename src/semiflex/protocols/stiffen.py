@@ -150,7 +150,10 @@ class StiffeningCurve:
     energy_parts : {"stretch", "bend", "crosslink": (n,)} pN·μm of the state.
     K_parts : {term: (n,)} fractions of K in each term (harmonic energy of the tangent response).
     nonaffine_rms : (n,) √⟨|u − ū|²⟩ of the non-affine node displacements, μm.
-    G0, G0_born : linear-response moduli at the start (γ = 0 for a strain sweep).
+    G0, G0_born : linear-response moduli at the start (γ = 0 for a strain sweep); G0_born is the
+        Born modulus of stretching and crosslinks (``LinearResponse.G_born_stretch``: the
+        stretching scale, the full Born modulus for straight filaments, and mesh-converged where
+        the reference is kinked).
     control : "strain" or "stress"; requested : the strains (or stresses) asked for.
     converged : every requested point was reached at a converged equilibrium;
     stop_reason : why the sweep ended ("" when all were reached).
@@ -452,7 +455,7 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     solver = _solver(solver, backend)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
     lr0 = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
-    G0, G0b = lr0.along(t, m), lr0.along(t, m, born=True)
+    G0, G0b = lr0.along(t, m), lr0.along(t, m, born="stretch")
     if not (np.isfinite(max_step) and max_step > 0 and 0 < min_step <= max_step):
         raise InputError(f"steps must satisfy 0 < min_step ≤ max_step, got {min_step!r}, {max_step!r}")
     br = _Branch(model, lambda q: Fof(sign * q), sign * dF, x, 0.0, lr0, tol=tol, solver=solver,
@@ -508,7 +511,7 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
     x = model.zeros()
     lr = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
     G0 = float(lr.G)
-    G0b = float(lr.G_born)
+    G0b = float(lr.G_born_stretch)
     rec = _Recorder(model, t, m)
     counters = dict(substeps=0, rejected=0, snaps=0, newton_iterations=0)
     g, s_now = 0.0, 0.0
@@ -576,7 +579,7 @@ class CriticalStrain:
     """Onset of stretching in a sub-isostatic network: γ_c where the differential modulus K
     first reaches ``K_threshold`` = G0^(1−level)·G_born^level, the point at fraction ``level`` (½:
     the geometric mean) of the way on a log scale from the bending scale G0 (the linear modulus)
-    to the stretching scale G_born (the affine modulus at γ = 0), bracketed to (lo, hi) by
+    to the stretching scale G_born (the affine modulus of stretching at γ = 0), bracketed to (lo, hi) by
     bisection; and the exponent f of K ∝ (γ − γ_c)^f fitted over ``fit_interval`` (strains; NaN
     with ``fit_note`` when fewer than 3 points qualify). Moduli pN/μm (2D)."""
 
