@@ -1,5 +1,5 @@
-"""G and G_Born of pinned 3D rods as the mesh is refined (docs/results_3d.md, the note under the
-crossover table).
+"""G and G_Born of pinned 3D rods as the mesh is refined (docs/results_3d.md, "Why not the full
+Born modulus" in the crossover section).
 
 The midpoint pins kink the rods; under an affine deformation a kink's angle changes at one node,
 so its discrete bending energy κΔθ²/ℓ grows as the elements beside it shrink. The relaxed G
