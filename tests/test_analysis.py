@@ -95,6 +95,7 @@ def brute_force_gamma(net, v, edges):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_gamma_matches_all_pairs_reference(sparse):
     net, _, lr = sparse
     v = lr.nonaffine_per_strain

@@ -276,13 +276,16 @@ LC_CASES = [
     ("mono L/lc=50", mono(), 50.0, 1200, 6),
     ("bidisperse r=5 phi_l=0.3",
      Species.from_bending_length("b", 1.0, LB, Bidisperse(1.0, 5.0, long_length_fraction=0.3)), 20.0, 1500, 6),
-    ("exponential mean 2 cutoff 0.5",
-     Species.from_bending_length("e", 1.0, LB, TruncatedExponential(2.0, 0.5)), 20.0, 3000, 8),
-    ("nematic S=0.7", mono(orientation=Nematic(0.7, director=0.3)), 20.0, 3000, 8),
+    pytest.param("exponential mean 2 cutoff 0.5",
+                 Species.from_bending_length("e", 1.0, LB, TruncatedExponential(2.0, 0.5)), 20.0, 3000, 8,
+                 marks=pytest.mark.slow),  # 8 s each: long checks (README), run by .ci/run
+    pytest.param("nematic S=0.7", mono(orientation=Nematic(0.7, director=0.3)), 20.0, 3000, 8,
+                 marks=pytest.mark.slow),
 ]
 
 
-@pytest.mark.parametrize("label,sp,target,N,nseeds", LC_CASES, ids=[c[0] for c in LC_CASES])
+@pytest.mark.parametrize("label,sp,target,N,nseeds", LC_CASES,
+                         ids=[c.values[0] if hasattr(c, "values") else c[0] for c in LC_CASES])
 def test_measured_lc_matches_theory(label, sp, target, N, nseeds):
     """rep.l_c counts every crossing (also of filaments later pruned), as the Poisson theory does."""
     rho = rho_target(sp, target)

@@ -440,6 +440,7 @@ def test_network_format_by_content_and_unknown_formats(net_json, tmp_path, capsy
     assert str(bad) in _err(capsys)
 
 
+@pytest.mark.slow
 def test_study_identity_leaves_out_only_modules_no_study_task_imports(tmp_path):
     """study_code_identity() skips STUDY_EXCLUDED (CLI, reports, kinetics, …) so that editing
     them keeps stored study results; every study task is run here in a fresh interpreter and

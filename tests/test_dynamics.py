@@ -434,6 +434,7 @@ def test_labile_field_with_central_springs_uses_their_force_and_rebinds_at_zero_
         0.5 * float(np.sum(np.where(b.active, b.k * (ell - b.r0) ** 2, 0.0))), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
     """Labile central springs in an oscillation (3D rods; the rheology protocol accepts them
     now): with every site bonded and rates far below the drive (no event in the run), the
@@ -458,6 +459,7 @@ def test_labile_rheology_of_3d_rods_without_events_is_the_permanent_one():
     assert o_lab.G_loss == pytest.approx(o_per.G_loss, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_a_drifting_oscillation_is_not_a_steady_state():
     """A 3D network of floppy rods under oscillatory shear drifts: its G* changes by about
     4e-4 |G*| per cycle for tens of cycles, below the 1e-3 tolerance, and its G′ was reported
@@ -506,6 +508,7 @@ def test_the_harmonic_fit_keeps_its_signal_at_any_frequency(omega):
     assert A.real == pytest.approx(0.4, rel=1e-9) and A.imag == pytest.approx(0.1, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_the_relaxation_modulus_is_the_modal_sum_from_its_first_time():
     """G(t) after a step strain against the exact Σ_k β_k²/λ_k e^{−λ_k t} of (E_xx, D) (dense,
     2 268 DOF). With the first step tied to ω alone (0.6 τ₁ at ω = 1 rad/s) G(t) was 3 % high at

@@ -450,6 +450,7 @@ def _load_in_child(kind: str, path: Path) -> str:
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+@pytest.mark.slow
 def test_fifo_and_device_paths_and_fifo_storage_are_refused(good_files, tmp_path):
     fifo = tmp_path / "pipe.h5"
     os.mkfifo(fifo)
@@ -544,6 +545,7 @@ def _cpu_s(pid: int) -> float:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.slow
 def test_killed_study_leaves_no_workers(tmp_path):
     """SIGKILL the driver of a 2-worker study while both workers compute long runs: the
     workers and the resource tracker are gone within seconds (they used to finish their runs)."""

@@ -25,6 +25,7 @@ def _cap():  # runs in the child before exec
     resource.setrlimit(resource.RLIMIT_AS, (FUZZ_AS_CAP, FUZZ_AS_CAP))
 
 
+@pytest.mark.slow
 def test_fuzz_inputs_under_a_memory_cap(tmp_path):
     pytest.importorskip("hypothesis")
     pytest.importorskip("tomli_w")

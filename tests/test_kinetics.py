@@ -675,6 +675,7 @@ def test_kinetics_factor_refuses_an_indefinite_matrix_on_every_backend(backend):
     np.testing.assert_allclose((A + 0.5 * sp.identity(n)) @ x, b, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_entropic_stretching_with_labile_crosslinks(tmp_path):
     """Any filament law works with labile crosslinks (issue 17): the one energy engine
     evaluates an EntropicStretch with the bond states of Bonds, equal to the element-table
@@ -790,6 +791,7 @@ def test_central_spring_bond_changes_are_the_assembled_stiffness_change(rods3d):
                                atol=1e-12 * np.abs(after).max())
 
 
+@pytest.mark.slow
 def test_kinetic_monte_carlo_of_3d_rods_with_central_springs(rods3d, tmp_path):
     """Creep of a 3D rod network with labile central-spring crosslinks: the low-rank
     re-equilibration (the default) gives the events and strains of refactorising after every
@@ -881,6 +883,7 @@ scheme = "gillespie"
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_a_network_that_yields_at_loading_reports_no_strain(tmp_path, capsys):
     """Every crosslink broken: no equilibrium exists under the load, and the run yields at once.
     Its elastic_strain and strain_final were the 1.5e5 of a Newton step from an unconverged

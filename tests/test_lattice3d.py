@@ -84,6 +84,7 @@ def test_refusals():
         diluted_fcc(3, 1.0, 0.05, (SP,), seed=0)
 
 
+@pytest.mark.slow
 def test_many_zero_modes_give_the_pseudo_inverse_modulus_and_rigidity_is_monotone():
     """A diluted FCC network without bending has dozens of exact zero modes (dangling bonds,
     hinged pieces) that shear does not drive. Its G must be the pseudo-inverse one (dense

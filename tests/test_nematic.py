@@ -194,6 +194,7 @@ def test_G_of_phi_nearly_independent_for_affine_network(affine_net, sparse_net):
     assert sc2.spread > 1.5 * sc.spread  # measured 0.35 (L/λ = 5.7) vs 0.11 (L/λ = 30)
 
 
+@pytest.mark.slow
 def test_delta_G_gamma_affine_small_sparse_grows(affine_net, sparse_net):
     net, rep, _ = affine_net
     dA = nm.delta_G_gamma(net, [0.0, 0.0005, 0.001], rep)
@@ -315,6 +316,7 @@ def test_compressive_branch_softens(strong_nematic):
     assert 1.0 - sec_m[-1] / sec_p[-1] > 4 * aff
 
 
+@pytest.mark.slow
 def test_study_tasks_use_the_same_phi(strong_nematic, tmp_path):
     """The study tasks (what the fig5_* studies run) mean the same φ as the library: the
     'sweep' task at φ = −π/4 (Figs. 5.5, 5.7) reproduces the API's compressive sweep, and

@@ -158,6 +158,7 @@ def test_signed_curves_keep_their_negative_values():
     assert v.verdict == "reproduced"
 
 
+@pytest.mark.slow
 def test_reproduce_command_one_json_document_and_report(tmp_path, capsys):
     """`semiflex reproduce STUDY --report R --json`: runs, plots, tests the claims and prints
     exactly one JSON document; `reproduce all --no-run` plots and reports every study file

@@ -123,6 +123,7 @@ def test_a_built_rod_network_is_pinned_at_the_contact_midpoints(rods):
     assert 0 < rep.l_c < 2.0 and abs(rep.S_measured) < 0.15  # isotropic placement
 
 
+@pytest.mark.slow
 def test_rod_network_linear_response_agrees_with_newton(rods):
     """The 3D rod network through the one engine: G from the linear response (E_uu factorised
     once) equals the energy modulus of Newton minimisations at γ = ±1e-4 (measured: 2.5e-5

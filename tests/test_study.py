@@ -112,6 +112,7 @@ def _cli(*args, **kw):
                             stderr=subprocess.DEVNULL, **kw)
 
 
+@pytest.mark.slow
 def test_kill9_and_resume(tmp_path):
     p = write_study(tmp_path, W=6.0, targets="[6.0, 8.0, 10.0]", seeds="[1, 2]")
     res = tmp_path / "results"
@@ -184,6 +185,7 @@ def dask_cluster(tmp_path):
         pr.wait()
 
 
+@pytest.mark.slow
 def test_dask_same_catalogue_and_worker_kill(tmp_path, dask_cluster):
     addr, workers = dask_cluster
     p = write_study(tmp_path, W=5.0, targets="[5.0, 7.0, 9.0]", seeds="[1, 2]")
