@@ -187,13 +187,11 @@ def measure_shear(net, report, *, method: str = "linear", strain: float = 1e-3,
         G, resid, conv, be = em.G, em.residual, em.converged, em.plus.backend
         # energies per unit strain², like the linear response's: one definition of the partition
         per = {k: v / strain**2 for k, v in model.term_energies(em.plus.x, np.eye(D) + strain * dF).items()}
-    G_born = float(np.einsum("ijkl,ij,kl->", lr.C_born, dF, dF))
-    G_born_stretch = float(np.einsum("ijkl,ij,kl->", lr.C_born_stretch, dF, dF))
-    if abs(G_born) <= FLOPPY_REL * _stretch_scale(model):
-        # the shear stretches no bond to first order (a simple cubic lattice): E_γγ is round-off
-        G_born = 0.0
-    if abs(G_born_stretch) <= FLOPPY_REL * _stretch_scale(model):
-        G_born_stretch = 0.0
+    # a Born term at the round-off of the stretching scale is 0: the shear stretches no bond to
+    # first order (a simple cubic lattice)
+    G_born, G_born_stretch = (0.0 if abs(g) <= FLOPPY_REL * _stretch_scale(model) else g
+                              for g in (float(np.einsum("ijkl,ij,kl->", C, dF, dF))
+                                        for C in (lr.C_born, lr.C_born_stretch)))
     fs, fb, fx, part = _fractions(model, per)
     extras_floppy = {}
     # The energy of the relaxed state per unit strain², 2E/(A γ²): for the linear response ½ A G

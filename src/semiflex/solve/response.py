@@ -110,7 +110,7 @@ class LinearResponse:
         C_born, "stretch" of C_born_stretch (without the bending part)."""
         if born not in (False, True, "stretch"):
             raise InputError(f"born must be False, True or 'stretch', got {born!r}")
-        C = {False: self.C, True: self.C_born, "stretch": self.C_born_stretch}[born]
+        C = self.C_born_stretch if born == "stretch" else (self.C_born if born else self.C)
         return float(np.einsum("ijkl,i,j,k,l->", C, t, m, t, m))
 
     def shear_modulus(self, phi: float, director: float = 0.0) -> float:
