@@ -15,8 +15,8 @@ from semiflex import Box, Monodisperse, Species, theory
 from semiflex.energy.model import EnergyModel
 from semiflex.errors import InputError, NotRigidError
 from semiflex.generate.prune import mean_crosslink_spacing
-from semiflex.generate.rods3d import (_closest_points, build_rod_network, contact_gaps, find_contacts,
-                                      nematic_order_3d, place_rods)
+from semiflex.generate.rods3d import (_closest_points, build_rod_network, contact_gaps, contact_midpoints,
+                                      find_contacts, nematic_order_3d, place_rods)
 from semiflex.solve.response import linear_response
 
 SP = Species.from_bending_length("a", 1.0, 0.05, Monodisperse(2.0))
@@ -85,27 +85,64 @@ def test_contact_search_refuses_what_it_cannot_do():
         build_rod_network(Box(4.0, 4.0, 4.0), (SP,), (20,), 0.05, seed=1)
 
 
-def test_crosslink_spacing_matches_the_closed_form():
+@pytest.mark.parametrize("W, N, rc", [(6.0, 3000, 0.05), (5.0, 2000, 0.2)])
+def test_crosslink_spacing_matches_the_closed_form(W, N, rc):
     """ℓ_c of all contacts (before any rule) against (3D.5) with the end contacts of (3D.4):
-    within 2 % and 4σ over three seeds (measured: +0.1 %, σ 0.4 %)."""
-    W, N, rc = 6.0, 3000, 0.05
+    within 2 % and 4σ over three seeds (measured: +0.1 %, σ 0.4 %; −0.02 %, σ 0.1 % at
+    r_c/L = 0.1, where merging the contacts clamped to a rod's end into one point gave −10 %)."""
     vals = []
     for seed in range(3):
         fs = place_rods(Box(W, W, W), (SP,), (N,), np.random.default_rng(seed))
-        lc, _ = mean_crosslink_spacing(find_contacts(fs, rc), fs.n_filaments)
+        c = find_contacts(fs, rc)
+        lc, _ = mean_crosslink_spacing(c, fs.n_filaments, contact_midpoints(fs, c))
         vals.append(2.0 / lc)
     th = theory.L_over_lc_rods_3d(N * 2.0 / W**3, 2.0, rc)
     m, se = np.mean(vals), np.std(vals, ddof=1) / np.sqrt(len(vals))
     assert abs(m / th - 1) < 0.02 and abs(m - th) < 4 * se + 1e-3 * th, (m, se, th)
-    # the leading-order count (3D.1) alone would be 4 % (= 2 r_c/L·2) low here: the test sees it
+    # the leading-order count (3D.1) alone would be 4 % (= 2 r_c/L·2) low at r_c = 0.05: the test sees it
     w, e = theory.contacts_per_rod_3d(N * 2.0 / W**3, 2.0, rc)
     assert (w + e) / theory.crossings_per_rod_3d(N * 2.0 / W**3, 2.0, rc) > 1.1
+
+
+def _each_contact_spacing(c, n):
+    """ℓ_c with every contact entry a point of its own (the count of (3D.5)), written out."""
+    f = np.concatenate([c.fa, c.fb])
+    s = np.concatenate([c.sa, c.sb])
+    k = np.bincount(f, minlength=n)
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    np.minimum.at(lo, f, s)
+    np.maximum.at(hi, f, s)
+    m = k >= 2
+    return float((hi[m] - lo[m]).sum() / (k[m] - 1).sum())
 
 
 @pytest.fixture(scope="module")
 def rods():
     net, rep = build_rod_network(Box(3.0, 3.0, 3.0), (SP,), (400,), 0.12, seed=2)  # 50k DOF
     return net, rep
+
+
+def test_contacts_clamped_to_a_rods_end_are_crosslinks_of_their_own(rods):
+    """Two rods that pass within r_c of a rod's end both clamp to that end (the same arc) but
+    are two pins at two midpoints: the build report counts each as (3D.5) does. Merged into
+    one point they made ℓ_c longer (0.8 % for examples/mono3d.toml, 10 % at r_c/L = 0.1),
+    which moved the L/ℓ_c axis of the rod studies."""
+    _, rep = rods
+    fs = place_rods(Box(3.0, 3.0, 3.0), (SP,), (400,), np.random.default_rng(2))  # the fixture's rods
+    c = find_contacts(fs, 0.12)
+    f = np.concatenate([c.fa, c.fb])
+    s = np.concatenate([c.sa, c.sb])
+    o = np.lexsort((s, f))
+    clamped = (np.diff(f[o]) == 0) & (np.diff(s[o]) <= 1e-9)
+    assert clamped.sum() >= 5 and np.all(np.isin(s[o][1:][clamped].round(9), [0.0, 2.0]))
+    each = _each_contact_spacing(c, fs.n_filaments)
+    assert rep.l_c == pytest.approx(each, rel=1e-12)
+    assert mean_crosslink_spacing(c, fs.n_filaments)[0] > 1.005 * each  # the lines' rule would merge them
+    # the two pins of a clamped pair are distinct vertices of the kinked rod
+    w = np.concatenate(contact_midpoints(fs, c))[o]  # each entry's pin, in its own rod's frame
+    i = np.flatnonzero(clamped)
+    assert np.all(np.hypot.reduce(w[i] - w[i + 1], axis=1) > 1e-6)
 
 
 def test_a_built_rod_network_is_pinned_at_the_contact_midpoints(rods):

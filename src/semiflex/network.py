@@ -46,14 +46,21 @@ def _ro(a, dtype):
 SAME_POINT = 1e-9
 
 
-def spacing_of_points(f: np.ndarray, s: np.ndarray, n_filaments: int) -> float:
+def spacing_of_points(f: np.ndarray, s: np.ndarray, n_filaments: int, where: np.ndarray | None = None) -> float:
     """ℓ_c = Λ_c/N_c as in (A.9), μm: the first-to-last crosslink contour length of the
     filaments with ≥ 2 crosslink points over Σ_f (n_f − 1), from crosslink entries (filament
     ``f``, arc ``s`` μm) sorted by filament, then arc; n_f counts distinct points
-    (:data:`SAME_POINT`). NaN where no filament has two points."""
+    (:data:`SAME_POINT`). ``where`` (entries, D), μm, optional: the position of each entry's
+    crosslink; two entries at one arc are then one point only if their crosslinks are at one
+    position too (entries at one arc and one position must be adjacent in the order). NaN
+    where no filament has two points."""
     if f.size == 0:
         return float("nan")
-    new_point = np.r_[True, (f[1:] != f[:-1]) | (np.diff(s) > SAME_POINT)]
+    same = (f[1:] == f[:-1]) & (np.diff(s) <= SAME_POINT)
+    if where is not None:
+        w = np.asarray(where, float)
+        same &= np.abs(np.diff(w, axis=0)).max(axis=1) <= SAME_POINT
+    new_point = np.r_[True, ~same]
     n = np.bincount(f[new_point], minlength=n_filaments)
     first = np.full(n_filaments, np.inf)
     last = np.full(n_filaments, -np.inf)

@@ -21,13 +21,29 @@ def entries(c: Crossings):
     return f[o], s[o], cid[o]
 
 
-def mean_crosslink_spacing(c: Crossings, n_filaments: int) -> tuple[float, np.ndarray]:
-    """ℓ_c of a crossing table (:func:`semiflex.network.spacing_of_points`: a node where several
-    filaments meet is one point of each; counting its pairwise entries put an exported FCC
-    lattice's ℓ_c at 0.12 μm instead of its bond, 0.71 μm), μm, NaN without two points on any
-    filament; and the number of entries per filament."""
-    f, s, _ = entries(c)
-    return spacing_of_points(f, s, n_filaments), np.bincount(f, minlength=n_filaments)
+def mean_crosslink_spacing(c: Crossings, n_filaments: int,
+                           junctions: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, np.ndarray]:
+    """ℓ_c of a crossing table (:func:`semiflex.network.spacing_of_points`), μm, NaN without two
+    points on any filament; and the number of entries per filament.
+
+    ``junctions`` None: entries at one arc of a filament are one crosslink point (lines that
+    cross at one point: a lattice site of k lines is listed as k(k − 1)/2 pairwise crossings;
+    counting each entry put an exported FCC lattice's ℓ_c at 0.12 μm instead of its bond,
+    0.71 μm). Else (in a's frame, in b's frame), (c.n, D) each, μm: where each crosslink sits
+    (3D rod contacts: the pin at the contact midpoint); entries at one arc are one point only if their
+    crosslinks sit at one place too. Two rods that pass within r_c of a rod's end both clamp
+    to that end (arc 0 or L) but are two pins at two midpoints, two vertices of the kinked rod,
+    and two contacts of (3D.5); merged, they made the build report's ℓ_c 0.8 % longer at
+    r_c/L = 0.033 (examples/mono3d.toml)."""
+    f = np.concatenate([c.fa, c.fb])
+    s = np.concatenate([c.sa, c.sb])
+    n = np.bincount(f, minlength=n_filaments)
+    if junctions is None:
+        o = np.lexsort((s, f))
+        return spacing_of_points(f[o], s[o], n_filaments), n
+    w = np.concatenate([np.asarray(junctions[0], float), np.asarray(junctions[1], float)])
+    o = np.lexsort((*w.T[::-1], s, f))
+    return spacing_of_points(f[o], s[o], n_filaments, where=w[o]), n
 
 
 def apply_rule(c: Crossings, filament_species: np.ndarray, allowed: np.ndarray) -> tuple[Crossings, int]:

@@ -241,15 +241,20 @@ def contact_gaps(fs: FilamentSet, c: Crossings) -> np.ndarray:
     return fs.point_at(c.fa, c.sa) - fs.point_at(c.fb, c.sb) - c.shift * fs.box.lengths
 
 
+def contact_midpoints(fs: FilamentSet, c: Crossings) -> tuple[np.ndarray, np.ndarray]:
+    """The midpoints of the contacts ``c`` (where their pins sit), in rod a's frame and in rod
+    b's, (n, 3) each, μm."""
+    m = fs.point_at(c.fa, c.sa) - 0.5 * contact_gaps(fs, c)
+    return m, m - c.shift * fs.box.lengths
+
+
 def _kinked(fs: FilamentSet, cr: Crossings) -> tuple[FilamentSet, Crossings]:
     """Rods routed through the midpoints of the contacts ``cr`` (one polyline vertex per
     contact end, the rod's own start and end kept), and the same crosslinks on the kinked
     polylines, whose two points now coincide: x_a(s_a) = x_b(s_b) + shift·L."""
-    box = fs.box
-    m = fs.point_at(cr.fa, cr.sa) - 0.5 * contact_gaps(fs, cr)  # the midpoint in a's frame
     f = np.concatenate([cr.fa, cr.fb])
     s = np.concatenate([cr.sa, cr.sb])
-    pt = np.concatenate([m, m - cr.shift * box.lengths])  # ... and in b's frame
+    pt = np.concatenate(contact_midpoints(fs, cr))
     o = np.lexsort((s, f))
     nfil = fs.n_filaments
     nv = np.bincount(f, minlength=nfil) + 2
@@ -263,7 +268,7 @@ def _kinked(fs: FilamentSet, cr: Crossings) -> tuple[FilamentSet, Crossings]:
     vidx = np.empty(f.size, np.int64)
     vidx[o] = vptr[fo] + 1 + rank
     verts[vidx] = pt
-    k = FilamentSet(box, vptr, verts, fs.species)
+    k = FilamentSet(fs.box, vptr, verts, fs.species)
     arc = k.vertex_arc[vidx]
     return k, Crossings(cr.fa, cr.fb, arc[:cr.n], arc[cr.n:], cr.shift)
 
@@ -298,7 +303,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     n = fs.n_filaments
     removed = {}
     n_contacts = c.n
-    l_c_all, _ = mean_crosslink_spacing(c, n)
+    l_c_all, _ = mean_crosslink_spacing(c, n, contact_midpoints(fs, c))
     c, removed["crosslinks_forbidden_pair"] = apply_rule(c, fs.species, xl.allowed_matrix(species))
     if xl.mode == "pin":
         c, removed["crosslinks_min_spacing"] = enforce_min_spacing(c, xl.min_spacing)
@@ -314,7 +319,7 @@ def build_rod_network(box: Box, species, counts, capture: float, *, seed: int | 
     removed["filaments_nonspanning"] = int(alive.sum() - span.sum())
     removed["clusters_nonspanning"] = nclus
     c = c.subset(span[c.fa] & span[c.fb])
-    l_c_net, _ = mean_crosslink_spacing(c, n)
+    l_c_net, _ = mean_crosslink_spacing(c, n, contact_midpoints(fs, c))
     if xl.mode == "pin":
         kfs, kc, r0 = (*_kinked(fs, c), None)
     else:  # straight rods; a central spring of rest length |g| at each contact
