@@ -116,3 +116,21 @@ def test_the_stiffening_sweeps_stretching_scale_is_the_stretching_born_modulus()
     lr = linear_response(m)
     for c in (strain_stiffening(m, [1e-3, 2e-3]), prestress_sweep(m, [1e-5])):
         assert c.G0_born == pytest.approx(lr.G_born_stretch, rel=1e-12) and c.G0_born < lr.G_born
+
+
+def test_rheology_reports_the_stretching_born_modulus_beside_the_kinked_one():
+    """The rheology summary's G_born is G′(ω → ∞) of the discretised network, which on a kinked
+    reference grows with the mesh: it now carries G_born_stretch and a note there, and neither
+    for straight filaments."""
+    from semiflex.protocols.rheology import static_moduli
+
+    net, _ = _kinked_user_network()
+    m = EnergyModel(net)
+    lr = linear_response(m)
+    out = static_moduli(m)
+    assert out["G_born"] == lr.G_born and out["G_born_stretch"] == lr.G_born_stretch < lr.G_born
+    assert "kinked" in out["born_note"] and out["G_static"] == lr.G
+    sp = Species.from_bending_length("a", 1.0, 0.02, Monodisperse(1.0))
+    straight, _ = build_network(NetworkSpec(Box.square(4.0), (sp,), (Density(L_over_lc=8.0),), seed=1))
+    out = static_moduli(EnergyModel(straight))
+    assert "born_note" not in out and out["G_born_stretch"] == pytest.approx(out["G_born"], rel=1e-12)

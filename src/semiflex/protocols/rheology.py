@@ -216,10 +216,17 @@ def make_field(net, cfg: RheologyConfig, model=None):
 
 
 def static_moduli(model, progress: ProgressCallback | None = None) -> dict:
-    """``G_static`` and ``G_born`` (pN/μm; pN/μm² in 3D) of the linear response, with a
-    ``static_note`` where there is none: a floppy spanning cluster gives G_static = 0 by the
-    test every shear measurement uses (:func:`semiflex.protocols.measure.floppy_message`; its
-    raw E_γγ − E_γu E_uu⁻¹ E_uγ, −6.7e-16 on a floppy 3D rod network, was reported before)."""
+    """``G_static``, ``G_born`` and ``G_born_stretch`` (pN/μm; pN/μm² in 3D) of the linear
+    response, with a ``static_note`` where there is no static modulus: a floppy spanning
+    cluster gives G_static = 0 by the test every shear measurement uses
+    (:func:`semiflex.protocols.measure.floppy_message`; its raw E_γγ − E_γu E_uu⁻¹ E_uγ,
+    −6.7e-16 on a floppy 3D rod network, was reported before).
+
+    G_born is G′(ω → ∞) and G(t = 0⁺) of the discretised network. On a kinked reference (the
+    pins of 3D rods, the vertices of a user polyline) it includes the affine bending of the
+    kinks, which grows without bound as the mesh is refined (docs/results_3d.md); a
+    ``born_note`` then says so, and G_born_stretch (stretching and crosslinks) is the
+    mesh-converged affine modulus."""
     from semiflex.errors import NotRigidError
     from semiflex.protocols.measure import require_rigid
     from semiflex.solve.response import linear_response
@@ -227,12 +234,17 @@ def static_moduli(model, progress: ProgressCallback | None = None) -> dict:
     try:
         lr = linear_response(model, progress=progress)
     except NotRigidError as exc:
-        return {"G_static": 0.0, "G_born": None, "static_note": str(exc)}
+        return {"G_static": 0.0, "G_born": None, "G_born_stretch": None, "static_note": str(exc)}
+    out = {"G_static": lr.G, "G_born": lr.G_born, "G_born_stretch": lr.G_born_stretch}
+    if abs(lr.G_born - lr.G_born_stretch) > 1e-6 * abs(lr.G_born):
+        out["born_note"] = ("the reference is kinked: G_born (G′ as ω → ∞, and G(t) at t = 0⁺) includes the "
+                            "affine bending of the kinks, which grows as the mesh is refined; G_born_stretch "
+                            "(stretching and crosslinks) is the mesh-converged affine modulus")
     try:
         require_rigid(model, lr, "the static modulus")
     except NotRigidError as exc:
-        return {"G_static": 0.0, "G_born": lr.G_born, "static_note": str(exc)}
-    return {"G_static": lr.G, "G_born": lr.G_born}
+        out.update(G_static=0.0, static_note=str(exc))
+    return out
 
 
 def run_rheology(net, cfg: RheologyConfig, *, progress: ProgressCallback | None = None) -> dict:
