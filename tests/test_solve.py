@@ -591,6 +591,51 @@ def test_galloping_finds_the_rung_climbing_finds_in_fewer_factorisations(start):
             SHIFT.escalate(lambda t: SymmetricSolver("superlu").factor(B, shift=t), B, gallop=gallop)
 
 
+def test_a_cold_start_bisects_below_the_gershgorin_rung_and_keeps_its_results():
+    """From τ = 0 a refused matrix is bisected between rung 0 and the first rung above the
+    Gershgorin bound (positive definite there, not probed): the same rung as the climb, bit for
+    bit, in at most ⌈log₂ of that rung⌉ + 2 factorisations; with ``keeps_results`` the rung
+    returned is not factorised again (its result is the one its own call returned)."""
+    import math
+
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import SHIFT
+
+    rng = np.random.default_rng(5)
+    n = 40
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    for lam_min in (-1e-7, -2e-3, -0.3, -40.0):
+        w = np.linspace(1.0, 3.0, n)
+        w[7] = lam_min
+        A = sp.csc_matrix(((Q * w) @ Q.T + ((Q * w) @ Q.T).T) / 2)
+        tg = SHIFT.gershgorin(A)
+        assert tg > -lam_min  # a bound on the most negative eigenvalue
+        dense = A.toarray() + (tg * (1 + 1e-12)) * np.eye(n)
+        assert np.linalg.eigvalsh(dense).min() > 0
+        got = {}
+        for mode in ("climb", "gallop", "keep"):
+            calls = []
+
+            def factor(t):
+                calls.append(t)
+                SymmetricSolver("superlu").factor(A, shift=t)
+                return ("factor of", t, len(calls))
+            out, tau = SHIFT.escalate(factor, A, gallop=mode != "climb", keeps_results=mode == "keep")
+            assert out[1] == tau
+            got[mode] = (tau, len(calls), out[2])
+        assert got["gallop"][0] == got["keep"][0] == got["climb"][0]
+        k = got["climb"][1] - 1  # the rung found
+        rungs = [0.0, SHIFT.negligible * SHIFT.scale(A)]
+        while rungs[-1] <= tg:
+            rungs.append(SHIFT.grow * rungs[-1])
+        assert got["keep"][1] <= math.ceil(math.log2(len(rungs) - 1)) + 1
+        assert got["keep"][1] <= got["gallop"][1] <= got["keep"][1] + 1  # at most the final refactorisation
+        if k > 8:
+            assert got["keep"][1] < got["climb"][1]
+        assert got["keep"][2] <= got["keep"][1]  # its own call's result, possibly not the last call
+
+
 def test_newton_gallops_only_where_refusals_are_dear():
     """minimize_newton gallops with cholespy and SuperLU, whose refusals cost a full
     factorisation, and climbs with scikit-sparse's CHOLMOD; the equilibrium is the same bit for

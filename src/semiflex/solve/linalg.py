@@ -100,7 +100,10 @@ class ShiftPolicy:
     factorisations instead of 108 for the demo network at γ = 0.05 and 65 instead of 179 at
     γ = 0.1 against the earlier (÷100, ×10) ladder (benchmarks/bench_newton_shift.py); galloping
     up the same ladder (``escalate(gallop=True)``, where refusals are dear) finds the same rungs
-    in 33 and 58 (``--compare gallop``)."""
+    in 33 and 58 (``--compare gallop``). On the mesh of stop 37, with cholespy, bisecting a cold
+    start below the Gershgorin rung and keeping Newton's directions took the demo's Newton from
+    38 to 33 factorisations, the γ = 0.1 case from 58 to 55, and two 10–12-step strain sweeps
+    from 179 to 147 and 169 to 146, every equilibrium the same bit for bit (stop 39)."""
 
     negligible: float = 1e-10
     regularise: float = 1e-10
@@ -146,8 +149,17 @@ class ShiftPolicy:
                     raise
                 eps = min(self.grow * eps, top)
 
+    def gershgorin(self, A) -> float:
+        """τ_G = max_i (Σ_{j≠i} |A_ij| − A_ii) (pN/μm), 0 if negative: A + τI is strictly
+        diagonally dominant with a positive diagonal, so positive definite, for every τ > τ_G."""
+        A = sp.csr_matrix(A)
+        d = A.diagonal()
+        off = np.asarray(abs(A).sum(axis=1)).ravel() - np.abs(d)
+        return float(max(0.0, (off - d).max())) if d.size else 0.0
+
     def escalate(self, factor: Callable[[float], _T], A, tau: float = 0.0,
-                 accept: Callable[[_T], bool] | None = None, *, gallop: bool = False) -> tuple[_T, float]:
+                 accept: Callable[[_T], bool] | None = None, *, gallop: bool = False,
+                 keeps_results: bool = False) -> tuple[_T, float]:
         """(factor(τ), τ) for the smallest τ on the ladder from ``tau`` / shrink at which
         ``factor`` (a function of τ that factorises A + τI, raising NotPositiveDefinite if it
         is not positive definite) succeeds and ``accept`` (if given) approves its result.
@@ -161,7 +173,15 @@ class ShiftPolicy:
         where a failed factorisation costs as much as a successful one (cholespy and SuperLU
         order and factorise in full before they can refuse; the first Newton iteration of the
         demo is refused 15 times, galloping 7), not with scikit-sparse's supernodal CHOLMOD, which keeps its
-        analysis and stops at the first bad pivot (:attr:`SymmetricSolver.failures_are_cheap`)."""
+        analysis and stops at the first bad pivot (:attr:`SymmetricSolver.failures_are_cheap`).
+
+        A cold start (``tau`` = 0: rung 0 is τ = 0, nothing is known of the negative curvature)
+        that is refused bisects instead, between rung 0 and the first rung above the Gershgorin
+        bound :meth:`gershgorin` (A + τI is positive definite there, so it is not probed): the
+        k-th rung in about log₂ of that rung's index, against 2 log₂ k + 1 (the demo's first Newton
+        iteration, k = 14, bracket 27: 6 factorisations instead of 10). ``keeps_results``: the
+        results of ``factor`` stay valid after later calls (a Newton direction, computed at once),
+        so a rung factorised earlier is not factorised again."""
         s = self.scale(A)
         tau = tau / self.shrink
         rungs = [0.0 if tau < self.negligible * s else tau]
@@ -170,13 +190,18 @@ class ShiftPolicy:
         last = len(rungs) - 1
 
         latest: list = [None, False, None]  # the rung factorised last, whether it was, the factor
+        kept: dict = {}  # rung → result, where results stay valid (keeps_results)
 
         def attempt(j: int):
             """(True, factor(rung j)) or (False, None) if A + τ_j I is refused; the last call's
             result again if it was for rung j (a backend may keep only its latest factor)."""
+            if j in kept:
+                return True, kept[j]
             if latest[0] != j:
                 try:
                     latest[:] = j, True, factor(rungs[j])
+                    if keeps_results:
+                        kept[j] = latest[2]
                 except NotPositiveDefinite:
                     latest[:] = j, False, None
             return latest[1], latest[2]
@@ -185,6 +210,12 @@ class ShiftPolicy:
         if gallop:
             failed, j = -1, 0
             ok, _ = attempt(j)
+            if not ok and rungs[0] == 0.0 and last > 1:  # cold start: bisect below the Gershgorin rung
+                tg = self.gershgorin(A)
+                failed, j = 0, int(min(max(np.searchsorted(rungs, tg, side="right"), 1), last))
+                ok = rungs[j] > tg  # positive definite without a factorisation (not probed)
+                if not ok:  # the bound is beyond the ladder: probe its top
+                    ok, _ = attempt(j)
             while not ok and j < last:
                 failed, j = j, min(max(2 * j, 1), last)
                 ok, _ = attempt(j)

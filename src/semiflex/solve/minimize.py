@@ -121,8 +121,8 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     Each iteration factorises E_uu (+ τI if it is not positive definite: τ on the ladder of
     :data:`semiflex.solve.linalg.SHIFT`, from the last τ/3 up by ×3 until the factorisation
     succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0; the rung is
-    found by galloping where the backend's refusals cost a full factorisation, the same rung in
-    fewer factorisations) and backtracks along the Newton direction until the Armijo condition
+    found by galloping where the backend's refusals cost a full factorisation, and from τ = 0 by
+    bisection below the Gershgorin bound: the same rung in fewer factorisations) and backtracks along the Newton direction until the Armijo condition
     holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
@@ -157,9 +157,10 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
             break
         H = model.hessian(x, F)
         try:
-            (solve, p), tau = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, tau,
-                                             accept=lambda sp_: bool(np.all(np.isfinite(sp_[1])) and g @ sp_[1] < 0),
-                                             gallop=not solver.failures_are_cheap)
+            # a direction is computed at once from its factor, so it stays valid (keeps_results)
+            p, tau = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, tau,
+                                    accept=lambda p_: bool(np.all(np.isfinite(p_)) and g @ p_ < 0),
+                                    gallop=not solver.failures_are_cheap, keeps_results=True)
         except NotPositiveDefinite:
             msg = "could not find a descent direction"
             break
@@ -212,9 +213,8 @@ _SADDLE = "converged to a stationary point that is not a minimum (E_uu has negat
 
 
 def _newton_step(solver, H, g, tau):
-    """(solve, p): the factor of E_uu + τI and the Newton direction p = −(E_uu + τI)⁻¹ g."""
-    solve = solver.factor(H, shift=tau)
-    return solve, -solve(g)
+    """The Newton direction p = −(E_uu + τI)⁻¹ g."""
+    return -solver.factor(H, shift=tau)(g)
 
 
 def _positive_semidefinite(solver, H) -> bool:
