@@ -72,6 +72,7 @@ def _write(tmp_path, name, text):
     return p
 
 
+@pytest.mark.slow
 def test_rod_configuration_is_the_python_builder(tmp_path, capsys):
     """`semiflex shear rods.toml` builds the network generate.rods3d builds from the same
     rods, capture distance and seed, and reports its exact linear G, the Born modulus and
@@ -389,6 +390,7 @@ def _csv_rows(path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 def test_analyze_maps_of_a_3d_network(tmp_path, capsys):
     """`analyze --what map|buckling` in 3D: z-slab figures and a CSV with one row per box of the
     n×n×n grid (columns ix, iy, iz, x_um, y_um, z_um); the undiluted lattice deforms affinely, so
@@ -469,6 +471,7 @@ def test_planar_tasks_refuse_a_3d_configuration(tmp_path, capsys, name):
         TASKS[name].check_spec(load_config(Path(cfg))[0])
 
 
+@pytest.mark.slow
 def test_converge_refines_the_mesh_of_3d_rods(tmp_path, capsys):
     """`semiflex converge` on 3D rods: every level is rebuilt from the same seed, with the same
     rods and contacts (checked by the protocol), G in pN/μm² falls into place as the mesh is

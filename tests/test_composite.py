@@ -113,6 +113,7 @@ def test_impurities_stiffen_nonaffine_matrix(sparse_series):
         assert m32.G_affine == pytest.approx(m0.G_affine, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_impurities_barely_change_affine_matrix():
     # L/λ = 25 with ℓ_b = 0.05 μm (L/ℓ_c ≈ 28, cheap) and n_I L_I² = 32
     m0 = cp.composite_point(W, 25.0, 0.0, 0, l_b=0.05)

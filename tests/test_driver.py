@@ -110,6 +110,7 @@ def spring_net():
     return net
 
 
+@pytest.mark.slow
 def test_kinetics_through_its_driver_with_an_outside_observer(spring_net):
     from semiflex.kinetics.bell import Kinetics
     from semiflex.kinetics.engine import EngineOptions, LabileSimulation, Schedule

@@ -189,6 +189,7 @@ def test_library_writers_on_full_disk(small_fs, good_files):
     assert sorted(os.listdir(small_fs)) == ["a.txt", "filler"]
 
 
+@pytest.mark.slow
 def test_creep_checkpoint_on_full_disk(small_fs, tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(CREEP_TOML)

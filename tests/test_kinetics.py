@@ -220,6 +220,7 @@ def unloaded_runs(net):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["gillespie", "dissertation"])
 def test_unloaded_bonded_fraction_approaches_steady_state(unloaded_runs, scheme):
     """Fig. 6.4: from 30 % bonded, the time-averaged bonded fraction over the second half

@@ -288,6 +288,7 @@ def test_quantities_of_a_floppy_networks_field_are_refused(tmp_path, capsys):
     assert out["G"] == 0.0 and out["rigid"] is False
 
 
+@pytest.mark.slow
 def test_energy_modulus_of_a_nonlinear_network_warns():
     """Soft filaments (ℓ_b = 5e-4 μm at L/λ = 2.5) buckle below γ = 1e-3: the newton energy
     modulus there is the secant modulus, 6 % below the linear G, and was reported with

@@ -108,6 +108,7 @@ def test_K_matches_finite_difference_of_stress(tiny):
     np.testing.assert_allclose(sum(v for v in c.K_parts.values()), 1.0, rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_stress_control_agrees_with_strain_control(tiny):
     """A prestress sweep at the stresses the strain sweep recorded lands on the same strains and
     the same K, to 1e-6."""
@@ -318,6 +319,7 @@ def _entropic_network(W: float, L_over_lc: float):
     return spec, net, rep
 
 
+@pytest.mark.slow
 def test_study_tasks_and_files():
     """The shipped studies load with both presets; the stiffen task runs on a [lattice]
     configuration (its lattice, species and seed) and with the entropic law."""
