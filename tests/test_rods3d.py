@@ -106,15 +106,7 @@ def test_crosslink_spacing_matches_the_closed_form(W, N, rc):
 
 def _each_contact_spacing(c, n):
     """ℓ_c with every contact entry a point of its own (the count of (3D.5)), written out."""
-    f = np.concatenate([c.fa, c.fb])
-    s = np.concatenate([c.sa, c.sb])
-    k = np.bincount(f, minlength=n)
-    lo = np.full(n, np.inf)
-    hi = np.full(n, -np.inf)
-    np.minimum.at(lo, f, s)
-    np.maximum.at(hi, f, s)
-    m = k >= 2
-    return float((hi[m] - lo[m]).sum() / (k[m] - 1).sum())
+    return _each_contact_spacing_of_arcs(np.concatenate([c.fa, c.fb]), np.concatenate([c.sa, c.sb]), n)
 
 
 @pytest.fixture(scope="module")
@@ -143,6 +135,40 @@ def test_contacts_clamped_to_a_rods_end_are_crosslinks_of_their_own(rods):
     w = np.concatenate(contact_midpoints(fs, c))[o]  # each entry's pin, in its own rod's frame
     i = np.flatnonzero(clamped)
     assert np.all(np.hypot.reduce(w[i] - w[i + 1], axis=1) > 1e-6)
+
+
+def test_springs_sharing_an_anchor_are_two_crosslinks_of_the_network():
+    """Spring-joined rods keep every contact (no spacing rule), so two springs can anchor at one
+    rod end. The network's ℓ_c (Γ(r)'s and the maps' r/ℓ_c) counts them as two, as the build
+    report does; merged by arc, it was 5–11 % longer than the report's at r_c/L = 0.1–0.15."""
+    import copy
+
+    from networks import RODS3D_SPRINGS
+    from semiflex.config import spec_from_dict
+    from semiflex.generate import build_from_spec
+
+    d = copy.deepcopy(RODS3D_SPRINGS)
+    d["rods"]["capture"] = 0.15
+    d["species"][0]["lengths"]["L"] = 1.0
+    d["species"][0]["density"]["L_over_lc"] = 9.0
+    net, rep = build_from_spec(spec_from_dict(d))
+    assert np.all(net.xl_node < 0)  # springs
+    f, s = net.crosslink_arcs_by_filament()
+    shared = (np.diff(f) == 0) & (np.diff(s) <= 1e-9)
+    assert shared.sum() >= 3
+    assert net.crosslink_spacing() == pytest.approx(rep["l_c_network"], rel=1e-12)
+    assert _each_contact_spacing_of_arcs(f, s, net.n_filaments) == pytest.approx(rep["l_c_network"], rel=1e-12)
+
+
+def _each_contact_spacing_of_arcs(f, s, n):
+    """ℓ_c of crosslink entries (filament f, arc s μm), every entry a point of its own."""
+    k = np.bincount(f, minlength=n)
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    np.minimum.at(lo, f, s)
+    np.maximum.at(hi, f, s)
+    m = k >= 2
+    return float((hi[m] - lo[m]).sum() / (k[m] - 1).sum())
 
 
 def test_a_built_rod_network_is_pinned_at_the_contact_midpoints(rods):

@@ -46,19 +46,19 @@ def _ro(a, dtype):
 SAME_POINT = 1e-9
 
 
-def spacing_of_points(f: np.ndarray, s: np.ndarray, n_filaments: int, where: np.ndarray | None = None) -> float:
+def spacing_of_points(f: np.ndarray, s: np.ndarray, n_filaments: int, key: np.ndarray | None = None) -> float:
     """ℓ_c = Λ_c/N_c as in (A.9), μm: the first-to-last crosslink contour length of the
     filaments with ≥ 2 crosslink points over Σ_f (n_f − 1), from crosslink entries (filament
     ``f``, arc ``s`` μm) sorted by filament, then arc; n_f counts distinct points
-    (:data:`SAME_POINT`). ``where`` (entries, D), μm, optional: the position of each entry's
-    crosslink; two entries at one arc are then one point only if their crosslinks are at one
-    position too (entries at one arc and one position must be adjacent in the order). NaN
-    where no filament has two points."""
+    (:data:`SAME_POINT`). ``key`` (entries, k), optional: what else two entries at one arc must
+    share to be one point (the position of a rod contact's pin, μm; the node of a pin), within
+    SAME_POINT (entries at one arc with one key must be adjacent in the order). NaN where no
+    filament has two points."""
     if f.size == 0:
         return float("nan")
     same = (f[1:] == f[:-1]) & (np.diff(s) <= SAME_POINT)
-    if where is not None:
-        w = np.asarray(where, float)
+    if key is not None:
+        w = np.asarray(key, float).reshape(f.size, -1)
         same &= np.abs(np.diff(w, axis=0)).max(axis=1) <= SAME_POINT
     new_point = np.r_[True, ~same]
     n = np.bincount(f[new_point], minlength=n_filaments)
@@ -450,14 +450,21 @@ class Network:
     def crosslink_spacing(self) -> float:
         """ℓ_c of the load-bearing network (μm): total first-to-last crosslink contour length over
         the number of crosslink pairs along filaments, Σ_f (n_f − 1) (as in (A.9)), n_f counting
-        the distinct crosslink points of filament f. A lattice site where k filaments meet is one
-        point on each of them although it is stored as several pairwise crosslinks (counting the
-        entries made a lattice ℓ_c several times shorter than its bond). InputError without
-        crosslinks."""
-        f_, s_ = self.crosslink_arcs_by_filament()  # sorted by filament, then arc
-        if f_.size == 0:
+        the crosslink points of filament f. Pins at one node are one point: a lattice site where
+        k filaments meet is stored as several pairwise crosslinks (counting the entries made a
+        lattice ℓ_c several times shorter than its bond). Springs are a point each, also where
+        two share an anchor: two rods within r_c of a rod's end both clamp to it, two contacts
+        of (3D.5) (merged, they made ℓ_c of spring-joined rods 5–11 % longer than the build
+        report's at r_c/L = 0.1–0.15). InputError without crosslinks."""
+        f = self.xl_filaments.ravel()
+        s = self.xl_arc.ravel()
+        if f.size == 0:
             raise InputError("the network has no crosslinks; ℓ_c is undefined")
-        lc = spacing_of_points(f_, s_, self.n_filaments)
+        node = np.repeat(np.asarray(self.xl_node), 2)
+        # a pin's key is its node; a spring's is its own index (never shared), below every node
+        key = np.where(node >= 0, node, -1 - np.repeat(np.arange(self.xl_node.size), 2)).astype(float)
+        o = np.lexsort((key, s, f))
+        lc = spacing_of_points(f[o], s[o], self.n_filaments, key=key[o])
         if not np.isfinite(lc):
             raise InputError("no filament has two crosslinks; ℓ_c is undefined")
         return lc

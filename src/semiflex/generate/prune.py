@@ -43,7 +43,7 @@ def mean_crosslink_spacing(c: Crossings, n_filaments: int,
         return spacing_of_points(f[o], s[o], n_filaments), n
     w = np.concatenate([np.asarray(junctions[0], float), np.asarray(junctions[1], float)])
     o = np.lexsort((*w.T[::-1], s, f))
-    return spacing_of_points(f[o], s[o], n_filaments, where=w[o]), n
+    return spacing_of_points(f[o], s[o], n_filaments, key=w[o]), n
 
 
 def apply_rule(c: Crossings, filament_species: np.ndarray, allowed: np.ndarray) -> tuple[Crossings, int]:
