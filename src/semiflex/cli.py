@@ -480,7 +480,9 @@ def cmd_shear(args) -> int:
     if args.json:
         print(json.dumps(plain(out)))
     else:
-        kinked = _born_has_bending(out)
+        from semiflex.solve.response import born_has_bending
+
+        kinked = born_has_bending(out.get("G_born"), out.get("G_born_stretch"))
         keys = ["G", "G_affine", "G_over_G_affine", "G_born", *(["G_born_stretch"] if kinked else []),
                 "G_affine_formula", "l_c", "l_c_theory",
                 "L_over_lambda", "stretch_fraction", "bend_fraction", "crosslink_fraction",
@@ -493,13 +495,6 @@ def cmd_shear(args) -> int:
                           "kinks, which grows as the mesh is refined; G_born_stretch (stretching and crosslinks) "
                           "is the mesh-converged affine modulus")
     return 0
-
-
-def _born_has_bending(out: dict) -> bool:
-    """Whether a shear summary's Born modulus has a bending part above 1e-6 of it (a kinked
-    reference: ``ShearSummary`` says why that part is not mesh-converged)."""
-    b, bs = out.get("G_born", 0.0), out.get("G_born_stretch", float("nan"))
-    return bool(b > 0 and math.isfinite(bs) and abs(b - bs) > 1e-6 * b)
 
 
 #: exit status of a sweep that ended before its last point (the points reached are written)

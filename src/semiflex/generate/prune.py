@@ -35,12 +35,12 @@ def mean_crosslink_spacing(c: Crossings, n_filaments: int,
     to that end (arc 0 or L) but are two pins at two midpoints, two vertices of the kinked rod,
     and two contacts of (3D.5); merged, they made the build report's ℓ_c 0.8 % longer at
     r_c/L = 0.033 (examples/mono3d.toml)."""
+    if junctions is None:
+        f, s, _ = entries(c)
+        return spacing_of_points(f, s, n_filaments), np.bincount(f, minlength=n_filaments)
     f = np.concatenate([c.fa, c.fb])
     s = np.concatenate([c.sa, c.sb])
     n = np.bincount(f, minlength=n_filaments)
-    if junctions is None:
-        o = np.lexsort((s, f))
-        return spacing_of_points(f[o], s[o], n_filaments), n
     w = np.concatenate([np.asarray(junctions[0], float), np.asarray(junctions[1], float)])
     o = np.lexsort((*w.T[::-1], s, f))
     return spacing_of_points(f[o], s[o], n_filaments, key=w[o]), n

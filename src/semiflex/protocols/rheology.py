@@ -229,14 +229,14 @@ def static_moduli(model, progress: ProgressCallback | None = None) -> dict:
     mesh-converged affine modulus."""
     from semiflex.errors import NotRigidError
     from semiflex.protocols.measure import require_rigid
-    from semiflex.solve.response import linear_response
+    from semiflex.solve.response import born_has_bending, linear_response
 
     try:
         lr = linear_response(model, progress=progress)
     except NotRigidError as exc:
         return {"G_static": 0.0, "G_born": None, "G_born_stretch": None, "static_note": str(exc)}
     out = {"G_static": lr.G, "G_born": lr.G_born, "G_born_stretch": lr.G_born_stretch}
-    if abs(lr.G_born - lr.G_born_stretch) > 1e-6 * abs(lr.G_born):
+    if born_has_bending(lr.G_born, lr.G_born_stretch):
         out["born_note"] = ("the reference is kinked: G_born (G′ as ω → ∞, and G(t) at t = 0⁺) includes the "
                             "affine bending of the kinks, which grows as the mesh is refined; G_born_stretch "
                             "(stretching and crosslinks) is the mesh-converged affine modulus")

@@ -122,8 +122,8 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     :data:`semiflex.solve.linalg.SHIFT`, from the last τ/3 up by ×3 until the factorisation
     succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0; the rung is
     found by galloping where the backend's refusals cost a full factorisation, and from τ = 0 by
-    bisection below the Gershgorin bound: the same rung in fewer factorisations) and backtracks along the Newton direction until the Armijo condition
-    holds. Near a minimum τ = 0 and the
+    bisection below the Gershgorin bound: the same rung in fewer factorisations) and backtracks
+    along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
     residual and the shift τ; and a last report with total = done and ``converged``.

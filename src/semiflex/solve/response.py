@@ -119,6 +119,16 @@ class LinearResponse:
         return self.along(*shear_axes(phi, director))
 
 
+def born_has_bending(G_born, G_born_stretch) -> bool:
+    """Whether the bending part of a Born modulus is above 1e-6 of it (pN/μm or pN/μm², either
+    may be None or NaN: False): a kinked reference, whose G_born grows as the mesh is refined
+    while G_born_stretch does not (:class:`LinearResponse`)."""
+    if G_born is None or G_born_stretch is None:
+        return False
+    b, bs = float(G_born), float(G_born_stretch)
+    return bool(b > 0 and np.isfinite(bs) and abs(b - bs) > 1e-6 * b)
+
+
 def equilibrium_residual(model, x, F) -> float:
     """The convergence measure of docs/architecture.md at (x, F): max|∂E/∂u| / force_scale
     (dimensionless; 0 for a model without free DOFs)."""
