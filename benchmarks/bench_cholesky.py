@@ -13,8 +13,8 @@ drifts hit every candidate alike:
   solve     the 4 solves alone
 
 for every installed candidate: semiflex's backends through ``SymmetricSolver`` (cholmod =
-scikit-sparse, the ``fast`` extra; cholespy; superlu) and, for comparison only, qdldl and
-PARDISO (pypardiso + MKL) called directly. It prints medians and the min–max of the ratios of
+scikit-sparse, the ``fast`` extra; pardiso = PARDISO from pypardiso + MKL, the ``pardiso``
+extra; cholespy; superlu) and, for comparison only, qdldl called directly. It prints medians and the min–max of the ratios of
 interleaved pairs to CHOLMOD (when scikit-sparse is installed) and to SuperLU, the fill
 nnz(L) where the library reports it, the resident memory the factor holds (Linux, RSS
 growth), ``uptime`` before and after. Then whether each candidate refuses a matrix with one
@@ -94,6 +94,8 @@ class Semiflex(Candidate):
     def measure_fill(self):
         if self.name == "cholmod":
             return int(self.s._symbolic.L().nnz)
+        if self.name == "pardiso":  # PARDISO's iparm(18): nnz(L), reported by default
+            return int(self.s._symbolic._ps.get_iparm(18))
         if self.name == "superlu":
             import scipy.sparse.linalg as spla
 
@@ -135,38 +137,6 @@ class QDLDL(Candidate):
         return int(self.q.factors()[0].nnz) + self.H.shape[0]
 
 
-class Pardiso(Candidate):
-    name, note = "pardiso", "MKL PARDISO via pypardiso, mtype 2 (SPD), called directly"
-
-    def prepare(self, H, B):
-        import scipy.sparse as sp
-
-        super().prepare(H, B)
-        self.U = sp.triu(H, format="csr")
-        self.U.sort_indices()
-
-    def fresh(self):
-        from pypardiso import PyPardisoSolver
-
-        self.p = PyPardisoSolver(mtype=2)
-        self.p.set_iparm(18, -1)  # report nnz(L)
-        self.p.factorize(self.U)
-        return self._solve
-
-    def refactor(self):
-        import numpy as np
-
-        self.p.set_phase(22)  # numeric factorisation, analysis reused
-        self.p._call_pardiso(self.U, np.zeros((self.U.shape[0], 1)))
-        return self._solve
-
-    def _solve(self, B):
-        return self.p.solve(self.U, B)
-
-    def measure_fill(self):
-        return int(self.p.get_iparm(18))
-
-
 def _solve_many(q):
     import numpy as np
 
@@ -185,12 +155,6 @@ def candidates(skip):
 
         out.append(QDLDL())
     except ImportError:
-        pass
-    try:
-        import pypardiso  # noqa: F401
-
-        out.append(Pardiso())
-    except (ImportError, OSError):
         pass
     return [c for c in out if c.name not in skip]
 
@@ -309,18 +273,20 @@ def kinetics(steps, rounds):
     spec, cfg, _ = load_creep_config(Path(__file__).resolve().parent.parent / "examples" / "creep.toml")
     net, _ = build_network(spec)
     force = boundary_force(cfg.force, cfg.force_definition, net.box.Ly)
-    handles = {"cholmod": la._cholmod, "cholespy": la._cholespy}
-    variants = [(b, m) for b, m in (("cholmod", "update"), ("cholespy", "lowrank"), ("cholespy", "refactor"),
-                                    ("superlu", "lowrank"), ("superlu", "pcg"))
-                if b == "superlu" or handles[b] is not None]
+    handles = {"cholmod": la._cholmod, "pardiso": la._HAS_PARDISO, "cholespy": la._cholespy}
+    variants = [(b, m) for b, m in (("cholmod", "update"), ("pardiso", "lowrank"), ("cholespy", "lowrank"),
+                                    ("cholespy", "refactor"), ("superlu", "lowrank"), ("superlu", "pcg"))
+                if b == "superlu" or handles[b]]
     slow = {("cholespy", "refactor"), ("superlu", "pcg")}
     out = {v: {"eps": [], "gamma": None, "dof": 0, "start": []} for v in variants}
     try:
         for _ in range(rounds):
             for v in variants:
                 b, m = v
+                # hide the backends that auto prefers to b (the engine runs auto)
                 la._cholmod = handles["cholmod"] if b == "cholmod" else None
-                la._cholespy = handles["cholespy"] if b in ("cholmod", "cholespy") else None
+                la._HAS_PARDISO = bool(handles["pardiso"]) and b == "pardiso"
+                la._cholespy = handles["cholespy"] if b != "superlu" else None
                 opts = replace(cfg.options, method=m, checkpoint_every=0)
                 sim = LabileSimulation.create(net, cfg.kinetics, Schedule.creep(force, None, 1e12),
                                               bonded_fraction=cfg.bonded_fraction, seed=1, options=opts)
@@ -336,7 +302,7 @@ def kinetics(steps, rounds):
                 out[v]["eps"].append((sim.n_breaks + sim.n_binds - ev0) / dt)
                 out[v]["gamma"], out[v]["dof"], out[v]["n"] = sim.gamma, sim.eq.n_u + 1, n
     finally:
-        la._cholmod, la._cholespy = handles["cholmod"], handles["cholespy"]
+        la._cholmod, la._HAS_PARDISO, la._cholespy = handles["cholmod"], handles["pardiso"], handles["cholespy"]
     ref = ("cholmod", "update") if ("cholmod", "update") in out else ("cholespy", "lowrank")
     print(f"\n# kinetics: examples/creep.toml network, {out[variants[0]]['dof']} DOF (bordered), "
           f"boundary force {force:g} pN, Gillespie; {rounds} interleaved rounds")

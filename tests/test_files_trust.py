@@ -616,7 +616,7 @@ def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys
     prov = d["provenance"]
     assert prov["code_sha256"] == pv.code_identity() and prov["equilibration"] in ("update", "lowrank", "pcg",
                                                                                    "refactor")
-    assert prov["linear_solver"]["backend"] in ("cholmod", "cholespy", "superlu")
+    assert prov["linear_solver"]["backend"] in ("cholmod", "pardiso", "cholespy", "superlu")
     # the same code resumes …
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 0
     capsys.readouterr()

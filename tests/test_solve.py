@@ -3,7 +3,7 @@
 Independent references used here: the two minimisers against each other (sparse Newton
 vs scipy's L-BFGS-B, which share only the energy and gradient), the exact linear-response
 modulus against finite-strain energy moduli from both, the sparse factorisations
-(CHOLMOD, cholespy, SuperLU) against each other, and the symmetries a rotation-invariant energy at
+(CHOLMOD, PARDISO, cholespy, SuperLU) against each other, and the symmetries a rotation-invariant energy at
 zero prestress imposes on the elastic tensor (C_ijkl = C_jikl = C_klij, Born bound G ≤ G_born).
 """
 
@@ -28,6 +28,7 @@ NEWTON_TOL = 1e-9
 
 needs_cholmod = pytest.mark.skipif("cholmod" not in available_backends(), reason="scikit-sparse missing")
 needs_cholespy = pytest.mark.skipif("cholespy" not in available_backends(), reason="cholespy missing")
+needs_pardiso = pytest.mark.skipif("pardiso" not in available_backends(), reason="pypardiso missing")
 #: the backends installed here other than SuperLU, which every one of them is checked against
 CHOLESKY = [b for b in available_backends() if b != "superlu"]
 
@@ -433,17 +434,25 @@ def _grid(n=12, periodic=False):
     return sp.kronsum(L, L).tocsc()
 
 
-def test_auto_prefers_cholmod_then_cholespy_then_superlu_and_records_it(monkeypatch, pin):
-    """``auto`` runs the first installed of CHOLMOD (scikit-sparse), cholespy, SuperLU; the
-    linear response and the provenance record name the one that ran (the scikit-sparse and
-    cholespy handles are hidden in-process to reach every branch)."""
+def test_auto_prefers_cholmod_then_pardiso_then_cholespy_then_superlu_and_records_it(monkeypatch, pin):
+    """``auto`` runs the first installed of CHOLMOD (scikit-sparse), PARDISO (pypardiso),
+    cholespy, SuperLU; the linear response and the provenance record name the one that ran (the
+    handles are hidden in-process to reach every branch)."""
     import semiflex.solve.linalg as la
     from semiflex.provenance import linear_solver
 
     _, _, m = pin
-    expect = "cholmod" if la._cholmod is not None else "cholespy" if la._cholespy is not None else "superlu"
+    expect = ("cholmod" if la._cholmod is not None else "pardiso" if la._HAS_PARDISO
+              else "cholespy" if la._cholespy is not None else "superlu")
     assert la.resolve_backend("auto") == expect
     monkeypatch.setattr(la, "_cholmod", None)
+    if la._HAS_PARDISO:
+        assert la.available_backends()[0] == "pardiso"
+        assert linear_response(m).backend == "pardiso" and linear_solver()["backend"] == "pardiso"
+        assert "PARDISO" in linear_solver()["method"]
+    monkeypatch.setattr(la, "_HAS_PARDISO", False)
+    with pytest.raises(InputError, match="pypardiso"):
+        SymmetricSolver("pardiso")
     if la._cholespy is not None:
         assert la.available_backends() == ["cholespy", "superlu"]
         assert la.resolve_backend("auto") == "cholespy"
@@ -483,6 +492,67 @@ def test_cholespy_backend_solves_shifts_and_refuses_like_cholmod():
         _check_pair_blocks(M + shift * sp.identity(n))  # passes: the refusal below is CHOLMOD's
         with pytest.raises(NotPositiveDefinite, match="cholespy"):
             SymmetricSolver("cholespy").factor(M, shift=shift)
+
+
+@needs_pardiso
+def test_pardiso_backend_solves_shifts_refuses_and_reuses_its_analysis():
+    """PARDISO (MKL) through one SymmetricSolver: one and several right-hand sides, A + shift·I,
+    a matrix whose diagonal is not stored (shifted to positive definite), a new pattern after
+    another (analysed again), refusals of indefinite matrices that the 2×2-block pre-check
+    passes, and a stale factor refused rather than used. (An exact zero mode whose round-off
+    pivot comes out positive is factorised, as by scikit-sparse's CHOLMOD: the module's note.)"""
+    import scipy.sparse as sp
+
+    from semiflex.solve.linalg import _check_pair_blocks
+
+    A = _grid()
+    n = A.shape[0]
+    lam = np.linalg.eigvalsh(A.toarray())
+    B = np.random.default_rng(0).standard_normal((n, 3))
+    tol = 1e-12 * np.abs(B).max()
+    s = SymmetricSolver("pardiso")
+    solve = s.factor(A.tocsr())
+    np.testing.assert_allclose(A @ solve(B), B, rtol=0, atol=tol)
+    np.testing.assert_allclose(A @ solve(B[:, 0]), B[:, 0], rtol=0, atol=tol)
+    ref = SymmetricSolver("superlu").factor(A)(B)
+    np.testing.assert_allclose(solve(B), ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
+    shifted = s.factor(A, shift=0.5)
+    np.testing.assert_allclose((A + 0.5 * sp.identity(n)) @ shifted(B), B, rtol=0, atol=tol)
+    with pytest.raises(NumericalError, match="after the solver factorised another"):
+        solve(B)  # the handle holds the shifted factor now
+    # no stored diagonal: [[0, 1], [1, 0]] blocks, + 2·I has eigenvalues 1 and 3
+    k = np.arange(8)
+    off = sp.csc_matrix((np.ones(8), (k, k ^ 1)), shape=(8, 8))
+    assert off.diagonal().tolist() == [0.0] * 8 and off.nnz == 8
+    x = s.factor(off, shift=2.0)(np.arange(8.0))
+    np.testing.assert_allclose((off + 2 * sp.identity(8)) @ x, np.arange(8.0), rtol=0, atol=1e-12)
+    indefinite = (A - 0.5 * (lam[0] + lam[1]) * sp.identity(n)).tocsc()
+    for M, shift in ((indefinite, 0.0), (A, -0.5 * (lam[0] + lam[1]))):
+        _check_pair_blocks(M, shift)  # passes: the refusal below is PARDISO's
+        with pytest.raises(NotPositiveDefinite, match="PARDISO"):
+            s.factor(M, shift=shift)
+    solve = s.factor(A)  # the analysis of A's pattern again, after the others: still exact
+    np.testing.assert_allclose(A @ solve(B), B, rtol=0, atol=tol)
+
+
+@needs_pardiso
+def test_pardiso_refusal_threshold_matches_superlus_inertia():
+    """Where A + τI stops being positive definite, PARDISO refuses it exactly where SuperLU's
+    pivots (the inertia, Sylvester) turn negative: at τ = −λ_min ± 1e-6·|λ_min|."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(5)
+    n = 60
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = np.linspace(1.0, 3.0, n)
+    w[7] = -0.4
+    A = sp.csc_matrix(np.round((Q * w) @ Q.T, 14))
+    A = (A + A.T) / 2
+    lmin = np.linalg.eigvalsh(A.toarray())[0]
+    for backend in ("pardiso", "superlu"):
+        SymmetricSolver(backend).factor(A, shift=-lmin * (1 + 1e-6))
+        with pytest.raises(NotPositiveDefinite):
+            SymmetricSolver(backend).factor(A, shift=-lmin * (1 - 1e-6))
 
 
 @needs_cholespy

@@ -97,7 +97,9 @@ def test_K_matches_finite_difference_of_stress(tiny):
 
     def sigma(gg):
         F = np.array([[1.0, gg], [0.0, 1.0]])
-        r = minimize_newton(tiny, F, x, tol=1e-12)
+        # 1e-11: this network's round-off floor of the residual is 1–2e-12 on every backend
+        # (measured at γ = 0.2001: 1.4–2.2e-12 after the third iteration), so 1e-12 passed by chance
+        r = minimize_newton(tiny, F, x, tol=1e-11)
         assert r.converged
         return tiny.gradient_F(r.x, F)[0, 1] / tiny.area
 

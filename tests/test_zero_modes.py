@@ -42,10 +42,10 @@ def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, ta
     net = _net(seed, ratio, frac, target)
     model = EnergyModel(net)
     H, _, _ = model.second_derivatives(model.zeros(), np.eye(2))
-    if backend == "cholespy":
-        # CHOLMOD's simplicial factor refuses an exact zero mode only when round-off makes its
-        # pivot ≤ 0 (measured: seed 37 refused, seed 17 not); either way the moduli below must
-        # be the pseudo-inverse ones, and linear_response must not let the zero mode into Y
+    if backend in ("cholespy", "pardiso"):
+        # CHOLMOD's simplicial factor and PARDISO refuse an exact zero mode only when round-off
+        # makes its pivot ≤ 0 (measured, both: seed 37 refused, seed 17 not); either way the moduli
+        # below must be the pseudo-inverse ones, and linear_response must not let the zero mode into Y
         try:
             SymmetricSolver(backend).factor(H)
         except NotPositiveDefinite:
@@ -59,7 +59,7 @@ def test_hinged_zero_modes_give_the_pseudo_inverse_modulus(seed, ratio, frac, ta
     if lr.zero_modes:
         assert lr.zero_modes["residual"] <= 1e-9 and lr.zero_modes["iterations"] < 100
     else:  # a factor that accepted the singular E_uu: its solution must not lie along a zero mode
-        assert backend == "cholespy"
+        assert backend in ("cholespy", "pardiso")
         Y = -lr.nonaffine_basis
         q = np.einsum("ij,ij->j", Y, H @ Y) / np.einsum("ij,ij->j", Y, Y)
         assert q.min() > 1e-12 * np.median(H.diagonal())
@@ -157,9 +157,14 @@ def test_pseudo_inverse_iteration_stops_at_its_round_off_floor():
         Gs.append(m.G)
     assert max(Gs) == pytest.approx(min(Gs), rel=1e-6)
     # the response itself: the zero-mode path ran and says how it stopped, with a small floor
+    # (PARDISO factorises this E_uu, its zero-mode pivot positive by round-off, and its solution
+    # passes the Rayleigh-quotient test: the direct path, whose G is checked against the others)
     net = cp.build_composite(10.0, 1.0, 0.0, seed=0)[0]
     for be in available_backends():
         lr = linear_response(EnergyModel(net), backend=be)
+        if be == "pardiso" and not lr.zero_modes:
+            assert lr.G == pytest.approx(min(Gs), rel=1e-6)
+            continue
         assert lr.zero_modes["stopped"] in ("change below tolerance", "round-off floor"), lr.zero_modes
         assert lr.zero_modes["floor"] <= 1e-10 * lr.G_born
         assert lr.G == pytest.approx(min(Gs), rel=1e-6)

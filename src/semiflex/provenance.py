@@ -89,9 +89,9 @@ def code_version() -> str:
 
 
 def linear_solver(backend: str = "auto") -> dict:
-    """{"backend": "cholmod" | "cholespy" | "superlu", "method": what it does} for ``backend`` as
-    resolved on this machine ("auto": CHOLMOD from scikit-sparse when installed, else cholespy's,
-    else SuperLU)."""
+    """{"backend": "cholmod" | "pardiso" | "cholespy" | "superlu", "method": what it does} for
+    ``backend`` as resolved on this machine ("auto": CHOLMOD from scikit-sparse when installed,
+    else PARDISO from pypardiso, else cholespy's CHOLMOD, else SuperLU)."""
     from semiflex.solve.linalg import METHODS, resolve_backend
 
     b = resolve_backend(backend)
@@ -116,6 +116,7 @@ def provenance(backend: str = "auto", **extra) -> dict:
     out = {"semiflex_version": __version__, "code_sha256": code_identity(),
            "linear_solver": linear_solver(backend), "python": platform.python_version(),
            "numpy": _version("numpy"), "scipy": _version("scipy"),
-           "scikit_sparse": _version("scikit-sparse"), "cholespy": _version("cholespy")}
+           "scikit_sparse": _version("scikit-sparse"), "cholespy": _version("cholespy"),
+           "pypardiso": _version("pypardiso"), "mkl": _version("mkl")}
     out.update(extra)
     return out

@@ -298,8 +298,9 @@ def run_task(run: dict, out_dir: str) -> dict:
     import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
-    import semiflex.solve.linalg  # noqa: F401  (scikit-sparse, cholespy)
+    from semiflex.solve.linalg import load_libraries
 
+    load_libraries()  # scikit-sparse and cholespy load with the module; PARDISO's MKL on demand
     with threadpool_limits(limits=1):
         return _run_task(run, out_dir)
 

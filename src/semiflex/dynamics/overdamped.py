@@ -150,7 +150,7 @@ class OverdampedIntegrator:
         strain amplitude, or the affine strain of the stress amplitude).
     max_iter : modified Newton iterations per step before giving up (ConvergenceError);
         the matrix is refactorised after ``refactor_after`` iterations in one step.
-    backend : sparse solver backend ("auto", "cholmod", "superlu").
+    backend : sparse solver backend (semiflex.solve.linalg.BACKENDS: "auto", "cholmod", "pardiso", "cholespy", "superlu").
     """
 
     def __init__(self, field, drag, loading, *, control: str = "strain", fixed=None,

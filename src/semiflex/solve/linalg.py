@@ -1,21 +1,27 @@
-"""Sparse symmetric solves: CHOLMOD (scikit-sparse, the ``fast`` extra), else CHOLMOD from the
-cholespy wheel, else SuperLU.
+"""Sparse symmetric solves: CHOLMOD (scikit-sparse, the ``fast`` extra), else PARDISO (MKL, the
+``pardiso`` extra), else CHOLMOD from the cholespy wheel, else SuperLU.
 
 * ``cholmod`` — scikit-sparse: the symbolic analysis (fill-reducing ordering on the node graph)
   is done once per sparsity pattern and reused for every numeric factorisation of a matrix with
   the same pattern (``cholesky_inplace``) — the cheap path for Newton iterations and repeated
   linear-response solves — and factors can be updated (kinetics).
+* ``pardiso`` — Intel MKL's PARDISO through the pypardiso wheel (pip alone, x86-64 Linux and
+  Windows; MKL is ≈ 230 MB to download): supernodal Cholesky, METIS ordering and symbolic
+  analysis once per pattern, numeric factorisation per matrix, threaded. No updates. It is the
+  fast path for users without Debian's SuiteSparse: on the demo's 84 278-DOF Hessian one
+  numeric factorisation takes 0.055 s and a refusal 0.017 s, against 0.55 s and 0.40 s for
+  cholespy, which orders the matrix at every call (docs/results.md).
 * ``cholespy`` — the same library (CHOLMOD, simplicial LLᵀ, nested-dissection ordering) from a
   self-contained wheel that pip installs everywhere it has wheels; it cannot reuse the ordering,
   so every factorisation pays it again, and it has no updates (benchmarks/bench_cholesky.py).
 * ``superlu`` — scipy's LU in symmetric mode, the fallback that always installs.
 
-All three certify positive definiteness (raise :class:`NotPositiveDefinite`). An exact zero mode
+All four certify positive definiteness (raise :class:`NotPositiveDefinite`). An exact zero mode
 (λ = 0 up to round-off) is refused deterministically by SuperLU only (its pivots are compared
-with a relative threshold); CHOLMOD, in either package, refuses it when round-off makes its
-pivot ≤ 0 and otherwise solves with an arbitrary component along the mode (measured: the
-semiflex CHOLMOD path passes a periodic grid Laplacian with a pivot of 6e-15 of the largest,
-cholespy refuses it; both refuse the hinged networks of tests/test_zero_modes.py).
+with a relative threshold); CHOLMOD, in either package, and PARDISO refuse it when round-off
+makes its pivot ≤ 0 and otherwise solve with an arbitrary component along the mode (measured:
+the semiflex CHOLMOD path and PARDISO pass a periodic grid Laplacian with a pivot of 6e-15 of
+the largest, cholespy refuses it; all refuse the hinged networks of tests/test_zero_modes.py).
 
 Every shift τ·I that semiflex adds to a stiffness matrix follows one rule, :data:`SHIFT`
 (:class:`ShiftPolicy`): the round-off threshold (against the mean |diagonal|), the zero-mode
@@ -30,6 +36,9 @@ whose crosslinks break and rebind between solves.
 
 from __future__ import annotations
 
+import copy
+import importlib.util
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -43,17 +52,23 @@ try:  # optional fast path
     from sksparse import cholmod as _cholmod
 except ImportError:  # pragma: no cover - depends on the machine
     _cholmod = None
+# PARDISO (the ``pardiso`` extra): found here, imported at the first factorisation, because
+# importing pypardiso loads MKL (0.25 s), which commands that factorise nothing should not pay
+_HAS_PARDISO = importlib.util.find_spec("pypardiso") is not None
+_pypardiso = None
 try:  # CHOLMOD from a wheel (a required dependency where cholespy has wheels: pyproject.toml)
     import cholespy as _cholespy
 except ImportError:  # pragma: no cover - depends on the machine
     _cholespy = None
 
-BACKENDS = ("auto", "cholmod", "cholespy", "superlu")
+BACKENDS = ("auto", "cholmod", "pardiso", "cholespy", "superlu")
 
 #: what each backend does — recorded with results (semiflex.provenance), because the algorithm,
 #: and with it the last digits of every number and which singular matrices are refused, differs
 METHODS = {
     "cholmod": "CHOLMOD Cholesky (scikit-sparse), METIS ordering of the node graph, symbolic "
+               "analysis reused per pattern; refuses non-positive-definite matrices",
+    "pardiso": "Intel MKL PARDISO supernodal Cholesky (pypardiso wheel), METIS ordering and symbolic "
                "analysis reused per pattern; refuses non-positive-definite matrices",
     "cholespy": "CHOLMOD simplicial Cholesky LL^T (cholespy wheel, bundled SuiteSparse), METIS nested-"
                 "dissection ordering recomputed at every factorisation (no symbolic reuse); refuses "
@@ -243,8 +258,8 @@ SHIFT = ShiftPolicy()
 
 def available_backends() -> list[str]:
     """The backends installed here, in the order ``auto`` prefers them."""
-    return ((["cholmod"] if _cholmod is not None else []) + (["cholespy"] if _cholespy is not None else [])
-            + ["superlu"])
+    return ((["cholmod"] if _cholmod is not None else []) + (["pardiso"] if _HAS_PARDISO else [])
+            + (["cholespy"] if _cholespy is not None else []) + ["superlu"])
 
 
 def resolve_backend(backend: str) -> str:
@@ -256,6 +271,9 @@ def resolve_backend(backend: str) -> str:
     if backend == "cholmod" and _cholmod is None:
         raise InputError("backend 'cholmod' needs scikit-sparse (pip install 'semiflex[fast]', "
                          "after apt-get install libsuitesparse-dev)")
+    if backend == "pardiso" and not _HAS_PARDISO:
+        raise InputError("backend 'pardiso' needs pypardiso and MKL (pip install 'semiflex[pardiso]'; "
+                         "MKL has wheels for x86-64 Linux and Windows only)")
     if backend == "cholespy" and _cholespy is None:
         raise InputError("backend 'cholespy' needs the cholespy wheel (pip install cholespy; it has no "
                          "wheel for this platform if that fails)")
@@ -319,7 +337,7 @@ def node_block_ordering(A: sp.spmatrix) -> np.ndarray:
     return perm[perm < n]
 
 
-def _check_pair_blocks(A) -> None:
+def _check_pair_blocks(A, shift: float = 0.0) -> None:
     """Raise NotPositiveDefinite if some 2×2 diagonal block (DOFs 2k, 2k+1: a node's x and y)
     has an eigenvalue ≤ 2·ε × its trace (measured: an exact zero mode gives ±1e-16, a mode
     stiffened by 1e-8 of the modulus 7e-16).
@@ -328,13 +346,12 @@ def _check_pair_blocks(A) -> None:
     definite to machine precision — e.g. a node with no stiffness along some direction, an
     exact zero mode that SuperLU, unlike CHOLMOD, factorises without complaint (roundoff
     turns its zero pivot into a tiny one). Sufficient, not necessary: CHOLMOD remains the
-    backend that certifies definiteness."""
+    backend that certifies definiteness. ``shift``: the blocks of A + shift·I are checked."""
     n = A.shape[0] - A.shape[0] % 2
     if n == 0:
         return
-    d = A.diagonal()
-    k = np.arange(0, n, 2)
-    b = np.asarray(sp.csr_matrix(A)[k, k + 1]).ravel()
+    d = A.diagonal() + shift  # of A + shift·I
+    b = A.diagonal(1)[0:n - 1:2]  # A[k, k + 1], k even
     a, c = d[0:n:2], d[1:n:2]
     lam = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
     scale = np.abs(a) + np.abs(c)
@@ -393,8 +410,9 @@ class SymmetricSolver:
         supernodal CHOLMOD keeps its analysis and stops at the first bad pivot (0.013 s against
         0.15 s on the demo's 80k-DOF Hessian, measured); cholespy orders the matrix anew at every
         call and SuperLU factorises it in full before its pivots are read (0.35 s against 0.40 s
-        with cholespy). :meth:`ShiftPolicy.escalate` gallops where they are not."""
-        return self.backend == "cholmod"
+        with cholespy). PARDISO, which keeps its analysis too, refuses in 0.017 s against 0.055 s.
+        :meth:`ShiftPolicy.escalate` gallops where they are not."""
+        return self.backend in ("cholmod", "pardiso")
 
     def factor(self, A: sp.spmatrix, shift: float = 0.0):
         if sp.issparse(A) and A.format == "csr":
@@ -433,8 +451,12 @@ class SymmetricSolver:
                 x[perm] = np.asarray(f(b[perm])).reshape(b.shape)
                 return x
             return solve
+        _check_pair_blocks(A, shift)
+        if self.backend == "pardiso":
+            if self._symbolic is None:
+                self._symbolic = _Pardiso()
+            return self._symbolic.factor(A, shift)
         M = A + shift * sp.identity(A.shape[0], format="csc") if shift else A
-        _check_pair_blocks(M)
         if self.backend == "cholespy":
             return _cholespy_factor(M)
         try:
@@ -531,6 +553,151 @@ class UpdatableFactor:
             if D.size and not D.min() > 0:
                 raise NotPositiveDefinite(f"after a downdate: LDLᵀ pivots {int((D <= 0).sum())} ≤ 0 "
                                           f"(smallest {D.min():.3g}): not positive definite")
+
+
+def _mkl_rt_path() -> str | None:
+    """Where pip put MKL's runtime library (libmkl_rt.so.N, mkl_rt.N.dll), from the ``mkl``
+    distribution's file list, or None."""
+    from importlib import metadata
+
+    try:
+        files = metadata.files("mkl") or []
+    except metadata.PackageNotFoundError:
+        return None
+    names = sorted((str(f) for f in files if f.name.startswith(("libmkl_rt.so", "mkl_rt."))), key=len)
+    for f in files:
+        if names and str(f) == names[0]:
+            return str(f.locate())
+    return None
+
+
+def _load_pypardiso():
+    """The pypardiso module, imported on first use (it loads MKL). pypardiso looks for MKL by a
+    recursive search of sys.prefix unless PYPARDISO_MKL_RT names the library (0.3–0.4 s of a
+    command's start-up, measured); the path pip installed is given to it for the import, and the
+    environment is restored afterwards."""
+    global _pypardiso
+    if _pypardiso is None:
+        import os
+
+        given = os.environ.get("PYPARDISO_MKL_RT")
+        lib = given or _mkl_rt_path()
+        try:
+            if lib and not given:
+                os.environ["PYPARDISO_MKL_RT"] = lib
+            import pypardiso
+        except (ImportError, OSError) as exc:  # pragma: no cover - pypardiso without its MKL
+            raise InputError(f"backend 'pardiso': pypardiso did not load MKL ({exc}); "
+                             f"reinstall with pip install 'semiflex[pardiso]'") from None
+        finally:
+            if lib and not given:
+                del os.environ["PYPARDISO_MKL_RT"]
+        _pypardiso = pypardiso
+    return _pypardiso
+
+
+def load_libraries() -> None:
+    """Load the factorisation library that ``auto`` runs here now, so that a thread limit set
+    next covers it (threadpoolctl limits only loaded libraries; :func:`semiflex.study.run_task`):
+    PARDISO's MKL is otherwise loaded at the first factorisation."""
+    if resolve_backend("auto") == "pardiso":
+        _load_pypardiso()
+
+
+def _free_pardiso(ps) -> None:
+    """Release all of PARDISO's memory for the handle ``ps`` (phase −1)."""
+    try:
+        ps.free_memory(everything=True)
+    except Exception:  # pragma: no cover - interpreter shutdown: MKL may be gone already
+        pass
+
+
+class _Pardiso:
+    """PARDISO (MKL, matrix type 2: real symmetric positive definite) for matrices of one
+    sparsity pattern: the analysis (phase 11: METIS ordering and symbolic factorisation) once
+    per pattern, a numeric supernodal Cholesky (phase 22) per matrix, solves (phase 33).
+
+    PARDISO reads the upper triangle in CSR with every diagonal entry stored; that is the lower
+    triangle of the symmetric matrix in CSC, the same arrays. A non-positive pivot is error −4
+    → :class:`NotPositiveDefinite` (measured on the demo's Hessian: the refusal threshold in τ
+    agrees with CHOLMOD's to 1e-10). The handle holds one factor: a solve with a factor that a
+    later ``factor`` replaced raises NumericalError rather than use the new one. pypardiso's
+    phase call (``_call_pardiso``) is used directly, because its public ``factorize`` repeats
+    the analysis at every call (4× the numeric time here); pyproject pins the minor version."""
+
+    def __init__(self):
+        pp = _load_pypardiso()
+        # pypardiso's constructor searches sys.prefix for MKL (0.15 s here); its import made one
+        # solver, pypardiso.ps, and every handle here is a copy of it with its own PARDISO state
+        # (the internal pointers pt, the parameters iparm) on the library it found
+        self._ps = copy.copy(pp.ps)
+        self._ps.mtype = 2  # real symmetric positive definite
+        self._ps.pt = np.zeros_like(pp.ps.pt)
+        self._ps.iparm = np.zeros_like(pp.ps.iparm)
+        self._ps.perm = np.zeros(0, dtype=np.int32)
+        self._error = pp.pardiso_wrapper.PyPardisoError
+        self._key = None  # the pattern of A analysed
+        self._tri = None  # (positions of A's lower triangle in A.data, its indices, its indptr)
+        self._generation = 0
+        weakref.finalize(self, _free_pardiso, self._ps)
+
+    def _triangle(self, A: sp.csc_matrix):
+        """A's lower triangle with its diagonal as the first entry of every column, as (where
+        each entry comes from in A.data, −1 for a diagonal A does not store; indices; indptr),
+        computed once per pattern."""
+        n = A.shape[0]
+        key = (n, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
+        if self._tri is not None and self._tri[0] == key:
+            return self._tri[1:]
+        tag = sp.csc_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
+        Lo = sp.tril(tag, format="csc")
+        C = Lo.tocoo()
+        # every diagonal entry stored (PARDISO needs it), tagged 0 where A has none
+        Lo = sp.csc_matrix((np.concatenate([C.data, np.zeros(n)]),
+                            (np.concatenate([C.row, np.arange(n)]), np.concatenate([C.col, np.arange(n)]))),
+                           shape=A.shape)
+        Lo.sort_indices()
+        if Lo.nnz >= 2**31:
+            raise InputError(f"matrix too large for the pardiso backend ({Lo.nnz} entries in a triangle)")
+        src = np.rint(Lo.data).astype(np.int64) - 1
+        self._tri = (key, src, Lo.indices.astype(np.int32), Lo.indptr.astype(np.int32))
+        return self._tri[1:]
+
+    def _run(self, phase: int, U, b):
+        self._ps.set_phase(phase)
+        return self._ps._call_pardiso(U, b)
+
+    def factor(self, A: sp.csc_matrix, shift: float):
+        n = A.shape[0]
+        if n == 0:
+            return lambda b: np.zeros_like(np.asarray(b, float))
+        A.sort_indices()
+        src, indices, indptr = self._triangle(A)
+        data = np.where(src >= 0, A.data[np.maximum(src, 0)], 0.0)
+        data[indptr[:-1]] += shift  # the first entry of each column is its diagonal
+        U = sp.csr_matrix((data, indices, indptr), shape=A.shape)  # = the upper triangle, CSR
+        key = self._tri[0]
+        self._generation += 1
+        gen = self._generation
+        try:
+            if key != self._key:
+                self._key = None
+                _free_pardiso(self._ps)
+                self._run(11, U, np.zeros((n, 1)))
+                self._key = key
+            self._run(22, U, np.zeros((n, 1)))
+        except self._error as exc:
+            if exc.value == -4:
+                raise NotPositiveDefinite("PARDISO (MKL): a pivot ≤ 0 (error −4): not positive definite") from None
+            raise NumericalError(f"PARDISO (MKL) failed with error {exc.value} (stage: sparse factorisation)") from None
+
+        def solve(b):
+            if self._generation != gen:
+                raise NumericalError("a PARDISO factor was used after the solver factorised another matrix")
+            b = np.asarray(b, dtype=float)
+            x = self._run(33, U, np.asfortranarray(b.reshape(n, -1)))
+            return x.reshape(b.shape)
+        return solve
 
 
 def _cholespy_factor(M: sp.csc_matrix):
