@@ -372,6 +372,58 @@ def test_symmetric_solver_checks_symmetry(backend):
         SymmetricSolver(backend).factor(A2)
 
 
+class _LoggingSolver:
+    """A SymmetricSolver that records (iteration's matrix, shift, accepted) for every factorisation;
+    ``cheap``: what it reports as failures_are_cheap."""
+
+    def __init__(self, cheap: bool):
+        self._s = SymmetricSolver("superlu")
+        self.failures_are_cheap = cheap
+        self.log: list = []
+        self.backend = "superlu"
+
+    @property
+    def n_factorizations(self):
+        return self._s.n_factorizations
+
+    def factor(self, A, shift=0.0):
+        try:
+            out = self._s.factor(A, shift=shift)
+        except NotPositiveDefinite:
+            self.log.append((id(A), shift, False))
+            raise
+        self.log.append((id(A), shift, True))
+        return out
+
+
+def test_newton_keeps_a_shift_that_could_not_fall():
+    """An iteration whose τ/3 was refused is followed by one that starts at τ itself (no τ/3
+    probe), on a network whose buckled filaments keep E_uu indefinite for several iterations;
+    galloping (dear refusals) and climbing (cheap ones) find the same rungs, hence the same
+    equilibrium bit for bit (test_newton_gallops_only_where_refusals_are_dear)."""
+    sp_ = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
+    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=8.0),), seed=2))
+    m = EnergyModel(net)
+    s = _LoggingSolver(cheap=True)
+    r = minimize_newton(m, simple_shear(0.1), solver=s)
+    assert r.converged
+    its = []  # per iteration (one matrix each): the factorisations tried, in order
+    for key, tau, ok in s.log:
+        if not its or its[-1][0] != key:
+            its.append((key, []))
+        its[-1][1].append((tau, ok))
+    held = probed = 0
+    for (_, a), (_, b) in zip(its[:-1], its[1:]):
+        accepted = [t for t, ok in a if ok]
+        if a[0][0] > 0 and a[0][1] is False and accepted:  # τ/3 refused: τ or more was kept
+            assert b[0][0] == accepted[-1]  # the next one starts there, no τ/3 probe
+            held += 1
+        elif a[0][0] > 0 and a[0][1] is True and b[0][0] > 0:
+            assert b[0][0] < a[0][0]  # after a τ that fell, the next probes τ/3 again
+            probed += 1
+    assert held >= 1 and probed >= 1  # both branches exercised
+
+
 def test_all_backends_certify_definiteness_and_follow_the_same_newton_path():
     """SuperLU in symmetric mode gives the inertia by its pivots: an indefinite matrix is refused
     as by CHOLMOD (and cholespy), so damped Newton shifts at the same iterations and every backend

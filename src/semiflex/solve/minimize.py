@@ -122,7 +122,11 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     :data:`semiflex.solve.linalg.SHIFT`, from the last τ/3 up by ×3 until the factorisation
     succeeds and gives a descent direction; a τ below 1e-10 × mean|diag E_uu| is 0; the rung is
     found by galloping where the backend's refusals cost a full factorisation, and from τ = 0 by
-    bisection below the Gershgorin bound: the same rung in fewer factorisations) and backtracks
+    bisection below the Gershgorin bound: the same rung in fewer factorisations; an iteration
+    after one whose τ/3 was refused starts at τ without probing τ/3 again: the demo's Newton
+    with cholespy in 29 factorisations instead of 33 on the same path, and on the other networks
+    of benchmarks/bench_newton_shift.py 49 instead of 55 (35 iterations against 33), 26 instead
+    of 24 (18 against 16) and 3 as before, the same minima) and backtracks
     along the Newton direction until the Armijo condition holds. Near a minimum τ = 0 and the
     convergence is quadratic. ``progress`` (:mod:`semiflex.progress`) gets stage
     ``"minimise"`` after every iteration: done = iterations, total None, info energy (pN·μm),
@@ -136,6 +140,7 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
     E, g = model.value_and_gradient(x, F)
     nev, it, msg = 1, 0, "maximum iterations reached"
     tau = 0.0
+    held = False  # whether τ was kept at the last iteration because τ/3 was refused
     converged = False
     stalled = 0
     shifted = False  # whether the last factorisation needed τ > 0 (E_uu not positive definite)
@@ -156,14 +161,20 @@ def minimize_newton(model, F, x0=None, *, tol: float = 1e-6, maxiter: int = 200,
             it -= 1
             break
         H = model.hessian(x, F)
+        # τ that could not fall at the last iteration is kept at this one without probing τ/3
+        # first (the buckled filaments' negative curvature changes slowly); every backend does
+        # so, and so follows the same path
+        start = tau * SHIFT.shrink if held else tau
         try:
             # a direction is computed at once from its factor, so it stays valid (keeps_results)
-            p, tau = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, tau,
-                                    accept=lambda p_: bool(np.all(np.isfinite(p_)) and g @ p_ < 0),
-                                    gallop=not solver.failures_are_cheap, keeps_results=True)
+            p, tau_new = SHIFT.escalate(lambda t: _newton_step(solver, H, g, t), H, start,
+                                        accept=lambda p_: bool(np.all(np.isfinite(p_)) and g @ p_ < 0),
+                                        gallop=not solver.failures_are_cheap, keeps_results=True)
         except NotPositiveDefinite:
             msg = "could not find a descent direction"
             break
+        held = not held and tau > 0.0 and tau_new >= tau  # τ/3 was refused (or gave no descent)
+        tau = tau_new
         shifted = tau > 0.0
         # backtracking Armijo line search
         step, gp = 1.0, float(g @ p)
