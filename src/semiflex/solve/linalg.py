@@ -684,6 +684,11 @@ class _Pardiso:
                 self._key = None
                 _free_pardiso(self._ps)
                 self._run(11, U, np.zeros((n, 1)))
+                if self._ps.iparm[0] == 1:  # PARDISO's defaults now stand in iparm
+                    # no iterative refinement of solves (iparm(8), default 2 steps): 3× the time of
+                    # a solve of the demo-sized Hessian's 4 right-hand sides for a residual of
+                    # 1.5e-11 instead of 2.0e-11 (measured, 108k DOF); Cholesky needs none
+                    self._ps.iparm[7] = 0
                 self._key = key
             self._run(22, U, np.zeros((n, 1)))
         except self._error as exc:
