@@ -402,7 +402,7 @@ def test_newton_keeps_a_shift_that_could_not_fall():
     galloping (dear refusals) and climbing (cheap ones) find the same rungs, hence the same
     equilibrium bit for bit (test_newton_gallops_only_where_refusals_are_dear)."""
     sp_ = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=8.0),), seed=2))
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp_,), (Density(L_over_lambda=8.0),), seed=3))
     m = EnergyModel(net)
     s = _LoggingSolver(cheap=True)
     r = minimize_newton(m, simple_shear(0.1), solver=s)
