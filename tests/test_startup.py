@@ -147,6 +147,28 @@ def test_console_entry_defers_the_numpy_modules_no_command_uses():
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
 
 
+def test_console_entry_skips_pydantic_plugin_discovery(tmp_path):
+    """The command validates a configuration without scanning the installed distributions for
+    pydantic plugins (pydantic's plugin table is never filled), unless the user set the variable."""
+    cfg = tmp_path / "net.toml"
+    cfg.write_text(SMALL_TOML)
+    code = ("import sys, io, contextlib\nsys.argv = ['semiflex', 'shear', {cfg!r}, '--method', 'linear', '--json']\n"
+            "from semiflex.cli import console\nwith contextlib.redirect_stdout(io.StringIO()):\n    rc = console()\n"
+            "import os\nfrom pydantic.plugin import _loader\n"
+            "print(rc, os.environ.get('PYDANTIC_DISABLE_PLUGINS'), _loader._plugins is None)")
+    for given, expect in ((None, "__all__"), ("some_plugin", "some_plugin")):
+        env = {k: v for k, v in os.environ.items() if k != "PYDANTIC_DISABLE_PLUGINS"}
+        if given:
+            env["PYDANTIC_DISABLE_PLUGINS"] = given
+        out = subprocess.run([sys.executable, "-c", code.format(cfg=str(cfg))], capture_output=True, text=True,
+                             env=env)
+        assert out.returncode == 0, out.stderr
+        rc, value, unscanned = out.stdout.split()[-3:]
+        assert (rc, value) == ("0", expect)
+        if given is None:
+            assert unscanned == "True"
+
+
 def test_importing_semiflex_changes_no_import_machinery():
     """Only the console entry installs the finder; a program importing semiflex (or calling
     main) keeps sys.meta_path as it was."""

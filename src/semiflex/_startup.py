@@ -12,6 +12,11 @@ bound as before, and its code runs on the first attribute access, so a program t
 sees the same module. Only the console entry point (:func:`semiflex.cli.console`) installs it;
 importing semiflex, or calling :func:`semiflex.cli.main` from a program, changes nothing.
 Measured in benchmarks/bench_startup.py (docs/results.md, start-up).
+
+:func:`skip_pydantic_plugins` (also the console entry's only) sets ``PYDANTIC_DISABLE_PLUGINS``
+unless the user has: pydantic otherwise scans the entry points of every installed distribution
+for plugins when it validates the first configuration table (``importlib.metadata``; 41 ms of a
+TOML ``shear`` here, median of 9 paired rounds). semiflex uses no pydantic plugin.
 """
 
 from __future__ import annotations
@@ -43,6 +48,14 @@ class _DeferredFinder(importlib.abc.MetaPathFinder):
         if spec.loader is not None and hasattr(spec.loader, "exec_module"):
             spec.loader = importlib.util.LazyLoader(spec.loader)
         return spec
+
+
+def skip_pydantic_plugins() -> None:
+    """Tell pydantic, for this process and its children, to load no plugins (a value the user
+    gave stays)."""
+    import os
+
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
 
 
 def defer_unused_numpy_modules() -> None:

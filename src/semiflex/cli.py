@@ -1409,10 +1409,12 @@ def _model_warning_printer(orig):
 
 def console() -> int:
     """The installed ``semiflex`` command: :func:`main` in a process of its own, whose unused
-    numpy submodules are loaded on first use (:mod:`semiflex._startup`)."""
-    from semiflex._startup import defer_unused_numpy_modules
+    numpy submodules are loaded on first use and which loads no pydantic plugin
+    (:mod:`semiflex._startup`)."""
+    from semiflex._startup import defer_unused_numpy_modules, skip_pydantic_plugins
 
     defer_unused_numpy_modules()
+    skip_pydantic_plugins()
     return main()
 
 
