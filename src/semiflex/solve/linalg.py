@@ -6,7 +6,7 @@
   the same pattern (``cholesky_inplace``) — the cheap path for Newton iterations and repeated
   linear-response solves — and factors can be updated (kinetics).
 * ``pardiso`` — Intel MKL's PARDISO through the pypardiso wheel (pip alone, x86-64 Linux and
-  Windows; MKL is ≈ 230 MB to download): supernodal Cholesky, METIS ordering and symbolic
+  Windows; MKL and its runtimes are ≈ 320 MB to download): supernodal Cholesky, METIS ordering and symbolic
   analysis once per pattern, numeric factorisation per matrix, threaded. No updates. It is the
   fast path for users without Debian's SuiteSparse: on the demo's 84 278-DOF Hessian one
   numeric factorisation takes 0.055 s and a refusal 0.017 s, against 0.55 s and 0.40 s for
@@ -52,8 +52,8 @@ try:  # optional fast path
     from sksparse import cholmod as _cholmod
 except ImportError:  # pragma: no cover - depends on the machine
     _cholmod = None
-# PARDISO (the ``pardiso`` extra): found here, imported at the first factorisation, because
-# importing pypardiso loads MKL (0.25 s), which commands that factorise nothing should not pay
+# PARDISO (the ``pardiso`` extra): found here, imported at the first factorisation
+# (:func:`_load_pypardiso`), which commands that factorise nothing should not pay
 _HAS_PARDISO = importlib.util.find_spec("pypardiso") is not None
 _pypardiso = None
 try:  # CHOLMOD from a wheel (a required dependency where cholespy has wheels: pyproject.toml)
@@ -564,11 +564,8 @@ def _mkl_rt_path() -> str | None:
         files = metadata.files("mkl") or []
     except metadata.PackageNotFoundError:
         return None
-    names = sorted((str(f) for f in files if f.name.startswith(("libmkl_rt.so", "mkl_rt."))), key=len)
-    for f in files:
-        if names and str(f) == names[0]:
-            return str(f.locate())
-    return None
+    found = sorted((f for f in files if f.name.startswith(("libmkl_rt.so", "mkl_rt."))), key=lambda f: len(str(f)))
+    return str(found[0].locate()) if found else None
 
 
 def _load_pypardiso():
