@@ -13,7 +13,8 @@ Issue 16, items 3 and 4 (targets in brackets):
 * ``import numpy, pydantic.main`` beside numpy's import: what the schema layer's library adds to
   every TOML configuration (its ~20 models are built on top of that)
 * the first shear through ``semiflex.cli.main`` without the console entry, i.e. with numpy.f2py,
-  .testing and .ctypeslib run at scipy.sparse's import: what the deferral saves, paired
+  .testing and .ctypeslib run at scipy.sparse's import and the exit's cycle collections over
+  every object: what the console entry saves, paired
 * ``semiflex demo`` whole process  [≤ 20 s]; ``--skip-demo`` leaves it out
 
 The networks are examples/mono.toml with W = 3 μm (15 594 DOF on the default mesh) and
@@ -151,7 +152,8 @@ def main(argv=None) -> int:
             "help": sf + ["--help"],
             **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
             # the first network through main() without the console entry (numpy.f2py, .testing and
-            # .ctypeslib run at scipy.sparse's import, as before semiflex._startup): its baseline
+            # .ctypeslib run at scipy.sparse's import, and the exit collects every cycle, as before
+            # semiflex._startup): its baseline
             "plain_main": [py, "-c", "import sys; from semiflex.cli import main; sys.exit(main(sys.argv[1:]))",
                            "shear", next(iter(variants.values())), "--method", "linear", "--json"],
         }
@@ -218,8 +220,8 @@ def main(argv=None) -> int:
     print(f"  pydantic's import (the schema layer of every TOML input) adds {res['pydantic_beyond_numpy_s']:.3f} s "
           f"to numpy's (paired median); a stored network does not load it")
     d = res["deferral"]
-    print(f"  the same shear ({d['network']}) through main(), numpy's unused submodules run: "
-          f"{d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
+    print(f"  the same shear ({d['network']}) through main() (numpy's unused submodules run, the exit collects "
+          f"every cycle): {d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
     if "demo_s" in res:
         print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
               f"{'ok' if res['demo_s'] <= 20 else 'OVER'}; {res['demo_backend']} backend; the target is for "

@@ -203,3 +203,33 @@ def test_console_entry_gives_the_modulus_main_gives(tmp_path):
     root = Path(__file__).resolve().parent.parent
     scripts = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]["scripts"]
     assert scripts["semiflex"] == "semiflex.cli:console"
+
+
+def test_console_entry_exempts_its_objects_from_the_exit_collections(tmp_path):
+    """The command's last step is gc.freeze() (teardown then skips the cycle collections over the
+    imports' objects), on return and on an error exit alike; main() alone leaves the collector as
+    it was, atexit handlers still run, and the file the command wrote is complete."""
+    cfg, net = tmp_path / "n.toml", tmp_path / "n.h5"
+    cfg.write_text(SMALL_TOML, encoding="utf-8")
+    code = ("import sys, gc, atexit, io, contextlib\n"
+            "atexit.register(lambda: print('atexit ran', flush=True))\n"
+            "from semiflex.cli import console, main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['shear', {cfg!r}, '--method', 'linear', '--json']) == 0\n"
+            "print('after main', gc.get_freeze_count())\n"
+            "sys.argv = ['semiflex'] + sys.argv[1:]\n"
+            "try:\n    rc = console()\nexcept SystemExit as e:\n    rc = e.code\n"
+            "print('after console', rc, gc.get_freeze_count() > 0)\n")
+    code = code.format(cfg=str(cfg))
+    ok = subprocess.run([sys.executable, "-c", code, "generate", str(cfg), "-o", str(net)], capture_output=True,
+                        text=True, timeout=300, env=os.environ.copy())
+    assert ok.returncode == 0, ok.stderr
+    lines = ok.stdout.strip().splitlines()
+    assert "after main 0" in lines and "after console 0 True" in lines and lines[-1] == "atexit ran", lines
+    from semiflex.store import load_network
+
+    assert load_network(net).n_dof > 0
+    bad = subprocess.run([sys.executable, "-c", code, "shear", "--no-such-option"], capture_output=True, text=True,
+                         timeout=300, env=os.environ.copy())
+    lines = bad.stdout.strip().splitlines()
+    assert bad.returncode == 0 and "after console 2 True" in lines and lines[-1] == "atexit ran", (lines, bad.stderr)

@@ -17,10 +17,21 @@ Measured in benchmarks/bench_startup.py (docs/results.md, start-up).
 unless the user has: pydantic otherwise scans the entry points of every installed distribution
 for plugins when it validates the first configuration table (``importlib.metadata``; 41 ms of a
 TOML ``shear`` here, median of 9 paired rounds). semiflex uses no pydantic plugin.
+
+:func:`skip_collection_at_exit` (the console entry's last step, after the command has returned
+or raised) moves every object the garbage collector tracks into its permanent generation
+(:func:`gc.freeze`). The interpreter's teardown otherwise runs the cycle collector several times
+over the ~50 000 objects that numpy, scipy, pydantic and semiflex's modules made (0.15–0.25 s of
+a TOML ``shear`` on this machine, more than numpy's whole import). Teardown still clears every
+module and frees every object whose reference count falls to zero, ``atexit`` handlers and
+``weakref.finalize`` callbacks still run; only objects kept alive by a reference cycle are left
+to the operating system, whose finalisers Python does not promise to run at exit anyway
+(the data model's note on ``__del__``).
 """
 
 from __future__ import annotations
 
+import gc
 import importlib.abc
 import importlib.util
 import sys
@@ -56,6 +67,11 @@ def skip_pydantic_plugins() -> None:
     import os
 
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
+
+
+def skip_collection_at_exit() -> None:
+    """Exempt every object tracked now from the collections of the interpreter's teardown."""
+    gc.freeze()
 
 
 def defer_unused_numpy_modules() -> None:
