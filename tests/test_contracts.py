@@ -273,16 +273,62 @@ def test_code_identity_ignores_docstrings_and_comments_but_not_code():
     assert source_identity(changed) != h and source_identity(renamed) != h
 
 
+def _strip_at_every_node(tree):
+    """Docstring removal by its definition: at every module, class and function node (ast.walk)."""
+    import ast
+
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            b = node.body
+            if b and isinstance(b[0], ast.Expr) and isinstance(b[0].value, ast.Constant) \
+                    and isinstance(b[0].value.value, str):
+                node.body = b[1:] or [ast.Pass()]
+    return tree
+
+
 def test_code_identity_is_the_package_source():
-    """The package identity is source_identity of the files under src/semiflex, read here."""
+    """The package identity is the SHA-256 of the files under src/semiflex, read here, each path
+    and the dump of its tree with the docstrings removed at every node; the study identity, made
+    in the same pass, that of the files a study run can import (STUDY_EXCLUDED left out)."""
+    import ast
+    import hashlib
+
     import semiflex
-    from semiflex.provenance import code_identity, source_identity
+    from semiflex.provenance import STUDY_EXCLUDED, code_identity, study_code_identity
 
     pkg = Path(semiflex.__file__).resolve().parent
     files = {f.relative_to(pkg).as_posix(): f.read_text(encoding="utf-8") for f in pkg.rglob("*.py")
              if "__pycache__" not in f.parts}
     assert "study.py" in files and "solve/linalg.py" in files
-    assert code_identity() == source_identity(files)
+    whole, study = hashlib.sha256(), hashlib.sha256()
+    for rel in sorted(files):
+        tree = _strip_at_every_node(ast.parse(files[rel]))
+        record = rel.encode() + b"\0" + ast.dump(tree, include_attributes=False).encode() + b"\0"
+        whole.update(record)
+        if not any(rel == e or rel.startswith(e.rstrip("/") + "/") for e in STUDY_EXCLUDED):
+            study.update(record)
+        else:
+            assert rel == "cli.py" or rel.startswith(("viz/", "kinetics/", "dynamics/", "protocols/", "io", "repro"))
+    assert code_identity() == whole.hexdigest()
+    assert study_code_identity() == study.hexdigest() != code_identity()
+
+
+def test_docstring_removal_reaches_definitions_in_every_kind_of_block():
+    """The removal walks statements only (a definition is never inside an expression): a
+    definition nested in if/else, try/except/finally, for, while, with and match loses its
+    docstring as the removal at every node would have it."""
+    import ast
+
+    from semiflex.provenance import _without_docstrings
+
+    nested = ('"""m"""\nif X:\n    def a():\n        "d"\n        return 1\nelse:\n    class B:\n        "d"\n'
+              'try:\n    pass\nexcept E:\n    def c():\n        "d"\nfinally:\n    async def e():\n        "d"\n'
+              'for i in r:\n    def f():\n        "d"\n        def g():\n            "d"\n'
+              'with m:\n    while t:\n        def h():\n            "d"\n            x = 1\n'
+              'match v:\n    case 1:\n        def k():\n            "d"\n')
+    got = ast.dump(_without_docstrings(ast.parse(nested)))
+    assert got == ast.dump(_strip_at_every_node(ast.parse(nested)))
+    assert "value='d'" not in got and "value='m'" not in got and got.count("FunctionDef(") == 7
 
 
 def test_run_id_keys_on_code_and_backend(monkeypatch):

@@ -25,14 +25,31 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parent
 
 
+#: the statements whose bodies can hold a definition (definitions are statements, never expressions)
+_BLOCKS = (ast.stmt, ast.excepthandler, ast.match_case)
+
+
 def _without_docstrings(tree: ast.AST) -> ast.AST:
-    for node in ast.walk(tree):
+    """``tree`` with the docstring of its module and of every class and function removed (a body
+    left empty gets ``pass``). Only statements are visited: a definition is never inside an
+    expression, and the expressions are most of the nodes."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
             body = node.body
             if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
                     and isinstance(body[0].value.value, str)):
                 node.body = body[1:] or [ast.Pass()]
+        stack.extend(c for c in ast.iter_child_nodes(node) if isinstance(c, _BLOCKS))
     return tree
+
+
+def _record(rel: str, text: str) -> bytes:
+    """What one module adds to an identity: its path and the ``ast.dump`` of its docstring-free tree."""
+    tree = _without_docstrings(ast.parse(text, filename=rel))
+    return (rel.encode("utf-8") + b"\0"
+            + ast.dump(tree, annotate_fields=True, include_attributes=False).encode("utf-8") + b"\0")
 
 
 def source_identity(files: dict[str, str]) -> str:
@@ -40,26 +57,22 @@ def source_identity(files: dict[str, str]) -> str:
     ``ast.dump`` of its docstring-free tree, in sorted path order."""
     h = hashlib.sha256()
     for rel in sorted(files):
-        tree = _without_docstrings(ast.parse(files[rel], filename=rel))
-        h.update(rel.encode("utf-8") + b"\0")
-        h.update(ast.dump(tree, annotate_fields=True, include_attributes=False).encode("utf-8") + b"\0")
+        h.update(_record(rel, files[rel]))
     return h.hexdigest()
+
+
+def _excluded(rel: str, exclude: tuple[str, ...]) -> bool:
+    return any(rel == e or rel.startswith(e.rstrip("/") + "/") for e in exclude)
 
 
 def _package_files(exclude: tuple[str, ...] = ()) -> dict[str, str]:
     out = {}
     for f in _PACKAGE.rglob("*.py"):
         rel = f.relative_to(_PACKAGE).as_posix()
-        if "__pycache__" in f.parts or any(rel == e or rel.startswith(e.rstrip("/") + "/") for e in exclude):
+        if "__pycache__" in f.parts or _excluded(rel, exclude):
             continue
         out[rel] = f.read_text(encoding="utf-8")
     return out
-
-
-@functools.lru_cache(maxsize=1)
-def code_identity() -> str:
-    """SHA-256 (64 hex digits) of the semiflex package's code, see the module docstring."""
-    return source_identity(_package_files())
 
 
 #: modules and packages a study run (``semiflex.study.run_task``) never imports: the command
@@ -71,11 +84,30 @@ STUDY_EXCLUDED = ("cli.py", "viz", "reproduction.py", "io.py",
 
 
 @functools.lru_cache(maxsize=1)
+def _package_identities() -> tuple[str, str]:
+    """(:func:`code_identity`, :func:`study_code_identity`) from one pass over the package: each
+    module is parsed once for both (a study run records both; two passes took 2 × 1.4 s)."""
+    whole, study = hashlib.sha256(), hashlib.sha256()
+    files = _package_files()
+    for rel in sorted(files):
+        record = _record(rel, files[rel])
+        whole.update(record)
+        if not _excluded(rel, STUDY_EXCLUDED):
+            study.update(record)
+    return whole.hexdigest(), study.hexdigest()
+
+
+def code_identity() -> str:
+    """SHA-256 (64 hex digits) of the semiflex package's code, see the module docstring; computed
+    once per process."""
+    return _package_identities()[0]
+
+
 def study_code_identity() -> str:
     """SHA-256 of the code a study run executes: :func:`code_identity` without the modules
     of :data:`STUDY_EXCLUDED`. A change to the kinetics, the CLI or the report writer then
     keeps stored study results; a change to anything a run computes with does not."""
-    return source_identity(_package_files(STUDY_EXCLUDED))
+    return _package_identities()[1]
 
 
 def code_version() -> str:
