@@ -220,9 +220,15 @@ def test_rheology_json_and_plot(tmp_path, capsys):
     assert len(p0["intensity_ratios"]) == len(p0["harmonics"]["sin"]) == 7
     # I_1/I_1: np.abs (vectorised) and abs (libm hypot) may differ by an ulp (numpy ≥ 2.4)
     assert p0["intensity_ratios"][0] == pytest.approx(1.0, rel=1e-12)
-    # --omega on the command line overrides the file; lo:hi:n form
-    assert main(["rheology", str(p), "--json", "--omega", "100:1000:2"]) == 0
-    assert _json(capsys)["omega"] == pytest.approx([100.0, 1000.0])
+    # --omega on the command line overrides the file (one frequency, no G(t): each costs seconds) …
+    p.write_text(RHEO.replace("steps_per_cycle = 32", "steps_per_cycle = 32\nrelaxation = false"))
+    assert main(["rheology", str(p), "--json", "--omega", "1000"]) == 0
+    d = _json(capsys)
+    assert d["omega"] == pytest.approx([1000.0]) and "relaxation" not in d
+    # … and its lo:hi:n form is log-spaced
+    from semiflex.protocols.rheology import validate_omegas
+
+    assert validate_omegas(["100:10000:3"]) == pytest.approx((100.0, 1000.0, 10000.0))
 
 
 @pytest.mark.parametrize("bad,msg", [("amplitude = 0.0", "amplitude"), ("control = 'torque'", "control"),

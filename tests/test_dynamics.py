@@ -363,13 +363,13 @@ def test_labile_dynamics_of_a_planar_network_lifted_into_3d_is_the_planar_one():
     for m in (m2, m3):
         D = drag_matrix(m, Drag.slender_body())
         field = LabileField.unloaded(m, kin, np.random.default_rng(1))
-        out.append((oscillate(field, D, 0.5, 1e-3, steps_per_cycle=32, measure_cycles=2), field))
+        out.append((oscillate(field, D, 0.5, 1e-3, steps_per_cycle=16, measure_cycles=2), field))
     (o2, f2), (o3, f3) = out
     assert o2.n_events > 20 and o3.n_events == o2.n_events
     np.testing.assert_array_equal(f3.bonds.active, f2.bonds.active)
     # moduli per area (2D, pN/μm) and per volume (3D, pN/μm²): the slab of height Lz carries G2/Lz
     assert o3.G_storage * Lz == pytest.approx(o2.G_storage, rel=1e-11)  # measured 6e-15
-    assert o3.G_loss * Lz == pytest.approx(o2.G_loss, rel=1e-11)  # measured 3e-14 (7309 events)
+    assert o3.G_loss * Lz == pytest.approx(o2.G_loss, rel=1e-11)  # measured 3e-14 (7309 events at 32 steps per cycle; 6356 at 16)
     # the kinetic Monte Carlo re-equilibration is D-generic too: the same breaks and a rebinding
     # under stress control relax the lifted network to the planar state, for every method (to a tight
     # tolerance: the shift ε·I scales with the median diagonal, which the z DOFs change)

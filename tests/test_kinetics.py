@@ -213,11 +213,16 @@ def test_kinetics_validation():
 
 @pytest.fixture(scope="module")
 def unloaded_runs(net):
-    out = {}
-    for scheme in ("gillespie", "dissertation"):
+    """``unloaded_runs(scheme, t_end)``: the unloaded run from 30 % bonded, made on first use (the
+    default run needs only the short dissertation one: 3 s, against 20 s for both to t = 80)."""
+    import functools
+
+    @functools.cache
+    def run(scheme: str, t_end: float):
         kin = Kinetics(p_off=0.2, p_on=0.8, scheme=scheme)
-        out[scheme] = run_unloaded(net, CreepConfig(kinetics=kin, seed=3), bonded_fraction=0.3, t_end=80.0)
-    return out
+        return run_unloaded(net, CreepConfig(kinetics=kin, seed=3), bonded_fraction=0.3, t_end=t_end)
+
+    return run
 
 
 @pytest.mark.slow
@@ -225,7 +230,7 @@ def unloaded_runs(net):
 def test_unloaded_bonded_fraction_approaches_steady_state(unloaded_runs, scheme):
     """Fig. 6.4: from 30 % bonded, the time-averaged bonded fraction over the second half
     is p_on/(p_on + p_off) within 0.01 (no forces, no solves)."""
-    res = unloaded_runs[scheme]
+    res = unloaded_runs(scheme, 80.0)
     rec = res.record
     assert rec.bonded_fraction[0] == pytest.approx(0.3, abs=0.05)
     assert abs(res.bonded_fraction_mean - 0.8) < 0.01
@@ -233,7 +238,7 @@ def test_unloaded_bonded_fraction_approaches_steady_state(unloaded_runs, scheme)
 
 
 def test_dissertation_scheme_keeps_expected_breaks_per_step(unloaded_runs):
-    rec = unloaded_runs["dissertation"].record
+    rec = unloaded_runs("dissertation", 30.0).record
     ser = rec.series
     ok = (ser["dt"] > 0) & (ser["t"] > 10.0) & (ser["t"] < rec.t_final)
     # unloaded: Σ p_off,i = s · p_off · N_b must lie in the window (0.5, 1.5) on every step
@@ -252,6 +257,7 @@ def creep_runs(net):
     return [run_creep(net, cfg, force=f) for f in (0.15, 0.3, 0.6)]
 
 
+@pytest.mark.slow  # 18 s; the default run creeps in test_creep_release_recovery and one_creep_run
 def test_creep_elastic_strains_creep_rates_and_bonded_fraction(creep_runs):
     """Fig. 6.5: instantaneous strains 1:2:4, faster creep and fewer bonds at higher force."""
     el = np.array([r.elastic_strain for r in creep_runs])
@@ -494,18 +500,26 @@ def test_pair_distribution_uniform_and_clustered():
     assert pd2.g[0] > 10 * pd2.g[-1]
 
 
-def test_result_file_round_trip_plots_and_force_field(creep_runs, tmp_path, net):
+@pytest.fixture(scope="module")
+def one_creep_run(net):
+    """One short creep run under load (the middle force of creep_runs, half its duration)."""
+    kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
+    return run_creep(net, CreepConfig(t_release=None, t_end=2.0, kinetics=kin, seed=5), force=0.3)
+
+
+def test_result_file_round_trip_plots_and_force_field(one_creep_run, tmp_path, net):
     from semiflex.viz import kinetics as plots
     from semiflex.kinetics.engine import _site_geometry
     from semiflex.viz.figures import save_figure
 
-    r = creep_runs[1]
+    r = one_creep_run
+    assert r.record.steps > 10 and r.record.n_breaks > 0
     p = save_result(tmp_path / "r.h5", r.record)
     back = load_result(p)
     np.testing.assert_array_equal(back.series["gamma"], r.record.series["gamma"])
     assert analyse(back).creep_rate == pytest.approx(r.creep_rate, rel=1e-12)
-    save_figure(plots.plot_creep(creep_runs), tmp_path / "c.png")
-    save_figure(plots.plot_energies(creep_runs[:1]), tmp_path / "e.png")
+    save_figure(plots.plot_creep([r]), tmp_path / "c.png")
+    save_figure(plots.plot_energies([r]), tmp_path / "e.png")
     save_figure(plots.plot_bonded_fraction([("a", r.record)]), tmp_path / "b.png")
     ac = stats.break_autocorrelation(r.record, max_lag=10)
     save_figure(plots.plot_autocorrelation(ac), tmp_path / "a.png")

@@ -241,7 +241,8 @@ def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_pat
     for name in ("positions", "filament_nodes", "filament_arc", "xl_shift", "xl_r0", "xl_arc"):
         np.testing.assert_array_equal(getattr(back, name), getattr(net, name))
     np.testing.assert_array_equal(back.source.vertices, net.source.vertices)
-    assert linear_response(EnergyModel(back)).G == linear_response(EnergyModel(net)).G
+    G = linear_response(EnergyModel(net)).G
+    assert linear_response(EnergyModel(back)).G == G
     # a version-1 (planar) file may not hold a 3D box, nor a version-2 file a 2D one
     with h5py.File(p, "r+") as f:
         f.attrs["format_version"] = 1
@@ -259,7 +260,7 @@ def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_pat
     with contextlib.redirect_stdout(buf):
         assert main(["shear", str(p2), "--json"]) == 0
     out = json.loads(buf.getvalue())
-    assert out["dim"] == 3 and out["G"] == linear_response(EnergyModel(net)).G
+    assert out["dim"] == 3 and out["G"] == G
     assert out["l_c_theory"] is None  # built outside a configuration: no placed density recorded
 
 

@@ -449,7 +449,8 @@ def test_all_backends_certify_definiteness_and_follow_the_same_newton_path():
     if len(available_backends()) < 2:
         return
     sp_ = Species.from_bending_length("F-actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=6.0),), seed=1))
+    # 3 μm (7568 DOF): 12 iterations, 27 factorisations climbing the shift (4 μm: 16 and 34, 2.5× the time)
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp_,), (Density(L_over_lambda=6.0),), seed=1))
     m = EnergyModel(net)
     r = {b: minimize_newton(m, simple_shear(0.05), backend=b) for b in available_backends()}
     for b in available_backends():
@@ -768,7 +769,8 @@ def test_newton_gallops_only_where_refusals_are_dear():
     if "cholmod" in available_backends():
         assert SymmetricSolver("cholmod").failures_are_cheap
     sp_ = Species.from_bending_length("actin", mu=1.0, l_b=0.012, lengths=Monodisperse(2.0))
-    net, _ = build_network(NetworkSpec(Box.square(4.0), (sp_,), (Density(L_over_lambda=8.0),), seed=1))
+    # a 3 μm box (12 318 DOF): 26 factorisations climbing, 18 galloping (4 μm: 28 and 18, 3× the time)
+    net, _ = build_network(NetworkSpec(Box.square(3.0), (sp_,), (Density(L_over_lambda=8.0),), seed=1))
     m = EnergyModel(net)
     F = simple_shear(0.05)
     runs = {}

@@ -98,13 +98,14 @@ def test_run_resume_no_duplicates_and_failures(tmp_path):
 
 
 def test_process_pool_matches_serial(tmp_path):
-    p = write_study(tmp_path, seeds="[1, 2]")
+    """Two runs on two worker processes give the moduli of the same runs in this process."""
+    p = write_study(tmp_path, seeds="[1]")
     st = load_study(p)
     run_study(st, tmp_path / "a", workers=1)
     run_study(st, tmp_path / "b", workers=2)
     ra = {i: json.loads(m)["G"] for i, s, m in rows(tmp_path / "a")}
     rb = {i: json.loads(m)["G"] for i, s, m in rows(tmp_path / "b")}
-    assert ra == rb
+    assert len(ra) == 2 and ra == rb
 
 
 def _cli(*args, **kw):
