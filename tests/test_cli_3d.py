@@ -263,7 +263,7 @@ RHEO = """
 [rheology]
 omega = { lo = 1.0e-2, hi = 1.0e3, n = 3 }
 amplitude = 1.0e-4
-steps_per_cycle = 64
+steps_per_cycle = 32  # time vs frequency domain within 2e-3 (1e-2 asked), G'(0.01) within 7e-8 of G
 relaxation = false
 [rheology.drag]
 eta = 1.0e-3

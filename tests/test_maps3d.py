@@ -114,7 +114,7 @@ def test_3d_rod_maps():
 seed = 2
 dim = 3
 [box]
-W = 2.0
+W = 1.6  # 2.0 checks the same in 2.6× the time
 [rods]
 capture = 0.05
 [[species]]

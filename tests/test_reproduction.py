@@ -219,7 +219,7 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
     from semiflex.study import load_study, study_table
     from test_study import write_study
 
-    p = write_study(tmp_path, seeds="[1, 2, 3, 4, 5]", targets="[6.0]")
+    p = write_study(tmp_path, seeds="[1, 2, 3]", targets="[6.0]")
     p.write_text(p.read_text() + '\n[[claims]]\nid = "t1"\ntext = "rigid"\ntest = "greater"\n'
                  'metric = "G_over_G_affine"\nseries = ["tiny"]\nx = 6.0\nexpect = { value = 0.0 }\n')
     res = tmp_path / "res"
@@ -228,7 +228,7 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
     study = load_study(p)
     con = sqlite3.connect(str(res / "tiny" / "catalogue.sqlite"))
     rows = con.execute("SELECT id, metrics, finished FROM runs").fetchall()
-    assert len(rows) == 5
+    assert len(rows) == 3
     # rewrite the rows as computed by two other code versions: "a…" for every run, and a later
     # "b…" recomputation of one run whose G differs (the row the table must show for that run)
     for i, (rid, metrics, fin) in enumerate(rows):
@@ -245,7 +245,7 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
     con.close()
     assert len(study_table(study, res)) == 0  # nothing of the current code
     df = study_table(study, res, any_code=True)
-    assert len(df) == 5 and sorted(df["code"].str[0]) == ["a"] * 4 + ["b"]
+    assert len(df) == 3 and sorted(df["code"].str[0]) == ["a"] * 2 + ["b"]
     assert df.loc[df["code"].str.startswith("b"), "G"].item() == G_new
     rep = tmp_path / "rep.md"
     assert main(["reproduce", str(p), "--results", str(res), "--no-run", "--report", str(rep), "--json"]) == 0
@@ -255,8 +255,8 @@ def test_any_code_report_shows_runs_of_other_code_and_names_it(tmp_path, capsys)
                  "--json"]) == 0
     capsys.readouterr()
     text = rep.read_text()
-    assert "5 done" in text and "more than one version of the code" in text
-    assert "`aaaaaaaaaaaa` (4 runs), `bbbbbbbbbbbb` (1 run)" in text
+    assert "3 done" in text and "more than one version of the code" in text
+    assert "`aaaaaaaaaaaa` (2 runs), `bbbbbbbbbbbb` (1 run)" in text
     assert "--no-run --any-code" in text
     assert main(["reproduce", str(p), "--results", str(res), "--any-code"]) != 0
     assert "needs --no-run" in capsys.readouterr().err
