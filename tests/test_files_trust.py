@@ -621,7 +621,6 @@ def test_creep_records_provenance_and_resume_refuses_other_code(tmp_path, capsys
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 0
     capsys.readouterr()
     # … other code does not
-    pv.code_identity.cache_clear()
     monkeypatch.setattr(pv, "code_identity", lambda: "f" * 64)
     assert main(["creep", str(cfg), "--checkpoint", str(ck), "--max-steps", "4", "--resume", "--json"]) == 2
     err = capsys.readouterr().err
