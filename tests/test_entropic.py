@@ -210,7 +210,8 @@ def test_energy_is_integral_of_tension(xa, m):
     smooth: y = x_arc − e^u towards full extension, y = e^u towards 0."""
     xs, _ = sample_points(xa, m)
     L0 = rest_length(xa, 1.0, m)
-    xs = xs[xa - xs >= 1e-4 * (xa - L0)][::2]   # closer, L itself carries the error ulp(L_arc)/δ
+    # closer, L itself carries the error ulp(L_arc)/δ; every 4th point (11 of 41, the ends kept): each is a quad
+    xs = xs[xa - xs >= 1e-4 * (xa - L0)][::4]
     E, _, _ = entropic_law(xs, xa, 1.0, 1.0, L0=L0, transverse_modes=m)
     tau = lambda y: entropic_law(y, xa, 1.0, 1.0, order=1, L0=L0, transverse_modes=m)[1]  # noqa: E731
     kw = dict(epsabs=0, epsrel=1e-11, limit=200)
