@@ -65,14 +65,10 @@ def _excluded(rel: str, exclude: tuple[str, ...]) -> bool:
     return any(rel == e or rel.startswith(e.rstrip("/") + "/") for e in exclude)
 
 
-def _package_files(exclude: tuple[str, ...] = ()) -> dict[str, str]:
-    out = {}
-    for f in _PACKAGE.rglob("*.py"):
-        rel = f.relative_to(_PACKAGE).as_posix()
-        if "__pycache__" in f.parts or _excluded(rel, exclude):
-            continue
-        out[rel] = f.read_text(encoding="utf-8")
-    return out
+def _package_files() -> dict[str, str]:
+    """{path relative to the package: source text} of every module of the package."""
+    return {f.relative_to(_PACKAGE).as_posix(): f.read_text(encoding="utf-8") for f in _PACKAGE.rglob("*.py")
+            if "__pycache__" not in f.parts}
 
 
 #: modules and packages a study run (``semiflex.study.run_task``) never imports: the command
