@@ -477,21 +477,32 @@ def test_plots_smoke(tmp_path, composite):
 def test_affine_modulus_against_born(S):
     """G_affine from theory — (4.2) with the measured ℓ_c (isotropic), (5.7) (nematic) — against
     the exact affine modulus E_γγ/A of the same realised network (geometry only, no theory),
-    at φ = 0 and π/4, where (5.7) predicts the angle dependence. Measured: within 3.2 %."""
+    at φ = 0 and π/4, where (5.7) predicts the angle dependence. Measured: within 3.2 %.
+    Both sides without a factorisation (E_FF of one assembly; measure_shear reports the same
+    G_born: test_protocols.py::test_partition_at_angle)."""
     from semiflex import Nematic
-    from semiflex.protocols.measure import measure_shear
+    from semiflex.affine import affine_modulus, l_c_theory, matrix_l_c
+    from semiflex.box import shear_axes
 
     kw = {} if S == 0 else {"orientation": Nematic(S)}
     sp = Species.from_bending_length("a", 1.0, 0.012, Monodisperse(2.0), **kw)
     net, rep = build_network(NetworkSpec(Box.square(8.0), (sp,), (Density(L_over_lambda=15.0),), seed=3))
-    s0, s45 = (measure_shear(net, rep.to_dict(), phi=phi) for phi in (0.0, np.pi / 4))
-    assert s0.G_affine_formula.startswith("(4.2)" if S == 0 else "(5.7)")
-    for s in (s0, s45):
-        assert s.G_affine == pytest.approx(s.G_born, rel=0.05)
+    m = EnergyModel(net)
+    _, _, parts = m.second_derivatives_by_term(m.zeros(), np.eye(2))
+    C_born = (sum(parts.values()) / m.area).reshape(2, 2, 2, 2)
+    l_c = matrix_l_c(net, rep.to_dict())
+    G_born, G_aff = {}, {}
+    for phi in (0.0, np.pi / 4):
+        t, n = shear_axes(phi, sp.orientation.director)
+        dF = np.outer(t, n)
+        G_born[phi] = float(np.einsum("ijkl,ij,kl->", C_born, dF, dF))
+        G_aff[phi], formula = affine_modulus(net, l_c, phi)
+        assert formula.startswith("(4.2)" if S == 0 else "(5.7)")
+        assert G_aff[phi] == pytest.approx(G_born[phi], rel=0.05)
     if S > 0:  # the nematic anisotropy G(π/4)/G(0) = 1.30 (5.7) against 1.26 (Born)
-        assert s45.G_affine / s0.G_affine == pytest.approx(s45.G_born / s0.G_born, rel=0.05)
-        assert s45.G_born / s0.G_born > 1.15
-    assert s0.l_c == pytest.approx(s0.l_c_theory, rel=0.02)
+        assert G_aff[np.pi / 4] / G_aff[0.0] == pytest.approx(G_born[np.pi / 4] / G_born[0.0], rel=0.05)
+        assert G_born[np.pi / 4] / G_born[0.0] > 1.15
+    assert rep.l_c == pytest.approx(l_c_theory(net)[0], rel=0.02)
 
 
 @pytest.mark.parametrize("z0", [1.0 / 3.0, 0.7])

@@ -199,6 +199,13 @@ def test_partition_at_angle(mid, phi):
     check_summary(new, net, m)
     assert lin.G == pytest.approx(lr.shear_modulus(phi), rel=1e-12)
     assert new.G == pytest.approx(lin.G, rel=1e-3)
+    # the exact affine modulus reported is the Born tensor's along this direction, for every method
+    from semiflex.box import shear_axes
+
+    t, n = shear_axes(phi, float(net.species[0].orientation.director))
+    assert lin.G_born == pytest.approx(lr.along(t, n, born=True), rel=1e-12)
+    assert new.G_born == pytest.approx(lin.G_born, rel=1e-12)
+    assert abs(lin.G_born - lr.G_born) > 1e-3 * lr.G_born  # the angle changes it
     np.testing.assert_allclose(fractions(new), fractions(lin), rtol=0, atol=1e-3)
     base = measure_shear(net, rep.to_dict(), method="linear", model=m)
     assert abs(lin.G - base.G) > 1e-3 * base.G  # a different direction is really measured
