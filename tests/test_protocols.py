@@ -171,7 +171,9 @@ def test_measure_shear_near_threshold_is_bend_dominated(sparse):
     assert s.G / s.G_born < 0.05  # strongly non-affine
 
 
-@pytest.mark.parametrize("which", ["dense", "mid", "sparse", "springs"])
+# dense: a 34k-DOF Newton solve (7 s), a long check; the three others keep the comparison in
+# the default run, from the bend-dominated to the mixed regime and with crosslink springs
+@pytest.mark.parametrize("which", [pytest.param("dense", marks=pytest.mark.slow), "mid", "sparse", "springs"])
 def test_linear_partition_matches_newton_partition(request, which):
     """The harmonic partition ½ δdᵀKδd of linear response equals the energy partition of a
     Newton equilibrium at γ = 1e-5 (fractions to 1e-3), and G agrees."""
