@@ -50,13 +50,9 @@ _short.maxstring = _short.maxother = 60
 
 
 class Table(BaseModel):
-    """Base of every input table: strict types, unknown keys refused, immutable.
+    """Base of every input table: strict types, unknown keys refused, immutable."""
 
-    Validators are built on first use (``defer_build``), not when the class is defined: a
-    command validates one document, whose top table builds the validators of the tables it
-    holds, so the ~30 tables of the other commands cost nothing at start-up."""
-
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, defer_build=True)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
 
 
 def _leaves(ann) -> list:
