@@ -194,7 +194,7 @@ RHEO = CONFIG.replace("W = 6.0", "W = 3.5") + """
 max_segment_lb = 0
 interior_nodes = 1
 [rheology]
-omega = { lo = 10.0, hi = 1.0e4, n = 3 }
+omega = { lo = 10.0, hi = 1.0e4, n = 2 }   # each frequency costs about 1.4 s
 amplitude = 1.0e-4
 steps_per_cycle = 32
 [rheology.drag]
@@ -212,7 +212,7 @@ def test_rheology_json_and_plot(tmp_path, capsys):
     for k in ("omega", "G_storage", "G_loss", "frequency_domain", "G_static", "G_born", "relaxation", "n_dof",
               "max_rel_diff_time_vs_frequency", "wall_s"):
         assert k in d
-    assert len(d["omega"]) == 3 and d["max_rel_diff_time_vs_frequency"] < 0.02
+    assert d["omega"] == pytest.approx([10.0, 1.0e4]) and d["max_rel_diff_time_vs_frequency"] < 0.02
     assert d["G_static"] < d["G_storage"][0] < d["G_storage"][-1] < d["G_born"]
     assert png.exists() and png.stat().st_size > 1000
     p0 = d["points"][0]
@@ -251,7 +251,7 @@ def _bad_inputs(tmp_path, cfg):
     shear_tab = tmp_path / "shear.toml"
     shear_tab.write_text(CONFIG + '\n[shear]\nstrain = "a"\n')
     rheo = tmp_path / "rheo.toml"
-    rheo.write_text(RHEO.replace("n = 3", "n = 1000000000"))
+    rheo.write_text(RHEO.replace("n = 2 ", "n = 1000000000 "))
     cases = [
         (["generate", str(binary)], "not a UTF-8"),
         (["generate", str(cfg), "-o", str(tmp_path / "nodir" / "x.h5")], "does not exist"),
