@@ -1,6 +1,7 @@
 """The command line: JSON outputs carry the documented keys and agree with the library."""
 
 import json
+import re
 
 import pytest
 
@@ -67,6 +68,22 @@ def test_shear_from_h5(cfg, tmp_path, capsys):
     main(["shear", str(h5), "--json"])
     b = _json(capsys)
     assert a["G"] == pytest.approx(b["G"], rel=1e-12)
+    # both name the mesh G belongs to: the default one (docs/formats.md, [discretization])
+    assert a["discretization"] == b["discretization"]
+    assert a["discretization"]["max_segment_lb"] == 1.0 and a["discretization"]["max_elements_lb"] == 12
+
+
+def test_shear_names_a_coarsened_mesh(tmp_path, capsys):
+    """A mesh the user coarsened moves G (here two elements per span: about 3 % on this network),
+    so the result names the mesh it belongs to, in the JSON and in the table."""
+    p = tmp_path / "coarse.toml"
+    p.write_text(CONFIG.replace("W = 6.0", "W = 3.0") + "[discretization]\nmax_segment_lb = 0\ninterior_nodes = 1\n")
+    assert main(["shear", str(p), "--json"]) == 0
+    d = _json(capsys)
+    assert d["discretization"]["max_segment_lb"] == 0.0 and d["discretization"]["interior_nodes"] == 1
+    assert main(["shear", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^discretization: .*'interior_nodes': 1", out, re.M)
 
 
 def test_non_percolating_gives_zero(tmp_path, capsys):

@@ -475,6 +475,11 @@ def cmd_shear(args) -> int:
             return _not_rigid(exc, args.json, console)
     out = s.to_dict()
     out["rigid"] = not out.get("floppy", False)
+    # the mesh the modulus belongs to (a coarsened one moves G by percents: docs/results_mesh.md);
+    # networks built from a configuration carry it, imported, lattice and rod networks do not
+    mesh = (net.meta or {}).get("discretization")
+    if mesh is not None:
+        out["discretization"] = mesh
     if not out["rigid"] and not args.json:
         console.print(f"[yellow]G = 0[/]: {out['message']}")
     if args.json:
@@ -489,7 +494,8 @@ def cmd_shear(args) -> int:
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
         unit = modulus_unit(out.get("dim", 2))
-        _print_table(f"shear (moduli in {unit}, lengths in μm)", {k: out[k] for k in ["dim"] + keys}, console)
+        _print_table(f"shear (moduli in {unit}, lengths in μm)",
+                     {k: out[k] for k in ["dim"] + keys + (["discretization"] if mesh is not None else [])}, console)
         if kinked:
             console.print("[yellow]note[/]: the reference is kinked, so G_born includes the affine bending of the "
                           "kinks, which grows as the mesh is refined; G_born_stretch (stretching and crosslinks) "
