@@ -475,8 +475,8 @@ def cmd_shear(args) -> int:
             return _not_rigid(exc, args.json, console)
     out = s.to_dict()
     out["rigid"] = not out.get("floppy", False)
-    # the mesh the modulus belongs to (a coarsened one moves G by percents: docs/results_mesh.md);
-    # networks built from a configuration carry it, imported, lattice and rod networks do not
+    # the mesh the modulus belongs to (a coarsened one moves G by percents: docs/results_mesh.md),
+    # as the builder recorded it (configurations, filament JSON, lattices, rods; stored networks keep it)
     mesh = (net.meta or {}).get("discretization")
     if mesh is not None:
         out["discretization"] = mesh
