@@ -83,7 +83,7 @@ def test_shear_names_a_coarsened_mesh(tmp_path, capsys):
     assert d["discretization"]["max_segment_lb"] == 0.0 and d["discretization"]["interior_nodes"] == 1
     assert main(["shear", str(p)]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"^discretization: .*'interior_nodes': 1", out, re.M)
+    assert re.search(r"^discretization: max_segment = none, interior_nodes = 1, max_segment_lb = 0.0", out, re.M)
 
 
 def test_non_percolating_gives_zero(tmp_path, capsys):

@@ -494,8 +494,10 @@ def cmd_shear(args) -> int:
                 "n_filaments", "n_crosslinks", "n_dof", "method", "strain", "converged", "residual",
                 "backend", "wall_s"]
         unit = modulus_unit(out.get("dim", 2))
-        _print_table(f"shear (moduli in {unit}, lengths in μm)",
-                     {k: out[k] for k in ["dim"] + keys + (["discretization"] if mesh is not None else [])}, console)
+        rows = {k: out[k] for k in ["dim"] + keys}
+        if mesh is not None:  # max_segment in μm, the ℓ_b rule in units of ℓ_b (docs/formats.md)
+            rows["discretization"] = ", ".join(f"{k} = {'none' if v is None else v}" for k, v in mesh.items())
+        _print_table(f"shear (moduli in {unit}, lengths in μm)", rows, console)
         if kinked:
             console.print("[yellow]note[/]: the reference is kinked, so G_born includes the affine bending of the "
                           "kinks, which grows as the mesh is refined; G_born_stretch (stretching and crosslinks) "
