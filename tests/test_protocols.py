@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from semiflex import Box, ConvergenceError, InputError, Monodisperse, NotRigidError, Species
+from semiflex.box import shear_axes
 from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, build_network
 from semiflex.energy.model import EnergyModel
 from semiflex.protocols.measure import measure_shear
@@ -202,8 +203,6 @@ def test_partition_at_angle(mid, phi):
     assert lin.G == pytest.approx(lr.shear_modulus(phi), rel=1e-12)
     assert new.G == pytest.approx(lin.G, rel=1e-3)
     # the exact affine modulus reported is the Born tensor's along this direction, for every method
-    from semiflex.box import shear_axes
-
     t, n = shear_axes(phi, float(net.species[0].orientation.director))
     assert lin.G_born == pytest.approx(lr.along(t, n, born=True), rel=1e-12)
     assert new.G_born == pytest.approx(lin.G_born, rel=1e-12)
