@@ -10,8 +10,8 @@ Issue 16, items 3 and 4 (targets in brackets):
 * the import floor: ``import numpy, scipy.sparse, h5py`` and the installed CHOLMOD wrapper, which
   any linear response of a stored network loads (numpy's unused submodules left lazy, as the
   command leaves them: semiflex._startup); the shear is also given against wall_s + floor
-* ``import numpy, pydantic.main`` beside numpy's import: what the schema layer's library adds to
-  every TOML configuration (its ~20 models are built on top of that)
+* ``import numpy, msgspec`` beside numpy's import: what the schema layer's library adds to
+  every TOML configuration (its struct classes cost microseconds each on top of that)
 * the first shear through ``semiflex.cli.main`` without the console entry, i.e. with numpy.f2py,
   .testing and .ctypeslib run at scipy.sparse's import and the exit's cycle collections over
   every object: what the console entry saves, paired
@@ -146,8 +146,8 @@ def main(argv=None) -> int:
             "numpy": [py, "-c", "import numpy"],
             # what any sparse solve of a stored network must load: not semiflex's to remove
             "floor": [py, "-c", FLOOR],
-            # the schema layer's library, which every TOML configuration loads (models not built)
-            "pydantic": [py, "-c", "import numpy, pydantic.main"],
+            # the schema layer's library, which every TOML configuration loads (structs not defined)
+            "schema_library": [py, "-c", "import numpy, msgspec"],
             "version": sf + ["--version"],
             "help": sf + ["--help"],
             **{f"shear_{k}": sf + ["shear", v, "--method", "linear", "--json"] for k, v in variants.items()},
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
                             "ratio_to_wall_plus_floor": med([p / (w + f) for p, w, f in
                                                              zip(t[f"shear_{k}"], wall[k], t["floor"])])}
                         for k in variants}
-        res["pydantic_beyond_numpy_s"] = med([a - b for a, b in zip(t["pydantic"], npy)])
+        res["schema_library_beyond_numpy_s"] = med([a - b for a, b in zip(t["schema_library"], npy)])
         first = next(iter(variants))
         res["deferral"] = {"network": first, "main_s": med(t["plain_main"]),
                            "saved_s": med([a - b for a, b in zip(t["plain_main"], t[f"shear_{first}"])])}
@@ -217,8 +217,8 @@ def main(argv=None) -> int:
         print(f"  semiflex shear ({k}, {s['n_dof']} DOF) {s['process_s']:7.3f} s, wall_s {s['wall_s']:.3f} s   "
               f"{s['ratio_to_wall_plus_numpy']:5.2f}× (wall_s + numpy)  (target ≤ 2×: {ok}); "
               f"{s['ratio_to_wall_plus_floor']:5.2f}× (wall_s + import floor)")
-    print(f"  pydantic's import (the schema layer of every TOML input) adds {res['pydantic_beyond_numpy_s']:.3f} s "
-          f"to numpy's (paired median); a stored network does not load it")
+    print(f"  msgspec's import (the schema layer of every TOML input) adds {res['schema_library_beyond_numpy_s']:.3f} s "
+          f"to numpy's (paired median)")
     d = res["deferral"]
     print(f"  the same shear ({d['network']}) through main() (numpy's unused submodules run, the exit collects "
           f"every cycle): {d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")

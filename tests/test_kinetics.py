@@ -388,7 +388,10 @@ def test_checkpoint_rejects_bad_files(net, tmp_path):
     from semiflex.kinetics.checkpoint import CheckpointScalars
     from semiflex.kinetics.equilibrium import CONTROLS
 
-    assert CheckpointScalars.model_fields["control"].annotation.__args__ == CONTROLS
+    import msgspec
+
+    control = {f.name: f.type for f in msgspec.structs.fields(CheckpointScalars)}["control"]
+    assert control.__args__ == CONTROLS
 
 
 _CHILD = r"""

@@ -11,7 +11,7 @@ import pytest
 
 from semiflex.errors import ConfigError, InputError
 from semiflex.protocols.rheology import RheologyTable, rheology_config_from_dict
-from semiflex.schema import json_schema
+from semiflex.schema import fields, json_schema
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,7 +28,7 @@ def test_docs_show_the_current_schema():
     text = (ROOT / "docs" / "formats.md").read_text(encoding="utf-8")
     assert tool.rendered(text) == text, "docs/formats.md is stale: run python tools/render_schemas.py"
     s = json.loads(json_schema(RheologyTable, "rheology"))
-    assert s["additionalProperties"] is False and set(s["properties"]) == set(RheologyTable.model_fields)
+    assert s["additionalProperties"] is False and set(s["properties"]) == set(fields(RheologyTable))
     assert s["properties"]["steps_per_cycle"]["minimum"] == 1
 
 
@@ -164,8 +164,15 @@ def test_toml_and_json_share_the_tables_and_their_ranges():
     from semiflex import config, io, tables
 
     assert io.ImportedSpecies.__mro__[1] is tables.Stiffness and config.SpeciesTable.__mro__[1] is tables.Stiffness
-    assert io.FilamentsFile.model_fields["discretization"].annotation == (tables.DiscretizationTable | None)
-    assert config.NetworkFile.model_fields["discretization"].annotation is tables.DiscretizationTable
+    import typing
+
+    import msgspec
+
+    def annotation(model, key):
+        return {f.name: f.type for f in msgspec.structs.fields(model)}[key]
+
+    assert annotation(io.FilamentsFile, "discretization") == typing.Optional[tables.DiscretizationTable]
+    assert annotation(config.NetworkFile, "discretization") is tables.DiscretizationTable
     assert issubclass(io.ImportedCrosslinks, tables.CrosslinksTable)
     for disc, what in [({"interior_nodes": 101}, "stated range [0, 100]"),
                        ({"max_segment": 5e-4}, "stated range [0.001, 10000]"),

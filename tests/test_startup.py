@@ -77,13 +77,15 @@ def test_json_shear_of_a_stored_network_loads_no_rich_and_no_dense_linalg(tmp_pa
 def test_shear_of_a_configuration_loads_no_root_finder_and_no_hdf5(tmp_path):
     """`semiflex shear config.toml --json` of a monodisperse isotropic network builds it from
     its L/λ (the density inversion) without scipy.optimize or scipy.special (0.3 s of import
-    together, more than a 15k-DOF linear response) and, writing no file, without h5py."""
+    together, more than a 15k-DOF linear response) and, writing no file, without h5py; its
+    configuration is validated by msgspec, not pydantic (0.2-0.3 s of a 1.3 s process:
+    semiflex.schema)."""
     cfg = tmp_path / "n.toml"
     cfg.write_text(SMALL_TOML, encoding="utf-8")
     code = ("import contextlib, io, json\nfrom semiflex.cli import main\nbuf = io.StringIO()\n"
             f"with contextlib.redirect_stdout(buf):\n    rc = main(['shear', {str(cfg)!r}, '--json'])\n"
             "assert rc == 0 and json.loads(buf.getvalue())['G'] > 0")
-    assert _loaded_after(code, ("scipy.optimize", "scipy.special", "h5py", "matplotlib")) == []
+    assert _loaded_after(code, ("scipy.optimize", "scipy.special", "h5py", "matplotlib", "pydantic")) == []
 
 
 def test_plot_modules_keep_the_programs_matplotlib_backend():
@@ -145,28 +147,6 @@ def test_console_entry_defers_the_numpy_modules_no_command_uses():
             "print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy())
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
-
-
-def test_console_entry_skips_pydantic_plugin_discovery(tmp_path):
-    """The command validates a configuration without scanning the installed distributions for
-    pydantic plugins (pydantic's plugin table is never filled), unless the user set the variable."""
-    cfg = tmp_path / "net.toml"
-    cfg.write_text(SMALL_TOML)
-    code = ("import sys, io, contextlib\nsys.argv = ['semiflex', 'shear', {cfg!r}, '--method', 'linear', '--json']\n"
-            "from semiflex.cli import console\nwith contextlib.redirect_stdout(io.StringIO()):\n    rc = console()\n"
-            "import os\nfrom pydantic.plugin import _loader\n"
-            "print(rc, os.environ.get('PYDANTIC_DISABLE_PLUGINS'), _loader._plugins is None)")
-    for given, expect in ((None, "__all__"), ("some_plugin", "some_plugin")):
-        env = {k: v for k, v in os.environ.items() if k != "PYDANTIC_DISABLE_PLUGINS"}
-        if given:
-            env["PYDANTIC_DISABLE_PLUGINS"] = given
-        out = subprocess.run([sys.executable, "-c", code.format(cfg=str(cfg))], capture_output=True, text=True,
-                             env=env)
-        assert out.returncode == 0, out.stderr
-        rc, value, unscanned = out.stdout.split()[-3:]
-        assert (rc, value) == ("0", expect)
-        if given is None:
-            assert unscanned == "True"
 
 
 def test_importing_semiflex_changes_no_import_machinery():

@@ -354,9 +354,9 @@ def test_task_results_are_typed_and_a_broken_contract_is_a_failed_run(tmp_path, 
                                              "backend": "cholmod", "converged": True, "partition": {},
                                              "stretch_fraction.a": 0.5}
     assert lin.check_result(good) is good
-    with pytest.raises(SemiflexError, match="G_over_G_affine: Field required"):
+    with pytest.raises(SemiflexError, match="G_over_G_affine: field required"):
         lin.check_result({k: v for k, v in good.items() if k != "G_over_G_affine"})
-    with pytest.raises(SemiflexError, match="G: Input should be a valid number"):
+    with pytest.raises(SemiflexError, match="G: input should be a valid number"):
         lin.check_result({**good, "G": "0.5"})
     # in a study: the broken task's run fails with the reason, nothing is stored as done
     broken = dataclasses.replace(lin, run=lambda net, rep, spec, opts: {k: v for k, v in
@@ -366,7 +366,7 @@ def test_task_results_are_typed_and_a_broken_contract_is_a_failed_run(tmp_path, 
     p = write_study(tmp_path, targets="[6.0]", seeds="[1]", name="t_broken")
     s = run_study(load_study(p), tmp_path / "res", workers=1)
     assert s.done == 0 and s.failed == 1
-    assert "G: Field required" in json.dumps(s.failures)
+    assert "G: field required" in json.dumps(s.failures)
     assert study_mod.TASKS["linear"] is broken
 
 

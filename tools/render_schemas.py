@@ -40,11 +40,14 @@ def tables() -> dict:
 
 def results_table() -> str:
     """Markdown: each task's declared result metrics with their JSON types."""
+    import json
+
+    from semiflex.schema import json_schema
     from semiflex.study_tasks import TASKS
 
     lines = ["| task | metrics every run returns (JSON type) |", "|---|---|"]
     for t in TASKS.values():
-        props = t.Result.model_json_schema().get("properties", {})
+        props = json.loads(json_schema(t.Result, t.name)).get("properties", {})
         cells = []
         for name, p in props.items():
             typ = p.get("type") or "/".join(x.get("type", "?") for x in p.get("anyOf", [])) or "?"

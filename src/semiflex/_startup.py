@@ -13,15 +13,10 @@ sees the same module. Only the console entry point (:func:`semiflex.cli.console`
 importing semiflex, or calling :func:`semiflex.cli.main` from a program, changes nothing.
 Measured in benchmarks/bench_startup.py (docs/results.md, start-up).
 
-:func:`skip_pydantic_plugins` (also the console entry's only) sets ``PYDANTIC_DISABLE_PLUGINS``
-unless the user has: pydantic otherwise scans the entry points of every installed distribution
-for plugins when it validates the first configuration table (``importlib.metadata``; 41 ms of a
-TOML ``shear`` here, median of 9 paired rounds). semiflex uses no pydantic plugin.
-
 :func:`skip_collection_at_exit` (the console entry's last step, after the command has returned
 or raised) moves every object the garbage collector tracks into its permanent generation
 (:func:`gc.freeze`). The interpreter's teardown otherwise runs the cycle collector several times
-over the ~50 000 objects that numpy, scipy, pydantic and semiflex's modules made (0.15–0.25 s of
+over the ~50 000 objects that numpy, scipy and semiflex's modules made (0.15–0.25 s of
 a TOML ``shear`` on this machine, more than numpy's whole import). Teardown still clears every
 module and frees every object whose reference count falls to zero, ``atexit`` handlers and
 ``weakref.finalize`` callbacks still run; only objects kept alive by a reference cycle are left
@@ -32,7 +27,6 @@ to the operating system, whose finalisers Python does not promise to run at exit
 from __future__ import annotations
 
 import gc
-import importlib.abc
 import importlib.util
 import sys
 
@@ -42,8 +36,10 @@ import sys
 DEFERRED = frozenset({"numpy.f2py", "numpy.testing", "numpy.ctypeslib"})
 
 
-class _DeferredFinder(importlib.abc.MetaPathFinder):
-    """The spec the other finders give for a name of :data:`DEFERRED`, with a lazy loader."""
+class _DeferredFinder:
+    """The spec the other finders give for a name of :data:`DEFERRED`, with a lazy loader (a
+    meta path finder: ``find_spec`` is the whole protocol; importlib.abc's base class would
+    import importlib.resources and tempfile, 20 ms here, for nothing)."""
 
     def find_spec(self, name, path, target=None):
         if name not in DEFERRED:
@@ -59,14 +55,6 @@ class _DeferredFinder(importlib.abc.MetaPathFinder):
         if spec.loader is not None and hasattr(spec.loader, "exec_module"):
             spec.loader = importlib.util.LazyLoader(spec.loader)
         return spec
-
-
-def skip_pydantic_plugins() -> None:
-    """Tell pydantic, for this process and its children, to load no plugins (a value the user
-    gave stays)."""
-    import os
-
-    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
 
 
 def skip_collection_at_exit() -> None:

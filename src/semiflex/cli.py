@@ -1417,12 +1417,11 @@ def _model_warning_printer(orig):
 
 def console() -> int:
     """The installed ``semiflex`` command: :func:`main` in a process of its own, whose unused
-    numpy submodules are loaded on first use, which loads no pydantic plugin, and whose exit does
-    not run the cycle collector over the objects its imports made (:mod:`semiflex._startup`)."""
-    from semiflex._startup import defer_unused_numpy_modules, skip_collection_at_exit, skip_pydantic_plugins
+    numpy submodules are loaded on first use, and whose exit does not run the cycle collector
+    over the objects its imports made (:mod:`semiflex._startup`)."""
+    from semiflex._startup import defer_unused_numpy_modules, skip_collection_at_exit
 
     defer_unused_numpy_modules()
-    skip_pydantic_plugins()
     try:
         return main()
     finally:

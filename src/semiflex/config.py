@@ -56,13 +56,11 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional
 
-from pydantic import Field, field_validator
-
 from semiflex.box import Box
 from semiflex.errors import ConfigError, InputError
 from semiflex.generate import CrosslinkSpec, Density, NetworkSpec, RodContacts
 from semiflex.generate.lattice import LATTICE_KINDS
-from semiflex.schema import Finite, Table, parse
+from semiflex.schema import Finite, Meta, Table, describe, dump, fields, parse
 from semiflex.tables import (Count, CrosslinksTable, DiscretizationTable, IsotropicOrientation, Lengths,
                              Orientation, Ranged, Stiffness)
 from semiflex.solve import SHEAR_METHODS
@@ -72,35 +70,35 @@ from semiflex.species import Species
 # Types, keys and signs here and in semiflex.tables (the tables a filament JSON shares); the
 # physical ranges and the rules that join keys in the constructors the tables feed, once.
 
-_SEED = Annotated[int, Field(ge=0, le=2**63 - 1)]
+_SEED = Annotated[int, Meta(ge=0, le=2**63 - 1)]
 
 
 class BoxTable(Table):
     """``[box]``: a square (a cube with ``dim = 3``) of side W, or Lx, Ly (and Lz: a 3D box), μm."""
 
-    W: Optional[Ranged] = Field(None, description="side of a square box (a cube with dim = 3), μm")
-    Lx: Optional[Ranged] = Field(None, description="box width, μm")
-    Ly: Optional[Ranged] = Field(None, description="box height (the sheared direction's normal), μm")
-    Lz: Optional[Ranged] = Field(None, description="box depth, μm; makes the box 3D")
+    W: describe(Optional[Ranged], "side of a square box (a cube with dim = 3), μm") = None
+    Lx: describe(Optional[Ranged], "box width, μm") = None
+    Ly: describe(Optional[Ranged], "box height (the sheared direction's normal), μm") = None
+    Lz: describe(Optional[Ranged], "box depth, μm; makes the box 3D") = None
 
 
 class DensityTable(Table):
     """How many filaments of a species: exactly one of the five measures (and z for λ)."""
 
-    count: Optional[Count] = Field(None, description="number of filaments")
-    number_density: Optional[Ranged] = Field(None, description="filaments per μm² (per μm³ in 3D)")
-    length_density: Optional[Ranged] = Field(None, description="filament length per area, μm/μm² (per volume in 3D)")
-    L_over_lc: Optional[Ranged] = Field(None, description="⟨L⟩/ℓ_c, the mean length over the mean crosslink distance")
-    L_over_lambda: Optional[Ranged] = Field(None, description="⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); planar only")
-    z: Optional[Ranged] = Field(None, description="the exponent of λ (4.1), default 1/3")
+    count: describe(Optional[Count], "number of filaments") = None
+    number_density: describe(Optional[Ranged], "filaments per μm² (per μm³ in 3D)") = None
+    length_density: describe(Optional[Ranged], "filament length per area, μm/μm² (per volume in 3D)") = None
+    L_over_lc: describe(Optional[Ranged], "⟨L⟩/ℓ_c, the mean length over the mean crosslink distance") = None
+    L_over_lambda: describe(Optional[Ranged], "⟨L⟩/λ with λ = ℓ_c (ℓ_c/ℓ_b)^z (4.1); planar only") = None
+    z: describe(Optional[Ranged], "the exponent of λ (4.1), default 1/3") = None
 
 
-class SpeciesTable(Stiffness):
+class SpeciesTable(Stiffness, kw_only=True):
     """``[[species]]`` of a random network: stiffness, lengths, orientations and density."""
 
     lengths: Lengths
-    orientation: Orientation = Field(default_factory=lambda: IsotropicOrientation(kind="isotropic"))
     density: DensityTable
+    orientation: Orientation = IsotropicOrientation()
 
 
 class LatticeSpeciesTable(Stiffness):
@@ -110,65 +108,63 @@ class LatticeSpeciesTable(Stiffness):
 class RodsTable(Table):
     """``[rods]``: the contact rule and the order of a 3D network of straight rods."""
 
-    capture: Ranged = Field(description="μm: rods whose axes pass within r_c are crosslinked")
-    S: Optional[Ranged] = Field(None, description="3D nematic order ⟨P2⟩ (Watson), −0.45 … 0.95")
-    director: Optional[Annotated[list[Finite], Field(min_length=3, max_length=3)]] = Field(
-        None, description="[x, y, z], default [0, 0, 1]")
+    capture: describe(Ranged, "μm: rods whose axes pass within r_c are crosslinked")
+    S: describe(Optional[Ranged], "3D nematic order ⟨P2⟩ (Watson), −0.45 … 0.95") = None
+    director: describe(Optional[Annotated[list[Finite], Meta(min_length=3, max_length=3)]],
+                       "[x, y, z], default [0, 0, 1]") = None
 
 
 class LatticeTable(Table):
     """``[lattice]``: a diluted lattice of straight filaments."""
 
-    kind: Literal[LATTICE_KINDS] = Field(description="triangular (2D), fcc or sc (3D)")
-    n: Annotated[int, Field(ge=1)] = Field(description="sites per row (triangular) or cells per side")
-    a: Optional[Ranged] = Field(None, description="lattice constant, μm (default 1)")
-    p: Optional[Ranged] = Field(None, description="bond occupation probability (default 1)")
-    phantom: Optional[bool] = Field(None, description="binary crosslinks: a line passes some sites unpaired")
-    rows: Optional[Annotated[int, Field(ge=1)]] = Field(None, description="rows of the triangular lattice (default n)")
+    kind: describe(Literal[LATTICE_KINDS], "triangular (2D), fcc or sc (3D)")
+    n: describe(Annotated[int, Meta(ge=1)], "sites per row (triangular) or cells per side")
+    a: describe(Optional[Ranged], "lattice constant, μm (default 1)") = None
+    p: describe(Optional[Ranged], "bond occupation probability (default 1)") = None
+    phantom: describe(Optional[bool], "binary crosslinks: a line passes some sites unpaired") = None
+    rows: describe(Optional[Annotated[int, Meta(ge=1)]], "rows of the triangular lattice (default n)") = None
 
 
 class ShearTable(Table):
     """``[shear]``: the defaults of ``semiflex shear`` for this network."""
 
-    method: Optional[Literal[SHEAR_METHODS]] = Field(None, description="linear (exact linear response), newton or lbfgsb")
-    strain: Optional[Finite] = Field(None, description="γ of the energy methods; non-zero, range 'strain' of section 5")
+    method: describe(Optional[Literal[SHEAR_METHODS]], "linear (exact linear response), newton or lbfgsb") = None
+    strain: describe(Optional[Finite], "γ of the energy methods; non-zero, range 'strain' of section 5") = None
 
-    @field_validator("strain")
-    @classmethod
-    def _strain_in_range(cls, g):
+    def __post_init__(self):
         from semiflex.limits import LIMITS
 
         lim = LIMITS["strain"]
+        g = self.strain
         if g is not None and (g == 0 or not lim.contains(g)):
-            raise ValueError(f"must be a number in {lim.interval()} other than 0")
-        return g
+            raise ValueError(f"strain: must be a number in {lim.interval()} other than 0")
 
 
 class _File(Table):
-    seed: _SEED = Field(0, description="seed of the placement (and of a labile run's kinetics)")
-    shear: ShearTable = Field(default_factory=ShearTable)
-    creep: Optional[dict[str, Any]] = Field(None, description="[creep]: its own schema below")
-    rheology: Optional[dict[str, Any]] = Field(None, description="[rheology]: its own schema below")
+    seed: describe(_SEED, "seed of the placement (and of a labile run's kinetics)") = 0
+    shear: ShearTable = ShearTable()
+    creep: describe(Optional[dict[str, Any]], "[creep]: its own schema below") = None
+    rheology: describe(Optional[dict[str, Any]], "[rheology]: its own schema below") = None
     name: Optional[str] = None
     description: Optional[str] = None
 
 
-class NetworkFile(_File):
+class NetworkFile(_File, kw_only=True):
     """A network TOML of a random network of filaments (planar) or rods (3D)."""
 
-    dim: Optional[Literal[2, 3]] = Field(None, description="3 with [box] W: a cube")
+    species: Annotated[list[SpeciesTable], Meta(min_length=1)]
+    dim: describe(Optional[Literal[2, 3]], "3 with [box] W: a cube") = None
     box: Optional[BoxTable] = None
     rods: Optional[RodsTable] = None
-    species: Annotated[list[SpeciesTable], Field(min_length=1)]
-    crosslinks: CrosslinksTable = Field(default_factory=CrosslinksTable)
-    discretization: DiscretizationTable = Field(default_factory=DiscretizationTable)
+    crosslinks: CrosslinksTable = CrosslinksTable()
+    discretization: DiscretizationTable = DiscretizationTable()
 
 
-class LatticeFile(_File):
+class LatticeFile(_File, kw_only=True):
     """A network TOML of a diluted lattice."""
 
     lattice: LatticeTable
-    species: Annotated[list[LatticeSpeciesTable], Field(min_length=1, max_length=1)]
+    species: Annotated[list[LatticeSpeciesTable], Meta(min_length=1, max_length=1)]
 
 
 def spec_from_dict(doc: dict) -> NetworkSpec:
@@ -190,21 +186,21 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
             raise ConfigError("[rods] is for 3D networks (dim = 3, or [box] with Lz); this box is planar")
         rods = None
         if t.rods is not None:
-            rd = t.rods.model_dump(exclude_none=True)
+            rd = dump(t.rods, exclude_none=True)
             rods = RodContacts(**{k: (tuple(v) if k == "director" else v) for k, v in rd.items()})
         species, dens = [], []
         for i, s in enumerate(t.species):
             try:
-                species.append(Species.from_dict(s.model_dump(exclude_none=True, exclude={"density"})))
-                dens.append(Density(**s.density.model_dump(exclude_none=True)))
+                species.append(Species.from_dict(dump(s, exclude_none=True, exclude={"density"})))
+                dens.append(Density(**dump(s.density, exclude_none=True)))
             except InputError as exc:
                 raise ConfigError(f"species[{i}]: {exc}") from None
-        xl = t.crosslinks.model_dump(exclude_none=True)
+        xl = dump(t.crosslinks, exclude_none=True)
         if "forbidden" in xl:
             xl["forbidden"] = tuple(tuple(p) for p in xl["forbidden"])
         crosslinks = CrosslinkSpec(**xl)
         crosslinks.allowed_matrix(tuple(species))  # unknown names fail here, before anything runs
-        disc = t.discretization.model_dump(exclude_none=True)
+        disc = dump(t.discretization, exclude_none=True)
         return NetworkSpec(box=box, species=tuple(species), densities=tuple(dens), crosslinks=crosslinks,
                            **disc, seed=t.seed, rods=rods)
     except InputError as exc:
@@ -214,7 +210,7 @@ def spec_from_dict(doc: dict) -> NetworkSpec:
 def _box(t: NetworkFile) -> Box:
     """The [box] of a configuration: W (a square, or a cube when ``dim = 3``), or Lx, Ly (and Lz,
     which makes it 3D), μm."""
-    b = t.box.model_dump(exclude_none=True) if t.box is not None else {}
+    b = dump(t.box, exclude_none=True) if t.box is not None else {}
     if "W" in b:
         if set(b) != {"W"}:
             raise ConfigError("[box]: give either W or Lx, Ly (and Lz in 3D)")
@@ -241,8 +237,8 @@ def lattice_spec_from_dict(doc: dict):
     if not isinstance(sp, list) or len(sp) != 1:
         raise ConfigError("a [lattice] needs exactly one [[species]] table (name, mu and one of kappa, l_b, Lp)")
     t = parse(LatticeFile, doc, "")
-    lat = t.lattice.model_dump(exclude_none=True)
-    s = t.species[0].model_dump(exclude_none=True)
+    lat = dump(t.lattice, exclude_none=True)
+    s = dump(t.species[0], exclude_none=True)
     try:
         a = lat.pop("a", 1.0)
         s["lengths"] = {"kind": "mono", "L": a}  # the bond length: lattice filaments are lines of bonds
@@ -251,7 +247,7 @@ def lattice_spec_from_dict(doc: dict):
         raise ConfigError(f"[lattice]: {exc}") from None
 
 
-SHEAR_KEYS = tuple(ShearTable.model_fields)
+SHEAR_KEYS = fields(ShearTable)
 
 
 def shear_table(doc: dict) -> dict:
@@ -259,7 +255,7 @@ def shear_table(doc: dict) -> dict:
     ``method`` (one of :data:`SHEAR_METHODS`) and ``strain`` (a non-zero number in the stated
     range ``limits.LIMITS["strain"]``); :class:`ShearTable`, which :func:`spec_from_dict` (hence
     ``semiflex generate``) checks too."""
-    return parse(ShearTable, doc.get("shear", {}), "shear").model_dump(exclude_none=True)
+    return dump(parse(ShearTable, doc.get("shear", {}), "shear"), exclude_none=True)
 
 
 def read_toml(path: str | Path, what: str = "config") -> dict:

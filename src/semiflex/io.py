@@ -41,8 +41,6 @@ import numpy as np
 
 from typing import Annotated, Literal, Optional
 
-from pydantic import ConfigDict, Field
-from typing_extensions import TypedDict  # pydantic needs typing_extensions' TypedDict before Python 3.12
 
 from semiflex.box import Box
 from semiflex.generate import (DEFAULT_INTERIOR_NODES, DEFAULT_MAX_ELEMENTS_LB, DEFAULT_MAX_SEGMENT_LB,
@@ -55,7 +53,7 @@ from semiflex.network import COINCIDENCE_TOL, Network
 from semiflex.species import Species
 from semiflex.atomic import atomic_write_text
 from semiflex.jsonio import loads_strict, pretty
-from semiflex.schema import Finite, Table, parse
+from semiflex.schema import Finite, Meta, Table, describe, dump, parse
 from semiflex.tables import Count, CrosslinksTable, DiscretizationTable, Lengths, Orientation, Stiffness
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "COINCIDENCE_TOL", "ImportedNetwork",
@@ -216,54 +214,49 @@ def _read_text(path, what: str = "file") -> str:
 
 # ============================================================================ JSON reading
 # ----------------------------------------------------------------------------- the schema
-_Side = Annotated[float, Field(gt=0, le=_MAX_BOX, allow_inf_nan=False)]
+_Side = Annotated[float, Meta(gt=0, le=_MAX_BOX)]
 
 
 class ImportedBox(Table):
     """``box``: the periodic reference box [0, Lx) × [0, Ly) (× [0, Lz) in 3D), μm."""
 
-    Lx: _Side = Field(description="box width, μm")
-    Ly: _Side = Field(description="box height, μm")
-    Lz: Optional[_Side] = Field(None, description="box depth, μm; makes the description 3D")
+    Lx: describe(_Side, "box width, μm")
+    Ly: describe(_Side, "box height, μm")
+    Lz: describe(Optional[_Side], "box depth, μm; makes the description 3D") = None
 
 
 class ImportedSpecies(Stiffness):
     """A species of an imported network (the ``Species.to_dict()`` layout): lengths and
     orientation are descriptive (the filaments have their own)."""
 
-    lengths: Optional[Lengths] = Field(None, description="default: mono at the mean length of its filaments")
-    orientation: Optional[Orientation] = Field(None, description="default isotropic; descriptive only")
+    lengths: describe(Optional[Lengths], "default: mono at the mean length of its filaments") = None
+    orientation: describe(Optional[Orientation], "default isotropic; descriptive only") = None
 
 
-class ImportedFilament(TypedDict):
-    """One filament: its species and its unwrapped polyline. (A TypedDict, not a model: a file
-    holds up to millions of these, and pydantic validates a TypedDict 2-3× faster.)"""
+class ImportedFilament(Table):
+    """One filament: its species and its unwrapped polyline."""
 
-    __pydantic_config__ = ConfigDict(strict=True, extra="forbid")
-
-    species: Annotated[str, Field(description="name of one of the species")]
-    points: Annotated[list[list[Finite]], Field(
-        min_length=2, description="[x, y] (or [x, y, z]) points, μm; the first in the box, the rest unwrapped")]
+    species: describe(str, "name of one of the species")
+    points: describe(Annotated[list[list[Finite]], Meta(min_length=2)],
+                     "[x, y] (or [x, y, z]) points, μm; the first in the box, the rest unwrapped")
 
 
-class ExplicitCrosslink(TypedDict):
+class ExplicitCrosslink(Table):
     """x_a(s_a) = x_b(s_b) + shift·(Lx, Ly[, Lz]) in the filaments' unwrapped coordinates."""
 
-    __pydantic_config__ = ConfigDict(strict=True, extra="forbid")
-
-    a: Annotated[Count, Field(description="filament index (0-based)")]
-    s_a: Annotated[Finite, Field(description="arc length along filament a, μm")]
-    b: Annotated[Count, Field(description="filament index (0-based)")]
-    s_b: Annotated[Finite, Field(description="arc length along filament b, μm")]
-    shift: Annotated[list[Annotated[int, Field(ge=-_MAX_SHIFT, le=_MAX_SHIFT)]], Field(
-        description="periodic image shift, one integer per dimension")]
+    a: describe(Count, "filament index (0-based)")
+    s_a: describe(Finite, "arc length along filament a, μm")
+    b: describe(Count, "filament index (0-based)")
+    s_b: describe(Finite, "arc length along filament b, μm")
+    shift: describe(list[Annotated[int, Meta(ge=-_MAX_SHIFT, le=_MAX_SHIFT)]],
+                    "periodic image shift, one integer per dimension")
 
 
 class ImportedCrosslinks(CrosslinksTable):
     """``crosslinks``: the rules of the TOML table, and optionally the crosslinks themselves."""
 
-    explicit: Optional[Annotated[list[ExplicitCrosslink], Field(min_length=1)]] = Field(
-        None, description="used instead of the crossing search (required in 3D)")
+    explicit: describe(Optional[Annotated[list[ExplicitCrosslink], Meta(min_length=1)]],
+                       "used instead of the crossing search (required in 3D)") = None
 
 
 class FilamentsFile(Table):
@@ -272,8 +265,8 @@ class FilamentsFile(Table):
     format: Literal[FORMAT_NAME]
     version: Literal[FORMAT_VERSION]
     box: ImportedBox
-    species: Annotated[list[ImportedSpecies], Field(min_length=1)]
-    filaments: Annotated[list[ImportedFilament], Field(min_length=1)]
+    species: Annotated[list[ImportedSpecies], Meta(min_length=1)]
+    filaments: Annotated[list[ImportedFilament], Meta(min_length=1)]
     crosslinks: Optional[ImportedCrosslinks] = None
     discretization: Optional[DiscretizationTable] = None
 
@@ -287,7 +280,7 @@ def _species_raw(ctx: _Ctx, t: FilamentsFile) -> list[dict]:
         given = [k for k in ("kappa", "l_b", "Lp") if getattr(s, k) is not None]
         if len(given) != 1:
             ctx.fail(f"species[{i}]", f"give exactly one of kappa, l_b, Lp (got {given or 'none'})")
-    return [s.model_dump(exclude_none=True) for s in t.species]
+    return [dump(s, exclude_none=True) for s in t.species]
 
 
 def _make_species(ctx: _Ctx, raw: list[dict], fs: FilamentSet) -> tuple[Species, ...]:
@@ -318,15 +311,15 @@ def _parse_filaments(ctx: _Ctx, filaments: list[ImportedFilament], box: Box, nam
     counts, sp, flat = [], [], []
     for i, f in enumerate(filaments):
         p = f"filaments[{i}]"
-        if f["species"] not in index:
-            ctx.fail(f"{p}.species", f"unknown species {_show(f['species'])}; species are {_show(names)}")
-        for k, q in enumerate(f["points"]):
+        if f.species not in index:
+            ctx.fail(f"{p}.species", f"unknown species {_show(f.species)}; species are {_show(names)}")
+        for k, q in enumerate(f.points):
             if len(q) != D:
                 ctx.fail(f"{p}.points[{k}]", f"expected a point {want} of {'two' if D == 2 else 'three'} numbers, "
                                              f"got {_show(q)}")
-        counts.append(len(f["points"]))
-        sp.append(index[f["species"]])
-        flat.extend(f["points"])
+        counts.append(len(f.points))
+        sp.append(index[f.species])
+        flat.extend(f.points)
     ptr = np.concatenate([[0], np.cumsum(counts)])
     a = np.array(flat, dtype=float)  # finite floats: the schema
     del flat
@@ -366,22 +359,22 @@ def _parse_explicit(ctx: _Ctx, links: list[ExplicitCrosslink], fs: FilamentSet) 
     for i, x in enumerate(links):
         p = f"crosslinks.explicit[{i}]"
         for key in ("a", "b"):
-            if x[key] >= n:
-                ctx.fail(f"{p}.{key}", f"must be < {n} (the number of filaments), got {x[key]}")
-        for key, f in (("s_a", x["a"]), ("s_b", x["b"])):
-            s = x[key]
+            if getattr(x, key) >= n:
+                ctx.fail(f"{p}.{key}", f"must be < {n} (the number of filaments), got {getattr(x, key)}")
+        for key, f in (("s_a", x.a), ("s_b", x.b)):
+            s = getattr(x, key)
             if s < 0 or s > L[f] * (1 + _ARC_RTOL):
                 ctx.fail(f"{p}.{key}", f"arc length {s!r} μm lies outside filament {f} "
                                        f"(length {float(L[f])!r} μm)")
-        if len(x["shift"]) != D:
-            ctx.fail(f"{p}.shift", f"expected {'two' if D == 2 else 'three'} integers {want}, got {_show(x['shift'])}")
-        if x["a"] == x["b"] and not any(x["shift"]):
-            ctx.fail(p, f"joins filament {x['a']} to itself in the same periodic image")
-        fa.append(x["a"])
-        fb.append(x["b"])
-        sa.append(x["s_a"])
-        sb.append(x["s_b"])
-        sh.append(x["shift"])
+        if len(x.shift) != D:
+            ctx.fail(f"{p}.shift", f"expected {'two' if D == 2 else 'three'} integers {want}, got {_show(x.shift)}")
+        if x.a == x.b and not any(x.shift):
+            ctx.fail(p, f"joins filament {x.a} to itself in the same periodic image")
+        fa.append(x.a)
+        fb.append(x.b)
+        sa.append(x.s_a)
+        sb.append(x.s_b)
+        sh.append(x.shift)
     c = Crossings(np.array(fa, np.int64), np.array(fb, np.int64), np.array(sa, float),
                   np.array(sb, float), np.array(sh, np.int64).reshape(-1, D))
     gap = fs.point_at(c.fa, c.sa) - fs.point_at(c.fb, c.sb) - c.shift * fs.box.lengths
@@ -407,7 +400,7 @@ def _parse_discretization(ctx: _Ctx, t: DiscretizationTable | None):
     keys → the defaults of semiflex.generate.NetworkSpec, except min_elements_lb where the file
     records max_elements_lb (an export from before that key: 1, the mesh it was built with); the
     ranges of a TOML's [discretization]."""
-    d = t.model_dump(exclude_none=True) if t is not None else {}
+    d = dump(t, exclude_none=True) if t is not None else {}
     nmin = d.get("min_elements_lb", 1 if "max_elements_lb" in d else DEFAULT_MIN_ELEMENTS_LB)
     out = (d.get("max_segment"), d.get("interior_nodes", DEFAULT_INTERIOR_NODES),
            d.get("max_segment_lb", DEFAULT_MAX_SEGMENT_LB), d.get("max_elements_lb", DEFAULT_MAX_ELEMENTS_LB), nmin)

@@ -44,12 +44,13 @@ from pathlib import Path
 
 from typing import Annotated, Any, Literal, Optional
 
-from pydantic import Field, field_validator
+import msgspec
+
 
 from semiflex.errors import ConfigError, SemiflexError
 from semiflex.jsonio import digest, record
 from semiflex.progress import ProgressCallback, report
-from semiflex.schema import Table, parse
+from semiflex.schema import Meta, Table, describe, parse
 from semiflex.provenance import code_version
 from semiflex.study_tasks import TASKS, composition_metrics
 
@@ -137,24 +138,24 @@ def _plain_name(v, what: str):
     return v
 
 
-_Grid = dict[str, Annotated[list[Any], Field(min_length=1)]]
+_Grid = dict[str, Annotated[list[Any], Meta(min_length=1)]]
 
 
 class _SeriesTable(Table):
     """A ``[[series]]`` entry: a label, network settings, task options and grid lists of its own."""
 
     label: str = ""
-    set: dict[str, Any] = Field(default_factory=dict, description="dotted network-config keys → values")
-    options: dict[str, Any] = Field(default_factory=dict, description="task options of this series")
-    grid: _Grid = Field(default_factory=dict, description="grid lists replacing the study's")
+    set: describe(dict[str, Any], 'dotted network-config keys → values') = msgspec.field(default_factory=dict)
+    options: describe(dict[str, Any], 'task options of this series') = msgspec.field(default_factory=dict)
+    grid: describe(_Grid, "grid lists replacing the study's") = msgspec.field(default_factory=dict)
 
 
 class _PresetTable(Table):
     """A ``[presets.NAME]`` table: settings, grid lists and task options of the preset."""
 
-    set: dict[str, Any] = Field(default_factory=dict)
-    grid: _Grid = Field(default_factory=dict)
-    task_options: dict[str, Any] = Field(default_factory=dict)
+    set: dict[str, Any] = msgspec.field(default_factory=dict)
+    grid: _Grid = msgspec.field(default_factory=dict)
+    task_options: dict[str, Any] = msgspec.field(default_factory=dict)
 
 
 class _PlotTable(Table):
@@ -169,44 +170,30 @@ class _PlotTable(Table):
     show_failed: Optional[bool] = None
 
 
-class StudyTable(Table):
+class StudyTable(Table, kw_only=True):
     """The top level of a study file (the structure; every run's network configuration is
     validated by :func:`semiflex.config.spec_from_dict`, the task options by the task's own
     schema, the claims by :func:`semiflex.reproduction.parse_claims`)."""
 
-    name: Any = Field(description="plain folder name of the study's results")
+    name: describe(Any, "plain folder name of the study's results")
     figure: str = ""
     title: str = ""
     description: str = ""
-    task: str = Field(description="a registered task (semiflex.study_tasks.TASKS)")
-    task_options: dict[str, Any] = Field(default_factory=dict)
-    base: dict[str, Any] = Field(description="the network configuration every run starts from")
-    series: list[_SeriesTable] = Field(default_factory=list)
-    grid: _Grid = Field(description="grid lists: one run per combination")
-    presets: dict[str, _PresetTable] = Field(default_factory=dict)
-    plot: _PlotTable = Field(default_factory=_PlotTable)
-    claims: list[dict[str, Any]] = Field(default_factory=list)
+    task: describe(str, 'a registered task (semiflex.study_tasks.TASKS)')
+    task_options: dict[str, Any] = msgspec.field(default_factory=dict)
+    base: describe(dict[str, Any], 'the network configuration every run starts from')
+    series: list[_SeriesTable] = msgspec.field(default_factory=list)
+    grid: describe(_Grid, 'grid lists: one run per combination')
+    presets: dict[str, _PresetTable] = msgspec.field(default_factory=dict)
+    plot: _PlotTable = _PlotTable()
+    claims: list[dict[str, Any]] = msgspec.field(default_factory=list)
 
-    @field_validator("name")
-    @classmethod
-    def _name(cls, v):
-        return _plain_name(v, "name must be a plain folder name")
-
-    @field_validator("presets")
-    @classmethod
-    def _preset_names(cls, v):
-        for k in v:
-            _plain_name(k, "preset names must be plain names")
-        return v
-
-    @field_validator("task")
-    @classmethod
-    def _task(cls, v):
-        if v not in TASKS:
-            raise ValueError(f"task must be one of {tuple(TASKS)}")
-        return v
-
-
+    def __post_init__(self):
+        _plain_name(self.name, "name: must be a plain folder name")
+        for k in self.presets:
+            _plain_name(k, "presets: preset names must be plain names")
+        if self.task not in TASKS:
+            raise ValueError(f"task: must be one of {tuple(TASKS)}")
 
 
 def load_study(path: str | Path, preset: str = "quick") -> Study:

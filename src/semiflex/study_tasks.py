@@ -14,14 +14,14 @@ from dataclasses import dataclass
 from typing import Annotated, Callable, Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+import msgspec
 
 from semiflex.affine import AFFINE_FORMULAS, L_over_lambda, matrix_l_c, measured_L_over_lc
 from semiflex.box import rotated_shear, shear_angle
 from semiflex.energy.model import EnergyModel
 from semiflex.solve import SHEAR_METHODS
 from semiflex.errors import InputError, SemiflexError
-from semiflex.schema import Table, parse
+from semiflex.schema import Meta, Table, describe, dump, fields, parse, problems, real
 
 
 def nonaffine_field(model: EnergyModel, phi: float = 0.0, director: float = 0.0, lr=None) -> np.ndarray:
@@ -486,10 +486,10 @@ def _mesh_for_the_law(net, rep, spec, opts: dict):
 
 
 # ----------------------------------------------------------------------------- typed options
-Strain = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
-Angle = Annotated[float, Field(ge=-2 * np.pi, le=2 * np.pi, allow_inf_nan=False)]
-Strains = Annotated[list[Strain], Field(min_length=1, max_length=1000)]
-Grid = Annotated[int, Field(ge=2, le=1000)]
+Strain = real(gt=0, le=1)
+Angle = real(ge=-2 * np.pi, le=2 * np.pi)
+Strains = Annotated[tuple[Strain, ...], Meta(min_length=1, max_length=1000)]
+Grid = Annotated[int, Meta(ge=2, le=1000)]
 _PHI = "shear angle φ to the director, rad (Sec. 5.2)"
 _AFFINE = "the G_affine of the figure's normalisation (semiflex.affine)"
 
@@ -497,71 +497,62 @@ _AFFINE = "the G_affine of the figure's normalisation (semiflex.affine)"
 class LinearOptions(Table):
     """Task ``linear``: G from one shear (the linear response by default)."""
 
-    method: Literal[SHEAR_METHODS] = Field("linear", description="linear response, newton or lbfgsb")
-    strain: Strain = Field(1e-3, description="strain of the newton/lbfgsb energy modulus")
-    phi: Angle = Field(0.0, description=_PHI)
-    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
-    floppy_model: bool = Field(False, description="also report the two-class floppy-mode model (5.9) of "
-                               "one monodisperse species at the network's ρ, L and requested S: floppy_ratio "
-                               "= G_fm(S)/G_fm(0) and G_over_floppy = G/floppy_ratio (Fig. 5.3)")
+    method: describe(Literal[SHEAR_METHODS], 'linear response, newton or lbfgsb') = 'linear'
+    strain: describe(Strain, 'strain of the newton/lbfgsb energy modulus') = 0.001
+    phi: describe(Angle, _PHI) = 0.0
+    affine: describe(Literal[AFFINE_FORMULAS], _AFFINE) = 'auto'
+    floppy_model: describe(bool, "also report the two-class floppy-mode model (5.9) of one monodisperse species at the network's ρ, L and requested S: floppy_ratio = G_fm(S)/G_fm(0) and G_over_floppy = G/floppy_ratio (Fig. 5.3)") = False
 
 
 class ElasticOptions(Table):
     """Task ``elastic``: the elastic constants C_ijkl in the director frame against (5.6)."""
 
-    order: Literal["sample", "nominal"] = Field(
-        "sample", description="S and director measured from the placed filaments, or as requested")
+    order: describe(Literal['sample', 'nominal'], 'S and director measured from the placed filaments, or as requested') = 'sample'
 
 
 class SweepOptions(Table):
     """Task ``sweep``: a quasi-static strain sweep (tangent moduli, energy partition)."""
 
-    gammas: Strains = Field([1e-3, 2e-3, 5e-3, 1e-2], description="strains in (0, 1]")
-    phi: Angle = Field(0.0, description=_PHI)
-    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+    gammas: describe(Strains, 'strains in (0, 1]') = (0.001, 0.002, 0.005, 0.01)
+    phi: describe(Angle, _PHI) = 0.0
+    affine: describe(Literal[AFFINE_FORMULAS], _AFFINE) = 'auto'
 
 
 class DeltaGOptions(Table):
     """Task ``delta_G``: the difference of the moduli along ±π/4 (Fig. 5.5)."""
 
-    gammas: Strains = Field([1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1], description="strains in (0, 1]")
-    affine: Literal[AFFINE_FORMULAS] = Field("auto", description=_AFFINE)
+    gammas: describe(Strains, 'strains in (0, 1]') = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1)
+    affine: describe(Literal[AFFINE_FORMULAS], _AFFINE) = 'auto'
 
 
 class NonaffinityOptions(Table):
     """Task ``nonaffinity``: Γ(r) (and Δ(r) at φ ≠ 0) of the linear response."""
 
-    phi: Angle = Field(0.0, description=_PHI)
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = Field(0, description="seed of the sampled pairs")
-    density_species: Optional[str] = Field(None, description="species whose density map is correlated")
-    grid: Grid = Field(18, description="cells per side of the maps")
+    phi: describe(Angle, _PHI) = 0.0
+    seed: describe(Annotated[int, Meta(ge=0, le=2 ** 63 - 1)], 'seed of the sampled pairs') = 0
+    density_species: describe(Optional[str], 'species whose density map is correlated') = None
+    grid: describe(Grid, 'cells per side of the maps') = 18
 
 
 class BucklingOptions(Table):
     """Task ``buckling``: the buckling measure B and its correlations under finite shear."""
 
-    gammas: Strains = Field([0.002, 0.005, 0.01, 0.02, 0.04], description="strains in (0, 1]")
-    phi: Angle = Field(0.0, description=_PHI)
-    grid: Grid = Field(18, description="cells per side of the B map")
+    gammas: describe(Strains, 'strains in (0, 1]') = (0.002, 0.005, 0.01, 0.02, 0.04)
+    phi: describe(Angle, _PHI) = 0.0
+    grid: describe(Grid, 'cells per side of the B map') = 18
 
 
 class StiffenOptions(Table):
     """Task ``stiffen``: a continuation sweep to large strain (K, σ, normal stress, γ_c)."""
 
-    max_strain: Strain = Field(0.5, description="largest strain, in (0, 1]")
-    points: Annotated[int, Field(ge=1, le=1000)] = Field(25, description="equilibria recorded")
-    spacing: Literal["linear", "log"] = Field("linear", description="spacing of the recorded strains")
-    critical: bool = Field(False, description="find the critical strain γ_c and the exponent f")
-    symmetric: bool = Field(False, description="also sweep to −γ: the even part of the normal stress")
-    law: Literal["hookean", "entropic", "matched_hookean"] = Field(
-        "hookean", description="stretching law: Hookean μ; the entropic force–extension (2.16) of each span "
-                               "(κ, k_BT); or Hookean spans with that law's linear modulus (the same G0). The ℓ_b "
-                               "rule of the mesh then uses the law's √(κ/k0L0), l_b_law in the result")
-    lock: bool = Field(False, description="the end of the branch before max_strain (strain locking) is a result: "
-                                          "γ* = gamma_end, not a failed run (steps down to 1e-7)")
-    transverse_modes: Literal[1, 2] = Field(
-        1, description="transverse polarisations of the entropic law: 1 (a planar filament) or 2 ((2.16) as printed, "
-                       "a filament in 3D); only with law entropic or matched_hookean")
+    max_strain: describe(Strain, 'largest strain, in (0, 1]') = 0.5
+    points: describe(Annotated[int, Meta(ge=1, le=1000)], 'equilibria recorded') = 25
+    spacing: describe(Literal['linear', 'log'], 'spacing of the recorded strains') = 'linear'
+    critical: describe(bool, 'find the critical strain γ_c and the exponent f') = False
+    symmetric: describe(bool, 'also sweep to −γ: the even part of the normal stress') = False
+    law: describe(Literal['hookean', 'entropic', 'matched_hookean'], "stretching law: Hookean μ; the entropic force–extension (2.16) of each span (κ, k_BT); or Hookean spans with that law's linear modulus (the same G0). The ℓ_b rule of the mesh then uses the law's √(κ/k0L0), l_b_law in the result") = 'hookean'
+    lock: describe(bool, 'the end of the branch before max_strain (strain locking) is a result: γ* = gamma_end, not a failed run (steps down to 1e-7)') = False
+    transverse_modes: describe(Literal[1, 2], 'transverse polarisations of the entropic law: 1 (a planar filament) or 2 ((2.16) as printed, a filament in 3D); only with law entropic or matched_hookean') = 1
 
 
 #: the smallest continuation step of a ``lock`` sweep (it approaches the strain-locking point)
@@ -575,31 +566,28 @@ class NoOptions(Table):
 
 
 # ----------------------------------------------------------------------------- typed results
-class Metrics(BaseModel):
+class Metrics(msgspec.Struct, frozen=True, kw_only=True):
     """Base of a task's result schema: the metrics every run of the task returns, with their
     types (strict: a str where a number is declared is refused; NaN is a float). Metrics a
     task adds only sometimes (per species, ``critical``, ``lock``, ``floppy_model``) are
     allowed beside them undeclared: the schema is what claims and plots can rely on."""
-
-    model_config = ConfigDict(strict=True, extra="allow", frozen=True)
 
 
 Floats = list[float]
 
 
 class TheoryResult(Metrics):
-    l_c_theory: float = Field(description="ℓ_c of the closed forms (3.3)-(3.4) or (A.15)-(A.16), μm")
-    L_over_lambda: float = Field(description="<L>/λ at that ℓ_c")
+    l_c_theory: describe(float, 'ℓ_c of the closed forms (3.3)-(3.4) or (A.15)-(A.16), μm')
+    L_over_lambda: describe(float, '<L>/λ at that ℓ_c')
     length_density: float
     number_density: float
 
 
 class LinearResult(Metrics):
-    G: float = Field(description="shear modulus, pN/μm (2D) or pN/μm² (3D); 0 for a floppy network")
+    G: describe(float, 'shear modulus, pN/μm (2D) or pN/μm² (3D); 0 for a floppy network')
     G_affine: float
-    G_born: float = Field(description="exact affine modulus of the discretised network, bending included: "
-                                      "mesh-dependent where the reference is kinked (3D rods)")
-    G_born_stretch: float = Field(description="the Born modulus of stretching and crosslinks alone (mesh-converged)")
+    G_born: describe(float, 'exact affine modulus of the discretised network, bending included: mesh-dependent where the reference is kinked (3D rods)')
+    G_born_stretch: describe(float, 'the Born modulus of stretching and crosslinks alone (mesh-converged)')
     G_over_G_affine: float
     G_over_G_born: float
     G_over_G_born_stretch: float
@@ -608,21 +596,20 @@ class LinearResult(Metrics):
     l_c: float
     stretch_fraction: float
     bend_fraction: float
-    rigid: float = Field(description="1.0, or 0.0 for a network that spans but is floppy (G is round-off)")
+    rigid: describe(float, '1.0, or 0.0 for a network that spans but is floppy (G is round-off)')
     n_dof: int
     n_crosslinks: int
     method: str
     backend: str
     converged: bool
-    partition: dict = Field(description="{term: {species: energy}} per unit strain², pN·μm")
+    partition: describe(dict, '{term: {species: energy}} per unit strain², pN·μm')
 
 
 class NonaffinityResult(Metrics):
-    r_over_lc: Floats = Field(description="r over l_c_profile")
-    l_c_profile: float = Field(description="the crosslink spacing r_over_lc is taken over, μm (the spanning "
-                                           "network's, Network.crosslink_spacing; l_c is the build report's)")
+    r_over_lc: describe(Floats, 'r over l_c_profile')
+    l_c_profile: describe(float, "the crosslink spacing r_over_lc is taken over, μm (the spanning network's, Network.crosslink_spacing; l_c is the build report's)")
     r_over_L: Floats
-    Gamma: Floats = Field(description="Γ(r) (Sec. 3.3), one entry per r")
+    Gamma: describe(Floats, 'Γ(r) (Sec. 3.3), one entry per r')
     G: float
     L_over_lambda: float
     n_dof: int
@@ -673,7 +660,7 @@ class BucklingResult(Metrics):
 
 class StiffenResult(Metrics):
     gammas: Floats
-    K: Floats = Field(description="differential modulus dσ/dγ, exact, pN/μm")
+    K: describe(Floats, 'differential modulus dσ/dγ, exact, pN/μm')
     K_over_G0: Floats
     sigma: Floats
     sigma_yy: Floats
@@ -736,28 +723,29 @@ class Task:
     @property
     def options(self) -> tuple:
         """The names of the options this task reads."""
-        return tuple(self.Options.model_fields)
+        return fields(self.Options)
 
     def parse_options(self, raw: dict, where: str = "task_options") -> dict:
         """Every option of this task, from ``raw`` and the defaults (ConfigError naming the
         key). The run identity hashes ``raw`` as written, not this."""
-        return parse(self.Options, raw, where).model_dump()
+        return dump(parse(self.Options, raw, where))
 
     @property
     def metrics(self) -> tuple:
         """The names of the metrics every run of this task returns (its ``Result`` schema)."""
-        return tuple(self.Result.model_fields)
+        return fields(self.Result)
 
     def check_result(self, metrics: dict) -> dict:
         """``metrics`` if it has every metric of the task's ``Result`` schema with its type;
         SemiflexError naming the first ones otherwise (a task that broke its contract: its
         run is recorded as failed, never stored as a result)."""
         try:
-            self.Result.model_validate(metrics)
-        except ValidationError as exc:
-            errs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:5])
+            msgspec.convert(metrics, self.Result)
+        except msgspec.ValidationError:
+            errs = problems(self.Result, metrics)
+            shown = "; ".join(errs[:5])
             raise SemiflexError(f"task {self.name!r} returned metrics that do not match its result schema "
-                                f"({exc.error_count()} errors): {errs}") from None
+                                f"({len(errs)} errors): {shown}") from None
         return metrics
 
 

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import Field
-
-from semiflex.schema import Finite, Table
+from semiflex.schema import Finite, Meta, Table, Tagged, describe
 
 __all__ = ["Ranged", "Count", "Lengths", "Orientation", "Stiffness", "CrosslinksTable", "DiscretizationTable",
            "IsotropicOrientation"]
@@ -21,79 +19,77 @@ __all__ = ["Ranged", "Count", "Lengths", "Orientation", "Stiffness", "Crosslinks
 #: a finite real number whose range semiflex.limits states
 Ranged = Finite
 #: an integer ≥ 0
-Count = Annotated[int, Field(ge=0)]
+Count = Annotated[int, Meta(ge=0)]
 
 
-class MonoLengths(Table):
+class MonoLengths(Tagged, tag="mono"):
     """Every filament of one length L (μm)."""
 
-    kind: Literal["mono", "monodisperse"]
-    L: Ranged = Field(description="filament length, μm")
+    L: describe(Ranged, "filament length, μm")
 
 
-class BidisperseLengths(Table):
+class MonodisperseLengths(MonoLengths, tag="monodisperse"):
+    """``kind = "monodisperse"``: the same as ``mono``."""
+
+
+class BidisperseLengths(Tagged, tag="bidisperse"):
     """Two lengths, L_short and ratio·L_short (Sec. 4.2); one of the two long fractions."""
 
-    kind: Literal["bidisperse"]
-    L_short: Ranged = Field(description="the short length, μm")
-    ratio: Ranged = Field(description="L_long/L_short, ≥ 1")
-    long_number_fraction: Optional[Ranged] = Field(None, description="fraction of the filaments that are long")
-    long_length_fraction: Optional[Ranged] = Field(None, description="fraction of the filament length in long ones")
+    L_short: describe(Ranged, "the short length, μm")
+    ratio: describe(Ranged, "L_long/L_short, ≥ 1")
+    long_number_fraction: describe(Optional[Ranged], "fraction of the filaments that are long") = None
+    long_length_fraction: describe(Optional[Ranged], "fraction of the filament length in long ones") = None
 
 
-class ExponentialLengths(Table):
+class ExponentialLengths(Tagged, tag="exponential"):
     """Exponential lengths with mean mean_length, truncated below cutoff (Sec. 4.3)."""
 
-    kind: Literal["exponential"]
-    mean_length: Ranged = Field(description="mean length, μm")
-    cutoff: Ranged = Field(description="shortest length ℓ0, μm (0 ≤ ℓ0 < mean_length)")
+    mean_length: describe(Ranged, "mean length, μm")
+    cutoff: describe(Ranged, "shortest length ℓ0, μm (0 ≤ ℓ0 < mean_length)")
 
 
-class IsotropicOrientation(Table):
+class IsotropicOrientation(Tagged, tag="isotropic"):
     """Uniformly random orientations."""
 
-    kind: Literal["isotropic"]
 
-
-class NematicOrientation(Table):
+class NematicOrientation(Tagged, tag="nematic"):
     """Nematic orientations of order S about the director (Sec. 5.1)."""
 
-    kind: Literal["nematic"]
-    S: Ranged = Field(description="nematic order parameter, 0 ≤ S < 1")
-    director: Finite = Field(0.0, description="director angle, radians from the x axis")
+    S: describe(Ranged, "nematic order parameter, 0 ≤ S < 1")
+    director: describe(Finite, "director angle, radians from the x axis") = 0.0
 
 
-Lengths = Annotated[Union[MonoLengths, BidisperseLengths, ExponentialLengths], Field(discriminator="kind")]
-Orientation = Annotated[Union[IsotropicOrientation, NematicOrientation], Field(discriminator="kind")]
+Lengths = Union[MonoLengths, MonodisperseLengths, BidisperseLengths, ExponentialLengths]
+Orientation = Union[IsotropicOrientation, NematicOrientation]
 
 
 class Stiffness(Table):
     """The name and the elastic constants of a species (one of kappa, l_b, Lp)."""
 
-    name: Annotated[str, Field(min_length=1)] = Field(description="label used in crosslink rules and reports")
-    mu: Ranged = Field(description="stretching modulus μ, pN")
-    kappa: Optional[Ranged] = Field(None, description="bending modulus κ, pN·μm² (one of kappa, l_b, Lp)")
-    l_b: Optional[Ranged] = Field(None, description="bending length ℓ_b = sqrt(κ/μ), μm")
-    Lp: Optional[Ranged] = Field(None, description="persistence length L_p = κ/k_BT, μm")
+    name: describe(Annotated[str, Meta(min_length=1)], "label used in crosslink rules and reports")
+    mu: describe(Ranged, "stretching modulus μ, pN")
+    kappa: describe(Optional[Ranged], "bending modulus κ, pN·μm² (one of kappa, l_b, Lp)") = None
+    l_b: describe(Optional[Ranged], "bending length ℓ_b = sqrt(κ/μ), μm") = None
+    Lp: describe(Optional[Ranged], "persistence length L_p = κ/k_BT, μm") = None
 
 
 class CrosslinksTable(Table):
     """``[crosslinks]``: where filaments cross, a shared node (pin) or a spring."""
 
-    mode: Optional[Literal["pin", "spring"]] = Field(None, description="pin (default) or spring")
-    k: Optional[Finite] = Field(None, description="spring stiffness, pN/μm (springs)")
-    min_spacing: Optional[Finite] = Field(None, description="crossings closer than this along a filament merge, μm")
-    forbidden: Optional[list[Annotated[list[str], Field(min_length=2, max_length=2)]]] = Field(
-        None, description="[species, species] pairs that are not crosslinked")
+    mode: describe(Optional[Literal["pin", "spring"]], "pin (default) or spring") = None
+    k: describe(Optional[Finite], "spring stiffness, pN/μm (springs)") = None
+    min_spacing: describe(Optional[Finite], "crossings closer than this along a filament merge, μm") = None
+    forbidden: describe(Optional[list[Annotated[list[str], Meta(min_length=2, max_length=2)]]],
+                        "[species, species] pairs that are not crosslinked") = None
 
 
 class DiscretizationTable(Table):
     """``[discretization]``: the finite-element mesh (defaults: docs/results_mesh.md)."""
 
-    max_segment: Optional[Ranged] = Field(None, description="μm, elements at most this long (required for springs)")
-    interior_nodes: Optional[Count] = Field(None, description="at least this many interior nodes per crosslink span")
-    max_segment_lb: Optional[Ranged] = Field(None, description="elements ≤ this × ℓ_b of the stiffest species; 0 = off")
-    max_elements_lb: Optional[Annotated[int, Field(ge=1)]] = Field(
-        None, description="… but the ℓ_b rule gives a crosslink span at most this many elements")
-    min_elements_lb: Optional[Annotated[int, Field(ge=1)]] = Field(
-        None, description="… and at least this many, none shorter than ℓ_b/8 or min_spacing (stiff filaments)")
+    max_segment: describe(Optional[Ranged], "μm, elements at most this long (required for springs)") = None
+    interior_nodes: describe(Optional[Count], "at least this many interior nodes per crosslink span") = None
+    max_segment_lb: describe(Optional[Ranged], "elements ≤ this × ℓ_b of the stiffest species; 0 = off") = None
+    max_elements_lb: describe(Optional[Annotated[int, Meta(ge=1)]],
+                              "… but the ℓ_b rule gives a crosslink span at most this many elements") = None
+    min_elements_lb: describe(Optional[Annotated[int, Meta(ge=1)]],
+                              "… and at least this many, none shorter than ℓ_b/8 or min_spacing (stiff filaments)") = None

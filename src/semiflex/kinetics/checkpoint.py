@@ -36,11 +36,10 @@ import os
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field
 
 from semiflex.errors import ConfigError, InputError
 from semiflex.jsonio import record
-from semiflex.schema import Finite, Table, parse
+from semiflex.schema import Finite, Meta, Table, describe, parse, real
 
 FORMAT = "semiflex-kinetics-checkpoint"
 VERSION = 2
@@ -61,7 +60,7 @@ def _scalars(sim) -> dict:
 
 
 #: a run counter: an integer in [0, 2⁶²]
-Counter = Annotated[int, Field(ge=0, le=2**62)]
+Counter = Annotated[int, Meta(ge=0, le=2 ** 62)]
 
 
 class CheckpointScalars(Table):
@@ -69,7 +68,7 @@ class CheckpointScalars(Table):
     counters integers in [0, 2⁶²], the rest finite numbers, the time ≥ 0 (s), the control one
     of the engine's."""
 
-    t: float = Field(ge=0, allow_inf_nan=False, description="simulated time (s)")
+    t: describe(real(ge=0), 'simulated time (s)')
     step: Counter
     n_breaks: Counter
     n_binds: Counter
@@ -79,13 +78,13 @@ class CheckpointScalars(Table):
     n_refactor: Counter
     n_solves: Counter
     n_updates: Counter
-    scale: Finite = Field(description="the rate scale s of the schedule")
-    work: Finite = Field(description="work done by the boundary force (pN·μm)")
+    scale: describe(Finite, 'the rate scale s of the schedule')
+    work: describe(Finite, 'work done by the boundary force (pN·μm)')
     max_residual: Finite
     wall_s: Finite
-    force: Finite = Field(description="boundary force (pN)")
-    d: Finite = Field(description="boundary displacement (μm)")
-    last_dt: Finite = Field(description="last time step (s)")
+    force: describe(Finite, 'boundary force (pN)')
+    d: describe(Finite, 'boundary displacement (μm)')
+    last_dt: describe(Finite, 'last time step (s)')
     control: Literal["stress", "strain"]
 
 

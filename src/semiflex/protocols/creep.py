@@ -43,8 +43,6 @@ import numpy as np
 
 from typing import Annotated, Literal, Optional
 
-from pydantic import Field
-
 from semiflex.driver import Driver, Each
 from semiflex.errors import ConfigError, InputError
 from semiflex.jsonio import canonical, digest
@@ -52,7 +50,7 @@ from semiflex.kinetics.bell import SCHEMES, Kinetics
 from semiflex.kinetics.engine import ORDERINGS, EngineOptions, LabileSimulation, Schedule
 from semiflex.kinetics.equilibrium import BORDERS
 from semiflex.kinetics.equilibrium import METHODS as EQ_METHODS
-from semiflex.schema import Finite, Positive, PositiveInt, Table, parse
+from semiflex.schema import Finite, Meta, Positive, PositiveInt, Table, describe, dump, parse, real
 from semiflex.kinetics.results import KineticResult
 
 __all__ = ["CreepConfig", "CreepResult", "run_creep", "run_unloaded", "force_sweep", "resume",
@@ -125,67 +123,61 @@ class CreepConfig:
 class CreepKineticsTable(Table):
     """``[creep.kinetics]``: Bell's law and the time-stepping scheme (:class:`Kinetics`)."""
 
-    p_off: Optional[Positive] = Field(None, description="unloaded unbinding rate, per unit simulation time")
-    p_on: Optional[Positive] = Field(None, description="rebinding rate of an open site, per unit simulation time")
-    delta: Optional[Annotated[float, Field(ge=0, allow_inf_nan=False)]] = Field(None, description="Bell distance δ, μm")
-    kBT: Optional[Positive] = Field(None, description="thermal energy, pN·μm")
-    scheme: Optional[Literal[SCHEMES]] = Field(None, description="dissertation (Sec. 6.2.3) or gillespie (Sec. 7.2)")
-    window: Optional[Annotated[list[Positive], Field(min_length=2, max_length=2)]] = Field(
-        None, description="[lo, hi] expected unbinding events per step of the dissertation scheme")
-    target: Optional[Positive] = Field(None, description="expected events per step after a rescaling")
-    count: Optional[Literal["off", "all"]] = Field(None, description="what the window counts")
-    max_force: Optional[Positive] = Field(None, description="forces above this are clipped in the exponential, pN")
+    p_off: describe(Optional[Positive], 'unloaded unbinding rate, per unit simulation time') = None
+    p_on: describe(Optional[Positive], 'rebinding rate of an open site, per unit simulation time') = None
+    delta: describe(Optional[real(ge=0)], 'Bell distance δ, μm') = None
+    kBT: describe(Optional[Positive], 'thermal energy, pN·μm') = None
+    scheme: describe(Optional[Literal[SCHEMES]], 'dissertation (Sec. 6.2.3) or gillespie (Sec. 7.2)') = None
+    window: describe(Optional[Annotated[list[Positive], Meta(min_length=2, max_length=2)]], '[lo, hi] expected unbinding events per step of the dissertation scheme') = None
+    target: describe(Optional[Positive], 'expected events per step after a rescaling') = None
+    count: describe(Optional[Literal['off', 'all']], 'what the window counts') = None
+    max_force: describe(Optional[Positive], 'forces above this are clipped in the exponential, pN') = None
 
 
 class CreepSolverTable(Table):
     """``[creep.solver]``: numerical options of the re-equilibration (:class:`EngineOptions`)."""
 
-    method: Optional[Literal[EQ_METHODS]] = Field(None, description="re-equilibration after an event")
-    border: Optional[Literal[BORDERS]] = Field(None, description="stress control: bordered factor or Schur complement")
-    ordering: Optional[Literal[ORDERINGS]] = Field(None, description="CHOLMOD fill-reducing ordering")
-    shift: Optional[Positive] = Field(None, description="regularisation ε relative to the median diagonal of the stiffness")
-    tol: Optional[Positive] = Field(None, description="equilibrium tolerance relative to k_BT/δ")
-    refactor_every: Optional[PositiveInt] = Field(None, description="steps between fresh factorisations")
-    record_every: Optional[PositiveInt] = Field(None, description="keep every n-th step of the time series")
-    checkpoint_every: Optional[Annotated[int, Field(ge=0)]] = Field(None, description="steps between checkpoints; 0 never")
-    snapshot_breaks: Optional[list[Annotated[int, Field(ge=0)]]] = Field(
-        None, description="unbinding-event ordinals whose force-change field is stored")
-    max_strain: Optional[Positive] = Field(None, description="|γ| above which the run stops as yielded")
+    method: describe(Optional[Literal[EQ_METHODS]], 're-equilibration after an event') = None
+    border: describe(Optional[Literal[BORDERS]], 'stress control: bordered factor or Schur complement') = None
+    ordering: describe(Optional[Literal[ORDERINGS]], 'CHOLMOD fill-reducing ordering') = None
+    shift: describe(Optional[Positive], 'regularisation ε relative to the median diagonal of the stiffness') = None
+    tol: describe(Optional[Positive], 'equilibrium tolerance relative to k_BT/δ') = None
+    refactor_every: describe(Optional[PositiveInt], 'steps between fresh factorisations') = None
+    record_every: describe(Optional[PositiveInt], 'keep every n-th step of the time series') = None
+    checkpoint_every: describe(Optional[Annotated[int, Meta(ge=0)]], 'steps between checkpoints; 0 never') = None
+    snapshot_breaks: describe(Optional[list[Annotated[int, Meta(ge=0)]]], 'unbinding-event ordinals whose force-change field is stored') = None
+    max_strain: describe(Optional[Positive], '|γ| above which the run stops as yielded') = None
 
 
 class CreepTable(Table):
     """``[creep]``: creep and recovery with labile crosslinks (:class:`CreepConfig`); every key
     optional, the defaults are those of Sec. 6.2.3."""
 
-    force: Optional[Finite] = Field(None, description="shear force, pN, in the sense of force_definition")
-    t_release: Optional[Positive] = Field(None, description="when the force is removed (absent: never)")
-    t_end: Optional[Positive] = Field(None, description="end of the run")
-    bonded_fraction: Optional[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]] = Field(
-        None, description="initial fraction of bonded sites")
-    seed: Optional[Annotated[int, Field(ge=0, le=2**63 - 1)]] = Field(
-        None, description="seed of the kinetic random generator (default: the network seed)")
-    forces: Optional[list[Finite]] = Field(None, description="forces of a sweep, pN")
-    fit_from: Optional[Annotated[float, Field(ge=0, lt=1)]] = Field(
-        None, description="start of the creep-rate fit, fraction of the loading window")
-    tail: Optional[Annotated[float, Field(gt=0, le=1)]] = Field(None, description="tail fraction averaged for final values")
-    force_definition: Optional[Literal[FORCE_DEFINITIONS]] = Field(
-        None, description="boundary (work F·d) or strain_conjugate (work F·γ)")
-    kinetics: CreepKineticsTable = Field(default_factory=CreepKineticsTable)
-    solver: CreepSolverTable = Field(default_factory=CreepSolverTable)
+    force: describe(Optional[Finite], 'shear force, pN, in the sense of force_definition') = None
+    t_release: describe(Optional[Positive], 'when the force is removed (absent: never)') = None
+    t_end: describe(Optional[Positive], 'end of the run') = None
+    bonded_fraction: describe(Optional[real(ge=0, le=1)], 'initial fraction of bonded sites') = None
+    seed: describe(Optional[Annotated[int, Meta(ge=0, le=2 ** 63 - 1)]], 'seed of the kinetic random generator (default: the network seed)') = None
+    forces: describe(Optional[list[Finite]], 'forces of a sweep, pN') = None
+    fit_from: describe(Optional[Annotated[float, Meta(ge=0, lt=1)]], 'start of the creep-rate fit, fraction of the loading window') = None
+    tail: describe(Optional[Annotated[float, Meta(gt=0, le=1)]], 'tail fraction averaged for final values') = None
+    force_definition: describe(Optional[Literal[FORCE_DEFINITIONS]], 'boundary (work F·d) or strain_conjugate (work F·γ)') = None
+    kinetics: CreepKineticsTable = CreepKineticsTable()
+    solver: CreepSolverTable = CreepSolverTable()
 
 
 def creep_config_from_dict(d: dict, default_seed: int = 0) -> CreepConfig:
     """Validate a ``[creep]`` table (:class:`CreepTable`, strict; ConfigError) and build the
     :class:`CreepConfig` (whose constructors check the physical ranges)."""
     t = parse(CreepTable, d, CREEP_TABLE)
-    kw = t.model_dump(exclude_none=True, exclude={"kinetics", "solver"})
+    kw = dump(t, exclude_none=True, exclude={"kinetics", "solver"})
     if "forces" in kw:
         kw["forces"] = tuple(kw["forces"])
     kw.setdefault("seed", default_seed)
-    kd = t.kinetics.model_dump(exclude_none=True)
+    kd = dump(t.kinetics, exclude_none=True)
     if "window" in kd:
         kd["window"] = tuple(kd["window"])
-    sd = t.solver.model_dump(exclude_none=True)
+    sd = dump(t.solver, exclude_none=True)
     if "snapshot_breaks" in sd:
         sd["snapshot_breaks"] = tuple(sd["snapshot_breaks"])
     try:

@@ -32,11 +32,10 @@ from dataclasses import dataclass, field
 from typing import Annotated, Literal, Optional, Union
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
 
 from semiflex.driver import Driver, Each
 from semiflex.errors import ConfigError, InputError
-from semiflex.schema import Finite, Positive, Table, parse
+from semiflex.schema import Finite, Meta, Positive, Table, describe, dump, fields, parse, real
 from semiflex.progress import ProgressCallback, report
 
 __all__ = ["RheologyConfig", "rheology_config_from_dict", "load_rheology_config", "run_rheology"]
@@ -67,85 +66,69 @@ class RheologyConfig:
 
 
 # ----------------------------------------------------------------------------- the [rheology] schema
-Rate = Annotated[float, Field(gt=0, le=_MAX_RATE, allow_inf_nan=False)]
-Count = Annotated[int, Field(ge=1, le=_MAX_STEPS)]
+Rate = real(gt=0, le=_MAX_RATE)
+Count = Annotated[int, Meta(ge=1, le=_MAX_STEPS)]
 
 
 class OmegaRange(Table):
     """``omega = {lo, hi, n}``: n angular frequencies log-spaced from lo to hi."""
 
-    lo: Positive = Field(description="lowest angular frequency, rad/s")
-    hi: Positive = Field(description="highest angular frequency, rad/s (≥ lo)")
-    n: Annotated[int, Field(ge=1, le=_MAX_OMEGAS)] = Field(description="number of frequencies")
+    lo: describe(Positive, 'lowest angular frequency, rad/s')
+    hi: describe(Positive, 'highest angular frequency, rad/s (≥ lo)')
+    n: describe(Annotated[int, Meta(ge=1, le=_MAX_OMEGAS)], 'number of frequencies')
 
-    @model_validator(mode="after")
-    def _ordered(self):
+    def __post_init__(self):
         if self.hi < self.lo:
             raise ValueError(f"needs lo ≤ hi, got lo = {self.lo:g}, hi = {self.hi:g}")
-        return self
 
 
 class DragTable(Table):
     """``[rheology.drag]``: slender-body drag from the solvent (eta, diameter, optional length)
     or the friction coefficients per length directly (zeta_perp, optional zeta_par)."""
 
-    eta: Optional[Positive] = Field(None, description="solvent viscosity, pN·s/μm² (= Pa·s); default 1e-3 (water)")
-    diameter: Optional[Positive] = Field(None, description="filament diameter, μm; default 0.007 (F-actin)")
-    length: Optional[Positive] = Field(None, description="rod length of the slender-body formula, μm; "
-                                                         "default the mean filament length")
-    zeta_perp: Optional[Positive] = Field(None, description="perpendicular friction per length, pN·s/μm²")
-    zeta_par: Optional[Positive] = Field(None, description="parallel friction per length, pN·s/μm²; "
-                                                           "default zeta_perp/2")
+    eta: describe(Optional[Positive], 'solvent viscosity, pN·s/μm² (= Pa·s); default 1e-3 (water)') = None
+    diameter: describe(Optional[Positive], 'filament diameter, μm; default 0.007 (F-actin)') = None
+    length: describe(Optional[Positive], 'rod length of the slender-body formula, μm; default the mean filament length') = None
+    zeta_perp: describe(Optional[Positive], 'perpendicular friction per length, pN·s/μm²') = None
+    zeta_par: describe(Optional[Positive], 'parallel friction per length, pN·s/μm²; default zeta_perp/2') = None
 
-    @model_validator(mode="after")
-    def _one_family(self):
-        given = {k for k, v in self.__dict__.items() if v is not None}
+    def __post_init__(self):
+        given = {k for k in fields(DragTable) if getattr(self, k) is not None}
         if given & {"zeta_perp", "zeta_par"} and given & {"eta", "diameter", "length"}:
             raise ValueError("give either eta/diameter(/length) or zeta_perp/zeta_par")
         if "zeta_par" in given and "zeta_perp" not in given:  # was ignored: water's drag was used
             raise ValueError("zeta_par needs zeta_perp (zeta_perp alone gives zeta_par = zeta_perp/2)")
-        return self
 
 
 class RheologyKineticsTable(Table):
     """``[rheology.kinetics]``: labile crosslinks (Bell's law) during the oscillation."""
 
-    k_off: Optional[Rate] = Field(None, description="unloaded unbinding rate, 1/s")
-    k_on: Optional[Rate] = Field(None, description="rebinding rate of an open site, 1/s")
-    delta: Optional[Rate] = Field(None, description="Bell distance, μm")
-    kBT: Optional[Rate] = Field(None, description="thermal energy, pN·μm")
-    seed: Optional[Annotated[int, Field(ge=0, le=2**63 - 1)]] = Field(None, description="random seed")
+    k_off: describe(Optional[Rate], 'unloaded unbinding rate, 1/s') = None
+    k_on: describe(Optional[Rate], 'rebinding rate of an open site, 1/s') = None
+    delta: describe(Optional[Rate], 'Bell distance, μm') = None
+    kBT: describe(Optional[Rate], 'thermal energy, pN·μm') = None
+    seed: describe(Optional[Annotated[int, Meta(ge=0, le=2 ** 63 - 1)]], 'random seed') = None
 
 
 class RheologyTable(Table):
     """``[rheology]``: oscillatory shear with viscous drag (see the module docstring)."""
 
-    omega: Union[OmegaRange, Annotated[list[Positive], Field(min_length=1, max_length=_MAX_OMEGAS)]] = Field(
-        default_factory=lambda: OmegaRange(lo=1.0, hi=1e3, n=4),
-        description="angular frequencies, rad/s: a list, or {lo, hi, n} log-spaced")
-    amplitude: Finite = Field(1e-3, description="strain amplitude (control = strain) or stress amplitude, "
-                                                "pN/μm (control = stress); nonzero")
-    control: Literal["strain", "stress"] = Field("strain", description="what the drive prescribes")
-    steps_per_cycle: Count = Field(64, description="time steps per cycle")
-    measure_cycles: Count = Field(2, description="cycles averaged after the transient")
-    max_cycles: Count = Field(40, description="give up if no steady state by then")
-    transient_tol: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = Field(
-        1e-3, description="relative change of G* between cycles that ends the transient, in (0, 0.1] (a "
-                          "tolerance of 1 would accept the first cycle of any transient)")
-    frequency_domain: bool = Field(True, description="also the exact frequency-domain G*(ω) (permanent crosslinks)")
-    relaxation: bool = Field(True, description="also the relaxation modulus G(t)")
-    rtol: Annotated[float, Field(gt=0, le=1e-3, allow_inf_nan=False)] = Field(
-        1e-7, description="relative force residual of every implicit step, in (0, 1e-3] (at 1 the nodes never "
-                          "moved and the affine modulus was reported; at 0.1 G″ was 18 % off)")
-    drag: DragTable = Field(default_factory=DragTable)
+    omega: describe(Union[OmegaRange, Annotated[list[Positive], Meta(min_length=1, max_length=_MAX_OMEGAS)]], 'angular frequencies, rad/s: a list, or {lo, hi, n} log-spaced') = OmegaRange(lo=1.0, hi=1e3, n=4)
+    amplitude: describe(Finite, 'strain amplitude (control = strain) or stress amplitude, pN/μm (control = stress); nonzero') = 1e-3
+    control: describe(Literal['strain', 'stress'], 'what the drive prescribes') = 'strain'
+    steps_per_cycle: describe(Count, 'time steps per cycle') = 64
+    measure_cycles: describe(Count, 'cycles averaged after the transient') = 2
+    max_cycles: describe(Count, 'give up if no steady state by then') = 40
+    transient_tol: describe(real(gt=0, le=0.1), 'relative change of G* between cycles that ends the transient, in (0, 0.1] (a tolerance of 1 would accept the first cycle of any transient)') = 1e-3
+    frequency_domain: describe(bool, 'also the exact frequency-domain G*(ω) (permanent crosslinks)') = True
+    relaxation: describe(bool, 'also the relaxation modulus G(t)') = True
+    rtol: describe(real(gt=0, le=1e-3), 'relative force residual of every implicit step, in (0, 1e-3] (at 1 the nodes never moved and the affine modulus was reported; at 0.1 G″ was 18 % off)') = 1e-7
+    drag: DragTable = DragTable()
     kinetics: Optional[RheologyKineticsTable] = None
 
-    @field_validator("amplitude")
-    @classmethod
-    def _nonzero(cls, v):
-        if v == 0:
-            raise ValueError("amplitude must be nonzero")
-        return v
+    def __post_init__(self):
+        if self.amplitude == 0:
+            raise ValueError("amplitude: must be nonzero")
 
 
 def rheology_config_from_dict(d: dict) -> RheologyConfig:
@@ -158,8 +141,8 @@ def rheology_config_from_dict(d: dict) -> RheologyConfig:
         omegas=omegas, amplitude=float(t.amplitude), control=t.control, steps_per_cycle=t.steps_per_cycle,
         measure_cycles=t.measure_cycles, max_cycles=t.max_cycles, transient_tol=t.transient_tol,
         frequency_domain=t.frequency_domain, relaxation=t.relaxation, rtol=t.rtol,
-        drag=t.drag.model_dump(exclude_none=True),
-        kinetics=None if t.kinetics is None else t.kinetics.model_dump(exclude_none=True))
+        drag=dump(t.drag, exclude_none=True),
+        kinetics=None if t.kinetics is None else dump(t.kinetics, exclude_none=True))
 
 
 def load_rheology_config(path):
