@@ -31,6 +31,7 @@ file (:class:`semiflex.study.StudyTable`) and the scalar state of a creep checkp
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import re
@@ -362,10 +363,19 @@ def _plain(x, exclude_none: bool):
 
 def _tidy(s):
     """A JSON Schema without the ±(largest float) bounds that stand for 'finite' (JSON numbers
-    are finite by definition)."""
+    are finite by definition), in one form for every msgspec release: descriptions dedented
+    (msgspec 0.19 and later dedent a class's docstring), ``null`` last among alternatives."""
     if isinstance(s, dict):
-        return {k: _tidy(v) for k, v in s.items()
-                if not (k in ("maximum", "minimum") and isinstance(v, float) and abs(v) == _BIG)}
+        out = {}
+        for k, v in s.items():
+            if k in ("maximum", "minimum") and isinstance(v, float) and abs(v) == _BIG:
+                continue
+            if k == "description" and isinstance(v, str):
+                v = inspect.cleandoc(v)
+            elif k == "anyOf" and isinstance(v, list):
+                v = sorted(v, key=lambda x: x == {"type": "null"})
+            out[k] = _tidy(v)
+        return out
     if isinstance(s, list):
         return [_tidy(v) for v in s]
     return s
