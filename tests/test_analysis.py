@@ -180,6 +180,7 @@ def test_gamma_plateau_vs_growth_fixed_density(fixed_lc):
     assert ratio[3.0] > 5 * ratio[25.0]
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_gamma_magnitude_density_varied(sparse):
     """At fixed ℓ_b = 0.012 μm the sparse network is far more non-affine at r = ℓ_c
     (measured Γ(ℓc) 0.37–0.80 for L/λ = 3 vs 0.081–0.097 for L/λ = 25, 6 seeds)."""
@@ -442,6 +443,7 @@ def test_min_critical_strain_map(sparse):
 
 
 # ============================================================================ plots
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_plots_smoke(tmp_path, composite):
     import matplotlib.figure
 

@@ -150,6 +150,7 @@ def test_show_writes_png(cfg, tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_demo_small(tmp_path, capsys):
     png = tmp_path / "demo.png"
     assert main(["demo", "-o", str(png), "--box", "5", "--json"]) == 0
@@ -220,6 +221,7 @@ diameter = 0.007
 """
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_rheology_json_and_plot(tmp_path, capsys):
     p = tmp_path / "rheo.toml"
     p.write_text(RHEO)

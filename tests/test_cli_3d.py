@@ -239,6 +239,7 @@ def _creep3d_toml() -> str:
         "kinetics": {"p_off": 0.2, "p_on": 0.8, "delta": 0.05}}})
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_creep_of_3d_rods_and_labile_rheology_refuses_a_lattice(tmp_path, capsys):
     """`semiflex creep` runs a 3D rod network with labile central-spring crosslinks (the
     kinetic Monte Carlo is D-generic; a few steps here) and writes its checkpoint; labile
@@ -271,6 +272,7 @@ diameter = 0.007
 """
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_rheology_of_3d_and_lattice_networks_with_permanent_crosslinks(tmp_path, capsys):
     """`semiflex rheology` with permanent crosslinks on a diluted FCC lattice (3D) and a
     triangular one: G′ at the lowest frequency is `shear`'s G (the static limit, 1e-6), the
@@ -298,6 +300,7 @@ def _rigid_rods():
     return build_network(spec_from_dict(tomllib.loads(RODS)))[0]
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_3d_filament_json_round_trip(tmp_path, capsys):
     """A 3D network exported as semiflex-filaments JSON (box with Lz, points [x, y, z], explicit
     crosslinks with three image shifts) rebuilds node for node: the same positions and G, and the

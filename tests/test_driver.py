@@ -174,6 +174,7 @@ def test_each_steps_through_a_sequence():
     assert e.results == [1, 4, 9] and seen == [(0, None), (1, 1), (2, 4), (3, 9)]
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_force_sweep_is_one_creep_run_per_force(spring_net):
     from semiflex.kinetics.bell import Kinetics
     from semiflex.protocols.creep import CreepConfig, force_sweep, run_creep

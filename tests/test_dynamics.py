@@ -182,6 +182,7 @@ def test_frequency_domain_limits(net_model):
     assert np.all(np.diff(Gw.real) > -1e-12 * lr.G_born) and np.all(Gw.imag > 0)
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_time_domain_matches_frequency_domain_over_decades(net_model):
     """Acceptance: within 2 % over ≥ 3 decades, and G′(ω→0) = static G within 1 %."""
     net, m, D, lam = net_model
@@ -220,6 +221,7 @@ def test_stress_control_gives_the_same_modulus(net_model):
     assert abs(o.G_star - ex) / abs(ex) < 0.02
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_step_strain_and_step_stress_limits(net_model):
     net, m, D, lam = net_model
     lr = linear_response(m)
@@ -245,6 +247,7 @@ def test_laos_higher_harmonics_grow_with_amplitude(net_model):
     assert large.lissajous_strain.shape == large.lissajous_stress.shape == (33,)
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_labile_crosslinks_add_low_frequency_dissipation():
     sp = Species.from_bending_length("actin", 1.0, 0.012, Monodisperse(2.0))
     net, _ = build_network(NetworkSpec(Box.square(3.0), (sp,), (Density(L_over_lambda=8.0),),

@@ -233,6 +233,7 @@ def test_catalogue_full_disk_is_output_error(small_fs):
     cat.close()
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_figure_on_full_disk(small_fs, tmp_path):
     cfg = tmp_path / "n.toml"
     cfg.write_text(NET_TOML.format(W=4.0))

@@ -237,6 +237,7 @@ def test_unloaded_bonded_fraction_approaches_steady_state(unloaded_runs, scheme)
     assert rec.n_solves == 0 and res.strain_final == 0.0
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_dissertation_scheme_keeps_expected_breaks_per_step(unloaded_runs):
     rec = unloaded_runs("dissertation", 30.0).record
     ser = rec.series
@@ -270,6 +271,7 @@ def test_creep_elastic_strains_creep_rates_and_bonded_fraction(creep_runs):
         assert not r.record.yielded and r.record.n_unconverged == 0
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_creep_release_recovery(net):
     """Fig. 6.7: elastic jump back ≈ forward jump for a short load; a residual strain stays."""
     kin = Kinetics(p_off=0.2, p_on=0.8, delta=0.05)
@@ -410,6 +412,7 @@ print("finished", flush=True)
 """
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_kill_9_and_resume_reproduces_the_trajectory(net, tmp_path):
     """A run killed with SIGKILL mid-run and resumed from its last checkpoint gives the
     uninterrupted trajectory exactly."""
@@ -770,6 +773,7 @@ def rods3d():
     return rods3d_spring_network()
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_central_spring_bond_changes_are_the_assembled_stiffness_change(rods3d):
     """The signed low-rank columns of a central spring (k n̂n̂ᵀ along the spring, k(1 − ℓ0/ℓ)
     across it, with the border of the boundary DOF) are exactly the change of the assembled

@@ -210,6 +210,7 @@ def tiny_toml(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_bars_on_a_terminal_none_when_piped_or_json_and_verbose_logging(tiny_toml):
     """On a terminal the stages are drawn as bars; piped output and --json (on a terminal
     too) carry no bar and no escape code, and the JSON is the same object either way; -v

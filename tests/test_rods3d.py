@@ -223,6 +223,7 @@ def test_nematic_order_3d():
     assert nematic_order_3d(np.array([[1.0, 0, 0], [0, 1.0, 0]])) == pytest.approx(0.25)
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_3d_network_files_round_trip_and_the_planar_formats_refuse(rods, tmp_path):
     """A 3D network is stored as a semiflex-network file of version 2 (a box with Lz, three
     spatial columns) and reads back array for array with the same energy model; the filament

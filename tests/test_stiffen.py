@@ -140,6 +140,7 @@ def test_stress_control_at_small_prestress_reaches_every_point():
     np.testing.assert_allclose(s.sigma, sig, rtol=1e-5)
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_continuation_halves_a_failed_step(tiny, monkeypatch):
     """A step whose start lies outside the energy's domain (here: the first two Newton calls are
     made to raise, as an entropic span past full extension does) is halved, and a corrector that
@@ -255,6 +256,7 @@ def test_input_checks(tiny):
         critical_strain(tiny, c)  # no states kept
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_cli_stiffen_json_csv_figure(tmp_path, capsys):
     """`semiflex stiffen` gives the documented keys, G0 equal to `semiflex shear`'s G, a CSV with
     the same numbers and a figure; a stress-controlled run at the recorded stresses agrees."""

@@ -172,6 +172,7 @@ def test_corrupted_data_bytes_detected(pin_net, tmp_path):
         store.load_network(q)
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_random_corruption_never_goes_unnoticed(pin_net, tmp_path):
     """Random 1–3-byte corruptions anywhere in the file: each is rejected with InputError,
     or (bytes nothing depends on) loads the identical network — never a wrong one."""

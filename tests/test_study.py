@@ -97,6 +97,7 @@ def test_run_resume_no_duplicates_and_failures(tmp_path):
     assert s3.done == 1 and len(rows(res)) == 4
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_process_pool_matches_serial(tmp_path):
     """Two runs on two worker processes give the moduli of the same runs in this process."""
     p = write_study(tmp_path, seeds="[1]")
@@ -299,6 +300,7 @@ def test_identical_runs_of_another_study_are_adopted_not_recomputed(tmp_path):
         assert ra["G"] == rb["G"]
 
 
+@pytest.mark.slow  # ≥ 4 s: a long check (README)
 def test_every_registered_task_runs_and_unread_options_are_refused(tmp_path):
     """The task registry (semiflex.study_tasks.TASKS) is the only dispatch: every task in it
     runs on a tiny network and returns its metrics; an option the task does not read (a
