@@ -200,3 +200,80 @@ def test_a_file_of_many_bad_values_gets_a_short_message():
     msg = str(ei.value)
     assert "filaments[0].points[0][0]: input should be a valid number" in msg
     assert "… and 4990 more" in msg and len(msg) < 1000
+
+
+# ----------------------------------------------------------------------------- the error walk
+def _key_paths(d, prefix=()):
+    """Every key path of a nested document (dict keys and list indices)."""
+    out = []
+    items = d.items() if isinstance(d, dict) else enumerate(d) if isinstance(d, list) else ()
+    for k, v in items:
+        out.append(prefix + (k,))
+        out.extend(_key_paths(v, prefix + (k,)))
+    return out
+
+
+def _walk_cases():
+    from semiflex.config import NetworkFile
+    from semiflex.io import FilamentsFile
+    from semiflex.protocols.creep import CreepTable
+
+    creep = {"force": 2.0, "t_end": 50.0, "forces": [1.0, 2.0], "kinetics": {"window": [0.4, 2.0], "scheme": "gillespie"},
+             "solver": {"snapshot_breaks": [0, 3], "refactor_every": 64}}
+    rheo = {"omega": {"lo": 1.0, "hi": 10.0, "n": 2}, "drag": {"eta": 1e-3}, "kinetics": {"k_off": 1.0, "seed": 2}}
+    grid = {**_GRID, "crosslinks": {"explicit": [{"a": 0, "s_a": 0.1, "b": 3, "s_b": 0.2, "shift": [0, 0]}]},
+            "discretization": {"interior_nodes": 2}}
+    return [(NetworkFile, _NET, "", "toml"), (RheologyTable, rheo, "rheology", "toml"),
+            (CreepTable, creep, "creep", "toml"), (FilamentsFile, grid, "", "json")]
+
+
+def test_every_refused_input_is_named_in_this_layers_words():
+    """msgspec stops at its first error; parse() walks the input for every other one. For random
+    damage to valid tables (a value replaced by junk, a key removed, an unknown key added, at
+    any depth), parse() accepts exactly what msgspec accepts, and a refusal is a ConfigError
+    whose every part is this layer's (no msgspec message left untranslated, no crash in the
+    walk)."""
+    import copy
+
+    import msgspec
+    from hypothesis import HealthCheck, given, settings, strategies as st
+
+    from semiflex.schema import parse
+
+    junk = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(), st.text(max_size=4),
+                     st.lists(st.one_of(st.integers(-2, 2), st.text(max_size=2)), max_size=3),
+                     st.dictionaries(st.sampled_from(["kind", "L", "x", "lo"]), st.integers(-2, 2), max_size=2))
+    cases = _walk_cases()
+
+    @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    @given(data=st.data())
+    def run(data):
+        model, base, table, paths = data.draw(st.sampled_from(cases))
+        doc = copy.deepcopy(base)
+        for _ in range(data.draw(st.integers(1, 3))):
+            where = data.draw(st.sampled_from(_key_paths(doc) or [("x",)]))
+            parent = doc
+            for k in where[:-1]:
+                parent = parent[k]
+            op = data.draw(st.sampled_from(["set", "delete", "unknown"]))
+            if op == "delete" and isinstance(parent, dict):
+                del parent[where[-1]]
+            elif op == "unknown" and isinstance(parent, dict):
+                parent["zz_" + str(where[-1])] = 1
+            else:
+                parent[where[-1]] = data.draw(junk)
+        try:
+            msgspec.convert(doc, model)
+            accepted = True
+        except msgspec.ValidationError:
+            accepted = False
+        if accepted:
+            parse(model, doc, table, paths=paths)
+            return
+        with pytest.raises(ConfigError) as ei:
+            parse(model, doc, table, paths=paths)
+        msg = str(ei.value)
+        low = msg.lower()
+        assert msg and not any(s in low for s in ("expected `", "object contains", "object missing", " - at `$")), msg
+
+    run()
