@@ -277,3 +277,19 @@ def test_every_refused_input_is_named_in_this_layers_words():
         assert msg and not any(s in low for s in ("expected `", "object contains", "object missing", " - at `$")), msg
 
     run()
+
+
+def test_numpy_reals_from_a_program_are_reals():
+    """A numpy.float64 (a subclass of float: what a program's sweep hands over) is a real number,
+    in a table and in a task's metrics; integers stay strict (numpy.int64 is not an int)."""
+    import numpy as np
+
+    from semiflex.study_tasks import TASKS
+
+    c = rheology_config_from_dict({"amplitude": np.float64(0.25), "omega": [np.float64(2.0), 3.0]})
+    assert c.amplitude == 0.25 and type(c.amplitude) is float and c.omegas == (2.0, 3.0)
+    with pytest.raises(ConfigError, match=r"steps_per_cycle: input should be a valid integer"):
+        rheology_config_from_dict({"steps_per_cycle": np.int64(32)})
+    theory = TASKS["theory"]
+    metrics = {k: np.float64(1.5) for k in theory.metrics}
+    assert theory.check_result(metrics) is metrics

@@ -314,14 +314,40 @@ def _messages(model, data, table: str, paths: str, first: str) -> list[str]:
     return msgs or [first]  # (the walk finds what msgspec found; its words if not)
 
 
+def _python_floats(x):
+    """``x`` with every instance of a subclass of float (numpy.float64, from a program rather
+    than a file) made a float, and whether there was one (msgspec takes float itself only)."""
+    if isinstance(x, float):
+        return (float(x), True) if type(x) is not float else (x, False)
+    if isinstance(x, dict):
+        pairs = [(k, _python_floats(v)) for k, v in x.items()]
+        return ({k: v for k, (v, _) in pairs}, True) if any(c for _, (_, c) in pairs) else (x, False)
+    if isinstance(x, (list, tuple)):
+        items = [_python_floats(v) for v in x]
+        return ([v for v, _ in items], True) if any(c for _, c in items) else (x, False)
+    return x, False
+
+
+def _convert(model, data):
+    """(the validated value, None), or (None, msgspec's first error and the data it was for)."""
+    try:
+        return msgspec.convert(data, model), None
+    except msgspec.ValidationError as exc:
+        err = str(exc)
+    fixed, changed = _python_floats(data)
+    if changed:  # a numpy.float64 is a real number here, as it is to Python
+        try:
+            return msgspec.convert(fixed, model), None
+        except msgspec.ValidationError as exc:
+            return None, (str(exc), fixed)
+    return None, (err, data)
+
+
 def problems(model: type, data: Any) -> list[str]:
     """What is wrong with ``data`` (a JSON-like mapping) as ``model``, one message per key named
     as a JSON path; [] if nothing is."""
-    try:
-        msgspec.convert(data, model)
-    except msgspec.ValidationError as exc:
-        return _messages(model, data, "", "json", str(exc))
-    return []
+    _, bad = _convert(model, data)
+    return [] if bad is None else _messages(model, bad[1], "", "json", bad[0])
 
 
 def parse(model: type[T], data: Any, table: str, *, paths: Literal["toml", "json"] = "toml") -> T:
@@ -332,12 +358,10 @@ def parse(model: type[T], data: Any, table: str, *, paths: Literal["toml", "json
     if not isinstance(data, Mapping):
         raise ConfigError(f"[{table}] must be a table, got {type(data).__name__}" if table else
                           f"the file must hold a table of keys, got {type(data).__name__}")
-    data = dict(data)
-    try:
-        return msgspec.convert(data, model)
-    except msgspec.ValidationError as exc:
-        first = str(exc)
-    msgs = _messages(model, data, table, paths, first)
+    t, bad = _convert(model, dict(data))
+    if bad is None:
+        return t
+    msgs = _messages(model, bad[1], table, paths, bad[0])
     if len(msgs) > _MAX_ERRORS:  # a file of a million bad numbers: the first few, and a count
         msgs = msgs[:_MAX_ERRORS] + [f"… and {len(msgs) - _MAX_ERRORS} more"]
     raise ConfigError("; ".join(msgs)) from None

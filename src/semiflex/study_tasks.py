@@ -739,13 +739,11 @@ class Task:
         """``metrics`` if it has every metric of the task's ``Result`` schema with its type;
         SemiflexError naming the first ones otherwise (a task that broke its contract: its
         run is recorded as failed, never stored as a result)."""
-        try:
-            msgspec.convert(metrics, self.Result)
-        except msgspec.ValidationError:
-            errs = problems(self.Result, metrics)
+        errs = problems(self.Result, metrics)
+        if errs:
             shown = "; ".join(errs[:5])
             raise SemiflexError(f"task {self.name!r} returned metrics that do not match its result schema "
-                                f"({len(errs)} errors): {shown}") from None
+                                f"({len(errs)} errors): {shown}")
         return metrics
 
 
