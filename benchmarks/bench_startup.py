@@ -224,8 +224,8 @@ def main(argv=None) -> int:
           f"every cycle): {d['main_s']:.3f} s; the console entry saves {d['saved_s']:.3f} s (paired median)")
     if "demo_s" in res:
         print(f"  semiflex demo              {res['demo_s']:7.3f} s   (target ≤ 20 s: "
-              f"{'ok' if res['demo_s'] <= 20 else 'OVER'}; {res['demo_backend']} backend; the target is for "
-              f"a pip-only install, i.e. cholespy)")
+              f"{'ok' if res['demo_s'] <= 20 else 'OVER'}; {res['demo_backend']} backend: the README's demo "
+              f"command installs the pardiso extra, `pip install -e .` alone runs cholespy)")
     if "cholesky" in res:
         print("\n" + res["cholesky"].rstrip())
     return 0
