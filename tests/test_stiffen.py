@@ -498,3 +498,17 @@ def test_entropic_law_meshes_spans_by_its_own_bending_length():
     coarse = {**base, "discretization": {"interior_nodes": 0, "max_segment_lb": 0}}
     g1, n1 = G0(coarse, "entropic")
     assert n1 < n_ref / 5 and g1 < 0.8 * ref  # one element per span, as configured
+
+
+def test_both_controls_report_their_correctors_and_responses(tiny):
+    """Strain and stress sweeps report their points, and the iterations (with the residual) of
+    every corrector and the stages of every linear response on the way: a 3D stress sweep ran
+    for minutes showing nothing after its first linear response."""
+    seen = {"strain": [], "stress": []}
+    c = strain_stiffening(tiny, [0.02, 0.05], progress=seen["strain"].append)
+    prestress_sweep(tiny, c.sigma[:1], progress=seen["stress"].append)
+    for control, reports in seen.items():
+        stages = {p.stage for p in reports}
+        assert {"stiffen", "minimise", "response"} <= stages, (control, stages)
+        assert [p.done for p in reports if p.stage == "stiffen"] == ([1, 2] if control == "strain" else [1])
+        assert any("residual" in p.info for p in reports if p.stage == "minimise"), control

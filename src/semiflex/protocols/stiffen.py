@@ -312,8 +312,10 @@ class _Recorder:
 class _Branch:
     """Continuation of the equilibrium branch in γ: the state, its linear response, counters."""
 
-    def __init__(self, model, Fof, dF, x, g, lr, *, tol, solver, newton_maxiter, min_step, max_step=MAX_STEP):
+    def __init__(self, model, Fof, dF, x, g, lr, *, tol, solver, newton_maxiter, min_step, max_step=MAX_STEP,
+                 progress: ProgressCallback | None = None):
         self.model, self.Fof, self.dF = model, Fof, dF
+        self.progress = progress  # the correctors' "minimise" and the responses' "response" stages
         self.x, self.g, self.lr = x, float(g), lr
         self.tol, self.solver, self.maxiter, self.min_step = tol, solver, newton_maxiter, min_step
         self.max_step = float(max_step)
@@ -324,7 +326,8 @@ class _Branch:
         """Newton from xp at γ = g: (the result if it converged on the branch, else None; the
         last iterate, or None when the start is outside the energy's domain; whether it converged)."""
         try:
-            r = minimize_newton(self.model, self.Fof(g), xp, tol=self.tol, maxiter=maxiter, solver=self.solver)
+            r = minimize_newton(self.model, self.Fof(g), xp, tol=self.tol, maxiter=maxiter, solver=self.solver,
+                                progress=self.progress)
         except NumericalError:  # the start lies outside the energy's domain (entropic full extension)
             log.debug("γ = %.6g (step %.3g): the start is outside the energy's domain", g, step)
             return None, None, False
@@ -344,7 +347,7 @@ class _Branch:
         if r is None:
             return None
         try:
-            return linear_response(self.model, self.Fof(g), r.x, tol=self.tol, solver=self.solver)
+            return linear_response(self.model, self.Fof(g), r.x, tol=self.tol, solver=self.solver, progress=self.progress)
         except (NotRigidError, ConvergenceError) as exc:
             log.debug("γ = %.6g: no linear response at the corrected state (%s)", g, exc)
             return None
@@ -439,7 +442,8 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     every requested strain. ``max_stress``: stop after the first point whose |σ| exceeds it.
     The sweep stops early (``converged`` False, ``stop_reason`` says why; the points reached are
     kept) when the branch ends. ``progress`` gets stage ``"stiffen"`` (done = points recorded,
-    total = requested, info gamma, K_over_G0, sigma). Raises NotRigidError if the network has
+    total = requested, info gamma, K_over_G0, sigma), and the ``"minimise"`` stage of every
+    corrector and the ``"response"`` stages of every linear response on the way. Raises NotRigidError if the network has
     no linear response at γ = 0 (floppy)."""
     t0 = time.perf_counter()
     gammas = np.asarray(gammas, float).ravel()
@@ -454,12 +458,12 @@ def strain_stiffening(model, gammas, *, phi: float = 0.0, director: float = 0.0,
     dF = np.outer(t, m)
     solver = _solver(solver, backend)
     x = model.zeros() if x0 is None else np.asarray(x0, float)
-    lr0 = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
+    lr0 = linear_response(model, Fof(0.0), x, tol=tol, solver=solver, progress=progress)
     G0, G0b = lr0.along(t, m), lr0.along(t, m, born="stretch")
     if not (np.isfinite(max_step) and max_step > 0 and 0 < min_step <= max_step):
         raise InputError(f"steps must satisfy 0 < min_step ≤ max_step, got {min_step!r}, {max_step!r}")
     br = _Branch(model, lambda q: Fof(sign * q), sign * dF, x, 0.0, lr0, tol=tol, solver=solver,
-                 newton_maxiter=newton_maxiter, min_step=min_step, max_step=max_step)
+                 newton_maxiter=newton_maxiter, min_step=min_step, max_step=max_step, progress=progress)
     rec = _Recorder(model, t, m)
     h = float(a[0])
     why = ""
@@ -494,7 +498,8 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
     last by continuation in σ: predictor δγ = δσ/K, x + δγ·dx/dγ; Newton on the bordered
     system; halving on failure. ``tol`` bounds the residual forces relative to the boundary
     force (as :func:`~semiflex.solve.stress.stress_equilibrium`). Same record as
-    :func:`strain_stiffening` (``control`` = "stress", ``requested`` = the prestresses)."""
+    :func:`strain_stiffening` (``control`` = "stress", ``requested`` = the prestresses), and the
+    same ``progress`` reports."""
     from semiflex.solve.minimize import force_scale
     from semiflex.solve.stress import StressControlled
 
@@ -509,7 +514,7 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
     L = float(np.max(model.network.box.lengths))
     mu_max = max(s.mu for s in model.network.species)  # pN: the residual scale of linear_response
     x = model.zeros()
-    lr = linear_response(model, Fof(0.0), x, tol=tol, solver=solver)
+    lr = linear_response(model, Fof(0.0), x, tol=tol, solver=solver, progress=progress)
     G0 = float(lr.G)
     G0b = float(lr.G_born_stretch)
     rec = _Recorder(model, t, m)
@@ -535,13 +540,15 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
             target = tol * min(abs(sc.force), 0.5 * mu_max * abs(g + dg))
             tol_mn = float(np.clip(target / fs, 1e-15, 0.5))
             try:
-                r = minimize_newton(sc, np.eye(model.dim), xe0, tol=tol_mn, maxiter=newton_maxiter, solver=solver)
+                r = minimize_newton(sc, np.eye(model.dim), xe0, tol=tol_mn, maxiter=newton_maxiter, solver=solver,
+                                    progress=progress)
                 counters["newton_iterations"] += r.iterations
                 if not r.converged and r.iterations >= newton_maxiter:
                     # ran out of iterations: continued from its last iterate as one long relaxation,
                     # as the strain branch does (3D rods ended at σ = 4e-5 of a 5e-3 sweep without
                     # it while strain control went on: audit, stop 36); the branch tests below apply
-                    r = minimize_newton(sc, np.eye(model.dim), r.x, tol=tol_mn, maxiter=SNAP_MAXITER, solver=solver)
+                    r = minimize_newton(sc, np.eye(model.dim), r.x, tol=tol_mn, maxiter=SNAP_MAXITER, solver=solver,
+                                        progress=progress)
                     counters["newton_iterations"] += r.iterations
                     counters["snaps"] += 1
                 ok = r.converged and _on_branch(sc.split(r.x)[0], xp, xp - x, dg, L) and \
@@ -557,7 +564,7 @@ def prestress_sweep(model, sigmas, *, tol: float = 1e-6, backend: str = "auto", 
                 continue
             xn, gn = sc.split(r.x)[0], sc.gamma(r.x)
             try:
-                lr = linear_response(model, Fof(gn), xn, tol=tol, solver=solver)
+                lr = linear_response(model, Fof(gn), xn, tol=tol, solver=solver, progress=progress)
             except ConvergenceError as exc:
                 why = f"no linear response at σ = {s_now + ds:.6g}: {exc}"
                 break
