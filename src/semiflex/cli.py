@@ -56,7 +56,7 @@ def _console():
 
 #: how a progress bar names each stage of semiflex.progress
 STAGE_LABELS = {"build": "building the network", "response": "linear response", "minimise": "minimising",
-                "sweep": "strain steps", "kinetics": "creep (simulated time)", "rheology": "frequencies",
+                "sweep": "strain steps", "stiffen": "stiffening: points", "kinetics": "creep (simulated time)", "rheology": "frequencies",
                 "cycles": "cycles", "integrate": "time steps", "converge": "mesh levels", "study": "runs",
                 "reproduce": "reproduce: runs"}
 _INFO_HIDDEN = ("record", "level", "step", "study", "id", "method")  # not shown as "key value"

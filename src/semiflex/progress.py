@@ -9,9 +9,10 @@ reported) or a callable that receives a frozen :class:`Progress` after each unit
     run_creep(net, cfg, progress=show)
 
 * ``stage`` names what is being done: ``"build"``, ``"response"``, ``"minimise"``, ``"sweep"``,
-  ``"creep"``, ``"rheology"``, ``"converge"``, ``"study"``, ``"integrate"`` (one function may
-  report several stages through the same callback, e.g. ``measure_shear`` reports ``"response"``
-  and then ``"minimise"``).
+  ``"stiffen"``, ``"creep"``, ``"rheology"``, ``"converge"``, ``"study"``, ``"integrate"`` (one
+  function may report several stages through the same callback, e.g. ``measure_shear`` reports
+  ``"response"`` and then ``"minimise"``, a stiffening sweep ``"stiffen"`` with the
+  ``"minimise"`` and ``"response"`` stages of every point).
 * ``done`` is how much of the stage is finished, in the unit the stage states (steps,
   iterations, events, simulated time, runs). Within one call it never decreases between two
   reports of the same stage; a stage that starts again (each strain of a sweep is a new
