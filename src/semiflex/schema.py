@@ -316,31 +316,28 @@ def _messages(model, data, table: str, paths: str, first: str) -> list[str]:
 
 def _python_floats(x):
     """``x`` with every instance of a subclass of float (numpy.float64, from a program rather
-    than a file) made a float, and whether there was one (msgspec takes float itself only)."""
+    than a file) made a float: msgspec takes float itself only."""
     if isinstance(x, float):
-        return (float(x), True) if type(x) is not float else (x, False)
+        return float(x)
     if isinstance(x, dict):
-        pairs = [(k, _python_floats(v)) for k, v in x.items()]
-        return ({k: v for k, (v, _) in pairs}, True) if any(c for _, (_, c) in pairs) else (x, False)
+        return {k: _python_floats(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        items = [_python_floats(v) for v in x]
-        return ([v for v, _ in items], True) if any(c for _, c in items) else (x, False)
-    return x, False
+        return [_python_floats(v) for v in x]
+    return x
 
 
 def _convert(model, data):
-    """(the validated value, None), or (None, msgspec's first error and the data it was for)."""
+    """(the validated value, None), or (None, (msgspec's first error, the data it was for)).
+    A refused input is tried once more with its numpy reals made floats (a numpy.float64 is
+    a real number here, as it is to Python); a valid input costs one conversion."""
+    try:
+        return msgspec.convert(data, model), None
+    except msgspec.ValidationError:
+        data = _python_floats(data)
     try:
         return msgspec.convert(data, model), None
     except msgspec.ValidationError as exc:
-        err = str(exc)
-    fixed, changed = _python_floats(data)
-    if changed:  # a numpy.float64 is a real number here, as it is to Python
-        try:
-            return msgspec.convert(fixed, model), None
-        except msgspec.ValidationError as exc:
-            return None, (str(exc), fixed)
-    return None, (err, data)
+        return None, (str(exc), data)
 
 
 def problems(model: type, data: Any) -> list[str]:
